@@ -1,0 +1,38 @@
+"""The movement database: stored spirals, sparse selection and refinement."""
+
+from dictionary._database import (
+    SCHEMA_VERSION,
+    MovementDatabase,
+    file_sha256,
+    load_database,
+    write_atomic,
+)
+from dictionary._errors import DatabaseError
+from dictionary._select import (
+    PAPER_LAMBDA,
+    LassoProblem,
+    Selection,
+    SparseSelector,
+    kkt_violation,
+    lasso_objective,
+)
+from dictionary._spirals import SpiralFamily, family_conditioning, generate_family, minimum_jerk
+
+__all__ = [
+    "PAPER_LAMBDA",
+    "SCHEMA_VERSION",
+    "DatabaseError",
+    "LassoProblem",
+    "MovementDatabase",
+    "Selection",
+    "SparseSelector",
+    "SpiralFamily",
+    "family_conditioning",
+    "file_sha256",
+    "generate_family",
+    "kkt_violation",
+    "lasso_objective",
+    "load_database",
+    "minimum_jerk",
+    "write_atomic",
+]

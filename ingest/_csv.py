@@ -1,0 +1,181 @@
+"""Visualeyez-style CSV, wide layout: one row per frame, a triple of columns per marker.
+
+The layout is the one ../shared/FORMATS.md defines (and the README repeats):
+optional preamble lines, then a header with a time column and marker
+triples, then one row per frame. Missing samples are empty cells, ``nan`` or
+all three coordinates exactly 0 (how Visualeyez reports an unseen LED).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+from ingest._errors import IngestError
+from ingest._types import UNIT_TO_M, Recording
+
+DELIMITERS = (",", "\t", ";")
+TIME_SECONDS = {"time", "time (s)", "time_s", "timestamp (s)", "time(s)", "timestamp_s"}
+TIME_MICROSECONDS = {"time (us)", "time_us", "timestamp (us)", "time(us)", "timestamp_us"}
+FRAME_COLUMNS = {"frame", "frame #", "frame_number", "frame number"}
+MARKER_COLUMN = re.compile(r"^(?P<label>.+?)[ _:.\-](?P<axis>[xyz])(?:\s*\((?P<unit>mm|cm|m)\))?$", re.IGNORECASE)
+MIN_FRAMES = 10
+HINT_FORMAT = "see 'Visualeyez-style CSV' in the README for the accepted layout"
+
+
+def _decode(path: Path, data: bytes) -> str:
+    if b"\x00" in data[:65536]:
+        raise IngestError(path, "this is a binary file, not a CSV", hint="pass a text export, or a .c3d/.mcap file")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise IngestError(path, "the file is not UTF-8 text", line=line, hint="re-export it as UTF-8 CSV") from None
+
+
+def _header_columns(cells: list[str]) -> tuple[int, float, dict[str, dict[str, int]], dict[str, str]] | None:
+    """(time column, time scale to s, label -> axis -> column, label -> unit) if the cells form a header."""
+    names = [c.strip().strip('"').strip() for c in cells]
+    time_col, scale = None, 1.0
+    triples: dict[str, dict[str, int]] = {}
+    units: dict[str, str] = {}
+    for i, name in enumerate(names):
+        low = name.lower()
+        if low in TIME_SECONDS and time_col is None:
+            time_col, scale = i, 1.0
+        elif low in TIME_MICROSECONDS and time_col is None:
+            time_col, scale = i, 1e-6
+        elif (m := MARKER_COLUMN.match(name)) is not None:
+            triples.setdefault(m["label"].strip(), {})[m["axis"].lower()] = i
+            if m["unit"]:
+                units[m["label"].strip()] = m["unit"].lower()
+    if time_col is None or not triples:
+        return None
+    return time_col, scale, triples, units
+
+
+def _find_header(path: Path, lines: list[str]):
+    for number, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        for delimiter in DELIMITERS:
+            if delimiter in line and (found := _header_columns(line.split(delimiter))) is not None:
+                return number, delimiter, found
+    raise IngestError(path, "no header row with a time column and marker X/Y/Z columns", line=None,
+                      hint="the header needs e.g. 'time (s)' and 'RH1 X,RH1 Y,RH1 Z'; " + HINT_FORMAT)
+
+
+def _preamble(lines: list[str]) -> dict[str, str]:
+    meta = {}
+    for line in lines:
+        m = re.match(r"^\s*([^:,;\t]+?)\s*[:,;\t]\s*(.*?)\s*$", line)
+        if m and m[2]:
+            meta[m[1].strip().lower()] = m[2].strip().strip('"')
+    return meta
+
+
+def _parse_float(path: Path, cell: str, line: int, column: str) -> float:
+    text = cell.strip().strip('"')
+    if not text or text.lower() in ("nan", "na", "n/a", "-nan"):
+        return np.nan
+    try:
+        value = float(text)
+    except ValueError:
+        raise IngestError(path, f"column {column!r} holds {text[:30]!r}, not a number", line=line,
+                          hint="leave a missing sample empty or write nan") from None
+    if not np.isfinite(value) or abs(value) > 1e7:
+        raise IngestError(path, f"column {column!r} holds {text[:30]!r}, not a plausible coordinate", line=line,
+                          hint="check the export; missing samples are empty, nan or 0,0,0")
+    return value
+
+
+def _check_triples(path: Path, header_line: int, triples: dict[str, dict[str, int]]) -> None:
+    for label, axes in triples.items():
+        missing = sorted(set("xyz") - set(axes))
+        if missing:
+            raise IngestError(path, f"marker {label!r} has no {'/'.join(a.upper() for a in missing)} column",
+                              line=header_line, hint="every marker needs X, Y and Z columns")
+
+
+def _units(path: Path, meta: dict[str, str], column_units: dict[str, str], override: str | None) -> str:
+    if override:
+        return override
+    found = set(column_units.values())
+    if "units" in meta or "unit" in meta:
+        found.add(meta.get("units", meta.get("unit", "")).strip().lower())
+    if len(found) > 1:
+        raise IngestError(path, f"the file mixes units {sorted(found)}", hint="pass --units to say which applies")
+    units = found.pop() if found else "mm"
+    if units not in UNIT_TO_M:
+        raise IngestError(path, f"unknown units {units!r}", hint="use mm, cm or m, or pass --units")
+    return units
+
+
+def _rate(path: Path, meta: dict[str, str], time_s: np.ndarray) -> float:
+    for key in ("rate", "sample rate", "sample rate (hz)", "rate (hz)", "frame rate"):
+        if key in meta:
+            try:
+                value = float(meta[key].lower().replace("hz", "").strip())
+            except ValueError:
+                raise IngestError(path, f"preamble field {key!r} is {meta[key]!r}, not a rate in Hz") from None
+            if value > 0:
+                return value
+    return float(1.0 / np.median(np.diff(time_s)))
+
+
+def read_wide_csv(path: str | Path, *, units: str | None = None) -> Recording:
+    """Read a wide Visualeyez-style CSV into a Recording (NaN where a marker was not seen)."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise IngestError(path, "no such file") from None
+    except OSError as exc:
+        raise IngestError(path, f"cannot read the file ({exc.strerror})") from None
+    if not data.strip():
+        raise IngestError(path, "the file is empty", hint="export the recording again")
+    lines = _decode(path, data).splitlines()
+    header_line, delimiter, (time_col, time_scale, triples, column_units) = _find_header(path, lines)
+    _check_triples(path, header_line, triples)
+    header = [c.strip().strip('"') for c in lines[header_line - 1].split(delimiter)]
+    meta = _preamble(lines[: header_line - 1])
+    labels = list(triples)
+    columns = [time_col] + [triples[label][axis] for label in labels for axis in "xyz"]
+    rows = []
+    for number in range(header_line + 1, len(lines) + 1):
+        line = lines[number - 1]
+        if not line.strip():
+            continue
+        cells = line.split(delimiter)
+        if len(cells) != len(header):
+            raise IngestError(path, f"row has {len(cells)} cells, the header {len(header)}", line=number,
+                              hint="check for a truncated row or a mixed delimiter")
+        rows.append((number, [_parse_float(path, cells[c], number, header[c]) for c in columns]))
+    if len(rows) < MIN_FRAMES:
+        raise IngestError(path, f"only {len(rows)} frames; at least {MIN_FRAMES} are needed",
+                          hint="is this the whole recording?")
+    values = np.array([r[1] for r in rows])
+    time_s = values[:, 0] * time_scale
+    _check_time(path, time_s, [r[0] for r in rows])
+    positions = values[:, 1:].reshape(len(rows), len(labels), 3)
+    positions[np.all(positions == 0.0, axis=2)] = np.nan  # Visualeyez writes an unseen LED as 0, 0, 0
+    return Recording(
+        time_s=time_s - time_s[0], positions=positions, labels=tuple(labels),
+        units=_units(path, meta, column_units, units), rate_hz=_rate(path, meta, time_s), source=path,
+        metadata={"format": "vz-wide", "delimiter": delimiter, "preamble": meta, "time_offset_s": float(time_s[0])},
+    )
+
+
+def _check_time(path: Path, time_s: np.ndarray, line_numbers: list[int]) -> None:
+    bad = np.flatnonzero(~np.isfinite(time_s))
+    if bad.size:
+        raise IngestError(path, "the time cell is empty", line=line_numbers[bad[0]], hint="every row needs a time")
+    step = np.diff(time_s)
+    bad = np.flatnonzero(step <= 0)
+    if bad.size:
+        i = bad[0] + 1
+        what = "repeats the previous time" if step[bad[0]] == 0 else "goes back in time"
+        raise IngestError(path, f"time {time_s[i]:g} {what} ({time_s[i - 1]:g})", line=line_numbers[i],
+                          hint="rows must be in time order, one per frame")

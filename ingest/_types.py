@@ -1,0 +1,82 @@
+"""The data that ingestion hands on: a raw recording and a demonstration in the robot's frame."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+UNIT_TO_M = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
+
+
+@dataclass(frozen=True)
+class Recording:
+    """Marker positions as a motion-capture system wrote them.
+
+    Attributes
+    ----------
+    time_s : ndarray of shape (n_frames,)
+        Strictly increasing, seconds.
+    positions : ndarray of shape (n_frames, n_markers, 3)
+        Lab frame, in ``units``; NaN where a marker was not seen.
+    labels : tuple of str, length n_markers
+    units : str
+        "mm", "cm" or "m".
+    rate_hz : float
+        The nominal rate (from the file, else from the time stamps).
+    """
+
+    time_s: np.ndarray
+    positions: np.ndarray
+    labels: tuple[str, ...]
+    units: str
+    rate_hz: float
+    source: Path
+    metadata: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        f, k = len(self.time_s), len(self.labels)
+        if self.positions.shape != (f, k, 3):
+            raise ValueError(f"positions must be ({f}, {k}, 3), got {self.positions.shape}")
+        if self.units not in UNIT_TO_M:
+            raise ValueError(f"units must be one of {sorted(UNIT_TO_M)}, got {self.units!r}")
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.time_s)
+
+    def missing_fraction(self) -> np.ndarray:
+        """Per marker, the fraction of frames where it was not seen, shape (n_markers,)."""
+        return np.isnan(self.positions[..., 0]).mean(axis=0)
+
+
+@dataclass(frozen=True)
+class Demonstration:
+    """A hand movement ready for selection: resampled, in the robot's frame, starting at the origin.
+
+    Attributes
+    ----------
+    time_s : ndarray of shape (n_samples,)
+        The database's time grid, seconds from the movement's onset.
+    trajectory : ndarray of shape (n_samples, 3)
+        Hand displacement, robot frame, metres.
+    quality : dict
+        What cleaning found and did (frames, rate, missing fraction, gaps...).
+    provenance : dict
+        Where it came from and with which options.
+    """
+
+    time_s: np.ndarray
+    trajectory: np.ndarray
+    quality: dict = field(default_factory=dict)
+    provenance: dict = field(default_factory=dict)
+    recording: Recording | None = None
+
+    def __post_init__(self) -> None:
+        if self.trajectory.shape != (len(self.time_s), 3):
+            raise ValueError(f"trajectory must be ({len(self.time_s)}, 3), got {self.trajectory.shape}")
+
+    @property
+    def n_samples(self) -> int:
+        return len(self.time_s)

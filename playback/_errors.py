@@ -1,0 +1,5 @@
+"""The error playback raises for bad input: the CLI turns it into one line and exit code 2."""
+
+
+class PlaybackError(ValueError):
+    """A robot description, selection or stick file that cannot be used, with what to do about it."""
