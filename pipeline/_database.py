@@ -1,0 +1,93 @@
+"""Building the movement database: the spiral family (dictionary) solved by IK on the robot (playback)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from dictionary import (
+    SCHEMA_VERSION,
+    DatabaseError,
+    MovementDatabase,
+    SpiralFamily,
+    family_conditioning,
+    generate_family,
+    load_database,
+)
+from playback import HandChain, Robot, load_robot
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_SAMPLES = 200
+MAX_IK_ERROR_M = 5e-4
+
+
+def cache_dir() -> Path:
+    """Where built databases are cached: $SPIRALKIT_CACHE, else ~/.cache/spiralkit."""
+    return Path(os.environ.get("SPIRALKIT_CACHE", Path.home() / ".cache" / "spiralkit"))
+
+
+def _relative(path: Path) -> str:
+    try:
+        return str(path.resolve().relative_to(REPO_ROOT))
+    except ValueError:
+        return str(path)
+
+
+def build_database(family: SpiralFamily | None = None, samples: int = DEFAULT_SAMPLES,
+                   robot: Robot | None = None) -> MovementDatabase:
+    """Generate the family and solve every spiral by IK from the robot's home position.
+
+    Raises DatabaseError when a spiral is out of the robot's reach, naming it.
+    """
+    family = family or SpiralFamily()
+    robot = robot or load_robot()
+    trajectories, time_s = generate_family(family, samples)
+    chain = HandChain(robot)
+    ik = chain.solve_paths(chain.home() + trajectories)
+    worst = ik.error.max(axis=1)
+    params = family.params()
+    unreachable = np.flatnonzero(worst > MAX_IK_ERROR_M)
+    if unreachable.size:
+        i = int(unreachable[0])
+        raise DatabaseError(
+            f"{unreachable.size} spirals are out of the robot's reach (e.g. basis {i}: {params[i]}, "
+            f"IK error {worst[i] * 1e3:.1f} mm); use smaller sizes_m or lengths_m"
+        )
+    joints = np.stack([robot.full_posture(q) for q in ik.q])
+    metadata = {
+        "schema_version": SCHEMA_VERSION,
+        "params": params,
+        "family": family.to_dict(),
+        "robot_file": _relative(robot.urdf_path),
+        "robot_sha256": robot.sha256(),
+        "end_effector_link": robot.end_effector_link,
+        "end_effector_offset": robot.end_effector_offset.tolist(),
+        "home_position_m": chain.home().tolist(),
+        "ik_error_m": worst.tolist(),
+        "conditioning": family_conditioning(trajectories),
+        "frame": "robot torso frame (x forward, y left, z up), origin moved to the hand's home position",
+    }
+    return MovementDatabase(trajectories=trajectories, time_s=time_s, joint_trajectories=joints,
+                            joint_names=tuple(robot.joint_names), metadata=metadata)
+
+
+def default_database_path(samples: int = DEFAULT_SAMPLES) -> Path:
+    """The cache file of the default database: keyed by the family, sample count and robot."""
+    robot = load_robot()
+    key = json.dumps({"family": SpiralFamily().to_dict(), "samples": samples, "robot": robot.sha256(),
+                      "schema": SCHEMA_VERSION}, sort_keys=True)
+    return cache_dir() / f"database-{hashlib.sha256(key.encode()).hexdigest()[:16]}.npz"
+
+
+def resolve_database(path: str | Path | None) -> tuple[MovementDatabase, Path]:
+    """The database at ``path``, or the default one (built on first use and cached)."""
+    if path is not None:
+        return load_database(path), Path(path)
+    cached = default_database_path()
+    if not cached.exists():
+        build_database().save(cached)
+    return load_database(cached), cached

@@ -1,0 +1,46 @@
+"""The main job: a shipped sample through ingest, select and play."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from dictionary import SparseSelector
+from ingest import IngestOptions, ingest_file, write_demonstration
+from pipeline._database import REPO_ROOT, resolve_database
+from pipeline._play import play_selection
+from pipeline._plots import plot_selection
+from pipeline._select import select_demonstration, selection_record, write_json
+
+SAMPLES = REPO_ROOT / "samples"
+# The shipped samples were recorded in a lab with +Y up and +Z towards the back (samples/README.md).
+SAMPLE_OPTIONS = {"axes": "-z,-x,y", "scale": 0.333}
+
+
+def run_demo(out: Path, *, sample: str = "spiral_a", progress: Callable[[str], None] = lambda _: None) -> dict:
+    out = Path(out)
+    recording = SAMPLES / f"{sample}.csv"
+    db, db_path = resolve_database(None)
+    progress(f"database: {db_path}")
+    options = IngestOptions(**SAMPLE_OPTIONS, n_samples=db.n_samples, duration_s=db.duration_s)
+    demo = ingest_file(recording, options)
+    files = {"demonstration.mcap": out / "demonstration.mcap", "selection.json": out / "selection.json",
+             "selection.png": out / "selection.png", "playback.rrd": out / "playback.rrd",
+             "joints.mcap": out / "joints.mcap"}
+    write_demonstration(files["demonstration.mcap"], demo)
+    progress(f"ingested {recording.name}: {demo.quality['frames']} frames, movement {demo.quality['duration_s']:.2f} s")
+    sel = select_demonstration(demo, db, SparseSelector())
+    record = selection_record(sel, demo, db, db_path, files["demonstration.mcap"])
+    write_json(files["selection.json"], record)
+    plot_selection(record, db, files["selection.png"])
+    progress(f"selected {record['selected']} ({record['nnz']} non-zero) in {record['solve_ms']:.1f} ms")
+    report = play_selection(files["selection.json"], SAMPLES / "sticks.csv", rrd=files["playback.rrd"],
+                            mcap=files["joints.mcap"])
+    progress(f"played {report['executions']} movement(s)")
+    return {
+        "sample": sample, "nnz": record["nnz"], "selected": record["selected"], "weights": record["weights"],
+        "relative_error": record["relative_error"], "relative_error_topk": record["relative_error_topk"],
+        "hand_error_p95_m": report["hand_error_p95_m"],
+        "max_joint_limit_violation_rad": report["max_joint_limit_violation_rad"],
+        "files": {name: str(path) for name, path in files.items()},
+    }

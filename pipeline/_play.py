@@ -1,0 +1,47 @@
+"""Playing a selection: the database's kept bases handed to playback as a scene."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from dictionary import file_sha256, load_database
+from pipeline._database import resolve_database
+from pipeline._select import read_selection
+from playback import PlaybackError, PlaybackScene, ScriptedSticks, load_robot, play
+
+
+def scene_from_selection(record: dict, database: Path | None = None) -> PlaybackScene:
+    """The kept bases, their weights and the rest of D x*, from a selection and its database."""
+    if database is None:
+        db_path = Path(record["database"])
+        if not db_path.exists():
+            raise PlaybackError(f"the selection's database {db_path} is gone; pass --database")
+        if record.get("database_sha256") and file_sha256(db_path) != record["database_sha256"]:
+            raise PlaybackError(f"{db_path} changed since the selection was made; select again or pass --database")
+        db = load_database(db_path)
+    else:
+        db, _ = resolve_database(database)
+    x = np.asarray(record["x_star"], dtype=float)
+    if x.shape != (db.n_bases,):
+        raise PlaybackError(f"the selection has {x.size} weights, the database {db.n_bases} bases")
+    selected = np.asarray(record["selected"], dtype=int)
+    weights = np.asarray(record["weights"], dtype=float)
+    others = x.copy()
+    others[selected] = 0.0
+    return PlaybackScene(
+        time_s=db.time_s, bases=db.trajectories[selected], weights=weights,
+        rest=np.tensordot(others, db.trajectories, axes=1),
+        demonstration=np.asarray(record["demonstration"], dtype=float),
+        reconstruction=np.tensordot(x, db.trajectories, axes=1),
+        labels=[db.labels()[i] for i in selected],
+    )
+
+
+def play_selection(selection: Path, sticks: Path, *, rrd: Path, mcap: Path, database: Path | None = None,
+                   gain: float = 0.5) -> dict:
+    """Replay a stick script against a selection file; returns the playback summary."""
+    scene = scene_from_selection(read_selection(selection), database)
+    with ScriptedSticks(sticks) as pad:
+        return play(load_robot(), scene, pad, rrd=rrd, mcap=mcap, gain=gain)

@@ -1,0 +1,74 @@
+"""PNG figures: the database's family and a selection (like the paper's Fig. 4)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only: never needs a display
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from dictionary import MovementDatabase, write_atomic  # noqa: E402
+
+
+def _save(fig, path: Path) -> Path:
+    path = Path(path)
+    write_atomic(path, lambda handle: fig.savefig(handle, format="png", dpi=110, bbox_inches="tight"))
+    plt.close(fig)
+    return path
+
+
+def _axes3d(fig, position, title: str):
+    ax = fig.add_subplot(*position, projection="3d")
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel("x (cm)", fontsize=7)
+    ax.set_ylabel("y (cm)", fontsize=7)
+    ax.set_zlabel("z (cm)", fontsize=7)
+    ax.tick_params(labelsize=6)
+    return ax
+
+
+def plot_database(db: MovementDatabase, path: Path) -> Path:
+    """One small 3-D panel per (size, length), the rotations overlaid in colour."""
+    params = db.metadata.get("params") or [{"size_m": 0, "length_m": 0, "rotation": i} for i in range(db.n_bases)]
+    groups: dict[tuple, list[int]] = {}
+    for i, p in enumerate(params):
+        groups.setdefault((p.get("size_m"), p.get("length_m")), []).append(i)
+    cols = min(len(groups), 3)
+    rows = int(np.ceil(len(groups) / cols))
+    fig = plt.figure(figsize=(3.4 * cols, 3.0 * rows))
+    colors = plt.cm.viridis(np.linspace(0, 1, max(len(g) for g in groups.values())))
+    for n, ((size, length), members) in enumerate(groups.items()):
+        ax = _axes3d(fig, (rows, cols, n + 1), f"size {size * 100:.2f} cm, length {length * 100:.0f} cm")
+        for c, i in zip(colors, members, strict=False):
+            t = db.trajectories[i] * 100
+            ax.plot(t[:, 0], t[:, 1], t[:, 2], color=c, lw=0.8)
+    fig.suptitle(f"movement database: {db.n_bases} spirals x {db.n_samples} samples (colour: rotation)")
+    return _save(fig, path)
+
+
+def plot_selection(selection: dict, db: MovementDatabase, path: Path) -> Path:
+    """Demonstration and reconstruction; the kept bases at their weights; the weights of x*."""
+    demo = np.asarray(selection["demonstration"]) * 100
+    recon = np.asarray(selection["reconstruction"]) * 100
+    fig = plt.figure(figsize=(13, 4.2))
+    ax = _axes3d(fig, (1, 3, 1), f"demonstration and reconstruction (error {selection['relative_error']:.1%})")
+    ax.plot(*demo.T, color="tab:orange", lw=1.4, label="demonstration")
+    ax.plot(*recon.T, color="tab:blue", lw=1.0, label="reconstruction D x*")
+    ax.legend(fontsize=7)
+    ax = _axes3d(fig, (1, 3, 2), f"the {len(selection['selected'])} kept bases, at their weights")
+    labels = db.labels()
+    for i, w in zip(selection["selected"], selection["weights"], strict=True):
+        t = db.trajectories[i] * w * 100
+        ax.plot(*t.T, lw=1.0, label=f"{labels[i]}  w={w:+.2f}")
+    ax.legend(fontsize=6)
+    ax = fig.add_subplot(1, 3, 3)
+    x = np.asarray(selection["x_star"])
+    ax.bar(np.arange(len(x)), x, color=["tab:red" if i in selection["selected"] else "tab:gray"
+                                        for i in range(len(x))])
+    ax.set_xlabel("basis", fontsize=8)
+    ax.set_ylabel("x*", fontsize=8)
+    ax.set_title(f"lasso weights, lambda={selection['lambda']:g}: {selection['nnz']} non-zero", fontsize=9)
+    return _save(fig, path)

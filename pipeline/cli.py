@@ -1,0 +1,295 @@
+"""The ``pipeline`` command: thin typer commands that parse, call the library and print.
+
+Bad input raises one of the rooms' input errors; ``main`` turns it into one
+line on stderr and exit code 2. Exit code 1 means a bug.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+import tomllib
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from dictionary import DatabaseError, SpiralFamily, family_conditioning, load_database
+from ingest import IngestError
+from playback import PlaybackError
+
+INPUT_ERRORS = (IngestError, DatabaseError, PlaybackError)
+CONTEXT = {"help_option_names": ["-h", "--help"]}
+app = typer.Typer(help=__doc__.splitlines()[0], context_settings=CONTEXT, no_args_is_help=True,
+                  pretty_exceptions_enable=False, add_completion=False)
+database_app = typer.Typer(help="Build, inspect and plot movement databases.", context_settings=CONTEXT,
+                           no_args_is_help=True)
+app.add_typer(database_app, name="database")
+log = logging.getLogger("pipeline")
+
+JsonOption = Annotated[bool, typer.Option("--json", help="Print only a JSON summary on stdout.")]
+DatabaseOption = Annotated[
+    Path | None, typer.Option("--database", "-d", help="Movement database (.npz); default: built and cached.")
+]
+
+
+class InputFailure(Exception):
+    """Raised inside a command for bad input the CLI itself detects."""
+
+
+def _version() -> str:
+    try:
+        return version("spiralkit")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def _version_callback(value: bool) -> None:
+    if value:
+        typer.echo(f"spiralkit {_version()}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Log progress to stderr.")] = False,
+    _: Annotated[bool, typer.Option("--version", callback=_version_callback, is_eager=True,
+                                    help="Print the version and exit.")] = False,
+) -> None:
+    """Turn a motion-captured hand demonstration into a gamepad interface for a humanoid's hand."""
+    logging.basicConfig(level=logging.INFO if verbose else logging.WARNING, stream=sys.stderr,
+                        format="%(levelname)s %(name)s: %(message)s")
+
+
+def _emit(as_json: bool, payload: dict, lines: list[str]) -> None:
+    """Print the JSON alone on stdout, or readable lines."""
+    if as_json:
+        typer.echo(json.dumps(payload, indent=1, allow_nan=False))
+    else:
+        for line in lines:
+            typer.echo(line)
+
+
+def _note(message: str) -> None:
+    typer.echo(message, err=True)
+
+
+# --- database ---------------------------------------------------------------------------------
+
+def _family(path: Path | None) -> SpiralFamily:
+    if path is None:
+        return SpiralFamily()
+    try:
+        values = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise DatabaseError(f"{path}: cannot read the family TOML ({exc})") from None
+    try:
+        return SpiralFamily.from_dict(values.get("family", values))
+    except (TypeError, ValueError) as exc:
+        raise DatabaseError(f"{path}: {exc}") from None
+
+
+@database_app.command("build")
+def database_build(
+    *,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Where to write the database (.npz).")],
+    samples: Annotated[int, typer.Option("--samples", "-m", help="Samples per spiral.", min=10)] = 200,
+    family: Annotated[Path | None, typer.Option(help="TOML with the family's values (see README).")] = None,
+    as_json: JsonOption = False,
+) -> None:
+    """Generate the spiral family on the robot, solve it by IK and save it."""
+    from pipeline._database import build_database
+
+    db = build_database(_family(family), samples)
+    db.save(out)
+    worst = max(db.metadata["ik_error_m"])
+    _emit(as_json, {"output": str(out), "n_bases": db.n_bases, "n_samples": db.n_samples,
+                    "ik_error_max_m": worst, **db.metadata["conditioning"]},
+          [f"wrote {out}: {db.n_bases} spirals x {db.n_samples} samples, largest IK error {worst * 1e6:.1f} um"])
+
+
+@database_app.command("info")
+def database_info(file: Annotated[Path, typer.Argument(help="Database .npz")], *, as_json: JsonOption = False) -> None:
+    """What a database holds: sizes, family, robot, IK errors, conditioning."""
+    from dictionary import file_sha256
+
+    db = load_database(file)
+    meta = db.metadata
+    info = {
+        "file": str(file), "sha256": file_sha256(file), "n_bases": db.n_bases, "n_samples": db.n_samples,
+        "duration_s": db.duration_s, "n_joints": len(db.joint_names), "schema_version": meta.get("schema_version"),
+        "robot_file": meta.get("robot_file"), "robot_sha256": meta.get("robot_sha256"),
+        "end_effector_link": meta.get("end_effector_link"), "end_effector_offset": meta.get("end_effector_offset"),
+        "ik_error_max_m": max(meta.get("ik_error_m", [0.0])), "family": meta.get("family"),
+        "conditioning": family_conditioning(db.trajectories), "parent": meta.get("parent"),
+    }
+    cond = info["conditioning"]
+    _emit(as_json, info, [
+        f"{file}: {db.n_bases} bases x {db.n_samples} samples over {db.duration_s:.2f} s, {info['n_joints']} joints",
+        f"robot {info['robot_file']} (end effector {info['end_effector_link']} + {info['end_effector_offset']} m)",
+        f"largest IK error {info['ik_error_max_m'] * 1e6:.2f} um",
+        f"conditioning: rank {cond['rank_1e-3']} (1e-3) / {cond['rank_1e-6']} (1e-6), "
+        f"largest column cosine {cond['max_column_cosine']:.3f}",
+    ])
+
+
+@database_app.command("plot")
+def database_plot(
+    file: Annotated[Path, typer.Argument(help="Database .npz")],
+    *,
+    out: Annotated[Path, typer.Option("--out", "-o", help="PNG to write.")],
+) -> None:
+    """Draw the family's spirals so a person sees what the database holds."""
+    from pipeline._plots import plot_database
+
+    plot_database(load_database(file), out)
+    _note(f"wrote {out}")
+
+
+# --- ingest -----------------------------------------------------------------------------------
+
+@app.command("ingest")
+def ingest_command(
+    input: Annotated[Path, typer.Argument(help="Recording: Visualeyez-style CSV.")],
+    *,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Demonstration MCAP to write.")],
+    database: DatabaseOption = None,
+    marker: Annotated[str, typer.Option(help="Hand marker label(s), comma-separated, or 'centroid'.")] = "centroid",
+    units: Annotated[str | None, typer.Option(help="Override the file's units: mm, cm or m.")] = None,
+    axes: Annotated[str, typer.Option(help="Lab axis (signed) for each robot axis, e.g. -z,-x,y.")] = "x,y,z",
+    scale: Annotated[float, typer.Option(help="Scale applied after conversion to metres.")] = 1.0,
+    max_gap: Annotated[float, typer.Option(help="Longest occlusion to fill, seconds.")] = 0.25,
+    cutoff: Annotated[float, typer.Option(help="Low-pass cut-off, Hz (0: off).")] = 8.0,
+    as_json: JsonOption = False,
+) -> None:
+    """Clean a recording into a demonstration in the robot's frame, resampled to the database."""
+    from ingest import IngestOptions, ingest_file, write_demonstration
+    from pipeline._database import resolve_database
+
+    if units is not None and units not in ("mm", "cm", "m"):
+        raise IngestError(input, f"--units must be mm, cm or m, not {units!r}")
+    db, _ = resolve_database(database)
+    options = IngestOptions(marker=marker, units=units, axes=axes, scale=scale, max_gap_s=max_gap,
+                            cutoff_hz=cutoff, n_samples=db.n_samples, duration_s=db.duration_s)
+    demo = ingest_file(input, options)
+    write_demonstration(out, demo)
+    q = demo.quality
+    _emit(as_json, {**q, "output": str(out)}, [
+        f"wrote {out}: {q['frames']} frames at {q['rate_hz']:.3f} Hz, {q['markers']} markers, "
+        f"{q['missing_fraction']:.1%} missing, {q['gaps_filled']} gaps filled, movement {q['duration_s']:.2f} s",
+    ])
+
+
+# --- select -----------------------------------------------------------------------------------
+
+@app.command("select")
+def select_command(
+    demos: Annotated[list[Path], typer.Argument(help="Demonstration MCAP(s) from 'pipeline ingest'.")],
+    *,
+    out: Annotated[Path, typer.Option("--out", "-o", help="SELECTION.json (a folder for several demos).")],
+    database: DatabaseOption = None,
+    lam: Annotated[float, typer.Option("--lambda", help="The paper's lambda (metres).", min=0.0)] = 0.001,
+    k: Annotated[int, typer.Option("--k", help="Bases to keep.", min=1)] = 4,
+    topk: Annotated[str, typer.Option(help="'magnitude' (the paper) or 'refit'.")] = "magnitude",
+    plot: Annotated[Path | None, typer.Option(help="PNG of the selection (first demo).")] = None,
+    as_json: JsonOption = False,
+) -> None:
+    """Solve the paper's lasso for each demonstration and keep the k largest weights."""
+    from dictionary import SparseSelector
+    from ingest import read_demonstration
+    from pipeline._database import resolve_database
+    from pipeline._plots import plot_selection
+    from pipeline._select import select_demonstration, selection_record, summary, write_json
+
+    db, db_path = resolve_database(database)
+    selector = SparseSelector(lam=lam, k=k, topk=topk)
+    records = []
+    for demo_path in demos:
+        demo = read_demonstration(demo_path)
+        sel = select_demonstration(demo, db, selector)
+        record = selection_record(sel, demo, db, db_path, demo_path)
+        target = out if len(demos) == 1 else out / f"{demo_path.stem}.selection.json"
+        write_json(target, record)
+        records.append((target, record))
+    if plot is not None:
+        plot_selection(records[0][1], db, plot)
+    payload = summary(records[0][1]) | {"output": str(records[0][0])} if len(records) == 1 else {
+        "selections": [summary(r) | {"output": str(t)} for t, r in records]}
+    _emit(as_json, payload, [
+        f"{t}: {r['nnz']} non-zero, kept {r['selected']} (weights {', '.join(f'{w:+.3f}' for w in r['weights'])}), "
+        f"error {r['relative_error']:.1%} (top {len(r['selected'])}: {r['relative_error_topk']:.1%})"
+        for t, r in records
+    ])
+
+
+# --- play -------------------------------------------------------------------------------------
+
+@app.command("play")
+def play_command(
+    selection: Annotated[Path, typer.Argument(help="SELECTION.json from 'pipeline select'.")],
+    *,
+    input: Annotated[Path, typer.Option("--input", "-i", help="Scripted sticks CSV.")],
+    rrd: Annotated[Path, typer.Option(help="Rerun recording to write.")],
+    mcap: Annotated[Path, typer.Option(help="Joint-state MCAP to write.")],
+    database: DatabaseOption = None,
+    gain: Annotated[float, typer.Option(help="Full deflection changes a weight by gain * |weight|.")] = 0.5,
+    as_json: JsonOption = False,
+) -> None:
+    """Replay a stick script: modulate the kept weights, execute on the simulated humanoid, log it."""
+    from pipeline._play import play_selection
+
+    report = play_selection(selection, input, rrd=rrd, mcap=mcap, database=database, gain=gain)
+    _emit(as_json, {k: v for k, v in report.items() if k != "execution_details"} | {
+        "executions": report["execution_details"]}, [
+        f"played {report['executions']} movement(s), {report['samples']} samples; hand error p95 "
+        f"{report['hand_error_p95_m'] * 1e3:.2f} mm; joint limit violation {report['max_joint_limit_violation_rad']}",
+        f"wrote {rrd} and {mcap}; view with: rerun {rrd}",
+    ])
+
+
+# --- demo -------------------------------------------------------------------------------------
+
+@app.command("demo")
+def demo_command(
+    *,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for the outputs.")] = Path("out/demo"),
+    sample: Annotated[str, typer.Option(help="Which shipped sample to use.")] = "spiral_a",
+    as_json: JsonOption = False,
+) -> None:
+    """The main job: a shipped sample through ingest, select and play."""
+    from pipeline._demo import run_demo
+
+    result = run_demo(out, sample=sample, progress=_note)
+    _emit(as_json, result, [
+        f"demo: {result['sample']} -> {result['nnz']} bases non-zero, kept {result['selected']}, "
+        f"reconstruction error {result['relative_error']:.1%}; hand error p95 "
+        f"{result['hand_error_p95_m'] * 1e3:.2f} mm",
+        *[f"  {name}: {path}" for name, path in result["files"].items()],
+        f"open the recording with: rerun {result['files']['playback.rrd']}",
+    ])
+
+
+def main() -> None:
+    """Entry point: input errors become one line and exit code 2."""
+    try:
+        app(standalone_mode=False)
+    except INPUT_ERRORS as exc:
+        typer.echo(f"error: {exc}", err=True)
+        sys.exit(2)
+    except typer.Exit as exc:
+        sys.exit(exc.exit_code)
+    except typer.Abort:
+        typer.echo("aborted", err=True)
+        sys.exit(130)
+    except __import__("click").ClickException as exc:
+        exc.show()
+        sys.exit(2)
+    except KeyboardInterrupt:
+        typer.echo("interrupted", err=True)
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

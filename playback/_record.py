@@ -1,0 +1,136 @@
+"""Logging a session: a Rerun recording (.rrd) and ROS 2 joint states in MCAP.
+
+Rerun entity paths (stable, documented in the README):
+
+* ``/robot/...``           the URDF (static), animated through ``/robot/joints/<joint>``
+* ``/demonstration``       the person's aligned hand path (static)
+* ``/reconstruction``      D x*, the lasso's reconstruction (static)
+* ``/selection/basis_<i>`` the kept bases, each at its weight (static)
+* ``/preview``             y~ = D x~ as the sticks move
+* ``/executed``            the hand path measured in simulation, per execution
+* ``/hand``                the measured hand point over time
+* ``/sticks/axis<i>``      stick axes; ``/weights/w<i>`` the modulated weights
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+from mcap_ros2.writer import Writer
+
+from dictionary import write_atomic
+from playback._robot import Robot
+
+TIMELINE = "time"
+_SEP = "=" * 80
+JOINT_STATE = f"""std_msgs/Header header
+string[] name
+float64[] position
+float64[] velocity
+float64[] effort
+{_SEP}
+MSG: std_msgs/Header
+builtin_interfaces/Time stamp
+string frame_id
+{_SEP}
+MSG: builtin_interfaces/Time
+int32 sec
+uint32 nanosec
+"""
+COLORS = {"demonstration": (230, 120, 40), "reconstruction": (60, 140, 230), "preview": (40, 200, 120),
+          "executed": (220, 40, 80)}
+
+
+def blueprint(k: int) -> rrb.Blueprint:
+    """The viewer's layout: the 3-D scene beside the sticks and the weights over time."""
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(name="robot and hand paths", origin="/"),
+            rrb.Vertical(
+                rrb.TimeSeriesView(name="sticks", origin="/sticks"),
+                rrb.TimeSeriesView(name=f"weights of the {k} kept bases", origin="/weights"),
+            ),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
+
+
+class RerunLog:
+    """A Rerun recording written to a file, renamed into place only when complete."""
+
+    def __init__(self, path: str | Path, robot: Robot, *, k: int, app_id: str = "spiralkit"):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._tmp = self.path.with_name(f".{self.path.name}.tmp")
+        self.stream = rr.RecordingStream(app_id)
+        self.stream.save(self._tmp, default_blueprint=blueprint(k))
+        self.robot = robot
+        self._tree = rr.urdf.UrdfTree.from_file_path(robot.urdf_path, entity_path_prefix="robot")
+        self._tree.log_urdf_to_recording(self.stream)
+
+    def static_path(self, entity: str, points: np.ndarray, color, radius: float = 0.0015) -> None:
+        self.stream.log(entity, rr.LineStrips3D([points], colors=[color], radii=[radius]), static=True)
+
+    def path_at(self, entity: str, t: float, points: np.ndarray, color, radius: float = 0.0015) -> None:
+        self.stream.set_time(TIMELINE, duration=t)
+        self.stream.log(entity, rr.LineStrips3D([points], colors=[color], radii=[radius]))
+
+    def scalars(self, prefix: str, name: str, time_s: np.ndarray, values: np.ndarray) -> None:
+        """Columns of values (n_times, n) as ``prefix/name<i>``, sent in bulk."""
+        times = rr.TimeColumn(TIMELINE, duration=time_s)
+        for i in range(values.shape[1]):
+            self.stream.send_columns(f"{prefix}/{name}{i}", indexes=[times],
+                                     columns=rr.Scalars.columns(scalars=values[:, i]))
+
+    def joints(self, time_s: np.ndarray, q: np.ndarray) -> None:
+        """Animate the robot: one transform column per joint (q of shape (n_times, n_joints))."""
+        times = rr.TimeColumn(TIMELINE, duration=time_s)
+        for j, name in enumerate(self.robot.joint_names):
+            joint = self._tree.get_joint_by_name(name)
+            columns = joint.compute_transform_columns(q[:, j].tolist(), clamp=False)
+            self.stream.send_columns(f"robot/joints/{name}", indexes=[times], columns=columns)
+
+    def hand(self, time_s: np.ndarray, points: np.ndarray) -> None:
+        times = rr.TimeColumn(TIMELINE, duration=time_s)
+        self.stream.send_columns("hand", indexes=[times],
+                                 columns=rr.Points3D.columns(positions=points).partition([1] * len(points)))
+
+    def close(self) -> Path:
+        self.stream.flush()
+        self.stream.disconnect()
+        os.replace(self._tmp, self.path)
+        return self.path
+
+    def abort(self) -> None:
+        self.stream.disconnect()
+        self._tmp.unlink(missing_ok=True)
+
+
+def _stamp(seconds: float) -> dict:
+    ns = int(round(seconds * 1e9))
+    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
+
+
+def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q: np.ndarray) -> Path:
+    """ROS 2 sensor_msgs/msg/JointState on /joint_states, one message per row of q (n_times, n_joints)."""
+    path = Path(path)
+    velocity = np.gradient(q, time_s, axis=0) if len(time_s) > 1 else np.zeros_like(q)
+
+    def write(handle) -> None:
+        writer = Writer(handle)
+        schema = writer.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE)
+        for t, pos, vel in zip(time_s, q, velocity, strict=True):
+            ns = int(round(t * 1e9))
+            writer.write_message("/joint_states", schema, {
+                "header": {"stamp": _stamp(t), "frame_id": ""}, "name": names,
+                "position": pos.tolist(), "velocity": vel.tolist(), "effort": [],
+            }, log_time=ns, publish_time=ns)
+        writer.finish()
+
+    write_atomic(path, write)
+    return path

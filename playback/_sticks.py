@@ -1,0 +1,104 @@
+"""Input devices: a scripted gamepad replayed from a CSV file.
+
+Every device has the same small interface (connect, read, disconnect, and
+use as a context manager), so the control loop cannot tell a script from a
+real pad.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from playback._errors import PlaybackError
+
+N_AXES = 4
+
+
+@dataclass(frozen=True)
+class PadState:
+    """One reading: four stick axes in [-1, 1] and named buttons (pressed or not)."""
+
+    time_s: float
+    axes: np.ndarray  # (4,)
+    buttons: dict[str, bool] = field(default_factory=dict)
+
+
+class ScriptedSticks:
+    """A gamepad script: columns ``time_s``, ``axis0`` .. ``axis3``, optional ``button_<name>`` (0/1).
+
+    ``read(t)`` returns the last row at or before time t, as a pad sampled
+    at t would.
+    """
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.time_s = np.empty(0)
+        self.axes = np.empty((0, N_AXES))
+        self.buttons: dict[str, np.ndarray] = {}
+
+    def connect(self) -> ScriptedSticks:
+        self.time_s, self.axes, self.buttons = read_stick_file(self.path)
+        return self
+
+    def disconnect(self) -> None:
+        pass
+
+    def __enter__(self) -> ScriptedSticks:
+        return self.connect()
+
+    def __exit__(self, *exc) -> None:
+        self.disconnect()
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.time_s[-1])
+
+    def read(self, t: float) -> PadState:
+        i = max(int(np.searchsorted(self.time_s, t, side="right")) - 1, 0)
+        return PadState(time_s=t, axes=self.axes[i].copy(),
+                        buttons={name: bool(values[i]) for name, values in self.buttons.items()})
+
+
+def read_stick_file(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """Parse a stick script; raises PlaybackError naming the line and the problem."""
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise PlaybackError(f"{path}: no such stick file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise PlaybackError(f"{path}: cannot read the stick file ({exc})") from None
+    rows = list(csv.reader(text.splitlines()))
+    if not rows:
+        raise PlaybackError(f"{path}: the stick file is empty; it needs time_s,axis0,axis1,axis2,axis3")
+    header = [h.strip() for h in rows[0]]
+    needed = ["time_s"] + [f"axis{i}" for i in range(N_AXES)]
+    missing = [n for n in needed if n not in header]
+    if missing:
+        raise PlaybackError(f"{path}:1: missing column(s) {', '.join(missing)}; the header needs {','.join(needed)}")
+    buttons = [h for h in header if h.startswith("button_")]
+    columns = [header.index(n) for n in needed + buttons]
+    values = []
+    for number, row in enumerate(rows[1:], start=2):
+        if not any(c.strip() for c in row):
+            continue
+        if len(row) != len(header):
+            raise PlaybackError(f"{path}:{number}: {len(row)} cells, the header has {len(header)}")
+        try:
+            values.append([float(row[c]) for c in columns])
+        except ValueError:
+            raise PlaybackError(f"{path}:{number}: a cell is not a number") from None
+    if not values:
+        raise PlaybackError(f"{path}: no rows after the header")
+    data = np.array(values)
+    if not np.all(np.isfinite(data[:, 0])) or np.any(np.diff(data[:, 0]) <= 0):
+        raise PlaybackError(f"{path}: time_s must increase from row to row")
+    axes = data[:, 1 : 1 + N_AXES]
+    bad = np.flatnonzero(~np.all(np.abs(axes) <= 1.0, axis=1))
+    if bad.size:
+        raise PlaybackError(f"{path}:{bad[0] + 2}: axis values must lie in [-1, 1]")
+    pressed = {name.removeprefix("button_"): data[:, 1 + N_AXES + i] > 0.5 for i, name in enumerate(buttons)}
+    return data[:, 0] - data[0, 0], axes, pressed
