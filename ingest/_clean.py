@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
+from scipy.interpolate import CubicSpline
 from scipy.signal import butter, sosfiltfilt
 
 
@@ -26,11 +26,12 @@ def _runs(missing: np.ndarray) -> list[tuple[int, int]]:
 
 
 def fill_gaps(time_s: np.ndarray, track: np.ndarray, max_gap_s: float) -> tuple[np.ndarray, GapReport]:
-    """Fill interior gaps of one marker up to ``max_gap_s`` with a shape-preserving cubic.
+    """Fill interior gaps of one marker up to ``max_gap_s`` with a cubic spline through the seen samples.
 
-    PCHIP through the seen samples keeps the path smooth across a gap without
-    the overshoot of a spline. Gaps at the ends of the recording and gaps
-    longer than allowed are left missing and reported.
+    The spline keeps position, velocity and acceleration continuous across a
+    gap, as a moving hand does (a shape-preserving PCHIP flattens the arcs of
+    a spiral). Gaps at the ends of the recording and gaps longer than allowed
+    are left missing and reported.
 
     track : ndarray of shape (n_frames, 3), NaN where missing -> (filled copy, report)
     """
@@ -39,7 +40,7 @@ def fill_gaps(time_s: np.ndarray, track: np.ndarray, max_gap_s: float) -> tuple[
     out = track.copy()
     if seen.size < 2 or not missing.any():
         return out, GapReport(0, 0.0, 0, 0.0)
-    interpolate = PchipInterpolator(time_s[seen], track[seen], axis=0, extrapolate=False)
+    interpolate = CubicSpline(time_s[seen], track[seen], axis=0, extrapolate=False)
     filled, unfilled = [], []
     for start, stop in _runs(missing):
         interior = start > 0 and stop < len(track)

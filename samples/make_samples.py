@@ -24,11 +24,11 @@ LED_OFFSETS_MM = np.array([[0.0, 32.0, 0.0], [26.0, -16.0, 0.0], [-26.0, -16.0, 
 
 SPIRALS = {
     # name: outer radius (m), turns, forward travel (m), axis tilt (deg), tilt azimuth (deg), duration (s)
-    "spiral_a": dict(radius=0.105, turns=2.8, travel=0.05, tilt=20.0, azimuth=30.0, duration=2.2,
+    "spiral_a": dict(radius=0.075, turns=2.0, travel=0.06, tilt=20.0, azimuth=0.0, duration=1.8,
                      delimiter=",", time="time (s)", newline="\n", bom=False),
-    "spiral_b": dict(radius=0.13, turns=3.4, travel=0.08, tilt=38.0, azimuth=100.0, duration=2.4,
+    "spiral_b": dict(radius=0.09, turns=2.4, travel=0.03, tilt=40.0, azimuth=135.0, duration=2.0,
                      delimiter="\t", time="time (us)", newline="\n", bom=False),
-    "spiral_c": dict(radius=0.07, turns=1.9, travel=0.035, tilt=30.0, azimuth=250.0, duration=1.9,
+    "spiral_c": dict(radius=0.06, turns=1.6, travel=0.09, tilt=40.0, azimuth=225.0, duration=1.6,
                      delimiter=";", time="time_s", newline="\r\n", bom=True),
 }
 
@@ -51,7 +51,7 @@ def human_spiral(rng: np.random.Generator, spec: dict, t: np.ndarray) -> np.ndar
     # The path: an outward spiral whose radius wobbles a little, as drawn in the air.
     s = np.linspace(0.0, 1.0, 6000)
     angle = 2 * np.pi * spec["turns"] * s
-    radius = spec["radius"] * s**0.9 * (1 + 0.04 * np.sin(3.1 * angle / spec["turns"] + rng.uniform(0, 6)))
+    radius = spec["radius"] * s**0.95 * (1 + 0.02 * np.sin(3.1 * angle / spec["turns"] + rng.uniform(0, 6)))
     local = np.stack([spec["travel"] * s, radius * np.cos(angle), radius * np.sin(angle)], axis=1)
     # The timing: speed grows with the cube root of the radius (the one-third power law of
     # drawing) under a minimum-jerk envelope, with a slow wobble: people are not metronomes.
@@ -60,7 +60,7 @@ def human_spiral(rng: np.random.Generator, spec: dict, t: np.ndarray) -> np.ndar
     progress = np.concatenate([[0.0], np.cumsum(dt)])
     progress /= progress[-1]
     u = np.clip(t / spec["duration"], 0.0, 1.0)
-    envelope = _min_jerk(u) + 0.012 * np.sin(2 * np.pi * 1.3 * u + rng.uniform(0, 2 * np.pi)) * np.sin(np.pi * u)
+    envelope = _min_jerk(u) + 0.006 * np.sin(2 * np.pi * 1.3 * u + rng.uniform(0, 2 * np.pi)) * np.sin(np.pi * u)
     at = np.interp(np.clip(envelope, 0.0, 1.0), progress, s)
     hand = np.stack([np.interp(at, s, local[:, k]) for k in range(3)], axis=1)
     return hand @ _axis_frame(spec["tilt"], spec["azimuth"])

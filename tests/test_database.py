@@ -1,0 +1,74 @@
+import json
+
+import numpy as np
+import pytest
+
+from dictionary import DatabaseError, SpiralFamily, load_database
+from playback import HandChain
+
+
+def test_default_family_is_96_spirals_with_required_fields(database, tmp_path):
+    assert database.trajectories.shape == (96, 200, 3)
+    assert database.joint_trajectories.shape == (96, 200, 25)
+    assert np.allclose(database.trajectories[:, 0], 0.0)  # every spiral starts at the home position
+    meta = database.metadata
+    for key in ("schema_version", "params", "robot_file", "robot_sha256", "end_effector_link",
+                "end_effector_offset", "ik_error_m"):
+        assert key in meta
+    assert len(meta["params"]) == 96 and len(meta["ik_error_m"]) == 96
+    assert meta["robot_file"] == "playback/robot/humanoid.urdf"
+    assert max(meta["ik_error_m"]) <= 5e-4
+
+
+def test_npz_round_trip_without_pickle(database, tmp_path):
+    path = database.save(tmp_path / "db.npz")
+    with np.load(path, allow_pickle=False) as npz:
+        assert npz["trajectories"].dtype == np.float64
+        assert json.loads(str(npz["metadata"]))["schema_version"] == 1
+        assert list(npz["joint_names"]) == list(database.joint_names)
+    again = load_database(path)
+    assert np.array_equal(again.trajectories, database.trajectories)
+    assert again.metadata == database.metadata
+
+
+def test_stored_joint_trajectories_replay_the_spirals(robot, database):
+    chain = HandChain(robot)
+    idx = robot.chain_indices
+    hand = np.stack([chain.forward(q[:, idx]) for q in database.joint_trajectories[::5]])
+    assert np.abs(hand - chain.home() - database.trajectories[::5]).max() < 5e-4
+
+
+def test_family_is_not_degenerate(database):
+    cond = database.metadata["conditioning"]
+    # Scaled copies or in-plane rotations would collapse the family to a few dimensions.
+    assert cond["rank_1e-6"] >= 40
+    assert cond["max_column_cosine"] < 0.99
+
+
+def test_family_values_are_configurable():
+    family = SpiralFamily(sizes_m=(0.02, 0.03), lengths_m=(0.01,), rotation_azimuths_deg=(0, 90),
+                          rotation_tilts_deg=(20, 20))
+    assert family.n_bases == 4
+    assert SpiralFamily.from_dict(family.to_dict()) == family
+    with pytest.raises(DatabaseError, match="unknown spiral family keys"):
+        SpiralFamily.from_dict({"sizes": [1]})
+
+
+def test_loading_rejects_non_databases(tmp_path):
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"\x00\x01 not a zip")
+    with pytest.raises(DatabaseError, match="junk.npz"):
+        load_database(junk)
+    np.savez(tmp_path / "other.npz", a=np.zeros(3))
+    with pytest.raises(DatabaseError, match="missing trajectories"):
+        load_database(tmp_path / "other.npz")
+    with pytest.raises(DatabaseError, match="no such file"):
+        load_database(tmp_path / "absent.npz")
+
+
+def test_unreachable_family_is_refused():
+    from pipeline import build_database
+
+    with pytest.raises(DatabaseError, match="out of the robot's reach"):
+        build_database(SpiralFamily(sizes_m=(0.3,), lengths_m=(0.2,), rotation_azimuths_deg=(0,),
+                                    rotation_tilts_deg=(0,)), samples=50)

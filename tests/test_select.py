@@ -1,0 +1,57 @@
+import numpy as np
+import pytest
+from sklearn.linear_model import Lasso
+
+from dictionary import DatabaseError, SparseSelector, kkt_violation, lasso_objective
+
+
+def _target(database, seed=0):
+    rng = np.random.default_rng(seed)
+    w = np.zeros(database.n_bases)
+    w[rng.choice(database.n_bases, 3, replace=False)] = rng.uniform(0.5, 1.5, 3)
+    return database.matrix @ w + rng.normal(0, 1e-3, database.matrix.shape[0])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_lasso_agrees_with_coordinate_descent(database, seed):
+    d, y = database.matrix, _target(database, seed)
+    sel = SparseSelector(lam=0.001).fit(d, y).selection_
+    # scikit-learn minimises ||y - Xw||^2 / (2 n) + alpha ||w||_1: alpha = lambda / (2 n).
+    reference = Lasso(alpha=0.001 / (2 * d.shape[0]), fit_intercept=False, tol=1e-12, max_iter=200_000)
+    reference.fit(d, y)
+    assert sel.objective == pytest.approx(lasso_objective(d, y, reference.coef_, 0.001), abs=1e-6)
+    assert sel.objective <= lasso_objective(d, y, reference.coef_, 0.001) + 1e-9
+
+
+def test_support_is_exact_and_optimality_certified(database):
+    d, y = database.matrix, _target(database, 3)
+    sel = SparseSelector().fit(d, y).selection_
+    off = sel.x_star[sel.x_star != 0]
+    assert sel.nnz == off.size and sel.nnz < database.n_bases
+    assert np.all(np.abs(off) > 1e-6)  # no solver residue counted as a selection
+    assert sel.kkt_violation < 1e-6
+    assert kkt_violation(d.T @ d, d.T @ y, sel.x_star, 0.001) == pytest.approx(sel.kkt_violation)
+
+
+def test_top_k_by_magnitude_and_refit(database):
+    d, y = database.matrix, _target(database, 4)
+    paper = SparseSelector(k=2).fit(d, y).selection_
+    assert list(paper.selected) == list(np.argsort(-np.abs(paper.x_star))[:2])
+    assert np.array_equal(paper.weights, paper.x_star[paper.selected])
+    refit = SparseSelector(k=2, topk="refit").fit(d, y).selection_
+    assert list(refit.selected) == list(paper.selected)
+    assert refit.relative_error_topk <= paper.relative_error_topk + 1e-12
+
+
+def test_larger_lambda_selects_fewer(database):
+    d, y = database.matrix, _target(database, 5)
+    path = SparseSelector().lambda_path(d, y, [1e-4, 1e-3, 1e-2, 1e-1])
+    sizes = [s.nnz for s in path]
+    assert sizes == sorted(sizes, reverse=True) and sizes[-1] < sizes[0]
+
+
+def test_bad_requests_are_refused(database):
+    with pytest.raises(DatabaseError, match="lambda"):
+        SparseSelector(lam=-1).fit(database.matrix, _target(database))
+    with pytest.raises(DatabaseError, match="values"):
+        SparseSelector().fit(database.matrix, np.ones(7))
