@@ -1,8 +1,16 @@
 import numpy as np
 import pytest
 
-from ingest import IngestError, IngestOptions, fill_gaps, hand_point, ingest_file, read_wide_csv
-from ingest import read_demonstration, write_demonstration
+from ingest import (
+    IngestError,
+    IngestOptions,
+    fill_gaps,
+    hand_point,
+    ingest_file,
+    read_demonstration,
+    read_wide_csv,
+    write_demonstration,
+)
 from tests.conftest import SAMPLE_OPTIONS, SAMPLES
 
 

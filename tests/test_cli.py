@@ -1,0 +1,124 @@
+"""The pipeline command end to end, through a real subprocess: exit codes, stdout, files."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from mcap_ros2.reader import read_ros2_messages
+
+from tests.conftest import SAMPLES
+
+PIPELINE = [sys.executable, "-m", "pipeline.cli"]
+
+
+def run(*args, cwd=None):
+    return subprocess.run([*PIPELINE, *map(str, args)], capture_output=True, text=True, cwd=cwd, env=os.environ)
+
+
+@pytest.fixture(scope="module")
+def demo_dir(tmp_path_factory, database):
+    out = tmp_path_factory.mktemp("demo")
+    result = run("demo", "--out", out, "--json")
+    assert result.returncode == 0, result.stderr
+    return out, json.loads(result.stdout)
+
+
+def test_demo_writes_every_output(demo_dir):
+    out, summary = demo_dir
+    for name in ("demonstration.mcap", "selection.json", "selection.png", "playback.rrd", "joints.mcap"):
+        assert (out / name).stat().st_size > 0
+    assert not list(out.glob(".*tmp"))  # nothing half-written left behind
+    assert summary["max_joint_limit_violation_rad"] == 0.0
+    assert summary["nnz"] >= len(summary["selected"])
+
+
+def test_selection_json_holds_the_documented_fields(demo_dir):
+    out, _ = demo_dir
+    record = json.loads((out / "selection.json").read_text())
+    for key in ("database", "database_sha256", "lambda", "x_star", "selected", "weights", "nnz", "objective",
+                "relative_error", "relative_error_topk", "kkt_violation", "solve_ms", "demonstration",
+                "reconstruction"):
+        assert key in record
+    x = np.array(record["x_star"])
+    assert np.count_nonzero(x) == record["nnz"] and len(x) == 96
+    assert np.array(record["demonstration"]).shape == (200, 3)
+    assert np.array(record["reconstruction"]).shape == (200, 3)
+    assert record["weights"] == [x[i] for i in record["selected"]]
+
+
+def test_joint_states_mcap_respects_limits(demo_dir, robot):
+    out, _ = demo_dir
+    messages = [m.ros_msg for m in read_ros2_messages(str(out / "joints.mcap"), topics=["/joint_states"])]
+    assert len(messages) > 100
+    assert list(messages[0].name) == robot.joint_names
+    q = np.array([m.position for m in messages])
+    assert q.shape[1] == 25
+    assert np.all(q >= robot.lower - 1e-9) and np.all(q <= robot.upper + 1e-9)
+    assert np.ptp(q[:, robot.chain_indices], axis=0).max() > 0.05  # the arm moved
+
+
+def test_rerun_recording_holds_robot_and_series(demo_dir):
+    from rerun.chunk import RrdReader
+
+    out, _ = demo_dir
+    entities = {str(chunk.entity_path) for chunk in RrdReader(out / "playback.rrd").stream()}
+    assert any(e.startswith("/robot/humanoid25/visual_geometries") for e in entities)
+    for entity in ("/robot/joints/RElbowRoll", "/demonstration", "/reconstruction", "/preview", "/executed",
+                   "/hand", "/sticks/axis0", "/sticks/axis3", "/weights/w0"):
+        assert entity in entities, entity
+
+
+def test_staged_commands_and_json_stdout(tmp_path, database_path):
+    demo = tmp_path / "d.mcap"
+    result = run("ingest", SAMPLES / "spiral_b.csv", "--out", demo, "--axes=-z,-x,y", "--scale", "0.333", "--json")
+    assert result.returncode == 0, result.stderr
+    info = json.loads(result.stdout)
+    for key in ("frames", "rate_hz", "markers", "missing_fraction", "duration_s", "output"):
+        assert key in info
+    sel = tmp_path / "s.json"
+    result = run("select", demo, "--out", sel, "--plot", tmp_path / "s.png", "--json")
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout)["nnz"] > 0 and (tmp_path / "s.png").exists()
+    result = run("play", sel, "--input", SAMPLES / "sticks.csv", "--rrd", tmp_path / "p.rrd",
+                 "--mcap", tmp_path / "j.mcap", "--json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)  # PyBullet's banner went to stderr, not here
+    for key in ("samples", "hand_error_p95_m", "max_joint_limit_violation_rad", "rrd", "mcap"):
+        assert key in report
+    assert report["max_joint_limit_violation_rad"] == 0.0
+
+
+def test_database_commands(tmp_path):
+    out = tmp_path / "db.npz"
+    assert run("database", "build", "--out", out, "--samples", "50").returncode == 0
+    info = run("database", "info", out, "--json")
+    assert json.loads(info.stdout)["n_samples"] == 50
+    assert run("database", "plot", out, "--out", tmp_path / "db.png").returncode == 0
+    assert (tmp_path / "db.png").read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("content,match", [
+    (None, "no such file"),
+    ("", "the file is empty"),
+    ("time (s),A X,A Y,A Z\n" + "".join(f"{i * 0.01},1,x,3\n" for i in range(20)), ":2: column 'A Y'"),
+    (b"\x89PNG\x00\x00junk" * 20, "binary"),
+])
+def test_bad_input_exits_2_with_one_line_and_no_output(tmp_path, content, match, database_path):
+    source = tmp_path / "in.csv"
+    if content is not None:
+        source.write_bytes(content if isinstance(content, bytes) else content.encode())
+    out = tmp_path / "out.mcap"
+    result = run("ingest", source, "--out", out)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and match in lines[0] and "Traceback" not in result.stderr
+    assert not out.exists() and not list(tmp_path.glob(".out*"))
+
+
+def test_help_and_version():
+    assert run("-h").returncode == 0
+    version = run("--version")
+    assert version.returncode == 0 and version.stdout.startswith("spiralkit")
