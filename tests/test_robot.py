@@ -14,9 +14,9 @@ def test_twenty_five_revolute_joints_nao_layout(robot):
     assert len(names) == 25
     assert sum(n.startswith("Head") for n in names) == 2
     for side in "LR":
-        assert [n for n in names if n.startswith(side) and "Hip" not in n and "Knee" not in n
-                and "Ankle" not in n] == [f"{side}{j}" for j in
-                                          ("ShoulderPitch", "ShoulderRoll", "ElbowYaw", "ElbowRoll", "WristYaw", "Hand")]
+        arm = ("ShoulderPitch", "ShoulderRoll", "ElbowYaw", "ElbowRoll", "WristYaw", "Hand")
+        assert [n for n in names if n.startswith(side) and not any(p in n for p in ("Hip", "Knee", "Ankle"))] == [
+            f"{side}{j}" for j in arm]
     legs = [n for n in names if any(p in n for p in ("Hip", "Knee", "Ankle"))]
     assert len(legs) == 11
     assert np.all(robot.lower < robot.upper)
