@@ -7,8 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from dictionary import MovementDatabase, Selection, SparseSelector, file_sha256, write_atomic
+from dictionary import DatabaseError, MovementDatabase, Selection, SparseSelector, file_sha256, write_atomic
 from ingest import Demonstration
+from playback import PlaybackError
 
 SELECTION_SCHEMA = 1
 
@@ -53,8 +54,6 @@ def summary(record: dict) -> dict:
 
 def select_demonstration(demo: Demonstration, db: MovementDatabase, selector: SparseSelector) -> Selection:
     if demo.n_samples != db.n_samples:
-        from dictionary import DatabaseError
-
         raise DatabaseError(
             f"the demonstration has {demo.n_samples} samples, the database {db.n_samples}; "
             "ingest it again with --database pointing at this database"
@@ -69,8 +68,6 @@ def write_json(path: Path, record: dict) -> Path:
 
 
 def read_selection(path: Path) -> dict:
-    from playback import PlaybackError
-
     try:
         record = json.loads(Path(path).read_text())
     except FileNotFoundError:

@@ -14,6 +14,7 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Annotated
 
+import click
 import typer
 
 from dictionary import DatabaseError, SpiralFamily, family_conditioning, load_database
@@ -33,10 +34,6 @@ JsonOption = Annotated[bool, typer.Option("--json", help="Print only a JSON summ
 DatabaseOption = Annotated[
     Path | None, typer.Option("--database", "-d", help="Movement database (.npz); default: built and cached.")
 ]
-
-
-class InputFailure(Exception):
-    """Raised inside a command for bad input the CLI itself detects."""
 
 
 def _version() -> str:
@@ -283,7 +280,7 @@ def main() -> None:
     except typer.Abort:
         typer.echo("aborted", err=True)
         sys.exit(130)
-    except __import__("click").ClickException as exc:
+    except click.ClickException as exc:
         exc.show()
         sys.exit(2)
     except KeyboardInterrupt:
