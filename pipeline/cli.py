@@ -14,7 +14,6 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Annotated
 
-import click
 import typer
 
 from dictionary import DatabaseError, SpiralFamily, family_conditioning, load_database
@@ -269,24 +268,16 @@ def demo_command(
 
 
 def main() -> None:
-    """Entry point: input errors become one line and exit code 2."""
+    """Entry point: input errors become one line and exit code 2.
+
+    Typer's standalone mode already turns usage errors into exit code 2 and
+    Ctrl-C into "Aborted!"; only our own input errors need catching here.
+    """
     try:
-        app(standalone_mode=False)
+        app()
     except INPUT_ERRORS as exc:
         typer.echo(f"error: {exc}", err=True)
         sys.exit(2)
-    except typer.Exit as exc:
-        sys.exit(exc.exit_code)
-    except typer.Abort:
-        typer.echo("aborted", err=True)
-        sys.exit(130)
-    except click.ClickException as exc:
-        exc.show()
-        sys.exit(2)
-    except KeyboardInterrupt:
-        typer.echo("interrupted", err=True)
-        sys.exit(130)
-
 
 if __name__ == "__main__":
     main()
