@@ -8,6 +8,7 @@ from dictionary._database import (
     write_atomic,
 )
 from dictionary._errors import DatabaseError
+from dictionary._greedy import greedy_residuals
 from dictionary._select import (
     PAPER_LAMBDA,
     LassoProblem,
@@ -30,6 +31,7 @@ __all__ = [
     "family_conditioning",
     "file_sha256",
     "generate_family",
+    "greedy_residuals",
     "kkt_violation",
     "lasso_objective",
     "load_database",

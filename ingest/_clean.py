@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 from scipy.signal import butter, sosfiltfilt
 
 
@@ -25,32 +24,70 @@ def _runs(missing: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
 
 
-def fill_gaps(time_s: np.ndarray, track: np.ndarray, max_gap_s: float) -> tuple[np.ndarray, GapReport]:
-    """Fill interior gaps of one marker up to ``max_gap_s`` with a cubic spline through the seen samples.
+def _edge_state(time_s: np.ndarray, track: np.ndarray, at: float) -> tuple[np.ndarray, np.ndarray]:
+    """Position and velocity at time ``at`` from a least-squares quadratic through a few samples.
 
-    The spline keeps position, velocity and acceleration continuous across a
-    gap, as a moving hand does (a shape-preserving PCHIP flattens the arcs of
-    a spiral). Gaps at the ends of the recording and gaps longer than allowed
-    are left missing and reported.
+    Fitting, rather than passing through the last sample, keeps measurement
+    noise from being read as a velocity and swung across the gap.
+    """
+    dt = time_s - at
+    degree = min(2, len(dt) - 1)
+    coeffs = np.polynomial.polynomial.polyfit(dt, track, degree)
+    velocity = coeffs[1] if degree >= 1 else np.zeros(track.shape[1])
+    return coeffs[0], velocity
+
+
+def _hermite(t0: float, t1: float, p0, v0, p1, v1, time_s: np.ndarray) -> np.ndarray:
+    h = t1 - t0
+    u = ((time_s - t0) / h)[:, None]
+    h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
+    h01, h11 = -2 * u**3 + 3 * u**2, u**3 - u**2
+    return h00 * p0 + h10 * h * v0 + h01 * p1 + h11 * h * v1
+
+
+def fill_gaps(time_s: np.ndarray, track: np.ndarray, max_gap_s: float, *,
+              context_s: float = 0.06) -> tuple[np.ndarray, GapReport]:
+    """Fill interior gaps of one marker up to ``max_gap_s`` with a cubic from the motion on either side.
+
+    Position and velocity at each edge of a gap come from a quadratic fitted to
+    the ``context_s`` seconds of seen samples beside it, and a cubic Hermite
+    joins them, so position and velocity stay continuous across the gap as a
+    moving hand's do (a shape-preserving PCHIP flattens the arcs of a spiral;
+    a spline through every noisy sample swings by millimetres in a long
+    gap). Gaps at the ends and gaps longer than allowed are left missing and
+    reported.
 
     track : ndarray of shape (n_frames, 3), NaN where missing -> (filled copy, report)
     """
     missing = np.isnan(track[:, 0])
-    seen = np.flatnonzero(~missing)
     out = track.copy()
-    if seen.size < 2 or not missing.any():
+    if missing.all() or not missing.any():
         return out, GapReport(0, 0.0, 0, 0.0)
-    interpolate = CubicSpline(time_s[seen], track[seen], axis=0, extrapolate=False)
     filled, unfilled = [], []
     for start, stop in _runs(missing):
         interior = start > 0 and stop < len(track)
         duration = time_s[min(stop, len(track) - 1)] - time_s[max(start - 1, 0)]
         if interior and duration <= max_gap_s:
-            out[start:stop] = interpolate(time_s[start:stop])
+            before = _side(time_s, missing, start - 1, -1, context_s)
+            after = _side(time_s, missing, stop, 1, context_s)
+            t0, t1 = time_s[start - 1], time_s[stop]
+            p0, v0 = _edge_state(time_s[before], track[before], t0)
+            p1, v1 = _edge_state(time_s[after], track[after], t1)
+            out[start:stop] = _hermite(t0, t1, p0, v0, p1, v1, time_s[start:stop])
             filled.append(duration)
         elif interior:
             unfilled.append(duration)
     return out, GapReport(len(filled), max(filled, default=0.0), len(unfilled), max(unfilled, default=0.0))
+
+
+def _side(time_s: np.ndarray, missing: np.ndarray, edge: int, direction: int, context_s: float) -> np.ndarray:
+    """Indices of the seen samples next to a gap, from ``edge`` outwards, within ``context_s``."""
+    indices = []
+    i = edge
+    while 0 <= i < len(missing) and not missing[i] and abs(time_s[i] - time_s[edge]) <= context_s:
+        indices.append(i)
+        i += direction
+    return np.array(sorted(indices))
 
 
 def hand_point(positions: np.ndarray) -> np.ndarray:
@@ -105,9 +142,12 @@ def find_movement(
 
     The movement is everything between the first and the last stretch of at
     least 50 ms above ``threshold`` times the peak speed (so a slow-down at
-    the turn of a spiral does not split it), widened on both sides to where
-    the hand is at rest (below ``rest`` times the peak): a movement that
-    starts from rest is kept whole, as the stored movements are.
+    the turn of a spiral does not split it), widened on both sides for as
+    long as the speed keeps falling and is above ``rest`` times the peak: a
+    movement that starts from rest is kept whole, as the stored movements
+    are, while the jitter of a hand at rest (noise, drift, filled gaps) never
+    widens it further. The boundaries are rough by tens of milliseconds; the
+    database alignment (ingest._align) refines them.
     """
     speed = np.linalg.norm(np.gradient(path, time_s, axis=0), axis=1)
     peak = float(np.nanmax(speed)) if np.isfinite(speed).any() else 0.0
@@ -116,19 +156,18 @@ def find_movement(
     runs = [(a, b) for a, b in _runs(speed > threshold * peak) if time_s[b - 1] - time_s[a] >= 0.05]
     if not runs:
         return None
-    start, stop = runs[0][0], runs[-1][1] - 1
-    # Rest is judged against the stillest quarter second too, so that sensor
-    # noise at rest does not read as movement.
-    window = max(int(0.25 / np.median(np.diff(time_s))), 1)
-    floor = np.convolve(speed, np.ones(window) / window, mode="valid").min() if len(speed) > window else 0.0
-    still = speed <= max(rest * peak, 2.0 * floor)
-    before = np.flatnonzero(still[:start])
-    after = np.flatnonzero(still[stop:])
-    start = before[-1] if before.size else 0
-    stop = stop + after[0] if after.size else len(speed) - 1
+    start = _widen(speed, runs[0][0], -1, rest * peak)
+    stop = _widen(speed, runs[-1][1] - 1, 1, rest * peak)
     if time_s[stop] - time_s[start] < min_duration_s:
         return None
     return Segment(int(start), int(stop), peak)
+
+
+def _widen(speed: np.ndarray, i: int, direction: int, rest: float) -> int:
+    """Step outward from frame i while the speed keeps falling and the hand is not yet at rest."""
+    while 0 <= i + direction < len(speed) and speed[i] > rest and speed[i + direction] < speed[i]:
+        i += direction
+    return i
 
 
 AXIS_NAMES = {"x": 0, "y": 1, "z": 2}

@@ -7,10 +7,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ingest._clean import fill_gaps, find_movement, hand_point, lowpass, parse_axes, resample
+from ingest._align import align_to_bases, between
+from ingest._clean import fill_gaps, find_movement, hand_point, lowpass, parse_axes
 from ingest._csv import read_wide_csv
 from ingest._errors import IngestError
 from ingest._types import UNIT_TO_M, Demonstration, Recording
+
+ALIGN_METHODS = ("database", "none")
 
 
 @dataclass(frozen=True)
@@ -35,6 +38,12 @@ class IngestOptions:
         Low-pass cut-off; 0 disables the filter.
     n_samples, duration_s :
         The database's sample count and duration, to which the movement is resampled.
+    align : str
+        "database": refine the detected start and stop to where the stored
+        movements explain the demonstration best (when bases are given);
+        "none": keep the speed-threshold boundaries.
+    align_window_s : float
+        How far alignment may move either boundary, seconds.
     """
 
     marker: str = "centroid"
@@ -45,6 +54,8 @@ class IngestOptions:
     cutoff_hz: float = 8.0
     n_samples: int = 200
     duration_s: float = 1.2
+    align: str = "database"
+    align_window_s: float = 0.2
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -94,14 +105,42 @@ def _clean_hand(recording: Recording, indices: list[int], options: IngestOptions
     return hand[first : last + 1], {"first_frame": int(first), "last_frame": int(last), "gaps": reports}
 
 
-def ingest_recording(recording: Recording, options: IngestOptions) -> Demonstration:
-    """Clean one recording into a demonstration in the robot's frame."""
+def _check_options(recording: Recording, options: IngestOptions) -> np.ndarray:
+    """The axes matrix, after checking the options that need no data."""
     try:
         axes = parse_axes(options.axes)
     except ValueError as exc:
         raise IngestError(recording.source, str(exc)) from None
     if not np.isfinite(options.scale) or options.scale <= 0:
         raise IngestError(recording.source, f"--scale must be a positive number, got {options.scale}")
+    if options.align not in ALIGN_METHODS:
+        raise IngestError(recording.source, f"--align must be one of {', '.join(ALIGN_METHODS)}, not {options.align!r}")
+    if not 0 <= options.align_window_s <= 2:
+        raise IngestError(recording.source, f"--align-window must be 0-2 s, got {options.align_window_s}")
+    return axes
+
+
+def _boundaries(t: np.ndarray, smooth: np.ndarray, segment, options: IngestOptions,
+                bases: np.ndarray | None) -> tuple[float, float, dict]:
+    """Start and stop of the movement, seconds, and how they were found."""
+    start, stop = float(t[segment.start]), float(t[segment.stop])
+    if bases is None or options.align == "none":
+        return start, stop, {"method": "speed"}
+    found = align_to_bases(t, smooth, start, stop, bases, window_s=options.align_window_s)
+    return found.start_s, found.stop_s, {
+        "method": "database", "shift_start_s": found.start_s - start, "shift_stop_s": found.stop_s - stop,
+        "fit_residual_k4": found.residual, "fit_residual_k4_detected": found.residual_detected,
+    }
+
+
+def ingest_recording(recording: Recording, options: IngestOptions, bases: np.ndarray | None = None) -> Demonstration:
+    """Clean one recording into a demonstration in the robot's frame.
+
+    bases : ndarray of shape (n_bases, n_samples, 3), optional
+        The database's trajectories; with ``options.align == "database"`` the
+        movement's start and stop are refined against them.
+    """
+    axes = _check_options(recording, options)
     indices = _marker_indices(recording, options.marker)
     hand, filled = _clean_hand(recording, indices, options)
     t = recording.time_s[filled["first_frame"] : filled["last_frame"] + 1]
@@ -112,9 +151,8 @@ def ingest_recording(recording: Recording, options: IngestOptions) -> Demonstrat
     if segment is None:
         raise IngestError(recording.source, "no movement found: the hand stays still or moves for under 0.3 s",
                           hint="check --marker, or that the take holds the demonstration")
-    moving = slice(segment.start, segment.stop + 1)
-    path = resample(t[moving], smooth[moving], options.n_samples)
-    path -= path[0]
+    start, stop, alignment = _boundaries(t, smooth, segment, options, bases)
+    path = between(t, smooth, np.array([start]), np.array([stop]), options.n_samples)[0]
     gaps = filled["gaps"]
     missing = recording.missing_fraction()[indices]
     quality = {
@@ -126,9 +164,10 @@ def ingest_recording(recording: Recording, options: IngestOptions) -> Demonstrat
         "missing_fraction_per_marker": {recording.labels[i]: float(m) for i, m in zip(indices, missing, strict=True)},
         "gaps_filled": int(sum(r.filled for r in gaps.values())),
         "longest_gap_filled_s": float(max((r.longest_filled_s for r in gaps.values()), default=0.0)),
-        "duration_s": float(t[segment.stop] - t[segment.start]),
+        "duration_s": stop - start,
         "recording_duration_s": float(recording.time_s[-1] - recording.time_s[0]),
-        "segment_s": [float(t[segment.start]), float(t[segment.stop])],
+        "segment_s": [start, stop],
+        "alignment": alignment,
         "peak_speed_m_s": float(segment.peak_speed),
         "extent_m": float(np.ptp(path, axis=0).max()),
     }
@@ -144,7 +183,8 @@ def ingest_recording(recording: Recording, options: IngestOptions) -> Demonstrat
     )
 
 
-def ingest_file(path: str | Path, options: IngestOptions | None = None) -> Demonstration:
-    """Read and clean one recording file into a Demonstration."""
+def ingest_file(path: str | Path, options: IngestOptions | None = None,
+                bases: np.ndarray | None = None) -> Demonstration:
+    """Read and clean one recording file into a Demonstration (see ingest_recording)."""
     options = options or IngestOptions()
-    return ingest_recording(read_recording(path, units=options.units), options)
+    return ingest_recording(read_recording(path, units=options.units), options, bases)

@@ -23,7 +23,7 @@ def run_demo(out: Path, *, sample: str = "spiral_a", progress: Callable[[str], N
     db, db_path = resolve_database(None)
     progress(f"database: {db_path}")
     options = IngestOptions(**SAMPLE_OPTIONS, n_samples=db.n_samples, duration_s=db.duration_s)
-    demo = ingest_file(recording, options)
+    demo = ingest_file(recording, options, bases=db.trajectories)
     files = {"demonstration.mcap": out / "demonstration.mcap", "selection.json": out / "selection.json",
              "selection.png": out / "selection.png", "playback.rrd": out / "playback.rrd",
              "joints.mcap": out / "joints.mcap"}

@@ -158,6 +158,9 @@ def ingest_command(
     scale: Annotated[float, typer.Option(help="Scale applied after conversion to metres.")] = 1.0,
     max_gap: Annotated[float, typer.Option(help="Longest occlusion to fill, seconds.")] = 0.25,
     cutoff: Annotated[float, typer.Option(help="Low-pass cut-off, Hz (0: off).")] = 8.0,
+    align: Annotated[str, typer.Option(help="'database': refine start and stop against the stored "
+                                            "movements; 'none': speed thresholds only.")] = "database",
+    align_window: Annotated[float, typer.Option(help="How far alignment may move start or stop, s.")] = 0.2,
     as_json: JsonOption = False,
 ) -> None:
     """Clean a recording into a demonstration in the robot's frame, resampled to the database."""
@@ -168,8 +171,9 @@ def ingest_command(
         raise IngestError(input, f"--units must be mm, cm or m, not {units!r}")
     db, _ = resolve_database(database)
     options = IngestOptions(marker=marker, units=units, axes=axes, scale=scale, max_gap_s=max_gap,
-                            cutoff_hz=cutoff, n_samples=db.n_samples, duration_s=db.duration_s)
-    demo = ingest_file(input, options)
+                            cutoff_hz=cutoff, n_samples=db.n_samples, duration_s=db.duration_s,
+                            align=align, align_window_s=align_window)
+    demo = ingest_file(input, options, bases=db.trajectories)
     write_demonstration(out, demo)
     q = demo.quality
     _emit(as_json, {**q, "output": str(out)}, [

@@ -23,12 +23,14 @@ LAB_ORIGIN_MM = np.array([1240.0, 1185.0, 1630.0])  # where the hand starts, in 
 LED_OFFSETS_MM = np.array([[0.0, 32.0, 0.0], [26.0, -16.0, 0.0], [-26.0, -16.0, 9.0]])  # on the back of the hand
 
 SPIRALS = {
+    # Each person imitates one stored spiral (three times the robot's size), as in the
+    # paper's experiment, with their own tilt, radius wobble and timing.
     # name: outer radius (m), turns, forward travel (m), axis tilt (deg), tilt azimuth (deg), duration (s)
-    "spiral_a": dict(radius=0.075, turns=2.0, travel=0.06, tilt=20.0, azimuth=0.0, duration=1.8,
+    "spiral_a": dict(radius=0.09, turns=2.4, travel=0.06, tilt=23.0, azimuth=4.0, duration=1.8,
                      delimiter=",", time="time (s)", newline="\n", bom=False),
-    "spiral_b": dict(radius=0.09, turns=2.4, travel=0.03, tilt=40.0, azimuth=135.0, duration=2.0,
+    "spiral_b": dict(radius=0.1125, turns=3.0, travel=0.03, tilt=37.0, azimuth=131.0, duration=2.0,
                      delimiter="\t", time="time (us)", newline="\n", bom=False),
-    "spiral_c": dict(radius=0.06, turns=1.6, travel=0.09, tilt=40.0, azimuth=225.0, duration=1.6,
+    "spiral_c": dict(radius=0.0675, turns=1.8, travel=0.09, tilt=44.0, azimuth=228.0, duration=1.6,
                      delimiter=";", time="time_s", newline="\r\n", bom=True),
 }
 

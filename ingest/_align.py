@@ -1,0 +1,90 @@
+"""Time alignment of a demonstration to the stored movements.
+
+Speed thresholds find roughly where a movement starts and stops, but a
+movement that starts from rest creeps off so slowly (speed grows as t^2
+under minimum jerk) that any threshold lands tens of milliseconds late, and
+noise or a slow drift at rest moves it further. For a spiral that error is a
+phase error: a 3 % timing error puts the outer turn tens of degrees off,
+which the lasso can only explain with many bases.
+
+The stored movements say what a movement of this kind looks like from start
+to stop, so the onset and offset are refined against them: every pair of
+boundaries within a window around the detected ones is resampled to the
+database's samples, and the pair that k stored movements explain best wins
+(shift-invariant sparse coding, restricted to start and stop). The search is
+coarse-to-fine and batched, so it costs a fraction of a second.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dictionary import greedy_residuals
+
+COARSE_STEP_S = 0.01
+FINE_STEP_S = 0.002
+
+
+@dataclass(frozen=True)
+class Alignment:
+    start_s: float
+    stop_s: float
+    residual: float  # relative residual of the best k-term fit at these boundaries
+    residual_detected: float  # the same at the boundaries the speed thresholds found
+
+
+def between(time_s: np.ndarray, path: np.ndarray, starts: np.ndarray, stops: np.ndarray,
+            n_samples: int) -> np.ndarray:
+    """The path resampled evenly between each start and stop, moved to start at the origin.
+
+    Returns an ndarray of shape (n_candidates, n_samples, 3).
+    """
+    u = np.linspace(0.0, 1.0, n_samples)
+    grid = (starts[:, None] + (stops - starts)[:, None] * u).ravel()
+    out = np.stack([np.interp(grid, time_s, path[:, k]) for k in range(path.shape[1])], axis=1)
+    out = out.reshape(len(starts), n_samples, path.shape[1])
+    return out - out[:, :1]
+
+
+def _candidates(centre: tuple[float, float], half_width: float, step: float,
+                limits: tuple[float, float], min_duration_s: float) -> tuple[np.ndarray, np.ndarray]:
+    offsets = np.arange(-half_width, half_width + step / 2, step)
+    starts = np.clip(centre[0] + offsets, *limits)
+    stops = np.clip(centre[1] + offsets, *limits)
+    starts, stops = (a.ravel() for a in np.meshgrid(starts, stops, indexing="ij"))
+    keep = stops - starts >= min_duration_s
+    return starts[keep], stops[keep]
+
+
+def align_to_bases(time_s: np.ndarray, path: np.ndarray, start_s: float, stop_s: float, bases: np.ndarray, *,
+                   window_s: float = 0.2, k: int = 4, min_duration_s: float = 0.3) -> Alignment:
+    """Refine a movement's start and stop to where k stored movements explain it best.
+
+    Parameters
+    ----------
+    time_s, path : the whole cleaned recording, shapes (n,) and (n, 3).
+    start_s, stop_s : the detected boundaries.
+    bases : ndarray of shape (n_bases, n_samples, 3), the stored movements.
+    window_s : how far either boundary may move.
+    """
+    n_bases, n_samples, _ = bases.shape
+    d = bases.reshape(n_bases, -1).T
+    limits = (float(time_s[0]), float(time_s[-1]))
+
+    def score(starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
+        return greedy_residuals(d, between(time_s, path, starts, stops, n_samples).reshape(len(starts), -1), k)
+
+    detected = float(score(np.array([start_s]), np.array([stop_s]))[0])
+    best, residual = (start_s, stop_s), detected
+    for half_width, step in ((window_s, COARSE_STEP_S), (COARSE_STEP_S, FINE_STEP_S)):
+        starts, stops = _candidates(best, half_width, step, limits, min_duration_s)
+        if not len(starts):
+            break
+        residuals = score(starts, stops)
+        i = int(residuals.argmin())
+        best, residual = (float(starts[i]), float(stops[i])), float(residuals[i])
+    if residual >= detected:
+        return Alignment(start_s, stop_s, detected, detected)
+    return Alignment(best[0], best[1], residual, detected)
