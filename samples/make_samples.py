@@ -11,6 +11,7 @@ after the movement. Run it from the repository root:
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import numpy as np
@@ -127,17 +128,30 @@ def write_sticks(path: Path) -> None:
     path.write_text("\n".join(rows) + "\n")
 
 
-def main() -> None:
-    rng = np.random.default_rng(20240611)
+SEED = 20240611
+
+
+def write_samples(out: Path = HERE, seed: int = SEED) -> None:
+    """The three demonstrations and the stick script, into ``out``."""
+    rng = np.random.default_rng(seed)
     for name, spec in SPIRALS.items():
         rest_before, rest_after = 1.0 + rng.uniform(0, 0.3), 1.2 + rng.uniform(0, 0.3)
         total = rest_before + spec["duration"] + rest_after
         t = np.arange(0.0, total, 1.0 / RATE_HZ)
         hand = human_spiral(rng, spec, t - rest_before)
         hand += np.cumsum(rng.normal(0, 2e-5, hand.shape), axis=0)  # slow postural drift
-        write_csv(HERE / f"{name}.csv", spec, t, drop_out(rng, leds(rng, hand, t)))
-    write_sticks(HERE / "sticks.csv")
-    print(f"wrote {', '.join(SPIRALS)} and sticks.csv to {HERE}")
+        write_csv(out / f"{name}.csv", spec, t, drop_out(rng, leds(rng, hand, t)))
+    write_sticks(out / "sticks.csv")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=HERE, help="folder to write into (default: samples/)")
+    parser.add_argument("--seed", type=int, default=SEED, help=f"random seed (default {SEED}: the shipped files)")
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_samples(args.out, args.seed)
+    print(f"wrote {', '.join(SPIRALS)} and sticks.csv to {args.out}")
 
 
 if __name__ == "__main__":
