@@ -1,14 +1,26 @@
-"""Sparse selection of stored movements: the paper's lasso, solved with cvxpy and Clarabel.
+"""Sparse selection of stored movements: the paper's lasso, solved with Clarabel.
 
 The objective is the paper's, in its units: ``||y - D x||^2 + lam * ||x||_1``
-with y and D in metres. It is compiled once per database on the Gram form
+with y and D in metres. Everything works on the Gram form
 
-    ||y - D x||^2 = ||y||^2 - 2 c^T x + ||F x||^2,   c = D^T y,   F^T F = D^T D,
+    ||y - D x||^2 = ||y||^2 - 2 c^T x + x^T G x,   c = D^T y,   G = D^T D,
 
-with ``c`` and ``lam`` as cvxpy parameters, so a new demonstration or a new
-lambda re-solves the same compiled cone program (DPP) instead of rebuilding
-a problem with 3 * n_samples residuals. ``F`` is the thin factor from an SVD
-of D, with one row per numerically independent direction.
+so a demonstration enters only through c, and the 3 * n_samples residuals
+are never formed. Two formulations, the same conic program:
+
+* ``method="clarabel"`` (default): Clarabel's own API on a working set.
+  The lasso is a quadratic program with bounds -t <= x <= t, which
+  Clarabel solves directly. Only a working set W of bases enters it: the
+  ones most correlated with the demonstration (and, on a lambda path, the
+  last support). After each solve the optimality conditions are checked on
+  every basis; those that violate them join W and the program is solved
+  again. The answer is the lasso's on all N bases, certified by the full
+  KKT check, but Clarabel factors a system of a few dozen variables
+  instead of a few hundred: about 3 ms, on par with scikit-learn's
+  coordinate descent (benchmarks/bench_select.py).
+* ``method="cvxpy"``: the same Gram form compiled once per database in cvxpy
+  (DPP, with c and lam as parameters) and re-solved by Clarabel: about 50 ms.
+  Kept as an independent route to the same optimum.
 
 Clarabel is an interior-point solver: its zeros come out as 1e-10, not 0.
 The support is therefore identified from the optimality conditions and the
@@ -21,12 +33,18 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import clarabel
 import cvxpy as cp
 import numpy as np
+import scipy.sparse as sparse
 
 from dictionary._errors import DatabaseError
 
 PAPER_LAMBDA = 0.001
+METHODS = ("clarabel", "cvxpy")
+SOLVER_TOL = 1e-10
+WORKING_SET_START = 12
+WORKING_SET_ROUNDS = 8
 
 
 def lasso_objective(d: np.ndarray, y: np.ndarray, x: np.ndarray, lam: float) -> float:
@@ -49,68 +67,147 @@ def kkt_violation(gram: np.ndarray, c: np.ndarray, x: np.ndarray, lam: float) ->
     return float(max(on.max(initial=0.0), off.max(initial=0.0)))
 
 
+def clarabel_lasso(gram: np.ndarray, c: np.ndarray, lam: float, tol: float = SOLVER_TOL) -> np.ndarray:
+    """The lasso min x^T G x - 2 c^T x + lam ||x||_1 by Clarabel, as a QP with bounds -t <= x <= t.
+
+    (The split x = x+ - x- is the other textbook form; it doubles the dense
+    Hessian and took twice as long.)
+    """
+    n = len(c)
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = tol
+    identity = sparse.identity(n, format="csc")
+    hessian = sparse.block_diag([sparse.csc_matrix(np.triu(2.0 * gram)), sparse.csc_matrix((n, n))], format="csc")
+    bounds = sparse.vstack([sparse.hstack([identity, -identity]), sparse.hstack([-identity, -identity])], format="csc")
+    solver = clarabel.DefaultSolver(hessian, np.concatenate([-2.0 * c, np.full(n, lam)]), bounds, np.zeros(2 * n),
+                                    [clarabel.NonnegativeConeT(2 * n)], settings)
+    solution = solver.solve()
+    if str(solution.status) not in ("Solved", "AlmostSolved"):
+        raise DatabaseError(f"the lasso solver stopped with status {solution.status}")
+    return np.asarray(solution.x)[:n]
+
+
 class LassoProblem:
-    """The lasso for one dictionary, compiled once and re-solved per demonstration.
+    """The lasso for one dictionary, set up once and re-solved per demonstration.
 
     Parameters
     ----------
     d : ndarray of shape (n_features, n_bases)
         The dictionary D, one basis per column.
+    method : {"clarabel", "cvxpy"}
+        Clarabel's API on a working set (fast), or the compiled cvxpy form.
     """
 
-    def __init__(self, d: np.ndarray):
+    def __init__(self, d: np.ndarray, method: str = "clarabel"):
         d = np.asarray(d, dtype=float)
         if d.ndim != 2 or not np.all(np.isfinite(d)):
             raise DatabaseError(f"dictionary must be a finite 2-D array, got shape {d.shape}")
+        if method not in METHODS:
+            raise DatabaseError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
         self.d = d
+        self.method = method
         self.gram = d.T @ d
-        _, s, vt = np.linalg.svd(d, full_matrices=False)
+        self._norms = np.sqrt(np.maximum(np.diag(self.gram), np.finfo(float).tiny))
+        self._compiled: tuple | None = None
+        self.rounds = 0  # working-set rounds of the last solve
+
+    def _compile(self) -> tuple:
+        _, s, vt = np.linalg.svd(self.d, full_matrices=False)
         keep = s > s[0] * 1e-10
         factor = s[keep, None] * vt[keep]
-        n = d.shape[1]
-        self._x = cp.Variable(n)
-        self._c = cp.Parameter(n)
-        self._lam = cp.Parameter(nonneg=True)
-        objective = cp.sum_squares(factor @ self._x) - 2 * self._c @ self._x + self._lam * cp.norm1(self._x)
-        self._problem = cp.Problem(cp.Minimize(objective))
-        assert self._problem.is_dpp()
+        n = self.d.shape[1]
+        x, c, lam = cp.Variable(n), cp.Parameter(n), cp.Parameter(nonneg=True)
+        objective = cp.sum_squares(factor @ x) - 2 * c @ x + lam * cp.norm1(x)
+        problem = cp.Problem(cp.Minimize(objective))
+        assert problem.is_dpp()
+        return problem, x, c, lam
 
-    def solve(self, y: np.ndarray, lam: float) -> tuple[np.ndarray, float]:
-        """Raw solver output for one target: (x of shape (n_bases,), seconds in solve)."""
-        self._c.value = self.d.T @ y
-        self._lam.value = lam
+    def solve(self, y: np.ndarray, lam: float, warm: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+        """Raw solver output for one target: (x of shape (n_bases,), seconds in solve).
+
+        warm : optional indices to start the working set with (e.g. the support at a nearby lambda).
+        """
+        c = self.d.T @ y
         start = time.perf_counter()
+        if lam >= 2.0 * np.abs(c).max():
+            # At or above lambda_max the lasso's answer is exactly zero: no solver residue to polish.
+            self.rounds = 0
+            return np.zeros_like(c), time.perf_counter() - start
+        x = self._solve_cvxpy(c, lam) if self.method == "cvxpy" else self._solve_working_set(c, lam, warm)
+        return x, time.perf_counter() - start
+
+    def _solve_cvxpy(self, c: np.ndarray, lam: float) -> np.ndarray:
+        if self._compiled is None:
+            self._compiled = self._compile()
+        problem, x, c_param, lam_param = self._compiled
+        c_param.value, lam_param.value = c, lam
         try:
-            self._problem.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
+            problem.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
         except cp.error.SolverError as exc:
             raise DatabaseError(f"the lasso solver failed ({exc})") from None
-        seconds = time.perf_counter() - start
-        if self._x.value is None or self._problem.status not in ("optimal", "optimal_inaccurate"):
-            raise DatabaseError(f"the lasso solver stopped with status {self._problem.status}")
-        return np.asarray(self._x.value, dtype=float), seconds
+        if x.value is None or problem.status not in ("optimal", "optimal_inaccurate"):
+            raise DatabaseError(f"the lasso solver stopped with status {problem.status}")
+        self.rounds = 1
+        return np.asarray(x.value, dtype=float)
+
+    def _solve_working_set(self, c: np.ndarray, lam: float, warm: np.ndarray | None) -> np.ndarray:
+        n = len(c)
+        ranked = np.argsort(-np.abs(c) / self._norms, kind="stable")[:WORKING_SET_START]
+        members = np.zeros(n, dtype=bool)
+        members[ranked] = True
+        if warm is not None:
+            members[np.asarray(warm, dtype=int)] = True
+        x = np.zeros(n)
+        for self.rounds in range(1, WORKING_SET_ROUNDS + 1):
+            w = np.flatnonzero(members)
+            x = np.zeros(n)
+            x[w] = clarabel_lasso(self.gram[np.ix_(w, w)], c[w], lam)
+            # Bases outside W whose gradient breaks |g_i| <= lam would enter the support.
+            g = 2.0 * (self.gram @ x - c)
+            violators = ~members & (np.abs(g) > lam * (1 + 1e-9) + 1e-12)
+            if not violators.any():
+                return x
+            if self.rounds == WORKING_SET_ROUNDS - 1:
+                violators[:] = True  # last round: all bases, so the answer is the full lasso's
+            members |= violators
+        return x
 
     def polish(self, x: np.ndarray, c: np.ndarray, lam: float) -> np.ndarray:
-        """Exact zeros off the support and the exact optimum on it, where the conditions confirm it."""
+        """Exact zeros off the support and the exact optimum on it, where the conditions confirm it.
+
+        On a known support S with signs s the lasso's optimum solves
+        G_SS x_S = c_S - lam s / 2. A basis whose weight is solver residue
+        but whose gradient sits on the boundary may be taken into S; its
+        weight then comes out with the wrong sign, so it is dropped and the
+        system solved again.
+        """
         g = 2.0 * (self.gram @ x - c)
         scale = max(np.abs(x).max(initial=0.0), 1e-300)
         # A basis is in the support when its weight is clearly not a solver
         # residue and its gradient sits on the boundary |g_i| = lam.
         support = (np.abs(x) > 1e-7 * scale) & (np.abs(np.abs(g) - lam) < 1e-3 * max(lam, 1e-12) + 1e-9)
-        if not support.any():
-            return np.zeros_like(x)
-        signs = np.sign(x[support])
-        g_ss = self.gram[np.ix_(support, support)]
-        try:
-            x_s = np.linalg.solve(g_ss, c[support] - lam * signs / 2.0)
-        except np.linalg.LinAlgError:
-            x_s, *_ = np.linalg.lstsq(g_ss, c[support] - lam * signs / 2.0, rcond=None)
+        truncated = np.where(support, x, 0.0)
+        signs = np.sign(x)
+        for _ in range(8):
+            if not support.any():
+                return np.zeros_like(x)
+            index = np.flatnonzero(support)
+            g_ss = self.gram[np.ix_(index, index)]
+            rhs = c[index] - lam * signs[index] / 2.0
+            try:
+                x_s = np.linalg.solve(g_ss, rhs)
+            except np.linalg.LinAlgError:
+                x_s, *_ = np.linalg.lstsq(g_ss, rhs, rcond=None)
+            flipped = np.sign(x_s) != signs[index]
+            if not flipped.any():
+                break
+            support[index[flipped]] = False
         polished = np.zeros_like(x)
-        polished[support] = x_s
+        polished[index] = x_s
         # Keep the polished point only where it is the better certified one.
-        if np.any(np.sign(x_s) != signs) or (
-            kkt_violation(self.gram, c, polished, lam) > kkt_violation(self.gram, c, np.where(support, x, 0.0), lam)
-        ):
-            return np.where(support, x, 0.0)
+        if flipped.any() or kkt_violation(self.gram, c, polished, lam) > kkt_violation(self.gram, c, truncated, lam):
+            return truncated
         return polished
 
 
@@ -157,6 +254,9 @@ class SparseSelector:
         the paper; ``refit`` keeps the same k bases but refits their weights
         by least squares, so the sticks start from the best k-basis fit (a
         departure from the paper).
+    method : {"clarabel", "cvxpy"}, default "clarabel"
+        Clarabel's API on a working set of bases (fast), or the Gram form
+        compiled in cvxpy; both reach the same certified optimum.
 
     Attributes
     ----------
@@ -166,10 +266,11 @@ class SparseSelector:
     selection_ : Selection
     """
 
-    def __init__(self, lam: float = PAPER_LAMBDA, k: int = 4, topk: str = "magnitude"):
+    def __init__(self, lam: float = PAPER_LAMBDA, k: int = 4, topk: str = "magnitude", method: str = "clarabel"):
         self.lam = lam
         self.k = k
         self.topk = topk
+        self.method = method
         self._problem: LassoProblem | None = None
 
     def _check_params(self) -> None:
@@ -179,15 +280,21 @@ class SparseSelector:
             raise DatabaseError(f"k must be at least 1, got {self.k}")
         if self.topk not in ("magnitude", "refit"):
             raise DatabaseError(f"topk must be 'magnitude' or 'refit', got {self.topk!r}")
+        if self.method not in METHODS:
+            raise DatabaseError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
 
     def problem_for(self, d: np.ndarray) -> LassoProblem:
         """The compiled problem for D, reused while D is the same array."""
-        if self._problem is None or self._problem.d.shape != d.shape or not np.array_equal(self._problem.d, d):
-            self._problem = LassoProblem(d)
+        p = self._problem
+        if p is None or p.method != self.method or p.d.shape != d.shape or not np.array_equal(p.d, d):
+            self._problem = LassoProblem(d, self.method)
         return self._problem
 
-    def fit(self, d: np.ndarray, y: np.ndarray) -> SparseSelector:
-        """Solve the lasso for target y of shape (n_features,) against D of shape (n_features, n_bases)."""
+    def fit(self, d: np.ndarray, y: np.ndarray, warm: np.ndarray | None = None) -> SparseSelector:
+        """Solve the lasso for target y of shape (n_features,) against D of shape (n_features, n_bases).
+
+        warm : optional basis indices to start the working set with.
+        """
         self._check_params()
         d = np.asarray(d, dtype=float)
         y = np.asarray(y, dtype=float).ravel()
@@ -197,8 +304,10 @@ class SparseSelector:
             raise DatabaseError("demonstration is empty or not finite")
         problem = self.problem_for(d)
         c = d.T @ y
-        raw, seconds = problem.solve(y, self.lam)
+        start = time.perf_counter()
+        raw, _ = problem.solve(y, self.lam, warm)
         x = problem.polish(raw, c, self.lam)
+        seconds = time.perf_counter() - start  # solve and polish: what a selection costs
         self.selection_ = self._summarise(problem, y, c, x, seconds)
         self.coef_ = self.selection_.x_star
         self.selected_ = self.selection_.selected
@@ -228,11 +337,12 @@ class SparseSelector:
 
     def lambda_path(self, d: np.ndarray, y: np.ndarray, lambdas: np.ndarray) -> list[Selection]:
         """Fit once per lambda on the same compiled problem; the estimator ends fitted at the last one."""
-        original, out = self.lam, []
+        original, out, warm = self.lam, [], None
         try:
             for lam in lambdas:
                 self.lam = float(lam)
-                out.append(self.fit(d, y).selection_)
+                out.append(self.fit(d, y, warm).selection_)
+                warm = np.flatnonzero(out[-1].x_star)
         finally:
             self.lam = original
         return out

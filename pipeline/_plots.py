@@ -72,3 +72,23 @@ def plot_selection(selection: dict, db: MovementDatabase, path: Path) -> Path:
     ax.set_ylabel("x*", fontsize=8)
     ax.set_title(f"lasso weights, lambda={selection['lambda']:g}: {selection['nnz']} non-zero", fontsize=9)
     return _save(fig, path)
+
+
+def plot_lambda_path(path_rows: list[dict], lam: float, path: Path) -> Path:
+    """Support size and reconstruction error against lambda, the chosen lambda marked."""
+    lambdas = np.array([r["lambda"] for r in path_rows])
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(6.5, 5.2), sharex=True)
+    top.step(lambdas, [r["nnz"] for r in path_rows], where="mid", color="tab:blue")
+    top.axhline(10, color="0.7", lw=0.8, ls=":")
+    top.set_ylabel("non-zero weights")
+    bottom.plot(lambdas, [100 * r["relative_error"] for r in path_rows], label="all of x*")
+    bottom.plot(lambdas, [100 * r["relative_error_topk"] for r in path_rows], label="top k kept")
+    bottom.set_ylabel("reconstruction error (%)")
+    bottom.set_xlabel("lambda (squared metres per unit weight)")
+    bottom.set_xscale("log")
+    bottom.legend(fontsize=8)
+    for ax in (top, bottom):
+        ax.axvline(lam, color="tab:red", lw=1.0)
+        ax.grid(alpha=0.3)
+    top.set_title(f"lasso path; red: lambda = {lam:g}", fontsize=10)
+    return _save(fig, path)

@@ -61,6 +61,23 @@ def select_demonstration(demo: Demonstration, db: MovementDatabase, selector: Sp
     return selector.fit(db.matrix, demo.trajectory.ravel()).selection_
 
 
+def lambda_grid(db: MovementDatabase, demo: Demonstration, lam: float, n: int = 40) -> np.ndarray:
+    """A log grid from 1e-3 of lambda_max (where every basis is zero) to lambda_max, holding lam."""
+    c = db.matrix.T @ demo.trajectory.ravel()
+    top = 2.0 * float(np.abs(c).max())
+    grid = np.geomspace(top * 1e-4, top, n)
+    return np.unique(np.concatenate([grid, [lam]] if lam > 0 else [grid]))[::-1]
+
+
+def lambda_path_rows(selector: SparseSelector, db: MovementDatabase, demo: Demonstration,
+                     lambdas: np.ndarray) -> list[dict]:
+    """The selection at each lambda of a grid (largest first, each warm-started from the last)."""
+    path = selector.lambda_path(db.matrix, demo.trajectory.ravel(), lambdas)
+    return [{"lambda": s.lam, "nnz": s.nnz, "relative_error": s.relative_error,
+             "relative_error_topk": s.relative_error_topk, "selected": [int(i) for i in s.selected]}
+            for s in path]
+
+
 def write_json(path: Path, record: dict) -> Path:
     text = json.dumps(record, indent=1, allow_nan=False)
     write_atomic(Path(path), lambda handle: handle.write(text.encode()))

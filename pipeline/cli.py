@@ -194,22 +194,39 @@ def select_command(
     k: Annotated[int, typer.Option("--k", help="Bases to keep.", min=1)] = 4,
     topk: Annotated[str, typer.Option(help="'magnitude' (the paper) or 'refit'.")] = "magnitude",
     plot: Annotated[Path | None, typer.Option(help="PNG of the selection (first demo).")] = None,
+    lambda_path: Annotated[Path | None, typer.Option(
+        "--lambda-path", help="PNG of support size and error over a lambda grid (first demo); "
+                              "the path is stored in the JSON too.")] = None,
+    method: Annotated[str, typer.Option(help="'clarabel' (working set, fast) or 'cvxpy' (compiled form).")] = "clarabel",
     as_json: JsonOption = False,
 ) -> None:
     """Solve the paper's lasso for each demonstration and keep the k largest weights."""
     from dictionary import SparseSelector
     from ingest import read_demonstration
     from pipeline._database import resolve_database
-    from pipeline._plots import plot_selection
-    from pipeline._select import select_demonstration, selection_record, summary, write_json
+    from pipeline._plots import plot_lambda_path, plot_selection
+    from pipeline._select import (
+        lambda_grid,
+        lambda_path_rows,
+        select_demonstration,
+        selection_record,
+        summary,
+        write_json,
+    )
 
     db, db_path = resolve_database(database)
-    selector = SparseSelector(lam=lam, k=k, topk=topk)
+    selector = SparseSelector(lam=lam, k=k, topk=topk, method=method)
     records = []
-    for demo_path in demos:
+    for i, demo_path in enumerate(demos):
         demo = read_demonstration(demo_path)
+        path_rows = None
+        if lambda_path is not None and i == 0:
+            path_rows = lambda_path_rows(selector, db, demo, lambda_grid(db, demo, lam))
+            plot_lambda_path(path_rows, lam, lambda_path)
         sel = select_demonstration(demo, db, selector)
         record = selection_record(sel, demo, db, db_path, demo_path)
+        if path_rows is not None:
+            record["lambda_path"] = path_rows
         target = out if len(demos) == 1 else out / f"{demo_path.stem}.selection.json"
         write_json(target, record)
         records.append((target, record))

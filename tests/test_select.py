@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from sklearn.linear_model import Lasso
 
-from dictionary import DatabaseError, SparseSelector, kkt_violation, lasso_objective
+from dictionary import DatabaseError, LassoProblem, SparseSelector, kkt_violation, lasso_objective
 
 
 def _target(database, seed=0):
@@ -12,10 +12,11 @@ def _target(database, seed=0):
     return database.matrix @ w + rng.normal(0, 1e-3, database.matrix.shape[0])
 
 
+@pytest.mark.parametrize("method", ["clarabel", "cvxpy"])
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_lasso_agrees_with_coordinate_descent(database, seed):
+def test_lasso_agrees_with_coordinate_descent(database, seed, method):
     d, y = database.matrix, _target(database, seed)
-    sel = SparseSelector(lam=0.001).fit(d, y).selection_
+    sel = SparseSelector(lam=0.001, method=method).fit(d, y).selection_
     # scikit-learn minimises ||y - Xw||^2 / (2 n) + alpha ||w||_1: alpha = lambda / (2 n).
     reference = Lasso(alpha=0.001 / (2 * d.shape[0]), fit_intercept=False, tol=1e-12, max_iter=200_000)
     reference.fit(d, y)
@@ -50,8 +51,24 @@ def test_larger_lambda_selects_fewer(database):
     assert sizes == sorted(sizes, reverse=True) and sizes[-1] < sizes[0]
 
 
+def test_working_set_grows_until_every_basis_is_optimal(database):
+    """A working set that starts with none of the right bases still ends at the full lasso."""
+    d, y = database.matrix, _target(database, 6)
+    full = SparseSelector(method="cvxpy").fit(d, y).selection_
+    problem = LassoProblem(d)
+    wrong = np.argsort(np.abs(d.T @ y))[:5]  # the five least correlated bases
+    x, _ = problem.solve(y, 0.001, warm=wrong)
+    x = problem.polish(x, d.T @ y, 0.001)
+    assert problem.rounds >= 2
+    assert kkt_violation(problem.gram, d.T @ y, x, 0.001) < 1e-6
+    assert lasso_objective(d, y, x, 0.001) == pytest.approx(full.objective, abs=1e-9)
+    assert np.array_equal(np.flatnonzero(x), np.flatnonzero(full.x_star))
+
+
 def test_bad_requests_are_refused(database):
     with pytest.raises(DatabaseError, match="lambda"):
         SparseSelector(lam=-1).fit(database.matrix, _target(database))
+    with pytest.raises(DatabaseError, match="method"):
+        SparseSelector(method="magic").fit(database.matrix, _target(database))
     with pytest.raises(DatabaseError, match="values"):
         SparseSelector().fit(database.matrix, np.ones(7))
