@@ -9,6 +9,7 @@ from dictionary._database import (
 )
 from dictionary._errors import DatabaseError
 from dictionary._greedy import greedy_residuals
+from dictionary._refine import OnlineDictionaryLearning, RefineResult, total_objective
 from dictionary._select import (
     PAPER_LAMBDA,
     LassoProblem,
@@ -25,6 +26,8 @@ __all__ = [
     "DatabaseError",
     "LassoProblem",
     "MovementDatabase",
+    "OnlineDictionaryLearning",
+    "RefineResult",
     "Selection",
     "SparseSelector",
     "SpiralFamily",
@@ -36,5 +39,6 @@ __all__ = [
     "lasso_objective",
     "load_database",
     "minimum_jerk",
+    "total_objective",
     "write_atomic",
 ]

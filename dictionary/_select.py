@@ -100,7 +100,7 @@ class LassoProblem:
     """
 
     def __init__(self, d: np.ndarray, method: str = "clarabel"):
-        d = np.asarray(d, dtype=float)
+        d = np.array(d, dtype=float)  # a copy: the Gram matrix must stay in step with it
         if d.ndim != 2 or not np.all(np.isfinite(d)):
             raise DatabaseError(f"dictionary must be a finite 2-D array, got shape {d.shape}")
         if method not in METHODS:

@@ -10,6 +10,7 @@ import json
 import logging
 import sys
 import tomllib
+from contextlib import contextmanager
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Annotated
@@ -72,6 +73,16 @@ def _note(message: str) -> None:
     typer.echo(message, err=True)
 
 
+@contextmanager
+def _progress(total: int, label: str):
+    """A progress bar on stderr when it is a terminal; silent otherwise. Yields step()."""
+    if not sys.stderr.isatty():
+        yield lambda n=1: None
+        return
+    with typer.progressbar(length=total, label=label, file=sys.stderr) as bar:
+        yield bar.update
+
+
 # --- database ---------------------------------------------------------------------------------
 
 def _family(path: Path | None) -> SpiralFamily:
@@ -128,6 +139,8 @@ def database_info(file: Annotated[Path, typer.Argument(help="Database .npz")], *
         f"largest IK error {info['ik_error_max_m'] * 1e6:.2f} um",
         f"conditioning: rank {cond['rank_1e-3']} (1e-3) / {cond['rank_1e-6']} (1e-6), "
         f"largest column cosine {cond['max_column_cosine']:.3f}",
+        *([f"refined from {info['parent']['path']} on {len(meta['refinement']['demonstrations'])} demonstration(s)"]
+          if info["parent"] and "refinement" in meta else []),
     ])
 
 
@@ -197,7 +210,8 @@ def select_command(
     lambda_path: Annotated[Path | None, typer.Option(
         "--lambda-path", help="PNG of support size and error over a lambda grid (first demo); "
                               "the path is stored in the JSON too.")] = None,
-    method: Annotated[str, typer.Option(help="'clarabel' (working set, fast) or 'cvxpy' (compiled form).")] = "clarabel",
+    method: Annotated[str, typer.Option(
+        help="'clarabel' (working set, fast) or 'cvxpy' (compiled form).")] = "clarabel",
     as_json: JsonOption = False,
 ) -> None:
     """Solve the paper's lasso for each demonstration and keep the k largest weights."""
@@ -239,6 +253,61 @@ def select_command(
         f"error {r['relative_error']:.1%} (top {len(r['selected'])}: {r['relative_error_topk']:.1%})"
         for t, r in records
     ])
+
+
+# --- refine -----------------------------------------------------------------------------------
+
+def _parse_indices(text: str | None, n: int) -> tuple[int, ...]:
+    if not text:
+        return ()
+    try:
+        values = tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise DatabaseError(f"--freeze takes basis indices like 0,5,17, got {text!r}") from None
+    bad = [v for v in values if not 0 <= v < n]
+    if bad:
+        raise DatabaseError(f"--freeze: bases {bad} are not in 0..{n - 1}")
+    return values
+
+
+@app.command("refine")
+def refine_command(
+    demos: Annotated[list[Path], typer.Argument(help="Demonstration MCAP(s) to learn from.")],
+    *,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Refined database NPZ to write.")],
+    database: DatabaseOption = None,
+    held_out: Annotated[list[Path] | None, typer.Option(
+        "--held-out", help="Demonstration to evaluate on, not learned from (repeat for more).")] = None,
+    lam: Annotated[float, typer.Option("--lambda", help="The lasso's lambda (metres).", min=0.0)] = 0.001,
+    passes: Annotated[int, typer.Option(help="Passes over the demonstrations.", min=1)] = 10,
+    freeze: Annotated[str | None, typer.Option(help="Bases never changed, e.g. 0,5,17.")] = None,
+    anchor: Annotated[float, typer.Option(help="How strongly atoms stay at their stored values.")] = 1.0,
+    seed: Annotated[int, typer.Option(help="Order of the demonstrations.")] = 0,
+    plot: Annotated[Path | None, typer.Option(help="PNG: learning curve and the atoms that moved most.")] = None,
+    as_json: JsonOption = False,
+) -> None:
+    """Refine the stored movements towards the demonstrations (online dictionary learning)."""
+    from ingest import read_demonstration
+    from pipeline._database import resolve_database
+    from pipeline._plots import plot_refinement
+    from pipeline._refine import RefineSettings, refine_database
+
+    db, db_path = resolve_database(database)
+    settings = RefineSettings(lam=lam, passes=passes, frozen=_parse_indices(freeze, db.n_bases), anchor=anchor,
+                              seed=seed)
+    train = [(p, read_demonstration(p)) for p in demos]
+    held = [(p, read_demonstration(p)) for p in held_out or []]
+    with _progress(passes, "refining") as step:
+        refined, report = refine_database(db, db_path, train, settings, held, progress=lambda done, total: step())
+    refined.save(out)
+    if plot is not None:
+        plot_refinement(db, refined, report, plot)
+    lines = [f"wrote {out}: {report['atoms_moved']} of {db.n_bases} atoms moved "
+             f"(most {report['max_atom_moved_rms_m'] * 1e3:.1f} mm rms), training error "
+             f"{report['training_error_before']:.1%} -> {report['training_error_after']:.1%}"]
+    if "held_out_error_before" in report:
+        lines.append(f"held-out error {report['held_out_error_before']:.1%} -> {report['held_out_error_after']:.1%}")
+    _emit(as_json, report | {"output": str(out)}, lines)
 
 
 # --- play -------------------------------------------------------------------------------------

@@ -91,6 +91,36 @@ def test_staged_commands_and_json_stdout(tmp_path, database_path):
     assert report["max_joint_limit_violation_rad"] == 0.0
 
 
+def test_lambda_path_and_refine_commands(tmp_path, demo_dir, database_path):
+    out, _ = demo_dir
+    demos = []
+    for name in ("spiral_b", "spiral_c"):
+        demos.append(tmp_path / f"{name}.mcap")
+        assert run("ingest", SAMPLES / f"{name}.csv", "--out", demos[-1], "--axes=-z,-x,y", "--scale", "0.333",
+                   ).returncode == 0
+    sel = tmp_path / "s.json"
+    result = run("select", demos[0], "--out", sel, "--lambda-path", tmp_path / "path.png", "--method", "cvxpy")
+    assert result.returncode == 0, result.stderr
+    path = json.loads(sel.read_text())["lambda_path"]
+    assert (tmp_path / "path.png").stat().st_size > 10_000
+    assert path[0]["nnz"] == 0 and path[-1]["nnz"] > 10 and any(r["lambda"] == 0.001 for r in path)
+
+    refined = tmp_path / "refined.npz"
+    result = run("refine", *demos, "--held-out", out / "demonstration.mcap", "--out", refined, "--passes", "2",
+                 "--plot", tmp_path / "refine.png", "--freeze", "75", "--json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    for key in ("held_out_error_before", "held_out_error_after", "held_out", "atoms", "objective", "output"):
+        assert key in report
+    assert report["atoms"][75]["status"] == "frozen" and report["atoms"][75]["moved_rms_m"] == 0.0
+    assert report["training_error_after"] < report["training_error_before"]
+    info = json.loads(run("database", "info", refined, "--json").stdout)
+    assert info["n_bases"] == 96
+    assert run("select", demos[1], "--database", refined, "--out", tmp_path / "s2.json").returncode == 0
+    bad = run("refine", *demos, "--out", tmp_path / "x.npz", "--freeze", "7,x")
+    assert bad.returncode == 2 and "--freeze" in bad.stderr and not (tmp_path / "x.npz").exists()
+
+
 def test_database_commands(tmp_path):
     out = tmp_path / "db.npz"
     assert run("database", "build", "--out", out, "--samples", "50").returncode == 0

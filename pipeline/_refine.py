@@ -1,0 +1,140 @@
+"""Refining a database on demonstrations: learning (dictionary), reachability (playback), provenance."""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from dictionary import (
+    PAPER_LAMBDA,
+    DatabaseError,
+    MovementDatabase,
+    OnlineDictionaryLearning,
+    SparseSelector,
+    file_sha256,
+)
+from ingest import Demonstration
+from pipeline._database import MAX_IK_ERROR_M
+from playback import HandChain, Robot, load_robot
+
+# A refined atom the robot cannot follow is replaced by the path it can (IK's), unless that is
+# further than this from what learning asked for; then the atom keeps its stored value.
+MAX_PROJECTION_M = 5e-3
+
+
+@dataclass(frozen=True)
+class RefineSettings:
+    lam: float = PAPER_LAMBDA
+    passes: int = 10
+    frozen: tuple[int, ...] = ()
+    anchor: float = 1.0
+    seed: int = 0
+
+
+def _check_samples(db: MovementDatabase, demos: Sequence[tuple[Path, Demonstration]]) -> np.ndarray:
+    for path, demo in demos:
+        if demo.n_samples != db.n_samples:
+            raise DatabaseError(f"{path}: {demo.n_samples} samples, the database {db.n_samples}; "
+                                "ingest it again with --database pointing at this database")
+    return np.stack([demo.trajectory.ravel() for _, demo in demos])
+
+
+def _reachable(chain: HandChain, robot: Robot, wanted: np.ndarray, old: MovementDatabase,
+               changed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
+    """Solve the changed atoms by IK; project or restore the ones the robot cannot follow."""
+    trajectories = wanted.copy()
+    joints = old.joint_trajectories.copy()
+    ik_error = np.asarray(old.metadata.get("ik_error_m", np.zeros(old.n_bases)), dtype=float).copy()
+    notes = []
+    if not changed.any():
+        return trajectories, joints, ik_error, notes
+    home = chain.home()
+    index = np.flatnonzero(changed)
+    ik = chain.solve_paths(home + wanted[index])
+    for k, i in enumerate(index):
+        worst = float(ik.error[k].max())
+        reached = chain.forward(ik.q[k]) - home
+        status = "refined"
+        if worst > MAX_IK_ERROR_M:
+            if float(np.linalg.norm(reached - wanted[i], axis=1).max()) <= MAX_PROJECTION_M:
+                status, trajectories[i] = "projected", reached
+                worst = 0.0  # the projected path is the one the robot follows
+            else:
+                status, trajectories[i] = "kept", old.trajectories[i]
+                notes.append({"index": int(i), "status": status, "ik_error_m": worst})
+                continue
+        joints[i] = robot.full_posture(ik.q[k])
+        ik_error[i] = worst
+        if status == "projected":
+            notes.append({"index": int(i), "status": status, "ik_error_m": float(ik.error[k].max())})
+    return trajectories, joints, ik_error, notes
+
+
+def _errors(d: np.ndarray, ys: np.ndarray, lam: float) -> list[float]:
+    selector = SparseSelector(lam=lam)
+    return [float(selector.fit(d, y).selection_.relative_error) for y in ys]
+
+
+def refine_database(db: MovementDatabase, db_path: Path, demos: Sequence[tuple[Path, Demonstration]],
+                    settings: RefineSettings = RefineSettings(), held_out: Sequence[tuple[Path, Demonstration]] = (),
+                    robot: Robot | None = None, progress=lambda done, total: None) -> tuple[MovementDatabase, dict]:
+    """Refine ``db`` on ``demos``; return the new database and a report (JSON types)."""
+    if not demos:
+        raise DatabaseError("refinement needs at least one demonstration")
+    ys = _check_samples(db, demos)
+    held = _check_samples(db, held_out) if held_out else np.empty((0, ys.shape[1]))
+    learner = OnlineDictionaryLearning(lam=settings.lam, n_passes=settings.passes, frozen=settings.frozen,
+                                       anchor=settings.anchor, seed=settings.seed)
+    learned = learner.fit(db.matrix, ys, progress)
+    wanted = learned.dictionary.T.reshape(db.trajectories.shape)
+    changed = np.linalg.norm(wanted - db.trajectories, axis=(1, 2)) > 1e-12
+    robot = robot or load_robot()
+    trajectories, joints, ik_error, notes = _reachable(HandChain(robot), robot, wanted, db, changed)
+    metadata = copy.deepcopy(db.metadata)
+    metadata["ik_error_m"] = ik_error.tolist()
+    metadata["parent"] = {"path": str(db_path), "sha256": file_sha256(db_path)}
+    metadata["refinement"] = {
+        "method": "online dictionary learning (Mairal et al. 2009), warm-started from the parent",
+        "lambda": settings.lam, "passes": settings.passes, "frozen": list(settings.frozen),
+        "anchor": settings.anchor, "seed": settings.seed,
+        "demonstrations": [{"path": str(p), "sha256": file_sha256(p) if Path(p).is_file() else None}
+                           for p, _ in demos],
+        "objective": learned.objective,
+    }
+    refined = MovementDatabase(trajectories=trajectories, time_s=db.time_s, joint_trajectories=joints,
+                               joint_names=db.joint_names, metadata=metadata)
+    return refined, _report(db, refined, ys, held, held_out, learned, notes, settings)
+
+
+def _report(db, refined, ys, held, held_out, learned, notes, settings) -> dict:
+    delta = refined.trajectories - db.trajectories
+    moved = np.sqrt(np.mean(np.sum(delta**2, axis=2), axis=1))  # RMS distance per sample, metres
+    relative = np.linalg.norm(delta, axis=(1, 2)) / np.linalg.norm(db.trajectories, axis=(1, 2))
+    status = {n["index"]: n["status"] for n in notes}
+    labels = db.labels()
+    atoms = [{"index": i, "label": labels[i], "moved_rms_m": float(moved[i]),
+              "moved_relative": float(relative[i]),
+              "status": "frozen" if i in settings.frozen else status.get(i, "refined" if moved[i] > 0 else (
+                  "unused" if not learned.used[i] else "unchanged"))}
+             for i in range(db.n_bases)]
+    report = {
+        "demonstrations": len(ys), "objective": learned.objective,
+        "training_error_before": float(np.mean(_errors(db.matrix, ys, settings.lam))),
+        "training_error_after": float(np.mean(_errors(refined.matrix, ys, settings.lam))),
+        "atoms_moved": int(np.count_nonzero(moved > 0)), "max_atom_moved_rms_m": float(moved.max()),
+        "atoms_projected": sum(a["status"] == "projected" for a in atoms),
+        "atoms_kept_unreachable": sum(a["status"] == "kept" for a in atoms),
+        "atoms": atoms,
+    }
+    if len(held):
+        before, after = _errors(db.matrix, held, settings.lam), _errors(refined.matrix, held, settings.lam)
+        report |= {
+            "held_out_error_before": float(np.mean(before)), "held_out_error_after": float(np.mean(after)),
+            "held_out": [{"path": str(p), "error_before": b, "error_after": a}
+                         for (p, _), b, a in zip(held_out, before, after, strict=True)],
+        }
+    return report
