@@ -26,6 +26,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_ik.py
+	$(BIN)/python benchmarks/bench_select.py
 	$(BIN)/python benchmarks/sample_sweep.py
 
 samples: $(STAMP)

@@ -43,7 +43,7 @@ from dictionary._errors import DatabaseError
 PAPER_LAMBDA = 0.001
 METHODS = ("clarabel", "cvxpy")
 SOLVER_TOL = 1e-10
-WORKING_SET_START = 12
+WORKING_SET_START = 8
 WORKING_SET_ROUNDS = 8
 
 
@@ -67,6 +67,24 @@ def kkt_violation(gram: np.ndarray, c: np.ndarray, x: np.ndarray, lam: float) ->
     return float(max(on.max(initial=0.0), off.max(initial=0.0)))
 
 
+def _upper_hessian(gram: np.ndarray) -> sparse.csc_matrix:
+    """The upper triangle of blkdiag(2 G, 0) in CSC, built directly (scipy's block helpers cost more than the solve)."""
+    n = len(gram)
+    rows, cols = np.triu_indices(n)
+    order = np.lexsort((rows, cols))  # column-major, as CSC stores it
+    rows, cols = rows[order], cols[order]
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=n)), np.full(n, len(rows))])
+    return sparse.csc_matrix((2.0 * gram[rows, cols], rows, indptr), shape=(2 * n, 2 * n))
+
+
+def _bounds(n: int) -> sparse.csc_matrix:
+    """A in A [x; t] + s = 0, s >= 0: the rows x - t <= 0 and -x - t <= 0."""
+    j = np.arange(n)
+    rows = np.concatenate([np.stack([j, j + n], axis=1), np.stack([j, j + n], axis=1)]).ravel()
+    data = np.concatenate([np.tile([1.0, -1.0], n), np.tile([-1.0, -1.0], n)])
+    return sparse.csc_matrix((data, rows, np.arange(0, 4 * n + 1, 2)), shape=(2 * n, 2 * n))
+
+
 def clarabel_lasso(gram: np.ndarray, c: np.ndarray, lam: float, tol: float = SOLVER_TOL) -> np.ndarray:
     """The lasso min x^T G x - 2 c^T x + lam ||x||_1 by Clarabel, as a QP with bounds -t <= x <= t.
 
@@ -77,11 +95,8 @@ def clarabel_lasso(gram: np.ndarray, c: np.ndarray, lam: float, tol: float = SOL
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = tol
-    identity = sparse.identity(n, format="csc")
-    hessian = sparse.block_diag([sparse.csc_matrix(np.triu(2.0 * gram)), sparse.csc_matrix((n, n))], format="csc")
-    bounds = sparse.vstack([sparse.hstack([identity, -identity]), sparse.hstack([-identity, -identity])], format="csc")
-    solver = clarabel.DefaultSolver(hessian, np.concatenate([-2.0 * c, np.full(n, lam)]), bounds, np.zeros(2 * n),
-                                    [clarabel.NonnegativeConeT(2 * n)], settings)
+    solver = clarabel.DefaultSolver(_upper_hessian(gram), np.concatenate([-2.0 * c, np.full(n, lam)]),
+                                    _bounds(n), np.zeros(2 * n), [clarabel.NonnegativeConeT(2 * n)], settings)
     solution = solver.solve()
     if str(solution.status) not in ("Solved", "AlmostSolved"):
         raise DatabaseError(f"the lasso solver stopped with status {solution.status}")
