@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 
-def greedy_residuals(d: np.ndarray, ys: np.ndarray, k: int) -> np.ndarray:
+def greedy_residuals(d: np.ndarray, ys: np.ndarray, k: int, gram: np.ndarray | None = None) -> np.ndarray:
     """Relative residual ||y - D_S x|| / ||y|| of a k-term greedy fit, per candidate.
 
     Parameters
@@ -23,12 +23,14 @@ def greedy_residuals(d: np.ndarray, ys: np.ndarray, k: int) -> np.ndarray:
     ys : ndarray of shape (n_candidates, n_features)
     k : int
         Bases per fit (at most n_bases).
+    gram : ndarray of shape (n_bases, n_bases), optional
+        D^T D, when the caller already has it.
 
     Returns
     -------
     ndarray of shape (n_candidates,), in [0, 1].
     """
-    gram = d.T @ d
+    gram = d.T @ d if gram is None else gram
     scale = np.sqrt(np.diag(gram))
     c = ys @ d  # (n_candidates, n_bases)
     energy = np.einsum("ij,ij->i", ys, ys)

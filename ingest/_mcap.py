@@ -21,81 +21,30 @@ import numpy as np
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap_ros2.reader import read_ros2_messages
-from mcap_ros2.writer import Writer
 
 from dictionary import write_atomic  # the project's one atomic-write helper
+from ingest import _ros2 as ros2
 from ingest._errors import IngestError
+from ingest._ros2 import Ros2McapWriter
 from ingest._types import UNIT_TO_M, Demonstration
 
 SCHEMA_VERSION = 1
 MARKERS_TOPIC = "/mocap/markers"
 HAND_TOPIC = "/demonstration/hand"
-_SEP = "=" * 80
-
-_COMMON = f"""{_SEP}
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-{_SEP}
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-{_SEP}
-MSG: geometry_msgs/Pose
-Point position
-Quaternion orientation
-{_SEP}
-MSG: geometry_msgs/Point
-float64 x
-float64 y
-float64 z
-{_SEP}
-MSG: geometry_msgs/Quaternion
-float64 x
-float64 y
-float64 z
-float64 w
-"""
-POSE_ARRAY = "std_msgs/Header header\ngeometry_msgs/Pose[] poses\n" + _COMMON
-PATH = f"""std_msgs/Header header
-geometry_msgs/PoseStamped[] poses
-{_SEP}
-MSG: geometry_msgs/PoseStamped
-std_msgs/Header header
-Pose pose
-""" + _COMMON
-
-
-def _stamp(seconds: float) -> dict:
-    ns = int(round(seconds * 1e9))
-    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
-
-
-def _pose(p: np.ndarray) -> dict:
-    return {"position": {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])},
-            "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
 
 
 def _write(handle, demo: Demonstration) -> None:
-    writer = Writer(handle)
+    writer = Ros2McapWriter(handle)
     recording = demo.recording
     labels: list[str] = []
     if recording is not None:
         labels = list(recording.labels)
-        schema = writer.register_msgdef("geometry_msgs/msg/PoseArray", POSE_ARRAY)
         metres = recording.positions * UNIT_TO_M[recording.units]
-        for t, frame in zip(recording.time_s, metres, strict=True):
-            ns = int(round(t * 1e9))
-            writer.write_message(MARKERS_TOPIC, schema, {
-                "header": {"stamp": _stamp(t), "frame_id": "lab"}, "poses": [_pose(p) for p in frame],
-            }, log_time=ns, publish_time=ns)
-    schema = writer.register_msgdef("nav_msgs/msg/Path", PATH)
-    writer.write_message(HAND_TOPIC, schema, {
-        "header": {"stamp": _stamp(0.0), "frame_id": "robot_home"},
-        "poses": [{"header": {"stamp": _stamp(t), "frame_id": "robot_home"}, "pose": _pose(p)}
-                  for t, p in zip(demo.time_s, demo.trajectory, strict=True)],
-    }, log_time=0, publish_time=0)
-    writer.add_metadata("demonstration", {
+        ns = np.round(recording.time_s * 1e9).astype(np.int64)
+        for t, data in zip(ns, ros2.pose_arrays(recording.time_s, metres, "lab"), strict=True):
+            writer.add(MARKERS_TOPIC, "geometry_msgs/msg/PoseArray", data, int(t))
+    writer.add(HAND_TOPIC, "nav_msgs/msg/Path", ros2.path(0.0, "robot_home", demo.time_s, demo.trajectory), 0)
+    writer.metadata("demonstration", {
         "schema_version": str(SCHEMA_VERSION),
         "labels": json.dumps(labels),
         "quality": json.dumps(demo.quality),

@@ -20,27 +20,13 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
-from mcap_ros2.writer import Writer
 
 from dictionary import write_atomic
+from ingest import _ros2 as ros2  # the toolkit's ROS 2 message encoder
+from ingest._ros2 import Ros2McapWriter
 from playback._robot import Robot
 
 TIMELINE = "time"
-_SEP = "=" * 80
-JOINT_STATE = f"""std_msgs/Header header
-string[] name
-float64[] position
-float64[] velocity
-float64[] effort
-{_SEP}
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-{_SEP}
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-"""
 COLORS = {"demonstration": (230, 120, 40), "reconstruction": (60, 140, 230), "preview": (40, 200, 120),
           "executed": (220, 40, 80)}
 
@@ -111,25 +97,16 @@ class RerunLog:
         self._tmp.unlink(missing_ok=True)
 
 
-def _stamp(seconds: float) -> dict:
-    ns = int(round(seconds * 1e9))
-    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
-
-
 def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q: np.ndarray) -> Path:
     """ROS 2 sensor_msgs/msg/JointState on /joint_states, one message per row of q (n_times, n_joints)."""
     path = Path(path)
     velocity = np.gradient(q, time_s, axis=0) if len(time_s) > 1 else np.zeros_like(q)
 
     def write(handle) -> None:
-        writer = Writer(handle)
-        schema = writer.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE)
+        writer = Ros2McapWriter(handle)
         for t, pos, vel in zip(time_s, q, velocity, strict=True):
-            ns = int(round(t * 1e9))
-            writer.write_message("/joint_states", schema, {
-                "header": {"stamp": _stamp(t), "frame_id": ""}, "name": names,
-                "position": pos.tolist(), "velocity": vel.tolist(), "effort": [],
-            }, log_time=ns, publish_time=ns)
+            writer.add("/joint_states", "sensor_msgs/msg/JointState", ros2.joint_state(float(t), names, pos, vel),
+                       int(round(t * 1e9)))
         writer.finish()
 
     write_atomic(path, write)

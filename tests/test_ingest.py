@@ -102,6 +102,17 @@ def test_demonstration_mcap_round_trip_is_lossless(tmp_path, database):
         summary = make_reader(handle).get_summary()
     topics = {c.topic: summary.statistics.channel_message_counts[c.id] for c in summary.channels.values()}
     assert topics == {"/mocap/markers": demo.quality["frames"], "/demonstration/hand": 1}
+    # The raw markers decode with the ROS 2 reader to exactly what was recorded (NaN where unseen).
+    from mcap_ros2.reader import read_ros2_messages
+
+    frames = [m.ros_msg for m in read_ros2_messages(str(path), topics=["/mocap/markers"])]
+    raw = np.array([[[p.position.x, p.position.y, p.position.z] for p in f.poses] for f in frames])
+    expected = demo.recording.positions * 1e-3
+    assert np.array_equal(np.isnan(raw), np.isnan(expected))
+    assert np.allclose(raw[~np.isnan(raw)], expected[~np.isnan(expected)], rtol=0, atol=1e-15)
+    stamps = np.array([f.header.stamp.sec + f.header.stamp.nanosec * 1e-9 for f in frames])
+    assert np.allclose(stamps, demo.recording.time_s, atol=1e-9) and frames[0].header.frame_id == "lab"
+    assert frames[0].poses[0].orientation.w == 1.0
 
 
 BAD = {

@@ -1,0 +1,188 @@
+"""ROS 2 messages for MCAP files: their definitions and a small CDR encoder.
+
+mcap-ros2-support serialises a message from nested dicts, one field at a
+time in Python, which costs milliseconds for a recording's thousand frames.
+The few messages the toolkit writes have simple layouts, so they are encoded
+here directly (little-endian CDR, as ROS 2 writes it); tests read every file
+back with mcap-ros2-support's decoder, which checks the encoding.
+"""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+
+SEP = "=" * 80
+HEADER = f"""{SEP}
+MSG: std_msgs/Header
+builtin_interfaces/Time stamp
+string frame_id
+{SEP}
+MSG: builtin_interfaces/Time
+int32 sec
+uint32 nanosec
+"""
+POSE = f"""{SEP}
+MSG: geometry_msgs/Pose
+Point position
+Quaternion orientation
+{SEP}
+MSG: geometry_msgs/Point
+float64 x
+float64 y
+float64 z
+{SEP}
+MSG: geometry_msgs/Quaternion
+float64 x
+float64 y
+float64 z
+float64 w
+"""
+DEFINITIONS = {
+    "geometry_msgs/msg/PoseArray": "std_msgs/Header header\ngeometry_msgs/Pose[] poses\n" + HEADER + POSE,
+    "nav_msgs/msg/Path": f"""std_msgs/Header header
+geometry_msgs/PoseStamped[] poses
+{SEP}
+MSG: geometry_msgs/PoseStamped
+std_msgs/Header header
+Pose pose
+""" + HEADER + POSE,
+    "sensor_msgs/msg/JointState": """std_msgs/Header header
+string[] name
+float64[] position
+float64[] velocity
+float64[] effort
+""" + HEADER,
+}
+ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little-endian
+
+
+def stamp(seconds: float) -> tuple[int, int]:
+    """(sec, nanosec) of a time in seconds, as builtin_interfaces/Time holds it."""
+    ns = int(round(seconds * 1e9))
+    return ns // 1_000_000_000, ns % 1_000_000_000
+
+
+class CdrWriter:
+    """Append CDR fields with their alignment (counted from after the encapsulation header)."""
+
+    def __init__(self) -> None:
+        self.buffer = bytearray(ENCAPSULATION)
+
+    def align(self, size: int) -> None:
+        self.buffer += b"\x00" * (-(len(self.buffer) - 4) % size)
+
+    def uint32(self, value: int) -> None:
+        self.align(4)
+        self.buffer += struct.pack("<I", value)
+
+    def time(self, seconds: float) -> None:
+        self.align(4)
+        self.buffer += struct.pack("<iI", *stamp(seconds))
+
+    def string(self, text: str) -> None:
+        data = text.encode() + b"\x00"
+        self.uint32(len(data))
+        self.buffer += data
+
+    def header(self, seconds: float, frame_id: str) -> None:
+        self.time(seconds)
+        self.string(frame_id)
+
+    def float64s(self, values: np.ndarray) -> None:
+        """Consecutive float64 fields (a struct of doubles, or an array's payload)."""
+        self.align(8)
+        self.buffer += np.ascontiguousarray(values, dtype="<f8").tobytes()
+
+    def float64_sequence(self, values: np.ndarray) -> None:
+        self.uint32(len(values))
+        if len(values):
+            self.float64s(values)
+
+    def bytes(self) -> bytes:
+        return bytes(self.buffer)
+
+
+def _poses(positions: np.ndarray) -> np.ndarray:
+    """(n, 7) position + identity quaternion, as geometry_msgs/Pose lays them out."""
+    out = np.zeros((len(positions), 7))
+    out[:, :3] = positions
+    out[:, 6] = 1.0
+    return out
+
+
+def pose_arrays(times_s: np.ndarray, positions: np.ndarray, frame_id: str) -> list[bytes]:
+    """One PoseArray per frame, positions (n_frames, n_poses, 3), encoded at once.
+
+    Every message has the same layout; only the stamp and the doubles change,
+    so one template is filled by numpy.
+    """
+    n_frames, n_poses, _ = positions.shape
+    template = CdrWriter()
+    template.header(0.0, frame_id)
+    template.uint32(n_poses)
+    template.align(8)
+    prefix = len(template.buffer)
+    data = np.zeros((n_frames, prefix + 56 * n_poses), dtype=np.uint8)
+    data[:, :prefix] = np.frombuffer(template.bytes(), dtype=np.uint8)
+    ns = np.round(np.asarray(times_s, dtype=float) * 1e9).astype(np.int64)
+    data[:, 4:8] = (ns // 1_000_000_000).astype("<i4")[:, None].view(np.uint8)
+    data[:, 8:12] = (ns % 1_000_000_000).astype("<u4")[:, None].view(np.uint8)
+    poses = np.zeros((n_frames, n_poses, 7), dtype="<f8")
+    poses[..., :3] = positions
+    poses[..., 6] = 1.0
+    data[:, prefix:] = poses.reshape(n_frames, -1).view(np.uint8)
+    return [row.tobytes() for row in data]
+
+
+def path(seconds: float, frame_id: str, times_s: np.ndarray, positions: np.ndarray) -> bytes:
+    """nav_msgs/Path: each pose stamped with its own time."""
+    w = CdrWriter()
+    w.header(seconds, frame_id)
+    w.uint32(len(positions))
+    for t, pose in zip(times_s, _poses(positions), strict=True):
+        w.header(float(t), frame_id)
+        w.float64s(pose)
+    return w.bytes()
+
+
+def joint_state(seconds: float, names: list[str], position: np.ndarray, velocity: np.ndarray,
+                effort: np.ndarray | None = None) -> bytes:
+    """sensor_msgs/JointState."""
+    w = CdrWriter()
+    w.header(seconds, "")
+    w.uint32(len(names))
+    for name in names:
+        w.string(name)
+    w.float64_sequence(position)
+    w.float64_sequence(velocity)
+    w.float64_sequence(np.zeros(0) if effort is None else effort)
+    return w.bytes()
+
+
+class Ros2McapWriter:
+    """An MCAP writer for ROS 2 messages already encoded as CDR: schemas and channels on first use."""
+
+    def __init__(self, handle) -> None:
+        from mcap.writer import Writer
+
+        self._writer = Writer(handle)
+        self._writer.start(profile="ros2", library="spiralkit")
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+
+    def add(self, topic: str, type_name: str, data: bytes, log_time_ns: int) -> None:
+        if type_name not in self._schemas:
+            self._schemas[type_name] = self._writer.register_schema(
+                name=type_name, encoding="ros2msg", data=DEFINITIONS[type_name].encode())
+        if topic not in self._channels:
+            self._channels[topic] = self._writer.register_channel(
+                topic=topic, message_encoding="cdr", schema_id=self._schemas[type_name])
+        self._writer.add_message(self._channels[topic], log_time=log_time_ns, data=data, publish_time=log_time_ns)
+
+    def metadata(self, name: str, values: dict[str, str]) -> None:
+        self._writer.add_metadata(name, values)
+
+    def finish(self) -> None:
+        self._writer.finish()
