@@ -114,3 +114,25 @@ def plot_refinement(before: MovementDatabase, after: MovementDatabase, report: d
         if k == 0:
             ax.legend(fontsize=7, loc="upper left")
     return _save(fig, path)
+
+
+def plot_batch(rows: list[dict], n_bases: int, path: Path) -> Path:
+    """A dataset at a glance: reconstruction errors, support sizes, and how often each basis is kept."""
+    ok = [r for r in rows if r.get("status") == "ok"]
+    fig, (errors, sizes, bases) = plt.subplots(1, 3, figsize=(13, 3.6))
+    errors.hist([100 * r["relative_error"] for r in ok], bins=20, color="tab:blue", alpha=0.8, label="all of x*")
+    errors.hist([100 * r["relative_error_topk"] for r in ok], bins=20, color="tab:orange", alpha=0.6,
+                label="top k kept")
+    errors.set_xlabel("reconstruction error (%)")
+    errors.set_ylabel("recordings")
+    errors.legend(fontsize=8)
+    nnz = [r["nnz"] for r in ok]
+    sizes.hist(nnz, bins=np.arange(0, max(nnz, default=1) + 2) - 0.5, color="tab:green")
+    sizes.axvline(9.5, color="0.6", ls=":", lw=1)
+    sizes.set_xlabel("non-zero weights")
+    counts = np.bincount([i for r in ok for i in r["selected"]], minlength=n_bases)
+    bases.bar(np.arange(n_bases), counts, width=1.0, color="tab:purple")
+    bases.set_xlabel("basis")
+    bases.set_ylabel("times kept")
+    fig.suptitle(f"{len(ok)} of {len(rows)} recordings selected", fontsize=10)
+    return _save(fig, path)

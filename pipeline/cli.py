@@ -19,9 +19,10 @@ import typer
 
 from dictionary import DatabaseError, SpiralFamily, family_conditioning, load_database
 from ingest import IngestError
+from pipeline._batch import BatchError
 from playback import PlaybackError
 
-INPUT_ERRORS = (IngestError, DatabaseError, PlaybackError)
+INPUT_ERRORS = (IngestError, DatabaseError, PlaybackError, BatchError)
 CONTEXT = {"help_option_names": ["-h", "--help"]}
 app = typer.Typer(help=__doc__.splitlines()[0], context_settings=CONTEXT, no_args_is_help=True,
                   pretty_exceptions_enable=False, add_completion=False)
@@ -272,9 +273,11 @@ def _parse_indices(text: str | None, n: int) -> tuple[int, ...]:
 
 @app.command("refine")
 def refine_command(
-    demos: Annotated[list[Path], typer.Argument(help="Demonstration MCAP(s) to learn from.")],
+    demos: Annotated[list[Path] | None, typer.Argument(help="Demonstration MCAP(s) to learn from.")] = None,
     *,
     out: Annotated[Path, typer.Option("--out", "-o", help="Refined database NPZ to write.")],
+    from_batch: Annotated[Path | None, typer.Option(
+        "--from-batch", help="Learn from every recording a 'pipeline batch' run selected (its OUT folder).")] = None,
     database: DatabaseOption = None,
     held_out: Annotated[list[Path] | None, typer.Option(
         "--held-out", help="Demonstration to evaluate on, not learned from (repeat for more).")] = None,
@@ -295,7 +298,15 @@ def refine_command(
     db, db_path = resolve_database(database)
     settings = RefineSettings(lam=lam, passes=passes, frozen=_parse_indices(freeze, db.n_bases), anchor=anchor,
                               seed=seed)
-    train = [(p, read_demonstration(p)) for p in demos]
+    paths = list(demos or [])
+    if from_batch is not None:
+        from pipeline._batch import read_results
+
+        paths += [from_batch / r["folder"] / "demonstration.mcap" for r in read_results(from_batch)
+                  if r["status"] == "ok"]
+    if not paths:
+        raise DatabaseError("refine needs demonstrations: name MCAP files or --from-batch DIR")
+    train = [(p, read_demonstration(p)) for p in paths]
     held = [(p, read_demonstration(p)) for p in held_out or []]
     with _progress(passes, "refining") as step:
         refined, report = refine_database(db, db_path, train, settings, held, progress=lambda done, total: step())
@@ -308,6 +319,39 @@ def refine_command(
     if "held_out_error_before" in report:
         lines.append(f"held-out error {report['held_out_error_before']:.1%} -> {report['held_out_error_after']:.1%}")
     _emit(as_json, report | {"output": str(out)}, lines)
+
+
+# --- batch ------------------------------------------------------------------------------------
+
+@app.command("batch")
+def batch_command(
+    dataset: Annotated[Path, typer.Argument(help="A folder of recordings, or a manifest (.csv or .toml).")],
+    *,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for artifacts and results tables.")],
+    database: DatabaseOption = None,
+    workers: Annotated[int, typer.Option(help="Local worker processes.", min=1)] = 1,
+    scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address, e.g. tcp://host:8786.")] = None,
+    config: Annotated[Path | None, typer.Option(
+        help="TOML of option defaults (default: pipeline.toml beside the data).")] = None,
+    as_json: JsonOption = False,
+) -> None:
+    """Ingest and select every recording of a dataset: resumable, parallel, on a cluster if asked."""
+    from pipeline._batch import discover, run_batch
+    from pipeline._plots import plot_batch
+
+    total = len(discover(dataset, config, out))
+    with _progress(total, "recordings") as step:
+        report = run_batch(dataset, out, database=database, workers=workers, scheduler=scheduler, config=config,
+                           on_row=lambda row: step())
+    n_bases = max((i for r in report.rows for i in (r.get("selected") or [])), default=0) + 1
+    plot_batch(report.rows, max(n_bases, 96), out / "summary.png")
+    s = report.summary()
+    lines = [f"{s['recordings']} recordings: {s['ok']} ok, {s['errors']} errors, {s['reused']} reused from an "
+             f"earlier run; {s['processed']} processed in {s['wall_s']:.1f} s ({s['throughput_per_s']:.1f}/s)",
+             *[f"  slow: {r['path']} {r['total_s']:.2f} s" for r in s["slowest"][:3]],
+             *[f"  error: {r['path']}: {r['error']}" for r in s["error_messages"][:5]],
+             f"results: {out / 'results.parquet'} and results.csv; summary plot {out / 'summary.png'}"]
+    _emit(as_json, s | {"results": str(out / "results.parquet"), "summary_plot": str(out / "summary.png")}, lines)
 
 
 # --- play -------------------------------------------------------------------------------------

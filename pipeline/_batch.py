@@ -1,0 +1,406 @@
+"""Whole datasets: every recording through ingest and select, resumable, in parallel or on a Dask cluster.
+
+A batch is a list of jobs (one per recording, with its merged options). Each
+job runs in a worker (this process, a local process pool, or a Dask worker)
+and writes its artifacts, then its ``result.json`` last, each atomically,
+under ``OUT/<the recording's path in the dataset, without suffix>/``. The
+result carries a key: the SHA-256 of the recording's bytes, the options,
+the database and the toolkit's version. A rerun reuses every result whose
+key is unchanged and whose status is ok, and redoes the rest, so a batch
+killed at any moment (even by SIGKILL) loses nothing it finished. The
+tables ``results.parquet`` and ``results.csv`` are rebuilt from the results
+at the end.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import time
+import tomllib
+import traceback
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from importlib.metadata import PackageNotFoundError, version
+from multiprocessing import get_context
+from pathlib import Path
+
+from dictionary import DatabaseError, SparseSelector, file_sha256, write_atomic
+from ingest import IngestError, IngestOptions, ingest_recording, read_recording, write_demonstration
+from pipeline._database import resolve_database
+from pipeline._select import selection_record, write_json
+from playback import PlaybackError
+
+RESULT_SCHEMA = 1
+RECORDING_SUFFIXES = {".csv", ".tsv", ".txt", ".c3d", ".mcap"}
+CONFIG_NAME = "pipeline.toml"
+# Option name -> type, as the ingest and select commands spell them (a dash may stand for "_").
+OPTION_TYPES: dict[str, type] = {
+    "marker": str, "units": str, "axes": str, "scale": float, "max_gap": float, "cutoff": float,
+    "align": str, "align_window": float, "lambda": float, "k": int, "topk": str, "method": str,
+}
+INPUT_ERRORS = (IngestError, DatabaseError, PlaybackError)
+
+
+class BatchError(ValueError):
+    """The batch cannot run: a bad dataset, manifest or configuration."""
+
+
+@dataclass(frozen=True)
+class Job:
+    source: str  # absolute path of the recording
+    path: str  # the recording's path relative to the dataset (or as the manifest wrote it)
+    participant: str | None = None
+    trial: str | None = None
+    options: dict = field(default_factory=dict)
+
+    @property
+    def folder(self) -> str:
+        """Where its artifacts go, relative to OUT: the path without its suffix.
+
+        A manifest may name files outside its folder ("../other/x.csv"); their
+        artifacts stay inside OUT all the same.
+        """
+        return str(Path(self.path).with_suffix("")).lstrip("/").replace("..", "__")
+
+
+# --- options ----------------------------------------------------------------------------------
+
+def _typed(name: str, value, where: str):
+    key = name.strip().replace("-", "_")
+    if key not in OPTION_TYPES:
+        raise BatchError(f"{where}: unknown option {name!r}; known: {', '.join(sorted(OPTION_TYPES))}")
+    kind = OPTION_TYPES[key]
+    try:
+        if kind is str:
+            return key, str(value)
+        if isinstance(value, bool) or (kind is int and isinstance(value, float) and not value.is_integer()):
+            raise ValueError
+        return key, kind(value)
+    except (TypeError, ValueError):
+        raise BatchError(f"{where}: option {name!r} must be {kind.__name__}, got {value!r}") from None
+
+
+def read_config(path: Path) -> dict:
+    """Options from a TOML file whose keys are option names (e.g. axes = "-z,-x,y", lambda = 0.001)."""
+    try:
+        values = tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise BatchError(f"{path}: no such config file") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise BatchError(f"{path}: not a readable TOML file ({exc})") from None
+    return dict(_typed(k, v, str(path)) for k, v in values.items())
+
+
+# --- discovery --------------------------------------------------------------------------------
+
+def _manifest_rows(path: Path) -> list[tuple[str, dict]]:
+    """(where, row) per recording of a CSV or TOML manifest."""
+    if path.suffix.lower() == ".toml":
+        try:
+            table = tomllib.loads(path.read_text())
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+            raise BatchError(f"{path}: not a readable TOML manifest ({exc})") from None
+        extra = set(table) - {"recording"}
+        if extra or not isinstance(table.get("recording"), list):
+            raise BatchError(f"{path}: a TOML manifest holds [[recording]] tables only (found {sorted(extra)})")
+        return [(f"{path}: recording {i + 1}", row) for i, row in enumerate(table["recording"])]
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise BatchError(f"{path}: cannot read the manifest ({exc})") from None
+    reader = csv.DictReader(io.StringIO(text))
+    if "path" not in (reader.fieldnames or []):
+        raise BatchError(f"{path}: a manifest needs a 'path' column (header: {reader.fieldnames})")
+    return [(f"{path}:{n + 2}", {k: v for k, v in row.items() if k is not None and v not in ("", None)})
+            for n, row in enumerate(reader)]
+
+
+def _from_manifest(path: Path, defaults: dict) -> list[Job]:
+    jobs = []
+    for where, row in _manifest_rows(path):
+        if "path" not in row:
+            raise BatchError(f"{where}: no path")
+        options = dict(defaults)
+        options.update(_typed(k, v, where) for k, v in row.items() if k not in ("path", "participant", "trial"))
+        source = (path.parent / str(row["path"])).resolve()
+        jobs.append(Job(source=str(source), path=str(row["path"]), participant=_text(row.get("participant")),
+                        trial=_text(row.get("trial")), options=options))
+    return jobs
+
+
+def _text(value) -> str | None:
+    return None if value is None else str(value)
+
+
+def _from_folder(root: Path, defaults: dict, exclude: Path | None) -> list[Job]:
+    jobs = []
+    for file in sorted(root.rglob("*")):
+        relative = file.relative_to(root)
+        if (not file.is_file() or file.suffix.lower() not in RECORDING_SUFFIXES
+                or any(part.startswith(".") for part in relative.parts)
+                or (exclude is not None and exclude in file.resolve().parents)):
+            continue
+        participant = relative.parts[0] if len(relative.parts) > 1 else None
+        jobs.append(Job(source=str(file.resolve()), path=relative.as_posix(), participant=participant,
+                        trial=file.stem, options=dict(defaults)))
+    return jobs
+
+
+def discover(dataset: Path, config: Path | None = None, out: Path | None = None) -> list[Job]:
+    """The jobs of a dataset folder or manifest, options merged: config < manifest columns."""
+    dataset = Path(dataset)
+    if not dataset.exists():
+        raise BatchError(f"{dataset}: no such dataset folder or manifest")
+    home = dataset if dataset.is_dir() else dataset.parent
+    if config is None and (home / CONFIG_NAME).is_file():
+        config = home / CONFIG_NAME
+    defaults = read_config(config) if config is not None else {}
+    if dataset.is_dir():
+        jobs = _from_folder(dataset, defaults, out.resolve() if out is not None else None)
+    elif dataset.suffix.lower() in (".csv", ".toml"):
+        jobs = _from_manifest(dataset, defaults)
+    else:
+        raise BatchError(f"{dataset}: a dataset is a folder of recordings or a .csv/.toml manifest")
+    if not jobs:
+        raise BatchError(f"{dataset}: no recordings found (looked for {', '.join(sorted(RECORDING_SUFFIXES))})")
+    folders = [j.folder for j in jobs]
+    if len(set(folders)) != len(folders):
+        twice = sorted({f for f in folders if folders.count(f) > 1})[0]
+        raise BatchError(f"{dataset}: two recordings would share the output folder {twice!r}; rename one")
+    return jobs
+
+
+# --- one recording ----------------------------------------------------------------------------
+
+def _toolkit_version() -> str:
+    try:
+        return version("spiralkit")
+    except PackageNotFoundError:
+        return "0"
+
+
+def job_key(job: Job, database_sha256: str) -> str:
+    """What a result depends on: the recording's bytes, its options, the database, the toolkit."""
+    text = json.dumps({"file": file_sha256(job.source), "options": job.options, "database": database_sha256,
+                       "toolkit": _toolkit_version(), "schema": RESULT_SCHEMA}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+_WORKER: dict = {}
+
+
+def _state(database: str):
+    """The database and selector, loaded once per worker process."""
+    if _WORKER.get("path") != database:
+        db, path = resolve_database(Path(database))
+        _WORKER.update(path=database, db=db, db_path=path, sha=file_sha256(path), selectors={})
+    return _WORKER
+
+
+def _ingest_options(options: dict, db) -> IngestOptions:
+    names = {"max_gap": "max_gap_s", "cutoff": "cutoff_hz", "align_window": "align_window_s"}
+    known = set(IngestOptions.__dataclass_fields__)
+    values = {names.get(k, k): v for k, v in options.items() if names.get(k, k) in known}
+    return IngestOptions(**values, n_samples=db.n_samples, duration_s=db.duration_s)
+
+
+def _selector(state, options: dict) -> SparseSelector:
+    params = (options.get("lambda", 0.001), options.get("k", 4), options.get("topk", "magnitude"),
+              options.get("method", "clarabel"))
+    if params not in state["selectors"]:
+        state["selectors"][params] = SparseSelector(*params)
+    return state["selectors"][params]
+
+
+QUALITY_COLUMNS = ("frames", "rate_hz", "markers", "missing_fraction", "gaps_filled", "longest_gap_filled_s",
+                   "duration_s", "recording_duration_s", "peak_speed_m_s", "extent_m")
+
+
+def _ok_row(sel, demo, timings: dict) -> dict:
+    q = demo.quality
+    row = {key: q.get(key) for key in QUALITY_COLUMNS}
+    alignment = q.get("alignment", {})
+    row |= {"segment_start_s": q["segment_s"][0], "segment_stop_s": q["segment_s"][1],
+            "alignment_shift_start_s": alignment.get("shift_start_s"),
+            "alignment_shift_stop_s": alignment.get("shift_stop_s"),
+            "nnz": sel.nnz, "selected": [int(i) for i in sel.selected], "weights": [float(w) for w in sel.weights],
+            "relative_error": sel.relative_error, "relative_error_topk": sel.relative_error_topk,
+            "objective": sel.objective, "kkt_violation": sel.kkt_violation, "solve_ms": sel.solve_ms}
+    return row | timings
+
+
+def process(job: Job, database: str, out: str) -> dict:
+    """Ingest and select one recording; write its artifacts and result. Never raises for bad input."""
+    start = time.perf_counter()
+    state = _state(database)
+    folder = Path(out) / job.folder
+    row = {"path": job.path, "participant": job.participant, "trial": job.trial, "source": job.source,
+           "folder": job.folder, "options": json.dumps(job.options, sort_keys=True)}
+    try:
+        key = job_key(job, state["sha"])
+        timings = {}
+        t0 = time.perf_counter()
+        options = _ingest_options(job.options, state["db"])
+        recording = read_recording(job.source, units=options.units)
+        t1 = time.perf_counter()
+        demo = ingest_recording(recording, options, state["db"].trajectories)
+        t2 = time.perf_counter()
+        sel = _selector(state, job.options).fit(state["db"].matrix, demo.trajectory.ravel()).selection_
+        t3 = time.perf_counter()
+        write_demonstration(folder / "demonstration.mcap", demo)
+        record = selection_record(sel, demo, state["db"], state["db_path"], folder / "demonstration.mcap")
+        write_json(folder / "selection.json", record)
+        t4 = time.perf_counter()
+        timings = {"read_s": t1 - t0, "clean_s": t2 - t1, "select_s": t3 - t2, "write_s": t4 - t3}
+        row |= {"status": "ok", "error": None, "key": key} | _ok_row(sel, demo, timings)
+    except INPUT_ERRORS as exc:
+        row |= {"status": "error", "error": str(exc), "key": None}
+    except Exception as exc:  # a bug: recorded, and the batch goes on
+        last = traceback.extract_tb(exc.__traceback__)[-1]
+        row |= {"status": "error", "key": None,
+                "error": f"internal error {type(exc).__name__}: {exc} ({Path(last.filename).name}:{last.lineno})"}
+    row["total_s"] = time.perf_counter() - start
+    write_json(folder / "result.json", {"schema_version": RESULT_SCHEMA, "row": row})
+    return row
+
+
+def _reusable(job: Job, out: Path, database_sha256: str) -> dict | None:
+    result = out / job.folder / "result.json"
+    try:
+        row = json.loads(result.read_text())["row"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if row.get("status") != "ok" or not (out / job.folder / "selection.json").is_file():
+        return None
+    try:
+        return row if row.get("key") == job_key(job, database_sha256) else None
+    except OSError:
+        return None
+
+
+# --- the batch --------------------------------------------------------------------------------
+
+@dataclass
+class BatchReport:
+    rows: list[dict]
+    reused: int
+    wall_s: float
+    workers: int
+    scheduler: str | None
+
+    def summary(self) -> dict:
+        ok = [r for r in self.rows if r["status"] == "ok"]
+        done = len(self.rows) - self.reused
+        slowest = sorted((r for r in self.rows if r.get("total_s")), key=lambda r: -r["total_s"])[:5]
+        return {
+            "recordings": len(self.rows), "ok": len(ok), "errors": len(self.rows) - len(ok), "reused": self.reused,
+            "processed": done, "wall_s": self.wall_s,
+            "throughput_per_s": done / self.wall_s if self.wall_s > 0 and done else 0.0,
+            "workers": self.workers, "scheduler": self.scheduler,
+            "slowest": [{"path": r["path"], "total_s": r["total_s"]} for r in slowest],
+            "error_messages": [{"path": r["path"], "error": r["error"]} for r in self.rows if r["status"] != "ok"][:20],
+        }
+
+
+def _run_local(jobs: list[Job], database: str, out: str, workers: int, on_row) -> Iterable[dict]:
+    if workers <= 1:
+        for job in jobs:
+            yield on_row(process(job, database, out))
+        return
+    # fork: workers inherit the imported toolkit instead of importing it again (a second each).
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork")) as pool:
+        futures = [pool.submit(process, job, database, out) for job in jobs]
+        for future in as_completed(futures):
+            yield on_row(future.result())
+
+
+def _run_dask(jobs: list[Job], database: str, out: str, scheduler: str, on_row) -> Iterable[dict]:
+    try:
+        from distributed import Client
+        from distributed import as_completed as dask_completed
+    except ImportError:
+        raise BatchError("--scheduler needs Dask distributed: pip install 'spiralkit[cluster]'") from None
+    try:
+        client = Client(scheduler, timeout=10)
+    except (OSError, TimeoutError) as exc:
+        raise BatchError(f"cannot reach the Dask scheduler at {scheduler} ({exc})") from None
+    with client:
+        futures = client.map(process, jobs, database=database, out=out, pure=False)
+        for future in dask_completed(futures):
+            yield on_row(future.result())
+
+
+def run_batch(dataset: Path, out: Path, *, database: Path | None = None, workers: int = 1,
+              scheduler: str | None = None, config: Path | None = None,
+              on_row: Callable[[dict], None] = lambda row: None) -> BatchReport:
+    """Process a dataset; returns every row (reused ones included) in the dataset's order."""
+    out = Path(out)
+    jobs = discover(Path(dataset), config, out)
+    # A batch killed mid-write leaves a hidden temporary file beside an artifact; never a real one.
+    for stale in out.rglob(".*.tmp") if out.is_dir() else ():
+        stale.unlink(missing_ok=True)
+    _, db_path = resolve_database(database)  # builds the default database once, before any worker
+    db_path = db_path.resolve()
+    db_sha = file_sha256(db_path)
+    start = time.perf_counter()
+    rows: dict[str, dict] = {}
+    todo = []
+    for job in jobs:
+        row = _reusable(job, out, db_sha)
+        if row is None:
+            todo.append(job)
+        else:
+            rows[job.folder] = row
+            on_row(row)
+    reused = len(rows)
+
+    def collect(row: dict) -> dict:
+        rows[row["folder"]] = row
+        on_row(row)
+        return row
+
+    runner = (_run_dask(todo, str(db_path), str(out), scheduler, collect) if scheduler
+              else _run_local(todo, str(db_path), str(out), workers, collect))
+    for _ in runner:
+        pass
+    report = BatchReport(rows=[rows[j.folder] for j in jobs], reused=reused, wall_s=time.perf_counter() - start,
+                         workers=workers, scheduler=scheduler)
+    write_tables(out, report.rows)
+    return report
+
+
+# --- tables -----------------------------------------------------------------------------------
+
+def write_tables(out: Path, rows: list[dict]) -> None:
+    """results.parquet and results.csv (lists as JSON text in the CSV), each atomically."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    columns = list(dict.fromkeys(k for row in rows for k in row))
+    table = pa.Table.from_pylist([{k: row.get(k) for k in columns} for row in rows])
+    write_atomic(out / "results.parquet", lambda handle: pq.write_table(table, handle))
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=columns, lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: json.dumps(v) if isinstance(v, list) else ("" if v is None else v)
+                         for k, v in ((k, row.get(k)) for k in columns)})
+    write_atomic(out / "results.csv", lambda handle: handle.write(text.getvalue().encode()))
+
+
+def read_results(out: Path) -> list[dict]:
+    """The rows of a batch's results.parquet."""
+    import pyarrow.parquet as pq
+
+    path = Path(out) / "results.parquet"
+    if not path.is_file():
+        raise BatchError(f"{out}: no results.parquet; run 'pipeline batch DATASET --out {out}' first")
+    try:
+        return pq.read_table(path).to_pylist()
+    except Exception as exc:  # pyarrow raises several unrelated types for a bad file
+        raise BatchError(f"{path}: not a readable results table ({exc})") from None
+

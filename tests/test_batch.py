@@ -1,0 +1,136 @@
+"""pipeline batch: datasets, manifests, resuming, workers and a real Dask cluster on loopback."""
+
+import json
+import shutil
+import signal
+import subprocess
+import time
+
+import pyarrow.parquet as pq
+import pytest
+
+from pipeline._batch import BatchError, discover, run_batch
+from tests.conftest import SAMPLES
+from tests.test_cli import PIPELINE, run
+
+CONFIG = 'axes = "-z,-x,y"\nscale = 0.333\n'
+
+
+def _dataset(root, copies=1):
+    """Two participants with the three samples, and one file that is not a recording."""
+    for n in range(copies):
+        for participant, names in (("p01", ("spiral_a", "spiral_b")), ("p02", ("spiral_c",))):
+            (root / participant).mkdir(parents=True, exist_ok=True)
+            for name in names:
+                shutil.copy(SAMPLES / f"{name}.csv", root / participant / f"{name}_{n}.csv")
+    (root / "p02" / "notes.csv").write_text("time,A X\n1,2\n")
+    (root / "pipeline.toml").write_text(CONFIG)
+    return root
+
+
+def _table(out):
+    return {r["path"]: r for r in pq.read_table(out / "results.parquet").to_pylist()}
+
+
+def test_folder_dataset_gives_a_row_per_recording(tmp_path, database_path):
+    data = _dataset(tmp_path / "data")
+    result = run("batch", data, "--out", tmp_path / "out", "--json")
+    assert result.returncode == 0, result.stderr
+    summary = json.loads(result.stdout)
+    assert (summary["recordings"], summary["ok"], summary["errors"]) == (4, 3, 1)
+    rows = _table(tmp_path / "out")
+    a = rows["p01/spiral_a_0.csv"]
+    assert (a["participant"], a["trial"], a["status"]) == ("p01", "spiral_a_0", "ok")
+    assert 4 <= a["nnz"] < 10 and len(a["selected"]) == 4 and len(a["weights"]) == 4
+    for key in ("relative_error", "relative_error_topk", "frames", "missing_fraction", "read_s", "select_s"):
+        assert a[key] is not None
+    bad = rows["p02/notes.csv"]
+    assert bad["status"] == "error" and "notes.csv:1" in bad["error"] and bad["nnz"] is None
+    assert (tmp_path / "out" / "p01" / "spiral_a_0" / "selection.json").is_file()
+    assert (tmp_path / "out" / "summary.png").stat().st_size > 10_000
+    header = (tmp_path / "out" / "results.csv").read_text().splitlines()[0].split(",")
+    assert {"path", "participant", "trial", "status", "error", "nnz", "selected", "weights"} <= set(header)
+
+
+def test_manifest_columns_override_the_config(tmp_path, database_path):
+    data = _dataset(tmp_path / "data")
+    manifest = data / "manifest.csv"
+    manifest.write_text("path,participant,trial,lambda\np01/spiral_a_0.csv,alice,1,\np01/spiral_b_0.csv,bob,2,0.05\n")
+    report = run_batch(manifest, tmp_path / "out")
+    by_path = {r["path"]: r for r in report.rows}
+    assert [r["participant"] for r in report.rows] == ["alice", "bob"]
+    assert json.loads(by_path["p01/spiral_b_0.csv"]["options"]) == {"axes": "-z,-x,y", "scale": 0.333, "lambda": 0.05}
+    assert by_path["p01/spiral_b_0.csv"]["nnz"] < by_path["p01/spiral_a_0.csv"]["nnz"]
+    toml = data / "manifest.toml"
+    toml.write_text('[[recording]]\npath = "p02/spiral_c_0.csv"\nparticipant = "carol"\nk = 3\n')
+    (row,) = run_batch(toml, tmp_path / "out2").rows
+    assert row["status"] == "ok" and len(row["selected"]) == 3 and row["participant"] == "carol"
+
+
+def test_rerun_skips_what_is_done_and_redoes_what_changed(tmp_path, database_path):
+    data = _dataset(tmp_path / "data")
+    first = run_batch(data, tmp_path / "out")
+    again = run_batch(data, tmp_path / "out")
+    assert again.reused == 3 and again.summary()["processed"] == 1  # only the bad file is tried again
+    assert [r.get("weights") for r in again.rows] == [r.get("weights") for r in first.rows]
+    text = (data / "p01" / "spiral_a_0.csv").read_text()
+    (data / "p01" / "spiral_a_0.csv").write_text(text.replace("Trial,", "Trial,edited-", 1))
+    assert run_batch(data, tmp_path / "out").reused == 2
+    (data / "pipeline.toml").write_text(CONFIG + "lambda = 0.002\n")
+    assert run_batch(data, tmp_path / "out").reused == 0
+
+
+def test_a_killed_batch_loses_nothing_finished(tmp_path, database_path):
+    data = _dataset(tmp_path / "data", copies=4)
+    out = tmp_path / "out"
+    process = subprocess.Popen([*PIPELINE, "batch", str(data), "--out", str(out)], stderr=subprocess.DEVNULL,
+                               stdout=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    while time.time() < deadline and len(list(out.rglob("result.json"))) < 3:
+        time.sleep(0.02)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    finished = list(out.rglob("result.json"))
+    assert 3 <= len(finished) < 13
+    for result in finished:  # every file that exists under its real name is whole
+        assert json.loads(result.read_text())["row"]["status"] in ("ok", "error")
+    report = run_batch(data, out)
+    assert report.reused >= len([f for f in finished if json.loads(f.read_text())["row"]["status"] == "ok"])
+    assert report.summary()["ok"] == 12 and not list(out.rglob("*.tmp"))
+
+
+def test_two_workers_and_a_dask_cluster_agree_with_one(tmp_path, database_path):
+    distributed = pytest.importorskip("distributed", reason="Dask distributed is in the dev extra")
+    data = _dataset(tmp_path / "data")
+    one = run_batch(data, tmp_path / "one")
+    two = run_batch(data, tmp_path / "two", workers=2)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        dask = run_batch(data, tmp_path / "dask", scheduler=cluster.scheduler_address)
+    key = ("path", "status", "nnz", "selected", "weights", "relative_error")
+    rows = [[tuple(r.get(k) for k in key) for r in report.rows] for report in (one, two, dask)]
+    assert rows[0] == rows[1] == rows[2]
+    assert dask.summary()["ok"] == 3
+
+
+def test_a_batch_that_cannot_run_exits_2(tmp_path, database_path):
+    result = run("batch", tmp_path / "nowhere", "--out", tmp_path / "out")
+    assert result.returncode == 2 and "no such dataset" in result.stderr and "Traceback" not in result.stderr
+    (tmp_path / "empty").mkdir()
+    assert "no recordings found" in run("batch", tmp_path / "empty", "--out", tmp_path / "out").stderr
+    data = _dataset(tmp_path / "data")
+    (data / "pipeline.toml").write_text('axes = "-z,-x,y"\nscael = 0.3\n')
+    with pytest.raises(BatchError, match="unknown option 'scael'"):
+        discover(data)
+    (data / "pipeline.toml").write_text('k = "four"\n')
+    result = run("batch", data, "--out", tmp_path / "out")
+    assert result.returncode == 2 and "option 'k' must be int" in result.stderr
+
+
+def test_refine_from_a_batch(tmp_path, database_path):
+    data = _dataset(tmp_path / "data")
+    run_batch(data, tmp_path / "out")
+    result = run("refine", "--from-batch", tmp_path / "out", "--out", tmp_path / "refined.npz", "--passes", "1",
+                 "--json")
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout)["demonstrations"] == 3
