@@ -306,13 +306,20 @@ class BatchReport:
         }
 
 
+def _one_thread() -> None:
+    """Workers are the parallelism: a BLAS thread pool in each would oversubscribe the cores."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+
+
 def _run_local(jobs: list[Job], database: str, out: str, workers: int, on_row) -> Iterable[dict]:
     if workers <= 1:
         for job in jobs:
             yield on_row(process(job, database, out))
         return
     # fork: workers inherit the imported toolkit instead of importing it again (a second each).
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork")) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork"), initializer=_one_thread) as pool:
         futures = [pool.submit(process, job, database, out) for job in jobs]
         for future in as_completed(futures):
             yield on_row(future.result())
@@ -329,6 +336,7 @@ def _run_dask(jobs: list[Job], database: str, out: str, scheduler: str, on_row) 
     except (OSError, TimeoutError) as exc:
         raise BatchError(f"cannot reach the Dask scheduler at {scheduler} ({exc})") from None
     with client:
+        client.run(_one_thread)
         futures = client.map(process, jobs, database=database, out=out, pure=False)
         for future in dask_completed(futures):
             yield on_row(future.result())
