@@ -41,6 +41,7 @@ CONFIG_NAME = "pipeline.toml"
 OPTION_TYPES: dict[str, type] = {
     "marker": str, "units": str, "axes": str, "scale": float, "max_gap": float, "cutoff": float,
     "align": str, "align_window": float, "lambda": float, "k": int, "topk": str, "method": str,
+    "sticks": str,  # a stick script: play each selection on the robot, for export (playback.rrd, joints.mcap)
 }
 INPUT_ERRORS = (IngestError, DatabaseError, PlaybackError)
 
@@ -125,11 +126,22 @@ def _from_manifest(path: Path, defaults: dict) -> list[Job]:
         if "path" not in row:
             raise BatchError(f"{where}: no path")
         options = dict(defaults)
-        options.update(_typed(k, v, where) for k, v in row.items() if k not in ("path", "participant", "trial"))
+        options.update(_resolve_sticks(dict(_typed(k, v, where) for k, v in row.items()
+                                            if k not in ("path", "participant", "trial")), path.parent))
         source = (path.parent / str(row["path"])).resolve()
         jobs.append(Job(source=str(source), path=str(row["path"]), participant=_text(row.get("participant")),
                         trial=_text(row.get("trial")), options=options))
     return jobs
+
+
+def _resolve_sticks(options: dict, base: Path) -> dict:
+    """A stick script named relative to the file that names it, checked now rather than per recording."""
+    if "sticks" in options:
+        sticks = (base / options["sticks"]).resolve()
+        if not sticks.is_file():
+            raise BatchError(f"{base}: sticks file {options['sticks']!r} not found (looked for {sticks})")
+        options["sticks"] = str(sticks)
+    return options
 
 
 def _text(value) -> str | None:
@@ -158,7 +170,7 @@ def discover(dataset: Path, config: Path | None = None, out: Path | None = None)
     home = dataset if dataset.is_dir() else dataset.parent
     if config is None and (home / CONFIG_NAME).is_file():
         config = home / CONFIG_NAME
-    defaults = read_config(config) if config is not None else {}
+    defaults = _resolve_sticks(read_config(config), Path(config).parent) if config is not None else {}
     if dataset.is_dir():
         jobs = _from_folder(dataset, defaults, out.resolve() if out is not None else None)
     elif dataset.suffix.lower() in (".csv", ".toml"):
@@ -185,7 +197,9 @@ def _toolkit_version() -> str:
 
 def job_key(job: Job, database_sha256: str) -> str:
     """What a result depends on: the recording's bytes, its options, the database, the toolkit."""
+    sticks = job.options.get("sticks")
     text = json.dumps({"file": file_sha256(job.source), "options": job.options, "database": database_sha256,
+                       "sticks": file_sha256(sticks) if sticks else None,
                        "toolkit": _toolkit_version(), "schema": RESULT_SCHEMA}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -257,6 +271,8 @@ def process(job: Job, database: str, out: str) -> dict:
         t4 = time.perf_counter()
         timings = {"read_s": t1 - t0, "clean_s": t2 - t1, "select_s": t3 - t2, "write_s": t4 - t3}
         row |= {"status": "ok", "error": None, "key": key} | _ok_row(sel, demo, timings)
+        if job.options.get("sticks"):
+            row |= _play(folder, job.options["sticks"], state["db_path"])
     except INPUT_ERRORS as exc:
         row |= {"status": "error", "error": str(exc), "key": None}
     except Exception as exc:  # a bug: recorded, and the batch goes on
@@ -266,6 +282,17 @@ def process(job: Job, database: str, out: str) -> dict:
     row["total_s"] = time.perf_counter() - start
     write_json(folder / "result.json", {"schema_version": RESULT_SCHEMA, "row": row})
     return row
+
+
+def _play(folder: Path, sticks: str, database: Path) -> dict:
+    from pipeline._play import play_selection
+
+    start = time.perf_counter()
+    report = play_selection(folder / "selection.json", Path(sticks), rrd=folder / "playback.rrd",
+                            mcap=folder / "joints.mcap", database=database)
+    return {"hand_error_p95_m": report["hand_error_p95_m"],
+            "max_joint_limit_violation_rad": report["max_joint_limit_violation_rad"],
+            "play_s": time.perf_counter() - start}
 
 
 def _reusable(job: Job, out: Path, database_sha256: str) -> dict | None:

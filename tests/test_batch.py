@@ -61,10 +61,15 @@ def test_manifest_columns_override_the_config(tmp_path, database_path):
     assert [r["participant"] for r in report.rows] == ["alice", "bob"]
     assert json.loads(by_path["p01/spiral_b_0.csv"]["options"]) == {"axes": "-z,-x,y", "scale": 0.333, "lambda": 0.05}
     assert by_path["p01/spiral_b_0.csv"]["nnz"] < by_path["p01/spiral_a_0.csv"]["nnz"]
+    shutil.copy(SAMPLES / "sticks.csv", data / "sticks.csv")
     toml = data / "manifest.toml"
-    toml.write_text('[[recording]]\npath = "p02/spiral_c_0.csv"\nparticipant = "carol"\nk = 3\n')
+    toml.write_text('[[recording]]\npath = "p02/spiral_c_0.csv"\nparticipant = "carol"\nk = 3\nsticks = "sticks.csv"\n')
     (row,) = run_batch(toml, tmp_path / "out2").rows
     assert row["status"] == "ok" and len(row["selected"]) == 3 and row["participant"] == "carol"
+    # With a stick script, each selection is also played on the robot, for export.
+    assert row["max_joint_limit_violation_rad"] == 0.0 and row["hand_error_p95_m"] < 2e-3
+    assert (tmp_path / "out2" / "p02" / "spiral_c_0" / "joints.mcap").is_file()
+    assert (tmp_path / "out2" / "p02" / "spiral_c_0" / "playback.rrd").is_file()
 
 
 def test_rerun_skips_what_is_done_and_redoes_what_changed(tmp_path, database_path):
