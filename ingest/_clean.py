@@ -134,33 +134,46 @@ class Segment:
     peak_speed: float  # units per second
 
 
-def find_movement(
+def find_movements(
     time_s: np.ndarray, path: np.ndarray, *, threshold: float = 0.05, rest: float = 0.005,
-    min_duration_s: float = 0.3,
-) -> Segment | None:
-    """Onset and offset of the movement, from the hand's speed relative to its peak.
+    min_duration_s: float = 0.3, min_pause_s: float | None = None,
+) -> list[Segment]:
+    """The movements of a recording, from the hand's speed relative to its peak.
 
-    The movement is everything between the first and the last stretch of at
-    least 50 ms above ``threshold`` times the peak speed (so a slow-down at
-    the turn of a spiral does not split it), widened on both sides for as
-    long as the speed keeps falling and is above ``rest`` times the peak: a
-    movement that starts from rest is kept whole, as the stored movements
-    are, while the jitter of a hand at rest (noise, drift, filled gaps) never
-    widens it further. The boundaries are rough by tens of milliseconds; the
-    database alignment (ingest._align) refines them.
+    A movement is a group of stretches of at least 50 ms above ``threshold``
+    times the peak speed; stretches closer than ``min_pause_s`` belong to one
+    movement (so a slow-down at the turn of a spiral does not split it), and
+    with ``min_pause_s=None`` everything from the first stretch to the last is
+    one movement. Each is widened on both sides for as long as the speed
+    keeps falling and is above ``rest`` times the peak: a movement that starts
+    from rest is kept whole, as the stored movements are, while the jitter of
+    a hand at rest (noise, drift, filled gaps) never widens it further. The
+    boundaries are rough by tens of milliseconds; the database alignment
+    (ingest._align) refines them.
     """
     speed = np.linalg.norm(np.gradient(path, time_s, axis=0), axis=1)
     peak = float(np.nanmax(speed)) if np.isfinite(speed).any() else 0.0
     if peak <= 0:
-        return None
+        return []
     runs = [(a, b) for a, b in _runs(speed > threshold * peak) if time_s[b - 1] - time_s[a] >= 0.05]
-    if not runs:
-        return None
-    start = _widen(speed, runs[0][0], -1, rest * peak)
-    stop = _widen(speed, runs[-1][1] - 1, 1, rest * peak)
-    if time_s[stop] - time_s[start] < min_duration_s:
-        return None
-    return Segment(int(start), int(stop), peak)
+    groups: list[list[int]] = []
+    for a, b in runs:
+        if groups and (min_pause_s is None or time_s[a] - time_s[groups[-1][1] - 1] < min_pause_s):
+            groups[-1][1] = b
+        else:
+            groups.append([a, b])
+    out = []
+    for a, b in groups:
+        start, stop = _widen(speed, a, -1, rest * peak), _widen(speed, b - 1, 1, rest * peak)
+        if time_s[stop] - time_s[start] >= min_duration_s:
+            out.append(Segment(int(start), int(stop), float(speed[start : stop + 1].max())))
+    return out
+
+
+def find_movement(time_s: np.ndarray, path: np.ndarray, **options) -> Segment | None:
+    """The whole movement, from the first stretch of motion to the last (see find_movements)."""
+    found = find_movements(time_s, path, **options)
+    return found[0] if found else None
 
 
 def _widen(speed: np.ndarray, i: int, direction: int, rest: float) -> int:
@@ -192,6 +205,91 @@ def parse_axes(spec: str) -> np.ndarray:
     if sorted(np.abs(matrix).argmax(axis=1)) != [0, 1, 2]:
         raise ValueError(f"--axes {spec!r} must name each of x, y and z once")
     return matrix
+
+
+def reject_outliers(time_s: np.ndarray, track: np.ndarray, max_speed: float) -> tuple[np.ndarray, int]:
+    """Mark as missing the samples a hand could not have reached: spikes faster than ``max_speed``.
+
+    A sample is a spike when both the step into it and the step out of it,
+    from and to the neighbouring seen samples, are faster than the limit
+    (a real fast movement is fast on one side of a sample and then goes on;
+    a glitch jumps away and back). Repeated until none is left.
+
+    track : (n_frames, 3), NaN where missing; max_speed in track units per second.
+    Returns the cleaned copy and how many samples were removed.
+    """
+    out = track.copy()
+    removed = 0
+    if max_speed <= 0:
+        return out, 0
+    for _ in range(10):
+        seen = np.flatnonzero(~np.isnan(out[:, 0]))
+        if len(seen) < 3:
+            break
+        step = np.linalg.norm(np.diff(out[seen], axis=0), axis=1) / np.diff(time_s[seen])
+        spike = np.zeros(len(seen), dtype=bool)
+        spike[1:-1] = (step[:-1] > max_speed) & (step[1:] > max_speed)
+        spike[0] = step[0] > max_speed and len(seen) > 2 and step[1] <= max_speed
+        spike[-1] = step[-1] > max_speed and step[-2] <= max_speed
+        if not spike.any():
+            break
+        out[seen[spike]] = np.nan
+        removed += int(spike.sum())
+    return out, removed
+
+
+def _kabsch(template: np.ndarray, points: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation and translation taking template[mask] onto points[mask] (least squares)."""
+    a, b = template[mask], points[mask]
+    ca, cb = a.mean(axis=0), b.mean(axis=0)
+    u, _, vt = np.linalg.svd((a - ca).T @ (b - cb))
+    d = np.sign(np.linalg.det(vt.T @ u.T))
+    rotation = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    return rotation, cb - rotation @ ca
+
+
+def rigid_fill(positions: np.ndarray, tolerance: float) -> tuple[np.ndarray, int]:
+    """Rebuild missing markers of a rigid body from the ones seen in the same frame.
+
+    The body's shape is taken from the first frame where every marker is
+    seen; in a frame where at least three markers are seen and they fit that
+    shape within ``tolerance`` (rms, file units), the missing ones are placed
+    by the best rigid motion of the shape onto the seen ones. Frames with
+    fewer markers, or markers that do not move as one body, are left alone.
+
+    positions : (n_frames, n_markers, 3) -> (filled copy, markers rebuilt)
+    """
+    out = positions.copy()
+    seen = ~np.isnan(positions[..., 0])
+    full = np.flatnonzero(seen.all(axis=1))
+    if positions.shape[1] < 4 or not len(full):
+        return out, 0  # three markers: with one missing, two cannot fix a rotation
+    template = positions[full[0]]
+    rebuilt = 0
+    for f in np.flatnonzero(~seen.all(axis=1) & (seen.sum(axis=1) >= 3)):
+        rotation, shift = _kabsch(template, positions[f], seen[f])
+        fitted = template @ rotation.T + shift
+        rms = np.sqrt(np.mean(np.sum((fitted[seen[f]] - positions[f, seen[f]]) ** 2, axis=1)))
+        if rms <= tolerance:
+            out[f, ~seen[f]] = fitted[~seen[f]]
+            rebuilt += int((~seen[f]).sum())
+    return out, rebuilt
+
+
+def noise_estimate(raw: np.ndarray, smooth: np.ndarray) -> float:
+    """RMS of what the low-pass filter removed, per coordinate (the measurement noise, roughly)."""
+    residual = raw - smooth
+    return float(np.sqrt(np.nanmean(residual**2)))
+
+
+def resample_arclength(path: np.ndarray, n_samples: int) -> np.ndarray:
+    """The path at ``n_samples`` points spread evenly along its length (timing discarded)."""
+    distance = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    if distance[-1] <= 0:
+        return np.repeat(path[:1], n_samples, axis=0)
+    keep = np.concatenate([[True], np.diff(distance) > 0])
+    grid = np.linspace(0.0, distance[-1], n_samples)
+    return np.stack([np.interp(grid, distance[keep], path[keep, k]) for k in range(path.shape[1])], axis=1)
 
 
 def resample(time_s: np.ndarray, path: np.ndarray, n_samples: int) -> np.ndarray:

@@ -125,24 +125,106 @@ def _rate(path: Path, meta: dict[str, str], time_s: np.ndarray) -> float:
     return float(1.0 / np.median(np.diff(time_s)))
 
 
-def read_wide_csv(path: str | Path, *, units: str | None = None) -> Recording:
-    """Read a wide Visualeyez-style CSV into a Recording (NaN where a marker was not seen)."""
-    path = Path(path)
+HEAD_BYTES = 1 << 20  # the preamble and header must lie within the first MiB
+NULLS = ["", "nan", "NaN", "NAN", "na", "NA", "n/a", "N/A", "-nan"]
+
+
+def read_head(path: Path, size: int = HEAD_BYTES) -> bytes:
+    """The first ``size`` bytes of a file, or one clear error for a missing, unreadable or empty one."""
     try:
-        data = path.read_bytes()
+        with open(path, "rb") as handle:
+            head = handle.read(size)
     except FileNotFoundError:
         raise IngestError(path, "no such file") from None
+    except IsADirectoryError:
+        raise IngestError(path, "this is a folder, not a recording",
+                          hint="for a whole folder use 'pipeline batch'") from None
     except OSError as exc:
         raise IngestError(path, f"cannot read the file ({exc.strerror})") from None
-    if not data.strip():
+    if not head.strip():
         raise IngestError(path, "the file is empty", hint="export the recording again")
-    lines = _decode(path, data).splitlines()
+    return head
+
+
+def _head_lines(path: Path, head: bytes) -> list[bytes]:
+    """The head's lines as bytes (a final partial line dropped when the file goes on)."""
+    lines = head.split(b"\n")
+    if len(head) == HEAD_BYTES and len(lines) > 1:
+        lines = lines[:-1]
+    _decode(path, b"\n".join(lines))  # binary junk and bad encodings fail here, with a line
+    return lines
+
+
+def read_wide_csv(path: str | Path, *, units: str | None = None) -> Recording:
+    """Read a wide Visualeyez-style CSV into a Recording (NaN where a marker was not seen).
+
+    Well-formed files are parsed by pyarrow's CSV reader (multi-threaded, in
+    bounded memory); anything it refuses, or that fails a check, is parsed
+    again line by line to say exactly which line is wrong.
+    """
+    path = Path(path)
+    head = read_head(path)
+    raw_lines = _head_lines(path, head)
+    lines = [line.decode("utf-8-sig" if i == 0 else "utf-8").rstrip("\r") for i, line in enumerate(raw_lines)]
     header_line, delimiter, (time_col, time_scale, triples, column_units) = _find_header(path, lines)
     _check_triples(path, header_line, triples)
     header = [c.strip().strip('"') for c in lines[header_line - 1].split(delimiter)]
     meta = _preamble(lines[: header_line - 1])
     labels = list(triples)
     columns = [time_col] + [triples[label][axis] for label in labels for axis in "xyz"]
+    body_offset = sum(len(line) + 1 for line in raw_lines[:header_line])
+    parsed = _fast_body(path, body_offset, len(header), delimiter, columns, len(labels))
+    if parsed is None or not _plausible(*parsed):
+        parsed = _slow_body(path, header_line, header, delimiter, columns, len(labels))
+    time_raw, positions = parsed
+    time_s = time_raw * time_scale
+    positions[np.all(positions == 0.0, axis=2)] = np.nan  # Visualeyez writes an unseen LED as 0, 0, 0
+    return Recording(
+        time_s=time_s - time_s[0], positions=positions, labels=tuple(labels),
+        units=_units(path, meta, column_units, units), rate_hz=_rate(path, meta, time_s), source=path,
+        metadata={"format": "vz-wide", "delimiter": delimiter, "preamble": meta, "time_offset_s": float(time_s[0])},
+    )
+
+
+def _fast_body(path: Path, offset: int, n_columns: int, delimiter: str, columns: list[int],
+               n_markers: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """(time, positions) by pyarrow, or None where pyarrow refuses the body (the slow path then says why)."""
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    names = [f"c{i}" for i in range(n_columns)]
+    wanted = [names[c] for c in columns]
+    try:
+        with pa.OSFile(str(path)) as source:
+            source.seek(offset)
+            table = pacsv.read_csv(
+                source, read_options=pacsv.ReadOptions(column_names=names, block_size=1 << 24),
+                parse_options=pacsv.ParseOptions(delimiter=delimiter),
+                convert_options=pacsv.ConvertOptions(include_columns=wanted, null_values=NULLS,
+                                                     column_types=dict.fromkeys(wanted, pa.float64())))
+    except (pa.ArrowInvalid, pa.ArrowTypeError, OSError, ValueError):
+        return None
+    if table.num_rows < MIN_FRAMES:
+        return None
+    time_raw = table.column(wanted[0]).to_numpy(zero_copy_only=False)
+    positions = np.empty((table.num_rows, n_markers, 3))
+    for k, name in enumerate(wanted[1:]):
+        positions[:, k // 3, k % 3] = table.column(name).to_numpy(zero_copy_only=False)
+    return time_raw, positions
+
+
+def _plausible(time_raw: np.ndarray, positions: np.ndarray) -> bool:
+    """The checks the slow path makes per cell, on whole arrays."""
+    step = np.diff(time_raw)
+    finite = positions[np.isfinite(positions)]
+    return (bool(np.all(np.isfinite(time_raw))) and bool(np.all(step > 0)) and not np.isinf(positions).any()
+            and (finite.size == 0 or float(np.abs(finite).max()) <= 1e7))
+
+
+def _slow_body(path: Path, header_line: int, header: list[str], delimiter: str, columns: list[int],
+               n_markers: int) -> tuple[np.ndarray, np.ndarray]:
+    """Parse the body line by line, raising IngestError at the first bad line."""
+    lines = _decode(path, path.read_bytes()).splitlines()
     rows = []
     for number in range(header_line + 1, len(lines) + 1):
         line = lines[number - 1]
@@ -157,15 +239,8 @@ def read_wide_csv(path: str | Path, *, units: str | None = None) -> Recording:
         raise IngestError(path, f"only {len(rows)} frames; at least {MIN_FRAMES} are needed",
                           hint="is this the whole recording?")
     values = np.array([r[1] for r in rows])
-    time_s = values[:, 0] * time_scale
-    _check_time(path, time_s, [r[0] for r in rows])
-    positions = values[:, 1:].reshape(len(rows), len(labels), 3)
-    positions[np.all(positions == 0.0, axis=2)] = np.nan  # Visualeyez writes an unseen LED as 0, 0, 0
-    return Recording(
-        time_s=time_s - time_s[0], positions=positions, labels=tuple(labels),
-        units=_units(path, meta, column_units, units), rate_hz=_rate(path, meta, time_s), source=path,
-        metadata={"format": "vz-wide", "delimiter": delimiter, "preamble": meta, "time_offset_s": float(time_s[0])},
-    )
+    _check_time(path, values[:, 0], [r[0] for r in rows])
+    return values[:, 0], values[:, 1:].reshape(len(rows), n_markers, 3)
 
 
 def _check_time(path: Path, time_s: np.ndarray, line_numbers: list[int]) -> None:

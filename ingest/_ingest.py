@@ -8,17 +8,35 @@ from pathlib import Path
 import numpy as np
 
 from ingest._align import align_to_bases, between
-from ingest._clean import fill_gaps, find_movement, hand_point, lowpass, parse_axes
-from ingest._csv import read_wide_csv
+from ingest._c3d import read_c3d
+from ingest._clean import (
+    Segment,
+    _runs,
+    fill_gaps,
+    find_movements,
+    hand_point,
+    lowpass,
+    noise_estimate,
+    parse_axes,
+    reject_outliers,
+    resample_arclength,
+    rigid_fill,
+)
+from ingest._csv import read_head, read_wide_csv
 from ingest._errors import IngestError
+from ingest._long import looks_long, read_long_csv
+from ingest._mcap_in import read_mcap
 from ingest._types import UNIT_TO_M, Demonstration, Recording
 
 ALIGN_METHODS = ("database", "none")
+LONG_GAPS = ("refuse", "cut")
+ORIGINS = ("start", "centroid")
+TIMINGS = ("time", "arclength")
 
 
 @dataclass(frozen=True)
 class IngestOptions:
-    """How to turn a recording into a demonstration.
+    """How to turn a recording into a demonstration (every choice is recorded in the output).
 
     Attributes
     ----------
@@ -27,46 +45,110 @@ class IngestOptions:
         several labels separated by commas (their centroid).
     units : str or None
         Override the file's units ("mm", "cm", "m").
+    format : str
+        "auto" (from the file's first bytes), "vz-wide", "vz-long", "c3d", "mcap".
+    topic : str or None
+        MCAP topic(s) holding the markers, comma-separated.
     axes : str
         For each robot axis, the signed lab axis that becomes it, e.g. "-z,-x,y".
-    scale : float
+    scale : float or "auto"
         Multiplies the demonstration after conversion to metres: a person's
-        spiral is larger than a small humanoid's.
+        spiral is larger than a small humanoid's. "auto" makes its extent the
+        median extent of the database's spirals.
     max_gap_s : float
         Longest occlusion filled by interpolation, seconds.
+    long_gaps : str
+        Where the hand stays unseen for longer: "refuse" the recording, or
+        "cut" it to its longest stretch without such a gap.
+    rigid : bool
+        Rebuild a missing marker from the others seen in the same frame, when
+        at least three are seen and they move as one rigid body.
+    max_speed_m_s : float
+        Samples that imply a faster jump (and back) are outliers; 0 disables.
     cutoff_hz : float
         Low-pass cut-off; 0 disables the filter.
-    n_samples, duration_s :
-        The database's sample count and duration, to which the movement is resampled.
+    start_s, end_s : float or None
+        The movement's start and end in the recording's time, overriding the
+        detection (and the alignment).
     align : str
         "database": refine the detected start and stop to where the stored
         movements explain the demonstration best (when bases are given);
         "none": keep the speed-threshold boundaries.
     align_window_s : float
         How far alignment may move either boundary, seconds.
+    origin : str
+        "start": the movement starts at the origin, as the stored ones do;
+        "centroid": its mean is at the origin.
+    timing : str
+        "time": samples evenly spread in time (the database's timing);
+        "arclength": evenly spread along the path, timing discarded.
+    n_samples, duration_s :
+        The database's sample count and duration, to which the movement is resampled.
     """
 
     marker: str = "centroid"
     units: str | None = None
+    format: str = "auto"
+    topic: str | None = None
     axes: str = "x,y,z"
-    scale: float = 1.0
+    scale: float | str = 1.0
     max_gap_s: float = 0.25
+    long_gaps: str = "refuse"
+    rigid: bool = True
+    max_speed_m_s: float = 10.0
     cutoff_hz: float = 8.0
-    n_samples: int = 200
-    duration_s: float = 1.2
+    start_s: float | None = None
+    end_s: float | None = None
     align: str = "database"
     align_window_s: float = 0.2
+    origin: str = "start"
+    timing: str = "time"
+    n_samples: int = 200
+    duration_s: float = 1.2
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
-def read_recording(path: str | Path, *, units: str | None = None) -> Recording:
-    """Read any supported recording file (today: the wide Visualeyez-style CSV)."""
+FORMATS = ("auto", "vz-wide", "vz-long", "c3d", "mcap")
+MCAP_MAGIC = b"\x89MCAP"
+
+
+def detect_format(path: str | Path) -> str:
+    """The format of a recording file, from its first bytes (and its suffix for C3D)."""
     path = Path(path)
-    if path.suffix.lower() in (".c3d", ".mcap"):
-        raise IngestError(path, f"{path.suffix} input is not supported by this version",
-                          hint="export the take as Visualeyez-style CSV")
+    head = read_head(path, 1 << 16)
+    if head.startswith(MCAP_MAGIC) or path.suffix.lower() == ".mcap":
+        return "mcap"
+    if path.suffix.lower() == ".c3d" or (len(head) > 512 and head[1] == 0x50 and b"\x00" in head[:512]):
+        return "c3d"
+    if b"\x00" not in head:
+        try:
+            text = head.decode("utf-8-sig", errors="replace").split("\n")
+        except UnicodeDecodeError:
+            return "vz-wide"
+        if looks_long([line.rstrip("\r") for line in text[:-1] or text]):
+            return "vz-long"
+    return "vz-wide"
+
+
+def read_recording(path: str | Path, *, units: str | None = None, format: str = "auto",
+                   topic: str | None = None) -> Recording:
+    """Read any supported recording file: Visualeyez-style CSV (wide or long), C3D or MCAP."""
+    path = Path(path)
+    if format not in FORMATS:
+        raise IngestError(path, f"--format must be one of {', '.join(FORMATS)}, not {format!r}")
+    if units is not None and units not in UNIT_TO_M:
+        raise IngestError(path, f"--units must be mm, cm or m, not {units!r}")
+    kind = detect_format(path) if format == "auto" else format
+    if topic and kind != "mcap":
+        raise IngestError(path, f"--topic applies to MCAP files; this one reads as {kind}")
+    if kind == "mcap":
+        return read_mcap(path, units=units, topic=topic)
+    if kind == "c3d":
+        return read_c3d(path, units=units)
+    if kind == "vz-long":
+        return read_long_csv(path, units=units)
     return read_wide_csv(path, units=units)
 
 
@@ -76,54 +158,104 @@ def _marker_indices(recording: Recording, marker: str) -> list[int]:
     wanted = [m.strip() for m in marker.split(",") if m.strip()]
     unknown = [m for m in wanted if m not in recording.labels]
     if unknown or not wanted:
+        shown = ", ".join(recording.labels[:12]) + (" ..." if len(recording.labels) > 12 else "")
         raise IngestError(recording.source, f"no marker {', '.join(unknown) or marker!r} in the file",
-                          hint=f"markers here: {', '.join(recording.labels)}; or use --marker centroid")
+                          hint=f"markers here: {shown}; or use --marker centroid (see --list)")
     return [recording.labels.index(m) for m in wanted]
-
-
-def _clean_hand(recording: Recording, indices: list[int], options: IngestOptions) -> tuple[np.ndarray, dict]:
-    """Gap-filled hand point in the lab frame (file units), and what filling did."""
-    t = recording.time_s
-    tracks, reports = [], {}
-    for i in indices:
-        label = recording.labels[i]
-        if np.isnan(recording.positions[:, i, 0]).all():
-            raise IngestError(recording.source, f"marker {label!r} is never seen",
-                              hint="choose another with --marker, or check the LED")
-        track, report = fill_gaps(t, recording.positions[:, i], options.max_gap_s)
-        tracks.append(track)
-        reports[label] = report
-    hand = hand_point(np.stack(tracks, axis=1))
-    seen = np.flatnonzero(~np.isnan(hand[:, 0]))
-    first, last = seen[0], seen[-1]
-    interior_missing = np.isnan(hand[first : last + 1, 0])
-    if interior_missing.any():
-        at = t[first + np.flatnonzero(interior_missing)[0]]
-        longest = max((r.longest_unfilled_s for r in reports.values()), default=0.0)
-        raise IngestError(recording.source, f"the hand is not seen for {longest:.2f} s from t = {at:.2f} s",
-                          hint=f"allow longer gaps with --max-gap (now {options.max_gap_s} s)")
-    return hand[first : last + 1], {"first_frame": int(first), "last_frame": int(last), "gaps": reports}
 
 
 def _check_options(recording: Recording, options: IngestOptions) -> np.ndarray:
     """The axes matrix, after checking the options that need no data."""
+    source = recording.source
     try:
         axes = parse_axes(options.axes)
     except ValueError as exc:
-        raise IngestError(recording.source, str(exc)) from None
-    if not np.isfinite(options.scale) or options.scale <= 0:
-        raise IngestError(recording.source, f"--scale must be a positive number, got {options.scale}")
-    if options.align not in ALIGN_METHODS:
-        raise IngestError(recording.source, f"--align must be one of {', '.join(ALIGN_METHODS)}, not {options.align!r}")
+        raise IngestError(source, str(exc)) from None
+    if options.scale != "auto" and not (isinstance(options.scale, int | float) and np.isfinite(options.scale)
+                                        and options.scale > 0):
+        raise IngestError(source, f"--scale must be a positive number or auto, got {options.scale}")
+    for name, value, allowed in (("align", options.align, ALIGN_METHODS), ("long-gaps", options.long_gaps, LONG_GAPS),
+                                 ("origin", options.origin, ORIGINS), ("timing", options.timing, TIMINGS)):
+        if value not in allowed:
+            raise IngestError(source, f"--{name} must be one of {', '.join(allowed)}, not {value!r}")
     if not 0 <= options.align_window_s <= 2:
-        raise IngestError(recording.source, f"--align-window must be 0-2 s, got {options.align_window_s}")
+        raise IngestError(source, f"--align-window must be 0-2 s, got {options.align_window_s}")
+    if options.max_gap_s < 0 or options.max_speed_m_s < 0 or options.cutoff_hz < 0:
+        raise IngestError(source, "--max-gap, --max-speed and --cutoff must not be negative")
+    if options.start_s is not None and options.end_s is not None and options.end_s <= options.start_s:
+        raise IngestError(source, f"--end ({options.end_s}) must come after --start ({options.start_s})")
     return axes
 
 
-def _boundaries(t: np.ndarray, smooth: np.ndarray, segment, options: IngestOptions,
+def _clean_markers(recording: Recording, indices: list[int], options: IngestOptions) -> tuple[np.ndarray, dict]:
+    """Outliers out, rigid rebuild, short gaps filled: the chosen markers (file units) and a report."""
+    t = recording.time_s
+    unit = UNIT_TO_M[recording.units]
+    markers = recording.positions[:, indices].copy()
+    report: dict[str, dict] = {}
+    for k, i in enumerate(indices):
+        label = recording.labels[i]
+        if np.isnan(markers[:, k, 0]).all():
+            raise IngestError(recording.source, f"marker {label!r} is never seen",
+                              hint="choose another with --marker, or check the LED (see --list)")
+        markers[:, k], removed = reject_outliers(t, markers[:, k], options.max_speed_m_s / unit)
+        report[label] = {"outliers_removed": removed}
+    rebuilt = 0
+    if options.rigid:
+        markers, rebuilt = rigid_fill(markers, tolerance=0.005 / unit)  # 5 mm: beyond that it is not rigid
+    gaps = {}
+    for k, i in enumerate(indices):
+        markers[:, k], gaps[recording.labels[i]] = fill_gaps(t, markers[:, k], options.max_gap_s)
+    for label, gap in gaps.items():
+        report[label] |= {"gaps_filled": gap.filled, "longest_gap_filled_s": gap.longest_filled_s,
+                          "gaps_unfilled": gap.unfilled, "longest_gap_unfilled_s": gap.longest_unfilled_s}
+    return markers, {"markers": report, "rebuilt_rigid": rebuilt, "gaps": gaps}
+
+
+def _seen_range(recording: Recording, hand: np.ndarray, options: IngestOptions, gaps: dict) -> tuple[int, int, list]:
+    """First and last frame to keep: where the hand is seen, cut or refused at long gaps."""
+    t = recording.time_s
+    seen = ~np.isnan(hand[:, 0])
+    if not seen.any():
+        raise IngestError(recording.source, "the hand is never seen", hint="check --marker (see --list)")
+    first, last = np.flatnonzero(seen)[[0, -1]]
+    holes = [(a, b) for a, b in _runs(~seen) if a > first and b <= last]
+    if not holes:
+        return int(first), int(last), []
+    if options.long_gaps == "refuse":
+        longest = max((g.longest_unfilled_s for g in gaps.values()), default=0.0)
+        raise IngestError(recording.source, f"the hand is not seen for {longest:.2f} s from t = {t[holes[0][0]]:.2f} s",
+                          hint=f"allow longer gaps with --max-gap (now {options.max_gap_s} s), "
+                               "or keep the longest clean stretch with --long-gaps cut")
+    edges = [first, *[x for a, b in holes for x in (a - 1, b)], last]
+    stretches = [(edges[i], edges[i + 1]) for i in range(0, len(edges), 2)]
+    keep = max(stretches, key=lambda s: t[s[1]] - t[s[0]])
+    cut = [[float(t[a]), float(t[b - 1])] for a, b in holes]
+    return int(keep[0]), int(keep[1]), cut
+
+
+def _segments(t: np.ndarray, smooth: np.ndarray, options: IngestOptions, split: bool, source) -> list[Segment]:
+    if options.start_s is not None or options.end_s is not None:
+        a = np.searchsorted(t, options.start_s if options.start_s is not None else t[0])
+        b = np.searchsorted(t, options.end_s if options.end_s is not None else t[-1], side="right") - 1
+        if b - a < 10:
+            raise IngestError(source, f"--start/--end keep {max(b - a + 1, 0)} frames of {t[0]:.2f}-{t[-1]:.2f} s",
+                              hint="give times inside the recording, at least 10 frames apart")
+        speed = np.linalg.norm(np.gradient(smooth[a : b + 1], t[a : b + 1], axis=0), axis=1)
+        return [Segment(int(a), int(b), float(speed.max()))]
+    found = find_movements(t, smooth, min_pause_s=0.5 if split else None)
+    if not found:
+        raise IngestError(source, "no movement found: the hand stays still or moves for under 0.3 s",
+                          hint="check --marker, or give the movement's time with --start/--end")
+    return found
+
+
+def _boundaries(t: np.ndarray, smooth: np.ndarray, segment: Segment, options: IngestOptions,
                 bases: np.ndarray | None) -> tuple[float, float, dict]:
     """Start and stop of the movement, seconds, and how they were found."""
     start, stop = float(t[segment.start]), float(t[segment.stop])
+    if options.start_s is not None or options.end_s is not None:
+        return start, stop, {"method": "given"}
     if bases is None or options.align == "none":
         return start, stop, {"method": "speed"}
     found = align_to_bases(t, smooth, start, stop, bases, window_s=options.align_window_s)
@@ -133,58 +265,136 @@ def _boundaries(t: np.ndarray, smooth: np.ndarray, segment, options: IngestOptio
     }
 
 
+def _scale(path: np.ndarray, options: IngestOptions, bases: np.ndarray | None, source) -> float:
+    """The scale to apply: the given one, or the database's median extent over the demonstration's."""
+    if options.scale != "auto":
+        return float(options.scale)
+    if bases is None:
+        raise IngestError(source, "--scale auto needs the database's spirals", hint="give a number, or a --database")
+    extent = float(np.ptp(path, axis=0).max())
+    if extent <= 0:
+        raise IngestError(source, "the movement has no extent to scale", hint="give --scale a number")
+    return float(np.median(np.ptp(bases, axis=1).max(axis=1))) / extent
+
+
+def _resampled(t, smooth, start, stop, options: IngestOptions) -> np.ndarray:
+    if options.timing == "arclength":
+        inside = (t >= start) & (t <= stop)
+        path = resample_arclength(smooth[inside], options.n_samples)
+        return path - path[0]
+    return between(t, smooth, np.array([start]), np.array([stop]), options.n_samples)[0]
+
+
+def _warnings(quality: dict, noise_m: float, options: IngestOptions) -> list[str]:
+    out = []
+    if quality["duration_s"] < 0.5:
+        out.append(f"the movement is short ({quality['duration_s']:.2f} s): is it the whole demonstration?")
+    if quality["peak_speed_m_s"] / max(quality["scale"], 1e-12) > 3.0:
+        out.append(f"the hand peaks at {quality['peak_speed_m_s'] / quality['scale']:.1f} m/s, fast for a "
+                   "drawn spiral: check --units")
+    if options.cutoff_hz > 0 and noise_m > 0.02 * quality["extent_m"] / max(quality["scale"], 1e-12):
+        out.append(f"noise ({noise_m * 1e3:.1f} mm rms) is over 2 % of the movement's extent: "
+                   "lower --cutoff, or check the markers")
+    if options.cutoff_hz > 0 and options.cutoff_hz >= quality["rate_hz"] / 2:
+        out.append(f"--cutoff {options.cutoff_hz} Hz is at or above the Nyquist rate; the filter is off")
+    if quality.get("cut_s"):
+        out.append(f"cut at {len(quality['cut_s'])} long gap(s): kept {quality['kept_s'][0]:.2f}-"
+                   f"{quality['kept_s'][1]:.2f} s")
+    return out
+
+
+def _demonstrations(recording: Recording, options: IngestOptions, bases: np.ndarray | None,
+                    split: bool) -> list[Demonstration]:
+    axes = _check_options(recording, options)
+    indices = _marker_indices(recording, options.marker)
+    markers, report = _clean_markers(recording, indices, options)
+    hand = hand_point(markers)
+    first, last, cut = _seen_range(recording, hand, options, report["gaps"])
+    t = recording.time_s[first : last + 1]
+    robot = (hand[first : last + 1] * UNIT_TO_M[recording.units]) @ axes.T
+    smooth = lowpass(robot, recording.rate_hz, options.cutoff_hz)
+    noise_m = noise_estimate(robot, smooth)
+    common = _common_quality(recording, indices, report, noise_m, cut, t)
+    provenance = {"source": str(recording.source), "format": recording.metadata.get("format", "unknown"),
+                  "units": recording.units, "options": options.to_dict(),
+                  "reader_warnings": recording.metadata.get("reader_warnings", [])}
+    out = []
+    for n, segment in enumerate(_segments(t, smooth, options, split, recording.source)):
+        start, stop, alignment = _boundaries(t, smooth, segment, options, bases)
+        path = _resampled(t, smooth, start, stop, options)
+        scale = _scale(path, options, bases, recording.source)
+        path = path * scale
+        if options.origin == "centroid":
+            path = path - path.mean(axis=0)
+        quality = common | {
+            "movement": n + 1, "duration_s": stop - start, "segment_s": [start, stop], "alignment": alignment,
+            "scale": scale, "peak_speed_m_s": segment.peak_speed * scale,
+            "extent_m": float(np.ptp(path, axis=0).max()),
+        }
+        quality["warnings"] = _warnings(quality, noise_m, options) + common["reader_warnings"]
+        out.append(Demonstration(time_s=np.linspace(0.0, options.duration_s, options.n_samples), trajectory=path,
+                                 quality=quality, provenance=provenance, recording=recording))
+    return out
+
+
+def _common_quality(recording: Recording, indices: list[int], report: dict, noise_m: float, cut: list,
+                    t: np.ndarray) -> dict:
+    missing = recording.missing_fraction()[indices]
+    markers = report["markers"]
+    return {
+        "frames": recording.n_frames,
+        "rate_hz": recording.rate_hz,
+        "units": recording.units,
+        "markers": len(indices),
+        "marker_labels": [recording.labels[i] for i in indices],
+        "missing_fraction": float(missing.mean()),
+        "missing_fraction_per_marker": {recording.labels[i]: float(m) for i, m in zip(indices, missing, strict=True)},
+        "gaps_filled": int(sum(m["gaps_filled"] for m in markers.values())),
+        "longest_gap_filled_s": float(max((m["longest_gap_filled_s"] for m in markers.values()), default=0.0)),
+        "outliers_removed": int(sum(m["outliers_removed"] for m in markers.values())),
+        "markers_rebuilt_rigid": report["rebuilt_rigid"],
+        "per_marker": markers,
+        "noise_m": noise_m,
+        "recording_duration_s": float(recording.time_s[-1] - recording.time_s[0]),
+        "cut_s": cut,
+        "kept_s": [float(t[0]), float(t[-1])],
+        "reader_warnings": list(recording.metadata.get("reader_warnings", []))[:5],
+    }
+
+
 def ingest_recording(recording: Recording, options: IngestOptions, bases: np.ndarray | None = None) -> Demonstration:
     """Clean one recording into a demonstration in the robot's frame.
 
     bases : ndarray of shape (n_bases, n_samples, 3), optional
         The database's trajectories; with ``options.align == "database"`` the
-        movement's start and stop are refined against them.
+        movement's start and stop are refined against them (and ``scale="auto"``
+        needs them).
     """
-    axes = _check_options(recording, options)
-    indices = _marker_indices(recording, options.marker)
-    hand, filled = _clean_hand(recording, indices, options)
-    t = recording.time_s[filled["first_frame"] : filled["last_frame"] + 1]
-    metres = hand * UNIT_TO_M[recording.units]
-    robot = (metres @ axes.T) * options.scale
-    smooth = lowpass(robot, recording.rate_hz, options.cutoff_hz)
-    segment = find_movement(t, smooth)
-    if segment is None:
-        raise IngestError(recording.source, "no movement found: the hand stays still or moves for under 0.3 s",
-                          hint="check --marker, or that the take holds the demonstration")
-    start, stop, alignment = _boundaries(t, smooth, segment, options, bases)
-    path = between(t, smooth, np.array([start]), np.array([stop]), options.n_samples)[0]
-    gaps = filled["gaps"]
-    missing = recording.missing_fraction()[indices]
-    quality = {
-        "frames": recording.n_frames,
-        "rate_hz": recording.rate_hz,
-        "markers": len(indices),
-        "marker_labels": [recording.labels[i] for i in indices],
-        "missing_fraction": float(missing.mean()),
-        "missing_fraction_per_marker": {recording.labels[i]: float(m) for i, m in zip(indices, missing, strict=True)},
-        "gaps_filled": int(sum(r.filled for r in gaps.values())),
-        "longest_gap_filled_s": float(max((r.longest_filled_s for r in gaps.values()), default=0.0)),
-        "duration_s": stop - start,
-        "recording_duration_s": float(recording.time_s[-1] - recording.time_s[0]),
-        "segment_s": [start, stop],
-        "alignment": alignment,
-        "peak_speed_m_s": float(segment.peak_speed),
-        "extent_m": float(np.ptp(path, axis=0).max()),
-    }
-    provenance = {
-        "source": str(recording.source),
-        "format": recording.metadata.get("format", "unknown"),
-        "units": recording.units,
-        "options": options.to_dict(),
-    }
-    return Demonstration(
-        time_s=np.linspace(0.0, options.duration_s, options.n_samples), trajectory=path,
-        quality=quality, provenance=provenance, recording=recording,
-    )
+    return _demonstrations(recording, options, bases, split=False)[0]
+
+
+def split_recording(recording: Recording, options: IngestOptions,
+                    bases: np.ndarray | None = None) -> list[Demonstration]:
+    """One demonstration per movement of a recording (movements apart by at least 0.5 s of rest)."""
+    return _demonstrations(recording, options, bases, split=True)
 
 
 def ingest_file(path: str | Path, options: IngestOptions | None = None,
                 bases: np.ndarray | None = None) -> Demonstration:
     """Read and clean one recording file into a Demonstration (see ingest_recording)."""
     options = options or IngestOptions()
-    return ingest_recording(read_recording(path, units=options.units), options, bases)
+    return ingest_recording(read_recording(path, units=options.units, format=options.format, topic=options.topic),
+                            options, bases)
+
+
+def describe_recording(recording: Recording) -> dict:
+    """What a recording holds, for ``pipeline ingest --list``."""
+    missing = recording.missing_fraction()
+    return {
+        "file": str(recording.source), "format": recording.metadata.get("format", "unknown"),
+        "markers": list(recording.labels), "frames": recording.n_frames, "rate_hz": recording.rate_hz,
+        "units": recording.units, "time_span_s": [0.0, float(recording.time_s[-1])],
+        "missing_fraction_per_marker": {label: float(m) for label, m in zip(recording.labels, missing, strict=True)},
+        "marker_topics": recording.metadata.get("topics"),
+        "reader_warnings": recording.metadata.get("reader_warnings", []),
+    }

@@ -39,8 +39,10 @@ RECORDING_SUFFIXES = {".csv", ".tsv", ".txt", ".c3d", ".mcap"}
 CONFIG_NAME = "pipeline.toml"
 # Option name -> type, as the ingest and select commands spell them (a dash may stand for "_").
 OPTION_TYPES: dict[str, type] = {
-    "marker": str, "units": str, "axes": str, "scale": float, "max_gap": float, "cutoff": float,
-    "align": str, "align_window": float, "lambda": float, "k": int, "topk": str, "method": str,
+    "marker": str, "units": str, "format": str, "topic": str, "axes": str, "scale": float, "max_gap": float,
+    "long_gaps": str, "rigid": bool, "max_speed": float, "cutoff": float, "start": float, "end": float,
+    "align": str, "align_window": float, "origin": str, "timing": str,
+    "lambda": float, "k": int, "topk": str, "method": str,
     "sticks": str,  # a stick script: play each selection on the robot, for export (playback.rrd, joints.mcap)
 }
 INPUT_ERRORS = (IngestError, DatabaseError, PlaybackError)
@@ -78,6 +80,13 @@ def _typed(name: str, value, where: str):
     try:
         if kind is str:
             return key, str(value)
+        if key == "scale" and str(value).strip().lower() == "auto":
+            return key, "auto"
+        if kind is bool:
+            text = str(value).strip().lower()
+            if text not in ("true", "false", "1", "0", "yes", "no"):
+                raise ValueError
+            return key, text in ("true", "1", "yes")
         if isinstance(value, bool) or (kind is int and isinstance(value, float) and not value.is_integer()):
             raise ValueError
         return key, kind(value)
@@ -216,7 +225,8 @@ def _state(database: str):
 
 
 def _ingest_options(options: dict, db) -> IngestOptions:
-    names = {"max_gap": "max_gap_s", "cutoff": "cutoff_hz", "align_window": "align_window_s"}
+    names = {"max_gap": "max_gap_s", "cutoff": "cutoff_hz", "align_window": "align_window_s",
+             "max_speed": "max_speed_m_s", "start": "start_s", "end": "end_s"}
     known = set(IngestOptions.__dataclass_fields__)
     values = {names.get(k, k): v for k, v in options.items() if names.get(k, k) in known}
     return IngestOptions(**values, n_samples=db.n_samples, duration_s=db.duration_s)
@@ -259,7 +269,7 @@ def process(job: Job, database: str, out: str) -> dict:
         timings = {}
         t0 = time.perf_counter()
         options = _ingest_options(job.options, state["db"])
-        recording = read_recording(job.source, units=options.units)
+        recording = read_recording(job.source, units=options.units, format=options.format, topic=options.topic)
         t1 = time.perf_counter()
         demo = ingest_recording(recording, options, state["db"].trajectories)
         t2 = time.perf_counter()

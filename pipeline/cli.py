@@ -160,39 +160,99 @@ def database_plot(
 
 # --- ingest -----------------------------------------------------------------------------------
 
+def _scale_option(value: str) -> float | str:
+    if value.strip().lower() == "auto":
+        return "auto"
+    try:
+        return float(value)
+    except ValueError:
+        raise IngestError(Path("--scale"), f"must be a number or auto, not {value!r}") from None
+
+
+def _list_recording(input: Path, format: str, topic: str | None, units: str | None, as_json: bool) -> None:
+    from ingest import describe_recording, read_recording
+    from ingest._mcap_in import topics
+
+    kind = format
+    if format == "auto":
+        from ingest import detect_format
+
+        kind = detect_format(input)
+    listing = {"file": str(input), "format": kind}
+    if kind == "mcap":
+        listing["topics"] = topics(input)
+    try:
+        listing |= describe_recording(read_recording(input, units=units, format=kind, topic=topic))
+    except IngestError:
+        if kind != "mcap":
+            raise
+        listing["note"] = "choose a marker topic with --topic to see its markers"
+    lines = [f"{input}: {listing['format']}"]
+    lines += [f"  topic {t['topic']} ({t['type']}, {t['messages']} messages)" for t in listing.get("topics") or []]
+    if "frames" in listing:
+        lines.append(f"  {listing['frames']} frames at {listing['rate_hz']:.3f} Hz, {listing['units']}, "
+                     f"{listing['time_span_s'][1]:.2f} s; {len(listing['markers'])} markers (missing fraction):")
+        lines += [f"    {label}: {m:.1%}" for label, m in listing["missing_fraction_per_marker"].items()]
+    _emit(as_json, listing, lines)
+
+
 @app.command("ingest")
 def ingest_command(
-    input: Annotated[Path, typer.Argument(help="Recording: Visualeyez-style CSV.")],
+    input: Annotated[Path, typer.Argument(help="Recording: Visualeyez-style CSV (wide or long), C3D or MCAP.")],
     *,
-    out: Annotated[Path, typer.Option("--out", "-o", help="Demonstration MCAP to write.")],
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Demonstration MCAP to write.")] = None,
+    list_only: Annotated[bool, typer.Option("--list", help="Print what the file holds; convert nothing.")] = False,
     database: DatabaseOption = None,
+    format: Annotated[str, typer.Option(help="auto, vz-wide, vz-long, c3d or mcap.")] = "auto",
+    topic: Annotated[str | None, typer.Option(help="MCAP topic(s) with the markers, comma-separated.")] = None,
     marker: Annotated[str, typer.Option(help="Hand marker label(s), comma-separated, or 'centroid'.")] = "centroid",
     units: Annotated[str | None, typer.Option(help="Override the file's units: mm, cm or m.")] = None,
     axes: Annotated[str, typer.Option(help="Lab axis (signed) for each robot axis, e.g. -z,-x,y.")] = "x,y,z",
-    scale: Annotated[float, typer.Option(help="Scale applied after conversion to metres.")] = 1.0,
+    scale: Annotated[str, typer.Option(help="Scale after conversion to metres, or 'auto'.")] = "1.0",
     max_gap: Annotated[float, typer.Option(help="Longest occlusion to fill, seconds.")] = 0.25,
+    long_gaps: Annotated[str, typer.Option(help="Longer gaps: 'refuse' the file or 'cut' to the longest "
+                                                "clean stretch.")] = "refuse",
+    rigid: Annotated[bool, typer.Option(help="Rebuild a missing LED from the others on the same rigid hand.")] = True,
+    max_speed: Annotated[float, typer.Option(help="Outlier limit, m/s (0: off).")] = 10.0,
     cutoff: Annotated[float, typer.Option(help="Low-pass cut-off, Hz (0: off).")] = 8.0,
+    start: Annotated[float | None, typer.Option(help="Movement start, s (overrides detection).")] = None,
+    end: Annotated[float | None, typer.Option(help="Movement end, s (overrides detection).")] = None,
+    split: Annotated[bool, typer.Option(help="One output per movement: OUT-1.mcap, OUT-2.mcap, ...")] = False,
     align: Annotated[str, typer.Option(help="'database': refine start and stop against the stored "
                                             "movements; 'none': speed thresholds only.")] = "database",
     align_window: Annotated[float, typer.Option(help="How far alignment may move start or stop, s.")] = 0.2,
+    origin: Annotated[str, typer.Option(help="'start' (as stored movements) or 'centroid'.")] = "start",
+    timing: Annotated[str, typer.Option(help="Resample evenly in 'time' or along the 'arclength'.")] = "time",
     as_json: JsonOption = False,
 ) -> None:
     """Clean a recording into a demonstration in the robot's frame, resampled to the database."""
-    from ingest import IngestOptions, ingest_file, write_demonstration
+    from ingest import IngestOptions, ingest_recording, read_recording, split_recording, write_demonstration
     from pipeline._database import resolve_database
 
-    if units is not None and units not in ("mm", "cm", "m"):
-        raise IngestError(input, f"--units must be mm, cm or m, not {units!r}")
+    if list_only:
+        return _list_recording(input, format, topic, units, as_json)
+    if out is None:
+        raise IngestError(input, "--out is missing", hint="name the demonstration MCAP to write, or use --list")
     db, _ = resolve_database(database)
-    options = IngestOptions(marker=marker, units=units, axes=axes, scale=scale, max_gap_s=max_gap,
-                            cutoff_hz=cutoff, n_samples=db.n_samples, duration_s=db.duration_s,
-                            align=align, align_window_s=align_window)
-    demo = ingest_file(input, options, bases=db.trajectories)
-    write_demonstration(out, demo)
-    q = demo.quality
-    _emit(as_json, {**q, "output": str(out)}, [
-        f"wrote {out}: {q['frames']} frames at {q['rate_hz']:.3f} Hz, {q['markers']} markers, "
-        f"{q['missing_fraction']:.1%} missing, {q['gaps_filled']} gaps filled, movement {q['duration_s']:.2f} s",
+    options = IngestOptions(marker=marker, units=units, format=format, topic=topic, axes=axes,
+                            scale=_scale_option(scale), max_gap_s=max_gap, long_gaps=long_gaps, rigid=rigid,
+                            max_speed_m_s=max_speed, cutoff_hz=cutoff, start_s=start, end_s=end, align=align,
+                            align_window_s=align_window, origin=origin, timing=timing, n_samples=db.n_samples,
+                            duration_s=db.duration_s)
+    recording = read_recording(input, units=units, format=format, topic=topic)
+    demos = (split_recording(recording, options, db.trajectories) if split
+             else [ingest_recording(recording, options, db.trajectories)])
+    targets = [out] if not split else [out.with_name(f"{out.stem}-{n + 1}{out.suffix}") for n in range(len(demos))]
+    for target, demo in zip(targets, demos, strict=True):
+        write_demonstration(target, demo)
+    for demo in demos:
+        for warning in demo.quality["warnings"]:
+            _note(f"warning: {warning}")
+    payloads = [{**d.quality, "output": str(t)} for t, d in zip(targets, demos, strict=True)]
+    _emit(as_json, payloads[0] if not split else {"movements": payloads}, [
+        f"wrote {p['output']}: {p['frames']} frames at {p['rate_hz']:.3f} Hz, {p['markers']} markers, "
+        f"{p['missing_fraction']:.1%} missing, {p['gaps_filled']} gaps filled, {p['outliers_removed']} outliers, "
+        f"movement {p['duration_s']:.2f} s at scale {p['scale']:.3g}" for p in payloads
     ])
 
 

@@ -1,0 +1,182 @@
+"""Visualeyez-style CSV, long layout: one row per marker sample, as Phoenix's streaming API delivers them.
+
+Header columns ``tcm``, ``led``, ``x``, ``y``, ``z`` and a time column (any
+case, unit suffixes as in the wide layout), optionally ``good`` or
+``status`` (0: invalid). Rows with the same time form one frame; a marker is
+labelled ``<tcm>:<led>``.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+from ingest._csv import (
+    DELIMITERS,
+    MIN_FRAMES,
+    NULLS,
+    TIME_MICROSECONDS,
+    TIME_SECONDS,
+    _decode,
+    _head_lines,
+    _preamble,
+    _rate,
+    _units,
+    read_head,
+)
+from ingest._errors import IngestError
+from ingest._types import Recording
+
+REQUIRED = ("tcm", "led", "x", "y", "z")
+UNIT_SUFFIX = re.compile(r"\s*\((mm|cm|m)\)$", re.IGNORECASE)
+HINT = "the long layout needs the columns tcm, led, x, y, z and time; see the README"
+
+
+def _columns(cells: list[str]) -> dict | None:
+    """name -> column index (and the time scale, units) if the cells form a long-layout header."""
+    found: dict = {"units": set()}
+    for i, cell in enumerate(cells):
+        name = cell.strip().strip('"').strip()
+        low = name.lower()
+        if low in TIME_SECONDS or low in TIME_MICROSECONDS:
+            found.setdefault("time", i)
+            found.setdefault("time_scale", 1.0 if low in TIME_SECONDS else 1e-6)
+            continue
+        if (m := UNIT_SUFFIX.search(low)) is not None:
+            found["units"].add(m[1])
+            low = low[: m.start()].strip()
+        if low in REQUIRED or low in ("good", "status"):
+            found.setdefault("good" if low == "status" else low, i)
+    return found if all(k in found for k in (*REQUIRED, "time")) else None
+
+
+def looks_long(lines: list[str]) -> bool:
+    """Whether a text file's head holds a long-layout header."""
+    return any(_columns(line.split(d)) is not None for line in lines[:200] if line.strip() for d in DELIMITERS
+               if d in line)
+
+
+def _find_header(path: Path, lines: list[str]) -> tuple[int, str, dict]:
+    for number, line in enumerate(lines, start=1):
+        for delimiter in DELIMITERS:
+            if delimiter in line and (found := _columns(line.split(delimiter))) is not None:
+                return number, delimiter, found
+    raise IngestError(path, "no long-layout header row", hint=HINT)
+
+
+def _parse_rows(path: Path, header_line: int, delimiter: str, cols: dict, n_header: int) -> dict[str, np.ndarray]:
+    """Every body row's fields, line by line, with the line numbers (IngestError at the first bad one)."""
+    lines = _decode(path, path.read_bytes()).splitlines()
+    names = ["time", "tcm", "led", "x", "y", "z"] + (["good"] if "good" in cols else [])
+    out: dict[str, list] = {n: [] for n in (*names, "line")}
+    for number in range(header_line + 1, len(lines) + 1):
+        cells = lines[number - 1].split(delimiter)
+        if not lines[number - 1].strip():
+            continue
+        if len(cells) != n_header:
+            raise IngestError(path, f"row has {len(cells)} cells, the header {n_header}", line=number,
+                              hint="check for a truncated row or a mixed delimiter")
+        for name in names:
+            text = cells[cols[name]].strip().strip('"')
+            try:
+                value = np.nan if (text in NULLS and name in ("x", "y", "z")) else float(text)
+            except ValueError:
+                raise IngestError(path, f"column {name!r} holds {text[:30]!r}, not a number", line=number,
+                                  hint="tcm, led and time must be numbers; a missing x, y, z may be empty") from None
+            out[name].append(value)
+        out["line"].append(number)
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def _fast_rows(path: Path, offset: int, delimiter: str, cols: dict, n_header: int) -> dict[str, np.ndarray] | None:
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    names = [f"c{i}" for i in range(n_header)]
+    fields = {n: names[cols[n]] for n in ("time", "tcm", "led", "x", "y", "z", "good") if n in cols}
+    try:
+        with pa.OSFile(str(path)) as source:
+            source.seek(offset)
+            table = pacsv.read_csv(
+                source, read_options=pacsv.ReadOptions(column_names=names, block_size=1 << 24),
+                parse_options=pacsv.ParseOptions(delimiter=delimiter),
+                convert_options=pacsv.ConvertOptions(include_columns=list(fields.values()), null_values=NULLS,
+                                                     column_types=dict.fromkeys(fields.values(), pa.float64())))
+    except (pa.ArrowInvalid, pa.ArrowTypeError, OSError, ValueError):
+        return None
+    rows = {n: table.column(c).to_numpy(zero_copy_only=False) for n, c in fields.items()}
+    if any(np.isnan(rows[n]).any() for n in ("time", "tcm", "led")):
+        return None  # an empty id or time: the slow path names the line
+    return rows
+
+
+def _check(path: Path, rows: dict[str, np.ndarray]) -> None:
+    line = rows.get("line")
+
+    def at(i: int) -> int | None:
+        return int(line[i]) if line is not None else None
+
+    step = np.diff(rows["time"])
+    if (bad := np.flatnonzero(step < 0)).size:
+        raise IngestError(path, f"time {rows['time'][bad[0] + 1]:g} goes back in time", line=at(bad[0] + 1),
+                          hint="rows must be in time order; one frame's rows share a time")
+    ids = np.stack([rows["tcm"], rows["led"]], axis=1)
+    if np.any(ids != np.round(ids)) or np.any(ids < 0):
+        i = int(np.flatnonzero(np.any((ids != np.round(ids)) | (ids < 0), axis=1))[0])
+        raise IngestError(path, f"tcm/led {ids[i].tolist()} are not whole numbers", line=at(i))
+
+
+def read_long_csv(path: str | Path, *, units: str | None = None) -> Recording:
+    """Read a long-layout Visualeyez-style CSV into a Recording."""
+    path = Path(path)
+    raw = _head_lines(path, read_head(path))
+    lines = [line.decode("utf-8-sig" if i == 0 else "utf-8").rstrip("\r") for i, line in enumerate(raw)]
+    header_line, delimiter, cols = _find_header(path, lines)
+    n_header = len(lines[header_line - 1].split(delimiter))
+    offset = sum(len(line) + 1 for line in raw[:header_line])
+    rows = _fast_rows(path, offset, delimiter, cols, n_header)
+    try:
+        if rows is None:
+            raise ValueError
+        _check(path, rows)
+    except (IngestError, ValueError):
+        rows = _parse_rows(path, header_line, delimiter, cols, n_header)  # exact line of what is wrong
+        _check(path, rows)
+    return _to_recording(path, rows, cols, _preamble(lines[: header_line - 1]), units, delimiter)
+
+
+def _to_recording(path: Path, rows: dict, cols: dict, meta: dict, units: str | None, delimiter: str) -> Recording:
+    time_raw = rows["time"] * cols["time_scale"]
+    frame_times, frame = np.unique(time_raw, return_inverse=True)
+    if len(frame_times) < MIN_FRAMES:
+        raise IngestError(path, f"only {len(frame_times)} frames; at least {MIN_FRAMES} are needed",
+                          hint="is this the whole recording?")
+    ids = np.stack([rows["tcm"], rows["led"]], axis=1).astype(np.int64)
+    pairs, marker = np.unique(ids, axis=0, return_inverse=True)
+    marker = marker.ravel()
+    if len(np.unique(frame * len(pairs) + marker)) != len(frame):
+        dup = _first_duplicate(frame * len(pairs) + marker)
+        where = f" (line {int(rows['line'][dup])})" if "line" in rows else ""
+        raise IngestError(path, f"marker {ids[dup][0]}:{ids[dup][1]} appears twice at time {time_raw[dup]:g}{where}",
+                          hint="each marker has at most one row per frame")
+    positions = np.full((len(frame_times), len(pairs), 3), np.nan)
+    xyz = np.stack([rows["x"], rows["y"], rows["z"]], axis=1)
+    if "good" in rows:
+        xyz[rows["good"] == 0] = np.nan
+    positions[frame, marker] = xyz
+    positions[np.all(positions == 0.0, axis=2)] = np.nan
+    return Recording(
+        time_s=frame_times - frame_times[0], positions=positions, labels=tuple(f"{t}:{led}" for t, led in pairs),
+        units=_units(path, meta, {str(i): u for i, u in enumerate(sorted(cols["units"]))}, units),
+        rate_hz=_rate(path, meta, frame_times), source=path,
+        metadata={"format": "vz-long", "delimiter": delimiter, "preamble": meta,
+                  "time_offset_s": float(frame_times[0])},
+    )
+
+
+def _first_duplicate(keys: np.ndarray) -> int:
+    order = np.argsort(keys, kind="stable")
+    same = np.flatnonzero(np.diff(keys[order]) == 0)
+    return int(order[same[0] + 1])

@@ -1,0 +1,200 @@
+"""Marker recordings from MCAP files: ROS 2 and Foxglove messages, and the toolkit's own demonstrations.
+
+Each supported message type says how it holds markers:
+
+* ``geometry_msgs/msg/PointStamped``, ``geometry_msgs/msg/PoseStamped``: one
+  marker per topic, labelled by the topic;
+* ``tf2_msgs/msg/TFMessage``: one marker per child frame;
+* ``geometry_msgs/msg/PoseArray`` (what ``pipeline ingest`` writes on
+  ``/mocap/markers``), Foxglove ``PosesInFrame`` and ``PointCloud``: one
+  marker per pose or point, in order (a demonstration's labels come from its
+  metadata, so a round trip is lossless).
+
+Samples are placed in frames by their header stamps (the log time where a
+stamp is zero). Positions are metres, the ROS convention, unless --units
+says otherwise.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from ingest._errors import IngestError
+from ingest._types import Recording
+
+MIN_FRAMES = 10
+PER_TOPIC = {"geometry_msgs/msg/PointStamped", "geometry_msgs/msg/PoseStamped"}
+PER_CHILD = {"tf2_msgs/msg/TFMessage"}
+PER_INDEX = {"geometry_msgs/msg/PoseArray", "foxglove.PosesInFrame", "foxglove.PointCloud"}
+SUPPORTED = PER_TOPIC | PER_CHILD | PER_INDEX
+HINT = "list what it holds with 'pipeline ingest --list FILE'"
+# Foxglove PackedElementField numeric types -> numpy dtypes.
+FOXGLOVE_TYPES = {1: "<u1", 2: "<i1", 3: "<u2", 4: "<i2", 5: "<u4", 6: "<i4", 7: "<f4", 8: "<f8"}
+
+
+def _open_error(path: Path, exc: Exception) -> IngestError:
+    return IngestError(path, f"not a readable MCAP file ({type(exc).__name__}: {exc})"[:300],
+                       hint="was it cut short? re-record or re-export it")
+
+
+def _reader(handle):
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoder
+    from mcap_ros2.decoder import DecoderFactory as Ros2Decoder
+
+    return make_reader(handle, decoder_factories=[Ros2Decoder(), ProtobufDecoder()])
+
+
+MCAP_ERRORS = (ValueError, KeyError, EOFError, OSError, struct.error, IndexError, AssertionError, TypeError)
+
+
+def topics(path: str | Path) -> list[dict]:
+    """Every topic with its message type and count."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as handle:
+            summary = _reader(handle).get_summary()
+    except FileNotFoundError:
+        raise IngestError(path, "no such file") from None
+    except MCAP_ERRORS as exc:
+        raise _open_error(path, exc) from None
+    except Exception as exc:  # mcap's own errors have no common base
+        raise _open_error(path, exc) from None
+    if summary is None:
+        raise IngestError(path, "the MCAP file has no summary section (cut short?)", hint="re-record or re-export it")
+    counts = summary.statistics.channel_message_counts if summary.statistics else {}
+    return [{"topic": c.topic, "type": summary.schemas[c.schema_id].name if c.schema_id in summary.schemas else "",
+             "messages": int(counts.get(c.id, 0))} for c in summary.channels.values()]
+
+
+def _choose(path: Path, available: list[dict], topic: str | None) -> list[dict]:
+    if topic:
+        wanted = [t.strip() for t in topic.split(",") if t.strip()]
+        chosen = [t for t in available if t["topic"] in wanted]
+        missing = sorted(set(wanted) - {t["topic"] for t in chosen})
+        if missing:
+            raise IngestError(path, f"no topic {', '.join(missing)} in this file",
+                              hint=f"topics here: {', '.join(t['topic'] for t in available) or 'none'}")
+        bad = [t for t in chosen if t["type"] not in SUPPORTED]
+        if bad:
+            raise IngestError(path, f"topic {bad[0]['topic']} holds {bad[0]['type']}, which carries no markers",
+                              hint=f"marker types: {', '.join(sorted(SUPPORTED))}")
+    else:
+        chosen = [t for t in available if t["type"] in SUPPORTED]
+        if any(t["topic"] == "/mocap/markers" for t in chosen):
+            chosen = [t for t in chosen if t["topic"] == "/mocap/markers"]  # a demonstration's raw markers
+        kinds = {t["type"] for t in chosen}
+        if len(chosen) > 1 and not kinds <= PER_TOPIC:
+            raise IngestError(path, f"several marker topics ({', '.join(t['topic'] for t in chosen)})",
+                              hint="choose one with --topic")
+    if not chosen:
+        raise IngestError(path, "no topic carries markers",
+                          hint=f"topics here: {', '.join(t['topic'] + ' (' + t['type'] + ')' for t in available)}")
+    empty = [t["topic"] for t in chosen if t["messages"] == 0]
+    if empty:
+        raise IngestError(path, f"topic {empty[0]} has no messages", hint=HINT)
+    return chosen
+
+
+def _seconds(stamp, log_time: int) -> float:
+    if stamp is None:
+        return log_time * 1e-9
+    sec = getattr(stamp, "sec", None)
+    if sec is None:  # google.protobuf.Timestamp
+        sec, nsec = stamp.seconds, stamp.nanos
+    else:
+        nsec = stamp.nanosec
+    value = sec + nsec * 1e-9
+    return value if value > 0 else log_time * 1e-9
+
+
+def _points(kind: str, topic: str, msg) -> list[tuple[str, tuple[float, float, float]]]:
+    """(label, xyz) of every marker one message holds."""
+    if kind == "geometry_msgs/msg/PointStamped":
+        return [(topic, (msg.point.x, msg.point.y, msg.point.z))]
+    if kind == "geometry_msgs/msg/PoseStamped":
+        p = msg.pose.position
+        return [(topic, (p.x, p.y, p.z))]
+    if kind == "tf2_msgs/msg/TFMessage":
+        return [(t.child_frame_id, (t.transform.translation.x, t.transform.translation.y,
+                                    t.transform.translation.z)) for t in msg.transforms]
+    if kind == "foxglove.PointCloud":
+        return [(str(i), tuple(p)) for i, p in enumerate(_cloud(msg))]
+    return [(str(i), (p.position.x, p.position.y, p.position.z)) for i, p in enumerate(msg.poses)]
+
+
+def _cloud(msg) -> np.ndarray:
+    fields = {f.name: f for f in msg.fields}
+    if not {"x", "y", "z"} <= set(fields) or msg.point_stride <= 0:
+        raise ValueError("a PointCloud needs x, y and z fields")
+    data = bytes(msg.data)
+    n = len(data) // msg.point_stride
+    out = np.empty((n, 3))
+    for k, name in enumerate("xyz"):
+        f = fields[name]
+        dtype = np.dtype(FOXGLOVE_TYPES[f.type])
+        raw = np.frombuffer(data, dtype=np.uint8)[: n * msg.point_stride].reshape(n, msg.point_stride)
+        out[:, k] = raw[:, f.offset : f.offset + dtype.itemsize].copy().view(dtype)[:, 0]
+    return out
+
+
+def _header_stamp(kind: str, msg):
+    if kind == "tf2_msgs/msg/TFMessage":
+        return msg.transforms[0].header.stamp if msg.transforms else None
+    if kind.startswith("foxglove."):
+        return msg.timestamp
+    return msg.header.stamp
+
+
+def _samples(path: Path, chosen: list[dict]) -> tuple[dict, dict]:
+    """time -> label -> xyz, and the demonstration metadata if the file is one."""
+    kinds = {t["topic"]: t["type"] for t in chosen}
+    frames: dict[float, dict[str, tuple]] = defaultdict(dict)
+    meta = {}
+    try:
+        with open(path, "rb") as handle:
+            reader = _reader(handle)
+            meta = {m.name: m.metadata for m in reader.iter_metadata()}
+            for _, channel, message, msg in reader.iter_decoded_messages(topics=list(kinds)):
+                kind = kinds[channel.topic]
+                t = _seconds(_header_stamp(kind, msg), message.log_time)
+                frames[t].update(_points(kind, channel.topic, msg))
+    except IngestError:
+        raise
+    except Exception as exc:  # mcap, protobuf and the ROS 2 decoder raise unrelated types on a cut file
+        raise _open_error(path, exc) from None
+    return frames, meta
+
+
+def read_mcap(path: str | Path, *, units: str | None = None, topic: str | None = None) -> Recording:
+    """Read markers from an MCAP file into a Recording (lab frame as recorded, NaN where unseen)."""
+    path = Path(path)
+    chosen = _choose(path, topics(path), topic)
+    frames, meta = _samples(path, chosen)
+    if len(frames) < MIN_FRAMES:
+        raise IngestError(path, f"only {len(frames)} frames; at least {MIN_FRAMES} are needed", hint=HINT)
+    times = np.array(sorted(frames))
+    labels = list(dict.fromkeys(label for t in times for label in frames[t]))
+    if "demonstration" in meta and chosen[0]["topic"] == "/mocap/markers":
+        stored = json.loads(meta["demonstration"].get("labels", "[]"))
+        names = dict(zip(map(str, range(len(stored))), stored, strict=True))
+    else:
+        names = {}
+    index = {label: i for i, label in enumerate(labels)}
+    positions = np.full((len(times), len(labels), 3), np.nan)
+    for f, t in enumerate(times):
+        for label, xyz in frames[t].items():
+            positions[f, index[label]] = xyz
+    positions[np.all(positions == 0.0, axis=2)] = np.nan
+    rate = float(1.0 / np.median(np.diff(times)))
+    return Recording(
+        time_s=times - times[0], positions=positions, labels=tuple(names.get(lb, lb) for lb in labels),
+        units=units or "m", rate_hz=rate, source=path,
+        metadata={"format": "mcap", "topics": [t["topic"] for t in chosen], "types": [t["type"] for t in chosen],
+                  "time_offset_s": float(times[0])},
+    )
