@@ -207,35 +207,33 @@ def parse_axes(spec: str) -> np.ndarray:
     return matrix
 
 
-def reject_outliers(time_s: np.ndarray, track: np.ndarray, max_speed: float) -> tuple[np.ndarray, int]:
-    """Mark as missing the samples a hand could not have reached: spikes faster than ``max_speed``.
+def reject_outliers(time_s: np.ndarray, track: np.ndarray, max_speed: float, half_window: int = 3
+                    ) -> tuple[np.ndarray, int]:
+    """Mark as missing the samples a hand could not have reached: glitches beyond ``max_speed``.
 
-    A sample is a spike when both the step into it and the step out of it,
-    from and to the neighbouring seen samples, are faster than the limit
-    (a real fast movement is fast on one side of a sample and then goes on;
-    a glitch jumps away and back). Repeated until none is left.
+    Each seen sample is compared with the median of itself and its
+    ``half_window`` seen neighbours on either side; a hand moving at no more
+    than ``max_speed`` cannot be further from that median than it travels in
+    the window's time span, so a sample that is further is a glitch. The
+    median ignores glitches of up to ``half_window`` frames, so a jump that
+    lasts a few frames is caught as well as a single spike.
 
-    track : (n_frames, 3), NaN where missing; max_speed in track units per second.
+    track : (n_frames, 3), NaN where missing; max_speed in track units per second (0: off).
     Returns the cleaned copy and how many samples were removed.
     """
     out = track.copy()
-    removed = 0
-    if max_speed <= 0:
+    seen = np.flatnonzero(~np.isnan(track[:, 0]))
+    if max_speed <= 0 or len(seen) < 2 * half_window + 1:
         return out, 0
-    for _ in range(10):
-        seen = np.flatnonzero(~np.isnan(out[:, 0]))
-        if len(seen) < 3:
-            break
-        step = np.linalg.norm(np.diff(out[seen], axis=0), axis=1) / np.diff(time_s[seen])
-        spike = np.zeros(len(seen), dtype=bool)
-        spike[1:-1] = (step[:-1] > max_speed) & (step[1:] > max_speed)
-        spike[0] = step[0] > max_speed and len(seen) > 2 and step[1] <= max_speed
-        spike[-1] = step[-1] > max_speed and step[-2] <= max_speed
-        if not spike.any():
-            break
-        out[seen[spike]] = np.nan
-        removed += int(spike.sum())
-    return out, removed
+    width = 2 * half_window + 1
+    values = np.pad(track[seen], ((half_window, half_window), (0, 0)), mode="edge")
+    median = np.median(np.lib.stride_tricks.sliding_window_view(values, width, axis=0), axis=-1)
+    times = np.pad(time_s[seen], half_window, mode="edge")
+    window_times = np.lib.stride_tricks.sliding_window_view(times, width)
+    span = np.max(np.abs(window_times - time_s[seen][:, None]), axis=1)
+    glitch = np.linalg.norm(track[seen] - median, axis=1) > max_speed * np.maximum(span, 1e-9)
+    out[seen[glitch]] = np.nan
+    return out, int(glitch.sum())
 
 
 def _kabsch(template: np.ndarray, points: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -276,10 +274,17 @@ def rigid_fill(positions: np.ndarray, tolerance: float) -> tuple[np.ndarray, int
     return out, rebuilt
 
 
-def noise_estimate(raw: np.ndarray, smooth: np.ndarray) -> float:
-    """RMS of what the low-pass filter removed, per coordinate (the measurement noise, roughly)."""
-    residual = raw - smooth
-    return float(np.sqrt(np.nanmean(residual**2)))
+def noise_estimate(raw: np.ndarray, smooth: np.ndarray, rate_hz: float, window_s: float = 0.5) -> float:
+    """Measurement noise, rms per coordinate: what the low-pass removes where the hand is stillest.
+
+    During a movement the filter also removes some of the movement, so the
+    estimate is taken over the quietest ``window_s`` seconds.
+    """
+    residual = np.nanmean((raw - smooth) ** 2, axis=1)
+    width = max(int(window_s * rate_hz), 1)
+    if len(residual) <= width:
+        return float(np.sqrt(np.nanmean(residual)))
+    return float(np.sqrt(np.convolve(residual, np.ones(width) / width, mode="valid").min()))
 
 
 def resample_arclength(path: np.ndarray, n_samples: int) -> np.ndarray:

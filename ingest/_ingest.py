@@ -292,9 +292,13 @@ def _warnings(quality: dict, noise_m: float, options: IngestOptions) -> list[str
     if quality["peak_speed_m_s"] / max(quality["scale"], 1e-12) > 3.0:
         out.append(f"the hand peaks at {quality['peak_speed_m_s'] / quality['scale']:.1f} m/s, fast for a "
                    "drawn spiral: check --units")
-    if options.cutoff_hz > 0 and noise_m > 0.02 * quality["extent_m"] / max(quality["scale"], 1e-12):
-        out.append(f"noise ({noise_m * 1e3:.1f} mm rms) is over 2 % of the movement's extent: "
-                   "lower --cutoff, or check the markers")
+    extent = quality["extent_m"] / max(quality["scale"], 1e-12)
+    if noise_m > 0.02 * extent:
+        out.append(f"noise ({noise_m * 1e3:.1f} mm rms at rest) is over 2 % of the movement's extent: "
+                   "check the markers, or lower --cutoff")
+    if options.cutoff_hz > 0 and quality["filtered_out_m"] > max(3 * noise_m, 0.01 * extent):
+        out.append(f"the {options.cutoff_hz:g} Hz filter takes {quality['filtered_out_m'] * 1e3:.1f} mm rms out of the "
+                   "movement itself: raise --cutoff")
     if options.cutoff_hz > 0 and options.cutoff_hz >= quality["rate_hz"] / 2:
         out.append(f"--cutoff {options.cutoff_hz} Hz is at or above the Nyquist rate; the filter is off")
     if quality.get("cut_s"):
@@ -313,28 +317,35 @@ def _demonstrations(recording: Recording, options: IngestOptions, bases: np.ndar
     t = recording.time_s[first : last + 1]
     robot = (hand[first : last + 1] * UNIT_TO_M[recording.units]) @ axes.T
     smooth = lowpass(robot, recording.rate_hz, options.cutoff_hz)
-    noise_m = noise_estimate(robot, smooth)
+    noise_m = noise_estimate(robot, smooth, recording.rate_hz)
     common = _common_quality(recording, indices, report, noise_m, cut, t)
     provenance = {"source": str(recording.source), "format": recording.metadata.get("format", "unknown"),
                   "units": recording.units, "options": options.to_dict(),
                   "reader_warnings": recording.metadata.get("reader_warnings", [])}
-    out = []
-    for n, segment in enumerate(_segments(t, smooth, options, split, recording.source)):
-        start, stop, alignment = _boundaries(t, smooth, segment, options, bases)
-        path = _resampled(t, smooth, start, stop, options)
-        scale = _scale(path, options, bases, recording.source)
-        path = path * scale
-        if options.origin == "centroid":
-            path = path - path.mean(axis=0)
-        quality = common | {
-            "movement": n + 1, "duration_s": stop - start, "segment_s": [start, stop], "alignment": alignment,
-            "scale": scale, "peak_speed_m_s": segment.peak_speed * scale,
-            "extent_m": float(np.ptp(path, axis=0).max()),
-        }
-        quality["warnings"] = _warnings(quality, noise_m, options) + common["reader_warnings"]
-        out.append(Demonstration(time_s=np.linspace(0.0, options.duration_s, options.n_samples), trajectory=path,
-                                 quality=quality, provenance=provenance, recording=recording))
-    return out
+    segments = _segments(t, smooth, options, split, recording.source)
+    return [_demonstration(n, segment, t, robot, smooth, options, bases, common, noise_m, provenance, recording)
+            for n, segment in enumerate(segments)]
+
+
+def _demonstration(n: int, segment: Segment, t, robot, smooth, options: IngestOptions, bases, common: dict,
+                   noise_m: float, provenance: dict, recording: Recording) -> Demonstration:
+    """One movement of a cleaned recording: aligned, resampled, scaled, with its quality report."""
+    start, stop, alignment = _boundaries(t, smooth, segment, options, bases)
+    path = _resampled(t, smooth, start, stop, options)
+    scale = _scale(path, options, bases, recording.source)
+    path = path * scale
+    if options.origin == "centroid":
+        path = path - path.mean(axis=0)
+    inside = slice(segment.start, segment.stop + 1)
+    quality = common | {
+        "movement": n + 1, "duration_s": stop - start, "segment_s": [start, stop], "alignment": alignment,
+        "scale": scale, "peak_speed_m_s": segment.peak_speed * scale, "extent_m": float(np.ptp(path, axis=0).max()),
+        # What the low-pass took out of the movement itself (noise, and signal if the cut-off is too low).
+        "filtered_out_m": float(np.sqrt(np.mean((robot[inside] - smooth[inside]) ** 2))),
+    }
+    quality["warnings"] = _warnings(quality, noise_m, options) + common["reader_warnings"]
+    return Demonstration(time_s=np.linspace(0.0, options.duration_s, options.n_samples), trajectory=path,
+                         quality=quality, provenance=provenance, recording=recording)
 
 
 def _common_quality(recording: Recording, indices: list[int], report: dict, noise_m: float, cut: list,
