@@ -11,7 +11,6 @@ exactly 0, 0, 0 (Visualeyez's convention); both become NaN.
 
 from __future__ import annotations
 
-import struct
 import warnings
 from pathlib import Path
 
@@ -65,8 +64,7 @@ def read_c3d(path: str | Path, *, units: str | None = None) -> Recording:
             for _, points, _ in reader.read_frames(copy=False):
                 frames.append(np.array(points[:, :3], dtype=float))
                 valid.append(points[:, 3] >= 0)
-        except (ValueError, KeyError, IndexError, struct.error, EOFError, OSError, AssertionError,
-                UnicodeDecodeError, TypeError, ZeroDivisionError) as exc:
+        except Exception as exc:  # the c3d package fails on damaged files in many unrelated ways
             if len(frames) < MIN_FRAMES:
                 raise IngestError(path, f"not a readable C3D file ({type(exc).__name__}: {exc})"[:300],
                                   hint=HINT) from None
