@@ -1,24 +1,46 @@
 """The movement database: stored spirals, sparse selection and refinement."""
 
-from dictionary._database import (
-    SCHEMA_VERSION,
-    MovementDatabase,
-    file_sha256,
-    load_database,
-    write_atomic,
-)
-from dictionary._errors import DatabaseError
-from dictionary._greedy import greedy_residuals
-from dictionary._refine import OnlineDictionaryLearning, RefineResult, total_objective
-from dictionary._select import (
-    PAPER_LAMBDA,
-    LassoProblem,
-    Selection,
-    SparseSelector,
-    kkt_violation,
-    lasso_objective,
-)
-from dictionary._spirals import SpiralFamily, family_conditioning, generate_family, minimum_jerk
+from __future__ import annotations
+
+import importlib
+
+# Names are imported on first use: 'pipeline --help' need not load the solver, the
+# simulator or the viewer's SDK.
+_WHERE = {
+    "DatabaseError": "dictionary._errors",
+    "LassoProblem": "dictionary._select",
+    "MovementDatabase": "dictionary._database",
+    "OnlineDictionaryLearning": "dictionary._refine",
+    "PAPER_LAMBDA": "dictionary._select",
+    "RefineResult": "dictionary._refine",
+    "SCHEMA_VERSION": "dictionary._database",
+    "Selection": "dictionary._select",
+    "SparseSelector": "dictionary._select",
+    "SpiralFamily": "dictionary._spirals",
+    "family_conditioning": "dictionary._spirals",
+    "file_sha256": "dictionary._database",
+    "generate_family": "dictionary._spirals",
+    "greedy_residuals": "dictionary._greedy",
+    "kkt_violation": "dictionary._select",
+    "lasso_objective": "dictionary._select",
+    "load_database": "dictionary._database",
+    "minimum_jerk": "dictionary._spirals",
+    "total_objective": "dictionary._refine",
+    "write_atomic": "dictionary._database",
+}
+
+
+def __getattr__(name: str):
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(_WHERE[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
+
 
 __all__ = [
     "PAPER_LAMBDA",

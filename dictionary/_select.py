@@ -34,7 +34,6 @@ import time
 from dataclasses import dataclass
 
 import clarabel
-import cvxpy as cp
 import numpy as np
 import scipy.sparse as sparse
 
@@ -128,6 +127,8 @@ class LassoProblem:
         self.rounds = 0  # working-set rounds of the last solve
 
     def _compile(self) -> tuple:
+        import cvxpy as cp  # a second to import: only for the cvxpy method
+
         _, s, vt = np.linalg.svd(self.d, full_matrices=False)
         keep = s > s[0] * 1e-10
         factor = s[keep, None] * vt[keep]
@@ -153,6 +154,8 @@ class LassoProblem:
         return x, time.perf_counter() - start
 
     def _solve_cvxpy(self, c: np.ndarray, lam: float) -> np.ndarray:
+        import cvxpy as cp
+
         if self._compiled is None:
             self._compiled = self._compile()
         problem, x, c_param, lam_param = self._compiled

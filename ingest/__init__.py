@@ -1,30 +1,48 @@
 """Ingestion: motion-capture recordings to a clean hand trajectory in the robot's frame."""
 
-from ingest._clean import (
-    fill_gaps,
-    find_movement,
-    find_movements,
-    hand_point,
-    lowpass,
-    parse_axes,
-    reject_outliers,
-    resample,
-    rigid_fill,
-)
-from ingest._csv import read_wide_csv
-from ingest._errors import IngestError
-from ingest._ingest import (
-    FORMATS,
-    IngestOptions,
-    describe_recording,
-    detect_format,
-    ingest_file,
-    ingest_recording,
-    read_recording,
-    split_recording,
-)
-from ingest._mcap import read_demonstration, write_demonstration
-from ingest._types import Demonstration, Recording
+from __future__ import annotations
+
+import importlib
+
+# Names are imported on first use: reading a CSV need not load scipy's filters, nor the MCAP readers.
+_WHERE = {
+    "Demonstration": "ingest._types",
+    "FORMATS": "ingest._ingest",
+    "IngestError": "ingest._errors",
+    "IngestOptions": "ingest._ingest",
+    "Recording": "ingest._types",
+    "describe_recording": "ingest._ingest",
+    "detect_format": "ingest._ingest",
+    "fill_gaps": "ingest._clean",
+    "find_movement": "ingest._clean",
+    "find_movements": "ingest._clean",
+    "hand_point": "ingest._clean",
+    "ingest_file": "ingest._ingest",
+    "ingest_recording": "ingest._ingest",
+    "lowpass": "ingest._clean",
+    "parse_axes": "ingest._clean",
+    "read_demonstration": "ingest._mcap",
+    "read_recording": "ingest._ingest",
+    "read_wide_csv": "ingest._csv",
+    "reject_outliers": "ingest._clean",
+    "resample": "ingest._clean",
+    "rigid_fill": "ingest._clean",
+    "split_recording": "ingest._ingest",
+    "write_demonstration": "ingest._mcap",
+}
+
+
+def __getattr__(name: str):
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(_WHERE[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
+
 
 __all__ = [
     "FORMATS",

@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import butter, sosfiltfilt
 
 
 @dataclass(frozen=True)
@@ -93,29 +92,25 @@ def _side(time_s: np.ndarray, missing: np.ndarray, edge: int, direction: int, co
 def hand_point(positions: np.ndarray) -> np.ndarray:
     """The centroid of the hand's markers, steady when some of them are missing.
 
-    Where a marker is missing, the centroid of the others is shifted by their
-    average offset from the full centroid over the frames where all were
-    seen: the markers ride on one rigid hand, so the centroid does not jump
-    when one drops out.
+    Each marker's average offset from the full centroid is learnt over the
+    frames where all were seen; where some are missing, the point is the
+    mean of the seen markers each shifted by its offset, so the centroid does
+    not jump when one drops out (for a rigid hand this is the full centroid).
+    Vectorised over frames: no loop over which markers are missing.
 
     positions : ndarray of shape (n_frames, n_markers, 3) -> ndarray of shape (n_frames, 3)
     """
     seen = ~np.isnan(positions[..., 0])
     full = seen.all(axis=1)
-    out = np.full((len(positions), 3), np.nan)
-    out[full] = positions[full].mean(axis=1)
-    if full.all():
-        return out
-    for pattern in np.unique(seen[~full], axis=0):
-        if not pattern.any():
-            continue
-        rows = np.flatnonzero((seen == pattern).all(axis=1))
-        partial = positions[rows][:, pattern].mean(axis=1)
-        if full.any():
-            correction = (positions[full].mean(axis=1) - positions[full][:, pattern].mean(axis=1)).mean(axis=0)
-        else:
-            correction = np.zeros(3)
-        out[rows] = partial + correction
+    if full.any():
+        offsets = np.mean(positions[full].mean(axis=1, keepdims=True) - positions[full], axis=0)
+    else:
+        offsets = np.zeros(positions.shape[1:])
+    count = seen.sum(axis=1)
+    total = np.einsum("fm,fmk->fk", seen, np.where(seen[..., None], positions + offsets, 0.0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = total / count[:, None]
+    out[count == 0] = np.nan
     return out
 
 
@@ -123,6 +118,8 @@ def lowpass(signal: np.ndarray, rate_hz: float, cutoff_hz: float) -> np.ndarray:
     """Zero-phase 4th-order Butterworth low-pass along the first axis."""
     if cutoff_hz <= 0 or cutoff_hz >= rate_hz / 2 or len(signal) < 16:
         return signal.copy()
+    from scipy.signal import butter, sosfiltfilt  # half a second to import: only when filtering
+
     sos = butter(4, cutoff_hz, fs=rate_hz, output="sos")
     return sosfiltfilt(sos, signal, axis=0, padlen=min(len(signal) - 1, 3 * 7))
 
@@ -225,25 +222,18 @@ def reject_outliers(time_s: np.ndarray, track: np.ndarray, max_speed: float, hal
     seen = np.flatnonzero(~np.isnan(track[:, 0]))
     if max_speed <= 0 or len(seen) < 2 * half_window + 1:
         return out, 0
-    width = 2 * half_window + 1
-    values = np.pad(track[seen], ((half_window, half_window), (0, 0)), mode="edge")
-    median = np.median(np.lib.stride_tricks.sliding_window_view(values, width, axis=0), axis=-1)
-    times = np.pad(time_s[seen], half_window, mode="edge")
-    window_times = np.lib.stride_tricks.sliding_window_view(times, width)
-    span = np.max(np.abs(window_times - time_s[seen][:, None]), axis=1)
-    glitch = np.linalg.norm(track[seen] - median, axis=1) > max_speed * np.maximum(span, 1e-9)
+    values, times = track[seen], time_s[seen]
+    # Only a sample next to a step faster than the limit can be a glitch: test those alone.
+    fast = np.flatnonzero(np.linalg.norm(np.diff(values, axis=0), axis=1) > max_speed * np.diff(times))
+    if not len(fast):
+        return out, 0
+    near = np.unique(np.clip((fast[:, None] + np.arange(-half_window, half_window + 2)).ravel(), 0, len(seen) - 1))
+    window = np.clip(near[:, None] + np.arange(-half_window, half_window + 1), 0, len(seen) - 1)
+    median = np.median(values[window], axis=1)
+    span = np.abs(times[window] - times[near, None]).max(axis=1)
+    glitch = near[np.linalg.norm(values[near] - median, axis=1) > max_speed * np.maximum(span, 1e-9)]
     out[seen[glitch]] = np.nan
-    return out, int(glitch.sum())
-
-
-def _kabsch(template: np.ndarray, points: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rotation and translation taking template[mask] onto points[mask] (least squares)."""
-    a, b = template[mask], points[mask]
-    ca, cb = a.mean(axis=0), b.mean(axis=0)
-    u, _, vt = np.linalg.svd((a - ca).T @ (b - cb))
-    d = np.sign(np.linalg.det(vt.T @ u.T))
-    rotation = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
-    return rotation, cb - rotation @ ca
+    return out, int(len(glitch))
 
 
 def rigid_fill(positions: np.ndarray, tolerance: float) -> tuple[np.ndarray, int]:
@@ -252,8 +242,9 @@ def rigid_fill(positions: np.ndarray, tolerance: float) -> tuple[np.ndarray, int
     The body's shape is taken from the first frame where every marker is
     seen; in a frame where at least three markers are seen and they fit that
     shape within ``tolerance`` (rms, file units), the missing ones are placed
-    by the best rigid motion of the shape onto the seen ones. Frames with
-    fewer markers, or markers that do not move as one body, are left alone.
+    by the best rigid motion of the shape onto the seen ones (Kabsch, batched
+    over frames). Frames with fewer markers, or markers that do not move as
+    one body, are left alone.
 
     positions : (n_frames, n_markers, 3) -> (filled copy, markers rebuilt)
     """
@@ -262,16 +253,29 @@ def rigid_fill(positions: np.ndarray, tolerance: float) -> tuple[np.ndarray, int
     full = np.flatnonzero(seen.all(axis=1))
     if positions.shape[1] < 4 or not len(full):
         return out, 0  # three markers: with one missing, two cannot fix a rotation
+    frames = np.flatnonzero(~seen.all(axis=1) & (seen.sum(axis=1) >= 3))
+    if not len(frames):
+        return out, 0
     template = positions[full[0]]
-    rebuilt = 0
-    for f in np.flatnonzero(~seen.all(axis=1) & (seen.sum(axis=1) >= 3)):
-        rotation, shift = _kabsch(template, positions[f], seen[f])
-        fitted = template @ rotation.T + shift
-        rms = np.sqrt(np.mean(np.sum((fitted[seen[f]] - positions[f, seen[f]]) ** 2, axis=1)))
-        if rms <= tolerance:
-            out[f, ~seen[f]] = fitted[~seen[f]]
-            rebuilt += int((~seen[f]).sum())
-    return out, rebuilt
+    w = seen[frames].astype(float)[..., None]  # (f, m, 1)
+    points = np.where(w > 0, positions[frames], 0.0)
+    n = w.sum(axis=1)  # (f, 1)
+    a = (w * template).sum(axis=1) / n
+    b = (w * points).sum(axis=1) / n
+    h = np.einsum("fmi,fmj->fij", w * (template - a[:, None]), w * (points - b[:, None]))
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(np.einsum("fji,fkj->fik", vt, u)))
+    flip = np.ones((len(frames), 3))
+    flip[:, 2] = d
+    rotation = np.einsum("fji,fj,fkj->fik", vt, flip, u)  # V diag(1, 1, d) U^T
+    fitted = np.einsum("fij,mj->fmi", rotation, template) + (b - np.einsum("fij,fj->fi", rotation, a))[:, None]
+    error = np.where(w[..., 0] > 0, np.sum((fitted - points) ** 2, axis=2), 0.0).sum(axis=1) / n[:, 0]
+    good = np.sqrt(error) <= tolerance
+    fill = ~seen[frames] & good[:, None]
+    block = out[frames]
+    block[fill] = fitted[fill]
+    out[frames] = block
+    return out, int(fill.sum())
 
 
 def noise_estimate(raw: np.ndarray, smooth: np.ndarray, rate_hz: float, window_s: float = 0.5) -> float:

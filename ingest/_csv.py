@@ -214,11 +214,13 @@ def _fast_body(path: Path, offset: int, n_columns: int, delimiter: str, columns:
 
 
 def _plausible(time_raw: np.ndarray, positions: np.ndarray) -> bool:
-    """The checks the slow path makes per cell, on whole arrays."""
-    step = np.diff(time_raw)
-    finite = positions[np.isfinite(positions)]
-    return (bool(np.all(np.isfinite(time_raw))) and bool(np.all(step > 0)) and not np.isinf(positions).any()
-            and (finite.size == 0 or float(np.abs(finite).max()) <= 1e7))
+    """The checks the slow path makes per cell, on whole arrays (no full-size temporaries)."""
+    if not (np.all(np.isfinite(time_raw)) and np.all(np.diff(time_raw) > 0)):
+        return False
+    if np.isnan(positions).all():
+        return True
+    high, low = np.nanmax(positions), np.nanmin(positions)  # inf shows up here too
+    return bool(np.isfinite(high) and np.isfinite(low) and max(high, -low) <= 1e7)
 
 
 def _slow_body(path: Path, header_line: int, header: list[str], delimiter: str, columns: list[int],

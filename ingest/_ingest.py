@@ -32,6 +32,7 @@ ALIGN_METHODS = ("database", "none")
 LONG_GAPS = ("refuse", "cut")
 ORIGINS = ("start", "centroid")
 TIMINGS = ("time", "arclength")
+RAW = ("context", "all", "none")
 
 
 @dataclass(frozen=True)
@@ -82,6 +83,11 @@ class IngestOptions:
     timing : str
         "time": samples evenly spread in time (the database's timing);
         "arclength": evenly spread along the path, timing discarded.
+    raw : str
+        Which raw markers the demonstration file keeps: "context" (the
+        movement and ``raw_context_s`` seconds either side), "all" (the whole
+        recording: an hour of 40 LEDs is most of a gigabyte), or "none".
+    raw_context_s : float
     n_samples, duration_s :
         The database's sample count and duration, to which the movement is resampled.
     """
@@ -103,6 +109,8 @@ class IngestOptions:
     align_window_s: float = 0.2
     origin: str = "start"
     timing: str = "time"
+    raw: str = "context"
+    raw_context_s: float = 2.0
     n_samples: int = 200
     duration_s: float = 1.2
 
@@ -175,7 +183,8 @@ def _check_options(recording: Recording, options: IngestOptions) -> np.ndarray:
                                         and options.scale > 0):
         raise IngestError(source, f"--scale must be a positive number or auto, got {options.scale}")
     for name, value, allowed in (("align", options.align, ALIGN_METHODS), ("long-gaps", options.long_gaps, LONG_GAPS),
-                                 ("origin", options.origin, ORIGINS), ("timing", options.timing, TIMINGS)):
+                                 ("origin", options.origin, ORIGINS), ("timing", options.timing, TIMINGS),
+                                 ("raw", options.raw, RAW)):
         if value not in allowed:
             raise IngestError(source, f"--{name} must be one of {', '.join(allowed)}, not {value!r}")
     if not 0 <= options.align_window_s <= 2:
@@ -345,7 +354,21 @@ def _demonstration(n: int, segment: Segment, t, robot, smooth, options: IngestOp
     }
     quality["warnings"] = _warnings(quality, noise_m, options) + common["reader_warnings"]
     return Demonstration(time_s=np.linspace(0.0, options.duration_s, options.n_samples), trajectory=path,
-                         quality=quality, provenance=provenance, recording=recording)
+                         quality=quality, provenance=provenance, recording=_raw(recording, start, stop, options))
+
+
+def _raw(recording: Recording, start: float, stop: float, options: IngestOptions) -> Recording | None:
+    """The raw markers the demonstration file keeps (a view, not a copy)."""
+    if options.raw == "none":
+        return None
+    if options.raw == "all":
+        return recording
+    t = recording.time_s
+    a = int(np.searchsorted(t, start - options.raw_context_s))
+    b = int(np.searchsorted(t, stop + options.raw_context_s, side="right"))
+    return Recording(time_s=t[a:b], positions=recording.positions[a:b], labels=recording.labels,
+                     units=recording.units, rate_hz=recording.rate_hz, source=recording.source,
+                     metadata=recording.metadata | {"excerpt_s": [float(t[a]), float(t[b - 1])]})
 
 
 def _common_quality(recording: Recording, indices: list[int], report: dict, noise_m: float, cut: list,

@@ -31,6 +31,7 @@ from ingest._types import UNIT_TO_M, Demonstration
 SCHEMA_VERSION = 1
 MARKERS_TOPIC = "/mocap/markers"
 HAND_TOPIC = "/demonstration/hand"
+CHUNK_FRAMES = 10_000
 
 
 def _write(handle, demo: Demonstration) -> None:
@@ -39,10 +40,12 @@ def _write(handle, demo: Demonstration) -> None:
     labels: list[str] = []
     if recording is not None:
         labels = list(recording.labels)
-        metres = recording.positions * UNIT_TO_M[recording.units]
         ns = np.round(recording.time_s * 1e9).astype(np.int64)
-        for t, data in zip(ns, ros2.pose_arrays(recording.time_s, metres, "lab"), strict=True):
-            writer.add(MARKERS_TOPIC, "geometry_msgs/msg/PoseArray", data, int(t))
+        for a in range(0, recording.n_frames, CHUNK_FRAMES):  # in blocks: memory stays bounded
+            b = min(a + CHUNK_FRAMES, recording.n_frames)
+            metres = recording.positions[a:b] * UNIT_TO_M[recording.units]
+            for t, data in zip(ns[a:b], ros2.pose_arrays(recording.time_s[a:b], metres, "lab"), strict=True):
+                writer.add(MARKERS_TOPIC, "geometry_msgs/msg/PoseArray", data, int(t))
     writer.add(HAND_TOPIC, "nav_msgs/msg/Path", ros2.path(0.0, "robot_home", demo.time_s, demo.trajectory), 0)
     writer.metadata("demonstration", {
         "schema_version": str(SCHEMA_VERSION),

@@ -165,9 +165,10 @@ class Ros2McapWriter:
     """An MCAP writer for ROS 2 messages already encoded as CDR: schemas and channels on first use."""
 
     def __init__(self, handle) -> None:
-        from mcap.writer import Writer
+        from mcap.writer import CompressionType, Writer
 
-        self._writer = Writer(handle)
+        # LZ4: an hour of raw markers is hundreds of MB; zstd would take longer than reading it.
+        self._writer = Writer(handle, compression=CompressionType.LZ4)
         self._writer.start(profile="ros2", library="spiralkit")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}

@@ -1,9 +1,35 @@
 """The pipeline: the CLI, database building, batch runs and the end-to-end demo; the only room that knows all three."""
 
-from pipeline._database import build_database, default_database_path, resolve_database
-from pipeline._demo import run_demo
-from pipeline._play import play_selection, scene_from_selection
-from pipeline._select import read_selection, select_demonstration, selection_record
+from __future__ import annotations
+
+import importlib
+
+# Names are imported on first use: 'pipeline --help' need not load the solver, the
+# simulator or the viewer's SDK.
+_WHERE = {
+    "build_database": "pipeline._database",
+    "default_database_path": "pipeline._database",
+    "play_selection": "pipeline._play",
+    "read_selection": "pipeline._select",
+    "resolve_database": "pipeline._database",
+    "run_demo": "pipeline._demo",
+    "scene_from_selection": "pipeline._play",
+    "select_demonstration": "pipeline._select",
+    "selection_record": "pipeline._select",
+}
+
+
+def __getattr__(name: str):
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(_WHERE[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
+
 
 __all__ = [
     "build_database",

@@ -31,6 +31,7 @@ from pathlib import Path
 from dictionary import DatabaseError, SparseSelector, file_sha256, write_atomic
 from ingest import IngestError, IngestOptions, ingest_recording, read_recording, write_demonstration
 from pipeline._database import resolve_database
+from pipeline._errors import BatchError
 from pipeline._select import selection_record, write_json
 from playback import PlaybackError
 
@@ -41,15 +42,11 @@ CONFIG_NAME = "pipeline.toml"
 OPTION_TYPES: dict[str, type] = {
     "marker": str, "units": str, "format": str, "topic": str, "axes": str, "scale": float, "max_gap": float,
     "long_gaps": str, "rigid": bool, "max_speed": float, "cutoff": float, "start": float, "end": float,
-    "align": str, "align_window": float, "origin": str, "timing": str,
+    "align": str, "align_window": float, "origin": str, "timing": str, "raw": str, "raw_context": float,
     "lambda": float, "k": int, "topk": str, "method": str,
     "sticks": str,  # a stick script: play each selection on the robot, for export (playback.rrd, joints.mcap)
 }
 INPUT_ERRORS = (IngestError, DatabaseError, PlaybackError)
-
-
-class BatchError(ValueError):
-    """The batch cannot run: a bad dataset, manifest or configuration."""
 
 
 @dataclass(frozen=True)
@@ -226,7 +223,7 @@ def _state(database: str):
 
 def _ingest_options(options: dict, db) -> IngestOptions:
     names = {"max_gap": "max_gap_s", "cutoff": "cutoff_hz", "align_window": "align_window_s",
-             "max_speed": "max_speed_m_s", "start": "start_s", "end": "end_s"}
+             "max_speed": "max_speed_m_s", "start": "start_s", "end": "end_s", "raw_context": "raw_context_s"}
     known = set(IngestOptions.__dataclass_fields__)
     values = {names.get(k, k): v for k, v in options.items() if names.get(k, k) in known}
     return IngestOptions(**values, n_samples=db.n_samples, duration_s=db.duration_s)

@@ -19,7 +19,7 @@ import typer
 
 from dictionary import DatabaseError, SpiralFamily, family_conditioning, load_database
 from ingest import IngestError
-from pipeline._batch import BatchError
+from pipeline._errors import BatchError
 from playback import PlaybackError
 
 INPUT_ERRORS = (IngestError, DatabaseError, PlaybackError, BatchError)
@@ -223,6 +223,9 @@ def ingest_command(
     align_window: Annotated[float, typer.Option(help="How far alignment may move start or stop, s.")] = 0.2,
     origin: Annotated[str, typer.Option(help="'start' (as stored movements) or 'centroid'.")] = "start",
     timing: Annotated[str, typer.Option(help="Resample evenly in 'time' or along the 'arclength'.")] = "time",
+    raw: Annotated[str, typer.Option(help="Raw markers kept in the file: 'context' (the movement +- "
+                                          "--raw-context s), 'all' or 'none'.")] = "context",
+    raw_context: Annotated[float, typer.Option(help="Seconds of raw markers kept either side.")] = 2.0,
     as_json: JsonOption = False,
 ) -> None:
     """Clean a recording into a demonstration in the robot's frame, resampled to the database."""
@@ -237,7 +240,8 @@ def ingest_command(
     options = IngestOptions(marker=marker, units=units, format=format, topic=topic, axes=axes,
                             scale=_scale_option(scale), max_gap_s=max_gap, long_gaps=long_gaps, rigid=rigid,
                             max_speed_m_s=max_speed, cutoff_hz=cutoff, start_s=start, end_s=end, align=align,
-                            align_window_s=align_window, origin=origin, timing=timing, n_samples=db.n_samples,
+                            align_window_s=align_window, origin=origin, timing=timing, raw=raw,
+                            raw_context_s=raw_context, n_samples=db.n_samples,
                             duration_s=db.duration_s)
     recording = read_recording(input, units=units, format=format, topic=topic)
     demos = (split_recording(recording, options, db.trajectories) if split

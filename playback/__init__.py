@@ -1,13 +1,47 @@
 """Playback: the robot model, inverse kinematics, input devices, modulation, simulation and logging."""
 
-from playback._errors import PlaybackError
-from playback._kinematics import HandChain, IKResult
-from playback._modulate import DEFAULT_GAIN, WeightModulator
-from playback._play import LOOP_HZ, PlaybackScene, play
-from playback._record import RerunLog, blueprint, write_joint_states
-from playback._robot import DEFAULT_DESCRIPTION, Joint, Robot, load_robot
-from playback._sim import Execution, Simulation, stdout_to_stderr
-from playback._sticks import PadState, ScriptedSticks, read_stick_file
+from __future__ import annotations
+
+import importlib
+
+# Names are imported on first use: 'pipeline --help' need not load the solver, the
+# simulator or the viewer's SDK.
+_WHERE = {
+    "DEFAULT_DESCRIPTION": "playback._robot",
+    "DEFAULT_GAIN": "playback._modulate",
+    "Execution": "playback._sim",
+    "HandChain": "playback._kinematics",
+    "IKResult": "playback._kinematics",
+    "Joint": "playback._robot",
+    "LOOP_HZ": "playback._play",
+    "PadState": "playback._sticks",
+    "PlaybackError": "playback._errors",
+    "PlaybackScene": "playback._play",
+    "RerunLog": "playback._record",
+    "Robot": "playback._robot",
+    "ScriptedSticks": "playback._sticks",
+    "Simulation": "playback._sim",
+    "WeightModulator": "playback._modulate",
+    "blueprint": "playback._record",
+    "load_robot": "playback._robot",
+    "play": "playback._play",
+    "read_stick_file": "playback._sticks",
+    "stdout_to_stderr": "playback._sim",
+    "write_joint_states": "playback._record",
+}
+
+
+def __getattr__(name: str):
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(_WHERE[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
+
 
 __all__ = [
     "DEFAULT_DESCRIPTION",

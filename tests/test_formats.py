@@ -114,7 +114,7 @@ def test_foxglove_point_cloud_and_poses(tmp_path):
 
 
 def test_own_demonstration_round_trips_its_raw_markers(tmp_path):
-    options = IngestOptions(**SAMPLE_OPTIONS)
+    options = IngestOptions(**SAMPLE_OPTIONS, raw="all")
     demo = ingest_file(SAMPLES / "spiral_b.csv", options)
     back = read_recording(write_demonstration(tmp_path / "d.mcap", demo))
     original = demo.recording
@@ -125,6 +125,11 @@ def test_own_demonstration_round_trips_its_raw_markers(tmp_path):
     assert np.allclose(back.time_s, original.time_s, atol=1e-9)
     again = ingest_file(tmp_path / "d.mcap", IngestOptions(**SAMPLE_OPTIONS))
     assert np.allclose(again.trajectory, demo.trajectory, atol=1e-9)
+    # By default the file keeps the movement and two seconds either side.
+    excerpt = ingest_file(SAMPLES / "spiral_b.csv", IngestOptions(**SAMPLE_OPTIONS)).recording
+    start, stop = demo.quality["segment_s"]
+    assert excerpt.time_s[0] == pytest.approx(max(start - 2.0, 0.0), abs=0.011)
+    assert excerpt.time_s[-1] == pytest.approx(min(stop + 2.0, original.time_s[-1]), abs=0.011)
 
 
 def test_long_layout_reads_like_the_wide_one(tmp_path):

@@ -89,7 +89,7 @@ def test_samples_ingest_into_the_robot_frame(database):
 
 
 def test_demonstration_mcap_round_trip_is_lossless(tmp_path, database):
-    options = IngestOptions(**SAMPLE_OPTIONS)
+    options = IngestOptions(**SAMPLE_OPTIONS, raw="all")
     demo = ingest_file(SAMPLES / "spiral_a.csv", options)
     path = write_demonstration(tmp_path / "d.mcap", demo)
     back = read_demonstration(path)

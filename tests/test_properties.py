@@ -1,5 +1,6 @@
 """Property-based tests: random valid files round-trip, random junk only ever raises the toolkit's input error."""
 
+import contextlib
 import itertools
 
 import numpy as np
@@ -145,7 +146,5 @@ def test_every_signed_permutation_is_a_rotation_or_reflection(order, signs):
 @SETTINGS
 @given(st.text(max_size=20))
 def test_bad_axes_only_raise_value_error(spec):
-    try:
+    with contextlib.suppress(ValueError):
         parse_axes(spec)
-    except ValueError:
-        pass
