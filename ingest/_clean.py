@@ -23,25 +23,36 @@ def _runs(missing: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
 
 
-def _edge_state(time_s: np.ndarray, track: np.ndarray, at: float) -> tuple[np.ndarray, np.ndarray]:
-    """Position and velocity at time ``at`` from a least-squares quadratic through a few samples.
+def _edge_states(time_s: np.ndarray, track: np.ndarray, missing: np.ndarray, edges: np.ndarray, direction: int,
+                 context_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Position and velocity at each edge frame, from least-squares quadratics over the seen samples beside it.
 
     Fitting, rather than passing through the last sample, keeps measurement
-    noise from being read as a velocity and swung across the gap.
+    noise from being read as a velocity and swung across the gap. Batched
+    over all edges: the samples taken run outwards from each edge while they
+    are seen and within ``context_s``.
     """
-    dt = time_s - at
-    degree = min(2, len(dt) - 1)
-    coeffs = np.polynomial.polynomial.polyfit(dt, track, degree)
-    velocity = coeffs[1] if degree >= 1 else np.zeros(track.shape[1])
-    return coeffs[0], velocity
-
-
-def _hermite(t0: float, t1: float, p0, v0, p1, v1, time_s: np.ndarray) -> np.ndarray:
-    h = t1 - t0
-    u = ((time_s - t0) / h)[:, None]
-    h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
-    h01, h11 = -2 * u**3 + 3 * u**2, u**3 - u**2
-    return h00 * p0 + h10 * h * v0 + h01 * p1 + h11 * h * v1
+    step = float(np.median(np.diff(time_s))) if len(time_s) > 1 else 1.0
+    width = max(2, int(round(context_s / max(step, 1e-9))) + 1)
+    index = edges[:, None] + direction * np.arange(width)  # (g, w), outwards
+    inside = (index >= 0) & (index < len(time_s))
+    index = np.clip(index, 0, len(time_s) - 1)
+    use = np.cumprod(inside & ~missing[index], axis=1).astype(bool)
+    use &= np.abs(time_s[index] - time_s[edges][:, None]) <= context_s + 1e-9
+    dt = np.where(use, time_s[index] - time_s[edges][:, None], 0.0)
+    count = use.sum(axis=1)
+    degree = np.minimum(2, count - 1)
+    powers = dt[..., None] ** np.arange(3)  # (g, w, 3): 1, dt, dt^2
+    powers[degree < 2, :, 2] = 0.0
+    powers[degree < 1, :, 1] = 0.0
+    weights = use[..., None].astype(float)
+    normal = np.einsum("gwi,gwj->gij", powers * weights, powers)
+    normal[degree < 2, 2, 2] = 1.0  # unused terms: keep the system solvable, their coefficient 0
+    normal[degree < 1, 1, 1] = 1.0
+    values = np.where(use[..., None], track[index], 0.0)
+    rhs = np.einsum("gwi,gwk->gik", powers * weights, values)
+    coeffs = np.linalg.solve(normal, rhs)  # (g, 3 terms, 3 coords)
+    return coeffs[:, 0], coeffs[:, 1]
 
 
 def fill_gaps(time_s: np.ndarray, track: np.ndarray, max_gap_s: float, *,
@@ -54,7 +65,7 @@ def fill_gaps(time_s: np.ndarray, track: np.ndarray, max_gap_s: float, *,
     moving hand's do (a shape-preserving PCHIP flattens the arcs of a spiral;
     a spline through every noisy sample swings by millimetres in a long
     gap). Gaps at the ends and gaps longer than allowed are left missing and
-    reported.
+    reported. All gaps are filled at once (an hour of 40 LEDs has many).
 
     track : ndarray of shape (n_frames, 3), NaN where missing -> (filled copy, report)
     """
@@ -62,31 +73,32 @@ def fill_gaps(time_s: np.ndarray, track: np.ndarray, max_gap_s: float, *,
     out = track.copy()
     if missing.all() or not missing.any():
         return out, GapReport(0, 0.0, 0, 0.0)
-    filled, unfilled = [], []
-    for start, stop in _runs(missing):
-        interior = start > 0 and stop < len(track)
-        duration = time_s[min(stop, len(track) - 1)] - time_s[max(start - 1, 0)]
-        if interior and duration <= max_gap_s:
-            before = _side(time_s, missing, start - 1, -1, context_s)
-            after = _side(time_s, missing, stop, 1, context_s)
-            t0, t1 = time_s[start - 1], time_s[stop]
-            p0, v0 = _edge_state(time_s[before], track[before], t0)
-            p1, v1 = _edge_state(time_s[after], track[after], t1)
-            out[start:stop] = _hermite(t0, t1, p0, v0, p1, v1, time_s[start:stop])
-            filled.append(duration)
-        elif interior:
-            unfilled.append(duration)
-    return out, GapReport(len(filled), max(filled, default=0.0), len(unfilled), max(unfilled, default=0.0))
+    runs = np.array(_runs(missing))
+    interior = (runs[:, 0] > 0) & (runs[:, 1] < len(track))
+    runs = runs[interior]
+    duration = time_s[np.minimum(runs[:, 1], len(track) - 1)] - time_s[np.maximum(runs[:, 0] - 1, 0)]
+    fill = duration <= max_gap_s
+    todo = runs[fill]
+    if len(todo):
+        t0, t1 = time_s[todo[:, 0] - 1], time_s[todo[:, 1]]
+        p0, v0 = _edge_states(time_s, track, missing, todo[:, 0] - 1, -1, context_s)
+        p1, v1 = _edge_states(time_s, track, missing, todo[:, 1], 1, context_s)
+        gap = np.repeat(np.arange(len(todo)), todo[:, 1] - todo[:, 0])
+        frames = np.concatenate([np.arange(a, b) for a, b in todo]) if len(todo) < 64 else _ranges(todo)
+        h = (t1 - t0)[gap, None]
+        u = (time_s[frames] - t0[gap])[:, None] / h
+        out[frames] = ((2 * u**3 - 3 * u**2 + 1) * p0[gap] + (u**3 - 2 * u**2 + u) * h * v0[gap]
+                       + (-2 * u**3 + 3 * u**2) * p1[gap] + (u**3 - u**2) * h * v1[gap])
+    filled, unfilled = duration[fill], duration[~fill]
+    return out, GapReport(int(len(filled)), float(filled.max(initial=0.0)), int(len(unfilled)),
+                          float(unfilled.max(initial=0.0)))
 
 
-def _side(time_s: np.ndarray, missing: np.ndarray, edge: int, direction: int, context_s: float) -> np.ndarray:
-    """Indices of the seen samples next to a gap, from ``edge`` outwards, within ``context_s``."""
-    indices = []
-    i = edge
-    while 0 <= i < len(missing) and not missing[i] and abs(time_s[i] - time_s[edge]) <= context_s:
-        indices.append(i)
-        i += direction
-    return np.array(sorted(indices))
+def _ranges(runs: np.ndarray) -> np.ndarray:
+    """Concatenated np.arange(a, b) for each row (a, b), without a Python loop."""
+    lengths = runs[:, 1] - runs[:, 0]
+    starts = np.repeat(runs[:, 0] - np.concatenate([[0], np.cumsum(lengths)[:-1]]), lengths)
+    return starts + np.arange(lengths.sum())
 
 
 def hand_point(positions: np.ndarray) -> np.ndarray:

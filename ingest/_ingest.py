@@ -197,27 +197,30 @@ def _check_options(recording: Recording, options: IngestOptions) -> np.ndarray:
 
 
 def _clean_markers(recording: Recording, indices: list[int], options: IngestOptions) -> tuple[np.ndarray, dict]:
-    """Outliers out, rigid rebuild, short gaps filled: the chosen markers (file units) and a report."""
+    """Outliers out, short gaps filled, longer ones rebuilt rigidly: the chosen markers (file units), a report.
+
+    Interpolation bridges the short gaps of each marker; where a gap is
+    longer than ``max_gap_s`` and other markers of the same rigid hand are
+    seen, the missing one is rebuilt from them (rigid_fill).
+    """
     t = recording.time_s
     unit = UNIT_TO_M[recording.units]
-    markers = recording.positions[:, indices].copy()
+    markers = recording.positions[:, indices]  # fancy indexing: already a copy
     report: dict[str, dict] = {}
+    gaps = {}
     for k, i in enumerate(indices):
         label = recording.labels[i]
         if np.isnan(markers[:, k, 0]).all():
             raise IngestError(recording.source, f"marker {label!r} is never seen",
                               hint="choose another with --marker, or check the LED (see --list)")
         markers[:, k], removed = reject_outliers(t, markers[:, k], options.max_speed_m_s / unit)
-        report[label] = {"outliers_removed": removed}
+        markers[:, k], gaps[label] = fill_gaps(t, markers[:, k], options.max_gap_s)
+        report[label] = {"outliers_removed": removed, "gaps_filled": gaps[label].filled,
+                         "longest_gap_filled_s": gaps[label].longest_filled_s, "gaps_unfilled": gaps[label].unfilled,
+                         "longest_gap_unfilled_s": gaps[label].longest_unfilled_s}
     rebuilt = 0
-    if options.rigid:
+    if options.rigid and any(g.unfilled for g in gaps.values()):
         markers, rebuilt = rigid_fill(markers, tolerance=0.005 / unit)  # 5 mm: beyond that it is not rigid
-    gaps = {}
-    for k, i in enumerate(indices):
-        markers[:, k], gaps[recording.labels[i]] = fill_gaps(t, markers[:, k], options.max_gap_s)
-    for label, gap in gaps.items():
-        report[label] |= {"gaps_filled": gap.filled, "longest_gap_filled_s": gap.longest_filled_s,
-                          "gaps_unfilled": gap.unfilled, "longest_gap_unfilled_s": gap.longest_unfilled_s}
     return markers, {"markers": report, "rebuilt_rigid": rebuilt, "gaps": gaps}
 
 
