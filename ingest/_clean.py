@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+BLOCK_FRAMES = 20_000
+
 
 @dataclass(frozen=True)
 class GapReport:
@@ -114,15 +116,21 @@ def hand_point(positions: np.ndarray) -> np.ndarray:
     """
     seen = ~np.isnan(positions[..., 0])
     full = seen.all(axis=1)
-    if full.any():
-        offsets = np.mean(positions[full].mean(axis=1, keepdims=True) - positions[full], axis=0)
-    else:
-        offsets = np.zeros(positions.shape[1:])
-    count = seen.sum(axis=1)
-    total = np.einsum("fm,fmk->fk", seen, np.where(seen[..., None], positions + offsets, 0.0))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = total / count[:, None]
-    out[count == 0] = np.nan
+    if full.all():
+        return positions.mean(axis=1)
+    n_full = int(full.sum())
+    offsets = np.zeros(positions.shape[1:])
+    out = np.empty((len(positions), 3))
+    for a in range(0, len(positions), BLOCK_FRAMES):  # in blocks: no full-size temporaries
+        block, ok = positions[a : a + BLOCK_FRAMES], full[a : a + BLOCK_FRAMES]
+        offsets += np.sum(block[ok].mean(axis=1, keepdims=True) - block[ok], axis=0) / max(n_full, 1)
+    for a in range(0, len(positions), BLOCK_FRAMES):
+        block, mask = positions[a : a + BLOCK_FRAMES], seen[a : a + BLOCK_FRAMES]
+        count = mask.sum(axis=1)
+        total = np.where(mask[..., None], block + offsets, 0.0).sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out[a : a + BLOCK_FRAMES] = total / count[:, None]
+        out[a : a + BLOCK_FRAMES][count == 0] = np.nan
     return out
 
 
