@@ -29,6 +29,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_select.py
 	$(BIN)/python benchmarks/sample_sweep.py
 	$(BIN)/python benchmarks/bench_batch.py
+	$(BIN)/python benchmarks/bench_ingest.py
 
 samples: $(STAMP)
 	$(BIN)/python samples/make_samples.py
