@@ -55,6 +55,22 @@ float64[] velocity
 float64[] effort
 """ + HEADER,
 }
+DEFINITIONS["sensor_msgs/msg/Joy"] = "std_msgs/Header header\nfloat32[] axes\nint32[] buttons\n" + HEADER
+DEFINITIONS["trajectory_msgs/msg/JointTrajectory"] = f"""std_msgs/Header header
+string[] joint_names
+JointTrajectoryPoint[] points
+{SEP}
+MSG: trajectory_msgs/JointTrajectoryPoint
+float64[] positions
+float64[] velocities
+float64[] accelerations
+float64[] effort
+builtin_interfaces/Duration time_from_start
+{SEP}
+MSG: builtin_interfaces/Duration
+int32 sec
+uint32 nanosec
+""" + HEADER
 ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little-endian
 
 
@@ -147,6 +163,47 @@ def path(seconds: float, frame_id: str, times_s: np.ndarray, positions: np.ndarr
     return w.bytes()
 
 
+def joy(seconds: float, axes: np.ndarray, buttons: np.ndarray) -> bytes:
+    """sensor_msgs/Joy: axes as float32, buttons as int32 (NaN axes, where the pad was away, as 0)."""
+    w = CdrWriter()
+    w.header(seconds, "")
+    w.uint32(len(axes))
+    w.align(4)
+    w.buffer += np.nan_to_num(np.asarray(axes, dtype="<f4"), nan=0.0).tobytes()
+    w.uint32(len(buttons))
+    w.buffer += np.asarray(buttons, dtype="<i4").tobytes()
+    return w.bytes()
+
+
+def joint_trajectory(seconds: float, names: list[str], times_s: np.ndarray, positions: np.ndarray) -> bytes:
+    """trajectory_msgs/JointTrajectory: positions and velocities at each time from the start."""
+    w = CdrWriter()
+    w.header(seconds, "")
+    w.uint32(len(names))
+    for name in names:
+        w.string(name)
+    velocity = np.gradient(positions, times_s, axis=0) if len(times_s) > 1 else np.zeros_like(positions)
+    w.uint32(len(times_s))
+    for t, q, v in zip(times_s, positions, velocity, strict=True):
+        w.float64_sequence(q)
+        w.float64_sequence(v)
+        w.float64_sequence(np.zeros(0))
+        w.float64_sequence(np.zeros(0))
+        w.time(float(t))  # builtin_interfaces/Duration has Time's layout
+    return w.bytes()
+
+
+def poses_in_frame(seconds: float, frame_id: str, points: np.ndarray) -> tuple[object, bytes]:
+    """A Foxglove PosesInFrame (protobuf): (schema, encoded message)."""
+    from foxglove.messages import Pose, PosesInFrame, Quaternion, Timestamp, Vector3
+
+    sec, nsec = stamp(seconds)
+    message = PosesInFrame(timestamp=Timestamp(sec=sec, nsec=nsec), frame_id=frame_id, poses=[
+        Pose(position=Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+             orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)) for p in points])
+    return PosesInFrame.get_schema(), message.encode()
+
+
 def joint_state(seconds: float, names: list[str], position: np.ndarray, velocity: np.ndarray,
                 effort: np.ndarray | None = None) -> bytes:
     """sensor_msgs/JointState."""
@@ -180,6 +237,18 @@ class Ros2McapWriter:
         if topic not in self._channels:
             self._channels[topic] = self._writer.register_channel(
                 topic=topic, message_encoding="cdr", schema_id=self._schemas[type_name])
+        self._writer.add_message(self._channels[topic], log_time=log_time_ns, data=data, publish_time=log_time_ns)
+
+    def add_foxglove(self, topic: str, encoded: tuple[object, bytes], log_time_ns: int) -> None:
+        """A Foxglove protobuf message, from (schema, bytes)."""
+        schema, data = encoded
+        key = f"protobuf:{schema.name}"
+        if key not in self._schemas:
+            self._schemas[key] = self._writer.register_schema(name=schema.name, encoding=schema.encoding,
+                                                              data=bytes(schema.data))
+        if topic not in self._channels:
+            self._channels[topic] = self._writer.register_channel(topic=topic, message_encoding="protobuf",
+                                                                  schema_id=self._schemas[key])
         self._writer.add_message(self._channels[topic], log_time=log_time_ns, data=data, publish_time=log_time_ns)
 
     def metadata(self, name: str, values: dict[str, str]) -> None:

@@ -9,7 +9,7 @@ import numpy as np
 from dictionary import file_sha256, load_database
 from pipeline._database import resolve_database
 from pipeline._select import read_selection
-from playback import PlaybackError, PlaybackScene, ScriptedSticks, load_robot, play
+from playback import Gamepad, Mapping, PlaybackError, PlaybackScene, RecordingPad, ScriptedSticks, load_robot, play
 
 
 def scene_from_selection(record: dict, database: Path | None = None) -> PlaybackScene:
@@ -39,9 +39,17 @@ def scene_from_selection(record: dict, database: Path | None = None) -> Playback
     )
 
 
-def play_selection(selection: Path, sticks: Path, *, rrd: Path, mcap: Path, database: Path | None = None,
-                   gain: float = 0.5) -> dict:
-    """Replay a stick script against a selection file; returns the playback summary."""
+def play_selection(selection: Path, sticks: Path | str, *, rrd: Path | None, mcap: Path, database: Path | None = None,
+                   mapping: Mapping | None = None, record: Path | None = None, **options) -> dict:
+    """Play a selection with a stick script or a live pad ("gamepad"); returns the playback summary.
+
+    record : where to write what the pad did, as a stick script that replays the session exactly.
+    options : serve, connect, csv, duration_s, as for playback.play.
+    """
     scene = scene_from_selection(read_selection(selection), database)
-    with ScriptedSticks(sticks) as pad:
-        return play(load_robot(), scene, pad, rrd=rrd, mcap=mcap, gain=gain)
+    pad = Gamepad() if str(sticks) == "gamepad" else ScriptedSticks(Path(sticks))
+    if record is not None:
+        pad = RecordingPad(pad, record)
+    settings = {"selection": str(selection), "input": str(sticks), "database": str(database) if database else None}
+    with pad:
+        return play(load_robot(), scene, pad, rrd=rrd, mcap=mcap, mapping=mapping, settings=settings, **options)

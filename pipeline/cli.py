@@ -424,23 +424,69 @@ def batch_command(
 def play_command(
     selection: Annotated[Path, typer.Argument(help="SELECTION.json from 'pipeline select'.")],
     *,
-    input: Annotated[Path, typer.Option("--input", "-i", help="Scripted sticks CSV.")],
-    rrd: Annotated[Path, typer.Option(help="Rerun recording to write.")],
-    mcap: Annotated[Path, typer.Option(help="Joint-state MCAP to write.")],
+    input: Annotated[str, typer.Option("--input", "-i", help="'gamepad' (a live pad) or a stick script CSV.")],
+    mcap: Annotated[Path, typer.Option(help="Session MCAP to write (joint states, trajectories, joy, hand).")],
+    rrd: Annotated[Path | None, typer.Option(help="Rerun recording to write.")] = None,
+    rerun: Annotated[list[str] | None, typer.Option(
+        help="Also stream to Rerun: 'serve' (a gRPC server a viewer attaches to) or a viewer's URL to "
+             "connect to, e.g. rerun+http://127.0.0.1:9876/proxy (repeatable).")] = None,
     database: DatabaseOption = None,
-    gain: Annotated[float, typer.Option(help="Full deflection changes a weight by gain * |weight|.")] = 0.5,
+    mapping: Annotated[Path | None, typer.Option(help="Stick mapping TOML (mode, gain, deadzone, clamp).")] = None,
+    gain: Annotated[float | None, typer.Option(help="Full deflection changes a weight by gain * |weight|.")] = None,
+    record: Annotated[Path | None, typer.Option(help="Write what the pad did as a replayable stick CSV.")] = None,
+    duration: Annotated[float | None, typer.Option(help="Stop a live session after this many seconds.")] = None,
+    csv: Annotated[Path | None, typer.Option(help="Also write the executed joint trajectories as a CSV.")] = None,
     as_json: JsonOption = False,
 ) -> None:
-    """Replay a stick script: modulate the kept weights, execute on the simulated humanoid, log it."""
+    """Drive the kept weights with a gamepad or a script; execute on the simulated humanoid; log it all."""
     from pipeline._play import play_selection
+    from playback import Mapping
 
-    report = play_selection(selection, input, rrd=rrd, mcap=mcap, database=database, gain=gain)
+    chosen = Mapping.from_toml(mapping, gain=gain) if mapping else Mapping(**({"gain": gain} if gain else {}))
+    sinks = list(rerun or [])
+    serve = "serve" in sinks
+    connect = next((u.removeprefix("connect=") for u in sinks if u != "serve"), None)
+    if rrd is None and not sinks:
+        raise PlaybackError("nowhere to log: give --rrd FILE and/or --rerun serve|URL")
+    report = play_selection(selection, input, rrd=rrd, mcap=mcap, database=database, mapping=chosen, record=record,
+                            serve=serve, connect=connect, csv=csv, duration_s=duration)
     _emit(as_json, {k: v for k, v in report.items() if k != "execution_details"} | {
         "executions": report["execution_details"]}, [
         f"played {report['executions']} movement(s), {report['samples']} samples; hand error p95 "
-        f"{report['hand_error_p95_m'] * 1e3:.2f} mm; joint limit violation {report['max_joint_limit_violation_rad']}",
-        f"wrote {rrd} and {mcap}; view with: rerun {rrd}",
+        f"{report['hand_error_p95_m'] * 1e3:.2f} mm; joint limit violation {report['max_joint_limit_violation_rad']}"
+        + ("; interrupted" if report["interrupted"] else ""),
+        f"wrote {', '.join(str(p) for p in (rrd, mcap, csv, record) if p)}"
+        + (f"; view with: rerun {rrd}" if rrd else ""),
     ])
+    if report["interrupted"]:
+        sys.exit(130)
+
+
+@app.command("gamepad")
+def gamepad_command(
+    *,
+    watch: Annotated[float, typer.Option(help="Show the first pad's axes and buttons live for this many "
+                                              "seconds (0: just list).")] = 0.0,
+    as_json: JsonOption = False,
+) -> None:
+    """List the gamepads SDL sees, and show one's live values: check a pad before an experiment."""
+    import time
+
+    from playback import Gamepad, list_gamepads
+
+    pads = list_gamepads()
+    if watch <= 0 or not pads:
+        _emit(as_json, {"gamepads": pads}, [f"{p['index']}: {p['name']}" + ("" if p["game_controller"] else
+                                             " (no game-controller mapping)") for p in pads] or ["no gamepad found"])
+        return
+    with Gamepad() as pad:
+        start = time.perf_counter()
+        while (t := time.perf_counter() - start) < watch:
+            s = pad.read(t)
+            down = " ".join(n for n, b in s.buttons.items() if b)
+            typer.echo(f"\r{pad.name}: axes {' '.join(f'{a:+.2f}' for a in s.axes)}  {down:<30}", err=True, nl=False)
+            time.sleep(0.05)
+        typer.echo("", err=True)
 
 
 # --- demo -------------------------------------------------------------------------------------

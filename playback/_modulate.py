@@ -1,18 +1,88 @@
-"""From stick axes to weights and a new movement: x~ = x* + dx, y~ = D x~."""
+"""From stick axes to weights and a new movement: x~ = x* + dx, y~ = D x~, by a documented mapping."""
 
 from __future__ import annotations
 
+import tomllib
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
 import numpy as np
 
+from playback._errors import PlaybackError
+
 DEFAULT_GAIN = 0.5
+MODES = ("absolute", "rate")
 
 
+@dataclass(frozen=True)
+class Mapping:
+    """How the four stick axes move the kept weights.
+
+    Attributes
+    ----------
+    mode : "absolute" or "rate"
+        absolute: dx_i = gain_i * |x*_i| * axis_i (let go and the weight
+        springs back to x*_i); rate: the weights integrate the axes,
+        d x~_i / dt = gain_i * |x*_i| * axis_i per second (let go and it stays).
+    gain : float or four floats
+        Relative to each weight's own size, so a full deflection changes any
+        basis by the same fraction whatever its scale.
+    deadzone : float
+        Axis values within it read as 0 (worn sticks do not rest at 0); the
+        rest of the range is stretched so a full deflection still reads 1.
+    clamp : float
+        x~_i stays within x*_i +- clamp * |x*_i|: a safe range around what the
+        demonstration asked for.
+    """
+
+    mode: str = "absolute"
+    gain: float | tuple[float, ...] = DEFAULT_GAIN
+    deadzone: float = 0.05
+    clamp: float = 1.0
+
+    def __post_init__(self) -> None:
+        gains = np.atleast_1d(np.asarray(self.gain, dtype=float))
+        if self.mode not in MODES:
+            raise PlaybackError(f"mapping mode must be one of {', '.join(MODES)}, not {self.mode!r}")
+        if gains.size not in (1, 4) or not np.all(np.isfinite(gains)):
+            raise PlaybackError(f"mapping gain must be one number or four, got {self.gain!r}")
+        if not 0 <= self.deadzone < 1 or not (np.isfinite(self.clamp) and self.clamp >= 0):
+            raise PlaybackError("mapping deadzone must be in [0, 1) and clamp >= 0")
+
+    def gains(self, k: int) -> np.ndarray:
+        return np.resize(np.atleast_1d(np.asarray(self.gain, dtype=float)), k)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["gain"] = list(self.gain) if isinstance(self.gain, tuple | list) else self.gain
+        return d
+
+    @classmethod
+    def from_toml(cls, path: str | Path, **overrides) -> Mapping:
+        """A mapping from a TOML file such as: mode = "rate", gain = [0.5, 0.5, 0.3, 0.3], deadzone = 0.08."""
+        try:
+            values = tomllib.loads(Path(path).read_text())
+        except FileNotFoundError:
+            raise PlaybackError(f"{path}: no such mapping file") from None
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+            raise PlaybackError(f"{path}: not a readable TOML mapping ({exc})") from None
+        unknown = set(values) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise PlaybackError(f"{path}: unknown mapping key(s) {sorted(unknown)}; known: mode, gain, deadzone, clamp")
+        if isinstance(values.get("gain"), list):
+            values["gain"] = tuple(values["gain"])
+        return cls(**(values | {k: v for k, v in overrides.items() if v is not None}))
+
+
+def deadzone(axes: np.ndarray, width: float) -> np.ndarray:
+    """Axis values with a dead zone around 0, rescaled so +-1 stays +-1."""
+    magnitude = np.maximum(np.abs(axes) - width, 0.0) / (1.0 - width)
+    return np.sign(axes) * magnitude
+
+
+@dataclass
 class WeightModulator:
-    """Absolute mapping: stick i moves kept weight i by ``gain * |x*_i| * axis_i``.
-
-    The change is relative to each weight's own size, so a full deflection
-    changes any basis by the same fraction (half, by default) whatever its
-    scale; the other bases keep their lasso weights.
+    """The kept bases, their lasso weights, and the current x~ under a mapping.
 
     Parameters
     ----------
@@ -22,19 +92,52 @@ class WeightModulator:
         Their weights in x*.
     rest : ndarray of shape (n_samples, 3)
         What the other, unmodulated bases contribute (D x* minus the kept ones).
+    mapping : Mapping
     """
 
-    def __init__(self, bases: np.ndarray, weights: np.ndarray, rest: np.ndarray, gain: float = DEFAULT_GAIN):
-        self.bases = np.asarray(bases, dtype=float)
-        self.weights = np.asarray(weights, dtype=float)
-        self.rest = np.asarray(rest, dtype=float)
-        self.gain = float(gain)
+    bases: np.ndarray
+    weights: np.ndarray
+    rest: np.ndarray
+    mapping: Mapping = field(default_factory=Mapping)
+    offset: int = 0  # which kept bases the four axes drive: offset .. offset + 3 (cycled by the pad)
 
-    def weights_for(self, axes: np.ndarray) -> np.ndarray:
-        """x~ restricted to the kept bases, shape (k,)."""
+    def __post_init__(self) -> None:
+        self.bases = np.asarray(self.bases, dtype=float)
+        self.weights = np.asarray(self.weights, dtype=float)
+        self.rest = np.asarray(self.rest, dtype=float)
+        self.current = self.weights.copy()
+
+    @property
+    def gain(self) -> float:
+        return float(self.mapping.gains(1)[0])
+
+    def driven(self) -> np.ndarray:
+        """Indices (into the kept bases) that axes 0..3 drive now."""
         k = len(self.weights)
-        axes = np.nan_to_num(np.asarray(axes, dtype=float)[:k], nan=0.0)  # a NaN axis means no change
-        return self.weights + self.gain * np.abs(self.weights) * np.clip(axes, -1.0, 1.0)
+        return (self.offset + np.arange(min(4, k))) % k
+
+    def cycle(self, step: int) -> None:
+        self.offset = (self.offset + step) % max(len(self.weights), 1)
+
+    def reset(self) -> None:
+        self.current = self.weights.copy()
+
+    def weights_for(self, axes: np.ndarray, dt: float = 0.0) -> np.ndarray:
+        """x~ restricted to the kept bases, shape (k,), after reading ``axes`` (NaN: no change)."""
+        axes = np.asarray(axes, dtype=float)[: len(self.driven())]
+        if not np.all(np.isfinite(axes)):
+            return self.current.copy()  # no reading: hold
+        move = deadzone(np.clip(axes, -1.0, 1.0), self.mapping.deadzone)
+        index = self.driven()
+        scale = self.mapping.gains(len(self.weights))[index] * np.abs(self.weights[index])
+        if self.mapping.mode == "absolute":
+            self.current = self.weights.copy() if len(self.weights) <= 4 else self.current.copy()
+            self.current[index] = self.weights[index] + scale * move
+        else:
+            self.current[index] = self.current[index] + scale * move * dt
+        limit = self.mapping.clamp * np.abs(self.weights)
+        self.current = np.clip(self.current, self.weights - limit, self.weights + limit)
+        return self.current.copy()
 
     def trajectory(self, weights: np.ndarray) -> np.ndarray:
         """y~ of shape (n_samples, 3) for kept-basis weights (k,)."""

@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from playback._kinematics import HandChain
-from playback._modulate import WeightModulator
-from playback._record import COLORS, RerunLog, write_joint_states
+from playback._modulate import Mapping, WeightModulator
+from playback._record import COLORS, RerunLog, write_joint_states, write_trajectory_csv
 from playback._robot import Robot
 from playback._sim import Simulation
 
@@ -83,6 +84,8 @@ class Session:
         self.report = PlaybackReport()
         self.timeline_t: list[np.ndarray] = []
         self.timeline_q: list[np.ndarray] = []
+        self.trajectories: list[dict] = []  # commanded, per execution: start_s, time_s, positions
+        self.hand_paths: list[tuple[float, np.ndarray]] = []  # measured, per execution
 
     def plan(self, q_now: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
         """Joint trajectory (times, postures) for hand path ``target``, eased in from ``q_now``."""
@@ -106,6 +109,7 @@ class Session:
         target = self.home + trajectory
         q_now = sim.joint_positions()
         times, postures, info = self.plan(q_now, target)
+        self.trajectories.append({"start_s": t_start, "time_s": times, "positions": postures})
         run = sim.execute(times, postures)
         ease_s = info["ease_s"]
         on_path = run.time_s >= ease_s
@@ -124,30 +128,42 @@ class Session:
         self.timeline_t.append(t_abs)
         self.timeline_q.append(run.measured[::decimate])
         self.log.path_at("executed", t_start + run.time_s[-1], run.hand[on_path], COLORS["executed"], 0.002)
+        self.hand_paths.append((t_start + float(run.time_s[-1]), run.hand[on_path] - self.home))
         self.log.hand(t_abs, run.hand[::decimate])
         self.report.executions.append({"start_s": t_start, "duration_s": float(run.time_s[-1]),
                                        "hand_error_p95_m": float(np.percentile(errors, 95)), **info})
         return t_start + float(run.time_s[-1])
 
 
-def play(robot: Robot, scene: PlaybackScene, pad, *, rrd: str | Path, mcap: str | Path,
-         gain: float = 0.5) -> dict:
-    """Replay a pad (scripted or live) against a selection; write the .rrd and the joint-state MCAP.
+def play(robot: Robot, scene: PlaybackScene, pad, *, rrd: str | Path | None, mcap: str | Path,
+         mapping: Mapping | None = None, serve: bool = False, connect: str | None = None,
+         csv: str | Path | None = None, duration_s: float | None = None, settings: dict | None = None) -> dict:
+    """Run a pad (scripted or live) against a selection; write the recording, the session MCAP and a CSV.
 
-    Whenever the pad's ``execute`` button goes down (or once at the end when
-    it has no such button), the current y~ runs on the simulated humanoid.
+    Whenever the pad's ``execute`` button goes down (or once at the end of a
+    script without that button), the current y~ runs on the simulated
+    humanoid. A live pad runs until its quit button, ``duration_s``, or
+    Ctrl-C; whichever ends it, every file is completed and closed.
     """
-    k = len(scene.weights)
-    modulator = WeightModulator(scene.bases, scene.weights, scene.rest, gain=gain)
-    log = RerunLog(rrd, robot, k=k)
+    mapping = mapping or Mapping()
+    modulator = WeightModulator(scene.bases, scene.weights, scene.rest, mapping)
+    log = RerunLog(rrd, robot, k=len(scene.weights), serve=serve, connect=connect)
     try:
-        summary, session = _run(robot, scene, pad, modulator, log)
-        write_joint_states(mcap, robot.joint_names, *_joint_timeline(session, robot))
+        loop = _Loop(robot, scene, pad, modulator, log, duration_s)
+        summary = loop.run()
+        grid, q = _joint_timeline(loop.session, robot)
+        run_settings = {"mapping": mapping.to_dict(), "loop_hz": LOOP_HZ, **(settings or {})}
+        write_joint_states(mcap, robot.joint_names, grid, q, trajectories=loop.session.trajectories,
+                           joy=(loop.ticks, loop.axes, loop.buttons), metadata=run_settings,
+                           hand_paths=loop.session.hand_paths)
+        if csv is not None:
+            write_trajectory_csv(csv, robot.joint_names, loop.session.trajectories)
         log.close()
     except BaseException:
         log.abort()
         raise
-    return {**summary, "rrd": str(rrd), "mcap": str(mcap)}
+    return {**summary, "settings": run_settings, "rrd": str(rrd) if rrd else None, "mcap": str(mcap),
+            "csv": str(csv) if csv else None}
 
 
 def _log_scene(log: RerunLog, scene: PlaybackScene, home: np.ndarray) -> None:
@@ -157,31 +173,98 @@ def _log_scene(log: RerunLog, scene: PlaybackScene, home: np.ndarray) -> None:
         log.static_path(f"selection/basis_{i}", home + w * basis, (150, 150, 150), 0.0008)
 
 
-def _run(robot: Robot, scene: PlaybackScene, pad, modulator: WeightModulator, log: RerunLog):
-    session = Session(robot, scene, modulator, log)
-    _log_scene(log, scene, session.home)
-    ticks = np.arange(0.0, pad.duration_s + 1e-9, 1.0 / LOOP_HZ)
-    axes_log, weights_log = np.zeros((len(ticks), 4)), np.zeros((len(ticks), len(scene.weights)))
-    busy_until, pressed_before = -1.0, False
-    has_execute = "execute" in pad.read(0.0).buttons
-    with Simulation(robot) as sim:
-        session.timeline_t.append(np.array([0.0]))
-        session.timeline_q.append(sim.joint_positions()[None])
-        for i, t in enumerate(ticks):
-            state = pad.read(float(t))
-            weights = modulator.weights_for(state.axes)
-            axes_log[i], weights_log[i] = state.axes, weights
+class _Loop:
+    """The 100 Hz loop: read the pad, update x~, preview y~, execute on a rising execute button."""
+
+    def __init__(self, robot: Robot, scene: PlaybackScene, pad, modulator: WeightModulator, log: RerunLog,
+                 duration_s: float | None):
+        self.robot, self.scene, self.pad, self.modulator, self.log = robot, scene, pad, modulator, log
+        self.session = Session(robot, scene, modulator, log)
+        self.duration_s = duration_s if duration_s is not None else pad.duration_s
+        self.ticks: list[float] = []
+        self.axes_rows: list[np.ndarray] = []
+        self.weight_rows: list[np.ndarray] = []
+        self.button_rows: dict[str, list[bool]] = {}
+        self.latency_s: list[float] = []
+        self.held_ticks = 0
+        self.interrupted = False
+
+    def run(self) -> dict:
+        _log_scene(self.log, self.scene, self.session.home)
+        with Simulation(self.robot) as sim:
+            self.session.timeline_t.append(np.array([0.0]))
+            self.session.timeline_q.append(sim.joint_positions()[None])
+            try:
+                self._ticks(sim)
+            except KeyboardInterrupt:
+                self.interrupted = True  # stop here; the files are still completed below
+        self._log_series()
+        return self.session.report.summary() | {
+            "ticks": len(self.ticks), "held_ticks": self.held_ticks, "interrupted": self.interrupted,
+            "latency_ms_p95": float(np.percentile(self.latency_s, 95) * 1e3) if self.latency_s else 0.0}
+
+    def _ticks(self, sim: Simulation) -> None:
+        pressed_before: dict[str, bool] = {}
+        busy_until, weights, i = -1.0, self.modulator.current.copy(), 0
+        has_execute = "execute" in self.pad.read(0.0).buttons
+        wall0 = time.perf_counter()
+        while self.duration_s is None or i / LOOP_HZ <= self.duration_s + 1e-9:
+            t = i / LOOP_HZ
+            if self.pad.live:  # keep to the wall clock; a script runs as fast as it can
+                time.sleep(max(0.0, wall0 + t - time.perf_counter()))
+            start = time.perf_counter()
+            state = self.pad.read(t)
+            edge = {n: b and not pressed_before.get(n, False) for n, b in state.buttons.items()}
+            pressed_before = dict(state.buttons)
+            if edge.get("quit"):
+                break
+            weights = self._update(state, edge, weights)
+            preview = self.modulator.trajectory(weights)
+            self.latency_s.append(time.perf_counter() - start)
             if i % 10 == 0:  # the preview at 10 Hz is plenty for the viewer
-                log.path_at("preview", float(t), session.home + modulator.trajectory(weights), COLORS["preview"])
-            pressed = state.buttons.get("execute", False)
-            if pressed and not pressed_before and t >= busy_until:
-                busy_until = session.execute(sim, float(t), modulator.trajectory(weights))
-            pressed_before = pressed
-        if not has_execute:
-            session.execute(sim, float(ticks[-1]), modulator.trajectory(weights))
-    log.scalars("sticks", "axis", ticks, axes_log)
-    log.scalars("weights", "w", ticks, weights_log)
-    return session.report.summary(), session
+                self.log.path_at("preview", t, self.session.home + preview, COLORS["preview"])
+            self._record(t, state, weights)
+            if edge.get("execute") and state.connected and t >= busy_until:
+                busy_until = self.session.execute(sim, t, preview)
+            i += 1
+        if not has_execute and self.ticks:
+            self.session.execute(sim, self.ticks[-1], self.modulator.trajectory(weights))
+
+    def _update(self, state, edge: dict, weights: np.ndarray) -> np.ndarray:
+        """x~ after one reading: a pad that is away or reports NaN holds everything still."""
+        if not state.connected or not np.all(np.isfinite(state.axes)):
+            self.held_ticks += 1
+            return weights
+        if edge.get("reset"):
+            self.modulator.reset()
+        if edge.get("next") or edge.get("previous"):
+            self.modulator.cycle(1 if edge.get("next") else -1)
+        return self.modulator.weights_for(state.axes, 1.0 / LOOP_HZ)
+
+    def _record(self, t: float, state, weights: np.ndarray) -> None:
+        self.ticks.append(t)
+        self.axes_rows.append(np.asarray(state.axes, dtype=float))
+        self.weight_rows.append(weights)
+        for name, pressed in state.buttons.items():
+            self.button_rows.setdefault(name, [False] * (len(self.ticks) - 1)).append(pressed)
+        for rows in self.button_rows.values():
+            if len(rows) < len(self.ticks):
+                rows.append(False)
+
+    @property
+    def axes(self) -> np.ndarray:
+        return np.array(self.axes_rows).reshape(-1, 4)
+
+    @property
+    def buttons(self) -> dict[str, np.ndarray]:
+        return {n: np.array(v, dtype=np.int32) for n, v in self.button_rows.items()}
+
+    def _log_series(self) -> None:
+        if not self.ticks:
+            return
+        ticks = np.array(self.ticks)
+        self.log.scalars("sticks", "axis", ticks, np.nan_to_num(self.axes, nan=0.0))
+        self.log.scalars("weights", "w", ticks, np.array(self.weight_rows))
 
 
 def _joint_timeline(session: Session, robot: Robot) -> tuple[np.ndarray, np.ndarray]:

@@ -14,6 +14,7 @@ Rerun entity paths (stable, documented in the README):
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -47,14 +48,24 @@ def blueprint(k: int) -> rrb.Blueprint:
 
 
 class RerunLog:
-    """A Rerun recording written to a file, renamed into place only when complete."""
+    """A Rerun recording: to a file (renamed into place only when complete), a gRPC server a viewer
+    attaches to (``serve``), a running viewer (``connect``), or any combination."""
 
-    def __init__(self, path: str | Path, robot: Robot, *, k: int, app_id: str = "spiralkit"):
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._tmp = self.path.with_name(f".{self.path.name}.tmp")
+    def __init__(self, path: str | Path | None, robot: Robot, *, k: int, app_id: str = "spiralkit",
+                 serve: bool = False, connect: str | None = None):
+        self.path = Path(path) if path is not None else None
+        self._tmp = None
+        sinks = []
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._tmp = self.path.with_name(f".{self.path.name}.tmp")
+            sinks.append(rr.FileSink(str(self._tmp)))
+        if serve:
+            sinks.append(rr.GrpcServerSink())
+        if connect:
+            sinks.append(rr.GrpcSink(connect))
         self.stream = rr.RecordingStream(app_id)
-        self.stream.save(self._tmp, default_blueprint=blueprint(k))
+        self.stream.set_sinks(*sinks, default_blueprint=blueprint(k))
         self.robot = robot
         self._tree = rr.urdf.UrdfTree.from_file_path(robot.urdf_path, entity_path_prefix="robot")
         self._tree.log_urdf_to_recording(self.stream)
@@ -86,19 +97,31 @@ class RerunLog:
         self.stream.send_columns("hand", indexes=[times],
                                  columns=rr.Points3D.columns(positions=points).partition([1] * len(points)))
 
-    def close(self) -> Path:
+    def close(self) -> Path | None:
         self.stream.flush()
         self.stream.disconnect()
-        os.replace(self._tmp, self.path)
+        if self._tmp is not None:
+            os.replace(self._tmp, self.path)
         return self.path
 
     def abort(self) -> None:
         self.stream.disconnect()
-        self._tmp.unlink(missing_ok=True)
+        if self._tmp is not None:
+            self._tmp.unlink(missing_ok=True)
 
 
-def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q: np.ndarray) -> Path:
-    """ROS 2 sensor_msgs/msg/JointState on /joint_states, one message per row of q (n_times, n_joints)."""
+def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q: np.ndarray, *,
+                       trajectories: list[dict] = (), joy: tuple[np.ndarray, np.ndarray, dict] | None = None,
+                       hand_paths: list[tuple[float, np.ndarray]] = (), metadata: dict | None = None) -> Path:
+    """The session for ROS 2 tools, Foxglove and Rerun.
+
+    * ``/joint_states`` sensor_msgs/msg/JointState, one message per row of q (n_times, n_joints);
+    * ``/joint_trajectory`` trajectory_msgs/msg/JointTrajectory, one per executed movement
+      (``trajectories``: dicts with ``start_s``, ``time_s`` and ``positions``);
+    * ``/joy`` sensor_msgs/msg/Joy, the stick axes and buttons (``joy``: times, axes, buttons);
+    * ``/hand/executed`` Foxglove PosesInFrame, the measured hand path of each movement;
+    * metadata ``session``: the run's settings (JSON strings).
+    """
     path = Path(path)
     velocity = np.gradient(q, time_s, axis=0) if len(time_s) > 1 else np.zeros_like(q)
 
@@ -107,7 +130,32 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
         for t, pos, vel in zip(time_s, q, velocity, strict=True):
             writer.add("/joint_states", "sensor_msgs/msg/JointState", ros2.joint_state(float(t), names, pos, vel),
                        int(round(t * 1e9)))
+        for run in trajectories:
+            writer.add("/joint_trajectory", "trajectory_msgs/msg/JointTrajectory",
+                       ros2.joint_trajectory(run["start_s"], names, run["time_s"], run["positions"]),
+                       int(round(run["start_s"] * 1e9)))
+        if joy is not None:
+            times, axes, buttons = joy
+            names_b = sorted(buttons)
+            pressed = np.stack([buttons[n] for n in names_b], axis=1) if names_b else np.zeros((len(times), 0))
+            for t, a, b in zip(times, axes, pressed, strict=True):
+                writer.add("/joy", "sensor_msgs/msg/Joy", ros2.joy(float(t), a, b), int(round(t * 1e9)))
+        for t, points in hand_paths:
+            writer.add_foxglove("/hand/executed", ros2.poses_in_frame(t, "robot_base", points), int(round(t * 1e9)))
+        if metadata:
+            writer.metadata("session", {k: json.dumps(v) for k, v in metadata.items()})
         writer.finish()
 
     write_atomic(path, write)
     return path
+
+
+def write_trajectory_csv(path: str | Path, names: list[str], trajectories: list[dict]) -> Path:
+    """The executed joint trajectories as a plain table: movement, time_s, one column per joint (radians)."""
+    rows = ["movement,time_s," + ",".join(names)]
+    for n, run in enumerate(trajectories, start=1):
+        for t, q in zip(run["time_s"], run["positions"], strict=True):
+            rows.append(f"{n},{run['start_s'] + t:.6f}," + ",".join(f"{v:.9f}" for v in q))
+    text = "\n".join(rows) + "\n"
+    write_atomic(Path(path), lambda handle: handle.write(text.encode()))
+    return Path(path)

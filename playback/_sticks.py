@@ -23,25 +23,31 @@ class PadState:
     """One reading: four stick axes in [-1, 1] and named buttons (pressed or not)."""
 
     time_s: float
-    axes: np.ndarray  # (4,)
+    axes: np.ndarray  # (4,), NaN when the pad gave no reading
     buttons: dict[str, bool] = field(default_factory=dict)
+    connected: bool = True
 
 
 class ScriptedSticks:
     """A gamepad script: columns ``time_s``, ``axis0`` .. ``axis3``, optional ``button_<name>`` (0/1).
 
     ``read(t)`` returns the last row at or before time t, as a pad sampled
-    at t would.
+    at t would. A recorded session may hold ``nan`` axes and a ``connected``
+    column of 0/1 where the pad was unplugged.
     """
+
+    live = False
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self.time_s = np.empty(0)
         self.axes = np.empty((0, N_AXES))
         self.buttons: dict[str, np.ndarray] = {}
+        self.connected = np.empty(0, dtype=bool)
 
     def connect(self) -> ScriptedSticks:
         self.time_s, self.axes, self.buttons = read_stick_file(self.path)
+        self.connected = self.buttons.pop("__connected__", np.ones(len(self.time_s), dtype=bool))
         return self
 
     def disconnect(self) -> None:
@@ -60,7 +66,8 @@ class ScriptedSticks:
     def read(self, t: float) -> PadState:
         i = max(int(np.searchsorted(self.time_s, t, side="right")) - 1, 0)
         return PadState(time_s=t, axes=self.axes[i].copy(),
-                        buttons={name: bool(values[i]) for name, values in self.buttons.items()})
+                        buttons={name: bool(values[i]) for name, values in self.buttons.items()},
+                        connected=bool(self.connected[i]))
 
 
 def read_stick_file(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
@@ -79,7 +86,7 @@ def read_stick_file(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.nd
     missing = [n for n in needed if n not in header]
     if missing:
         raise PlaybackError(f"{path}:1: missing column(s) {', '.join(missing)}; the header needs {','.join(needed)}")
-    buttons = [h for h in header if h.startswith("button_")]
+    buttons = [h for h in header if h.startswith("button_")] + (["connected"] if "connected" in header else [])
     columns = [header.index(n) for n in needed + buttons]
     values = []
     for number, row in enumerate(rows[1:], start=2):
@@ -97,8 +104,9 @@ def read_stick_file(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.nd
     if not np.all(np.isfinite(data[:, 0])) or np.any(np.diff(data[:, 0]) <= 0):
         raise PlaybackError(f"{path}: time_s must increase from row to row")
     axes = data[:, 1 : 1 + N_AXES]
-    bad = np.flatnonzero(~np.all(np.abs(axes) <= 1.0, axis=1))
+    bad = np.flatnonzero(~np.all((np.abs(axes) <= 1.0) | np.isnan(axes), axis=1))
     if bad.size:
-        raise PlaybackError(f"{path}:{bad[0] + 2}: axis values must lie in [-1, 1]")
-    pressed = {name.removeprefix("button_"): data[:, 1 + N_AXES + i] > 0.5 for i, name in enumerate(buttons)}
+        raise PlaybackError(f"{path}:{bad[0] + 2}: axis values must lie in [-1, 1] (or be nan: no reading)")
+    pressed = {("__connected__" if name == "connected" else name.removeprefix("button_")):
+               data[:, 1 + N_AXES + i] > 0.5 for i, name in enumerate(buttons)}
     return data[:, 0] - data[0, 0], axes, pressed
