@@ -175,7 +175,10 @@ class RecordingPad:
 
     def read(self, t: float) -> PadState:
         state = self.pad.read(t)
-        self.rows.append(state)
+        if self.rows and t <= self.rows[-1].time_s:
+            self.rows[-1] = state  # read twice at one tick: the script keeps the last
+        else:
+            self.rows.append(state)
         return state
 
     def disconnect(self) -> None:

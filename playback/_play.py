@@ -206,7 +206,7 @@ class _Loop:
     def _ticks(self, sim: Simulation) -> None:
         pressed_before: dict[str, bool] = {}
         busy_until, weights, i = -1.0, self.modulator.current.copy(), 0
-        has_execute = "execute" in self.pad.read(0.0).buttons
+        has_execute = False
         wall0 = time.perf_counter()
         while self.duration_s is None or i / LOOP_HZ <= self.duration_s + 1e-9:
             t = i / LOOP_HZ
@@ -214,6 +214,7 @@ class _Loop:
                 time.sleep(max(0.0, wall0 + t - time.perf_counter()))
             start = time.perf_counter()
             state = self.pad.read(t)
+            has_execute = has_execute or "execute" in state.buttons
             edge = {n: b and not pressed_before.get(n, False) for n, b in state.buttons.items()}
             pressed_before = dict(state.buttons)
             if edge.get("quit"):

@@ -1,0 +1,191 @@
+"""The interface: SDL's virtual pad through the real gamepad code, mappings, safety, exports, replay."""
+
+import json
+
+import numpy as np
+import pytest
+from mcap_ros2.reader import read_ros2_messages
+
+from playback import Gamepad, Mapping, PlaybackError, RecordingPad, ScriptedSticks, WeightModulator, load_robot, play
+from tests.conftest import SAMPLES
+
+pygame = pytest.importorskip("pygame", reason="pygame (SDL) is in the dev extra")
+
+
+@pytest.fixture
+def virtual():
+    from playback import VirtualGamepad
+
+    pad = VirtualGamepad()
+    yield pad
+    pad.detach()
+
+
+def test_the_gamepad_reads_sdls_virtual_pad(virtual):
+    with Gamepad(index=virtual.index) as pad:
+        virtual.set_axes([0.5, -1.0, 0.0, 0.25])
+        virtual.set_button("execute", True)
+        state = pad.read(0.0)
+        assert state.connected and state.axes == pytest.approx([0.5, -1.0, 0.0, 0.25], abs=1e-4)
+        assert state.buttons["execute"] and not state.buttons["reset"]
+        virtual.detach()
+        gone = pad.read(0.01)
+        assert not gone.connected and np.isnan(gone.axes).all()
+
+
+def test_mappings():
+    bases, weights, rest = np.ones((2, 5, 3)), np.array([0.4, -0.2]), np.zeros((5, 3))
+    absolute = WeightModulator(bases, weights, rest, Mapping(gain=0.5, deadzone=0.1))
+    assert absolute.weights_for([0.05, -0.05, 0, 0]) == pytest.approx(weights)  # inside the dead zone
+    assert absolute.weights_for([1.0, -1.0, 0, 0]) == pytest.approx([0.6, -0.3])
+    rate = WeightModulator(bases, weights, rest, Mapping(mode="rate", gain=1.0, deadzone=0.0, clamp=0.5))
+    for _ in range(50):
+        x = rate.weights_for([1.0, 0.0, 0, 0], dt=0.01)  # integrates: +|x*| per second at full deflection
+    assert x == pytest.approx([0.6, -0.2])  # clamped at x* + 0.5 |x*|
+    assert rate.weights_for([np.nan, 0, 0, 0], dt=0.01) == pytest.approx(x)  # no reading: hold
+    rate.reset()
+    assert rate.current == pytest.approx(weights)
+    with pytest.raises(PlaybackError, match="mode"):
+        Mapping(mode="joystick")
+
+
+def _scene(demo_dir):
+    from pipeline import read_selection, scene_from_selection
+
+    out, _ = demo_dir
+    return scene_from_selection(read_selection(out / "selection.json"))
+
+
+@pytest.fixture(scope="module")
+def demo_dir(tmp_path_factory, database):
+    from tests.test_cli import run
+
+    out = tmp_path_factory.mktemp("demo")
+    assert run("demo", "--out", out).returncode == 0
+    return out, None
+
+
+class DrivenPad:
+    """A live session on the real gamepad code: each tick sets SDL's virtual pad from a script, then reads it."""
+
+    live = True
+    duration_s = None
+
+    def __init__(self, virtual, script):
+        self.virtual, self.script, self.pad = virtual, script, Gamepad(index=virtual.index)
+
+    def connect(self):
+        self.pad.connect()
+        return self
+
+    def disconnect(self):
+        self.pad.disconnect()
+
+    def __enter__(self):
+        return self.connect()
+
+    def __exit__(self, *exc):
+        self.disconnect()
+
+    def read(self, t):
+        axes, execute = self.script(t)
+        self.virtual.set_axes(axes)
+        self.virtual.set_button("execute", execute)
+        return self.pad.read(t)
+
+
+def _limits_hold(mcap, robot):
+    states = [m.ros_msg for m in read_ros2_messages(str(mcap), topics=["/joint_states"])]
+    q = np.array([s.position for s in states])
+    v = np.array([s.velocity for s in states])
+    assert list(states[0].name) == robot.joint_names and len(robot.joint_names) == 25
+    assert np.all(q >= robot.lower - 1e-9) and np.all(q <= robot.upper + 1e-9)
+    assert np.all(np.abs(v) <= robot.velocity_limits * 1.05)
+    return states
+
+
+def test_a_live_session_on_the_virtual_pad_records_and_replays_exactly(tmp_path, virtual, demo_dir):
+    robot = load_robot()
+
+    def script(t):  # sweep the sticks, press execute at 0.5 s
+        return [0.9 * np.sin(3 * t), -0.5, np.cos(2 * t), 0.3], 0.5 <= t < 0.6
+
+    with RecordingPad(DrivenPad(virtual, script), tmp_path / "session.csv") as pad:
+        live = play(robot, _scene(demo_dir), pad, rrd=tmp_path / "live.rrd", mcap=tmp_path / "live.mcap",
+                    duration_s=1.5)
+    assert live["executions"] == 1 and live["interrupted"] is False and live["ticks"] == 151
+    assert live["latency_ms_p95"] < 20.0
+    _limits_hold(tmp_path / "live.mcap", robot)
+    with ScriptedSticks(tmp_path / "session.csv") as pad:
+        replay = play(robot, _scene(demo_dir), pad, rrd=tmp_path / "r.rrd", mcap=tmp_path / "r.mcap")
+    assert replay["executions"] == 1
+    a = [m.ros_msg.position for m in read_ros2_messages(str(tmp_path / "live.mcap"), topics=["/joint_states"])]
+    b = [m.ros_msg.position for m in read_ros2_messages(str(tmp_path / "r.mcap"), topics=["/joint_states"])]
+    assert np.allclose(np.array(a), np.array(b), atol=1e-9)
+
+
+def test_full_fast_deflection_keeps_every_limit(tmp_path, demo_dir):
+    t = np.arange(0, 6.0, 0.01)
+    square = np.sign(np.sin(2 * np.pi * 7 * t))  # full deflection, flipping 14 times a second
+    rows = ["time_s,axis0,axis1,axis2,axis3,button_execute"]
+    rows += [f"{ti:.2f},{s:.0f},{-s:.0f},{s:.0f},{-s:.0f},{int(abs(ti - 1.0) < 0.02 or abs(ti - 4.0) < 0.02)}"
+             for ti, s in zip(t, square, strict=True)]
+    (tmp_path / "wild.csv").write_text("\n".join(rows) + "\n")
+    robot = load_robot()
+    with ScriptedSticks(tmp_path / "wild.csv") as pad:
+        report = play(robot, _scene(demo_dir), pad, rrd=tmp_path / "w.rrd", mcap=tmp_path / "w.mcap",
+                      mapping=Mapping(gain=1.0, clamp=2.0), csv=tmp_path / "w.csv")
+    assert report["executions"] == 2 and report["max_joint_limit_violation_rad"] == 0.0
+    _limits_hold(tmp_path / "w.mcap", robot)
+    trajectories = [m.ros_msg for m in read_ros2_messages(str(tmp_path / "w.mcap"), topics=["/joint_trajectory"])]
+    assert len(trajectories) == 2 and list(trajectories[0].joint_names) == robot.joint_names
+    q = np.array([p.positions for p in trajectories[0].points])
+    assert np.all(q >= robot.lower - 1e-9) and np.all(q <= robot.upper + 1e-9)
+    joy = [m.ros_msg for m in read_ros2_messages(str(tmp_path / "w.mcap"), topics=["/joy"])]
+    assert len(joy) == report["ticks"] and list(joy[0].buttons) == [0]
+    rows = (tmp_path / "w.csv").read_text().splitlines()
+    assert rows[0].startswith("movement,time_s,HeadYaw") and len(rows) == 1 + sum(len(t.points) for t in trajectories)
+
+
+def test_a_pad_that_goes_away_holds_the_robot_still(tmp_path, demo_dir):
+    rows = ["time_s,axis0,axis1,axis2,axis3,button_execute,connected"]
+    for i in range(200):
+        ti = i * 0.01
+        away = 0.5 <= ti < 1.5
+        axes = "nan,nan,nan,nan" if away else "0.5,0.5,0.5,0.5"
+        rows.append(f"{ti:.2f},{axes},{int(abs(ti - 1.0) < 0.02)},{int(not away)}")
+    (tmp_path / "away.csv").write_text("\n".join(rows) + "\n")
+    with ScriptedSticks(tmp_path / "away.csv") as pad:
+        report = play(load_robot(), _scene(demo_dir), pad, rrd=tmp_path / "a.rrd", mcap=tmp_path / "a.mcap")
+    assert report["executions"] == 0 and report["held_ticks"] == 100  # execute pressed while away: ignored
+    joy = [m.ros_msg for m in read_ros2_messages(str(tmp_path / "a.mcap"), topics=["/joy"])]
+    assert joy[60].axes == pytest.approx([0.0] * 4)
+
+
+def test_ctrl_c_still_closes_every_file(tmp_path, demo_dir):
+    class Interrupting(ScriptedSticks):
+        def read(self, t):
+            if t >= 1.0:
+                raise KeyboardInterrupt
+            return super().read(t)
+
+    with Interrupting(SAMPLES / "sticks.csv") as pad:
+        report = play(load_robot(), _scene(demo_dir), pad, rrd=tmp_path / "c.rrd", mcap=tmp_path / "c.mcap")
+    assert report["interrupted"] is True and report["ticks"] == 100
+    from rerun.chunk import RrdReader
+
+    assert any(c.entity_path.startswith("/robot") for c in RrdReader(str(tmp_path / "c.rrd")).stream())
+    assert len(list(read_ros2_messages(str(tmp_path / "c.mcap"), topics=["/joint_states"]))) > 0
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_session_settings_travel_with_the_recording(tmp_path, demo_dir):
+    from mcap.reader import make_reader
+
+    with ScriptedSticks(SAMPLES / "sticks.csv") as pad:
+        play(load_robot(), _scene(demo_dir), pad, rrd=tmp_path / "s.rrd", mcap=tmp_path / "s.mcap",
+             mapping=Mapping(mode="rate", gain=(0.5, 0.4, 0.3, 0.2)))
+    with open(tmp_path / "s.mcap", "rb") as handle:
+        meta = {m.name: m.metadata for m in make_reader(handle).iter_metadata()}
+    assert json.loads(meta["session"]["mapping"]) == {"mode": "rate", "gain": [0.5, 0.4, 0.3, 0.2],
+                                                       "deadzone": 0.05, "clamp": 1.0}
