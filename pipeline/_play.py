@@ -9,7 +9,17 @@ import numpy as np
 from dictionary import file_sha256, load_database
 from pipeline._database import resolve_database
 from pipeline._select import read_selection
-from playback import Gamepad, Mapping, PlaybackError, PlaybackScene, RecordingPad, ScriptedSticks, load_robot, play
+from playback import (
+    Gamepad,
+    Mapping,
+    PlaybackError,
+    PlaybackScene,
+    RecordingPad,
+    ScriptedSticks,
+    load_robot,
+    play,
+    play_direct,
+)
 
 
 def scene_from_selection(record: dict, database: Path | None = None) -> PlaybackScene:
@@ -40,10 +50,13 @@ def scene_from_selection(record: dict, database: Path | None = None) -> Playback
 
 
 def play_selection(selection: Path, sticks: Path | str, *, rrd: Path | None, mcap: Path, database: Path | None = None,
-                   mapping: Mapping | None = None, record: Path | None = None, **options) -> dict:
+                   mapping: Mapping | None = None, record: Path | None = None, interface: str = "spiral",
+                   speed_m_s: float = 0.1, **options) -> dict:
     """Play a selection with a stick script or a live pad ("gamepad"); returns the playback summary.
 
     record : where to write what the pad did, as a stick script that replays the session exactly.
+    interface : "spiral" (the paper's: sticks modulate the kept weights) or "direct" (the baseline:
+        sticks move the hand, ``speed_m_s`` at full deflection).
     options : serve, connect, csv, duration_s, as for playback.play.
     """
     scene = scene_from_selection(read_selection(selection), database)
@@ -52,4 +65,9 @@ def play_selection(selection: Path, sticks: Path | str, *, rrd: Path | None, mca
         pad = RecordingPad(pad, record)
     settings = {"selection": str(selection), "input": str(sticks), "database": str(database) if database else None}
     with pad:
+        if interface == "direct":
+            return play_direct(load_robot(), pad, rrd=rrd, mcap=mcap, gain_m_s=speed_m_s, settings=settings,
+                               scene=scene, **options)
+        if interface != "spiral":
+            raise PlaybackError(f"--interface must be spiral or direct, not {interface!r}")
         return play(load_robot(), scene, pad, rrd=rrd, mcap=mcap, mapping=mapping, settings=settings, **options)

@@ -436,6 +436,9 @@ def play_command(
     record: Annotated[Path | None, typer.Option(help="Write what the pad did as a replayable stick CSV.")] = None,
     duration: Annotated[float | None, typer.Option(help="Stop a live session after this many seconds.")] = None,
     csv: Annotated[Path | None, typer.Option(help="Also write the executed joint trajectories as a CSV.")] = None,
+    interface: Annotated[str, typer.Option(help="'spiral' (sticks modulate the kept weights) or 'direct' "
+                                                "(the baseline: sticks move the hand).")] = "spiral",
+    speed: Annotated[float, typer.Option(help="Direct interface: hand speed at full deflection, m/s.")] = 0.1,
     as_json: JsonOption = False,
 ) -> None:
     """Drive the kept weights with a gamepad or a script; execute on the simulated humanoid; log it all."""
@@ -449,7 +452,8 @@ def play_command(
     if rrd is None and not sinks:
         raise PlaybackError("nowhere to log: give --rrd FILE and/or --rerun serve|URL")
     report = play_selection(selection, input, rrd=rrd, mcap=mcap, database=database, mapping=chosen, record=record,
-                            serve=serve, connect=connect, csv=csv, duration_s=duration)
+                            serve=serve, connect=connect, csv=csv, duration_s=duration, interface=interface,
+                            speed_m_s=speed)
     _emit(as_json, {k: v for k, v in report.items() if k != "execution_details"} | {
         "executions": report["execution_details"]}, [
         f"played {report['executions']} movement(s), {report['samples']} samples; hand error p95 "

@@ -189,3 +189,29 @@ def test_session_settings_travel_with_the_recording(tmp_path, demo_dir):
         meta = {m.name: m.metadata for m in make_reader(handle).iter_metadata()}
     assert json.loads(meta["session"]["mapping"]) == {"mode": "rate", "gain": [0.5, 0.4, 0.3, 0.2],
                                                        "deadzone": 0.05, "clamp": 1.0}
+
+
+def test_the_direct_interface_logs_the_same_signals(tmp_path, demo_dir):
+    from mcap.reader import make_reader
+    from rerun.chunk import RrdReader
+
+    from playback import direct_velocity, play_direct
+
+    assert direct_velocity([0, 0, 0, 1.0], 0.1) == pytest.approx([0.1, 0, 0])  # right stick up: forward
+    assert direct_velocity([1.0, 1.0, 0, 0], 0.1) == pytest.approx([0, -0.1, 0.1])  # left stick: right and up
+    rows = ["time_s,axis0,axis1,axis2,axis3"] + [f"{i * 0.01:.2f},0,0.5,0,1" for i in range(150)]
+    (tmp_path / "push.csv").write_text("\n".join(rows) + "\n")
+    robot = load_robot()
+    with ScriptedSticks(tmp_path / "push.csv") as pad:
+        report = play_direct(robot, pad, rrd=tmp_path / "d.rrd", mcap=tmp_path / "d.mcap", scene=_scene(demo_dir))
+    assert report["max_joint_limit_violation_rad"] == 0.0 and report["ticks"] == 150
+    _limits_hold(tmp_path / "d.mcap", robot)
+    with open(tmp_path / "d.mcap", "rb") as handle:
+        summary = make_reader(handle).get_summary()
+    assert {c.topic for c in summary.channels.values()} == {"/joint_states", "/joint_trajectory", "/joy",
+                                                            "/hand/executed"}
+    entities = {c.entity_path for c in RrdReader(str(tmp_path / "d.rrd")).stream()}
+    assert {"/sticks/axis0", "/hand", "/executed", "/preview", "/demonstration"} <= entities
+    assert any(e.startswith("/robot/joints/") for e in entities)
+    hand = [m.ros_msg for m in read_ros2_messages(str(tmp_path / "d.mcap"), topics=["/joint_states"])]
+    assert len(hand) > 100
