@@ -493,6 +493,38 @@ def gamepad_command(
         typer.echo("", err=True)
 
 
+@app.command("review")
+def review_command(
+    file: Annotated[Path, typer.Argument(help="A .rrd or .mcap written by 'pipeline play'.")],
+    *,
+    summary: Annotated[bool, typer.Option("--summary", help="Print what it holds; open no viewer.")] = False,
+    as_json: JsonOption = False,
+) -> None:
+    """Open a recording in the Rerun viewer (where a display exists), or summarise it."""
+    from pipeline._review import open_viewer, summarise
+
+    info = summarise(file)
+    if not summary and not as_json and open_viewer(file):
+        _note(f"opened the Rerun viewer on {file}")
+        return
+    lines = [f"{file}: {info['kind']}, time {info['time_range_s']}"]
+    if info["kind"] == "rrd":
+        lines += [f"  {info['executed_movements']} executed movement(s), {info['animated_joints']} animated joints, "
+                  f"{info['stick_samples']} stick samples, {info['preview_updates']} preview updates",
+                  *[f"  {entity}: {rows} rows" for entity, rows in info["entities"].items()]]
+    else:
+        lines += [f"  {topic} ({t['type']}): {t['messages']} messages" for topic, t in info["topics"].items()]
+        if "limit_margins_rad" in info:
+            m = info["limit_margins_rad"]
+            lines.append(f"  closest to a joint limit: {m['joint']} at {m['smallest']:.3f} rad")
+        if "report" in info:
+            lines.append(f"  hand error p95 {info['report']['hand_error_p95_m'] * 1e3:.2f} mm, "
+                         f"{info['report']['executions']} execution(s)")
+    if not summary and not as_json:
+        lines.append("no display here: this is the summary (on a desktop, review opens the viewer)")
+    _emit(as_json, info, lines)
+
+
 # --- demo -------------------------------------------------------------------------------------
 
 @app.command("demo")

@@ -49,11 +49,13 @@ def play_direct(robot: Robot, pad, *, rrd: str | Path | None, mcap: str | Path, 
         report = _run(robot, pad, log, gain_m_s, duration_s if duration_s is not None else pad.duration_s)
         run_settings = {"interface": "direct", "gain_m_s": gain_m_s, "loop_hz": LOOP_HZ, **(settings or {})}
         trajectory = {"start_s": 0.0, "time_s": report.pop("_time"), "positions": report.pop("_q")}
-        joy = report.pop("_joy")
+        joy, hand = report.pop("_joy"), report.pop("_hand")
         log.joints(trajectory["time_s"], trajectory["positions"])
         write_joint_states(mcap, robot.joint_names, trajectory["time_s"], trajectory["positions"],
-                           trajectories=[trajectory], joy=joy, metadata=run_settings,
-                           hand_paths=[(float(trajectory["time_s"][-1]), report.pop("_hand"))])
+                           trajectories=[trajectory], joy=joy,
+                           metadata={"settings": run_settings,
+                                     "report": {k: v for k, v in report.items() if k != "execution_details"}},
+                           hand_paths=[(float(trajectory["time_s"][-1]), hand)])
         if csv is not None:
             write_trajectory_csv(csv, robot.joint_names, [trajectory])
         log.close()

@@ -153,9 +153,10 @@ def play(robot: Robot, scene: PlaybackScene, pad, *, rrd: str | Path | None, mca
         summary = loop.run()
         grid, q = _joint_timeline(loop.session, robot)
         run_settings = {"mapping": mapping.to_dict(), "loop_hz": LOOP_HZ, **(settings or {})}
+        report = {k: v for k, v in summary.items() if k != "execution_details"}
         write_joint_states(mcap, robot.joint_names, grid, q, trajectories=loop.session.trajectories,
-                           joy=(loop.ticks, loop.axes, loop.buttons), metadata=run_settings,
-                           hand_paths=loop.session.hand_paths)
+                           joy=(loop.ticks, loop.axes, loop.buttons), hand_paths=loop.session.hand_paths,
+                           metadata={"settings": run_settings, "report": report})
         if csv is not None:
             write_trajectory_csv(csv, robot.joint_names, loop.session.trajectories)
         log.close()

@@ -33,13 +33,18 @@ COLORS = {"demonstration": (230, 120, 40), "reconstruction": (60, 140, 230), "pr
 
 
 def blueprint(k: int) -> rrb.Blueprint:
-    """The viewer's layout: the 3-D scene beside the sticks and the weights over time."""
+    """The viewer's layout: the scene (robot, demonstration, preview, executed path) beside the sticks,
+    the weights and the selection."""
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(name="robot and hand paths", origin="/"),
+            rrb.Spatial3DView(name="robot and hand paths", origin="/",
+                              contents=["/robot/**", "/demonstration", "/reconstruction", "/preview", "/executed",
+                                        "/hand"]),
             rrb.Vertical(
                 rrb.TimeSeriesView(name="sticks", origin="/sticks"),
                 rrb.TimeSeriesView(name=f"weights of the {k} kept bases", origin="/weights"),
+                rrb.Spatial3DView(name="selection: kept bases at their weights", origin="/",
+                                  contents=["/selection/**", "/demonstration"]),
             ),
             column_shares=[3, 2],
         ),
@@ -120,7 +125,7 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
       (``trajectories``: dicts with ``start_s``, ``time_s`` and ``positions``);
     * ``/joy`` sensor_msgs/msg/Joy, the stick axes and buttons (``joy``: times, axes, buttons);
     * ``/hand/executed`` Foxglove PosesInFrame, the measured hand path of each movement;
-    * metadata ``session``: the run's settings (JSON strings).
+    * metadata: one record per entry of ``metadata`` (e.g. ``settings``, ``report``), values as JSON.
     """
     path = Path(path)
     velocity = np.gradient(q, time_s, axis=0) if len(time_s) > 1 else np.zeros_like(q)
@@ -142,8 +147,8 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
                 writer.add("/joy", "sensor_msgs/msg/Joy", ros2.joy(float(t), a, b), int(round(t * 1e9)))
         for t, points in hand_paths:
             writer.add_foxglove("/hand/executed", ros2.poses_in_frame(t, "robot_base", points), int(round(t * 1e9)))
-        if metadata:
-            writer.metadata("session", {k: json.dumps(v) for k, v in metadata.items()})
+        for name, values in (metadata or {}).items():
+            writer.metadata(name, {k: json.dumps(v) for k, v in values.items()})
         writer.finish()
 
     write_atomic(path, write)

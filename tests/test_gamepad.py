@@ -187,7 +187,7 @@ def test_session_settings_travel_with_the_recording(tmp_path, demo_dir):
              mapping=Mapping(mode="rate", gain=(0.5, 0.4, 0.3, 0.2)))
     with open(tmp_path / "s.mcap", "rb") as handle:
         meta = {m.name: m.metadata for m in make_reader(handle).iter_metadata()}
-    assert json.loads(meta["session"]["mapping"]) == {"mode": "rate", "gain": [0.5, 0.4, 0.3, 0.2],
+    assert json.loads(meta["settings"]["mapping"]) == {"mode": "rate", "gain": [0.5, 0.4, 0.3, 0.2],
                                                        "deadzone": 0.05, "clamp": 1.0}
 
 
@@ -215,3 +215,19 @@ def test_the_direct_interface_logs_the_same_signals(tmp_path, demo_dir):
     assert any(e.startswith("/robot/joints/") for e in entities)
     hand = [m.ros_msg for m in read_ros2_messages(str(tmp_path / "d.mcap"), topics=["/joint_states"])]
     assert len(hand) > 100
+
+
+def test_review_summarises_without_a_viewer(demo_dir):
+    from tests.test_cli import run
+
+    out, _ = demo_dir
+    rrd = json.loads(run("review", out / "playback.rrd", "--json").stdout)
+    assert rrd["kind"] == "rrd" and rrd["animated_joints"] == 25 and rrd["executed_movements"] == 2
+    assert rrd["time_range_s"][1] > 5.0 and rrd["entities"]["/sticks/axis0"] > 500
+    mcap = json.loads(run("review", out / "joints.mcap", "--json").stdout)
+    assert mcap["topics"]["/joint_states"]["messages"] > 500 and mcap["executed_movements"] == 2
+    assert mcap["limit_margins_rad"]["smallest"] >= 0 and mcap["report"]["hand_error_p95_m"] < 2e-3
+    text = run("review", out / "joints.mcap", "--summary")
+    assert text.returncode == 0 and "closest to a joint limit" in text.stdout
+    bad = run("review", out / "selection.json")
+    assert bad.returncode == 2 and "review takes a .rrd or .mcap" in bad.stderr

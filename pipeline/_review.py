@@ -1,0 +1,105 @@
+"""What a recording holds, without a viewer: entities and series of an .rrd, topics and limits of an .mcap."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from playback import PlaybackError, load_robot
+
+
+def _rrd_summary(path: Path) -> dict:
+    from rerun.chunk import RrdReader
+
+    rows: dict[str, int] = defaultdict(int)
+    start, stop = np.inf, -np.inf
+    try:
+        for chunk in RrdReader(str(path)).stream():
+            if chunk.entity_path.startswith("/__"):
+                continue
+            rows[chunk.entity_path] += chunk.num_rows
+            if "time" in chunk.timeline_names and not chunk.is_static:
+                batch = chunk.to_record_batch()
+                times = batch.column(batch.schema.names.index("time")).cast("int64").to_numpy(zero_copy_only=False)
+                if len(times):
+                    start, stop = min(start, times.min() * 1e-9), max(stop, times.max() * 1e-9)
+    except Exception as exc:  # the reader raises its own types for a damaged file
+        raise PlaybackError(f"{path}: not a readable Rerun recording ({type(exc).__name__}: {exc})") from None
+    joints = sorted(e for e in rows if e.startswith("/robot/joints/"))
+    return {
+        "file": str(path), "kind": "rrd", "entities": dict(sorted(rows.items())),
+        "time_range_s": [float(start), float(stop)] if np.isfinite(start) else None,
+        "executed_movements": rows.get("/executed", 0), "animated_joints": len(joints),
+        "stick_samples": rows.get("/sticks/axis0", 0), "preview_updates": rows.get("/preview", 0),
+    }
+
+
+def _mcap_summary(path: Path) -> dict:
+    from mcap.reader import make_reader
+    from mcap_ros2.reader import read_ros2_messages
+
+    try:
+        with open(path, "rb") as handle:
+            reader = make_reader(handle)
+            summary = reader.get_summary()
+            meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        counts = summary.statistics.channel_message_counts
+        topics = {c.topic: {"type": summary.schemas[c.schema_id].name, "messages": int(counts.get(c.id, 0))}
+                  for c in summary.channels.values()}
+        states = [m.ros_msg for m in read_ros2_messages(str(path), topics=["/joint_states"])]
+    except Exception as exc:  # mcap raises several unrelated types for a damaged file
+        raise PlaybackError(f"{path}: not a readable MCAP file ({type(exc).__name__}: {exc})") from None
+    out = {"file": str(path), "kind": "mcap", "topics": topics,
+           "time_range_s": [summary.statistics.message_start_time * 1e-9, summary.statistics.message_end_time * 1e-9],
+           "executed_movements": topics.get("/joint_trajectory", {}).get("messages", 0)}
+    if states:
+        out["limit_margins_rad"] = _margins(states)
+    for name in ("session", "report"):
+        if name in meta:
+            out[name] = {k: json.loads(v) for k, v in meta[name].items()}
+    return out
+
+
+def _margins(states) -> dict:
+    """Per joint, how close the recording came to a position limit (negative: beyond it)."""
+    robot = load_robot()
+    names = list(states[0].name)
+    q = np.array([s.position for s in states])
+    index = [robot.joint_names.index(n) for n in names if n in robot.joint_names]
+    q = q[:, [names.index(robot.joint_names[i]) for i in index]]
+    margin = np.minimum(q - robot.lower[index], robot.upper[index] - q).min(axis=0)
+    closest = int(np.argmin(margin))
+    return {"smallest": float(margin[closest]), "joint": robot.joint_names[index[closest]],
+            "per_joint": {robot.joint_names[i]: float(m) for i, m in zip(index, margin, strict=True)}}
+
+
+def summarise(path: Path) -> dict:
+    """The summary of an .rrd or .mcap file."""
+    path = Path(path)
+    if not path.is_file():
+        raise PlaybackError(f"{path}: no such file; review takes a .rrd or .mcap written by 'pipeline play'")
+    suffix = path.suffix.lower()
+    if suffix == ".rrd":
+        return _rrd_summary(path)
+    if suffix == ".mcap":
+        return _mcap_summary(path)
+    raise PlaybackError(f"{path}: review takes a .rrd or .mcap file")
+
+
+def has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def open_viewer(path: Path) -> bool:
+    """Start the Rerun viewer on the file where a display exists; False where it cannot."""
+    viewer = shutil.which("rerun")
+    if not (has_display() and viewer):
+        return False
+    subprocess.Popen([viewer, str(path)])
+    return True
