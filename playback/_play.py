@@ -189,19 +189,23 @@ class _Loop:
         self.latency_s: list[float] = []
         self.held_ticks = 0
         self.interrupted = False
+        self.loop_s = 0.0
 
     def run(self) -> dict:
         _log_scene(self.log, self.scene, self.session.home)
         with Simulation(self.robot) as sim:
             self.session.timeline_t.append(np.array([0.0]))
             self.session.timeline_q.append(sim.joint_positions()[None])
+            start = time.perf_counter()
             try:
                 self._ticks(sim)
             except KeyboardInterrupt:
                 self.interrupted = True  # stop here; the files are still completed below
+            self.loop_s = time.perf_counter() - start
         self._log_series()
         return self.session.report.summary() | {
             "ticks": len(self.ticks), "held_ticks": self.held_ticks, "interrupted": self.interrupted,
+            "loop_hz": len(self.ticks) / self.loop_s if self.loop_s > 0 else 0.0,
             "latency_ms_p95": float(np.percentile(self.latency_s, 95) * 1e3) if self.latency_s else 0.0}
 
     def _ticks(self, sim: Simulation) -> None:
