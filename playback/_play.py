@@ -100,8 +100,9 @@ class Session:
         t_ease = np.linspace(0.0, ease_s, n_ease)
         times = np.concatenate([t_ease, ease_s + t_move[1:] + 1e-9])
         postures = np.concatenate([quintic(q_now, q[0], n_ease), q[1:]])
+        # An unreachable sample is clamped to the nearest hand position IK reaches; say how far, per sample.
         info = {"time_scale": scale, "ease_s": ease_s, "ik_error_max_m": float(ik.error.max()),
-                "unreachable_samples": int(np.sum(ik.error > 5e-4))}
+                "unreachable_samples": int(np.sum(ik.error > 5e-4)), "ik_error_m": ik.error.tolist()}
         return times, np.clip(postures, self.robot.lower, self.robot.upper), info
 
     def execute(self, sim: Simulation, t_start: float, trajectory: np.ndarray) -> float:

@@ -1,6 +1,8 @@
 """The interface: SDL's virtual pad through the real gamepad code, mappings, safety, exports, replay."""
 
 import json
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -143,6 +145,19 @@ def test_full_fast_deflection_keeps_every_limit(tmp_path, demo_dir):
     assert np.all(q >= robot.lower - 1e-9) and np.all(q <= robot.upper + 1e-9)
     joy = [m.ros_msg for m in read_ros2_messages(str(tmp_path / "w.mcap"), topics=["/joy"])]
     assert len(joy) == report["ticks"] and list(joy[0].buttons) == [0]
+    assert len(report["execution_details"][0]["ik_error_m"]) == 200  # per sample of y~
+    # Rerun's own MCAP loader reads the session: joint states, trajectories, joy and the Foxglove hand path.
+    import shutil
+    import subprocess
+
+    rerun = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
+    done = subprocess.run([rerun, "mcap", "convert", str(tmp_path / "w.mcap"), "-o", str(tmp_path / "w2.rrd")],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    from rerun.chunk import RrdReader
+
+    entities = {c.entity_path for c in RrdReader(str(tmp_path / "w2.rrd")).stream()}
+    assert {"/joint_states", "/joint_trajectory", "/joy", "/hand/executed"} <= entities
     rows = (tmp_path / "w.csv").read_text().splitlines()
     assert rows[0].startswith("movement,time_s,HeadYaw") and len(rows) == 1 + sum(len(t.points) for t in trajectories)
 
