@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import read_selection, run_demo, scene_from_selection
-from playback import Gamepad, ScriptedSticks, VirtualGamepad, load_robot, play
+from playback import DrivenGamepad, ScriptedSticks, VirtualGamepad, load_robot, play
 from playback._modulate import WeightModulator
 from playback._play import Session
 
@@ -42,28 +42,9 @@ def _script(path: Path, seconds: float) -> Path:
     return path
 
 
-class _Driven:
-    live, duration_s = True, None
-
-    def __init__(self, virtual: VirtualGamepad):
-        self.virtual, self.pad = virtual, Gamepad(index=virtual.index)
-
-    def connect(self):
-        self.pad.connect()
-        return self
-
-    def disconnect(self):
-        self.pad.disconnect()
-
-    def __enter__(self):
-        return self.connect()
-
-    def __exit__(self, *exc):
-        self.disconnect()
-
-    def read(self, t):
-        self.virtual.set_axes([np.sin(3 * t), np.cos(2 * t), np.sin(t), 0.3])
-        return self.pad.read(t)
+def _sticks(t: float):
+    """The same stick motion as the script's, and no execution."""
+    return [np.sin(3 * t), np.cos(2 * t), np.sin(t), 0.3], False
 
 
 def bench(seconds: float) -> dict:
@@ -79,7 +60,7 @@ def bench(seconds: float) -> dict:
             scripted_s = time.perf_counter() - start
         virtual = VirtualGamepad()
         try:
-            with _Driven(virtual) as pad:
+            with DrivenGamepad(virtual, _sticks) as pad:
                 start = time.perf_counter()
                 live = play(robot, scene, pad, rrd=folder / "g.rrd", mcap=folder / "g.mcap", duration_s=seconds)
                 live_s = time.perf_counter() - start

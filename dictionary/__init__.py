@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import importlib
+from dictionary._lazy import lazy_attributes
 
 # Names are imported on first use: 'pipeline --help' need not load the solver, the
 # simulator or the viewer's SDK.
@@ -30,17 +30,7 @@ _WHERE = {
 }
 
 
-def __getattr__(name: str):
-    if name not in _WHERE:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(_WHERE[name]), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(__all__)
-
+__getattr__, __dir__ = lazy_attributes(globals(), _WHERE)
 
 __all__ = [
     "PAPER_LAMBDA",

@@ -186,9 +186,9 @@ def read_wide_csv(path: str | Path, *, units: str | None = None) -> Recording:
     )
 
 
-def _fast_body(path: Path, offset: int, n_columns: int, delimiter: str, columns: list[int],
-               n_markers: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """(time, positions) by pyarrow, or None where pyarrow refuses the body (the slow path then says why)."""
+def read_columns(path: Path, offset: int, n_columns: int, delimiter: str, columns: list[int]):
+    """Columns of the CSV body from byte ``offset`` on, as float64, by pyarrow (multi-threaded, in blocks);
+    None where pyarrow refuses the body (the line-by-line reader then says why)."""
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
@@ -204,13 +204,19 @@ def _fast_body(path: Path, offset: int, n_columns: int, delimiter: str, columns:
                                                      column_types=dict.fromkeys(wanted, pa.float64())))
     except (pa.ArrowInvalid, pa.ArrowTypeError, OSError, ValueError):
         return None
-    if table.num_rows < MIN_FRAMES:
+    return [table.column(name).to_numpy(zero_copy_only=False) for name in wanted] if table.num_rows else None
+
+
+def _fast_body(path: Path, offset: int, n_columns: int, delimiter: str, columns: list[int],
+               n_markers: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """(time, positions) by pyarrow, or None where it refuses the body."""
+    arrays = read_columns(path, offset, n_columns, delimiter, columns)
+    if arrays is None or len(arrays[0]) < MIN_FRAMES:
         return None
-    time_raw = table.column(wanted[0]).to_numpy(zero_copy_only=False)
-    positions = np.empty((table.num_rows, n_markers, 3))
-    for k, name in enumerate(wanted[1:]):
-        positions[:, k // 3, k % 3] = table.column(name).to_numpy(zero_copy_only=False)
-    return time_raw, positions
+    positions = np.empty((len(arrays[0]), n_markers, 3))
+    for k, values in enumerate(arrays[1:]):
+        positions[:, k // 3, k % 3] = values
+    return arrays[0], positions
 
 
 def _plausible(time_raw: np.ndarray, positions: np.ndarray) -> bool:

@@ -24,6 +24,7 @@ from ingest._csv import (
     _preamble,
     _rate,
     _units,
+    read_columns,
     read_head,
 )
 from ingest._errors import IngestError
@@ -91,22 +92,11 @@ def _parse_rows(path: Path, header_line: int, delimiter: str, cols: dict, n_head
 
 
 def _fast_rows(path: Path, offset: int, delimiter: str, cols: dict, n_header: int) -> dict[str, np.ndarray] | None:
-    import pyarrow as pa
-    import pyarrow.csv as pacsv
-
-    names = [f"c{i}" for i in range(n_header)]
-    fields = {n: names[cols[n]] for n in ("time", "tcm", "led", "x", "y", "z", "good") if n in cols}
-    try:
-        with pa.OSFile(str(path)) as source:
-            source.seek(offset)
-            table = pacsv.read_csv(
-                source, read_options=pacsv.ReadOptions(column_names=names, block_size=1 << 24),
-                parse_options=pacsv.ParseOptions(delimiter=delimiter),
-                convert_options=pacsv.ConvertOptions(include_columns=list(fields.values()), null_values=NULLS,
-                                                     column_types=dict.fromkeys(fields.values(), pa.float64())))
-    except (pa.ArrowInvalid, pa.ArrowTypeError, OSError, ValueError):
+    fields = [n for n in ("time", "tcm", "led", "x", "y", "z", "good") if n in cols]
+    arrays = read_columns(path, offset, n_header, delimiter, [cols[n] for n in fields])
+    if arrays is None:
         return None
-    rows = {n: table.column(c).to_numpy(zero_copy_only=False) for n, c in fields.items()}
+    rows = dict(zip(fields, arrays, strict=True))
     if any(np.isnan(rows[n]).any() for n in ("time", "tcm", "led")):
         return None  # an empty id or time: the slow path names the line
     return rows

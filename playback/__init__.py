@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import importlib
+from dictionary._lazy import lazy_attributes
 
 # Names are imported on first use: 'pipeline --help' need not load the solver, the
 # simulator or the viewer's SDK.
@@ -10,6 +10,7 @@ _WHERE = {
     "DEFAULT_DESCRIPTION": "playback._robot",
     "DEFAULT_GAIN": "playback._modulate",
     "Execution": "playback._sim",
+    "DrivenGamepad": "playback._gamepad",
     "Gamepad": "playback._gamepad",
     "direct_velocity": "playback._direct",
     "play_direct": "playback._direct",
@@ -39,23 +40,14 @@ _WHERE = {
 }
 
 
-def __getattr__(name: str):
-    if name not in _WHERE:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(_WHERE[name]), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(__all__)
-
+__getattr__, __dir__ = lazy_attributes(globals(), _WHERE)
 
 __all__ = [
     "DEFAULT_DESCRIPTION",
     "DEFAULT_GAIN",
     "LOOP_HZ",
     "Execution",
+    "DrivenGamepad",
     "Gamepad",
     "direct_velocity",
     "play_direct",

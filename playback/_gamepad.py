@@ -205,3 +205,35 @@ class RecordingPad:
                              int(s.connected)])
         write_atomic(self.path, lambda handle: handle.write(text.getvalue().encode()))
         return self.path
+
+
+class DrivenGamepad:
+    """A live session with no one at the pad: each read sets SDL's virtual pad from ``script(t)`` and then
+    reads it through the real Gamepad code. For tests, benchmarks and demonstrations of the live path.
+
+    script : t -> (four axes, execute pressed)
+    """
+
+    live, duration_s = True, None
+
+    def __init__(self, virtual: VirtualGamepad, script):
+        self.virtual, self.script, self.pad = virtual, script, Gamepad(index=virtual.index)
+
+    def connect(self) -> DrivenGamepad:
+        self.pad.connect()
+        return self
+
+    def disconnect(self) -> None:
+        self.pad.disconnect()
+
+    def __enter__(self) -> DrivenGamepad:
+        return self.connect()
+
+    def __exit__(self, *exc) -> None:
+        self.disconnect()
+
+    def read(self, t: float) -> PadState:
+        axes, execute = self.script(t)
+        self.virtual.set_axes(axes)
+        self.virtual.set_button("execute", execute)
+        return self.pad.read(t)

@@ -8,7 +8,17 @@ import numpy as np
 import pytest
 from mcap_ros2.reader import read_ros2_messages
 
-from playback import Gamepad, Mapping, PlaybackError, RecordingPad, ScriptedSticks, WeightModulator, load_robot, play
+from playback import (
+    DrivenGamepad,
+    Gamepad,
+    Mapping,
+    PlaybackError,
+    RecordingPad,
+    ScriptedSticks,
+    WeightModulator,
+    load_robot,
+    play,
+)
 from tests.conftest import SAMPLES
 
 pygame = pytest.importorskip("pygame", reason="pygame (SDL) is in the dev extra")
@@ -67,35 +77,6 @@ def demo_dir(tmp_path_factory, database):
     return out, None
 
 
-class DrivenPad:
-    """A live session on the real gamepad code: each tick sets SDL's virtual pad from a script, then reads it."""
-
-    live = True
-    duration_s = None
-
-    def __init__(self, virtual, script):
-        self.virtual, self.script, self.pad = virtual, script, Gamepad(index=virtual.index)
-
-    def connect(self):
-        self.pad.connect()
-        return self
-
-    def disconnect(self):
-        self.pad.disconnect()
-
-    def __enter__(self):
-        return self.connect()
-
-    def __exit__(self, *exc):
-        self.disconnect()
-
-    def read(self, t):
-        axes, execute = self.script(t)
-        self.virtual.set_axes(axes)
-        self.virtual.set_button("execute", execute)
-        return self.pad.read(t)
-
-
 def _limits_hold(mcap, robot):
     states = [m.ros_msg for m in read_ros2_messages(str(mcap), topics=["/joint_states"])]
     q = np.array([s.position for s in states])
@@ -112,7 +93,7 @@ def test_a_live_session_on_the_virtual_pad_records_and_replays_exactly(tmp_path,
     def script(t):  # sweep the sticks, press execute at 0.5 s
         return [0.9 * np.sin(3 * t), -0.5, np.cos(2 * t), 0.3], 0.5 <= t < 0.6
 
-    with RecordingPad(DrivenPad(virtual, script), tmp_path / "session.csv") as pad:
+    with RecordingPad(DrivenGamepad(virtual, script), tmp_path / "session.csv") as pad:
         live = play(robot, _scene(demo_dir), pad, rrd=tmp_path / "live.rrd", mcap=tmp_path / "live.mcap",
                     duration_s=1.5)
     assert live["executions"] == 1 and live["interrupted"] is False and live["ticks"] == 151
