@@ -6,8 +6,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-BLOCK_FRAMES = 20_000
-
 
 @dataclass(frozen=True)
 class GapReport:
@@ -116,21 +114,22 @@ def hand_point(positions: np.ndarray) -> np.ndarray:
     """
     seen = ~np.isnan(positions[..., 0])
     full = seen.all(axis=1)
+    out = np.einsum("fmk->fk", positions) / positions.shape[1]  # right where every marker is seen
     if full.all():
-        return positions.mean(axis=1)
+        return out
     n_full = int(full.sum())
     offsets = np.zeros(positions.shape[1:])
-    out = np.empty((len(positions), 3))
-    for a in range(0, len(positions), BLOCK_FRAMES):  # in blocks: no full-size temporaries
-        block, ok = positions[a : a + BLOCK_FRAMES], full[a : a + BLOCK_FRAMES]
-        offsets += np.sum(block[ok].mean(axis=1, keepdims=True) - block[ok], axis=0) / max(n_full, 1)
-    for a in range(0, len(positions), BLOCK_FRAMES):
-        block, mask = positions[a : a + BLOCK_FRAMES], seen[a : a + BLOCK_FRAMES]
-        count = mask.sum(axis=1)
-        total = np.where(mask[..., None], block + offsets, 0.0).sum(axis=1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            out[a : a + BLOCK_FRAMES] = total / count[:, None]
-        out[a : a + BLOCK_FRAMES][count == 0] = np.nan
+    if n_full:
+        mean_position = sum(np.einsum("fmk->mk", positions[a : a + 50_000][full[a : a + 50_000]])
+                            for a in range(0, len(positions), 50_000)) / n_full  # in blocks: no full-size copy
+        offsets = mean_position.mean(axis=0) - mean_position
+    partial = np.flatnonzero(~full)
+    mask = seen[partial]
+    count = mask.sum(axis=1)
+    total = np.nansum(positions[partial], axis=1) + mask.astype(float) @ offsets
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out[partial] = total / count[:, None]
+    out[partial[count == 0]] = np.nan
     return out
 
 

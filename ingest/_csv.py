@@ -187,8 +187,8 @@ def read_wide_csv(path: str | Path, *, units: str | None = None) -> Recording:
 
 
 def read_columns(path: Path, offset: int, n_columns: int, delimiter: str, columns: list[int]):
-    """Columns of the CSV body from byte ``offset`` on, as float64, by pyarrow (multi-threaded, in blocks);
-    None where pyarrow refuses the body (the line-by-line reader then says why)."""
+    """Columns of the CSV body from byte ``offset`` on, as float64 pyarrow ChunkedArrays (parsed
+    multi-threaded, in blocks); None where pyarrow refuses the body (the line-by-line reader then says why)."""
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
@@ -204,7 +204,7 @@ def read_columns(path: Path, offset: int, n_columns: int, delimiter: str, column
                                                      column_types=dict.fromkeys(wanted, pa.float64())))
     except (pa.ArrowInvalid, pa.ArrowTypeError, OSError, ValueError):
         return None
-    return [table.column(name).to_numpy(zero_copy_only=False) for name in wanted] if table.num_rows else None
+    return [table.column(name) for name in wanted] if table.num_rows else None
 
 
 def _fast_body(path: Path, offset: int, n_columns: int, delimiter: str, columns: list[int],
@@ -214,9 +214,12 @@ def _fast_body(path: Path, offset: int, n_columns: int, delimiter: str, columns:
     if arrays is None or len(arrays[0]) < MIN_FRAMES:
         return None
     positions = np.empty((len(arrays[0]), n_markers, 3))
-    for k, values in enumerate(arrays[1:]):
-        positions[:, k // 3, k % 3] = values
-    return arrays[0], positions
+    for k, column in enumerate(arrays[1:]):
+        start = 0
+        for chunk in column.chunks:  # chunk by chunk: no concatenated copy of each column
+            positions[start : start + len(chunk), k // 3, k % 3] = chunk.to_numpy(zero_copy_only=False)
+            start += len(chunk)
+    return arrays[0].to_numpy(), positions
 
 
 def _plausible(time_raw: np.ndarray, positions: np.ndarray) -> bool:

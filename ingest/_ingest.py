@@ -205,7 +205,8 @@ def _clean_markers(recording: Recording, indices: list[int], options: IngestOpti
     """
     t = recording.time_s
     unit = UNIT_TO_M[recording.units]
-    markers = recording.positions[:, indices]  # fancy indexing: already a copy
+    everything = indices == list(range(len(recording.labels)))
+    markers = recording.positions.copy() if everything else recording.positions[:, indices]  # a copy either way
     report: dict[str, dict] = {}
     gaps = {}
     for k, i in enumerate(indices):

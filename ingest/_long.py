@@ -96,7 +96,7 @@ def _fast_rows(path: Path, offset: int, delimiter: str, cols: dict, n_header: in
     arrays = read_columns(path, offset, n_header, delimiter, [cols[n] for n in fields])
     if arrays is None:
         return None
-    rows = dict(zip(fields, arrays, strict=True))
+    rows = {name: column.to_numpy() for name, column in zip(fields, arrays, strict=True)}
     if any(np.isnan(rows[n]).any() for n in ("time", "tcm", "led")):
         return None  # an empty id or time: the slow path names the line
     return rows
