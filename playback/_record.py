@@ -25,6 +25,7 @@ import rerun.blueprint as rrb
 from dictionary import write_atomic
 from ingest import _ros2 as ros2  # the toolkit's ROS 2 message encoder
 from ingest._ros2 import Ros2McapWriter
+from playback._errors import PlaybackError
 from playback._robot import Robot
 
 TIMELINE = "time"
@@ -69,6 +70,8 @@ class RerunLog:
             sinks.append(rr.GrpcServerSink())
         if connect:
             sinks.append(rr.GrpcSink(connect))
+        if not sinks:
+            raise PlaybackError("nowhere to log the session: give an .rrd path, serve, or a viewer to connect to")
         self.stream = rr.RecordingStream(app_id)
         self.stream.set_sinks(*sinks, default_blueprint=blueprint(k))
         self.robot = robot

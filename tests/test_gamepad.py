@@ -227,3 +227,25 @@ def test_review_summarises_without_a_viewer(demo_dir):
     assert text.returncode == 0 and "closest to a joint limit" in text.stdout
     bad = run("review", out / "selection.json")
     assert bad.returncode == 2 and "review takes a .rrd or .mcap" in bad.stderr
+
+
+def test_gamepad_listing_and_play_input_gamepad(tmp_path, virtual, demo_dir, monkeypatch, capsys):
+    from pipeline import play_selection
+    from pipeline.cli import main
+    from playback import list_gamepads
+
+    assert any(p["name"] == "Virtual Controller" and p["game_controller"] for p in list_gamepads())
+    monkeypatch.setattr(sys, "argv", ["pipeline", "gamepad", "--json"])
+    with pytest.raises(SystemExit) as done:
+        main()
+    assert done.value.code == 0
+    listed = json.loads(capsys.readouterr().out)["gamepads"]
+    assert any(p["index"] == virtual.index for p in listed)
+    out, _ = demo_dir
+    virtual.set_axes([1.0, 0.0, 0.0, 0.0])
+    report = play_selection(out / "selection.json", "gamepad", rrd=tmp_path / "g.rrd", mcap=tmp_path / "g.mcap",
+                            record=tmp_path / "g.csv", duration_s=0.3)
+    assert report["ticks"] == 31 and report["settings"]["input"] == "gamepad"
+    recorded = (tmp_path / "g.csv").read_text().splitlines()
+    assert recorded[0].startswith("time_s,axis0,axis1,axis2,axis3,button_execute") and len(recorded) == 32
+    assert float(recorded[5].split(",")[1]) == pytest.approx(1.0, abs=1e-4)
