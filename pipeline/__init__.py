@@ -7,7 +7,11 @@ from dictionary._lazy import lazy_attributes
 # Names are imported on first use: 'pipeline --help' need not load the solver, the
 # simulator or the viewer's SDK.
 _WHERE = {
+    "RefineSettings": "pipeline._refine",
     "build_database": "pipeline._database",
+    "refine_database": "pipeline._refine",
+    "run_batch": "pipeline._batch",
+    "summarise": "pipeline._review",
     "default_database_path": "pipeline._database",
     "play_selection": "pipeline._play",
     "read_selection": "pipeline._select",
@@ -22,6 +26,10 @@ _WHERE = {
 __getattr__, __dir__ = lazy_attributes(globals(), _WHERE)
 
 __all__ = [
+    "RefineSettings",
+    "refine_database",
+    "run_batch",
+    "summarise",
     "build_database",
     "default_database_path",
     "play_selection",
