@@ -235,17 +235,19 @@ def reject_outliers(time_s: np.ndarray, track: np.ndarray, max_speed: float, hal
     lasts a few frames is caught as well as a single spike.
 
     track : (n_frames, 3), NaN where missing; max_speed in track units per second (0: off).
-    Returns the cleaned copy and how many samples were removed.
+    Returns the cleaned track (the same array when nothing was removed) and how many samples were removed.
     """
-    out = track.copy()
-    seen = np.flatnonzero(~np.isnan(track[:, 0]))
+    missing = np.isnan(track[:, 0])
+    seen = np.flatnonzero(~missing)
     if max_speed <= 0 or len(seen) < 2 * half_window + 1:
-        return out, 0
-    values, times = track[seen], time_s[seen]
+        return track, 0
+    values, times = (track[seen], time_s[seen]) if missing.any() else (track, time_s)
     # Only a sample next to a step faster than the limit can be a glitch: test those alone.
-    fast = np.flatnonzero(np.linalg.norm(np.diff(values, axis=0), axis=1) > max_speed * np.diff(times))
+    step = np.diff(values, axis=0)
+    fast = np.flatnonzero(np.einsum("ij,ij->i", step, step) > (max_speed * np.diff(times)) ** 2)
     if not len(fast):
-        return out, 0
+        return track, 0  # nothing to remove: the track itself, no copy
+    out = track.copy()
     near = np.unique(np.clip((fast[:, None] + np.arange(-half_window, half_window + 2)).ravel(), 0, len(seen) - 1))
     window = np.clip(near[:, None] + np.arange(-half_window, half_window + 1), 0, len(seen) - 1)
     median = np.median(values[window], axis=1)

@@ -205,20 +205,23 @@ def _clean_markers(recording: Recording, indices: list[int], options: IngestOpti
     """
     t = recording.time_s
     unit = UNIT_TO_M[recording.units]
+    # One track per marker, each contiguous in memory: every step below works marker by marker.
     everything = indices == list(range(len(recording.labels)))
-    markers = recording.positions.copy() if everything else recording.positions[:, indices]  # a copy either way
+    chosen = recording.positions if everything else recording.positions[:, indices]
+    tracks = np.ascontiguousarray(chosen.transpose(1, 0, 2))
     report: dict[str, dict] = {}
     gaps = {}
     for k, i in enumerate(indices):
         label = recording.labels[i]
-        if np.isnan(markers[:, k, 0]).all():
+        if np.isnan(tracks[k, :, 0]).all():
             raise IngestError(recording.source, f"marker {label!r} is never seen",
                               hint="choose another with --marker, or check the LED (see --list)")
-        markers[:, k], removed = reject_outliers(t, markers[:, k], options.max_speed_m_s / unit)
-        markers[:, k], gaps[label] = fill_gaps(t, markers[:, k], options.max_gap_s)
+        cleaned, removed = reject_outliers(t, tracks[k], options.max_speed_m_s / unit)
+        tracks[k], gaps[label] = fill_gaps(t, cleaned, options.max_gap_s)
         report[label] = {"outliers_removed": removed, "gaps_filled": gaps[label].filled,
                          "longest_gap_filled_s": gaps[label].longest_filled_s, "gaps_unfilled": gaps[label].unfilled,
                          "longest_gap_unfilled_s": gaps[label].longest_unfilled_s}
+    markers = tracks.transpose(1, 0, 2)  # (frames, markers, 3) again, as a view
     rebuilt = 0
     if options.rigid and any(g.unfilled for g in gaps.values()):
         markers, rebuilt = rigid_fill(markers, tolerance=0.005 / unit)  # 5 mm: beyond that it is not rigid
