@@ -131,10 +131,7 @@ def detect_format(path: str | Path) -> str:
     if path.suffix.lower() == ".c3d" or (len(head) > 512 and head[1] == 0x50 and b"\x00" in head[:512]):
         return "c3d"
     if b"\x00" not in head:
-        try:
-            text = head.decode("utf-8-sig", errors="replace").split("\n")
-        except UnicodeDecodeError:
-            return "vz-wide"
+        text = head.decode("utf-8-sig", errors="replace").split("\n")  # sniffing only: never raises
         if looks_long([line.rstrip("\r") for line in text[:-1] or text]):
             return "vz-long"
     return "vz-wide"

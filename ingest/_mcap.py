@@ -19,12 +19,11 @@ from pathlib import Path
 
 import numpy as np
 from mcap.exceptions import McapError
-from mcap.reader import make_reader
-from mcap_ros2.reader import read_ros2_messages
 
 from dictionary import write_atomic  # the project's one atomic-write helper
 from ingest import _ros2 as ros2
 from ingest._errors import IngestError
+from ingest._mcap_in import decoding_reader
 from ingest._ros2 import Ros2McapWriter
 from ingest._types import UNIT_TO_M, Demonstration
 
@@ -73,10 +72,10 @@ def read_demonstration(path: str | Path) -> Demonstration:
     if not path.is_file():
         raise IngestError(path, "no such file", hint="make one with 'pipeline ingest RECORDING --out FILE.mcap'")
     try:
-        with open(path, "rb") as handle:
-            reader = make_reader(handle)
+        with open(path, "rb") as handle:  # one pass: the metadata and the path from the same reader
+            reader = decoding_reader(handle)
             meta = {m.name: m.metadata for m in reader.iter_metadata()}
-        messages = [m.ros_msg for m in read_ros2_messages(str(path), topics=[HAND_TOPIC])]
+            messages = [msg for _, _, _, msg in reader.iter_decoded_messages(topics=[HAND_TOPIC])]
     except (McapError, OSError, ValueError, KeyError, EOFError) as exc:
         raise IngestError(path, f"not a readable demonstration MCAP ({type(exc).__name__}: {exc})",
                           hint="write it with 'pipeline ingest'") from None

@@ -18,7 +18,6 @@ says otherwise.
 from __future__ import annotations
 
 import json
-import struct
 from collections import defaultdict
 from pathlib import Path
 
@@ -42,7 +41,8 @@ def _open_error(path: Path, exc: Exception) -> IngestError:
                        hint="was it cut short? re-record or re-export it")
 
 
-def _reader(handle):
+def decoding_reader(handle):
+    """An MCAP reader that decodes ROS 2 (CDR) and protobuf messages."""
     from mcap.reader import make_reader
     from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoder
     from mcap_ros2.decoder import DecoderFactory as Ros2Decoder
@@ -50,19 +50,14 @@ def _reader(handle):
     return make_reader(handle, decoder_factories=[Ros2Decoder(), ProtobufDecoder()])
 
 
-MCAP_ERRORS = (ValueError, KeyError, EOFError, OSError, struct.error, IndexError, AssertionError, TypeError)
-
-
 def topics(path: str | Path) -> list[dict]:
     """Every topic with its message type and count."""
     path = Path(path)
     try:
         with open(path, "rb") as handle:
-            summary = _reader(handle).get_summary()
+            summary = decoding_reader(handle).get_summary()
     except FileNotFoundError:
         raise IngestError(path, "no such file") from None
-    except MCAP_ERRORS as exc:
-        raise _open_error(path, exc) from None
     except Exception as exc:  # mcap's own errors have no common base
         raise _open_error(path, exc) from None
     if summary is None:
@@ -134,11 +129,11 @@ def _cloud(msg) -> np.ndarray:
         raise ValueError("a PointCloud needs x, y and z fields")
     data = bytes(msg.data)
     n = len(data) // msg.point_stride
+    raw = np.frombuffer(data, dtype=np.uint8)[: n * msg.point_stride].reshape(n, msg.point_stride)
     out = np.empty((n, 3))
     for k, name in enumerate("xyz"):
         f = fields[name]
         dtype = np.dtype(FOXGLOVE_TYPES[f.type])
-        raw = np.frombuffer(data, dtype=np.uint8)[: n * msg.point_stride].reshape(n, msg.point_stride)
         out[:, k] = raw[:, f.offset : f.offset + dtype.itemsize].copy().view(dtype)[:, 0]
     return out
 
@@ -158,7 +153,7 @@ def _samples(path: Path, chosen: list[dict]) -> tuple[dict, dict]:
     meta = {}
     try:
         with open(path, "rb") as handle:
-            reader = _reader(handle)
+            reader = decoding_reader(handle)
             meta = {m.name: m.metadata for m in reader.iter_metadata()}
             for _, channel, message, msg in reader.iter_decoded_messages(topics=list(kinds)):
                 kind = kinds[channel.topic]

@@ -107,10 +107,6 @@ class WeightModulator:
         self.rest = np.asarray(self.rest, dtype=float)
         self.current = self.weights.copy()
 
-    @property
-    def gain(self) -> float:
-        return float(self.mapping.gains(1)[0])
-
     def driven(self) -> np.ndarray:
         """Indices (into the kept bases) that axes 0..3 drive now."""
         k = len(self.weights)
