@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ingest._csv import read_head
 from ingest._errors import IngestError
 from ingest._types import UNIT_TO_M, Recording
 
@@ -51,8 +52,7 @@ def read_c3d(path: str | Path, *, units: str | None = None) -> Recording:
     import c3d
 
     path = Path(path)
-    if not path.is_file():
-        raise IngestError(path, "no such file")
+    read_head(path, 512)  # the same one-line errors as every reader for a missing, empty or folder path
     caught: list[str] = []
     frames, valid = [], []
     with open(path, "rb") as handle, warnings.catch_warnings(record=True) as log:

@@ -378,10 +378,13 @@ def _run_dask(jobs: list[Job], database: str, out: str, scheduler: str, on_row) 
 
 def run_batch(dataset: Path, out: Path, *, database: Path | None = None, workers: int = 1,
               scheduler: str | None = None, config: Path | None = None,
-              on_row: Callable[[dict], None] = lambda row: None) -> BatchReport:
-    """Process a dataset; returns every row (reused ones included) in the dataset's order."""
+              on_row: Callable[[dict], None] = lambda row: None, jobs: list[Job] | None = None) -> BatchReport:
+    """Process a dataset; returns every row (reused ones included) in the dataset's order.
+
+    jobs : the dataset's jobs, when the caller has discovered them already.
+    """
     out = Path(out)
-    jobs = discover(Path(dataset), config, out)
+    jobs = discover(Path(dataset), config, out) if jobs is None else jobs
     # A batch killed mid-write leaves a hidden temporary file beside an artifact; never a real one.
     for stale in out.rglob(".*.tmp") if out.is_dir() else ():
         stale.unlink(missing_ok=True)

@@ -70,9 +70,9 @@ def _margins(states) -> dict:
     """Per joint, how close the recording came to a position limit (negative: beyond it)."""
     robot = load_robot()
     names = list(states[0].name)
-    q = np.array([s.position for s in states])
-    index = [robot.joint_names.index(n) for n in names if n in robot.joint_names]
-    q = q[:, [names.index(robot.joint_names[i]) for i in index]]
+    columns = [c for c, name in enumerate(names) if name in robot.joint_names]
+    index = [robot.joint_names.index(names[c]) for c in columns]
+    q = np.array([s.position for s in states])[:, columns]
     margin = np.minimum(q - robot.lower[index], robot.upper[index] - q).min(axis=0)
     closest = int(np.argmin(margin))
     return {"smallest": float(margin[closest]), "joint": robot.joint_names[index[closest]],

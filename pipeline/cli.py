@@ -403,10 +403,10 @@ def batch_command(
     from pipeline._batch import discover, run_batch
     from pipeline._plots import plot_batch
 
-    total = len(discover(dataset, config, out))
-    with _progress(total, "recordings") as step:
+    jobs = discover(dataset, config, out)
+    with _progress(len(jobs), "recordings") as step:
         report = run_batch(dataset, out, database=database, workers=workers, scheduler=scheduler, config=config,
-                           on_row=lambda row: step())
+                           on_row=lambda row: step(), jobs=jobs)
     n_bases = max((i for r in report.rows for i in (r.get("selected") or [])), default=0) + 1
     plot_batch(report.rows, max(n_bases, 96), out / "summary.png")
     s = report.summary()

@@ -186,7 +186,7 @@ class _Loop:
         self.ticks: list[float] = []
         self.axes_rows: list[np.ndarray] = []
         self.weight_rows: list[np.ndarray] = []
-        self.button_rows: dict[str, list[bool]] = {}
+        self.button_rows: list[dict[str, bool]] = []
         self.latency_s: list[float] = []
         self.held_ticks = 0
         self.interrupted = False
@@ -252,11 +252,7 @@ class _Loop:
         self.ticks.append(t)
         self.axes_rows.append(np.asarray(state.axes, dtype=float))
         self.weight_rows.append(weights)
-        for name, pressed in state.buttons.items():
-            self.button_rows.setdefault(name, [False] * (len(self.ticks) - 1)).append(pressed)
-        for rows in self.button_rows.values():
-            if len(rows) < len(self.ticks):
-                rows.append(False)
+        self.button_rows.append(dict(state.buttons))
 
     @property
     def axes(self) -> np.ndarray:
@@ -264,7 +260,8 @@ class _Loop:
 
     @property
     def buttons(self) -> dict[str, np.ndarray]:
-        return {n: np.array(v, dtype=np.int32) for n, v in self.button_rows.items()}
+        names = dict.fromkeys(name for row in self.button_rows for name in row)  # every button, first seen first
+        return {n: np.array([row.get(n, False) for row in self.button_rows], dtype=np.int32) for n in names}
 
     def _log_series(self) -> None:
         if not self.ticks:
