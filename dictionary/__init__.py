@@ -25,6 +25,7 @@ _WHERE = {
     "lasso_objective": "dictionary._select",
     "load_database": "dictionary._database",
     "minimum_jerk": "dictionary._spirals",
+    "read_toml": "dictionary._database",
     "total_objective": "dictionary._refine",
     "write_atomic": "dictionary._database",
 }
@@ -51,6 +52,7 @@ __all__ = [
     "lasso_objective",
     "load_database",
     "minimum_jerk",
+    "read_toml",
     "total_objective",
     "write_atomic",
 ]

@@ -7,6 +7,7 @@ import hashlib
 import json
 import os
 import tempfile
+import tomllib
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -121,6 +122,19 @@ def write_atomic(path: Path, write) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def read_toml(path: str | Path, what: str, error: type[Exception]) -> dict:
+    """A TOML file's table, or ``error`` with one line naming the file when it is missing or unreadable.
+
+    what : what the file is, for the message ("config file", "mapping file", ...).
+    """
+    try:
+        return tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise error(f"{path}: no such {what}") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise error(f"{path}: not a readable TOML {what} ({exc})") from None
 
 
 @functools.lru_cache(maxsize=256)

@@ -19,7 +19,6 @@ import hashlib
 import io
 import json
 import time
-import tomllib
 import traceback
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -28,7 +27,7 @@ from importlib.metadata import PackageNotFoundError, version
 from multiprocessing import get_context
 from pathlib import Path
 
-from dictionary import DatabaseError, SparseSelector, file_sha256, write_atomic
+from dictionary import DatabaseError, SparseSelector, file_sha256, read_toml, write_atomic
 from ingest import IngestError, IngestOptions, ingest_recording, read_recording, write_demonstration
 from pipeline._database import resolve_database
 from pipeline._errors import BatchError
@@ -93,12 +92,7 @@ def _typed(name: str, value, where: str):
 
 def read_config(path: Path) -> dict:
     """Options from a TOML file whose keys are option names (e.g. axes = "-z,-x,y", lambda = 0.001)."""
-    try:
-        values = tomllib.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise BatchError(f"{path}: no such config file") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise BatchError(f"{path}: not a readable TOML file ({exc})") from None
+    values = read_toml(path, "config file", BatchError)
     return dict(_typed(k, v, str(path)) for k, v in values.items())
 
 
@@ -107,10 +101,7 @@ def read_config(path: Path) -> dict:
 def _manifest_rows(path: Path) -> list[tuple[str, dict]]:
     """(where, row) per recording of a CSV or TOML manifest."""
     if path.suffix.lower() == ".toml":
-        try:
-            table = tomllib.loads(path.read_text())
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-            raise BatchError(f"{path}: not a readable TOML manifest ({exc})") from None
+        table = read_toml(path, "manifest", BatchError)
         extra = set(table) - {"recording"}
         if extra or not isinstance(table.get("recording"), list):
             raise BatchError(f"{path}: a TOML manifest holds [[recording]] tables only (found {sorted(extra)})")

@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import logging
 import sys
-import tomllib
 from contextlib import contextmanager
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -17,7 +16,7 @@ from typing import Annotated
 
 import typer
 
-from dictionary import DatabaseError, SpiralFamily, family_conditioning, load_database
+from dictionary import DatabaseError, SpiralFamily, family_conditioning, load_database, read_toml
 from ingest import IngestError
 from pipeline._errors import BatchError
 from playback import PlaybackError
@@ -89,10 +88,7 @@ def _progress(total: int, label: str):
 def _family(path: Path | None) -> SpiralFamily:
     if path is None:
         return SpiralFamily()
-    try:
-        values = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise DatabaseError(f"{path}: cannot read the family TOML ({exc})") from None
+    values = read_toml(path, "family file", DatabaseError)
     try:
         return SpiralFamily.from_dict(values.get("family", values))
     except (TypeError, ValueError) as exc:

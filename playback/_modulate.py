@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from dictionary import read_toml
 from playback._errors import PlaybackError
 
 DEFAULT_GAIN = 0.5
@@ -60,12 +60,7 @@ class Mapping:
     @classmethod
     def from_toml(cls, path: str | Path, **overrides) -> Mapping:
         """A mapping from a TOML file such as: mode = "rate", gain = [0.5, 0.5, 0.3, 0.3], deadzone = 0.08."""
-        try:
-            values = tomllib.loads(Path(path).read_text())
-        except FileNotFoundError:
-            raise PlaybackError(f"{path}: no such mapping file") from None
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-            raise PlaybackError(f"{path}: not a readable TOML mapping ({exc})") from None
+        values = read_toml(path, "mapping file", PlaybackError)
         unknown = set(values) - set(cls.__dataclass_fields__)
         if unknown:
             raise PlaybackError(f"{path}: unknown mapping key(s) {sorted(unknown)}; known: mode, gain, deadzone, clamp")
