@@ -18,7 +18,7 @@ import numpy as np
 
 from ingest._csv import read_head
 from ingest._errors import IngestError
-from ingest._types import UNIT_TO_M, Recording
+from ingest._types import UNIT_TO_M, Recording, zeros_to_nan
 
 MIN_FRAMES = 10
 HINT = "re-export the take as C3D, or as Visualeyez-style CSV"
@@ -76,7 +76,7 @@ def read_c3d(path: str | Path, *, units: str | None = None) -> Recording:
         raise IngestError(path, f"the C3D header says rate {rate} Hz and {n_points} points", hint=HINT)
     positions = np.stack(frames)
     positions[~np.stack(valid)] = np.nan
-    positions[np.all(positions == 0.0, axis=2)] = np.nan
+    zeros_to_nan(positions)
     return Recording(
         time_s=np.arange(len(frames)) / rate, positions=positions, labels=tuple(_labels(reader, n_points)),
         units=units or _units(reader), rate_hz=rate, source=path,

@@ -17,46 +17,50 @@ class GapReport:
     longest_unfilled_s: float
 
 
-def _runs(missing: np.ndarray) -> list[tuple[int, int]]:
-    """Half-open index ranges [start, stop) where ``missing`` is True."""
-    edges = np.diff(np.concatenate([[0], missing.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
+def _runs(missing: np.ndarray) -> np.ndarray:
+    """Half-open index ranges [start, stop) where ``missing`` is True, shape (n_runs, 2)."""
+    edges = np.flatnonzero(np.diff(missing.astype(np.int8), prepend=0, append=0))
+    return edges.reshape(-1, 2)
 
 
 def _edge_states(time_s: np.ndarray, track: np.ndarray, missing: np.ndarray, edges: np.ndarray, direction: int,
-                 context_s: float) -> tuple[np.ndarray, np.ndarray]:
+                 context_s: float, step_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Position and velocity at each edge frame, from least-squares quadratics over the seen samples beside it.
 
     Fitting, rather than passing through the last sample, keeps measurement
     noise from being read as a velocity and swung across the gap. Batched
     over all edges: the samples taken run outwards from each edge while they
-    are seen and within ``context_s``.
+    are seen and within ``context_s`` (about ``context_s / step_s`` frames).
     """
-    step = float(np.median(np.diff(time_s))) if len(time_s) > 1 else 1.0
-    width = max(2, int(round(context_s / max(step, 1e-9))) + 1)
+    width = max(2, int(round(context_s / max(step_s, 1e-9))) + 1)
     index = edges[:, None] + direction * np.arange(width)  # (g, w), outwards
     inside = (index >= 0) & (index < len(time_s))
     index = np.clip(index, 0, len(time_s) - 1)
-    use = np.cumprod(inside & ~missing[index], axis=1).astype(bool)
-    use &= np.abs(time_s[index] - time_s[edges][:, None]) <= context_s + 1e-9
-    dt = np.where(use, time_s[index] - time_s[edges][:, None], 0.0)
+    dt = time_s[index] - time_s[edges][:, None]
+    use = np.logical_and.accumulate(inside & ~missing[index] & (np.abs(dt) <= context_s + 1e-9), axis=1)
+    u = np.where(use, dt / max(context_s, 1e-9), 0.0)  # in [-1, 1]: the normal equations stay well conditioned
+    u2 = u * u  # products, not u ** 3: numpy's general power is ten times slower
+    values = np.where(use[..., None], track[index], 0.0)  # (g, w, 3)
+    r0, r1, r2 = values.sum(axis=1), np.einsum("gw,gwk->gk", u, values), np.einsum("gw,gwk->gk", u2, values)
+    # The normal matrix [[n00 n01 n02] [n01 n11 n12] [n02 n12 n22]]; where there are too few samples
+    # for a term, its row and column are the identity's and its coefficient is 0.
     count = use.sum(axis=1)
-    degree = np.minimum(2, count - 1)
-    powers = dt[..., None] ** np.arange(3)  # (g, w, 3): 1, dt, dt^2
-    powers[degree < 2, :, 2] = 0.0
-    powers[degree < 1, :, 1] = 0.0
-    weights = use[..., None].astype(float)
-    normal = np.einsum("gwi,gwj->gij", powers * weights, powers)
-    normal[degree < 2, 2, 2] = 1.0  # unused terms: keep the system solvable, their coefficient 0
-    normal[degree < 1, 1, 1] = 1.0
-    values = np.where(use[..., None], track[index], 0.0)
-    rhs = np.einsum("gwi,gwk->gik", powers * weights, values)
-    coeffs = np.linalg.solve(normal, rhs)  # (g, 3 terms, 3 coords)
-    return coeffs[:, 0], coeffs[:, 1]
+    quadratic, linear = count >= 3, count >= 2
+    n00, n01, n11 = count.astype(float), np.where(linear, u.sum(axis=1), 0.0), np.where(linear, u2.sum(axis=1), 1.0)
+    n02 = np.where(quadratic, n11, 0.0)
+    n12, n22 = np.where(quadratic, (u2 * u).sum(axis=1), 0.0), np.where(quadratic, (u2 * u2).sum(axis=1), 1.0)
+    r1, r2 = np.where(linear[:, None], r1, 0.0), np.where(quadratic[:, None], r2, 0.0)
+    # The first two rows of its inverse, by cofactors (3 x 3, symmetric: no batched LAPACK call needed).
+    c00, c01, c02 = n11 * n22 - n12 * n12, n02 * n12 - n01 * n22, n01 * n12 - n02 * n11
+    c11, c12 = n00 * n22 - n02 * n02, n01 * n02 - n00 * n12
+    det = (n00 * c00 + n01 * c01 + n02 * c02)[:, None]
+    position = (c00[:, None] * r0 + c01[:, None] * r1 + c02[:, None] * r2) / det
+    velocity = (c01[:, None] * r0 + c11[:, None] * r1 + c12[:, None] * r2) / det / max(context_s, 1e-9)
+    return position, velocity
 
 
 def fill_gaps(time_s: np.ndarray, track: np.ndarray, max_gap_s: float, *,
-              context_s: float = 0.06) -> tuple[np.ndarray, GapReport]:
+              context_s: float = 0.06, out: np.ndarray | None = None) -> tuple[np.ndarray, GapReport]:
     """Fill interior gaps of one marker up to ``max_gap_s`` with a cubic from the motion on either side.
 
     Position and velocity at each edge of a gap come from a quadratic fitted to
@@ -68,12 +72,16 @@ def fill_gaps(time_s: np.ndarray, track: np.ndarray, max_gap_s: float, *,
     reported. All gaps are filled at once (an hour of 40 LEDs has many).
 
     track : ndarray of shape (n_frames, 3), NaN where missing -> (filled copy, report)
+    out : where to write the filled track (``track`` itself to fill in place); a new array by default.
     """
     missing = np.isnan(track[:, 0])
-    out = track.copy()
+    if out is None:
+        out = track.copy(order="K")  # keeps a column-major track column-major
+    elif out is not track:
+        out[...] = track
     if missing.all() or not missing.any():
         return out, GapReport(0, 0.0, 0, 0.0)
-    runs = np.array(_runs(missing))
+    runs = _runs(missing)
     interior = (runs[:, 0] > 0) & (runs[:, 1] < len(track))
     runs = runs[interior]
     duration = time_s[np.minimum(runs[:, 1], len(track) - 1)] - time_s[np.maximum(runs[:, 0] - 1, 0)]
@@ -81,8 +89,12 @@ def fill_gaps(time_s: np.ndarray, track: np.ndarray, max_gap_s: float, *,
     todo = runs[fill]
     if len(todo):
         t0, t1 = time_s[todo[:, 0] - 1], time_s[todo[:, 1]]
-        p0, v0 = _edge_states(time_s, track, missing, todo[:, 0] - 1, -1, context_s)
-        p1, v1 = _edge_states(time_s, track, missing, todo[:, 1], 1, context_s)
+        # The frame step, from the frames beside the gaps (a median over the whole recording costs more).
+        step = float(np.median(time_s[np.minimum(todo[:, 1] + 1, len(track) - 1)] - time_s[todo[:, 1]]))
+        if not step > 0:  # the gaps are all at the last frames
+            step = float(np.median(np.diff(time_s)))
+        p0, v0 = _edge_states(time_s, track, missing, todo[:, 0] - 1, -1, context_s, step)
+        p1, v1 = _edge_states(time_s, track, missing, todo[:, 1], 1, context_s, step)
         gap = np.repeat(np.arange(len(todo)), todo[:, 1] - todo[:, 0])
         frames = np.concatenate([np.arange(a, b) for a, b in todo]) if len(todo) < 64 else _ranges(todo)
         h = (t1 - t0)[gap, None]
@@ -114,14 +126,17 @@ def hand_point(positions: np.ndarray) -> np.ndarray:
     """
     seen = ~np.isnan(positions[..., 0])
     full = seen.all(axis=1)
-    out = np.einsum("fmk->fk", positions) / positions.shape[1]  # right where every marker is seen
+    out = positions.sum(axis=1) / positions.shape[1]  # right where every marker is seen
     if full.all():
         return out
     n_full = int(full.sum())
     offsets = np.zeros(positions.shape[1:])
     if n_full:
-        mean_position = sum(np.einsum("fmk->mk", positions[a : a + 50_000][full[a : a + 50_000]])
-                            for a in range(0, len(positions), 50_000)) / n_full  # in blocks: no full-size copy
+        # Summed stretch by stretch of full frames: no temporary the size of the recording.
+        starts = _runs(full).ravel()
+        starts = starts[:-1] if starts[-1] == len(full) else starts
+        flat = positions.reshape(len(positions), -1)  # a view for C-ordered and column-major arrays alike
+        mean_position = np.add.reduceat(flat, starts, axis=0)[0::2].sum(axis=0).reshape(positions.shape[1:]) / n_full
         offsets = mean_position.mean(axis=0) - mean_position
     partial = np.flatnonzero(~full)
     mask = seen[partial]
@@ -133,14 +148,46 @@ def hand_point(positions: np.ndarray) -> np.ndarray:
     return out
 
 
-def lowpass(signal: np.ndarray, rate_hz: float, cutoff_hz: float) -> np.ndarray:
-    """Zero-phase 4th-order Butterworth low-pass along the first axis."""
-    if cutoff_hz <= 0 or cutoff_hz >= rate_hz / 2 or len(signal) < 16:
-        return signal.copy()
-    from scipy.signal import butter, sosfiltfilt  # half a second to import: only when filtering
+def lowpass(signal: np.ndarray, rate_hz: float, cutoff_hz: float, order: int = 4) -> np.ndarray:
+    """Zero-phase Butterworth low-pass along the first axis: a 4th-order filter run forwards and backwards.
 
-    sos = butter(4, cutoff_hz, fs=rate_hz, output="sos")
-    return sosfiltfilt(sos, signal, axis=0, padlen=min(len(signal) - 1, 3 * 7))
+    Applied in the frequency domain, with the gain of the forward-backward
+    pair, 1 / (1 + (tan(pi f / fs) / tan(pi fc / fs)) ** (2 order)) -- the
+    digital Butterworth of the bilinear transform, squared -- so it matches
+    scipy's ``sosfiltfilt(butter(order, fc, fs=fs, output="sos"), ...)``
+    away from the ends, in one FFT instead of a recursive loop (and without
+    scipy's import time). As filtfilt does, each end is extended by an odd
+    reflection, long enough for the filter's response to die out, so the
+    ends do not ring.
+    """
+    n = len(signal)
+    if cutoff_hz <= 0 or cutoff_hz >= rate_hz / 2 or n < 16:
+        return signal.copy()
+    pad = min(n - 1, int(np.ceil(4 * rate_hz / cutoff_hz)))  # four periods of the cut-off
+    tail = min(n - 1, _fast_length(n + 2 * pad) - n - pad)  # a length the FFT is quick at, where it can be
+    extended = np.concatenate([2 * signal[0] - signal[pad:0:-1], signal,
+                               2 * signal[-1] - signal[-2 : -tail - 2 : -1]])
+    frequency = np.fft.rfftfreq(len(extended), d=1.0 / rate_hz)
+    ratio = np.tan(np.pi * frequency / rate_hz) / np.tan(np.pi * cutoff_hz / rate_hz)
+    with np.errstate(over="ignore"):
+        gain = 1.0 / (1.0 + ratio ** (2 * order))
+    spectrum = np.fft.rfft(extended, axis=0) * gain.reshape(-1, *([1] * (signal.ndim - 1)))
+    return np.fft.irfft(spectrum, n=len(extended), axis=0)[pad : pad + n]
+
+
+def _fast_length(n: int) -> int:
+    """The smallest 2^a 3^b 5^c >= n: lengths the FFT handles fastest."""
+    best, p5 = 2 * n, 1
+    while p5 < best:
+        p35 = p5
+        while p35 < best:
+            p235 = p35
+            while p235 < n:
+                p235 *= 2
+            best = min(best, p235)
+            p35 *= 3
+        p5 *= 5
+    return best
 
 
 @dataclass(frozen=True)
@@ -237,27 +284,49 @@ def reject_outliers(time_s: np.ndarray, track: np.ndarray, max_speed: float, hal
     track : (n_frames, 3), NaN where missing; max_speed in track units per second (0: off).
     Returns the cleaned track (the same array when nothing was removed) and how many samples were removed.
     """
-    missing = np.isnan(track[:, 0])
-    seen = np.flatnonzero(~missing)
-    if max_speed <= 0 or len(seen) < 2 * half_window + 1:
-        return track, 0
-    values, times = (track[seen], time_s[seen]) if missing.any() else (track, time_s)
-    # Only a sample next to a step faster than the limit can be a glitch: test those alone.
-    step = np.diff(values, axis=0)
-    fast = np.flatnonzero(np.einsum("ij,ij->i", step, step) > (max_speed * np.diff(times)) ** 2)
-    if not len(fast):
+    glitch = find_outliers(time_s, track, max_speed, half_window)
+    if not len(glitch):
         return track, 0  # nothing to remove: the track itself, no copy
-    out = track.copy()
-    near = np.unique(np.clip((fast[:, None] + np.arange(-half_window, half_window + 2)).ravel(), 0, len(seen) - 1))
-    window = np.clip(near[:, None] + np.arange(-half_window, half_window + 1), 0, len(seen) - 1)
-    median = np.median(values[window], axis=1)
-    span = np.abs(times[window] - times[near, None]).max(axis=1)
-    glitch = near[np.linalg.norm(values[near] - median, axis=1) > max_speed * np.maximum(span, 1e-9)]
-    out[seen[glitch]] = np.nan
+    out = track.copy(order="K")
+    out[glitch] = np.nan
     return out, int(len(glitch))
 
 
-def rigid_fill(positions: np.ndarray, tolerance: float) -> tuple[np.ndarray, int]:
+def find_outliers(time_s: np.ndarray, track: np.ndarray, max_speed: float, half_window: int = 3) -> np.ndarray:
+    """The frames reject_outliers would mark as missing, ascending."""
+    seen = np.flatnonzero(~np.isnan(track[:, 0]))
+    if max_speed <= 0 or len(seen) < 2 * half_window + 1:
+        return np.zeros(0, dtype=np.intp)
+    # Only a sample next to a step faster than the limit can be a glitch: test those alone.
+    fast = _fast_steps(time_s, track, seen, max_speed)
+    if not len(fast):
+        return np.zeros(0, dtype=np.intp)
+    near = np.unique(np.clip((fast[:, None] + np.arange(-half_window, half_window + 2)).ravel(), 0, len(seen) - 1))
+    window = seen[np.clip(near[:, None] + np.arange(-half_window, half_window + 1), 0, len(seen) - 1)]
+    median = np.median(track[window], axis=1)  # (near, 3): only around the fast steps
+    span = np.abs(time_s[window] - time_s[seen[near], None]).max(axis=1)
+    glitch = near[np.linalg.norm(track[seen[near]] - median, axis=1) > max_speed * np.maximum(span, 1e-9)]
+    return seen[glitch]
+
+
+def _fast_steps(time_s: np.ndarray, track: np.ndarray, seen: np.ndarray, max_speed: float) -> np.ndarray:
+    """Indices j into ``seen`` where the step from seen[j] to seen[j + 1] is faster than ``max_speed``.
+
+    Steps between neighbouring frames come from whole-column differences
+    (contiguous for a column-major track, and no gathered copy of it); the
+    few steps across a gap are taken one by one.
+    """
+    step = np.diff(track, axis=0)
+    squared = step[:, 0] ** 2 + step[:, 1] ** 2 + step[:, 2] ** 2  # NaN beside a missing frame: never fast
+    limit = (max_speed * np.diff(time_s)) ** 2
+    adjacent = np.flatnonzero(squared > limit)  # frame i, seen, to frame i + 1, seen
+    across = np.flatnonzero(np.diff(seen) > 1)  # seen[j] to seen[j + 1] across a gap
+    a, b = seen[across], seen[across + 1]
+    jump = np.sum((track[b] - track[a]) ** 2, axis=1) > (max_speed * (time_s[b] - time_s[a])) ** 2
+    return np.union1d(np.searchsorted(seen, adjacent), across[jump])
+
+
+def rigid_fill(positions: np.ndarray, tolerance: float, *, out: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     """Rebuild missing markers of a rigid body from the ones seen in the same frame.
 
     The body's shape is taken from the first frame where every marker is
@@ -268,8 +337,12 @@ def rigid_fill(positions: np.ndarray, tolerance: float) -> tuple[np.ndarray, int
     one body, are left alone.
 
     positions : (n_frames, n_markers, 3) -> (filled copy, markers rebuilt)
+    out : where to write the result (``positions`` itself to fill in place); a new array by default.
     """
-    out = positions.copy()
+    if out is None:
+        out = positions.copy(order="K")
+    elif out is not positions:
+        out[...] = positions
     seen = ~np.isnan(positions[..., 0])
     full = np.flatnonzero(seen.all(axis=1))
     if positions.shape[1] < 4 or not len(full):

@@ -13,8 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ingest._arrow import read_numeric
 from ingest._errors import IngestError
-from ingest._types import UNIT_TO_M, Recording
+from ingest._types import UNIT_TO_M, Recording, zeros_to_nan
 
 DELIMITERS = (",", "\t", ";")
 TIME_SECONDS = {"time", "time (s)", "time_s", "timestamp (s)", "time(s)", "timestamp_s"}
@@ -126,7 +127,6 @@ def _rate(path: Path, meta: dict[str, str], time_s: np.ndarray) -> float:
 
 
 HEAD_BYTES = 1 << 20  # the preamble and header must lie within the first MiB
-NULLS = ["", "nan", "NaN", "NAN", "na", "NA", "n/a", "N/A", "-nan"]
 
 
 def read_head(path: Path, size: int = HEAD_BYTES) -> bytes:
@@ -178,7 +178,7 @@ def read_wide_csv(path: str | Path, *, units: str | None = None) -> Recording:
         parsed = _slow_body(path, header_line, header, delimiter, columns, len(labels))
     time_raw, positions = parsed
     time_s = time_raw * time_scale
-    positions[np.all(positions == 0.0, axis=2)] = np.nan  # Visualeyez writes an unseen LED as 0, 0, 0
+    zeros_to_nan(positions)
     return Recording(
         time_s=time_s - time_s[0], positions=positions, labels=tuple(labels),
         units=_units(path, meta, column_units, units), rate_hz=_rate(path, meta, time_s), source=path,
@@ -186,50 +186,29 @@ def read_wide_csv(path: str | Path, *, units: str | None = None) -> Recording:
     )
 
 
-def read_columns(path: Path, offset: int, n_columns: int, delimiter: str, columns: list[int]):
-    """Columns of the CSV body from byte ``offset`` on, as float64 pyarrow ChunkedArrays (parsed
-    multi-threaded, in blocks); None where pyarrow refuses the body (the line-by-line reader then says why)."""
-    import pyarrow as pa
-    import pyarrow.csv as pacsv
-
-    names = [f"c{i}" for i in range(n_columns)]
-    wanted = [names[c] for c in columns]
-    try:
-        with pa.OSFile(str(path)) as source:
-            source.seek(offset)
-            table = pacsv.read_csv(
-                source, read_options=pacsv.ReadOptions(column_names=names, block_size=1 << 24),
-                parse_options=pacsv.ParseOptions(delimiter=delimiter),
-                convert_options=pacsv.ConvertOptions(include_columns=wanted, null_values=NULLS,
-                                                     column_types=dict.fromkeys(wanted, pa.float64())))
-    except (pa.ArrowInvalid, pa.ArrowTypeError, OSError, ValueError):
-        return None
-    return [table.column(name) for name in wanted] if table.num_rows else None
-
-
 def _fast_body(path: Path, offset: int, n_columns: int, delimiter: str, columns: list[int],
                n_markers: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """(time, positions) by pyarrow, or None where it refuses the body."""
-    arrays = read_columns(path, offset, n_columns, delimiter, columns)
-    if arrays is None or len(arrays[0]) < MIN_FRAMES:
+    """(time, positions) by pyarrow, or None where it refuses the body.
+
+    The positions are a (frames, markers, 3) view of a (markers, 3, frames)
+    array: each coordinate of each marker is one contiguous run, so a column
+    is copied in as a plain memory copy, and cleaning, which goes marker by
+    marker, reads contiguous memory.
+    """
+    values = read_numeric(path, offset, n_columns, delimiter, columns)
+    if values is None or values.shape[1] < MIN_FRAMES:
         return None
-    positions = np.empty((len(arrays[0]), n_markers, 3))
-    for k, column in enumerate(arrays[1:]):
-        start = 0
-        for chunk in column.chunks:  # chunk by chunk: no concatenated copy of each column
-            positions[start : start + len(chunk), k // 3, k % 3] = chunk.to_numpy(zero_copy_only=False)
-            start += len(chunk)
-    return arrays[0].to_numpy(), positions
+    return values[0], values[1:].reshape(n_markers, 3, -1).transpose(2, 0, 1)
 
 
 def _plausible(time_raw: np.ndarray, positions: np.ndarray) -> bool:
     """The checks the slow path makes per cell, on whole arrays (no full-size temporaries)."""
     if not (np.all(np.isfinite(time_raw)) and np.all(np.diff(time_raw) > 0)):
         return False
-    if np.isnan(positions).all():
+    high, low = np.fmax.reduce(positions, axis=None), np.fmin.reduce(positions, axis=None)  # NaN: none seen
+    if np.isnan(high):
         return True
-    high, low = np.nanmax(positions), np.nanmin(positions)  # inf shows up here too
-    return bool(np.isfinite(high) and np.isfinite(low) and max(high, -low) <= 1e7)
+    return bool(np.isfinite(high) and np.isfinite(low) and max(high, -low) <= 1e7)  # inf shows up here too
 
 
 def _slow_body(path: Path, header_line: int, header: list[str], delimiter: str, columns: list[int],

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -10,15 +14,16 @@ import numpy as np
 from ingest._align import align_to_bases, between
 from ingest._c3d import read_c3d
 from ingest._clean import (
+    GapReport,
     Segment,
     _runs,
     fill_gaps,
     find_movements,
+    find_outliers,
     hand_point,
     lowpass,
     noise_estimate,
     parse_axes,
-    reject_outliers,
     resample_arclength,
     rigid_fill,
 )
@@ -193,36 +198,74 @@ def _check_options(recording: Recording, options: IngestOptions) -> np.ndarray:
     return axes
 
 
-def _clean_markers(recording: Recording, indices: list[int], options: IngestOptions) -> tuple[np.ndarray, dict]:
+@contextmanager
+def _cleaned_markers(recording: Recording, indices: list[int],
+                     options: IngestOptions) -> Iterator[tuple[np.ndarray, dict]]:
     """Outliers out, short gaps filled, longer ones rebuilt rigidly: the chosen markers (file units), a report.
 
     Interpolation bridges the short gaps of each marker; where a gap is
     longer than ``max_gap_s`` and other markers of the same rigid hand are
     seen, the missing one is rebuilt from them (rigid_fill).
+
+    An hour of 40 markers is hundreds of megabytes, and copying it costs
+    more than cleaning it, so with every marker chosen the cleaning is done
+    in place on the recording's own array and the samples it changed are
+    put back exactly when the block ends, error or not (a recording is not
+    to be shared with another thread meanwhile).
     """
-    t = recording.time_s
+    everything = indices == list(range(len(recording.labels))) and recording.positions.flags.writeable
+    markers = recording.positions if everything else recording.positions[:, indices]  # a subset is a copy
+    saved: list[tuple[int, np.ndarray, np.ndarray]] = []  # (marker, frames, raw rows) to put back
+    try:
+        yield _clean_in_place(recording, markers, indices, options, saved if everything else None)
+    finally:
+        for k, frames, rows in saved:
+            markers[frames, k] = rows
+
+
+def _clean_in_place(recording: Recording, markers: np.ndarray, indices: list[int], options: IngestOptions,
+                    saved: list | None) -> tuple[np.ndarray, dict]:
     unit = UNIT_TO_M[recording.units]
-    # One track per marker, each contiguous in memory: every step below works marker by marker.
-    everything = indices == list(range(len(recording.labels)))
-    chosen = recording.positions if everything else recording.positions[:, indices]
-    tracks = np.ascontiguousarray(chosen.transpose(1, 0, 2))
-    report: dict[str, dict] = {}
-    gaps = {}
-    for k, i in enumerate(indices):
-        label = recording.labels[i]
-        if np.isnan(tracks[k, :, 0]).all():
+    labels = [recording.labels[i] for i in indices]
+    for k, label in enumerate(labels):  # before anything changes: a refusal leaves nothing to put back
+        if np.isnan(markers[:, k, 0]).all():
             raise IngestError(recording.source, f"marker {label!r} is never seen",
                               hint="choose another with --marker, or check the LED (see --list)")
-        cleaned, removed = reject_outliers(t, tracks[k], options.max_speed_m_s / unit)
-        tracks[k], gaps[label] = fill_gaps(t, cleaned, options.max_gap_s)
-        report[label] = {"outliers_removed": removed, "gaps_filled": gaps[label].filled,
-                         "longest_gap_filled_s": gaps[label].longest_filled_s, "gaps_unfilled": gaps[label].unfilled,
-                         "longest_gap_unfilled_s": gaps[label].longest_unfilled_s}
-    markers = tracks.transpose(1, 0, 2)  # (frames, markers, 3) again, as a view
+
+    def clean(k: int) -> tuple[int, GapReport]:
+        track = markers[:, k]  # a view: column-major for the CSV reader
+        glitch = find_outliers(recording.time_s, track, options.max_speed_m_s / unit)
+        if saved is not None:  # only the missing samples (filled) and the glitches change
+            frames = np.concatenate([np.flatnonzero(np.isnan(track[:, 0])), glitch])
+            saved.append((k, frames, track[frames]))
+        track[glitch] = np.nan
+        return len(glitch), fill_gaps(recording.time_s, track, options.max_gap_s, out=track)[1]
+
+    # Markers are independent, and numpy lets go of the GIL on whole tracks: a long recording is
+    # cleaned on every core the process may use.
+    with ThreadPoolExecutor(_threads(markers.size)) as pool:
+        done = list(pool.map(clean, range(len(labels))))
+    gaps = {label: gap for label, (_, gap) in zip(labels, done, strict=True)}
+    report = {label: {"outliers_removed": removed, "gaps_filled": gap.filled,
+                      "longest_gap_filled_s": gap.longest_filled_s, "gaps_unfilled": gap.unfilled,
+                      "longest_gap_unfilled_s": gap.longest_unfilled_s}
+              for label, (removed, gap) in zip(labels, done, strict=True)}
     rebuilt = 0
     if options.rigid and any(g.unfilled for g in gaps.values()):
-        markers, rebuilt = rigid_fill(markers, tolerance=0.005 / unit)  # 5 mm: beyond that it is not rigid
+        rebuilt = rigid_fill(markers, tolerance=0.005 / unit, out=markers)[1]  # 5 mm: beyond that it is not rigid
     return markers, {"markers": report, "rebuilt_rigid": rebuilt, "gaps": gaps}
+
+
+CLEANING_THREADS: int | None = None  # None: a core each; batch workers, already one per core, set 1
+
+
+def _threads(size: int) -> int:
+    """Threads for cleaning: one for a short recording (threads cost more than they save), else a core each."""
+    if size < 3_000_000:
+        return 1
+    if CLEANING_THREADS is not None:
+        return max(1, CLEANING_THREADS)
+    return max(1, min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
 
 
 def _seen_range(recording: Recording, hand: np.ndarray, options: IngestOptions, gaps: dict) -> tuple[int, int, list]:
@@ -324,8 +367,8 @@ def _demonstrations(recording: Recording, options: IngestOptions, bases: np.ndar
                     split: bool) -> list[Demonstration]:
     axes = _check_options(recording, options)
     indices = _marker_indices(recording, options.marker)
-    markers, report = _clean_markers(recording, indices, options)
-    hand = hand_point(markers)
+    with _cleaned_markers(recording, indices, options) as (markers, report):
+        hand = hand_point(markers)
     first, last, cut = _seen_range(recording, hand, options, report["gaps"])
     t = recording.time_s[first : last + 1]
     robot = (hand[first : last + 1] * UNIT_TO_M[recording.units]) @ axes.T

@@ -13,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ingest._arrow import NULLS, read_columns
 from ingest._csv import (
     DELIMITERS,
     MIN_FRAMES,
-    NULLS,
     TIME_MICROSECONDS,
     TIME_SECONDS,
     _decode,
@@ -24,11 +24,10 @@ from ingest._csv import (
     _preamble,
     _rate,
     _units,
-    read_columns,
     read_head,
 )
 from ingest._errors import IngestError
-from ingest._types import Recording
+from ingest._types import Recording, zeros_to_nan
 
 REQUIRED = ("tcm", "led", "x", "y", "z")
 UNIT_SUFFIX = re.compile(r"\s*\((mm|cm|m)\)$", re.IGNORECASE)
@@ -156,7 +155,7 @@ def _to_recording(path: Path, rows: dict, cols: dict, meta: dict, units: str | N
     if "good" in rows:
         xyz[rows["good"] == 0] = np.nan
     positions[frame, marker] = xyz
-    positions[np.all(positions == 0.0, axis=2)] = np.nan
+    zeros_to_nan(positions)
     return Recording(
         time_s=frame_times - frame_times[0], positions=positions, labels=tuple(f"{t}:{led}" for t, led in pairs),
         units=_units(path, meta, {str(i): u for i, u in enumerate(sorted(cols["units"]))}, units),

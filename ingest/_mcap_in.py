@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ingest._errors import IngestError
-from ingest._types import Recording
+from ingest._types import Recording, zeros_to_nan
 
 MIN_FRAMES = 10
 PER_TOPIC = {"geometry_msgs/msg/PointStamped", "geometry_msgs/msg/PoseStamped"}
@@ -185,7 +185,7 @@ def read_mcap(path: str | Path, *, units: str | None = None, topic: str | None =
     for f, t in enumerate(times):
         for label, xyz in frames[t].items():
             positions[f, index[label]] = xyz
-    positions[np.all(positions == 0.0, axis=2)] = np.nan
+    zeros_to_nan(positions)
     rate = float(1.0 / np.median(np.diff(times)))
     return Recording(
         time_s=times - times[0], positions=positions, labels=tuple(names.get(lb, lb) for lb in labels),

@@ -10,6 +10,19 @@ import numpy as np
 UNIT_TO_M = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
 
 
+def zeros_to_nan(positions: np.ndarray) -> np.ndarray:
+    """Mark a marker written as exactly 0, 0, 0 as unseen (NaN), in place; returns ``positions``.
+
+    Visualeyez and most C3D writers store an unseen marker so. Works on the
+    (markers, 3, frames) view, which is contiguous for the CSV reader's
+    column-major array and no slower for a C-ordered one.
+    """
+    view = positions.transpose(1, 2, 0)
+    zero = (view[:, 0] == 0.0) & (view[:, 1] == 0.0) & (view[:, 2] == 0.0)
+    np.copyto(view, np.nan, where=zero[:, None, :])
+    return positions
+
+
 @dataclass(frozen=True)
 class Recording:
     """Marker positions as a motion-capture system wrote them.

@@ -137,3 +137,64 @@ def test_quality_report_says_what_cleaning_did():
     warnings = ingest_recording(fast, _options()).quality["warnings"]
     assert any("short" in w for w in warnings) and any("fast" in w for w in warnings)
     assert any("raise --cutoff" in w for w in warnings)
+
+
+def _holed_noisy_recording():
+    rec = _recording(_spiral(T, 1.0), T)
+    positions = rec.positions + np.random.default_rng(1).normal(0, 0.3, rec.positions.shape)
+    positions[200, 0] += 500.0  # a spike
+    positions[120:135, 1] = np.nan  # a short occlusion
+    positions[300:420, 2] = np.nan  # a long one, rebuilt rigidly
+    positions[0:3, 3] = np.nan  # at the start: left missing
+    return Recording(time_s=T, positions=positions, labels=rec.labels, units="mm", rate_hz=RATE, source="r.csv")
+
+
+def test_cleaning_in_place_gives_the_raw_samples_back():
+    rec = _holed_noisy_recording()
+    raw = rec.positions.copy()
+    demo = ingest_recording(rec, _options(max_gap_s=0.2))
+    assert demo.quality["outliers_removed"] == 1 and demo.quality["markers_rebuilt_rigid"] > 0
+    assert np.array_equal(rec.positions, raw, equal_nan=True)  # bit for bit, NaN where unseen
+    with pytest.raises(IngestError, match="keep 6 frames"):  # a refusal after cleaning puts them back too
+        ingest_recording(rec, _options(max_gap_s=0.2, start_s=1.0, end_s=1.05))
+    assert np.array_equal(rec.positions, raw, equal_nan=True)
+
+
+def test_threads_clean_as_one_thread_does(monkeypatch):
+    import ingest._ingest as module
+
+    rec = _holed_noisy_recording()
+    one = ingest_recording(rec, _options(max_gap_s=0.2))
+    monkeypatch.setattr(module, "_threads", lambda size: 3)
+    three = ingest_recording(rec, _options(max_gap_s=0.2))
+    assert np.array_equal(one.trajectory, three.trajectory)
+    assert one.quality["per_marker"] == three.quality["per_marker"]
+
+
+def test_column_major_recording_cleans_like_a_c_ordered_one():
+    rec = _holed_noisy_recording()
+    column_major = rec.positions.transpose(1, 2, 0).copy().transpose(2, 0, 1)  # (markers, 3, frames) in memory
+    assert column_major.strides[0] == 8
+    other = Recording(time_s=T, positions=column_major, labels=rec.labels, units="mm", rate_hz=RATE, source="r.csv")
+    a, b = ingest_recording(rec, _options(max_gap_s=0.2)), ingest_recording(other, _options(max_gap_s=0.2))
+    assert np.allclose(a.trajectory, b.trajectory, atol=1e-12) and a.quality["per_marker"] == b.quality["per_marker"]
+
+
+@pytest.mark.parametrize("cutoff", [4.0, 8.0, 20.0])
+def test_lowpass_matches_scipy_forward_backward_butterworth(cutoff):
+    from scipy.signal import butter, sosfiltfilt
+
+    from ingest import lowpass
+
+    rng = np.random.default_rng(2)
+    t = np.arange(0, 30, 1 / RATE)
+    signal = np.stack([np.sin(2 * np.pi * 0.7 * t), np.cos(3 * t) + 0.1 * t, 0.2 * np.sin(2 * np.pi * 12 * t)], 1)
+    signal += rng.normal(0, 0.02, signal.shape)
+    ours = lowpass(signal, RATE, cutoff)
+    # The same filter: equal to rounding once four periods of the cut-off from the ends, and close
+    # at the ends too when scipy's odd extension is as long as ours.
+    theirs = sosfiltfilt(butter(4, cutoff, fs=RATE, output="sos"), signal, axis=0, padlen=600)
+    margin = int(4 * RATE / cutoff)
+    assert np.abs(ours - theirs)[margin:-margin].max() < 1e-6
+    assert np.abs(ours - theirs).max() < 1e-3
+    assert np.array_equal(lowpass(signal, RATE, 0.0), signal)  # off

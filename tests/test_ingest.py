@@ -172,3 +172,18 @@ def test_a_hand_marker_never_seen_is_refused(tmp_path):
         ingest_file(path, IngestOptions())
     with pytest.raises(IngestError, match="no marker 'Q'"):
         ingest_file(path, IngestOptions(marker="Q"))
+
+
+def test_a_body_read_in_parts_equals_one_read(tmp_path, monkeypatch):
+    import ingest._arrow as arrow
+
+    path, _, _ = _spiral_csv(tmp_path / "parts.csv", zeros_at={(5, 0), (200, 1)})
+    whole = read_wide_csv(path)
+    monkeypatch.setattr(arrow, "PART_BYTES", 997)  # dozens of parts, and a capacity that has to grow
+    monkeypatch.setattr(arrow, "_capacity", lambda rows, part, body: rows)
+    parts = read_wide_csv(path)
+    assert parts.positions.shape == whole.positions.shape == (400, 2, 3)
+    assert np.array_equal(parts.positions, whole.positions, equal_nan=True)
+    assert np.array_equal(parts.time_s, whole.time_s)
+    assert np.isnan(parts.positions[5, 0]).all() and np.isnan(parts.positions[200, 1]).all()
+    assert parts.positions.strides[0] == 8  # column-major: each coordinate of a marker contiguous

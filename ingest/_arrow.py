@@ -1,0 +1,149 @@
+"""Numeric CSV bodies parsed by pyarrow: as arrow columns, or straight into one column-major array.
+
+pyarrow parses a CSV on every core, block by block. For a big recording the
+body is read in parts of about PART_BYTES, each parsed by pyarrow and copied
+into one (columns, rows) array before the next is read: pyarrow then reuses
+the memory of the previous part, so the whole file never sits in memory
+twice (once as arrow columns, once as the array).
+"""
+
+from __future__ import annotations
+
+import io
+import mmap
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+PART_BYTES = 64 << 20
+NULLS = ["", "nan", "NaN", "NAN", "na", "NA", "n/a", "N/A", "-nan"]
+
+
+def read_columns(path: Path, offset: int, n_columns: int, delimiter: str, columns: list[int]):
+    """Columns of the CSV body from byte ``offset`` on, as float64 pyarrow ChunkedArrays (parsed
+    multi-threaded, in blocks); None where pyarrow refuses the body (the line-by-line reader then says why)."""
+    import pyarrow as pa
+
+    with pa.OSFile(str(path)) as source:
+        source.seek(offset)
+        table = _parse(source, n_columns, delimiter, columns)
+    if table is None or not table.num_rows:
+        return None
+    return [table.column(i) for i in range(len(columns))]
+
+
+def read_numeric(path: Path, offset: int, n_columns: int, delimiter: str, columns: list[int]) -> np.ndarray | None:
+    """The chosen columns of the CSV body as one float64 array of shape (len(columns), rows), each
+    column contiguous; None where pyarrow refuses the body (the line-by-line reader then says why).
+
+    The array is a view of a larger allocation whose unused end is never
+    touched, so it costs no memory.
+    """
+    size = path.stat().st_size
+    parts = _parts(path, offset, size)
+    out, rows = None, 0
+    with open(path, "rb", buffering=0) as handle, ThreadPoolExecutor(1) as reader:
+        def parse(part: tuple[int, int]):
+            handle.seek(part[0])
+            return _parse(_Slice(handle, part[1] - part[0]), n_columns, delimiter, columns)
+
+        # The next part is parsed while this one is copied in.
+        pending = reader.submit(parse, parts[0])
+        for i, (start, stop) in enumerate(parts):
+            table = pending.result()
+            if table is None:
+                return None
+            if i + 1 < len(parts):
+                pending = reader.submit(parse, parts[i + 1])
+            n, arrays = table.num_rows, [table.column(k) for k in range(table.num_columns)]
+            del table  # the arrays alone hold the memory now: each is freed once copied
+            if out is None:
+                out = column_array(len(columns), _capacity(n, stop - start, size - offset))
+            elif rows + n > out.shape[1]:  # later rows are shorter than the first part's
+                out = _grown(out, rows, 2 * (rows + n))
+            _copy_in(arrays, out, rows)
+            rows += n
+    return out[:, :rows] if rows else None
+
+
+def column_array(n_columns: int, capacity: int) -> np.ndarray:
+    """An uninitialised float64 array of shape (n_columns, capacity) in a plain anonymous mapping.
+
+    Not numpy's allocator: for arrays this large it asks the kernel for
+    transparent huge pages, and on a busy machine the compaction that takes
+    made filling the array two to four times slower, and erratic; it also
+    backs the untouched capacity. Plain pages are faulted in only where
+    written.
+    """
+    nbytes = max(n_columns * capacity * 8, 8)
+    memory = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE) if hasattr(mmap, "MAP_PRIVATE") else bytearray(nbytes)
+    return np.frombuffer(memory, dtype=np.float64, count=n_columns * capacity).reshape(n_columns, capacity)
+
+
+def _parse(source, n_columns: int, delimiter: str, columns: list[int]):
+    """A pyarrow Table of the chosen columns as float64, or None where pyarrow refuses the text."""
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    names = [f"c{i}" for i in range(n_columns)]
+    wanted = [names[c] for c in columns]
+    try:
+        return pacsv.read_csv(
+            source, read_options=pacsv.ReadOptions(column_names=names),
+            parse_options=pacsv.ParseOptions(delimiter=delimiter),
+            convert_options=pacsv.ConvertOptions(include_columns=wanted, null_values=NULLS,
+                                                 column_types=dict.fromkeys(wanted, pa.float64())))
+    except (pa.ArrowInvalid, pa.ArrowTypeError, OSError, ValueError):
+        return None
+
+
+class _Slice(io.RawIOBase):
+    """Bytes [start, start + size) of a file opened unbuffered and placed at start, as a stream."""
+
+    def __init__(self, handle, size: int) -> None:
+        self.handle, self.left = handle, size
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buffer) -> int:
+        n = self.handle.readinto(memoryview(buffer)[: min(len(buffer), self.left)])
+        self.left -= n
+        return n
+
+
+def _parts(path: Path, offset: int, size: int) -> list[tuple[int, int]]:
+    """Byte ranges of the body, about PART_BYTES each, each ending at a line end."""
+    count = max(1, -(-(size - offset) // PART_BYTES))
+    bounds = [offset]
+    with open(path, "rb") as handle:
+        for i in range(1, count):
+            handle.seek(max(offset + (size - offset) * i // count, bounds[-1]))
+            handle.readline()
+            if bounds[-1] < handle.tell() < size:
+                bounds.append(handle.tell())
+    return list(zip(bounds, [*bounds[1:], size], strict=True))
+
+
+def _capacity(rows: int, part_bytes: int, body_bytes: int) -> int:
+    """Rows to allocate, from the rows of the first part: a margin for rows that get shorter."""
+    if part_bytes >= body_bytes:
+        return rows
+    return int(rows * body_bytes / part_bytes * 1.2) + 1024
+
+
+def _grown(out: np.ndarray, rows: int, capacity: int) -> np.ndarray:
+    bigger = column_array(out.shape[0], capacity)
+    bigger[:, :rows] = out[:, :rows]
+    return bigger
+
+
+def _copy_in(arrays: list, out: np.ndarray, at: int) -> None:
+    """Copy each ChunkedArray into its row of ``out`` from column ``at`` on, dropping each once copied."""
+    for k in range(len(arrays)):
+        column, arrays[k] = arrays[k], None
+        start = at
+        for chunk in column.chunks:  # chunk by chunk: no concatenated copy of the column
+            out[k, start : start + len(chunk)] = chunk.to_numpy(zero_copy_only=False)
+            start += len(chunk)
