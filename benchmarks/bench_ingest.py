@@ -1,17 +1,21 @@
 """Ingest at scale: an hour at 100 Hz with 40 markers, against a bare pyarrow read of the same file.
 
-    python benchmarks/bench_ingest.py [--minutes 60] [--markers 40] [--keep DIR] [--json]
+    python benchmarks/bench_ingest.py [--minutes 60] [--markers 40] [--keep DIR] [--repeat 3] [--json]
 
 The file is a wide Visualeyez-style CSV (360,000 frames x 40 LEDs for an
 hour): a hand at rest with noise and occlusions (zeros), drawing one spiral
-in the middle. Measured in the same run:
+in the middle. Measured in the same run, each in a fresh process (so both
+pay the same cold start: a new process's first touch of hundreds of MB is
+part of the cost), interleaved, best of ``--repeat``:
 
 * ``pyarrow_read_s``: ``pyarrow.csv.read_csv`` of the file into float64
   columns, nothing else (the floor: no ingest can be faster than reading);
+  pyarrow is imported before the clock starts;
 * ``ingest_s``: ``pipeline ingest FILE --out DEMO.mcap`` end to end (read,
   clean every marker, centroid, filter, segment, align, resample and write
-  the demonstration MCAP with all raw markers), in a child process whose
-  peak resident memory is ``peak_rss_mb``;
+  the demonstration MCAP with every marker's raw samples around the
+  movement), imports of numpy and pyarrow included; ``peak_rss_mb`` is that
+  process's peak resident memory;
 * ``decoded_mb``: the decoded marker array (frames x markers x 3 float64).
 
 Targets: ratio = ingest_s / pyarrow_read_s within 2, and peak_rss_mb under
@@ -26,7 +30,6 @@ import resource
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -64,16 +67,22 @@ def write_recording(path: Path, minutes: float, markers: int, seed: int = 3) -> 
         writer.close()
 
 
-def bare_read_s(path: Path) -> float:
-    import pyarrow as pa
-    import pyarrow.csv as pacsv
+BARE_READ = """
+import sys, time
+import pyarrow as pa
+import pyarrow.csv as pacsv
+start = time.perf_counter()
+table = pacsv.read_csv(sys.argv[1], read_options=pacsv.ReadOptions(skip_rows=3),
+                       convert_options=pacsv.ConvertOptions(column_types={"frame": pa.int64()}))
+assert table.num_columns > 2
+print(time.perf_counter() - start, file=sys.stderr)
+"""
 
-    start = time.perf_counter()
-    table = pacsv.read_csv(path, read_options=pacsv.ReadOptions(skip_rows=3),
-                           convert_options=pacsv.ConvertOptions(column_types={"frame": pa.int64()}))
-    seconds = time.perf_counter() - start
-    assert table.num_columns > 2
-    return seconds
+
+def bare_read_s(path: Path) -> float:
+    """Seconds of one bare pyarrow read in a fresh process (pyarrow imported before the clock starts)."""
+    done = subprocess.run([sys.executable, "-c", BARE_READ, str(path)], capture_output=True, text=True, check=True)
+    return float(done.stderr.strip().splitlines()[-1])
 
 
 def ingest_in_child(path: Path, out: Path) -> tuple[float, float]:
@@ -94,20 +103,24 @@ def ingest_in_child(path: Path, out: Path) -> tuple[float, float]:
     return float(seconds), float(rss)
 
 
-def bench(minutes: float, markers: int, keep: Path | None) -> dict:
+def bench(minutes: float, markers: int, keep: Path | None, repeat: int = 3) -> dict:
     with tempfile.TemporaryDirectory() as scratch:
         path = (keep or Path(scratch)) / f"hour-{minutes:g}min-{markers}markers.csv"
         if not path.is_file():
             print(f"writing {path}", file=sys.stderr)
             path.parent.mkdir(parents=True, exist_ok=True)
             write_recording(path, minutes, markers)
-        bare = min(bare_read_s(path) for _ in range(2))
-        ingest_s, rss = ingest_in_child(path, Path(scratch) / "demo.mcap")
+        bare, runs = [], []
+        for _ in range(repeat):  # interleaved, each in a fresh process: both pay the same cold start
+            bare.append(bare_read_s(path))
+            runs.append(ingest_in_child(path, Path(scratch) / "demo.mcap"))
+        bare_s, (ingest_s, rss) = min(bare), min(runs)
         frames = int(minutes * 60 * RATE_HZ)
         decoded_mb = frames * markers * 3 * 8 / 2**20
         return {"frames": frames, "markers": markers, "file_mb": path.stat().st_size / 2**20,
-                "pyarrow_read_s": bare, "ingest_s": ingest_s, "ratio": ingest_s / bare, "peak_rss_mb": rss,
+                "pyarrow_read_s": bare_s, "ingest_s": ingest_s, "ratio": ingest_s / bare_s, "peak_rss_mb": rss,
                 "decoded_mb": decoded_mb, "rss_over_decoded": rss / decoded_mb,
+                "repeat": repeat, "pyarrow_read_runs_s": bare, "ingest_runs_s": [r[0] for r in runs],
                 "parent_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
 
 
@@ -116,9 +129,10 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, default=60.0)
     parser.add_argument("--markers", type=int, default=40)
     parser.add_argument("--keep", type=Path, help="write the recording here and reuse it on later runs")
+    parser.add_argument("--repeat", type=int, default=3, help="runs of each, interleaved; the best counts")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    r = bench(args.minutes, args.markers, args.keep)
+    r = bench(args.minutes, args.markers, args.keep, max(1, args.repeat))
     if args.json:
         print(json.dumps(r, indent=2))
         return
