@@ -10,7 +10,9 @@ part of the cost), interleaved, best of ``--repeat``:
 
 * ``pyarrow_read_s``: ``pyarrow.csv.read_csv`` of the file into float64
   columns, nothing else (the floor: no ingest can be faster than reading);
-  pyarrow is imported before the clock starts;
+  pyarrow is imported before the clock starts; ``pyarrow_read_warm_s`` is
+  the same read repeated in that process, its memory already touched (a
+  floor no fresh process gets, given for comparison: ``ratio_warm``);
 * ``ingest_s``: ``pipeline ingest FILE --out DEMO.mcap`` end to end (read,
   clean every marker, centroid, filter, segment, align, resample and write
   the demonstration MCAP with every marker's raw samples around the
@@ -71,18 +73,24 @@ BARE_READ = """
 import sys, time
 import pyarrow as pa
 import pyarrow.csv as pacsv
-start = time.perf_counter()
-table = pacsv.read_csv(sys.argv[1], read_options=pacsv.ReadOptions(skip_rows=3),
-                       convert_options=pacsv.ConvertOptions(column_types={"frame": pa.int64()}))
-assert table.num_columns > 2
-print(time.perf_counter() - start, file=sys.stderr)
+seconds = []
+for _ in range(2):
+    start = time.perf_counter()
+    table = pacsv.read_csv(sys.argv[1], read_options=pacsv.ReadOptions(skip_rows=3),
+                           convert_options=pacsv.ConvertOptions(column_types={"frame": pa.int64()}))
+    seconds.append(time.perf_counter() - start)
+    assert table.num_columns > 2
+    del table
+print(*seconds, file=sys.stderr)
 """
 
 
-def bare_read_s(path: Path) -> float:
-    """Seconds of one bare pyarrow read in a fresh process (pyarrow imported before the clock starts)."""
+def bare_read_s(path: Path) -> tuple[float, float]:
+    """Seconds of a bare pyarrow read in a fresh process (pyarrow imported before the clock starts),
+    and of the same read again in that process, whose memory is then warm."""
     done = subprocess.run([sys.executable, "-c", BARE_READ, str(path)], capture_output=True, text=True, check=True)
-    return float(done.stderr.strip().splitlines()[-1])
+    cold, warm = done.stderr.strip().splitlines()[-1].split()
+    return float(cold), float(warm)
 
 
 def ingest_in_child(path: Path, out: Path) -> tuple[float, float]:
@@ -114,13 +122,14 @@ def bench(minutes: float, markers: int, keep: Path | None, repeat: int = 3) -> d
         for _ in range(repeat):  # interleaved, each in a fresh process: both pay the same cold start
             bare.append(bare_read_s(path))
             runs.append(ingest_in_child(path, Path(scratch) / "demo.mcap"))
-        bare_s, (ingest_s, rss) = min(bare), min(runs)
+        bare_s, warm_s, (ingest_s, rss) = min(b[0] for b in bare), min(b[1] for b in bare), min(runs)
         frames = int(minutes * 60 * RATE_HZ)
         decoded_mb = frames * markers * 3 * 8 / 2**20
         return {"frames": frames, "markers": markers, "file_mb": path.stat().st_size / 2**20,
                 "pyarrow_read_s": bare_s, "ingest_s": ingest_s, "ratio": ingest_s / bare_s, "peak_rss_mb": rss,
                 "decoded_mb": decoded_mb, "rss_over_decoded": rss / decoded_mb,
-                "repeat": repeat, "pyarrow_read_runs_s": bare, "ingest_runs_s": [r[0] for r in runs],
+                "pyarrow_read_warm_s": warm_s, "ratio_warm": ingest_s / warm_s,
+                "repeat": repeat, "pyarrow_read_runs_s": [b[0] for b in bare], "ingest_runs_s": [r[0] for r in runs],
                 "parent_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
 
 
@@ -137,8 +146,10 @@ def main() -> None:
         print(json.dumps(r, indent=2))
         return
     print(f"{r['frames']} frames x {r['markers']} markers ({r['file_mb']:.0f} MB of CSV)")
-    print(f"  bare pyarrow read (baseline)  {r['pyarrow_read_s']:6.2f} s")
-    print(f"  pipeline ingest, end to end   {r['ingest_s']:6.2f} s   ratio {r['ratio']:.2f}x")
+    print(f"  bare pyarrow read (baseline)  {r['pyarrow_read_s']:6.2f} s   in a fresh process, as ingest runs")
+    print(f"  the same read, warm           {r['pyarrow_read_warm_s']:6.2f} s   again in that process")
+    print(f"  pipeline ingest, end to end   {r['ingest_s']:6.2f} s   ratio {r['ratio']:.2f}x "
+          f"({r['ratio_warm']:.2f}x the warm read)")
     print(f"  peak memory {r['peak_rss_mb']:.0f} MB = {r['rss_over_decoded']:.1f}x the decoded array "
           f"({r['decoded_mb']:.0f} MB)")
 

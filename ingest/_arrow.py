@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 PART_BYTES = 64 << 20
+BLOCK_BYTES = 2 << 20  # pyarrow's unit of parallel parsing: 32 per part; each becomes a chunk to copy
 NULLS = ["", "nan", "NaN", "NAN", "na", "NA", "n/a", "N/A", "-nan"]
 
 
@@ -90,7 +91,7 @@ def _parse(source, n_columns: int, delimiter: str, columns: list[int]):
     wanted = [names[c] for c in columns]
     try:
         return pacsv.read_csv(
-            source, read_options=pacsv.ReadOptions(column_names=names),
+            source, read_options=pacsv.ReadOptions(column_names=names, block_size=BLOCK_BYTES),
             parse_options=pacsv.ParseOptions(delimiter=delimiter),
             convert_options=pacsv.ConvertOptions(include_columns=wanted, null_values=NULLS,
                                                  column_types=dict.fromkeys(wanted, pa.float64())))

@@ -316,8 +316,10 @@ def _fast_steps(time_s: np.ndarray, track: np.ndarray, seen: np.ndarray, max_spe
     (contiguous for a column-major track, and no gathered copy of it); the
     few steps across a gap are taken one by one.
     """
-    step = np.diff(track, axis=0)
-    squared = step[:, 0] ** 2 + step[:, 1] ** 2 + step[:, 2] ** 2  # NaN beside a missing frame: never fast
+    squared = np.zeros(len(track) - 1)
+    for k in range(track.shape[1]):  # a coordinate at a time: temporaries of one column, not of the track
+        step = np.diff(track[:, k])
+        squared += step * step  # NaN beside a missing frame: never fast
     limit = (max_speed * np.diff(time_s)) ** 2
     adjacent = np.flatnonzero(squared > limit)  # frame i, seen, to frame i + 1, seen
     across = np.flatnonzero(np.diff(seen) > 1)  # seen[j] to seen[j + 1] across a gap
