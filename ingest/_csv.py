@@ -9,12 +9,14 @@ all three coordinates exactly 0 (how Visualeyez reports an unseen LED).
 from __future__ import annotations
 
 import re
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
 from ingest._arrow import read_numeric
 from ingest._errors import IngestError
+from ingest._threads import threads_for
 from ingest._types import UNIT_TO_M, Recording, zeros_to_nan
 
 DELIMITERS = (",", "\t", ";")
@@ -174,11 +176,11 @@ def read_wide_csv(path: str | Path, *, units: str | None = None) -> Recording:
     columns = [time_col] + [triples[label][axis] for label in labels for axis in "xyz"]
     body_offset = sum(len(line) + 1 for line in raw_lines[:header_line])
     parsed = _fast_body(path, body_offset, len(header), delimiter, columns, len(labels))
-    if parsed is None or not _plausible(*parsed):
+    if parsed is None:
         parsed = _slow_body(path, header_line, header, delimiter, columns, len(labels))
+        zeros_to_nan(parsed[1])
     time_raw, positions = parsed
     time_s = time_raw * time_scale
-    zeros_to_nan(positions)
     return Recording(
         time_s=time_s - time_s[0], positions=positions, labels=tuple(labels),
         units=_units(path, meta, column_units, units), rate_hz=_rate(path, meta, time_s), source=path,
@@ -188,7 +190,8 @@ def read_wide_csv(path: str | Path, *, units: str | None = None) -> Recording:
 
 def _fast_body(path: Path, offset: int, n_columns: int, delimiter: str, columns: list[int],
                n_markers: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """(time, positions) by pyarrow, or None where it refuses the body.
+    """(time, positions, NaN where unseen) by pyarrow, or None where it refuses the body or a check
+    that the slow path makes per cell fails (the slow path then names the cell).
 
     The positions are a (frames, markers, 3) view of a (markers, 3, frames)
     array: each coordinate of each marker is one contiguous run, so a column
@@ -198,17 +201,21 @@ def _fast_body(path: Path, offset: int, n_columns: int, delimiter: str, columns:
     values = read_numeric(path, offset, n_columns, delimiter, columns)
     if values is None or values.shape[1] < MIN_FRAMES:
         return None
-    return values[0], values[1:].reshape(n_markers, 3, -1).transpose(2, 0, 1)
-
-
-def _plausible(time_raw: np.ndarray, positions: np.ndarray) -> bool:
-    """The checks the slow path makes per cell, on whole arrays (no full-size temporaries)."""
+    time_raw, markers = values[0], values[1:].reshape(n_markers, 3, -1)
     if not (np.all(np.isfinite(time_raw)) and np.all(np.diff(time_raw) > 0)):
-        return False
-    high, low = np.fmax.reduce(positions, axis=None), np.fmin.reduce(positions, axis=None)  # NaN: none seen
-    if np.isnan(high):
-        return True
-    return bool(np.isfinite(high) and np.isfinite(low) and max(high, -low) <= 1e7)  # inf shows up here too
+        return None
+    with ThreadPoolExecutor(threads_for(markers.size)) as pool:
+        largest = max(pool.map(_unseen_and_largest, markers), default=0.0)
+    if not largest <= 1e7:  # inf, or a value no lab measures
+        return None
+    return time_raw, markers.transpose(2, 0, 1)
+
+
+def _unseen_and_largest(xyz: np.ndarray) -> float:
+    """For one marker's (3, frames) rows: 0, 0, 0 marked unseen in place, then the largest magnitude."""
+    zeros_to_nan(xyz.T[:, None, :])
+    high, low = np.fmax.reduce(xyz, axis=None), np.fmin.reduce(xyz, axis=None)
+    return 0.0 if np.isnan(high) else float(max(high, -low))  # NaN: never seen
 
 
 def _slow_body(path: Path, header_line: int, header: list[str], delimiter: str, columns: list[int],

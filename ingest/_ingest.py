@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
@@ -31,6 +30,7 @@ from ingest._csv import read_head, read_wide_csv
 from ingest._errors import IngestError
 from ingest._long import looks_long, read_long_csv
 from ingest._mcap_in import read_mcap
+from ingest._threads import threads_for
 from ingest._types import UNIT_TO_M, Demonstration, Recording
 
 ALIGN_METHODS = ("database", "none")
@@ -241,9 +241,7 @@ def _clean_in_place(recording: Recording, markers: np.ndarray, indices: list[int
         track[glitch] = np.nan
         return len(glitch), fill_gaps(recording.time_s, track, options.max_gap_s, out=track)[1]
 
-    # Markers are independent, and numpy lets go of the GIL on whole tracks: a long recording is
-    # cleaned on every core the process may use.
-    with ThreadPoolExecutor(_threads(markers.size)) as pool:
+    with ThreadPoolExecutor(threads_for(markers.size)) as pool:  # markers are independent
         done = list(pool.map(clean, range(len(labels))))
     gaps = {label: gap for label, (_, gap) in zip(labels, done, strict=True)}
     report = {label: {"outliers_removed": removed, "gaps_filled": gap.filled,
@@ -254,18 +252,6 @@ def _clean_in_place(recording: Recording, markers: np.ndarray, indices: list[int
     if options.rigid and any(g.unfilled for g in gaps.values()):
         rebuilt = rigid_fill(markers, tolerance=0.005 / unit, out=markers)[1]  # 5 mm: beyond that it is not rigid
     return markers, {"markers": report, "rebuilt_rigid": rebuilt, "gaps": gaps}
-
-
-CLEANING_THREADS: int | None = None  # None: a core each; batch workers, already one per core, set 1
-
-
-def _threads(size: int) -> int:
-    """Threads for cleaning: one for a short recording (threads cost more than they save), else a core each."""
-    if size < 3_000_000:
-        return 1
-    if CLEANING_THREADS is not None:
-        return max(1, CLEANING_THREADS)
-    return max(1, min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
 
 
 def _seen_range(recording: Recording, hand: np.ndarray, options: IngestOptions, gaps: dict) -> tuple[int, int, list]:

@@ -165,7 +165,7 @@ def test_threads_clean_as_one_thread_does(monkeypatch):
 
     rec = _holed_noisy_recording()
     one = ingest_recording(rec, _options(max_gap_s=0.2))
-    monkeypatch.setattr(module, "_threads", lambda size: 3)
+    monkeypatch.setattr(module, "threads_for", lambda size: 3)
     three = ingest_recording(rec, _options(max_gap_s=0.2))
     assert np.array_equal(one.trajectory, three.trajectory)
     assert one.quality["per_marker"] == three.quality["per_marker"]
