@@ -12,11 +12,13 @@ from __future__ import annotations
 import io
 import mmap
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 PART_BYTES = 64 << 20
+SPAN_BYTES = 64 << 10  # narrow() stops halving at this: the line-by-line reader reads no more
 BLOCK_BYTES = 2 << 20  # pyarrow's unit of parallel parsing: 32 per part; each becomes a chunk to copy
 NULLS = ["", "nan", "NaN", "NAN", "na", "NA", "n/a", "N/A", "-nan"]
 
@@ -34,38 +36,90 @@ def read_columns(path: Path, offset: int, n_columns: int, delimiter: str, column
     return [table.column(i) for i in range(len(columns))]
 
 
-def read_numeric(path: Path, offset: int, n_columns: int, delimiter: str, columns: list[int]) -> np.ndarray | None:
+class Refused(Exception):
+    """pyarrow refused the body's bytes [start, stop): its first bad line lies there."""
+
+    def __init__(self, start: int, stop: int) -> None:
+        super().__init__(start, stop)
+        self.start, self.stop = start, stop
+
+
+@dataclass(frozen=True)
+class Part:
+    start: int  # byte offset of its first line
+    stop: int  # byte offset after its last line
+    first_row: int  # the body row its first line becomes
+
+
+def read_numeric(path: Path, offset: int, n_columns: int, delimiter: str,
+                 columns: list[int]) -> tuple[np.ndarray, list[Part]]:
     """The chosen columns of the CSV body as one float64 array of shape (len(columns), rows), each
-    column contiguous; None where pyarrow refuses the body (the line-by-line reader then says why).
+    column contiguous, and the parts it was read in; raises Refused for the first part pyarrow refuses.
 
     The array is a view of a larger allocation whose unused end is never
     touched, so it costs no memory.
     """
     size = path.stat().st_size
-    parts = _parts(path, offset, size)
-    out, rows = None, 0
+    spans = _parts(path, offset, size)
+    out, rows, parts = column_array(len(columns), 0), 0, []
     with open(path, "rb", buffering=0) as handle, ThreadPoolExecutor(1) as reader:
-        def parse(part: tuple[int, int]):
-            handle.seek(part[0])
-            return _parse(_Slice(handle, part[1] - part[0]), n_columns, delimiter, columns)
+        def parse(span: tuple[int, int]):
+            handle.seek(span[0])
+            return _parse(_Slice(handle, span[1] - span[0]), n_columns, delimiter, columns)
 
         # The next part is parsed while this one is copied in.
-        pending = reader.submit(parse, parts[0])
-        for i, (start, stop) in enumerate(parts):
+        pending = reader.submit(parse, spans[0])
+        for i, (start, stop) in enumerate(spans):
             table = pending.result()
             if table is None:
-                return None
-            if i + 1 < len(parts):
-                pending = reader.submit(parse, parts[i + 1])
+                raise Refused(start, stop)
+            if i + 1 < len(spans):
+                pending = reader.submit(parse, spans[i + 1])
             n, arrays = table.num_rows, [table.column(k) for k in range(table.num_columns)]
             del table  # the arrays alone hold the memory now: each is freed once copied
-            if out is None:
-                out = column_array(len(columns), _capacity(n, stop - start, size - offset))
-            elif rows + n > out.shape[1]:  # later rows are shorter than the first part's
-                out = _grown(out, rows, 2 * (rows + n))
+            if rows + n > out.shape[1]:  # the first part, or later rows shorter than the first part's
+                out = _grown(out, rows, _capacity(n, stop - start, size - offset) if not i else 2 * (rows + n))
             _copy_in(arrays, out, rows)
+            parts.append(Part(start, stop, rows))
             rows += n
-    return out[:, :rows] if rows else None
+    return out[:, :rows], parts
+
+
+def narrow(path: Path, start: int, stop: int, n_columns: int, delimiter: str, columns: list[int], *,
+           row: int | None = None) -> tuple[int, int]:
+    """A span of whole lines, of about SPAN_BYTES, within bytes [start, stop) of a CSV body,
+    holding the first line pyarrow refuses there, or (given ``row``) that row counted from ``start``.
+
+    Halving with pyarrow finds it in a big file in about the time of one
+    parse of [start, stop), so the line-by-line reader need only read the
+    span to say what is wrong. A bad line is bad on its own, so it lies in
+    the first half that pyarrow refuses.
+    """
+    with open(path, "rb", buffering=0) as handle:
+        while stop - start > SPAN_BYTES:
+            middle = _line_start(path, (start + stop) // 2, start, stop)
+            if middle is None:
+                break
+            handle.seek(start)
+            table = _parse(_Slice(handle, middle - start), n_columns, delimiter, columns)
+            if row is None:
+                start, stop = (start, middle) if table is None else (middle, stop)
+            elif table is None:
+                break
+            elif row < table.num_rows:
+                stop = middle
+            else:
+                start, row = middle, row - table.num_rows
+    return start, stop
+
+
+def _line_start(path: Path, near: int, start: int, stop: int) -> int | None:
+    """The first line start after byte ``near``, if it lies strictly within (start, stop)."""
+    with open(path, "rb") as handle:
+        handle.seek(near)
+        handle.readline()
+        at = handle.tell()
+    return at if start < at < stop else None
 
 
 def column_array(n_columns: int, capacity: int) -> np.ndarray:

@@ -9,12 +9,13 @@ all three coordinates exactly 0 (how Visualeyez reports an unseen LED).
 from __future__ import annotations
 
 import re
+from bisect import bisect_right
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
-from ingest._arrow import read_numeric
+from ingest._arrow import Refused, narrow, read_numeric
 from ingest._errors import IngestError
 from ingest._threads import threads_for
 from ingest._types import UNIT_TO_M, Recording, zeros_to_nan
@@ -28,13 +29,14 @@ MIN_FRAMES = 10
 HINT_FORMAT = "see 'Visualeyez-style CSV' in the README for the accepted layout"
 
 
-def _decode(path: Path, data: bytes) -> str:
+def _decode(path: Path, data: bytes, first_line: int = 1) -> str:
+    """The text of ``data``, which starts at line ``first_line`` of the file."""
     if b"\x00" in data[:65536]:
         raise IngestError(path, "this is a binary file, not a CSV", hint="pass a text export, or a .c3d/.mcap file")
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        line = data[: exc.start].count(b"\n") + 1
+        line = first_line + data[: exc.start].count(b"\n")
         raise IngestError(path, "the file is not UTF-8 text", line=line, hint="re-export it as UTF-8 CSV") from None
 
 
@@ -79,7 +81,7 @@ def _preamble(lines: list[str]) -> dict[str, str]:
     return meta
 
 
-def _parse_float(path: Path, cell: str, line: int, column: str) -> float:
+def _parse_float(path: Path, cell: str, line: int, column: str, *, coordinate: bool = True) -> float:
     text = cell.strip().strip('"')
     if not text or text.lower() in ("nan", "na", "n/a", "-nan"):
         return np.nan
@@ -88,7 +90,7 @@ def _parse_float(path: Path, cell: str, line: int, column: str) -> float:
     except ValueError:
         raise IngestError(path, f"column {column!r} holds {text[:30]!r}, not a number", line=line,
                           hint="leave a missing sample empty or write nan") from None
-    if not np.isfinite(value) or abs(value) > 1e7:
+    if coordinate and (not np.isfinite(value) or abs(value) > 1e7):
         raise IngestError(path, f"column {column!r} holds {text[:30]!r}, not a plausible coordinate", line=line,
                           hint="check the export; missing samples are empty, nan or 0,0,0")
     return value
@@ -175,11 +177,13 @@ def read_wide_csv(path: str | Path, *, units: str | None = None) -> Recording:
     labels = list(triples)
     columns = [time_col] + [triples[label][axis] for label in labels for axis in "xyz"]
     body_offset = sum(len(line) + 1 for line in raw_lines[:header_line])
-    parsed = _fast_body(path, body_offset, len(header), delimiter, columns, len(labels))
-    if parsed is None:
-        parsed = _slow_body(path, header_line, header, delimiter, columns, len(labels))
-        zeros_to_nan(parsed[1])
-    time_raw, positions = parsed
+    try:
+        time_raw, positions = _fast_body(path, body_offset, len(header), delimiter, columns, len(labels))
+    except _Recheck as recheck:
+        if recheck.span is not None:  # find the bad line there first: a big file is not read twice
+            _check_span(path, header, delimiter, columns, *recheck.span)
+        time_raw, positions = _slow_body(path, header_line, header, delimiter, columns, len(labels))
+        zeros_to_nan(positions)
     time_s = time_raw * time_scale
     return Recording(
         time_s=time_s - time_s[0], positions=positions, labels=tuple(labels),
@@ -188,26 +192,44 @@ def read_wide_csv(path: str | Path, *, units: str | None = None) -> Recording:
     )
 
 
+class _Recheck(Exception):
+    """The fast path cannot vouch for the body: read it line by line, starting with ``span`` if known."""
+
+    def __init__(self, span: tuple[int, int] | None = None) -> None:
+        super().__init__(span)
+        self.span = span
+
+
 def _fast_body(path: Path, offset: int, n_columns: int, delimiter: str, columns: list[int],
-               n_markers: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """(time, positions, NaN where unseen) by pyarrow, or None where it refuses the body or a check
-    that the slow path makes per cell fails (the slow path then names the cell).
+               n_markers: int) -> tuple[np.ndarray, np.ndarray]:
+    """(time, positions, NaN where unseen) by pyarrow; raises _Recheck where pyarrow refuses the
+    body or a check the slow path makes per cell fails, with the bytes that hold the bad line.
 
     The positions are a (frames, markers, 3) view of a (markers, 3, frames)
     array: each coordinate of each marker is one contiguous run, so a column
     is copied in as a plain memory copy, and cleaning, which goes marker by
     marker, reads contiguous memory.
     """
-    values = read_numeric(path, offset, n_columns, delimiter, columns)
-    if values is None or values.shape[1] < MIN_FRAMES:
-        return None
+    def span_of(row: int) -> tuple[int, int]:
+        part = parts[bisect_right([p.first_row for p in parts], row) - 1]
+        return narrow(path, part.start, part.stop, n_columns, delimiter, columns, row=row - part.first_row)
+
+    try:
+        values, parts = read_numeric(path, offset, n_columns, delimiter, columns)
+    except Refused as refused:
+        raise _Recheck(narrow(path, refused.start, refused.stop, n_columns, delimiter, columns)) from None
+    if values.shape[1] < MIN_FRAMES:
+        raise _Recheck()
     time_raw, markers = values[0], values[1:].reshape(n_markers, 3, -1)
-    if not (np.all(np.isfinite(time_raw)) and np.all(np.diff(time_raw) > 0)):
-        return None
+    bad = np.flatnonzero(~np.isfinite(time_raw[1:]) | ~(np.diff(time_raw) > 0))
+    if not np.isfinite(time_raw[0]) or bad.size:  # the row before the bad one, and the bad one
+        row = 0 if not np.isfinite(time_raw[0]) else int(bad[0])
+        (start, stop), (_, after) = span_of(row), span_of(min(row + 1, values.shape[1] - 1))
+        raise _Recheck((start, max(stop, after)))
     with ThreadPoolExecutor(threads_for(markers.size)) as pool:
         largest = max(pool.map(_unseen_and_largest, markers), default=0.0)
     if not largest <= 1e7:  # inf, or a value no lab measures
-        return None
+        raise _Recheck(span_of(_first_implausible_row(markers)))
     return time_raw, markers.transpose(2, 0, 1)
 
 
@@ -218,26 +240,61 @@ def _unseen_and_largest(xyz: np.ndarray) -> float:
     return 0.0 if np.isnan(high) else float(max(high, -low))  # NaN: never seen
 
 
-def _slow_body(path: Path, header_line: int, header: list[str], delimiter: str, columns: list[int],
-               n_markers: int) -> tuple[np.ndarray, np.ndarray]:
-    """Parse the body line by line, raising IngestError at the first bad line."""
-    lines = _decode(path, path.read_bytes()).splitlines()
-    rows = []
-    for number in range(header_line + 1, len(lines) + 1):
-        line = lines[number - 1]
+def _first_implausible_row(markers: np.ndarray) -> int:
+    rows = [np.flatnonzero((np.isinf(xyz) | (np.abs(xyz) > 1e7)).any(axis=0)) for xyz in markers]
+    return int(min(r[0] for r in rows if r.size))
+
+
+def _rows(path: Path, lines: list[str], first_line: int, header: list[str], delimiter: str,
+          columns: list[int]) -> tuple[list[int], list[list[float]]]:
+    """Line numbers and the chosen columns' values of body lines, raising IngestError at the first bad one."""
+    numbers, rows = [], []
+    for number, line in enumerate(lines, start=first_line):
         if not line.strip():
             continue
         cells = line.split(delimiter)
         if len(cells) != len(header):
             raise IngestError(path, f"row has {len(cells)} cells, the header {len(header)}", line=number,
                               hint="check for a truncated row or a mixed delimiter")
-        rows.append((number, [_parse_float(path, cells[c], number, header[c]) for c in columns]))
+        numbers.append(number)
+        rows.append([_parse_float(path, cells[c], number, header[c], coordinate=k > 0) for k, c in enumerate(columns)])
+    return numbers, rows
+
+
+def _slow_body(path: Path, header_line: int, header: list[str], delimiter: str, columns: list[int],
+               n_markers: int) -> tuple[np.ndarray, np.ndarray]:
+    """Parse the body line by line, raising IngestError at the first bad line."""
+    lines = _decode(path, path.read_bytes()).splitlines()
+    numbers, rows = _rows(path, lines[header_line:], header_line + 1, header, delimiter, columns)
     if len(rows) < MIN_FRAMES:
         raise IngestError(path, f"only {len(rows)} frames; at least {MIN_FRAMES} are needed",
                           hint="is this the whole recording?")
-    values = np.array([r[1] for r in rows])
-    _check_time(path, values[:, 0], [r[0] for r in rows])
+    values = np.array(rows)
+    _check_time(path, values[:, 0], numbers)
     return values[:, 0], values[:, 1:].reshape(len(rows), n_markers, 3)
+
+
+def _check_span(path: Path, header: list[str], delimiter: str, columns: list[int], start: int, stop: int) -> None:
+    """The checks of the slow path on bytes [start, stop) of the body alone: IngestError at a bad line there."""
+    first_line = 1 + _newlines_before(path, start)
+    with open(path, "rb") as handle:
+        handle.seek(start)
+        data = handle.read(stop - start)
+    numbers, rows = _rows(path, _decode(path, data, first_line).splitlines(), first_line, header, delimiter, columns)
+    if rows:
+        _check_time(path, np.array([r[0] for r in rows]), numbers)
+
+
+def _newlines_before(path: Path, offset: int, block: int = 1 << 24) -> int:
+    count = 0
+    with open(path, "rb") as handle:
+        while offset > 0:
+            data = handle.read(min(block, offset))
+            if not data:
+                break
+            count += data.count(b"\n")
+            offset -= len(data)
+    return count
 
 
 def _check_time(path: Path, time_s: np.ndarray, line_numbers: list[int]) -> None:

@@ -187,3 +187,50 @@ def test_a_body_read_in_parts_equals_one_read(tmp_path, monkeypatch):
     assert np.array_equal(parts.time_s, whole.time_s)
     assert np.isnan(parts.positions[5, 0]).all() and np.isnan(parts.positions[200, 1]).all()
     assert parts.positions.strides[0] == 8  # column-major: each coordinate of a marker contiguous
+
+
+def _damaged(path, line, damage):
+    lines = path.read_bytes().split(b"\n")
+    lines[line - 1] = damage(lines[line - 1], lines[line - 2])
+    path.write_bytes(b"\n".join(lines))
+    return path
+
+
+def _cells(line, column, text):
+    cells = line.split(b",")
+    cells[column] = text
+    return b",".join(cells)
+
+
+BIG_FILE_DAMAGE = {  # what a long export can hold, and the line the error must name
+    "truncated last row": (403, lambda line, before: line[:25], "row has"),
+    "a word in a cell": (150, lambda line, before: _cells(line, 3, b"abc"), "not a number"),
+    "a repeated time": (333, lambda line, before: _cells(line, 1, before.split(b",")[1]), "repeats the previous"),
+    "a huge value": (77, lambda line, before: _cells(line, 5, b"1e9"), "not a plausible"),
+    "an empty time": (222, lambda line, before: _cells(line, 1, b""), "time cell is empty"),
+    "a byte that is not UTF-8": (260, lambda line, before: line[:8] + b"\xff" + line[9:], "not UTF-8"),
+}
+
+
+@pytest.mark.parametrize("damage", BIG_FILE_DAMAGE, ids=list(BIG_FILE_DAMAGE))
+def test_a_bad_line_in_a_big_file_is_found_without_reading_it_all_again(tmp_path, monkeypatch, damage):
+    import ingest._arrow as arrow
+    import ingest._csv as csv
+
+    line, harm, message = BIG_FILE_DAMAGE[damage]
+    path = _damaged(_spiral_csv(tmp_path / "big.csv")[0], line, harm)
+    with pytest.raises(IngestError) as whole:  # what reading it all line by line says
+        csv._slow_body(*_slow_arguments(path))
+    assert f":{line}:" in str(whole.value) and message in str(whole.value)
+    monkeypatch.setattr(arrow, "PART_BYTES", 4096)  # parts, and spans narrowed to a few lines
+    monkeypatch.setattr(arrow, "SPAN_BYTES", 300)
+    monkeypatch.setattr(csv, "_slow_body", lambda *a: pytest.fail("read the whole file line by line"))
+    with pytest.raises(IngestError) as found:
+        read_wide_csv(path)
+    assert str(found.value) == str(whole.value)
+
+
+def _slow_arguments(path):
+    """_slow_body's arguments for a _spiral_csv file (preamble of two lines, then the header)."""
+    header = path.read_text(errors="replace").splitlines()[2].split(",")
+    return path, 3, header, ",", [1, 2, 3, 4, 5, 6, 7], 2
