@@ -234,3 +234,16 @@ def _slow_arguments(path):
     """_slow_body's arguments for a _spiral_csv file (preamble of two lines, then the header)."""
     header = path.read_text(errors="replace").splitlines()[2].split(",")
     return path, 3, header, ",", [1, 2, 3, 4, 5, 6, 7], 2
+
+
+def test_line_by_line_reading_takes_microsecond_times_beyond_the_coordinate_bound(tmp_path):
+    """A cell pyarrow does not take for missing ("N/a") sends the file line by line; its time, in
+    microseconds, is not held to the bound on coordinates (20 s is 2e7 us)."""
+    path, t, hand = _spiral_csv(tmp_path / "us.csv", time_header="time_us")
+    lines = path.read_text().splitlines()
+    lines[3:] = [",".join([str(f), f"{f * 50_000}"] + line.split(",")[2:]) for f, line in enumerate(lines[3:])]
+    lines[10] = ",".join(lines[10].split(",")[:2] + ["N/a"] + lines[10].split(",")[3:])
+    path.write_text("\n".join(lines) + "\n")
+    recording = read_wide_csv(path)
+    assert recording.n_frames == 400 and recording.time_s[-1] == pytest.approx(19.95)
+    assert np.isnan(recording.positions[7, 0, 0]) and np.allclose(recording.positions[8:, 0], hand[8:] - 10, atol=1e-3)
