@@ -138,15 +138,20 @@ def read_long_csv(path: str | Path, *, units: str | None = None) -> Recording:
 
 def _to_recording(path: Path, rows: dict, cols: dict, meta: dict, units: str | None, delimiter: str) -> Recording:
     time_raw = rows["time"] * cols["time_scale"]
-    frame_times, frame = np.unique(time_raw, return_inverse=True)
+    # Rows come in time order (checked): a frame starts where the time steps up. No sorting: an hour
+    # of 40 markers is 14 million rows.
+    starts = np.concatenate([[True], np.diff(time_raw) > 0])
+    frame, frame_times = np.cumsum(starts) - 1, time_raw[starts]
     if len(frame_times) < MIN_FRAMES:
         raise IngestError(path, f"only {len(frame_times)} frames; at least {MIN_FRAMES} are needed",
                           hint="is this the whole recording?")
     ids = np.stack([rows["tcm"], rows["led"]], axis=1).astype(np.int64)
-    pairs, marker = np.unique(ids, axis=0, return_inverse=True)
-    marker = marker.ravel()
-    if len(np.unique(frame * len(pairs) + marker)) != len(frame):
-        dup = _first_duplicate(frame * len(pairs) + marker)
+    pairs, marker = _markers(ids)
+    cell = frame * len(pairs) + marker
+    taken = np.zeros(len(frame_times) * len(pairs), dtype=bool)
+    taken[cell] = True
+    if np.count_nonzero(taken) != len(cell):
+        dup = _first_duplicate(cell)
         where = f" (line {int(rows['line'][dup])})" if "line" in rows else ""
         raise IngestError(path, f"marker {ids[dup][0]}:{ids[dup][1]} appears twice at time {time_raw[dup]:g}{where}",
                           hint="each marker has at most one row per frame")
@@ -163,6 +168,24 @@ def _to_recording(path: Path, rows: dict, cols: dict, meta: dict, units: str | N
         metadata={"format": "vz-long", "delimiter": delimiter, "preamble": meta,
                   "time_offset_s": float(frame_times[0])},
     )
+
+
+def _markers(ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct (tcm, led) pairs, sorted, and each row's index into them.
+
+    Ids are small whole numbers, so a table indexed by tcm and led does in
+    one pass what np.unique does by sorting millions of rows.
+    """
+    high = ids.max(axis=0) + 1 if len(ids) else np.ones(2, dtype=np.int64)
+    if high[0] * high[1] > 10_000_000:  # ids too large for a table
+        pairs, marker = np.unique(ids, axis=0, return_inverse=True)
+        return pairs, marker.ravel()
+    key = ids[:, 0] * high[1] + ids[:, 1]
+    present = np.zeros(high[0] * high[1], dtype=bool)
+    present[key] = True
+    found = np.flatnonzero(present)
+    index = np.cumsum(present) - 1
+    return np.stack([found // high[1], found % high[1]], axis=1), index[key]
 
 
 def _first_duplicate(keys: np.ndarray) -> int:
