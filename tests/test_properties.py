@@ -148,3 +148,50 @@ def test_every_signed_permutation_is_a_rotation_or_reflection(order, signs):
 def test_bad_axes_only_raise_value_error(spec):
     with contextlib.suppress(ValueError):
         parse_axes(spec)
+
+
+DAMAGE = {  # a way a line goes wrong -> how to do it to a wide row
+    "cut": lambda cells: cells[: len(cells) // 2],
+    "word": lambda cells: cells[:2] + ["x1"] + cells[3:],
+    "no time": lambda cells: cells[:1] + [""] + cells[2:],
+    "huge": lambda cells: cells[:2] + ["3e9"] + cells[3:],
+    "inf": lambda cells: cells[:2] + ["inf"] + cells[3:],
+}
+
+
+@SETTINGS
+@given(wide_recordings(), st.integers(64, 2048), st.integers(40, 600), st.data())
+def test_reading_in_parts_reads_and_refuses_as_one_read_does(tmp_path, monkeypatch, sample, part, span, data):
+    import ingest._arrow as arrow
+
+    values, unseen, micros, delimiter, in_us = sample
+    text = _wide_text(values, unseen, micros, delimiter, in_us)
+    lines = text.splitlines()
+    if data.draw(st.booleans()):  # damage one row, or two rows' times
+        row = data.draw(st.integers(2, len(lines) - 1))
+        kind = data.draw(st.sampled_from([*DAMAGE, "repeat"]))
+        cells = lines[row].split(delimiter)
+        if kind == "repeat":
+            cells[1] = lines[row - 1].split(delimiter)[1] if row > 2 else cells[1]
+        lines[row] = delimiter.join(DAMAGE[kind](cells) if kind in DAMAGE else cells)
+    path = tmp_path / "p.csv"
+    path.write_text("\n".join(lines) + "\n")
+    whole = _outcome(path)
+    monkeypatch.setattr(arrow, "PART_BYTES", part)
+    monkeypatch.setattr(arrow, "SPAN_BYTES", span)
+    monkeypatch.setattr(arrow, "_capacity", lambda rows, part_bytes, body_bytes: rows)  # and grow, part by part
+    parts = _outcome(path)
+    if isinstance(whole, str):
+        assert parts == whole
+    else:
+        assert not isinstance(parts, str), parts
+        assert np.array_equal(parts.positions, whole.positions, equal_nan=True)
+        assert np.array_equal(parts.time_s, whole.time_s)
+
+
+def _outcome(path):
+    """The recording read from ``path``, or the one-line error."""
+    try:
+        return read_recording(path)
+    except IngestError as exc:
+        return str(exc)
