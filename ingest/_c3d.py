@@ -69,6 +69,7 @@ def read_c3d(path: str | Path, *, units: str | None = None) -> Recording:
                 raise IngestError(path, f"not a readable C3D file ({type(exc).__name__}: {exc})"[:300],
                                   hint=HINT) from None
             caught.append(f"stopped after frame {len(frames)}: {exc}")
+        labels, file_units = _labels(reader, n_points), _units(reader)  # reading these warns too
         caught += [str(w.message).split("\n")[0][:200] for w in log]
     if len(frames) < MIN_FRAMES:
         raise IngestError(path, f"only {len(frames)} frames; at least {MIN_FRAMES} are needed", hint=HINT)
@@ -78,8 +79,8 @@ def read_c3d(path: str | Path, *, units: str | None = None) -> Recording:
     positions[~np.stack(valid)] = np.nan
     zeros_to_nan(positions)
     return Recording(
-        time_s=np.arange(len(frames)) / rate, positions=positions, labels=tuple(_labels(reader, n_points)),
-        units=units or _units(reader), rate_hz=rate, source=path,
+        time_s=np.arange(len(frames)) / rate, positions=positions, labels=tuple(labels),
+        units=units or file_units, rate_hz=rate, source=path,
         metadata={"format": "c3d", "first_frame": int(getattr(reader, "first_frame", 1)),
                   "reader_warnings": sorted(set(caught))},
     )

@@ -1,6 +1,7 @@
 """Every input format ingest reads: long layout, C3D (Phoenix's real exports too), MCAP topics, --list."""
 
 import json
+import warnings
 
 import numpy as np
 import pytest
@@ -205,3 +206,21 @@ def test_list_prints_markers_without_converting(tmp_path):
     mcap = _write_ros2(tmp_path / "p.mcap", "geometry_msgs/msg/PointStamped", t, xyz)
     info = json.loads(run("ingest", "--list", mcap, "--json").stdout)
     assert {x["topic"] for x in info["topics"]} == {"/hand/led0", "/hand/led1"} and info["frames"] == len(t)
+
+
+def test_c3d_reader_warnings_go_to_the_report_not_stderr(tmp_path):
+    c3d = pytest.importorskip("c3d")
+    writer = c3d.Writer(point_rate=100.0)
+    for f in range(20):
+        points = np.zeros((2, 5), dtype=np.float32)
+        points[:, :3] = [[f, 1, 2], [3, f, 5]]
+        writer.add_frames([(points, np.zeros((0, 0), dtype=np.float32))])
+    with open(tmp_path / "unlabelled.c3d", "wb") as handle, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        writer.write(handle)
+    with warnings.catch_warnings(record=True) as escaped:
+        warnings.simplefilter("always")
+        rec = read_recording(tmp_path / "unlabelled.c3d")
+    assert escaped == []
+    assert rec.labels == ("marker1", "marker2")
+    assert "missing parameter POINT:LABELS" in rec.metadata["reader_warnings"]
