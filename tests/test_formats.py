@@ -224,3 +224,46 @@ def test_c3d_reader_warnings_go_to_the_report_not_stderr(tmp_path):
     assert escaped == []
     assert rec.labels == ("marker1", "marker2")
     assert "missing parameter POINT:LABELS" in rec.metadata["reader_warnings"]
+
+
+def _c3d_file(path, *, point_scale, analog, frames=40, cut=0):
+    """A C3D with 3 points, the second invalid in frames 4-5, ``analog`` channels, ``cut`` bytes cut off the end."""
+    c3d = pytest.importorskip("c3d")
+    writer = c3d.Writer(point_rate=100.0, analog_rate=100.0 * bool(analog), point_scale=point_scale)
+    rng = np.random.default_rng(5)
+    for f in range(frames):
+        points = np.zeros((3, 5), dtype=np.float32)
+        points[:, :3] = rng.normal(500, 200, (3, 3)).round(1)
+        points[1, 3] = -1.0 if f in (4, 5) else 0.0
+        writer.add_frames([(points, rng.normal(0, 1, (analog, 1)).astype(np.float32))])
+    with open(path, "wb") as handle, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        writer.write(handle)
+    if cut:
+        path.write_bytes(path.read_bytes()[:-cut])
+    return path
+
+
+@pytest.mark.parametrize("point_scale", [-1.0, 0.1])  # floats, and scaled 16-bit integers
+@pytest.mark.parametrize("analog", [0, 2])
+@pytest.mark.parametrize("cut", [0, 700])  # whole, and the last frames missing (as in Phoenix's exports)
+def test_c3d_read_at_once_equals_the_frame_loop(tmp_path, point_scale, analog, cut):
+    from ingest._c3d import read_c3d
+
+    path = _c3d_file(tmp_path / "t.c3d", point_scale=point_scale, analog=analog, cut=cut)
+    at_once, looped = read_c3d(path), read_c3d(path, one_read=False)
+    assert at_once.positions.shape == looped.positions.shape and (len(at_once.positions) < 40) == bool(cut)
+    assert any("end of file" in w for w in at_once.metadata["reader_warnings"]) == bool(cut)
+    assert np.array_equal(at_once.positions, looped.positions, equal_nan=True)
+    assert at_once.metadata["reader_warnings"] == looped.metadata["reader_warnings"]
+    assert np.isnan(at_once.positions[4:6, 1]).all() and not np.isnan(at_once.positions[:, 0]).any()
+
+
+@pytest.mark.skipif(not SHARED_MOCAP.is_dir(), reason="the shared Visualeyez C3D files are not beside the checkout")
+@pytest.mark.parametrize("name", sorted(PHOENIX))
+def test_phoenix_c3d_read_at_once_equals_the_frame_loop(name):
+    from ingest._c3d import read_c3d
+
+    at_once, looped = read_c3d(SHARED_MOCAP / name), read_c3d(SHARED_MOCAP / name, one_read=False)
+    assert np.array_equal(at_once.positions, looped.positions, equal_nan=True)
+    assert at_once.metadata["reader_warnings"] == looped.metadata["reader_warnings"]
