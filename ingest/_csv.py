@@ -210,27 +210,36 @@ def _fast_body(path: Path, offset: int, n_columns: int, delimiter: str, columns:
     is copied in as a plain memory copy, and cleaning, which goes marker by
     marker, reads contiguous memory.
     """
-    def span_of(row: int) -> tuple[int, int]:
-        part = parts[bisect_right([p.first_row for p in parts], row) - 1]
-        return narrow(path, part.start, part.stop, n_columns, delimiter, columns, row=row - part.first_row)
-
+    layout = (n_columns, delimiter, columns)
     try:
-        values, parts = read_numeric(path, offset, n_columns, delimiter, columns)
+        values, parts = read_numeric(path, offset, *layout)
     except Refused as refused:
-        raise _Recheck(narrow(path, refused.start, refused.stop, n_columns, delimiter, columns)) from None
+        raise _Recheck(narrow(path, refused.start, refused.stop, *layout)) from None
     if values.shape[1] < MIN_FRAMES:
         raise _Recheck()
     time_raw, markers = values[0], values[1:].reshape(n_markers, 3, -1)
-    bad = np.flatnonzero(~np.isfinite(time_raw[1:]) | ~(np.diff(time_raw) > 0))
-    if not np.isfinite(time_raw[0]) or bad.size:  # the row before the bad one, and the bad one
-        row = 0 if not np.isfinite(time_raw[0]) else int(bad[0])
-        (start, stop), (_, after) = span_of(row), span_of(min(row + 1, values.shape[1] - 1))
-        raise _Recheck((start, max(stop, after)))
+    if (row := _first_bad_time(time_raw)) is not None:  # the lines of the row before it, and its own
+        before, at = _row_span(path, parts, max(row - 1, 0), layout), _row_span(path, parts, row, layout)
+        raise _Recheck((before[0], max(before[1], at[1])))
     with ThreadPoolExecutor(threads_for(markers.size)) as pool:
         largest = max(pool.map(_unseen_and_largest, markers), default=0.0)
     if not largest <= 1e7:  # inf, or a value no lab measures
-        raise _Recheck(span_of(_first_implausible_row(markers)))
+        raise _Recheck(_row_span(path, parts, _first_implausible_row(markers), layout))
     return time_raw, markers.transpose(2, 0, 1)
+
+
+def _first_bad_time(time_raw: np.ndarray) -> int | None:
+    """The first row whose time is missing or not after the one before, if any."""
+    bad = np.flatnonzero(~np.isfinite(time_raw[1:]) | ~(np.diff(time_raw) > 0)) + 1
+    if not np.isfinite(time_raw[0]):
+        return 0
+    return int(bad[0]) if bad.size else None
+
+
+def _row_span(path: Path, parts: list, row: int, layout: tuple) -> tuple[int, int]:
+    """A few KB of whole lines holding body row ``row``, from the part that holds it."""
+    part = parts[bisect_right([p.first_row for p in parts], row) - 1]
+    return narrow(path, part.start, part.stop, *layout, row=row - part.first_row)
 
 
 def _unseen_and_largest(xyz: np.ndarray) -> float:
