@@ -4,7 +4,9 @@ pyarrow parses a CSV on every core, block by block. For a big recording the
 body is read in parts of about PART_BYTES, each parsed by pyarrow and copied
 into one (columns, rows) array before the next is read: pyarrow then reuses
 the memory of the previous part, so the whole file never sits in memory
-twice (once as arrow columns, once as the array).
+twice (once as arrow columns, once as the array). Where pyarrow refuses a
+part, narrow() halves it with pyarrow down to the few lines that hold the
+bad one, for the line-by-line reader to name.
 """
 
 from __future__ import annotations
