@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ingest._arrow import NULLS, read_columns
+from ingest._arrow import NULLS, narrow, read_columns
 from ingest._csv import (
     DELIMITERS,
     MIN_FRAMES,
@@ -21,8 +21,10 @@ from ingest._csv import (
     TIME_SECONDS,
     _decode,
     _head_lines,
+    _newlines_before,
     _preamble,
     _rate,
+    _Recheck,
     _units,
     read_head,
 )
@@ -69,12 +71,17 @@ def _find_header(path: Path, lines: list[str]) -> tuple[int, str, dict]:
 def _parse_rows(path: Path, header_line: int, delimiter: str, cols: dict, n_header: int) -> dict[str, np.ndarray]:
     """Every body row's fields, line by line, with the line numbers (IngestError at the first bad one)."""
     lines = _decode(path, path.read_bytes()).splitlines()
+    return _parse_lines(path, lines[header_line:], header_line + 1, delimiter, cols, n_header)
+
+
+def _parse_lines(path: Path, lines: list[str], first_line: int, delimiter: str, cols: dict,
+                 n_header: int) -> dict[str, np.ndarray]:
     names = ["time", "tcm", "led", "x", "y", "z"] + (["good"] if "good" in cols else [])
     out: dict[str, list] = {n: [] for n in (*names, "line")}
-    for number in range(header_line + 1, len(lines) + 1):
-        cells = lines[number - 1].split(delimiter)
-        if not lines[number - 1].strip():
+    for number, line in enumerate(lines, start=first_line):
+        if not line.strip():
             continue
+        cells = line.split(delimiter)
         if len(cells) != n_header:
             raise IngestError(path, f"row has {len(cells)} cells, the header {n_header}", line=number,
                               hint="check for a truncated row or a mixed delimiter")
@@ -90,15 +97,29 @@ def _parse_rows(path: Path, header_line: int, delimiter: str, cols: dict, n_head
     return {k: np.array(v) for k, v in out.items()}
 
 
-def _fast_rows(path: Path, offset: int, delimiter: str, cols: dict, n_header: int) -> dict[str, np.ndarray] | None:
+def _fast_rows(path: Path, offset: int, delimiter: str, cols: dict, n_header: int) -> dict[str, np.ndarray]:
+    """Every body row's fields by pyarrow; raises _Recheck where pyarrow refuses the body or a
+    check fails, with the few KB of lines that hold the first bad one (found by halving)."""
     fields = [n for n in ("time", "tcm", "led", "x", "y", "z", "good") if n in cols]
-    arrays = read_columns(path, offset, n_header, delimiter, [cols[n] for n in fields])
+    layout = (n_header, delimiter, [cols[n] for n in fields])
+    size = path.stat().st_size
+    arrays = read_columns(path, offset, *layout)
     if arrays is None:
-        return None
+        raise _Recheck(narrow(path, offset, size, *layout))
     rows = {name: column.to_numpy() for name, column in zip(fields, arrays, strict=True)}
-    if any(np.isnan(rows[n]).any() for n in ("time", "tcm", "led")):
-        return None  # an empty id or time: the slow path names the line
+    if (row := _first_problem(rows)) is not None:  # the lines of the row before it, and its own
+        before, at = (narrow(path, offset, size, *layout, row=r) for r in (max(row - 1, 0), row))
+        raise _Recheck((before[0], max(before[1], at[1])))
     return rows
+
+
+def _first_problem(rows: dict[str, np.ndarray]) -> int | None:
+    """The first row with an empty id or time, a time before the last, or an id not a whole number."""
+    time, ids = rows["time"], np.stack([rows["tcm"], rows["led"]], axis=1)
+    bad = np.isnan(time) | np.isnan(ids).any(axis=1) | (ids != np.round(ids)).any(axis=1) | (ids < 0).any(axis=1)
+    bad[1:] |= np.diff(time) < 0
+    found = np.flatnonzero(bad)
+    return int(found[0]) if found.size else None
 
 
 def _check(path: Path, rows: dict[str, np.ndarray]) -> None:
@@ -117,6 +138,17 @@ def _check(path: Path, rows: dict[str, np.ndarray]) -> None:
         raise IngestError(path, f"tcm/led {ids[i].tolist()} are not whole numbers", line=at(i))
 
 
+def _check_span(path: Path, start: int, stop: int, delimiter: str, cols: dict, n_header: int) -> None:
+    """The line-by-line checks on bytes [start, stop) of the body alone: IngestError at a bad line there."""
+    first_line = 1 + _newlines_before(path, start)
+    with open(path, "rb") as handle:
+        handle.seek(start)
+        data = handle.read(stop - start)
+    rows = _parse_lines(path, _decode(path, data, first_line).splitlines(), first_line, delimiter, cols, n_header)
+    if len(rows["line"]):
+        _check(path, rows)
+
+
 def read_long_csv(path: str | Path, *, units: str | None = None) -> Recording:
     """Read a long-layout Visualeyez-style CSV into a Recording."""
     path = Path(path)
@@ -125,12 +157,11 @@ def read_long_csv(path: str | Path, *, units: str | None = None) -> Recording:
     header_line, delimiter, cols = _find_header(path, lines)
     n_header = len(lines[header_line - 1].split(delimiter))
     offset = sum(len(line) + 1 for line in raw[:header_line])
-    rows = _fast_rows(path, offset, delimiter, cols, n_header)
     try:
-        if rows is None:
-            raise ValueError
-        _check(path, rows)
-    except (IngestError, ValueError):
+        rows = _fast_rows(path, offset, delimiter, cols, n_header)
+    except _Recheck as recheck:
+        if recheck.span is not None:  # find the bad line there first: a big file is not read twice
+            _check_span(path, *recheck.span, delimiter, cols, n_header)
         rows = _parse_rows(path, header_line, delimiter, cols, n_header)  # exact line of what is wrong
         _check(path, rows)
     return _to_recording(path, rows, cols, _preamble(lines[: header_line - 1]), units, delimiter)

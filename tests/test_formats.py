@@ -267,3 +267,42 @@ def test_phoenix_c3d_read_at_once_equals_the_frame_loop(name):
     at_once, looped = read_c3d(SHARED_MOCAP / name), read_c3d(SHARED_MOCAP / name, one_read=False)
     assert np.array_equal(at_once.positions, looped.positions, equal_nan=True)
     assert at_once.metadata["reader_warnings"] == looped.metadata["reader_warnings"]
+
+
+def _long_file(path, frames=300, markers=3):
+    rng = np.random.default_rng(3)
+    rows = ["tcm,led,x,y,z,time"]
+    for f in range(frames):
+        for m in range(markers):
+            rows.append(f"1,{m + 1}," + ",".join(f"{v:.2f}" for v in rng.normal(1000, 50, 3)) + f",{f / 100:.2f}")
+    path.write_text("Units,mm\n" + "\n".join(rows) + "\n")
+    return path
+
+
+LONG_DAMAGE = {  # what a long stream log can hold, at which line, and what the error must say
+    "truncated last row": (902, lambda cells: cells[:3], "row has"),
+    "a word in x": (400, lambda cells: cells[:2] + ["abc"] + cells[3:], "not a number"),
+    "a time before the last": (700, lambda cells: cells[:5] + ["0.5"], "goes back in time"),
+    "an empty tcm": (250, lambda cells: [""] + cells[1:], "not a number"),
+    "a led that is not whole": (555, lambda cells: cells[:1] + ["2.5"] + cells[2:], "not whole numbers"),
+}
+
+
+@pytest.mark.parametrize("damage", LONG_DAMAGE, ids=list(LONG_DAMAGE))
+def test_a_bad_line_in_a_big_long_file_is_found_without_reading_it_all_again(tmp_path, monkeypatch, damage):
+    import ingest._arrow as arrow
+    import ingest._long as long
+
+    line, harm, message = LONG_DAMAGE[damage]
+    path = _long_file(tmp_path / "stream.csv")
+    lines = path.read_text().split("\n")
+    lines[line - 1] = ",".join(harm(lines[line - 1].split(",")))
+    path.write_text("\n".join(lines))
+    with pytest.raises(IngestError) as whole:  # what reading it all line by line says
+        long._check(path, long._parse_rows(path, 2, ",", long._columns(lines[1].split(",")), 6))
+    assert f":{line}:" in str(whole.value) and message in str(whole.value)
+    monkeypatch.setattr(arrow, "SPAN_BYTES", 300)  # spans of a few lines
+    monkeypatch.setattr(long, "_parse_rows", lambda *a: pytest.fail("read the whole file line by line"))
+    with pytest.raises(IngestError) as found:
+        read_recording(path)
+    assert str(found.value) == str(whole.value)
