@@ -111,10 +111,21 @@ class MovementDatabase:
         return path
 
 
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+UMASK = _umask()  # read once: setting it to read it is not thread-safe
+
+
 def write_atomic(path: Path, write) -> None:
     """Call ``write(binary_file)`` on a temporary file beside ``path``, then rename it into place."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    if hasattr(os, "fchmod"):  # mkstemp makes it private (0600); a result file is as readable as any other
+        os.fchmod(fd, 0o666 & ~UMASK)
     try:
         with os.fdopen(fd, "wb") as handle:
             write(handle)

@@ -72,3 +72,15 @@ def test_unreachable_family_is_refused():
     with pytest.raises(DatabaseError, match="out of the robot's reach"):
         build_database(SpiralFamily(sizes_m=(0.3,), lengths_m=(0.2,), rotation_azimuths_deg=(0,),
                                     rotation_tilts_deg=(0,)), samples=50)
+
+
+def test_files_written_atomically_are_as_readable_as_any_other(tmp_path):
+    import os
+
+    from dictionary._database import UMASK, write_atomic
+
+    path = tmp_path / "out" / "result.json"
+    write_atomic(path, lambda handle: handle.write(b"{}"))
+    assert path.read_bytes() == b"{}" and list(path.parent.iterdir()) == [path]  # no temporary left
+    if hasattr(os, "fchmod"):
+        assert path.stat().st_mode & 0o777 == 0o666 & ~UMASK
