@@ -88,40 +88,38 @@ def read_numeric(path: Path, offset: int, n_columns: int, delimiter: str,
 
 
 def narrow(path: Path, start: int, stop: int, n_columns: int, delimiter: str, columns: list[int], *,
-           row: int | None = None) -> tuple[int, int]:
-    """A span of whole lines, of about SPAN_BYTES, within bytes [start, stop) of a CSV body,
-    holding the first line pyarrow refuses there, or (given ``row``) that row counted from ``start``.
+           rows: tuple[int, int] | None = None) -> tuple[int, int]:
+    """A span of whole lines, of about SPAN_BYTES, within bytes [start, stop) of a CSV body, holding
+    the first line pyarrow refuses there, or (given ``rows``) rows first to last, counted from ``start``.
 
     Halving with pyarrow finds it in a big file in about the time of one
     parse of [start, stop), so the line-by-line reader need only read the
     span to say what is wrong. A bad line is bad on its own, so it lies in
     the first half that pyarrow refuses.
     """
-    with open(path, "rb", buffering=0) as handle:
+    with open(path, "rb", buffering=0) as handle, open(path, "rb") as lines:
         while stop - start > SPAN_BYTES:
-            middle = _line_start(path, (start + stop) // 2, start, stop)
-            if middle is None:
+            middle = _line_start(lines, (start + stop) // 2)
+            if not start < middle < stop:
                 break
             handle.seek(start)
             table = _parse(_Slice(handle, middle - start), n_columns, delimiter, columns)
-            if row is None:
+            if rows is None:
                 start, stop = (start, middle) if table is None else (middle, stop)
-            elif table is None:
+            elif table is None or rows[0] < table.num_rows <= rows[1]:  # the rows lie on either side
                 break
-            elif row < table.num_rows:
+            elif rows[1] < table.num_rows:
                 stop = middle
             else:
-                start, row = middle, row - table.num_rows
+                start, rows = middle, (rows[0] - table.num_rows, rows[1] - table.num_rows)
     return start, stop
 
 
-def _line_start(path: Path, near: int, start: int, stop: int) -> int | None:
-    """The first line start after byte ``near``, if it lies strictly within (start, stop)."""
-    with open(path, "rb") as handle:
-        handle.seek(near)
-        handle.readline()
-        at = handle.tell()
-    return at if start < at < stop else None
+def _line_start(handle, near: int) -> int:
+    """The byte offset of the first line that starts after byte ``near`` (of a buffered file)."""
+    handle.seek(near)
+    handle.readline()
+    return handle.tell()
 
 
 def column_array(n_columns: int, capacity: int) -> np.ndarray:
@@ -176,10 +174,9 @@ def _parts(path: Path, offset: int, size: int) -> list[tuple[int, int]]:
     bounds = [offset]
     with open(path, "rb") as handle:
         for i in range(1, count):
-            handle.seek(max(offset + (size - offset) * i // count, bounds[-1]))
-            handle.readline()
-            if bounds[-1] < handle.tell() < size:
-                bounds.append(handle.tell())
+            at = _line_start(handle, max(offset + (size - offset) * i // count, bounds[-1]))
+            if bounds[-1] < at < size:
+                bounds.append(at)
     return list(zip(bounds, [*bounds[1:], size], strict=True))
 
 

@@ -219,27 +219,28 @@ def _fast_body(path: Path, offset: int, n_columns: int, delimiter: str, columns:
         raise _Recheck()
     time_raw, markers = values[0], values[1:].reshape(n_markers, 3, -1)
     if (row := _first_bad_time(time_raw)) is not None:  # the lines of the row before it, and its own
-        before, at = _row_span(path, parts, max(row - 1, 0), layout), _row_span(path, parts, row, layout)
-        raise _Recheck((before[0], max(before[1], at[1])))
+        raise _Recheck(_row_span(path, parts, (max(row - 1, 0), row), layout))
     with ThreadPoolExecutor(threads_for(markers.size)) as pool:
         largest = max(pool.map(_unseen_and_largest, markers), default=0.0)
     if not largest <= 1e7:  # inf, or a value no lab measures
-        raise _Recheck(_row_span(path, parts, _first_implausible_row(markers), layout))
+        row = _first_implausible_row(markers)
+        raise _Recheck(_row_span(path, parts, (row, row), layout))
     return time_raw, markers.transpose(2, 0, 1)
 
 
 def _first_bad_time(time_raw: np.ndarray) -> int | None:
     """The first row whose time is missing or not after the one before, if any."""
-    bad = np.flatnonzero(~np.isfinite(time_raw[1:]) | ~(np.diff(time_raw) > 0)) + 1
     if not np.isfinite(time_raw[0]):
         return 0
-    return int(bad[0]) if bad.size else None
+    bad = np.flatnonzero(~np.isfinite(time_raw[1:]) | ~(np.diff(time_raw) > 0))
+    return int(bad[0]) + 1 if bad.size else None
 
 
-def _row_span(path: Path, parts: list, row: int, layout: tuple) -> tuple[int, int]:
-    """A few KB of whole lines holding body row ``row``, from the part that holds it."""
-    part = parts[bisect_right([p.first_row for p in parts], row) - 1]
-    return narrow(path, part.start, part.stop, *layout, row=row - part.first_row)
+def _row_span(path: Path, parts: list, rows: tuple[int, int], layout: tuple) -> tuple[int, int]:
+    """A few KB of whole lines holding body rows first to last, from the parts that hold them."""
+    starts = [p.first_row for p in parts]
+    first, last = (parts[bisect_right(starts, row) - 1] for row in rows)
+    return narrow(path, first.start, last.stop, *layout, rows=(rows[0] - first.first_row, rows[1] - first.first_row))
 
 
 def _unseen_and_largest(xyz: np.ndarray) -> float:
@@ -285,25 +286,20 @@ def _slow_body(path: Path, header_line: int, header: list[str], delimiter: str, 
 
 def _check_span(path: Path, header: list[str], delimiter: str, columns: list[int], start: int, stop: int) -> None:
     """The checks of the slow path on bytes [start, stop) of the body alone: IngestError at a bad line there."""
-    first_line = 1 + _newlines_before(path, start)
-    with open(path, "rb") as handle:
-        handle.seek(start)
-        data = handle.read(stop - start)
-    numbers, rows = _rows(path, _decode(path, data, first_line).splitlines(), first_line, header, delimiter, columns)
+    lines, first_line = span_lines(path, start, stop)
+    numbers, rows = _rows(path, lines, first_line, header, delimiter, columns)
     if rows:
         _check_time(path, np.array([r[0] for r in rows]), numbers)
 
 
-def _newlines_before(path: Path, offset: int, block: int = 1 << 24) -> int:
-    count = 0
+def span_lines(path: Path, start: int, stop: int, block: int = 1 << 24) -> tuple[list[str], int]:
+    """The lines of bytes [start, stop) of a text file, and the file's line number of the first."""
+    newlines = 0
     with open(path, "rb") as handle:
-        while offset > 0:
-            data = handle.read(min(block, offset))
-            if not data:
-                break
-            count += data.count(b"\n")
-            offset -= len(data)
-    return count
+        while handle.tell() < start and (data := handle.read(min(block, start - handle.tell()))):
+            newlines += data.count(b"\n")
+        data = handle.read(stop - start)
+    return _decode(path, data, newlines + 1).splitlines(), newlines + 1
 
 
 def _check_time(path: Path, time_s: np.ndarray, line_numbers: list[int]) -> None:

@@ -21,12 +21,12 @@ from ingest._csv import (
     TIME_SECONDS,
     _decode,
     _head_lines,
-    _newlines_before,
     _preamble,
     _rate,
     _Recheck,
     _units,
     read_head,
+    span_lines,
 )
 from ingest._errors import IngestError
 from ingest._types import Recording, zeros_to_nan
@@ -108,15 +108,14 @@ def _fast_rows(path: Path, offset: int, delimiter: str, cols: dict, n_header: in
         raise _Recheck(narrow(path, offset, size, *layout))
     rows = {name: column.to_numpy() for name, column in zip(fields, arrays, strict=True)}
     if (row := _first_problem(rows)) is not None:  # the lines of the row before it, and its own
-        before, at = (narrow(path, offset, size, *layout, row=r) for r in (max(row - 1, 0), row))
-        raise _Recheck((before[0], max(before[1], at[1])))
+        raise _Recheck(narrow(path, offset, size, *layout, rows=(max(row - 1, 0), row)))
     return rows
 
 
 def _first_problem(rows: dict[str, np.ndarray]) -> int | None:
     """The first row with an empty id or time, a time before the last, or an id not a whole number."""
-    time, ids = rows["time"], np.stack([rows["tcm"], rows["led"]], axis=1)
-    bad = np.isnan(time) | np.isnan(ids).any(axis=1) | (ids != np.round(ids)).any(axis=1) | (ids < 0).any(axis=1)
+    time = rows["time"]
+    bad = np.isnan(time) | _bad_ids(rows)  # NaN ids are not whole numbers either
     bad[1:] |= np.diff(time) < 0
     found = np.flatnonzero(bad)
     return int(found[0]) if found.size else None
@@ -132,19 +131,21 @@ def _check(path: Path, rows: dict[str, np.ndarray]) -> None:
     if (bad := np.flatnonzero(step < 0)).size:
         raise IngestError(path, f"time {rows['time'][bad[0] + 1]:g} goes back in time", line=at(bad[0] + 1),
                           hint="rows must be in time order; one frame's rows share a time")
+    if (bad := np.flatnonzero(_bad_ids(rows))).size:
+        i = int(bad[0])
+        ids = [float(rows["tcm"][i]), float(rows["led"][i])]
+        raise IngestError(path, f"tcm/led {ids} are not whole numbers", line=at(i))
+
+
+def _bad_ids(rows: dict[str, np.ndarray]) -> np.ndarray:
+    """Per row, whether tcm or led is not a whole number at least 0."""
     ids = np.stack([rows["tcm"], rows["led"]], axis=1)
-    if np.any(ids != np.round(ids)) or np.any(ids < 0):
-        i = int(np.flatnonzero(np.any((ids != np.round(ids)) | (ids < 0), axis=1))[0])
-        raise IngestError(path, f"tcm/led {ids[i].tolist()} are not whole numbers", line=at(i))
+    return ((ids != np.round(ids)) | (ids < 0)).any(axis=1)
 
 
 def _check_span(path: Path, start: int, stop: int, delimiter: str, cols: dict, n_header: int) -> None:
     """The line-by-line checks on bytes [start, stop) of the body alone: IngestError at a bad line there."""
-    first_line = 1 + _newlines_before(path, start)
-    with open(path, "rb") as handle:
-        handle.seek(start)
-        data = handle.read(stop - start)
-    rows = _parse_lines(path, _decode(path, data, first_line).splitlines(), first_line, delimiter, cols, n_header)
+    rows = _parse_lines(path, *span_lines(path, start, stop), delimiter, cols, n_header)
     if len(rows["line"]):
         _check(path, rows)
 
