@@ -75,10 +75,7 @@ def fill_gaps(time_s: np.ndarray, track: np.ndarray, max_gap_s: float, *,
     out : where to write the filled track (``track`` itself to fill in place); a new array by default.
     """
     missing = np.isnan(track[:, 0])
-    if out is None:
-        out = track.copy(order="K")  # keeps a column-major track column-major
-    elif out is not track:
-        out[...] = track
+    out = _output(track, out)
     if missing.all() or not missing.any():
         return out, GapReport(0, 0.0, 0, 0.0)
     runs = _runs(missing)
@@ -104,6 +101,16 @@ def fill_gaps(time_s: np.ndarray, track: np.ndarray, max_gap_s: float, *,
     filled, unfilled = duration[fill], duration[~fill]
     return out, GapReport(int(len(filled)), float(filled.max(initial=0.0)), int(len(unfilled)),
                           float(unfilled.max(initial=0.0)))
+
+
+def _output(source: np.ndarray, out: np.ndarray | None) -> np.ndarray:
+    """Where a step writes its result: ``out`` holding ``source`` (itself, in place), or a copy that
+    keeps the source's memory layout (a column-major track stays column-major)."""
+    if out is None:
+        return source.copy(order="K")
+    if out is not source:
+        out[...] = source
+    return out
 
 
 def _ranges(runs: np.ndarray) -> np.ndarray:
@@ -341,10 +348,7 @@ def rigid_fill(positions: np.ndarray, tolerance: float, *, out: np.ndarray | Non
     positions : (n_frames, n_markers, 3) -> (filled copy, markers rebuilt)
     out : where to write the result (``positions`` itself to fill in place); a new array by default.
     """
-    if out is None:
-        out = positions.copy(order="K")
-    elif out is not positions:
-        out[...] = positions
+    out = _output(positions, out)
     seen = ~np.isnan(positions[..., 0])
     full = np.flatnonzero(seen.all(axis=1))
     if positions.shape[1] < 4 or not len(full):
