@@ -8,6 +8,7 @@ from dictionary._lazy import lazy_attributes
 # simulator or the viewer's SDK.
 _WHERE = {
     "DatabaseError": "dictionary._errors",
+    "InputError": "dictionary._errors",
     "LassoProblem": "dictionary._select",
     "MovementDatabase": "dictionary._database",
     "OnlineDictionaryLearning": "dictionary._refine",
@@ -18,16 +19,16 @@ _WHERE = {
     "SparseSelector": "dictionary._select",
     "SpiralFamily": "dictionary._spirals",
     "family_conditioning": "dictionary._spirals",
-    "file_sha256": "dictionary._database",
+    "file_sha256": "dictionary.files",
     "generate_family": "dictionary._spirals",
     "greedy_residuals": "dictionary._greedy",
     "kkt_violation": "dictionary._select",
     "lasso_objective": "dictionary._select",
     "load_database": "dictionary._database",
     "minimum_jerk": "dictionary._spirals",
-    "read_toml": "dictionary._database",
+    "read_toml": "dictionary.files",
     "total_objective": "dictionary._refine",
-    "write_atomic": "dictionary._database",
+    "write_atomic": "dictionary.files",
 }
 
 
@@ -37,6 +38,7 @@ __all__ = [
     "PAPER_LAMBDA",
     "SCHEMA_VERSION",
     "DatabaseError",
+    "InputError",
     "LassoProblem",
     "MovementDatabase",
     "OnlineDictionaryLearning",

@@ -2,12 +2,7 @@
 
 from __future__ import annotations
 
-import functools
-import hashlib
 import json
-import os
-import tempfile
-import tomllib
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from dictionary._errors import DatabaseError
+from dictionary.files import write_atomic
 
 SCHEMA_VERSION = 1
 REQUIRED_KEYS = ("trajectories", "time_s", "joint_trajectories", "joint_names", "metadata")
@@ -109,58 +105,6 @@ class MovementDatabase:
         }
         write_atomic(path, lambda handle: np.savez(handle, **arrays))
         return path
-
-
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-UMASK = _umask()  # read once: setting it to read it is not thread-safe
-
-
-def write_atomic(path: Path, write) -> None:
-    """Call ``write(binary_file)`` on a temporary file beside ``path``, then rename it into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    if hasattr(os, "fchmod"):  # mkstemp makes it private (0600); a result file is as readable as any other
-        os.fchmod(fd, 0o666 & ~UMASK)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            write(handle)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def read_toml(path: str | Path, what: str, error: type[Exception]) -> dict:
-    """A TOML file's table, or ``error`` with one line naming the file when it is missing or unreadable.
-
-    what : what the file is, for the message ("config file", "mapping file", ...).
-    """
-    try:
-        return tomllib.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise error(f"{path}: no such {what}") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise error(f"{path}: not a readable TOML {what} ({exc})") from None
-
-
-@functools.lru_cache(maxsize=256)
-def _sha256(path: str, size: int, mtime_ns: int) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
-def file_sha256(path: str | Path) -> str:
-    """The file's SHA-256, remembered while its size and modification time stay the same."""
-    stat = os.stat(path)
-    return _sha256(str(Path(path).resolve()), stat.st_size, stat.st_mtime_ns)
 
 
 def load_database(path: str | Path) -> MovementDatabase:

@@ -1,5 +1,45 @@
-"""The error the dictionary raises for bad input: the CLI turns it into one line and exit code 2."""
+"""Input errors: one structured base for all four rooms, which the CLI turns into one line and exit code 2."""
+
+from __future__ import annotations
+
+from pathlib import Path
 
 
-class DatabaseError(ValueError):
+def _printable(text: str) -> str:
+    """A file name or value as one line: control characters (a newline in a file name) escaped."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
+class InputError(ValueError):
+    """Input the toolkit cannot use, said in one line: ``WHERE: problem; what to try``.
+
+    Parameters
+    ----------
+    problem : str
+        What is wrong. Given alone, it is the whole message (the older form,
+        where the caller has already named the file).
+    path : str or Path, optional
+        The file (or the option, such as ``--scale``) the problem is in.
+    line : int, optional
+        The 1-based line in that file.
+    field : str, optional
+        The key, column or element that is wrong.
+    hint : str, optional
+        What to do about it.
+    """
+
+    def __init__(self, problem: str, *, path: str | Path | None = None, line: int | None = None,
+                 field: str | None = None, hint: str | None = None):
+        self.path = Path(path) if path is not None else None
+        self.problem, self.line, self.field, self.hint = problem, line, field, hint
+        where = _printable(str(path)) if path is not None else ""
+        if line is not None:
+            where += f":{line}"
+        if field is not None:
+            where += f"{': ' if where else ''}{field}"
+        text = f"{where}: {problem}" if where else problem
+        super().__init__(_printable(text + (f"; {hint}" if hint else "")))
+
+
+class DatabaseError(InputError):
     """A database file, family or selection request that cannot be used, with what to do about it."""

@@ -29,6 +29,8 @@ _WHERE = {
     "rigid_fill": "ingest._clean",
     "split_recording": "ingest._ingest",
     "write_demonstration": "ingest._mcap",
+    "list_topics": "ingest._mcap_in",
+    "set_thread_limit": "ingest._threads",
 }
 
 
@@ -58,4 +60,6 @@ __all__ = [
     "rigid_fill",
     "split_recording",
     "write_demonstration",
+    "list_topics",
+    "set_thread_limit",
 ]

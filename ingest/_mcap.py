@@ -21,11 +21,11 @@ import numpy as np
 from mcap.exceptions import McapError
 
 from dictionary import write_atomic  # the project's one atomic-write helper
-from ingest import _ros2 as ros2
+from ingest import ros2
 from ingest._errors import IngestError
 from ingest._mcap_in import decoding_reader
-from ingest._ros2 import Ros2McapWriter
 from ingest._types import UNIT_TO_M, Demonstration
+from ingest.ros2 import Ros2McapWriter
 
 SCHEMA_VERSION = 1
 MARKERS_TOPIC = "/mocap/markers"

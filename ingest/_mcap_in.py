@@ -50,8 +50,8 @@ def decoding_reader(handle):
     return make_reader(handle, decoder_factories=[Ros2Decoder(), ProtobufDecoder()])
 
 
-def topics(path: str | Path) -> list[dict]:
-    """Every topic with its message type and count."""
+def list_topics(path: str | Path) -> list[dict]:
+    """Every topic of an MCAP file with its message type and count: ``[{"topic", "type", "messages"}]``."""
     path = Path(path)
     try:
         with open(path, "rb") as handle:
@@ -169,7 +169,7 @@ def _samples(path: Path, chosen: list[dict]) -> tuple[dict, dict]:
 def read_mcap(path: str | Path, *, units: str | None = None, topic: str | None = None) -> Recording:
     """Read markers from an MCAP file into a Recording (lab frame as recorded, NaN where unseen)."""
     path = Path(path)
-    chosen = _choose(path, topics(path), topic)
+    chosen = _choose(path, list_topics(path), topic)
     frames, meta = _samples(path, chosen)
     if len(frames) < MIN_FRAMES:
         raise IngestError(path, f"only {len(frames)} frames; at least {MIN_FRAMES} are needed", hint=HINT)

@@ -7,6 +7,14 @@ import os
 LIMIT: int | None = None  # None: a core each; batch workers, already one per core, set 1
 
 
+def set_thread_limit(n: int | None) -> None:
+    """Cap the threads a pass over the markers may use (None: a core each). Batch workers set 1."""
+    global LIMIT
+    if n is not None and n < 1:
+        raise ValueError(f"the thread limit must be at least 1, got {n}")
+    LIMIT = n
+
+
 def threads_for(size: int) -> int:
     """Threads for ``size`` samples: one for a short recording (threads cost more than they save), else a core each.
 

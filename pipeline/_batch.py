@@ -335,10 +335,10 @@ def _one_thread() -> None:
     """Workers are the parallelism: a BLAS or cleaning thread pool in each would oversubscribe the cores."""
     from threadpoolctl import threadpool_limits
 
-    import ingest._threads
+    from ingest import set_thread_limit
 
     threadpool_limits(1)
-    ingest._threads.LIMIT = 1
+    set_thread_limit(1)
 
 
 def _run_local(jobs: list[Job], database: str, out: str, workers: int, on_row) -> Iterable[dict]:

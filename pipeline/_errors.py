@@ -1,5 +1,7 @@
 """The pipeline's own input error (the stages have theirs: IngestError, DatabaseError, PlaybackError)."""
 
+from dictionary import InputError
 
-class BatchError(ValueError):
+
+class BatchError(InputError):
     """The batch cannot run: a bad dataset, manifest or configuration."""

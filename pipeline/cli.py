@@ -16,12 +16,11 @@ from typing import Annotated
 
 import typer
 
-from dictionary import DatabaseError, SpiralFamily, family_conditioning, load_database, read_toml
+from dictionary import DatabaseError, InputError, SpiralFamily, family_conditioning, load_database, read_toml
 from ingest import IngestError
-from pipeline._errors import BatchError
 from playback import PlaybackError
 
-INPUT_ERRORS = (IngestError, DatabaseError, PlaybackError, BatchError)
+INPUT_ERRORS = (InputError,)  # every room's input error derives from it
 CONTEXT = {"help_option_names": ["-h", "--help"]}
 app = typer.Typer(help=__doc__.splitlines()[0], context_settings=CONTEXT, no_args_is_help=True,
                   pretty_exceptions_enable=False, add_completion=False)
@@ -167,7 +166,7 @@ def _scale_option(value: str) -> float | str:
 
 def _list_recording(input: Path, format: str, topic: str | None, units: str | None, as_json: bool) -> None:
     from ingest import describe_recording, read_recording
-    from ingest._mcap_in import topics
+    from ingest import list_topics as topics
 
     kind = format
     if format == "auto":

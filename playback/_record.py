@@ -23,8 +23,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from dictionary import write_atomic
-from ingest import _ros2 as ros2  # the toolkit's ROS 2 message encoder
-from ingest._ros2 import Ros2McapWriter
+from ingest import ros2  # the toolkit's ROS 2 message encoder, shared with ingest
+from ingest.ros2 import Ros2McapWriter
 from playback._errors import PlaybackError
 from playback._robot import Robot
 

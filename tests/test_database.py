@@ -77,7 +77,7 @@ def test_unreachable_family_is_refused():
 def test_files_written_atomically_are_as_readable_as_any_other(tmp_path):
     import os
 
-    from dictionary._database import UMASK, write_atomic
+    from dictionary.files import UMASK, write_atomic
 
     path = tmp_path / "out" / "result.json"
     write_atomic(path, lambda handle: handle.write(b"{}"))

@@ -1,0 +1,78 @@
+"""Small file helpers every room uses: atomic writes, TOML tables, content hashes.
+
+Public so that ingest, playback and pipeline share one implementation
+(``from dictionary.files import write_atomic``) instead of reaching into a
+private module.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import IO
+
+__all__ = ["UMASK", "file_sha256", "read_toml", "write_atomic"]
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+UMASK = _umask()  # read once: setting it to read it is not thread-safe
+
+
+def write_atomic(path: str | Path, write: Callable[[IO[bytes]], object]) -> Path:
+    """Call ``write(binary_file)`` on a temporary file beside ``path``, then rename it into place.
+
+    A reader never sees half a file, and a failure (or Ctrl-C) leaves the
+    old file, if any, untouched and no temporary file behind.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    if hasattr(os, "fchmod"):  # mkstemp makes it private (0600); a result file is as readable as any other
+        os.fchmod(fd, 0o666 & ~UMASK)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            write(handle)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def read_toml(path: str | Path, what: str, error: type[Exception]) -> dict:
+    """A TOML file's table, or ``error`` with one line naming the file (and line) when it is missing or unreadable.
+
+    what : what the file is, for the message ("config file", "mapping file", ...).
+    """
+    import tomllib
+
+    try:
+        return tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise error(f"{path}: no such {what}") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise error(f"{path}: not a readable TOML {what} ({exc})") from None
+
+
+@functools.lru_cache(maxsize=256)
+def _sha256(path: str, size: int, mtime_ns: int) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def file_sha256(path: str | Path) -> str:
+    """The file's SHA-256, remembered while its size and modification time stay the same."""
+    stat = os.stat(path)
+    return _sha256(str(Path(path).resolve()), stat.st_size, stat.st_mtime_ns)
