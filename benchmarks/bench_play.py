@@ -27,9 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import read_selection, run_demo, scene_from_selection
-from playback import DrivenGamepad, ScriptedSticks, VirtualGamepad, load_robot, play
-from playback._modulate import WeightModulator
-from playback._play import Session
+from playback import DrivenGamepad, HandChain, ScriptedSticks, VirtualGamepad, load_robot, plan_execution, play
 
 DEMO = Path("out/demo")
 
@@ -66,16 +64,16 @@ def bench(seconds: float) -> dict:
                 live_s = time.perf_counter() - start
         finally:
             virtual.detach()
-    session = Session(robot, scene, WeightModulator(scene.bases, scene.weights, scene.rest), log=None)
-    target = session.home + scene.reconstruction
+    chain = HandChain(robot)
+    target = chain.home() + scene.reconstruction
     start = time.perf_counter()
-    session.plan(robot.rest, target)
+    plan_execution(robot, chain, robot.rest, target, scene.time_s)
     ik_ms = (time.perf_counter() - start) / len(target) * 1e3
     return {
-        "seconds": seconds, "loop_hz": live["loop_hz"], "session_s": live_s, "latency_ms_p95": live["latency_ms_p95"],
-        "ik_ms_per_sample": ik_ms, "scripted_loop_hz": scripted["loop_hz"], "scripted_session_s": scripted_s,
-        "scripted_latency_ms_p95": scripted["latency_ms_p95"],
-        "latency_vs_scripted": live["latency_ms_p95"] / max(scripted["latency_ms_p95"], 1e-9),
+        "seconds": seconds, "loop_hz": live.loop_hz, "session_s": live_s, "latency_ms_p95": live.latency_ms_p95,
+        "ik_ms_per_sample": ik_ms, "scripted_loop_hz": scripted.loop_hz, "scripted_session_s": scripted_s,
+        "scripted_latency_ms_p95": scripted.latency_ms_p95,
+        "latency_vs_scripted": live.latency_ms_p95 / max(scripted.latency_ms_p95, 1e-9),
     }
 
 

@@ -288,8 +288,8 @@ def _play(folder: Path, sticks: str, database: Path) -> dict:
     start = time.perf_counter()
     report = play_selection(folder / "selection.json", Path(sticks), rrd=folder / "playback.rrd",
                             mcap=folder / "joints.mcap", database=database)
-    return {"hand_error_p95_m": report["hand_error_p95_m"],
-            "max_joint_limit_violation_rad": report["max_joint_limit_violation_rad"],
+    return {"hand_error_p95_m": report.hand_error_p95_m,
+            "max_joint_limit_violation_rad": report.max_joint_limit_violation_rad,
             "play_s": time.perf_counter() - start}
 
 

@@ -36,11 +36,11 @@ def run_demo(out: Path, *, sample: str = "spiral_a", progress: Callable[[str], N
     progress(f"selected {record['selected']} ({record['nnz']} non-zero) in {record['solve_ms']:.1f} ms")
     report = play_selection(files["selection.json"], SAMPLES / "sticks.csv", rrd=files["playback.rrd"],
                             mcap=files["joints.mcap"])
-    progress(f"played {report['executions']} movement(s)")
+    progress(f"played {report.n_executions} movement(s)")
     return {
         "sample": sample, "nnz": record["nnz"], "selected": record["selected"], "weights": record["weights"],
         "relative_error": record["relative_error"], "relative_error_topk": record["relative_error_topk"],
-        "hand_error_p95_m": report["hand_error_p95_m"],
-        "max_joint_limit_violation_rad": report["max_joint_limit_violation_rad"],
+        "hand_error_p95_m": report.hand_error_p95_m,
+        "max_joint_limit_violation_rad": report.max_joint_limit_violation_rad,
         "files": {name: str(path) for name, path in files.items()},
     }

@@ -1,4 +1,4 @@
-"""Playing a selection: the database's kept bases handed to playback as a scene."""
+"""Playing a selection: the database's kept bases handed to playback as a scene, run in the control loop."""
 
 from __future__ import annotations
 
@@ -10,15 +10,17 @@ from dictionary import file_sha256, load_database
 from pipeline._database import resolve_database
 from pipeline._select import read_selection
 from playback import (
+    ControlLoop,
     Gamepad,
     Mapping,
     PlaybackError,
     PlaybackScene,
     RecordingPad,
     ScriptedSticks,
+    SessionReport,
+    SessionSinks,
     load_robot,
-    play,
-    play_direct,
+    make_interface,
 )
 
 
@@ -49,25 +51,25 @@ def scene_from_selection(record: dict, database: Path | None = None) -> Playback
     )
 
 
+def open_device(source: Path | str, record: Path | None = None):
+    """The input device for ``--input``: "gamepad" (a live pad) or a stick script; wrapped in a recorder if asked."""
+    pad = Gamepad() if str(source) == "gamepad" else ScriptedSticks(Path(source))
+    return RecordingPad(pad, record) if record is not None else pad
+
+
 def play_selection(selection: Path, sticks: Path | str, *, rrd: Path | None, mcap: Path, database: Path | None = None,
                    mapping: Mapping | None = None, record: Path | None = None, interface: str = "spiral",
-                   speed_m_s: float = 0.1, **options) -> dict:
-    """Play a selection with a stick script or a live pad ("gamepad"); returns the playback summary.
+                   speed_m_s: float = 0.1, serve: bool = False, connect: str | None = None, csv: Path | None = None,
+                   duration_s: float | None = None) -> SessionReport:
+    """Play a selection with a stick script or a live pad ("gamepad"); returns the session's report.
 
     record : where to write what the pad did, as a stick script that replays the session exactly.
-    interface : "spiral" (the paper's: sticks modulate the kept weights) or "direct" (the baseline:
-        sticks move the hand, ``speed_m_s`` at full deflection).
-    options : serve, connect, csv, duration_s, as for playback.play.
+    interface : a registered interface (``playback.INTERFACES``): "spiral" (the paper's: sticks modulate
+        the kept weights) or "direct" (the baseline: sticks move the hand, ``speed_m_s`` at full deflection).
     """
     scene = scene_from_selection(read_selection(selection), database)
-    pad = Gamepad() if str(sticks) == "gamepad" else ScriptedSticks(Path(sticks))
-    if record is not None:
-        pad = RecordingPad(pad, record)
+    chosen = make_interface(interface, scene, mapping=mapping, speed_m_s=speed_m_s)
     settings = {"selection": str(selection), "input": str(sticks), "database": str(database) if database else None}
-    with pad:
-        if interface == "direct":
-            return play_direct(load_robot(), pad, rrd=rrd, mcap=mcap, gain_m_s=speed_m_s, settings=settings,
-                               scene=scene, **options)
-        if interface != "spiral":
-            raise PlaybackError(f"--interface must be spiral or direct, not {interface!r}")
-        return play(load_robot(), scene, pad, rrd=rrd, mcap=mcap, mapping=mapping, settings=settings, **options)
+    sinks = SessionSinks(mcap=mcap, rrd=rrd, serve=serve, connect=connect, csv=csv)
+    with open_device(sticks, record) as pad:
+        return ControlLoop(load_robot(), chosen, pad, sinks, duration_s=duration_s, settings=settings).run()

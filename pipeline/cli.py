@@ -449,15 +449,16 @@ def play_command(
     report = play_selection(selection, input, rrd=rrd, mcap=mcap, database=database, mapping=chosen, record=record,
                             serve=serve, connect=connect, csv=csv, duration_s=duration, interface=interface,
                             speed_m_s=speed)
-    _emit(as_json, {k: v for k, v in report.items() if k != "execution_details"} | {
-        "executions": report["execution_details"]}, [
-        f"played {report['executions']} movement(s), {report['samples']} samples; hand error p95 "
-        f"{report['hand_error_p95_m'] * 1e3:.2f} mm; joint limit violation {report['max_joint_limit_violation_rad']}"
-        + ("; interrupted" if report["interrupted"] else ""),
+    payload = report.to_dict()
+    payload["executions"] = payload.pop("execution_details")
+    _emit(as_json, payload, [
+        f"played {report.n_executions} movement(s), {report.samples} samples; hand error p95 "
+        f"{report.hand_error_p95_m * 1e3:.2f} mm; joint limit violation {report.max_joint_limit_violation_rad}"
+        + ("; interrupted" if report.interrupted else ""),
         f"wrote {', '.join(str(p) for p in (rrd, mcap, csv, record) if p)}"
         + (f"; view with: rerun {rrd}" if rrd else ""),
     ])
-    if report["interrupted"]:
+    if report.interrupted:
         sys.exit(130)
 
 

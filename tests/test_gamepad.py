@@ -96,12 +96,12 @@ def test_a_live_session_on_the_virtual_pad_records_and_replays_exactly(tmp_path,
     with RecordingPad(DrivenGamepad(virtual, script), tmp_path / "session.csv") as pad:
         live = play(robot, _scene(demo_dir), pad, rrd=tmp_path / "live.rrd", mcap=tmp_path / "live.mcap",
                     duration_s=1.5)
-    assert live["executions"] == 1 and live["interrupted"] is False and live["ticks"] == 151
-    assert live["latency_ms_p95"] < 20.0
+    assert live.n_executions == 1 and live.interrupted is False and live.ticks == 151
+    assert live.latency_ms_p95 < 20.0
     _limits_hold(tmp_path / "live.mcap", robot)
     with ScriptedSticks(tmp_path / "session.csv") as pad:
         replay = play(robot, _scene(demo_dir), pad, rrd=tmp_path / "r.rrd", mcap=tmp_path / "r.mcap")
-    assert replay["executions"] == 1
+    assert replay.n_executions == 1
     a = [m.ros_msg.position for m in read_ros2_messages(str(tmp_path / "live.mcap"), topics=["/joint_states"])]
     b = [m.ros_msg.position for m in read_ros2_messages(str(tmp_path / "r.mcap"), topics=["/joint_states"])]
     assert np.allclose(np.array(a), np.array(b), atol=1e-9)
@@ -118,15 +118,15 @@ def test_full_fast_deflection_keeps_every_limit(tmp_path, demo_dir):
     with ScriptedSticks(tmp_path / "wild.csv") as pad:
         report = play(robot, _scene(demo_dir), pad, rrd=tmp_path / "w.rrd", mcap=tmp_path / "w.mcap",
                       mapping=Mapping(gain=1.0, clamp=2.0), csv=tmp_path / "w.csv")
-    assert report["executions"] == 2 and report["max_joint_limit_violation_rad"] == 0.0
+    assert report.n_executions == 2 and report.max_joint_limit_violation_rad == 0.0
     _limits_hold(tmp_path / "w.mcap", robot)
     trajectories = [m.ros_msg for m in read_ros2_messages(str(tmp_path / "w.mcap"), topics=["/joint_trajectory"])]
     assert len(trajectories) == 2 and list(trajectories[0].joint_names) == robot.joint_names
     q = np.array([p.positions for p in trajectories[0].points])
     assert np.all(q >= robot.lower - 1e-9) and np.all(q <= robot.upper + 1e-9)
     joy = [m.ros_msg for m in read_ros2_messages(str(tmp_path / "w.mcap"), topics=["/joy"])]
-    assert len(joy) == report["ticks"] and list(joy[0].buttons) == [0]
-    assert len(report["execution_details"][0]["ik_error_m"]) == 200  # per sample of y~
+    assert len(joy) == report.ticks and list(joy[0].buttons) == [0]
+    assert len(report.executions[0].ik_error_m) == 200  # per sample of y~
     # Rerun's own MCAP loader reads the session: joint states, trajectories, joy and the Foxglove hand path.
     import shutil
     import subprocess
@@ -153,7 +153,7 @@ def test_a_pad_that_goes_away_holds_the_robot_still(tmp_path, demo_dir):
     (tmp_path / "away.csv").write_text("\n".join(rows) + "\n")
     with ScriptedSticks(tmp_path / "away.csv") as pad:
         report = play(load_robot(), _scene(demo_dir), pad, rrd=tmp_path / "a.rrd", mcap=tmp_path / "a.mcap")
-    assert report["executions"] == 0 and report["held_ticks"] == 100  # execute pressed while away: ignored
+    assert report.n_executions == 0 and report.held_ticks == 100  # execute pressed while away: ignored
     joy = [m.ros_msg for m in read_ros2_messages(str(tmp_path / "a.mcap"), topics=["/joy"])]
     assert joy[60].axes == pytest.approx([0.0] * 4)
 
@@ -167,7 +167,7 @@ def test_ctrl_c_still_closes_every_file(tmp_path, demo_dir):
 
     with Interrupting(SAMPLES / "sticks.csv") as pad:
         report = play(load_robot(), _scene(demo_dir), pad, rrd=tmp_path / "c.rrd", mcap=tmp_path / "c.mcap")
-    assert report["interrupted"] is True and report["ticks"] == 100
+    assert report.interrupted is True and report.ticks == 100
     from rerun.chunk import RrdReader
 
     assert any(c.entity_path.startswith("/robot") for c in RrdReader(str(tmp_path / "c.rrd")).stream())
@@ -200,7 +200,7 @@ def test_the_direct_interface_logs_the_same_signals(tmp_path, demo_dir):
     robot = load_robot()
     with ScriptedSticks(tmp_path / "push.csv") as pad:
         report = play_direct(robot, pad, rrd=tmp_path / "d.rrd", mcap=tmp_path / "d.mcap", scene=_scene(demo_dir))
-    assert report["max_joint_limit_violation_rad"] == 0.0 and report["ticks"] == 150
+    assert report.max_joint_limit_violation_rad == 0.0 and report.ticks == 150
     _limits_hold(tmp_path / "d.mcap", robot)
     with open(tmp_path / "d.mcap", "rb") as handle:
         summary = make_reader(handle).get_summary()
@@ -245,7 +245,43 @@ def test_gamepad_listing_and_play_input_gamepad(tmp_path, virtual, demo_dir, mon
     virtual.set_axes([1.0, 0.0, 0.0, 0.0])
     report = play_selection(out / "selection.json", "gamepad", rrd=tmp_path / "g.rrd", mcap=tmp_path / "g.mcap",
                             record=tmp_path / "g.csv", duration_s=0.3)
-    assert report["ticks"] == 31 and report["settings"]["input"] == "gamepad"
+    assert report.ticks == 31 and report.settings["input"] == "gamepad"
     recorded = (tmp_path / "g.csv").read_text().splitlines()
     assert recorded[0].startswith("time_s,axis0,axis1,axis2,axis3,button_execute") and len(recorded) == 32
     assert float(recorded[5].split(",")[1]) == pytest.approx(1.0, abs=1e-4)
+
+
+def _rrd_hand(path):
+    """The /hand points of an .rrd with their times (seconds)."""
+    from rerun.chunk import RrdReader
+
+    times, points = [], []
+    for chunk in RrdReader(str(path)).stream():
+        if chunk.entity_path == "/hand":
+            batch = chunk.to_record_batch()
+            times += (batch.column("time").cast("int64").to_numpy(zero_copy_only=False) * 1e-9).tolist()
+            points += [np.asarray(p, dtype=float)[0] for p in batch.column("Points3D:positions").to_pylist()]
+    order = np.argsort(times)
+    return np.array(times)[order], np.array(points)[order]
+
+
+@pytest.mark.parametrize("interface", ["spiral", "direct"])
+def test_logged_joints_and_hand_belong_to_the_same_instant(tmp_path, demo_dir, interface):
+    """Forward kinematics of /joint_states lands on /hand at the same time stamp (no tick of lag)."""
+    from pipeline import play_selection
+    from playback import HandChain
+
+    out, _ = demo_dir
+    report = play_selection(out / "selection.json", SAMPLES / "sticks.csv", rrd=tmp_path / "p.rrd",
+                            mcap=tmp_path / "p.mcap", interface=interface)
+    assert report.interface == interface
+    robot = load_robot()
+    chain = HandChain(robot)
+    states = list(read_ros2_messages(str(tmp_path / "p.mcap"), topics=["/joint_states"]))
+    joint_t = np.array([m.log_time_ns * 1e-9 for m in states])
+    q = np.array([m.ros_msg.position for m in states])[:, robot.chain_indices]
+    hand_t, hand = _rrd_hand(tmp_path / "p.rrd")
+    assert len(hand_t) == len(joint_t) and np.allclose(hand_t, joint_t, atol=1e-6)
+    moving = np.linalg.norm(np.gradient(hand, axis=0), axis=1) > 1e-5
+    assert moving.sum() > 50  # the check means something only where the hand moves
+    assert np.abs(chain.forward(q) - hand).max() < 2e-4
