@@ -25,6 +25,7 @@ instant.
 
 from __future__ import annotations
 
+import bisect
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -345,14 +346,15 @@ class ControlLoop:
 
     def _run_ticks(self, timeline: _Timeline, log: RerunLog) -> tuple[bool, float]:
         interrupted = False
-        start = time.perf_counter()
         with Simulation(self.robot) as sim:
             timeline.add_robot(0.0, sim.joint_positions(), sim.hand_point())
+            start = time.perf_counter()  # the loop's own rate: the simulator's start-up is not a tick
             try:
                 self._ticks(sim, timeline, log)
             except KeyboardInterrupt:
                 interrupted = True  # stop here; the files are still completed
-        return interrupted, time.perf_counter() - start
+            loop_s = time.perf_counter() - start
+        return interrupted, loop_s
 
     def _ticks(self, sim: Simulation, timeline: _Timeline, log: RerunLog) -> None:
         before: dict[str, bool] = {}
@@ -385,8 +387,8 @@ class ControlLoop:
 
     def _state(self, timeline: _Timeline, t: float) -> RobotState:
         """The robot at tick time t: the timeline's sample at t, or the latest before it."""
-        at = int(np.searchsorted(timeline.robot_t, t + 1e-9)) - 1
         busy = timeline.robot_t[-1] > t + 1e-9
+        at = bisect.bisect_right(timeline.robot_t, t + 1e-9) - 1 if busy else -1
         return RobotState(t, timeline.robot_q[at], timeline.robot_hand[at] - self.home, busy, self._reachable)
 
     def _record(self, timeline: _Timeline, log: RerunLog, i: int, pad: PadState, command: Command,
