@@ -12,7 +12,8 @@ import numpy as np
 from dictionary._errors import DatabaseError
 from dictionary.files import write_atomic
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: the robot's description travels in the metadata
+SUPPORTED_VERSIONS = (1, 2)
 REQUIRED_KEYS = ("trajectories", "time_s", "joint_trajectories", "joint_names", "metadata")
 
 
@@ -126,8 +127,10 @@ def load_database(path: str | Path) -> MovementDatabase:
         metadata = json.loads(str(arrays["metadata"]))
     except json.JSONDecodeError as exc:
         raise DatabaseError(f"{path}: field metadata is not JSON ({exc})") from None
+    if not isinstance(metadata, dict):
+        raise DatabaseError(f"{path}: field metadata must be a JSON object, not {type(metadata).__name__}")
     version = metadata.get("schema_version")
-    if version != SCHEMA_VERSION:
+    if version not in SUPPORTED_VERSIONS:
         raise DatabaseError(f"{path}: schema_version {version!r} is not supported (expected {SCHEMA_VERSION})")
     try:
         return MovementDatabase(

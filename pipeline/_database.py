@@ -63,7 +63,10 @@ def build_database(family: SpiralFamily | None = None, samples: int = DEFAULT_SA
         "params": params,
         "family": family.to_dict(),
         "robot_file": _relative(robot.urdf_path),
-        "robot_sha256": robot.sha256(),
+        "robot_sha256": robot.sha256(),  # over the URDF and the TOML: the cache key and the check before play
+        "robot": robot.to_metadata() | {"description_file": _relative(robot.description_path)
+                                        if robot.description_path else None,
+                                        "urdf_file": _relative(robot.urdf_path)},
         "end_effector_link": robot.end_effector_link,
         "end_effector_offset": robot.end_effector_offset.tolist(),
         "home_position_m": chain.home().tolist(),
@@ -75,19 +78,23 @@ def build_database(family: SpiralFamily | None = None, samples: int = DEFAULT_SA
                             joint_names=tuple(robot.joint_names), metadata=metadata)
 
 
-def default_database_path(samples: int = DEFAULT_SAMPLES) -> Path:
-    """The cache file of the default database: keyed by the family, sample count and robot."""
-    robot = load_robot()
+def default_database_path(samples: int = DEFAULT_SAMPLES, robot: Robot | None = None) -> Path:
+    """The cache file of the default family on a robot: keyed by the family, sample count and robot hash.
+
+    The robot's hash covers its URDF and its TOML, so editing the hand offset
+    or the rest posture builds a new database instead of serving a stale one.
+    """
+    robot = robot or load_robot()
     key = json.dumps({"family": SpiralFamily().to_dict(), "samples": samples, "robot": robot.sha256(),
                       "schema": SCHEMA_VERSION}, sort_keys=True)
     return cache_dir() / f"database-{hashlib.sha256(key.encode()).hexdigest()[:16]}.npz"
 
 
-def resolve_database(path: str | Path | None) -> tuple[MovementDatabase, Path]:
-    """The database at ``path``, or the default one (built on first use and cached)."""
+def resolve_database(path: str | Path | None, robot: Robot | None = None) -> tuple[MovementDatabase, Path]:
+    """The database at ``path``, or the default one on ``robot`` (built on first use and cached)."""
     if path is not None:
         return load_database(path), Path(path)
-    cached = default_database_path()
+    cached = default_database_path(robot=robot)
     if not cached.exists():
-        build_database().save(cached)
+        build_database(robot=robot).save(cached)
     return load_database(cached), cached

@@ -16,16 +16,20 @@ from playback import (
     PlaybackError,
     PlaybackScene,
     RecordingPad,
+    Robot,
     ScriptedSticks,
     SessionReport,
     SessionSinks,
-    load_robot,
     make_interface,
 )
 
 
 def scene_from_selection(record: dict, database: Path | None = None) -> PlaybackScene:
     """The kept bases, their weights and the rest of D x*, from a selection and its database."""
+    return _scene_and_database(record, database)[0]
+
+
+def _scene_and_database(record: dict, database: Path | None):
     if database is None:
         db_path = Path(record["database"])
         if not db_path.exists():
@@ -48,7 +52,7 @@ def scene_from_selection(record: dict, database: Path | None = None) -> Playback
         demonstration=np.asarray(record["demonstration"], dtype=float),
         reconstruction=np.tensordot(x, db.trajectories, axes=1),
         labels=[db.labels()[i] for i in selected],
-    )
+    ), db
 
 
 def open_device(source: Path | str, record: Path | None = None):
@@ -67,9 +71,10 @@ def play_selection(selection: Path, sticks: Path | str, *, rrd: Path | None, mca
     interface : a registered interface (``playback.INTERFACES``): "spiral" (the paper's: sticks modulate
         the kept weights) or "direct" (the baseline: sticks move the hand, ``speed_m_s`` at full deflection).
     """
-    scene = scene_from_selection(read_selection(selection), database)
+    scene, db = _scene_and_database(read_selection(selection), database)
+    robot = Robot.from_database(db)  # the robot the database was built on, never a default
     chosen = make_interface(interface, scene, mapping=mapping, speed_m_s=speed_m_s)
     settings = {"selection": str(selection), "input": str(sticks), "database": str(database) if database else None}
     sinks = SessionSinks(mcap=mcap, rrd=rrd, serve=serve, connect=connect, csv=csv)
     with open_device(sticks, record) as pad:
-        return ControlLoop(load_robot(), chosen, pad, sinks, duration_s=duration_s, settings=settings).run()
+        return ControlLoop(robot, chosen, pad, sinks, duration_s=duration_s, settings=settings).run()

@@ -19,7 +19,7 @@ from dictionary import (
 )
 from ingest import Demonstration
 from pipeline._database import MAX_IK_ERROR_M
-from playback import HandChain, Robot, load_robot
+from playback import HandChain, Robot
 
 # A refined atom the robot cannot follow is replaced by the path it can (IK's), unless that is
 # further than this from what learning asked for; then the atom keeps its stored value.
@@ -49,7 +49,7 @@ def _reachable(chain: HandChain, robot: Robot, wanted: np.ndarray, old: Movement
     trajectories = wanted.copy()
     joints = old.joint_trajectories.copy()
     ik_error = np.asarray(old.metadata.get("ik_error_m", np.zeros(old.n_bases)), dtype=float).copy()
-    notes = []
+    notes: list[dict] = []
     if not changed.any():
         return trajectories, joints, ik_error, notes
     home = chain.home()
@@ -92,7 +92,7 @@ def refine_database(db: MovementDatabase, db_path: Path, demos: Sequence[tuple[P
     learned = learner.fit(db.matrix, ys, progress)
     wanted = learned.dictionary.T.reshape(db.trajectories.shape)
     changed = np.linalg.norm(wanted - db.trajectories, axis=(1, 2)) > 1e-12
-    robot = robot or load_robot()
+    robot = robot or Robot.from_database(db)
     trajectories, joints, ik_error, notes = _reachable(HandChain(robot), robot, wanted, db, changed)
     metadata = copy.deepcopy(db.metadata)
     metadata["ik_error_m"] = ik_error.tolist()

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from playback import PlaybackError, load_robot
+from playback import PlaybackError, Robot, load_robot
 
 
 def _rrd_summary(path: Path) -> dict:
@@ -49,26 +49,31 @@ def _mcap_summary(path: Path) -> dict:
             reader = make_reader(handle)
             summary = reader.get_summary()
             meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        if summary is None or summary.statistics is None:
+            raise ValueError("no summary section with statistics")
         counts = summary.statistics.channel_message_counts
         topics = {c.topic: {"type": summary.schemas[c.schema_id].name, "messages": int(counts.get(c.id, 0))}
                   for c in summary.channels.values()}
         states = [m.ros_msg for m in read_ros2_messages(str(path), topics=["/joint_states"])]
     except Exception as exc:  # mcap raises several unrelated types for a damaged file
         raise PlaybackError(f"{path}: not a readable MCAP file ({type(exc).__name__}: {exc})") from None
+    stats = summary.statistics
     out = {"file": str(path), "kind": "mcap", "topics": topics,
-           "time_range_s": [summary.statistics.message_start_time * 1e-9, summary.statistics.message_end_time * 1e-9],
+           "time_range_s": [stats.message_start_time * 1e-9, stats.message_end_time * 1e-9],
            "executed_movements": topics.get("/joint_trajectory", {}).get("messages", 0)}
+    stored = {name: {k: json.loads(v) for k, v in values.items()} for name, values in meta.items()
+              if name in ("settings", "report", "robot")}
+    robot = Robot.from_metadata(stored["robot"]) if "robot" in stored else load_robot()
     if states:
-        out["limit_margins_rad"] = _margins(states)
-    for name in ("session", "report"):
-        if name in meta:
-            out[name] = {k: json.loads(v) for k, v in meta[name].items()}
+        out["limit_margins_rad"] = _margins(states, robot)
+    out |= {name: stored[name] for name in ("settings", "report") if name in stored}
+    if "robot" in stored:
+        out["robot"] = {"name": robot.name, "sha256": robot.sha256(), "joints": len(robot.joints)}
     return out
 
 
-def _margins(states) -> dict:
+def _margins(states, robot: Robot) -> dict:
     """Per joint, how close the recording came to a position limit (negative: beyond it)."""
-    robot = load_robot()
     names = list(states[0].name)
     columns = [c for c, name in enumerate(names) if name in robot.joint_names]
     index = [robot.joint_names.index(names[c]) for c in columns]

@@ -100,12 +100,15 @@ def database_build(
     out: Annotated[Path, typer.Option("--out", "-o", help="Where to write the database (.npz).")],
     samples: Annotated[int, typer.Option("--samples", "-m", help="Samples per spiral.", min=10)] = 200,
     family: Annotated[Path | None, typer.Option(help="TOML with the family's values (see README).")] = None,
+    robot: Annotated[Path | None, typer.Option(
+        help="Robot description TOML (default: the shipped humanoid; see playback/robot/).")] = None,
     as_json: JsonOption = False,
 ) -> None:
-    """Generate the spiral family on the robot, solve it by IK and save it."""
+    """Generate the movement family on the robot, solve it by IK and save it (the robot travels with it)."""
     from pipeline._database import build_database
+    from playback import load_robot
 
-    db = build_database(_family(family), samples)
+    db = build_database(_family(family), samples, robot=load_robot(robot) if robot else None)
     db.save(out)
     worst = max(db.metadata["ik_error_m"])
     _emit(as_json, {"output": str(out), "n_bases": db.n_bases, "n_samples": db.n_samples,
@@ -123,7 +126,8 @@ def database_info(file: Annotated[Path, typer.Argument(help="Database .npz")], *
     info = {
         "file": str(file), "sha256": file_sha256(file), "n_bases": db.n_bases, "n_samples": db.n_samples,
         "duration_s": db.duration_s, "n_joints": len(db.joint_names), "schema_version": meta.get("schema_version"),
-        "robot_file": meta.get("robot_file"), "robot_sha256": meta.get("robot_sha256"),
+        "robot": (meta.get("robot") or {}).get("name"), "robot_file": meta.get("robot_file"),
+        "robot_sha256": meta.get("robot_sha256"),
         "end_effector_link": meta.get("end_effector_link"), "end_effector_offset": meta.get("end_effector_offset"),
         "ik_error_max_m": max(meta.get("ik_error_m", [0.0])), "family": meta.get("family"),
         "conditioning": family_conditioning(db.trajectories), "parent": meta.get("parent"),
@@ -131,7 +135,7 @@ def database_info(file: Annotated[Path, typer.Argument(help="Database .npz")], *
     cond = info["conditioning"]
     _emit(as_json, info, [
         f"{file}: {db.n_bases} bases x {db.n_samples} samples over {db.duration_s:.2f} s, {info['n_joints']} joints",
-        f"robot {info['robot_file']} (end effector {info['end_effector_link']} + {info['end_effector_offset']} m)",
+        f"robot {info['robot'] or ''} {info['robot_file']} (end effector {info['end_effector_link']} + {info['end_effector_offset']} m)",
         f"largest IK error {info['ik_error_max_m'] * 1e6:.2f} um",
         f"conditioning: rank {cond['rank_1e-3']} (1e-3) / {cond['rank_1e-6']} (1e-6), "
         f"largest column cosine {cond['max_column_cosine']:.3f}",

@@ -8,7 +8,7 @@ PyBullet Jacobian.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -39,6 +39,39 @@ class IKResult:
     iterations: int
 
 
+def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    k = _skew(axis)
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
+
+
+def _effective_chain(robot: Robot) -> tuple[list[Joint], np.ndarray]:
+    """The chain's joints with every transform between them folded into their origins, and the hand offset.
+
+    Walking from the URDF's root to the hand's link, fixed joints (a mount, a
+    flange, ``tool0``) and movable joints outside the chain (held at their
+    rest angle) are products of transforms; each chain joint's origin becomes
+    the product since the previous chain joint, and what follows the last
+    one is folded into the hand point's offset. So forward kinematics is in
+    the root link's frame, as the simulation measures it.
+    """
+    chain = set(robot.chain)
+    rest = dict(zip(robot.joint_names, robot.rest, strict=True))
+    rot, pos = np.eye(3), np.zeros(3)
+    joints: list[Joint] = []
+    for joint in robot.path_to(robot.end_effector_link):
+        origin_xyz, origin_rot = pos + rot @ joint.origin_xyz, rot @ joint.origin_rotation
+        if joint.name in chain:
+            joints.append(replace(joint, origin_xyz=origin_xyz, origin_rotation=origin_rot))
+            rot, pos = np.eye(3), np.zeros(3)
+            continue
+        angle = rest.get(joint.name, 0.0) if joint.kind != "fixed" else 0.0
+        rot, pos = origin_rot @ _rotation(joint.axis, angle), origin_xyz
+    if [j.name for j in joints] != list(robot.chain):
+        raise PlaybackError(f"{robot.urdf_path}: the chain {list(robot.chain)} does not lead to "
+                            f"{robot.end_effector_link}")
+    return joints, pos + rot @ robot.end_effector_offset
+
+
 class HandChain:
     """The serial chain from the robot's root link to its hand point.
 
@@ -49,23 +82,13 @@ class HandChain:
     """
 
     def __init__(self, robot: Robot):
-        by_name = {j.name: j for j in robot.joints}
-        self.joints: list[Joint] = [by_name[n] for n in robot.chain]
-        self._check_serial(robot)
-        self.offset = robot.end_effector_offset
+        self.joints, self.offset = _effective_chain(robot)
         self.lower = np.array([j.lower for j in self.joints])
         self.upper = np.array([j.upper for j in self.joints])
         self.rest = robot.rest[robot.chain_indices]
         self._axes = [j.axis for j in self.joints]
         self._k = [_skew(j.axis) for j in self.joints]
         self._k2 = [k @ k for k in self._k]
-
-    def _check_serial(self, robot: Robot) -> None:
-        for prev, joint in zip(self.joints, self.joints[1:], strict=False):
-            if joint.parent != prev.child:
-                raise PlaybackError(f"{robot.urdf_path}: {joint.name} does not follow {prev.name} in the chain")
-        if self.joints[-1].child != robot.end_effector_link:
-            raise PlaybackError(f"{robot.urdf_path}: the chain does not end at {robot.end_effector_link}")
 
     @property
     def n(self) -> int:

@@ -513,7 +513,8 @@ class ControlLoop:
             hand_paths.append((end, np.array(timeline.track_hand) - self.home))
         write_joint_states(self.sinks.mcap, self.robot.joint_names, t, q, trajectories=trajectories,
                            joy=(ticks, np.array(timeline.axes).reshape(-1, 4), timeline.button_columns()),
-                           hand_paths=hand_paths, metadata={"settings": report.settings, "report": report.summary()})
+                           hand_paths=hand_paths, metadata={"settings": report.settings, "report": report.summary(),
+                                                             "robot": self.robot.to_metadata()})
         if self.sinks.csv is not None:
             write_trajectory_csv(self.sinks.csv, self.robot.joint_names, trajectories)
 

@@ -80,10 +80,12 @@ class Simulation:
                                     physicsClientId=self._client)
         p.setGravity(0, 0, -9.81, physicsClientId=self._client)
         p.setTimeStep(self.time_step, physicsClientId=self._client)
-        names = [p.getJointInfo(self._body, j, physicsClientId=self._client)[1].decode()
+        infos = [p.getJointInfo(self._body, j, physicsClientId=self._client)
                  for j in range(p.getNumJoints(self._body, physicsClientId=self._client))]
+        names = [info[1].decode() for info in infos]
+        links = [info[12].decode() for info in infos]  # PyBullet's link j is joint j's child
         self._indices = [names.index(n) for n in self.robot.joint_names]
-        self._ee = names.index(self.robot.chain[-1])  # the joint whose child link carries the hand point
+        self._ee = links.index(self.robot.end_effector_link)  # the link that carries the hand point
         self.reset(self.robot.rest)
         return self
 

@@ -24,7 +24,7 @@ def test_npz_round_trip_without_pickle(database, tmp_path):
     path = database.save(tmp_path / "db.npz")
     with np.load(path, allow_pickle=False) as npz:
         assert npz["trajectories"].dtype == np.float64
-        assert json.loads(str(npz["metadata"]))["schema_version"] == 1
+        assert json.loads(str(npz["metadata"]))["schema_version"] == 2
         assert list(npz["joint_names"]) == list(database.joint_names)
     again = load_database(path)
     assert np.array_equal(again.trajectories, database.trajectories)
