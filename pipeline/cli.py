@@ -135,7 +135,8 @@ def database_info(file: Annotated[Path, typer.Argument(help="Database .npz")], *
     cond = info["conditioning"]
     _emit(as_json, info, [
         f"{file}: {db.n_bases} bases x {db.n_samples} samples over {db.duration_s:.2f} s, {info['n_joints']} joints",
-        f"robot {info['robot'] or ''} {info['robot_file']} (end effector {info['end_effector_link']} + {info['end_effector_offset']} m)",
+        f"robot {info['robot'] or ''} {info['robot_file']} "
+        f"(end effector {info['end_effector_link']} + {info['end_effector_offset']} m)",
         f"largest IK error {info['ik_error_max_m'] * 1e6:.2f} um",
         f"conditioning: rank {cond['rank_1e-3']} (1e-3) / {cond['rank_1e-6']} (1e-6), "
         f"largest column cosine {cond['max_column_cosine']:.3f}",
