@@ -79,7 +79,7 @@ def _progress(total: int, label: str):
         yield lambda n=1: None
         return
     with typer.progressbar(length=total, label=label, file=sys.stderr) as bar:
-        yield bar.update
+        yield lambda n=1: bar.update(n)  # click's update() takes the step count, which callers leave out
 
 
 # --- database ---------------------------------------------------------------------------------

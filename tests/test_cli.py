@@ -152,3 +152,33 @@ def test_help_and_version():
     assert run("-h").returncode == 0
     version = run("--version")
     assert version.returncode == 0 and version.stdout.startswith("spiralkit")
+
+
+def test_progress_bars_work_on_a_terminal(tmp_path):
+    """batch and refine under a pseudo-terminal: the bar draws on stderr and the results are written."""
+    import pty
+    import shutil
+
+    data = tmp_path / "data"
+    data.mkdir()
+    shutil.copy(SAMPLES / "spiral_a.csv", data / "a.csv")
+    (data / "pipeline.toml").write_text('axes = "-z,-x,y"\nscale = 0.333\n')
+
+    def on_a_terminal(*args):
+        chunks = []
+
+        def read(fd):
+            data = os.read(fd, 4096)
+            chunks.append(data)
+            return data
+
+        status = pty.spawn([*PIPELINE, *map(str, args)], read)
+        return os.waitstatus_to_exitcode(status), b"".join(chunks).decode(errors="replace")
+
+    code, text = on_a_terminal("batch", data, "--out", tmp_path / "out")
+    assert code == 0, text
+    assert (tmp_path / "out" / "results.parquet").is_file() and "recordings" in text
+    code, text = on_a_terminal("refine", tmp_path / "out" / "a" / "demonstration.mcap", "--passes", "2",
+                               "--out", tmp_path / "r.npz")
+    assert code == 0, text
+    assert (tmp_path / "r.npz").is_file() and "refining" in text
