@@ -84,13 +84,16 @@ class MovementDatabase:
         return self.trajectories.reshape(self.n_bases, -1).T
 
     def labels(self) -> list[str]:
-        """A short readable name per basis, from its family parameters where known."""
-        params = self.metadata.get("params") or []
+        """A short readable name per basis: the family's own, stored when the database was built."""
+        stored = self.metadata.get("labels")
+        if isinstance(stored, list) and len(stored) == self.n_bases:
+            return [str(label) for label in stored]
+        params = self.metadata.get("params") or []  # a database from before labels were stored
         if len(params) != self.n_bases:
             return [f"basis {i}" for i in range(self.n_bases)]
         return [
             f"#{p['index']} r={p['size_m'] * 100:.1f}cm L={p['length_m'] * 100:.0f}cm rot{p['rotation']}"
-            if {"index", "size_m", "length_m", "rotation"} <= set(p) else f"basis {i}"
+            if isinstance(p, dict) and {"index", "size_m", "length_m", "rotation"} <= set(p) else f"basis {i}"
             for i, p in enumerate(params)
         ]
 

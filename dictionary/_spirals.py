@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 from itertools import product
+from typing import ClassVar
 
 import numpy as np
 
@@ -37,7 +38,10 @@ class SpiralFamily:
 
     The family is the product ``sizes_m × lengths_m × rotations``, in that
     order: basis ``i`` has size ``i // (len(lengths_m) * n_rot)`` and so on.
+    It is the ``"spiral"`` kind of ``dictionary.Family``.
     """
+
+    kind: ClassVar[str] = "spiral"
 
     sizes_m: tuple[float, ...] = (0.015, 0.0225, 0.03, 0.0375)
     lengths_m: tuple[float, ...] = (0.01, 0.02, 0.03)
@@ -60,20 +64,32 @@ class SpiralFamily:
     def n_bases(self) -> int:
         return len(self.sizes_m) * len(self.lengths_m) * len(self.rotation_azimuths_deg)
 
+    @property
+    def duration(self) -> float:
+        return self.duration_s
+
     def params(self) -> list[dict]:
-        """One entry per basis, in column order."""
+        """One entry per basis, in column order; ``group`` names its panel in the database plot."""
         rotations = list(enumerate(zip(self.rotation_azimuths_deg, self.rotation_tilts_deg, strict=True)))
         return [
             {"index": i, "size_m": s, "length_m": length, "rotation": r, "azimuth_deg": az, "tilt_deg": tilt,
-             "turns": s / self.turn_spacing_m}
+             "turns": s / self.turn_spacing_m, "group": f"size {s * 100:.2f} cm, length {length * 100:.0f} cm"}
             for i, (s, length, (r, (az, tilt))) in enumerate(product(self.sizes_m, self.lengths_m, rotations))
         ]
 
+    def generate(self, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
+        return generate_family(self, n_samples)
+
+    def labels(self) -> list[str]:
+        return [f"#{p['index']} r={p['size_m'] * 100:.1f}cm L={p['length_m'] * 100:.0f}cm rot{p['rotation']}"
+                for p in self.params()]
+
     def to_dict(self) -> dict:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+        return {"kind": self.kind, **{k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}}
 
     @classmethod
     def from_dict(cls, values: dict) -> SpiralFamily:
+        values = {k: v for k, v in values.items() if k != "kind"}
         known = set(cls.__dataclass_fields__)
         unknown = set(values) - known
         if unknown:

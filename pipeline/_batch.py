@@ -316,6 +316,7 @@ class BatchReport:
     wall_s: float
     workers: int
     scheduler: str | None
+    n_bases: int = 0  # the database's, for plots of how often each basis is kept
 
     def summary(self) -> dict:
         ok = [r for r in self.rows if r["status"] == "ok"]
@@ -382,7 +383,7 @@ def run_batch(dataset: Path, out: Path, *, database: Path | None = None, workers
     # A batch killed mid-write leaves a hidden temporary file beside an artifact; never a real one.
     for stale in out.rglob(".*.tmp") if out.is_dir() else ():
         stale.unlink(missing_ok=True)
-    _, db_path = resolve_database(database)  # builds the default database once, before any worker
+    db, db_path = resolve_database(database)  # builds the default database once, before any worker
     db_path = db_path.resolve()
     db_sha = file_sha256(db_path)
     start = time.perf_counter()
@@ -407,7 +408,7 @@ def run_batch(dataset: Path, out: Path, *, database: Path | None = None, workers
     for _ in runner:
         pass
     report = BatchReport(rows=[rows[j.folder] for j in jobs], reused=reused, wall_s=time.perf_counter() - start,
-                         workers=workers, scheduler=scheduler)
+                         workers=workers, scheduler=scheduler, n_bases=db.n_bases)
     write_tables(out, report.rows)
     return report
 

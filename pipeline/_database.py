@@ -12,10 +12,10 @@ import numpy as np
 from dictionary import (
     SCHEMA_VERSION,
     DatabaseError,
+    Family,
     MovementDatabase,
-    SpiralFamily,
+    Spirals,
     family_conditioning,
-    generate_family,
     load_database,
 )
 from playback import HandChain, Robot, load_robot
@@ -37,15 +37,15 @@ def _relative(path: Path) -> str:
         return str(path)
 
 
-def build_database(family: SpiralFamily | None = None, samples: int = DEFAULT_SAMPLES,
+def build_database(family: Family | None = None, samples: int = DEFAULT_SAMPLES,
                    robot: Robot | None = None) -> MovementDatabase:
     """Generate the family and solve every spiral by IK from the robot's home position.
 
     Raises DatabaseError when a spiral is out of the robot's reach, naming it.
     """
-    family = family or SpiralFamily()
+    family = family or Spirals()
     robot = robot or load_robot()
-    trajectories, time_s = generate_family(family, samples)
+    trajectories, time_s = family.generate(samples)
     chain = HandChain(robot)
     ik = chain.solve_paths(chain.home() + trajectories)
     worst = ik.error.max(axis=1)
@@ -55,13 +55,15 @@ def build_database(family: SpiralFamily | None = None, samples: int = DEFAULT_SA
         i = int(unreachable[0])
         raise DatabaseError(
             f"{unreachable.size} spirals are out of the robot's reach (e.g. basis {i}: {params[i]}, "
-            f"IK error {worst[i] * 1e3:.1f} mm); use smaller sizes_m or lengths_m"
+            f"IK error {worst[i] * 1e3:.1f} mm); make the family's movements smaller"
         )
     joints = np.stack([robot.full_posture(q) for q in ik.q])
     metadata = {
         "schema_version": SCHEMA_VERSION,
         "params": params,
-        "family": family.to_dict(),
+        "family": family.to_dict(),  # with its kind: what reads the database never assumes spirals
+        "family_kind": family.kind,
+        "labels": family.labels(),
         "robot_file": _relative(robot.urdf_path),
         "robot_sha256": robot.sha256(),  # over the URDF and the TOML: the cache key and the check before play
         "robot": robot.to_metadata() | {"description_file": _relative(robot.description_path)
@@ -85,7 +87,7 @@ def default_database_path(samples: int = DEFAULT_SAMPLES, robot: Robot | None = 
     or the rest posture builds a new database instead of serving a stale one.
     """
     robot = robot or load_robot()
-    key = json.dumps({"family": SpiralFamily().to_dict(), "samples": samples, "robot": robot.sha256(),
+    key = json.dumps({"family": Spirals().to_dict(), "samples": samples, "robot": robot.sha256(),
                       "schema": SCHEMA_VERSION}, sort_keys=True)
     return cache_dir() / f"database-{hashlib.sha256(key.encode()).hexdigest()[:16]}.npz"
 

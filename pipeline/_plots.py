@@ -31,21 +31,23 @@ def _axes3d(fig, position, title: str):
 
 
 def plot_database(db: MovementDatabase, path: Path) -> Path:
-    """One small 3-D panel per (size, length), the rotations overlaid in colour."""
-    params = db.metadata.get("params") or [{"size_m": 0, "length_m": 0, "rotation": i} for i in range(db.n_bases)]
-    groups: dict[tuple, list[int]] = {}
-    for i, p in enumerate(params):
-        groups.setdefault((p.get("size_m"), p.get("length_m")), []).append(i)
+    """One small 3-D panel per group of the family (for spirals, each size and length), members overlaid."""
+    params = db.metadata.get("params") if isinstance(db.metadata.get("params"), list) else []
+    groups: dict[str, list[int]] = {}
+    for i in range(db.n_bases):
+        p = params[i] if i < len(params) and isinstance(params[i], dict) else {}
+        groups.setdefault(str(p.get("group", "all movements")), []).append(i)
     cols = min(len(groups), 3)
     rows = int(np.ceil(len(groups) / cols))
     fig = plt.figure(figsize=(3.4 * cols, 3.0 * rows))
     colors = plt.cm.viridis(np.linspace(0, 1, max(len(g) for g in groups.values())))
-    for n, ((size, length), members) in enumerate(groups.items()):
-        ax = _axes3d(fig, (rows, cols, n + 1), f"size {size * 100:.2f} cm, length {length * 100:.0f} cm")
+    for n, (title, members) in enumerate(groups.items()):
+        ax = _axes3d(fig, (rows, cols, n + 1), title)
         for c, i in zip(colors, members, strict=False):
             t = db.trajectories[i] * 100
             ax.plot(t[:, 0], t[:, 1], t[:, 2], color=c, lw=0.8)
-    fig.suptitle(f"movement database: {db.n_bases} spirals x {db.n_samples} samples (colour: rotation)")
+    kind = db.metadata.get("family_kind", "spiral")
+    fig.suptitle(f"movement database: {db.n_bases} {kind} movements x {db.n_samples} samples")
     return _save(fig, path)
 
 

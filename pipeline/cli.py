@@ -16,7 +16,16 @@ from typing import Annotated
 
 import typer
 
-from dictionary import DatabaseError, InputError, SpiralFamily, family_conditioning, load_database, read_toml
+from dictionary import (
+    DatabaseError,
+    Family,
+    InputError,
+    Spirals,
+    family_conditioning,
+    family_from_dict,
+    load_database,
+    read_toml,
+)
 from ingest import IngestError
 from playback import PlaybackError
 
@@ -84,14 +93,17 @@ def _progress(total: int, label: str):
 
 # --- database ---------------------------------------------------------------------------------
 
-def _family(path: Path | None) -> SpiralFamily:
+def _family(path: Path | None) -> Family:
     if path is None:
-        return SpiralFamily()
+        return Spirals()
     values = read_toml(path, "family file", DatabaseError)
+    table = values.get("family", values)
+    if not isinstance(table, dict):
+        raise DatabaseError("[family] must be a table", path=path)
     try:
-        return SpiralFamily.from_dict(values.get("family", values))
-    except (TypeError, ValueError) as exc:
-        raise DatabaseError(f"{path}: {exc}") from None
+        return family_from_dict(table)
+    except DatabaseError as exc:
+        raise DatabaseError(str(exc), path=path) from None
 
 
 @database_app.command("build")
@@ -407,8 +419,7 @@ def batch_command(
     with _progress(len(jobs), "recordings") as step:
         report = run_batch(dataset, out, database=database, workers=workers, scheduler=scheduler, config=config,
                            on_row=lambda row: step(), jobs=jobs)
-    n_bases = max((i for r in report.rows for i in (r.get("selected") or [])), default=0) + 1
-    plot_batch(report.rows, max(n_bases, 96), out / "summary.png")
+    plot_batch(report.rows, report.n_bases, out / "summary.png")
     s = report.summary()
     lines = [f"{s['recordings']} recordings: {s['ok']} ok, {s['errors']} errors, {s['reused']} reused from an "
              f"earlier run; {s['processed']} processed in {s['wall_s']:.1f} s ({s['throughput_per_s']:.1f}/s)",
