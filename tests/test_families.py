@@ -26,7 +26,8 @@ def test_families_come_from_the_registry():
 def _write_csv(path, t, positions_mm):
     """A Visualeyez-style wide CSV of one LED, lab frame (+Y up, the person facing -Z)."""
     rows = ["frame,time (s),LED1 X,LED1 Y,LED1 Z"]
-    rows += [f"{i},{ti:.4f},{x:.3f},{y:.3f},{z:.3f}" for i, (ti, (x, y, z)) in enumerate(zip(t, positions_mm))]
+    rows += [f"{i},{ti:.4f},{x:.3f},{y:.3f},{z:.3f}"
+             for i, (ti, (x, y, z)) in enumerate(zip(t, positions_mm, strict=True))]
     path.write_text("\n".join(rows) + "\n")
 
 
