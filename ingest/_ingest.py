@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 
 from ingest._align import align_to_bases, between
-from ingest._c3d import read_c3d
 from ingest._clean import (
     GapReport,
     Segment,
@@ -26,12 +25,10 @@ from ingest._clean import (
     resample_arclength,
     rigid_fill,
 )
-from ingest._csv import read_head, read_wide_csv
 from ingest._errors import IngestError
-from ingest._long import looks_long, read_long_csv
-from ingest._mcap_in import read_mcap
 from ingest._threads import threads_for
 from ingest._types import UNIT_TO_M, Demonstration, Recording
+from ingest.formats import format_names, read_recording
 
 ALIGN_METHODS = ("database", "none")
 LONG_GAPS = ("refuse", "cut")
@@ -123,43 +120,10 @@ class IngestOptions:
         return asdict(self)
 
 
-FORMATS = ("auto", "vz-wide", "vz-long", "c3d", "mcap")
-MCAP_MAGIC = b"\x89MCAP"
-
-
-def detect_format(path: str | Path) -> str:
-    """The format of a recording file, from its first bytes (and its suffix for C3D)."""
-    path = Path(path)
-    head = read_head(path, 1 << 16)
-    if head.startswith(MCAP_MAGIC) or path.suffix.lower() == ".mcap":
-        return "mcap"
-    if path.suffix.lower() == ".c3d" or (len(head) > 512 and head[1] == 0x50 and b"\x00" in head[:512]):
-        return "c3d"
-    if b"\x00" not in head:
-        text = head.decode("utf-8-sig", errors="replace").split("\n")  # sniffing only: never raises
-        if looks_long([line.rstrip("\r") for line in text[:-1] or text]):
-            return "vz-long"
-    return "vz-wide"
-
-
-def read_recording(path: str | Path, *, units: str | None = None, format: str = "auto",
-                   topic: str | None = None) -> Recording:
-    """Read any supported recording file: Visualeyez-style CSV (wide or long), C3D or MCAP."""
-    path = Path(path)
-    if format not in FORMATS:
-        raise IngestError(path, f"--format must be one of {', '.join(FORMATS)}, not {format!r}")
-    if units is not None and units not in UNIT_TO_M:
-        raise IngestError(path, f"--units must be mm, cm or m, not {units!r}")
-    kind = detect_format(path) if format == "auto" else format
-    if topic and kind != "mcap":
-        raise IngestError(path, f"--topic applies to MCAP files; this one reads as {kind}")
-    if kind == "mcap":
-        return read_mcap(path, units=units, topic=topic)
-    if kind == "c3d":
-        return read_c3d(path, units=units)
-    if kind == "vz-long":
-        return read_long_csv(path, units=units)
-    return read_wide_csv(path, units=units)
+def __getattr__(name: str):
+    if name == "FORMATS":  # the registry's names, read when asked (a reader may be registered late)
+        return format_names()
+    raise AttributeError(name)
 
 
 def _marker_indices(recording: Recording, marker: str) -> list[int]:

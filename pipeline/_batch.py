@@ -28,14 +28,20 @@ from multiprocessing import get_context
 from pathlib import Path
 
 from dictionary import DatabaseError, SparseSelector, file_sha256, read_toml, write_atomic
-from ingest import IngestError, IngestOptions, ingest_recording, read_recording, write_demonstration
+from ingest import (
+    IngestError,
+    IngestOptions,
+    ingest_recording,
+    read_recording,
+    recording_suffixes,
+    write_demonstration,
+)
 from pipeline._database import resolve_database
 from pipeline._errors import BatchError
 from pipeline._select import selection_record, write_json
 from playback import PlaybackError
 
 RESULT_SCHEMA = 1
-RECORDING_SUFFIXES = {".csv", ".tsv", ".txt", ".c3d", ".mcap"}
 CONFIG_NAME = "pipeline.toml"
 # Option name -> type, as the ingest and select commands spell them (a dash may stand for "_").
 OPTION_TYPES: dict[str, type] = {
@@ -146,12 +152,17 @@ def _text(value) -> str | None:
 
 
 def _from_folder(root: Path, defaults: dict, exclude: Path | None) -> list[Job]:
+    """Every recording below ``root`` (by the readers' suffixes), except hidden ones, the output folder's,
+    and the files the options name (a stick script kept beside the data is not a recording)."""
+    suffixes = recording_suffixes()
+    named = {str(Path(v).resolve()) for k, v in defaults.items() if k == "sticks"}
     jobs = []
     for file in sorted(root.rglob("*")):
         relative = file.relative_to(root)
-        if (not file.is_file() or file.suffix.lower() not in RECORDING_SUFFIXES
+        if (not file.is_file() or file.suffix.lower() not in suffixes
                 or any(part.startswith(".") for part in relative.parts)
-                or (exclude is not None and exclude in file.resolve().parents)):
+                or (exclude is not None and exclude in file.resolve().parents)
+                or str(file.resolve()) in named):
             continue
         participant = relative.parts[0] if len(relative.parts) > 1 else None
         jobs.append(Job(source=str(file.resolve()), path=relative.as_posix(), participant=participant,
@@ -175,7 +186,7 @@ def discover(dataset: Path, config: Path | None = None, out: Path | None = None)
     else:
         raise BatchError(f"{dataset}: a dataset is a folder of recordings or a .csv/.toml manifest")
     if not jobs:
-        raise BatchError(f"{dataset}: no recordings found (looked for {', '.join(sorted(RECORDING_SUFFIXES))})")
+        raise BatchError(f"{dataset}: no recordings found (looked for {', '.join(sorted(recording_suffixes()))})")
     folders = [j.folder for j in jobs]
     if len(set(folders)) != len(folders):
         twice = sorted({f for f in folders if folders.count(f) > 1})[0]

@@ -2,6 +2,7 @@
 
 import json
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -306,3 +307,35 @@ def test_a_bad_line_in_a_big_long_file_is_found_without_reading_it_all_again(tmp
     with pytest.raises(IngestError) as found:
         read_recording(path)
     assert str(found.value) == str(whole.value)
+
+
+def test_readers_come_from_one_registry(tmp_path):
+    """--format choices, detection and batch discovery read the registry; an unclaimed file names the formats."""
+    from ingest import Reader, format_names, readers, recording_suffixes, register_reader
+
+    assert set(format_names()) == {"auto", "vz-wide", "vz-long", "c3d", "mcap"}
+    assert recording_suffixes() == {".csv", ".tsv", ".txt", ".c3d", ".mcap"}
+    odd = tmp_path / "take.trc"
+    odd.write_text("PathFileType\t4\t(X/Y/Z)\ttake.trc\n")
+    with pytest.raises(IngestError, match=r"no reader recognises this file; formats tried: mcap \(\.mcap\); c3d"):
+        detect_format(odd)
+    done = run("ingest", odd, "--out", tmp_path / "o.mcap")
+    assert done.returncode == 2 and "vz-wide (.csv .tsv .txt)" in done.stderr
+
+    def read_trc(path, *, units=None, topic=None):  # a toy reader: one marker moving along x
+        from ingest import Recording
+
+        t = np.arange(0.0, 3.0, 0.01)
+        xyz = np.stack([np.sin(t), np.zeros_like(t), np.zeros_like(t)], axis=1)[:, None, :]
+        return Recording(time_s=t, positions=xyz, labels=("M1",), units="m", rate_hz=100.0, source=Path(path))
+
+    register_reader(Reader("trc", "test", (".trc",), sniff=lambda head, path: head.startswith(b"PathFileType"),
+                           read=read_trc))
+    try:
+        assert detect_format(odd) == "trc" and ".trc" in recording_suffixes()
+        assert read_recording(odd).labels == ("M1",)
+    finally:
+        import ingest.formats as registry
+
+        registry._READERS.pop("trc")
+    assert "trc" not in readers()

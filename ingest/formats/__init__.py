@@ -1,0 +1,133 @@
+"""Recording formats behind one registry: each module in this package declares one ``Reader``.
+
+A reader has a ``name`` (what ``--format`` takes), the file ``suffixes`` it
+owns (batch discovery), ``sniff(head, path)`` (True when the file's first
+bytes are its format) and ``read(path, *, units, topic)``. Detection prefers
+a reader that recognises the content, then one that owns the suffix; a file
+neither claims is refused, naming every format tried.
+
+A new format is one module here that calls ``register_reader`` (or, from
+another package, an entry point in the ``spiralkit.readers`` group naming
+such a module); ``--format``, auto-detection, ``ingest --list`` and batch
+discovery all read this registry.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib.metadata import entry_points
+from pathlib import Path
+
+from ingest._errors import IngestError
+from ingest._types import UNIT_TO_M, Recording
+
+__all__ = ["Reader", "detect_format", "format_names", "read_recording", "readers", "recording_suffixes",
+           "register_reader"]
+
+
+@dataclass(frozen=True)
+class Reader:
+    """One recording format.
+
+    Attributes
+    ----------
+    name : str
+        The ``--format`` value, e.g. "c3d".
+    description : str
+        One line for ``--help`` and error messages.
+    suffixes : tuple of str
+        Lower-case file endings it owns, with the dot, e.g. (".c3d",).
+    sniff : callable (head: bytes, path: Path) -> bool
+        Whether the first bytes (up to 64 KiB) are this format. Never raises.
+    read : callable (path, *, units: str | None, topic: str | None) -> Recording
+    topics : bool
+        Whether it takes ``--topic`` (a file of several streams, like MCAP).
+    generic : bool
+        Whether it reads a file of its suffixes that no reader recognises, so
+        that the reader's own error says what is wrong (the wide CSV layout
+        for a ``.csv`` with no header).
+    """
+
+    name: str
+    description: str
+    suffixes: tuple[str, ...]
+    sniff: Callable[[bytes, Path], bool]
+    read: Callable[..., Recording]
+    topics: bool = False
+    generic: bool = False
+
+
+_READERS: dict[str, Reader] = {}
+_LOADED = False
+
+
+def register_reader(reader: Reader) -> Reader:
+    """Add a format; registering a name again replaces it (a lab's reader may override a built-in)."""
+    _READERS[reader.name] = reader
+    return reader
+
+
+def readers() -> dict[str, Reader]:
+    """Every registered reader, built-in ones first, in detection order."""
+    global _LOADED
+    if not _LOADED:
+        _LOADED = True
+        for module in sorted(pkgutil.iter_modules(__path__), key=lambda m: _ORDER.get(m.name, len(_ORDER))):
+            importlib.import_module(f"{__name__}.{module.name}")
+        for entry in entry_points(group="spiralkit.readers"):
+            entry.load()
+    return dict(_READERS)
+
+
+_ORDER = {"mcap": 0, "c3d": 1, "vz_long": 2, "vz_wide": 3}  # the built-ins' order: most specific first
+
+
+def format_names() -> tuple[str, ...]:
+    """What ``--format`` takes: "auto" and every reader's name."""
+    return ("auto", *readers())
+
+
+def recording_suffixes() -> set[str]:
+    """The file endings batch discovery treats as recordings."""
+    return {s for reader in readers().values() for s in reader.suffixes}
+
+
+def _head(path: Path) -> bytes:
+    from ingest._csv import read_head
+
+    return read_head(path, 1 << 16)
+
+
+def detect_format(path: str | Path) -> str:
+    """The name of the reader for a file: one that recognises its content, else one that owns its suffix."""
+    path = Path(path)
+    head = _head(path)
+    found = readers()
+    for reader in found.values():
+        if reader.sniff(head, path):
+            return reader.name
+    suffix = path.suffix.lower()
+    owners = sorted((r for r in found.values() if suffix in r.suffixes), key=lambda r: not r.generic)
+    if owners:
+        return owners[0].name
+    tried = "; ".join(f"{r.name} ({' '.join(r.suffixes) or 'by content'})" for r in found.values())
+    raise IngestError(path, "no reader recognises this file", hint=f"formats tried: {tried}; or name one with --format")
+
+
+def read_recording(path: str | Path, *, units: str | None = None, format: str = "auto",
+                   topic: str | None = None) -> Recording:
+    """Read any registered recording format (``format="auto"``: detected from the file)."""
+    path = Path(path)
+    names = format_names()
+    if format not in names:
+        raise IngestError(path, f"--format must be one of {', '.join(names)}, not {format!r}", field="--format")
+    if units is not None and units not in UNIT_TO_M:
+        raise IngestError(path, f"--units must be mm, cm or m, not {units!r}", field="--units")
+    kind = detect_format(path) if format == "auto" else format
+    reader = readers()[kind]
+    if topic and not reader.topics:
+        raise IngestError(path, f"--topic applies to MCAP files; this one reads as {kind}")
+    return reader.read(path, units=units, topic=topic)
