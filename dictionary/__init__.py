@@ -9,10 +9,12 @@ from dictionary._lazy import lazy_attributes
 _WHERE = {
     "DatabaseError": "dictionary._errors",
     "InputError": "dictionary._errors",
+    "printable": "dictionary._errors",
     "LassoProblem": "dictionary._select",
     "MovementDatabase": "dictionary._database",
     "OnlineDictionaryLearning": "dictionary._refine",
-    "PAPER_LAMBDA": "dictionary._select",
+    "PAPER_LAMBDA": "dictionary._select_options",
+    "SELECT_OPTIONS": "dictionary._select_options",
     "RefineResult": "dictionary._refine",
     "SCHEMA_VERSION": "dictionary._database",
     "Selection": "dictionary._select",
@@ -42,9 +44,11 @@ __getattr__, __dir__ = lazy_attributes(globals(), _WHERE)
 
 __all__ = [
     "PAPER_LAMBDA",
+    "SELECT_OPTIONS",
     "SCHEMA_VERSION",
     "DatabaseError",
     "InputError",
+    "printable",
     "LassoProblem",
     "MovementDatabase",
     "OnlineDictionaryLearning",

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 
-def _printable(text: str) -> str:
+def printable(text: str) -> str:
     """A file name or value as one line: control characters (a newline in a file name) escaped."""
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
@@ -32,13 +32,13 @@ class InputError(ValueError):
                  field: str | None = None, hint: str | None = None):
         self.path = Path(path) if path is not None else None
         self.problem, self.line, self.field, self.hint = problem, line, field, hint
-        where = _printable(str(path)) if path is not None else ""
+        where = printable(str(path)) if path is not None else ""
         if line is not None:
             where += f":{line}"
         if field is not None:
             where += f"{': ' if where else ''}{field}"
         text = f"{where}: {problem}" if where else problem
-        super().__init__(_printable(text + (f"; {hint}" if hint else "")))
+        super().__init__(printable(text + (f"; {hint}" if hint else "")))
 
 
 class DatabaseError(InputError):

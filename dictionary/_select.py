@@ -37,10 +37,9 @@ import clarabel
 import numpy as np
 import scipy.sparse as sparse
 
-from dictionary._errors import DatabaseError
+from dictionary._errors import DatabaseError, InputError
+from dictionary._select_options import METHODS, PAPER_LAMBDA, SELECT_OPTIONS, TOPK  # noqa: F401 - re-exported
 
-PAPER_LAMBDA = 0.001
-METHODS = ("clarabel", "cvxpy")
 SOLVER_TOL = 1e-10
 WORKING_SET_START = 8
 WORKING_SET_ROUNDS = 8
@@ -292,14 +291,10 @@ class SparseSelector:
         self._problem: LassoProblem | None = None
 
     def _check_params(self) -> None:
-        if not (np.isfinite(self.lam) and self.lam >= 0):
-            raise DatabaseError(f"lambda must be a finite number >= 0, got {self.lam}")
-        if int(self.k) < 1:
-            raise DatabaseError(f"k must be at least 1, got {self.k}")
-        if self.topk not in ("magnitude", "refit"):
-            raise DatabaseError(f"topk must be 'magnitude' or 'refit', got {self.topk!r}")
-        if self.method not in METHODS:
-            raise DatabaseError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        try:
+            SELECT_OPTIONS.check_fields(self)
+        except InputError as exc:
+            raise DatabaseError(str(exc)) from None
 
     def problem_for(self, d: np.ndarray) -> LassoProblem:
         """The compiled problem for D, reused while D is the same array."""

@@ -8,6 +8,7 @@ from dictionary._lazy import lazy_attributes
 _WHERE = {
     "Demonstration": "ingest._types",
     "FORMATS": "ingest._ingest",
+    "INGEST_OPTIONS": "ingest._options",
     "Reader": "ingest.formats",
     "format_names": "ingest.formats",
     "readers": "ingest.formats",
@@ -43,6 +44,7 @@ __getattr__, __dir__ = lazy_attributes(globals(), _WHERE)
 
 __all__ = [
     "FORMATS",
+    "INGEST_OPTIONS",
     "Demonstration",
     "IngestError",
     "IngestOptions",

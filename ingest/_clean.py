@@ -264,16 +264,16 @@ def parse_axes(spec: str) -> np.ndarray:
     """
     parts = [p.strip().lower() for p in spec.split(",")]
     if len(parts) != 3:
-        raise ValueError(f"--axes needs three comma-separated signed axes like -z,-x,y, got {spec!r}")
+        raise ValueError(f"needs three comma-separated signed axes like -z,-x,y, got {spec!r}")
     matrix = np.zeros((3, 3))
     for row, part in enumerate(parts):
         sign = -1.0 if part.startswith("-") else 1.0
         name = part.lstrip("+-")
         if name not in AXIS_NAMES:
-            raise ValueError(f"--axes entry {part!r} is not x, y or z (optionally signed)")
+            raise ValueError(f"entry {part!r} is not x, y or z (optionally signed)")
         matrix[row, AXIS_NAMES[name]] = sign
     if sorted(np.abs(matrix).argmax(axis=1)) != [0, 1, 2]:
-        raise ValueError(f"--axes {spec!r} must name each of x, y and z once")
+        raise ValueError(f"{spec!r} must name each of x, y and z once")
     return matrix
 
 

@@ -26,15 +26,10 @@ from ingest._clean import (
     rigid_fill,
 )
 from ingest._errors import IngestError
+from ingest._options import INGEST_OPTIONS
 from ingest._threads import threads_for
 from ingest._types import UNIT_TO_M, Demonstration, Recording
 from ingest.formats import format_names, read_recording
-
-ALIGN_METHODS = ("database", "none")
-LONG_GAPS = ("refuse", "cut")
-ORIGINS = ("start", "centroid")
-TIMINGS = ("time", "arclength")
-RAW = ("context", "all", "none")
 
 
 @dataclass(frozen=True)
@@ -116,6 +111,13 @@ class IngestOptions:
     n_samples: int = 200
     duration_s: float = 1.2
 
+    def __post_init__(self) -> None:
+        # Checked at construction against the one table of options: a typo is refused before a file is read.
+        INGEST_OPTIONS.check_fields(self)
+        if self.n_samples < 2 or not (np.isfinite(self.duration_s) and self.duration_s > 0):
+            raise IngestError("options", f"n_samples ({self.n_samples}) and duration_s ({self.duration_s}) "
+                              "must come from a database")
+
     def to_dict(self) -> dict:
         return asdict(self)
 
@@ -139,27 +141,11 @@ def _marker_indices(recording: Recording, marker: str) -> list[int]:
 
 
 def _check_options(recording: Recording, options: IngestOptions) -> np.ndarray:
-    """The axes matrix, after checking the options that need no data."""
-    source = recording.source
-    try:
-        axes = parse_axes(options.axes)
-    except ValueError as exc:
-        raise IngestError(source, str(exc)) from None
-    if options.scale != "auto" and not (isinstance(options.scale, int | float) and np.isfinite(options.scale)
-                                        and options.scale > 0):
-        raise IngestError(source, f"--scale must be a positive number or auto, got {options.scale}")
-    for name, value, allowed in (("align", options.align, ALIGN_METHODS), ("long-gaps", options.long_gaps, LONG_GAPS),
-                                 ("origin", options.origin, ORIGINS), ("timing", options.timing, TIMINGS),
-                                 ("raw", options.raw, RAW)):
-        if value not in allowed:
-            raise IngestError(source, f"--{name} must be one of {', '.join(allowed)}, not {value!r}")
-    if not 0 <= options.align_window_s <= 2:
-        raise IngestError(source, f"--align-window must be 0-2 s, got {options.align_window_s}")
-    if options.max_gap_s < 0 or options.max_speed_m_s < 0 or options.cutoff_hz < 0:
-        raise IngestError(source, "--max-gap, --max-speed and --cutoff must not be negative")
+    """The axes matrix; every option was checked against its table when the options were made."""
     if options.start_s is not None and options.end_s is not None and options.end_s <= options.start_s:
-        raise IngestError(source, f"--end ({options.end_s}) must come after --start ({options.start_s})")
-    return axes
+        raise IngestError(recording.source, f"--end ({options.end_s}) must come after --start ({options.start_s})",
+                          field="--end")
+    return parse_axes(options.axes)
 
 
 @contextmanager

@@ -18,6 +18,7 @@ import csv
 import hashlib
 import io
 import json
+import re
 import time
 import traceback
 from collections.abc import Callable, Iterable
@@ -27,8 +28,18 @@ from importlib.metadata import PackageNotFoundError, version
 from multiprocessing import get_context
 from pathlib import Path
 
-from dictionary import DatabaseError, SparseSelector, file_sha256, read_toml, write_atomic
+from dictionary import (
+    SELECT_OPTIONS,
+    DatabaseError,
+    InputError,
+    SparseSelector,
+    file_sha256,
+    read_toml,
+    write_atomic,
+)
+from dictionary.options import Option, OptionSchema
 from ingest import (
+    INGEST_OPTIONS,
     IngestError,
     IngestOptions,
     ingest_recording,
@@ -43,14 +54,10 @@ from playback import PlaybackError
 
 RESULT_SCHEMA = 1
 CONFIG_NAME = "pipeline.toml"
-# Option name -> type, as the ingest and select commands spell them (a dash may stand for "_").
-OPTION_TYPES: dict[str, type] = {
-    "marker": str, "units": str, "format": str, "topic": str, "axes": str, "scale": float, "max_gap": float,
-    "long_gaps": str, "rigid": bool, "max_speed": float, "cutoff": float, "start": float, "end": float,
-    "align": str, "align_window": float, "origin": str, "timing": str, "raw": str, "raw_context": float,
-    "lambda": float, "k": int, "topk": str, "method": str,
-    "sticks": str,  # a stick script: play each selection on the robot, for export (playback.rrd, joints.mcap)
-}
+# Every option a batch takes: the ingest and select tables, and a stick script to play each selection with.
+BATCH_OPTIONS = INGEST_OPTIONS + SELECT_OPTIONS + OptionSchema((
+    Option("sticks", str, None, "A stick script: play each selection on the robot, for export.", nullable=True),
+))
 INPUT_ERRORS = (IngestError, DatabaseError, PlaybackError)
 
 
@@ -74,32 +81,34 @@ class Job:
 
 # --- options ----------------------------------------------------------------------------------
 
-def _typed(name: str, value, where: str):
-    key = name.strip().replace("-", "_")
-    if key not in OPTION_TYPES:
-        raise BatchError(f"{where}: unknown option {name!r}; known: {', '.join(sorted(OPTION_TYPES))}")
-    kind = OPTION_TYPES[key]
-    try:
-        if kind is str:
-            return key, str(value)
-        if key == "scale" and str(value).strip().lower() == "auto":
-            return key, "auto"
-        if kind is bool:
-            text = str(value).strip().lower()
-            if text not in ("true", "false", "1", "0", "yes", "no"):
-                raise ValueError
-            return key, text in ("true", "1", "yes")
-        if isinstance(value, bool) or (kind is int and isinstance(value, float) and not value.is_integer()):
-            raise ValueError
-        return key, kind(value)
-    except (TypeError, ValueError):
-        raise BatchError(f"{where}: option {name!r} must be {kind.__name__}, got {value!r}") from None
+def _key_line(text: str, key: str) -> int | None:
+    """The line of a TOML file that sets ``key`` (for a message that sends the user straight to it)."""
+    for number, line in enumerate(text.splitlines(), start=1):
+        if re.match(rf"\s*{re.escape(key)}\s*=", line):
+            return number
+    return None
+
+
+def _checked(values: dict, where: str, text: str | None = None) -> dict:
+    """Options checked against the tables; a bad one named with the file, its line and the key."""
+    out = {}
+    for key, value in values.items():
+        line = _key_line(text, key) if text is not None else None
+        try:
+            out |= BATCH_OPTIONS.check({key: value}, where=f"{where}:{line}" if line else where)
+        except InputError as exc:
+            raise BatchError(str(exc)) from None
+    return out
 
 
 def read_config(path: Path) -> dict:
     """Options from a TOML file whose keys are option names (e.g. axes = "-z,-x,y", lambda = 0.001)."""
     values = read_toml(path, "config file", BatchError)
-    return dict(_typed(k, v, str(path)) for k, v in values.items())
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        text = None
+    return _checked(values, str(path), text)
 
 
 # --- discovery --------------------------------------------------------------------------------
@@ -129,8 +138,8 @@ def _from_manifest(path: Path, defaults: dict) -> list[Job]:
         if "path" not in row:
             raise BatchError(f"{where}: no path")
         options = dict(defaults)
-        options.update(_resolve_sticks(dict(_typed(k, v, where) for k, v in row.items()
-                                            if k not in ("path", "participant", "trial")), path.parent))
+        options.update(_resolve_sticks(_checked({k: v for k, v in row.items()
+                                                 if k not in ("path", "participant", "trial")}, where), path.parent))
         source = (path.parent / str(row["path"])).resolve()
         jobs.append(Job(source=str(source), path=str(row["path"]), participant=_text(row.get("participant")),
                         trial=_text(row.get("trial")), options=options))
@@ -224,19 +233,16 @@ def _state(database: str):
 
 
 def _ingest_options(options: dict, db) -> IngestOptions:
-    names = {"max_gap": "max_gap_s", "cutoff": "cutoff_hz", "align_window": "align_window_s",
-             "max_speed": "max_speed_m_s", "start": "start_s", "end": "end_s", "raw_context": "raw_context_s"}
-    known = set(IngestOptions.__dataclass_fields__)
-    values = {names.get(k, k): v for k, v in options.items() if names.get(k, k) in known}
+    values = INGEST_OPTIONS.fields(options, INGEST_OPTIONS.names)
     return IngestOptions(**values, n_samples=db.n_samples, duration_s=db.duration_s)
 
 
 def _selector(state, options: dict) -> SparseSelector:
-    params = (options.get("lambda", 0.001), options.get("k", 4), options.get("topk", "magnitude"),
-              options.get("method", "clarabel"))
-    if params not in state["selectors"]:
-        state["selectors"][params] = SparseSelector(*params)
-    return state["selectors"][params]
+    params = SELECT_OPTIONS.fields(options, SELECT_OPTIONS.names)
+    key = tuple(sorted(params.items()))
+    if key not in state["selectors"]:
+        state["selectors"][key] = SparseSelector(**params)
+    return state["selectors"][key]
 
 
 QUALITY_COLUMNS = ("frames", "rate_hz", "markers", "missing_fraction", "gaps_filled", "longest_gap_filled_s",

@@ -15,8 +15,10 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+import typer.exceptions
 
 from dictionary import (
+    SELECT_OPTIONS,
     DatabaseError,
     Family,
     InputError,
@@ -24,9 +26,11 @@ from dictionary import (
     family_conditioning,
     family_from_dict,
     load_database,
+    printable,
     read_toml,
 )
-from ingest import IngestError
+from ingest import INGEST_OPTIONS, IngestError
+from pipeline._cli_options import option_values, with_options
 from playback import PlaybackError
 
 INPUT_ERRORS = (InputError,)  # every room's input error derives from it
@@ -209,55 +213,33 @@ def _list_recording(input: Path, format: str, topic: str | None, units: str | No
 
 
 @app.command("ingest")
+@with_options(INGEST_OPTIONS)
 def ingest_command(
     input: Annotated[Path, typer.Argument(help="Recording: Visualeyez-style CSV (wide or long), C3D or MCAP.")],
     *,
     out: Annotated[Path | None, typer.Option("--out", "-o", help="Demonstration MCAP to write.")] = None,
     list_only: Annotated[bool, typer.Option("--list", help="Print what the file holds; convert nothing.")] = False,
     database: DatabaseOption = None,
-    format: Annotated[str, typer.Option(help="auto, vz-wide, vz-long, c3d or mcap.")] = "auto",
-    topic: Annotated[str | None, typer.Option(help="MCAP topic(s) with the markers, comma-separated.")] = None,
-    marker: Annotated[str, typer.Option(help="Hand marker label(s), comma-separated, or 'centroid'.")] = "centroid",
-    units: Annotated[str | None, typer.Option(help="Override the file's units: mm, cm or m.")] = None,
-    axes: Annotated[str, typer.Option(help="Lab axis (signed) for each robot axis, e.g. -z,-x,y.")] = "x,y,z",
-    scale: Annotated[str, typer.Option(help="Scale after conversion to metres, or 'auto'.")] = "1.0",
-    max_gap: Annotated[float, typer.Option(help="Longest occlusion to fill, seconds.")] = 0.25,
-    long_gaps: Annotated[str, typer.Option(help="Longer gaps: 'refuse' the file or 'cut' to the longest "
-                                                "clean stretch.")] = "refuse",
-    rigid: Annotated[bool, typer.Option(help="Rebuild a missing LED from the others on the same rigid hand.")] = True,
-    max_speed: Annotated[float, typer.Option(help="Outlier limit, m/s (0: off).")] = 10.0,
-    cutoff: Annotated[float, typer.Option(help="Low-pass cut-off, Hz (0: off).")] = 8.0,
-    start: Annotated[float | None, typer.Option(help="Movement start, s (overrides detection).")] = None,
-    end: Annotated[float | None, typer.Option(help="Movement end, s (overrides detection).")] = None,
     split: Annotated[bool, typer.Option(help="One output per movement: OUT-1.mcap, OUT-2.mcap, ...")] = False,
-    align: Annotated[str, typer.Option(help="'database': refine start and stop against the stored "
-                                            "movements; 'none': speed thresholds only.")] = "database",
-    align_window: Annotated[float, typer.Option(help="How far alignment may move start or stop, s.")] = 0.2,
-    origin: Annotated[str, typer.Option(help="'start' (as stored movements) or 'centroid'.")] = "start",
-    timing: Annotated[str, typer.Option(help="Resample evenly in 'time' or along the 'arclength'.")] = "time",
-    raw: Annotated[str, typer.Option(help="Raw markers kept in the file: 'context' (the movement +- "
-                                          "--raw-context s), 'all' or 'none'.")] = "context",
-    raw_context: Annotated[float, typer.Option(help="Seconds of raw markers kept either side.")] = 2.0,
     as_json: JsonOption = False,
+    options: dict,
 ) -> None:
     """Clean a recording into a demonstration in the robot's frame, resampled to the database."""
     from ingest import IngestOptions, ingest_recording, read_recording, split_recording, write_demonstration
     from pipeline._database import resolve_database
 
+    values = option_values(options, INGEST_OPTIONS)
     if list_only:
-        return _list_recording(input, format, topic, units, as_json)
+        return _list_recording(input, values["format"], values["topic"], values["units"], as_json)
     if out is None:
         raise IngestError(input, "--out is missing", hint="name the demonstration MCAP to write, or use --list")
+    IngestOptions(**values)  # every option checked before any file is read
     db, _ = resolve_database(database)
-    options = IngestOptions(marker=marker, units=units, format=format, topic=topic, axes=axes,
-                            scale=_scale_option(scale), max_gap_s=max_gap, long_gaps=long_gaps, rigid=rigid,
-                            max_speed_m_s=max_speed, cutoff_hz=cutoff, start_s=start, end_s=end, align=align,
-                            align_window_s=align_window, origin=origin, timing=timing, raw=raw,
-                            raw_context_s=raw_context, n_samples=db.n_samples,
-                            duration_s=db.duration_s)
-    recording = read_recording(input, units=units, format=format, topic=topic)
-    demos = (split_recording(recording, options, db.trajectories) if split
-             else [ingest_recording(recording, options, db.trajectories)])
+    ingest_options = IngestOptions(**values, n_samples=db.n_samples, duration_s=db.duration_s)
+    recording = read_recording(input, units=ingest_options.units, format=ingest_options.format,
+                               topic=ingest_options.topic)
+    demos = (split_recording(recording, ingest_options, db.trajectories) if split
+             else [ingest_recording(recording, ingest_options, db.trajectories)])
     targets = [out] if not split else [out.with_name(f"{out.stem}-{n + 1}{out.suffix}") for n in range(len(demos))]
     for target, demo in zip(targets, demos, strict=True):
         write_demonstration(target, demo)
@@ -275,21 +257,18 @@ def ingest_command(
 # --- select -----------------------------------------------------------------------------------
 
 @app.command("select")
+@with_options(SELECT_OPTIONS)
 def select_command(
     demos: Annotated[list[Path], typer.Argument(help="Demonstration MCAP(s) from 'pipeline ingest'.")],
     *,
     out: Annotated[Path, typer.Option("--out", "-o", help="SELECTION.json (a folder for several demos).")],
     database: DatabaseOption = None,
-    lam: Annotated[float, typer.Option("--lambda", help="The paper's lambda (metres).", min=0.0)] = 0.001,
-    k: Annotated[int, typer.Option("--k", help="Bases to keep.", min=1)] = 4,
-    topk: Annotated[str, typer.Option(help="'magnitude' (the paper) or 'refit'.")] = "magnitude",
     plot: Annotated[Path | None, typer.Option(help="PNG of the selection (first demo).")] = None,
     lambda_path: Annotated[Path | None, typer.Option(
         "--lambda-path", help="PNG of support size and error over a lambda grid (first demo); "
                               "the path is stored in the JSON too.")] = None,
-    method: Annotated[str, typer.Option(
-        help="'clarabel' (working set, fast) or 'cvxpy' (compiled form).")] = "clarabel",
     as_json: JsonOption = False,
+    options: dict,
 ) -> None:
     """Solve the paper's lasso for each demonstration and keep the k largest weights."""
     from dictionary import SparseSelector
@@ -305,8 +284,10 @@ def select_command(
         write_json,
     )
 
+    values = option_values(options, SELECT_OPTIONS)
+    lam = values["lam"]
     db, db_path = resolve_database(database)
-    selector = SparseSelector(lam=lam, k=k, topk=topk, method=method)
+    selector = SparseSelector(**values)
     records = []
     for i, demo_path in enumerate(demos):
         demo = read_demonstration(demo_path)
@@ -559,17 +540,38 @@ def demo_command(
     ])
 
 
-def main() -> None:
-    """Entry point: input errors become one line and exit code 2.
+def _usage_line(exc: Exception) -> str:
+    """A parser error as one line: the option, what is wrong, where to look."""
+    ctx = getattr(exc, "ctx", None)
+    command = ctx.command_path if ctx is not None else "pipeline"
+    text = exc.format_message() if hasattr(exc, "format_message") else str(exc)
+    message = " ".join(text.split()).replace("Value error, ", "").rstrip(".")
+    return printable(f"error: {message}; see '{command} -h'")
 
-    Typer's standalone mode already turns usage errors into exit code 2 and
-    Ctrl-C into "Aborted!"; only our own input errors need catching here.
+
+def main() -> None:
+    """Entry point: bad input of any kind becomes one line on stderr and exit code 2.
+
+    Click runs without its standalone mode so that its usage errors (a typo
+    in a choice, a missing option) are said in one line like the toolkit's
+    own; Ctrl-C exits 130, SIGTERM 143. Anything else is a bug: exit 1 with
+    its traceback.
     """
     try:
-        app()
+        code = app(standalone_mode=False)
     except INPUT_ERRORS as exc:
         typer.echo(f"error: {exc}", err=True)
         sys.exit(2)
+    except typer.Exit as exc:  # --help, --version
+        sys.exit(exc.exit_code)
+    except (typer.Abort, KeyboardInterrupt):
+        typer.echo("interrupted", err=True)
+        sys.exit(130)
+    except typer.exceptions.TyperException as exc:  # the parser's usage errors (typer vendors click's)
+        typer.echo(_usage_line(exc), err=True)
+        sys.exit(getattr(exc, "exit_code", 2) or 2)
+    sys.exit(code if isinstance(code, int) else 0)
+
 
 if __name__ == "__main__":
     main()

@@ -125,11 +125,18 @@ def test_a_batch_that_cannot_run_exits_2(tmp_path, database_path):
     assert "no recordings found" in run("batch", tmp_path / "empty", "--out", tmp_path / "out").stderr
     data = _dataset(tmp_path / "data")
     (data / "pipeline.toml").write_text('axes = "-z,-x,y"\nscael = 0.3\n')
-    with pytest.raises(BatchError, match="unknown option 'scael'"):
+    with pytest.raises(BatchError, match=r"pipeline.toml:2: unknown option 'scael'"):
         discover(data)
-    (data / "pipeline.toml").write_text('k = "four"\n')
+    (data / "pipeline.toml").write_text('axes = "-z,-x,y"\nk = "four"\n')
     result = run("batch", data, "--out", tmp_path / "out")
-    assert result.returncode == 2 and "option 'k' must be int" in result.stderr
+    assert result.returncode == 2 and "pipeline.toml:2: option 'k' must be a whole number" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    (data / "pipeline.toml").write_text('align = "databse"\n')  # a typo in a choice: refused before any work
+    result = run("batch", data, "--out", tmp_path / "out")
+    assert result.returncode == 2 and "pipeline.toml:1: option 'align' must be one of database, none" in result.stderr
+    (data / "pipeline.toml").write_text('axes = "-z,-x,y"\nk = = 3\n')
+    result = run("batch", data, "--out", tmp_path / "out")
+    assert result.returncode == 2 and "line 2" in result.stderr and "pipeline.toml" in result.stderr
 
 
 def test_refine_from_a_batch(tmp_path, database_path):

@@ -14,8 +14,9 @@ from tests.conftest import SAMPLES
 PIPELINE = [sys.executable, "-m", "pipeline.cli"]
 
 
-def run(*args, cwd=None):
-    return subprocess.run([*PIPELINE, *map(str, args)], capture_output=True, text=True, cwd=cwd, env=os.environ)
+def run(*args, cwd=None, env=None):
+    return subprocess.run([*PIPELINE, *map(str, args)], capture_output=True, text=True, cwd=cwd,
+                          env=os.environ | (env or {}))
 
 
 @pytest.fixture(scope="module")
@@ -182,3 +183,31 @@ def test_progress_bars_work_on_a_terminal(tmp_path):
                                "--out", tmp_path / "r.npz")
     assert code == 0, text
     assert (tmp_path / "r.npz").is_file() and "refining" in text
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["ingest", "no-such-file.csv", "--out", "o.mcap", "--align", "databse"], "'databse' is not one of"),
+    (["ingest", "no-such-file.csv", "--out", "o.mcap", "--cutoff", "nan"], "--cutoff: must be finite"),
+    (["ingest", "no-such-file.csv", "--out", "o.mcap", "--max-gap", "-1"], "--max-gap: must be >= 0"),
+    (["ingest", "no-such-file.csv", "--out", "o.mcap", "--axes", "x,x,y"], "--axes: 'x,x,y' must name each"),
+    (["select", "no-such-file.mcap", "--out", "o.json", "--lambda", "-1"], "--lambda: must be >= 0"),
+    (["select", "no-such-file.mcap", "--out", "o.json", "-k", "0"], "--k: must be >= 1"),
+    (["batch", "no-such-folder", "--out", "o", "--workers", "0"], "--workers"),
+])
+def test_a_bad_option_is_refused_in_one_line_before_any_file_is_read(tmp_path, args, message):
+    done = run(*args, cwd=tmp_path)
+    assert done.returncode == 2 and message in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1 and "no such" not in done.stderr  # no file was opened
+    assert not list(tmp_path.iterdir())
+
+
+def test_every_table_option_is_a_cli_option_with_its_choices():
+    from dictionary import SELECT_OPTIONS
+    from ingest import INGEST_OPTIONS
+
+    for command, table in (("ingest", INGEST_OPTIONS), ("select", SELECT_OPTIONS)):
+        text = run(command, "-h", env={"COLUMNS": "200"}).stdout
+        for option in table:
+            assert option.flag in text, (command, option.flag)
+            if option.allowed():
+                assert "|".join(option.allowed()) in text
