@@ -6,6 +6,7 @@ import json
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -100,7 +101,7 @@ class MovementDatabase:
     def save(self, path: str | Path) -> Path:
         """Write the database as an NPZ, atomically (a reader never sees half a file)."""
         path = Path(path)
-        arrays = {
+        arrays: dict[str, Any] = {
             "trajectories": self.trajectories,
             "time_s": self.time_s,
             "joint_trajectories": self.joint_trajectories,
@@ -119,7 +120,7 @@ def load_database(path: str | Path) -> MovementDatabase:
             missing = [k for k in REQUIRED_KEYS if k not in npz.files]
             if missing:
                 raise DatabaseError(f"{path}: not a movement database (missing {', '.join(missing)})")
-            arrays = {k: npz[k] for k in REQUIRED_KEYS}
+            arrays: dict[str, Any] = {k: npz[k] for k in REQUIRED_KEYS}
     except FileNotFoundError:
         raise DatabaseError(f"{path}: no such file; build one with 'pipeline database build --out {path}'") from None
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:

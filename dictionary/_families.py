@@ -9,7 +9,7 @@ dataclass with the methods below, registered with ``@register_family``.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from itertools import product
 from typing import ClassVar, Protocol, runtime_checkable
 
@@ -61,7 +61,7 @@ def family_from_dict(values: dict) -> Family:
         raise DatabaseError(f"unknown family kind {kind!r}", field="kind",
                             hint=f"known kinds: {', '.join(sorted(FAMILIES))}")
     cls = FAMILIES[kind]
-    known = set(cls.__dataclass_fields__)
+    known = {f.name for f in fields(cls)}
     unknown = set(values) - known
     if unknown:
         raise DatabaseError(f"unknown {kind} family keys {sorted(unknown)}", hint=f"known: {sorted(known)}")

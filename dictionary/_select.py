@@ -300,8 +300,8 @@ class SparseSelector:
         """The compiled problem for D, reused while D is the same array."""
         p = self._problem
         if p is None or p.method != self.method or p.d.shape != d.shape or not np.array_equal(p.d, d):
-            self._problem = LassoProblem(d, self.method)
-        return self._problem
+            p = self._problem = LassoProblem(d, self.method)
+        return p
 
     def fit(self, d: np.ndarray, y: np.ndarray, warm: np.ndarray | None = None) -> SparseSelector:
         """Solve the lasso for target y of shape (n_features,) against D of shape (n_features, n_bases).

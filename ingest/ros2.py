@@ -10,6 +10,7 @@ back with mcap-ros2-support's decoder, which checks the encoding.
 from __future__ import annotations
 
 import struct
+from typing import Any
 
 import numpy as np
 
@@ -239,7 +240,7 @@ class Ros2McapWriter:
                 topic=topic, message_encoding="cdr", schema_id=self._schemas[type_name])
         self._writer.add_message(self._channels[topic], log_time=log_time_ns, data=data, publish_time=log_time_ns)
 
-    def add_foxglove(self, topic: str, encoded: tuple[object, bytes], log_time_ns: int) -> None:
+    def add_foxglove(self, topic: str, encoded: tuple[Any, bytes], log_time_ns: int) -> None:
         """A Foxglove protobuf message, from (schema, bytes)."""
         schema, data = encoded
         key = f"protobuf:{schema.name}"

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dictionary._lazy import lazy_attributes
+from dictionary.lazy import lazy_attributes
 
 # Names are imported on first use: 'pipeline --help' need not load the solver, the
 # simulator or the viewer's SDK.

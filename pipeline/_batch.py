@@ -91,7 +91,7 @@ def _key_line(text: str, key: str) -> int | None:
 
 def _checked(values: dict, where: str, text: str | None = None) -> dict:
     """Options checked against the tables; a bad one named with the file, its line and the key."""
-    out = {}
+    out: dict = {}
     for key, value in values.items():
         line = _key_line(text, key) if text is not None else None
         try:
@@ -267,7 +267,7 @@ def process(job: Job, database: str, out: str) -> dict:
     start = time.perf_counter()
     state = _state(database)
     folder = Path(out) / job.folder
-    row = {"path": job.path, "participant": job.participant, "trial": job.trial, "source": job.source,
+    row: dict = {"path": job.path, "participant": job.participant, "trial": job.trial, "source": job.source,
            "folder": job.folder, "options": json.dumps(job.options, sort_keys=True)}
     try:
         key = job_key(job, state["sha"])

@@ -24,7 +24,9 @@ PANEL = "Options from the option table"
 
 def _choices_enum(option: Option) -> type[enum.Enum]:
     choices = option.allowed() or ()
-    return enum.Enum(option.name.title().replace("_", ""), {c: c for c in choices}, type=str)  # type: ignore[misc]
+    made: type[enum.Enum] = enum.Enum(option.name.title().replace("_", ""),  # type: ignore[assignment,misc]
+                                      {c: c for c in choices}, type=str)
+    return made
 
 
 def _parameter(option: Option, panel: str) -> inspect.Parameter:

@@ -194,7 +194,7 @@ def _list_recording(input: Path, format: str, topic: str | None, units: str | No
         from ingest import detect_format
 
         kind = detect_format(input)
-    listing = {"file": str(input), "format": kind}
+    listing: dict = {"file": str(input), "format": kind}
     if kind == "mcap":
         listing["topics"] = topics(input)
     try:

@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import rerun as rr
@@ -61,7 +63,7 @@ class RerunLog:
                  serve: bool = False, connect: str | None = None):
         self.path = Path(path) if path is not None else None
         self._tmp = None
-        sinks = []
+        sinks: list[Any] = []
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._tmp = self.path.with_name(f".{self.path.name}.tmp")
@@ -97,6 +99,8 @@ class RerunLog:
         times = rr.TimeColumn(TIMELINE, duration=time_s)
         for j, name in enumerate(self.robot.joint_names):
             joint = self._tree.get_joint_by_name(name)
+            if joint is None:  # a joint Rerun's URDF tree does not animate (cannot happen for our own URDFs)
+                continue
             columns = joint.compute_transform_columns(q[:, j].tolist(), clamp=False)
             self.stream.send_columns(f"robot/joints/{name}", indexes=[times], columns=columns)
 
@@ -108,7 +112,7 @@ class RerunLog:
     def close(self) -> Path | None:
         self.stream.flush()
         self.stream.disconnect()
-        if self._tmp is not None:
+        if self._tmp is not None and self.path is not None:
             os.replace(self._tmp, self.path)
         return self.path
 
@@ -119,8 +123,8 @@ class RerunLog:
 
 
 def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q: np.ndarray, *,
-                       trajectories: list[dict] = (), joy: tuple[np.ndarray, np.ndarray, dict] | None = None,
-                       hand_paths: list[tuple[float, np.ndarray]] = (), metadata: dict | None = None) -> Path:
+                       trajectories: Sequence[dict] = (), joy: tuple[np.ndarray, np.ndarray, dict] | None = None,
+                       hand_paths: Sequence[tuple[float, np.ndarray]] = (), metadata: dict | None = None) -> Path:
     """The session for ROS 2 tools, Foxglove and Rerun.
 
     * ``/joint_states`` sensor_msgs/msg/JointState, one message per row of q (n_times, n_joints);
