@@ -27,8 +27,7 @@ from sklearn.linear_model import Lasso
 
 from dictionary import SparseSelector, lasso_objective
 from ingest import IngestOptions, ingest_file
-from pipeline import resolve_database
-from pipeline._demo import SAMPLE_OPTIONS, SAMPLES
+from pipeline import SAMPLE_OPTIONS, resolve_database, samples_dir
 
 LAMBDA = 0.001
 
@@ -45,7 +44,7 @@ def _median_ms(run, repeats: int) -> tuple[float, np.ndarray]:
 def _targets(db) -> list[np.ndarray]:
     options = IngestOptions(**SAMPLE_OPTIONS, n_samples=db.n_samples, duration_s=db.duration_s)
     return [ingest_file(path, options, bases=db.trajectories).trajectory.ravel()
-            for path in sorted(SAMPLES.glob("spiral_*.csv"))]
+            for path in sorted(samples_dir().glob("spiral_*.csv"))]
 
 
 def bench(repeats: int) -> dict:

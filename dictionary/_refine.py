@@ -60,8 +60,8 @@ def _project(atom: np.ndarray, max_norm: float, n_dims: int) -> np.ndarray:
     return atom * (max_norm / norm) if norm > max_norm else atom
 
 
-def total_objective(d: np.ndarray, ys: np.ndarray, lam: float, selector: SparseSelector) -> float:
-    """sum_t min_x ||y_t - D x||^2 + lam ||x||_1 over the demonstrations ys (n, n_features)."""
+def total_objective(d: np.ndarray, ys: np.ndarray, selector: SparseSelector) -> float:
+    """sum_t min_x ||y_t - D x||^2 + lam ||x||_1 over the demonstrations ys (n, n_features), lam the selector's."""
     return float(sum(selector.fit(d, y).selection_.objective for y in ys))
 
 
@@ -109,14 +109,14 @@ class OnlineDictionaryLearning:
         unused = np.diag(a).copy()
         selector = SparseSelector(lam=self.lam)
         rng = np.random.default_rng(self.seed)
-        result = RefineResult(dictionary=d, objective=[total_objective(d, ys, self.lam, selector)])
+        result = RefineResult(dictionary=d, objective=[total_objective(d, ys, selector)])
         for n_pass in range(self.n_passes):
             for i in rng.permutation(len(ys)):
                 x = selector.fit(d, ys[i]).coef_
                 a += np.outer(x, x)
                 b += np.outer(ys[i], x)
                 d = self._update(d, a, b, frozen | (np.diag(a) <= unused), max_norm)
-            result.objective.append(total_objective(d, ys, self.lam, selector))
+            result.objective.append(total_objective(d, ys, selector))
             progress(n_pass + 1, self.n_passes)
         result.dictionary = d
         result.used = np.diag(a) > unused

@@ -23,7 +23,6 @@ from ingest._types import UNIT_TO_M, Recording, zeros_to_nan
 DELIMITERS = (",", "\t", ";")
 TIME_SECONDS = {"time", "time (s)", "time_s", "timestamp (s)", "time(s)", "timestamp_s"}
 TIME_MICROSECONDS = {"time (us)", "time_us", "timestamp (us)", "time(us)", "timestamp_us"}
-FRAME_COLUMNS = {"frame", "frame #", "frame_number", "frame number"}
 MARKER_COLUMN = re.compile(r"^(?P<label>.+?)[ _:.\-](?P<axis>[xyz])(?:\s*\((?P<unit>mm|cm|m)\))?$", re.IGNORECASE)
 MIN_FRAMES = 10
 HINT_FORMAT = "see 'Visualeyez-style CSV' in the README for the accepted layout"

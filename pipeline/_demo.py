@@ -6,20 +6,30 @@ from collections.abc import Callable
 from pathlib import Path
 
 from dictionary import SparseSelector
-from ingest import IngestOptions, ingest_file, write_demonstration
+from ingest import IngestError, IngestOptions, ingest_file, write_demonstration
 from pipeline._database import REPO_ROOT, resolve_database
 from pipeline._play import play_selection
 from pipeline._plots import plot_selection
 from pipeline._select import select_demonstration, selection_record, write_json
 
-SAMPLES = REPO_ROOT / "samples"
+
+def samples_dir() -> Path:
+    """The shipped samples: installed beside this package (pipeline/samples, from a wheel), or the checkout's."""
+    installed = Path(__file__).resolve().parent / "samples"
+    return installed if (installed / "sticks.csv").is_file() else REPO_ROOT / "samples"
+
+
 # The shipped samples were recorded in a lab with +Y up and +Z towards the back (samples/README.md).
 SAMPLE_OPTIONS = {"axes": "-z,-x,y", "scale": 0.333}
 
 
 def run_demo(out: Path, *, sample: str = "spiral_a", progress: Callable[[str], None] = lambda _: None) -> dict:
     out = Path(out)
-    recording = SAMPLES / f"{sample}.csv"
+    samples = samples_dir()
+    recording = samples / f"{sample}.csv"
+    if not recording.is_file():
+        raise IngestError(recording, f"no shipped sample {sample!r}",
+                          hint="choose one of " + ", ".join(sorted(p.stem for p in samples.glob("spiral_*.csv"))))
     db, db_path = resolve_database(None)
     progress(f"database: {db_path}")
     options = IngestOptions(**SAMPLE_OPTIONS, n_samples=db.n_samples, duration_s=db.duration_s)
@@ -34,7 +44,7 @@ def run_demo(out: Path, *, sample: str = "spiral_a", progress: Callable[[str], N
     write_json(files["selection.json"], record)
     plot_selection(record, db, files["selection.png"])
     progress(f"selected {record['selected']} ({record['nnz']} non-zero) in {record['solve_ms']:.1f} ms")
-    report = play_selection(files["selection.json"], SAMPLES / "sticks.csv", rrd=files["playback.rrd"],
+    report = play_selection(files["selection.json"], samples / "sticks.csv", rrd=files["playback.rrd"],
                             mcap=files["joints.mcap"])
     progress(f"played {report.n_executions} movement(s)")
     return {

@@ -41,7 +41,11 @@ def _scene_and_database(record: dict, database: Path | None):
         db, _ = resolve_database(database)
     x = np.asarray(record["x_star"], dtype=float)
     if x.shape != (db.n_bases,):
-        raise PlaybackError(f"the selection has {x.size} weights, the database {db.n_bases} bases")
+        raise PlaybackError(f"the selection has {x.size} weights, the database {db.n_bases} bases",
+                            field="x_star", hint="select again with this database")
+    if len(record["demonstration"]) != db.n_samples:
+        raise PlaybackError(f"the selection's demonstration has {len(record['demonstration'])} samples, the "
+                            f"database {db.n_samples}", field="demonstration", hint="select again with this database")
     selected = np.asarray(record["selected"], dtype=int)
     weights = np.asarray(record["weights"], dtype=float)
     others = x.copy()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -84,15 +85,94 @@ def write_json(path: Path, record: dict) -> Path:
     return Path(path)
 
 
-def read_selection(path: Path) -> dict:
+MAX_WEIGHT = 1e6  # beyond this a weight is an edit gone wrong, not a movement
+
+
+def _array(record: dict, key: str, path: Path, ndim: int, *, length: int | None = None) -> np.ndarray:
     try:
-        record = json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise PlaybackError(f"{path}: no such selection file; make one with 'pipeline select'") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise PlaybackError(f"{path}: not a selection JSON ({exc})") from None
-    missing = [k for k in ("database", "x_star", "selected", "weights", "demonstration") if k not in record]
-    if missing:
-        raise PlaybackError(f"{path}: field(s) {', '.join(missing)} missing; make it with 'pipeline select'")
-    record["x_star"] = np.asarray(record["x_star"], dtype=float)
-    return record
+        value = np.asarray(record[key], dtype=float)
+    except (TypeError, ValueError):
+        raise PlaybackError(f"{key} must be numbers", path=path, field=key) from None
+    if value.ndim != ndim or (ndim == 2 and value.shape[1] != 3) or (length is not None and len(value) != length):
+        want = f"{length} numbers" if ndim == 1 else "rows of three numbers"
+        raise PlaybackError(f"{key} must be {want}, got shape {value.shape}", path=path, field=key)
+    if not np.all(np.isfinite(value)) or np.abs(value).max(initial=0.0) > MAX_WEIGHT:
+        raise PlaybackError(f"{key} holds NaN, infinite or huge values", path=path, field=key,
+                            hint="select again; SELECTION.json is written by 'pipeline select'")
+    return value
+
+
+@dataclass(frozen=True)
+class SelectionFile:
+    """SELECTION.json, checked: what the lasso chose for a demonstration, and everything else it records.
+
+    Attributes
+    ----------
+    path : Path
+    record : dict
+        The file's content (plain JSON types), every key checked.
+    x_star : ndarray of shape (n_bases,)
+    selected : tuple of int
+        Indices into the database, each within it, none twice.
+    weights : ndarray of shape (k,)
+    demonstration : ndarray of shape (n_samples, 3)
+    """
+
+    path: Path
+    record: dict
+    x_star: np.ndarray
+    selected: tuple[int, ...]
+    weights: np.ndarray
+    demonstration: np.ndarray
+
+    REQUIRED = ("schema_version", "database", "x_star", "selected", "weights", "demonstration")
+
+    @classmethod
+    def load(cls, path: str | Path) -> SelectionFile:
+        """Read and check a selection file; PlaybackError names the file and the field that is wrong."""
+        path = Path(path)
+        try:
+            record = json.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise PlaybackError("no such selection file", path=path, hint="make one with 'pipeline select'") from None
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+            raise PlaybackError(f"not a selection JSON ({exc})", path=path) from None
+        return cls.from_record(record, path)
+
+    @classmethod
+    def from_record(cls, record: object, path: Path) -> SelectionFile:
+        if not isinstance(record, dict):
+            raise PlaybackError("a selection file holds one JSON object", path=path)
+        missing = [k for k in cls.REQUIRED if k not in record]
+        if missing:
+            raise PlaybackError(f"field(s) {', '.join(missing)} missing", path=path,
+                                hint="make it with 'pipeline select'")
+        if record["schema_version"] != SELECTION_SCHEMA:
+            raise PlaybackError(f"schema_version {record['schema_version']!r} is not supported "
+                                f"(expected {SELECTION_SCHEMA})", path=path, field="schema_version")
+        if not isinstance(record["database"], str):
+            raise PlaybackError("database must be a path", path=path, field="database")
+        x_star = _array(record, "x_star", path, 1)
+        selected = record["selected"]
+        if (not isinstance(selected, list) or not selected
+                or not all(isinstance(i, int) and not isinstance(i, bool) for i in selected)):
+            raise PlaybackError("selected must list basis indices (whole numbers)", path=path, field="selected")
+        bad = [i for i in selected if not 0 <= i < len(x_star)]
+        if bad or len(set(selected)) != len(selected):
+            raise PlaybackError(f"selected indices must be distinct and in 0..{len(x_star) - 1}, got {selected}",
+                                path=path, field="selected")
+        weights = _array(record, "weights", path, 1, length=len(selected))
+        demonstration = _array(record, "demonstration", path, 2)
+        if "time_s" in record:
+            _array(record, "time_s", path, 1, length=len(demonstration))
+        return cls(path=path, record=record, x_star=x_star, selected=tuple(selected), weights=weights,
+                   demonstration=demonstration)
+
+    def save(self, path: str | Path | None = None) -> Path:
+        return write_json(Path(path) if path is not None else self.path, self.record)
+
+
+def read_selection(path: Path) -> dict:
+    """A selection file's record, checked (see SelectionFile); ``x_star`` as an array."""
+    selection = SelectionFile.load(path)
+    return selection.record | {"x_star": selection.x_star}

@@ -1,8 +1,11 @@
+import json
+
 import numpy as np
 import pytest
 from sklearn.linear_model import Lasso
 
 from dictionary import DatabaseError, LassoProblem, SparseSelector, kkt_violation, lasso_objective
+from tests.conftest import SAMPLE_OPTIONS, SAMPLES
 
 
 def _target(database, seed=0):
@@ -72,3 +75,43 @@ def test_bad_requests_are_refused(database):
         SparseSelector(method="magic").fit(database.matrix, _target(database))
     with pytest.raises(DatabaseError, match="values"):
         SparseSelector().fit(database.matrix, np.ones(7))
+
+
+@pytest.mark.parametrize(("edit", "message"), [
+    (lambda r: r.update(selected=[0, 96, 3, 4]), "selected indices must be distinct and in 0..95"),
+    (lambda r: r.update(selected=[-1, 2, 3, 4]), "selected indices"),
+    (lambda r: r.update(selected=[1.5, 2, 3, 4]), "whole numbers"),
+    (lambda r: r.update(weights=r["weights"][:2]), "weights must be 4 numbers"),
+    (lambda r: r.update(weights=[float("nan")] * 4), "weights holds NaN"),
+    (lambda r: r.update(weights=[1e300] * 4), "huge"),
+    (lambda r: r.update(demonstration=[[0.0, 0.0]] * 200), "demonstration must be rows of three"),
+    (lambda r: r.update(schema_version=7), "schema_version 7"),
+    (lambda r: r.pop("x_star"), "x_star missing"),
+])
+def test_a_hand_edited_selection_is_refused_naming_the_field(tmp_path, edit, message):
+    from pipeline import SelectionFile
+    from playback import PlaybackError
+    from tests.test_cli import run
+
+    good = _selection_record()
+    record = json.loads(json.dumps(good))
+    edit(record)
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps(record))
+    with pytest.raises(PlaybackError, match=message):
+        SelectionFile.load(path)
+    done = run("play", path, "--input", SAMPLES / "sticks.csv", "--mcap", tmp_path / "p.mcap", "--rrd",
+               tmp_path / "p.rrd")
+    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1 and "Traceback" not in done.stderr
+    assert not (tmp_path / "p.mcap").exists()
+
+
+def _selection_record():
+    from dictionary import SparseSelector
+    from ingest import IngestOptions, ingest_file
+    from pipeline import resolve_database, select_demonstration, selection_record
+
+    db, db_path = resolve_database(None)
+    demo = ingest_file(SAMPLES / "spiral_a.csv", IngestOptions(**SAMPLE_OPTIONS, n_samples=db.n_samples,
+                                                               duration_s=db.duration_s), db.trajectories)
+    return selection_record(select_demonstration(demo, db, SparseSelector()), demo, db, db_path, None)
