@@ -27,6 +27,7 @@ from ingest._clean import (
 )
 from ingest._errors import IngestError
 from ingest._options import INGEST_OPTIONS
+from ingest._quality import QualityReport
 from ingest._threads import threads_for
 from ingest._types import UNIT_TO_M, Demonstration, Recording
 from ingest.formats import format_names, read_recording
@@ -337,7 +338,8 @@ def _demonstration(n: int, segment: Segment, t, robot, smooth, options: IngestOp
     }
     quality["warnings"] = _warnings(quality, noise_m, options) + common["reader_warnings"]
     return Demonstration(time_s=np.linspace(0.0, options.duration_s, options.n_samples), trajectory=path,
-                         quality=quality, provenance=provenance, recording=_raw(recording, start, stop, options))
+                         quality=QualityReport.from_dict(quality), provenance=provenance,
+                         recording=_raw(recording, start, stop, options))
 
 
 def _raw(recording: Recording, start: float, stop: float, options: IngestOptions) -> Recording | None:

@@ -49,7 +49,7 @@ def _write(handle, demo: Demonstration) -> None:
     writer.metadata("demonstration", {
         "schema_version": str(SCHEMA_VERSION),
         "labels": json.dumps(labels),
-        "quality": json.dumps(demo.quality),
+        "quality": json.dumps(demo.quality.to_dict()),
         "provenance": json.dumps(demo.provenance),
     })
     writer.finish()

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ingest._quality import QualityReport
+
 UNIT_TO_M = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
 
 
@@ -74,7 +76,7 @@ class Demonstration:
         The database's time grid, seconds from the movement's onset.
     trajectory : ndarray of shape (n_samples, 3)
         Hand displacement, robot frame, metres.
-    quality : dict
+    quality : QualityReport
         What cleaning found and did (frames, rate, missing fraction, gaps...).
     provenance : dict
         Where it came from and with which options.
@@ -82,11 +84,13 @@ class Demonstration:
 
     time_s: np.ndarray
     trajectory: np.ndarray
-    quality: dict = field(default_factory=dict)
+    quality: QualityReport = field(default_factory=QualityReport)
     provenance: dict = field(default_factory=dict)
     recording: Recording | None = None
 
     def __post_init__(self) -> None:
+        if not isinstance(self.quality, QualityReport):  # a plain dict, e.g. read back from a file
+            object.__setattr__(self, "quality", QualityReport.from_dict(self.quality))
         if self.trajectory.shape != (len(self.time_s), 3):
             raise ValueError(f"trajectory must be ({len(self.time_s)}, 3), got {self.trajectory.shape}")
 

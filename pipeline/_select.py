@@ -41,7 +41,7 @@ def selection_record(sel: Selection, demo: Demonstration, db: MovementDatabase, 
         "demonstration": demo.trajectory.tolist(),
         "reconstruction": sel.reconstruction.reshape(-1, 3).tolist(),
         "reconstruction_topk": sel.reconstruction_topk.reshape(-1, 3).tolist(),
-        "quality": demo.quality,
+        "quality": demo.quality.to_dict(),
     }
 
 

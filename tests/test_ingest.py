@@ -247,3 +247,17 @@ def test_line_by_line_reading_takes_microsecond_times_beyond_the_coordinate_boun
     recording = read_wide_csv(path)
     assert recording.n_frames == 400 and recording.time_s[-1] == pytest.approx(19.95)
     assert np.isnan(recording.positions[7, 0, 0]) and np.allclose(recording.positions[8:, 0], hand[8:] - 10, atol=1e-3)
+
+
+def test_the_quality_report_is_typed_and_round_trips(tmp_path, database):
+    from ingest import QualityReport, read_demonstration
+
+    options = IngestOptions(**SAMPLE_OPTIONS, n_samples=database.n_samples, duration_s=database.duration_s)
+    demo = ingest_file(SAMPLES / "spiral_a.csv", options, database.trajectories)
+    q = demo.quality
+    assert isinstance(q, QualityReport) and q.frames == q["frames"] > 400 and 0 < q.missing_fraction < 0.2
+    assert q.alignment["method"] == "database" and q.markers == len(q.marker_labels) == 3
+    write_demonstration(tmp_path / "d.mcap", demo)
+    again = read_demonstration(tmp_path / "d.mcap").quality
+    assert isinstance(again, QualityReport) and again == q
+    assert QualityReport.from_dict({"frames": 3, "from_the_future": 1}).extra == {"from_the_future": 1}
