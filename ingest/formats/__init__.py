@@ -14,13 +14,11 @@ discovery all read this registry.
 
 from __future__ import annotations
 
-import importlib
-import pkgutil
 from collections.abc import Callable
 from dataclasses import dataclass
-from importlib.metadata import entry_points
 from pathlib import Path
 
+from dictionary.plugins import load_plugins
 from ingest._errors import IngestError
 from ingest._types import UNIT_TO_M, Recording
 
@@ -75,14 +73,9 @@ def readers() -> dict[str, Reader]:
     global _LOADED
     if not _LOADED:
         _LOADED = True
-        for module in sorted(pkgutil.iter_modules(__path__), key=lambda m: _ORDER.get(m.name, len(_ORDER))):
-            importlib.import_module(f"{__name__}.{module.name}")
-        for entry in entry_points(group="spiralkit.readers"):
-            entry.load()
+        # The built-ins first, most specific first: a file either long or wide layout sniffs as long.
+        load_plugins(__name__, __path__, "spiralkit.readers", first=("mcap", "c3d", "vz_long", "vz_wide"))
     return dict(_READERS)
-
-
-_ORDER = {"mcap": 0, "c3d": 1, "vz_long": 2, "vz_wide": 3}  # the built-ins' order: most specific first
 
 
 def format_names() -> tuple[str, ...]:

@@ -1,79 +1,16 @@
-"""Movement families behind one Protocol and a registry: spirals (the paper's), figure-eights, and yours.
-
-A family knows its parameters, makes its movements (hand displacements from
-the home position, robot frame, metres) and names them. A database stores
-the family's ``kind`` and values, so what reads a database (labels, plots,
-rebuilds) never assumes spirals. A new family is one module: a frozen
-dataclass with the methods below, registered with ``@register_family``.
-"""
+"""Figure-eights: a second family, to show that nothing downstream assumes spirals."""
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from itertools import product
-from typing import ClassVar, Protocol, runtime_checkable
+from typing import ClassVar
 
 import numpy as np
 
 from dictionary._errors import DatabaseError
-from dictionary._spirals import SpiralFamily, _frame, minimum_jerk
-
-
-@runtime_checkable
-class Family(Protocol):
-    """What the toolkit needs of a family of stored movements."""
-
-    kind: str
-
-    @property
-    def n_bases(self) -> int: ...
-
-    @property
-    def duration(self) -> float: ...
-
-    def params(self) -> list[dict]:
-        """One JSON-able entry per basis, in column order; ``group`` names the plot panel it is drawn in."""
-        ...
-
-    def generate(self, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
-        """(trajectories of shape (n_bases, n_samples, 3), time_s of shape (n_samples,))."""
-        ...
-
-    def labels(self) -> list[str]: ...
-
-    def to_dict(self) -> dict: ...
-
-
-FAMILIES: dict[str, type] = {}
-
-
-def register_family(cls: type) -> type:
-    """Class decorator: a family readable from ``kind = "..."`` in a family TOML and a database's metadata."""
-    FAMILIES[cls.kind] = cls  # type: ignore[attr-defined]
-    return cls
-
-
-def family_from_dict(values: dict) -> Family:
-    """The family a dict describes (its ``kind``, default "spiral", and its values)."""
-    values = dict(values)
-    kind = values.pop("kind", "spiral")
-    if kind not in FAMILIES:
-        raise DatabaseError(f"unknown family kind {kind!r}", field="kind",
-                            hint=f"known kinds: {', '.join(sorted(FAMILIES))}")
-    cls = FAMILIES[kind]
-    known = {f.name for f in fields(cls)}
-    unknown = set(values) - known
-    if unknown:
-        raise DatabaseError(f"unknown {kind} family keys {sorted(unknown)}", hint=f"known: {sorted(known)}")
-    try:
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
-    except (TypeError, ValueError) as exc:
-        if isinstance(exc, DatabaseError):
-            raise
-        raise DatabaseError(f"bad {kind} family values ({exc})") from None
-
-
-Spirals = register_family(SpiralFamily)  # the paper's family; its methods live in dictionary._spirals
+from dictionary._spirals import _frame, minimum_jerk
+from dictionary.families import register_family
 
 
 @register_family

@@ -1,0 +1,93 @@
+"""Movement families behind one Protocol and a registry: spirals (the paper's), figure-eights, and yours.
+
+A family knows its parameters, makes its movements (hand displacements from
+the home position, robot frame, metres) and names them. A database stores
+the family's ``kind`` and values, so what reads a database (labels, plots,
+rebuilds) never assumes spirals. A new family is one module in this package
+(or an entry point of the ``spiralkit.families`` group): a frozen dataclass
+with the methods below, registered with ``@register_family``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from dictionary._errors import DatabaseError
+from dictionary.plugins import load_plugins
+
+
+@runtime_checkable
+class Family(Protocol):
+    """What the toolkit needs of a family of stored movements."""
+
+    kind: str
+
+    @property
+    def n_bases(self) -> int: ...
+
+    @property
+    def duration(self) -> float: ...
+
+    def params(self) -> list[dict]:
+        """One JSON-able entry per basis, in column order; ``group`` names the plot panel it is drawn in."""
+        ...
+
+    def generate(self, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
+        """(trajectories of shape (n_bases, n_samples, 3), time_s of shape (n_samples,))."""
+        ...
+
+    def labels(self) -> list[str]: ...
+
+    def to_dict(self) -> dict: ...
+
+
+_FAMILIES: dict[str, type] = {}
+_LOADED = False
+
+
+def families() -> dict[str, type]:
+    """Every registered family class by kind (the package's modules are imported on first use)."""
+    global _LOADED
+    if not _LOADED:
+        _LOADED = True
+        load_plugins(__name__, __path__, "spiralkit.families", first=("spiral",))
+    return dict(_FAMILIES)
+
+
+def __getattr__(name: str):
+    if name == "FAMILIES":
+        return families()
+    raise AttributeError(name)
+
+
+def register_family(cls: type) -> type:
+    """Class decorator: a family readable from ``kind = "..."`` in a family TOML and a database's metadata."""
+    _FAMILIES[cls.kind] = cls  # type: ignore[attr-defined]
+    return cls
+
+
+def family_from_dict(values: dict) -> Family:
+    """The family a dict describes (its ``kind``, default "spiral", and its values)."""
+    values = dict(values)
+    kind = values.pop("kind", "spiral")
+    known_kinds = families()
+    if kind not in known_kinds:
+        raise DatabaseError(f"unknown family kind {kind!r}", field="kind",
+                            hint=f"known kinds: {', '.join(sorted(known_kinds))}")
+    cls = known_kinds[kind]
+    known = {f.name for f in fields(cls)}
+    unknown = set(values) - known
+    if unknown:
+        raise DatabaseError(f"unknown {kind} family keys {sorted(unknown)}", hint=f"known: {sorted(known)}")
+    try:
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, DatabaseError):
+            raise
+        raise DatabaseError(f"bad {kind} family values ({exc})") from None
+
+
+__all__ = ["Family", "families", "family_from_dict", "register_family"]

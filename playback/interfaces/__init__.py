@@ -1,0 +1,50 @@
+"""The interfaces that run in the control loop, one module each, found by name.
+
+An interface only says what to do each tick (``Preview``, ``Execute`` or
+``Track``; see ``playback.ControlLoop``); the loop does the rest. A new
+interface is one module in this package (or an entry point of the
+``spiralkit.interfaces`` group): a class with ``name``, ``n_weights``,
+``begin``, ``step``, ``settings`` and a ``from_scene(scene, **options)``
+constructor, registered with ``@register_interface``. ``pipeline play
+--interface`` and the study read this registry.
+"""
+
+from __future__ import annotations
+
+from dictionary.plugins import load_plugins
+from playback._errors import PlaybackError
+
+__all__ = ["interfaces", "make_interface", "register_interface"]
+
+_INTERFACES: dict[str, type] = {}
+_LOADED = False
+
+
+def register_interface(cls: type) -> type:
+    """Class decorator: make an interface selectable by its ``name``."""
+    _INTERFACES[cls.name] = cls  # type: ignore[attr-defined]
+    return cls
+
+
+def interfaces() -> dict[str, type]:
+    """Every registered interface class by name (the package's modules are imported on first use)."""
+    global _LOADED
+    if not _LOADED:
+        _LOADED = True
+        load_plugins(__name__, __path__, "spiralkit.interfaces", first=("spiral", "direct"))
+    return dict(_INTERFACES)
+
+
+def __getattr__(name: str):
+    if name == "INTERFACES":
+        return interfaces()
+    raise AttributeError(name)
+
+
+def make_interface(name: str, scene, **options):
+    """The registered interface ``name`` for a scene; options it does not take are ignored."""
+    known = interfaces()
+    if name not in known:
+        raise PlaybackError(f"no interface {name!r}", field="--interface",
+                            hint=f"choose one of {', '.join(sorted(known))}")
+    return known[name].from_scene(scene, **options)  # type: ignore[attr-defined]

@@ -1,0 +1,61 @@
+"""The baseline the paper compares against (its Fig. 7(B)): the sticks drive the hand's velocity."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from playback._loop import Command, Tick, Track
+from playback._record import RerunLog
+from playback._scene import PlaybackScene, log_reference
+from playback.interfaces import register_interface
+
+DEFAULT_SPEED_M_S = 0.1
+WORKSPACE_M = 0.08  # the target stays within this distance of home, along each axis
+
+
+def direct_velocity(axes: np.ndarray, gain_m_s: float) -> np.ndarray:
+    """Hand velocity (robot frame, m/s) for the four stick axes; NaN axes give none.
+
+    The left stick moves the hand in the frontal plane (stick right: the
+    robot's right, -y; stick up: up, +z), the right stick's y moves it
+    forward (+x).
+    """
+    axes = np.nan_to_num(np.clip(np.asarray(axes, dtype=float), -1, 1), nan=0.0)
+    return gain_m_s * np.array([axes[3], -axes[0], axes[1]])
+
+
+@register_interface
+class DirectInterface:
+    """The baseline the paper compares against (its Fig. 7(B)): the sticks drive the hand's velocity.
+
+    ``speed_m_s`` at full deflection, the target kept within ``workspace_m``
+    of home along each axis and, where the arm cannot reach it, where the
+    hand can go.
+    """
+
+    name = "direct"
+    n_weights = 0
+
+    def __init__(self, speed_m_s: float = DEFAULT_SPEED_M_S, scene: PlaybackScene | None = None,
+                 workspace_m: float = WORKSPACE_M):
+        self.speed_m_s, self.scene, self.workspace_m = speed_m_s, scene, workspace_m
+        self.target = np.zeros(3)
+
+    @classmethod
+    def from_scene(cls, scene: PlaybackScene, *, speed_m_s: float = DEFAULT_SPEED_M_S,
+                   **_: object) -> DirectInterface:
+        return cls(speed_m_s, scene)
+
+    def begin(self, log: RerunLog, home: np.ndarray) -> None:
+        if self.scene is not None:
+            log_reference(log, self.scene, home, bases=False)
+
+    def step(self, tick: Tick) -> Command:
+        if tick.robot.reachable is not None:
+            self.target = tick.robot.reachable
+        moved = self.target + direct_velocity(tick.pad.axes, self.speed_m_s) * tick.dt
+        self.target = np.clip(moved, -self.workspace_m, self.workspace_m)
+        return Track(target=self.target.copy())
+
+    def settings(self) -> dict:
+        return {"gain_m_s": self.speed_m_s, "workspace_m": self.workspace_m}

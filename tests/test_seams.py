@@ -1,0 +1,115 @@
+"""Each seam takes a newcomer's module as it is: a reader, a family or an interface, with no other edits."""
+
+import sys
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+import pytest
+
+from dictionary.plugins import load_plugins
+
+
+def test_a_module_dropped_in_a_plugin_package_is_found(tmp_path, monkeypatch):
+    package = tmp_path / "labplugins"
+    package.mkdir()
+    (package / "__init__.py").write_text("FOUND = []\n")
+    (package / "circles.py").write_text("from labplugins import FOUND\nFOUND.append('circles')\n")
+    (package / "_helpers.py").write_text("raise RuntimeError('private modules are not plugins')\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import labplugins
+
+    load_plugins("labplugins", labplugins.__path__, "spiralkit.nothing-registered-here")
+    assert labplugins.FOUND == ["circles"]
+    for name in [n for n in sys.modules if n.startswith("labplugins")]:
+        monkeypatch.delitem(sys.modules, name)
+
+
+def test_a_third_interface_runs_in_the_same_loop(tmp_path, robot):
+    """A new mode is one class: here the hand traces a small square, execute-free, in the one ControlLoop."""
+    from mcap_ros2.reader import read_ros2_messages
+
+    from playback import ControlLoop, ScriptedSticks, SessionSinks, Track, interfaces, make_interface
+    from playback.interfaces import _INTERFACES, register_interface
+
+    @register_interface
+    class Square:
+        name, n_weights = "square", 0
+
+        def __init__(self, side_m):
+            self.side_m = side_m
+
+        @classmethod
+        def from_scene(cls, scene, *, side_m=0.02, **_):
+            return cls(side_m)
+
+        def begin(self, log, home):
+            pass
+
+        def step(self, tick):
+            corner = int(tick.time_s // 0.5) % 4
+            offset = np.array([[0, 0], [1, 0], [1, 1], [0, 1]])[corner] * self.side_m
+            return Track(target=np.array([0.0, offset[0], offset[1]]))
+
+        def settings(self):
+            return {"side_m": self.side_m}
+
+    try:
+        assert "square" in interfaces()
+        rows = ["time_s,axis0,axis1,axis2,axis3"] + [f"{i * 0.01:.2f},0,0,0,0" for i in range(200)]
+        (tmp_path / "still.csv").write_text("\n".join(rows) + "\n")
+        with ScriptedSticks(tmp_path / "still.csv") as pad:
+            report = ControlLoop(robot, make_interface("square", None, side_m=0.03), pad,
+                                 SessionSinks(mcap=tmp_path / "s.mcap", rrd=tmp_path / "s.rrd")).run()
+        assert report.interface == "square" and report.settings["side_m"] == 0.03
+        assert report.tracked_ticks == 200 and report.max_joint_limit_violation_rad == 0.0
+        states = list(read_ros2_messages(str(tmp_path / "s.mcap"), topics=["/joint_states"]))
+        assert len(states) == 201 and report.hand_error_p95_m < 0.03
+    finally:
+        _INTERFACES.pop("square", None)
+
+
+def test_a_third_family_builds_a_database(robot):
+    from dictionary import DatabaseError, family_from_dict, minimum_jerk, register_family
+    from dictionary.families import _FAMILIES
+    from pipeline import build_database
+
+    @register_family
+    @dataclass(frozen=True)
+    class Circles:
+        kind: ClassVar[str] = "circle"
+        radii_m: tuple[float, ...] = (0.01, 0.02)
+        duration_s: float = 1.0
+
+        @property
+        def n_bases(self):
+            return len(self.radii_m)
+
+        @property
+        def duration(self):
+            return self.duration_s
+
+        def params(self):
+            return [{"index": i, "radius_m": r, "group": "circles"} for i, r in enumerate(self.radii_m)]
+
+        def generate(self, n_samples):
+            angle = 2 * np.pi * minimum_jerk(np.linspace(0, 1, n_samples))
+            out = np.stack([np.stack([np.zeros_like(angle), r * np.sin(angle), r * (1 - np.cos(angle))], 1)
+                            for r in self.radii_m])
+            return out, np.linspace(0, self.duration_s, n_samples)
+
+        def labels(self):
+            return [f"circle r={r * 100:.0f}cm" for r in self.radii_m]
+
+        def to_dict(self):
+            return {"kind": self.kind, "radii_m": list(self.radii_m), "duration_s": self.duration_s}
+
+    try:
+        family = family_from_dict({"kind": "circle", "radii_m": [0.01, 0.015, 0.02]})
+        db = build_database(family, samples=40, robot=robot)
+        assert db.n_bases == 3 and db.labels() == ["circle r=1cm", "circle r=2cm", "circle r=2cm"]
+        assert db.metadata["family"]["kind"] == "circle" and db.metadata["family_kind"] == "circle"
+        with pytest.raises(DatabaseError, match="unknown circle family keys"):
+            family_from_dict({"kind": "circle", "sizes_m": [0.01]})
+    finally:
+        _FAMILIES.pop("circle", None)
