@@ -29,7 +29,7 @@ def test_a_third_interface_runs_in_the_same_loop(tmp_path, robot):
     """A new mode is one class: here the hand traces a small square, execute-free, in the one ControlLoop."""
     from mcap_ros2.reader import read_ros2_messages
 
-    from playback import ControlLoop, ScriptedSticks, SessionSinks, Track, interfaces, make_interface
+    from playback import ControlLoop, ScriptedSticks, SessionSinks, Track, make_interface, registered_interfaces
     from playback.interfaces import _INTERFACES, register_interface
 
     @register_interface
@@ -55,7 +55,7 @@ def test_a_third_interface_runs_in_the_same_loop(tmp_path, robot):
             return {"side_m": self.side_m}
 
     try:
-        assert "square" in interfaces()
+        assert "square" in registered_interfaces()
         rows = ["time_s,axis0,axis1,axis2,axis3"] + [f"{i * 0.01:.2f},0,0,0,0" for i in range(200)]
         (tmp_path / "still.csv").write_text("\n".join(rows) + "\n")
         with ScriptedSticks(tmp_path / "still.csv") as pad:

@@ -48,7 +48,7 @@ _FAMILIES: dict[str, type] = {}
 _LOADED = False
 
 
-def families() -> dict[str, type]:
+def registered_families() -> dict[str, type]:
     """Every registered family class by kind (the package's modules are imported on first use)."""
     global _LOADED
     if not _LOADED:
@@ -59,7 +59,7 @@ def families() -> dict[str, type]:
 
 def __getattr__(name: str):
     if name == "FAMILIES":
-        return families()
+        return registered_families()
     raise AttributeError(name)
 
 
@@ -73,7 +73,7 @@ def family_from_dict(values: dict) -> Family:
     """The family a dict describes (its ``kind``, default "spiral", and its values)."""
     values = dict(values)
     kind = values.pop("kind", "spiral")
-    known_kinds = families()
+    known_kinds = registered_families()
     if kind not in known_kinds:
         raise DatabaseError(f"unknown family kind {kind!r}", field="kind",
                             hint=f"known kinds: {', '.join(sorted(known_kinds))}")
@@ -90,4 +90,4 @@ def family_from_dict(values: dict) -> Family:
         raise DatabaseError(f"bad {kind} family values ({exc})") from None
 
 
-__all__ = ["Family", "families", "family_from_dict", "register_family"]
+__all__ = ["Family", "family_from_dict", "register_family", "registered_families"]

@@ -14,7 +14,7 @@ from __future__ import annotations
 from dictionary.plugins import load_plugins
 from playback._errors import PlaybackError
 
-__all__ = ["interfaces", "make_interface", "register_interface"]
+__all__ = ["make_interface", "register_interface", "registered_interfaces"]
 
 _INTERFACES: dict[str, type] = {}
 _LOADED = False
@@ -26,7 +26,7 @@ def register_interface(cls: type) -> type:
     return cls
 
 
-def interfaces() -> dict[str, type]:
+def registered_interfaces() -> dict[str, type]:
     """Every registered interface class by name (the package's modules are imported on first use)."""
     global _LOADED
     if not _LOADED:
@@ -37,13 +37,13 @@ def interfaces() -> dict[str, type]:
 
 def __getattr__(name: str):
     if name == "INTERFACES":
-        return interfaces()
+        return registered_interfaces()
     raise AttributeError(name)
 
 
 def make_interface(name: str, scene, **options):
     """The registered interface ``name`` for a scene; options it does not take are ignored."""
-    known = interfaces()
+    known = registered_interfaces()
     if name not in known:
         raise PlaybackError(f"no interface {name!r}", field="--interface",
                             hint=f"choose one of {', '.join(sorted(known))}")
