@@ -99,14 +99,25 @@ class RobotState:
 
 
 @dataclass(frozen=True)
+class Movement:
+    """An executed movement as measured: the hand path on the commanded path (after the ease-in)."""
+
+    start_s: float
+    end_s: float
+    path: np.ndarray  # (n_steps, 3), relative to home, at the simulation's rate
+
+
+@dataclass(frozen=True)
 class Tick:
-    """What an interface is told each tick: the time, the pad, its buttons' rising edges, the robot."""
+    """What an interface is told each tick: the time, the pad, its buttons' rising edges, the robot,
+    and the executed movement that finished since the last tick, if one did."""
 
     time_s: float
     dt: float
     pad: PadState
     pressed: dict[str, bool]
     robot: RobotState
+    finished: Movement | None = None
 
 
 @dataclass(frozen=True)
@@ -143,10 +154,12 @@ class Interface(Protocol):
 
     ``n_weights`` sizes the viewer's weight plot (0: none); ``begin`` logs
     static context (a demonstration, the kept bases) once; ``settings`` is
-    recorded in the session MCAP.
+    recorded in the session MCAP; ``finished`` ends the session (a study
+    after its last trial).
     """
 
     name: str
+    finished: bool
 
     @property
     def n_weights(self) -> int: ...
@@ -323,11 +336,13 @@ class ControlLoop:
         self.dt = 1.0 / LOOP_HZ
         self.step_limit = VELOCITY_MARGIN * robot.velocity_limits * self.dt
         self._reachable: np.ndarray | None = None
+        self._told = 0  # executed movements the interface has been told of
+        self.log: RerunLog | None = None
 
     def run(self) -> SessionReport:
         """Run until the device's quit button, the duration, the script's end or Ctrl-C; write every file."""
-        log = RerunLog(self.sinks.rrd, self.robot, k=self.interface.n_weights, serve=self.sinks.serve,
-                       connect=self.sinks.connect)
+        log = self.log = RerunLog(self.sinks.rrd, self.robot, k=self.interface.n_weights, serve=self.sinks.serve,
+                                  connect=self.sinks.connect)
         try:
             self.interface.begin(log, self.home)
             timeline = _Timeline()
@@ -370,10 +385,11 @@ class ControlLoop:
             has_execute = has_execute or "execute" in pad.buttons
             pressed = {n: b and not before.get(n, False) for n, b in pad.buttons.items()}
             before = dict(pad.buttons)
-            if pressed.get("quit"):
+            if pressed.get("quit") or self.interface.finished:
                 break
             held = not pad.connected or not np.all(np.isfinite(pad.axes))
-            tick = Tick(t, self.dt, pad, pressed, self._state(timeline, t))
+            state = self._state(timeline, t)
+            tick = Tick(t, self.dt, pad, pressed, state, None if state.busy else self._finished(timeline))
             if not held:
                 command = self.interface.step(tick)
             elif isinstance(command, Execute):  # a held pad never executes: keep showing what it would do
@@ -384,6 +400,14 @@ class ControlLoop:
             i += 1
         if not has_execute and timeline.ticks:  # a script without an execute column runs once, at its end
             self._final_execute(sim, timeline, log, i - 1)
+
+    def _finished(self, timeline: _Timeline) -> Movement | None:
+        """The latest executed movement, once, on the first tick after it ends."""
+        if len(timeline.hand_paths) == self._told:
+            return None
+        self._told = len(timeline.hand_paths)
+        end, path = timeline.hand_paths[-1]
+        return Movement(start_s=timeline.executions[-1].start_s, end_s=end, path=path)
 
     def _state(self, timeline: _Timeline, t: float) -> RobotState:
         """The robot at tick time t: the timeline's sample at t, or the latest before it."""

@@ -87,6 +87,10 @@ class RerunLog:
         self.stream.set_time(TIMELINE, duration=t)
         self.stream.log(entity, rr.LineStrips3D([points], colors=[color], radii=[radius]))
 
+    def point_at(self, entity: str, t: float, point: np.ndarray, color, radius: float = 0.003) -> None:
+        self.stream.set_time(TIMELINE, duration=t)
+        self.stream.log(entity, rr.Points3D([point], colors=[color], radii=[radius]))
+
     def scalars(self, prefix: str, name: str, time_s: np.ndarray, values: np.ndarray) -> None:
         """Columns of values (n_times, n) as ``prefix/name<i>``, sent in bulk."""
         times = rr.TimeColumn(TIMELINE, duration=time_s)

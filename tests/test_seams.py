@@ -34,7 +34,7 @@ def test_a_third_interface_runs_in_the_same_loop(tmp_path, robot):
 
     @register_interface
     class Square:
-        name, n_weights = "square", 0
+        name, n_weights, finished = "square", 0, False
 
         def __init__(self, side_m):
             self.side_m = side_m

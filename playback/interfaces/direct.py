@@ -34,6 +34,7 @@ class DirectInterface:
     """
 
     name = "direct"
+    finished = False
     n_weights = 0
 
     def __init__(self, speed_m_s: float = DEFAULT_SPEED_M_S, scene: PlaybackScene | None = None,

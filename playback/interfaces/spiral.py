@@ -20,6 +20,7 @@ class SpiralInterface:
     """
 
     name = "spiral"
+    finished = False
 
     def __init__(self, scene: PlaybackScene, mapping: Mapping | None = None):
         self.scene = scene

@@ -1,0 +1,235 @@
+"""Target-following trials (the paper's Fig. 6 and 7) as interfaces of the one control loop.
+
+A trial shows a target hand path. With the spiral interface the participant
+sets the sticks while the preview follows, then presses execute: the robot
+performs y~ (about a second of movement) and the trial is scored. With the
+direct interface, execute opens a window of the target's duration in which
+the participant drives the hand along the target, a cursor showing where
+the hand should be now; the hand is brought back home between trials.
+
+What the participant sees is a ``StudyDisplay``: the target, the preview,
+the last executed path and its error, the hand and the cursor. A model
+operator reads that and nothing else.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from playback._loop import Command, Execute, Preview, Tick, Track
+from playback._modulate import Mapping
+from playback._record import RerunLog
+from playback._scene import PlaybackScene
+from playback.interfaces.direct import DEFAULT_SPEED_M_S, DirectInterface
+from playback.interfaces.spiral import SpiralInterface
+
+HOME_TOLERANCE_M = 0.003  # the direct interface's hand counts as home within this distance
+TARGET_COLOR = (250, 200, 30)
+
+
+def resample(path: np.ndarray, n: int) -> np.ndarray:
+    """A path (m, 3) at n samples evenly spread over its samples (its own time, start to end)."""
+    path = np.asarray(path, dtype=float)
+    old = np.linspace(0.0, 1.0, len(path))
+    new = np.linspace(0.0, 1.0, n)
+    return np.stack([np.interp(new, old, path[:, k]) for k in range(3)], axis=1)
+
+
+def rms_size(path: np.ndarray) -> float:
+    """The path's rms distance from its centroid, metres."""
+    return float(np.sqrt(np.mean(np.sum((path - path.mean(axis=0)) ** 2, axis=1))))
+
+
+def trial_errors(executed: np.ndarray, target: np.ndarray) -> dict[str, float]:
+    """How far an executed path is from the target.
+
+    * ``error_rms_m``: time-normalised, both paths resampled to the target's
+      samples over their own durations, rms distance between matching samples;
+      ``error_rms_relative`` is that over the target's rms size;
+    * ``error_shape_m``: shape only, the symmetric mean closest-point distance
+      (timing ignored).
+    """
+    target = np.asarray(target, dtype=float)
+    executed = resample(executed, len(target))
+    rms = float(np.sqrt(np.mean(np.sum((executed - target) ** 2, axis=1))))
+    dense_e, dense_t = resample(executed, 400), resample(target, 400)
+    d = np.linalg.norm(dense_e[:, None, :] - dense_t[None, :, :], axis=2)
+    shape = 0.5 * float(d.min(axis=1).mean() + d.min(axis=0).mean())
+    return {"error_rms_m": rms, "error_rms_relative": rms / max(rms_size(target), 1e-12), "error_shape_m": shape}
+
+
+@dataclass
+class StudyDisplay:
+    """What the screen shows during a study: the only thing a participant, or the model operator, sees.
+
+    Paths are relative to the hand's home, robot frame, metres.
+    """
+
+    target: np.ndarray
+    target_time_s: np.ndarray
+    interface: str
+    n_trials: int
+    trial: int = 1
+    phase: str = "set"  # spiral: "set" then "moving"; direct: "ready" then "window"
+    preview: np.ndarray | None = None
+    executed: np.ndarray | None = None  # the last trial's measured hand path
+    last_error: float | None = None  # relative rms error of the last trial
+    best_error: float | None = None
+    hand: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    time_s: float = 0.0
+    cursor: np.ndarray | None = None  # direct: where the hand should be now
+    window_start_s: float = 0.0
+    window_s: float = 0.0
+    results: int = 0  # trials scored so far (a new executed path appears when this grows)
+
+    @property
+    def done(self) -> bool:
+        return self.trial > self.n_trials
+
+    def status(self) -> str:
+        last = f"{self.last_error:.1%}" if self.last_error is not None else "-"
+        best = f"{self.best_error:.1%}" if self.best_error is not None else "-"
+        return f"trial {min(self.trial, self.n_trials)} of {self.n_trials}: last error {last}, best {best}"
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """One scored trial."""
+
+    trial: int
+    start_s: float
+    end_s: float
+    errors: dict[str, float]
+    executed: np.ndarray
+    weights: list[float] | None
+    sticks: list[float]
+
+
+def _log_target(log: RerunLog, display: StudyDisplay, home: np.ndarray) -> None:
+    log.static_path("study/target", home + display.target, TARGET_COLOR, 0.002)
+
+
+class _Trials:
+    """What both trial interfaces share: the display, scoring, and the end of the study."""
+
+    finished = False
+
+    def __init__(self, display: StudyDisplay, on_trial: Callable[[TrialResult], None]):
+        self.display, self.on_trial = display, on_trial
+        self.finished = display.done
+
+    def _score(self, trial_start: float, end: float, executed: np.ndarray, weights, sticks) -> None:
+        d = self.display
+        errors = trial_errors(executed, d.target)
+        result = TrialResult(trial=d.trial, start_s=trial_start, end_s=end, errors=errors, executed=executed,
+                             weights=weights, sticks=sticks)
+        d.executed, d.last_error = executed, errors["error_rms_relative"]
+        d.best_error = errors["error_rms_relative"] if d.best_error is None else min(d.best_error, d.last_error)
+        d.results += 1
+        self.on_trial(result)
+        d.trial += 1
+        self.finished = d.done
+
+
+class SpiralTrials(_Trials):
+    """Spiral-interface trials: set the sticks against the preview, execute, be scored; the sticks carry over."""
+
+    name = "study-spiral"
+
+    def __init__(self, scene: PlaybackScene, display: StudyDisplay, on_trial: Callable[[TrialResult], None],
+                 mapping: Mapping | None = None):
+        super().__init__(display, on_trial)
+        self.inner = SpiralInterface(scene, mapping)
+        self._pending: tuple[float, list[float], list[float]] | None = None
+
+    @property
+    def n_weights(self) -> int:
+        return self.inner.n_weights
+
+    def begin(self, log: RerunLog, home: np.ndarray) -> None:
+        self.inner.begin(log, home)
+        _log_target(log, self.display, home)
+
+    def step(self, tick: Tick) -> Command:
+        d = self.display
+        d.time_s, d.hand = tick.time_s, tick.robot.hand
+        if tick.finished is not None and self._pending is not None:
+            start, weights, sticks = self._pending
+            self._pending = None
+            self._score(start, tick.finished.end_s, tick.finished.path, weights, sticks)
+            d.phase = "set"
+        command = self.inner.step(tick)
+        d.preview = command.path
+        if isinstance(command, Execute):
+            if d.phase != "set" or tick.robot.busy or self.finished:
+                return Preview(command.path, command.weights)
+            d.phase = "moving"
+            weights = np.asarray(command.weights, dtype=float).tolist()
+            self._pending = (tick.time_s, weights, np.nan_to_num(np.asarray(tick.pad.axes, float)).tolist())
+        return command
+
+    def settings(self) -> dict:
+        return {"study": "spiral", "trials": self.display.n_trials, **self.inner.settings()}
+
+
+class DirectTrials(_Trials):
+    """Direct-interface trials: the hand returns home, execute opens a window, the hand follows the cursor."""
+
+    name = "study-direct"
+
+    def __init__(self, display: StudyDisplay, on_trial: Callable[[TrialResult], None],
+                 speed_m_s: float = DEFAULT_SPEED_M_S, time_scale: float = 1.0, scene: PlaybackScene | None = None):
+        super().__init__(display, on_trial)
+        self.inner = DirectInterface(speed_m_s, scene)
+        self.time_scale = time_scale
+        self.n_weights = 0
+        self._path: list[np.ndarray] = []
+        self._axes: list[list[float]] = []
+        self._log: RerunLog | None = None
+        self._home = np.zeros(3)
+        display.phase = "ready"
+        display.window_s = float(display.target_time_s[-1] - display.target_time_s[0]) * time_scale
+
+    def begin(self, log: RerunLog, home: np.ndarray) -> None:
+        self.inner.begin(log, home)
+        _log_target(log, self.display, home)
+        self._log, self._home = log, home
+
+    def step(self, tick: Tick) -> Command:
+        d = self.display
+        d.time_s, d.hand = tick.time_s, tick.robot.hand
+        if d.phase == "ready":
+            home_now = float(np.linalg.norm(tick.robot.hand)) < HOME_TOLERANCE_M
+            if tick.pressed.get("execute") and home_now and not self.finished:
+                d.phase, d.window_start_s = "window", tick.time_s
+                self.inner.target = tick.robot.hand.copy()
+                self._path, self._axes = [tick.robot.hand.copy()], []
+            else:
+                self.inner.target = np.zeros(3)
+                return Track(target=np.zeros(3))  # back home, waiting for execute
+        elapsed = tick.time_s - d.window_start_s
+        u = np.clip(elapsed / max(d.window_s, 1e-9), 0.0, 1.0)
+        d.cursor = _at(d.target, u)
+        if self._log is not None and len(self._path) % 5 == 0:  # the cursor at 20 Hz
+            self._log.point_at("study/cursor", tick.time_s, self._home + d.cursor, TARGET_COLOR, 0.004)
+        command = self.inner.step(tick)
+        self._path.append(tick.robot.hand.copy())
+        self._axes.append(np.nan_to_num(np.asarray(tick.pad.axes, float)).tolist())
+        if elapsed >= d.window_s:
+            d.phase = "ready"
+            self._score(d.window_start_s, tick.time_s, np.array(self._path), None, self._axes[-1] if self._axes else [])
+            return Track(target=np.zeros(3))
+        return command
+
+    def settings(self) -> dict:
+        return {"study": "direct", "trials": self.display.n_trials, "time_scale": self.time_scale,
+                **self.inner.settings()}
+
+
+def _at(path: np.ndarray, u: float) -> np.ndarray:
+    """The point a fraction u (0..1) of the way along a path's samples."""
+    grid = np.linspace(0.0, 1.0, len(path))
+    return np.array([np.interp(u, grid, path[:, k]) for k in range(3)])
