@@ -108,3 +108,28 @@ def open_viewer(path: Path) -> bool:
         return False
     subprocess.Popen([viewer, str(path)])
     return True
+
+
+def hand_paths(path: Path) -> list[tuple[float, np.ndarray]]:
+    """The measured hand path of each movement in a session MCAP (``/hand/executed``): (end time, (n, 3))."""
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    out = []
+    with open(path, "rb") as handle:
+        reader = make_reader(handle, decoder_factories=[DecoderFactory()])
+        for _, _, message, decoded in reader.iter_decoded_messages(topics=["/hand/executed"]):
+            points = np.array([[p.position.x, p.position.y, p.position.z] for p in decoded.poses])
+            out.append((message.log_time * 1e-9, points.reshape(-1, 3)))
+    return out
+
+
+def session_robot(path: Path) -> Robot:
+    """The robot a session MCAP says it played (its ``robot`` metadata), else the default humanoid."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as handle:
+        meta = {m.name: m.metadata for m in make_reader(handle).iter_metadata()}
+    if "robot" in meta:
+        return Robot.from_metadata({k: json.loads(v) for k, v in meta["robot"].items()})
+    return load_robot()

@@ -10,10 +10,12 @@ import json
 import logging
 import sys
 from contextlib import contextmanager
+from enum import StrEnum
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Annotated
 
+import numpy as np
 import typer
 import typer.exceptions
 
@@ -31,7 +33,8 @@ from dictionary import (
 )
 from ingest import INGEST_OPTIONS, IngestError
 from pipeline._cli_options import option_values, with_options
-from playback import PlaybackError
+from pipeline._errors import BatchError
+from playback import Mapping, PlaybackError
 
 INPUT_ERRORS = (InputError,)  # every room's input error derives from it
 CONTEXT = {"help_option_names": ["-h", "--help"]}
@@ -516,6 +519,112 @@ def review_command(
     if not summary and not as_json:
         lines.append("no display here: this is the summary (on a desktop, review opens the viewer)")
     _emit(as_json, info, lines)
+
+
+# --- study ------------------------------------------------------------------------------------
+
+class StudyInterfaceChoice(StrEnum):
+    spiral = "spiral"
+    direct = "direct"
+    counterbalanced = "counterbalanced"
+
+
+@app.command("study")
+def study_command(
+    args: Annotated[list[str], typer.Argument(
+        help="SELECTION.json to run a study on, or 'summarize DIR...' to aggregate study folders.",
+        metavar="SELECTION.json | summarize DIR...")],
+    *,
+    interface: Annotated[StudyInterfaceChoice, typer.Option(
+        help="'spiral' (the paper's), 'direct' (the baseline), or 'counterbalanced': both, in the order the "
+             "participant's number gives (odd: spiral first), into OUT/spiral and OUT/direct.")] = (
+        StudyInterfaceChoice.spiral),
+    operator: Annotated[str | None, typer.Option(
+        help="'gamepad' (a person), a stick script CSV, or 'model[:SEED]' (the model operator).")] = None,
+    target: Annotated[str | None, typer.Option(
+        help="basis:N, modulated:SEED (a reachable modulation of the kept bases), a demonstration .mcap, "
+             "or a target JSON.")] = None,
+    trials: Annotated[int, typer.Option(help="Trials per interface.")] = 30,
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="The study folder (resumed if it exists).")] = None,
+    participant: Annotated[str, typer.Option(help="Participant id, e.g. P03.")] = "P01",
+    database: DatabaseOption = None,
+    mapping: Annotated[Path | None, typer.Option(help="Stick mapping TOML for the spiral interface.")] = None,
+    speed: Annotated[float, typer.Option(help="Direct interface: hand speed at full deflection, m/s.")] = 0.1,
+    time_scale: Annotated[float, typer.Option(
+        "--time-scale", help="Direct interface: stretch the tracking window by this factor.")] = 1.0,
+    rerun: Annotated[str | None, typer.Option(help="'serve': a Rerun server the viewer attaches to, live.")] = None,
+    as_json: JsonOption = False,
+) -> None:
+    """Target-following trials with a person or the model operator (the paper's Fig. 6 and 7); resumable."""
+    from pipeline._study import StudySettings, counterbalanced, run_study, summarize
+
+    if args[0] == "summarize":
+        if len(args) < 2:
+            raise BatchError("study summarize needs study folders: pipeline study summarize DIR...")
+        info = summarize([Path(a) for a in args[1:]])
+        lines = [f"{len(info['participants'])} participant(s)"]
+        for name, data in info["interfaces"].items():
+            lines.append(f"  {name}: trials 1-5 {data['first5_mean']:.1%}, last five {data['last5_mean']:.1%}")
+        _emit(as_json, info, lines)
+        return
+    if len(args) != 1:
+        raise BatchError("study takes one SELECTION.json (or: study summarize DIR...)")
+    for name, value, low in (("--trials", trials, 1), ("--speed", speed, 1e-6), ("--time-scale", time_scale, 0.1)):
+        if not (np.isfinite(value) and value >= low):
+            raise BatchError(f"{name}: must be at least {low:g}, not {value}")
+    if operator is None or target is None or out is None:
+        raise BatchError("study needs --operator, --target and --out", hint="see 'pipeline study -h'")
+    mapping_values = Mapping.from_toml(mapping).to_dict() if mapping else None
+    order = (counterbalanced(participant) if interface is StudyInterfaceChoice.counterbalanced
+             else (interface.value,))
+    live = operator == "gamepad"
+    selection = Path(args[0])
+    reports = []
+    for name in order:
+        settings = StudySettings(selection=str(selection), interface=name, operator=operator,
+                                 target=target, trials=trials, participant=participant, speed_m_s=speed,
+                                 time_scale=time_scale, mapping=mapping_values)
+        folder = out / name if len(order) > 1 else out
+        if live:
+            _note(f"{participant}: {name} interface, {trials} trials; A executes, Back quits (resume later)")
+        try:
+            report = run_study(settings, folder, database=database, serve=rerun == "serve",
+                               status=(lambda line: _note(line)) if live or not as_json else (lambda line: None))
+        except KeyboardInterrupt:
+            _note(f"interrupted: the finished trials are in {folder}; run the same command to continue")
+            sys.exit(130)
+        reports.append(report.summary() | {"interface": name, "selection": str(selection)})
+    payload = reports[0] if len(reports) == 1 else {"studies": reports}
+    _emit(as_json, payload, [f"{r['interface']}: {r['trials']} trials in {r['folder']}; error trials 1-5 "
+                             f"{r['error_first5_mean']:.1%}, last five {r['error_last5_mean']:.1%}" for r in reports])
+
+
+@app.command("figures")
+def figures_command(
+    *,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for fig4.png, fig6.png, fig7.png, figures.json.")],
+    operators: Annotated[int, typer.Option(help="Model operators (seeds 0..N-1) for Fig. 6 and 7.")] = 10,
+    trials: Annotated[int, typer.Option(help="Trials per study.")] = 30,
+    participants: Annotated[list[Path] | None, typer.Option(
+        help="A real participant's study folder to overlay on Fig. 6 (repeatable).")] = None,
+    workers: Annotated[int, typer.Option(help="Studies run at once (processes).")] = 2,
+    database: DatabaseOption = None,
+    as_json: JsonOption = False,
+) -> None:
+    """Regenerate the paper's Fig. 4, 6 and 7 with the model operator (and real participants, if given)."""
+    from pipeline._figures import make_figures
+
+    for name, value in (("--operators", operators), ("--trials", trials), ("--workers", workers)):
+        if value < 1:
+            raise BatchError(f"{name}: must be at least 1, not {value}")
+    with _progress(2 * operators, "model studies") as step:
+        numbers = make_figures(out, operators=operators, trials=trials, participants=participants or [],
+                               database=database, workers=workers, progress=step)
+    s = numbers["summary"]
+    _emit(as_json, numbers, [f"wrote {', '.join(numbers['files'].values())} and {out / 'figures.json'}",
+                             f"spiral interface: trials 1-5 {s['spiral_first5']:.1%}, last five "
+                             f"{s['spiral_last5']:.1%}; direct: last five {s['direct_last5']:.1%} "
+                             f"({s['direct_over_spiral_last5']:.1f}x the spiral's)"])
 
 
 # --- demo -------------------------------------------------------------------------------------

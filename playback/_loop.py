@@ -34,7 +34,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from playback._kinematics import HandChain
-from playback._record import COLORS, RerunLog, write_joint_states, write_trajectory_csv
+from playback._record import COLORS, NullLog, RerunLog, write_joint_states, write_trajectory_csv
 from playback._robot import Robot
 from playback._sim import Simulation
 from playback._sticks import PadState
@@ -341,8 +341,9 @@ class ControlLoop:
 
     def run(self) -> SessionReport:
         """Run until the device's quit button, the duration, the script's end or Ctrl-C; write every file."""
-        log = self.log = RerunLog(self.sinks.rrd, self.robot, k=self.interface.n_weights, serve=self.sinks.serve,
-                                  connect=self.sinks.connect)
+        sinks = self.sinks
+        log = self.log = (RerunLog(sinks.rrd, self.robot, k=self.interface.n_weights, serve=sinks.serve,
+                                   connect=sinks.connect) if sinks.rrd or sinks.serve or sinks.connect else NullLog())
         try:
             self.interface.begin(log, self.home)
             timeline = _Timeline()

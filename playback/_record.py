@@ -126,6 +126,24 @@ class RerunLog:
             self._tmp.unlink(missing_ok=True)
 
 
+class NullLog(RerunLog):
+    """No Rerun recording at all (a session that writes only its MCAP, such as a batch of model studies)."""
+
+    def __init__(self) -> None:  # no stream, no sinks
+        self.path = None
+
+    def static_path(self, *args, **kwargs) -> None:
+        pass
+
+    path_at = point_at = scalars = joints = hand = static_path
+
+    def close(self) -> None:
+        return None
+
+    def abort(self) -> None:
+        pass
+
+
 def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q: np.ndarray, *,
                        trajectories: Sequence[dict] = (), joy: tuple[np.ndarray, np.ndarray, dict] | None = None,
                        hand_paths: Sequence[tuple[float, np.ndarray]] = (), metadata: dict | None = None) -> Path:
