@@ -217,8 +217,6 @@ def run_study(settings: StudySettings, out: Path, *, database: Path | None = Non
     def on_trial(result: TrialResult) -> None:
         rows.append(_row(settings, result, session))
         write_trials(out, rows)
-        if kind == "model":
-            write_json(out / "operator.json", asdict(device.state) if isinstance(device, SpiralOperator) else {})
         status(display.status())
 
     interface: SpiralTrials | DirectTrials
@@ -275,7 +273,8 @@ def _device(kind: str, seed: int, settings: StudySettings, display: StudyDisplay
             state: SearchState | None, params: OperatorParams | None):
     if kind == "model":
         if settings.interface == "spiral":
-            return SpiralOperator(display, seed, params, state)
+            return SpiralOperator(display, seed, params, state,
+                                  on_state=lambda s: write_json(out / "operator.json", asdict(s)))
         return PursuitOperator(display, settings.speed_m_s, seed, params)
     record = out / f"sticks-{session}.csv" if kind == "gamepad" else None
     return open_device(settings.operator, record)

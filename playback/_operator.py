@@ -106,8 +106,8 @@ class SpiralOperator:
     duration_s = None
 
     def __init__(self, display: StudyDisplay, seed: int = 0, params: OperatorParams | None = None,
-                 state: SearchState | None = None):
-        self.display, self.seed = display, seed
+                 state: SearchState | None = None, on_state=lambda state: None):
+        self.display, self.seed, self.on_state = display, seed, on_state
         self.params = params or OperatorParams()
         self.state = state or SearchState(sigma=self.params.sigma0)
         self._seen_results = display.results
@@ -144,6 +144,7 @@ class SpiralOperator:
         else:
             s.sigma *= self.params.step_down
         self._proposal = None
+        self.on_state(s)  # judged: what a resumed study must carry on from
 
     def _propose(self, t: float) -> None:
         s = self.state
