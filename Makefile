@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow lint bench samples clean
+.PHONY: demo test test-slow lint bench sensitivity figures samples clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -33,6 +33,13 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_batch.py
 	$(BIN)/python benchmarks/bench_ingest.py
 	$(BIN)/python benchmarks/bench_play.py
+	$(BIN)/python benchmarks/bench_study.py
+
+sensitivity: $(STAMP)
+	$(BIN)/python benchmarks/study_sensitivity.py
+
+figures: $(STAMP)
+	$(BIN)/pipeline figures --out out/figures
 
 samples: $(STAMP)
 	$(BIN)/python samples/make_samples.py
