@@ -15,7 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO
 
-__all__ = ["UMASK", "file_sha256", "read_toml", "write_atomic"]
+__all__ = ["UMASK", "check_output", "file_sha256", "read_toml", "write_atomic"]
 
 
 def _umask() -> int:
@@ -76,3 +76,26 @@ def file_sha256(path: str | Path) -> str:
     """The file's SHA-256, remembered while its size and modification time stay the same."""
     stat = os.stat(path)
     return _sha256(str(Path(path).resolve()), stat.st_size, stat.st_mtime_ns)
+
+
+def check_output(path: str | Path, *inputs: str | Path | None, what: str = "--out") -> Path:
+    """``path`` as an output, before any work: not a folder, not one of the inputs (by file or by name).
+
+    Raises InputError naming the option, so a recording is never overwritten by its own conversion.
+    """
+    from dictionary._errors import InputError
+
+    path = Path(path)
+    if path.is_dir():
+        raise InputError("is a folder; name a file to write", path=path, field=what)
+    for source in inputs:
+        if source is None:
+            continue
+        source = Path(source)
+        same = path.resolve() == source.resolve()
+        if not same and path.exists() and source.exists():
+            same = os.path.samefile(path, source)
+        if same:
+            raise InputError(f"would overwrite the input {source}", path=path, field=what,
+                             hint="write to another file")
+    return path

@@ -23,6 +23,7 @@ import time
 import traceback
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from multiprocessing import get_context
@@ -397,9 +398,34 @@ def run_batch(dataset: Path, out: Path, *, database: Path | None = None, workers
     """
     out = Path(out)
     jobs = discover(Path(dataset), config, out) if jobs is None else jobs
-    # A batch killed mid-write leaves a hidden temporary file beside an artifact; never a real one.
-    for stale in out.rglob(".*.tmp") if out.is_dir() else ():
-        stale.unlink(missing_ok=True)
+    with _batch_lock(out):
+        return _run_locked(out, jobs, database, workers, scheduler, on_row)
+
+
+ARTIFACTS = ("demonstration.mcap", "selection.json", "result.json", "joints.mcap", "playback.rrd", "results.parquet",
+             "results.csv", "summary.png")
+STALE = re.compile(r"^\.(" + "|".join(re.escape(a) for a in ARTIFACTS) + r")(\.[A-Za-z0-9_]+)?\.tmp$")
+
+
+@contextmanager
+def _batch_lock(out: Path):
+    """One batch at a time in an output folder: a second one is refused, not left to race the first."""
+    import fcntl
+
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / ".batch.lock", "w") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise BatchError(f"{out}: another batch is writing here now; wait for it, or use another --out") from None
+        yield
+
+
+def _run_locked(out: Path, jobs: list[Job], database, workers: int, scheduler, on_row) -> BatchReport:
+    # A batch killed mid-write leaves a hidden temporary file beside an artifact: those, and only those, go.
+    for stale in out.rglob(".*.tmp"):
+        if STALE.match(stale.name):
+            stale.unlink(missing_ok=True)
     db, db_path = resolve_database(database)  # builds the default database once, before any worker
     db_path = db_path.resolve()
     db_sha = file_sha256(db_path)

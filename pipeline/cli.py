@@ -31,15 +31,22 @@ from dictionary import (
     printable,
     read_toml,
 )
+from dictionary.files import check_output
 from ingest import INGEST_OPTIONS, IngestError
 from pipeline._cli_options import option_values, with_options
 from pipeline._errors import BatchError
-from playback import Mapping, PlaybackError
+from playback import Mapping
 
 INPUT_ERRORS = (InputError,)  # every room's input error derives from it
 CONTEXT = {"help_option_names": ["-h", "--help"]}
-app = typer.Typer(help=__doc__.splitlines()[0], context_settings=CONTEXT, no_args_is_help=True,
-                  pretty_exceptions_enable=False, add_completion=False)
+HELP = """From a motion-captured hand demonstration to a gamepad interface for a humanoid's hand.
+
+The stages in order: 'database build' (once), 'ingest' a recording, 'select' stored movements,
+'play' them with a gamepad; 'refine' the database, 'batch' a whole study, 'study' and 'figures'
+for the paper's evaluation. Bad input: one line on stderr, exit 2. See the README for the formats.
+"""
+app = typer.Typer(help=HELP, context_settings=CONTEXT, no_args_is_help=True, pretty_exceptions_enable=False,
+                  add_completion=True)
 database_app = typer.Typer(help="Build, inspect and plot movement databases.", context_settings=CONTEXT,
                            no_args_is_help=True)
 app.add_typer(database_app, name="database")
@@ -236,6 +243,7 @@ def ingest_command(
         return _list_recording(input, values["format"], values["topic"], values["units"], as_json)
     if out is None:
         raise IngestError(input, "--out is missing", hint="name the demonstration MCAP to write, or use --list")
+    check_output(out, input, database)
     IngestOptions(**values)  # every option checked before any file is read
     db, _ = resolve_database(database)
     ingest_options = IngestOptions(**values, n_samples=db.n_samples, duration_s=db.duration_s)
@@ -355,6 +363,7 @@ def refine_command(
     from pipeline._plots import plot_refinement
     from pipeline._refine import RefineSettings, refine_database
 
+    check_output(out, database, *(demos or []))
     db, db_path = resolve_database(database)
     settings = RefineSettings(lam=lam, passes=passes, frozen=_parse_indices(freeze, db.n_bases), anchor=anchor,
                               seed=seed)
@@ -440,12 +449,16 @@ def play_command(
     from pipeline._play import play_selection
     from playback import Mapping
 
-    chosen = Mapping.from_toml(mapping, gain=gain) if mapping else Mapping(**({"gain": gain} if gain else {}))
+    chosen = (Mapping.from_toml(mapping, gain=gain) if mapping
+              else Mapping(**({"gain": gain} if gain is not None else {})))  # --gain 0 means 0
+    check_output(mcap, selection, input if input != "gamepad" else None, rrd, csv, record, what="--mcap")
+    for option, path in (("--rrd", rrd), ("--csv", csv), ("--record", record)):
+        if path is not None:
+            check_output(path, selection, mcap, *(p for o, p in (("--rrd", rrd), ("--csv", csv),
+                                                                 ("--record", record)) if o != option), what=option)
     sinks = list(rerun or [])
     serve = "serve" in sinks
     connect = next((u.removeprefix("connect=") for u in sinks if u != "serve"), None)
-    if rrd is None and not sinks:
-        raise PlaybackError("nowhere to log: give --rrd FILE and/or --rerun serve|URL")
     report = play_selection(selection, input, rrd=rrd, mcap=mcap, database=database, mapping=chosen, record=record,
                             serve=serve, connect=connect, csv=csv, duration_s=duration, interface=interface,
                             speed_m_s=speed)

@@ -146,3 +146,22 @@ def test_refine_from_a_batch(tmp_path, database_path):
                  "--json")
     assert result.returncode == 0, result.stderr
     assert json.loads(result.stdout)["demonstrations"] == 3
+
+
+def test_batch_removes_only_its_own_temporary_files_and_refuses_a_second_batch(tmp_path, database_path):
+    import fcntl
+
+    data = _dataset(tmp_path / "data")
+    out = tmp_path / "out"
+    (out / "notes").mkdir(parents=True)
+    mine = out / "notes" / ".draft.tmp"  # a user's file that happens to look temporary
+    mine.write_text("keep me")
+    stale = out / "p01" / "take1" / ".selection.json.abc123.tmp"  # what a killed batch leaves
+    stale.parent.mkdir(parents=True)
+    stale.write_text("{")
+    run_batch(data, out)
+    assert mine.read_text() == "keep me" and not stale.exists()
+    with open(out / ".batch.lock", "w") as handle:  # another batch holds the folder
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        done = run("batch", data, "--out", out)
+    assert done.returncode == 2 and "another batch is writing here" in done.stderr

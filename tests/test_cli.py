@@ -211,3 +211,31 @@ def test_every_table_option_is_a_cli_option_with_its_choices():
             assert option.flag in text, (command, option.flag)
             if option.allowed():
                 assert "|".join(option.allowed()) in text
+
+
+def test_an_output_that_is_an_input_is_refused_before_any_work(tmp_path, demo_dir):
+    out, _ = demo_dir
+    copy = tmp_path / "take.csv"
+    copy.write_bytes((SAMPLES / "spiral_a.csv").read_bytes())
+    before = copy.read_bytes()
+    for args in (["ingest", copy, "--out", copy], ["ingest", copy, "--out", tmp_path],
+                 ["refine", out / "demonstration.mcap", "--out", out / "demonstration.mcap"],
+                 ["play", out / "selection.json", "--input", SAMPLES / "sticks.csv", "--mcap", tmp_path / "s.mcap",
+                  "--rrd", tmp_path / "s.mcap"]):
+        done = run(*args)
+        assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, (args, done.stderr)
+        assert "would overwrite the input" in done.stderr or "is a folder" in done.stderr
+    assert copy.read_bytes() == before and not (tmp_path / "s.mcap").exists()
+
+
+def test_gain_zero_means_zero(tmp_path, demo_dir):
+    out, _ = demo_dir
+    done = run("play", out / "selection.json", "--input", SAMPLES / "sticks.csv", "--mcap", tmp_path / "g.mcap",
+               "--gain", "0", "--json")
+    assert done.returncode == 0 and json.loads(done.stdout)["settings"]["mapping"]["gain"] == 0.0
+
+
+def test_top_level_help_is_for_users_and_completion_is_offered():
+    text = run("-h", env={"COLUMNS": "200"}).stdout
+    assert "gamepad interface for a humanoid's hand" in text and "thin typer" not in text
+    assert "--install-completion" in text and "study" in text and "figures" in text
