@@ -458,13 +458,35 @@ def _run_locked(out: Path, jobs: list[Job], database, workers: int, scheduler, o
 
 # --- tables -----------------------------------------------------------------------------------
 
+def results_schema():
+    """The results table's columns, order and types: the same whatever the rows hold (an error is always text)."""
+    import pyarrow as pa
+
+    text, number, whole = pa.string(), pa.float64(), pa.int64()
+    return pa.schema([
+        ("path", text), ("participant", text), ("trial", text), ("source", text), ("folder", text),
+        ("options", text), ("status", text), ("error", text), ("key", text),
+        ("frames", whole), ("rate_hz", number), ("markers", whole), ("missing_fraction", number),
+        ("gaps_filled", whole), ("longest_gap_filled_s", number), ("duration_s", number),
+        ("recording_duration_s", number), ("peak_speed_m_s", number), ("extent_m", number),
+        ("segment_start_s", number), ("segment_stop_s", number), ("alignment_shift_start_s", number),
+        ("alignment_shift_stop_s", number), ("nnz", whole), ("selected", pa.list_(whole)),
+        ("weights", pa.list_(number)), ("relative_error", number), ("relative_error_topk", number),
+        ("objective", number), ("kkt_violation", number), ("solve_ms", number), ("read_s", number),
+        ("clean_s", number), ("select_s", number), ("write_s", number), ("total_s", number),
+        ("hand_error_p95_m", number), ("max_joint_limit_violation_rad", number), ("play_s", number),
+    ])
+
+
 def write_tables(out: Path, rows: list[dict]) -> None:
-    """results.parquet and results.csv (lists as JSON text in the CSV), each atomically."""
+    """results.parquet and results.csv (lists as JSON text in the CSV), each atomically, in one fixed schema."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    columns = list(dict.fromkeys(k for row in rows for k in row))
-    table = pa.Table.from_pylist([{k: row.get(k) for k in columns} for row in rows])
+    schema = results_schema()
+    columns = schema.names
+    table = pa.Table.from_pylist([{k: row.get(k) for k in columns} for row in rows],
+                                 schema=schema)
     write_atomic(out / "results.parquet", lambda handle: pq.write_table(table, handle))
     text = io.StringIO()
     writer = csv.DictWriter(text, fieldnames=columns, lineterminator="\n")

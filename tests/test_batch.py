@@ -165,3 +165,23 @@ def test_batch_removes_only_its_own_temporary_files_and_refuses_a_second_batch(t
         fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         done = run("batch", data, "--out", out)
     assert done.returncode == 2 and "another batch is writing here" in done.stderr
+
+
+def test_two_batches_read_together_whatever_their_rows(tmp_path, database_path):
+    """One batch with an error row and one without share one schema: data tools read them as one table."""
+    import polars as pl
+    import pyarrow.dataset as ds
+
+    good = _dataset(tmp_path / "good")
+    (good / "p02" / "notes.csv").unlink()  # every row ok
+    bad = _dataset(tmp_path / "bad")  # its notes.csv is an error row
+    run_batch(good, tmp_path / "results-a")
+    run_batch(bad, tmp_path / "results-b")
+    a = pq.read_table(tmp_path / "results-a" / "results.parquet")
+    b = pq.read_table(tmp_path / "results-b" / "results.parquet")
+    assert a.schema == b.schema and str(a.schema.field("error").type) == "string"
+    assert a.column("status").to_pylist().count("error") == 0 and b.column("status").to_pylist().count("error") == 1
+    together = ds.dataset([str(tmp_path / f"results-{x}" / "results.parquet") for x in "ab"]).to_table()
+    assert together.num_rows == a.num_rows + b.num_rows
+    frame = pl.scan_parquet(str(tmp_path / "results-*" / "results.parquet")).collect()
+    assert frame.height == together.num_rows and frame.columns == a.schema.names
