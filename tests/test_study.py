@@ -132,6 +132,10 @@ def test_a_person_runs_a_study_on_the_virtual_pad_and_resumes_after_ctrl_c(tmp_p
     assert [r["trial"] for r in rows] == [1, 2, 3, 4] and report.resumed_at == len(first) + 1
     assert {r["session"] for r in rows} == {1, 2} and (tmp_path / "sticks-2.csv").is_file()
     assert all(r["sticks"][0] == pytest.approx(0.2, abs=1e-3) for r in rows)  # what the pad read at execute
+    monkeypatch.undo()  # the replay reads the recorded stick file, as a user would
+    replay = run_study(StudySettings(selection=str(selection), interface="spiral", operator=str(
+        tmp_path / "sticks-1.csv"), target="basis:56", trials=len(first)), tmp_path / "replay", rrd=False)
+    assert [r["error_rms_m"] for r in replay.trials] == pytest.approx([r["error_rms_m"] for r in first], abs=1e-9)
 
 
 def test_figures_are_built(tmp_path, database):
