@@ -55,9 +55,17 @@ def _columns(cells: list[str]) -> dict | None:
 
 
 def looks_long(lines: list[str]) -> bool:
-    """Whether a text file's head holds a long-layout header."""
-    return any(_columns(line.split(d)) is not None for line in lines[:200] if line.strip() for d in DELIMITERS
-               if d in line)
+    """Whether a text file's head holds a long-layout header.
+
+    The header is the first line with a time column (a preamble has none),
+    so the search stops there: a wide file is not scanned to its 200th line.
+    """
+    times = TIME_SECONDS | TIME_MICROSECONDS
+    for line in lines[:200]:
+        for d in DELIMITERS:
+            if d in line and any(c.strip().strip('"').strip().lower() in times for c in line.split(d)):
+                return _columns(line.split(d)) is not None
+    return False
 
 
 def _find_header(path: Path, lines: list[str]) -> tuple[int, str, dict]:

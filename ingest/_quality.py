@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 
@@ -50,15 +50,19 @@ class QualityReport(Mapping):
         return cls(**{k: v for k, v in values.items() if k in known},
                    extra={k: v for k, v in values.items() if k not in known and k != "extra"})
 
+    def __post_init__(self) -> None:
+        # Built once: a batch reads a report many times, and asdict() deep-copies every value each time.
+        values = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "extra"}
+        object.__setattr__(self, "_values", values | self.extra)
+
     def to_dict(self) -> dict[str, Any]:
-        out = asdict(self)
-        return out | out.pop("extra")
+        return dict(self._values)  # type: ignore[attr-defined]
 
     def __getitem__(self, key: str) -> Any:
-        return self.to_dict()[key]
+        return self._values[key]  # type: ignore[attr-defined]
 
     def __iter__(self) -> Iterator[str]:
-        return iter(self.to_dict())
+        return iter(self._values)  # type: ignore[attr-defined]
 
     def __len__(self) -> int:
-        return len(self.to_dict())
+        return len(self._values)  # type: ignore[attr-defined]
