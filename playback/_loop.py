@@ -42,7 +42,8 @@ from playback._sticks import PadState
 LOOP_HZ = 100.0
 VELOCITY_MARGIN = 0.9  # plan for 90 % of each joint's velocity limit
 MIN_EASE_S = 0.4
-TRACK_LIMIT_MARGIN_RAD = 0.02  # tracking commands stay this far inside the limits: a stopped joint overshoots
+LIMIT_MARGIN_RAD = 0.02  # every command stays this far inside the limits: a joint stopped at speed overshoots
+SOFT_BAND_RAD = 0.1  # an executed path bends smoothly towards a limit's margin over this last stretch
 PREVIEW_EVERY = 10  # ticks between logged previews: 10 Hz is plenty for the viewer
 
 
@@ -185,6 +186,7 @@ class ExecutionReport:
     ik_error_max_m: float
     unreachable_samples: int
     ik_error_m: list[float]
+    clipped_samples: int = 0  # samples of the path held inside the limits' margin
 
 
 @dataclass(frozen=True)
@@ -246,6 +248,21 @@ def time_scale(time_s: np.ndarray, q: np.ndarray, limits: np.ndarray) -> float:
     return float(max(1.0, (velocity / (VELOCITY_MARGIN * limits)).max()))
 
 
+def soft_limits(q: np.ndarray, low: np.ndarray, high: np.ndarray, band: float = SOFT_BAND_RAD) -> np.ndarray:
+    """q with each joint bent smoothly (tanh) into [low, high] over the last ``band`` before either bound.
+
+    Unlike a clip, the path's slope goes to zero at the bound, so a joint
+    decelerates on its way there instead of stopping dead at speed (which
+    the simulated servo overshoots). Values well inside are unchanged.
+    """
+    band = np.minimum(band, 0.25 * (high - low))
+    top, bottom = high - band, low + band
+    out = np.asarray(q, dtype=float).copy()
+    above, below = out > top, out < bottom
+    out = np.where(above, top + band * np.tanh((out - top) / band), out)
+    return np.where(below, bottom - band * np.tanh((bottom - out) / band), out)
+
+
 def plan_execution(robot: Robot, chain: HandChain, q_now: np.ndarray, target: np.ndarray,
                    time_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
     """Joint trajectory (times, postures) for the hand path ``target`` (root frame), eased in from ``q_now``.
@@ -258,7 +275,9 @@ def plan_execution(robot: Robot, chain: HandChain, q_now: np.ndarray, target: np
     is sampled at tick times throughout.
     """
     ik = chain.solve_paths(target, q0=q_now[robot.chain_indices])
-    q = robot.full_posture(ik.q)
+    low, high = robot.lower + LIMIT_MARGIN_RAD, robot.upper - LIMIT_MARGIN_RAD
+    raw = robot.full_posture(ik.q)
+    q = soft_limits(raw, low, high)  # before timing, so the slowing-down knows the bent path
     scale = time_scale(time_s, q, robot.velocity_limits)
     t_move = (time_s - time_s[0]) * scale
     distance = np.abs(q[0] - q_now)
@@ -270,8 +289,9 @@ def plan_execution(robot: Robot, chain: HandChain, q_now: np.ndarray, target: np
     if end > times[-1] + 1e-9:  # hold the last posture to the next tick
         times, postures = np.append(times, end), np.vstack([postures, postures[-1]])
     info = {"time_scale": scale, "ease_s": ease_s, "ik_error_max_m": float(ik.error.max()),
-            "unreachable_samples": int(np.sum(ik.error > 5e-4)), "ik_error_m": ik.error.tolist()}
-    return times, np.clip(postures, robot.lower, robot.upper), info
+            "unreachable_samples": int(np.sum(ik.error > 5e-4)), "ik_error_m": ik.error.tolist(),
+            "clipped_samples": int(np.sum(np.any(np.abs(raw - q) > 1e-3, axis=1)))}
+    return times, np.clip(postures, low, high), info
 
 
 # --- the loop --------------------------------------------------------------------------------
@@ -471,7 +491,8 @@ class ControlLoop:
         timeline.executions.append(ExecutionReport(
             start_s=t0, duration_s=float(run.time_s[-1]), hand_error_p95_m=float(np.percentile(errors, 95)),
             time_scale=scale, ease_s=ease_s, ik_error_max_m=info["ik_error_max_m"],
-            unreachable_samples=info["unreachable_samples"], ik_error_m=info["ik_error_m"]))
+            unreachable_samples=info["unreachable_samples"], ik_error_m=info["ik_error_m"],
+            clipped_samples=info["clipped_samples"]))
         timeline.samples += len(command.path)
 
     def _track(self, sim: Simulation, timeline: _Timeline, t: float, command: Track) -> None:
@@ -484,8 +505,8 @@ class ControlLoop:
         if ik.error[0] > 1e-3:  # out of reach: the target stops where the hand can go
             reached = self.chain.forward(ik.q)[0]
             self._reachable = reached - self.home
-        q_next = np.clip(q + np.clip(wanted - q, -self.step_limit, self.step_limit),
-                         self.robot.lower + TRACK_LIMIT_MARGIN_RAD, self.robot.upper - TRACK_LIMIT_MARGIN_RAD)
+        low, high = self.robot.lower + LIMIT_MARGIN_RAD, self.robot.upper - LIMIT_MARGIN_RAD
+        q_next = np.clip(q + np.clip(wanted - q, -self.step_limit, self.step_limit), low, high)
         run = sim.execute(np.array([0.0, self.dt]), np.stack([q, q_next]))
         timeline.add_robot(t + self.dt, run.measured[-1], run.hand[-1])
         timeline.violation = max(timeline.violation, _beyond(self.robot, run.measured), _beyond(self.robot, q_next))
