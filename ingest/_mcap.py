@@ -15,6 +15,7 @@ Layout (documented in the README):
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -33,24 +34,36 @@ HAND_TOPIC = "/demonstration/hand"
 CHUNK_FRAMES = 10_000
 
 
+def _markers(recording) -> Iterator[tuple[int, str, str, bytes]]:
+    ns = np.round(recording.time_s * 1e9).astype(np.int64)
+    for a in range(0, recording.n_frames, CHUNK_FRAMES):  # in blocks: memory stays bounded
+        b = min(a + CHUNK_FRAMES, recording.n_frames)
+        metres = recording.positions[a:b] * UNIT_TO_M[recording.units]
+        for t, data in zip(ns[a:b], ros2.pose_arrays(recording.time_s[a:b], metres, "lab"), strict=True):
+            yield int(t), MARKERS_TOPIC, "geometry_msgs/msg/PoseArray", data
+
+
+def _movement_times(demo: Demonstration) -> np.ndarray:
+    """The aligned path's samples at the movement's own times in the recording (one time base per file)."""
+    start, stop = demo.quality.segment_s if len(demo.quality.segment_s) == 2 else (0.0, demo.time_s[-1])
+    grid = demo.time_s - demo.time_s[0]
+    return start + grid / max(grid[-1], 1e-12) * (stop - start)
+
+
 def _write(handle, demo: Demonstration) -> None:
     writer = Ros2McapWriter(handle)
     recording = demo.recording
-    labels: list[str] = []
-    if recording is not None:
-        labels = list(recording.labels)
-        ns = np.round(recording.time_s * 1e9).astype(np.int64)
-        for a in range(0, recording.n_frames, CHUNK_FRAMES):  # in blocks: memory stays bounded
-            b = min(a + CHUNK_FRAMES, recording.n_frames)
-            metres = recording.positions[a:b] * UNIT_TO_M[recording.units]
-            for t, data in zip(ns[a:b], ros2.pose_arrays(recording.time_s[a:b], metres, "lab"), strict=True):
-                writer.add(MARKERS_TOPIC, "geometry_msgs/msg/PoseArray", data, int(t))
-    writer.add(HAND_TOPIC, "nav_msgs/msg/Path", ros2.path(0.0, "robot_home", demo.time_s, demo.trajectory), 0)
+    labels: list[str] = list(recording.labels) if recording is not None else []
+    times = _movement_times(demo)
+    hand = (int(round(times[0] * 1e9)), HAND_TOPIC, "nav_msgs/msg/Path",
+            ros2.path(float(times[0]), "robot_home", times, demo.trajectory))
+    writer.add_merged(_markers(recording) if recording is not None else iter(()), iter([hand]))
     writer.metadata("demonstration", {
         "schema_version": str(SCHEMA_VERSION),
         "labels": json.dumps(labels),
         "quality": json.dumps(demo.quality.to_dict()),
         "provenance": json.dumps(demo.provenance),
+        "grid_duration_s": json.dumps(float(demo.time_s[-1] - demo.time_s[0])),  # the path's own time grid
     })
     writer.finish()
 
@@ -83,9 +96,12 @@ def read_demonstration(path: str | Path) -> Demonstration:
         raise IngestError(path, f"no {HAND_TOPIC} path or demonstration metadata in this MCAP",
                           hint="write it with 'pipeline ingest'")
     poses = messages[-1].poses
-    time_s = np.array([_stamp_seconds(p.header.stamp) for p in poses])
-    trajectory = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in poses])
     info = meta["demonstration"]
+    if "grid_duration_s" in info:  # stamped at the movement's times; the demonstration's grid is stored
+        time_s = np.linspace(0.0, float(json.loads(info["grid_duration_s"])), len(poses))
+    else:  # written before: stamped on the grid itself
+        time_s = np.array([_stamp_seconds(p.header.stamp) for p in poses])
+    trajectory = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in poses])
     return Demonstration(
         time_s=time_s, trajectory=trajectory.reshape(-1, 3),
         quality=json.loads(info.get("quality", "{}")), provenance=json.loads(info.get("provenance", "{}")),

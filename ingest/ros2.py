@@ -9,8 +9,8 @@ back with mcap-ros2-support's decoder, which checks the encoding.
 
 from __future__ import annotations
 
+import heapq
 import struct
-from typing import Any
 
 import numpy as np
 
@@ -194,17 +194,6 @@ def joint_trajectory(seconds: float, names: list[str], times_s: np.ndarray, posi
     return w.bytes()
 
 
-def poses_in_frame(seconds: float, frame_id: str, points: np.ndarray) -> tuple[object, bytes]:
-    """A Foxglove PosesInFrame (protobuf): (schema, encoded message)."""
-    from foxglove.messages import Pose, PosesInFrame, Quaternion, Timestamp, Vector3
-
-    sec, nsec = stamp(seconds)
-    message = PosesInFrame(timestamp=Timestamp(sec=sec, nsec=nsec), frame_id=frame_id, poses=[
-        Pose(position=Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
-             orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)) for p in points])
-    return PosesInFrame.get_schema(), message.encode()
-
-
 def joint_state(seconds: float, names: list[str], position: np.ndarray, velocity: np.ndarray,
                 effort: np.ndarray | None = None) -> bytes:
     """sensor_msgs/JointState."""
@@ -240,17 +229,11 @@ class Ros2McapWriter:
                 topic=topic, message_encoding="cdr", schema_id=self._schemas[type_name])
         self._writer.add_message(self._channels[topic], log_time=log_time_ns, data=data, publish_time=log_time_ns)
 
-    def add_foxglove(self, topic: str, encoded: tuple[Any, bytes], log_time_ns: int) -> None:
-        """A Foxglove protobuf message, from (schema, bytes)."""
-        schema, data = encoded
-        key = f"protobuf:{schema.name}"
-        if key not in self._schemas:
-            self._schemas[key] = self._writer.register_schema(name=schema.name, encoding=schema.encoding,
-                                                              data=bytes(schema.data))
-        if topic not in self._channels:
-            self._channels[topic] = self._writer.register_channel(topic=topic, message_encoding="protobuf",
-                                                                  schema_id=self._schemas[key])
-        self._writer.add_message(self._channels[topic], log_time=log_time_ns, data=data, publish_time=log_time_ns)
+    def add_merged(self, *streams) -> None:
+        """Messages from several streams, each of (log_time_ns, topic, type_name, data) in time order,
+        written in log-time order across them (a k-way merge: nothing is held but one message a stream)."""
+        for log_time, topic, type_name, data in heapq.merge(*streams, key=lambda m: m[0]):
+            self.add(topic, type_name, data, log_time)
 
     def metadata(self, name: str, values: dict[str, str]) -> None:
         self._writer.add_metadata(name, values)

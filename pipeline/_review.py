@@ -111,16 +111,17 @@ def open_viewer(path: Path) -> bool:
 
 
 def hand_paths(path: Path) -> list[tuple[float, np.ndarray]]:
-    """The measured hand path of each movement in a session MCAP (``/hand/executed``): (end time, (n, 3))."""
-    from mcap.reader import make_reader
-    from mcap_protobuf.decoder import DecoderFactory
+    """The measured hand path of each movement in a session MCAP (``/hand/executed``): (end time, (n, 3)),
+    relative to the hand's home, as the study and the database measure movements."""
+    from mcap_ros2.reader import read_ros2_messages
 
+    from playback import HandChain
+
+    home = HandChain(session_robot(path)).home()
     out = []
-    with open(path, "rb") as handle:
-        reader = make_reader(handle, decoder_factories=[DecoderFactory()])
-        for _, _, message, decoded in reader.iter_decoded_messages(topics=["/hand/executed"]):
-            points = np.array([[p.position.x, p.position.y, p.position.z] for p in decoded.poses])
-            out.append((message.log_time * 1e-9, points.reshape(-1, 3)))
+    for m in read_ros2_messages(str(path), topics=["/hand/executed"]):
+        points = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in m.ros_msg.poses])
+        out.append((m.log_time_ns * 1e-9, points.reshape(-1, 3) - home))
     return out
 
 

@@ -35,7 +35,7 @@ from dictionary.files import check_output
 from ingest import INGEST_OPTIONS, IngestError
 from pipeline._cli_options import option_values, with_options
 from pipeline._errors import BatchError
-from playback import Mapping
+from playback import Mapping, PlaybackError
 
 INPUT_ERRORS = (InputError,)  # every room's input error derives from it
 CONTEXT = {"help_option_names": ["-h", "--help"]}
@@ -488,6 +488,9 @@ def gamepad_command(
     from playback import Gamepad, list_gamepads
 
     pads = list_gamepads()
+    if watch > 0 and not pads:
+        raise PlaybackError("no gamepad to watch", field="--watch",
+                            hint="plug one in; 'pipeline gamepad' lists what SDL sees")
     if watch <= 0 or not pads:
         _emit(as_json, {"gamepads": pads}, [f"{p['index']}: {p['name']}" + ("" if p["game_controller"] else
                                              " (no game-controller mapping)") for p in pads] or ["no gamepad found"])

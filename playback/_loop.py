@@ -309,7 +309,7 @@ class _Timeline:
         self.weights: list[np.ndarray] = []
         self.latency_s: list[float] = []
         self.trajectories: list[dict] = []  # commanded, per movement: start_s, time_s, positions
-        self.hand_paths: list[tuple[float, np.ndarray]] = []  # measured, per movement, relative to home
+        self.hand_paths: list[tuple[float, np.ndarray, float]] = []  # measured: end, path from home, step
         self.hand_errors: list[np.ndarray] = []
         self.executions: list[ExecutionReport] = []
         self.track_t: list[float] = []
@@ -427,7 +427,7 @@ class ControlLoop:
         if len(timeline.hand_paths) == self._told:
             return None
         self._told = len(timeline.hand_paths)
-        end, path = timeline.hand_paths[-1]
+        end, path, _ = timeline.hand_paths[-1]
         return Movement(start_s=timeline.executions[-1].start_s, end_s=end, path=path)
 
     def _state(self, timeline: _Timeline, t: float) -> RobotState:
@@ -487,7 +487,7 @@ class ControlLoop:
         for k in range(per_tick - 1, len(run.time_s), per_tick):  # the robot at each tick time it spans
             timeline.add_robot(t0 + float(run.time_s[k]), run.measured[k], run.hand[k])
         end = t0 + float(run.time_s[-1])
-        timeline.hand_paths.append((end, run.hand[on_path] - self.home))
+        timeline.hand_paths.append((end, run.hand[on_path] - self.home, sim.time_step))
         timeline.executions.append(ExecutionReport(
             start_s=t0, duration_s=float(run.time_s[-1]), hand_error_p95_m=float(np.percentile(errors, 95)),
             time_scale=scale, ease_s=ease_s, ik_error_max_m=info["ik_error_max_m"],
@@ -545,7 +545,7 @@ class ControlLoop:
             log.scalars("sticks", "axis", ticks, np.nan_to_num(np.array(timeline.axes).reshape(-1, 4), nan=0.0))
         if timeline.weights and len(timeline.weights) == len(ticks):
             log.scalars("weights", "w", ticks, np.array(timeline.weights))
-        for end, path in timeline.hand_paths:
+        for end, path, _ in timeline.hand_paths:
             log.path_at("executed", end, self.home + path, COLORS["executed"], 0.002)
         trajectories = list(timeline.trajectories)
         hand_paths = list(timeline.hand_paths)
@@ -556,11 +556,12 @@ class ControlLoop:
             start = timeline.track_t[0] - self.dt
             trajectories.append({"start_s": start, "time_s": np.array(timeline.track_t) - start,
                                  "positions": np.array(timeline.track_q)})
-            hand_paths.append((end, np.array(timeline.track_hand) - self.home))
+            hand_paths.append((end, np.array(timeline.track_hand) - self.home, self.dt))
         write_joint_states(self.sinks.mcap, self.robot.joint_names, t, q, trajectories=trajectories,
                            joy=(ticks, np.array(timeline.axes).reshape(-1, 4), timeline.button_columns()),
                            hand_paths=hand_paths, metadata={"settings": report.settings, "report": report.summary(),
-                                                             "robot": self.robot.to_metadata()})
+                                                             "robot": self.robot.to_metadata()},
+                           frame_id=self.robot.root_link, home=self.home)
         if self.sinks.csv is not None:
             write_trajectory_csv(self.sinks.csv, self.robot.joint_names, trajectories)
 

@@ -146,42 +146,60 @@ class NullLog(RerunLog):
 
 def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q: np.ndarray, *,
                        trajectories: Sequence[dict] = (), joy: tuple[np.ndarray, np.ndarray, dict] | None = None,
-                       hand_paths: Sequence[tuple[float, np.ndarray]] = (), metadata: dict | None = None) -> Path:
-    """The session for ROS 2 tools, Foxglove and Rerun.
+                       hand_paths: Sequence[tuple[float, np.ndarray, float]] = (), metadata: dict | None = None,
+                       frame_id: str = "base_link", home: np.ndarray | None = None) -> Path:
+    """The session for ROS 2 tools, Foxglove and Rerun: CDR channels only, in log-time order.
 
     * ``/joint_states`` sensor_msgs/msg/JointState, one message per row of q (n_times, n_joints);
     * ``/joint_trajectory`` trajectory_msgs/msg/JointTrajectory, one per executed movement
       (``trajectories``: dicts with ``start_s``, ``time_s`` and ``positions``);
     * ``/joy`` sensor_msgs/msg/Joy, the stick axes and buttons (``joy``: times, axes, buttons);
-    * ``/hand/executed`` Foxglove PosesInFrame, the measured hand path of each movement;
+    * ``/hand/executed`` nav_msgs/msg/Path, the measured hand path of each movement in ``frame_id``
+      (``hand_paths``: (end time, points relative to ``home``, the hand's home in that frame, and the
+      seconds between points));
     * metadata: one record per entry of ``metadata`` (e.g. ``settings``, ``report``), values as JSON.
     """
     path = Path(path)
     velocity = np.gradient(q, time_s, axis=0) if len(time_s) > 1 else np.zeros_like(q)
+    offset = np.zeros(3) if home is None else np.asarray(home, dtype=float)
+
+    def states():
+        for t, pos, vel in zip(time_s, q, velocity, strict=True):
+            yield _ns(t), "/joint_states", "sensor_msgs/msg/JointState", ros2.joint_state(float(t), names, pos, vel)
+
+    def commanded():
+        for run in sorted(trajectories, key=lambda r: r["start_s"]):
+            yield (_ns(run["start_s"]), "/joint_trajectory", "trajectory_msgs/msg/JointTrajectory",
+                   ros2.joint_trajectory(run["start_s"], names, run["time_s"], run["positions"]))
+
+    def sticks():
+        if joy is None:
+            return
+        times, axes, buttons = joy
+        names_b = sorted(buttons)
+        pressed = np.stack([buttons[n] for n in names_b], axis=1) if names_b else np.zeros((len(times), 0))
+        for t, a, b in zip(times, axes, pressed, strict=True):
+            yield _ns(t), "/joy", "sensor_msgs/msg/Joy", ros2.joy(float(t), a, b)
+
+    def hands():
+        for end, points, step in sorted(hand_paths, key=lambda h: h[0]):
+            stamps = end - step * np.arange(len(points))[::-1]  # each pose at the time it was measured
+            yield (_ns(end), "/hand/executed", "nav_msgs/msg/Path",
+                   ros2.path(float(end), frame_id, stamps, offset + np.asarray(points)))
 
     def write(handle) -> None:
         writer = Ros2McapWriter(handle)
-        for t, pos, vel in zip(time_s, q, velocity, strict=True):
-            writer.add("/joint_states", "sensor_msgs/msg/JointState", ros2.joint_state(float(t), names, pos, vel),
-                       int(round(t * 1e9)))
-        for run in trajectories:
-            writer.add("/joint_trajectory", "trajectory_msgs/msg/JointTrajectory",
-                       ros2.joint_trajectory(run["start_s"], names, run["time_s"], run["positions"]),
-                       int(round(run["start_s"] * 1e9)))
-        if joy is not None:
-            times, axes, buttons = joy
-            names_b = sorted(buttons)
-            pressed = np.stack([buttons[n] for n in names_b], axis=1) if names_b else np.zeros((len(times), 0))
-            for t, a, b in zip(times, axes, pressed, strict=True):
-                writer.add("/joy", "sensor_msgs/msg/Joy", ros2.joy(float(t), a, b), int(round(t * 1e9)))
-        for t, points in hand_paths:
-            writer.add_foxglove("/hand/executed", ros2.poses_in_frame(t, "robot_base", points), int(round(t * 1e9)))
+        writer.add_merged(states(), commanded(), sticks(), hands())
         for name, values in (metadata or {}).items():
             writer.metadata(name, {k: json.dumps(v) for k, v in values.items()})
         writer.finish()
 
     write_atomic(path, write)
     return path
+
+
+def _ns(seconds: float) -> int:
+    return int(round(float(seconds) * 1e9))
 
 
 def write_trajectory_csv(path: str | Path, names: list[str], trajectories: list[dict]) -> Path:

@@ -104,6 +104,12 @@ class Robot:
         names = self.joint_names
         return np.array([names.index(n) for n in self.chain])
 
+    @property
+    def root_link(self) -> str:
+        """The URDF's root link, the frame the hand point is measured in (the base the simulation fixes)."""
+        path = self.path_to(self.end_effector_link)
+        return path[0].parent if path else self.end_effector_link
+
     def urdf_sha256(self) -> str:
         return hashlib.sha256(self.urdf_text.encode()).hexdigest()
 

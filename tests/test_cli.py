@@ -239,3 +239,37 @@ def test_top_level_help_is_for_users_and_completion_is_offered():
     text = run("-h", env={"COLUMNS": "200"}).stdout
     assert "gamepad interface for a humanoid's hand" in text and "thin typer" not in text
     assert "--install-completion" in text and "study" in text and "figures" in text
+
+
+def _log_times_and_encodings(path):
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as handle:
+        reader = make_reader(handle)
+        summary = reader.get_summary()
+        times = [message.log_time for _, _, message in reader.iter_messages(log_time_order=False)]
+    return times, {c.message_encoding for c in summary.channels.values()}
+
+
+def test_every_mcap_is_in_log_time_order_with_cdr_channels_only(demo_dir):
+    out, _ = demo_dir
+    for name in ("demonstration.mcap", "joints.mcap"):
+        times, encodings = _log_times_and_encodings(out / name)
+        assert times == sorted(times), name  # as written, across topics and chunks
+        assert encodings == {"cdr"}, name  # the ros2 profile: CDR channels only
+    from mcap_ros2.reader import read_ros2_messages
+
+    markers = [m.log_time_ns for m in read_ros2_messages(str(out / "demonstration.mcap"), topics=["/mocap/markers"])]
+    hand = next(iter(read_ros2_messages(str(out / "demonstration.mcap"), topics=["/demonstration/hand"])))
+    stamps = [p.header.stamp.sec + p.header.stamp.nanosec * 1e-9 for p in hand.ros_msg.poses]
+    assert markers[0] * 1e-9 < stamps[0] < stamps[-1] < markers[-1] * 1e-9  # one time base: the recording's
+    executed = next(iter(read_ros2_messages(str(out / "joints.mcap"), topics=["/hand/executed"])))
+    assert executed.ros_msg.header.frame_id == "torso"  # a frame the robot has; absolute positions in it
+
+
+def test_gamepad_watch_without_a_pad_is_refused():
+    done = run("gamepad", "--watch", "1", env={"SDL_JOYSTICK_DEVICE": "/nonexistent"})
+    if done.returncode == 0:
+        pytest.skip("this machine has a gamepad attached")
+    assert done.returncode == 2 and "no gamepad to watch" in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
