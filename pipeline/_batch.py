@@ -335,6 +335,7 @@ class BatchReport:
     workers: int
     scheduler: str | None
     n_bases: int = 0  # the database's, for plots of how often each basis is kept
+    interrupted: bool = False  # Ctrl-C: the rows are those finished (or reused) by then
 
     def summary(self) -> dict:
         ok = [r for r in self.rows if r["status"] == "ok"]
@@ -344,10 +345,18 @@ class BatchReport:
             "recordings": len(self.rows), "ok": len(ok), "errors": len(self.rows) - len(ok), "reused": self.reused,
             "processed": done, "wall_s": self.wall_s,
             "throughput_per_s": done / self.wall_s if self.wall_s > 0 and done else 0.0,
-            "workers": self.workers, "scheduler": self.scheduler,
+            "workers": self.workers, "scheduler": self.scheduler, "interrupted": self.interrupted,
             "slowest": [{"path": r["path"], "total_s": r["total_s"]} for r in slowest],
             "error_messages": [{"path": r["path"], "error": r["error"]} for r in self.rows if r["status"] != "ok"][:20],
         }
+
+
+def _worker_start() -> None:
+    """A local worker: one thread, and Ctrl-C left to the parent, which stops the batch cleanly."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _one_thread()
 
 
 def _one_thread() -> None:
@@ -366,10 +375,15 @@ def _run_local(jobs: list[Job], database: str, out: str, workers: int, on_row) -
             yield on_row(process(job, database, out))
         return
     # fork: workers inherit the imported toolkit instead of importing it again (a second each).
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork"), initializer=_one_thread) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork"), initializer=_worker_start) as pool:
         futures = [pool.submit(process, job, database, out) for job in jobs]
-        for future in as_completed(futures):
-            yield on_row(future.result())
+        try:
+            for future in as_completed(futures):
+                yield on_row(future.result())
+        except (KeyboardInterrupt, GeneratorExit):
+            for future in futures:  # what has not started will not; what runs finishes its files
+                future.cancel()
+            raise
 
 
 def _run_dask(jobs: list[Job], database: str, out: str, scheduler: str, on_row) -> Iterable[dict]:
@@ -448,10 +462,15 @@ def _run_locked(out: Path, jobs: list[Job], database, workers: int, scheduler, o
 
     runner = (_run_dask(todo, str(db_path), str(out), scheduler, collect) if scheduler
               else _run_local(todo, str(db_path), str(out), workers, collect))
-    for _ in runner:
-        pass
-    report = BatchReport(rows=[rows[j.folder] for j in jobs], reused=reused, wall_s=time.perf_counter() - start,
-                         workers=workers, scheduler=scheduler, n_bases=db.n_bases)
+    interrupted = False
+    try:
+        for _ in runner:
+            pass
+    except KeyboardInterrupt:  # the tables are still made, from every recording finished so far
+        interrupted = True
+    report = BatchReport(rows=[rows[j.folder] for j in jobs if j.folder in rows], reused=reused,
+                         wall_s=time.perf_counter() - start, workers=workers, scheduler=scheduler,
+                         n_bases=db.n_bases, interrupted=interrupted)
     write_tables(out, report.rows)
     return report
 

@@ -419,7 +419,11 @@ def batch_command(
              *[f"  slow: {r['path']} {r['total_s']:.2f} s" for r in s["slowest"][:3]],
              *[f"  error: {r['path']}: {r['error']}" for r in s["error_messages"][:5]],
              f"results: {out / 'results.parquet'} and results.csv; summary plot {out / 'summary.png'}"]
+    if report.interrupted:
+        lines.insert(0, "interrupted: the tables hold the recordings finished so far; run again to finish")
     _emit(as_json, s | {"results": str(out / "results.parquet"), "summary_plot": str(out / "summary.png")}, lines)
+    if report.interrupted:
+        sys.exit(130)
 
 
 # --- play -------------------------------------------------------------------------------------

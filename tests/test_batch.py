@@ -185,3 +185,23 @@ def test_two_batches_read_together_whatever_their_rows(tmp_path, database_path):
     assert together.num_rows == a.num_rows + b.num_rows
     frame = pl.scan_parquet(str(tmp_path / "results-*" / "results.parquet")).collect()
     assert frame.height == together.num_rows and frame.columns == a.schema.names
+
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_ctrl_c_finishes_the_tables_prints_the_summary_and_exits_130(tmp_path, database_path, workers):
+    data = _dataset(tmp_path / "data", copies=4)
+    out = tmp_path / "out"
+    batch = subprocess.Popen([*PIPELINE, "batch", str(data), "--out", str(out), "--workers", workers],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while not list(out.rglob("result.json")) and time.time() < deadline:
+        time.sleep(0.05)
+    batch.send_signal(signal.SIGINT)
+    stdout, stderr = batch.communicate(timeout=60)
+    assert batch.returncode == 130, stderr
+    assert "interrupted" in stdout and "recordings" in stdout and "Traceback" not in stderr
+    rows = pq.read_table(out / "results.parquet").to_pylist()
+    assert 1 <= len(rows) < 13 and all(r["status"] in ("ok", "error") for r in rows)
+    assert not [p for p in out.rglob("*.tmp")]
+    again = run("batch", data, "--out", out, "--json")  # and a rerun finishes the rest, reusing what was done
+    assert again.returncode == 0 and json.loads(again.stdout)["reused"] >= len([r for r in rows if r["status"] == "ok"])
