@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
@@ -31,6 +32,8 @@ from ingest._quality import QualityReport
 from ingest._threads import threads_for
 from ingest._types import UNIT_TO_M, Demonstration, Recording
 from ingest.formats import format_names, read_recording
+
+logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -316,6 +319,8 @@ def _demonstrations(recording: Recording, options: IngestOptions, bases: np.ndar
                   "units": recording.units, "options": options.to_dict(),
                   "reader_warnings": recording.metadata.get("reader_warnings", [])}
     segments = _segments(t, smooth, options, split, recording.source)
+    logger.info("%s: %d frames at %.3f Hz, %d marker(s) used, %.1f%% missing; %d movement(s)", recording.source,
+             recording.n_frames, recording.rate_hz, len(indices), 100 * common["missing_fraction"], len(segments))
     return [_demonstration(n, segment, t, robot, smooth, options, bases, common, noise_m, provenance, recording)
             for n, segment in enumerate(segments)]
 

@@ -18,6 +18,7 @@ import csv
 import hashlib
 import io
 import json
+import logging
 import re
 import time
 import traceback
@@ -52,6 +53,8 @@ from pipeline._database import resolve_database
 from pipeline._errors import BatchError
 from pipeline._select import selection_record, write_json
 from playback import PlaybackError
+
+logger = logging.getLogger(__name__)
 
 RESULT_SCHEMA = 1
 CONFIG_NAME = "pipeline.toml"
@@ -296,6 +299,8 @@ def process(job: Job, database: str, out: str) -> dict:
         row |= {"status": "error", "key": None,
                 "error": f"internal error {type(exc).__name__}: {exc} ({Path(last.filename).name}:{last.lineno})"}
     row["total_s"] = time.perf_counter() - start
+    logger.info("%s: %s in %.2f s%s", job.path, row["status"], row["total_s"],
+             f" ({row['error']})" if row.get("error") else "")
     write_json(folder / "result.json", {"schema_version": RESULT_SCHEMA, "row": row})
     return row
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 from pathlib import Path
 
@@ -19,6 +20,8 @@ from dictionary import (
     load_database,
 )
 from playback import HandChain, Robot, load_robot
+
+logger = logging.getLogger(__name__)
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SAMPLES = 200
@@ -98,5 +101,6 @@ def resolve_database(path: str | Path | None, robot: Robot | None = None) -> tup
         return load_database(path), Path(path)
     cached = default_database_path(robot=robot)
     if not cached.exists():
+        logger.info("building the default database on %s (cached in %s)", (robot or load_robot()).name, cached)
         build_database(robot=robot).save(cached)
     return load_database(cached), cached

@@ -50,7 +50,6 @@ app = typer.Typer(help=HELP, context_settings=CONTEXT, no_args_is_help=True, pre
 database_app = typer.Typer(help="Build, inspect and plot movement databases.", context_settings=CONTEXT,
                            no_args_is_help=True)
 app.add_typer(database_app, name="database")
-log = logging.getLogger("pipeline")
 
 JsonOption = Annotated[bool, typer.Option("--json", help="Print only a JSON summary on stdout.")]
 DatabaseOption = Annotated[
@@ -73,13 +72,34 @@ def _version_callback(value: bool) -> None:
 
 @app.callback()
 def _root(
-    verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Log progress to stderr.")] = False,
+    verbose: Annotated[int, typer.Option("--verbose", "-v", count=True,
+                                         help="Log what the stages do to stderr (-vv: in detail).")] = 0,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Only errors on stderr.")] = False,
     _: Annotated[bool, typer.Option("--version", callback=_version_callback, is_eager=True,
                                     help="Print the version and exit.")] = False,
 ) -> None:
     """Turn a motion-captured hand demonstration into a gamepad interface for a humanoid's hand."""
-    logging.basicConfig(level=logging.INFO if verbose else logging.WARNING, stream=sys.stderr,
-                        format="%(levelname)s %(name)s: %(message)s")
+    setup_logging(verbose, quiet)
+
+
+def setup_logging(verbose: int = 0, quiet: bool = False) -> None:
+    """Standard logging on stderr: the CLI's own notes and warnings by default, the stages' logs with -v.
+
+    Nothing logged ever reaches stdout, so ``--json`` stays clean.
+    """
+    detail = logging.DEBUG if verbose > 1 else logging.INFO if verbose else logging.WARNING
+    stages = logging.ERROR if quiet else detail
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+    root = logging.getLogger()
+    root.handlers[:] = [handler]
+    root.setLevel(stages)
+    notes = logging.getLogger("pipeline.notes")  # the CLI's own lines: plain, shown unless --quiet
+    plain = logging.StreamHandler(sys.stderr)
+    plain.setFormatter(logging.Formatter("%(message)s"))
+    notes.handlers[:] = [plain]
+    notes.propagate = False
+    notes.setLevel(logging.ERROR if quiet else logging.INFO)
 
 
 def _emit(as_json: bool, payload: dict, lines: list[str]) -> None:
@@ -92,7 +112,9 @@ def _emit(as_json: bool, payload: dict, lines: list[str]) -> None:
 
 
 def _note(message: str) -> None:
-    typer.echo(message, err=True)
+    """One of the CLI's own lines on stderr (a warning, a file written, a trial's result); --quiet hides it."""
+    notes = logging.getLogger("pipeline.notes")
+    notes.warning(message) if message.startswith("warning:") else notes.info(message)
 
 
 @contextmanager

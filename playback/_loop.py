@@ -26,6 +26,7 @@ instant.
 from __future__ import annotations
 
 import bisect
+import logging
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -38,6 +39,8 @@ from playback._record import COLORS, NullLog, RerunLog, write_joint_states, writ
 from playback._robot import Robot
 from playback._sim import Simulation
 from playback._sticks import PadState
+
+logger = logging.getLogger(__name__)
 
 LOOP_HZ = 100.0
 VELOCITY_MARGIN = 0.9  # plan for 90 % of each joint's velocity limit
@@ -371,6 +374,8 @@ class ControlLoop:
             settings = {"interface": self.interface.name, **self.interface.settings(), "loop_hz": LOOP_HZ,
                         **self.extra_settings}
             report = self._report(timeline, interrupted, loop_s, settings)
+            logger.info("%s session: %d ticks at %.0f Hz, %d movement(s), hand error p95 %.2f mm", report.interface,
+                     report.ticks, report.loop_hz, report.n_executions, report.hand_error_p95_m * 1e3)
             self._write(timeline, log, report)
             log.close()
         except BaseException:

@@ -273,3 +273,14 @@ def test_gamepad_watch_without_a_pad_is_refused():
         pytest.skip("this machine has a gamepad attached")
     assert done.returncode == 2 and "no gamepad to watch" in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_verbose_and_quiet_go_through_logging_and_never_touch_json(tmp_path):
+    args = ["ingest", SAMPLES / "spiral_a.csv", "--axes=-z,-x,y", "--scale", "0.333", "--cutoff", "0.5",
+            "--out", tmp_path / "d.mcap", "--json"]
+    plain, loud, quiet = run(*args), run("-v", *args), run("-q", *args)
+    for done in (plain, loud, quiet):
+        assert done.returncode == 0 and json.loads(done.stdout)["frames"] > 400  # stdout is the JSON alone
+    assert "warning: the 0.5 Hz filter" in plain.stderr and "INFO" not in plain.stderr
+    assert "INFO ingest._ingest:" in loud.stderr and "435 frames" in loud.stderr
+    assert "warning" not in quiet.stderr and "INFO" not in quiet.stderr

@@ -14,6 +14,7 @@ discovery all read this registry.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,6 +22,8 @@ from pathlib import Path
 from dictionary.plugins import load_plugins
 from ingest._errors import IngestError
 from ingest._types import UNIT_TO_M, Recording
+
+logger = logging.getLogger(__name__)
 
 __all__ = ["Reader", "detect_format", "format_names", "read_recording", "readers", "recording_suffixes",
            "register_reader"]
@@ -121,6 +124,7 @@ def read_recording(path: str | Path, *, units: str | None = None, format: str = 
         raise IngestError(path, f"--units must be mm, cm or m, not {units!r}", field="--units")
     kind = detect_format(path) if format == "auto" else format
     reader = readers()[kind]
+    logger.debug("%s: reading as %s", path, kind)
     if topic and not reader.topics:
         raise IngestError(path, f"--topic applies to MCAP files; this one reads as {kind}")
     return reader.read(path, units=units, topic=topic)
