@@ -29,28 +29,10 @@ Reachability is the robot's business and is checked by the caller
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from dictionary._errors import DatabaseError
 from dictionary._select import PAPER_LAMBDA, SparseSelector
-
-
-@dataclass
-class RefineResult:
-    """What a refinement did.
-
-    Attributes
-    ----------
-    dictionary : ndarray of shape (n_features, n_bases), the refined D.
-    objective : list of float, the summed objective after each pass.
-    used : ndarray of bool, atoms some demonstration used.
-    """
-
-    dictionary: np.ndarray
-    objective: list[float] = field(default_factory=list)
-    used: np.ndarray | None = None
 
 
 def _project(atom: np.ndarray, max_norm: float, n_dims: int) -> np.ndarray:
@@ -91,36 +73,66 @@ class OnlineDictionaryLearning:
         self.lam = lam
         self.anchor = anchor
         self.n_passes = n_passes
-        self.frozen = tuple(int(i) for i in frozen)
+        self.frozen = frozen
         self.n_dims = n_dims
         self.seed = seed
 
-    def fit(self, d0: np.ndarray, ys: np.ndarray, progress=lambda done, total: None) -> RefineResult:
-        """Refine D (n_features, n_bases) on demonstrations ys (n_demos, n_features)."""
-        d = np.array(d0, dtype=float)
-        ys = np.atleast_2d(np.asarray(ys, dtype=float))
-        self._check(d, ys)
-        n_bases = d.shape[1]
-        max_norm = np.linalg.norm(d, axis=0)
-        frozen = np.zeros(n_bases, dtype=bool)
-        frozen[list(self.frozen)] = True
-        a = self.anchor * np.eye(n_bases)
-        b = self.anchor * d.copy()
-        unused = np.diag(a).copy()
-        selector = SparseSelector(lam=self.lam)
-        rng = np.random.default_rng(self.seed)
-        result = RefineResult(dictionary=d, objective=[total_objective(d, ys, selector)])
+    def fit(self, ys: np.ndarray, y=None, *, dict_init: np.ndarray, progress=lambda done, total: None):
+        """Refine ``dict_init`` (n_features, n_bases) on demonstrations ys (n_demos, n_features): ``n_passes``
+        passes from scratch; returns self, with ``dictionary_``, ``objective_`` (after each pass) and ``used_``."""
+        for attribute in ("A_", "B_", "dictionary_", "n_steps_"):
+            self.__dict__.pop(attribute, None)
+        self.objective_: list[float] = []
         for n_pass in range(self.n_passes):
-            for i in rng.permutation(len(ys)):
-                x = selector.fit(d, ys[i]).coef_
-                a += np.outer(x, x)
-                b += np.outer(ys[i], x)
-                d = self._update(d, a, b, frozen | (np.diag(a) <= unused), max_norm)
-            result.objective.append(total_objective(d, ys, selector))
+            self.partial_fit(ys, dict_init=dict_init)
             progress(n_pass + 1, self.n_passes)
-        result.dictionary = d
-        result.used = np.diag(a) > unused
-        return result
+        return self
+
+    def partial_fit(self, ys: np.ndarray, y=None, *, dict_init: np.ndarray | None = None):
+        """One pass over ys, in a random order, continuing from the statistics A and B of earlier calls.
+
+        The first call starts from ``dict_init`` with A = anchor I and B = anchor D0; later calls keep
+        learning (a study can stream its demonstrations in). Returns self.
+        """
+        ys = np.atleast_2d(np.asarray(ys, dtype=float))
+        if not hasattr(self, "dictionary_"):
+            if dict_init is None:
+                raise DatabaseError("the first partial_fit needs dict_init, the stored movements' D")
+            d = np.array(dict_init, dtype=float)
+            self._check(d, ys)
+            self.A_ = self.anchor * np.eye(d.shape[1])
+            self.B_ = self.anchor * d.copy()
+            self.n_steps_ = 0
+            self._start = np.diag(self.A_).copy()
+            self._max_norm = np.linalg.norm(d, axis=0)
+            self.dictionary_ = d
+            if not getattr(self, "objective_", None):
+                self.objective_ = [total_objective(d, ys, SparseSelector(lam=self.lam))]
+        d = self.dictionary_
+        self._check(d, ys)
+        frozen = np.zeros(d.shape[1], dtype=bool)
+        frozen[list(self.frozen)] = True
+        selector = SparseSelector(lam=self.lam)
+        rng = np.random.default_rng([self.seed, self.n_steps_])  # a fresh order each pass, reproducibly
+        for i in rng.permutation(len(ys)):
+            x = selector.fit(d, ys[i]).coef_
+            self.A_ += np.outer(x, x)
+            self.B_ += np.outer(ys[i], x)
+            d = self._update(d, self.A_, self.B_, frozen | (np.diag(self.A_) <= self._start), self._max_norm)
+            self.n_steps_ += 1
+        self.dictionary_ = d
+        self.objective_ = [*getattr(self, "objective_", []), total_objective(d, ys, selector)]
+        return self
+
+    @property
+    def components_(self) -> np.ndarray:
+        """The atoms as rows (n_bases, n_features), as scikit-learn's dictionary learners hold them."""
+        return self.dictionary_.T
+
+    @property
+    def used_(self) -> np.ndarray:
+        """Which atoms some demonstration has used (the others stay exactly as stored)."""
+        return np.diag(self.A_) > self._start
 
     def _update(self, d, a, b, frozen, max_norm) -> np.ndarray:
         """One sweep of block coordinate descent over the atoms (Mairal's Algorithm 2)."""
@@ -141,6 +153,6 @@ class OnlineDictionaryLearning:
             raise DatabaseError(f"anchor must be a positive number, got {self.anchor}")
         if self.n_passes < 1:
             raise DatabaseError(f"passes must be at least 1, got {self.n_passes}")
-        bad = [i for i in self.frozen if not 0 <= i < d.shape[1]]
+        bad = [int(i) for i in self.frozen if not 0 <= int(i) < d.shape[1]]
         if bad:
             raise DatabaseError(f"frozen atoms {bad} are not in 0..{d.shape[1] - 1}")

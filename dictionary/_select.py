@@ -36,6 +36,8 @@ from dataclasses import dataclass
 import clarabel
 import numpy as np
 import scipy.sparse as sparse
+from sklearn.base import BaseEstimator, RegressorMixin
+from sklearn.utils.validation import check_is_fitted, validate_data
 
 from dictionary._errors import DatabaseError, InputError
 from dictionary._select_options import METHODS, PAPER_LAMBDA, SELECT_OPTIONS, TOPK  # noqa: F401 - re-exported
@@ -257,7 +259,7 @@ class Selection:
     reconstruction_topk: np.ndarray  # (n_features,) = D[:, selected] weights
 
 
-class SparseSelector:
+class SparseSelector(RegressorMixin, BaseEstimator):
     """Select a few stored movements for a demonstration, the scikit-learn way.
 
     Parameters
@@ -288,7 +290,6 @@ class SparseSelector:
         self.k = k
         self.topk = topk
         self.method = method
-        self._problem: LassoProblem | None = None
 
     def _check_params(self) -> None:
         try:
@@ -298,7 +299,7 @@ class SparseSelector:
 
     def problem_for(self, d: np.ndarray) -> LassoProblem:
         """The compiled problem for D, reused while D is the same array."""
-        p = self._problem
+        p: LassoProblem | None = getattr(self, "_problem", None)  # compiled on first use, not in __init__
         if p is None or p.method != self.method or p.d.shape != d.shape or not np.array_equal(p.d, d):
             p = self._problem = LassoProblem(d, self.method)
         return p
@@ -309,12 +310,16 @@ class SparseSelector:
         warm : optional basis indices to start the working set with.
         """
         self._check_params()
-        d = np.asarray(d, dtype=float)
-        y = np.asarray(y, dtype=float).ravel()
-        if y.shape[0] != d.shape[0]:
-            raise DatabaseError(f"demonstration has {y.shape[0]} values, the database {d.shape[0]} per basis")
-        if not np.all(np.isfinite(y)) or not np.any(y):
-            raise DatabaseError("demonstration is empty or not finite")
+        if isinstance(d, np.ndarray) and isinstance(y, np.ndarray) and d.ndim == 2 and y.ndim == 1 \
+                and len(y) != len(d):  # plain arrays of the wrong length: say it as the toolkit does
+            raise DatabaseError(f"demonstration has {len(y)} values, the database {len(d)} per basis")
+        # scikit-learn's own checks (shapes, NaN, y given, a column y) and n_features_in_:
+        try:
+            d, y = validate_data(self, d, y, y_numeric=True, dtype=float)
+        except ValueError as exc:  # still a ValueError for scikit-learn; one line for the CLI
+            raise DatabaseError(str(exc).splitlines()[0]) from None
+        if not np.any(y):
+            raise DatabaseError("demonstration is empty: every value is 0")
         problem = self.problem_for(d)
         c = d.T @ y
         start = time.perf_counter()
@@ -347,6 +352,12 @@ class SparseSelector:
             kkt_violation=kkt_violation(problem.gram, c, x, self.lam),
             solve_ms=seconds * 1e3, topk=self.topk, reconstruction=recon, reconstruction_topk=recon_k,
         )
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        """D x* for the rows of X (shape (n_features, n_bases) -> (n_features,)); no intercept, as in the paper."""
+        check_is_fitted(self, "coef_")
+        X = validate_data(self, X, reset=False, dtype=float)
+        return X @ self.coef_
 
     def lambda_path(self, d: np.ndarray, y: np.ndarray, lambdas: np.ndarray) -> list[Selection]:
         """Fit once per lambda on the same compiled problem; the estimator ends fitted at the last one."""

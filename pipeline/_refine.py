@@ -89,8 +89,8 @@ def refine_database(db: MovementDatabase, db_path: Path, demos: Sequence[tuple[P
     held = _check_samples(db, held_out) if held_out else np.empty((0, ys.shape[1]))
     learner = OnlineDictionaryLearning(lam=settings.lam, n_passes=settings.passes, frozen=settings.frozen,
                                        anchor=settings.anchor, seed=settings.seed)
-    learned = learner.fit(db.matrix, ys, progress)
-    wanted = learned.dictionary.T.reshape(db.trajectories.shape)
+    learned = learner.fit(ys, dict_init=db.matrix, progress=progress)
+    wanted = learned.dictionary_.T.reshape(db.trajectories.shape)
     changed = np.linalg.norm(wanted - db.trajectories, axis=(1, 2)) > 1e-12
     robot = robot or Robot.from_database(db)
     trajectories, joints, ik_error, notes = _reachable(HandChain(robot), robot, wanted, db, changed)
@@ -103,7 +103,7 @@ def refine_database(db: MovementDatabase, db_path: Path, demos: Sequence[tuple[P
         "anchor": settings.anchor, "seed": settings.seed,
         "demonstrations": [{"path": str(p), "sha256": file_sha256(p) if Path(p).is_file() else None}
                            for p, _ in demos],
-        "objective": learned.objective,
+        "objective": learned.objective_,
     }
     refined = MovementDatabase(trajectories=trajectories, time_s=db.time_s, joint_trajectories=joints,
                                joint_names=db.joint_names, metadata=metadata)
@@ -119,10 +119,10 @@ def _report(db, refined, ys, held, held_out, learned, notes, settings) -> dict:
     atoms = [{"index": i, "label": labels[i], "moved_rms_m": float(moved[i]),
               "moved_relative": float(relative[i]),
               "status": "frozen" if i in settings.frozen else status.get(i, "refined" if moved[i] > 0 else (
-                  "unused" if not learned.used[i] else "unchanged"))}
+                  "unused" if not learned.used_[i] else "unchanged"))}
              for i in range(db.n_bases)]
     report = {
-        "demonstrations": len(ys), "objective": learned.objective,
+        "demonstrations": len(ys), "objective": learned.objective_,
         "training_error_before": float(np.mean(_errors(db.matrix, ys, settings.lam))),
         "training_error_after": float(np.mean(_errors(refined.matrix, ys, settings.lam))),
         "atoms_moved": int(np.count_nonzero(moved > 0)), "max_atom_moved_rms_m": float(moved.max()),

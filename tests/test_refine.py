@@ -84,8 +84,8 @@ def test_unused_and_frozen_atoms_never_change(database, database_path, split):
 def test_learner_checks_its_settings(database):
     ys = database.matrix[:, :2].T
     with pytest.raises(DatabaseError, match="frozen"):
-        OnlineDictionaryLearning(frozen=[500]).fit(database.matrix, ys)
+        OnlineDictionaryLearning(frozen=[500]).fit(ys, dict_init=database.matrix)
     with pytest.raises(DatabaseError, match="anchor"):
-        OnlineDictionaryLearning(anchor=0).fit(database.matrix, ys)
+        OnlineDictionaryLearning(anchor=0).fit(ys, dict_init=database.matrix)
     with pytest.raises(DatabaseError, match="values"):
-        OnlineDictionaryLearning().fit(database.matrix, np.ones((1, 5)))
+        OnlineDictionaryLearning().fit(np.ones((1, 5)), dict_init=database.matrix)

@@ -115,3 +115,45 @@ def _selection_record():
     demo = ingest_file(SAMPLES / "spiral_a.csv", IngestOptions(**SAMPLE_OPTIONS, n_samples=db.n_samples,
                                                                duration_s=db.duration_s), db.trajectories)
     return selection_record(select_demonstration(demo, db, SparseSelector()), demo, db, db_path, None)
+
+
+def test_the_selector_is_a_scikit_learn_estimator(database):
+    import warnings
+
+    from sklearn.base import clone
+    from sklearn.exceptions import NotFittedError
+    from sklearn.model_selection import GridSearchCV
+    from sklearn.utils.estimator_checks import check_estimator
+
+    selector = SparseSelector(lam=0.002, k=3)
+    twin = clone(selector)
+    assert twin.get_params() == {"lam": 0.002, "k": 3, "topk": "magnitude", "method": "clarabel"}
+    with pytest.raises(NotFittedError):
+        twin.predict(database.matrix)
+    y = _target(database)
+    fitted = twin.fit(database.matrix, y)
+    assert fitted is twin and twin.n_features_in_ == database.n_bases
+    assert twin.predict(database.matrix) == pytest.approx(database.matrix @ twin.coef_)
+    assert 0.9 < twin.score(database.matrix, y) <= 1.0
+    search = GridSearchCV(SparseSelector(), {"lam": [1e-4, 1e-3, 1e-2]}, cv=3).fit(database.matrix, y)
+    assert search.best_params_["lam"] in (1e-4, 1e-3, 1e-2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        results = check_estimator(SparseSelector(), on_fail=None)
+    failed = [r["check_name"] for r in results if r["status"] == "failed"]
+    assert failed == [] and sum(r["status"] == "passed" for r in results) >= 48
+
+
+def test_online_dictionary_learning_streams_and_fit_returns_self(database):
+    from dictionary import OnlineDictionaryLearning
+
+    rng = np.random.default_rng(0)
+    ys = np.stack([database.matrix[:, i] * 1.2 + rng.normal(0, 1e-4, database.matrix.shape[0]) for i in (3, 40)])
+    whole = OnlineDictionaryLearning(n_passes=2, seed=4)
+    assert whole.fit(ys, dict_init=database.matrix) is whole and len(whole.objective_) == 3
+    streamed = OnlineDictionaryLearning(n_passes=2, seed=4)
+    streamed.partial_fit(ys, dict_init=database.matrix).partial_fit(ys)  # A and B carry over
+    assert streamed.n_steps_ == 4 and np.allclose(streamed.A_, whole.A_) and np.allclose(streamed.B_, whole.B_)
+    assert np.allclose(streamed.components_, whole.components_) and streamed.used_[[3, 40]].all()
+    again = whole.fit(ys, dict_init=database.matrix)  # a refit starts afresh, with the same result
+    assert again.n_steps_ == 4 and np.allclose(again.dictionary_, streamed.dictionary_)
