@@ -73,6 +73,12 @@ int32 sec
 uint32 nanosec
 """ + HEADER
 ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little-endian
+_FOREVER = "\n    sec: 2147483647\n    nsec: 4294967295"
+# The QoS rosbag2 records for a reliable, volatile publisher; the ros2 profile of MCAP asks every channel
+# for its offered_qos_profiles, so that 'ros2 bag play' offers the topics as they were published.
+OFFERED_QOS = ("- history: 3\n  depth: 0\n  reliability: 1\n  durability: 2\n"
+               f"  deadline:{_FOREVER}\n  lifespan:{_FOREVER}\n  liveliness: 1\n"
+               f"  liveliness_lease_duration:{_FOREVER}\n  avoid_ros_namespace_conventions: false")
 
 
 def stamp(seconds: float) -> tuple[int, int]:
@@ -226,7 +232,8 @@ class Ros2McapWriter:
                 name=type_name, encoding="ros2msg", data=DEFINITIONS[type_name].encode())
         if topic not in self._channels:
             self._channels[topic] = self._writer.register_channel(
-                topic=topic, message_encoding="cdr", schema_id=self._schemas[type_name])
+                topic=topic, message_encoding="cdr", schema_id=self._schemas[type_name],
+                metadata={"offered_qos_profiles": OFFERED_QOS})
         self._writer.add_message(self._channels[topic], log_time=log_time_ns, data=data, publish_time=log_time_ns)
 
     def add_merged(self, *streams) -> None:

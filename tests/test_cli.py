@@ -284,3 +284,21 @@ def test_verbose_and_quiet_go_through_logging_and_never_touch_json(tmp_path):
     assert "warning: the 0.5 Hz filter" in plain.stderr and "INFO" not in plain.stderr
     assert "INFO ingest._ingest:" in loud.stderr and "435 frames" in loud.stderr
     assert "warning" not in quiet.stderr and "INFO" not in quiet.stderr
+
+
+def test_ros_bag_tools_read_every_file_unchanged(demo_dir, tmp_path):
+    """rosbags' AnyReader opens the demonstration and session MCAPs and decodes every message."""
+    rosbags = pytest.importorskip("rosbags", reason="rosbags is in the dev extra")  # noqa: F841
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    out, _ = demo_dir
+    for name in ("demonstration.mcap", "joints.mcap"):
+        with AnyReader([out / name], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+            decoded = [reader.deserialize(raw, conn.msgtype) for conn, _, raw in reader.messages()]
+            assert len(decoded) > 100 and {c.msgtype for c in reader.connections} >= (
+                {"nav_msgs/msg/Path"})
+        with open(out / name, "rb") as handle:
+            summary = make_reader(handle).get_summary()
+        assert all("offered_qos_profiles" in c.metadata for c in summary.channels.values()), name
