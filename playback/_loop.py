@@ -360,6 +360,7 @@ class ControlLoop:
         self.step_limit = VELOCITY_MARGIN * robot.velocity_limits * self.dt
         self._reachable: np.ndarray | None = None
         self._told = 0  # executed movements the interface has been told of
+        self._epoch_s = 0.0
         self.log: RerunLog | None = None
 
     def run(self) -> SessionReport:
@@ -372,7 +373,7 @@ class ControlLoop:
             timeline = _Timeline()
             interrupted, loop_s = self._run_ticks(timeline, log)
             settings = {"interface": self.interface.name, **self.interface.settings(), "loop_hz": LOOP_HZ,
-                        **self.extra_settings}
+                        "epoch_s": self._epoch_s, **self.extra_settings}  # the files' time = epoch + session
             report = self._report(timeline, interrupted, loop_s, settings)
             logger.info("%s session: %d ticks at %.0f Hz, %d movement(s), hand error p95 %.2f mm", report.interface,
                      report.ticks, report.loop_hz, report.n_executions, report.hand_error_p95_m * 1e3)
@@ -387,6 +388,7 @@ class ControlLoop:
 
     def _run_ticks(self, timeline: _Timeline, log: RerunLog) -> tuple[bool, float]:
         interrupted = False
+        self._epoch_s = time.time() if self.device.live else 0.0  # a live session is stamped by the wall clock
         with Simulation(self.robot) as sim:
             timeline.add_robot(0.0, sim.joint_positions(), sim.hand_point())
             start = time.perf_counter()  # the loop's own rate: the simulator's start-up is not a tick
@@ -566,7 +568,7 @@ class ControlLoop:
                            joy=(ticks, np.array(timeline.axes).reshape(-1, 4), timeline.button_columns()),
                            hand_paths=hand_paths, metadata={"settings": report.settings, "report": report.summary(),
                                                              "robot": self.robot.to_metadata()},
-                           frame_id=self.robot.root_link, home=self.home)
+                           frame_id=self.robot.root_link, home=self.home, epoch_s=self._epoch_s)
         if self.sinks.csv is not None:
             write_trajectory_csv(self.sinks.csv, self.robot.joint_names, trajectories)
 

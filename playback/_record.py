@@ -147,7 +147,7 @@ class NullLog(RerunLog):
 def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q: np.ndarray, *,
                        trajectories: Sequence[dict] = (), joy: tuple[np.ndarray, np.ndarray, dict] | None = None,
                        hand_paths: Sequence[tuple[float, np.ndarray, float]] = (), metadata: dict | None = None,
-                       frame_id: str = "base_link", home: np.ndarray | None = None) -> Path:
+                       frame_id: str = "base_link", home: np.ndarray | None = None, epoch_s: float = 0.0) -> Path:
     """The session for ROS 2 tools, Foxglove and Rerun: CDR channels only, in log-time order.
 
     * ``/joint_states`` sensor_msgs/msg/JointState, one message per row of q (n_times, n_joints);
@@ -158,9 +158,16 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
       (``hand_paths``: (end time, points relative to ``home``, the hand's home in that frame, and the
       seconds between points));
     * metadata: one record per entry of ``metadata`` (e.g. ``settings``, ``report``), values as JSON.
+
+    Every stamp and log time is ``epoch_s`` plus the session's time (a live session passes the wall
+    clock at its start; a scripted one 0, so a replay writes the same file).
     """
     path = Path(path)
-    velocity = np.gradient(q, time_s, axis=0) if len(time_s) > 1 else np.zeros_like(q)
+    velocity = np.gradient(q, time_s, axis=0) if len(time_s) > 1 else np.zeros_like(q)  # before the epoch
+    time_s = np.asarray(time_s, dtype=float) + epoch_s
+    trajectories = [run | {"start_s": run["start_s"] + epoch_s} for run in trajectories]
+    hand_paths = [(end + epoch_s, points, step) for end, points, step in hand_paths]
+    joy = None if joy is None else (np.asarray(joy[0], dtype=float) + epoch_s, joy[1], joy[2])
     offset = np.zeros(3) if home is None else np.asarray(home, dtype=float)
 
     def states():

@@ -285,3 +285,17 @@ def test_logged_joints_and_hand_belong_to_the_same_instant(tmp_path, demo_dir, i
     moving = np.linalg.norm(np.gradient(hand, axis=0), axis=1) > 1e-5
     assert moving.sum() > 50  # the check means something only where the hand moves
     assert np.abs(chain.forward(q) - hand).max() < 2e-4
+
+
+def test_a_live_session_is_stamped_with_the_wall_clock(tmp_path, virtual, demo_dir):
+    import time
+
+    before = time.time()
+    with DrivenGamepad(virtual, lambda t: ([0.2, 0.0, 0.0, 0.0], False)) as pad:
+        report = play(load_robot(), _scene(demo_dir), pad, rrd=None, mcap=tmp_path / "w.mcap", duration_s=0.3)
+    stamps = [m.log_time_ns * 1e-9 for m in read_ros2_messages(str(tmp_path / "w.mcap"), topics=["/joint_states"])]
+    assert before - 1 <= stamps[0] <= time.time() and report.settings["epoch_s"] == pytest.approx(stamps[0], abs=1)
+    with ScriptedSticks(SAMPLES / "sticks.csv") as pad:  # a script starts at 0: its replay writes the same file
+        play(load_robot(), _scene(demo_dir), pad, rrd=None, mcap=tmp_path / "s.mcap")
+    first = next(iter(read_ros2_messages(str(tmp_path / "s.mcap"), topics=["/joint_states"])))
+    assert first.log_time_ns == 0
