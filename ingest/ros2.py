@@ -170,10 +170,10 @@ def path(seconds: float, frame_id: str, times_s: np.ndarray, positions: np.ndarr
     return w.bytes()
 
 
-def joy(seconds: float, axes: np.ndarray, buttons: np.ndarray) -> bytes:
+def joy(seconds: float, axes: np.ndarray, buttons: np.ndarray, frame_id: str = "joy") -> bytes:
     """sensor_msgs/Joy: axes as float32, buttons as int32 (NaN axes, where the pad was away, as 0)."""
     w = CdrWriter()
-    w.header(seconds, "")
+    w.header(seconds, frame_id)
     w.uint32(len(axes))
     w.align(4)
     w.buffer += np.nan_to_num(np.asarray(axes, dtype="<f4"), nan=0.0).tobytes()

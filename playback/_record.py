@@ -183,9 +183,8 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
         if joy is None:
             return
         times, axes, buttons = joy
-        names_b = sorted(buttons)
-        pressed = np.stack([buttons[n] for n in names_b], axis=1) if names_b else np.zeros((len(times), 0))
-        for t, a, b in zip(times, axes, pressed, strict=True):
+        ros_axes, ros_buttons = ros_joy(axes, buttons)
+        for t, a, b in zip(times, ros_axes, ros_buttons, strict=True):
             yield _ns(t), "/joy", "sensor_msgs/msg/Joy", ros2.joy(float(t), a, b)
 
     def hands():
@@ -197,12 +196,51 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
     def write(handle) -> None:
         writer = Ros2McapWriter(handle)
         writer.add_merged(states(), commanded(), sticks(), hands())
-        for name, values in (metadata or {}).items():
+        records = dict(metadata or {})
+        if joy is not None:
+            records["joy"] = joy_mapping(joy[2])
+        for name, values in records.items():
             writer.metadata(name, {k: json.dumps(v) for k, v in values.items()})
         writer.finish()
 
     write_atomic(path, write)
     return path
+
+
+# /joy as ROS 2's joy package publishes an SDL game controller (game_controller_node): the six SDL axes
+# in SDL order, each negated so that left and up are positive; the 21 SDL buttons in SDL order; frame "joy".
+JOY_AXES = ("LEFTX", "LEFTY", "RIGHTX", "RIGHTY", "TRIGGERLEFT", "TRIGGERRIGHT")
+JOY_BUTTONS = ("A", "B", "X", "Y", "BACK", "GUIDE", "START", "LEFTSTICK", "RIGHTSTICK", "LEFTSHOULDER",
+               "RIGHTSHOULDER", "DPAD_UP", "DPAD_DOWN", "DPAD_LEFT", "DPAD_RIGHT", "MISC1", "PADDLE1", "PADDLE2",
+               "PADDLE3", "PADDLE4", "TOUCHPAD")
+TOOLKIT_BUTTONS = {"execute": "A", "reset": "B", "quit": "BACK", "previous": "LEFTSHOULDER", "next": "RIGHTSHOULDER"}
+
+
+def ros_joy(axes: np.ndarray, buttons: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The toolkit's sticks (axis0..3, right and up positive) and named buttons as the joy node's arrays.
+
+    Buttons the toolkit does not map to a pad button (a script's own) follow the 21 SDL ones, in the
+    order ``joy_mapping`` names them.
+    """
+    axes = np.nan_to_num(np.asarray(axes, dtype=float).reshape(-1, 4), nan=0.0)
+    out = np.zeros((len(axes), len(JOY_AXES)))
+    out[:, :4] = axes * np.array([-1.0, 1.0, -1.0, 1.0])  # x: right positive -> left positive
+    extra = sorted(n for n in buttons if n not in TOOLKIT_BUTTONS)
+    pressed = np.zeros((len(axes), len(JOY_BUTTONS) + len(extra)), dtype=np.int32)
+    for name, values in buttons.items():
+        index = JOY_BUTTONS.index(TOOLKIT_BUTTONS[name]) if name in TOOLKIT_BUTTONS else \
+            len(JOY_BUTTONS) + extra.index(name)
+        pressed[:, index] = values
+    return out, pressed
+
+
+def joy_mapping(buttons) -> dict:
+    """What the /joy arrays mean, stored with the session (metadata ``joy``)."""
+    extra = sorted(n for n in buttons if n not in TOOLKIT_BUTTONS)
+    return {"convention": "ROS 2 joy game_controller_node (SDL game controller): left and up positive",
+            "axes": list(JOY_AXES), "buttons": [*JOY_BUTTONS, *extra], "frame_id": "joy",
+            "toolkit_buttons": TOOLKIT_BUTTONS, "toolkit_axes": {"axis0": "-LEFTX", "axis1": "LEFTY",
+                                                                "axis2": "-RIGHTX", "axis3": "RIGHTY"}}
 
 
 def _ns(seconds: float) -> int:

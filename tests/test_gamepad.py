@@ -125,7 +125,8 @@ def test_full_fast_deflection_keeps_every_limit(tmp_path, demo_dir):
     q = np.array([p.positions for p in trajectories[0].points])
     assert np.all(q >= robot.lower - 1e-9) and np.all(q <= robot.upper + 1e-9)
     joy = [m.ros_msg for m in read_ros2_messages(str(tmp_path / "w.mcap"), topics=["/joy"])]
-    assert len(joy) == report.ticks and list(joy[0].buttons) == [0]
+    assert len(joy) == report.ticks and len(joy[0].buttons) == 21 and joy[0].header.frame_id == "joy"
+    assert joy[100].buttons[0] == 1 and sum(joy[100].buttons) == 1  # execute is A, SDL's button 0
     assert len(report.executions[0].ik_error_m) == 200  # per sample of y~
     # Rerun's own MCAP loader reads the session: joint states, trajectories, joy and the Foxglove hand path.
     import shutil
@@ -155,7 +156,8 @@ def test_a_pad_that_goes_away_holds_the_robot_still(tmp_path, demo_dir):
         report = play(load_robot(), _scene(demo_dir), pad, rrd=tmp_path / "a.rrd", mcap=tmp_path / "a.mcap")
     assert report.n_executions == 0 and report.held_ticks == 100  # execute pressed while away: ignored
     joy = [m.ros_msg for m in read_ros2_messages(str(tmp_path / "a.mcap"), topics=["/joy"])]
-    assert joy[60].axes == pytest.approx([0.0] * 4)
+    assert joy[60].axes == pytest.approx([0.0] * 6)  # away: no reading
+    assert joy[20].axes[:4] == pytest.approx([-0.5, 0.5, -0.5, 0.5])  # ROS joy: left and up positive
 
 
 def test_ctrl_c_still_closes_every_file(tmp_path, demo_dir):
