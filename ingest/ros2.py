@@ -72,8 +72,32 @@ MSG: builtin_interfaces/Duration
 int32 sec
 uint32 nanosec
 """ + HEADER
+DEFINITIONS["std_msgs/msg/String"] = "string data\n"
+DEFINITIONS["tf2_msgs/msg/TFMessage"] = f"""geometry_msgs/TransformStamped[] transforms
+{SEP}
+MSG: geometry_msgs/TransformStamped
+std_msgs/Header header
+string child_frame_id
+Transform transform
+{SEP}
+MSG: geometry_msgs/Transform
+Vector3 translation
+Quaternion rotation
+{SEP}
+MSG: geometry_msgs/Vector3
+float64 x
+float64 y
+float64 z
+{SEP}
+MSG: geometry_msgs/Quaternion
+float64 x
+float64 y
+float64 z
+float64 w
+""" + HEADER
 ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little-endian
 _FOREVER = "\n    sec: 2147483647\n    nsec: 4294967295"
+LATCHED_TOPICS = ("/tf_static", "/robot_description")
 # The QoS rosbag2 records for a reliable, volatile publisher; the ros2 profile of MCAP asks every channel
 # for its offered_qos_profiles, so that 'ros2 bag play' offers the topics as they were published.
 OFFERED_QOS = ("- history: 3\n  depth: 0\n  reliability: 1\n  durability: 2\n"
@@ -170,6 +194,43 @@ def path(seconds: float, frame_id: str, times_s: np.ndarray, positions: np.ndarr
     return w.bytes()
 
 
+def string_message(text: str) -> bytes:
+    """std_msgs/String."""
+    w = CdrWriter()
+    w.string(text)
+    return w.bytes()
+
+
+def tf_messages(times_s: np.ndarray, parents: list[str], children: list[str], translations: np.ndarray,
+                quaternions: np.ndarray) -> list[bytes]:
+    """One tf2_msgs/TFMessage per time: transform j from ``parents[j]`` to ``children[j]``.
+
+    translations (n_times, n_transforms, 3), quaternions (n_times, n_transforms, 4) as x, y, z, w. Every
+    message has the same layout, so one template is written and its stamps and doubles filled by numpy.
+    """
+    template = CdrWriter()
+    template.uint32(len(parents))
+    stamps, doubles = [], []
+    for parent, child in zip(parents, children, strict=True):
+        template.align(4)
+        stamps.append(len(template.buffer))
+        template.header(0.0, parent)
+        template.string(child)
+        template.align(8)
+        doubles.append(len(template.buffer))
+        template.float64s(np.zeros(7))
+    n = len(times_s)
+    data = np.tile(np.frombuffer(template.bytes(), dtype=np.uint8), (n, 1))
+    ns = np.round(np.asarray(times_s, dtype=float) * 1e9).astype(np.int64)
+    sec, nsec = (ns // 1_000_000_000).astype("<i4"), (ns % 1_000_000_000).astype("<u4")
+    values = np.concatenate([translations, quaternions], axis=2).astype("<f8")  # (n, J, 7)
+    for j, (at, first) in enumerate(zip(stamps, doubles, strict=True)):
+        data[:, at:at + 4] = sec[:, None].view(np.uint8)
+        data[:, at + 4:at + 8] = nsec[:, None].view(np.uint8)
+        data[:, first:first + 56] = values[:, j].view(np.uint8).reshape(n, 56)
+    return [row.tobytes() for row in data]
+
+
 def joy(seconds: float, axes: np.ndarray, buttons: np.ndarray, frame_id: str = "joy") -> bytes:
     """sensor_msgs/Joy: axes as float32, buttons as int32 (NaN axes, where the pad was away, as 0)."""
     w = CdrWriter()
@@ -231,9 +292,12 @@ class Ros2McapWriter:
             self._schemas[type_name] = self._writer.register_schema(
                 name=type_name, encoding="ros2msg", data=DEFINITIONS[type_name].encode())
         if topic not in self._channels:
+            # /tf_static and /robot_description are latched in ROS: transient local, depth 1.
+            qos = (OFFERED_QOS.replace("durability: 2", "durability: 1").replace("depth: 0", "depth: 1")
+                   if topic in LATCHED_TOPICS else OFFERED_QOS)
             self._channels[topic] = self._writer.register_channel(
                 topic=topic, message_encoding="cdr", schema_id=self._schemas[type_name],
-                metadata={"offered_qos_profiles": OFFERED_QOS})
+                metadata={"offered_qos_profiles": qos})
         self._writer.add_message(self._channels[topic], log_time=log_time_ns, data=data, publish_time=log_time_ns)
 
     def add_merged(self, *streams) -> None:

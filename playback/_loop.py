@@ -568,7 +568,8 @@ class ControlLoop:
                            joy=(ticks, np.array(timeline.axes).reshape(-1, 4), timeline.button_columns()),
                            hand_paths=hand_paths, metadata={"settings": report.settings, "report": report.summary(),
                                                              "robot": self.robot.to_metadata()},
-                           frame_id=self.robot.root_link, home=self.home, epoch_s=self._epoch_s)
+                           frame_id=self.robot.root_link, home=self.home, epoch_s=self._epoch_s,
+                           robot=self.robot)
         if self.sinks.csv is not None:
             write_trajectory_csv(self.sinks.csv, self.robot.joint_names, trajectories)
 

@@ -147,7 +147,8 @@ class NullLog(RerunLog):
 def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q: np.ndarray, *,
                        trajectories: Sequence[dict] = (), joy: tuple[np.ndarray, np.ndarray, dict] | None = None,
                        hand_paths: Sequence[tuple[float, np.ndarray, float]] = (), metadata: dict | None = None,
-                       frame_id: str = "base_link", home: np.ndarray | None = None, epoch_s: float = 0.0) -> Path:
+                       frame_id: str = "base_link", home: np.ndarray | None = None, epoch_s: float = 0.0,
+                       robot: Robot | None = None) -> Path:
     """The session for ROS 2 tools, Foxglove and Rerun: CDR channels only, in log-time order.
 
     * ``/joint_states`` sensor_msgs/msg/JointState, one message per row of q (n_times, n_joints);
@@ -157,6 +158,9 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
     * ``/hand/executed`` nav_msgs/msg/Path, the measured hand path of each movement in ``frame_id``
       (``hand_paths``: (end time, points relative to ``home``, the hand's home in that frame, and the
       seconds between points));
+    * with ``robot``: ``/robot_description`` std_msgs/msg/String (the URDF) and ``/tf_static``
+      tf2_msgs/msg/TFMessage (its fixed joints), once, latched; ``/tf`` (every movable joint) at each
+      row of q, so Foxglove's 3-D panel shows the robot moving;
     * metadata: one record per entry of ``metadata`` (e.g. ``settings``, ``report``), values as JSON.
 
     Every stamp and log time is ``epoch_s`` plus the session's time (a live session passes the wall
@@ -193,9 +197,30 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
             yield (_ns(end), "/hand/executed", "nav_msgs/msg/Path",
                    ros2.path(float(end), frame_id, stamps, offset + np.asarray(points)))
 
+    def description():
+        if robot is None or not len(time_s):
+            return
+        start = _ns(time_s[0])
+        yield start, "/robot_description", "std_msgs/msg/String", ros2.string_message(robot.urdf_text)
+        fixed = robot.fixed
+        if fixed:
+            rotations = np.stack([j.origin_rotation for j in fixed])[None]
+            yield start, "/tf_static", "tf2_msgs/msg/TFMessage", ros2.tf_messages(
+                time_s[:1], [j.parent for j in fixed], [j.child for j in fixed],
+                np.stack([j.origin_xyz for j in fixed])[None], _quaternions(rotations))[0]
+
+    def transforms():
+        if robot is None:
+            return
+        for a in range(0, len(time_s), 1000):  # in blocks: memory stays bounded
+            parents, children, translations, quaternions = joint_transforms(robot, q[a:a + 1000])
+            for t, data in zip(time_s[a:a + 1000], ros2.tf_messages(time_s[a:a + 1000], parents, children,
+                                                                    translations, quaternions), strict=True):
+                yield _ns(t), "/tf", "tf2_msgs/msg/TFMessage", data
+
     def write(handle) -> None:
         writer = Ros2McapWriter(handle)
-        writer.add_merged(states(), commanded(), sticks(), hands())
+        writer.add_merged(description(), states(), transforms(), commanded(), sticks(), hands())
         records = dict(metadata or {})
         if joy is not None:
             records["joy"] = joy_mapping(joy[2])
@@ -205,6 +230,41 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
 
     write_atomic(path, write)
     return path
+
+
+def _quaternions(rotations: np.ndarray) -> np.ndarray:
+    """Unit quaternions (x, y, z, w) of rotation matrices (..., 3, 3), by the largest-component method."""
+    r = rotations.reshape(-1, 3, 3)
+    q = np.empty((len(r), 4))
+    trace = np.trace(r, axis1=1, axis2=2)
+    for i, m in enumerate(r):
+        if trace[i] > 0:
+            s = 2.0 * np.sqrt(1.0 + trace[i])
+            q[i] = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
+        else:
+            k = int(np.argmax(np.diag(m)))
+            a, b = (k + 1) % 3, (k + 2) % 3
+            s = 2.0 * np.sqrt(1.0 + m[k, k] - m[a, a] - m[b, b])
+            v = np.empty(3)
+            v[k], v[a], v[b] = 0.25 * s, (m[a, k] + m[k, a]) / s, (m[b, k] + m[k, b]) / s
+            q[i] = [*v, (m[b, a] - m[a, b]) / s]
+    return (q / np.linalg.norm(q, axis=1, keepdims=True)).reshape(*rotations.shape[:-2], 4)
+
+
+def joint_transforms(robot: Robot, q: np.ndarray) -> tuple[list[str], list[str], np.ndarray, np.ndarray]:
+    """Each movable joint's transform, parent link to child link, at postures q (n, n_joints): for /tf."""
+    n = len(q)
+    translations = np.empty((n, len(robot.joints), 3))
+    rotations = np.empty((n, len(robot.joints), 3, 3))
+    for j, joint in enumerate(robot.joints):
+        k = np.array([[0, -joint.axis[2], joint.axis[1]], [joint.axis[2], 0, -joint.axis[0]],
+                      [-joint.axis[1], joint.axis[0], 0]])
+        s, c = np.sin(q[:, j])[:, None, None], np.cos(q[:, j])[:, None, None]
+        turn = np.eye(3) + s * k + (1 - c) * (k @ k)  # Rodrigues, per sample
+        translations[:, j] = joint.origin_xyz
+        rotations[:, j] = joint.origin_rotation @ turn
+    return ([j.parent for j in robot.joints], [j.child for j in robot.joints], translations,
+            _quaternions(rotations))
 
 
 # /joy as ROS 2's joy package publishes an SDL game controller (game_controller_node): the six SDL axes

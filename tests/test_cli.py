@@ -302,3 +302,45 @@ def test_ros_bag_tools_read_every_file_unchanged(demo_dir, tmp_path):
         with open(out / name, "rb") as handle:
             summary = make_reader(handle).get_summary()
         assert all("offered_qos_profiles" in c.metadata for c in summary.channels.values()), name
+
+
+def test_the_session_carries_a_tf_tree_and_the_robot_description(demo_dir):
+    """Foxglove's 3-D panel needs /robot_description and /tf: chaining /tf_static and /tf from the root
+    to the hand's link lands where the robot's own forward kinematics puts the hand."""
+    pytest.importorskip("rosbags", reason="rosbags is in the dev extra")
+    import numpy as np
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    from playback import HandChain, load_robot
+
+    out, _ = demo_dir
+    robot = load_robot()
+    with AnyReader([out / "joints.mcap"], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+        found = {}
+        for conn, _, raw in reader.messages():
+            if conn.topic in ("/tf", "/robot_description", "/joint_states") and conn.topic not in found:
+                found[conn.topic] = reader.deserialize(raw, conn.msgtype)
+            elif conn.topic == "/tf" and "tf_late" not in found and len(found) == 3:
+                found["tf_late"] = reader.deserialize(raw, conn.msgtype)
+    assert found["/robot_description"].data == robot.urdf_text
+    tf = found["/tf"]
+    frames = {t.child_frame_id: t for t in tf.transforms}
+    assert set(frames) == {j.child for j in robot.joints}
+
+    def matrix(t):
+        x, y, z, w = t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z, t.transform.rotation.w
+        r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                      [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+        m = np.eye(4)
+        m[:3, :3], m[:3, 3] = r, [t.transform.translation.x, t.transform.translation.y, t.transform.translation.z]
+        return m
+
+    pose = np.eye(4)
+    for joint in robot.path_to(robot.end_effector_link):  # the humanoid has no fixed joints on this path
+        pose = pose @ matrix(frames[joint.child])
+        assert frames[joint.child].header.frame_id == joint.parent
+    hand = (pose @ np.append(robot.end_effector_offset, 1.0))[:3]
+    q = np.array(found["/joint_states"].position)[robot.chain_indices]
+    assert hand == pytest.approx(HandChain(robot).forward(q[None])[0], abs=1e-9)

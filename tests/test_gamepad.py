@@ -207,7 +207,7 @@ def test_the_direct_interface_logs_the_same_signals(tmp_path, demo_dir):
     with open(tmp_path / "d.mcap", "rb") as handle:
         summary = make_reader(handle).get_summary()
     assert {c.topic for c in summary.channels.values()} == {"/joint_states", "/joint_trajectory", "/joy",
-                                                            "/hand/executed"}
+                                                            "/hand/executed", "/tf", "/robot_description"}
     entities = {c.entity_path for c in RrdReader(str(tmp_path / "d.rrd")).stream()}
     assert {"/sticks/axis0", "/hand", "/executed", "/preview", "/demonstration"} <= entities
     assert any(e.startswith("/robot/joints/") for e in entities)
