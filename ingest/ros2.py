@@ -24,6 +24,13 @@ MSG: builtin_interfaces/Time
 int32 sec
 uint32 nanosec
 """
+QUATERNION = f"""{SEP}
+MSG: geometry_msgs/Quaternion
+float64 x
+float64 y
+float64 z
+float64 w
+"""
 POSE = f"""{SEP}
 MSG: geometry_msgs/Pose
 Point position
@@ -33,13 +40,7 @@ MSG: geometry_msgs/Point
 float64 x
 float64 y
 float64 z
-{SEP}
-MSG: geometry_msgs/Quaternion
-float64 x
-float64 y
-float64 z
-float64 w
-"""
+""" + QUATERNION
 DEFINITIONS = {
     "geometry_msgs/msg/PoseArray": "std_msgs/Header header\ngeometry_msgs/Pose[] poses\n" + HEADER + POSE,
     "nav_msgs/msg/Path": f"""std_msgs/Header header
@@ -88,13 +89,7 @@ MSG: geometry_msgs/Vector3
 float64 x
 float64 y
 float64 z
-{SEP}
-MSG: geometry_msgs/Quaternion
-float64 x
-float64 y
-float64 z
-float64 w
-""" + HEADER
+""" + QUATERNION + HEADER
 ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little-endian
 _FOREVER = "\n    sec: 2147483647\n    nsec: 4294967295"
 LATCHED_TOPICS = ("/tf_static", "/robot_description")

@@ -99,11 +99,27 @@ class SearchState:
     trial: int = 0
 
 
-class SpiralOperator:
-    """The model operator for spiral trials: a (1+1)-ES over the four stick axes, judged by eye."""
+class _ModelDevice:
+    """What both model operators are as input devices: nothing to open or close, no wall clock."""
 
     live = False
     duration_s = None
+
+    def connect(self):
+        return self
+
+    def disconnect(self) -> None:
+        pass
+
+    def __enter__(self):
+        return self.connect()
+
+    def __exit__(self, *exc: object) -> None:
+        self.disconnect()
+
+
+class SpiralOperator(_ModelDevice):
+    """The model operator for spiral trials: a (1+1)-ES over the four stick axes, judged by eye."""
 
     def __init__(self, display: StudyDisplay, seed: int = 0, params: OperatorParams | None = None,
                  state: SearchState | None = None, on_state=lambda state: None):
@@ -114,18 +130,6 @@ class SpiralOperator:
         self._proposal: np.ndarray | None = None
         self._sticks = np.zeros(N_AXES)
         self._set_at = 0.0
-
-    def connect(self) -> SpiralOperator:
-        return self
-
-    def disconnect(self) -> None:
-        pass
-
-    def __enter__(self) -> SpiralOperator:
-        return self.connect()
-
-    def __exit__(self, *exc: object) -> None:
-        self.disconnect()
 
     def _rng(self, purpose: int) -> np.random.Generator:
         # One stream per trial and purpose: a resumed study draws what an uninterrupted one would.
@@ -168,11 +172,8 @@ class SpiralOperator:
         return PadState(time_s=t, axes=self._sticks.copy(), buttons={"execute": press})
 
 
-class PursuitOperator:
+class PursuitOperator(_ModelDevice):
     """The model operator for direct trials: a delayed crossover-model pursuit controller with preview."""
-
-    live = False
-    duration_s = None
 
     def __init__(self, display: StudyDisplay, speed_m_s: float, seed: int = 0, params: OperatorParams | None = None):
         self.display, self.speed_m_s, self.seed = display, speed_m_s, seed
@@ -180,18 +181,6 @@ class PursuitOperator:
         self._seen: deque[tuple[float, np.ndarray]] = deque()
         self._ready_since: float | None = None
         self._rng = np.random.default_rng([seed, 7])
-
-    def connect(self) -> PursuitOperator:
-        return self
-
-    def disconnect(self) -> None:
-        pass
-
-    def __enter__(self) -> PursuitOperator:
-        return self.connect()
-
-    def __exit__(self, *exc: object) -> None:
-        self.disconnect()
 
     def _delayed_hand(self, t: float) -> np.ndarray:
         """Where the hand was delay_s ago: what the operator has seen by now."""
