@@ -233,21 +233,25 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
 
 
 def _quaternions(rotations: np.ndarray) -> np.ndarray:
-    """Unit quaternions (x, y, z, w) of rotation matrices (..., 3, 3), by the largest-component method."""
+    """Unit quaternions (x, y, z, w) of rotation matrices (..., 3, 3), by the largest-component method.
+
+    Vectorised: every sample of every joint goes through here when a session writes /tf.
+    """
     r = rotations.reshape(-1, 3, 3)
-    q = np.empty((len(r), 4))
-    trace = np.trace(r, axis1=1, axis2=2)
-    for i, m in enumerate(r):
-        if trace[i] > 0:
-            s = 2.0 * np.sqrt(1.0 + trace[i])
-            q[i] = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
-        else:
-            k = int(np.argmax(np.diag(m)))
-            a, b = (k + 1) % 3, (k + 2) % 3
-            s = 2.0 * np.sqrt(1.0 + m[k, k] - m[a, a] - m[b, b])
-            v = np.empty(3)
-            v[k], v[a], v[b] = 0.25 * s, (m[a, k] + m[k, a]) / s, (m[b, k] + m[k, b]) / s
-            q[i] = [*v, (m[b, a] - m[a, b]) / s]
+    m00, m11, m22 = r[:, 0, 0], r[:, 1, 1], r[:, 2, 2]
+    # Per matrix, the largest of 4w^2, 4x^2, 4y^2, 4z^2 (minus 1) keeps the division well away from zero.
+    big = np.stack([m00 + m11 + m22, m00 - m11 - m22, m11 - m00 - m22, m22 - m00 - m11], axis=1)
+    k = np.argmax(big, axis=1)
+    s = 2.0 * np.sqrt(np.maximum(1.0 + big[np.arange(len(r)), k], 1e-300))
+    d21, d02, d10 = r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]
+    s01, s02, s12 = r[:, 0, 1] + r[:, 1, 0], r[:, 0, 2] + r[:, 2, 0], r[:, 1, 2] + r[:, 2, 1]
+    forms = np.stack([
+        np.stack([d21 / s, d02 / s, d10 / s, 0.25 * s], axis=1),  # w largest
+        np.stack([0.25 * s, s01 / s, s02 / s, d21 / s], axis=1),  # x largest
+        np.stack([s01 / s, 0.25 * s, s12 / s, d02 / s], axis=1),  # y largest
+        np.stack([s02 / s, s12 / s, 0.25 * s, d10 / s], axis=1),  # z largest
+    ])
+    q = forms[k, np.arange(len(r))]
     return (q / np.linalg.norm(q, axis=1, keepdims=True)).reshape(*rotations.shape[:-2], 4)
 
 
