@@ -171,26 +171,39 @@ def figure7(studies: dict[str, list], out: Path, path: Path) -> dict:
 
 
 def _executed(folder: Path, row: dict) -> np.ndarray:
-    """A trial's executed hand path, read back from the session MCAP (the measured path of its movement)."""
+    """A trial's executed hand path, read back from its session MCAP (the measured path of its movement)."""
+    mcap = folder / f"session-{row['session']}.mcap"
+    if row["interface"] != "spiral":  # the direct interface: the hand during the trial's window
+        return _window(mcap, row)
     from pipeline._review import hand_paths
 
-    paths = hand_paths(folder / f"session-{row['session']}.mcap")
-    if row["interface"] == "spiral":  # one executed movement per trial, in order
-        return paths[row["trial"] - 1][1]
-    _, hand = paths[-1]  # the direct interface: one tracked path; the trial is its window
-    return _window(folder, row, hand)
+    paths = hand_paths(mcap)  # the movement that ended when the trial did (a resumed session starts later)
+    end = _epoch_s(mcap) + row["end_s"]
+    return min(paths, key=lambda p: abs(p[0] - end))[1]
 
 
-def _window(folder: Path, row: dict, hand: np.ndarray) -> np.ndarray:
+def _epoch_s(mcap: Path) -> float:
+    """What a session adds to its own times in the file (a live session: the wall clock at its start)."""
+    import json
+
+    from mcap.reader import make_reader
+
+    with open(mcap, "rb") as handle:
+        meta = {m.name: m.metadata for m in make_reader(handle).iter_metadata()}
+    return float(json.loads(meta.get("settings", {}).get("epoch_s", "0")))
+
+
+def _window(mcap: Path, row: dict) -> np.ndarray:
+    """The hand during a direct trial's window, by forward kinematics of the session's joint states."""
     from mcap_ros2.reader import read_ros2_messages
 
     from pipeline._review import session_robot
     from playback import HandChain
 
-    robot = session_robot(folder / f"session-{row['session']}.mcap")
+    robot = session_robot(mcap)
     chain = HandChain(robot)
-    states = list(read_ros2_messages(str(folder / f"session-{row['session']}.mcap"), topics=["/joint_states"]))
-    t = np.array([m.log_time_ns * 1e-9 for m in states])
+    states = list(read_ros2_messages(str(mcap), topics=["/joint_states"]))
+    t = np.array([m.log_time_ns * 1e-9 for m in states]) - _epoch_s(mcap)
     q = np.array([m.ros_msg.position for m in states])[:, robot.chain_indices]
     inside = (t >= row["start_s"] - 1e-6) & (t <= row["end_s"] + 1e-6)
     return chain.forward(q[inside]) - chain.home()

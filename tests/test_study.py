@@ -56,7 +56,7 @@ def test_a_model_study_is_scored_from_what_the_robot_did(tmp_path, selection, in
         from pipeline._figures import _window
 
         for row in table:
-            again = trial_errors(_window(out, row, None), target)
+            again = trial_errors(_window(out / f"session-{row['session']}.mcap", row), target)
             assert row["error_rms_m"] == pytest.approx(again["error_rms_m"], rel=0.02)
             assert row["weights"] is None and 1.1 < row["duration_s"] < 1.3  # the target's 1.2 s window
     csv_rows = (out / "trials.csv").read_text().splitlines()
@@ -79,6 +79,13 @@ def test_an_interrupted_model_study_resumes_where_it_stopped(tmp_path, selection
     assert [r["sticks"] for r in twice] == [r["sticks"] for r in once]
     assert [r["weights"] for r in twice] == [r["weights"] for r in once]
     assert [r["error_rms_m"] for r in twice] == pytest.approx([r["error_rms_m"] for r in once], abs=5e-4)
+    from pipeline._figures import _executed
+    from playback import trial_errors
+
+    target = np.array(json.loads((tmp_path / "twice" / "target.json").read_text())["path"])
+    for row in twice[2:4]:  # the last trial of session 1 and the first of session 2, read back from their MCAPs
+        again = trial_errors(_executed(tmp_path / "twice", row), target)
+        assert again["error_rms_m"] == pytest.approx(row["error_rms_m"], rel=1e-9)
     summary = json.loads(run("study", "summarize", tmp_path / "once", tmp_path / "twice", "--json").stdout)
     assert summary["interfaces"]["spiral"]["blocks"][0]["n"] == 10  # trials 1-5 of both folders
 
