@@ -30,7 +30,7 @@ from ingest._errors import IngestError
 from ingest._options import INGEST_OPTIONS
 from ingest._quality import QualityReport
 from ingest._threads import threads_for
-from ingest._types import UNIT_TO_M, Demonstration, Recording
+from ingest._types import UNIT_TO_M, Demonstration, Recording, recording_start
 from ingest.formats import format_names, read_recording
 
 logger = logging.getLogger(__name__)
@@ -318,6 +318,7 @@ def _demonstrations(recording: Recording, options: IngestOptions, bases: np.ndar
     provenance = {"source": str(recording.source), "format": recording.metadata.get("format", "unknown"),
                   "units": recording.units, "options": options.to_dict(),
                   "reader_warnings": recording.metadata.get("reader_warnings", [])}
+    provenance["start_time_ns"], provenance["start_time_source"] = recording_start(recording)
     segments = _segments(t, smooth, options, split, recording.source)
     logger.info("%s: %d frames at %.3f Hz, %d marker(s) used, %.1f%% missing; %d movement(s)", recording.source,
              recording.n_frames, recording.rate_hz, len(indices), 100 * common["missing_fraction"], len(segments))

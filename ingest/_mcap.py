@@ -34,12 +34,13 @@ HAND_TOPIC = "/demonstration/hand"
 CHUNK_FRAMES = 10_000
 
 
-def _markers(recording) -> Iterator[tuple[int, str, str, bytes]]:
-    ns = np.round(recording.time_s * 1e9).astype(np.int64)
+def _markers(recording, start_ns: int) -> Iterator[tuple[int, str, str, bytes]]:
+    ns = start_ns + np.round(recording.time_s * 1e9).astype(np.int64)
     for a in range(0, recording.n_frames, CHUNK_FRAMES):  # in blocks: memory stays bounded
         b = min(a + CHUNK_FRAMES, recording.n_frames)
         metres = recording.positions[a:b] * UNIT_TO_M[recording.units]
-        for t, data in zip(ns[a:b], ros2.pose_arrays(recording.time_s[a:b], metres, "lab"), strict=True):
+        stamps = ns[a:b] * 1e-9
+        for t, data in zip(ns[a:b], ros2.pose_arrays(stamps, metres, "lab"), strict=True):
             yield int(t), MARKERS_TOPIC, "geometry_msgs/msg/PoseArray", data
 
 
@@ -50,28 +51,37 @@ def _movement_times(demo: Demonstration) -> np.ndarray:
     return start + grid / max(grid[-1], 1e-12) * (stop - start)
 
 
-def _write(handle, demo: Demonstration) -> None:
-    writer = Ros2McapWriter(handle)
+def _write(handle, demo: Demonstration, compression: str) -> None:
+    writer = Ros2McapWriter(handle, compression=compression)
     recording = demo.recording
     labels: list[str] = list(recording.labels) if recording is not None else []
-    times = _movement_times(demo)
-    hand = (int(round(times[0] * 1e9)), HAND_TOPIC, "nav_msgs/msg/Path",
+    # One time base for every topic: the recording's own clock where it has one, else time since its first frame.
+    start_ns = int(demo.provenance.get("start_time_ns", 0))
+    relative = _movement_times(demo)
+    times = relative + start_ns * 1e-9
+    hand = (start_ns + int(round(relative[0] * 1e9)), HAND_TOPIC, "nav_msgs/msg/Path",
             ros2.path(float(times[0]), "robot_home", times, demo.trajectory))
-    writer.add_merged(_markers(recording) if recording is not None else iter(()), iter([hand]))
+    writer.add_merged(_markers(recording, start_ns) if recording is not None else iter(()), iter([hand]))
     writer.metadata("demonstration", {
         "schema_version": str(SCHEMA_VERSION),
         "labels": json.dumps(labels),
         "quality": json.dumps(demo.quality.to_dict()),
         "provenance": json.dumps(demo.provenance),
         "grid_duration_s": json.dumps(float(demo.time_s[-1] - demo.time_s[0])),  # the path's own time grid
+        "start_time_ns": json.dumps(start_ns),  # 0: stamps count from the recording's first frame
+        "start_time_source": json.dumps(demo.provenance.get("start_time_source", "none")),
     })
     writer.finish()
 
 
-def write_demonstration(path: str | Path, demo: Demonstration) -> Path:
-    """Write a demonstration MCAP atomically: a failure leaves no file behind."""
+def write_demonstration(path: str | Path, demo: Demonstration, *, compression: str = "lz4") -> Path:
+    """Write a demonstration MCAP atomically: a failure leaves no file behind.
+
+    compression : {"lz4", "zstd", "none"}
+        Of the MCAP chunks; zstd files are smaller, lz4 ones faster to write and read.
+    """
     path = Path(path)
-    write_atomic(path, lambda handle: _write(handle, demo))
+    write_atomic(path, lambda handle: _write(handle, demo, compression))
     return path
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -64,6 +65,41 @@ class Recording:
     def missing_fraction(self) -> np.ndarray:
         """Per marker, the fraction of frames where it was not seen, shape (n_markers,)."""
         return np.isnan(self.positions[..., 0]).mean(axis=0)
+
+
+# Preamble keys that name when a recording started (lower case, as the CSV readers store them).
+START_KEYS = ("start time", "start_time", "recording start", "recorded", "datetime", "timestamp", "capture time")
+EPOCH_MIN_S = 1e9  # 2001-09-09: a time stamp above this is wall-clock time, not time since the recording began
+
+
+def _parse_datetime(text: str) -> datetime | None:
+    try:
+        moment = datetime.fromisoformat(text.strip().replace("/", "-"))
+    except ValueError:
+        return None
+    return moment if moment.tzinfo else moment.replace(tzinfo=UTC)  # no zone written: taken as UTC
+
+
+def recording_start(recording: Recording) -> tuple[int, str]:
+    """When the recording's first frame was taken, as (nanoseconds since 1970, where that came from).
+
+    Sources, best first: time stamps that are themselves wall-clock time (an
+    MCAP's log times, an epoch time column), then a date in a CSV preamble
+    (``Start time``, or ``Date`` with ``Time``). (0, "none") where the source
+    has no clock, as in C3D, whose standard parameters hold no date.
+    """
+    offset = float(recording.metadata.get("time_offset_s", 0.0))
+    if offset >= EPOCH_MIN_S:
+        return int(round(offset * 1e9)), "time stamps"
+    meta = recording.metadata.get("preamble", {})
+    texts = [meta[k] for k in START_KEYS if k in meta]
+    if "date" in meta:
+        texts.append(f"{meta['date']} {meta.get('time', '')}".strip())
+    for text in texts:
+        moment = _parse_datetime(text)
+        if moment is not None:
+            return int(round(moment.timestamp() * 1e9 + offset * 1e9)), "preamble"
+    return 0, "none"
 
 
 @dataclass(frozen=True)

@@ -270,14 +270,20 @@ def joint_state(seconds: float, names: list[str], position: np.ndarray, velocity
     return w.bytes()
 
 
+COMPRESSIONS = ("lz4", "zstd", "none")
+
+
 class Ros2McapWriter:
     """An MCAP writer for ROS 2 messages already encoded as CDR: schemas and channels on first use."""
 
-    def __init__(self, handle) -> None:
+    def __init__(self, handle, compression: str = "lz4") -> None:
         from mcap.writer import CompressionType, Writer
 
-        # LZ4: an hour of raw markers is hundreds of MB; zstd would take longer than reading it.
-        self._writer = Writer(handle, compression=CompressionType.LZ4)
+        if compression not in COMPRESSIONS:
+            raise ValueError(f"compression must be one of {', '.join(COMPRESSIONS)}, got {compression!r}")
+        # LZ4 by default: an hour of raw markers is hundreds of MB, and zstd takes longer to write.
+        kind = {"lz4": CompressionType.LZ4, "zstd": CompressionType.ZSTD, "none": CompressionType.NONE}[compression]
+        self._writer = Writer(handle, compression=kind)
         self._writer.start(profile="ros2", library="spiralkit")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}

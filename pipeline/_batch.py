@@ -31,6 +31,8 @@ from multiprocessing import get_context
 from pathlib import Path
 
 from dictionary import (
+    NO_FIT,
+    POOR_FIT,
     SELECT_OPTIONS,
     DatabaseError,
     InputError,
@@ -49,6 +51,7 @@ from ingest import (
     recording_suffixes,
     write_demonstration,
 )
+from ingest.ros2 import COMPRESSIONS
 from pipeline._database import resolve_database
 from pipeline._errors import BatchError
 from pipeline._select import selection_record, write_json
@@ -61,6 +64,8 @@ CONFIG_NAME = "pipeline.toml"
 # Every option a batch takes: the ingest and select tables, and a stick script to play each selection with.
 BATCH_OPTIONS = INGEST_OPTIONS + SELECT_OPTIONS + OptionSchema((
     Option("sticks", str, None, "A stick script: play each selection on the robot, for export.", nullable=True),
+    Option("compression", str, "lz4", "MCAP chunk compression: lz4 (fast), zstd (smaller) or none.",
+           choices=COMPRESSIONS),
 ))
 INPUT_ERRORS = (IngestError, DatabaseError, PlaybackError)
 
@@ -262,7 +267,8 @@ def _ok_row(sel, demo, timings: dict) -> dict:
             "alignment_shift_stop_s": alignment.get("shift_stop_s"),
             "nnz": sel.nnz, "selected": [int(i) for i in sel.selected], "weights": [float(w) for w in sel.weights],
             "relative_error": sel.relative_error, "relative_error_topk": sel.relative_error_topk,
-            "objective": sel.objective, "kkt_violation": sel.kkt_violation, "solve_ms": sel.solve_ms}
+            "objective": sel.objective, "kkt_violation": sel.kkt_violation, "solve_ms": sel.solve_ms,
+            "lambda": sel.lam, "warnings": sel.warnings}
     return row | timings
 
 
@@ -284,14 +290,15 @@ def process(job: Job, database: str, out: str) -> dict:
         t2 = time.perf_counter()
         sel = _selector(state, job.options).fit(state["db"].matrix, demo.trajectory.ravel()).selection_
         t3 = time.perf_counter()
-        write_demonstration(folder / "demonstration.mcap", demo)
+        compression = job.options.get("compression", "lz4")
+        write_demonstration(folder / "demonstration.mcap", demo, compression=compression)
         record = selection_record(sel, demo, state["db"], state["db_path"], folder / "demonstration.mcap")
         write_json(folder / "selection.json", record)
         t4 = time.perf_counter()
         timings = {"read_s": t1 - t0, "clean_s": t2 - t1, "select_s": t3 - t2, "write_s": t4 - t3}
         row |= {"status": "ok", "error": None, "key": key} | _ok_row(sel, demo, timings)
         if job.options.get("sticks"):
-            row |= _play(folder, job.options["sticks"], state["db_path"])
+            row |= _play(folder, job.options["sticks"], state["db_path"], compression)
     except INPUT_ERRORS as exc:
         row |= {"status": "error", "error": str(exc), "key": None}
     except Exception as exc:  # a bug: recorded, and the batch goes on
@@ -305,12 +312,12 @@ def process(job: Job, database: str, out: str) -> dict:
     return row
 
 
-def _play(folder: Path, sticks: str, database: Path) -> dict:
+def _play(folder: Path, sticks: str, database: Path, compression: str) -> dict:
     from pipeline._play import play_selection
 
     start = time.perf_counter()
     report = play_selection(folder / "selection.json", Path(sticks), rrd=folder / "playback.rrd",
-                            mcap=folder / "joints.mcap", database=database)
+                            mcap=folder / "joints.mcap", database=database, compression=compression)
     return {"hand_error_p95_m": report.hand_error_p95_m,
             "max_joint_limit_violation_rad": report.max_joint_limit_violation_rad,
             "play_s": time.perf_counter() - start}
@@ -353,6 +360,9 @@ class BatchReport:
             "workers": self.workers, "scheduler": self.scheduler, "interrupted": self.interrupted,
             "slowest": [{"path": r["path"], "total_s": r["total_s"]} for r in slowest],
             "error_messages": [{"path": r["path"], "error": r["error"]} for r in self.rows if r["status"] != "ok"][:20],
+            # selections whose kept bases reconstruct poorly (above 25 %) or worse than no movement (above 100 %)
+            "poor_fits": sum(1 for r in ok if (r.get("relative_error_topk") or 0) > POOR_FIT),
+            "worse_than_empty": sum(1 for r in ok if (r.get("relative_error_topk") or 0) > NO_FIT),
         }
 
 
@@ -499,6 +509,7 @@ def results_schema():
         ("objective", number), ("kkt_violation", number), ("solve_ms", number), ("read_s", number),
         ("clean_s", number), ("select_s", number), ("write_s", number), ("total_s", number),
         ("hand_error_p95_m", number), ("max_joint_limit_violation_rad", number), ("play_s", number),
+        ("lambda", number), ("warnings", pa.list_(text)),
     ])
 
 

@@ -30,7 +30,7 @@ import logging
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -39,6 +39,9 @@ from playback._record import COLORS, NullLog, RerunLog, write_joint_states, writ
 from playback._robot import Robot
 from playback._sim import Simulation
 from playback._sticks import PadState
+
+if TYPE_CHECKING:
+    from playback._foxglove import FoxgloveLive
 
 logger = logging.getLogger(__name__)
 
@@ -235,6 +238,8 @@ class SessionSinks:
     serve: bool = False
     connect: str | None = None
     csv: str | Path | None = None
+    foxglove: int | None = None  # a port: the session live over the Foxglove WebSocket protocol
+    compression: str = "lz4"  # of the session MCAP's chunks: lz4, zstd or none
 
 
 # --- planning a movement ---------------------------------------------------------------------
@@ -362,6 +367,7 @@ class ControlLoop:
         self._told = 0  # executed movements the interface has been told of
         self._epoch_s = 0.0
         self.log: RerunLog | None = None
+        self.live: FoxgloveLive | None = None  # while the session is served live
 
     def run(self) -> SessionReport:
         """Run until the device's quit button, the duration, the script's end or Ctrl-C; write every file."""
@@ -369,6 +375,10 @@ class ControlLoop:
         log = self.log = (RerunLog(sinks.rrd, self.robot, k=self.interface.n_weights, serve=sinks.serve,
                                    connect=sinks.connect) if sinks.rrd or sinks.serve or sinks.connect else NullLog())
         try:
+            if sinks.foxglove is not None:
+                from playback._foxglove import FoxgloveLive  # the WebSocket server only when asked for
+
+                self.live = FoxgloveLive(sinks.foxglove, self.robot, self.home)
             self.interface.begin(log, self.home)
             timeline = _Timeline()
             interrupted, loop_s = self._run_ticks(timeline, log)
@@ -382,13 +392,17 @@ class ControlLoop:
         except BaseException:
             log.abort()
             raise
+        finally:
+            if self.live is not None:
+                self.live.close()
         return report
 
     # one tick after another
 
     def _run_ticks(self, timeline: _Timeline, log: RerunLog) -> tuple[bool, float]:
         interrupted = False
-        self._epoch_s = time.time() if self.device.live else 0.0  # a live session is stamped by the wall clock
+        # A live session (a pad, or a script watched live) is stamped by the wall clock; a script alone by 0.
+        self._epoch_s = time.time() if self.device.live or self.sinks.foxglove is not None else 0.0
         with Simulation(self.robot) as sim:
             timeline.add_robot(0.0, sim.joint_positions(), sim.hand_point())
             start = time.perf_counter()  # the loop's own rate: the simulator's start-up is not a tick
@@ -404,9 +418,12 @@ class ControlLoop:
         command: Command = Preview()
         has_execute = False
         wall0, i = time.perf_counter(), 0
+        paced = self.device.live or self.live is not None  # a live view of a script is watched in real time
+        if self.live is not None:
+            self.live.start(self._epoch_s)
         while self.duration_s is None or i * self.dt <= self.duration_s + 1e-9:
             t = i * self.dt
-            if self.device.live:  # keep to the wall clock; a script runs as fast as it can
+            if paced:  # keep to the wall clock; a script runs as fast as it can
                 time.sleep(max(0.0, wall0 + t - time.perf_counter()))
             started = time.perf_counter()
             pad = self.device.read(t)
@@ -425,9 +442,23 @@ class ControlLoop:
             timeline.latency_s.append(time.perf_counter() - started)
             self._record(timeline, log, i, pad, command, held)
             self._act(sim, timeline, i, command, tick.robot.busy)
+            if self.live is not None:
+                self._publish(tick, command, i)
             i += 1
         if not has_execute and timeline.ticks:  # a script without an execute column runs once, at its end
             self._final_execute(sim, timeline, log, i - 1)
+
+    def _publish(self, tick: Tick, command: Command, i: int) -> None:
+        """The tick on the live view, stamped like the MCAP: the session's epoch plus its time."""
+        assert self.live is not None
+        t = self._epoch_s + tick.time_s
+        self.live.state(t, tick.robot.q, tick.pad.axes, tick.pad.buttons)
+        if command.path is not None and i % PREVIEW_EVERY == 0:
+            self.live.path("/hand/preview", t, command.path)
+        if tick.finished is not None:
+            path = tick.finished.path
+            self.live.path("/hand/executed", self._epoch_s + tick.finished.end_s, path,
+                           (tick.finished.end_s - tick.finished.start_s) / max(len(path) - 1, 1))
 
     def _finished(self, timeline: _Timeline) -> Movement | None:
         """The latest executed movement, once, on the first tick after it ends."""
@@ -569,7 +600,7 @@ class ControlLoop:
                            hand_paths=hand_paths, metadata={"settings": report.settings, "report": report.summary(),
                                                              "robot": self.robot.to_metadata()},
                            frame_id=self.robot.root_link, home=self.home, epoch_s=self._epoch_s,
-                           robot=self.robot)
+                           robot=self.robot, compression=self.sinks.compression)
         if self.sinks.csv is not None:
             write_trajectory_csv(self.sinks.csv, self.robot.joint_names, trajectories)
 

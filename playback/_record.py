@@ -148,7 +148,7 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
                        trajectories: Sequence[dict] = (), joy: tuple[np.ndarray, np.ndarray, dict] | None = None,
                        hand_paths: Sequence[tuple[float, np.ndarray, float]] = (), metadata: dict | None = None,
                        frame_id: str = "base_link", home: np.ndarray | None = None, epoch_s: float = 0.0,
-                       robot: Robot | None = None) -> Path:
+                       robot: Robot | None = None, compression: str = "lz4") -> Path:
     """The session for ROS 2 tools, Foxglove and Rerun: CDR channels only, in log-time order.
 
     * ``/joint_states`` sensor_msgs/msg/JointState, one message per row of q (n_times, n_joints);
@@ -219,7 +219,7 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
                 yield _ns(t), "/tf", "tf2_msgs/msg/TFMessage", data
 
     def write(handle) -> None:
-        writer = Ros2McapWriter(handle)
+        writer = Ros2McapWriter(handle, compression=compression)
         writer.add_merged(description(), states(), transforms(), commanded(), sticks(), hands())
         records = dict(metadata or {})
         if joy is not None:

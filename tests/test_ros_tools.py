@@ -1,0 +1,254 @@
+"""Files and live views for ROS 2 and Foxglove tools: time bases, compression, the WebSocket live view,
+and the long commands on a real terminal."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import socket
+import struct
+import subprocess
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from tests.conftest import SAMPLES, write_csv
+from tests.test_cli import PIPELINE, run
+
+SAMPLE_ARGS = ("--axes=-z,-x,y", "--scale", "0.333")
+
+
+@pytest.fixture(scope="module")
+def demo_dir(tmp_path_factory, database):
+    out = tmp_path_factory.mktemp("demo")
+    assert run("demo", "--out", out).returncode == 0
+    return out, None
+
+
+def _summary(path):
+    with open(path, "rb") as handle:
+        return make_reader(handle).get_summary()
+
+
+def _with_preamble(tmp_path, preamble: str):
+    body = (SAMPLES / "spiral_a.csv").read_text()
+    return write_csv(tmp_path / "take.csv", preamble + body)
+
+
+def test_a_recording_with_a_start_time_keeps_it_on_every_topic(tmp_path):
+    take = _with_preamble(tmp_path, "Start time: 2026-03-04T10:20:30Z\n")
+    out = tmp_path / "d.mcap"
+    done = run("ingest", take, "--out", out, *SAMPLE_ARGS)
+    assert done.returncode == 0, done.stderr
+    start = 1772619630  # 2026-03-04T10:20:30Z
+    summary = _summary(out)
+    assert start <= summary.statistics.message_start_time / 1e9 < start + 1
+    assert summary.statistics.message_end_time / 1e9 < start + 60
+    from mcap_ros2.reader import read_ros2_messages
+
+    for message in read_ros2_messages(str(out)):  # header stamps on the same clock as the log times
+        stamp = message.ros_msg.header.stamp
+        assert abs(stamp.sec + stamp.nanosec * 1e-9 - message.log_time_ns * 1e-9) < 1e-6
+    with open(out, "rb") as handle:
+        meta = {m.name: m.metadata for m in make_reader(handle).iter_metadata()}["demonstration"]
+    assert json.loads(meta["start_time_source"]) == "preamble"
+    assert json.loads(meta["start_time_ns"]) == start * 10**9
+
+
+def test_a_date_and_time_preamble_and_a_recording_without_a_clock(tmp_path):
+    dated = _with_preamble(tmp_path, "Date: 2026-03-04\nTime: 10:20:30\n")
+    assert run("ingest", dated, "--out", tmp_path / "a.mcap", *SAMPLE_ARGS).returncode == 0
+    assert _summary(tmp_path / "a.mcap").statistics.message_start_time // 10**9 == 1772619630
+    plain = tmp_path / "plain.csv"
+    plain.write_bytes((SAMPLES / "spiral_a.csv").read_bytes())
+    assert run("ingest", plain, "--out", tmp_path / "b.mcap", *SAMPLE_ARGS).returncode == 0
+    assert _summary(tmp_path / "b.mcap").statistics.message_start_time < 60 * 10**9  # since the first frame
+
+
+def test_a_converted_mcap_keeps_its_source_clock(tmp_path):
+    """Re-ingesting a demonstration's raw markers keeps their time stamps, whatever their clock."""
+    first = tmp_path / "first.mcap"
+    take = _with_preamble(tmp_path, "Start time: 2026-03-04T10:20:30Z\n")
+    assert run("ingest", take, "--out", first, *SAMPLE_ARGS, "--raw", "all").returncode == 0
+    again = tmp_path / "again.mcap"
+    done = run("ingest", first, "--out", again, *SAMPLE_ARGS)
+    assert done.returncode == 0, done.stderr
+    assert _summary(again).statistics.message_start_time == _summary(first).statistics.message_start_time
+
+
+def test_zstd_compression_is_an_option_and_ros_tools_read_it(tmp_path):
+    pytest.importorskip("rosbags", reason="rosbags is in the dev extra")
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    out = tmp_path / "z.mcap"
+    take = tmp_path / "take.csv"
+    take.write_bytes((SAMPLES / "spiral_a.csv").read_bytes())
+    assert run("ingest", take, "--out", out, *SAMPLE_ARGS, "--compression", "zstd").returncode == 0
+    assert {c.compression for c in _summary(out).chunk_indexes} == {"zstd"}
+    with AnyReader([out], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+        assert sum(1 for conn, _, raw in reader.messages() if reader.deserialize(raw, conn.msgtype)) > 100
+    bad = run("ingest", take, "--out", tmp_path / "y.mcap", "--compression", "brotli")
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "brotli" in bad.stderr
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+async def _watch(port: int, seconds: float) -> tuple[dict, dict]:
+    """A Foxglove WebSocket client: subscribe to every advertised channel; (schemas by topic, messages by topic)."""
+    import websockets
+
+    for _ in range(300):  # the server starts once the command has loaded the robot
+        try:
+            ws = await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"])
+            break
+        except OSError:
+            await asyncio.sleep(0.1)
+    else:
+        raise AssertionError("the live view never came up")
+    channels: dict[int, dict] = {}
+    received: dict[str, list[bytes]] = {}
+    loop = asyncio.get_running_loop()
+    end = loop.time() + seconds
+    async with ws:
+        while loop.time() < end:
+            try:
+                message = await asyncio.wait_for(ws.recv(), 0.5)
+            except TimeoutError:
+                continue
+            except websockets.ConnectionClosed:
+                break
+            if isinstance(message, str):
+                op = json.loads(message)
+                if op["op"] == "advertise":
+                    channels.update({c["id"]: c for c in op["channels"]})
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                        {"id": c["id"], "channelId": c["id"]} for c in op["channels"]]}))
+            elif message[0] == 1:  # message data: opcode, subscription id, log time, payload
+                subscription = struct.unpack_from("<I", message, 1)[0]
+                received.setdefault(channels[subscription]["topic"], []).append(message[13:])
+    return {c["topic"]: c for c in channels.values()}, received
+
+
+def test_play_serves_the_session_live_to_foxglove(demo_dir, tmp_path):
+    """A WebSocket client receives joint states, TF, the robot description, preview and executed paths
+    and /joy, as CDR that decodes with the same ROS 2 definitions the MCAP carries."""
+    pytest.importorskip("websockets", reason="websockets is in the dev extra")
+    from mcap.records import Schema
+    from mcap_ros2.decoder import DecoderFactory
+
+    from playback import load_robot
+
+    out, _ = demo_dir
+    port = _free_port()
+    play = subprocess.Popen([*PIPELINE, "play", str(out / "selection.json"), "--input", str(SAMPLES / "sticks.csv"),
+                             "--mcap", str(tmp_path / "s.mcap"), "--foxglove", str(port), "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        channels, received = asyncio.run(_watch(port, 12.0))
+    finally:
+        stdout, stderr = play.communicate(timeout=60)
+    assert play.returncode == 0, stderr
+    json.loads(stdout)  # stdout holds only the JSON, the server's logs go to stderr
+    wanted = {"/joint_states", "/tf", "/robot_description", "/hand/preview", "/hand/executed", "/joy"}
+    assert wanted <= set(received), sorted(received)
+    assert all(channels[t]["encoding"] == "cdr" and channels[t]["schemaEncoding"] == "ros2msg" for t in wanted)
+    factory = DecoderFactory()
+
+    def decode(topic, data):
+        schema = Schema(id=channels[topic]["id"], name=channels[topic]["schemaName"], encoding="ros2msg",
+                        data=channels[topic]["schema"].encode())
+        return factory.decoder_for("cdr", schema)(data)
+
+    robot = load_robot()
+    state = decode("/joint_states", received["/joint_states"][-1])
+    assert list(state.name) == robot.joint_names
+    q = np.array(state.position)
+    assert np.all(q >= robot.lower - 1e-9) and np.all(q <= robot.upper + 1e-9)
+    assert decode("/robot_description", received["/robot_description"][0]).data == robot.urdf_text
+    executed = decode("/hand/executed", received["/hand/executed"][0])
+    assert executed.header.frame_id == robot.root_link and len(executed.poses) > 10
+    assert len(decode("/joy", received["/joy"][0]).axes) == 6
+    assert not (tmp_path / "s.mcap").with_name(".s.mcap.tmp").exists() and (tmp_path / "s.mcap").is_file()
+
+
+def test_the_foxglove_port_taken_is_one_line(demo_dir, tmp_path):
+    out, _ = demo_dir
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        done = run("play", out / "selection.json", "--input", SAMPLES / "sticks.csv", "--mcap", tmp_path / "s.mcap",
+                   "--foxglove", port)
+    assert done.returncode == 2 and "--foxglove" in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1 and not (tmp_path / "s.mcap").exists()
+
+
+def _on_a_terminal(*args, cwd=None):
+    import pty
+
+    chunks = []
+
+    def read(fd):
+        data = os.read(fd, 4096)
+        chunks.append(data)
+        return data
+
+    here = os.getcwd()
+    os.chdir(cwd or here)
+    try:
+        status = pty.spawn([*PIPELINE, *map(str, args)], read)
+    finally:
+        os.chdir(here)
+    return os.waitstatus_to_exitcode(status), b"".join(chunks).decode(errors="replace")
+
+
+def test_ingest_of_a_big_file_and_demo_on_a_terminal(tmp_path, database_path):
+    """A 20-minute recording at 100 Hz ingested under a pseudo-terminal draws its bar and writes the file."""
+    t = np.arange(0, 1200, 0.01)
+    phase = np.clip((t - 600) / 1.5, 0, 1) * 4 * np.pi
+    hand = np.stack([300 * np.cos(phase) - 300, 300 * np.sin(phase), 0 * t], axis=1) * np.clip(phase, 0, 1)[:, None]
+    rows = "\n".join(f"{a:.2f},{x:.3f},{y:.3f},{z:.3f}" for a, (x, y, z) in zip(t, hand + 1000, strict=True))
+    big = write_csv(tmp_path / "big.csv", "time,hand X,hand Y,hand Z\n" + rows + "\n")
+    code, text = _on_a_terminal("ingest", big, "--out", tmp_path / "big.mcap", "--database", database_path)
+    assert code == 0, text
+    assert "ingesting" in text and (tmp_path / "big.mcap").is_file()
+    code, text = _on_a_terminal("demo", "--out", tmp_path / "demo")
+    assert code == 0, text
+    assert (tmp_path / "demo" / "joints.mcap").is_file() and "selected" in text
+
+
+def test_sigterm_stops_a_session_cleanly_with_exit_143(demo_dir, tmp_path):
+    """What a scheduler or 'timeout' sends: the session's files are completed, none half-written, exit 143."""
+    import signal
+    import time
+
+    out, _ = demo_dir
+    mcap = tmp_path / "s.mcap"
+    play = subprocess.Popen([*PIPELINE, "play", str(out / "selection.json"), "--input", str(SAMPLES / "sticks.csv"),
+                             "--mcap", str(mcap), "--rrd", str(tmp_path / "s.rrd"), "--foxglove", str(_free_port()),
+                             "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    for _ in range(300):  # the session runs in real time once the live view is up
+        time.sleep(0.1)
+        if play.poll() is not None:
+            break
+        if _listening(play.args[play.args.index("--foxglove") + 1]):
+            time.sleep(1.5)
+            break
+    play.send_signal(signal.SIGTERM)
+    stdout, stderr = play.communicate(timeout=60)
+    assert play.returncode == 143, stderr
+    assert json.loads(stdout)["interrupted"] is True
+    assert _summary(mcap).statistics.message_count > 100 and (tmp_path / "s.rrd").is_file()
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+
+
+def _listening(port: str) -> bool:
+    with socket.socket() as s:
+        return s.connect_ex(("127.0.0.1", int(port))) == 0
