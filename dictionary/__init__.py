@@ -37,6 +37,14 @@ _WHERE = {
     "read_toml": "dictionary.files",
     "total_objective": "dictionary._refine",
     "write_atomic": "dictionary.files",
+    "SubsetFit": "dictionary._subsets",
+    "best_subset": "dictionary._subsets",
+    "exact_best": "dictionary._subsets",
+    "greedy_support": "dictionary._subsets",
+    "swap_search": "dictionary._subsets",
+    "dp_warp": "dictionary._warp",
+    "POOR_FIT": "dictionary._select",
+    "NO_FIT": "dictionary._select",
 }
 
 
@@ -73,4 +81,12 @@ __all__ = [
     "read_toml",
     "total_objective",
     "write_atomic",
+    "SubsetFit",
+    "best_subset",
+    "exact_best",
+    "greedy_support",
+    "swap_search",
+    "dp_warp",
+    "POOR_FIT",
+    "NO_FIT",
 ]

@@ -31,7 +31,7 @@ is a linear system), so bases outside the support are exactly zero.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import clarabel
 import numpy as np
@@ -41,6 +41,14 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from dictionary._errors import DatabaseError, InputError
 from dictionary._select_options import METHODS, PAPER_LAMBDA, SELECT_OPTIONS, TOPK  # noqa: F401 - re-exported
+from dictionary._subsets import best_subset, greedy_support, swap_search
+from dictionary._warp import alternate
+
+# The k kept bases reconstruct the demonstration this badly or worse: say so, and what to try.
+POOR_FIT = 0.25
+NO_FIT = 1.0  # worse than no movement at all
+PATH_GRID = 60
+BISECTIONS = 40
 
 SOLVER_TOL = 1e-10
 WORKING_SET_START = 8
@@ -257,6 +265,28 @@ class Selection:
     topk: str
     reconstruction: np.ndarray  # (n_features,) = D x_star
     reconstruction_topk: np.ndarray  # (n_features,) = D[:, selected] weights
+    lambda_requested: float | None = None  # the lambda asked for, when --max-bases raised it
+    exact: bool | None = None  # topk "best": the support is the proven optimum over all k-subsets
+    target: np.ndarray | None = None  # the demonstration as coded (warped, with a warp), (n_features,)
+    warp: np.ndarray | None = None  # (n_samples,) demonstration sample for each database sample
+
+    @property
+    def keeps_rest(self) -> bool:
+        """The paper's rule keeps the rest of x* under the sticks; the refit rules are the k bases alone."""
+        return self.topk == "magnitude"
+
+    @property
+    def warnings(self) -> list[str]:
+        """What a user should know about this fit, each with what to try."""
+        error = self.relative_error_topk
+        if error <= POOR_FIT:
+            return []
+        tries = "try --topk best, --max-bases 10, --warp dp, 'pipeline refine', or another family"
+        if error > NO_FIT:
+            return [f"the {len(self.selected)} kept bases reconstruct the demonstration worse than no movement "
+                    f"at all (error {error:.0%}); {tries}"]
+        return [f"the {len(self.selected)} kept bases reconstruct the demonstration poorly (error {error:.0%}, "
+                f"above {POOR_FIT:.0%}); {tries}"]
 
 
 class SparseSelector(RegressorMixin, BaseEstimator):
@@ -268,14 +298,23 @@ class SparseSelector(RegressorMixin, BaseEstimator):
         The paper's lambda, in ``||y - D x||^2 + lam ||x||_1`` with metres.
     k : int, default 4
         How many bases to keep (the gamepad's four axes).
-    topk : {"magnitude", "refit"}, default "magnitude"
+    topk : {"magnitude", "refit", "best", "path"}, default "magnitude"
         ``magnitude`` keeps the k largest |x*| with their lasso weights, as in
         the paper; ``refit`` keeps the same k bases but refits their weights
-        by least squares, so the sticks start from the best k-basis fit (a
-        departure from the paper).
+        by least squares; ``best`` keeps the k bases whose refit error is
+        least over all k-subsets (exact search, dictionary._subsets);
+        ``path`` keeps the first k bases to enter along the lasso path, refit.
+        Every rule but ``magnitude`` departs from the paper.
     method : {"clarabel", "cvxpy"}, default "clarabel"
         Clarabel's API on a working set of bases (fast), or the Gram form
         compiled in cvxpy; both reach the same certified optimum.
+    max_bases : int or None, default None
+        Raise lambda (bisection on the path, from ``lam`` to lambda_max) until
+        fewer than ``max_bases`` weights are non-zero; ``selection_.lam`` is
+        the lambda used.
+    warp : {"none", "dp"}, default "none"
+        ``dp`` alternates the code with a monotone time warp of the
+        demonstration (dictionary._warp), slopes within [1/warp_slope, warp_slope].
 
     Attributes
     ----------
@@ -285,11 +324,15 @@ class SparseSelector(RegressorMixin, BaseEstimator):
     selection_ : Selection
     """
 
-    def __init__(self, lam: float = PAPER_LAMBDA, k: int = 4, topk: str = "magnitude", method: str = "clarabel"):
+    def __init__(self, lam: float = PAPER_LAMBDA, k: int = 4, topk: str = "magnitude", method: str = "clarabel",
+                 max_bases: int | None = None, warp: str = "none", warp_slope: float = 2.0):
         self.lam = lam
         self.k = k
         self.topk = topk
         self.method = method
+        self.max_bases = max_bases
+        self.warp = warp
+        self.warp_slope = warp_slope
 
     def _check_params(self) -> None:
         try:
@@ -321,36 +364,126 @@ class SparseSelector(RegressorMixin, BaseEstimator):
         if not np.any(y):
             raise DatabaseError("demonstration is empty: every value is 0")
         problem = self.problem_for(d)
-        c = d.T @ y
         start = time.perf_counter()
-        raw, _ = problem.solve(y, self.lam, warm)
-        x = problem.polish(raw, c, self.lam)
-        seconds = time.perf_counter() - start  # solve and polish: what a selection costs
-        self.selection_ = self._summarise(problem, y, c, x, seconds)
+        self._last_support: np.ndarray | tuple = ()  # carried between a warp's rounds, never between fits
+        if self.warp == "dp":
+            if len(y) % 3:
+                raise DatabaseError(f"a warp needs x, y, z per sample; the demonstration has {len(y)} values")
+
+            def code(target: np.ndarray):
+                # While warping, "best" is a swap search from the last support (milliseconds); exact at the end.
+                sel = self._select(problem, target.ravel(), warm, start, local=True)
+                return sel, sel.reconstruction_topk.reshape(-1, 3), sel.relative_error_topk
+
+            _, warp, warped = alternate(code, y.reshape(-1, 3), max_slope=float(self.warp_slope))
+            selection = replace(self._select(problem, warped.ravel(), warm, start), warp=warp,
+                                solve_ms=(time.perf_counter() - start) * 1e3)
+        else:
+            selection = self._select(problem, y, warm, start)
+        self.selection_ = selection
         self.coef_ = self.selection_.x_star
         self.selected_ = self.selection_.selected
         self.weights_ = self.selection_.weights
         return self
 
-    def _summarise(self, problem: LassoProblem, y: np.ndarray, c: np.ndarray, x: np.ndarray, seconds: float):
+    def _select(self, problem: LassoProblem, y: np.ndarray, warm: np.ndarray | None, start: float,
+                local: bool = False) -> Selection:
+        c = problem.d.T @ y
+        lam, x = self._lasso(problem, y, c, warm)
+        return self._summarise(problem, y, c, x, lam, time.perf_counter() - start, local)
+
+    def _solve(self, problem: LassoProblem, y: np.ndarray, c: np.ndarray, lam: float,
+               warm: np.ndarray | None) -> np.ndarray:
+        raw, _ = problem.solve(y, lam, warm)
+        return problem.polish(raw, c, lam)
+
+    def _lasso(self, problem: LassoProblem, y: np.ndarray, c: np.ndarray,
+               warm: np.ndarray | None) -> tuple[float, np.ndarray]:
+        """(lambda, x*): at ``lam``, or, with ``max_bases``, at the smallest lambda found with fewer non-zero.
+
+        The support size is not monotone in lambda, so the bisection keeps as its upper end a lambda
+        whose solution it has checked: the bound always holds, whatever the path does in between.
+        """
+        x = self._solve(problem, y, c, self.lam, warm)
+        if self.max_bases is None or np.count_nonzero(x) < self.max_bases:
+            return float(self.lam), x
+        high, x_high = 2.0 * float(np.abs(c).max()), np.zeros_like(c)  # lambda_max: x* = 0
+        low = max(float(self.lam), high * 1e-9)
+        for _ in range(BISECTIONS):
+            if high / low < 1.001:
+                break
+            mid = float(np.sqrt(low * high))
+            x_mid = self._solve(problem, y, c, mid, np.flatnonzero(x_high) if x_high.any() else warm)
+            if np.count_nonzero(x_mid) < self.max_bases:
+                high, x_high = mid, x_mid
+            else:
+                low = mid
+        return high, x_high
+
+    def _path_support(self, problem: LassoProblem, y: np.ndarray, c: np.ndarray, k: int) -> np.ndarray:
+        """The first k bases to enter the lasso path (from lambda_max down), ties broken by |weight|."""
+        top = 2.0 * float(np.abs(c).max())
+        previous, warm = top, None
+        x = np.zeros_like(c)
+        for lam in np.geomspace(top, top * 1e-6, PATH_GRID)[1:]:
+            x = self._solve(problem, y, c, lam, warm)
+            if np.count_nonzero(x) >= k:
+                x = self._first_with(problem, y, c, k, lam, previous, x)
+                break
+            previous, warm = lam, np.flatnonzero(x)
+        return np.argsort(-np.abs(x), kind="stable")[: min(k, np.count_nonzero(x))]
+
+    def _first_with(self, problem, y, c, k: int, low: float, high: float, x_low: np.ndarray) -> np.ndarray:
+        """Between a lambda with fewer than k bases (high) and one with k or more (low): the largest with k or
+        more, to a part in a thousand (where several bases enter at once, the k largest are kept)."""
+        for _ in range(BISECTIONS):
+            if high / low < 1.001 or np.count_nonzero(x_low) == k:
+                break
+            mid = float(np.sqrt(low * high))
+            x_mid = self._solve(problem, y, c, mid, np.flatnonzero(x_low))
+            if np.count_nonzero(x_mid) >= k:
+                low, x_low = mid, x_mid
+            else:
+                high = mid
+        return x_low
+
+    def _kept(self, problem: LassoProblem, y: np.ndarray, c: np.ndarray, x: np.ndarray, local: bool = False):
+        """(selected, weights, exact) by the topk rule (``local``: "best" by swap search only)."""
+        k = int(self.k)
         order = np.argsort(-np.abs(x), kind="stable")
-        nnz = int(np.count_nonzero(x))
-        selected = order[: min(int(self.k), nnz)]
-        d_sel = problem.d[:, selected]
-        if self.topk == "refit" and len(selected):
-            weights, *_ = np.linalg.lstsq(d_sel, y, rcond=None)
-        else:
-            weights = x[selected]
+        selected = order[: min(k, int(np.count_nonzero(x)))]
+        if self.topk == "magnitude":
+            return selected, x[selected], None
+        if self.topk == "best":
+            starts = [list(s) for s in (selected, getattr(self, "_last_support", ())) if len(s) == k]
+            fit = (swap_search(problem.gram, c, float(y @ y), [greedy_support(problem.gram, c, k), *starts])
+                   if local else best_subset(problem.gram, c, float(y @ y), k, starts=starts))
+            self._last_support = fit.support
+            return fit.support, fit.weights, fit.exact
+        if self.topk == "path":
+            selected = self._path_support(problem, y, c, k)
+        if not len(selected):
+            return selected, np.zeros(0), None
+        weights, *_ = np.linalg.lstsq(problem.d[:, selected], y, rcond=None)
+        if self.topk == "refit":  # the paper's bases, in the paper's order
+            return selected, weights, None
+        order = np.argsort(-np.abs(weights), kind="stable")
+        return selected[order], weights[order], None
+
+    def _summarise(self, problem: LassoProblem, y: np.ndarray, c: np.ndarray, x: np.ndarray, lam: float,
+                   seconds: float, local: bool = False) -> Selection:
+        selected, weights, exact = self._kept(problem, y, c, x, local)
         norm_y = float(np.linalg.norm(y))
         recon = problem.d @ x
-        recon_k = d_sel @ weights
+        recon_k = problem.d[:, selected] @ weights
         return Selection(
-            x_star=x, selected=selected, weights=np.asarray(weights, dtype=float), lam=float(self.lam), nnz=nnz,
-            objective=lasso_objective(problem.d, y, x, self.lam),
+            x_star=x, selected=np.asarray(selected, dtype=int), weights=np.asarray(weights, dtype=float),
+            lam=lam, nnz=int(np.count_nonzero(x)), objective=lasso_objective(problem.d, y, x, lam),
             relative_error=float(np.linalg.norm(y - recon) / norm_y),
             relative_error_topk=float(np.linalg.norm(y - recon_k) / norm_y),
-            kkt_violation=kkt_violation(problem.gram, c, x, self.lam),
+            kkt_violation=kkt_violation(problem.gram, c, x, lam),
             solve_ms=seconds * 1e3, topk=self.topk, reconstruction=recon, reconstruction_topk=recon_k,
+            lambda_requested=float(self.lam) if lam != self.lam else None, exact=exact, target=y,
         )
 
     def predict(self, X: np.ndarray) -> np.ndarray:

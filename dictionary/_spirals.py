@@ -14,6 +14,12 @@ only its amplitude or orientation about one axis:
 * rotation tilts the spiral's axis away from straight ahead, towards one of
   eight azimuths, at tilts that alternate between two values so that the
   eight axes do not lie on one cone (which would span only five dimensions).
+  ``rotation="tilt+phase"`` also turns the spiral about its tilted axis by
+  the same azimuth, so that it starts to turn from another direction: people
+  start their spirals anywhere on the circle, and on off-grid spirals this
+  reading halves the lasso's error and the best four bases' error
+  (benchmarks/bench_fit.py). ``rotation="phase"`` turns without tilting and
+  is nearly degenerate: turned copies of one spiral span three dimensions.
 
 The hand moves along the path as a person's does: its speed follows the
 one-third power law of human drawing (speed grows with the cube root of the
@@ -30,6 +36,11 @@ from typing import Any, ClassVar
 import numpy as np
 
 from dictionary._errors import DatabaseError
+
+# Readings of the paper's "rotation angle": the axis tilted towards an azimuth (the default), the axis
+# tilted and the spiral turned about it by the same angle, or the start phase alone about a
+# straight-ahead axis. benchmarks/bench_fit.py measures them on off-grid spirals.
+ROTATIONS = ("tilt", "tilt+phase", "phase")
 
 
 @dataclass(frozen=True)
@@ -51,6 +62,7 @@ class SpiralFamily:
     duration_s: float = 1.2
     axis: tuple[float, float, float] = (1.0, 0.0, 0.0)  # robot x: straight ahead
     reference: tuple[float, float, float] = (0.0, 0.0, 1.0)  # where a spiral starts to turn: up
+    rotation: str = "tilt"  # what a rotation angle turns: "tilt" (the axis), "tilt+phase" or "phase"
 
     def __post_init__(self) -> None:
         if len(self.rotation_azimuths_deg) != len(self.rotation_tilts_deg):
@@ -59,6 +71,8 @@ class SpiralFamily:
             raise DatabaseError("sizes and the turn spacing must be positive, lengths not negative")
         if self.duration_s <= 0:
             raise DatabaseError("duration_s must be positive")
+        if self.rotation not in ROTATIONS:
+            raise DatabaseError(f"rotation must be one of {', '.join(ROTATIONS)}, got {self.rotation!r}")
 
     @property
     def n_bases(self) -> int:
@@ -85,7 +99,10 @@ class SpiralFamily:
                 for p in self.params()]
 
     def to_dict(self) -> dict:
-        return {"kind": self.kind, **{k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}}
+        values = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+        if values["rotation"] == "tilt":  # the default: written as before it had a name, so cache keys stay
+            del values["rotation"]
+        return {"kind": self.kind, **values}
 
     @classmethod
     def from_dict(cls, values: dict) -> SpiralFamily:
@@ -133,6 +150,13 @@ def _frame(axis: np.ndarray, reference: np.ndarray, azimuth: float, tilt: float)
     return np.stack([tilted, u, np.cross(tilted, u)])
 
 
+def _turned(frame: np.ndarray, phase: float) -> np.ndarray:
+    """The frame with its two in-plane directions turned by ``phase`` about the axis: the spiral starts
+    turning from another direction."""
+    u = np.cos(phase) * frame[1] + np.sin(phase) * frame[2]
+    return np.stack([frame[0], u, np.cross(frame[0], u)])
+
+
 def spiral(size: float, length: float, frame: np.ndarray, turns: float, n_samples: int) -> np.ndarray:
     """One conical spiral from its centre outwards, starting at the origin.
 
@@ -162,7 +186,13 @@ def generate_family(family: SpiralFamily, n_samples: int) -> tuple[np.ndarray, n
     reference = np.asarray(family.reference, dtype=float)
     out = np.empty((family.n_bases, n_samples, 3))
     for p in family.params():
-        frame = _frame(axis, reference, np.radians(p["azimuth_deg"]), np.radians(p["tilt_deg"]))
+        azimuth, tilt = np.radians(p["azimuth_deg"]), np.radians(p["tilt_deg"])
+        if family.rotation == "phase":
+            frame = _turned(_frame(axis, reference, 0.0, 0.0), azimuth)
+        elif family.rotation == "tilt+phase":
+            frame = _turned(_frame(axis, reference, azimuth, tilt), azimuth)
+        else:
+            frame = _frame(axis, reference, azimuth, tilt)
         out[p["index"]] = spiral(p["size_m"], p["length_m"], frame, p["turns"], n_samples)
     return out, np.linspace(0.0, family.duration_s, n_samples)
 

@@ -23,13 +23,28 @@ from playback import (
     make_interface,
 )
 
-
-def scene_from_selection(record: dict, database: Path | None = None) -> PlaybackScene:
-    """The kept bases, their weights and the rest of D x*, from a selection and its database."""
-    return _scene_and_database(record, database)[0]
+TIMINGS = ("database", "demonstrated")
 
 
-def _scene_and_database(record: dict, database: Path | None):
+def scene_from_selection(record: dict, database: Path | None = None, timing: str = "database") -> PlaybackScene:
+    """The kept bases, their weights and the rest of D x*, from a selection and its database.
+
+    timing : "database" plays the stored movements' timing; "demonstrated" the person's, from the
+        selection's time warp (``select --warp dp``).
+    """
+    return _scene_and_database(record, database, timing)[0]
+
+
+def _time_base(record: dict, db, timing: str) -> np.ndarray:
+    if timing == "database":
+        return db.time_s
+    if record.get("warp") is None:
+        raise PlaybackError("the selection has no time warp, so no demonstrated timing", field="--timing",
+                            hint="select again with --warp dp, or play with --timing database")
+    return np.asarray(record["warp"]["demonstration_time_s"], dtype=float)
+
+
+def _scene_and_database(record: dict, database: Path | None, timing: str = "database"):
     if database is None:
         db_path = Path(record["database"])
         if not db_path.exists():
@@ -48,10 +63,11 @@ def _scene_and_database(record: dict, database: Path | None):
                             f"database {db.n_samples}", field="demonstration", hint="select again with this database")
     selected = np.asarray(record["selected"], dtype=int)
     weights = np.asarray(record["weights"], dtype=float)
-    others = x.copy()
+    # The paper's rule modulates the kept bases over the rest of x*; a refit rule's k bases are the interface.
+    others = x.copy() if record.get("keeps_rest", record.get("topk", "magnitude") == "magnitude") else 0.0 * x
     others[selected] = 0.0
     return PlaybackScene(
-        time_s=db.time_s, bases=db.trajectories[selected], weights=weights,
+        time_s=_time_base(record, db, timing), bases=db.trajectories[selected], weights=weights,
         rest=np.tensordot(others, db.trajectories, axes=1),
         demonstration=np.asarray(record["demonstration"], dtype=float),
         reconstruction=np.tensordot(x, db.trajectories, axes=1),
@@ -68,17 +84,23 @@ def open_device(source: Path | str, record: Path | None = None):
 def play_selection(selection: Path, sticks: Path | str, *, rrd: Path | None, mcap: Path, database: Path | None = None,
                    mapping: Mapping | None = None, record: Path | None = None, interface: str = "spiral",
                    speed_m_s: float = 0.1, serve: bool = False, connect: str | None = None, csv: Path | None = None,
-                   duration_s: float | None = None) -> SessionReport:
+                   duration_s: float | None = None, foxglove: int | None = None,
+                   compression: str = "lz4", timing: str = "database") -> SessionReport:
     """Play a selection with a stick script or a live pad ("gamepad"); returns the session's report.
 
     record : where to write what the pad did, as a stick script that replays the session exactly.
+    foxglove : a port to serve the session on, live, over the Foxglove WebSocket protocol.
+    compression : of the session MCAP: "lz4", "zstd" or "none".
+    timing : "database" (the stored movements' timing) or "demonstrated" (the selection's time warp).
     interface : a registered interface (``playback.INTERFACES``): "spiral" (the paper's: sticks modulate
         the kept weights) or "direct" (the baseline: sticks move the hand, ``speed_m_s`` at full deflection).
     """
-    scene, db = _scene_and_database(read_selection(selection), database)
+    scene, db = _scene_and_database(read_selection(selection), database, timing)
     robot = Robot.from_database(db)  # the robot the database was built on, never a default
     chosen = make_interface(interface, scene, mapping=mapping, speed_m_s=speed_m_s)
-    settings = {"selection": str(selection), "input": str(sticks), "database": str(database) if database else None}
-    sinks = SessionSinks(mcap=mcap, rrd=rrd, serve=serve, connect=connect, csv=csv)
+    settings = {"selection": str(selection), "input": str(sticks), "database": str(database) if database else None,
+                "timing": timing}
+    sinks = SessionSinks(mcap=mcap, rrd=rrd, serve=serve, connect=connect, csv=csv, foxglove=foxglove,
+                         compression=compression)
     with open_device(sticks, record) as pad:
         return ControlLoop(robot, chosen, pad, sinks, duration_s=duration_s, settings=settings).run()

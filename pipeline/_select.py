@@ -42,15 +42,29 @@ def selection_record(sel: Selection, demo: Demonstration, db: MovementDatabase, 
         "reconstruction": sel.reconstruction.reshape(-1, 3).tolist(),
         "reconstruction_topk": sel.reconstruction_topk.reshape(-1, 3).tolist(),
         "quality": demo.quality.to_dict(),
-    }
+        "lambda_requested": sel.lambda_requested,  # set when --max-bases raised lambda to "lambda"
+        "exact": sel.exact,  # --topk best: the support is the proven optimum over every k-subset
+        "keeps_rest": sel.keeps_rest,  # the sticks modulate the kept bases over the rest of D x* (the paper)
+        "warnings": sel.warnings,
+    } | _warp_fields(sel, db)
 
 
-SUMMARY_KEYS = ("database", "lambda", "selected", "selected_labels", "weights", "nnz", "objective",
-                "relative_error", "relative_error_topk", "kkt_violation", "solve_ms")
+def _warp_fields(sel: Selection, db: MovementDatabase) -> dict:
+    """With a time warp: where in the demonstration's time each database sample lies, and the warped path."""
+    if sel.warp is None:
+        return {"warp": None}
+    dt = float(db.time_s[1] - db.time_s[0]) if len(db.time_s) > 1 else 0.0
+    assert sel.target is not None
+    return {"warp": {"method": "dp", "demonstration_time_s": (sel.warp * dt).tolist()},
+            "demonstration_warped": sel.target.reshape(-1, 3).tolist()}
+
+
+SUMMARY_KEYS = ("database", "lambda", "lambda_requested", "topk", "selected", "selected_labels", "weights", "nnz",
+                "objective", "relative_error", "relative_error_topk", "exact", "kkt_violation", "solve_ms", "warnings")
 
 
 def summary(record: dict) -> dict:
-    return {key: record[key] for key in SUMMARY_KEYS}
+    return {key: record.get(key) for key in SUMMARY_KEYS}
 
 
 def select_demonstration(demo: Demonstration, db: MovementDatabase, selector: SparseSelector) -> Selection:
@@ -165,11 +179,26 @@ class SelectionFile:
         demonstration = _array(record, "demonstration", path, 2)
         if "time_s" in record:
             _array(record, "time_s", path, 1, length=len(demonstration))
+        if not isinstance(record.get("keeps_rest", False), bool):
+            raise PlaybackError("keeps_rest must be true or false", path=path, field="keeps_rest")
+        _check_warp(record, path, len(demonstration))
         return cls(path=path, record=record, x_star=x_star, selected=tuple(selected), weights=weights,
                    demonstration=demonstration)
 
     def save(self, path: str | Path | None = None) -> Path:
         return write_json(Path(path) if path is not None else self.path, self.record)
+
+
+def _check_warp(record: dict, path: Path, n: int) -> None:
+    warp = record.get("warp")
+    if warp is None:
+        return
+    if not isinstance(warp, dict) or "demonstration_time_s" not in warp:
+        raise PlaybackError("warp must be null or an object with demonstration_time_s", path=path, field="warp")
+    times = _array(warp, "demonstration_time_s", path, 1, length=n)
+    if np.any(np.diff(times) <= 0) or times[0] < 0:
+        raise PlaybackError("warp.demonstration_time_s must increase from 0", path=path,
+                            field="warp.demonstration_time_s", hint="select again with --warp dp")
 
 
 def read_selection(path: Path) -> dict:

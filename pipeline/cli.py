@@ -51,6 +51,24 @@ database_app = typer.Typer(help="Build, inspect and plot movement databases.", c
                            no_args_is_help=True)
 app.add_typer(database_app, name="database")
 
+FOXGLOVE_PORT = 8765  # Foxglove's default for a WebSocket connection
+
+
+class Compression(StrEnum):
+    """MCAP chunk compression: lz4 (fast, the default), zstd (smaller files) or none."""
+
+    lz4 = "lz4"
+    zstd = "zstd"
+    none = "none"
+
+
+class Timing(StrEnum):
+    """Whose timing playback follows: the database's, or the demonstration's (through the selection's warp)."""
+
+    database = "database"
+    demonstrated = "demonstrated"
+
+
 JsonOption = Annotated[bool, typer.Option("--json", help="Print only a JSON summary on stdout.")]
 DatabaseOption = Annotated[
     Path | None, typer.Option("--database", "-d", help="Movement database (.npz); default: built and cached.")
@@ -253,6 +271,7 @@ def ingest_command(
     list_only: Annotated[bool, typer.Option("--list", help="Print what the file holds; convert nothing.")] = False,
     database: DatabaseOption = None,
     split: Annotated[bool, typer.Option(help="One output per movement: OUT-1.mcap, OUT-2.mcap, ...")] = False,
+    compression: Annotated[Compression, typer.Option(help="MCAP chunk compression.")] = Compression.lz4,
     as_json: JsonOption = False,
     options: dict,
 ) -> None:
@@ -269,13 +288,18 @@ def ingest_command(
     IngestOptions(**values)  # every option checked before any file is read
     db, _ = resolve_database(database)
     ingest_options = IngestOptions(**values, n_samples=db.n_samples, duration_s=db.duration_s)
-    recording = read_recording(input, units=ingest_options.units, format=ingest_options.format,
-                               topic=ingest_options.topic)
-    demos = (split_recording(recording, ingest_options, db.trajectories) if split
-             else [ingest_recording(recording, ingest_options, db.trajectories)])
-    targets = [out] if not split else [out.with_name(f"{out.stem}-{n + 1}{out.suffix}") for n in range(len(demos))]
-    for target, demo in zip(targets, demos, strict=True):
-        write_demonstration(target, demo)
+    with _progress(3, f"ingesting {printable(str(input))}") as step:  # read, clean, write: an hour takes a while
+        recording = read_recording(input, units=ingest_options.units, format=ingest_options.format,
+                                   topic=ingest_options.topic)
+        step()
+        demos = (split_recording(recording, ingest_options, db.trajectories) if split
+                 else [ingest_recording(recording, ingest_options, db.trajectories)])
+        step()
+        targets = [out] if not split else [out.with_name(f"{out.stem}-{n + 1}{out.suffix}")
+                                           for n in range(len(demos))]
+        for target, demo in zip(targets, demos, strict=True):
+            write_demonstration(target, demo, compression=compression.value)
+        step()
     for demo in demos:
         for warning in demo.quality["warnings"]:
             _note(f"warning: {warning}")
@@ -339,8 +363,12 @@ def select_command(
         plot_selection(records[0][1], db, plot)
     payload = summary(records[0][1]) | {"output": str(records[0][0])} if len(records) == 1 else {
         "selections": [summary(r) | {"output": str(t)} for t, r in records]}
+    for target, record in records:
+        for warning in record["warnings"]:
+            _note(f"warning: {printable(str(target))}: {warning}")
     _emit(as_json, payload, [
-        f"{t}: {r['nnz']} non-zero, kept {r['selected']} (weights {', '.join(f'{w:+.3f}' for w in r['weights'])}), "
+        f"{t}: {r['nnz']} non-zero" + (f" at lambda {r['lambda']:.3g}" if r["lambda_requested"] is not None else "")
+        + f", kept {r['selected']} (weights {', '.join(f'{w:+.3f}' for w in r['weights'])}), "
         f"error {r['relative_error']:.1%} (top {len(r['selected'])}: {r['relative_error_topk']:.1%})"
         for t, r in records
     ])
@@ -440,12 +468,15 @@ def batch_command(
              f"earlier run; {s['processed']} processed in {s['wall_s']:.1f} s ({s['throughput_per_s']:.1f}/s)",
              *[f"  slow: {r['path']} {r['total_s']:.2f} s" for r in s["slowest"][:3]],
              *[f"  error: {r['path']}: {r['error']}" for r in s["error_messages"][:5]],
+             *([f"  warning: {s['poor_fits']} selection(s) fit poorly (kept bases' error above 25 %), "
+                f"{s['worse_than_empty']} worse than no movement; try topk = \"best\", max_bases = 10, "
+                "warp = \"dp\" or refinement (column 'warnings')"] if s["poor_fits"] else []),
              f"results: {out / 'results.parquet'} and results.csv; summary plot {out / 'summary.png'}"]
     if report.interrupted:
         lines.insert(0, "interrupted: the tables hold the recordings finished so far; run again to finish")
     _emit(as_json, s | {"results": str(out / "results.parquet"), "summary_plot": str(out / "summary.png")}, lines)
     if report.interrupted:
-        sys.exit(130)
+        sys.exit(_interrupted_code())
 
 
 # --- play -------------------------------------------------------------------------------------
@@ -469,6 +500,14 @@ def play_command(
     interface: Annotated[str, typer.Option(help="'spiral' (sticks modulate the kept weights) or 'direct' "
                                                 "(the baseline: sticks move the hand).")] = "spiral",
     speed: Annotated[float, typer.Option(help="Direct interface: hand speed at full deflection, m/s.")] = 0.1,
+    foxglove: Annotated[int | None, typer.Option(
+        metavar="[PORT]", min=0, max=65535,
+        help=f"Serve the session live to Foxglove over WebSocket (default port {FOXGLOVE_PORT}); a script "
+             "is then played in real time.")] = None,
+    compression: Annotated[Compression, typer.Option(help="MCAP chunk compression.")] = Compression.lz4,
+    timing: Annotated[Timing, typer.Option(
+        help="'database': the stored movements' timing; 'demonstrated': the person's, from the selection's "
+             "time warp (select --warp dp).")] = Timing.database,
     as_json: JsonOption = False,
 ) -> None:
     """Drive the kept weights with a gamepad or a script; execute on the simulated humanoid; log it all."""
@@ -487,7 +526,8 @@ def play_command(
     connect = next((u.removeprefix("connect=") for u in sinks if u != "serve"), None)
     report = play_selection(selection, input, rrd=rrd, mcap=mcap, database=database, mapping=chosen, record=record,
                             serve=serve, connect=connect, csv=csv, duration_s=duration, interface=interface,
-                            speed_m_s=speed)
+                            speed_m_s=speed, foxglove=foxglove, compression=compression.value,
+                            timing=timing.value)
     payload = report.to_dict()
     payload["executions"] = payload.pop("execution_details")
     _emit(as_json, payload, [
@@ -498,7 +538,7 @@ def play_command(
         + (f"; view with: rerun {rrd}" if rrd else ""),
     ])
     if report.interrupted:
-        sys.exit(130)
+        sys.exit(_interrupted_code())
 
 
 @app.command("gamepad")
@@ -634,7 +674,7 @@ def study_command(
                                status=(lambda line: _note(line)) if live or not as_json else (lambda line: None))
         except KeyboardInterrupt:
             _note(f"interrupted: the finished trials are in {folder}; run the same command to continue")
-            sys.exit(130)
+            sys.exit(_interrupted_code())
         reports.append(report.summary() | {"interface": name, "selection": str(selection)})
     payload = reports[0] if len(reports) == 1 else {"studies": reports}
     _emit(as_json, payload, [f"{r['interface']}: {r['trials']} trials in {r['folder']}; error trials 1-5 "
@@ -700,6 +740,38 @@ def _usage_line(exc: Exception) -> str:
     return printable(f"error: {message}; see '{command} -h'")
 
 
+OPTIONAL_VALUES = {"--foxglove": str(FOXGLOVE_PORT)}  # options whose value may be left out: [PORT]
+
+
+def _optional_values(args: list[str]) -> list[str]:
+    """``--foxglove`` alone means ``--foxglove 8765`` (click has no option with an optional value)."""
+    out = []
+    for i, arg in enumerate(args):
+        out.append(arg)
+        following = args[i + 1] if i + 1 < len(args) else None
+        if arg in OPTIONAL_VALUES and (following is None or following.startswith("-")):
+            out.append(OPTIONAL_VALUES[arg])
+    return out
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (a scheduler, ``timeout``, ``kill``): stopped as Ctrl-C stops a command, files completed or
+    their temporary files removed, but exit 143 as a shell expects."""
+
+
+_SIGNALLED: list[int] = []  # SIGTERM seen: an interrupted command exits 143, not 130
+
+
+def _on_sigterm(signum, frame) -> None:
+    _SIGNALLED.append(signum)
+    raise Terminated()
+
+
+def _interrupted_code() -> int:
+    """Exit code of a command stopped part way: 143 after SIGTERM, 130 after Ctrl-C."""
+    return 143 if _SIGNALLED else 130
+
+
 def main() -> None:
     """Entry point: bad input of any kind becomes one line on stderr and exit code 2.
 
@@ -708,13 +780,19 @@ def main() -> None:
     own; Ctrl-C exits 130, SIGTERM 143. Anything else is a bug: exit 1 with
     its traceback.
     """
+    import signal
+
+    signal.signal(signal.SIGTERM, _on_sigterm)
     try:
-        code = app(standalone_mode=False)
+        code = app(args=_optional_values(sys.argv[1:]), standalone_mode=False)
     except INPUT_ERRORS as exc:
         typer.echo(f"error: {exc}", err=True)
         sys.exit(2)
     except typer.Exit as exc:  # --help, --version
         sys.exit(exc.exit_code)
+    except Terminated:
+        typer.echo("terminated", err=True)
+        sys.exit(143)
     except (typer.Abort, KeyboardInterrupt):
         typer.echo("interrupted", err=True)
         sys.exit(130)

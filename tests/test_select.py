@@ -127,7 +127,8 @@ def test_the_selector_is_a_scikit_learn_estimator(database):
 
     selector = SparseSelector(lam=0.002, k=3)
     twin = clone(selector)
-    assert twin.get_params() == {"lam": 0.002, "k": 3, "topk": "magnitude", "method": "clarabel"}
+    assert twin.get_params() == {"lam": 0.002, "k": 3, "topk": "magnitude", "method": "clarabel", "max_bases": None,
+                                 "warp": "none", "warp_slope": 2.0}
     with pytest.raises(NotFittedError):
         twin.predict(database.matrix)
     y = _target(database)
