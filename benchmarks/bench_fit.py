@@ -7,7 +7,7 @@ radii, turns, travel, tilts, start phases, radius growth, wobble, ellipses,
 speed laws and time warps than the database's), is recorded in a lab frame
 and goes through ``ingest_recording`` with ``--axes=-z,-x,y --scale 0.333``,
 as a user's file would. ``--held-out`` draws from seeds never used while the
-strategies were developed (100000 and up) instead of 0 and up.
+strategies were developed (200000 and up) instead of 0 and up.
 
 Reported per family reading and strategy: bases selected at lambda = 0.001
 (median, 90th percentile, share under ten), the lasso's error, the k-basis
@@ -50,7 +50,7 @@ STRATEGIES = {  # name -> SparseSelector parameters
 }
 FAMILIES = {"tilt": {}, "phase": {"rotation": "phase"}, "tilt+phase": {"rotation": "tilt+phase"}}
 FAMILY_STRATEGIES = ("magnitude", "best", "best, warp")  # on the other readings
-HELD_OUT_SEED = 100_000
+HELD_OUT_SEED = 200_000  # 100000-100039 were a first held-out set, seen before the last change
 
 _STATE: dict = {}
 
@@ -189,8 +189,9 @@ def plot(summary: dict, results: list[dict], path: Path) -> None:
     fig.savefig(path, dpi=110)
 
 
-def run(n: int, held_out: bool, workers: int, refine_people: int) -> tuple[dict, list[dict]]:
-    first = HELD_OUT_SEED if held_out else 0
+def run(n: int, held_out: bool, workers: int, refine_people: int,
+        first_seed: int | None = None) -> tuple[dict, list[dict]]:
+    first = first_seed if first_seed is not None else HELD_OUT_SEED if held_out else 0
     jobs = [(s, "tilt", tuple(STRATEGIES)) for s in range(first, first + n)]
     jobs += [(s, r, FAMILY_STRATEGIES) for r in FAMILIES if r != "tilt" for s in range(first, first + n)]
     with ProcessPoolExecutor(workers, initializer=_init, initargs=(list(FAMILIES),)) as pool:
@@ -206,12 +207,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=40, help="demonstrations per family reading")
     parser.add_argument("--held-out", action="store_true", help="seeds never used in development")
+    parser.add_argument("--first-seed", type=int, default=None, help="the first seed (overrides --held-out)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--refine-people", type=int, default=3, help="persons for the refinement rows (0: none)")
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--plot", type=Path, default=None)
     args = parser.parse_args()
-    summary, results = run(args.n, args.held_out, args.workers, args.refine_people)
+    summary, results = run(args.n, args.held_out, args.workers, args.refine_people, args.first_seed)
     if args.plot:
         plot(summary, results, args.plot)
     if args.json:

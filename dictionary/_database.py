@@ -18,12 +18,21 @@ SUPPORTED_VERSIONS = (1, 2)
 REQUIRED_KEYS = ("trajectories", "time_s", "joint_trajectories", "joint_names", "metadata")
 
 
+MAX_MAGNITUDE = {"trajectories": 100.0, "time_s": 1e6, "joint_trajectories": 1e3}  # m, s, rad: beyond is an edit
+
+
 def _check_array(name: str, value, ndim: int) -> np.ndarray:
-    array = np.asarray(value, dtype=float)
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise DatabaseError(f"{name} must be numbers, got {np.asarray(value).dtype}") from None
     if array.ndim != ndim:
         raise DatabaseError(f"{name} must have {ndim} dimensions, got shape {array.shape}")
     if not np.all(np.isfinite(array)):
         raise DatabaseError(f"{name} holds NaN or infinite values")
+    if np.abs(array).max(initial=0.0) > MAX_MAGNITUDE.get(name, np.inf):
+        raise DatabaseError(f"{name} holds values up to {np.abs(array).max():.3g}, beyond "
+                            f"{MAX_MAGNITUDE[name]:g}: not a database the toolkit wrote")
     return array
 
 
@@ -53,8 +62,8 @@ class MovementDatabase:
         traj = _check_array("trajectories", self.trajectories, 3)
         time_s = _check_array("time_s", self.time_s, 1)
         joints = _check_array("joint_trajectories", self.joint_trajectories, 3)
-        if traj.shape[2] != 3:
-            raise DatabaseError(f"trajectories must be (n_bases, n_samples, 3), got {traj.shape}")
+        if traj.shape[2] != 3 or traj.shape[0] < 1 or traj.shape[1] < 2:
+            raise DatabaseError(f"trajectories must be (n_bases >= 1, n_samples >= 2, 3), got {traj.shape}")
         if len(time_s) != traj.shape[1] or joints.shape[:2] != traj.shape[:2]:
             raise DatabaseError(
                 f"shapes disagree: trajectories {traj.shape}, time_s {time_s.shape}, "

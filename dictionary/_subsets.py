@@ -33,7 +33,10 @@ import numpy as np
 
 EXACT_LIMIT = 50_000_000  # subsets the exact search may score (exact_cost): k = 4 of 96 is 2.1e7
 BATCH = 4096
-DEGENERATE = 1e-10  # a subset whose normalised Gram has a pivot below this adds nothing a smaller one lacks
+# A subset is admissible only if each basis keeps this share of its (unit) energy outside the span of the
+# others: sin^2 of its angle to them, here 10 % of the norm (5.7 degrees). Nearly parallel spirals otherwise
+# fit by cancelling each other with weights of +30 and -15, which no one could steer with a stick.
+DEGENERATE = 0.01
 
 
 @dataclass(frozen=True)
@@ -145,7 +148,8 @@ def exact_best(gram: np.ndarray, c: np.ndarray, energy: float, k: int) -> Subset
         det = diag[:, :, None] * diag[:, None, :] - rr**2
         num = (r[:, :, None] ** 2 * diag[:, None, :] - 2 * r[:, :, None] * r[:, None, :] * rr
                + r[:, None, :] ** 2 * diag[:, :, None])
-        valid = upper[None] & (det > DEGENERATE) & (diag[:, :, None] > DEGENERATE) & (diag[:, None, :] > DEGENERATE)
+        valid = (upper[None] & (det > DEGENERATE) & (diag[:, :, None] > DEGENERATE) & (diag[:, None, :] > DEGENERATE)
+                 & _admissible(gn, block)[:, None, None])
         gain = np.where(valid, num / np.where(valid, det, 1.0), -np.inf)
         flat = gain.reshape(len(block), -1)
         best = np.argmax(flat, axis=1)
@@ -171,6 +175,17 @@ def _projected(gn: np.ndarray, cn: np.ndarray, block: np.ndarray) -> tuple[np.nd
     rr = gn[None] - np.einsum("bmi,bmj->bij", g_tn, solved)
     r = cn[None] - np.einsum("bmi,bm->bi", solved, cn[block])
     return rr, r
+
+
+def _admissible(gn: np.ndarray, block: np.ndarray) -> np.ndarray:
+    """Per row: every basis of the subset keeps DEGENERATE of its energy outside the others' span."""
+    m = block.shape[1]
+    if m < 2:
+        return np.ones(len(block), dtype=bool)
+    if m == 2:  # 1 - cos^2 of the pair's angle
+        return 1.0 - gn[block[:, 0], block[:, 1]] ** 2 > DEGENERATE
+    chol, ok = _cholesky_each(gn[block[:, :, None], block[:, None, :]])
+    return ok & np.all(np.diagonal(chol, axis1=1, axis2=2) ** 2 > DEGENERATE, axis=1)
 
 
 def _explained(gn: np.ndarray, cn: np.ndarray, block: np.ndarray) -> np.ndarray:

@@ -98,4 +98,24 @@ def check_output(path: str | Path, *inputs: str | Path | None, what: str = "--ou
         if same:
             raise InputError(f"would overwrite the input {source}", path=path, field=what,
                              hint="write to another file")
+    _check_writable(path, what)
     return path
+
+
+def _check_writable(path: Path, what: str) -> None:
+    """The nearest existing folder above ``path`` must be a folder we can create a file in (tried, not guessed:
+    root passes every permission check, and /proc or /sys refuse files whatever the mode bits say)."""
+    from dictionary._errors import InputError
+
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        raise InputError(f"{folder} is a file, not a folder", path=path, field=what, hint="choose another place")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".write-check.", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise InputError(f"cannot write in {folder} ({exc.strerror or exc})", path=path, field=what,
+                         hint="choose a folder you can write to") from None

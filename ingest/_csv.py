@@ -8,6 +8,7 @@ all three coordinates exactly 0 (how Visualeyez reports an unseen LED).
 
 from __future__ import annotations
 
+import csv
 import re
 from bisect import bisect_right
 from concurrent.futures import ThreadPoolExecutor
@@ -52,7 +53,10 @@ def _header_columns(cells: list[str]) -> tuple[int, float, dict[str, dict[str, i
         elif low in TIME_MICROSECONDS and time_col is None:
             time_col, scale = i, 1e-6
         elif (m := MARKER_COLUMN.match(name)) is not None:
-            triples.setdefault(m["label"].strip(), {})[m["axis"].lower()] = i
+            axes = triples.setdefault(m["label"].strip(), {})
+            if m["axis"].lower() in axes:  # the second would silently replace the first marker
+                raise _Duplicate(name)
+            axes[m["axis"].lower()] = i
             if m["unit"]:
                 units[m["label"].strip()] = m["unit"].lower()
     if time_col is None or not triples:
@@ -60,12 +64,39 @@ def _header_columns(cells: list[str]) -> tuple[int, float, dict[str, dict[str, i
     return time_col, scale, triples, units
 
 
+class _Duplicate(Exception):
+    """A header names one marker column twice."""
+
+
+def is_header(cells: list[str]) -> bool:
+    """Whether the cells form a wide-layout header (one with a duplicate column is one: the reader says so)."""
+    try:
+        return _header_columns(cells) is not None
+    except _Duplicate:
+        return True
+
+
+def split_header(line: str, delimiter: str) -> list[str]:
+    """A header row's cells, quoted as CSV quotes them: "Hand, right X" is one cell."""
+    try:
+        return next(csv.reader([line], delimiter=delimiter), [])
+    except csv.Error:  # a stray quote or carriage return: the cells as they stand
+        return line.split(delimiter)
+
+
 def _find_header(path: Path, lines: list[str]):
     for number, line in enumerate(lines, start=1):
         if not line.strip():
             continue
         for delimiter in DELIMITERS:
-            if delimiter in line and (found := _header_columns(line.split(delimiter))) is not None:
+            if delimiter not in line:
+                continue
+            try:
+                found = _header_columns(split_header(line, delimiter))
+            except _Duplicate as dup:
+                raise IngestError(path, f"column {str(dup)!r} appears twice in the header", line=number,
+                                  hint="give each marker its own label") from None
+            if found is not None:
                 return number, delimiter, found
     raise IngestError(path, "no header row with a time column and marker X/Y/Z columns", line=None,
                       hint="the header needs e.g. 'time (s)' and 'RH1 X,RH1 Y,RH1 Z'; " + HINT_FORMAT)
@@ -117,16 +148,23 @@ def _units(path: Path, meta: dict[str, str], column_units: dict[str, str], overr
     return units
 
 
-def _rate(path: Path, meta: dict[str, str], time_s: np.ndarray) -> float:
+def _rate(path: Path, meta: dict[str, str], time_s: np.ndarray, warnings: list[str] | None = None) -> float:
+    """The preamble's rate where it agrees with the time column (within 10 %); else the column's, with a warning."""
+    measured = float(1.0 / np.median(np.diff(time_s))) if len(time_s) > 1 else 0.0
     for key in ("rate", "sample rate", "sample rate (hz)", "rate (hz)", "frame rate"):
         if key in meta:
             try:
                 value = float(meta[key].lower().replace("hz", "").strip())
             except ValueError:
                 raise IngestError(path, f"preamble field {key!r} is {meta[key]!r}, not a rate in Hz") from None
+            if measured and not (np.isfinite(value) and value > 0 and abs(value / measured - 1) <= 0.1):
+                if warnings is not None:
+                    warnings.append(f"the preamble's {key} {meta[key]!r} contradicts the time column "
+                                    f"({measured:.4g} Hz); the time column's rate is used")
+                return measured
             if value > 0:
                 return value
-    return float(1.0 / np.median(np.diff(time_s)))
+    return measured
 
 
 HEAD_BYTES = 1 << 20  # the preamble and header must lie within the first MiB
@@ -171,7 +209,7 @@ def read_wide_csv(path: str | Path, *, units: str | None = None) -> Recording:
     lines = [line.decode("utf-8-sig" if i == 0 else "utf-8").rstrip("\r") for i, line in enumerate(raw_lines)]
     header_line, delimiter, (time_col, time_scale, triples, column_units) = _find_header(path, lines)
     _check_triples(path, header_line, triples)
-    header = [c.strip().strip('"') for c in lines[header_line - 1].split(delimiter)]
+    header = [c.strip().strip('"') for c in split_header(lines[header_line - 1], delimiter)]
     meta = _preamble(lines[: header_line - 1])
     labels = list(triples)
     columns = [time_col] + [triples[label][axis] for label in labels for axis in "xyz"]
@@ -184,10 +222,13 @@ def read_wide_csv(path: str | Path, *, units: str | None = None) -> Recording:
         time_raw, positions = _slow_body(path, header_line, header, delimiter, columns, len(labels))
         zeros_to_nan(positions)
     time_s = time_raw * time_scale
+    warnings: list[str] = []
+    rate = _rate(path, meta, time_s, warnings)
     return Recording(
         time_s=time_s - time_s[0], positions=positions, labels=tuple(labels),
-        units=_units(path, meta, column_units, units), rate_hz=_rate(path, meta, time_s), source=path,
-        metadata={"format": "vz-wide", "delimiter": delimiter, "preamble": meta, "time_offset_s": float(time_s[0])},
+        units=_units(path, meta, column_units, units), rate_hz=rate, source=path,
+        metadata={"format": "vz-wide", "delimiter": delimiter, "preamble": meta, "time_offset_s": float(time_s[0]),
+                  "reader_warnings": warnings},
     )
 
 

@@ -185,7 +185,12 @@ def _to_recording(path: Path, rows: dict, cols: dict, meta: dict, units: str | N
     if len(frame_times) < MIN_FRAMES:
         raise IngestError(path, f"only {len(frame_times)} frames; at least {MIN_FRAMES} are needed",
                           hint="is this the whole recording?")
-    ids = np.stack([rows["tcm"], rows["led"]], axis=1).astype(np.int64)
+    ids = np.stack([rows["tcm"], rows["led"]], axis=1)
+    if len(ids) and ids.max() >= 2**31:  # a whole number, but no tracker or LED is numbered so
+        line = int(rows["line"][np.argmax(ids.max(axis=1))]) if "line" in rows else None
+        raise IngestError(path, f"a tcm or led id of {ids.max():.3g} is out of range", line=line,
+                          hint="ids are small whole numbers such as 1:3")
+    ids = ids.astype(np.int64)
     pairs, marker = _markers(ids)
     cell = frame * len(pairs) + marker
     taken = np.zeros(len(frame_times) * len(pairs), dtype=bool)
@@ -201,12 +206,14 @@ def _to_recording(path: Path, rows: dict, cols: dict, meta: dict, units: str | N
         xyz[rows["good"] == 0] = np.nan
     positions[frame, marker] = xyz
     zeros_to_nan(positions)
+    warnings: list[str] = []
+    rate = _rate(path, meta, frame_times, warnings)
     return Recording(
         time_s=frame_times - frame_times[0], positions=positions, labels=tuple(f"{t}:{led}" for t, led in pairs),
         units=_units(path, meta, {str(i): u for i, u in enumerate(sorted(cols["units"]))}, units),
-        rate_hz=_rate(path, meta, frame_times), source=path,
+        rate_hz=rate, source=path,
         metadata={"format": "vz-long", "delimiter": delimiter, "preamble": meta,
-                  "time_offset_s": float(frame_times[0])},
+                  "time_offset_s": float(frame_times[0]), "reader_warnings": warnings},
     )
 
 

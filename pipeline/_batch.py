@@ -24,6 +24,7 @@ import time
 import traceback
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
@@ -135,10 +136,13 @@ def _manifest_rows(path: Path) -> list[tuple[str, dict]]:
     except (OSError, UnicodeDecodeError) as exc:
         raise BatchError(f"{path}: cannot read the manifest ({exc})") from None
     reader = csv.DictReader(io.StringIO(text))
-    if "path" not in (reader.fieldnames or []):
-        raise BatchError(f"{path}: a manifest needs a 'path' column (header: {reader.fieldnames})")
-    return [(f"{path}:{n + 2}", {k: v for k, v in row.items() if k is not None and v not in ("", None)})
-            for n, row in enumerate(reader)]
+    try:
+        if "path" not in (reader.fieldnames or []):
+            raise BatchError(f"{path}: a manifest needs a 'path' column (header: {reader.fieldnames})")
+        return [(f"{path}:{n + 2}", {k: v for k, v in row.items() if k is not None and v not in ("", None)})
+                for n, row in enumerate(reader)]
+    except csv.Error as exc:  # a cell of 128 kB or more, a NUL byte
+        raise BatchError(f"{path}:{reader.line_num}: not a manifest CSV ({exc})") from None
 
 
 def _from_manifest(path: Path, defaults: dict) -> list[Job]:
@@ -146,6 +150,8 @@ def _from_manifest(path: Path, defaults: dict) -> list[Job]:
     for where, row in _manifest_rows(path):
         if "path" not in row:
             raise BatchError(f"{where}: no path")
+        if not isinstance(row["path"], str) or not Path(row["path"]).name or Path(row["path"]).name in (".", ".."):
+            raise BatchError(f"{where}: path {str(row['path'])[:80]!r} does not name a recording file")
         options = dict(defaults)
         options.update(_resolve_sticks(_checked({k: v for k, v in row.items()
                                                  if k not in ("path", "participant", "trial")}, where), path.parent))
@@ -280,6 +286,9 @@ def process(job: Job, database: str, out: str) -> dict:
     row: dict = {"path": job.path, "participant": job.participant, "trial": job.trial, "source": job.source,
            "folder": job.folder, "options": json.dumps(job.options, sort_keys=True)}
     try:
+        if not Path(job.source).is_file():
+            raise IngestError(job.source, "no such file" if not Path(job.source).exists() else "not a regular file",
+                              hint="check the manifest's path")
         key = job_key(job, state["sha"])
         timings = {}
         t0 = time.perf_counter()
@@ -308,7 +317,10 @@ def process(job: Job, database: str, out: str) -> dict:
     row["total_s"] = time.perf_counter() - start
     logger.info("%s: %s in %.2f s%s", job.path, row["status"], row["total_s"],
              f" ({row['error']})" if row.get("error") else "")
-    write_json(folder / "result.json", {"schema_version": RESULT_SCHEMA, "row": row})
+    try:
+        write_json(folder / "result.json", {"schema_version": RESULT_SCHEMA, "row": row})
+    except OSError as exc:  # e.g. a folder named result.json: the row still reaches the tables
+        row |= {"status": "error", "key": None, "error": f"cannot write {folder / 'result.json'} ({exc.strerror})"}
     return row
 
 
@@ -329,7 +341,7 @@ def _reusable(job: Job, out: Path, database_sha256: str) -> dict | None:
         row = json.loads(result.read_text())["row"]
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    if row.get("status") != "ok" or not (out / job.folder / "selection.json").is_file():
+    if not isinstance(row, dict) or row.get("status") != "ok" or not (out / job.folder / "selection.json").is_file():
         return None
     try:
         return row if row.get("key") == job_key(job, database_sha256) else None
@@ -389,16 +401,44 @@ def _run_local(jobs: list[Job], database: str, out: str, workers: int, on_row) -
         for job in jobs:
             yield on_row(process(job, database, out))
         return
+    # A worker the OS kills (the OOM killer, SIGKILL) breaks the whole pool, and every recording in it
+    # fails, whichever killed it. Each is then run alone in a fresh worker, where a death is its own: one
+    # that dies alone is retried once more, then marked.
+    broken = yield from _pool(jobs, database, out, workers, on_row)
+    for job in broken:
+        for attempt in range(2):
+            if not (yield from _pool([job], database, out, 1, on_row)):
+                break
+            if attempt == 1:
+                yield on_row(_dead_worker_row(job))
+
+
+def _pool(jobs: list[Job], database: str, out: str, workers: int, on_row):
+    """Run jobs in a pool; yields their rows, and returns the jobs whose worker died under them."""
+    broken: list[Job] = []
     # fork: workers inherit the imported toolkit instead of importing it again (a second each).
     with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork"), initializer=_worker_start) as pool:
-        futures = [pool.submit(process, job, database, out) for job in jobs]
+        futures = {pool.submit(process, job, database, out): job for job in jobs}
         try:
             for future in as_completed(futures):
-                yield on_row(future.result())
+                try:
+                    row = future.result()
+                except BrokenProcessPool:
+                    broken.append(futures[future])
+                    continue
+                yield on_row(row)
         except (KeyboardInterrupt, GeneratorExit):
             for future in futures:  # what has not started will not; what runs finishes its files
                 future.cancel()
             raise
+    return broken
+
+
+def _dead_worker_row(job: Job) -> dict:
+    logger.warning("%s: its worker died twice; marked as an error", job.path)
+    return {"path": job.path, "participant": job.participant, "trial": job.trial, "source": job.source,
+            "folder": job.folder, "options": json.dumps(job.options, sort_keys=True), "status": "error", "key": None,
+            "error": "the worker processing it died twice (killed by the operating system: out of memory?)"}
 
 
 def _run_dask(jobs: list[Job], database: str, out: str, scheduler: str, on_row) -> Iterable[dict]:

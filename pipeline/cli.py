@@ -343,6 +343,9 @@ def select_command(
 
     values = option_values(options, SELECT_OPTIONS)
     lam = values["lam"]
+    for option, path in (("--out", out), ("--plot", plot), ("--lambda-path", lambda_path)):
+        if path is not None and not (option == "--out" and len(demos) > 1):  # several demos: --out is a folder
+            check_output(path, *demos, database, what=option)
     db, db_path = resolve_database(database)
     selector = SparseSelector(**values)
     records = []
@@ -455,9 +458,14 @@ def batch_command(
     as_json: JsonOption = False,
 ) -> None:
     """Ingest and select every recording of a dataset: resumable, parallel, on a cluster if asked."""
+    import re
+
     from pipeline._batch import discover, run_batch
     from pipeline._plots import plot_batch
 
+    if scheduler is not None and not re.fullmatch(r"(tcp|tls|inproc|ucx|ws|wss)://[^\s/]+(:\d+)?/?", scheduler):
+        raise BatchError(f"--scheduler: {scheduler!r} is not a Dask scheduler address",
+                         hint="give one like tcp://host:8786")
     jobs = discover(dataset, config, out)
     with _progress(len(jobs), "recordings") as step:
         report = run_batch(dataset, out, database=database, workers=workers, scheduler=scheduler, config=config,
@@ -512,8 +520,13 @@ def play_command(
 ) -> None:
     """Drive the kept weights with a gamepad or a script; execute on the simulated humanoid; log it all."""
     from pipeline._play import play_selection
-    from playback import Mapping
+    from playback import Mapping, registered_interfaces
 
+    if interface not in registered_interfaces():
+        raise PlaybackError(f"{interface!r} is not one of {', '.join(registered_interfaces())}", field="--interface")
+    for option, value, low in (("--speed", speed, 0.0), ("--gain", gain, 0.0), ("--duration", duration, 0.0)):
+        if value is not None and not (np.isfinite(value) and value >= low) or (option != "--gain" and value == 0):
+            raise PlaybackError(f"must be a finite number above {low:g}, not {value}", field=option)
     chosen = (Mapping.from_toml(mapping, gain=gain) if mapping
               else Mapping(**({"gain": gain} if gain is not None else {})))  # --gain 0 means 0
     check_output(mcap, selection, input if input != "gamepad" else None, rrd, csv, record, what="--mcap")

@@ -167,7 +167,14 @@ class RecordingPad:
     def __init__(self, pad, path: str | Path):
         self.pad, self.path = pad, Path(path)
         self.rows: list[PadState] = []
-        self.live, self.duration_s = pad.live, pad.duration_s
+
+    @property
+    def live(self) -> bool:
+        return self.pad.live
+
+    @property
+    def duration_s(self) -> float | None:  # asked once connected: a script knows its length only when read
+        return self.pad.duration_s
 
     def connect(self) -> RecordingPad:
         self.pad.connect()

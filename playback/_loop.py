@@ -213,6 +213,8 @@ class SessionReport:
     max_joint_limit_violation_rad: float
     settings: dict = field(default_factory=dict)
     files: dict[str, str | None] = field(default_factory=dict)
+    limit_stops: int = 0  # joint-steps that met a hard stop: the physics would have carried them past a limit
+    limit_stop_depth_rad: float = 0.0  # how far past, at most, before the stop
 
     @property
     def n_executions(self) -> int:
@@ -325,6 +327,7 @@ class _Timeline:
         self.track_targets: list[np.ndarray] = []
         self.track_hand: list[np.ndarray] = []
         self.violation = 0.0
+        self.stops, self.stop_depth_rad = 0, 0.0
         self.held = 0  # ticks the device was away or gave NaN
         self.samples = 0  # hand-path samples executed
 
@@ -411,6 +414,7 @@ class ControlLoop:
             except KeyboardInterrupt:
                 interrupted = True  # stop here; the files are still completed
             loop_s = time.perf_counter() - start
+            timeline.stops, timeline.stop_depth_rad = sim.stops, sim.stop_depth_rad
         return interrupted, loop_s
 
     def _ticks(self, sim: Simulation, timeline: _Timeline, log: RerunLog) -> None:
@@ -569,6 +573,7 @@ class ControlLoop:
             latency_ms_p95=float(np.percentile(latency, 95) * 1e3) if latency else 0.0,
             hand_error_p95_m=float(np.percentile(every, 95)), hand_error_max_m=float(every.max()),
             max_joint_limit_violation_rad=timeline.violation, settings=settings,
+            limit_stops=timeline.stops, limit_stop_depth_rad=timeline.stop_depth_rad,
             files={"rrd": _text(self.sinks.rrd), "mcap": _text(self.sinks.mcap), "csv": _text(self.sinks.csv)})
 
     def _write(self, timeline: _Timeline, log: RerunLog, report: SessionReport) -> None:

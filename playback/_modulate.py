@@ -66,7 +66,15 @@ class Mapping:
             raise PlaybackError(f"{path}: unknown mapping key(s) {sorted(unknown)}; known: mode, gain, deadzone, clamp")
         if isinstance(values.get("gain"), list):
             values["gain"] = tuple(values["gain"])
-        return cls(**(values | {k: v for k, v in overrides.items() if v is not None}))
+        for key, value in values.items():  # the types first: a string gain is a typo, not a bug
+            numeric = key != "mode" and all(isinstance(v, int | float) and not isinstance(v, bool)
+                                             for v in (value if isinstance(value, tuple) else (value,)))
+            if (key == "mode" and not isinstance(value, str)) or (key != "mode" and not numeric):
+                raise PlaybackError(f"{path}: {key} = {value!r} is not {'a word' if key == 'mode' else 'a number'}")
+        try:
+            return cls(**(values | {k: v for k, v in overrides.items() if v is not None}))
+        except (TypeError, ValueError) as exc:
+            raise PlaybackError(f"{path}: {exc}") from None
 
 
 def deadzone(axes: np.ndarray, width: float) -> np.ndarray:

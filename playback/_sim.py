@@ -71,6 +71,8 @@ class Simulation:
         self.time_step = time_step
         self._p = _pybullet()
         self._client: int | None = None
+        self.stops = 0  # joint-steps a hard stop caught (see _hard_stops)
+        self.stop_depth_rad = 0.0  # how far past a limit the physics had carried a joint, at most
 
     def __enter__(self) -> Simulation:
         p = self._p
@@ -131,6 +133,24 @@ class Simulation:
                 positionGains=[1.0] * len(target), velocityGains=[1.0] * len(target), physicsClientId=self._client,
             )
             p.stepSimulation(physicsClientId=self._client)
-            measured[i] = self.joint_positions()
+            measured[i] = self._hard_stops(self.joint_positions(), lower, upper)
             hand[i] = self.hand_point()
         return Execution(time_s=steps, commanded=targets, measured=measured, hand=hand)
+
+    def _hard_stops(self, q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+        """A joint the physics carried past its limit stops there, at rest, as on a real servo's end stop.
+
+        PyBullet's joint limits are soft constraints: a joint swung hard into one (or pushed by its
+        neighbours' coupling) goes past it by a few hundredths of a radian before it is pulled back.
+        Every such stop is counted (``stops``, ``stop_depth_rad``) and reported by the session.
+        """
+        beyond = (q < lower) | (q > upper)
+        if not beyond.any():
+            return q
+        stopped = np.clip(q, lower, upper)
+        self.stops += int(beyond.sum())
+        self.stop_depth_rad = max(self.stop_depth_rad, float(np.abs(q - stopped).max()))
+        for j in np.flatnonzero(beyond):
+            self._p.resetJointState(self._body, self._indices[j], float(stopped[j]), 0.0,
+                                    physicsClientId=self._client)
+        return stopped

@@ -70,6 +70,9 @@ class ScriptedSticks:
                         connected=bool(self.connected[i]))
 
 
+MAX_SCRIPT_S = 4 * 3600.0  # the longest stick script: a long user-study session
+
+
 def read_stick_file(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
     """Parse a stick script; raises PlaybackError naming the line and the problem."""
     try:
@@ -78,7 +81,10 @@ def read_stick_file(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.nd
         raise PlaybackError(f"{path}: no such stick file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise PlaybackError(f"{path}: cannot read the stick file ({exc})") from None
-    rows = list(csv.reader(text.splitlines()))
+    try:
+        rows = list(csv.reader(text.splitlines()))
+    except csv.Error as exc:  # a cell of 128 kB or more, a NUL byte
+        raise PlaybackError(f"{path}: not a stick CSV ({exc})") from None
     if not rows:
         raise PlaybackError(f"{path}: the stick file is empty; it needs time_s,axis0,axis1,axis2,axis3")
     header = [h.strip() for h in rows[0]]
@@ -103,6 +109,9 @@ def read_stick_file(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.nd
     data = np.array(values)
     if not np.all(np.isfinite(data[:, 0])) or np.any(np.diff(data[:, 0]) <= 0):
         raise PlaybackError(f"{path}: time_s must increase from row to row")
+    if data[-1, 0] - data[0, 0] > MAX_SCRIPT_S:  # the loop would run for days: a unit mistake, not a session
+        raise PlaybackError(f"{path}: time_s spans {data[-1, 0] - data[0, 0]:.3g} s, more than a script's "
+                            f"{MAX_SCRIPT_S / 3600:.0f} h; time_s is in seconds")
     axes = data[:, 1 : 1 + N_AXES]
     bad = np.flatnonzero(~np.all((np.abs(axes) <= 1.0) | np.isnan(axes), axis=1))
     if bad.size:

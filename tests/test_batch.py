@@ -10,6 +10,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from pipeline._batch import BatchError, discover, run_batch
+from pipeline._batch import process as _original_process
 from tests.conftest import SAMPLES
 from tests.test_cli import PIPELINE, run
 
@@ -205,3 +206,60 @@ def test_ctrl_c_finishes_the_tables_prints_the_summary_and_exits_130(tmp_path, d
     assert not [p for p in out.rglob("*.tmp")]
     again = run("batch", data, "--out", out, "--json")  # and a rerun finishes the rest, reusing what was done
     assert again.returncode == 0 and json.loads(again.stdout)["reused"] >= len([r for r in rows if r["status"] == "ok"])
+
+
+def _process_that_kills_its_worker(job, database, out):
+    """What the OOM killer does to a worker: SIGKILL, no goodbye. spiral_b always; spiral_c only the first time."""
+    import os
+    from pathlib import Path
+
+    once = Path(out) / "spiral_c-killed-once"
+    if "spiral_c" in job.path and not once.exists():
+        once.touch()
+        os.kill(os.getpid(), signal.SIGKILL)
+    if "spiral_b" in job.path:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return _original_process(job, database, out)
+
+
+def test_a_dead_worker_is_retried_once_then_its_recording_marked(tmp_path, database_path, monkeypatch):
+    import pipeline._batch as batch
+
+    data = _dataset(tmp_path / "data")
+    out = tmp_path / "out"
+    monkeypatch.setattr(batch, "process", _process_that_kills_its_worker)  # forked workers inherit it
+    report = run_batch(data, out, workers=2)
+    rows = {r["path"]: r for r in report.rows}
+    assert rows["p01/spiral_a_0.csv"]["status"] == "ok"
+    assert rows["p02/spiral_c_0.csv"]["status"] == "ok", rows["p02/spiral_c_0.csv"]["error"]  # died once, then done
+    assert rows["p01/spiral_b_0.csv"]["status"] == "error" and "died twice" in rows["p01/spiral_b_0.csv"]["error"]
+    assert set(_table(out)) == set(rows) and (out / "spiral_c-killed-once").exists()
+
+
+@pytest.mark.parametrize("damage", ["null", "[]", "{\"row\": 5}", "folder", "garbage"])
+def test_a_damaged_result_is_redone_not_fatal(tmp_path, database_path, damage):
+    data = _dataset(tmp_path / "data")
+    out = tmp_path / "out"
+    run_batch(data, out)
+    result = out / "p01" / "spiral_a_0" / "result.json"
+    result.unlink()
+    if damage == "folder":
+        result.mkdir()
+    else:
+        result.write_text(damage)
+    report = run_batch(data, out)
+    rows = {r["path"]: r for r in report.rows}
+    assert report.reused == 2 and len(rows) == 4  # the other two reused; the damaged one processed again
+    if damage == "folder":  # not ours to delete: the row says why it cannot be written
+        assert rows["p01/spiral_a_0.csv"]["status"] == "error" and "result.json" in rows["p01/spiral_a_0.csv"]["error"]
+    else:
+        assert rows["p01/spiral_a_0.csv"]["status"] == "ok" and json.loads(result.read_text())["row"]["status"] == "ok"
+
+
+def test_a_manifest_row_naming_a_missing_file_is_an_input_error_row(tmp_path, database_path):
+    (tmp_path / "m.csv").write_text(f"path,axes,scale\n{SAMPLES / 'spiral_a.csv'},\"-z,-x,y\",0.333\ngone.csv,,\n")
+    report = run_batch(tmp_path / "m.csv", tmp_path / "out")
+    rows = {r["path"]: r for r in report.rows}
+    assert rows["gone.csv"]["status"] == "error" and "no such file" in rows["gone.csv"]["error"]
+    assert "internal error" not in rows["gone.csv"]["error"]
+    assert sum(r["status"] == "ok" for r in report.rows) == 1

@@ -23,9 +23,15 @@ from tests.conftest import SAMPLE_OPTIONS, SAMPLES, write_csv
 from tests.test_cli import run
 
 
+def _admissible(d: np.ndarray, subset) -> bool:
+    """As the search requires: every basis keeps 10 % of its norm outside the span of the others."""
+    unit = d[:, list(subset)] / np.linalg.norm(d[:, list(subset)], axis=0)
+    return bool(np.all(np.diag(np.linalg.cholesky(unit.T @ unit)) ** 2 > 0.01))
+
+
 def _brute_force(d: np.ndarray, y: np.ndarray, k: int) -> tuple[set, float]:
     best = min((np.linalg.norm(y - d[:, list(s)] @ np.linalg.lstsq(d[:, list(s)], y, rcond=None)[0]), s)
-               for s in combinations(range(d.shape[1]), k))
+               for s in combinations(range(d.shape[1]), k) if _admissible(d, s))
     return set(best[1]), best[0] / np.linalg.norm(y)
 
 
@@ -55,6 +61,16 @@ def test_best_on_spirals_matches_brute_force_and_beats_every_other_rule():
         assert SparseSelector(k=3, topk=rule).fit(d, y).selection_.relative_error_topk >= error - 1e-12
 
 
+def test_best_never_steers_by_cancelling_nearly_parallel_bases():
+    """Two nearly equal columns would fit the residual with weights of +-1000; the search refuses the pair."""
+    rng = np.random.default_rng(1)
+    d = rng.normal(size=(50, 8))
+    d[:, 1] = d[:, 0] + 1e-3 * rng.normal(size=50)
+    y = 1000 * (d[:, 0] - d[:, 1]) + d[:, 4]
+    sel = SparseSelector(k=2, topk="best").fit(d, y).selection_
+    assert not {0, 1} <= set(sel.selected.tolist()) and np.abs(sel.weights).max() < 100
+
+
 def test_local_search_is_a_swap_optimum_and_used_beyond_the_exact_limit():
     rng = np.random.default_rng(3)
     d = rng.normal(size=(30, 14))
@@ -68,6 +84,8 @@ def test_local_search_is_a_swap_optimum_and_used_beyond_the_exact_limit():
     for out in local.support:
         for into in set(range(14)) - set(local.support.tolist()):
             trial = [i for i in local.support if i != out] + [into]
+            if not _admissible(d, trial):
+                continue
             w = np.linalg.lstsq(d[:, trial], y, rcond=None)[0]
             assert np.linalg.norm(y - d[:, trial] @ w) / np.linalg.norm(y) >= local.relative_error - 1e-9
     assert swap_search(gram, c, energy, [list(exact.support)]).relative_error == pytest.approx(exact.relative_error)

@@ -122,9 +122,33 @@ def read_recording(path: str | Path, *, units: str | None = None, format: str = 
         raise IngestError(path, f"--format must be one of {', '.join(names)}, not {format!r}", field="--format")
     if units is not None and units not in UNIT_TO_M:
         raise IngestError(path, f"--units must be mm, cm or m, not {units!r}", field="--units")
+    if path.exists() and not path.is_file() and not path.is_dir():  # a folder has its own message
+        raise IngestError(path, "not a regular file (a FIFO, socket or device): it may never end",
+                          hint="save the recording to a file first")
     kind = detect_format(path) if format == "auto" else format
     reader = readers()[kind]
     logger.debug("%s: reading as %s", path, kind)
     if topic and not reader.topics:
         raise IngestError(path, f"--topic applies to MCAP files; this one reads as {kind}")
-    return reader.read(path, units=units, topic=topic)
+    recording = reader.read(path, units=units, topic=topic)
+    check_time_base(path, recording.time_s)
+    return recording
+
+
+MIN_RATE_HZ, MAX_RATE_HZ = 0.5, 100_000.0  # motion capture runs at tens to thousands of frames a second
+MAX_SPAN_S = 24 * 3600.0
+
+
+def check_time_base(path: Path, time_s) -> None:
+    """Refuse time stamps whose unit cannot be right: the rate they imply, or their span, is implausible."""
+    import numpy as np
+
+    if len(time_s) < 2:
+        return
+    rate = 1.0 / float(np.median(np.diff(time_s)))
+    span = float(time_s[-1] - time_s[0])
+    if not MIN_RATE_HZ <= rate <= MAX_RATE_HZ or span > MAX_SPAN_S:
+        guess = "microseconds or nanoseconds" if rate < MIN_RATE_HZ or span > MAX_SPAN_S else "seconds"
+        raise IngestError(path, f"{len(time_s)} frames over {span:.3g} s imply {rate:.3g} Hz: the time stamps "
+                          f"are not in the unit the file says", hint=f"are they in {guess}? name the unit in "
+                          "the time column's header, e.g. 'time (s)' or 'time (us)'")

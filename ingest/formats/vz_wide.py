@@ -7,11 +7,11 @@ from ingest.formats.vz_long import _text_lines
 
 
 def _sniff(head: bytes, path: Path) -> bool:
-    from ingest._csv import DELIMITERS, _header_columns
+    from ingest._csv import DELIMITERS, is_header, split_header
 
     lines = _text_lines(head)
     return lines is not None and any(
-        _header_columns(line.split(d)) is not None for line in lines[:200] for d in DELIMITERS if d in line)
+        is_header(split_header(line, d)) for line in lines[:200] for d in DELIMITERS if d in line)
 
 
 def _read(path: Path, *, units: str | None = None, topic: str | None = None):
