@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow lint bench sensitivity figures samples clean
+.PHONY: demo test test-slow lint bench fit fuzz sensitivity figures samples clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -34,6 +34,12 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_ingest.py
 	$(BIN)/python benchmarks/bench_play.py
 	$(BIN)/python benchmarks/bench_study.py
+
+fit: $(STAMP)
+	$(BIN)/python benchmarks/bench_fit.py --n 40 --held-out --plot out/fit.png
+
+fuzz: $(STAMP)
+	$(BIN)/python benchmarks/fuzz.py --inputs 100000
 
 sensitivity: $(STAMP)
 	$(BIN)/python benchmarks/study_sensitivity.py

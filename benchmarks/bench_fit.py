@@ -186,6 +186,7 @@ def plot(summary: dict, results: list[dict], path: Path) -> None:
     right.set_title("k sweep (tilt family)")
     right.legend()
     fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
 
 

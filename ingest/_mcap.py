@@ -107,12 +107,38 @@ def read_demonstration(path: str | Path) -> Demonstration:
                           hint="write it with 'pipeline ingest'")
     poses = messages[-1].poses
     info = meta["demonstration"]
+    quality, provenance = _field(path, info, "quality", dict), _field(path, info, "provenance", dict)
     if "grid_duration_s" in info:  # stamped at the movement's times; the demonstration's grid is stored
-        time_s = np.linspace(0.0, float(json.loads(info["grid_duration_s"])), len(poses))
+        duration = _field(path, info, "grid_duration_s", float)
+        if not (np.isfinite(duration) and 0 < duration < 3600):
+            raise IngestError(path, f"grid_duration_s {duration!r} is not a movement's duration",
+                              field="demonstration.grid_duration_s", hint="write it with 'pipeline ingest'")
+        time_s = np.linspace(0.0, duration, len(poses))
     else:  # written before: stamped on the grid itself
         time_s = np.array([_stamp_seconds(p.header.stamp) for p in poses])
     trajectory = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in poses])
-    return Demonstration(
-        time_s=time_s, trajectory=trajectory.reshape(-1, 3),
-        quality=json.loads(info.get("quality", "{}")), provenance=json.loads(info.get("provenance", "{}")),
-    )
+    if not len(poses) or not np.all(np.isfinite(trajectory)):
+        raise IngestError(path, f"the {HAND_TOPIC} path is empty or not finite", field=HAND_TOPIC,
+                          hint="write it with 'pipeline ingest'")
+    try:
+        return Demonstration(time_s=time_s, trajectory=trajectory.reshape(-1, 3), quality=quality,
+                             provenance=provenance)
+    except (TypeError, ValueError) as exc:  # quality fields of the wrong types
+        raise IngestError(path, f"demonstration metadata does not fit ({exc})", field="demonstration.quality",
+                          hint="write it with 'pipeline ingest'") from None
+
+
+def _field(path: Path, info: dict, key: str, kind: type):
+    """One JSON value of the demonstration metadata, of the type it must have (a missing one: empty)."""
+    text = info.get(key, "{}" if kind is dict else "null")
+    try:
+        value = json.loads(text)
+    except (json.JSONDecodeError, RecursionError):
+        raise IngestError(path, f"{key} is not JSON", field=f"demonstration.{key}",
+                          hint="write it with 'pipeline ingest'") from None
+    if kind is float and isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value)
+    if not isinstance(value, kind):
+        raise IngestError(path, f"{key} must be a JSON {'object' if kind is dict else 'number'}, not {value!r:.40}",
+                          field=f"demonstration.{key}", hint="write it with 'pipeline ingest'")
+    return value

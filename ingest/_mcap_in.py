@@ -47,7 +47,8 @@ def decoding_reader(handle):
     from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoder
     from mcap_ros2.decoder import DecoderFactory as Ros2Decoder
 
-    return make_reader(handle, decoder_factories=[Ros2Decoder(), ProtobufDecoder()])
+    # CRCs checked: a flipped bit in a chunk is a refusal, not wrong markers.
+    return make_reader(handle, validate_crcs=True, decoder_factories=[Ros2Decoder(), ProtobufDecoder()])
 
 
 def list_topics(path: str | Path) -> list[dict]:
@@ -62,9 +63,20 @@ def list_topics(path: str | Path) -> list[dict]:
         raise _open_error(path, exc) from None
     if summary is None:
         raise IngestError(path, "the MCAP file has no summary section (cut short?)", hint="re-record or re-export it")
-    counts = summary.statistics.channel_message_counts if summary.statistics else {}
+    counts = summary.statistics.channel_message_counts if summary.statistics else _count(path)
     return [{"topic": c.topic, "type": summary.schemas[c.schema_id].name if c.schema_id in summary.schemas else "",
              "messages": int(counts.get(c.id, 0))} for c in summary.channels.values()]
+
+
+def _count(path: Path) -> dict[int, int]:
+    """Messages per channel of a file written without a statistics record (allowed by the specification)."""
+    from collections import Counter
+
+    try:
+        with open(path, "rb") as handle:
+            return dict(Counter(channel.id for _, channel, _ in decoding_reader(handle).iter_messages()))
+    except Exception as exc:  # mcap's own errors have no common base
+        raise _open_error(path, exc) from None
 
 
 def _choose(path: Path, available: list[dict], topic: str | None) -> list[dict]:

@@ -155,7 +155,10 @@ def _from_manifest(path: Path, defaults: dict) -> list[Job]:
         options = dict(defaults)
         options.update(_resolve_sticks(_checked({k: v for k, v in row.items()
                                                  if k not in ("path", "participant", "trial")}, where), path.parent))
-        source = (path.parent / str(row["path"])).resolve()
+        try:
+            source = (path.parent / str(row["path"])).resolve()
+        except (RuntimeError, OSError) as exc:  # a symlink loop
+            raise BatchError(f"{where}: path {str(row['path'])[:80]!r} cannot be followed ({exc})") from None
         jobs.append(Job(source=str(source), path=str(row["path"]), participant=_text(row.get("participant")),
                         trial=_text(row.get("trial")), options=options))
     return jobs
@@ -580,7 +583,11 @@ def read_results(out: Path) -> list[dict]:
     if not path.is_file():
         raise BatchError(f"{out}: no results.parquet; run 'pipeline batch DATASET --out {out}' first")
     try:
-        return pq.read_table(path).to_pylist()
+        table = pq.read_table(path)
     except Exception as exc:  # pyarrow raises several unrelated types for a bad file
         raise BatchError(f"{path}: not a readable results table ({exc})") from None
+    missing = [c for c in ("path", "folder", "status") if c not in table.column_names]
+    if missing:
+        raise BatchError(f"{path}: not a 'pipeline batch' results table (no column {', '.join(missing)})")
+    return table.to_pylist()
 

@@ -194,6 +194,10 @@ CASES = [
     ("demonstration cut short", lambda d: _select(d, demo=_file(d, "half.mcap", d["mcap"].read_bytes()[:3000])),
      "half.mcap"),
     ("demonstration missing", lambda d: _select(d, demo=d["in"] / "gone.mcap"), "no such file"),
+    *[(f"demonstration {key} edited to {text}", lambda d, k=key, t=text: _select(d, demo=_with_metadata(d, k, t)),
+       f"demonstration.{key}")
+      for key, text in [("quality", "not json"), ("quality", "[1, 2]"), ("provenance", "{"),
+                        ("grid_duration_s", '"long"'), ("grid_duration_s", "-1"), ("grid_duration_s", "1e300")]],
     ("demonstration wrong database", lambda d: _select(d, "--database", _database_variant(
         d, "short.npz", trajectories=np.zeros((96, 50, 3)) + 0.01, time_s=np.linspace(0, 1.2, 50),
         joint_trajectories=np.zeros((96, 50, 25)))), "samples"),
@@ -235,6 +239,7 @@ CASES = [
         d, "f4.toml", "[family]\nsize = 1\n"), "--out", str(d["out"] / "f.npz")], "size"),
     # --- recordings the readers refuse ---
     ("a FIFO", lambda d: _ingest(d, _fifo(d)), "not a regular file"),
+    ("an MCAP chunk with a flipped byte", lambda d: _ingest(d, _flipped(d)), "crc validation failed"),
     ("a folder", lambda d: _ingest(d, d["in"]), "folder"),
     ("nanoseconds in a seconds column", lambda d: _ingest(d, _file(
         d, "ns.csv", "time,H X,H Y,H Z\n" + _wave(step=1e7))), "imply"),
@@ -274,6 +279,12 @@ CASES = [
                                       _file(d, "c2.toml", "cutof = 1\n")], "cutof"),
     ("config a table", lambda d: ["batch", str(SAMPLES), "--out", str(d["out"] / "b"), "--config",
                                   _file(d, "c3.toml", "[x]\ny = 1\n")], "'x'"),
+    ("manifest symlink loop", lambda d: ["batch", _symlink_loop(d), "--out", str(d["out"] / "b")],
+     "cannot be followed"),
+    ("two recordings, one output folder", lambda d: ["batch", _colliding(d), "--out", str(d["out"] / "b")],
+     "share the output folder"),
+    ("refine from a foreign table", lambda d: ["refine", "--from-batch", _foreign_table(d), "--out",
+                                               str(d["out"] / "r.npz")], "not a 'pipeline batch' results table"),
     ("refine from a foreign folder", lambda d: ["refine", "--from-batch", str(d["in"]), "--out",
                                                 str(d["out"] / "r.npz")], "results.parquet"),
     ("refine nothing to learn", lambda d: ["refine", "--out", str(d["out"] / "r.npz")], "demonstration"),
@@ -287,6 +298,81 @@ CASES = [
     ("study bad operator", lambda d: ["study", str(d["selection"]), "--out", str(d["out"] / "st"), "--operator",
                                       "robot"], "--operator"),
 ]
+
+
+def _with_metadata(d, key: str, text: str) -> str:
+    """The demonstration, its metadata field ``key`` replaced by ``text``: as an editor would leave it."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    path = d["in"] / f"edited-{key}-{abs(hash(text))}.mcap"
+    with open(d["mcap"], "rb") as source, open(path, "wb") as handle:
+        reader = make_reader(source)
+        writer = Writer(handle)
+        writer.start(profile="ros2", library="test")
+        schemas, channels = {}, {}
+        for schema, channel, message in reader.iter_messages():
+            schemas.setdefault(schema.id, writer.register_schema(schema.name, schema.encoding, schema.data))
+            if channel.id not in channels:
+                channels[channel.id] = writer.register_channel(channel.topic, channel.message_encoding,
+                                                               schemas[schema.id], channel.metadata)
+            writer.add_message(channels[channel.id], message.log_time, message.data, message.publish_time)
+        for record in reader.iter_metadata():
+            writer.add_metadata(record.name, dict(record.metadata) | {key: text})
+        writer.finish()
+    return str(path)
+
+
+def _symlink_loop(d) -> str:
+    (d["in"] / "loop").symlink_to("loop")
+    return _file(d, "loop.csv", "path\nloop\n")
+
+
+def _colliding(d) -> str:
+    folder = d["in"] / "data" / "a"
+    folder.mkdir(parents=True)
+    (folder / "b.csv").write_bytes(Path(SAMPLE).read_bytes())
+    (folder / "b.tsv").write_bytes(Path(SAMPLE).read_bytes())
+    return str(d["in"] / "data")
+
+
+def _foreign_table(d) -> str:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    (d["in"] / "foreign").mkdir()
+    pq.write_table(pa.table({"x": [1, 2]}), d["in"] / "foreign" / "results.parquet")
+    return str(d["in"] / "foreign")
+
+
+def _flipped(d) -> str:
+    data = bytearray(d["mcap"].read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    return _file(d, "flipped.mcap", bytes(data))
+
+
+def test_an_mcap_without_statistics_is_read(demo, tmp_path):
+    """The specification makes the statistics record optional: topics are then counted by reading."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    from ingest import list_topics, read_recording
+
+    copy = tmp_path / "nostats.mcap"
+    with open(demo["mcap"], "rb") as source, open(copy, "wb") as handle:
+        writer = Writer(handle, use_statistics=False)
+        writer.start(profile="ros2", library="test")
+        schemas, channels = {}, {}
+        for schema, channel, message in make_reader(source).iter_messages():
+            schemas.setdefault(schema.id, writer.register_schema(schema.name, schema.encoding, schema.data))
+            if channel.id not in channels:
+                channels[channel.id] = writer.register_channel(channel.topic, channel.message_encoding,
+                                                               schemas[schema.id], channel.metadata)
+            writer.add_message(channels[channel.id], message.log_time, message.data, message.publish_time)
+        writer.finish()
+    topics = {t["topic"]: t["messages"] for t in list_topics(copy)}
+    assert topics["/mocap/markers"] > 100 and topics["/demonstration/hand"] == 1
+    assert read_recording(copy).n_frames == topics["/mocap/markers"]
 
 
 def _fifo(d) -> str:
