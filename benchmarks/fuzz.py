@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import resource
 import signal
 import sys
 import tempfile
@@ -167,7 +168,7 @@ def fuzz(name: str, strategy, suffix: str, read, n: int, timeout_s: float, folde
             counted["read"] += 1
         except InputError:
             counted["refused"] += 1
-        except Exception as exc:  # a crash: keep the first input per place it happened
+        except (Exception, MemoryError) as exc:  # a crash: keep the first input per place it happened
             where = traceback.extract_tb(exc.__traceback__)[-1]
             key = f"{type(exc).__name__} at {Path(where.filename).name}:{where.lineno}"
             crashes.setdefault(key, {"error": f"{type(exc).__name__}: {str(exc)[:200]}",
@@ -183,9 +184,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--inputs", type=int, default=100_000, help="inputs in all, shared among the targets")
     parser.add_argument("--timeout", type=float, default=10.0, help="seconds before an input counts as a hang")
+    parser.add_argument("--memory-gb", type=int, default=6, help="address space an input may take")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     signal.signal(signal.SIGALRM, _alarm)
+    # An input that makes a reader allocate without bound raises MemoryError here (a crash, with its input)
+    # instead of bringing in the OOM killer.
+    resource.setrlimit(resource.RLIMIT_AS, (args.memory_gb << 30, resource.RLIM_INFINITY))
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         run_demo(folder / "demo")

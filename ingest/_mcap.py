@@ -19,7 +19,6 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-from mcap.exceptions import McapError
 
 from dictionary import write_atomic  # the project's one atomic-write helper
 from ingest import ros2
@@ -99,8 +98,8 @@ def read_demonstration(path: str | Path) -> Demonstration:
             reader = decoding_reader(handle)
             meta = {m.name: m.metadata for m in reader.iter_metadata()}
             messages = [msg for _, _, _, msg in reader.iter_decoded_messages(topics=[HAND_TOPIC])]
-    except (McapError, OSError, ValueError, KeyError, EOFError) as exc:
-        raise IngestError(path, f"not a readable demonstration MCAP ({type(exc).__name__}: {exc})",
+    except Exception as exc:  # mcap, lz4, zstd and the CDR decoder raise unrelated types on a damaged file
+        raise IngestError(path, f"not a readable demonstration MCAP ({type(exc).__name__}: {str(exc)[:120]})",
                           hint="write it with 'pipeline ingest'") from None
     if "demonstration" not in meta or not messages:
         raise IngestError(path, f"no {HAND_TOPIC} path or demonstration metadata in this MCAP",

@@ -22,7 +22,8 @@ def wide_recordings(draw):
     unseen = np.array(draw(st.lists(st.sampled_from(["seen", "seen", "seen", "empty", "nan", "zeros"]),
                                     min_size=n_frames * n_markers, max_size=n_frames * n_markers)))
     unseen = unseen.reshape(n_frames, n_markers)
-    steps = draw(st.lists(st.integers(1, 50_000), min_size=n_frames, max_size=n_frames))
+    # 20 us to 50 ms between frames (50 kHz to 20 Hz): faster than any motion capture is refused as a unit error
+    steps = draw(st.lists(st.integers(20, 50_000), min_size=n_frames, max_size=n_frames))
     micros = np.cumsum(steps)
     return values, unseen, micros, draw(st.sampled_from([",", "\t", ";"])), draw(st.booleans())
 

@@ -135,7 +135,7 @@ def read_recording(path: str | Path, *, units: str | None = None, format: str = 
     return recording
 
 
-MIN_RATE_HZ, MAX_RATE_HZ = 0.5, 100_000.0  # motion capture runs at tens to thousands of frames a second
+MIN_RATE_HZ, MAX_RATE_HZ = 0.5, 1e6  # motion capture runs at tens to thousands of frames a second
 MAX_SPAN_S = 24 * 3600.0
 
 
