@@ -20,7 +20,6 @@ mapping TOML, the stick CSV, the batch manifest (CSV) and config (TOML).
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import resource
 import signal
@@ -101,24 +100,29 @@ def _json_mutations(record: dict):
         lambda kv: json.dumps(record | {kv[0]: kv[1]}).encode())
 
 
+REPLACEMENTS = [np.zeros(0), np.array(["a", "b"]), np.full((96, 200, 3), np.nan), np.full((2, 2, 3), 1e300),
+                np.zeros((96, 1, 3)), np.array("[1, 2]"), np.array("{"), np.array("null"), np.ones((2, 2, 2)),
+                np.zeros((0, 200, 3)), np.array(1e308), np.array([np.inf])]
+
+
 def _npz_mutations(arrays: dict):
-    """A real database with one array replaced (shape, dtype, values) or its metadata edited."""
-    replacement = st.one_of(
-        st.just(np.zeros(0)), st.just(np.array(["a", "b"])), st.just(np.full((96, 200, 3), np.nan)),
-        st.just(np.full((2, 2, 3), 1e300)), st.just(np.zeros((96, 1, 3))), st.just(np.array("[1, 2]")),
-        st.just(np.array("{")), st.text(max_size=20).map(np.array),
-        st.integers(-3, 3).map(lambda n: np.ones((abs(n) + 1,) * 3)))
+    """A real database with one array replaced (shape, dtype, values) or its metadata edited: drawn as
+    (key, replacement) and written by ``_write_npz``, so no example holds megabytes in memory."""
+    return st.tuples(st.sampled_from(sorted(arrays)), st.one_of(
+        st.integers(0, len(REPLACEMENTS) - 1), st.text(max_size=20)))
 
-    def build(kv) -> bytes:
-        handle = io.BytesIO()
-        np.savez(handle, **(arrays | {kv[0]: kv[1]}))
-        return handle.getvalue()
 
-    return st.tuples(st.sampled_from(sorted(arrays)), replacement).map(build)
+def _write_npz(arrays: dict):
+    def write(path: Path, change) -> None:
+        key, replacement = change
+        value = REPLACEMENTS[replacement] if isinstance(replacement, int) else np.array(replacement)
+        with open(path, "wb") as handle:
+            np.savez(handle, **(arrays | {key: value}))
+    return write
 
 
 def targets(seed_dir: Path) -> dict:
-    """name -> (strategy for the file's bytes, suffix, how the toolkit reads it)."""
+    """name -> (strategy for the file's bytes, suffix, how the toolkit reads it[, how to write a drawn value])."""
     csv_seed = (samples_dir() / "spiral_a.csv").read_bytes()[:6000]
     long_seed = b"tcm,led,x,y,z,time\n" + b"\n".join(
         f"1,{led},{1000 + i:.1f},1200,1500,{i * 0.01:.2f}".encode() for i in range(60) for led in (1, 2))
@@ -136,7 +140,7 @@ def targets(seed_dir: Path) -> dict:
         "demonstration": (mutated(demo), ".mcap", read_demonstration),
         "selection": (st.one_of(_json_mutations(record), mutated(json.dumps(record).encode()[:4000])), ".json",
                       SelectionFile.load),
-        "database": (_npz_mutations(arrays), ".npz", load_database),
+        "database": (_npz_mutations(arrays), ".npz", load_database, _write_npz(arrays)),
         "mapping": (st.one_of(tabular(), mutated(b'mode = "rate"\ngain = [0.5, 0.5, 0.3, 0.3]\ndeadzone = 0.08\n')),
                     ".toml", Mapping.from_toml),
         "sticks": (st.one_of(tabular(), mutated((samples_dir() / "sticks.csv").read_bytes()[:3000])), ".csv",
@@ -151,7 +155,9 @@ def targets(seed_dir: Path) -> dict:
     return out
 
 
-def fuzz(name: str, strategy, suffix: str, read, n: int, timeout_s: float, folder: Path) -> dict:
+def fuzz(name: str, spec: tuple, n: int, timeout_s: float, folder: Path) -> dict:
+    strategy, suffix, read = spec[:3]
+    write = spec[3] if len(spec) > 3 else (lambda path, data: path.write_bytes(data))
     crashes: dict[str, dict] = {}
     counted = {"inputs": 0, "read": 0, "refused": 0}
     path = folder / f"input{suffix}"
@@ -159,9 +165,9 @@ def fuzz(name: str, strategy, suffix: str, read, n: int, timeout_s: float, folde
     @settings(max_examples=n, deadline=None, database=None, derandomize=False,
               suppress_health_check=list(HealthCheck), phases=["generate"])
     @given(strategy)
-    def run(data: bytes) -> None:
+    def run(data) -> None:
         counted["inputs"] += 1
-        path.write_bytes(data)
+        write(path, data)
         signal.setitimer(signal.ITIMER_REAL, timeout_s)
         try:
             read(path)
@@ -171,8 +177,8 @@ def fuzz(name: str, strategy, suffix: str, read, n: int, timeout_s: float, folde
         except (Exception, MemoryError) as exc:  # a crash: keep the first input per place it happened
             where = traceback.extract_tb(exc.__traceback__)[-1]
             key = f"{type(exc).__name__} at {Path(where.filename).name}:{where.lineno}"
-            crashes.setdefault(key, {"error": f"{type(exc).__name__}: {str(exc)[:200]}",
-                                     "input": data[:300].decode("latin-1")})
+            shown = data[:300].decode("latin-1") if isinstance(data, bytes) else repr(data)[:300]
+            crashes.setdefault(key, {"error": f"{type(exc).__name__}: {str(exc)[:200]}", "input": shown})
         finally:
             signal.setitimer(signal.ITIMER_REAL, 0)
 
@@ -197,7 +203,7 @@ def main() -> None:
         chosen = targets(folder / "demo")
         per_target = max(1, args.inputs // len(chosen))
         start = time.perf_counter()
-        results = [fuzz(name, *spec, per_target, args.timeout, folder) for name, spec in chosen.items()]
+        results = [fuzz(name, spec, per_target, args.timeout, folder) for name, spec in chosen.items()]
     report = {"inputs": sum(r["inputs"] for r in results), "seconds": time.perf_counter() - start,
               "crashes": sum(len(r["crashes"]) for r in results), "targets": results}
     if args.json:

@@ -145,6 +145,10 @@ def load_database(path: str | Path) -> MovementDatabase:
     version = metadata.get("schema_version")
     if version not in SUPPORTED_VERSIONS:
         raise DatabaseError(f"{path}: schema_version {version!r} is not supported (expected {SCHEMA_VERSION})")
+    names = arrays["joint_names"]
+    if names.ndim != 1 or names.dtype.kind not in "US":
+        raise DatabaseError(f"{path}: field joint_names must be a list of names, got {names.dtype} of shape "
+                            f"{names.shape}")
     try:
         return MovementDatabase(
             trajectories=arrays["trajectories"],

@@ -18,6 +18,7 @@ says otherwise.
 from __future__ import annotations
 
 import json
+import struct
 from collections import defaultdict
 from pathlib import Path
 
@@ -182,21 +183,16 @@ def read_mcap(path: str | Path, *, units: str | None = None, topic: str | None =
     """Read markers from an MCAP file into a Recording (lab frame as recorded, NaN where unseen)."""
     path = Path(path)
     chosen = _choose(path, list_topics(path), topic)
-    frames, meta = _samples(path, chosen)
-    if len(frames) < MIN_FRAMES:
-        raise IngestError(path, f"only {len(frames)} frames; at least {MIN_FRAMES} are needed", hint=HINT)
-    times = np.array(sorted(frames))
-    labels = list(dict.fromkeys(label for t in times for label in frames[t]))
-    if "demonstration" in meta and chosen[0]["topic"] == "/mocap/markers":
-        stored = json.loads(meta["demonstration"].get("labels", "[]"))
-        names = dict(zip(map(str, range(len(stored))), stored, strict=True))
+    fast = _pose_arrays(path, chosen) if len(chosen) == 1 and chosen[0]["type"] == POSE_ARRAY else None
+    if fast is not None:
+        times, positions, meta = fast
+        labels = [str(i) for i in range(positions.shape[1])]
     else:
-        names = {}
-    index = {label: i for i, label in enumerate(labels)}
-    positions = np.full((len(times), len(labels), 3), np.nan)
-    for f, t in enumerate(times):
-        for label, xyz in frames[t].items():
-            positions[f, index[label]] = xyz
+        frames, meta = _samples(path, chosen)
+        times, positions, labels = _from_frames(frames)
+    if len(times) < MIN_FRAMES:
+        raise IngestError(path, f"only {len(times)} frames; at least {MIN_FRAMES} are needed", hint=HINT)
+    names = _stored_labels(path, meta, labels) if chosen[0]["topic"] == "/mocap/markers" else {}
     zeros_to_nan(positions)
     rate = float(1.0 / np.median(np.diff(times)))
     return Recording(
@@ -205,3 +201,76 @@ def read_mcap(path: str | Path, *, units: str | None = None, topic: str | None =
         metadata={"format": "mcap", "topics": [t["topic"] for t in chosen], "types": [t["type"] for t in chosen],
                   "time_offset_s": float(times[0])},
     )
+
+
+def _from_frames(frames: dict) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    times = np.array(sorted(frames))
+    labels = list(dict.fromkeys(label for t in times for label in frames[t]))
+    index = {label: i for i, label in enumerate(labels)}
+    positions = np.full((len(times), len(labels), 3), np.nan)
+    for f, t in enumerate(times):
+        for label, xyz in frames[t].items():
+            positions[f, index[label]] = xyz
+    return times, positions, labels
+
+
+def _stored_labels(path: Path, meta: dict, labels: list[str]) -> dict[str, str]:
+    """A demonstration's raw markers are poses in the order of its ``labels`` metadata."""
+    if "demonstration" not in meta:
+        return {}
+    try:
+        stored = json.loads(meta["demonstration"].get("labels", "[]"))
+    except json.JSONDecodeError:
+        stored = None
+    if not isinstance(stored, list) or len(stored) != len(labels) or not all(isinstance(x, str) for x in stored):
+        raise IngestError(path, f"the demonstration's labels do not name its {len(labels)} markers",
+                          field="demonstration.labels", hint="write it with 'pipeline ingest'")
+    return dict(zip(labels, stored, strict=True))
+
+
+POSE_ARRAY = "geometry_msgs/msg/PoseArray"
+
+
+def _pose_arrays(path: Path, chosen: list[dict]) -> tuple[np.ndarray, np.ndarray, dict] | None:
+    """One PoseArray topic read straight from its CDR bytes: (times, positions (frames, poses, 3), metadata).
+
+    The general path decodes each message into Python objects, which for an hour of markers takes minutes;
+    a PoseArray's layout is fixed, so numpy reads each message's doubles in place. None (use the general
+    path) for anything else: big-endian CDR, pose counts that change, time stamps out of order.
+    """
+    times, frames = [], []
+    try:
+        with open(path, "rb") as handle:
+            reader = decoding_reader(handle)
+            meta = {m.name: m.metadata for m in reader.iter_metadata()}
+            for _, channel, message in reader.iter_messages(topics=[chosen[0]["topic"]]):
+                parsed = _pose_array_cdr(message.data) if channel.message_encoding == "cdr" else None
+                if parsed is None:
+                    return None
+                stamp, xyz = parsed
+                times.append(stamp if stamp > 0 else message.log_time * 1e-9)
+                frames.append(xyz)
+    except Exception as exc:  # mcap raises unrelated types on a damaged file
+        raise _open_error(path, exc) from None
+    if len({len(f) for f in frames}) > 1 or np.any(np.diff(times) <= 0):
+        return None
+    return np.array(times), np.stack(frames) if frames else np.zeros((0, 0, 3)), meta
+
+
+def _pose_array_cdr(data: bytes) -> tuple[float, np.ndarray] | None:
+    """(stamp, positions (n, 3)) of a little-endian CDR geometry_msgs/PoseArray, or None if it is not one."""
+    body = memoryview(data)[4:]  # after the encapsulation header; alignment counts from here
+    if len(data) < 16 or data[1] != 1 or len(body) < 12:
+        return None
+    sec, nanosec, length = struct.unpack_from("<iII", body, 0)
+    at = 12 + length
+    at += -at % 4
+    if at + 4 > len(body):
+        return None
+    (n,) = struct.unpack_from("<I", body, at)
+    at += 4
+    at += -at % 8
+    if at + 56 * n > len(body):
+        return None
+    poses = np.frombuffer(body, dtype="<f8", count=7 * n, offset=at).reshape(n, 7)
+    return sec + nanosec * 1e-9, poses[:, :3].copy()

@@ -339,3 +339,31 @@ def test_readers_come_from_one_registry(tmp_path):
 
         registry._READERS.pop("trc")
     assert "trc" not in readers()
+
+
+def test_pose_arrays_read_in_place_equal_the_general_decoder(tmp_path, monkeypatch):
+    """The PoseArray fast path (numpy on the CDR bytes) reads what mcap-ros2-support's decoder reads."""
+    from pathlib import Path
+
+    import ingest._mcap_in as mcap_in
+    from ingest import Recording, read_recording, ros2
+    from ingest._mcap import _markers
+
+    rng = np.random.default_rng(4)
+    positions = rng.normal(1000, 50, (300, 5, 3))
+    positions[rng.random((300, 5)) < 0.1] = 0.0  # unseen, as Visualeyez writes them
+    recording = Recording(time_s=np.arange(300) / 120.0, positions=positions, labels=tuple("abcde"), units="mm",
+                          rate_hz=120.0, source=Path("x"))
+    path = tmp_path / "poses.mcap"
+    with open(path, "wb") as handle:
+        writer = ros2.Ros2McapWriter(handle)
+        writer.add_merged(_markers(recording, 1_700_000_000 * 10**9))
+        writer.finish()
+    fast = read_recording(path)
+    monkeypatch.setattr(mcap_in, "_pose_arrays", lambda *args: None)
+    general = read_recording(path)
+    assert fast.labels == general.labels and fast.n_frames == 300
+    assert np.array_equal(np.isnan(fast.positions), np.isnan(general.positions))
+    assert np.allclose(np.nan_to_num(fast.positions), np.nan_to_num(general.positions), rtol=0, atol=1e-12)
+    assert np.allclose(fast.time_s, general.time_s, atol=1e-9) and fast.rate_hz == pytest.approx(120.0, rel=1e-4)
+    assert fast.metadata["time_offset_s"] == pytest.approx(1.7e9)
