@@ -178,6 +178,8 @@ def read_long_csv(path: str | Path, *, units: str | None = None) -> Recording:
 
 def _to_recording(path: Path, rows: dict, cols: dict, meta: dict, units: str | None, delimiter: str) -> Recording:
     time_raw = rows["time"] * cols["time_scale"]
+    if not len(time_raw):
+        raise IngestError(path, "no rows after the header", hint="is this the whole recording?")
     # Rows come in time order (checked): a frame starts where the time steps up. No sorting: an hour
     # of 40 markers is 14 million rows.
     starts = np.concatenate([[True], np.diff(time_raw) > 0])

@@ -157,7 +157,7 @@ def _from_manifest(path: Path, defaults: dict) -> list[Job]:
                                                  if k not in ("path", "participant", "trial")}, where), path.parent))
         try:
             source = (path.parent / str(row["path"])).resolve()
-        except (RuntimeError, OSError) as exc:  # a symlink loop
+        except (RuntimeError, OSError, ValueError) as exc:  # a symlink loop, a NUL byte
             raise BatchError(f"{where}: path {str(row['path'])[:80]!r} cannot be followed ({exc})") from None
         jobs.append(Job(source=str(source), path=str(row["path"]), participant=_text(row.get("participant")),
                         trial=_text(row.get("trial")), options=options))
