@@ -201,7 +201,7 @@ def main() -> None:
         folder = Path(tmp)
         run_demo(folder / "demo")
         chosen = targets(folder / "demo")
-        per_target = max(1, args.inputs // len(chosen))
+        per_target = max(1, -(-args.inputs // len(chosen)))  # at least --inputs in all
         start = time.perf_counter()
         results = [fuzz(name, spec, per_target, args.timeout, folder) for name, spec in chosen.items()]
     report = {"inputs": sum(r["inputs"] for r in results), "seconds": time.perf_counter() - start,
