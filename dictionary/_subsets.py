@@ -26,13 +26,13 @@ optimum where both can be computed.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from itertools import combinations
+from itertools import combinations, islice
 from math import comb
 
 import numpy as np
 
 EXACT_LIMIT = 50_000_000  # subsets the exact search may score (exact_cost): k = 4 of 96 is 2.1e7
-BATCH = 4096
+PAIR_BATCH = 64  # (k-2)-subsets scored at once: 64 N x N arrays
 # A subset is admissible only if each basis keeps this share of its (unit) energy outside the span of the
 # others: sin^2 of its angle to them, here 10 % of the norm (5.7 degrees). Nearly parallel spirals otherwise
 # fit by cancelling each other with weights of +30 and -15, which no one could steer with a stick.
@@ -141,9 +141,9 @@ def exact_best(gram: np.ndarray, c: np.ndarray, energy: float, k: int) -> Subset
     best_value, best_support, evaluated = -np.inf, None, 0
     combos = combinations(range(n), k - 2)
     upper = np.triu(np.ones((n, n), dtype=bool), 1)
-    while len(block := np.array(list(_take(combos, max(1, PAIR_BATCH))), dtype=int)):
+    while len(block := np.array(list(islice(combos, PAIR_BATCH)), dtype=int)):
         block = block.reshape(len(block), k - 2)
-        rr, r = _projected(gn, cn, block)  # (B, n, n), (B, n)
+        rr, r, explained = _projected(gn, cn, block)  # (B, n, n), (B, n), (B,)
         diag = np.diagonal(rr, axis1=1, axis2=2)  # (B, n)
         det = diag[:, :, None] * diag[:, None, :] - rr**2
         num = (r[:, :, None] ** 2 * diag[:, None, :] - 2 * r[:, :, None] * r[:, None, :] * rr
@@ -153,7 +153,7 @@ def exact_best(gram: np.ndarray, c: np.ndarray, energy: float, k: int) -> Subset
         gain = np.where(valid, num / np.where(valid, det, 1.0), -np.inf)
         flat = gain.reshape(len(block), -1)
         best = np.argmax(flat, axis=1)
-        value = flat[np.arange(len(block)), best] + _explained(gn, cn, block)
+        value = flat[np.arange(len(block)), best] + explained
         evaluated += len(block) * n * (n - 1) // 2
         b = int(np.argmax(value))
         if value[b] > best_value:
@@ -162,19 +162,18 @@ def exact_best(gram: np.ndarray, c: np.ndarray, energy: float, k: int) -> Subset
     return _fit(gram, c, energy, best_support, True, evaluated)
 
 
-PAIR_BATCH = 64
-
-
-def _projected(gn: np.ndarray, cn: np.ndarray, block: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The Gram matrix and correlations of every basis with each row's subset projected out."""
+def _projected(gn: np.ndarray, cn: np.ndarray, block: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per row's subset T: the Gram matrix and correlations of every basis with T projected out, and the
+    energy T explains (c_T^T G_TT^-1 c_T), from one solve of G_TT against [G_T:, c_T]."""
     if block.shape[1] == 0:
-        return gn[None], cn[None]
+        return gn[None], cn[None], np.zeros(len(block))
     g_tt = gn[block[:, :, None], block[:, None, :]]
-    g_tn = gn[block]  # (B, m, n)
-    solved = np.linalg.solve(g_tt + np.eye(block.shape[1]) * 1e-14, g_tn)  # G_TT^-1 G_T:
-    rr = gn[None] - np.einsum("bmi,bmj->bij", g_tn, solved)
-    r = cn[None] - np.einsum("bmi,bm->bi", solved, cn[block])
-    return rr, r
+    g_tn, c_t = gn[block], cn[block]  # (B, m, n), (B, m)
+    solved = np.linalg.solve(g_tt + np.eye(block.shape[1]) * 1e-14, np.concatenate([g_tn, c_t[..., None]], axis=2))
+    to_bases, to_y = solved[..., :-1], solved[..., -1]  # G_TT^-1 G_T:, G_TT^-1 c_T
+    rr = gn[None] - np.einsum("bmi,bmj->bij", g_tn, to_bases)
+    r = cn[None] - np.einsum("bmi,bm->bi", to_bases, c_t)
+    return rr, r, np.einsum("bm,bm->b", c_t, to_y)
 
 
 def _admissible(gn: np.ndarray, block: np.ndarray) -> np.ndarray:
@@ -186,22 +185,6 @@ def _admissible(gn: np.ndarray, block: np.ndarray) -> np.ndarray:
         return 1.0 - gn[block[:, 0], block[:, 1]] ** 2 > DEGENERATE
     chol, ok = _cholesky_each(gn[block[:, :, None], block[:, None, :]])
     return ok & np.all(np.diagonal(chol, axis1=1, axis2=2) ** 2 > DEGENERATE, axis=1)
-
-
-def _explained(gn: np.ndarray, cn: np.ndarray, block: np.ndarray) -> np.ndarray:
-    if block.shape[1] == 0:
-        return np.zeros(len(block))
-    g_tt = gn[block[:, :, None], block[:, None, :]]
-    c_t = cn[block]
-    return np.einsum("bm,bm->b", c_t, np.linalg.solve(g_tt + np.eye(block.shape[1]) * 1e-14, c_t[..., None])[..., 0])
-
-
-def _take(iterator, n: int):
-    for _ in range(n):
-        try:
-            yield next(iterator)
-        except StopIteration:
-            return
 
 
 def swap_search(gram: np.ndarray, c: np.ndarray, energy: float, starts: list, max_rounds: int = 100) -> SubsetFit:
