@@ -407,45 +407,41 @@ class SparseSelector(RegressorMixin, BaseEstimator):
         x = self._solve(problem, y, c, self.lam, warm)
         if self.max_bases is None or np.count_nonzero(x) < self.max_bases:
             return float(self.lam), x
-        high, x_high = 2.0 * float(np.abs(c).max()), np.zeros_like(c)  # lambda_max: x* = 0
-        low = max(float(self.lam), high * 1e-9)
-        for _ in range(BISECTIONS):
-            if high / low < 1.001:
-                break
-            mid = float(np.sqrt(low * high))
-            x_mid = self._solve(problem, y, c, mid, np.flatnonzero(x_high) if x_high.any() else warm)
-            if np.count_nonzero(x_mid) < self.max_bases:
-                high, x_high = mid, x_mid
-            else:
-                low = mid
+        top = 2.0 * float(np.abs(c).max())  # lambda_max: x* = 0
+        _, _, high, x_high = self._bisect(problem, y, c, self.max_bases, max(float(self.lam), top * 1e-9), x,
+                                          top, np.zeros_like(c))
         return high, x_high
 
     def _path_support(self, problem: LassoProblem, y: np.ndarray, c: np.ndarray, k: int) -> np.ndarray:
         """The first k bases to enter the lasso path (from lambda_max down), ties broken by |weight|."""
         top = 2.0 * float(np.abs(c).max())
-        previous, warm = top, None
-        x = np.zeros_like(c)
+        previous, x_previous = top, np.zeros_like(c)
+        x = x_previous
         for lam in np.geomspace(top, top * 1e-6, PATH_GRID)[1:]:
-            x = self._solve(problem, y, c, lam, warm)
+            x = self._solve(problem, y, c, lam, np.flatnonzero(x_previous))
             if np.count_nonzero(x) >= k:
-                x = self._first_with(problem, y, c, k, lam, previous, x)
+                # Where several bases enter between grid points: the largest lambda with k or more.
+                _, x, _, _ = self._bisect(problem, y, c, k, lam, x, previous, x_previous, stop_at_n=True)
                 break
-            previous, warm = lam, np.flatnonzero(x)
+            previous, x_previous = lam, x
         return np.argsort(-np.abs(x), kind="stable")[: min(k, np.count_nonzero(x))]
 
-    def _first_with(self, problem, y, c, k: int, low: float, high: float, x_low: np.ndarray) -> np.ndarray:
-        """Between a lambda with fewer than k bases (high) and one with k or more (low): the largest with k or
-        more, to a part in a thousand (where several bases enter at once, the k largest are kept)."""
+    def _bisect(self, problem: LassoProblem, y: np.ndarray, c: np.ndarray, n: int, low: float, x_low: np.ndarray,
+                high: float, x_high: np.ndarray, stop_at_n: bool = False) -> tuple[float, np.ndarray, float,
+                                                                                   np.ndarray]:
+        """Bisect lambda in log between ``low`` (n or more non-zero weights) and ``high`` (fewer), to a part in
+        a thousand (or, ``stop_at_n``, until ``low`` holds exactly n). The support size is not monotone in
+        lambda, so both ends stay lambdas whose solutions were checked: (low, x_low, high, x_high)."""
         for _ in range(BISECTIONS):
-            if high / low < 1.001 or np.count_nonzero(x_low) == k:
+            if high / low < 1.001 or (stop_at_n and np.count_nonzero(x_low) == n):
                 break
             mid = float(np.sqrt(low * high))
-            x_mid = self._solve(problem, y, c, mid, np.flatnonzero(x_low))
-            if np.count_nonzero(x_mid) >= k:
-                low, x_low = mid, x_mid
+            x_mid = self._solve(problem, y, c, mid, np.flatnonzero(x_high) if x_high.any() else np.flatnonzero(x_low))
+            if np.count_nonzero(x_mid) < n:
+                high, x_high = mid, x_mid
             else:
-                high = mid
-        return x_low
+                low, x_low = mid, x_mid
+        return low, x_low, high, x_high
 
     def _kept(self, problem: LassoProblem, y: np.ndarray, c: np.ndarray, x: np.ndarray, local: bool = False):
         """(selected, weights, exact) by the topk rule (``local``: "best" by swap search only)."""
