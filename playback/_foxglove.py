@@ -22,7 +22,7 @@ from foxglove.websocket import ServerListener
 
 from ingest import ros2
 from playback._errors import PlaybackError
-from playback._record import _quaternions, joint_transforms, ros_joy
+from playback._record import _ns, joint_transforms, ros_joy, static_transforms
 from playback._robot import Robot
 
 logger = logging.getLogger(__name__)
@@ -84,12 +84,9 @@ class FoxgloveLive:
     def start(self, t: float) -> None:
         """The robot's description and fixed transforms, kept for every client that subscribes later."""
         self.latched["/robot_description"] = ros2.string_message(self.robot.urdf_text)
-        fixed = self.robot.fixed
-        if fixed:
-            self.latched["/tf_static"] = ros2.tf_messages(
-                np.array([t]), [j.parent for j in fixed], [j.child for j in fixed],
-                np.stack([j.origin_xyz for j in fixed])[None],
-                _quaternions(np.stack([j.origin_rotation for j in fixed])[None]))[0]
+        static = static_transforms(self.robot, t)
+        if static is not None:
+            self.latched["/tf_static"] = static
         for topic in self.latched:
             self.send_latched(topic)
 
@@ -116,7 +113,3 @@ class FoxgloveLive:
 
     def close(self) -> None:
         self.server.stop()
-
-
-def _ns(seconds: float) -> int:
-    return int(round(seconds * 1e9))

@@ -202,12 +202,9 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
             return
         start = _ns(time_s[0])
         yield start, "/robot_description", "std_msgs/msg/String", ros2.string_message(robot.urdf_text)
-        fixed = robot.fixed
-        if fixed:
-            rotations = np.stack([j.origin_rotation for j in fixed])[None]
-            yield start, "/tf_static", "tf2_msgs/msg/TFMessage", ros2.tf_messages(
-                time_s[:1], [j.parent for j in fixed], [j.child for j in fixed],
-                np.stack([j.origin_xyz for j in fixed])[None], _quaternions(rotations))[0]
+        static = static_transforms(robot, float(time_s[0]))
+        if static is not None:
+            yield start, "/tf_static", "tf2_msgs/msg/TFMessage", static
 
     def transforms():
         if robot is None:
@@ -230,6 +227,16 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
 
     write_atomic(path, write)
     return path
+
+
+def static_transforms(robot: Robot, t: float) -> bytes | None:
+    """The robot's fixed joints as one tf2_msgs/TFMessage stamped t (for /tf_static), or None if it has none."""
+    fixed = robot.fixed
+    if not fixed:
+        return None
+    return ros2.tf_messages(np.array([t]), [j.parent for j in fixed], [j.child for j in fixed],
+                            np.stack([j.origin_xyz for j in fixed])[None],
+                            _quaternions(np.stack([j.origin_rotation for j in fixed])[None]))[0]
 
 
 def _quaternions(rotations: np.ndarray) -> np.ndarray:
