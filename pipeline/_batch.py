@@ -286,8 +286,7 @@ def process(job: Job, database: str, out: str) -> dict:
     start = time.perf_counter()
     state = _state(database)
     folder = Path(out) / job.folder
-    row: dict = {"path": job.path, "participant": job.participant, "trial": job.trial, "source": job.source,
-           "folder": job.folder, "options": json.dumps(job.options, sort_keys=True)}
+    row = _job_row(job)
     try:
         if not Path(job.source).is_file():
             raise IngestError(job.source, "no such file" if not Path(job.source).exists() else "not a regular file",
@@ -437,11 +436,17 @@ def _pool(jobs: list[Job], database: str, out: str, workers: int, on_row):
     return broken
 
 
+def _job_row(job: Job) -> dict:
+    """The columns every row has, whatever became of the recording."""
+    return {"path": job.path, "participant": job.participant, "trial": job.trial, "source": job.source,
+            "folder": job.folder, "options": json.dumps(job.options, sort_keys=True)}
+
+
 def _dead_worker_row(job: Job) -> dict:
     logger.warning("%s: its worker died twice; marked as an error", job.path)
-    return {"path": job.path, "participant": job.participant, "trial": job.trial, "source": job.source,
-            "folder": job.folder, "options": json.dumps(job.options, sort_keys=True), "status": "error", "key": None,
-            "error": "the worker processing it died twice (killed by the operating system: out of memory?)"}
+    return _job_row(job) | {"status": "error", "key": None,
+                            "error": "the worker processing it died twice (killed by the operating system: out of "
+                                     "memory?)"}
 
 
 def _run_dask(jobs: list[Job], database: str, out: str, scheduler: str, on_row) -> Iterable[dict]:
