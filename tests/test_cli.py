@@ -19,6 +19,21 @@ def run(*args, cwd=None, env=None):
                           env=os.environ | (env or {}))
 
 
+def on_a_terminal(*args) -> tuple[int, str]:
+    """Run the command under a pseudo-terminal, as from a shell: (exit code, everything it printed)."""
+    import pty
+
+    chunks = []
+
+    def read(fd):
+        data = os.read(fd, 4096)
+        chunks.append(data)
+        return data
+
+    status = pty.spawn([*PIPELINE, *map(str, args)], read)
+    return os.waitstatus_to_exitcode(status), b"".join(chunks).decode(errors="replace")
+
+
 @pytest.fixture(scope="module")
 def demo_dir(tmp_path_factory, database):
     out = tmp_path_factory.mktemp("demo")
@@ -157,24 +172,12 @@ def test_help_and_version():
 
 def test_progress_bars_work_on_a_terminal(tmp_path):
     """batch and refine under a pseudo-terminal: the bar draws on stderr and the results are written."""
-    import pty
     import shutil
 
     data = tmp_path / "data"
     data.mkdir()
     shutil.copy(SAMPLES / "spiral_a.csv", data / "a.csv")
     (data / "pipeline.toml").write_text('axes = "-z,-x,y"\nscale = 0.333\n')
-
-    def on_a_terminal(*args):
-        chunks = []
-
-        def read(fd):
-            data = os.read(fd, 4096)
-            chunks.append(data)
-            return data
-
-        status = pty.spawn([*PIPELINE, *map(str, args)], read)
-        return os.waitstatus_to_exitcode(status), b"".join(chunks).decode(errors="replace")
 
     code, text = on_a_terminal("batch", data, "--out", tmp_path / "out")
     assert code == 0, text

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import os
 import socket
 import struct
 import subprocess
@@ -15,7 +14,7 @@ import pytest
 from mcap.reader import make_reader
 
 from tests.conftest import SAMPLES, write_csv
-from tests.test_cli import PIPELINE, run
+from tests.test_cli import PIPELINE, on_a_terminal, run
 
 SAMPLE_ARGS = ("--axes=-z,-x,y", "--scale", "0.333")
 
@@ -190,25 +189,6 @@ def test_the_foxglove_port_taken_is_one_line(demo_dir, tmp_path):
     assert len(done.stderr.strip().splitlines()) == 1 and not (tmp_path / "s.mcap").exists()
 
 
-def _on_a_terminal(*args, cwd=None):
-    import pty
-
-    chunks = []
-
-    def read(fd):
-        data = os.read(fd, 4096)
-        chunks.append(data)
-        return data
-
-    here = os.getcwd()
-    os.chdir(cwd or here)
-    try:
-        status = pty.spawn([*PIPELINE, *map(str, args)], read)
-    finally:
-        os.chdir(here)
-    return os.waitstatus_to_exitcode(status), b"".join(chunks).decode(errors="replace")
-
-
 def test_ingest_of_a_big_file_and_demo_on_a_terminal(tmp_path, database_path):
     """A 20-minute recording at 100 Hz ingested under a pseudo-terminal draws its bar and writes the file."""
     t = np.arange(0, 1200, 0.01)
@@ -216,10 +196,10 @@ def test_ingest_of_a_big_file_and_demo_on_a_terminal(tmp_path, database_path):
     hand = np.stack([300 * np.cos(phase) - 300, 300 * np.sin(phase), 0 * t], axis=1) * np.clip(phase, 0, 1)[:, None]
     rows = "\n".join(f"{a:.2f},{x:.3f},{y:.3f},{z:.3f}" for a, (x, y, z) in zip(t, hand + 1000, strict=True))
     big = write_csv(tmp_path / "big.csv", "time,hand X,hand Y,hand Z\n" + rows + "\n")
-    code, text = _on_a_terminal("ingest", big, "--out", tmp_path / "big.mcap", "--database", database_path)
+    code, text = on_a_terminal("ingest", big, "--out", tmp_path / "big.mcap", "--database", database_path)
     assert code == 0, text
     assert "ingesting" in text and (tmp_path / "big.mcap").is_file()
-    code, text = _on_a_terminal("demo", "--out", tmp_path / "demo")
+    code, text = on_a_terminal("demo", "--out", tmp_path / "demo")
     assert code == 0, text
     assert (tmp_path / "demo" / "joints.mcap").is_file() and "selected" in text
 
