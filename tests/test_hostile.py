@@ -152,27 +152,17 @@ CASES = [
     ("selection missing file", lambda d: _play(d, str(d["in"] / "gone.json")), "no such selection file"),
     ("timing without a warp", lambda d: _play(d, str(d["selection"]), "--timing", "demonstrated"), "--warp dp"),
     # --- stick scripts and mappings ---
-    ("sticks 200 kB cell", lambda d: ["play", str(d["selection"]), "--input", _file(
-        d, "s1.csv", "time_s,axis0\n0," + "9" * 200_000 + "\n"), "--mcap", str(d["out"] / "s.mcap")],
-     "not a stick CSV"),
-    ("sticks missing columns", lambda d: ["play", str(d["selection"]), "--input", _file(d, "s2.csv", "t,axis0\n0,1\n"),
-                                          "--mcap", str(d["out"] / "s.mcap")], "missing column"),
-    ("sticks time to 1e9 s", lambda d: ["play", str(d["selection"]), "--input", _file(
-        d, "s3.csv", "time_s,axis0,axis1,axis2,axis3\n0,0,0,0,0\n1e9,0,0,0,0\n"), "--mcap", str(d["out"] / "s.mcap")],
-     "spans"),
-    ("sticks time backwards", lambda d: ["play", str(d["selection"]), "--input", _file(
-        d, "s4.csv", "time_s,axis0,axis1,axis2,axis3\n1,0,0,0,0\n0,0,0,0,0\n"), "--mcap", str(d["out"] / "s.mcap")],
-     "must increase"),
-    ("sticks not a number", lambda d: ["play", str(d["selection"]), "--input", _file(
-        d, "s5.csv", "time_s,axis0,axis1,axis2,axis3\n0,x,0,0,0\n"), "--mcap", str(d["out"] / "s.mcap")],
-     "not a number"),
-    ("sticks axis beyond 1", lambda d: ["play", str(d["selection"]), "--input", _file(
-        d, "s6.csv", "time_s,axis0,axis1,axis2,axis3\n0,5,0,0,0\n"), "--mcap", str(d["out"] / "s.mcap")],
-     "[-1, 1]"),
-    ("sticks empty", lambda d: ["play", str(d["selection"]), "--input", _file(d, "s7.csv", ""), "--mcap",
-                                str(d["out"] / "s.mcap")], "empty"),
-    ("sticks ragged", lambda d: ["play", str(d["selection"]), "--input", _file(
-        d, "s8.csv", "time_s,axis0,axis1,axis2,axis3\n0,0,0\n"), "--mcap", str(d["out"] / "s.mcap")], "cells"),
+    *[(f"sticks {what}", lambda d, n=name, t=text: ["play", str(d["selection"]), "--input", _file(d, n, t),
+                                                    "--mcap", str(d["out"] / "s.mcap")], expected)
+      for what, name, text, expected in [
+          ("200 kB cell", "s1.csv", "time_s,axis0\n0," + "9" * 200_000 + "\n", "not a stick CSV"),
+          ("missing columns", "s2.csv", "t,axis0\n0,1\n", "missing column"),
+          ("time to 1e9 s", "s3.csv", "time_s,axis0,axis1,axis2,axis3\n0,0,0,0,0\n1e9,0,0,0,0\n", "spans"),
+          ("time backwards", "s4.csv", "time_s,axis0,axis1,axis2,axis3\n1,0,0,0,0\n0,0,0,0,0\n", "must increase"),
+          ("not a number", "s5.csv", "time_s,axis0,axis1,axis2,axis3\n0,x,0,0,0\n", "not a number"),
+          ("axis beyond 1", "s6.csv", "time_s,axis0,axis1,axis2,axis3\n0,5,0,0,0\n", "[-1, 1]"),
+          ("empty", "s7.csv", "", "empty"),
+          ("ragged", "s8.csv", "time_s,axis0,axis1,axis2,axis3\n0,0,0\n", "cells")]],
     ("mapping gain text", lambda d: _play(d, str(d["selection"]), "--mapping", _file(d, "m1.toml", 'gain = "high"\n')),
      "gain"),
     ("mapping unknown key", lambda d: _play(d, str(d["selection"]), "--mapping", _file(d, "m2.toml", "gane = 1\n")),
@@ -303,27 +293,34 @@ CASES = [
 ]
 
 
-def _with_metadata(d, key: str, text: str) -> str:
-    """The demonstration, its metadata field ``key`` replaced by ``text``: as an editor would leave it."""
+def _copy_mcap(source: Path, dest: Path, *, statistics: bool = True, edit=None) -> Path:
+    """Rewrite an MCAP message by message, as another tool would: with or without the statistics record, its
+    metadata passed through ``edit`` (a dict -> dict), or dropped when ``edit`` is None."""
     from mcap.reader import make_reader
     from mcap.writer import Writer
 
-    path = d["in"] / f"edited-{key}-{abs(hash(text))}.mcap"
-    with open(d["mcap"], "rb") as source, open(path, "wb") as handle:
-        reader = make_reader(source)
-        writer = Writer(handle)
+    with open(source, "rb") as reading, open(dest, "wb") as handle:
+        reader = make_reader(reading)
+        writer = Writer(handle, use_statistics=statistics)
         writer.start(profile="ros2", library="test")
         schemas, channels = {}, {}
         for schema, channel, message in reader.iter_messages():
-            schemas.setdefault(schema.id, writer.register_schema(schema.name, schema.encoding, schema.data))
+            if schema.id not in schemas:
+                schemas[schema.id] = writer.register_schema(schema.name, schema.encoding, schema.data)
             if channel.id not in channels:
                 channels[channel.id] = writer.register_channel(channel.topic, channel.message_encoding,
                                                                schemas[schema.id], channel.metadata)
             writer.add_message(channels[channel.id], message.log_time, message.data, message.publish_time)
-        for record in reader.iter_metadata():
-            writer.add_metadata(record.name, dict(record.metadata) | {key: text})
+        for record in reader.iter_metadata() if edit is not None else ():
+            writer.add_metadata(record.name, edit(dict(record.metadata)))
         writer.finish()
-    return str(path)
+    return dest
+
+
+def _with_metadata(d, key: str, text: str) -> str:
+    """The demonstration, its metadata field ``key`` replaced by ``text``: as an editor would leave it."""
+    path = d["in"] / f"edited-{key}-{abs(hash(text))}.mcap"
+    return str(_copy_mcap(d["mcap"], path, edit=lambda metadata: metadata | {key: text}))
 
 
 def _symlink_loop(d) -> str:
@@ -356,23 +353,9 @@ def _flipped(d) -> str:
 
 def test_an_mcap_without_statistics_is_read(demo, tmp_path):
     """The specification makes the statistics record optional: topics are then counted by reading."""
-    from mcap.reader import make_reader
-    from mcap.writer import Writer
-
     from ingest import list_topics, read_recording
 
-    copy = tmp_path / "nostats.mcap"
-    with open(demo["mcap"], "rb") as source, open(copy, "wb") as handle:
-        writer = Writer(handle, use_statistics=False)
-        writer.start(profile="ros2", library="test")
-        schemas, channels = {}, {}
-        for schema, channel, message in make_reader(source).iter_messages():
-            schemas.setdefault(schema.id, writer.register_schema(schema.name, schema.encoding, schema.data))
-            if channel.id not in channels:
-                channels[channel.id] = writer.register_channel(channel.topic, channel.message_encoding,
-                                                               schemas[schema.id], channel.metadata)
-            writer.add_message(channels[channel.id], message.log_time, message.data, message.publish_time)
-        writer.finish()
+    copy = _copy_mcap(demo["mcap"], tmp_path / "nostats.mcap", statistics=False)
     topics = {t["topic"]: t["messages"] for t in list_topics(copy)}
     assert topics["/mocap/markers"] > 100 and topics["/demonstration/hand"] == 1
     assert read_recording(copy).n_frames == topics["/mocap/markers"]
