@@ -451,7 +451,7 @@ class SparseSelector(RegressorMixin, BaseEstimator):
         if self.topk == "magnitude":
             return selected, x[selected], None
         if self.topk == "best":
-            starts = [list(s) for s in (selected, getattr(self, "_last_support", ())) if len(s) == k]
+            starts = [list(s) for s in (selected, self._last_support) if len(s) == k]
             fit = (swap_search(problem.gram, c, float(y @ y), [greedy_support(problem.gram, c, k), *starts])
                    if local else best_subset(problem.gram, c, float(y @ y), k, starts=starts))
             self._last_support = fit.support
