@@ -5,6 +5,12 @@ Fig. 6 and 7 are model-operator studies (``pipeline study --operator
 model:SEED``), one per operator seed, each following the target
 ``modulated:SEED`` on the first sample's selection; real participants'
 study folders can be overlaid.
+
+Three model studies run per seed: the spiral interface with the operator
+who watches the preview (``model``), with the blind (1+1)-ES
+(``model-blind``), and the direct interface. Each curve is the mean across
+operators of their own block means with a 95 % CI band, and each
+interface's oracle (the best any controller could do) is drawn dashed.
 """
 
 from __future__ import annotations
@@ -22,11 +28,11 @@ from pipeline._database import resolve_database
 from pipeline._demo import SAMPLE_OPTIONS, samples_dir
 from pipeline._plots import _axes3d, _save, plt
 from pipeline._select import select_demonstration, selection_record, write_json
+from pipeline._stats import BLOCK, by_person, median_ci, paired_ratio, scored, summarize_rows
 from pipeline._study import StudySettings, run_study, summarize
-from playback import Mapping
+from playback import FAIR_ORACLE, Mapping
 
 SAMPLES = ("spiral_a", "spiral_b", "spiral_c")
-BLOCK = 5
 
 
 def _selections(out: Path, database: Path | None) -> dict[str, Path]:
@@ -55,29 +61,40 @@ def _modulated(record: dict, db, extreme: float = 1.0) -> list[np.ndarray]:
     return paths
 
 
+def _fig4_axes(fig, position, title: str):
+    """A 3-D panel with few, readable ticks (three panels a row must not crowd each other's labels)."""
+    ax = _axes3d(fig, position, title)
+    ax.tick_params(labelsize=7, pad=0)
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(plt.MaxNLocator(4))
+    return ax
+
+
 def figure4(selections: dict[str, Path], database: Path | None, path: Path) -> dict:
     import json
 
     db, _ = resolve_database(database)
-    fig = plt.figure(figsize=(13, 4.0 * len(selections)))
+    fig = plt.figure(figsize=(14, 4.4 * len(selections)))
     numbers = {}
     for row, (sample, selection) in enumerate(selections.items()):
         record = json.loads(Path(selection).read_text())
         demo, recon = np.asarray(record["demonstration"]), np.asarray(record["reconstruction"])
-        ax = _axes3d(fig, (len(selections), 3, 3 * row + 1), f"{sample}: demonstration and reconstruction "
-                                                              f"({record['relative_error']:.1%})")
-        ax.plot(*(demo * 100).T, color="tab:orange", lw=1.4, label="demonstration")
-        ax.plot(*(recon * 100).T, color="tab:blue", lw=1.0, label="D x*")
-        ax.legend(fontsize=7)
-        ax = _axes3d(fig, (len(selections), 3, 3 * row + 2), f"the {len(record['selected'])} kept bases")
+        ax = _fig4_axes(fig, (len(selections), 3, 3 * row + 1), f"{sample}: demonstration and reconstruction "
+                                                                f"({record['relative_error']:.1%})")
+        ax.plot(*(demo * 100).T, color=COLORS["target"], lw=1.4, label="demonstration")
+        ax.plot(*(recon * 100).T, color=COLORS["spiral"], lw=1.0, label="D x*")
+        ax.legend(fontsize=7, loc="upper left")
+        ax = _fig4_axes(fig, (len(selections), 3, 3 * row + 2), f"the {len(record['selected'])} kept bases")
         for i, w in zip(record["selected"], record["weights"], strict=True):
             ax.plot(*(w * db.trajectories[i] * 100).T, lw=1.0, label=f"#{i} x {w:+.2f}")
-        ax.legend(fontsize=6)
-        ax = _axes3d(fig, (len(selections), 3, 3 * row + 3), "modulated: each stick at its extremes")
+        ax.legend(fontsize=7, loc="upper left")
+        ax = _fig4_axes(fig, (len(selections), 3, 3 * row + 3), "modulated: each stick at its extremes")
         modulated = _modulated(record, db)
-        for m in modulated:
-            ax.plot(*(m * 100).T, color="tab:green", lw=0.7, alpha=0.8)
-        ax.plot(*(recon * 100).T, color="tab:blue", lw=1.2)
+        for k, m in enumerate(modulated):
+            ax.plot(*(m * 100).T, color="tab:green", lw=0.7, alpha=0.8,
+                    label="y~, one stick at -1 or +1" if k == 0 else None)
+        ax.plot(*(recon * 100).T, color=COLORS["spiral"], lw=1.2, label="D x* (sticks centred)")
+        ax.legend(fontsize=7, loc="upper left")
         numbers[sample] = {"selected": record["selected"], "weights": record["weights"], "nnz": record["nnz"],
                            "relative_error": record["relative_error"],
                            "relative_error_topk": record["relative_error_topk"],
@@ -92,13 +109,20 @@ def _study(args: tuple) -> list[dict]:
     return run_study(settings, Path(folder), database=database, rrd=False).trials
 
 
+# The model studies behind Fig. 6 and 7: (name, interface, operator kind). One colour per name, in every figure.
+VARIANTS = (("spiral", "spiral", "model"), ("spiral-blind", "spiral", "model-blind"), ("direct", "direct", "model"))
+COLORS = {"spiral": "#1f77b4", "spiral-blind": "#17becf", "direct": "#d62728", "target": "#ff7f0e"}
+LABELS = {"spiral": "proposed (spiral), watching the preview", "spiral-blind": "proposed (spiral), blind (1+1)-ES",
+          "direct": "direct"}
+
+
 def run_operator_studies(selection: Path, out: Path, operators: int, trials: int, database: Path | None,
                          workers: int = 2, progress: Callable[[], None] = lambda: None) -> dict[str, list]:
-    """One spiral and one direct model study per operator seed; returns each interface's trial rows."""
-    jobs = [(StudySettings(selection=str(selection), interface=interface, operator=f"model:{seed}",
+    """Per operator seed: a spiral study with the preview operator and with the blind one, and a direct study."""
+    jobs = [(StudySettings(selection=str(selection), interface=interface, operator=f"{kind}:{seed}",
                            target=f"modulated:{seed}", trials=trials, participant=f"model-{seed}"),
-             str(out / interface / f"operator-{seed}"), database)
-            for interface in ("spiral", "direct") for seed in range(operators)]
+             str(out / name / f"operator-{seed}"), database)
+            for name, interface, kind in VARIANTS for seed in range(operators)]
     results: list[list[dict]] = []
     if workers <= 1:
         for job in jobs:
@@ -109,62 +133,125 @@ def run_operator_studies(selection: Path, out: Path, operators: int, trials: int
             for rows in pool.map(_study, jobs):
                 results.append(rows)
                 progress()
-    return {"spiral": results[:operators], "direct": results[operators:]}
+    return {name: results[i * operators:(i + 1) * operators] for i, (name, _, _) in enumerate(VARIANTS)}
 
 
-def _blocks(errors: np.ndarray) -> dict:
-    """Mean and sd over operators and the five trials of each block (errors: (operators, trials))."""
-    n = errors.shape[1]
-    starts = list(range(0, n, BLOCK))
-    return {"trials": [[s + 1, min(s + BLOCK, n)] for s in starts],
-            "mean": [float(errors[:, s:s + BLOCK].mean()) for s in starts],
-            "sd": [float(errors[:, s:s + BLOCK].std()) for s in starts]}
+def _as_participants(studies: dict[str, list]) -> list[dict]:
+    """Every model study's rows, each seed a participant and each variant an interface of its own."""
+    return [r | {"interface": name} for name, runs in studies.items() for rows in runs for r in rows]
+
+
+def learning(studies: dict[str, list]) -> dict:
+    """Per variant and seed: last five over first five, over trial 1, and the excess over the oracle; CIs."""
+    out = {}
+    for name, runs in studies.items():
+        per_seed = []
+        for rows in runs:
+            counted = scored(rows)
+            errors = np.array([r["error_rms_relative"] for r in counted])
+            oracle = float(counted[0]["oracle_error_rms_relative"]) if counted else float("nan")
+            per_seed.append({"last5_over_first5": float(errors[-BLOCK:].mean() / max(errors[:BLOCK].mean(), 1e-12)),
+                             "last5_over_trial1": float(errors[-BLOCK:].mean() / max(errors[0], 1e-12)),
+                             "last5_minus_oracle": float(errors[-BLOCK:].mean() - oracle), "oracle": oracle})
+        out[name] = {"per_seed": per_seed, **{key: median_ci([s[key] for s in per_seed]) for key in
+                                              ("last5_over_first5", "last5_over_trial1", "last5_minus_oracle")},
+                     "seeds_halving": sum(s["last5_over_first5"] <= 0.5 for s in per_seed)}
+    return out
+
+
+def _percent_axis(ax) -> None:
+    """A log error axis labelled in percent (1 %, 2 %, 5 %, ...), not in powers of ten."""
+    from matplotlib.ticker import FuncFormatter, LogLocator
+
+    ax.set_yscale("log")
+    ax.yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+    ax.yaxis.set_minor_locator(LogLocator(base=10, subs=()))
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{100 * v:.3g} %"))
+    ax.tick_params(labelsize=9)
+
+
+def _oracles(ax, oracles: dict[str, dict | None]) -> None:
+    """Each oracle dashed; one below the data's range sits on the axis' floor, its value written beside it."""
+    bottom, top = ax.get_ylim()
+    bottom = bottom / 3.0  # room under the data for the oracles that lie below it
+    floor = bottom * 1.2
+    below = 0
+    for k, (name, oracle) in enumerate(oracles.items()):
+        if oracle is None:
+            continue
+        value = oracle["mean"]
+        ax.axhline(max(value, floor), color=COLORS[name], ls="--", lw=1.0, dashes=(4, 2 + 2 * k))
+        if value < floor:
+            text = f"< {100 * floor:.2g} %" if value < 1e-4 else f"{100 * value:.2g} %"
+            ax.annotate(f"{name} oracle {text}", (0.0, floor), xycoords=("axes fraction", "data"),
+                        xytext=(4, 3 + 10 * below), textcoords="offset points", ha="left", fontsize=7,
+                        color=COLORS[name])
+            below += 1
+    ax.set_ylim(bottom, top)
 
 
 def figure6(studies: dict[str, list], participants: list[Path], path: Path) -> dict:
-    spiral = np.array([[r["error_rms_relative"] for r in rows] for rows in studies["spiral"]])
-    direct = np.array([[r["error_rms_relative"] for r in rows] for rows in studies["direct"]])
-    numbers: dict = {"spiral": _blocks(spiral), "direct": _blocks(direct), "operators": len(spiral)}
-    fig, ax = plt.subplots(figsize=(7, 4.2))
-    for name, values, color in (("proposed (spiral)", numbers["spiral"], "tab:blue"),
-                                ("direct", numbers["direct"], "tab:red")):
-        centres = [np.mean(t) for t in values["trials"]]
-        ax.errorbar(centres, values["mean"], yerr=values["sd"], marker="o", capsize=3, color=color,
-                    label=f"{name}: {numbers['operators']} model operators")
+    """Error over trials: each variant's mean across operators with a 95 % CI band, its oracle dashed."""
+    models = summarize_rows(_as_participants(studies))
+    numbers: dict = {"operators": len(studies["spiral"]), "method": models["method"]}
+    fig, ax = plt.subplots(figsize=(9, 4.6))
+    for name in studies:
+        info = models["interfaces"][name]
+        centres = [np.mean(b["trials"]) for b in info["blocks"]]
+        means = [b["mean"] for b in info["blocks"]]
+        low = [b["ci95"][0] if b["ci95"] else b["mean"] for b in info["blocks"]]
+        high = [b["ci95"][1] if b["ci95"] else b["mean"] for b in info["blocks"]]
+        ax.plot(centres, means, marker="o", color=COLORS[name], label=f"{LABELS[name]}: {info['participants']} "
+                                                                       "model operators")
+        ax.fill_between(centres, np.maximum(low, 1e-4), high, color=COLORS[name], alpha=0.18, lw=0)
+        oracle = info["oracle_error_rms_relative"]
+        numbers[name] = {"trials": [b["trials"] for b in info["blocks"]], "mean": means, "ci95_low": low,
+                         "ci95_high": high, "sd": [b["sd"] for b in info["blocks"]],
+                         "oracle_error_rms_relative": oracle}
     if participants:
         people = summarize(participants)
         numbers["participants"] = people
         for interface, info in people["interfaces"].items():
             centres = [np.mean(b["trials"]) for b in info["blocks"]]
-            ax.errorbar(centres, [b["mean"] for b in info["blocks"]], yerr=[b["sd"] for b in info["blocks"]],
-                        marker="s", ls="--", capsize=3, label=f"{interface}: {info['participants']} participant(s)")
-    ax.set_xlabel("trial")
-    ax.set_ylabel("error (rms, relative to the target's size)")
-    ax.set_yscale("log")
-    ax.set_title("Fig. 6: error over trials, mean and sd per five trials")
-    ax.legend(fontsize=8)
+            ax.errorbar(centres, [b["mean"] for b in info["blocks"]],
+                        yerr=[[b["mean"] - (b["ci95"] or [b["mean"]] * 2)[0] for b in info["blocks"]],
+                              [(b["ci95"] or [b["mean"]] * 2)[1] - b["mean"] for b in info["blocks"]]],
+                        marker="s", ls=":", capsize=3, color=COLORS.get(interface, "black"),
+                        label=f"{interface}: {info['participants']} participant(s), 95 % CI")
+    ax.set_xlabel("trial", fontsize=10)
+    ax.set_ylabel("error (rms, relative to the target's size)", fontsize=10)
+    _percent_axis(ax)
+    _oracles(ax, {name: numbers[name]["oracle_error_rms_relative"] for name in studies})
+    ax.plot([], [], color="grey", ls="--", lw=1.0, label="oracle: the best the interface allows")
+    ax.set_title("Fig. 6: error over trials, mean per five trials, 95 % CI across operators", fontsize=10)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)  # beside the data
     _save(fig, path)
+    numbers["summary"] = models
     return numbers
 
 
 def figure7(studies: dict[str, list], out: Path, path: Path) -> dict:
     import json
 
-    target = np.asarray(json.loads((out / "spiral" / "operator-0" / "target.json").read_text())["path"])
-    fig = plt.figure(figsize=(10, 9))
+    fig = plt.figure(figsize=(10, 4.2 * len(studies)))
     numbers: dict = {}
-    for row, interface in enumerate(("spiral", "direct")):
-        rows = studies[interface][0]
+    for row, name in enumerate(studies):
+        folder = out / name / "operator-0"
+        target = np.asarray(json.loads((folder / "target.json").read_text())["path"])
+        rows = scored(studies[name][0])
         for col, index in enumerate((0, len(rows) - 1)):
-            executed = _executed(out / interface / "operator-0", rows[index])
-            ax = _axes3d(fig, (2, 2, 2 * row + col + 1), f"{'(A) proposed' if interface == 'spiral' else '(B) direct'}"
-                                                         f", trial {rows[index]['trial']}: "
-                                                         f"{rows[index]['error_rms_relative']:.1%}")
-            ax.plot(*(target * 100).T, color="tab:orange", lw=1.6, label="target")
-            ax.plot(*(executed * 100).T, color="tab:blue", lw=1.0, label="executed")
-            ax.legend(fontsize=7)
-            numbers[f"{interface}_trial_{rows[index]['trial']}"] = {
-                "error_rms_relative": rows[index]["error_rms_relative"], "error_shape_m": rows[index]["error_shape_m"]}
+            executed = _executed(folder, rows[index])
+            ax = _axes3d(fig, (len(studies), 2, 2 * row + col + 1),
+                         f"{LABELS[name]}, trial {rows[index]['trial']}: {rows[index]['error_rms_relative']:.1%}")
+            ax.tick_params(labelsize=8)
+            for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+                axis.set_major_locator(plt.MaxNLocator(4))
+            ax.plot(*(target * 100).T, color=COLORS["target"], lw=1.6, label="target")
+            ax.plot(*(executed * 100).T, color=COLORS[name], lw=1.0, label="executed")
+            ax.legend(fontsize=8, loc="upper left")
+            numbers[f"{name}_trial_{rows[index]['trial']}"] = {
+                "error_rms_relative": rows[index]["error_rms_relative"], "error_shape_m": rows[index]["error_shape_m"],
+                "oracle_error_rms_relative": rows[index]["oracle_error_rms_relative"]}
     fig.suptitle("Fig. 7: target and executed hand paths, first and last trial, the same model operator (cm)")
     _save(fig, path)
     return numbers
@@ -219,12 +306,24 @@ def make_figures(out: Path, *, operators: int = 10, trials: int = 30, participan
                                    progress)
     numbers["fig6"] = figure6(studies, list(participants), out / "fig6.png")
     numbers["fig7"] = figure7(studies, out / "studies", out / "fig7.png")
-    spiral_last = numbers["fig6"]["spiral"]["mean"][-1]
+    numbers["learning"] = learning(studies)
+    models = numbers["fig6"]["summary"]
+    spiral, direct = models["interfaces"]["spiral"], models["interfaces"]["direct"]
+    per_seed = paired_ratio(by_person(_as_participants(studies)), "direct", "spiral", lambda n: n["last5_mean"])
+    blind = paired_ratio(by_person(_as_participants(studies)), "direct", "spiral-blind", lambda n: n["last5_mean"])
+    assert per_seed is not None and blind is not None
+    direct_oracle = max(s[0]["oracle_error_rms_relative"] for s in studies["direct"])
     numbers["summary"] = {
-        "spiral_first5": numbers["fig6"]["spiral"]["mean"][0], "spiral_last5": spiral_last,
-        "spiral_last_over_first": spiral_last / max(numbers["fig6"]["spiral"]["mean"][0], 1e-12),
-        "direct_first5": numbers["fig6"]["direct"]["mean"][0], "direct_last5": numbers["fig6"]["direct"]["mean"][-1],
-        "direct_over_spiral_last5": numbers["fig6"]["direct"]["mean"][-1] / max(spiral_last, 1e-12)}
+        "spiral_first5": spiral["first5_mean"], "spiral_last5": spiral["last5_mean"],
+        "spiral_last_over_first": numbers["learning"]["spiral"]["last5_over_first5"]["median"],
+        "spiral_blind_first5": models["interfaces"]["spiral-blind"]["first5_mean"],
+        "spiral_blind_last5": models["interfaces"]["spiral-blind"]["last5_mean"],
+        "direct_first5": direct["first5_mean"], "direct_last5": direct["last5_mean"],
+        "direct_over_spiral_last5": per_seed["median"], "direct_over_spiral_last5_ci95": per_seed["ci95"],
+        "direct_over_spiral_blind_last5": blind["median"], "direct_over_spiral_blind_last5_ci95": blind["ci95"],
+        "spiral_oracle": spiral["oracle_error_rms_relative"]["mean"], "direct_oracle_worst": direct_oracle,
+        "fair": direct_oracle <= FAIR_ORACLE,
+        "method": "each number across operators of their own means; ratios are medians of per-operator ratios"}
     numbers["files"] = {name: str(out / f"{name}.png") for name in ("fig4", "fig6", "fig7")}
     write_json(out / "figures.json", numbers)
     return numbers

@@ -5,7 +5,16 @@ One study folder holds one participant on one interface: ``study.json``
 row a trial, rewritten after every trial), and per session ``session-N.rrd``,
 ``session-N.mcap`` and, with a gamepad, ``sticks-N.csv``. A study that is
 interrupted continues at its next trial when run again with the same
-settings.
+settings; any other setting, or a changed selection file, is refused.
+
+Every study stores what a perfect controller could do on its target, for
+both interfaces (``playback._oracle``): ``oracle_error_rms_relative`` per
+trial, and ``oracles`` and ``fair`` in ``study.json``. A comparison whose
+direct oracle misses by more than 5 % is flagged as unfair.
+
+A study never ends quietly short: a stick script that runs out, a quit, or
+a model operator out of time ends with ``StudyIncomplete`` (the CLI exits
+3), the trials not run listed in the table with ``status`` ``not_run``.
 """
 
 from __future__ import annotations
@@ -25,27 +34,46 @@ from pipeline._errors import BatchError
 from pipeline._play import _scene_and_database, open_device
 from pipeline._select import read_selection, write_json
 from playback import (
+    FAIR_ORACLE,
     ControlLoop,
     DirectTrials,
     Mapping,
     OperatorParams,
     PlaybackError,
     PlaybackScene,
+    PreviewOperator,
+    PreviewState,
     PursuitOperator,
     Robot,
+    ScriptedSticks,
     SearchState,
     SessionSinks,
     SpiralOperator,
     SpiralTrials,
     StudyDisplay,
     TrialResult,
+    cursor_time_scale,
+    direct_oracle,
+    direct_speed_limit,
+    direct_window,
+    spiral_oracle,
 )
+from playback.interfaces.direct import WORKSPACE_M
 
-STUDY_SCHEMA = 1
+STUDY_SCHEMA = 2
 TRIAL_COLUMNS = ("participant", "interface", "trial", "target", "operator", "session", "error_rms_m",
-                 "error_rms_relative", "error_shape_m", "duration_s", "start_s", "end_s", "weights", "sticks",
-                 "wall_time")
+                 "error_rms_relative", "error_shape_m", "oracle_error_rms_relative", "duration_s", "start_s",
+                 "end_s", "weights", "sticks", "wall_time", "status", "reason")
+FLOAT_COLUMNS = ("error_rms_m", "error_rms_relative", "error_shape_m", "oracle_error_rms_relative", "duration_s",
+                 "start_s", "end_s")
 SECONDS_PER_TRIAL_CAP = 60.0  # a model study that has not ended by then has gone wrong: stop it
+MODEL_OPERATORS = ("model", "model-blind")  # the preview-using operator, and the blind (1+1)-ES
+
+
+class StudyIncomplete(Exception):
+    """A study session ended with fewer trials than asked (the trials done are saved; the CLI exits 3)."""
+
+    exit_code = 3
 
 
 @dataclass(frozen=True)
@@ -111,19 +139,65 @@ def _target_file(path: Path) -> Target:
 
 @dataclass(frozen=True)
 class StudySettings:
+    """What a study is: everything its trials depend on, stored in ``study.json`` and checked on resume.
+
+    ``speed_m_s`` and ``time_scale`` of None are derived (the direct
+    interface's speed from the robot's joint velocity limits, the cursor's
+    stretch so the speed can follow the target); a number sets them.
+    """
+
     selection: str
     interface: str
     operator: str
     target: str
     trials: int = 30
     participant: str = "P01"
-    speed_m_s: float = 0.1
-    time_scale: float = 1.0
+    speed_m_s: float | None = None
+    time_scale: float | None = None
     mapping: dict | None = None
 
-    def matches(self, other: dict) -> bool:
-        keys = ("interface", "operator", "target", "participant", "selection")
-        return all(other.get(k) == getattr(self, k) for k in keys)
+    def difference(self, other: dict) -> str | None:
+        """The first setting (other than ``trials``, which may grow) that differs from a stored study's."""
+        for key, value in asdict(self).items():
+            if key != "trials" and other.get(key, "(not stored)") != value:
+                return f"{key} is {other.get(key, '(not stored)')!r} there, {value!r} now"
+        return None
+
+
+@dataclass(frozen=True)
+class StudyConditions:
+    """The interface settings a study resolved, and what a perfect controller could do on its target."""
+
+    speed_m_s: float
+    time_scale: float
+    cursor_s: float
+    window_s: float
+    oracles: dict[str, float]
+
+    @property
+    def fair(self) -> bool:
+        """A perfect controller can win with the direct interface (its oracle within FAIR_ORACLE)."""
+        return self.oracles["direct"] <= FAIR_ORACLE
+
+    def to_dict(self) -> dict:
+        return asdict(self) | {"fair": self.fair, "fair_oracle": FAIR_ORACLE}
+
+
+def study_conditions(settings: StudySettings, scene: PlaybackScene, db: MovementDatabase, mapping: Mapping,
+                     target: Target, robot: Robot) -> StudyConditions:
+    """Resolve the direct interface's speed and window, and both interfaces' oracles on the target."""
+    from playback import LOOP_HZ, REACTION_ALLOWANCE_S
+
+    speed = settings.speed_m_s
+    if speed is None:
+        speed = direct_speed_limit(robot, db.trajectories[:, ::4])
+    scale = settings.time_scale
+    if scale is None:
+        scale = cursor_time_scale(target.path, target.time_s, speed)
+    cursor_s, window_s = direct_window(float(target.time_s[-1] - target.time_s[0]), scale, REACTION_ALLOWANCE_S)
+    oracles = {"spiral": spiral_oracle(scene, mapping, target.path).error_rms_relative,
+               "direct": direct_oracle(target.path, cursor_s, speed, WORKSPACE_M, 1.0 / LOOP_HZ).error_rms_relative}
+    return StudyConditions(speed, scale, cursor_s, window_s, oracles)
 
 
 @dataclass
@@ -133,40 +207,59 @@ class StudyReport:
     sessions: int
     resumed_at: int
     wall_s: float
+    conditions: StudyConditions | None = None
+    interface: str = ""
 
     def summary(self) -> dict:
-        errors = [r["error_rms_relative"] for r in self.trials]
+        errors = [r["error_rms_relative"] for r in self.trials if r.get("status", "ok") == "ok"]
         first, last = errors[:5], errors[-5:]
-        return {"folder": self.folder, "trials": len(self.trials), "sessions": self.sessions,
-                "resumed_at_trial": self.resumed_at, "wall_s": self.wall_s,
-                "error_first5_mean": float(np.mean(first)) if first else None,
-                "error_last5_mean": float(np.mean(last)) if last else None,
-                "error_best": float(np.min(errors)) if errors else None,
-                "trials_table": str(Path(self.folder) / "trials.parquet")}
+        out = {"folder": self.folder, "trials": len(self.trials), "sessions": self.sessions,
+               "resumed_at_trial": self.resumed_at, "wall_s": self.wall_s,
+               "failed_trials": sum(r.get("status") == "failed" for r in self.trials),
+               "error_first5_mean": float(np.mean(first)) if first else None,
+               "error_last5_mean": float(np.mean(last)) if last else None,
+               "error_best": float(np.min(errors)) if errors else None,
+               "trials_table": str(Path(self.folder) / "trials.parquet")}
+        if self.conditions is not None:
+            c = self.conditions
+            out |= {"oracle_error_rms_relative": c.oracles.get(self.interface), "oracles": c.oracles,
+                    "fair": c.fair, "speed_m_s": c.speed_m_s, "time_scale": c.time_scale, "window_s": c.window_s}
+        return out
 
 
-def _operator_kind(operator: str) -> tuple[str, int]:
-    """("model", seed), ("gamepad", 0) or ("script", 0)."""
-    if operator == "model" or operator.startswith("model:"):
+def operator_kind(operator: str) -> tuple[str, int]:
+    """("model", seed), ("model-blind", seed), ("gamepad", 0) or ("script", 0)."""
+    name, _, seed = operator.partition(":")
+    if name in MODEL_OPERATORS:
         try:
-            return "model", int(operator.split(":", 1)[1]) if ":" in operator else 0
+            return name, int(seed) if seed else 0
         except ValueError:
             raise PlaybackError(f"{operator!r}: the model operator's seed must be a whole number",
                                 field="--operator") from None
     return ("gamepad", 0) if operator == "gamepad" else ("script", 0)
 
 
-def _read_rows(out: Path) -> list[dict]:
+def read_rows(out: Path) -> list[dict]:
+    """A study folder's trials.csv as rows (numbers parsed; a table from before the oracle reads as NaN)."""
     path = out / "trials.csv"
     if not path.is_file():
         return []
-    rows = list(csv.DictReader(io.StringIO(path.read_text(encoding="utf-8"))))
-    numbers = ("error_rms_m", "error_rms_relative", "error_shape_m", "duration_s", "start_s", "end_s")
-    for row in rows:
-        row.update({k: float(row[k]) for k in numbers} | {"trial": int(row["trial"]), "session": int(row["session"])})
-        row["weights"] = json.loads(row["weights"]) if row["weights"] else None
-        row["sticks"] = json.loads(row["sticks"]) if row["sticks"] else []
+    try:
+        rows = list(csv.DictReader(io.StringIO(path.read_text(encoding="utf-8"))))
+        for row in rows:
+            row.update({k: _number(row.get(k)) for k in FLOAT_COLUMNS}
+                       | {"trial": int(row["trial"]), "session": int(row["session"])})
+            row["weights"] = json.loads(row["weights"]) if row["weights"] else None
+            row["sticks"] = json.loads(row["sticks"]) if row["sticks"] else []
+            row["status"], row["reason"] = row.get("status") or "ok", row.get("reason") or ""
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError, csv.Error) as exc:
+        raise BatchError(f"{path}: not a study's trials table ({exc})",
+                         hint="restore it, or move the folder aside and run the study again") from None
     return rows
+
+
+def _number(text: str | None) -> float:
+    return float(text) if text not in (None, "") else float("nan")
 
 
 def write_trials(out: Path, rows: list[dict]) -> None:
@@ -177,9 +270,11 @@ def write_trials(out: Path, rows: list[dict]) -> None:
     schema = pa.schema([("participant", pa.string()), ("interface", pa.string()), ("trial", pa.int64()),
                         ("target", pa.string()), ("operator", pa.string()), ("session", pa.int64()),
                         ("error_rms_m", pa.float64()), ("error_rms_relative", pa.float64()),
-                        ("error_shape_m", pa.float64()), ("duration_s", pa.float64()), ("start_s", pa.float64()),
+                        ("error_shape_m", pa.float64()), ("oracle_error_rms_relative", pa.float64()),
+                        ("duration_s", pa.float64()), ("start_s", pa.float64()),
                         ("end_s", pa.float64()), ("weights", pa.list_(pa.float64())),
-                        ("sticks", pa.list_(pa.float64())), ("wall_time", pa.string())])
+                        ("sticks", pa.list_(pa.float64())), ("wall_time", pa.string()), ("status", pa.string()),
+                        ("reason", pa.string())])
     table = pa.Table.from_pylist([{k: r.get(k) for k in TRIAL_COLUMNS} for r in rows], schema=schema)
     write_atomic(out / "trials.parquet", lambda handle: pq.write_table(table, handle))
     text = io.StringIO()
@@ -193,99 +288,164 @@ def write_trials(out: Path, rows: list[dict]) -> None:
 
 def run_study(settings: StudySettings, out: Path, *, database: Path | None = None, rrd: bool = True,
               serve: bool = False, status=lambda line: None, params: OperatorParams | None = None) -> StudyReport:
-    """Run (or continue) one participant's trials on one interface; returns every trial so far."""
+    """Run (or continue) one participant's trials on one interface; returns every trial so far.
+
+    Raises ``StudyIncomplete`` (after saving every trial, and listing those
+    not run) when the session ends with fewer trials than asked.
+    """
     out = Path(out)
     started = time.perf_counter()
     scene, db = _scene_and_database(read_selection(Path(settings.selection)), database)
+    robot = Robot.from_database(db)
     mapping = Mapping(**settings.mapping) if settings.mapping else Mapping()
     target = resolve_target(settings.target, scene, db, mapping)
-    rows = _resume(settings, out, target)
+    rows, conditions = _resume(settings, out, target, lambda: study_conditions(settings, scene, db, mapping,
+                                                                                target, robot))
     session = max((r["session"] for r in rows), default=0) + 1
     resumed_at = len(rows) + 1
-    report = StudyReport(str(out), rows, session, resumed_at, 0.0)
+    report = StudyReport(str(out), rows, session, resumed_at, 0.0, conditions, settings.interface)
     if resumed_at > settings.trials:
         report.wall_s = time.perf_counter() - started
         return report
     display = StudyDisplay(target=target.path, target_time_s=target.time_s, interface=settings.interface,
                            n_trials=settings.trials, trial=resumed_at)
-    if rows:
-        display.last_error = rows[-1]["error_rms_relative"]
-        display.best_error = min(r["error_rms_relative"] for r in rows)
-    kind, seed = _operator_kind(settings.operator)
-    state = _operator_state(out) if kind == "model" else None
+    scored = [r["error_rms_relative"] for r in rows if r["status"] == "ok"]
+    if scored:
+        display.last_error, display.best_error = scored[-1], min(scored)
+    kind, seed = operator_kind(settings.operator)
+    oracle = conditions.oracles[settings.interface]
 
     def on_trial(result: TrialResult) -> None:
-        rows.append(_row(settings, result, session))
+        rows.append(_row(settings, result, session, oracle))
         write_trials(out, rows)
-        status(display.status())
+        status(display.status() + (f" (trial {result.trial} failed: {result.reason})" if result.reason else ""))
 
     interface: SpiralTrials | DirectTrials
     if settings.interface == "spiral":
         interface = SpiralTrials(scene, display, on_trial, mapping)
     elif settings.interface == "direct":
-        interface = DirectTrials(display, on_trial, settings.speed_m_s, settings.time_scale, scene)
+        interface = DirectTrials(display, on_trial, conditions.speed_m_s, conditions.time_scale, scene)
     else:
         raise PlaybackError(f"a study's interface is spiral or direct, not {settings.interface!r}",
                             field="--interface")
-    device = _device(kind, seed, settings, display, out, session, state, params)
+    device = _device(kind, seed, settings, conditions, display, out, session, rows, params)
     sinks = SessionSinks(mcap=out / f"session-{session}.mcap", rrd=out / f"session-{session}.rrd" if rrd else None,
                          serve=serve)
-    cap = SECONDS_PER_TRIAL_CAP * (settings.trials - resumed_at + 1) if kind == "model" else None
+    cap = SECONDS_PER_TRIAL_CAP * (settings.trials - resumed_at + 1) if kind in MODEL_OPERATORS else None
     with device:
-        loop = ControlLoop(Robot.from_database(db), interface, device, sinks, duration_s=cap,
-                           settings={"study": asdict(settings), "target": target.label})
+        loop = ControlLoop(robot, interface, device, sinks, duration_s=cap,
+                           settings={"study": asdict(settings), "target": target.label,
+                                     "conditions": conditions.to_dict()})
         result = loop.run()
     report.sessions, report.wall_s = session, time.perf_counter() - started
     if result.interrupted:
         raise KeyboardInterrupt  # the finished trials are saved; the CLI exits 130
+    if len(rows) < settings.trials:
+        _incomplete(settings, out, rows, session, kind, oracle)
     return report
 
 
-def _resume(settings: StudySettings, out: Path, target: Target) -> list[dict]:
-    """The trials already done in ``out`` by the same study, or none; a different study there is refused."""
+def _incomplete(settings: StudySettings, out: Path, rows: list[dict], session: int, kind: str,
+                oracle: float) -> None:
+    """The session ended short: list the trials not run in the table, then say why."""
+    done = len(rows)
+    why = {"script": "the stick script ran out", "gamepad": "quit was pressed"}.get(
+        kind, f"the model operator took more than {SECONDS_PER_TRIAL_CAP:g} s a trial")
+    missing = [TrialResult.failed(trial, float("nan"), why) for trial in range(done + 1, settings.trials + 1)]
+    shown = rows + [_row(settings, r, session, oracle) | {"status": "not_run"} for r in missing]
+    write_trials(out, shown)
+    raise StudyIncomplete(f"{out}: {why} after {done} of {settings.trials} trials; the trials not run are marked "
+                          f"not_run in trials.csv; run the same command to continue"
+                          + (" with a longer script" if kind == "script" else ""))
+
+
+def _resume(settings: StudySettings, out: Path, target: Target,
+            resolve) -> tuple[list[dict], StudyConditions]:
+    """The trials already done in ``out`` by the same study (none for a new one), and its conditions.
+
+    A study there with any other setting, or whose selection file changed
+    since, is refused in one line naming the difference.
+    """
     stored = out / "study.json"
+    selection_sha256 = selection_fingerprint(Path(settings.selection))
     if stored.is_file():
         try:
-            before = json.loads(stored.read_text(encoding="utf-8"))["settings"]
+            before = json.loads(stored.read_text(encoding="utf-8"))
+            settings_before, conditions = before["settings"], StudyConditions(**before["conditions"])
         except (OSError, ValueError, KeyError, TypeError):
-            raise BatchError(f"{stored}: not a study file; use a new --out folder") from None
-        if not settings.matches(before):
-            raise BatchError(f"{out} holds another study ({before.get('participant')}, {before.get('interface')}, "
-                             f"{before.get('target')}); use a new --out folder")
-        return _read_rows(out)
+            raise BatchError(f"{stored}: not a study file of this version",
+                             hint="use a new --out folder") from None
+        changed = settings.difference(settings_before)
+        if changed:
+            raise BatchError(f"{out} holds another study: {changed}",
+                             hint="run it with its own settings, or use a new --out folder")
+        if before.get("selection_sha256") not in (None, selection_sha256):
+            raise BatchError(f"{out}: the selection {settings.selection} changed since this study began",
+                             hint="restore it, or use a new --out folder")
+        return [r for r in read_rows(out) if r["status"] != "not_run"], conditions
+    conditions = resolve()
     write_json(stored, {"schema_version": STUDY_SCHEMA, "settings": asdict(settings),
+                        "conditions": {k: v for k, v in asdict(conditions).items()},
+                        "fair": conditions.fair, "selection_sha256": selection_sha256,
                         "started": datetime.now(UTC).isoformat()})
     write_json(out / "target.json", target.to_dict())
-    return []
+    return [], conditions
 
 
-def _operator_state(out: Path) -> SearchState | None:
+SELECTION_KEYS = ("x_star", "selected", "weights", "topk", "keeps_rest", "database_sha256", "demonstration", "warp")
+
+
+def selection_fingerprint(path: Path) -> str:
+    """A SHA-256 of what a study's trials depend on in a selection: the weights, the kept bases, the database
+    and the demonstration (not the solver's timings, which differ each time the same selection is made)."""
+    import hashlib
+
+    record = read_selection(path)
+    kept = {key: np.asarray(record[key]).tolist() if key == "x_star" else record.get(key) for key in SELECTION_KEYS}
+    return hashlib.sha256(json.dumps(kept, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _operator_state(out: Path, kind: str) -> SearchState | PreviewState | None:
     path = out / "operator.json"
     if not path.is_file():
         return None
     try:
-        return SearchState(**json.loads(path.read_text(encoding="utf-8")))
+        return (PreviewState if kind == "model" else SearchState)(**json.loads(path.read_text(encoding="utf-8")))
     except (OSError, ValueError, TypeError):
         return None
 
 
-def _device(kind: str, seed: int, settings: StudySettings, display: StudyDisplay, out: Path, session: int,
-            state: SearchState | None, params: OperatorParams | None):
+def _device(kind: str, seed: int, settings: StudySettings, conditions: StudyConditions, display: StudyDisplay,
+            out: Path, session: int, rows: list[dict], params: OperatorParams | None):
+    def save(state) -> None:
+        write_json(out / "operator.json", asdict(state))
+
+    if kind in MODEL_OPERATORS and settings.interface == "direct":
+        return PursuitOperator(display, conditions.speed_m_s, seed, params)
     if kind == "model":
-        if settings.interface == "spiral":
-            return SpiralOperator(display, seed, params, state,
-                                  on_state=lambda s: write_json(out / "operator.json", asdict(s)))
-        return PursuitOperator(display, settings.speed_m_s, seed, params)
-    record = out / f"sticks-{session}.csv" if kind == "gamepad" else None
-    return open_device(settings.operator, record)
+        return PreviewOperator(display, seed, params, _operator_state(out, kind), on_state=save)
+    if kind == "model-blind":
+        return SpiralOperator(display, seed, params, _operator_state(out, kind), on_state=save)
+    if kind == "script":  # a resumed script continues where the scored trials' sticks stopped
+        return ScriptedSticks(Path(settings.operator), start_s=script_offset(rows))
+    return open_device(settings.operator, out / f"sticks-{session}.csv")
 
 
-def _row(settings: StudySettings, result: TrialResult, session: int) -> dict:
+def script_offset(rows: list[dict]) -> float:
+    """Where in a stick script the next session starts: the end of each earlier session's last trial."""
+    ends: dict[int, float] = {}
+    for r in rows:
+        ends[r["session"]] = max(ends.get(r["session"], 0.0), r["end_s"] if np.isfinite(r["end_s"]) else 0.0)
+    return float(sum(ends.values()))
+
+
+def _row(settings: StudySettings, result: TrialResult, session: int, oracle: float) -> dict:
     return {"participant": settings.participant, "interface": settings.interface, "trial": result.trial,
             "target": settings.target, "operator": settings.operator, "session": session, **result.errors,
-            "duration_s": result.end_s - result.start_s, "start_s": result.start_s, "end_s": result.end_s,
-            "weights": result.weights, "sticks": result.sticks,
-            "wall_time": datetime.now(UTC).isoformat(timespec="seconds")}
+            "oracle_error_rms_relative": oracle, "duration_s": result.end_s - result.start_s,
+            "start_s": result.start_s, "end_s": result.end_s, "weights": result.weights, "sticks": result.sticks,
+            "wall_time": datetime.now(UTC).isoformat(timespec="seconds"), "status": result.status,
+            "reason": result.reason}
 
 
 def counterbalanced(participant: str) -> tuple[str, str]:
@@ -294,23 +454,41 @@ def counterbalanced(participant: str) -> tuple[str, str]:
     return ("spiral", "direct") if not digits or int(digits) % 2 == 1 else ("direct", "spiral")
 
 
+def study_folders(paths: list[Path]) -> list[Path]:
+    """Study folders under the paths given (a counterbalanced folder holds spiral/ and direct/); each once.
+
+    The same folder given twice, by any path, is refused: it would count its participant twice.
+    """
+    found: list[Path] = []
+    for path in map(Path, paths):
+        inside = [path] if (path / "study.json").is_file() else sorted(p.parent for p in path.glob("*/study.json"))
+        if not inside:
+            raise BatchError(f"{path}: no study here (no study.json and trials.csv, nor in a folder below)",
+                             hint="give the --out folder of a study")
+        found += inside
+    seen: dict[Path, Path] = {}
+    for folder in found:
+        real = folder.resolve()
+        if real in seen:
+            raise BatchError(f"{folder}: the same study as {seen[real]}; give each study folder once")
+        seen[real] = folder
+    return found
+
+
 def summarize(folders: list[Path]) -> dict:
-    """Every study folder's trials together: per interface, the mean and sd per block of five trials."""
-    rows = [r for folder in folders for r in _read_rows(Path(folder))]
+    """Study folders' trials, per interface and per person: see ``pipeline._stats.summarize_rows``."""
+    from pipeline._stats import summarize_rows
+
+    rows: list[dict] = []
+    owner: dict[tuple[str, str], Path] = {}
+    for folder in study_folders(folders):
+        mine = [r for r in read_rows(folder) if r["status"] != "not_run"]
+        for key in {(r["participant"], r["interface"]) for r in mine}:
+            if key in owner:
+                raise BatchError(f"{folder}: participant {key[0]} on the {key[1]} interface is in {owner[key]} "
+                                 "too; give each participant's study once")
+            owner[key] = folder
+        rows += mine
     if not rows:
-        raise BatchError(f"no trials.csv in {', '.join(map(str, folders))}")
-    out: dict = {"participants": sorted({r["participant"] for r in rows}), "interfaces": {}}
-    for interface in sorted({r["interface"] for r in rows}):
-        mine = [r for r in rows if r["interface"] == interface]
-        n = max(r["trial"] for r in mine)
-        blocks = []
-        for start in range(1, n + 1, 5):
-            errors = [r["error_rms_relative"] for r in mine if start <= r["trial"] < start + 5]
-            blocks.append({"trials": [start, min(start + 4, n)], "mean": float(np.mean(errors)),
-                           "sd": float(np.std(errors)), "n": len(errors)})
-        out["interfaces"][interface] = {"participants": len({r["participant"] for r in mine}), "blocks": blocks,
-                                        "first5_mean": blocks[0]["mean"], "last5_mean": blocks[-1]["mean"]}
-    if {"spiral", "direct"} <= set(out["interfaces"]):
-        out["direct_over_spiral_last5"] = (out["interfaces"]["direct"]["last5_mean"]
-                                           / max(out["interfaces"]["spiral"]["last5_mean"], 1e-12))
-    return out
+        raise BatchError(f"no trials in {', '.join(map(str, folders))}")
+    return summarize_rows(rows)

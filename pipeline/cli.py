@@ -635,7 +635,8 @@ def study_command(
              "participant's number gives (odd: spiral first), into OUT/spiral and OUT/direct.")] = (
         StudyInterfaceChoice.spiral),
     operator: Annotated[str | None, typer.Option(
-        help="'gamepad' (a person), a stick script CSV, or 'model[:SEED]' (the model operator).")] = None,
+        help="'gamepad' (a person), a stick script CSV, 'model[:SEED]' (the model operator, who watches the "
+             "preview), or 'model-blind[:SEED]' (a model operator judging executed movements only).")] = None,
     target: Annotated[str | None, typer.Option(
         help="basis:N, modulated:SEED (a reachable modulation of the kept bases), a demonstration .mcap, "
              "or a target JSON.")] = None,
@@ -644,29 +645,33 @@ def study_command(
     participant: Annotated[str, typer.Option(help="Participant id, e.g. P03.")] = "P01",
     database: DatabaseOption = None,
     mapping: Annotated[Path | None, typer.Option(help="Stick mapping TOML for the spiral interface.")] = None,
-    speed: Annotated[float, typer.Option(help="Direct interface: hand speed at full deflection, m/s.")] = 0.1,
-    time_scale: Annotated[float, typer.Option(
-        "--time-scale", help="Direct interface: stretch the tracking window by this factor.")] = 1.0,
+    speed: Annotated[str, typer.Option(
+        help="Direct interface: hand speed per axis at full deflection, m/s; 'auto' derives it from the "
+             "robot's joint velocity limits.")] = "auto",
+    time_scale: Annotated[str, typer.Option(
+        "--time-scale", help="Direct interface: the cursor takes the target's duration times this; 'auto' "
+                             "stretches it just enough for the speed to follow the target.")] = "auto",
     rerun: Annotated[str | None, typer.Option(help="'serve': a Rerun server the viewer attaches to, live.")] = None,
     as_json: JsonOption = False,
 ) -> None:
-    """Target-following trials with a person or the model operator (the paper's Fig. 6 and 7); resumable."""
-    from pipeline._study import StudySettings, counterbalanced, run_study, summarize
+    """Target-following trials with a person or the model operator (the paper's Fig. 6 and 7); resumable.
+
+    Each study reports what a perfect controller could do on its target with either interface (the oracle);
+    a comparison whose direct oracle misses by more than 5 % is flagged as unfair.
+    """
+    from pipeline._study import StudyIncomplete, StudySettings, counterbalanced, run_study, summarize
 
     if args[0] == "summarize":
         if len(args) < 2:
             raise BatchError("study summarize needs study folders: pipeline study summarize DIR...")
         info = summarize([Path(a) for a in args[1:]])
-        lines = [f"{len(info['participants'])} participant(s)"]
-        for name, data in info["interfaces"].items():
-            lines.append(f"  {name}: trials 1-5 {data['first5_mean']:.1%}, last five {data['last5_mean']:.1%}")
-        _emit(as_json, info, lines)
+        _emit(as_json, info, _summary_lines(info))
         return
     if len(args) != 1:
         raise BatchError("study takes one SELECTION.json (or: study summarize DIR...)")
-    for name, value, low in (("--trials", trials, 1), ("--speed", speed, 1e-6), ("--time-scale", time_scale, 0.1)):
-        if not (np.isfinite(value) and value >= low):
-            raise BatchError(f"{name}: must be at least {low:g}, not {value}")
+    if not trials >= 1:
+        raise BatchError(f"--trials: must be at least 1, not {trials}")
+    speed_m_s, scale = _auto_number("--speed", speed, 1e-6), _auto_number("--time-scale", time_scale, 0.1)
     if operator is None or target is None or out is None:
         raise BatchError("study needs --operator, --target and --out", hint="see 'pipeline study -h'")
     mapping_values = Mapping.from_toml(mapping).to_dict() if mapping else None
@@ -677,8 +682,8 @@ def study_command(
     reports = []
     for name in order:
         settings = StudySettings(selection=str(selection), interface=name, operator=operator,
-                                 target=target, trials=trials, participant=participant, speed_m_s=speed,
-                                 time_scale=time_scale, mapping=mapping_values)
+                                 target=target, trials=trials, participant=participant, speed_m_s=speed_m_s,
+                                 time_scale=scale, mapping=mapping_values)
         folder = out / name if len(order) > 1 else out
         if live:
             _note(f"{participant}: {name} interface, {trials} trials; A executes, Back quits (resume later)")
@@ -688,10 +693,60 @@ def study_command(
         except KeyboardInterrupt:
             _note(f"interrupted: the finished trials are in {folder}; run the same command to continue")
             sys.exit(_interrupted_code())
+        except StudyIncomplete as exc:
+            typer.echo(f"error: {exc}", err=True)
+            sys.exit(exc.exit_code)
         reports.append(report.summary() | {"interface": name, "selection": str(selection)})
     payload = reports[0] if len(reports) == 1 else {"studies": reports}
-    _emit(as_json, payload, [f"{r['interface']}: {r['trials']} trials in {r['folder']}; error trials 1-5 "
-                             f"{r['error_first5_mean']:.1%}, last five {r['error_last5_mean']:.1%}" for r in reports])
+    _emit(as_json, payload, [_study_line(r) for r in reports])
+
+
+def _auto_number(name: str, text: str, low: float) -> float | None:
+    """'auto' (None: derived) or a finite number of at least ``low``."""
+    if text == "auto":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise BatchError(f"{name}: must be 'auto' or a number, not {text!r}") from None
+    if not (np.isfinite(value) and value >= low):
+        raise BatchError(f"{name}: must be at least {low:g}, not {value}")
+    return value
+
+
+def _percent(value: float | None) -> str:
+    return "-" if value is None else f"{value:.1%}"
+
+
+def _study_line(r: dict) -> str:
+    line = (f"{r['interface']}: {r['trials']} trials in {r['folder']}; error trials 1-5 "
+            f"{_percent(r['error_first5_mean'])}, last five {_percent(r['error_last5_mean'])}; "
+            f"oracle {_percent(r.get('oracle_error_rms_relative'))}")
+    if r.get("failed_trials"):
+        line += f"; {r['failed_trials']} failed"
+    if r.get("fair") is False:
+        line += (f"; unfair: a perfect direct controller misses by {_percent(r['oracles']['direct'])} "
+                 "(over 5 %) at this --speed and --time-scale")
+    return line
+
+
+def _summary_lines(info: dict) -> list[str]:
+    lines = [f"{len(info['participants'])} participant(s); spreads across participants of their own means"]
+    for name, data in info["interfaces"].items():
+        ci = data["last5"]["ci95"]
+        interval = f" (95 % CI {ci[0]:.1%} to {ci[1]:.1%})" if ci else ""
+        oracle = data["oracle_error_rms_relative"]
+        lines.append(f"  {name}: trials 1-5 {data['first5_mean']:.1%}, last five {data['last5_mean']:.1%}{interval}"
+                     f", oracle {_percent(oracle['mean'] if oracle else None)}")
+    ratio = info.get("direct_over_spiral")
+    if ratio:
+        ci = ratio["ci95"]
+        lines.append(f"  direct over spiral, last five: median {ratio['median']:.2f}x of {ratio['n']} "
+                     f"participant(s)" + (f" (95 % CI {ci[0]:.2f} to {ci[1]:.2f})" if ci else ""))
+    if info.get("fair") is False:
+        lines.append(f"  unfair: a perfect direct controller misses by up to {info['direct_oracle_worst']:.1%} "
+                     "(over 5 %)")
+    return lines
 
 
 @app.command("figures")
@@ -712,14 +767,19 @@ def figures_command(
     for name, value in (("--operators", operators), ("--trials", trials), ("--workers", workers)):
         if value < 1:
             raise BatchError(f"{name}: must be at least 1, not {value}")
-    with _progress(2 * operators, "model studies") as step:
+    with _progress(3 * operators, "model studies") as step:
         numbers = make_figures(out, operators=operators, trials=trials, participants=participants or [],
                                database=database, workers=workers, progress=step)
     s = numbers["summary"]
-    _emit(as_json, numbers, [f"wrote {', '.join(numbers['files'].values())} and {out / 'figures.json'}",
-                             f"spiral interface: trials 1-5 {s['spiral_first5']:.1%}, last five "
-                             f"{s['spiral_last5']:.1%}; direct: last five {s['direct_last5']:.1%} "
-                             f"({s['direct_over_spiral_last5']:.1f}x the spiral's)"])
+    lines = [f"wrote {', '.join(numbers['files'].values())} and {out / 'figures.json'}",
+             f"spiral interface (watching the preview): trials 1-5 {s['spiral_first5']:.1%}, last five "
+             f"{s['spiral_last5']:.1%}; blind: last five {s['spiral_blind_last5']:.1%}",
+             f"direct: last five {s['direct_last5']:.1%}, median {s['direct_over_spiral_last5']:.1f}x the "
+             f"spiral's per operator; oracles: spiral {s['spiral_oracle']:.1%}, direct up to "
+             f"{s['direct_oracle_worst']:.1%}"]
+    if not s["fair"]:
+        lines.append("unfair: a perfect direct controller misses by more than 5 %")
+    _emit(as_json, numbers, lines)
 
 
 # --- demo -------------------------------------------------------------------------------------

@@ -6,11 +6,21 @@ moves the sticks. It never sees the database or the weights. Every
 parameter is named in ``OperatorParams`` with its source; they are set
 from the literature, not fitted to any result.
 
-Spiral interface: between trials it changes the stick settings by a (1+1)
-evolution strategy whose step adapts by the 1/5 success rule; it judges a
-trial by the mismatch it sees between the executed path and the target,
-with a Weber fraction and an acuity floor; the sticks it sets carry
-signal-dependent motor noise.
+Spiral interface, two variants:
+
+* ``PreviewOperator`` (``model:SEED``, the default) does what a person does
+  with the paper's interface: before each press it adjusts one stick at a
+  time while watching the live preview against the target, keeps a change
+  that looks better and undoes one that does not (a compass search, with
+  the step halved once no direction helps), paying a fixation and a
+  reaction for every adjustment, with a limited number of looks per trial;
+* ``SpiralOperator`` (``model-blind:SEED``) never looks at the preview: between
+  trials it changes the stick settings by a (1+1) evolution strategy whose
+  step adapts by the 1/5 success rule, judging each trial by the executed
+  path alone.
+
+Both judge a mismatch between two paths with a Weber fraction and an
+acuity floor, and the sticks they set carry signal-dependent motor noise.
 
 Direct interface: a pursuit-tracking controller with a visual-motor delay,
 the crossover model's gain for a velocity-controlled element, preview of
@@ -47,6 +57,14 @@ OPERATOR_SOURCES = {
                        "acts as a gain omega_c / K (McRuer & Jex 1967)",
     "preview": "with the target's path in view the operator anticipates its velocity (pursuit/precognitive "
                "behaviour: Krendel & McRuer 1960, J. Franklin Inst. 269:24-42)",
+    "fixation_s": "one fixation to compare the preview with the target, about 0.3 s (scene perception: "
+                  "Rayner 1998, Psychol. Bull. 124:372-422); each adjustment costs a fixation and a reaction",
+    "looks_per_trial": "adjustments judged before the operator presses execute: 8, about 4.4 s of setting per "
+                       "trial (an assumption of the set-up: the paper gives no setting time, each movement takes "
+                       "about a second)",
+    "compass search": "one stick at a time, each way, the step halved once no direction helps (Hooke & Jeeves "
+                      "1961, J. ACM 8:212-229; Kolda, Lewis & Torczon 2003, SIAM Rev. 45:385-482); the first "
+                      "step is sigma0, the last one the motor noise can resolve (motor_cv)",
 }
 
 
@@ -65,6 +83,8 @@ class OperatorParams:
     step_down: float = float(np.exp(-1.0 / 12.0))
     delay_s: float = 0.2
     crossover_rad_s: float = 4.0
+    fixation_s: float = 0.3
+    looks_per_trial: int = 8
 
     @property
     def acuity_m(self) -> float:
@@ -191,11 +211,12 @@ class PursuitOperator(_ModelDevice):
     def _target_at(self, elapsed: float) -> tuple[np.ndarray, np.ndarray]:
         """The target's point and velocity at ``elapsed`` seconds into the window."""
         d = self.display
-        u = np.clip(elapsed / max(d.window_s, 1e-9), 0.0, 1.0)
-        grid = np.linspace(0.0, d.window_s, len(d.target))
-        point = np.array([np.interp(u * d.window_s, grid, d.target[:, k]) for k in range(3)])
+        span = max(d.cursor_s, 1e-9)  # the cursor's run along the target
+        u = np.clip(elapsed / span, 0.0, 1.0)
+        grid = np.linspace(0.0, span, len(d.target))
+        point = np.array([np.interp(u * span, grid, d.target[:, k]) for k in range(3)])
         velocity = np.gradient(d.target, grid, axis=0)
-        return point, np.array([np.interp(u * d.window_s, grid, velocity[:, k]) for k in range(3)])
+        return point, np.array([np.interp(u * span, grid, velocity[:, k]) for k in range(3)])
 
     def read(self, t: float) -> PadState:
         d = self.display
@@ -206,11 +227,130 @@ class PursuitOperator(_ModelDevice):
             press = self._ready_since is not None and t - self._ready_since >= self.params.reaction_s
             return PadState(time_s=t, axes=np.zeros(N_AXES), buttons={"execute": bool(press and not d.done)})
         self._ready_since = None
-        elapsed = t - d.window_start_s
+        elapsed = t - d.window_start_s  # negative during the lead-in: the cursor waits at the start
         seen_target, _ = self._target_at(elapsed - self.params.delay_s)
         _, ahead_velocity = self._target_at(elapsed)  # preview: the path ahead is in view
+        if elapsed < 0 or elapsed > d.cursor_s:
+            ahead_velocity = np.zeros(3)
         # Crossover model for a K/s element: a gain omega_c / K on the (delayed) error, plus the previewed velocity.
         velocity = self.params.crossover_rad_s * (seen_target - self._delayed_hand(t)) + ahead_velocity
         sticks = np.array([-velocity[1], velocity[2], 0.0, velocity[0]]) / self.speed_m_s  # the direct mapping
         return PadState(time_s=t, axes=_noisy(np.clip(sticks, -1.0, 1.0), self.params, self._rng),
                         buttons={"execute": False})
+
+
+@dataclass
+class PreviewState:
+    """The compass search the preview operator carries between trials (saved, so a study can resume)."""
+
+    sticks: list[float] = field(default_factory=lambda: [0.0] * N_AXES)
+    step: float = 1.0 / 3.0
+    axis: int = 0  # the next axis to try
+    sign: float = 1.0  # the direction to try it in first
+    failures: int = 0  # directions tried in a row without a better preview
+    trial: int = 0
+
+
+class PreviewOperator(_ModelDevice):
+    """The model operator for spiral trials as a person plays them: adjust, watch the preview, execute.
+
+    Each trial starts from the sticks it ended the last one with. An
+    adjustment moves one axis by the current step (motor noise on the new
+    setting); a fixation and a reaction later the operator compares the
+    preview with the target as it sees them. A better-looking preview is
+    kept, and that direction tried again; a worse one is undone and the next
+    direction tried. Once every direction of every axis failed at a step,
+    the step halves. After ``looks_per_trial`` adjustments, or once the step
+    is below what the hand can set, it presses execute.
+    """
+
+    def __init__(self, display: StudyDisplay, seed: int = 0, params: OperatorParams | None = None,
+                 state: PreviewState | None = None, on_state=lambda state: None):
+        self.display, self.seed, self.on_state = display, seed, on_state
+        self.params = params or OperatorParams()
+        self.state = state or PreviewState(step=self.params.sigma0)
+        self._seen_results = display.results
+        self._sticks = np.asarray(self.state.sticks, dtype=float)
+        self._trying: np.ndarray | None = None  # the setting under test
+        self._seen: float | None = None  # how far the kept setting's preview looks from the target
+        self._looks = 0
+        self._next_at: float | None = None  # when the operator acts next
+        self._started = False
+
+    @property
+    def _look_s(self) -> float:
+        return self.params.fixation_s + self.params.reaction_s
+
+    def _rng(self, purpose: int) -> np.random.Generator:
+        # One stream per trial, look and purpose: a resumed study draws what an uninterrupted one would.
+        return np.random.default_rng([self.seed, self.state.trial, self._looks, purpose])
+
+    def _see(self) -> float:
+        d = self.display
+        assert d.preview is not None
+        return perceived_error(d.preview, d.target, self.params, self._rng(1))
+
+    def _adjust(self) -> None:
+        """Try the current axis in the current direction."""
+        s = self.state
+        intended = np.asarray(s.sticks, dtype=float).copy()
+        intended[s.axis] = np.clip(intended[s.axis] + s.sign * s.step, -1.0, 1.0)
+        self._trying = _noisy(intended, self.params, self._rng(2))
+        self._sticks = self._trying
+
+    def _judge(self) -> None:
+        """The preview of the setting under test is in view: keep it, or undo it and turn."""
+        s = self.state
+        seen = self._see()
+        assert self._seen is not None and self._trying is not None
+        self._looks += 1
+        if seen < self._seen:
+            s.sticks, self._seen, s.failures = self._trying.tolist(), seen, 0
+        else:
+            self._sticks = np.asarray(s.sticks, dtype=float)  # undo: back where it was
+            s.failures += 1
+            s.sign = -s.sign
+            if s.sign > 0:  # both ways of this axis failed: the next axis
+                s.axis = (s.axis + 1) % N_AXES
+            if s.failures >= 2 * N_AXES:  # no direction helps: a finer step
+                s.step, s.failures = s.step / 2.0, 0
+        self._trying = None
+
+    def _settled(self) -> bool:
+        small = self.params.motor_cv * max(float(np.abs(self.state.sticks).max()), 0.1)
+        return self._looks >= self.params.looks_per_trial or self.state.step < small
+
+    def _new_trial(self) -> None:
+        self.state.trial += 1
+        self._looks, self._seen, self._trying, self._next_at = 0, None, None, None
+        self._started = True
+
+    def read(self, t: float) -> PadState:
+        d = self.display
+        if d.results > self._seen_results:  # the last trial was scored: the next one begins
+            self._seen_results = d.results
+            self.on_state(self.state)
+            self._started = False
+        press = False
+        if d.phase == "set" and not d.done:
+            if not self._started:
+                self._new_trial()
+            press = self._act(t)
+        return PadState(time_s=t, axes=self._sticks.copy(), buttons={"execute": press})
+
+    def _act(self, t: float) -> bool:
+        """One step of setting the sticks; True when they are set and execute is pressed."""
+        if self._next_at is None:
+            self._next_at = t + self._look_s  # look at the preview as the trial opens
+            return False
+        if t < self._next_at or self.display.preview is None:
+            return False
+        if self._seen is None:
+            self._seen = self._see()
+        elif self._trying is not None:
+            self._judge()
+        if self._settled():
+            return True
+        self._adjust()
+        self._next_at = t + self._look_s
+        return False

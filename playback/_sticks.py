@@ -31,15 +31,17 @@ class PadState:
 class ScriptedSticks:
     """A gamepad script: columns ``time_s``, ``axis0`` .. ``axis3``, optional ``button_<name>`` (0/1).
 
-    ``read(t)`` returns the last row at or before time t, as a pad sampled
-    at t would. A recorded session may hold ``nan`` axes and a ``connected``
-    column of 0/1 where the pad was unplugged.
+    ``read(t)`` returns the last row at or before time ``start_s + t``, as a
+    pad sampled then would: a session resumed part way through a script
+    continues where the last one stopped. A recorded session may hold
+    ``nan`` axes and a ``connected`` column of 0/1 where the pad was unplugged.
     """
 
     live = False
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, start_s: float = 0.0):
         self.path = Path(path)
+        self.start_s = float(start_s)
         self.time_s = np.empty(0)
         self.axes = np.empty((0, N_AXES))
         self.buttons: dict[str, np.ndarray] = {}
@@ -61,10 +63,11 @@ class ScriptedSticks:
 
     @property
     def duration_s(self) -> float:
-        return float(self.time_s[-1])
+        """What is left of the script after ``start_s`` (0 if nothing)."""
+        return max(float(self.time_s[-1]) - self.start_s, 0.0)
 
     def read(self, t: float) -> PadState:
-        i = max(int(np.searchsorted(self.time_s, t, side="right")) - 1, 0)
+        i = max(int(np.searchsorted(self.time_s, self.start_s + t, side="right")) - 1, 0)
         return PadState(time_s=t, axes=self.axes[i].copy(),
                         buttons={name: bool(values[i]) for name, values in self.buttons.items()},
                         connected=bool(self.connected[i]))

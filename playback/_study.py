@@ -3,9 +3,14 @@
 A trial shows a target hand path. With the spiral interface the participant
 sets the sticks while the preview follows, then presses execute: the robot
 performs y~ (about a second of movement) and the trial is scored. With the
-direct interface, execute opens a window of the target's duration in which
-the participant drives the hand along the target, a cursor showing where
-the hand should be now; the hand is brought back home between trials.
+direct interface, execute opens a window in which the participant drives
+the hand along the target, a cursor showing where the hand should be now;
+the window opens with a lead-in of a reaction time, the cursor waiting at
+the start, then the cursor runs along the target in its duration times
+``time_scale`` and the hand is scored over that run (``playback._oracle``
+chooses both so that a perfect controller can follow every target). The hand is brought back home
+between trials; a hand that does not get home within ``HOME_TIMEOUT_S``
+fails that trial, with its reason, and the study goes on.
 
 What the participant sees is a ``StudyDisplay``: the target, the preview,
 the last executed path and its error, the hand and the cursor. A model
@@ -21,12 +26,14 @@ import numpy as np
 
 from playback._loop import Command, Execute, Preview, Tick, Track
 from playback._modulate import Mapping
+from playback._oracle import REACTION_ALLOWANCE_S, direct_window
 from playback._record import RerunLog
 from playback._scene import PlaybackScene
 from playback.interfaces.direct import DEFAULT_SPEED_M_S, DirectInterface
 from playback.interfaces.spiral import SpiralInterface
 
 HOME_TOLERANCE_M = 0.003  # the direct interface's hand counts as home within this distance
+HOME_TIMEOUT_S = 5.0  # a hand not home this long after a direct trial fails the next trial
 TARGET_COLOR = (250, 200, 30)
 
 
@@ -81,8 +88,9 @@ class StudyDisplay:
     hand: np.ndarray = field(default_factory=lambda: np.zeros(3))
     time_s: float = 0.0
     cursor: np.ndarray | None = None  # direct: where the hand should be now
-    window_start_s: float = 0.0
-    window_s: float = 0.0
+    window_start_s: float = 0.0  # direct: when the cursor starts to run (the lead-in ends)
+    window_s: float = 0.0  # direct: how long the window stays open, lead-in and run
+    cursor_s: float = 0.0  # direct: how long the cursor takes along the target (the scored run)
     results: int = 0  # trials scored so far (a new executed path appears when this grows)
 
     @property
@@ -97,7 +105,7 @@ class StudyDisplay:
 
 @dataclass(frozen=True)
 class TrialResult:
-    """One scored trial."""
+    """One scored trial; a ``failed`` one has NaN errors and says why in ``reason``."""
 
     trial: int
     start_s: float
@@ -106,6 +114,14 @@ class TrialResult:
     executed: np.ndarray
     weights: list[float] | None
     sticks: list[float]
+    status: str = "ok"
+    reason: str = ""
+
+    @classmethod
+    def failed(cls, trial: int, time_s: float, reason: str) -> TrialResult:
+        nan = float("nan")
+        errors = {"error_rms_m": nan, "error_rms_relative": nan, "error_shape_m": nan}
+        return cls(trial, time_s, time_s, errors, np.zeros((0, 3)), None, [], "failed", reason)
 
 
 def _log_target(log: RerunLog, display: StudyDisplay, home: np.ndarray) -> None:
@@ -128,6 +144,13 @@ class _Trials:
                              weights=weights, sticks=sticks)
         d.executed, d.last_error = executed, errors["error_rms_relative"]
         d.best_error = errors["error_rms_relative"] if d.best_error is None else min(d.best_error, d.last_error)
+        self._next(result)
+
+    def _fail(self, time_s: float, reason: str) -> None:
+        self._next(TrialResult.failed(self.display.trial, time_s, reason))
+
+    def _next(self, result: TrialResult) -> None:
+        d = self.display
         d.results += 1
         self.on_trial(result)
         d.trial += 1
@@ -176,22 +199,32 @@ class SpiralTrials(_Trials):
 
 
 class DirectTrials(_Trials):
-    """Direct-interface trials: the hand returns home, execute opens a window, the hand follows the cursor."""
+    """Direct-interface trials: the hand returns home, execute opens a window, the hand follows the cursor.
+
+    ``speed_m_s`` is the hand speed per axis at full deflection. Execute
+    opens the window: a lead-in of ``reaction_s`` with the cursor at the
+    target's start, then the cursor's run along the target in its duration
+    times ``time_scale``, over which the hand is scored.
+    """
 
     name = "study-direct"
 
     def __init__(self, display: StudyDisplay, on_trial: Callable[[TrialResult], None],
-                 speed_m_s: float = DEFAULT_SPEED_M_S, time_scale: float = 1.0, scene: PlaybackScene | None = None):
+                 speed_m_s: float = DEFAULT_SPEED_M_S, time_scale: float = 1.0, scene: PlaybackScene | None = None,
+                 reaction_s: float = REACTION_ALLOWANCE_S, home_timeout_s: float = HOME_TIMEOUT_S):
         super().__init__(display, on_trial)
         self.inner = DirectInterface(speed_m_s, scene)
-        self.time_scale = time_scale
+        self.time_scale, self.reaction_s, self.home_timeout_s = time_scale, reaction_s, home_timeout_s
         self.n_weights = 0
         self._path: list[np.ndarray] = []
         self._axes: list[list[float]] = []
         self._log: RerunLog | None = None
         self._home = np.zeros(3)
+        self._ready_since: float | None = None
+        self._ticks = 0
         display.phase = "ready"
-        display.window_s = float(display.target_time_s[-1] - display.target_time_s[0]) * time_scale
+        duration = float(display.target_time_s[-1] - display.target_time_s[0])
+        display.cursor_s, display.window_s = direct_window(duration, time_scale, reaction_s)
 
     def begin(self, log: RerunLog, home: np.ndarray) -> None:
         self.inner.begin(log, home)
@@ -202,31 +235,47 @@ class DirectTrials(_Trials):
         d = self.display
         d.time_s, d.hand = tick.time_s, tick.robot.hand
         if d.phase == "ready":
-            home_now = float(np.linalg.norm(tick.robot.hand)) < HOME_TOLERANCE_M
-            if tick.pressed.get("execute") and home_now and not self.finished:
-                d.phase, d.window_start_s = "window", tick.time_s
-                self.inner.target = tick.robot.hand.copy()
-                self._path, self._axes = [tick.robot.hand.copy()], []
-            else:
-                self.inner.target = np.zeros(3)
-                return Track(target=np.zeros(3))  # back home, waiting for execute
-        elapsed = tick.time_s - d.window_start_s
-        u = np.clip(elapsed / max(d.window_s, 1e-9), 0.0, 1.0)
-        d.cursor = _at(d.target, u)
-        if self._log is not None and len(self._path) % 5 == 0:  # the cursor at 20 Hz
+            waiting = self._ready(tick)
+            if waiting is not None:
+                return waiting
+        elapsed = tick.time_s - d.window_start_s  # negative during the lead-in
+        d.cursor = _at(d.target, np.clip(elapsed / max(d.cursor_s, 1e-9), 0.0, 1.0))
+        if self._log is not None and self._ticks % 5 == 0:  # the cursor at 20 Hz
             self._log.point_at("study/cursor", tick.time_s, self._home + d.cursor, TARGET_COLOR, 0.004)
+        self._ticks += 1
         command = self.inner.step(tick)
+        if elapsed < -1e-9:
+            return command
         self._path.append(tick.robot.hand.copy())
         self._axes.append(np.nan_to_num(np.asarray(tick.pad.axes, float)).tolist())
-        if elapsed >= d.window_s:
-            d.phase = "ready"
-            self._score(d.window_start_s, tick.time_s, np.array(self._path), None, self._axes[-1] if self._axes else [])
+        if elapsed >= d.cursor_s:
+            d.phase, self._ready_since = "ready", None
+            self._score(d.window_start_s, tick.time_s, np.array(self._path), None, self._axes[-1])
             return Track(target=np.zeros(3))
         return command
 
+    def _ready(self, tick: Tick) -> Command | None:
+        """Between trials: bring the hand home; execute there opens the window (None: it opened this tick);
+        a hand away from home for too long fails the trial."""
+        d = self.display
+        self._ready_since = tick.time_s if self._ready_since is None else self._ready_since
+        away = float(np.linalg.norm(tick.robot.hand))
+        if tick.pressed.get("execute") and away < HOME_TOLERANCE_M and not self.finished:
+            d.phase, d.window_start_s = "window", tick.time_s + self.reaction_s
+            self.inner.target = tick.robot.hand.copy()
+            self._path, self._axes, self._ticks = [], [], 0
+            return None
+        if away >= HOME_TOLERANCE_M and tick.time_s - self._ready_since > self.home_timeout_s and not self.finished:
+            self._ready_since = None
+            self._fail(tick.time_s, f"the hand did not return home within {self.home_timeout_s:g} s "
+                                    f"({away * 1e3:.1f} mm away)")
+        self.inner.target = np.zeros(3)
+        return Track(target=np.zeros(3))  # back home, waiting for execute
+
     def settings(self) -> dict:
         return {"study": "direct", "trials": self.display.n_trials, "time_scale": self.time_scale,
-                **self.inner.settings()}
+                "lead_in_s": self.reaction_s, "cursor_s": self.display.cursor_s,
+                "window_s": self.display.window_s, **self.inner.settings()}
 
 
 def _at(path: np.ndarray, u: float) -> np.ndarray:

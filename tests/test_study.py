@@ -58,7 +58,9 @@ def test_a_model_study_is_scored_from_what_the_robot_did(tmp_path, selection, in
         for row in table:
             again = trial_errors(_window(out / f"session-{row['session']}.mcap", row), target)
             assert row["error_rms_m"] == pytest.approx(again["error_rms_m"], rel=0.02)
-            assert row["weights"] is None and 1.1 < row["duration_s"] < 1.3  # the target's 1.2 s window
+            run_s = json.loads((out / "study.json").read_text())["conditions"]["cursor_s"]
+            assert row["weights"] is None and row["duration_s"] == pytest.approx(run_s, abs=0.011)  # the run
+            assert row["oracle_error_rms_relative"] <= 0.05
     csv_rows = (out / "trials.csv").read_text().splitlines()
     assert csv_rows[0].startswith("participant,interface,trial,target") and len(csv_rows) == 5
 
@@ -86,8 +88,11 @@ def test_an_interrupted_model_study_resumes_where_it_stopped(tmp_path, selection
     for row in twice[2:4]:  # the last trial of session 1 and the first of session 2, read back from their MCAPs
         again = trial_errors(_executed(tmp_path / "twice", row), target)
         assert again["error_rms_m"] == pytest.approx(row["error_rms_m"], rel=1e-9)
-    summary = json.loads(run("study", "summarize", tmp_path / "once", tmp_path / "twice", "--json").stdout)
-    assert summary["interfaces"]["spiral"]["blocks"][0]["n"] == 10  # trials 1-5 of both folders
+    twice_again = run("study", "summarize", tmp_path / "once", tmp_path / "twice", "--json")
+    assert twice_again.returncode == 2 and "participant P01 on the spiral interface" in twice_again.stderr
+    summary = json.loads(run("study", "summarize", tmp_path / "once", "--json").stdout)
+    assert summary["interfaces"]["spiral"]["blocks"][0]["trial_count"] == 5  # one participant's trials 1-5
+    assert summary["interfaces"]["spiral"]["blocks"][0]["n"] == 1
 
 
 def test_study_inputs_are_refused_in_one_line(tmp_path, selection):
@@ -153,5 +158,8 @@ def test_figures_are_built(tmp_path, database):
         assert (tmp_path / f"{name}.png").stat().st_size > 20_000
     assert set(numbers["fig4"]) == {"spiral_a", "spiral_b", "spiral_c"}
     assert len(numbers["fig6"]["spiral"]["mean"]) == 1 and numbers["fig6"]["operators"] == 2
-    assert numbers["summary"]["direct_over_spiral_last5"] > 1.0
+    assert set(numbers["learning"]) == {"spiral", "spiral-blind", "direct"}
+    assert numbers["summary"]["fair"] and numbers["summary"]["direct_oracle_worst"] <= 0.05
+    per_seed = numbers["fig6"]["summary"]["direct_over_spiral"]["values"]
+    assert numbers["summary"]["direct_over_spiral_last5"] == pytest.approx(np.median(per_seed))
     assert json.loads((tmp_path / "figures.json").read_text())["summary"] == numbers["summary"]
