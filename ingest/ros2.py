@@ -9,6 +9,7 @@ back with mcap-ros2-support's decoder, which checks the encoding.
 
 from __future__ import annotations
 
+import functools
 import heapq
 import struct
 
@@ -178,15 +179,53 @@ def pose_arrays(times_s: np.ndarray, positions: np.ndarray, frame_id: str) -> li
     return [row.tobytes() for row in data]
 
 
+@functools.lru_cache(maxsize=32)
+def _path_layout(frame_id: str, n: int) -> tuple[bytes, np.ndarray, np.ndarray]:
+    """A nav_msgs/Path of n poses with zero stamps and poses, and where each stamp and each pose begins.
+
+    Offsets count from the buffer's start; CDR aligns from after the 4-byte encapsulation header.
+    """
+    name = frame_id.encode() + b"\x00"
+    header = CdrWriter()
+    header.header(0.0, frame_id)
+    header.uint32(n)
+    stamps, lengths, poses = [4], [], []
+    at = len(header.buffer)
+    for _ in range(n):  # integers only: a long executed path is laid out in a fraction of a millisecond
+        at += -(at - 4) % 4
+        stamps.append(at)
+        lengths.append(at + 8)
+        at += 12 + len(name)
+        at += -(at - 4) % 8
+        poses.append(at)
+        at += 56
+    data = np.zeros(at, dtype=np.uint8)
+    data[:len(header.buffer)] = np.frombuffer(header.bytes(), dtype=np.uint8)
+    starts = np.array(lengths, dtype=int)
+    if n:
+        data[starts[:, None] + np.arange(4)] = np.frombuffer(struct.pack("<I", len(name)), dtype=np.uint8)
+        data[starts[:, None] + 4 + np.arange(len(name))] = np.frombuffer(name, dtype=np.uint8)
+    return data.tobytes(), np.array(stamps), np.array(poses, dtype=int)
+
+
 def path(seconds: float, frame_id: str, times_s: np.ndarray, positions: np.ndarray) -> bytes:
-    """nav_msgs/Path: each pose stamped with its own time."""
-    w = CdrWriter()
-    w.header(seconds, frame_id)
-    w.uint32(len(positions))
-    for t, pose in zip(times_s, _poses(positions), strict=True):
-        w.header(float(t), frame_id)
-        w.float64s(pose)
-    return w.bytes()
+    """nav_msgs/Path: each pose stamped with its own time.
+
+    The layout is the same for every path of the same length and frame, so
+    a template (cached) is filled by numpy: a 200-pose preview takes tens of
+    microseconds, not milliseconds, and a live view can send one every tick.
+    """
+    positions = np.asarray(positions, dtype=float)
+    template, stamp_at, pose_at = _path_layout(frame_id, len(positions))
+    data = np.frombuffer(template, dtype=np.uint8).copy()
+    ns = np.round(np.concatenate([[seconds], np.asarray(times_s, dtype=float)]) * 1e9).astype(np.int64)
+    stamp_bytes = np.empty((len(ns), 2), dtype="<u4")
+    stamp_bytes[:, 0] = (ns // 1_000_000_000).astype("<i4").view("<u4")
+    stamp_bytes[:, 1] = ns % 1_000_000_000
+    data[stamp_at[:, None] + np.arange(8)] = stamp_bytes.view(np.uint8).reshape(-1, 8)
+    if len(positions):
+        data[pose_at[:, None] + np.arange(56)] = _poses(positions).astype("<f8").view(np.uint8).reshape(-1, 56)
+    return data.tobytes()
 
 
 def string_message(text: str) -> bytes:
@@ -196,13 +235,9 @@ def string_message(text: str) -> bytes:
     return w.bytes()
 
 
-def tf_messages(times_s: np.ndarray, parents: list[str], children: list[str], translations: np.ndarray,
-                quaternions: np.ndarray) -> list[bytes]:
-    """One tf2_msgs/TFMessage per time: transform j from ``parents[j]`` to ``children[j]``.
-
-    translations (n_times, n_transforms, 3), quaternions (n_times, n_transforms, 4) as x, y, z, w. Every
-    message has the same layout, so one template is written and its stamps and doubles filled by numpy.
-    """
+@functools.lru_cache(maxsize=32)
+def _tf_layout(parents: tuple[str, ...], children: tuple[str, ...]) -> tuple[bytes, list[int], list[int]]:
+    """A TFMessage's bytes with zero stamps and doubles, and where each transform's stamp and doubles begin."""
     template = CdrWriter()
     template.uint32(len(parents))
     stamps, doubles = [], []
@@ -214,8 +249,19 @@ def tf_messages(times_s: np.ndarray, parents: list[str], children: list[str], tr
         template.align(8)
         doubles.append(len(template.buffer))
         template.float64s(np.zeros(7))
+    return template.bytes(), stamps, doubles
+
+
+def tf_messages(times_s: np.ndarray, parents: list[str], children: list[str], translations: np.ndarray,
+                quaternions: np.ndarray) -> list[bytes]:
+    """One tf2_msgs/TFMessage per time: transform j from ``parents[j]`` to ``children[j]``.
+
+    translations (n_times, n_transforms, 3), quaternions (n_times, n_transforms, 4) as x, y, z, w. Every
+    message has the same layout, so one template is written and its stamps and doubles filled by numpy.
+    """
+    template, stamps, doubles = _tf_layout(tuple(parents), tuple(children))
     n = len(times_s)
-    data = np.tile(np.frombuffer(template.bytes(), dtype=np.uint8), (n, 1))
+    data = np.tile(np.frombuffer(template, dtype=np.uint8), (n, 1))
     ns = np.round(np.asarray(times_s, dtype=float) * 1e9).astype(np.int64)
     sec, nsec = (ns // 1_000_000_000).astype("<i4"), (ns % 1_000_000_000).astype("<u4")
     values = np.concatenate([translations, quaternions], axis=2).astype("<f8")  # (n, J, 7)

@@ -7,6 +7,11 @@ once:
 
 * **pacing**: a live device keeps to the wall clock at ``LOOP_HZ``; a script
   runs as fast as it can, on the same tick times;
+* **streaming**: an executed movement is planned off the tick path (a worker
+  thread in a live session, ``playback._motion``) and then sent to the
+  simulator one tick at a time, so no tick waits for planning and every
+  sink gets one sample a tick; the preview keeps answering the sticks while
+  a movement plays;
 * **holding**: while the device is away or reports NaN, the interface is not
   asked; its last command stands, nothing executes, the robot holds still;
 * **buttons**: ``quit`` and ``execute`` act on a rising edge, the same for
@@ -27,6 +32,7 @@ from __future__ import annotations
 
 import bisect
 import logging
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -35,6 +41,17 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 import numpy as np
 
 from playback._kinematics import HandChain
+from playback._motion import (
+    LIMIT_MARGIN_RAD,
+    LOOP_HZ,
+    VELOCITY_MARGIN,
+    Ease,
+    Planner,
+    StreamedMotion,
+    plan_ease,
+    plan_ease_in,
+    plan_execution,
+)
 from playback._record import COLORS, NullLog, RerunLog, write_joint_states, write_trajectory_csv
 from playback._robot import Robot
 from playback._sim import Simulation
@@ -45,12 +62,10 @@ if TYPE_CHECKING:
 
 logger = logging.getLogger(__name__)
 
-LOOP_HZ = 100.0
-VELOCITY_MARGIN = 0.9  # plan for 90 % of each joint's velocity limit
-MIN_EASE_S = 0.4
-LIMIT_MARGIN_RAD = 0.02  # every command stays this far inside the limits: a joint stopped at speed overshoots
-SOFT_BAND_RAD = 0.1  # an executed path bends smoothly towards a limit's margin over this last stretch
 PREVIEW_EVERY = 10  # ticks between logged previews: 10 Hz is plenty for the viewer
+STALL_PERIODS = 2.0  # a tick later than this many periods after the last one is a stall
+SWITCH_INTERVAL_S = sys.getswitchinterval()  # the interpreter's own, restored when a live session ends
+__all__ = ["LOOP_HZ", "plan_execution"]  # re-exported: the loop's rate and planning live in playback._motion
 
 
 # --- what the loop talks to ------------------------------------------------------------------
@@ -215,6 +230,11 @@ class SessionReport:
     files: dict[str, str | None] = field(default_factory=dict)
     limit_stops: int = 0  # joint-steps that met a hard stop: the physics would have carried them past a limit
     limit_stop_depth_rad: float = 0.0  # how far past, at most, before the stop
+    # Paced sessions only (None for a script run as fast as it can): the wall-clock gaps between ticks.
+    tick_gap_ms_max: float | None = None
+    tick_gap_ms_p99: float | None = None
+    stalls: int | None = None  # ticks that came more than STALL_PERIODS periods after the one before
+    late_plan_ticks: int = 0  # ticks a live movement held still, waiting for the rest of its plan
 
     @property
     def n_executions(self) -> int:
@@ -244,66 +264,6 @@ class SessionSinks:
     compression: str = "lz4"  # of the session MCAP's chunks: lz4, zstd or none
 
 
-# --- planning a movement ---------------------------------------------------------------------
-
-def quintic(q0: np.ndarray, q1: np.ndarray, n: int) -> np.ndarray:
-    """n postures from q0 to q1 along a minimum-jerk path (rest to rest)."""
-    u = np.linspace(0.0, 1.0, n)[:, None]
-    return q0 + (q1 - q0) * (u**3 * (10 - 15 * u + 6 * u * u))
-
-
-def time_scale(time_s: np.ndarray, q: np.ndarray, limits: np.ndarray) -> float:
-    """The factor (>= 1) by which to slow a trajectory so no joint exceeds its velocity limit."""
-    velocity = np.abs(np.diff(q, axis=0)) / np.diff(time_s)[:, None]
-    return float(max(1.0, (velocity / (VELOCITY_MARGIN * limits)).max()))
-
-
-def soft_limits(q: np.ndarray, low: np.ndarray, high: np.ndarray, band: float = SOFT_BAND_RAD) -> np.ndarray:
-    """q with each joint bent smoothly (tanh) into [low, high] over the last ``band`` before either bound.
-
-    Unlike a clip, the path's slope goes to zero at the bound, so a joint
-    decelerates on its way there instead of stopping dead at speed (which
-    the simulated servo overshoots). Values well inside are unchanged.
-    """
-    band = np.minimum(band, 0.25 * (high - low))
-    top, bottom = high - band, low + band
-    out = np.asarray(q, dtype=float).copy()
-    above, below = out > top, out < bottom
-    out = np.where(above, top + band * np.tanh((out - top) / band), out)
-    return np.where(below, bottom - band * np.tanh((bottom - out) / band), out)
-
-
-def plan_execution(robot: Robot, chain: HandChain, q_now: np.ndarray, target: np.ndarray,
-                   time_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
-    """Joint trajectory (times, postures) for the hand path ``target`` (root frame), eased in from ``q_now``.
-
-    The path is solved by IK from the current posture (an unreachable sample
-    is clamped to the nearest hand position IK reaches), slowed down where a
-    joint would pass ``VELOCITY_MARGIN`` of its limit, preceded by a
-    minimum-jerk ease from ``q_now`` to its first posture, and clipped to the
-    position limits. The last time is a whole number of ticks, so the robot
-    is sampled at tick times throughout.
-    """
-    ik = chain.solve_paths(target, q0=q_now[robot.chain_indices])
-    low, high = robot.lower + LIMIT_MARGIN_RAD, robot.upper - LIMIT_MARGIN_RAD
-    raw = robot.full_posture(ik.q)
-    q = soft_limits(raw, low, high)  # before timing, so the slowing-down knows the bent path
-    scale = time_scale(time_s, q, robot.velocity_limits)
-    t_move = (time_s - time_s[0]) * scale
-    distance = np.abs(q[0] - q_now)
-    ease_s = max(MIN_EASE_S, float((1.875 * distance / (VELOCITY_MARGIN * robot.velocity_limits)).max()))
-    n_ease = max(int(ease_s * LOOP_HZ), 2)
-    times = np.concatenate([np.linspace(0.0, ease_s, n_ease), ease_s + t_move[1:] + 1e-9])
-    postures = np.concatenate([quintic(q_now, q[0], n_ease), q[1:]])
-    end = np.ceil(times[-1] * LOOP_HZ - 1e-6) / LOOP_HZ
-    if end > times[-1] + 1e-9:  # hold the last posture to the next tick
-        times, postures = np.append(times, end), np.vstack([postures, postures[-1]])
-    info = {"time_scale": scale, "ease_s": ease_s, "ik_error_max_m": float(ik.error.max()),
-            "unreachable_samples": int(np.sum(ik.error > 5e-4)), "ik_error_m": ik.error.tolist(),
-            "clipped_samples": int(np.sum(np.any(np.abs(raw - q) > 1e-3, axis=1)))}
-    return times, np.clip(postures, low, high), info
-
-
 # --- the loop --------------------------------------------------------------------------------
 
 class _Timeline:
@@ -330,6 +290,8 @@ class _Timeline:
         self.stops, self.stop_depth_rad = 0, 0.0
         self.held = 0  # ticks the device was away or gave NaN
         self.samples = 0  # hand-path samples executed
+        self.wall: list[float] = []  # when each tick began, on the wall clock (perf_counter)
+        self.late_ticks = 0  # ticks a movement waited for the rest of its plan
 
     def add_robot(self, t: float, q: np.ndarray, hand: np.ndarray) -> None:
         self.robot_t.append(t)
@@ -355,13 +317,19 @@ class ControlLoop:
         Stop after this long (default: the device's own duration, or never).
     settings : dict, optional
         Recorded with the session, beside the interface's own settings.
+    background_planning : bool, optional
+        Plan movements on a worker thread (default: in paced sessions). False
+        plans inside the tick, stalling a live session while it plans; the
+        live benchmark measures that as its peer.
     """
 
     def __init__(self, robot: Robot, interface: Interface, device: InputDevice, sinks: SessionSinks, *,
-                 duration_s: float | None = None, settings: dict | None = None):
+                 duration_s: float | None = None, settings: dict | None = None,
+                 background_planning: bool | None = None):
         self.robot, self.interface, self.device, self.sinks = robot, interface, device, sinks
         self.duration_s = duration_s if duration_s is not None else device.duration_s
         self.extra_settings = settings or {}
+        self.background_planning = background_planning
         self.chain = HandChain(robot)
         self.home = self.chain.home()
         self.dt = 1.0 / LOOP_HZ
@@ -369,6 +337,11 @@ class ControlLoop:
         self._reachable: np.ndarray | None = None
         self._told = 0  # executed movements the interface has been told of
         self._epoch_s = 0.0
+        self.planner = Planner(background=False)
+        self.motion: StreamedMotion | None = None  # the movement being executed, a tick at a time
+        self._eased: tuple[tuple[bytes, bytes], Ease] | None = None  # the ease-in ready for the next press
+        self._ended: StreamedMotion | None = None  # a movement that ended, its report not yet made
+        self._published: tuple[np.ndarray, np.ndarray | None] | None = None  # the live view's last q and weights
         self.log: RerunLog | None = None
         self.live: FoxgloveLive | None = None  # while the session is served live
 
@@ -405,7 +378,9 @@ class ControlLoop:
     def _run_ticks(self, timeline: _Timeline, log: RerunLog) -> tuple[bool, float]:
         interrupted = False
         # A live session (a pad, or a script watched live) is stamped by the wall clock; a script alone by 0.
-        self._epoch_s = time.time() if self.device.live or self.sinks.foxglove is not None else 0.0
+        self._epoch_s = 0.0  # set again at the first tick of a live session
+        background = self._paced if self.background_planning is None else self.background_planning
+        self.planner = Planner(background, self.robot)  # live: plan in a worker, the ticks go on
         with Simulation(self.robot) as sim:
             timeline.add_robot(0.0, sim.joint_positions(), sim.hand_point())
             start = time.perf_counter()  # the loop's own rate: the simulator's start-up is not a tick
@@ -413,16 +388,33 @@ class ControlLoop:
                 self._ticks(sim, timeline, log)
             except KeyboardInterrupt:
                 interrupted = True  # stop here; the files are still completed
+            finally:
+                self.planner.close()
+                sys.setswitchinterval(SWITCH_INTERVAL_S)
+            self._settle(timeline)
+            if self.motion is not None:  # stopped part way through a movement: keep what it did
+                self._finish(timeline, self.motion)
+                self.motion = None
             loop_s = time.perf_counter() - start
             timeline.stops, timeline.stop_depth_rad = sim.stops, sim.stop_depth_rad
         return interrupted, loop_s
+
+    @property
+    def _paced(self) -> bool:
+        """Kept to the wall clock: a live device, or a script watched live."""
+        return self.device.live or self.sinks.foxglove is not None
 
     def _ticks(self, sim: Simulation, timeline: _Timeline, log: RerunLog) -> None:
         before: dict[str, bool] = {}
         command: Command = Preview()
         has_execute = False
         wall0, i = time.perf_counter(), 0
-        paced = self.device.live or self.live is not None  # a live view of a script is watched in real time
+        paced = self._paced
+        if paced:  # the wall clock at tick 0: every stamp is when its tick was due
+            self._epoch_s = time.time()
+            # The live view's server thread waits for the interpreter's lock while a tick steps the physics;
+            # a 1 ms switch interval (Python's default is 5 ms) lets it send each tick's messages on time.
+            sys.setswitchinterval(0.001)
         if self.live is not None:
             self.live.start(self._epoch_s)
         while self.duration_s is None or i * self.dt <= self.duration_s + 1e-9:
@@ -430,6 +422,7 @@ class ControlLoop:
             if paced:  # keep to the wall clock; a script runs as fast as it can
                 time.sleep(max(0.0, wall0 + t - time.perf_counter()))
             started = time.perf_counter()
+            timeline.wall.append(started)
             pad = self.device.read(t)
             has_execute = has_execute or "execute" in pad.buttons
             pressed = {n: b and not before.get(n, False) for n, b in pad.buttons.items()}
@@ -437,6 +430,7 @@ class ControlLoop:
             if pressed.get("quit") or self.interface.finished:
                 break
             held = not pad.connected or not np.all(np.isfinite(pad.axes))
+            settled = self._settle(timeline)
             state = self._state(timeline, t)
             tick = Tick(t, self.dt, pad, pressed, state, None if state.busy else self._finished(timeline))
             if not held:
@@ -445,20 +439,47 @@ class ControlLoop:
                 command = Preview(command.path, command.weights)
             timeline.latency_s.append(time.perf_counter() - started)
             self._record(timeline, log, i, pad, command, held)
-            self._act(sim, timeline, i, command, tick.robot.busy)
+            self._act(sim, timeline, i, command, warm=not settled)
             if self.live is not None:
                 self._publish(tick, command, i)
             i += 1
+        i = self._complete(sim, timeline, i, wall0)
         if not has_execute and timeline.ticks:  # a script without an execute column runs once, at its end
             self._final_execute(sim, timeline, log, i - 1)
 
+    def _complete(self, sim: Simulation, timeline: _Timeline, i: int, wall0: float) -> int:
+        """A movement under way when the session ends (its duration, quit) plays to its end, on time;
+        the device is no longer read. (Ctrl-C does not come here: the robot holds where it is.)"""
+        while self.motion is not None or self.planner.pending:
+            t = i * self.dt
+            if self._paced:
+                time.sleep(max(0.0, wall0 + t - time.perf_counter()))
+            timeline.wall.append(time.perf_counter())
+            self._act(sim, timeline, i, Preview())
+            if self.live is not None:
+                state = self._state(timeline, t)
+                self.live.state(self._epoch_s + t, state.q, np.zeros(4), {},
+                                (state.q - (self._published or (state.q, None))[0]) / self.dt)
+                self._published = (state.q, None)
+            i += 1
+        return i
+
     def _publish(self, tick: Tick, command: Command, i: int) -> None:
-        """The tick on the live view, stamped like the MCAP: the session's epoch plus its time."""
+        """The tick on the live view, stamped like the MCAP: the session's epoch plus its time.
+
+        Velocities are the joints' change since the last tick; the preview is
+        sent on the tick the sticks change it (and every PREVIEW_EVERY ticks).
+        """
         assert self.live is not None
         t = self._epoch_s + tick.time_s
-        self.live.state(t, tick.robot.q, tick.pad.axes, tick.pad.buttons)
-        if command.path is not None and i % PREVIEW_EVERY == 0:
+        last_q, last_weights = self._published or (tick.robot.q, None)
+        velocity = (tick.robot.q - last_q) / self.dt
+        self.live.state(t, tick.robot.q, tick.pad.axes, tick.pad.buttons, velocity)
+        weights = None if command.weights is None else np.asarray(command.weights, dtype=float)
+        changed = weights is not None and (last_weights is None or not np.array_equal(weights, last_weights))
+        if command.path is not None and (changed or i % PREVIEW_EVERY == 0):
             self.live.path("/hand/preview", t, command.path)
+        self._published = (tick.robot.q, weights if weights is not None else last_weights)
         if tick.finished is not None:
             path = tick.finished.path
             self.live.path("/hand/executed", self._epoch_s + tick.finished.end_s, path,
@@ -473,9 +494,10 @@ class ControlLoop:
         return Movement(start_s=timeline.executions[-1].start_s, end_s=end, path=path)
 
     def _state(self, timeline: _Timeline, t: float) -> RobotState:
-        """The robot at tick time t: the timeline's sample at t, or the latest before it."""
-        busy = timeline.robot_t[-1] > t + 1e-9
-        at = bisect.bisect_right(timeline.robot_t, t + 1e-9) - 1 if busy else -1
+        """The robot at tick time t: the timeline's sample at t, or the latest before it; busy while a
+        movement is being planned or played."""
+        busy = self.motion is not None or self.planner.pending
+        at = bisect.bisect_right(timeline.robot_t, t + 1e-9) - 1
         return RobotState(t, timeline.robot_q[at], timeline.robot_hand[at] - self.home, busy, self._reachable)
 
     def _record(self, timeline: _Timeline, log: RerunLog, i: int, pad: PadState, command: Command,
@@ -490,16 +512,69 @@ class ControlLoop:
         if command.path is not None and i % PREVIEW_EVERY == 0:
             log.path_at("preview", t, self.home + command.path, COLORS["preview"])
 
-    def _act(self, sim: Simulation, timeline: _Timeline, i: int, command: Command, busy: bool) -> None:
+    def _settle(self, timeline: _Timeline) -> bool:
+        """The report of a movement that ended on the last tick (True if there was one to make)."""
+        if self._ended is None:
+            return False
+        self._finish(timeline, self._ended)
+        self._ended = None
+        return True
+
+    def _act(self, sim: Simulation, timeline: _Timeline, i: int, command: Command, warm: bool = True) -> None:
+        """Move the robot from tick time t to the next: one tick of a movement, of tracking, or of holding.
+
+        ``warm``: an idle tick may prepare the next movement's ease-in (not one that already did other work).
+        """
         t = i * self.dt
-        if busy:
-            return  # the robot is still executing; its states up to now are logged already
-        if isinstance(command, Execute):
-            self._execute(sim, timeline, t, command)
+        if self.motion is None and isinstance(command, Execute):
+            self._start(sim, t, command)
+        if self.motion is not None:
+            if not self.motion.plan.complete:
+                plan = self.planner.take()
+                if plan is not None:
+                    self.motion.complete(plan)
+            self._stream(sim, timeline, t)
         elif isinstance(command, Track):
             self._track(sim, timeline, t, command)
         else:  # nothing moves: the robot holds its posture to the next tick
             timeline.add_robot(t + self.dt, timeline.robot_q[-1], timeline.robot_hand[-1])
+            if warm and self.planner.background and command.path is not None:
+                self._ease(sim, self.home + command.path[0])  # ready for the press
+
+    def _start(self, sim: Simulation, t: float, command: Execute) -> None:
+        """Begin a movement now. Live, it starts on its ease-in while a worker plans the rest; otherwise it is
+        planned whole at once. Both run the same steps."""
+        q_now, path = sim.joint_positions(), self.home + command.path
+        self.planner.submit(self.robot, self.chain, q_now, path, command.time_s, sim.time_step, command.weights)
+        ready = self.planner.take() if not self.planner.background else None
+        plan = ready or plan_ease(self._ease(sim, path[0]), path, command.time_s, command.weights)
+        per_tick = max(int(round(self.dt / sim.time_step)), 1)
+        self.motion = StreamedMotion(plan, t, per_tick, self.dt)
+
+    def _ease(self, sim: Simulation, first_point: np.ndarray) -> Ease:
+        """The ease-in from where the robot is to a path's first point, kept while both stay the same.
+
+        Idle ticks prepare it for the preview's path (every path of the spiral interface starts at the same
+        point), so the tick that starts a movement need not solve IK on top of its physics."""
+        q_now = sim.joint_positions()
+        key = (q_now.tobytes(), np.asarray(first_point, dtype=float).tobytes())
+        if self._eased is None or self._eased[0] != key:
+            self._eased = (key, plan_ease_in(self.robot, self.chain, q_now, first_point, sim.time_step))
+        return self._eased[1]
+
+    def _stream(self, sim: Simulation, timeline: _Timeline, t: float) -> None:
+        """One tick of the movement under way; its last steps, short of a whole tick, run with the last tick."""
+        motion = self.motion
+        assert motion is not None
+        sample = motion.advance(sim)
+        if sample is not None:
+            timeline.add_robot(*sample)
+        elif not motion.plan.complete:  # waiting for the rest of the plan: hold still
+            timeline.add_robot(t + self.dt, timeline.robot_q[-1], timeline.robot_hand[-1])
+        if motion.plan.complete and len(motion.plan.steps) - motion.done_steps < motion.per_tick:
+            while not motion.finished:
+                motion.advance(sim)
+            self._ended, self.motion = motion, None  # its report is made on the next tick, an idle one
 
     def _final_execute(self, sim: Simulation, timeline: _Timeline, log: RerunLog, i: int) -> None:
         t = i * self.dt
@@ -507,35 +582,40 @@ class ControlLoop:
         tick = Tick(t, self.dt, pad, {"execute": True}, self._state(timeline, t))
         command = self.interface.step(tick)
         if isinstance(command, Execute) and not tick.robot.busy:
-            self._execute(sim, timeline, t, command)
+            self.planner.close()
+            self.planner = Planner(background=False)  # the session is over: nothing to keep answering
+            while True:  # the whole movement, tick after tick
+                self._act(sim, timeline, i, command)
+                if self.motion is None:
+                    break
+                i += 1
 
     # moving the robot
 
-    def _execute(self, sim: Simulation, timeline: _Timeline, t0: float, command: Execute) -> None:
-        target = self.home + command.path
-        times, postures, info = plan_execution(self.robot, self.chain, sim.joint_positions(), target,
-                                               command.time_s)
-        timeline.trajectories.append({"start_s": t0, "time_s": times, "positions": postures})
-        run = sim.execute(times, postures)
-        ease_s, scale = info["ease_s"], info["time_scale"]
-        on_path = run.time_s >= ease_s
-        wanted = np.stack([np.interp((run.time_s[on_path] - ease_s) / scale, command.time_s - command.time_s[0],
-                                     target[:, k]) for k in range(3)], 1)
-        errors = np.linalg.norm(run.hand[on_path] - wanted, axis=1)
-        timeline.violation = max(timeline.violation, _beyond(self.robot, run.measured),
-                                 _beyond(self.robot, run.commanded))
+    def _finish(self, timeline: _Timeline, motion: StreamedMotion) -> None:
+        """A movement ended (or was stopped part way): its measured path, errors and report."""
+        plan, t0 = motion.plan, motion.start_s
+        timeline.trajectories.append({"start_s": t0, "time_s": plan.times, "positions": plan.postures})
+        timeline.late_ticks += motion.late_ticks
+        done = len(motion.measured)
+        run_t, measured, hand = plan.steps[:done], np.array(motion.measured), np.array(motion.hand)
+        ease_s, scale = plan.info["ease_s"], plan.info["time_scale"]
+        on_path = run_t >= ease_s
+        path_t = plan.time_s - plan.time_s[0]
+        wanted = np.stack([np.interp((run_t[on_path] - ease_s) / scale, path_t, plan.path[:, k]) for k in range(3)],
+                          1)
+        errors = np.linalg.norm(hand[on_path] - wanted, axis=1) if on_path.any() else np.zeros(1)
+        timeline.violation = max(timeline.violation, _beyond(self.robot, measured),
+                                 _beyond(self.robot, plan.targets[:done]))
         timeline.hand_errors.append(errors)
-        per_tick = max(int(round(self.dt / sim.time_step)), 1)
-        for k in range(per_tick - 1, len(run.time_s), per_tick):  # the robot at each tick time it spans
-            timeline.add_robot(t0 + float(run.time_s[k]), run.measured[k], run.hand[k])
-        end = t0 + float(run.time_s[-1])
-        timeline.hand_paths.append((end, run.hand[on_path] - self.home, sim.time_step))
+        end = motion.time_of(done - 1)
+        timeline.hand_paths.append((end, hand[on_path] - self.home, plan.steps[0]))
         timeline.executions.append(ExecutionReport(
-            start_s=t0, duration_s=float(run.time_s[-1]), hand_error_p95_m=float(np.percentile(errors, 95)),
-            time_scale=scale, ease_s=ease_s, ik_error_max_m=info["ik_error_max_m"],
-            unreachable_samples=info["unreachable_samples"], ik_error_m=info["ik_error_m"],
-            clipped_samples=info["clipped_samples"]))
-        timeline.samples += len(command.path)
+            start_s=t0, duration_s=float(run_t[-1]), hand_error_p95_m=float(np.percentile(errors, 95)),
+            time_scale=scale, ease_s=ease_s, ik_error_max_m=plan.info["ik_error_max_m"],
+            unreachable_samples=plan.info["unreachable_samples"], ik_error_m=plan.info["ik_error_m"],
+            clipped_samples=plan.info["clipped_samples"]))
+        timeline.samples += len(plan.path)
 
     def _track(self, sim: Simulation, timeline: _Timeline, t: float, command: Track) -> None:
         q = timeline.robot_q[-1]
@@ -574,7 +654,16 @@ class ControlLoop:
             hand_error_p95_m=float(np.percentile(every, 95)), hand_error_max_m=float(every.max()),
             max_joint_limit_violation_rad=timeline.violation, settings=settings,
             limit_stops=timeline.stops, limit_stop_depth_rad=timeline.stop_depth_rad,
+            **self._gaps(timeline), late_plan_ticks=timeline.late_ticks,
             files={"rrd": _text(self.sinks.rrd), "mcap": _text(self.sinks.mcap), "csv": _text(self.sinks.csv)})
+
+    def _gaps(self, timeline: _Timeline) -> dict:
+        """Wall-clock gaps between ticks of a paced session (a script run flat out has none to speak of)."""
+        if not self._paced or len(timeline.wall) < 2:
+            return {}
+        gaps = np.diff(timeline.wall)
+        return {"tick_gap_ms_max": float(gaps.max() * 1e3), "tick_gap_ms_p99": float(np.percentile(gaps, 99) * 1e3),
+                "stalls": int(np.sum(gaps > STALL_PERIODS * self.dt))}
 
     def _write(self, timeline: _Timeline, log: RerunLog, report: SessionReport) -> None:
         t = np.array(timeline.robot_t)

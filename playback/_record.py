@@ -262,18 +262,25 @@ def _quaternions(rotations: np.ndarray) -> np.ndarray:
     return (q / np.linalg.norm(q, axis=1, keepdims=True)).reshape(*rotations.shape[:-2], 4)
 
 
+def _rodrigues(s: np.ndarray, c: np.ndarray, k: np.ndarray, k2: np.ndarray) -> np.ndarray:
+    """I + sin(q) K + (1 - cos(q)) K^2: the turn about a joint's axis, broadcast over samples and joints."""
+    return np.eye(3) + s * k + (1 - c) * k2
+
+
 def joint_transforms(robot: Robot, q: np.ndarray) -> tuple[list[str], list[str], np.ndarray, np.ndarray]:
-    """Each movable joint's transform, parent link to child link, at postures q (n, n_joints): for /tf."""
-    n = len(q)
-    translations = np.empty((n, len(robot.joints), 3))
-    rotations = np.empty((n, len(robot.joints), 3, 3))
-    for j, joint in enumerate(robot.joints):
-        k = np.array([[0, -joint.axis[2], joint.axis[1]], [joint.axis[2], 0, -joint.axis[0]],
-                      [-joint.axis[1], joint.axis[0], 0]])
-        s, c = np.sin(q[:, j])[:, None, None], np.cos(q[:, j])[:, None, None]
-        turn = np.eye(3) + s * k + (1 - c) * (k @ k)  # Rodrigues, per sample
-        translations[:, j] = joint.origin_xyz
-        rotations[:, j] = joint.origin_rotation @ turn
+    """Each movable joint's transform, parent link to child link, at postures q (n, n_joints): for /tf.
+
+    All joints and samples at once (a live view calls this every tick)."""
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    xyz, origin, k, k2 = robot.joint_frames
+    s, c = np.sin(q)[..., None, None], np.cos(q)[..., None, None]
+    if len(q) <= 64:  # a tick or a few: every joint at once, Python's overhead is the cost
+        rotations = origin @ _rodrigues(s, c, k, k2)
+    else:  # a whole session: joint by joint, so the temporaries stay small
+        rotations = np.empty((len(q), len(robot.joints), 3, 3))
+        for j in range(len(robot.joints)):
+            rotations[:, j] = origin[j] @ _rodrigues(s[:, j], c[:, j], k[j], k2[j])
+    translations = np.broadcast_to(xyz, (len(q), *xyz.shape)).copy()
     return ([j.parent for j in robot.joints], [j.child for j in robot.joints], translations,
             _quaternions(rotations))
 

@@ -9,6 +9,7 @@ the robot that made it.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import tempfile
@@ -81,6 +82,17 @@ class Robot:
     description: str = ""
     urdf_text: str = ""
     description_path: Path | None = None
+
+    @functools.cached_property
+    def joint_frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Per movable joint: origin translation (J, 3) and rotation (J, 3, 3), the axis' cross-product
+        matrix K and K @ K (J, 3, 3): what every transform of the joints is made of (kept once computed)."""
+        axes = np.array([j.axis for j in self.joints], dtype=float).reshape(-1, 3)
+        k = np.zeros((len(axes), 3, 3))
+        k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -axes[:, 2], axes[:, 1], -axes[:, 0]
+        k[:, 1, 0], k[:, 2, 0], k[:, 2, 1] = axes[:, 2], -axes[:, 1], axes[:, 0]
+        return (np.array([j.origin_xyz for j in self.joints], dtype=float).reshape(-1, 3),
+                np.array([j.origin_rotation for j in self.joints], dtype=float).reshape(-1, 3, 3), k, k @ k)
 
     @property
     def joint_names(self) -> list[str]:

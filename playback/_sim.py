@@ -60,6 +60,21 @@ class Execution:
     hand: np.ndarray
 
 
+def physics_targets(robot: Robot, time_step: float, time_s: np.ndarray,
+                    q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What position control is sent at each physics step of a joint trajectory: (steps, targets, velocities).
+
+    Pure arithmetic, no simulator: a movement can be prepared off the control
+    loop's tick path and then stepped a tick at a time (``Simulation.run``).
+    The target sent before a step is where the joint should be after it.
+    """
+    steps = np.arange(time_step, time_s[-1] - time_s[0] + 1e-12, time_step)
+    targets = np.clip(np.stack([np.interp(steps, time_s - time_s[0], q[:, j]) for j in range(q.shape[1])], axis=1),
+                      robot.lower, robot.upper)
+    velocities = np.gradient(targets, time_step, axis=0) if len(steps) > 1 else np.zeros_like(targets)
+    return steps, targets, velocities
+
+
 class Simulation:
     """A PyBullet world with the robot's torso fixed in place; DIRECT mode (no window).
 
@@ -117,25 +132,27 @@ class Simulation:
         Targets between samples are interpolated linearly at the physics
         rate and clipped to the joint limits before they are sent.
         """
-        p = self._p
-        lower, upper, effort = self.robot.lower, self.robot.upper, np.array([j.effort for j in self.robot.joints])
-        # The target sent before a step is where the joint should be after it.
-        steps = np.arange(self.time_step, time_s[-1] - time_s[0] + 1e-12, self.time_step)
-        targets = np.clip(np.stack([np.interp(steps, time_s - time_s[0], q[:, j]) for j in range(q.shape[1])],
-                                   axis=1), lower, upper)
-        velocities = np.gradient(targets, self.time_step, axis=0) if len(steps) > 1 else np.zeros_like(targets)
+        steps, targets, velocities = physics_targets(self.robot, self.time_step, time_s, q)
+        measured, hand = self.run(targets, velocities)
+        return Execution(time_s=steps, commanded=targets, measured=measured, hand=hand)
+
+    def run(self, targets: np.ndarray, velocities: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One physics step per row of targets (n_steps, n_joints): the measured joints and hand after each."""
+        p, body, indices, client = self._p, self._body, self._indices, self._client
+        lower, upper = self.robot.lower, self.robot.upper
+        effort = [j.effort for j in self.robot.joints]
+        gains = [1.0] * len(effort)
         measured = np.empty_like(targets)
-        hand = np.empty((len(steps), 3))
-        for i, (target, velocity) in enumerate(zip(targets, velocities, strict=True)):
-            p.setJointMotorControlArray(
-                self._body, self._indices, p.POSITION_CONTROL, targetPositions=target.tolist(),
-                targetVelocities=velocity.tolist(), forces=effort.tolist(),
-                positionGains=[1.0] * len(target), velocityGains=[1.0] * len(target), physicsClientId=self._client,
-            )
-            p.stepSimulation(physicsClientId=self._client)
+        hand = np.empty((len(targets), 3))
+        # Lists made once for the whole chunk: a live session steps ten of these every tick.
+        for i, (target, velocity) in enumerate(zip(targets.tolist(), velocities.tolist(), strict=True)):
+            p.setJointMotorControlArray(body, indices, p.POSITION_CONTROL, targetPositions=target,
+                                        targetVelocities=velocity, forces=effort, positionGains=gains,
+                                        velocityGains=gains, physicsClientId=client)
+            p.stepSimulation(physicsClientId=client)
             measured[i] = self._hard_stops(self.joint_positions(), lower, upper)
             hand[i] = self.hand_point()
-        return Execution(time_s=steps, commanded=targets, measured=measured, hand=hand)
+        return measured, hand
 
     def _hard_stops(self, q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
         """A joint the physics carried past its limit stops there, at rest, as on a real servo's end stop.

@@ -96,7 +96,8 @@ def test_a_live_session_on_the_virtual_pad_records_and_replays_exactly(tmp_path,
     with RecordingPad(DrivenGamepad(virtual, script), tmp_path / "session.csv") as pad:
         live = play(robot, _scene(demo_dir), pad, rrd=tmp_path / "live.rrd", mcap=tmp_path / "live.mcap",
                     duration_s=1.5)
-    assert live.n_executions == 1 and live.interrupted is False and live.ticks == 151
+    assert live.n_executions == 1 and live.interrupted is False and live.ticks == 151, live
+    assert live.late_plan_ticks == 0, live.late_plan_ticks
     assert live.latency_ms_p95 < 20.0
     _limits_hold(tmp_path / "live.mcap", robot)
     with ScriptedSticks(tmp_path / "session.csv") as pad:

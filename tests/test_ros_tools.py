@@ -99,13 +99,15 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-async def _watch(port: int, seconds: float) -> tuple[dict, dict]:
-    """A Foxglove WebSocket client: subscribe to every advertised channel; (schemas by topic, messages by topic)."""
+async def _watch(port: int, seconds: float, subprotocol: str = "foxglove.sdk.v1") -> tuple[dict, dict]:
+    """A Foxglove WebSocket client offering one subprotocol: subscribe to every advertised channel;
+    (schemas by topic, messages by topic)."""
     import websockets
 
     for _ in range(300):  # the server starts once the command has loaded the robot
         try:
-            ws = await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"])
+            ws = await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=[subprotocol])
+            assert ws.subprotocol == subprotocol
             break
         except OSError:
             await asyncio.sleep(0.1)
@@ -135,9 +137,11 @@ async def _watch(port: int, seconds: float) -> tuple[dict, dict]:
     return {c["topic"]: c for c in channels.values()}, received
 
 
-def test_play_serves_the_session_live_to_foxglove(demo_dir, tmp_path):
-    """A WebSocket client receives joint states, TF, the robot description, preview and executed paths
-    and /joy, as CDR that decodes with the same ROS 2 definitions the MCAP carries."""
+@pytest.mark.parametrize("subprotocol", ["foxglove.sdk.v1", "foxglove.websocket.v1"])
+def test_play_serves_the_session_live_to_foxglove(demo_dir, tmp_path, subprotocol):
+    """A WebSocket client offering either subprotocol (the SDK's, or the original one of older Foxglove
+    Studio and Lichtblick) receives joint states with velocities, TF, the robot description once, preview
+    and executed paths and /joy, as CDR that decodes with the same ROS 2 definitions the MCAP carries."""
     pytest.importorskip("websockets", reason="websockets is in the dev extra")
     from mcap.records import Schema
     from mcap_ros2.decoder import DecoderFactory
@@ -150,7 +154,7 @@ def test_play_serves_the_session_live_to_foxglove(demo_dir, tmp_path):
                              "--mcap", str(tmp_path / "s.mcap"), "--foxglove", str(port), "--json"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        channels, received = asyncio.run(_watch(port, 12.0))
+        channels, received = asyncio.run(_watch(port, 12.0, subprotocol))
     finally:
         stdout, stderr = play.communicate(timeout=60)
     assert play.returncode == 0, stderr
@@ -171,10 +175,64 @@ def test_play_serves_the_session_live_to_foxglove(demo_dir, tmp_path):
     q = np.array(state.position)
     assert np.all(q >= robot.lower - 1e-9) and np.all(q <= robot.upper + 1e-9)
     assert decode("/robot_description", received["/robot_description"][0]).data == robot.urdf_text
+    assert len(received["/robot_description"]) == 1 and len(received.get("/tf_static", [])) <= 1  # latched: once
+    speeds = np.array([decode("/joint_states", m).velocity for m in received["/joint_states"]])
+    assert np.abs(speeds).max() > 0.1  # the joints' real velocities while a movement plays
     executed = decode("/hand/executed", received["/hand/executed"][0])
     assert executed.header.frame_id == robot.root_link and len(executed.poses) > 10
     assert len(decode("/joy", received["/joy"][0]).axes) == 6
     assert not (tmp_path / "s.mcap").with_name(".s.mcap.tmp").exists() and (tmp_path / "s.mcap").is_file()
+
+
+def test_latched_topics_go_only_to_the_subscriber_that_just_subscribed():
+    """Two clients: the second one's subscription sends the latched message to it alone; the first keeps
+    its one copy. A client offering neither subprotocol is refused at the handshake."""
+    pytest.importorskip("websockets", reason="websockets is in the dev extra")
+    import websockets
+
+    from playback._foxglove import FoxgloveServer
+
+    server = FoxgloveServer("127.0.0.1", 0, {"/latched": ("std_msgs/msg/String", "string data\n"),
+                                              "/live": ("std_msgs/msg/String", "string data\n")})
+
+    async def client(subprotocol, subscribe_to):
+        ws = await websockets.connect(f"ws://127.0.0.1:{server.port}", subprotocols=[subprotocol])
+        info, advertise = json.loads(await ws.recv()), json.loads(await ws.recv())
+        assert info["op"] == "serverInfo" and advertise["op"] == "advertise"
+        ids = {c["topic"]: c["id"] for c in advertise["channels"]}
+        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+            {"id": 10 + ids[t], "channelId": ids[t]} for t in subscribe_to]}))
+        return ws, ids
+
+    async def frames(ws, seconds=0.5):
+        got = []
+        try:
+            while True:
+                message = await asyncio.wait_for(ws.recv(), seconds)
+                if isinstance(message, bytes):
+                    got.append(struct.unpack_from("<IQ", message, 1) + (message[13:],))
+        except TimeoutError:
+            return got
+
+    async def scenario():
+        first, ids = await client("foxglove.websocket.v1", ["/latched", "/live"])
+        await asyncio.sleep(0.2)
+        server.latch("/latched", b"robot", 5)
+        server.log("/live", b"tick", 6)
+        assert sorted(f[2] for f in await frames(first)) == [b"robot", b"tick"]
+        second, _ = await client("foxglove.sdk.v1", ["/latched"])
+        late = await frames(second)
+        assert [(f[0], f[1], f[2]) for f in late] == [(10 + ids["/latched"], 5, b"robot")]
+        assert await frames(first) == []  # nothing sent again to the first client
+        with pytest.raises(websockets.InvalidHandshake):
+            await websockets.connect(f"ws://127.0.0.1:{server.port}", subprotocols=["something.else"])
+        await first.close()
+        await second.close()
+
+    try:
+        asyncio.run(scenario())
+    finally:
+        server.close()
 
 
 def test_the_foxglove_port_taken_is_one_line(demo_dir, tmp_path):
@@ -232,3 +290,44 @@ def test_sigterm_stops_a_session_cleanly_with_exit_143(demo_dir, tmp_path):
 def _listening(port: str) -> bool:
     with socket.socket() as s:
         return s.connect_ex(("127.0.0.1", int(port))) == 0
+
+
+def test_paths_and_transforms_encode_as_the_general_cdr_writer_does():
+    """The template encoders (a preview every tick, /tf every tick) give the very bytes of the field-by-field
+    writer, for any frame name and length, and decode with mcap-ros2-support."""
+    from mcap.records import Schema
+    from mcap_ros2.decoder import DecoderFactory
+
+    from ingest import ros2
+    from ingest.ros2 import CdrWriter, _poses
+
+    def by_fields(seconds, frame_id, times, positions):
+        w = CdrWriter()
+        w.header(seconds, frame_id)
+        w.uint32(len(positions))
+        for t, pose in zip(times, _poses(positions), strict=True):
+            w.header(float(t), frame_id)
+            w.float64s(pose)
+        return w.bytes()
+
+    rng = np.random.default_rng(7)
+    for frame in ("", "a", "ab", "abc", "torso", "base_link_with_a_long_name"):
+        for n in (0, 1, 2, 3, 5, 200, 1201):
+            times, points = 1.7e9 + np.sort(rng.uniform(0, 9, n)), rng.normal(size=(n, 3))
+            assert ros2.path(1.7e9 + 0.5, frame, times, points) == by_fields(1.7e9 + 0.5, frame, times, points)
+    schema = Schema(id=1, name="nav_msgs/msg/Path", encoding="ros2msg",
+                    data=ros2.DEFINITIONS["nav_msgs/msg/Path"].encode())
+    decoded = DecoderFactory().decoder_for("cdr", schema)(ros2.path(12.25, "torso", times, points))
+    assert decoded.header.frame_id == "torso" and len(decoded.poses) == len(points)
+    assert decoded.poses[-1].pose.position.z == points[-1, 2] and decoded.poses[0].pose.orientation.w == 1.0
+
+
+def test_joint_transforms_for_one_posture_and_for_many_agree(robot):
+    from playback._record import joint_transforms
+
+    q = np.random.default_rng(3).uniform(-1, 1, (300, len(robot.joints)))
+    _, _, many_t, many_q = joint_transforms(robot, q)  # the per-joint path (a whole session)
+    for k in (0, 17, 299):  # the all-joints-at-once path (a live tick)
+        _, _, one_t, one_q = joint_transforms(robot, q[k])
+        np.testing.assert_allclose(one_t[0], many_t[k], atol=1e-15)
+        np.testing.assert_allclose(one_q[0], many_q[k], atol=1e-12)
