@@ -23,7 +23,7 @@ import re
 import time
 import traceback
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor, as_completed, wait
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -421,16 +421,26 @@ def _pool(jobs: list[Job], database: str, out: str, workers: int, on_row):
     # fork: workers inherit the imported toolkit instead of importing it again (a second each).
     with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork"), initializer=_worker_start) as pool:
         futures = {pool.submit(process, job, database, out): job for job in jobs}
+        told: set = set()
         try:
             for future in as_completed(futures):
+                told.add(future)
                 try:
                     row = future.result()
                 except BrokenProcessPool:
                     broken.append(futures[future])
                     continue
                 yield on_row(row)
-        except (KeyboardInterrupt, GeneratorExit):
-            for future in futures:  # what has not started will not; what runs finishes its files
+        except KeyboardInterrupt:
+            # What has not started will not; what runs finishes its files, and its row is in the tables too,
+            # so the tables hold every result written on disk.
+            running = [f for f in futures if not f.cancel() and f not in told]
+            for future in wait(running).done:
+                if future.exception() is None:
+                    yield on_row(future.result())
+            raise
+        except GeneratorExit:
+            for future in futures:
                 future.cancel()
             raise
     return broken
