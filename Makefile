@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow lint bench fit fuzz sensitivity figures samples clean
+.PHONY: demo test test-slow test-all lint bench fit fuzz sensitivity fairness figures samples clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -15,11 +15,14 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/pipeline demo --out out/demo
 
+# Two workers: the tests start many short subprocesses, and this machine has two cores.
 test: $(STAMP)
-	$(BIN)/python -m pytest -m "not slow" -q
+	$(BIN)/python -m pytest -m "not slow" -q -n 2
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow -q
+
+test-all: test test-slow
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
@@ -34,6 +37,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_ingest.py
 	$(BIN)/python benchmarks/bench_play.py
 	$(BIN)/python benchmarks/bench_study.py
+	$(BIN)/python benchmarks/bench_live.py
 
 fit: $(STAMP)
 	$(BIN)/python benchmarks/bench_fit.py --n 40 --held-out --plot out/fit.png
@@ -43,6 +47,9 @@ fuzz: $(STAMP)
 
 sensitivity: $(STAMP)
 	$(BIN)/python benchmarks/study_sensitivity.py
+
+fairness: $(STAMP)
+	$(BIN)/python benchmarks/study_fairness.py --operators 3 --plot out/fairness.png
 
 figures: $(STAMP)
 	$(BIN)/pipeline figures --out out/figures

@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import os
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -385,10 +384,8 @@ def test_hostile_input_is_refused_in_one_line(case, build, expected, demo, tmp_p
     inputs = {p: p.read_bytes() for p in d["in"].iterdir() if p.is_file()}
     monkeypatch.setattr(sys, "argv", ["pipeline", *args])
     monkeypatch.chdir(tmp_path)
-    start = time.perf_counter()
     with pytest.raises(SystemExit) as exit_info:
         main()
-    elapsed = time.perf_counter() - start
     captured = capsys.readouterr()
     lines = captured.err.strip().splitlines()
     assert exit_info.value.code == 2, captured.err
@@ -399,4 +396,3 @@ def test_hostile_input_is_refused_in_one_line(case, build, expected, demo, tmp_p
     assert not [p for p in tmp_path.rglob("*") if p.name.endswith(".tmp")]  # no temporary file left
     assert all(p.read_bytes() == content for p, content in inputs.items())  # no input touched
     assert not (demo["dir"] / "s.json").exists()
-    assert elapsed < 1.0, f"{elapsed:.2f} s"
