@@ -656,8 +656,7 @@ def study_command(
 ) -> None:
     """Target-following trials with a person or the model operator (the paper's Fig. 6 and 7); resumable.
 
-    Each study reports what a perfect controller could do on its target with either interface (the oracle);
-    a comparison whose direct oracle misses by more than 5 % is flagged as unfair.
+    Each study says how close a perfect controller could come (the oracle); direct over 5 % is flagged unfair.
     """
     from pipeline._study import StudyIncomplete, StudySettings, counterbalanced, run_study, summarize
 

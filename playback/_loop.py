@@ -408,6 +408,7 @@ class ControlLoop:
         before: dict[str, bool] = {}
         command: Command = Preview()
         has_execute = False
+        self.planner.wait_ready()
         wall0, i = time.perf_counter(), 0
         paced = self._paced
         if paced:  # the wall clock at tick 0: every stamp is when its tick was due

@@ -211,6 +211,11 @@ class Planner:
         done, self._done = self._done, None
         return done
 
+    def wait_ready(self) -> None:
+        """Wait for the worker to be ready (it loads while the simulator does)."""
+        if self._worker is not None:
+            self._worker.wait_ready()
+
     def close(self) -> None:
         if self._worker is not None:
             self._worker.close()

@@ -3,7 +3,8 @@
 ``python -m playback._planner`` reads from stdin and answers on stdout,
 every message a length (8 bytes, little-endian) and an ``.npz`` archive:
 
-* first the robot: ``robot`` holds the JSON of ``Robot.to_metadata()``;
+* first the robot: ``robot`` holds the JSON of ``Robot.to_metadata()``,
+  answered with ``ready`` once the worker has loaded it;
 * then requests: ``q_now``, ``path``, ``time_s``, ``time_step`` (and
   ``weights``), each answered with the ``PlannedMotion`` of
   ``plan_motion``'s arrays, its ``info`` as JSON, or an ``error`` line.
@@ -50,6 +51,7 @@ def read_message(stream) -> dict[str, np.ndarray] | None:
         return {name: archive[name] for name in archive.files}
 
 
+READY_TIMEOUT_S = 60.0
 PLAN_ARRAYS = ("path", "time_s", "times", "postures", "steps", "targets", "velocities")
 
 
@@ -64,6 +66,21 @@ class PlannerProcess:
         self._reader.start()
         assert self.process.stdin is not None
         write_message(self.process.stdin, {"robot": np.array(json.dumps(robot.to_metadata()))})
+        self.ready = False
+
+    def wait_ready(self) -> None:
+        """Block until the worker has loaded the robot (call before the first tick: the first plan then
+        does not wait for the worker's imports)."""
+        if self.ready:
+            return
+        try:
+            answer = self.answers.get(timeout=READY_TIMEOUT_S)
+        except queue.Empty:
+            answer = None
+        if answer is None or "ready" not in answer:
+            self.close()
+            raise PlaybackError("the planning worker did not start", hint="see the messages above")
+        self.ready = True
 
     def _read(self) -> None:
         assert self.process.stdout is not None
@@ -83,6 +100,7 @@ class PlannerProcess:
         """The next answer as a PlannedMotion, or None if none has come yet."""
         from playback._motion import PlannedMotion
 
+        self.wait_ready()
         try:
             message = self.answers.get_nowait()
         except queue.Empty:
@@ -116,6 +134,7 @@ def serve(stdin, stdout) -> None:
         return
     robot = Robot.from_metadata(json.loads(str(first["robot"])))
     chain = HandChain(robot)
+    write_message(stdout, {"ready": np.array(1)})
     while (request := read_message(stdin)) is not None:
         try:
             plan = plan_motion(robot, chain, request["q_now"], request["path"], request["time_s"],
@@ -131,8 +150,11 @@ def serve(stdin, stdout) -> None:
 
 if __name__ == "__main__":
     import os
+    import signal
 
+    # Ctrl-C on a terminal reaches the whole process group: the session handles it, and this worker ends
+    # when the session closes its input.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     answers = os.fdopen(os.dup(1), "wb")  # the protocol's own stream; anything printed goes to stderr
     os.dup2(2, 1)
-    os.nice(10)  # on a busy machine the session's ticks come first; a plan has the ease-in's 0.4 s to finish
     serve(sys.stdin.buffer, answers)
