@@ -17,6 +17,16 @@ def movement(robot):
     return chain, path, t
 
 
+def _answer(worker):
+    """The worker's next answer, waiting a minute at most (the machine may be busy)."""
+    for _ in range(6000):
+        answer = worker.poll()
+        if answer is not None:
+            return answer
+        time.sleep(0.01)
+    raise AssertionError("no answer from the planning worker")
+
+
 def test_the_ease_in_is_the_start_of_the_whole_plan_to_the_bit(robot, movement):
     from playback._motion import plan_ease_in, plan_motion
 
@@ -37,13 +47,7 @@ def test_the_planning_worker_gives_the_plan_made_in_process(robot, movement):
     worker = PlannerProcess(robot)
     try:
         worker.submit(robot.rest, path, t, 0.001, np.array([0.5, 0.25]))
-        for _ in range(6000):  # a minute at most: the machine may be busy
-            answer = worker.poll()
-            if answer is not None:
-                break
-            time.sleep(0.01)
-        else:
-            raise AssertionError("no answer from the planning worker")
+        answer = _answer(worker)
     finally:
         worker.close()
     here = plan_motion(robot, chain, robot.rest, path, t, 0.001)
@@ -77,15 +81,7 @@ def test_a_worker_that_fails_is_one_line(robot, movement):
     worker = PlannerProcess(robot)
     try:
         worker.submit(robot.rest[:3], path, t, 0.001, None)  # a posture of the wrong size
-        for _ in range(6000):  # a minute at most: the machine may be busy
-            try:
-                if worker.poll() is not None:
-                    raise AssertionError("a wrong request was planned")
-            except PlaybackError as exc:
-                assert str(exc).startswith("planning failed:")
-                break
-            time.sleep(0.01)
-        else:
-            raise AssertionError("no answer from the planning worker")
+        with pytest.raises(PlaybackError, match="^planning failed:"):
+            _answer(worker)
     finally:
         worker.close()
