@@ -1,6 +1,7 @@
 """Where the paper's claim holds: the direct interface's speed and window swept, each with its oracle.
 
     python benchmarks/study_fairness.py [--operators 3] [--trials 30] [--workers 2] [--json] [--plot FIG.png]
+                                        [--from-json EARLIER.json]
 
 The spiral interface does not depend on the direct interface's settings, so
 each operator seed runs one spiral study (the operator who watches the
@@ -75,9 +76,10 @@ def plot(result: dict, path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker  # noqa: F401 - the axis formatter below
 
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
-    labels = [f"{r['speed']} m/s\n×{r['time_scale']}" for r in result["rows"]]
+    labels = [f"{r['speed']}\n×{r['time_scale']}" for r in result["rows"]]
     x = np.arange(len(labels))
     ratio = np.array([r["direct_over_spiral"] for r in result["rows"]])
     low = np.array([(r["ci95"] or [r["direct_over_spiral"]] * 2)[0] for r in result["rows"]])
@@ -86,13 +88,16 @@ def plot(result: dict, path: Path) -> None:
     left.bar(x, ratio, color=colors, yerr=[ratio - low, high - ratio], capsize=3)
     left.axhline(1.0, color="black", lw=0.8)
     left.set_xticks(x, labels, fontsize=8)
+    left.set_xlabel("--speed (m/s) and --time-scale", fontsize=9)
     left.set_yscale("log")
+    left.yaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}×"))
     left.set_ylabel("direct / spiral, last five trials (median, 95 % CI)")
     left.set_title("red: unfair (a perfect direct controller misses by > 5 %)", fontsize=9)
     oracle = [100 * max(r["direct_oracle"]) for r in result["rows"]]
     right.bar(x, oracle, color=colors)
     right.axhline(5.0, color="black", ls="--", lw=0.8)
     right.set_xticks(x, labels, fontsize=8)
+    right.set_xlabel("--speed (m/s) and --time-scale", fontsize=9)
     right.set_ylabel("direct oracle, worst target (%)")
     right.set_title("the best any controller could do with the direct interface", fontsize=9)
     fig.suptitle(f"Where the claim holds: {result['operators']} model operators, {result['trials']} trials")
@@ -107,8 +112,12 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--plot", type=Path)
+    parser.add_argument("--from-json", type=Path, help="Plot or print an earlier run's --json instead of running.")
     args = parser.parse_args()
-    result = sweep(args.operators, args.trials, args.workers)
+    if args.from_json:
+        result = json.loads(args.from_json.read_text())
+    else:
+        result = sweep(args.operators, args.trials, args.workers)
     if args.plot:
         plot(result, args.plot)
     if args.json:
