@@ -385,7 +385,7 @@ def _resume(settings: StudySettings, out: Path, target: Target,
         return [r for r in read_rows(out) if r["status"] != "not_run"], conditions
     conditions = resolve()
     write_json(stored, {"schema_version": STUDY_SCHEMA, "settings": asdict(settings),
-                        "conditions": {k: v for k, v in asdict(conditions).items()},
+                        "conditions": asdict(conditions),
                         "fair": conditions.fair, "selection_sha256": selection_sha256,
                         "started": datetime.now(UTC).isoformat()})
     write_json(out / "target.json", target.to_dict())
