@@ -107,6 +107,7 @@ def test_staged_commands_and_json_stdout(tmp_path, database_path):
     assert report["max_joint_limit_violation_rad"] == 0.0
 
 
+@pytest.mark.slow  # over 15 s: make test-slow (CI runs it)
 def test_lambda_path_and_refine_commands(tmp_path, demo_dir, database_path):
     out, _ = demo_dir
     demos = []

@@ -117,6 +117,7 @@ def test_the_spiral_oracle_is_the_best_four_weights_within_the_sticks(scene, dat
         assert relative_rms(path, other) >= best.error_rms_relative - 1e-9
 
 
+@pytest.mark.slow  # over 15 s: make test-slow (CI runs it)
 def test_the_preview_operator_improves_on_x_star_before_its_first_press(selection, tmp_path):
     """Trial 1 of the blind operator is x* itself (sticks at 0); the one who watches the preview has already
     moved the sticks towards the target. Both are reproducible from their seed."""

@@ -31,6 +31,7 @@ def _write_csv(path, t, positions_mm):
     path.write_text("\n".join(rows) + "\n")
 
 
+@pytest.mark.slow  # over 15 s: make test-slow (CI runs it)
 def test_figure_eights_build_plot_select_and_play(tmp_path):
     (tmp_path / "eights.toml").write_text('[family]\nkind = "figure_eight"\nwidths_m = [0.02, 0.03, 0.04]\n')
     db = tmp_path / "eights.npz"

@@ -181,6 +181,7 @@ def test_a_mismatched_demonstration_is_warned_about(tmp_path, database_path):
     assert json.loads(good.stdout)["warnings"]  # one basis fits a zigzag no better
 
 
+@pytest.mark.slow  # over 15 s: make test-slow (CI runs it)
 def test_select_best_bounded_and_warped_end_to_end_and_playback_timing(tmp_path, database_path):
     sample = tmp_path / "a.csv"
     sample.write_bytes((SAMPLES / "spiral_b.csv").read_bytes())

@@ -47,6 +47,7 @@ def _measured_within_limits(mcap, robot) -> None:
 
 
 @SETTINGS
+@pytest.mark.slow  # over 15 s: make test-slow (CI runs it)
 @given(script=stick_scripts(), scale=st.sampled_from([1.0, 10.0, 100.0]),
        gain=st.sampled_from([0.0, 0.5, 5.0, 50.0]), clamp=st.sampled_from([0.5, 1.0, 100.0]))
 def test_the_spiral_interface_never_passes_a_limit(tmp_path, demo_selection, database_path, script, scale, gain,

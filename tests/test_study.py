@@ -65,6 +65,7 @@ def test_a_model_study_is_scored_from_what_the_robot_did(tmp_path, selection, in
     assert csv_rows[0].startswith("participant,interface,trial,target") and len(csv_rows) == 5
 
 
+@pytest.mark.slow  # over 15 s: make test-slow (CI runs it)
 def test_an_interrupted_model_study_resumes_where_it_stopped(tmp_path, selection):
     """Two sessions of 3 + 3 trials make the operator's choices of one of 6: its state is saved. (The robot
     starts the second session at rest, so its tracking differs by a fraction of a millimetre.)"""
@@ -150,6 +151,7 @@ def test_a_person_runs_a_study_on_the_virtual_pad_and_resumes_after_ctrl_c(tmp_p
     assert [r["error_rms_m"] for r in replay.trials] == pytest.approx([r["error_rms_m"] for r in first], abs=1e-9)
 
 
+@pytest.mark.slow  # over 15 s: make test-slow (CI runs it)
 def test_figures_are_built(tmp_path, database):
     done = run("figures", "--out", tmp_path, "--operators", "2", "--trials", "5", "--json")
     assert done.returncode == 0, done.stderr
