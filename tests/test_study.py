@@ -106,6 +106,7 @@ def test_study_inputs_are_refused_in_one_line(tmp_path, selection):
         assert done.returncode == 2 and message in done.stderr and len(done.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.slow  # real time, replayed to 1e-9: run alone (make test-slow), the planner needs its core
 def test_a_person_runs_a_study_on_the_virtual_pad_and_resumes_after_ctrl_c(tmp_path, selection, monkeypatch):
     """Human mode on SDL's virtual game controller: execute presses, an interruption, then the rest."""
     pytest.importorskip("pygame", reason="pygame (SDL) is in the dev extra")
