@@ -341,7 +341,8 @@ class ControlLoop:
         self.motion: StreamedMotion | None = None  # the movement being executed, a tick at a time
         self._eased: tuple[tuple[bytes, bytes], Ease] | None = None  # the ease-in ready for the next press
         self._ended: StreamedMotion | None = None  # a movement that ended, its report not yet made
-        self._published: tuple[np.ndarray, np.ndarray | None] | None = None  # the live view's last q and weights
+        self._live_q: np.ndarray | None = None  # the posture last sent to the live view
+        self._live_weights: np.ndarray | None = None  # the weights of the last preview sent there
         self.log: RerunLog | None = None
         self.live: FoxgloveLive | None = None  # while the session is served live
 
@@ -458,12 +459,17 @@ class ControlLoop:
             timeline.wall.append(time.perf_counter())
             self._act(sim, timeline, i, Preview())
             if self.live is not None:
-                state = self._state(timeline, t)
-                self.live.state(self._epoch_s + t, state.q, np.zeros(4), {},
-                                (state.q - (self._published or (state.q, None))[0]) / self.dt)
-                self._published = (state.q, None)
+                self._publish_state(t, self._state(timeline, t).q, np.zeros(4), {})
             i += 1
         return i
+
+    def _publish_state(self, time_s: float, q: np.ndarray, axes: np.ndarray, buttons: dict[str, bool]) -> None:
+        """The robot and the pad on the live view at session time ``time_s``; velocities are the joints'
+        change since the last tick sent."""
+        assert self.live is not None
+        last = q if self._live_q is None else self._live_q
+        self.live.state(self._epoch_s + time_s, q, axes, buttons, (q - last) / self.dt)
+        self._live_q = q
 
     def _publish(self, tick: Tick, command: Command, i: int) -> None:
         """The tick on the live view, stamped like the MCAP: the session's epoch plus its time.
@@ -473,14 +479,14 @@ class ControlLoop:
         """
         assert self.live is not None
         t = self._epoch_s + tick.time_s
-        last_q, last_weights = self._published or (tick.robot.q, None)
-        velocity = (tick.robot.q - last_q) / self.dt
-        self.live.state(t, tick.robot.q, tick.pad.axes, tick.pad.buttons, velocity)
+        self._publish_state(tick.time_s, tick.robot.q, tick.pad.axes, tick.pad.buttons)
         weights = None if command.weights is None else np.asarray(command.weights, dtype=float)
-        changed = weights is not None and (last_weights is None or not np.array_equal(weights, last_weights))
+        last = self._live_weights
+        changed = weights is not None and (last is None or not np.array_equal(weights, last))
         if command.path is not None and (changed or i % PREVIEW_EVERY == 0):
             self.live.path("/hand/preview", t, command.path)
-        self._published = (tick.robot.q, weights if weights is not None else last_weights)
+        if weights is not None:
+            self._live_weights = weights
         if tick.finished is not None:
             path = tick.finished.path
             self.live.path("/hand/executed", self._epoch_s + tick.finished.end_s, path,
