@@ -37,6 +37,8 @@ _WHERE = {
     "split_recording": "ingest._ingest",
     "write_demonstration": "ingest._mcap",
     "list_topics": "ingest._mcap_in",
+    "capture": "ingest._live",
+    "live_topic": "ingest._live",
     "set_thread_limit": "ingest._threads",
 }
 
@@ -70,6 +72,8 @@ __all__ = [
     "split_recording",
     "write_demonstration",
     "list_topics",
+    "capture",
+    "live_topic",
     "Reader",
     "format_names",
     "readers",

@@ -75,6 +75,15 @@ int32 sec
 uint32 nanosec
 """ + HEADER
 DEFINITIONS["std_msgs/msg/String"] = "string data\n"
+DEFINITIONS["geometry_msgs/msg/PointStamped"] = f"""std_msgs/Header header
+geometry_msgs/Point point
+{SEP}
+MSG: geometry_msgs/Point
+float64 x
+float64 y
+float64 z
+""" + HEADER
+DEFINITIONS["geometry_msgs/msg/PoseStamped"] = "std_msgs/Header header\ngeometry_msgs/Pose pose\n" + HEADER + POSE
 DEFINITIONS["tf2_msgs/msg/TFMessage"] = f"""geometry_msgs/TransformStamped[] transforms
 {SEP}
 MSG: geometry_msgs/TransformStamped
@@ -284,14 +293,17 @@ def joy(seconds: float, axes: np.ndarray, buttons: np.ndarray, frame_id: str = "
     return w.bytes()
 
 
-def joint_trajectory(seconds: float, names: list[str], times_s: np.ndarray, positions: np.ndarray) -> bytes:
-    """trajectory_msgs/JointTrajectory: positions and velocities at each time from the start."""
+def joint_trajectory(seconds: float, names: list[str], times_s: np.ndarray, positions: np.ndarray,
+                     velocities: np.ndarray | None = None) -> bytes:
+    """trajectory_msgs/JointTrajectory: positions and velocities (by default their gradient) at each time
+    from the start; a zero ``seconds`` stamp means "start on arrival" to a JointTrajectoryController."""
     w = CdrWriter()
     w.header(seconds, "")
     w.uint32(len(names))
     for name in names:
         w.string(name)
-    velocity = np.gradient(positions, times_s, axis=0) if len(times_s) > 1 else np.zeros_like(positions)
+    velocity = velocities if velocities is not None else (
+        np.gradient(positions, times_s, axis=0) if len(times_s) > 1 else np.zeros_like(positions))
     w.uint32(len(times_s))
     for t, q, v in zip(times_s, positions, velocity, strict=True):
         w.float64_sequence(q)
@@ -358,3 +370,79 @@ class Ros2McapWriter:
 
     def finish(self) -> None:
         self._writer.finish()
+
+
+class CdrReader:
+    """Read little-endian CDR fields in order, with their alignment; ValueError on a cut or foreign message."""
+
+    def __init__(self, data: bytes):
+        if len(data) < 4 or data[:2] != ENCAPSULATION[:2]:
+            raise ValueError("not a little-endian CDR message")
+        self.body, self.at = memoryview(data)[4:], 0  # alignment counts from after the encapsulation header
+
+    def _take(self, fmt: str, size: int) -> tuple:
+        self.at += -self.at % size
+        if self.at + struct.calcsize(fmt) > len(self.body):
+            raise ValueError("the message ends early")
+        values = struct.unpack_from(fmt, self.body, self.at)
+        self.at += struct.calcsize(fmt)
+        return values
+
+    def uint32(self) -> int:
+        return self._take("<I", 4)[0]
+
+    def time(self) -> float:
+        sec, nanosec = self._take("<iI", 4)
+        return sec + nanosec * 1e-9
+
+    def string(self) -> str:
+        n = self.uint32()
+        if n == 0 or self.at + n > len(self.body):
+            raise ValueError("a string runs past the message")
+        text = bytes(self.body[self.at:self.at + n - 1]).decode("utf-8", errors="replace")
+        self.at += n
+        return text
+
+    def header(self) -> float:
+        stamp_s = self.time()
+        self.string()  # frame_id
+        return stamp_s
+
+    def float64s(self, n: int) -> np.ndarray:
+        if n == 0:
+            return np.zeros(0)
+        self.at += -self.at % 8
+        if self.at + 8 * n > len(self.body):
+            raise ValueError("an array runs past the message")
+        values = np.frombuffer(self.body, dtype="<f8", count=n, offset=self.at).copy()
+        self.at += 8 * n
+        return values
+
+    def float64_sequence(self) -> np.ndarray:
+        return self.float64s(self.uint32())
+
+
+def read_joint_state(data: bytes) -> tuple[float, list[str], np.ndarray, np.ndarray]:
+    """(stamp, names, positions, velocities) of a sensor_msgs/JointState; velocities may be empty."""
+    r = CdrReader(data)
+    stamp_s = r.header()
+    names = [r.string() for _ in range(r.uint32())]
+    position, velocity = r.float64_sequence(), r.float64_sequence()
+    if len(position) != len(names) or len(velocity) not in (0, len(names)):
+        raise ValueError(f"{len(names)} names but {len(position)} positions and {len(velocity)} velocities")
+    return stamp_s, names, position, velocity
+
+
+MARKER_TYPES = ("geometry_msgs/msg/PoseArray", "geometry_msgs/msg/PointStamped", "geometry_msgs/msg/PoseStamped")
+
+
+def read_markers(type_name: str, data: bytes) -> tuple[float, np.ndarray]:
+    """(stamp, positions (n_markers, 3)) of a message that carries markers (one of MARKER_TYPES)."""
+    r = CdrReader(data)
+    stamp_s = r.header()
+    if type_name == "geometry_msgs/msg/PoseArray":
+        n = r.uint32()
+        return stamp_s, r.float64s(7 * n).reshape(n, 7)[:, :3]
+    if type_name in ("geometry_msgs/msg/PointStamped", "geometry_msgs/msg/PoseStamped"):
+        return stamp_s, r.float64s(3)[None]
+    raise ValueError(f"{type_name} carries no markers (one of {', '.join(MARKER_TYPES)})")

@@ -17,6 +17,7 @@ from playback import (
     PlaybackScene,
     RecordingPad,
     Robot,
+    Ros2Link,
     ScriptedSticks,
     SessionReport,
     SessionSinks,
@@ -85,11 +86,12 @@ def play_selection(selection: Path, sticks: Path | str, *, rrd: Path | None, mca
                    mapping: Mapping | None = None, record: Path | None = None, interface: str = "spiral",
                    speed_m_s: float = 0.1, serve: bool = False, connect: str | None = None, csv: Path | None = None,
                    duration_s: float | None = None, foxglove: int | None = None,
-                   compression: str = "lz4", timing: str = "database") -> SessionReport:
+                   compression: str = "lz4", timing: str = "database", ros2: Ros2Link | None = None) -> SessionReport:
     """Play a selection with a stick script or a live pad ("gamepad"); returns the session's report.
 
     record : where to write what the pad did, as a stick script that replays the session exactly.
     foxglove : a port to serve the session on, live, over the Foxglove WebSocket protocol.
+    ros2 : a ROS 2 graph to join over Zenoh: the session's topics published, the robot commanded.
     compression : of the session MCAP: "lz4", "zstd" or "none".
     timing : "database" (the stored movements' timing) or "demonstrated" (the selection's time warp).
     interface : a registered interface (``playback.INTERFACES``): "spiral" (the paper's: sticks modulate
@@ -101,6 +103,33 @@ def play_selection(selection: Path, sticks: Path | str, *, rrd: Path | None, mca
     settings = {"selection": str(selection), "input": str(sticks), "database": str(database) if database else None,
                 "timing": timing}
     sinks = SessionSinks(mcap=mcap, rrd=rrd, serve=serve, connect=connect, csv=csv, foxglove=foxglove,
-                         compression=compression)
+                         compression=compression, ros2=ros2)
     with open_device(sticks, record) as pad:
         return ControlLoop(robot, chosen, pad, sinks, duration_s=duration_s, settings=settings).run()
+
+
+def ros2_graph(link: Ros2Link, wait_s: float = 1.0) -> dict:
+    """``play --ros2 ... --dry-run``: join the graph, wait for discovery, and say what is there; nothing is
+    published but this node's own liveliness token.
+
+    Returns the nodes, each topic with its type and its publishers' and subscriptions' nodes, and whether
+    a controller listens on the trajectory topic and the robot publishes its joint states.
+    """
+    import time
+
+    from ingest.rmw_zenoh import NODE, PUBLISHER, SUBSCRIPTION, Ros2Node
+
+    with Ros2Node(link.endpoint, link.domain, name="spiralkit_dry_run") as node:
+        time.sleep(wait_s)  # liveliness tokens of the graph arrive as the router forwards them
+        entities = [e for e in node.graph() if e.zid != node.zid]
+    topics: dict[str, dict] = {}
+    for e in entities:
+        if e.kind in (PUBLISHER, SUBSCRIPTION) and e.topic:
+            row = topics.setdefault(e.topic, {"topic": e.topic, "type": e.type_name, "publishers": [],
+                                              "subscriptions": []})
+            row["publishers" if e.kind == PUBLISHER else "subscriptions"].append(e.node_name)
+    return {"endpoint": link.endpoint, "domain": link.domain,
+            "nodes": sorted({e.node_name for e in entities if e.kind == NODE}),
+            "topics": [topics[t] for t in sorted(topics)],
+            "controller": bool(topics.get(link.trajectory_topic, {}).get("subscriptions")),
+            "joint_states": bool(topics.get(link.feedback_topic, {}).get("publishers"))}

@@ -13,7 +13,7 @@ from contextlib import contextmanager
 from enum import StrEnum
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import numpy as np
 import typer
@@ -33,9 +33,13 @@ from dictionary import (
 )
 from dictionary.files import check_output
 from ingest import INGEST_OPTIONS, IngestError
+from ingest.rmw_zenoh import TRAJECTORY_TOPIC
 from pipeline._cli_options import option_values, with_options
 from pipeline._errors import BatchError
 from playback import Mapping, PlaybackError
+
+if TYPE_CHECKING:
+    from playback import Ros2Link
 
 INPUT_ERRORS = (InputError,)  # every room's input error derives from it
 CONTEXT = {"help_option_names": ["-h", "--help"]}
@@ -265,8 +269,18 @@ def _list_recording(input: Path, format: str, topic: str | None, units: str | No
 @app.command("ingest")
 @with_options(INGEST_OPTIONS)
 def ingest_command(
-    input: Annotated[Path, typer.Argument(help="Recording: Visualeyez-style CSV (wide or long), C3D or MCAP.")],
+    input: Annotated[Path | None, typer.Argument(
+        help="Recording: Visualeyez-style CSV (wide or long), C3D or MCAP (or --live).")] = None,
     *,
+    live: Annotated[str | None, typer.Option(
+        metavar="ros2:TOPIC", help="Capture live from a ROS 2 topic (PoseArray, PointStamped or PoseStamped) "
+                                   "over Zenoh; needs --ros2 and --duration.")] = None,
+    ros2: Annotated[str | None, typer.Option(
+        metavar="ENDPOINT", help="With --live: the Zenoh router of the ROS 2 graph, e.g. tcp/127.0.0.1:7447.")] = None,
+    domain: Annotated[int | None, typer.Option(help="With --live: ROS domain id (default: ROS_DOMAIN_ID, else 0).")
+                      ] = None,
+    duration: Annotated[float | None, typer.Option(help="With --live: seconds to capture (Ctrl-C ends early).")
+                        ] = None,
     out: Annotated[Path | None, typer.Option("--out", "-o", help="Demonstration MCAP to write.")] = None,
     list_only: Annotated[bool, typer.Option("--list", help="Print what the file holds; convert nothing.")] = False,
     database: DatabaseOption = None,
@@ -280,17 +294,25 @@ def ingest_command(
     from pipeline._database import resolve_database
 
     values = option_values(options, INGEST_OPTIONS)
+    source = _ingest_source(input, live, ros2, duration)
+    if list_only and live is not None:
+        raise IngestError("--list", "lists what a file holds, not a live topic",
+                          hint="see the graph's topics with 'pipeline play SEL --ros2 ENDPOINT --dry-run'")
     if list_only:
-        return _list_recording(input, values["format"], values["topic"], values["units"], as_json)
+        return _list_recording(source, values["format"], values["topic"], values["units"], as_json)
     if out is None:
-        raise IngestError(input, "--out is missing", hint="name the demonstration MCAP to write, or use --list")
+        raise IngestError(source, "--out is missing", hint="name the demonstration MCAP to write, or use --list")
     check_output(out, input, database)
     IngestOptions(**values)  # every option checked before any file is read
     db, _ = resolve_database(database)
     ingest_options = IngestOptions(**values, n_samples=db.n_samples, duration_s=db.duration_s)
-    with _progress(3, f"ingesting {printable(str(input))}") as step:  # read, clean, write: an hour takes a while
-        recording = read_recording(input, units=ingest_options.units, format=ingest_options.format,
-                                   topic=ingest_options.topic)
+    if live is not None:
+        assert ros2 is not None and duration is not None
+        recording = _capture(live, ros2, domain, duration)
+    with _progress(3, f"ingesting {printable(str(source))}") as step:  # read, clean, write: an hour takes a while
+        if live is None:
+            recording = read_recording(source, units=ingest_options.units, format=ingest_options.format,
+                                       topic=ingest_options.topic)
         step()
         demos = (split_recording(recording, ingest_options, db.trajectories) if split
                  else [ingest_recording(recording, ingest_options, db.trajectories)])
@@ -309,6 +331,51 @@ def ingest_command(
         f"{p['missing_fraction']:.1%} missing, {p['gaps_filled']} gaps filled, {p['outliers_removed']} outliers, "
         f"movement {p['duration_s']:.2f} s at scale {p['scale']:.3g}" for p in payloads
     ])
+
+
+def _ingest_source(input: Path | None, live: str | None, ros2: str | None, duration: float | None) -> Path:
+    """The recording to read, or the live topic; the live options checked together."""
+    from ingest import live_topic
+    from ingest.rmw_zenoh import check_endpoint
+
+    if live is None:
+        for name, given in (("--ros2", ros2), ("--duration", duration)):
+            if given is not None:
+                raise IngestError(name, "only applies with --live ros2:TOPIC")
+        if input is None:
+            raise IngestError("INPUT", "no recording given", hint="name a CSV, C3D or MCAP file, or use --live")
+        return input
+    if input is not None:
+        raise IngestError(input, "a file and --live were both given", hint="use one")
+    topic = live_topic(live)
+    if ros2 is None:
+        raise IngestError("--ros2", "--live needs the ROS 2 graph's Zenoh router",
+                          hint="e.g. --ros2 tcp/127.0.0.1:7447")
+    check_endpoint(ros2)
+    if duration is None or not (np.isfinite(duration) and duration > 0):
+        raise IngestError("--duration", f"must be a number of seconds above 0, not {duration}")
+    return Path(f"ros2:{topic}")
+
+
+def _capture(live: str, endpoint: str, domain: int | None, duration: float):
+    """Record the live topic for ``duration`` seconds, with a bar on a terminal."""
+    from ingest import capture, live_topic
+    from ingest.rmw_zenoh import Ros2Node, check_domain
+
+    topic = live_topic(live)
+    with Ros2Node(endpoint, check_domain(domain), name="spiralkit_capture") as node:
+        ticks = max(int(round(duration * 10)), 1)
+        with _progress(ticks, f"capturing {topic}") as step:
+            done = [0]
+
+            def progress(elapsed: float) -> None:
+                now = min(int(elapsed * 10), ticks)
+                step(now - done[0])
+                done[0] = now
+
+            recording = capture(node, topic, duration, progress)
+    _note(f"captured {recording.n_frames} frames of {recording.positions.shape[1]} marker(s) from {topic}")
+    return recording
 
 
 # --- select -----------------------------------------------------------------------------------
@@ -512,6 +579,20 @@ def play_command(
         metavar="[PORT]", min=0, max=65535,
         help=f"Serve the session live to Foxglove over WebSocket (default port {FOXGLOVE_PORT}); a script "
              "is then played in real time.")] = None,
+    ros2: Annotated[str | None, typer.Option(
+        metavar="ENDPOINT", help="Join a ROS 2 graph over Zenoh, as rmw_zenoh does, at its router, e.g. "
+                                 "tcp/192.168.1.20:7447: publish the session's topics and command the robot; "
+                                 "a script is then played in real time.")] = None,
+    domain: Annotated[int | None, typer.Option(help="ROS domain id (default: ROS_DOMAIN_ID, else 0).")] = None,
+    trajectory_topic: Annotated[str, typer.Option(
+        help="Where each movement is commanded (trajectory_msgs/JointTrajectory).")] = TRAJECTORY_TOPIC,
+    feedback: Annotated[bool | None, typer.Option(
+        "--feedback/--no-feedback", help="Subscribe to the robot's /joint_states, start from its posture, "
+                                         "record it and report the tracking error (default: on with --ros2).")] = None,
+    deadman: Annotated[str | None, typer.Option(
+        metavar="BUTTON", help="A pad button (e.g. enable) that must be held for the robot to move.")] = None,
+    dry_run: Annotated[bool, typer.Option(
+        "--dry-run", help="With --ros2: connect, show the graph, command nothing.")] = False,
     compression: Annotated[Compression, typer.Option(help="MCAP chunk compression.")] = Compression.lz4,
     timing: Annotated[Timing, typer.Option(
         help="'database': the stored movements' timing; 'demonstrated': the person's, from the selection's "
@@ -521,6 +602,10 @@ def play_command(
     """Drive the kept weights with a gamepad or a script; execute on the simulated humanoid; log it all."""
     from pipeline._play import play_selection
     from playback import Mapping, registered_interfaces
+
+    link = _ros2_link(ros2, domain, trajectory_topic, feedback, deadman, dry_run)
+    if dry_run:
+        return _dry_run(link, as_json)
 
     if interface not in registered_interfaces():
         raise PlaybackError(f"{interface!r} is not one of {', '.join(registered_interfaces())}", field="--interface")
@@ -540,7 +625,7 @@ def play_command(
     report = play_selection(selection, input, rrd=rrd, mcap=mcap, database=database, mapping=chosen, record=record,
                             serve=serve, connect=connect, csv=csv, duration_s=duration, interface=interface,
                             speed_m_s=speed, foxglove=foxglove, compression=compression.value,
-                            timing=timing.value)
+                            timing=timing.value, ros2=link)
     payload = report.to_dict()
     payload["executions"] = payload.pop("execution_details")
     _emit(as_json, payload, [
@@ -552,6 +637,38 @@ def play_command(
     ])
     if report.interrupted:
         sys.exit(_interrupted_code())
+
+
+def _ros2_link(endpoint: str | None, domain: int | None, topic: str, feedback: bool | None, deadman: str | None,
+               dry_run: bool) -> Ros2Link | None:
+    """The ROS 2 options, checked together before anything starts."""
+    from ingest.rmw_zenoh import check_domain, check_endpoint
+    from playback import Ros2Link
+
+    if endpoint is None:
+        for name, given in (("--dry-run", dry_run), ("--domain", domain is not None), ("--deadman", deadman),
+                            ("--feedback", feedback is not None), ("--trajectory-topic", topic != TRAJECTORY_TOPIC)):
+            if given:
+                raise PlaybackError("needs --ros2 ENDPOINT", field=name, hint="e.g. --ros2 tcp/127.0.0.1:7447")
+        return None
+    if not topic.startswith("/") or "//" in topic or topic.endswith("/") and topic != "/":
+        raise PlaybackError(f"{topic!r} is not a ROS 2 topic name", field="--trajectory-topic",
+                            hint=f"e.g. {TRAJECTORY_TOPIC}")
+    return Ros2Link(check_endpoint(endpoint), check_domain(domain), topic, True if feedback is None else feedback,
+                    deadman)
+
+
+def _dry_run(link: Ros2Link | None, as_json: bool) -> None:
+    from pipeline._play import ros2_graph
+
+    assert link is not None
+    graph = ros2_graph(link)
+    lines = [f"ROS 2 graph at {link.endpoint}, domain {link.domain}: {len(graph['nodes'])} node(s)"]
+    lines += [f"  {row['topic']} [{row['type']}] {len(row['publishers'])} publisher(s), "
+              f"{len(row['subscriptions'])} subscription(s)" for row in graph["topics"]]
+    lines.append(f"controller on {link.trajectory_topic}: {'yes' if graph['controller'] else 'none heard'}; "
+                 f"robot {link.feedback_topic}: {'yes' if graph['joint_states'] else 'none heard'}")
+    _emit(as_json, graph, lines)
 
 
 @app.command("gamepad")

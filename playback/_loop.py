@@ -59,6 +59,7 @@ from playback._sticks import PadState
 
 if TYPE_CHECKING:
     from playback._foxglove import FoxgloveLive
+    from playback._ros2_live import Ros2Link, Ros2Live
 
 logger = logging.getLogger(__name__)
 
@@ -235,6 +236,7 @@ class SessionReport:
     tick_gap_ms_p99: float | None = None
     stalls: int | None = None  # ticks that came more than STALL_PERIODS periods after the one before
     late_plan_ticks: int = 0  # ticks a live movement held still, waiting for the rest of its plan
+    robot: dict | None = None  # with --ros2: the real robot's feedback, tracking error, stops (Ros2Live.tracking)
 
     @property
     def n_executions(self) -> int:
@@ -261,6 +263,7 @@ class SessionSinks:
     connect: str | None = None
     csv: str | Path | None = None
     foxglove: int | None = None  # a port: the session live over the Foxglove WebSocket protocol
+    ros2: Ros2Link | None = None  # a ROS 2 graph over Zenoh: the session's topics, and the robot commanded
     compression: str = "lz4"  # of the session MCAP's chunks: lz4, zstd or none
 
 
@@ -344,7 +347,8 @@ class ControlLoop:
         self._live_q: np.ndarray | None = None  # the posture last sent to the live view
         self._live_weights: np.ndarray | None = None  # the weights of the last preview sent there
         self.log: RerunLog | None = None
-        self.live: FoxgloveLive | None = None  # while the session is served live
+        self.live: FoxgloveLive | Ros2Live | _Views | None = None  # while the session is served live
+        self.ros2: Ros2Live | None = None  # while a ROS 2 robot is commanded
 
     def run(self) -> SessionReport:
         """Run until the device's quit button, the duration, the script's end or Ctrl-C; write every file."""
@@ -352,10 +356,7 @@ class ControlLoop:
         log = self.log = (RerunLog(sinks.rrd, self.robot, k=self.interface.n_weights, serve=sinks.serve,
                                    connect=sinks.connect) if sinks.rrd or sinks.serve or sinks.connect else NullLog())
         try:
-            if sinks.foxglove is not None:
-                from playback._foxglove import FoxgloveLive  # the WebSocket server only when asked for
-
-                self.live = FoxgloveLive(sinks.foxglove, self.robot, self.home)
+            self.live = self._open_views()
             self.interface.begin(log, self.home)
             timeline = _Timeline()
             interrupted, loop_s = self._run_ticks(timeline, log)
@@ -373,6 +374,24 @@ class ControlLoop:
             if self.live is not None:
                 self.live.close()
         return report
+
+    def _open_views(self) -> FoxgloveLive | Ros2Live | _Views | None:
+        """The live sinks asked for: Foxglove's WebSocket server, a ROS 2 graph (each only when asked for)."""
+        views: list = []
+        try:
+            if self.sinks.foxglove is not None:
+                from playback._foxglove import FoxgloveLive
+
+                views.append(FoxgloveLive(self.sinks.foxglove, self.robot, self.home))
+            if self.sinks.ros2 is not None:
+                from playback._ros2_live import Ros2Live
+
+                self.ros2 = Ros2Live(self.sinks.ros2, self.robot, self.robot.rest, self.dt)
+                views.append(self.ros2)
+        except BaseException:
+            _Views(views).close()
+            raise
+        return None if not views else views[0] if len(views) == 1 else _Views(views)
 
     # one tick after another
 
@@ -403,7 +422,7 @@ class ControlLoop:
     @property
     def _paced(self) -> bool:
         """Kept to the wall clock: a live device, or a script watched live."""
-        return self.device.live or self.sinks.foxglove is not None
+        return self.device.live or self.sinks.foxglove is not None or self.sinks.ros2 is not None
 
     def _ticks(self, sim: Simulation, timeline: _Timeline, log: RerunLog) -> None:
         before: dict[str, bool] = {}
@@ -442,6 +461,8 @@ class ControlLoop:
             timeline.latency_s.append(time.perf_counter() - started)
             self._record(timeline, log, i, pad, command, held)
             self._act(sim, timeline, i, command, warm=not settled)
+            if self.ros2 is not None:
+                self.ros2.command(self._commanded(timeline, command), not held and self.ros2.enabled(pad.buttons))
             if self.live is not None:
                 self._publish(tick, command, i)
             i += 1
@@ -458,10 +479,22 @@ class ControlLoop:
                 time.sleep(max(0.0, wall0 + t - time.perf_counter()))
             timeline.wall.append(time.perf_counter())
             self._act(sim, timeline, i, Preview())
+            if self.ros2 is not None:  # the pad is no longer read: a deadman cannot be seen held
+                self.ros2.command(self._commanded(timeline, Preview()), self.ros2.link.deadman is None)
             if self.live is not None:
                 self._publish_state(t, self._state(timeline, t).q, np.zeros(4), {})
             i += 1
         return i
+
+    def _commanded(self, timeline: _Timeline, command: Command) -> np.ndarray | None:
+        """The postures the robot is to take over the next ticks (n, n_joints), from the one the simulated
+        robot was just sent; None when nothing moves."""
+        motion = self.motion
+        if motion is not None and motion.done_steps:
+            return motion.plan.targets[motion.done_steps - 1::motion.per_tick]
+        if isinstance(command, Track) and timeline.track_q:
+            return np.asarray(timeline.track_q[-1])[None]
+        return None
 
     def _publish_state(self, time_s: float, q: np.ndarray, axes: np.ndarray, buttons: dict[str, bool]) -> None:
         """The robot and the pad on the live view at session time ``time_s``; velocities are the joints'
@@ -662,6 +695,7 @@ class ControlLoop:
             max_joint_limit_violation_rad=timeline.violation, settings=settings,
             limit_stops=timeline.stops, limit_stop_depth_rad=timeline.stop_depth_rad,
             **self._gaps(timeline), late_plan_ticks=timeline.late_ticks,
+            robot=self.ros2.tracking() if self.ros2 is not None else None,
             files={"rrd": _text(self.sinks.rrd), "mcap": _text(self.sinks.mcap), "csv": _text(self.sinks.csv)})
 
     def _gaps(self, timeline: _Timeline) -> dict:
@@ -701,7 +735,8 @@ class ControlLoop:
                            hand_paths=hand_paths, metadata={"settings": report.settings, "report": report.summary(),
                                                              "robot": self.robot.to_metadata()},
                            frame_id=self.robot.root_link, home=self.home, epoch_s=self._epoch_s,
-                           robot=self.robot, compression=self.sinks.compression)
+                           robot=self.robot, compression=self.sinks.compression,
+                           feedback=self.ros2.feedback(self._epoch_s) if self.ros2 is not None else None)
         if self.sinks.csv is not None:
             write_trajectory_csv(self.sinks.csv, self.robot.joint_names, trajectories)
 
@@ -714,3 +749,27 @@ def _beyond(robot: Robot, q: np.ndarray) -> float:
 
 def _text(path: str | Path | None) -> str | None:
     return None if path is None else str(path)
+
+
+class _Views:
+    """Several live sinks (Foxglove and ROS 2) fed as one."""
+
+    def __init__(self, views: list):
+        self.views = views
+
+    def start(self, t: float) -> None:
+        for view in self.views:
+            view.start(t)
+
+    def state(self, t: float, q: np.ndarray, axes: np.ndarray, buttons: dict[str, bool],
+              velocity: np.ndarray | None = None) -> None:
+        for view in self.views:
+            view.state(t, q, axes, buttons, velocity)
+
+    def path(self, topic: str, t: float, points: np.ndarray, step_s: float = 0.0) -> None:
+        for view in self.views:
+            view.path(topic, t, points, step_s)
+
+    def close(self) -> None:
+        for view in self.views:
+            view.close()

@@ -148,7 +148,8 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
                        trajectories: Sequence[dict] = (), joy: tuple[np.ndarray, np.ndarray, dict] | None = None,
                        hand_paths: Sequence[tuple[float, np.ndarray, float]] = (), metadata: dict | None = None,
                        frame_id: str = "base_link", home: np.ndarray | None = None, epoch_s: float = 0.0,
-                       robot: Robot | None = None, compression: str = "lz4") -> Path:
+                       robot: Robot | None = None, compression: str = "lz4",
+                       feedback: tuple[np.ndarray, np.ndarray] | None = None) -> Path:
     """The session for ROS 2 tools, Foxglove and Rerun: CDR channels only, in log-time order.
 
     * ``/joint_states`` sensor_msgs/msg/JointState, one message per row of q (n_times, n_joints);
@@ -161,6 +162,8 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
     * with ``robot``: ``/robot_description`` std_msgs/msg/String (the URDF) and ``/tf_static``
       tf2_msgs/msg/TFMessage (its fixed joints), once, latched; ``/tf`` (every movable joint) at each
       row of q, so Foxglove's 3-D panel shows the robot moving;
+    * ``/robot/joint_states`` sensor_msgs/msg/JointState, the real robot's own report of its joints
+      (``feedback``: session times and positions (n, n_joints)), beside the simulated ``/joint_states``;
     * metadata: one record per entry of ``metadata`` (e.g. ``settings``, ``report``), values as JSON.
 
     Every stamp and log time is ``epoch_s`` plus the session's time (a live session passes the wall
@@ -215,9 +218,16 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
                                                                     translations, quaternions), strict=True):
                 yield _ns(t), "/tf", "tf2_msgs/msg/TFMessage", data
 
+    def reported():
+        if feedback is None:
+            return
+        for t, pos in zip(np.asarray(feedback[0], dtype=float) + epoch_s, feedback[1], strict=True):
+            yield (_ns(t), "/robot/joint_states", "sensor_msgs/msg/JointState",
+                   ros2.joint_state(float(t), names, pos, np.zeros(0)))
+
     def write(handle) -> None:
         writer = Ros2McapWriter(handle, compression=compression)
-        writer.add_merged(description(), states(), transforms(), commanded(), sticks(), hands())
+        writer.add_merged(description(), states(), transforms(), commanded(), sticks(), hands(), reported())
         records = dict(metadata or {})
         if joy is not None:
             records["joy"] = joy_mapping(joy[2])
