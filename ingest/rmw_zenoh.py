@@ -275,7 +275,10 @@ class Subscription:
             if kind is not None:
                 callback(kind, sample.payload.to_bytes())
 
-        self._sub: Any = node.session.declare_subscriber(key, take)
+        import zenoh
+
+        # Another node's samples only: this node's own /joint_states is not the robot's.
+        self._sub: Any = node.session.declare_subscriber(key, take, allowed_origin=zenoh.Locality.REMOTE)
         self._token: Any = None
         if type_name:  # a subscription of any type announces none: ROS's graph has no such entity
             self._token = node.session.liveliness().declare_token(entity_token(

@@ -591,6 +591,9 @@ def play_command(
                                          "record it and report the tracking error (default: on with --ros2).")] = None,
     deadman: Annotated[str | None, typer.Option(
         metavar="BUTTON", help="A pad button (e.g. enable) that must be held for the robot to move.")] = None,
+    sim_namespace: Annotated[str | None, typer.Option(
+        help="With --ros2: where the simulated robot's /joint_states, /tf, /tf_static and /robot_description "
+             "go (default: /spiralkit beside a robot, with --feedback; the root without).")] = None,
     dry_run: Annotated[bool, typer.Option(
         "--dry-run", help="With --ros2: connect, show the graph, command nothing.")] = False,
     compression: Annotated[Compression, typer.Option(help="MCAP chunk compression.")] = Compression.lz4,
@@ -603,7 +606,7 @@ def play_command(
     from pipeline._play import play_selection
     from playback import Mapping, registered_interfaces
 
-    link = _ros2_link(ros2, domain, trajectory_topic, feedback, deadman, dry_run)
+    link = _ros2_link(ros2, domain, trajectory_topic, feedback, deadman, dry_run, sim_namespace)
     if dry_run:
         return _dry_run(link, as_json)
 
@@ -640,22 +643,24 @@ def play_command(
 
 
 def _ros2_link(endpoint: str | None, domain: int | None, topic: str, feedback: bool | None, deadman: str | None,
-               dry_run: bool) -> Ros2Link | None:
+               dry_run: bool, sim_namespace: str | None = None) -> Ros2Link | None:
     """The ROS 2 options, checked together before anything starts."""
     from ingest.rmw_zenoh import check_domain, check_endpoint
     from playback import Ros2Link
 
     if endpoint is None:
         for name, given in (("--dry-run", dry_run), ("--domain", domain is not None), ("--deadman", deadman),
-                            ("--feedback", feedback is not None), ("--trajectory-topic", topic != TRAJECTORY_TOPIC)):
+                            ("--feedback", feedback is not None), ("--trajectory-topic", topic != TRAJECTORY_TOPIC),
+                            ("--sim-namespace", sim_namespace is not None)):
             if given:
                 raise PlaybackError("needs --ros2 ENDPOINT", field=name, hint="e.g. --ros2 tcp/127.0.0.1:7447")
         return None
-    if not topic.startswith("/") or "//" in topic or topic.endswith("/") and topic != "/":
-        raise PlaybackError(f"{topic!r} is not a ROS 2 topic name", field="--trajectory-topic",
-                            hint=f"e.g. {TRAJECTORY_TOPIC}")
+    for name, value in (("--trajectory-topic", topic), ("--sim-namespace", sim_namespace)):
+        if value is not None and (not value.startswith("/") or "//" in value or (value.endswith("/") and value != "/")
+                                  or not all(c.isalnum() or c in "/_~" for c in value)):
+            raise PlaybackError(f"{value!r} is not a ROS 2 name", field=name, hint=f"e.g. {TRAJECTORY_TOPIC}")
     return Ros2Link(check_endpoint(endpoint), check_domain(domain), topic, True if feedback is None else feedback,
-                    deadman)
+                    deadman, sim_namespace=sim_namespace)
 
 
 def _dry_run(link: Ros2Link | None, as_json: bool) -> None:

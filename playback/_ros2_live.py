@@ -43,6 +43,7 @@ ACCELERATION_TIME_S = 0.1  # the acceleration limit: a joint's velocity limit re
 LIMIT_MARGIN_RAD = 1e-3  # commanded postures stay this far inside the position limits
 TOPICS = {"/joint_states": "sensor_msgs/msg/JointState", "/tf": "tf2_msgs/msg/TFMessage", "/joy": "sensor_msgs/msg/Joy"}
 LATCHED_TOPICS = {"/tf_static": "tf2_msgs/msg/TFMessage", "/robot_description": "std_msgs/msg/String"}
+SIM_NAMESPACE = "/spiralkit"  # the simulated robot's topics beside a real robot
 
 
 @dataclass(frozen=True)
@@ -55,6 +56,15 @@ class Ros2Link:
     feedback: bool = True  # subscribe to the robot's /joint_states and start from its posture
     deadman: str | None = None  # a button that must be held for the robot to move
     feedback_topic: str = "/joint_states"
+    sim_namespace: str | None = None  # where the simulated robot's topics go; None: SIM_NAMESPACE with feedback
+
+    @property
+    def namespace(self) -> str:
+        """The simulated robot's topics sit at the root for a graph without a robot, and under
+        SIM_NAMESPACE beside a real robot, whose own /joint_states and /tf they must not mix with."""
+        if self.sim_namespace is not None:
+            return self.sim_namespace.rstrip("/")
+        return SIM_NAMESPACE if self.feedback else ""
 
 
 class LimitGuard:
@@ -75,7 +85,13 @@ class LimitGuard:
         self.limited = 0  # steps on which a target could not be reached within the limits
 
     def _next(self, q: np.ndarray, v: np.ndarray, target: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        wanted = np.clip((np.clip(target, self.lower, self.upper) - q) / dt, -self.v_max, self.v_max)
+        # Towards a limit no faster than can still stop before it, braking at a_max a step at a time:
+        # v^2/(2 a) + 3 v dt/2 <= distance (the step itself, then a discrete stop).
+        half = 1.5 * self.a_max * dt
+        up = np.sqrt(half**2 + 2.0 * self.a_max * np.maximum(self.upper - q, 0.0)) - half
+        down = np.sqrt(half**2 + 2.0 * self.a_max * np.maximum(q - self.lower, 0.0)) - half
+        wanted = np.clip((np.clip(target, self.lower, self.upper) - q) / dt,
+                         -np.minimum(self.v_max, down), np.minimum(self.v_max, up))
         v_new = v + np.clip(wanted - v, -self.a_max * dt, self.a_max * dt)
         q_new = np.clip(q + v_new * dt, self.lower, self.upper)
         return q_new, (q_new - q) / dt
@@ -128,8 +144,10 @@ class Ros2Live:
         self.link, self.robot, self.dt = link, robot, dt
         self.names = list(robot.joint_names)
         self.node = Ros2Node(link.endpoint, link.domain)
-        self.pubs = {topic: self.node.publisher(topic, kind) for topic, kind in TOPICS.items()}
-        self.pubs |= {topic: self.node.publisher(topic, kind, LATCHED) for topic, kind in LATCHED_TOPICS.items()}
+        ns = link.namespace  # /joy is the pad's, never the simulated robot's: it stays at the root
+        self.pubs = {topic: self.node.publisher(topic if topic == "/joy" else ns + topic, kind)
+                     for topic, kind in TOPICS.items()}
+        self.pubs |= {topic: self.node.publisher(ns + topic, kind, LATCHED) for topic, kind in LATCHED_TOPICS.items()}
         self.trajectory = self.node.publisher(link.trajectory_topic, "trajectory_msgs/msg/JointTrajectory",
                                               Qos(depth=1))
         self.guard = LimitGuard(robot.lower, robot.upper, robot.velocity_limits, q0)
