@@ -140,7 +140,7 @@ def _robot_side(port: int, seconds: float) -> dict[str, list[float]]:
 
 def _command_gaps(commands: list[tuple[float, bool]]) -> np.ndarray:
     """Gaps after a command that had the robot moving (after one at rest, a pause between movements is none)."""
-    gaps = [b - a for (a, moving), (b, _) in zip(commands, commands[1:]) if moving]
+    gaps = [b - a for (a, moving), (b, _) in zip(commands, commands[1:], strict=False) if moving]
     return np.array(gaps) if gaps else np.zeros(1)
 
 

@@ -468,3 +468,25 @@ def test_a_live_topic_without_markers_is_one_line(tmp_path):
         driver.join()
     assert done.returncode == 2 and "0 marker messages" in done.stderr and "std_msgs/msg/String" in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1 and not (tmp_path / "d.mcap").exists()
+
+
+def test_without_a_robot_the_topics_are_at_the_root(robot):
+    """--no-feedback (a graph with no robot, watched in RViz or recorded with ros2 bag): the names the
+    table gives, on keys that a subscriber of each type matches."""
+    from playback import Ros2Link, Ros2Live
+
+    port, got = _free_port(), {}
+    with ros_side(port) as ros:
+        ros.declare_subscriber("0/**", lambda s: got.setdefault(str(s.key_expr).split("/")[1], s.payload.to_bytes()))
+        live = Ros2Live(Ros2Link(f"tcp/127.0.0.1:{port}", feedback=False), robot, robot.rest, 0.01)
+        try:
+            time.sleep(0.3)
+            live.start(1.0)
+            live.state(1.0, robot.rest, np.zeros(4), {"execute": True})
+            time.sleep(0.3)
+        finally:
+            live.close()
+    assert {"joint_states", "tf", "joy", "robot_description"} <= set(got)
+    assert _store().deserialize_cdr(got["joy"], "sensor_msgs/msg/Joy").buttons[0] == 1
+    assert Ros2Link("tcp/127.0.0.1:1").namespace == "/spiralkit"
+    assert Ros2Link("tcp/127.0.0.1:1", sim_namespace="/").namespace == ""
