@@ -695,7 +695,7 @@ class ControlLoop:
             max_joint_limit_violation_rad=timeline.violation, settings=settings,
             limit_stops=timeline.stops, limit_stop_depth_rad=timeline.stop_depth_rad,
             **self._gaps(timeline), late_plan_ticks=timeline.late_ticks,
-            robot=self.ros2.tracking() if self.ros2 is not None else None,
+            robot=self.ros2.tracking(self._hand_points) if self.ros2 is not None else None,
             files={"rrd": _text(self.sinks.rrd), "mcap": _text(self.sinks.mcap), "csv": _text(self.sinks.csv)})
 
     def _gaps(self, timeline: _Timeline) -> dict:
@@ -705,6 +705,10 @@ class ControlLoop:
         gaps = np.diff(timeline.wall)
         return {"tick_gap_ms_max": float(gaps.max() * 1e3), "tick_gap_ms_p99": float(np.percentile(gaps, 99) * 1e3),
                 "stalls": int(np.sum(gaps > STALL_PERIODS * self.dt))}
+
+    def _hand_points(self, q: np.ndarray) -> np.ndarray:
+        """The hand point of whole-robot postures (n, n_joints), in the root frame."""
+        return self.chain.forward(np.asarray(q)[:, self.robot.chain_indices])
 
     def _write(self, timeline: _Timeline, log: RerunLog, report: SessionReport) -> None:
         t = np.array(timeline.robot_t)

@@ -26,6 +26,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -279,8 +280,10 @@ class Ros2Live:
             q = np.array(self.feedback_q).reshape(-1, len(self.names))
         return t, q
 
-    def tracking(self) -> dict:
-        """How far the robot's reported postures were from the commanded ones at the same moments."""
+    def tracking(self, forward: Callable[[np.ndarray], np.ndarray] | None = None) -> dict:
+        """How far the robot's reported postures were from the commanded ones at the same moments; with
+        ``forward`` (postures (n, n_joints) -> hand points (n, 3)), how far its hand was too: the measured
+        path is then the robot's own."""
         with self._lock:
             ft, fq, ct, cq = (np.array(self.feedback_t), np.array(self.feedback_q), np.array(self.commanded_t),
                               np.array(self.commanded_q))
@@ -292,6 +295,10 @@ class Ros2Live:
                 error = np.abs(fq[inside] - wanted).max(axis=1)
                 out |= {"tracking_error_rad_p95": float(np.percentile(error, 95)),
                         "tracking_error_rad_max": float(error.max())}
+                if forward is not None:
+                    hand = np.linalg.norm(forward(fq[inside]) - forward(wanted), axis=1)
+                    out |= {"hand_tracking_error_m_p95": float(np.percentile(hand, 95)),
+                            "hand_tracking_error_m_max": float(hand.max())}
         return out
 
     def close(self) -> None:

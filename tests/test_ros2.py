@@ -303,6 +303,7 @@ def test_a_session_joins_the_graph_as_rmw_zenoh_does_and_commands_the_robot(sele
     # the robot's own report is in the session and its tracking is reported
     assert report["robot"]["feedback_samples"] > 50 and report["robot"]["robot_holds"] == 0
     assert report["robot"]["tracking_error_rad_p95"] < 0.05
+    assert 0 < report["robot"]["hand_tracking_error_m_p95"] < 0.01  # the robot's hand, by its own report
     with open(tmp_path / "s.mcap", "rb") as handle:
         summary = make_reader(handle).get_summary()
     counts = {c.topic: summary.statistics.channel_message_counts[i] for i, c in summary.channels.items()}
