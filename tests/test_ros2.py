@@ -491,3 +491,24 @@ def test_without_a_robot_the_topics_are_at_the_root(robot):
     assert _store().deserialize_cdr(got["joy"], "sensor_msgs/msg/Joy").buttons[0] == 1
     assert Ros2Link("tcp/127.0.0.1:1").namespace == "/spiralkit"
     assert Ros2Link("tcp/127.0.0.1:1", sim_namespace="/").namespace == ""
+
+
+def test_a_live_capture_on_a_terminal_shows_its_progress(tmp_path):
+    from ingest import read_recording, ros2
+    from tests.test_cli import on_a_terminal
+
+    recording = read_recording(SAMPLES / "spiral_b.csv")
+    messages = ros2.pose_arrays(1_700_000_000.0 + recording.time_s, np.nan_to_num(recording.positions * 1e-3), "lab")
+    port = _free_port()
+    with ros_side(port) as ros:
+        key = "0/mocap/markers/geometry_msgs::msg::dds_::PoseArray_/" + _store().hash_rihs01(
+            "geometry_msgs/msg/PoseArray")
+        driver = threading.Thread(target=_publish_when_heard, args=(ros, key, messages))
+        driver.start()
+        code, printed = on_a_terminal("ingest", "--live", "ros2:/mocap/markers", "--ros2", f"tcp/127.0.0.1:{port}",
+                                      "--duration", "2.5", "--out", tmp_path / "live.mcap", "--axes=-z,-x,y",
+                                      "--scale", "0.333")
+        driver.join()
+    assert code == 0, printed
+    assert "capturing /mocap/markers" in printed and f"captured {recording.n_frames} frames" in printed
+    assert "wrote" in printed and (tmp_path / "live.mcap").is_file()
