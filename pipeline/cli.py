@@ -590,7 +590,8 @@ def play_command(
         "--feedback/--no-feedback", help="Subscribe to the robot's /joint_states, start from its posture, "
                                          "record it and report the tracking error (default: on with --ros2).")] = None,
     deadman: Annotated[str | None, typer.Option(
-        metavar="BUTTON", help="A pad button (e.g. enable) that must be held for the robot to move.")] = None,
+        metavar="BUTTON", help="With --ros2: a pad button that must be held for the robot to move, e.g. "
+                               "previous (the left shoulder), or a script's button_<name> column.")] = None,
     sim_namespace: Annotated[str | None, typer.Option(
         help="With --ros2: where the simulated robot's /joint_states, /tf, /tf_static and /robot_description "
              "go (default: /spiralkit beside a robot, with --feedback; the root without).")] = None,

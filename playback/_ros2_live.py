@@ -164,6 +164,9 @@ class Ros2Live:
         self._synced = not link.feedback  # the guard starts from the robot's own posture once it is heard
         self._last_tick = time.perf_counter()
         self._closing = threading.Event()
+        self._told_deadman = False
+        self._told_waiting = False
+        self._foreign = ""  # why the robot's joint states were not taken, if they were not
         if link.feedback:
             self.node.subscribe(link.feedback_topic, "sensor_msgs/msg/JointState", self._heard, Qos(depth=5))
         self._watchdog = threading.Thread(target=self._watch, name="ros2-watchdog", daemon=True)
@@ -180,8 +183,11 @@ class Ros2Live:
             logger.warning("ROS 2: a %s message that cannot be read (%s)", self.link.feedback_topic, exc)
             return
         index = {n: i for i, n in enumerate(names)}
-        if not all(n in index for n in self.names):
-            return  # another node's joints (a hand, a base): not this robot's
+        missing = [n for n in self.names if n not in index]
+        if missing:  # another node's joints (a hand, a base), or another robot: not this one's
+            self._foreign = f"; the {self.link.feedback_topic} heard lacks {', '.join(missing[:3])}" + (
+                f" and {len(missing) - 3} more" if len(missing) > 3 else "")
+            return
         q = position[[index[n] for n in self.names]]
         with self._lock:
             self.feedback_t.append(time.time())
@@ -215,7 +221,13 @@ class Ros2Live:
 
     def enabled(self, buttons: dict[str, bool]) -> bool:
         """Whether the deadman button (if one is required) is held."""
-        return self.link.deadman is None or bool(buttons.get(self.link.deadman, False))
+        if self.link.deadman is None:
+            return True
+        if self.link.deadman not in buttons and buttons and not self._told_deadman:
+            self._told_deadman = True
+            logger.warning("ROS 2: the pad has no button %r (it has %s): the robot will not move",
+                           self.link.deadman, ", ".join(sorted(buttons)))
+        return bool(buttons.get(self.link.deadman, False))
 
     def command(self, targets: np.ndarray | None, allowed: bool) -> None:
         """One tick: the next commanded postures (n, n_joints) of a movement (None between movements).
@@ -225,10 +237,13 @@ class Ros2Live:
         self._last_tick = time.perf_counter()
         with self._lock:
             if targets is None or not len(targets):
-                self._moving = self._held = False  # the last command ran to the movement's end, at rest
+                self._moving = self._held = self._told_waiting = False  # the last command ran to its end, at rest
                 return
             if not self._synced:
-                logger.warning("ROS 2: no %s from the robot yet; it is not commanded", self.link.feedback_topic)
+                if not self._told_waiting:  # once a movement, not at every tick
+                    logger.warning("ROS 2: no %s from the robot yet; it is not commanded%s",
+                                   self.link.feedback_topic, self._foreign)
+                    self._told_waiting = True
                 return
             if not allowed or self._held:
                 if self._moving:

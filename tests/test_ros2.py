@@ -512,3 +512,23 @@ def test_a_live_capture_on_a_terminal_shows_its_progress(tmp_path):
     assert code == 0, printed
     assert "capturing /mocap/markers" in printed and f"captured {recording.n_frames} frames" in printed
     assert "wrote" in printed and (tmp_path / "live.mcap").is_file()
+
+
+def test_a_robot_with_other_joints_is_never_commanded_and_says_why(robot, caplog):
+    """Feedback on: until the robot's own joints are heard, nothing is sent; the warning names what lacks."""
+    from playback import Ros2Link, Ros2Live
+
+    port = _free_port()
+    with ros_side(port) as ros:
+        arm = PretendRobot(ros, ["shoulder", "elbow"], np.zeros(2))
+        live = Ros2Live(Ros2Link(f"tcp/127.0.0.1:{port}"), robot, robot.rest, 0.01)
+        try:
+            time.sleep(0.5)
+            for i in range(5):
+                live.command(np.tile(robot.rest, (10, 1)) + 0.01 * i, allowed=True)
+        finally:
+            live.close()
+            arm.close()
+    assert arm.trajectories == [] and live.feedback_q == []
+    warnings = [r.getMessage() for r in caplog.records if "not commanded" in r.getMessage()]
+    assert len(warnings) == 1 and f"lacks {robot.joint_names[0]}" in warnings[0]
