@@ -15,7 +15,24 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO
 
-__all__ = ["UMASK", "check_output", "file_sha256", "read_toml", "write_atomic"]
+__all__ = ["UMASK", "check_output", "check_outputs", "file_sha256", "read_toml", "temporary_path", "write_atomic"]
+
+NAME_MAX_BYTES = 255  # a file name's limit on every file system users write to
+_TMP_BYTES = 200  # what of the output's own name a temporary name keeps: '.NAME.' + 8 random + '.tmp' fits
+
+
+def _short(name: str, limit: int = _TMP_BYTES) -> str:
+    """``name`` cut to ``limit`` bytes of UTF-8, never inside a character (bytes that are not UTF-8 dropped)."""
+    return os.fsencode(name)[:limit].decode("utf-8", errors="ignore") or "out"
+
+
+def temporary_path(path: str | Path) -> Path:
+    """A temporary name beside ``path``, unique to this process and call, that fits in 255 bytes:
+    ``.NAME.<pid>-<random>.tmp``. Two runs writing the same output never share one."""
+    import secrets
+
+    path = Path(path)
+    return path.with_name(f".{_short(path.name)}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
 
 
 def _umask() -> int:
@@ -35,7 +52,7 @@ def write_atomic(path: str | Path, write: Callable[[IO[bytes]], object]) -> Path
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{_short(path.name)}.", suffix=".tmp", dir=path.parent)
     if hasattr(os, "fchmod"):  # mkstemp makes it private (0600); a result file is as readable as any other
         os.fchmod(fd, 0o666 & ~UMASK)
     try:
@@ -100,6 +117,31 @@ def check_output(path: str | Path, *inputs: str | Path | None, what: str = "--ou
                              hint="write to another file")
     _check_writable(path, what)
     return path
+
+
+def check_outputs(outputs: dict[str, str | Path | None], inputs: tuple[str | Path | None, ...] = ()) -> None:
+    """Every output of a command, before any work: each one a file to write (not ``-``, not a folder), none of
+    them an input, and no two of them the same file. ``outputs`` maps each option (``--out``) to its path.
+
+    Raises InputError naming the option, so no command overwrites what it reads or writes twice."""
+    from dictionary._errors import InputError
+
+    given = [(option, Path(path)) for option, path in outputs.items() if path is not None]
+    for option, path in given:
+        if str(path) == "-":
+            raise InputError("writing to standard output is not supported here", path=path, field=option,
+                             hint="name a file")
+        check_output(path, *inputs, what=option)
+    for i, (option, path) in enumerate(given):
+        for other, other_path in given[:i]:
+            if _same(path, other_path):
+                raise InputError(f"is also {other}", path=path, field=option, hint="name two different files")
+
+
+def _same(a: Path, b: Path) -> bool:
+    if a.resolve() == b.resolve():
+        return True
+    return a.exists() and b.exists() and os.path.samefile(a, b)
 
 
 def _check_writable(path: Path, what: str) -> None:

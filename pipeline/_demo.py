@@ -46,6 +46,8 @@ def run_demo(out: Path, *, sample: str = "spiral_a", progress: Callable[[str], N
     progress(f"selected {record['selected']} ({record['nnz']} non-zero) in {record['solve_ms']:.1f} ms")
     report = play_selection(files["selection.json"], samples / "sticks.csv", rrd=files["playback.rrd"],
                             mcap=files["joints.mcap"])
+    if report.interrupted:  # Ctrl-C or SIGTERM during the play step: its files are whole, the demo is not
+        raise KeyboardInterrupt
     progress(f"played {report.n_executions} movement(s)")
     return {
         "sample": sample, "nnz": record["nnz"], "selected": record["selected"], "weights": record["weights"],

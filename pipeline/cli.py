@@ -6,8 +6,10 @@ line on stderr and exit code 2. Exit code 1 means a bug.
 
 from __future__ import annotations
 
+import errno
 import json
 import logging
+import os
 import sys
 from contextlib import contextmanager
 from enum import StrEnum
@@ -31,7 +33,7 @@ from dictionary import (
     printable,
     read_toml,
 )
-from dictionary.files import check_output
+from dictionary.files import check_outputs
 from ingest import INGEST_OPTIONS, IngestError
 from ingest.rmw_zenoh import TRAJECTORY_TOPIC
 from pipeline._cli_options import option_values, with_options
@@ -178,6 +180,7 @@ def database_build(
     from pipeline._database import build_database
     from playback import load_robot
 
+    check_outputs({"--out": out}, (family, robot))  # before the build, which takes minutes
     db = build_database(_family(family), samples, robot=load_robot(robot) if robot else None)
     db.save(out)
     worst = max(db.metadata["ik_error_m"])
@@ -302,7 +305,7 @@ def ingest_command(
         return _list_recording(source, values["format"], values["topic"], values["units"], as_json)
     if out is None:
         raise IngestError(source, "--out is missing", hint="name the demonstration MCAP to write, or use --list")
-    check_output(out, input, database)
+    check_outputs({"--out": out}, (input, database))
     IngestOptions(**values)  # every option checked before any file is read
     db, _ = resolve_database(database)
     ingest_options = IngestOptions(**values, n_samples=db.n_samples, duration_s=db.duration_s)
@@ -410,9 +413,9 @@ def select_command(
 
     values = option_values(options, SELECT_OPTIONS)
     lam = values["lam"]
-    for option, path in (("--out", out), ("--plot", plot), ("--lambda-path", lambda_path)):
-        if path is not None and not (option == "--out" and len(demos) > 1):  # several demos: --out is a folder
-            check_output(path, *demos, database, what=option)
+    several = len(demos) > 1  # several demos: --out is a folder
+    check_outputs({"--out": None if several else out, "--plot": plot, "--lambda-path": lambda_path},
+                  (*demos, database, *((out,) if several else ())))
     db, db_path = resolve_database(database)
     selector = SparseSelector(**values)
     records = []
@@ -483,7 +486,7 @@ def refine_command(
     from pipeline._plots import plot_refinement
     from pipeline._refine import RefineSettings, refine_database
 
-    check_output(out, database, *(demos or []))
+    check_outputs({"--out": out, "--plot": plot}, (database, *(demos or []), *(held_out or [])))
     db, db_path = resolve_database(database)
     settings = RefineSettings(lam=lam, passes=passes, frozen=_parse_indices(freeze, db.n_bases), anchor=anchor,
                               seed=seed)
@@ -618,11 +621,8 @@ def play_command(
             raise PlaybackError(f"must be a finite number above {low:g}, not {value}", field=option)
     chosen = (Mapping.from_toml(mapping, gain=gain) if mapping
               else Mapping(**({"gain": gain} if gain is not None else {})))  # --gain 0 means 0
-    check_output(mcap, selection, input if input != "gamepad" else None, rrd, csv, record, what="--mcap")
-    for option, path in (("--rrd", rrd), ("--csv", csv), ("--record", record)):
-        if path is not None:
-            check_output(path, selection, mcap, *(p for o, p in (("--rrd", rrd), ("--csv", csv),
-                                                                 ("--record", record)) if o != option), what=option)
+    check_outputs({"--mcap": mcap, "--rrd": rrd, "--csv": csv, "--record": record},
+                  (selection, input if input != "gamepad" else None, database, mapping))
     sinks = list(rerun or [])
     serve = "serve" in sinks
     connect = next((u.removeprefix("connect=") for u in sinks if u != "serve"), None)
@@ -967,13 +967,38 @@ def _interrupted_code() -> int:
     return 143 if _SIGNALLED else 130
 
 
+MACHINE_FAULT = 74  # sysexits' EX_IOERR: the machine refused (a full disk, a size limit, a read-only mount)
+_FAULT_HINTS = {
+    errno.ENOSPC: "free some space, or write elsewhere",
+    errno.EDQUOT: "free some of your quota, or write elsewhere",
+    errno.EFBIG: "the file-size limit (ulimit -f) is below what this writes; raise it",
+    errno.EROFS: "the file system is read-only; write elsewhere",
+    errno.ENAMETOOLONG: "shorten the name",
+    errno.EACCES: "no permission; write elsewhere",
+    errno.EPERM: "not permitted; write elsewhere",
+    errno.EMFILE: "too many open files; raise ulimit -n",
+}
+
+
+def _machine_fault(exc: BaseException) -> str | None:
+    """One line for a fault of the machine (what the OS refused, and where), or None for anything else."""
+    if isinstance(exc, MemoryError):
+        return "out of memory; close other programs, or give the command less at once"
+    if isinstance(exc, OSError) and exc.errno in _FAULT_HINTS:
+        where = printable(os.fsdecode(exc.filename)) + ": " if exc.filename else ""
+        return f"{where}{exc.strerror or os.strerror(exc.errno)}; {_FAULT_HINTS[exc.errno]}"
+    return None
+
+
 def main() -> None:
     """Entry point: bad input of any kind becomes one line on stderr and exit code 2.
 
     Click runs without its standalone mode so that its usage errors (a typo
     in a choice, a missing option) are said in one line like the toolkit's
-    own; Ctrl-C exits 130, SIGTERM 143. Anything else is a bug: exit 1 with
-    its traceback.
+    own; Ctrl-C exits 130, SIGTERM 143; what the machine refuses (a full disk,
+    a size limit, a read-only mount, a name too long, no memory) is one line
+    and exit 74, once every temporary file is gone. Anything else is a bug:
+    exit 1 with its traceback.
     """
     import signal
 
@@ -988,12 +1013,21 @@ def main() -> None:
     except Terminated:
         typer.echo("terminated", err=True)
         sys.exit(143)
-    except (typer.Abort, KeyboardInterrupt):
-        typer.echo("interrupted", err=True)
-        sys.exit(130)
+    except (typer.Abort, KeyboardInterrupt):  # click turns a SIGTERM raised inside a command into Abort too
+        typer.echo("terminated" if _SIGNALLED else "interrupted", err=True)
+        sys.exit(_interrupted_code())
+    except (OSError, MemoryError) as exc:
+        line = _machine_fault(exc)
+        if line is None:
+            raise
+        typer.echo(f"error: {line}", err=True)
+        sys.exit(MACHINE_FAULT)
     except typer.exceptions.TyperException as exc:  # the parser's usage errors (typer vendors click's)
         typer.echo(_usage_line(exc), err=True)
         sys.exit(getattr(exc, "exit_code", 2) or 2)
+    if code == 130:  # typer returns Ctrl-C, and SIGTERM (raised as KeyboardInterrupt), as 130 without a word
+        typer.echo("terminated" if _SIGNALLED else "interrupted", err=True)
+        sys.exit(_interrupted_code())
     sys.exit(code if isinstance(code, int) else 0)
 
 

@@ -228,7 +228,7 @@ def test_an_output_that_is_an_input_is_refused_before_any_work(tmp_path, demo_di
                   "--rrd", tmp_path / "s.mcap"]):
         done = run(*args)
         assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, (args, done.stderr)
-        assert "would overwrite the input" in done.stderr or "is a folder" in done.stderr
+        assert any(m in done.stderr for m in ("would overwrite the input", "is a folder", "is also --mcap"))
     assert copy.read_bytes() == before and not (tmp_path / "s.mcap").exists()
 
 

@@ -113,7 +113,7 @@ CASES = [
     ("play --mcap onto the selection", lambda d: ["play", str(d["selection"]), "--input", STICKS, "--mcap",
                                                  str(d["selection"])], "would overwrite the input"),
     ("play --mcap equal to --csv", lambda d: _play(d, str(d["selection"]), "--csv", str(d["out"] / "s.mcap")),
-     "would overwrite"),
+     "--csv: is also --mcap"),
     ("refine onto its database", lambda d: ["refine", str(d["mcap"]), "--out", str(d["db"]), "--database",
                                             str(d["db"])], "would overwrite the input"),
     # --- selection files edited by hand ---

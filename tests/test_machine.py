@@ -1,0 +1,152 @@
+"""Faults of the machine, not of the input: full disks, size limits, long names, outputs that are inputs, SIGTERM.
+
+Each ends in one line and a documented exit code, with no temporary file left behind.
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import shutil
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import SAMPLES
+from tests.test_cli import PIPELINE, run
+
+SAMPLE_ARGS = ("--axes=-z,-x,y", "--scale", "0.333")
+
+
+def _leftovers(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.name.endswith(".tmp"))
+
+
+def _limited(size: int):
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (size, size))
+    return limit
+
+
+def test_a_file_size_limit_is_one_line_and_leaves_nothing(tmp_path):
+    done = subprocess.run([*PIPELINE, "ingest", str(SAMPLES / "spiral_a.csv"), "--out", str(tmp_path / "d.mcap"),
+                           *SAMPLE_ARGS], capture_output=True, text=True, preexec_fn=_limited(20_000))
+    assert done.returncode == 74, done.stderr
+    assert "File too large" in done.stderr and "ulimit -f" in done.stderr and "Traceback" not in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "d.mcap").exists() and _leftovers(tmp_path) == []
+
+
+@pytest.fixture
+def full_disk(tmp_path):
+    """A 64 kB tmpfs: mounting one needs root (CI's container and this machine run the tests as root)."""
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("a small tmpfs for a full disk needs root and mount")
+    folder = tmp_path / "tiny"
+    folder.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(folder)],
+                      capture_output=True).returncode != 0:
+        pytest.skip("this container may not mount a tmpfs")
+    stat = os.statvfs(folder)
+    (folder / "filler").write_bytes(b"\0" * max(stat.f_bavail * stat.f_frsize - 8192, 0))  # 8 kB left
+    yield folder
+    subprocess.run(["umount", str(folder)], check=False)
+
+
+def test_a_full_disk_is_one_line_and_leaves_nothing(full_disk):
+    done = run("ingest", SAMPLES / "spiral_a.csv", "--out", full_disk / "d.mcap", *SAMPLE_ARGS)
+    assert done.returncode == 74, done.stderr
+    assert "No space left on device" in done.stderr and "Traceback" not in done.stderr
+    assert not (full_disk / "d.mcap").exists() and _leftovers(full_disk) == []
+    assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_a_name_near_the_limit_is_written(tmp_path):
+    """A 250-byte name is legal; its temporary name must fit in 255 bytes too."""
+    out = tmp_path / ("d" * 245 + ".mcap")
+    done = run("ingest", SAMPLES / "spiral_a.csv", "--out", out, *SAMPLE_ARGS)
+    assert done.returncode == 0, done.stderr
+    assert out.is_file() and _leftovers(tmp_path) == []
+
+
+def test_temporary_names_are_unique_and_short():
+    from dictionary.files import temporary_path
+
+    path = Path("/x") / ("é" * 200 + ".rrd")  # 401 bytes of UTF-8: cut, never inside a character
+    names = {temporary_path(path).name for _ in range(50)}
+    assert len(names) == 50 and all(len(os.fsencode(n)) <= 255 for n in names)
+    assert all(n.startswith(".é") and n.endswith(".tmp") for n in names)
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory, database):
+    out = tmp_path_factory.mktemp("demo")
+    assert run("demo", "--out", out).returncode == 0
+    return out
+
+
+@pytest.mark.parametrize("case", ["csv", "record", "database", "mapping", "stdout", "twice"])
+def test_play_never_writes_over_what_it_reads_or_writes(demo, tmp_path, database_path, case):
+    sticks = tmp_path / "st.csv"
+    shutil.copy(SAMPLES / "sticks.csv", sticks)
+    mapping = tmp_path / "m.toml"
+    mapping.write_text("gain = 0.5\n")
+    db = tmp_path / "db.npz"
+    shutil.copy(database_path, db)
+    base = ["play", demo / "selection.json", "--input", sticks, "--mcap", tmp_path / "s.mcap"]
+    extra, victim, option = {
+        "csv": (["--csv", sticks], sticks, "--csv"),
+        "record": (["--record", sticks], sticks, "--record"),
+        "database": (["--database", db, "--rrd", db], db, "--rrd"),
+        "mapping": (["--mapping", mapping, "--rrd", mapping], mapping, "--rrd"),
+        "stdout": (["--csv", "-"], None, "--csv"),
+        "twice": (["--rrd", tmp_path / "s.mcap"], None, "--rrd"),
+    }[case]
+    before = victim.read_bytes() if victim else None
+    done = run(*base, *extra)
+    assert done.returncode == 2 and option in done.stderr and "Traceback" not in done.stderr, done.stderr
+    if victim is not None:
+        assert victim.read_bytes() == before
+
+
+def test_select_and_refine_never_write_over_their_inputs_or_each_other(demo, tmp_path):
+    out = tmp_path / "s.json"
+    done = run("select", demo / "demonstration.mcap", "--out", out, "--plot", out)
+    assert done.returncode == 2 and "--plot" in done.stderr and "is also --out" in done.stderr
+    held = tmp_path / "h.mcap"
+    shutil.copy(demo / "demonstration.mcap", held)
+    before = held.read_bytes()
+    done = run("refine", demo / "demonstration.mcap", "--held-out", held, "--out", held)
+    assert done.returncode == 2 and "would overwrite the input" in done.stderr and held.read_bytes() == before
+    done = run("refine", demo / "demonstration.mcap", "--out", tmp_path / "r.npz", "--plot", tmp_path / "r.npz")
+    assert done.returncode == 2 and "is also --out" in done.stderr and not (tmp_path / "r.npz").exists()
+
+
+def test_sigterm_ends_a_database_build_with_143(tmp_path):
+    build = subprocess.Popen([*PIPELINE, "database", "build", "--out", str(tmp_path / "db.npz"), "--samples", "5000"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             env=os.environ | {"SPIRALKIT_CACHE": str(tmp_path / "cache")})
+    time.sleep(4.0)  # well into the build (about 17 s at 5000 samples, nothing cached)
+    build.send_signal(signal.SIGTERM)
+    _, stderr = build.communicate(timeout=60)
+    assert build.returncode == 143, stderr
+    assert stderr.strip().splitlines()[-1] == "terminated" and "Traceback" not in stderr
+    assert not (tmp_path / "db.npz").exists() and _leftovers(tmp_path) == []
+
+
+def test_a_demo_stopped_in_its_play_step_exits_143(tmp_path):
+    """Stopped while it plays: the play's files are whole, but the demo says it did not finish."""
+    demo = subprocess.Popen([*PIPELINE, "demo", "--out", str(tmp_path / "demo")], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    for _ in range(600):  # the play step starts once the selection is written
+        if (tmp_path / "demo" / "selection.png").exists():
+            break
+        time.sleep(0.05)
+    time.sleep(0.3)
+    demo.send_signal(signal.SIGTERM)
+    stdout, stderr = demo.communicate(timeout=60)
+    assert demo.returncode == 143, stderr
+    assert "terminated" in stderr and "played" not in stderr and stdout == ""
