@@ -15,7 +15,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO
 
-__all__ = ["UMASK", "check_output", "check_outputs", "file_sha256", "read_toml", "temporary_path", "write_atomic"]
+__all__ = ["UMASK", "TEXT_LIMIT_BYTES", "check_output", "check_outputs", "check_regular", "file_sha256", "read_text",
+           "read_toml", "temporary_path", "write_atomic"]
+
+TEXT_LIMIT_BYTES = 64 << 20  # a settings file, a URDF, a stick script or a JSON result: far below this
+TOML_DEPTH = 64  # tables nested deeper than any real settings file (Python's parser recurses per level)
 
 NAME_MAX_BYTES = 255  # a file name's limit on every file system users write to
 _TMP_BYTES = 200  # what of the output's own name a temporary name keeps: '.NAME.' + 8 random + '.tmp' fits
@@ -65,18 +69,76 @@ def write_atomic(path: str | Path, write: Callable[[IO[bytes]], object]) -> Path
     return path
 
 
+def check_regular(path: str | Path, what: str, error: type[Exception], limit: int | None = None) -> Path:
+    """``path`` if it is a regular file (not a FIFO, a device, a folder) of at most ``limit`` bytes, else
+    ``error`` in one line: a pipe that never ends or ``/dev/zero`` is refused before it is read."""
+    import stat
+
+    path = Path(path)
+    try:
+        info = path.stat()
+    except FileNotFoundError:
+        raise error(f"{path}: no such {what}") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot read the {what} ({exc.strerror or exc})") from None
+    if not stat.S_ISREG(info.st_mode):
+        kind = "a folder" if stat.S_ISDIR(info.st_mode) else "not a regular file (a pipe or a device)"
+        raise error(f"{path}: the {what} is {kind}; name a file")
+    if limit is not None and info.st_size > limit:
+        raise error(f"{path}: the {what} is {info.st_size / 2**20:.0f} MB, more than a {what} can be "
+                    f"({limit >> 20} MB)")
+    return path
+
+
+def read_text(path: str | Path, what: str, error: type[Exception], encoding: str = "utf-8") -> str:
+    """A settings-sized text file, checked by :func:`check_regular` first; ``error`` in one line otherwise."""
+    path = check_regular(path, what, error, TEXT_LIMIT_BYTES)
+    try:
+        with open(path, "rb") as handle:
+            data = handle.read(TEXT_LIMIT_BYTES + 1)  # bounded even if the file grows while it is read
+    except OSError as exc:
+        raise error(f"{path}: cannot read the {what} ({exc.strerror or exc})") from None
+    if len(data) > TEXT_LIMIT_BYTES:
+        raise error(f"{path}: the {what} grew past {TEXT_LIMIT_BYTES >> 20} MB while it was read")
+    try:
+        return data.decode(encoding)
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: the {what} is not {encoding} text (byte {exc.start})") from None
+
+
+def _toml_depth(text: str) -> int:
+    """How deep brackets and braces nest outside strings: a bound checked before tomllib recurses."""
+    depth = deepest = 0
+    quote = None
+    for ch in text:
+        if quote:
+            quote = None if ch == quote else quote
+        elif ch in "\"'":
+            quote = ch
+        elif ch in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif ch in "]}":
+            depth -= 1
+        elif ch == "\n" and depth <= 0:
+            depth = 0
+    return deepest
+
+
 def read_toml(path: str | Path, what: str, error: type[Exception]) -> dict:
-    """A TOML file's table, or ``error`` with one line naming the file (and line) when it is missing or unreadable.
+    """A TOML file's table, or ``error`` with one line naming the file (and line) when it is missing, not a
+    regular file, too large, nested deeper than TOML_DEPTH, or not TOML.
 
     what : what the file is, for the message ("config file", "mapping file", ...).
     """
     import tomllib
 
+    text = read_text(path, what, error)
+    if _toml_depth(text) > TOML_DEPTH:
+        raise error(f"{path}: the {what} nests deeper than {TOML_DEPTH} levels")
     try:
-        return tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise error(f"{path}: no such {what}") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        return tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
         raise error(f"{path}: not a readable TOML {what} ({exc})") from None
 
 

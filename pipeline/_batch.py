@@ -42,6 +42,7 @@ from dictionary import (
     read_toml,
     write_atomic,
 )
+from dictionary.files import read_text
 from dictionary.options import Option, OptionSchema
 from ingest import (
     INGEST_OPTIONS,
@@ -113,12 +114,8 @@ def _checked(values: dict, where: str, text: str | None = None) -> dict:
 
 def read_config(path: Path) -> dict:
     """Options from a TOML file whose keys are option names (e.g. axes = "-z,-x,y", lambda = 0.001)."""
-    values = read_toml(path, "config file", BatchError)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError):
-        text = None
-    return _checked(values, str(path), text)
+    values = read_toml(path, "config file", BatchError)  # a regular file it could read: reading it again is safe
+    return _checked(values, str(path), read_text(path, "config file", BatchError))
 
 
 # --- discovery --------------------------------------------------------------------------------
@@ -131,10 +128,7 @@ def _manifest_rows(path: Path) -> list[tuple[str, dict]]:
         if extra or not isinstance(table.get("recording"), list):
             raise BatchError(f"{path}: a TOML manifest holds [[recording]] tables only (found {sorted(extra)})")
         return [(f"{path}: recording {i + 1}", row) for i, row in enumerate(table["recording"])]
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise BatchError(f"{path}: cannot read the manifest ({exc})") from None
+    text = read_text(path, "manifest", BatchError, encoding="utf-8-sig")
     reader = csv.DictReader(io.StringIO(text))
     try:
         if "path" not in (reader.fieldnames or []):

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from dictionary import DatabaseError, MovementDatabase, Selection, SparseSelector, file_sha256, write_atomic
+from dictionary.files import read_text
 from ingest import Demonstration
 from playback import PlaybackError
 
@@ -145,11 +146,11 @@ class SelectionFile:
     def load(cls, path: str | Path) -> SelectionFile:
         """Read and check a selection file; PlaybackError names the file and the field that is wrong."""
         path = Path(path)
+        if not path.exists():
+            raise PlaybackError("no such selection file", path=path, hint="make one with 'pipeline select'")
         try:
-            record = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise PlaybackError("no such selection file", path=path, hint="make one with 'pipeline select'") from None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+            record = json.loads(read_text(path, "selection file", PlaybackError))
+        except (json.JSONDecodeError, RecursionError) as exc:
             raise PlaybackError(f"not a selection JSON ({exc})", path=path) from None
         return cls.from_record(record, path)
 

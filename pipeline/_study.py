@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from dictionary import MovementDatabase, write_atomic
+from dictionary.files import read_text
 from pipeline._errors import BatchError
 from pipeline._play import _scene_and_database, open_device
 from pipeline._select import read_selection, write_json
@@ -120,14 +121,15 @@ def _integer(spec: str, form: str) -> int:
 
 
 def _target_file(path: Path) -> Target:
+    if not path.exists():
+        raise PlaybackError("no such target file", path=path,
+                            hint="use basis:N, modulated:SEED, a demonstration .mcap or a JSON target")
+    text = read_text(path, "target file", PlaybackError)  # not a pipe, not /dev/zero
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        data = json.loads(text)
         points = np.asarray(data["path"], dtype=float)
         times = np.asarray(data.get("time_s", np.linspace(0.0, 1.2, len(points))), dtype=float)
-    except FileNotFoundError:
-        raise PlaybackError("no such target file", path=path,
-                            hint="use basis:N, modulated:SEED, a demonstration .mcap or a JSON target") from None
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+    except (ValueError, KeyError, TypeError, RecursionError) as exc:
         raise PlaybackError(f"not a target file ({exc})", path=path,
                             hint='a JSON object with "path": [[x, y, z], ...] (metres) and "time_s"') from None
     if points.ndim != 2 or points.shape[1] != 3 or len(points) < 2 or times.shape != (len(points),):

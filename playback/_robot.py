@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dictionary.files import read_text
 from playback._errors import PlaybackError
 
 ROBOT_DIR = Path(__file__).with_name("robot")
@@ -298,10 +299,7 @@ def read_urdf_text(text: str, source: str = "URDF") -> tuple[str, tuple[Joint, .
 
 def read_urdf_joints(path: Path) -> tuple[str, tuple[Joint, ...]]:
     """Movable joints of a URDF file, in file order; raises PlaybackError on a bad file."""
-    try:
-        text = Path(path).read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise PlaybackError(f"{path}: cannot read the URDF ({exc})") from None
+    text = read_text(path, "URDF", PlaybackError)
     name, joints, _ = read_urdf_text(text, str(path))
     return name, joints
 
@@ -372,19 +370,13 @@ def robot_from_texts(description: str, urdf: str, *, urdf_path: Path, source: st
 def load_robot(description: str | Path | None = None) -> Robot:
     """Load a robot from its description TOML (default: the shipped 25-joint humanoid)."""
     path = Path(description) if description is not None else DEFAULT_DESCRIPTION
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise PlaybackError(f"{path}: cannot read the robot description ({exc})") from None
+    text = read_text(path, "robot description", PlaybackError)
     try:
         urdf_name = tomllib.loads(text).get("urdf")
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
         raise PlaybackError(f"{path}: not valid TOML ({exc})") from None
     if not isinstance(urdf_name, str) or not urdf_name:
         raise PlaybackError(f"{path}: urdf must name the robot's URDF file (relative to this file)")
     urdf_path = (path.parent / urdf_name).resolve()
-    try:
-        urdf = urdf_path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise PlaybackError(f"{urdf_path}: cannot read the URDF ({exc})") from None
+    urdf = read_text(urdf_path, "URDF", PlaybackError)
     return robot_from_texts(text, urdf, urdf_path=urdf_path, source=str(path), description_path=path.resolve())

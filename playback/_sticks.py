@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dictionary.files import read_text
 from playback._errors import PlaybackError
 
 N_AXES = 4
@@ -78,12 +79,7 @@ MAX_SCRIPT_S = 4 * 3600.0  # the longest stick script: a long user-study session
 
 def read_stick_file(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
     """Parse a stick script; raises PlaybackError naming the line and the problem."""
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise PlaybackError(f"{path}: no such stick file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise PlaybackError(f"{path}: cannot read the stick file ({exc})") from None
+    text = read_text(path, "stick file", PlaybackError, encoding="utf-8-sig")  # not a pipe, not /dev/zero
     try:
         rows = list(csv.reader(text.splitlines()))
     except csv.Error as exc:  # a cell of 128 kB or more, a NUL byte

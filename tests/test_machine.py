@@ -150,3 +150,40 @@ def test_a_demo_stopped_in_its_play_step_exits_143(tmp_path):
     stdout, stderr = demo.communicate(timeout=60)
     assert demo.returncode == 143, stderr
     assert "terminated" in stderr and "played" not in stderr and stdout == ""
+
+
+def _not_a_file(tmp_path: Path, kind: str) -> Path:
+    if kind == "fifo":
+        path = tmp_path / "pipe"
+        os.mkfifo(path)
+        return path
+    return Path("/dev/zero")
+
+
+@pytest.mark.parametrize("kind", ["fifo", "zero"])
+@pytest.mark.parametrize("command", ["sticks", "mapping", "family", "robot", "config", "target"])
+def test_a_pipe_or_a_device_is_refused_not_read(demo, tmp_path, kind, command):
+    """A FIFO would hang a reader, /dev/zero fill memory: both are refused before a byte is read."""
+    path = _not_a_file(tmp_path, kind)
+    sel, sticks = demo / "selection.json", SAMPLES / "sticks.csv"
+    args = {
+        "sticks": ["play", sel, "--input", path, "--mcap", tmp_path / "s.mcap"],
+        "mapping": ["play", sel, "--input", sticks, "--mcap", tmp_path / "s.mcap", "--mapping", path],
+        "family": ["database", "build", "--out", tmp_path / "db.npz", "--family", path],
+        "robot": ["database", "build", "--out", tmp_path / "db.npz", "--robot", path],
+        "config": ["batch", SAMPLES, "--out", tmp_path / "b", "--config", path],
+        "target": ["study", sel, "--interface", "spiral", "--operator", "model", "--target", path,
+                   "--trials", "1", "--out", tmp_path / "st"],
+    }[command]
+    done = subprocess.run([*PIPELINE, *map(str, args)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    assert "not a regular file" in done.stderr and "Traceback" not in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_a_toml_nested_fifty_thousand_deep_is_one_line(tmp_path):
+    deep = tmp_path / "deep.toml"
+    deep.write_text("a = " + "[" * 50_000 + "]" * 50_000 + "\n")
+    done = run("database", "build", "--out", tmp_path / "db.npz", "--family", deep)
+    assert done.returncode == 2 and "nests deeper than 64 levels" in done.stderr, done.stderr
+    assert "Traceback" not in done.stderr
