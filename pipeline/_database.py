@@ -29,8 +29,28 @@ MAX_IK_ERROR_M = 5e-4
 
 
 def cache_dir() -> Path:
-    """Where built databases are cached: $SPIRALKIT_CACHE, else ~/.cache/spiralkit."""
-    return Path(os.environ.get("SPIRALKIT_CACHE", Path.home() / ".cache" / "spiralkit"))
+    """Where built databases are cached: $SPIRALKIT_CACHE, else ~/.cache/spiralkit (else, where that cannot be
+    made, as with HOME=/proc, a folder of this user's in the temporary folder)."""
+    given = os.environ.get("SPIRALKIT_CACHE")
+    if given:
+        folder = Path(given)
+        if folder.exists() and not folder.is_dir():
+            raise DatabaseError(f"SPIRALKIT_CACHE={given} is a file, not a folder",
+                                hint="point it at a folder, or unset it")
+        return folder
+    folder = Path.home() / ".cache" / "spiralkit"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / f".probe-{os.getpid()}"
+        probe.touch()
+        probe.unlink()
+        return folder
+    except OSError:
+        import tempfile
+
+        fallback = Path(tempfile.gettempdir()) / f"spiralkit-cache-{os.getuid() if hasattr(os, 'getuid') else 0}"
+        logger.warning("cannot cache in %s; caching in %s (set SPIRALKIT_CACHE to choose)", folder, fallback)
+        return fallback
 
 
 def _relative(path: Path) -> str:
@@ -100,7 +120,11 @@ def resolve_database(path: str | Path | None, robot: Robot | None = None) -> tup
     if path is not None:
         return load_database(path), Path(path)
     cached = default_database_path(robot=robot)
-    if not cached.exists():
-        logger.info("building the default database on %s (cached in %s)", (robot or load_robot()).name, cached)
-        build_database(robot=robot).save(cached)
+    if cached.exists():
+        try:
+            return load_database(cached), cached
+        except DatabaseError as exc:  # the cache is the toolkit's own: a damaged copy is built again
+            logger.warning("the cached database %s is damaged (%s); building it again", cached, exc.problem)
+    logger.info("building the default database on %s (cached in %s)", (robot or load_robot()).name, cached)
+    build_database(robot=robot).save(cached)
     return load_database(cached), cached

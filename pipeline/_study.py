@@ -115,9 +115,12 @@ def resolve_target(spec: str, scene: PlaybackScene, db: MovementDatabase, mappin
 
 def _integer(spec: str, form: str) -> int:
     try:
-        return int(spec.split(":", 1)[1])
+        value = int(spec.split(":", 1)[1])
     except ValueError:
         raise PlaybackError(f"{spec!r} is not of the form {form}", field="--target") from None
+    if value < 0:
+        raise PlaybackError(f"{spec!r}: {form.split(':')[1]} must be 0 or more", field="--target")
+    return value
 
 
 def _target_file(path: Path) -> Target:
@@ -233,11 +236,10 @@ def operator_kind(operator: str) -> tuple[str, int]:
     """("model", seed), ("model-blind", seed), ("gamepad", 0) or ("script", 0)."""
     name, _, seed = operator.partition(":")
     if name in MODEL_OPERATORS:
-        try:
-            return name, int(seed) if seed else 0
-        except ValueError:
-            raise PlaybackError(f"{operator!r}: the model operator's seed must be a whole number",
-                                field="--operator") from None
+        if not (seed or "0").isdigit():
+            raise PlaybackError(f"{operator!r}: the model operator's seed must be a whole number, 0 or more",
+                                field="--operator")
+        return name, int(seed or 0)
     return ("gamepad", 0) if operator == "gamepad" else ("script", 0)
 
 

@@ -476,7 +476,7 @@ def refine_command(
     passes: Annotated[int, typer.Option(help="Passes over the demonstrations.", min=1)] = 10,
     freeze: Annotated[str | None, typer.Option(help="Bases never changed, e.g. 0,5,17.")] = None,
     anchor: Annotated[float, typer.Option(help="How strongly atoms stay at their stored values.")] = 1.0,
-    seed: Annotated[int, typer.Option(help="Order of the demonstrations.")] = 0,
+    seed: Annotated[int, typer.Option(help="Order of the demonstrations.", min=0)] = 0,
     plot: Annotated[Path | None, typer.Option(help="PNG: learning curve and the atoms that moved most.")] = None,
     as_json: JsonOption = False,
 ) -> None:

@@ -187,3 +187,38 @@ def test_a_toml_nested_fifty_thousand_deep_is_one_line(tmp_path):
     done = run("database", "build", "--out", tmp_path / "db.npz", "--family", deep)
     assert done.returncode == 2 and "nests deeper than 64 levels" in done.stderr, done.stderr
     assert "Traceback" not in done.stderr
+
+
+@pytest.mark.parametrize("args, message", [
+    (["refine", "{demo}/demonstration.mcap", "--out", "{tmp}/r.npz", "--seed", "-1"], "--seed"),
+    (["study", "{demo}/selection.json", "--interface", "spiral", "--operator", "model:-1", "--target",
+      "modulated:3", "--trials", "1", "--out", "{tmp}/st"], "--operator: 'model:-1'"),
+    (["study", "{demo}/selection.json", "--interface", "spiral", "--operator", "model", "--target",
+      "modulated:-1", "--trials", "1", "--out", "{tmp}/st"], "--target: 'modulated:-1': SEED must be 0 or more"),
+])
+def test_negative_seeds_are_one_line(demo, tmp_path, args, message):
+    done = run(*(a.format(demo=demo, tmp=tmp_path) for a in args))
+    assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr, done.stderr
+
+
+def test_a_cache_that_is_a_file_is_one_line_before_any_build(tmp_path):
+    cache = tmp_path / "cache"
+    cache.write_text("")
+    done = run("demo", "--out", tmp_path / "d", env={"SPIRALKIT_CACHE": str(cache)})
+    assert done.returncode == 2 and "SPIRALKIT_CACHE" in done.stderr and "is a file" in done.stderr
+    assert "Traceback" not in done.stderr
+
+
+@pytest.mark.slow
+def test_a_damaged_cache_is_rebuilt_and_an_unwritable_home_falls_back(tmp_path):
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    assert run("demo", "--out", tmp_path / "d1", env={"SPIRALKIT_CACHE": str(cache)}).returncode == 0
+    (stored,) = cache.glob("*.npz")
+    stored.write_bytes(stored.read_bytes()[:1000])  # cut short, as a full disk or a kill would leave it
+    done = run("demo", "--out", tmp_path / "d2", env={"SPIRALKIT_CACHE": str(cache)})
+    assert done.returncode == 0 and "is damaged" in done.stderr and "building it again" in done.stderr
+    env = {k: v for k, v in os.environ.items() if k != "SPIRALKIT_CACHE"} | {"HOME": "/proc"}
+    done = subprocess.run([*PIPELINE, "demo", "--out", str(tmp_path / "d3")], capture_output=True, text=True,
+                          env=env)
+    assert done.returncode == 0 and "cannot cache in /proc" in done.stderr, done.stderr
