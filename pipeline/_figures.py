@@ -33,6 +33,7 @@ from pipeline._study import StudySettings, run_study, summarize
 from playback import FAIR_ORACLE, Mapping
 
 SAMPLES = ("spiral_a", "spiral_b", "spiral_c")
+STOP_GRACE_S = 1.5  # after Ctrl-C or SIGTERM, how long workers get to stop before they are killed
 
 
 def _selections(out: Path, database: Path | None) -> dict[str, Path]:
@@ -106,7 +107,17 @@ def figure4(selections: dict[str, Path], database: Path | None, path: Path) -> d
 
 def _study(args: tuple) -> list[dict]:
     settings, folder, database = args
-    return run_study(settings, Path(folder), database=database, rrd=False).trials
+    try:
+        return run_study(settings, Path(folder), database=database, rrd=False).trials
+    except KeyboardInterrupt:
+        import multiprocessing
+        import os
+
+        if multiprocessing.parent_process() is not None:
+            # A worker stopped by SIGTERM (stop_workers) ends here, its study's trials saved and temporary
+            # files gone: the pool would otherwise swallow the signal and take the next job.
+            os._exit(143)
+        raise
 
 
 # The model studies behind Fig. 6 and 7: (name, interface, operator kind). One colour per name, in every figure.
@@ -130,10 +141,32 @@ def run_operator_studies(selection: Path, out: Path, operators: int, trials: int
             progress()
     else:  # studies are independent; fork so workers inherit the imported toolkit
         with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork")) as pool:
-            for rows in pool.map(_study, jobs):
-                results.append(rows)
-                progress()
+            try:
+                for rows in pool.map(_study, jobs):
+                    results.append(rows)
+                    progress()
+            except KeyboardInterrupt:
+                stop_workers(pool)
+                raise
     return {name: results[i * operators:(i + 1) * operators] for i, (name, _, _) in enumerate(VARIANTS)}
+
+
+def stop_workers(pool: ProcessPoolExecutor, grace_s: float = STOP_GRACE_S) -> None:
+    """Ctrl-C or SIGTERM: what has not started will not, and the workers stop now, not after their queue.
+
+    Each worker was forked with the CLI's SIGTERM handler, so it stops as the command does (its study keeps
+    the trials it finished, its temporary files go); one still running after ``grace_s`` is killed."""
+    import time
+
+    processes = list((getattr(pool, "_processes", None) or {}).values())  # 3.14 has terminate_workers()
+    pool.shutdown(wait=False, cancel_futures=True)  # (which forgets the processes: they are taken first)
+    for process in processes:
+        process.terminate()
+    end = time.monotonic() + grace_s
+    for process in processes:
+        process.join(max(end - time.monotonic(), 0.0))
+        if process.is_alive():
+            process.kill()
 
 
 def _as_participants(studies: dict[str, list]) -> list[dict]:

@@ -222,3 +222,36 @@ def test_a_damaged_cache_is_rebuilt_and_an_unwritable_home_falls_back(tmp_path):
     done = subprocess.run([*PIPELINE, "demo", "--out", str(tmp_path / "d3")], capture_output=True, text=True,
                           env=env)
     assert done.returncode == 0 and "cannot cache in /proc" in done.stderr, done.stderr
+
+
+def _processes_mentioning(text: str) -> list[int]:
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if text in (entry / "cmdline").read_bytes().decode(errors="replace"):
+                    found.append(int(entry.name))
+            except OSError:
+                continue
+    return found
+
+
+@pytest.mark.slow
+def test_sigterm_stops_the_figures_workers_at_once(tmp_path):
+    """Two workers with a queue of studies: after SIGTERM the command exits 143 within seconds, and no
+    worker is left running its queue."""
+    out = tmp_path / "figs"
+    figures = subprocess.Popen([*PIPELINE, "figures", "--out", str(out), "--operators", "3", "--trials", "30",
+                                "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    for _ in range(1200):  # until the studies are under way
+        if list(out.glob("*/operator-*/study.json")):
+            break
+        time.sleep(0.05)
+    figures.send_signal(signal.SIGTERM)
+    sent = time.monotonic()
+    _, stderr = figures.communicate(timeout=60)
+    took = time.monotonic() - sent
+    assert figures.returncode == 143 and "terminated" in stderr, stderr
+    assert took < 20.0  # generous for a busy machine; without the stop it ran the whole queue (minutes)
+    time.sleep(0.5)
+    assert _processes_mentioning(str(out)) == []
