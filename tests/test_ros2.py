@@ -232,7 +232,10 @@ def test_a_session_joins_the_graph_as_rmw_zenoh_does_and_commands_the_robot(sele
                                  "--mcap", str(tmp_path / "s.mcap"), "--ros2", f"tcp/127.0.0.1:{port}", "--json"],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
-            time.sleep(4.0)  # a late subscriber, as rmw_zenoh's: it still gets the latched description
+            deadline = time.monotonic() + 90  # the session has ticked (so it published its description)...
+            while not any("/spiralkit/joint_states/" in k for k in list(samples)) and time.monotonic() < deadline:
+                time.sleep(0.05)
+            time.sleep(0.5)  # ...and then a late subscriber, as rmw_zenoh's, still gets the latched description
             key = "0/spiralkit/robot_description/std_msgs::msg::dds_::String_/" + REPORTED["std_msgs/msg/String"]
             later = zenoh.ext.declare_advanced_subscriber(
                 ros, key, lambda s: late.append(s.payload.to_bytes()),
