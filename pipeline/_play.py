@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,8 @@ from playback import (
     SessionSinks,
     make_interface,
 )
+
+logger = logging.getLogger(__name__)
 
 TIMINGS = ("database", "demonstrated")
 
@@ -54,7 +57,10 @@ def _scene_and_database(record: dict, database: Path | None, timing: str = "data
             raise PlaybackError(f"{db_path} changed since the selection was made; select again or pass --database")
         db = load_database(db_path)
     else:
-        db, _ = resolve_database(database)
+        db, db_path = resolve_database(database)
+        if record.get("database_sha256") and file_sha256(db_path) != record["database_sha256"]:
+            logger.warning("%s is not the database the selection was made with (%s); its weights may not fit "
+                           "these bases: select again with it", db_path, record["database"])
     x = np.asarray(record["x_star"], dtype=float)
     if x.shape != (db.n_bases,):
         raise PlaybackError(f"the selection has {x.size} weights, the database {db.n_bases} bases",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -95,6 +96,11 @@ def lambda_path_rows(selector: SparseSelector, db: MovementDatabase, demo: Demon
 
 
 def write_json(path: Path, record: dict) -> Path:
+    """A selection (or any record) as JSON, atomically; a relative ``database`` is written relative to the
+    file's own folder, so a folder moved whole still finds it."""
+    database = record.get("database")
+    if isinstance(database, str) and not Path(database).is_absolute() and Path(database).exists():
+        record = record | {"database": os.path.relpath(Path(database).resolve(), Path(path).resolve().parent)}
     text = json.dumps(record, indent=1, allow_nan=False)
     write_atomic(Path(path), lambda handle: handle.write(text.encode()))
     return Path(path)
@@ -203,6 +209,12 @@ def _check_warp(record: dict, path: Path, n: int) -> None:
 
 
 def read_selection(path: Path) -> dict:
-    """A selection file's record, checked (see SelectionFile); ``x_star`` as an array."""
+    """A selection file's record, checked (see SelectionFile); ``x_star`` as an array; a relative ``database``
+    found beside the file first (where it is written from), then from the working folder (older files)."""
     selection = SelectionFile.load(path)
-    return selection.record | {"x_star": selection.x_star}
+    record = selection.record | {"x_star": selection.x_star}
+    stored = Path(record["database"])
+    beside = Path(path).parent / stored
+    if not stored.is_absolute() and beside.exists():
+        record["database"] = str(beside)
+    return record

@@ -237,9 +237,12 @@ def _floats(text: str | None, default: str, where: str, n: int = 3) -> np.ndarra
 def _limit(limit: ET.Element | None, key: str, default: str, where: str) -> float:
     text = limit.get(key, default) if limit is not None else default
     try:
-        return float(text)
+        value = float(text)
     except ValueError:
         raise PlaybackError(f"{where}: limit {key} must be a number, got {text!r}") from None
+    if np.isnan(value) or (key in ("lower", "upper") and not np.isfinite(value)):
+        raise PlaybackError(f"{where}: limit {key} must be a finite number, got {text!r}")
+    return value
 
 
 def _link(el: ET.Element, tag: str, where: str) -> str:
@@ -268,13 +271,30 @@ def _joint(el: ET.Element, source: str) -> Joint:
     upper = np.pi if unbounded else _limit(limit, "upper", "0", where)
     if kind == "revolute" and not lower < upper:
         raise PlaybackError(f"{where}: limit lower ({lower}) must be below upper ({upper})")
+    velocity = _limit(limit, "velocity", "inf", where)
+    if kind in MOVABLE and not velocity > 0:  # a joint that may not move is not one the toolkit can drive
+        raise PlaybackError(f"{where}: limit velocity must be above 0, got {velocity:g}",
+                            hint="leave it out for no limit")
     return Joint(
         name=name, parent=_link(el, "parent", where), child=_link(el, "child", where),
         origin_xyz=_floats(origin.get("xyz") if origin is not None else None, "0 0 0", where),
         origin_rotation=_rpy_matrix(_floats(origin.get("rpy") if origin is not None else None, "0 0 0", where)),
         axis=axis / max(np.linalg.norm(axis), 1e-300), lower=lower, upper=upper,
-        velocity=_limit(limit, "velocity", "inf", where), effort=_limit(limit, "effort", "0", where), kind=kind,
+        velocity=velocity, effort=_limit(limit, "effort", "0", where), kind=kind,
     )
+
+
+def _check_no_loop(joints: list[Joint], source: str) -> None:
+    """A URDF is a tree: walking from any link to its parent must reach the root, never come round again."""
+    parent_of = {j.child: j.parent for j in joints}
+    for start in parent_of:
+        seen, link = {start}, start
+        while link in parent_of:
+            link = parent_of[link]
+            if link in seen:
+                raise PlaybackError(f"{source}: the joints form a loop through link {link}",
+                                    hint="a URDF is a tree: each link has one parent, and none is its own ancestor")
+            seen.add(link)
 
 
 def read_urdf_text(text: str, source: str = "URDF") -> tuple[str, tuple[Joint, ...], tuple[Joint, ...]]:
@@ -290,6 +310,7 @@ def read_urdf_text(text: str, source: str = "URDF") -> tuple[str, tuple[Joint, .
     twice = sorted({c for c in children if children.count(c) > 1})
     if twice:
         raise PlaybackError(f"{source}: link {twice[0]} is the child of more than one joint")
+    _check_no_loop(joints, source)
     names = [j.name for j in joints]
     if len(set(names)) != len(names):
         raise PlaybackError(f"{source}: joint {sorted({n for n in names if names.count(n) > 1})[0]} appears twice")

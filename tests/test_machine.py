@@ -5,6 +5,7 @@ Each ends in one line and a documented exit code, with no temporary file left be
 
 from __future__ import annotations
 
+import json
 import os
 import resource
 import shutil
@@ -255,3 +256,57 @@ def test_sigterm_stops_the_figures_workers_at_once(tmp_path):
     assert took < 20.0  # generous for a busy machine; without the stop it ran the whole queue (minutes)
     time.sleep(0.5)
     assert _processes_mentioning(str(out)) == []
+
+
+def _robot_files(tmp_path: Path, joints: str) -> Path:
+    (tmp_path / "r.urdf").write_text(f'<robot name="r"><link name="a"/><link name="b"/>{joints}</robot>')
+    (tmp_path / "r.toml").write_text('urdf = "r.urdf"\n[end_effector]\nlink = "b"\nchain = ["j1"]\n')
+    return tmp_path / "r.toml"
+
+
+def _joint(name: str, parent: str, child: str, velocity: str = "1") -> str:
+    return (f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
+            f'<limit lower="-1" upper="1" velocity="{velocity}"/></joint>')
+
+
+@pytest.mark.parametrize("joints, message", [
+    (_joint("j1", "a", "b") + _joint("j2", "b", "a"), "the joints form a loop through link"),
+    (_joint("j1", "a", "b", "nan"), "limit velocity must be a finite number"),
+    (_joint("j1", "a", "b", "0"), "limit velocity must be above 0"),
+    (_joint("j1", "a", "b", "-2"), "limit velocity must be above 0"),
+])
+def test_a_robot_that_cannot_be_driven_is_one_line(tmp_path, joints, message):
+    done = subprocess.run([*PIPELINE, "database", "build", "--out", str(tmp_path / "db.npz"), "--robot",
+                           str(_robot_files(tmp_path, joints))], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr, done.stderr
+
+
+def test_a_family_with_a_nan_size_is_one_line(tmp_path):
+    family = tmp_path / "f.toml"
+    family.write_text("[family]\nsizes_m = [0.02, nan]\n")
+    done = run("database", "build", "--out", tmp_path / "db.npz", "--family", family)
+    assert done.returncode == 2 and "sizes_m: nan is not a finite number" in done.stderr, done.stderr
+
+
+def test_a_selection_finds_its_database_beside_it_and_warns_of_another(tmp_path, database_path, demo):
+    """The database path is written relative to the selection's folder, so a moved folder still plays; a
+    --database other than the one selected with is named in a warning."""
+    from dictionary import load_database
+
+    folder = tmp_path / "study"
+    folder.mkdir()
+    shutil.copy(database_path, folder / "db.npz")
+    done = run("select", demo / "demonstration.mcap", "--database", "study/db.npz", "--out", "study/sel.json",
+               cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert json.loads((folder / "sel.json").read_text())["database"] == "db.npz"
+    moved = shutil.move(folder, tmp_path / "elsewhere")
+    done = run("play", Path(moved) / "sel.json", "--input", SAMPLES / "sticks.csv", "--mcap", tmp_path / "s.mcap",
+               cwd="/")
+    assert done.returncode == 0, done.stderr
+    other = load_database(database_path)
+    other.metadata["note"] = "edited"
+    other.save(tmp_path / "other.npz")
+    done = run("play", Path(moved) / "sel.json", "--input", SAMPLES / "sticks.csv", "--mcap", tmp_path / "t.mcap",
+               "--database", tmp_path / "other.npz")
+    assert done.returncode == 0 and "is not the database the selection was made with" in done.stderr

@@ -10,6 +10,7 @@ with the methods below, registered with ``@register_family``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import fields
 from typing import Protocol, runtime_checkable
 
@@ -82,6 +83,11 @@ def family_from_dict(values: dict) -> Family:
     unknown = set(values) - known
     if unknown:
         raise DatabaseError(f"unknown {kind} family keys {sorted(unknown)}", hint=f"known: {sorted(known)}")
+    for key, value in values.items():  # TOML allows nan and inf, which no family's geometry survives
+        for item in value if isinstance(value, list | tuple) else [value]:
+            if isinstance(item, float) and not math.isfinite(item):
+                raise DatabaseError(f"{item} is not a finite number", field=key, hint="give sizes, lengths and "
+                                    "angles as plain numbers")
     try:
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
     except (TypeError, ValueError) as exc:
