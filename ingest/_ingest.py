@@ -300,6 +300,11 @@ def _warnings(quality: dict, noise_m: float, options: IngestOptions) -> list[str
     if quality.get("cut_s"):
         out.append(f"cut at {len(quality['cut_s'])} long gap(s): kept {quality['kept_s'][0]:.2f}-"
                    f"{quality['kept_s'][1]:.2f} s")
+    stored, moved = getattr(options, "duration_s", None), quality["duration_s"]
+    if stored and moved > 0 and not 0.2 <= stored / moved <= 5.0:
+        out.append(f"the movement lasts {moved:.2f} s but the database's spirals {stored:g} s: resampled onto "
+                   f"them it plays {max(stored / moved, moved / stored):.0f}x "
+                   f"{'slower' if stored > moved else 'faster'}; check the database's family")
     return out
 
 

@@ -337,7 +337,8 @@ def _end_effector(spec: dict, source: str, names: list[str]) -> tuple[str, np.nd
     link, offset, chain = ee.get("link"), ee.get("offset_m", [0.0, 0.0, 0.0]), ee.get("chain")
     if not isinstance(link, str) or not link:
         raise PlaybackError(f"{source}: end_effector.link must name a link")
-    if not (isinstance(offset, list) and len(offset) == 3 and all(isinstance(v, int | float) for v in offset)):
+    if not (isinstance(offset, list) and len(offset) == 3
+            and all(isinstance(v, int | float) and np.isfinite(v) for v in offset)):
         raise PlaybackError(f"{source}: end_effector.offset_m must be three numbers (metres), got {offset!r}")
     if not (isinstance(chain, list) and chain and all(isinstance(n, str) for n in chain)):
         raise PlaybackError(f"{source}: end_effector.chain must list the joints that move the hand")

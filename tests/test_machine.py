@@ -310,3 +310,20 @@ def test_a_selection_finds_its_database_beside_it_and_warns_of_another(tmp_path,
     done = run("play", Path(moved) / "sel.json", "--input", SAMPLES / "sticks.csv", "--mcap", tmp_path / "t.mcap",
                "--database", tmp_path / "other.npz")
     assert done.returncode == 0 and "is not the database the selection was made with" in done.stderr
+
+
+def test_a_movement_far_from_the_database_timing_is_warned_of():
+    from ingest import IngestOptions, ingest_file
+
+    options = dict(axes="-z,-x,y", scale=0.333)
+    demo = ingest_file(SAMPLES / "spiral_a.csv", IngestOptions(**options, n_samples=200, duration_s=1200.0))
+    assert any("plays 659x slower" in w or ("x slower" in w and "1200 s" in w) for w in demo.quality["warnings"])
+    usual = ingest_file(SAMPLES / "spiral_a.csv", IngestOptions(**options, n_samples=200, duration_s=1.2))
+    assert not any("database's spirals" in w for w in usual.quality["warnings"])
+
+
+def test_a_nan_hand_offset_is_one_line(tmp_path):
+    robot = _robot_files(tmp_path, _joint("j1", "a", "b"))
+    robot.write_text(robot.read_text().replace('chain = ["j1"]', 'chain = ["j1"]\noffset_m = [0.0, nan, 0.0]'))
+    done = run("database", "build", "--out", tmp_path / "db.npz", "--robot", robot)
+    assert done.returncode == 2 and "offset_m must be three numbers" in done.stderr, done.stderr
