@@ -304,7 +304,8 @@ def run_study(settings: StudySettings, out: Path, *, database: Path | None = Non
     mapping = Mapping(**settings.mapping) if settings.mapping else Mapping()
     target = resolve_target(settings.target, scene, db, mapping)
     rows, conditions = _resume(settings, out, target, lambda: study_conditions(settings, scene, db, mapping,
-                                                                                target, robot))
+                                                                                target, robot),
+                               inputs_fingerprint(settings, db))
     session = max((r["session"] for r in rows), default=0) + 1
     resumed_at = len(rows) + 1
     report = StudyReport(str(out), rows, session, resumed_at, 0.0, conditions, settings.interface)
@@ -363,13 +364,14 @@ def _incomplete(settings: StudySettings, out: Path, rows: list[dict], session: i
                           + (" with a longer script" if kind == "script" else ""))
 
 
-def _resume(settings: StudySettings, out: Path, target: Target,
-            resolve) -> tuple[list[dict], StudyConditions]:
+def _resume(settings: StudySettings, out: Path, target: Target, resolve,
+            inputs: dict[str, str | None] | None = None) -> tuple[list[dict], StudyConditions]:
     """The trials already done in ``out`` by the same study (none for a new one), and its conditions.
 
-    A study there with any other setting, or whose selection file changed
-    since, is refused in one line naming the difference.
+    A study there with any other setting, or whose selection file, database, target or operator script
+    changed since, is refused in one line naming the difference.
     """
+    inputs = inputs or {}
     stored = out / "study.json"
     selection_sha256 = selection_fingerprint(Path(settings.selection))
     if stored.is_file():
@@ -386,14 +388,46 @@ def _resume(settings: StudySettings, out: Path, target: Target,
         if before.get("selection_sha256") not in (None, selection_sha256):
             raise BatchError(f"{out}: the selection {settings.selection} changed since this study began",
                              hint="restore it, or use a new --out folder")
+        for name, sha in inputs.items():
+            stored_sha = (before.get("inputs") or {}).get(name, sha)  # a study from before inputs were stored
+            if stored_sha != sha:
+                raise BatchError(f"{out}: the {name} changed since this study began",
+                                 hint="restore it, or use a new --out folder")
+        _check_target(out, target)
         return [r for r in read_rows(out) if r["status"] != "not_run"], conditions
     conditions = resolve()
     write_json(stored, {"schema_version": STUDY_SCHEMA, "settings": asdict(settings),
                         "conditions": asdict(conditions),
-                        "fair": conditions.fair, "selection_sha256": selection_sha256,
+                        "fair": conditions.fair, "selection_sha256": selection_sha256, "inputs": inputs,
                         "started": datetime.now(UTC).isoformat()})
     write_json(out / "target.json", target.to_dict())
     return [], conditions
+
+
+def inputs_fingerprint(settings: StudySettings, db: MovementDatabase) -> dict[str, str | None]:
+    """SHA-256s of what a study's trials depend on beyond its settings and selection: the database's bases
+    and, for a scripted operator, its stick script."""
+    import hashlib
+
+    from dictionary import file_sha256
+
+    script = Path(settings.operator)
+    scripted = operator_kind(settings.operator)[0] == "script" and script.is_file()
+    return {"database": hashlib.sha256(np.ascontiguousarray(db.trajectories).tobytes()).hexdigest(),
+            "operator script": file_sha256(script) if scripted else None}
+
+
+def _check_target(out: Path, target: Target) -> None:
+    """The target a resumed study asks for must be the one its first trials had (a target file edited, a
+    demonstration replaced)."""
+    stored = out / "target.json"
+    try:
+        before = np.asarray(json.loads(read_text(stored, "target file", BatchError))["path"], dtype=float)
+    except (ValueError, KeyError, TypeError):
+        raise BatchError(f"{stored}: not a study's target", hint="use a new --out folder") from None
+    if before.shape != target.path.shape or not np.allclose(before, target.path, rtol=0, atol=1e-12):
+        raise BatchError(f"{out}: the target {target.label} changed since this study began",
+                         hint="restore it, or use a new --out folder")
 
 
 SELECTION_KEYS = ("x_star", "selected", "weights", "topk", "keeps_rest", "database_sha256", "demonstration", "warp")

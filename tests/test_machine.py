@@ -14,6 +14,7 @@ import subprocess
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tests.conftest import SAMPLES
@@ -327,3 +328,26 @@ def test_a_nan_hand_offset_is_one_line(tmp_path):
     robot.write_text(robot.read_text().replace('chain = ["j1"]', 'chain = ["j1"]\noffset_m = [0.0, nan, 0.0]'))
     done = run("database", "build", "--out", tmp_path / "db.npz", "--robot", robot)
     assert done.returncode == 2 and "offset_m must be three numbers" in done.stderr, done.stderr
+
+
+def test_a_study_whose_target_or_script_changed_is_not_resumed(demo, tmp_path):
+    def study(out, target, operator="model", trials=1):
+        return run("study", demo / "selection.json", "--interface", "spiral", "--operator", operator, "--target",
+                   target, "--trials", trials, "--out", out)
+
+    assert study(tmp_path / "a", "modulated:3").returncode == 0
+    target = tmp_path / "target.json"
+    shutil.copy(tmp_path / "a" / "target.json", target)
+    first = study(tmp_path / "b", target)
+    assert first.returncode == 0, first.stderr
+    record = json.loads(target.read_text())
+    record["path"] = (np.asarray(record["path"]) * 1.1).tolist()
+    target.write_text(json.dumps(record))
+    again = study(tmp_path / "b", target, trials=2)
+    assert again.returncode == 2 and "the target" in again.stderr and "changed since this study began" in again.stderr
+    sticks = tmp_path / "st.csv"
+    shutil.copy(SAMPLES / "sticks.csv", sticks)
+    assert study(tmp_path / "c", "modulated:3", operator=sticks).returncode == 0
+    sticks.write_text(sticks.read_text().replace("0.5", "0.4"))
+    again = study(tmp_path / "c", "modulated:3", operator=sticks, trials=2)
+    assert again.returncode == 2 and "the operator script changed" in again.stderr, again.stderr
