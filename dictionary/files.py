@@ -8,15 +8,17 @@ private module.
 from __future__ import annotations
 
 import functools
+import glob
 import hashlib
 import os
+import re
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import IO
 
 __all__ = ["UMASK", "TEXT_LIMIT_BYTES", "check_output", "check_outputs", "check_regular", "file_sha256", "read_text",
-           "read_toml", "temporary_path", "write_atomic"]
+           "read_toml", "remove_stale_temporaries", "temporary_path", "write_atomic"]
 
 TEXT_LIMIT_BYTES = 64 << 20  # a settings file, a URDF, a stick script or a JSON result: far below this
 TOML_DEPTH = 64  # tables nested deeper than any real settings file (Python's parser recurses per level)
@@ -28,6 +30,34 @@ _TMP_BYTES = 200  # what of the output's own name a temporary name keeps: '.NAME
 def _short(name: str, limit: int = _TMP_BYTES) -> str:
     """``name`` cut to ``limit`` bytes of UTF-8, never inside a character (bytes that are not UTF-8 dropped)."""
     return os.fsencode(name)[:limit].decode("utf-8", errors="ignore") or "out"
+
+
+_STALE = re.compile(r"^\..+\.(\d+)-[0-9a-f]{8}\.tmp$")
+
+
+def remove_stale_temporaries(folder: str | Path, output: str | Path | None = None) -> list[Path]:
+    """Remove the temporary files in ``folder`` (of ``output`` alone, if given) that a killed run of the toolkit
+    left: named by :func:`temporary_path` with the id of a process that no longer runs. Others' files are
+    never touched."""
+    removed = []
+    pattern = f".{glob.escape(_short(Path(output).name))}.*.tmp" if output is not None else ".*.tmp"
+    for entry in Path(folder).glob(pattern):
+        m = _STALE.match(entry.name)
+        if m is None or _alive(int(m[1])):
+            continue
+        entry.unlink(missing_ok=True)
+        removed.append(entry)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process: alive
+        return True
+    return True
 
 
 def temporary_path(path: str | Path) -> Path:
@@ -56,9 +86,9 @@ def write_atomic(path: str | Path, write: Callable[[IO[bytes]], object]) -> Path
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{_short(path.name)}.", suffix=".tmp", dir=path.parent)
-    if hasattr(os, "fchmod"):  # mkstemp makes it private (0600); a result file is as readable as any other
-        os.fchmod(fd, 0o666 & ~UMASK)
+    remove_stale_temporaries(path.parent, path)  # what a killed earlier write of this file left
+    tmp = temporary_path(path)  # carries this process's id: a later run can tell it was left by a kill
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # as readable as any other result
     try:
         with os.fdopen(fd, "wb") as handle:
             write(handle)

@@ -22,6 +22,9 @@ from __future__ import annotations
 import csv
 import io
 import json
+import logging
+import os
+import shutil
 import time
 from dataclasses import asdict, dataclass
 from datetime import UTC, datetime
@@ -30,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from dictionary import MovementDatabase, write_atomic
-from dictionary.files import read_text
+from dictionary.files import read_text, remove_stale_temporaries
 from pipeline._errors import BatchError
 from pipeline._play import _scene_and_database, open_device
 from pipeline._select import read_selection, write_json
@@ -60,6 +63,8 @@ from playback import (
     spiral_oracle,
 )
 from playback.interfaces.direct import WORKSPACE_M
+
+logger = logging.getLogger(__name__)
 
 STUDY_SCHEMA = 2
 TRIAL_COLUMNS = ("participant", "interface", "trial", "target", "operator", "session", "error_rms_m",
@@ -299,6 +304,8 @@ def run_study(settings: StudySettings, out: Path, *, database: Path | None = Non
     """
     out = Path(out)
     started = time.perf_counter()
+    if out.is_dir():  # what a killed run of this study left half-written, provably its own (a dead pid)
+        remove_stale_temporaries(out)
     scene, db = _scene_and_database(read_selection(Path(settings.selection)), database)
     robot = Robot.from_database(db)
     mapping = Mapping(**settings.mapping) if settings.mapping else Mapping()
@@ -333,6 +340,9 @@ def run_study(settings: StudySettings, out: Path, *, database: Path | None = Non
     else:
         raise PlaybackError(f"a study's interface is spiral or direct, not {settings.interface!r}",
                             field="--interface")
+    state = out / "operator.json"
+    if state.is_file():  # the state this session begins with: a session lost to a kill is redone from it
+        shutil.copyfile(state, out / f"operator-at-session-{session}.json")
     device = _device(kind, seed, settings, conditions, display, out, session, rows, params)
     sinks = SessionSinks(mcap=out / f"session-{session}.mcap", rrd=out / f"session-{session}.rrd" if rrd else None,
                          serve=serve)
@@ -394,7 +404,7 @@ def _resume(settings: StudySettings, out: Path, target: Target, resolve,
                 raise BatchError(f"{out}: the {name} changed since this study began",
                                  hint="restore it, or use a new --out folder")
         _check_target(out, target)
-        return [r for r in read_rows(out) if r["status"] != "not_run"], conditions
+        return _recorded(out, [r for r in read_rows(out) if r["status"] != "not_run"]), conditions
     conditions = resolve()
     write_json(stored, {"schema_version": STUDY_SCHEMA, "settings": asdict(settings),
                         "conditions": asdict(conditions),
@@ -402,6 +412,26 @@ def _resume(settings: StudySettings, out: Path, target: Target, resolve,
                         "started": datetime.now(UTC).isoformat()})
     write_json(out / "target.json", target.to_dict())
     return [], conditions
+
+
+def _recorded(out: Path, rows: list[dict]) -> list[dict]:
+    """The trials whose session recording exists. A session killed outright (SIGKILL, a power cut) left its
+    rows in trials.csv but never wrote its MCAP: its trials, and any after, are run again, from the operator
+    state that session began with, so no trial's recording is lost."""
+    lost = sorted({r["session"] for r in rows if not (out / f"session-{r['session']}.mcap").is_file()})
+    if not lost:
+        return rows
+    first = lost[0]
+    kept = [r for r in rows if r["session"] < first]
+    logger.warning("%s: session %d's recording is missing; its %d trial(s) are run again", out, first,
+                   len(rows) - len(kept))
+    began = out / f"operator-at-session-{first}.json"
+    if began.is_file():
+        os.replace(began, out / "operator.json")
+    else:
+        (out / "operator.json").unlink(missing_ok=True)
+    write_trials(out, kept)
+    return kept
 
 
 def inputs_fingerprint(settings: StudySettings, db: MovementDatabase) -> dict[str, str | None]:

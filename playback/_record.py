@@ -25,7 +25,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from dictionary import write_atomic
-from dictionary.files import temporary_path
+from dictionary.files import remove_stale_temporaries, temporary_path
 from ingest import ros2  # the toolkit's ROS 2 message encoder, shared with ingest
 from ingest.ros2 import Ros2McapWriter
 from playback._errors import PlaybackError
@@ -67,6 +67,7 @@ class RerunLog:
         sinks: list[Any] = []
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
+            remove_stale_temporaries(self.path.parent, self.path)  # a killed session's
             self._tmp = temporary_path(self.path)  # unique: two sessions on one --rrd never share it
             sinks.append(rr.FileSink(str(self._tmp)))
         if serve:

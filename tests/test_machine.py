@@ -351,3 +351,62 @@ def test_a_study_whose_target_or_script_changed_is_not_resumed(demo, tmp_path):
     sticks.write_text(sticks.read_text().replace("0.5", "0.4"))
     again = study(tmp_path / "c", "modulated:3", operator=sticks, trials=2)
     assert again.returncode == 2 and "the operator script changed" in again.stderr, again.stderr
+
+
+def _errors(folder: Path) -> list[float]:
+    import csv
+
+    with open(folder / "trials.csv", newline="") as handle:
+        return [float(r["error_rms_relative"]) for r in csv.DictReader(handle)]
+
+
+def test_a_study_killed_mid_session_redoes_the_lost_session_and_ends_as_an_unbroken_one(demo, tmp_path):
+    """SIGKILL once a trial is in trials.csv: that session never wrote its recording. The rerun runs its trials
+    again from the state the session began with, and the study ends as one never killed."""
+    args = ["study", str(demo / "selection.json"), "--interface", "spiral", "--operator", "model:2", "--target",
+            "modulated:4", "--trials", "3"]
+    killed = tmp_path / "killed"
+    study = subprocess.Popen([*PIPELINE, *args, "--out", str(killed)], stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)
+    for _ in range(2400):
+        if (killed / "trials.csv").is_file() and len(_errors(killed)) >= 1:
+            break
+        time.sleep(0.05)
+    study.kill()
+    study.wait()
+    assert not (killed / "session-1.mcap").exists() and len(_errors(killed)) >= 1
+    left = [p.name for p in killed.glob(".*.tmp")]  # the killed session's .rrd, half-written
+    again = run(*args, "--out", killed)
+    assert again.returncode == 0 and "recording is missing" in again.stderr, again.stderr
+    whole = run(*args, "--out", tmp_path / "whole")
+    assert whole.returncode == 0, whole.stderr
+    assert _errors(killed) == _errors(tmp_path / "whole")
+    assert (killed / "session-1.mcap").is_file()  # the lost session, redone under its own number
+    assert left and not list(killed.glob(".*.tmp"))  # and what the kill left is gone
+
+
+def test_a_killed_write_leaves_nothing_the_next_one_does_not_remove(tmp_path):
+    """Temporary names carry their process's id: the next write of the same file removes what a dead process
+    left, and leaves a live process's (a concurrent writer) and anyone else's alone."""
+    from dictionary.files import temporary_path, write_atomic
+
+    out = tmp_path / "result.json"
+    child = subprocess.Popen(["sleep", "30"])
+    try:
+        stale = tmp_path / f".result.json.{_ended_pid()}-0123abcd.tmp"
+        stale.write_text("half")
+        busy = temporary_path(out).with_name(f".result.json.{child.pid}-89abcdef.tmp")
+        busy.write_text("being written")
+        theirs = tmp_path / ".result.json.someone-elses.tmp"
+        theirs.write_text("not ours")
+        write_atomic(out, lambda handle: handle.write(b"{}"))
+        assert not stale.exists() and busy.exists() and theirs.exists() and out.read_text() == "{}"
+    finally:
+        child.kill()
+        child.wait()
+
+
+def _ended_pid() -> int:
+    process = subprocess.Popen(["true"])
+    process.wait()
+    return process.pid
