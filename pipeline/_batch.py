@@ -314,7 +314,8 @@ def process(job: Job, database: str, out: str) -> dict:
     logger.info("%s: %s in %.2f s%s", job.path, row["status"], row["total_s"],
              f" ({row['error']})" if row.get("error") else "")
     try:
-        write_json(folder / "result.json", {"schema_version": RESULT_SCHEMA, "row": row})
+        write_json(folder / "result.json", {"schema_version": RESULT_SCHEMA, "row": row,
+                                            "outputs": _outputs(folder) if row["status"] == "ok" else {}})
     except OSError as exc:  # e.g. a folder named result.json: the row still reaches the tables
         row |= {"status": "error", "key": None, "error": f"cannot write {folder / 'result.json'} ({exc.strerror})"}
     return row
@@ -331,18 +332,33 @@ def _play(folder: Path, sticks: str, database: Path, compression: str) -> dict:
             "play_s": time.perf_counter() - start}
 
 
+OUTPUTS = ("demonstration.mcap", "selection.json")  # what a result vouches for, by content
+
+
+def _outputs(folder: Path) -> dict[str, str]:
+    return {name: file_sha256(folder / name) for name in OUTPUTS if (folder / name).is_file()}
+
+
 def _reusable(job: Job, out: Path, database_sha256: str) -> dict | None:
-    result = out / job.folder / "result.json"
+    """A finished result of this very job whose files are the ones it wrote (not, say, an ingest run into the
+    folder since); None when it must be done again."""
+    folder = out / job.folder
     try:
-        row = json.loads(result.read_text())["row"]
+        stored = json.loads((folder / "result.json").read_text())
+        row, outputs = stored["row"], stored.get("outputs")
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    if not isinstance(row, dict) or row.get("status") != "ok" or not (out / job.folder / "selection.json").is_file():
+    if not isinstance(row, dict) or row.get("status") != "ok" or not (folder / "selection.json").is_file():
         return None
     try:
-        return row if row.get("key") == job_key(job, database_sha256) else None
+        if row.get("key") != job_key(job, database_sha256):
+            return None
+        if outputs is not None and outputs != _outputs(folder):  # a result from before outputs were kept: as is
+            logger.warning("%s: its files changed since the batch wrote them; done again", folder)
+            return None
     except OSError:
         return None
+    return row
 
 
 # --- the batch --------------------------------------------------------------------------------

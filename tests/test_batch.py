@@ -84,6 +84,12 @@ def test_rerun_skips_what_is_done_and_redoes_what_changed(tmp_path, database_pat
     assert run_batch(data, tmp_path / "out").reused == 2
     (data / "pipeline.toml").write_text(CONFIG + "lambda = 0.002\n")
     assert run_batch(data, tmp_path / "out").reused == 0
+    # Another command writes into the batch's folder: that result no longer vouches for its files.
+    folder = tmp_path / "out" / "p01" / "spiral_b_0"
+    shutil.copy(tmp_path / "out" / "p01" / "spiral_a_0" / "selection.json", folder / "selection.json")
+    again = run_batch(data, tmp_path / "out")
+    assert again.reused == 2 and json.loads((folder / "selection.json").read_text())["demonstration"] != json.loads(
+        (tmp_path / "out" / "p01" / "spiral_a_0" / "selection.json").read_text())["demonstration"]
 
 
 def test_a_killed_batch_loses_nothing_finished(tmp_path, database_path):
