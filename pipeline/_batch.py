@@ -19,6 +19,7 @@ import hashlib
 import io
 import json
 import logging
+import os
 import re
 import time
 import traceback
@@ -87,7 +88,13 @@ class Job:
         A manifest may name files outside its folder ("../other/x.csv"); their
         artifacts stay inside OUT all the same.
         """
-        return str(Path(self.path).with_suffix("")).lstrip("/").replace("..", "__")
+        return _utf8(str(Path(self.path).with_suffix("")).lstrip("/").replace("..", "__"))
+
+
+def _utf8(name: str) -> str:
+    """A file name as UTF-8 text: bytes that are not UTF-8 written as \\xNN, so the tables (Parquet, CSV, JSON)
+    can hold it and the folder named after it can be found from them again."""
+    return os.fsencode(name).decode("utf-8", errors="backslashreplace")
 
 
 # --- options ----------------------------------------------------------------------------------
@@ -458,8 +465,9 @@ def _pool(jobs: list[Job], database: str, out: str, workers: int, on_row):
 
 def _job_row(job: Job) -> dict:
     """The columns every row has, whatever became of the recording."""
-    return {"path": job.path, "participant": job.participant, "trial": job.trial, "source": job.source,
-            "folder": job.folder, "options": json.dumps(job.options, sort_keys=True)}
+    return {"path": _utf8(job.path), "participant": job.participant and _utf8(job.participant),
+            "trial": job.trial and _utf8(job.trial),
+            "source": _utf8(job.source), "folder": job.folder, "options": json.dumps(job.options, sort_keys=True)}
 
 
 def _dead_worker_row(job: Job) -> dict:

@@ -410,3 +410,18 @@ def _ended_pid() -> int:
     process = subprocess.Popen(["true"])
     process.wait()
     return process.pid
+
+
+def test_a_batch_over_a_file_name_that_is_not_utf8_writes_its_tables(tmp_path):
+    data = tmp_path / "data"
+    data.mkdir()
+    shutil.copy(SAMPLES / "spiral_a.csv", data / "spiral_a.csv")
+    shutil.copy(SAMPLES / "spiral_b.csv", os.fsencode(data) + b"/\xffb.csv")  # Latin-1 from an old export
+    (data / "pipeline.toml").write_text('axes = "-z,-x,y"\nscale = 0.333\n')
+    done = run("batch", data, "--out", tmp_path / "out", "--json")
+    assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(tmp_path / "out" / "results.parquet").to_pylist()
+    assert sorted(r["path"] for r in table) == ["\\xffb.csv", "spiral_a.csv"]
+    assert all(r["status"] == "ok" for r in table) and (tmp_path / "out" / "\\xffb" / "selection.json").is_file()
