@@ -128,6 +128,9 @@ def _integer(spec: str, form: str) -> int:
     return value
 
 
+MAX_TARGET_S = 120.0  # a drawn movement: a target spanning hours is a unit slip, and would run for hours
+
+
 def _target_file(path: Path) -> Target:
     if not path.exists():
         raise PlaybackError("no such target file", path=path,
@@ -144,6 +147,12 @@ def _target_file(path: Path) -> Target:
         raise PlaybackError("path must be rows of three numbers, with one time each", path=path, field="path")
     if not (np.all(np.isfinite(points)) and np.all(np.diff(times) > 0)):
         raise PlaybackError("path must be finite and time_s increasing", path=path, field="path")
+    if not np.all(np.isfinite(times)) or times[-1] - times[0] > MAX_TARGET_S:
+        raise PlaybackError(f"time_s spans {times[-1] - times[0]:.3g} s; a target is a movement of at most "
+                            f"{MAX_TARGET_S:g} s", path=path, field="time_s", hint="give time_s in seconds")
+    if np.abs(points - points[0]).max() > WORKSPACE_M * 10:
+        raise PlaybackError(f"path reaches {np.abs(points - points[0]).max():.3g} m from its start; a hand "
+                            "target is in metres, within reach", path=path, field="path")
     return Target(str(path), points - points[0], times - times[0])
 
 

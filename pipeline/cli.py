@@ -33,7 +33,7 @@ from dictionary import (
     printable,
     read_toml,
 )
-from dictionary.files import check_outputs
+from dictionary.files import check_outputs, file_sha256
 from ingest import INGEST_OPTIONS, IngestError
 from ingest.rmw_zenoh import TRAJECTORY_TOPIC
 from pipeline._cli_options import option_values, with_options
@@ -498,6 +498,11 @@ def refine_command(
                   if r["status"] == "ok"]
     if not paths:
         raise DatabaseError("refine needs demonstrations: name MCAP files or --from-batch DIR")
+    learned = {file_sha256(p): p for p in paths if Path(p).is_file()}
+    for p in held_out or []:
+        if Path(p).is_file() and file_sha256(p) in learned:
+            raise DatabaseError(f"is also learned from (as {learned[file_sha256(p)]})", path=p, field="--held-out",
+                                hint="hold out a demonstration that is not among those refined on")
     train = [(p, read_demonstration(p)) for p in paths]
     held = [(p, read_demonstration(p)) for p in held_out or []]
     with _progress(passes, "refining") as step:
@@ -632,6 +637,9 @@ def play_command(
                             timing=timing.value, ros2=link)
     payload = report.to_dict()
     payload["executions"] = payload.pop("execution_details")
+    payload["warnings"] = _play_warnings(report)
+    for warning in payload["warnings"]:
+        _note(f"warning: {warning}")
     _emit(as_json, payload, [
         f"played {report.n_executions} movement(s), {report.samples} samples; hand error p95 "
         f"{report.hand_error_p95_m * 1e3:.2f} mm; joint limit violation {report.max_joint_limit_violation_rad}"
@@ -641,6 +649,18 @@ def play_command(
     ])
     if report.interrupted:
         sys.exit(_interrupted_code())
+
+
+def _play_warnings(report) -> list[str]:
+    """What a session did that its user should hear of: movements the robot could not reach."""
+    out = []
+    for n, e in enumerate(report.executions, start=1):
+        samples = len(e.ik_error_m) or 1
+        if e.unreachable_samples > 0.1 * samples:
+            out.append(f"movement {n}: {e.unreachable_samples} of {samples} samples were out of the robot's reach "
+                       f"(IK error up to {e.ik_error_max_m * 1e3:.0f} mm); the weights drive the hand beyond it: "
+                       "lower --gain, or select again")
+    return out
 
 
 def _ros2_link(endpoint: str | None, domain: int | None, topic: str, feedback: bool | None, deadman: str | None,

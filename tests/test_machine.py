@@ -425,3 +425,39 @@ def test_a_batch_over_a_file_name_that_is_not_utf8_writes_its_tables(tmp_path):
     table = pq.read_table(tmp_path / "out" / "results.parquet").to_pylist()
     assert sorted(r["path"] for r in table) == ["\\xffb.csv", "spiral_a.csv"]
     assert all(r["status"] == "ok" for r in table) and (tmp_path / "out" / "\\xffb" / "selection.json").is_file()
+
+
+def test_a_movement_mostly_out_of_reach_is_warned_of():
+    from pipeline.cli import _play_warnings
+    from playback import ExecutionReport
+
+    def execution(unreachable: int) -> ExecutionReport:
+        return ExecutionReport(start_s=0.0, duration_s=1.2, hand_error_p95_m=0.0, time_scale=1.0, ease_s=0.4,
+                               ik_error_max_m=0.03, unreachable_samples=unreachable, ik_error_m=[0.0] * 200)
+
+    class Report:
+        executions = (execution(179), execution(3))
+
+    (warning,) = _play_warnings(Report())
+    assert warning.startswith("movement 1: 179 of 200 samples were out of the robot's reach")
+
+
+def test_a_held_out_demonstration_learned_from_is_one_line(demo, tmp_path):
+    copy = tmp_path / "h.mcap"
+    shutil.copy(demo / "demonstration.mcap", copy)
+    done = run("refine", demo / "demonstration.mcap", "--held-out", copy, "--out", tmp_path / "r.npz")
+    assert done.returncode == 2 and "--held-out: is also learned from" in done.stderr, done.stderr
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"time_s": [0.0, 5e5, 1e6]}, "time_s spans 1e+06 s"),
+    ({"time_s": [0.0, 1.0, 1.0]}, "time_s increasing"),
+    ({"path": [[0, 0, 0], [300, 0, 0], [0, 0, 0]]}, "path reaches 300 m"),
+])
+def test_a_target_that_is_no_hand_movement_is_one_line(demo, tmp_path, change, message):
+    target = tmp_path / "t.json"
+    target.write_text(json.dumps({"path": [[0, 0, 0], [0.01, 0, 0], [0.02, 0.01, 0]], "time_s": [0, 0.5, 1.0]}
+                                 | change))
+    done = run("study", demo / "selection.json", "--interface", "direct", "--operator", "model", "--target", target,
+               "--trials", "1", "--out", tmp_path / "st")
+    assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr, done.stderr
