@@ -364,6 +364,25 @@ def _rest(spec: dict, source: str, joints: tuple[Joint, ...]) -> np.ndarray:
     return np.clip(rest, [j.lower for j in joints], [j.upper for j in joints])
 
 
+MESH_LIMIT_BYTES = 256 << 20  # a robot's mesh: far below this
+
+
+def _check_meshes(urdf: str, urdf_path: Path) -> None:
+    """Every mesh file a URDF names (relative to it, or absolute) is a regular file of sane size: PyBullet and
+    the viewer would read a pipe forever, or /dev/zero until memory runs out. ``package://`` meshes are left to
+    the tools that resolve them."""
+    from dictionary.files import check_regular
+
+    root = ET.fromstring(urdf)
+    for mesh in root.iter("mesh"):
+        name = mesh.get("filename", "")
+        if not name or "://" in name:
+            continue
+        path = Path(name) if Path(name).is_absolute() else urdf_path.parent / name
+        if path.exists():  # a missing mesh: the robot still moves, only its picture is lost
+            check_regular(path, "mesh", PlaybackError, MESH_LIMIT_BYTES)
+
+
 def robot_from_texts(description: str, urdf: str, *, urdf_path: Path, source: str = "robot description",
                      description_path: Path | None = None) -> Robot:
     """A Robot from its TOML and URDF texts; PlaybackError names the file and the element that is wrong."""
@@ -372,6 +391,7 @@ def robot_from_texts(description: str, urdf: str, *, urdf_path: Path, source: st
     except tomllib.TOMLDecodeError as exc:
         raise PlaybackError(f"{source}: not valid TOML ({exc})") from None
     name, joints, fixed = read_urdf_text(urdf, str(urdf_path))
+    _check_meshes(urdf, urdf_path)
     link, offset, chain = _end_effector(spec, source, [j.name for j in joints])
     if link not in {j.child for j in (*joints, *fixed)}:
         raise PlaybackError(f"{source}: end_effector.link {link!r} is not a child link of any joint in the URDF")

@@ -461,3 +461,13 @@ def test_a_target_that_is_no_hand_movement_is_one_line(demo, tmp_path, change, m
     done = run("study", demo / "selection.json", "--interface", "direct", "--operator", "model", "--target", target,
                "--trials", "1", "--out", tmp_path / "st")
     assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr, done.stderr
+
+
+def test_a_mesh_that_is_a_device_is_one_line(tmp_path):
+    mesh = '<visual><geometry><mesh filename="/dev/zero"/></geometry></visual>'
+    robot = _robot_files(tmp_path, _joint("j1", "a", "b"))
+    urdf = tmp_path / "r.urdf"
+    urdf.write_text(urdf.read_text().replace('<link name="b"/>', f'<link name="b">{mesh}</link>'))
+    done = subprocess.run([*PIPELINE, "database", "build", "--out", str(tmp_path / "db.npz"), "--robot", str(robot)],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and "/dev/zero: the mesh is not a regular file" in done.stderr, done.stderr
