@@ -559,7 +559,7 @@ def batch_command(
         lines.insert(0, "interrupted: the tables hold the recordings finished so far; run again to finish")
     _emit(as_json, s | {"results": str(out / "results.parquet"), "summary_plot": str(out / "summary.png")}, lines)
     if report.interrupted:
-        sys.exit(_interrupted_code())
+        _stopped()
 
 
 # --- play -------------------------------------------------------------------------------------
@@ -648,7 +648,7 @@ def play_command(
         + (f"; view with: rerun {rrd}" if rrd else ""),
     ])
     if report.interrupted:
-        sys.exit(_interrupted_code())
+        _stopped()
 
 
 def _play_warnings(report) -> list[str]:
@@ -834,7 +834,7 @@ def study_command(
                                status=(lambda line: _note(line)) if live or not as_json else (lambda line: None))
         except KeyboardInterrupt:
             _note(f"interrupted: the finished trials are in {folder}; run the same command to continue")
-            sys.exit(_interrupted_code())
+            _stopped()
         except StudyIncomplete as exc:
             typer.echo(f"error: {exc}", err=True)
             sys.exit(exc.exit_code)
@@ -985,6 +985,12 @@ def _on_sigterm(signum, frame) -> None:
 def _interrupted_code() -> int:
     """Exit code of a command stopped part way: 143 after SIGTERM, 130 after Ctrl-C."""
     return 143 if _SIGNALLED else 130
+
+
+def _stopped() -> None:
+    """End a command that Ctrl-C or SIGTERM stopped part way (its files complete): one word, then its code."""
+    typer.echo("terminated" if _SIGNALLED else "interrupted", err=True)
+    sys.exit(_interrupted_code())
 
 
 MACHINE_FAULT = 74  # sysexits' EX_IOERR: the machine refused (a full disk, a size limit, a read-only mount)

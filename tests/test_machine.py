@@ -471,3 +471,23 @@ def test_a_mesh_that_is_a_device_is_one_line(tmp_path):
     done = subprocess.run([*PIPELINE, "database", "build", "--out", str(tmp_path / "db.npz"), "--robot", str(robot)],
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and "/dev/zero: the mesh is not a regular file" in done.stderr, done.stderr
+
+
+def test_sigterm_stops_a_two_worker_batch_in_seconds_with_its_tables(tmp_path):
+    from tests.test_batch import _dataset
+
+    data = _dataset(tmp_path / "data", copies=20)
+    out = tmp_path / "out"
+    batch = subprocess.Popen([*PIPELINE, "batch", str(data), "--out", str(out), "--workers", "2"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    for _ in range(1200):  # until some results are in
+        if len(list(out.glob("*/*/result.json"))) >= 3:
+            break
+        time.sleep(0.05)
+    batch.send_signal(signal.SIGTERM)
+    sent = time.monotonic()
+    _, stderr = batch.communicate(timeout=60)
+    assert batch.returncode == 143 and "terminated" in stderr, stderr
+    assert time.monotonic() - sent < 15.0  # what runs finishes its files (about a second each); no more starts
+    assert (out / "results.parquet").is_file() and len(list(out.glob("*/*/result.json"))) < 60
+    assert not list(out.rglob(".*.tmp"))
