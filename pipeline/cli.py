@@ -11,7 +11,7 @@ import json
 import logging
 import os
 import sys
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from enum import StrEnum
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -988,9 +988,16 @@ def _interrupted_code() -> int:
 
 
 def _stopped() -> None:
-    """End a command that Ctrl-C or SIGTERM stopped part way (its files complete): one word, then its code."""
+    """End a command that Ctrl-C or SIGTERM stopped part way (its files complete): one word, then its code.
+
+    The interpreter is not torn down: a native library's thread caught mid-call by the signal can abort the
+    process during finalisation (exit 134 instead of 143), and every file is already complete or removed."""
     typer.echo("terminated" if _SIGNALLED else "interrupted", err=True)
-    sys.exit(_interrupted_code())
+    for stream in (sys.stdout, sys.stderr):
+        with suppress(OSError, ValueError):  # a closed pipe: nothing more can be said
+            stream.flush()
+    logging.shutdown()
+    os._exit(_interrupted_code())
 
 
 MACHINE_FAULT = 74  # sysexits' EX_IOERR: the machine refused (a full disk, a size limit, a read-only mount)
@@ -1036,12 +1043,8 @@ def main() -> None:
         sys.exit(2)
     except typer.Exit as exc:  # --help, --version
         sys.exit(exc.exit_code)
-    except Terminated:
-        typer.echo("terminated", err=True)
-        sys.exit(143)
-    except (typer.Abort, KeyboardInterrupt):  # click turns a SIGTERM raised inside a command into Abort too
-        typer.echo("terminated" if _SIGNALLED else "interrupted", err=True)
-        sys.exit(_interrupted_code())
+    except (Terminated, typer.Abort, KeyboardInterrupt):  # click turns a SIGTERM inside a command into Abort
+        _stopped()
     except (OSError, MemoryError) as exc:
         line = _machine_fault(exc)
         if line is None:
@@ -1052,8 +1055,7 @@ def main() -> None:
         typer.echo(_usage_line(exc), err=True)
         sys.exit(getattr(exc, "exit_code", 2) or 2)
     if code == 130:  # typer returns Ctrl-C, and SIGTERM (raised as KeyboardInterrupt), as 130 without a word
-        typer.echo("terminated" if _SIGNALLED else "interrupted", err=True)
-        sys.exit(_interrupted_code())
+        _stopped()
     sys.exit(code if isinstance(code, int) else 0)
 
 

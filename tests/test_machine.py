@@ -491,3 +491,59 @@ def test_sigterm_stops_a_two_worker_batch_in_seconds_with_its_tables(tmp_path):
     assert time.monotonic() - sent < 15.0  # what runs finishes its files (about a second each); no more starts
     assert (out / "results.parquet").is_file() and len(list(out.glob("*/*/result.json"))) < 60
     assert not list(out.rglob(".*.tmp"))
+
+
+def _sweep_commands(demo: Path, tmp: Path) -> dict[str, tuple[list, str]]:
+    """Each command with the output whose bytes a rerun must reproduce."""
+    return {
+        "ingest": (["ingest", SAMPLES / "spiral_b.csv", "--out", tmp / "d.mcap", *SAMPLE_ARGS], "d.mcap"),
+        "select": (["select", demo / "demonstration.mcap", "--out", tmp / "s.json"], "s.json"),
+        "play": (["play", demo / "selection.json", "--input", SAMPLES / "sticks.csv", "--mcap", tmp / "p.mcap"],
+                 "p.mcap"),
+    }
+
+
+def _comparable(path: Path) -> bytes:
+    """A file's bytes, less the fields that differ from run to run by design (a solver's timings)."""
+    if path.suffix == ".json":
+        record = json.loads(path.read_text())
+        for key in ("solve_ms", "lambda_path_ms", "created"):
+            record.pop(key, None)
+        return json.dumps(record, sort_keys=True).encode()
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as handle:  # the messages; the metadata names the output's own path, which differs
+        reader = make_reader(handle)
+        return repr([(c.topic, m.log_time, m.data) for _, c, m in reader.iter_messages()]).encode()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
+@pytest.mark.parametrize("command", ["ingest", "select", "play"])
+def test_a_signal_at_any_point_then_a_rerun_gives_the_same_file(demo, tmp_path, sig, command):
+    """Stopped at several points (during start-up, reading, work, writing): the exit is the documented one,
+    nothing half-written is left, and the same command run again writes the very file an unbroken run does."""
+    whole = tmp_path / "whole"
+    whole.mkdir()
+    args, name = _sweep_commands(demo, whole)[command]
+    assert run(*args).returncode == 0
+    expected = _comparable(whole / name)
+    for n, delay in enumerate((0.8, 1.6, 2.4, 3.2)):
+        folder = tmp_path / f"cut{n}"
+        folder.mkdir()
+        args, name = _sweep_commands(demo, folder)[command]
+        process = subprocess.Popen([*PIPELINE, *map(str, args)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                   text=True)
+        time.sleep(delay)
+        process.send_signal(sig)
+        _, stderr = process.communicate(timeout=60)
+        # 130 or 143 from the toolkit; killed by the signal itself before its handler is in place (the shell
+        # shows 130 or 143 for that too); or done already
+        assert process.returncode in {0, 130 if sig == signal.SIGINT else 143, -sig}, stderr
+        assert "Traceback" not in stderr
+        if sig != signal.SIGKILL:
+            assert not [p for p in folder.iterdir() if p.name.endswith(".tmp")]
+        again = run(*args)
+        assert again.returncode == 0, again.stderr
+        assert _comparable(folder / name) == expected, (command, sig, delay)
+        assert not [p for p in folder.iterdir() if p.name.endswith(".tmp")]  # a kill's leftovers, cleared too
