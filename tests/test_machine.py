@@ -547,3 +547,28 @@ def test_a_signal_at_any_point_then_a_rerun_gives_the_same_file(demo, tmp_path, 
         assert again.returncode == 0, again.stderr
         assert _comparable(folder / name) == expected, (command, sig, delay)
         assert not [p for p in folder.iterdir() if p.name.endswith(".tmp")]  # a kill's leftovers, cleared too
+
+
+@pytest.fixture
+def read_only(tmp_path):
+    """A folder bound read-only onto itself (needs root and mount, as the full-disk cases)."""
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("a read-only bind needs root and mount")
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    (folder / "old.mcap").write_bytes(b"kept")
+    if subprocess.run(["mount", "--bind", "-o", "ro", str(folder), str(folder)], capture_output=True).returncode:
+        pytest.skip("this container may not bind-mount")
+    yield folder
+    subprocess.run(["umount", str(folder)], check=False)
+
+
+def test_a_read_only_folder_is_one_line_before_any_work(read_only, demo):
+    for args in (["ingest", SAMPLES / "spiral_a.csv", "--out", read_only / "d.mcap", *SAMPLE_ARGS],
+                 ["play", demo / "selection.json", "--input", SAMPLES / "sticks.csv", "--mcap", read_only / "s.mcap"],
+                 ["batch", SAMPLES, "--out", read_only / "b"]):
+        done = run(*args)
+        # refused by the outputs' check before any work (2), or by the machine-fault boundary (74)
+        assert done.returncode in (2, 74) and "Read-only file system" in done.stderr, (args, done.stderr)
+        assert "Traceback" not in done.stderr and len(done.stderr.strip().splitlines()) == 1
+    assert sorted(p.name for p in read_only.iterdir()) == ["old.mcap"]
