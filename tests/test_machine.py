@@ -500,6 +500,7 @@ def _sweep_commands(demo: Path, tmp: Path) -> dict[str, tuple[list, str]]:
         "select": (["select", demo / "demonstration.mcap", "--out", tmp / "s.json"], "s.json"),
         "play": (["play", demo / "selection.json", "--input", SAMPLES / "sticks.csv", "--mcap", tmp / "p.mcap"],
                  "p.mcap"),
+        "refine": (["refine", demo / "demonstration.mcap", "--out", tmp / "r.npz", "--passes", "3"], "r.npz"),
     }
 
 
@@ -510,6 +511,9 @@ def _comparable(path: Path) -> bytes:
         for key in ("solve_ms", "lambda_path_ms", "created"):
             record.pop(key, None)
         return json.dumps(record, sort_keys=True).encode()
+    if path.suffix == ".npz":  # the arrays (a zip's entries carry the time they were written)
+        with np.load(path, allow_pickle=False) as arrays:
+            return repr({k: arrays[k].tobytes() for k in sorted(arrays.files)}).encode()
     from mcap.reader import make_reader
 
     with open(path, "rb") as handle:  # the messages; the metadata names the output's own path, which differs
@@ -519,7 +523,7 @@ def _comparable(path: Path) -> bytes:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
-@pytest.mark.parametrize("command", ["ingest", "select", "play"])
+@pytest.mark.parametrize("command", ["ingest", "select", "play", "refine"])
 def test_a_signal_at_any_point_then_a_rerun_gives_the_same_file(demo, tmp_path, sig, command):
     """Stopped at several points (during start-up, reading, work, writing): the exit is the documented one,
     nothing half-written is left, and the same command run again writes the very file an unbroken run does."""
