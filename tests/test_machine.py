@@ -42,16 +42,21 @@ def test_a_file_size_limit_is_one_line_and_leaves_nothing(tmp_path):
     assert not (tmp_path / "d.mcap").exists() and _leftovers(tmp_path) == []
 
 
+def _mount(folder: Path, args: list[str], what: str) -> Path:
+    """``mount ARGS FOLDER``, or skip the test with the reason: mounting needs root and a container that lets
+    it (CI's and this machine's do)."""
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip(f"{what} needs root and mount")
+    folder.mkdir(exist_ok=True)
+    if subprocess.run(["mount", *args, str(folder)], capture_output=True).returncode != 0:
+        pytest.skip(f"this container may not mount {what}")
+    return folder
+
+
 @pytest.fixture
 def full_disk(tmp_path):
     """A 64 kB tmpfs: mounting one needs root (CI's container and this machine run the tests as root)."""
-    if os.geteuid() != 0 or shutil.which("mount") is None:
-        pytest.skip("a small tmpfs for a full disk needs root and mount")
-    folder = tmp_path / "tiny"
-    folder.mkdir()
-    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(folder)],
-                      capture_output=True).returncode != 0:
-        pytest.skip("this container may not mount a tmpfs")
+    folder = _mount(tmp_path / "tiny", ["-t", "tmpfs", "-o", "size=64k", "tmpfs"], "a small tmpfs for a full disk")
     stat = os.statvfs(folder)
     (folder / "filler").write_bytes(b"\0" * max(stat.f_bavail * stat.f_frsize - 8192, 0))  # 8 kB left
     yield folder
@@ -556,13 +561,10 @@ def test_a_signal_at_any_point_then_a_rerun_gives_the_same_file(demo, tmp_path, 
 @pytest.fixture
 def read_only(tmp_path):
     """A folder bound read-only onto itself (needs root and mount, as the full-disk cases)."""
-    if os.geteuid() != 0 or shutil.which("mount") is None:
-        pytest.skip("a read-only bind needs root and mount")
     folder = tmp_path / "ro"
     folder.mkdir()
     (folder / "old.mcap").write_bytes(b"kept")
-    if subprocess.run(["mount", "--bind", "-o", "ro", str(folder), str(folder)], capture_output=True).returncode:
-        pytest.skip("this container may not bind-mount")
+    _mount(folder, ["--bind", "-o", "ro", str(folder)], "a read-only bind")
     yield folder
     subprocess.run(["umount", str(folder)], check=False)
 
