@@ -18,7 +18,7 @@ import numpy as np
 from ingest import ros2
 from ingest._errors import IngestError
 from ingest._types import Recording, zeros_to_nan
-from ingest.rmw_zenoh import Ros2Node
+from ingest.rmw_zenoh import Ros2Node, is_ros2_name
 
 LIVE_PREFIX = "ros2:"
 MIN_FRAMES = 10
@@ -27,7 +27,7 @@ MIN_FRAMES = 10
 def live_topic(source: str) -> str:
     """The topic of a ``--live`` source such as ``ros2:/mocap/markers``."""
     topic = source[len(LIVE_PREFIX):] if source.startswith(LIVE_PREFIX) else ""
-    if not topic.startswith("/") or topic.endswith("/") or "//" in topic:
+    if topic == "/" or not is_ros2_name(topic):
         raise IngestError("--live", f"{source!r} is not a live source", hint="name a ROS 2 topic: ros2:/mocap/markers")
     return topic
 

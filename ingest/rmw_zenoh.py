@@ -166,6 +166,13 @@ def parse_token(key: str) -> Entity | None:
     return Entity(kind, parts[2], namespace, node, demangle(parts[9]), type_name, parts[11], Qos.parse(parts[12]))
 
 
+def is_ros2_name(name: str) -> bool:
+    """A fully qualified ROS 2 name (``/joint_states``, ``/arm/joint_trajectory``; ``/``, the root): one the
+    graph can carry, and one a key or token holds unchanged."""
+    return (name.startswith("/") and "//" not in name and (name == "/" or not name.endswith("/"))
+            and all(c.isalnum() or c in "/_~" for c in name))
+
+
 def check_endpoint(text: str, option: str = "--ros2") -> str:
     """A Zenoh locator such as ``tcp/192.168.1.20:7447``; Ros2Error naming the option otherwise."""
     m = _ENDPOINT.match(text.strip())

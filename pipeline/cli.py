@@ -500,8 +500,9 @@ def refine_command(
         raise DatabaseError("refine needs demonstrations: name MCAP files or --from-batch DIR")
     learned = {file_sha256(p): p for p in paths if Path(p).is_file()}
     for p in held_out or []:
-        if Path(p).is_file() and file_sha256(p) in learned:
-            raise DatabaseError(f"is also learned from (as {learned[file_sha256(p)]})", path=p, field="--held-out",
+        twin = learned.get(file_sha256(p)) if Path(p).is_file() else None
+        if twin is not None:
+            raise DatabaseError(f"is also learned from (as {twin})", path=p, field="--held-out",
                                 hint="hold out a demonstration that is not among those refined on")
     train = [(p, read_demonstration(p)) for p in paths]
     held = [(p, read_demonstration(p)) for p in held_out or []]
@@ -666,7 +667,7 @@ def _play_warnings(report) -> list[str]:
 def _ros2_link(endpoint: str | None, domain: int | None, topic: str, feedback: bool | None, deadman: str | None,
                dry_run: bool, sim_namespace: str | None = None) -> Ros2Link | None:
     """The ROS 2 options, checked together before anything starts."""
-    from ingest.rmw_zenoh import check_domain, check_endpoint
+    from ingest.rmw_zenoh import check_domain, check_endpoint, is_ros2_name
     from playback import Ros2Link
 
     if endpoint is None:
@@ -677,8 +678,7 @@ def _ros2_link(endpoint: str | None, domain: int | None, topic: str, feedback: b
                 raise PlaybackError("needs --ros2 ENDPOINT", field=name, hint="e.g. --ros2 tcp/127.0.0.1:7447")
         return None
     for name, value in (("--trajectory-topic", topic), ("--sim-namespace", sim_namespace)):
-        if value is not None and (not value.startswith("/") or "//" in value or (value.endswith("/") and value != "/")
-                                  or not all(c.isalnum() or c in "/_~" for c in value)):
+        if value is not None and not is_ros2_name(value):
             raise PlaybackError(f"{value!r} is not a ROS 2 name", field=name, hint=f"e.g. {TRAJECTORY_TOPIC}")
     return Ros2Link(check_endpoint(endpoint), check_domain(domain), topic, True if feedback is None else feedback,
                     deadman, sim_namespace=sim_namespace)
