@@ -15,9 +15,9 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/pipeline demo --out out/demo
 
-# Two workers: the tests start many short subprocesses, and this machine has two cores.
+# Two workers, one per core; a file's tests stay on one worker, so its fixtures are built once.
 test: $(STAMP)
-	$(BIN)/python -m pytest -m "not slow" -q -n 2
+	$(BIN)/python -m pytest -m "not slow" -q -n 2 --dist loadfile
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow -q

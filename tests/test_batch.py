@@ -111,6 +111,7 @@ def test_a_killed_batch_loses_nothing_finished(tmp_path, database_path):
     assert report.summary()["ok"] == 12 and not list(out.rglob("*.tmp"))
 
 
+@pytest.mark.slow  # three batches and a Dask cluster, about 10 s: make test-slow (CI runs it)
 def test_two_workers_and_a_dask_cluster_agree_with_one(tmp_path, database_path):
     distributed = pytest.importorskip("distributed", reason="Dask distributed is in the dev extra")
     data = _dataset(tmp_path / "data")
@@ -194,7 +195,7 @@ def test_two_batches_read_together_whatever_their_rows(tmp_path, database_path):
     assert frame.height == together.num_rows and frame.columns == a.schema.names
 
 
-@pytest.mark.parametrize("workers", ["1", "2"])
+@pytest.mark.parametrize("workers", ["1", pytest.param("2", marks=pytest.mark.slow)])
 def test_ctrl_c_finishes_the_tables_prints_the_summary_and_exits_130(tmp_path, database_path, workers):
     data = _dataset(tmp_path / "data", copies=4)
     out = tmp_path / "out"

@@ -1,9 +1,20 @@
-"""The pipeline command end to end, through a real subprocess: exit codes, stdout, files."""
+"""The pipeline command end to end: exit codes, stdout, files.
+
+``run`` calls the command in this process, with stdout and stderr captured at the file
+descriptors (so a native library's banner is caught as a subprocess would catch it);
+``run_subprocess`` starts a real process, for what only a process shows: signals, a
+pseudo-terminal, the environment read at start-up.
+"""
 
 import json
+import logging
 import os
+import signal
 import subprocess
 import sys
+import tempfile
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -14,9 +25,85 @@ from tests.conftest import SAMPLES
 PIPELINE = [sys.executable, "-m", "pipeline.cli"]
 
 
-def run(*args, cwd=None, env=None):
-    return subprocess.run([*PIPELINE, *map(str, args)], capture_output=True, text=True, cwd=cwd,
+@dataclass
+class Done:
+    """What a finished command left: as ``subprocess.CompletedProcess`` has it."""
+
+    args: list[str]
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+def run(*args, cwd=None, env=None) -> Done:
+    """Run ``pipeline ARGS`` in this process (a new process only when ``env`` is given)."""
+    if env:
+        return run_subprocess(*args, cwd=cwd, env=env)
+    from pipeline import cli
+
+    argv = [str(a) for a in args]
+    with ExitStack() as stack:
+        out, err = (stack.enter_context(tempfile.TemporaryFile()) for _ in range(2))
+        code = _called(cli.main, argv, out, err, cwd)
+        return Done(argv, code, *(_text(f) for f in (out, err)))
+
+
+def run_subprocess(*args, cwd=None, env=None) -> Done:
+    done = subprocess.run([*PIPELINE, *map(str, args)], capture_output=True, text=True, cwd=cwd,
                           env=os.environ | (env or {}))
+    return Done(done.args, done.returncode, done.stdout, done.stderr)
+
+
+def _text(file) -> str:
+    file.seek(0)
+    return file.read().decode("utf-8", errors="replace")
+
+
+def _called(main, argv, out, err, cwd) -> int:
+    with _process_state(argv, cwd), _descriptors(out, err):
+        try:
+            main()
+        except SystemExit as exc:
+            return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        return 0
+
+
+@contextmanager
+def _process_state(argv, cwd):
+    """argv, the working directory, the SIGTERM handler and the logging set-up, restored afterwards."""
+    saved_argv, saved_cwd = sys.argv, os.getcwd()
+    saved_signal = signal.getsignal(signal.SIGTERM)
+    root, notes = logging.getLogger(), logging.getLogger("pipeline.notes")
+    saved_logging = root.handlers[:], root.level, notes.handlers[:], notes.level, notes.propagate
+    sys.argv = ["pipeline", *argv]
+    if cwd is not None:
+        os.chdir(cwd)
+    try:
+        yield
+    finally:
+        sys.argv = saved_argv
+        os.chdir(saved_cwd)
+        signal.signal(signal.SIGTERM, saved_signal)
+        root.handlers[:], root.level, notes.handlers[:], notes.level, notes.propagate = saved_logging
+
+
+@contextmanager
+def _descriptors(out, err):
+    """fds 1 and 2, and sys.stdout and sys.stderr, point into ``out`` and ``err``."""
+    for stream in (sys.stdout, sys.stderr):
+        stream.flush()
+    saved_fds, saved_streams = (os.dup(1), os.dup(2)), (sys.stdout, sys.stderr)
+    os.dup2(out.fileno(), 1)
+    os.dup2(err.fileno(), 2)
+    try:
+        with (open(1, "w", encoding="utf-8", buffering=1, closefd=False) as sys.stdout,
+              open(2, "w", encoding="utf-8", buffering=1, closefd=False) as sys.stderr):
+            yield
+    finally:
+        sys.stdout, sys.stderr = saved_streams
+        for fd, saved in zip((1, 2), saved_fds, strict=True):
+            os.dup2(saved, fd)
+            os.close(saved)
 
 
 def on_a_terminal(*args) -> tuple[int, str]:

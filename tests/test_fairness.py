@@ -148,6 +148,7 @@ def _script(path, presses, span, axes=(0.3, -0.2, 0.1, 0.0)):
     return path
 
 
+@pytest.mark.slow  # two studies, about 13 s: make test-slow (CI runs it)
 def test_a_resumed_stick_script_continues_where_its_trials_stopped(selection, tmp_path):
     from pipeline._study import StudySettings, run_study
 

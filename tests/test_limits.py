@@ -69,6 +69,7 @@ def test_the_spiral_interface_never_passes_a_limit(tmp_path, demo_selection, dat
 
 
 @SETTINGS
+@pytest.mark.slow  # over 15 s: make test-slow (CI runs it)
 @given(script=stick_scripts(), speed=st.sampled_from([0.01, 0.1, 1.0, 1e3, 1e9]))
 def test_the_direct_interface_never_passes_a_limit(tmp_path, demo_selection, database_path, script, speed):
     from pipeline import play_selection

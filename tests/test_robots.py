@@ -33,6 +33,7 @@ def test_fixed_joints_are_kept_as_transforms(arm):
             assert np.linalg.norm(sim.hand_point() - chain.forward(qi[None])[0]) < 1e-6
 
 
+@pytest.mark.slow  # a second robot's database, about 6 s: make test-slow (CI runs it)
 def test_the_arm_builds_selects_and_plays_end_to_end(tmp_path):
     db = tmp_path / "arm.npz"
     built = run("database", "build", "--robot", ARM, "--out", db, "--json")

@@ -325,13 +325,13 @@ def test_the_watchdog_stops_the_robot_when_ticks_stop(robot):
             time.sleep(0.5)
             path = robot.rest + np.linspace(0, 0.3, 60)[:, None] * np.sign(robot.upper)[None]
             for i in range(30):  # a movement under way, then the ticks stop
+                last_tick = time.perf_counter()
                 live.command(path[i:], allowed=True)
                 time.sleep(0.01)
-            last_tick = time.perf_counter()
             time.sleep(0.6)
             assert live.holds == 1
             (_, window), (stop_at, stop) = arm.trajectories[-2:]
-            assert stop_at - last_tick >= 0.09
+            assert stop_at - last_tick >= 0.099  # never before the 100 ms have passed (a busy machine only adds)
             moving = np.array([p.velocities for p in window.points])
             assert np.abs(moving[0]).max() > 0 and not np.any(moving[-1])  # every command ends at rest...
             assert not np.any(stop.points[-1].velocities)  # ...and the stop holds where that one ends

@@ -137,7 +137,8 @@ async def _watch(port: int, seconds: float, subprotocol: str = "foxglove.sdk.v1"
     return {c["topic"]: c for c in channels.values()}, received
 
 
-@pytest.mark.parametrize("subprotocol", ["foxglove.sdk.v1", "foxglove.websocket.v1"])
+@pytest.mark.parametrize("subprotocol", [
+    "foxglove.sdk.v1", pytest.param("foxglove.websocket.v1", marks=pytest.mark.slow)])
 def test_play_serves_the_session_live_to_foxglove(demo_dir, tmp_path, subprotocol):
     """A WebSocket client offering either subprotocol (the SDK's, or the original one of older Foxglove
     Studio and Lichtblick) receives joint states with velocities, TF, the robot description once, preview
@@ -247,6 +248,7 @@ def test_the_foxglove_port_taken_is_one_line(demo_dir, tmp_path):
     assert len(done.stderr.strip().splitlines()) == 1 and not (tmp_path / "s.mcap").exists()
 
 
+@pytest.mark.slow  # a 20-minute recording and a demo, about 10 s: make test-slow (CI runs it)
 def test_ingest_of_a_big_file_and_demo_on_a_terminal(tmp_path, database_path):
     """A 20-minute recording at 100 Hz ingested under a pseudo-terminal draws its bar and writes the file."""
     t = np.arange(0, 1200, 0.01)
