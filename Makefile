@@ -38,6 +38,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_play.py
 	$(BIN)/python benchmarks/bench_study.py
 	$(BIN)/python benchmarks/bench_live.py
+	$(BIN)/python benchmarks/bench_startup.py
 
 fit: $(STAMP)
 	$(BIN)/python benchmarks/bench_fit.py --n 40 --held-out --plot out/fit.png

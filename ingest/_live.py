@@ -18,7 +18,8 @@ import numpy as np
 from ingest import ros2
 from ingest._errors import IngestError
 from ingest._types import Recording, zeros_to_nan
-from ingest.rmw_zenoh import Ros2Node, is_ros2_name
+from ingest.rmw_zenoh import Ros2Node
+from ingest.ros2_names import is_ros2_name
 
 LIVE_PREFIX = "ros2:"
 MIN_FRAMES = 10

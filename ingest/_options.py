@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 from dictionary.options import Option, OptionSchema
-from ingest._clean import parse_axes
-from ingest._types import UNIT_TO_M
+from ingest._units import UNIT_TO_M
 
 
 def _formats() -> tuple[str, ...]:
@@ -13,13 +12,19 @@ def _formats() -> tuple[str, ...]:
     return format_names()
 
 
+def _check_axes(spec: object) -> object:
+    from ingest._clean import parse_axes  # numpy: loaded when an option is checked, not for --help
+
+    return parse_axes(str(spec))
+
+
 INGEST_OPTIONS = OptionSchema((
     Option("format", str, "auto", "Recording format, or 'auto' (from the file's first bytes).", choices=_formats),
     Option("topic", str, None, "MCAP topic(s) with the markers, comma-separated.", nullable=True),
     Option("marker", str, "centroid", "Hand marker label(s), comma-separated, or 'centroid'."),
     Option("units", str, None, "Override the file's units.", choices=tuple(UNIT_TO_M), nullable=True),
     Option("axes", str, "x,y,z", "Lab axis (signed) for each robot axis, e.g. -z,-x,y.",
-           validate=lambda spec: parse_axes(str(spec))),
+           validate=_check_axes),
     Option("scale", float, 1.0, "Scale after conversion to metres, or 'auto' (the database's median extent).",
            minimum=0.0, above=True, words=("auto",)),
     Option("max_gap", float, 0.25, "Longest occlusion to fill.", attr="max_gap_s", unit="s", minimum=0.0,

@@ -9,8 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ingest._quality import QualityReport
-
-UNIT_TO_M = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
+from ingest._units import UNIT_TO_M
 
 
 def zeros_to_nan(positions: np.ndarray) -> np.ndarray:

@@ -41,7 +41,6 @@ from ingest.ros2_types import dds_name, ros_name, type_hash
 ADMIN_SPACE = "@ros2_lv"
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"  # where rmw_zenohd listens by default
 CONNECT_TIMEOUT_MS = 3000
-TRAJECTORY_TOPIC = "/joint_trajectory_controller/joint_trajectory"  # what ros2_control's JTC listens to
 NODE, PUBLISHER, SUBSCRIPTION = "NN", "MP", "MS"
 _ENDPOINT = re.compile(r"^(tcp|udp|tls|quic)/(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9.\-]+):(\d{1,5})$")
 _RELIABILITY = {"reliable": 1, "best_effort": 2}
@@ -164,13 +163,6 @@ def parse_token(key: str) -> Entity | None:
     except ValueError:
         type_name = parts[10]
     return Entity(kind, parts[2], namespace, node, demangle(parts[9]), type_name, parts[11], Qos.parse(parts[12]))
-
-
-def is_ros2_name(name: str) -> bool:
-    """A fully qualified ROS 2 name (``/joint_states``, ``/arm/joint_trajectory``; ``/``, the root): one the
-    graph can carry, and one a key or token holds unchanged."""
-    return (name.startswith("/") and "//" not in name and (name == "/" or not name.endswith("/"))
-            and all(c.isalnum() or c in "/_~" for c in name))
 
 
 def check_endpoint(text: str, option: str = "--ros2") -> str:

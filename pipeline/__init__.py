@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dictionary.lazy import lazy_attributes
 
+__version__ = "0.1.0"
+
 # Names are imported on first use: 'pipeline --help' need not load the solver, the
 # simulator or the viewer's SDK.
 _WHERE = {
@@ -29,7 +31,21 @@ _WHERE = {
 
 __getattr__, __dir__ = lazy_attributes(globals(), _WHERE)
 
+
+def main() -> None:
+    """The ``pipeline`` command. ``--version`` answers before the CLI (typer, the option tables) is loaded."""
+    import sys
+
+    if sys.argv[1:] == ["--version"]:
+        print(f"spiralkit {__version__}")
+        return
+    from pipeline.cli import main as cli_main
+
+    cli_main()
+
 __all__ = [
+    "__version__",
+    "main",
     "RefineSettings",
     "refine_database",
     "run_batch",

@@ -28,7 +28,6 @@ from concurrent.futures import ProcessPoolExecutor, as_completed, wait
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from importlib.metadata import PackageNotFoundError, version
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -225,10 +224,9 @@ def discover(dataset: Path, config: Path | None = None, out: Path | None = None)
 # --- one recording ----------------------------------------------------------------------------
 
 def _toolkit_version() -> str:
-    try:
-        return version("spiralkit")
-    except PackageNotFoundError:
-        return "0"
+    from pipeline import __version__
+
+    return __version__
 
 
 def job_key(job: Job, database_sha256: str) -> str:

@@ -9,52 +9,46 @@ from __future__ import annotations
 import errno
 import json
 import logging
+import math
 import os
 import sys
 from contextlib import contextmanager, suppress
 from enum import StrEnum
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Literal
 
-import numpy as np
 import typer
 import typer.exceptions
 
-from dictionary import (
-    SELECT_OPTIONS,
-    DatabaseError,
-    Family,
-    InputError,
-    Spirals,
-    family_conditioning,
-    family_from_dict,
-    load_database,
-    printable,
-    read_toml,
-)
+# Only what the options need at start-up: 'pipeline -h' loads neither numpy nor a stage.
+from dictionary import SELECT_OPTIONS, DatabaseError, InputError, printable, read_toml
 from dictionary.files import check_outputs, file_sha256
 from ingest import INGEST_OPTIONS, IngestError
-from ingest.rmw_zenoh import TRAJECTORY_TOPIC
+from ingest.ros2_names import TRAJECTORY_TOPIC
 from pipeline._cli_options import option_values, with_options
 from pipeline._errors import BatchError
-from playback import Mapping, PlaybackError
+from playback import PlaybackError
 
 if TYPE_CHECKING:
+    from dictionary import Family
     from playback import Ros2Link
 
 INPUT_ERRORS = (InputError,)  # every room's input error derives from it
-CONTEXT = {"help_option_names": ["-h", "--help"]}
+CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 120}
 HELP = """From a motion-captured hand demonstration to a gamepad interface for a humanoid's hand.
 
 The stages in order: 'database build' (once), 'ingest' a recording, 'select' stored movements,
 'play' them with a gamepad; 'refine' the database, 'batch' a whole study, 'study' and 'figures'
 for the paper's evaluation. Bad input: one line on stderr, exit 2. See the README for the formats.
 """
-app = typer.Typer(help=HELP, context_settings=CONTEXT, no_args_is_help=True, pretty_exceptions_enable=False,
+# Rich panels on a terminal; plain help for pipes, scripts and the generated reference, where loading rich
+# (about 0.2 s of CPU, more than the rest of 'pipeline -h') buys nothing.
+MARKUP: Literal["rich"] | None = "rich" if sys.stdout.isatty() and os.environ.get("TYPER_USE_RICH") != "0" else None
+app = typer.Typer(help=HELP, context_settings=CONTEXT, invoke_without_command=True, pretty_exceptions_enable=False,
+                  rich_markup_mode=MARKUP,
                   add_completion=True)
 database_app = typer.Typer(help="Build, inspect and plot movement databases.", context_settings=CONTEXT,
-                           no_args_is_help=True)
+                           rich_markup_mode=MARKUP, invoke_without_command=True)
 app.add_typer(database_app, name="database")
 
 FOXGLOVE_PORT = 8765  # Foxglove's default for a WebSocket connection
@@ -82,10 +76,9 @@ DatabaseOption = Annotated[
 
 
 def _version() -> str:
-    try:
-        return version("spiralkit")
-    except PackageNotFoundError:
-        return "unknown"
+    from pipeline import __version__
+
+    return __version__
 
 
 def _version_callback(value: bool) -> None:
@@ -96,6 +89,7 @@ def _version_callback(value: bool) -> None:
 
 @app.callback()
 def _root(
+    context: typer.Context,
     verbose: Annotated[int, typer.Option("--verbose", "-v", count=True,
                                          help="Log what the stages do to stderr (-vv: in detail).")] = 0,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Only errors on stderr.")] = False,
@@ -104,6 +98,20 @@ def _root(
 ) -> None:
     """Turn a motion-captured hand demonstration into a gamepad interface for a humanoid's hand."""
     setup_logging(verbose, quiet)
+    _help_without_a_command(context)
+
+
+def _help_without_a_command(context: typer.Context) -> None:
+    """A group named alone ('pipeline', 'pipeline database') prints its help and exits 0, as -h does."""
+    if context.invoked_subcommand is None:
+        typer.echo(context.get_help())
+        raise typer.Exit(0)
+
+
+@database_app.callback()
+def _database_root(context: typer.Context) -> None:
+    """Build, inspect and plot movement databases."""
+    _help_without_a_command(context)
 
 
 def setup_logging(verbose: int = 0, quiet: bool = False) -> None:
@@ -144,7 +152,7 @@ def _note(message: str) -> None:
 @contextmanager
 def _progress(total: int, label: str):
     """A progress bar on stderr when it is a terminal; silent otherwise. Yields step()."""
-    if not sys.stderr.isatty():
+    if not sys.stderr.isatty() or logging.getLogger("pipeline.notes").level >= logging.ERROR:  # or --quiet
         yield lambda n=1: None
         return
     with typer.progressbar(length=total, label=label, file=sys.stderr) as bar:
@@ -154,6 +162,8 @@ def _progress(total: int, label: str):
 # --- database ---------------------------------------------------------------------------------
 
 def _family(path: Path | None) -> Family:
+    from dictionary import Spirals, family_from_dict
+
     if path is None:
         return Spirals()
     values = read_toml(path, "family file", DatabaseError)
@@ -192,7 +202,7 @@ def database_build(
 @database_app.command("info")
 def database_info(file: Annotated[Path, typer.Argument(help="Database .npz")], *, as_json: JsonOption = False) -> None:
     """What a database holds: sizes, family, robot, IK errors, conditioning."""
-    from dictionary import file_sha256
+    from dictionary import family_conditioning, load_database
 
     db = load_database(file)
     meta = db.metadata
@@ -225,6 +235,7 @@ def database_plot(
     out: Annotated[Path, typer.Option("--out", "-o", help="PNG to write.")],
 ) -> None:
     """Draw the family's spirals so a person sees what the database holds."""
+    from dictionary import load_database
     from pipeline._plots import plot_database
 
     plot_database(load_database(file), out)
@@ -355,7 +366,7 @@ def _ingest_source(input: Path | None, live: str | None, ros2: str | None, durat
         raise IngestError("--ros2", "--live needs the ROS 2 graph's Zenoh router",
                           hint="e.g. --ros2 tcp/127.0.0.1:7447")
     check_endpoint(ros2)
-    if duration is None or not (np.isfinite(duration) and duration > 0):
+    if duration is None or not (math.isfinite(duration) and duration > 0):
         raise IngestError("--duration", f"must be a number of seconds above 0, not {duration}")
     return Path(f"ros2:{topic}")
 
@@ -623,7 +634,7 @@ def play_command(
     if interface not in registered_interfaces():
         raise PlaybackError(f"{interface!r} is not one of {', '.join(registered_interfaces())}", field="--interface")
     for option, value, low in (("--speed", speed, 0.0), ("--gain", gain, 0.0), ("--duration", duration, 0.0)):
-        if value is not None and not (np.isfinite(value) and value >= low) or (option != "--gain" and value == 0):
+        if value is not None and not (math.isfinite(value) and value >= low) or (option != "--gain" and value == 0):
             raise PlaybackError(f"must be a finite number above {low:g}, not {value}", field=option)
     chosen = (Mapping.from_toml(mapping, gain=gain) if mapping
               else Mapping(**({"gain": gain} if gain is not None else {})))  # --gain 0 means 0
@@ -667,7 +678,8 @@ def _play_warnings(report) -> list[str]:
 def _ros2_link(endpoint: str | None, domain: int | None, topic: str, feedback: bool | None, deadman: str | None,
                dry_run: bool, sim_namespace: str | None = None) -> Ros2Link | None:
     """The ROS 2 options, checked together before anything starts."""
-    from ingest.rmw_zenoh import check_domain, check_endpoint, is_ros2_name
+    from ingest.rmw_zenoh import check_domain, check_endpoint
+    from ingest.ros2_names import is_ros2_name
     from playback import Ros2Link
 
     if endpoint is None:
@@ -797,11 +809,12 @@ def study_command(
     rerun: Annotated[str | None, typer.Option(help="'serve': a Rerun server the viewer attaches to, live.")] = None,
     as_json: JsonOption = False,
 ) -> None:
-    """Target-following trials with a person or the model operator (the paper's Fig. 6 and 7); resumable.
+    """Target-following trials with a person or the model operator (the paper's figures 6 and 7); resumable.
 
     Each study says how close a perfect controller could come (the oracle); direct over 5 % is flagged unfair.
     """
     from pipeline._study import StudyIncomplete, StudySettings, counterbalanced, run_study, summarize
+    from playback import Mapping
 
     if args[0] == "summarize":
         if len(args) < 2:
@@ -851,7 +864,7 @@ def _auto_number(name: str, text: str, low: float) -> float | None:
         value = float(text)
     except ValueError:
         raise BatchError(f"{name}: must be 'auto' or a number, not {text!r}") from None
-    if not (np.isfinite(value) and value >= low):
+    if not (math.isfinite(value) and value >= low):
         raise BatchError(f"{name}: must be at least {low:g}, not {value}")
     return value
 
@@ -903,7 +916,7 @@ def figures_command(
     database: DatabaseOption = None,
     as_json: JsonOption = False,
 ) -> None:
-    """Regenerate the paper's Fig. 4, 6 and 7 with the model operator (and real participants, if given)."""
+    """Regenerate the paper's figures 4, 6 and 7 with the model operator (and real participants, if given)."""
     from pipeline._figures import make_figures
 
     for name, value in (("--operators", operators), ("--trials", trials), ("--workers", workers)):
@@ -956,6 +969,17 @@ def _usage_line(exc: Exception) -> str:
 
 
 OPTIONAL_VALUES = {"--foxglove": str(FOXGLOVE_PORT)}  # options whose value may be left out: [PORT]
+
+
+GLOBAL_FLAGS = {"-q", "--quiet", "--verbose"} | {"-" + "v" * n for n in range(1, 4)}
+
+
+def _global_flags_first(args: list[str]) -> list[str]:
+    """``-v`` and ``-q`` are taken anywhere before ``--``, as most tools take them: moved ahead of the
+    subcommand, where click looks for them. No subcommand has an option of its own with these names."""
+    end = args.index("--") if "--" in args else len(args)
+    flags = [a for a in args[:end] if a in GLOBAL_FLAGS]
+    return flags + [a for a in args[:end] if a not in GLOBAL_FLAGS] + args[end:]
 
 
 def _optional_values(args: list[str]) -> list[str]:
@@ -1037,7 +1061,8 @@ def main() -> None:
 
     signal.signal(signal.SIGTERM, _on_sigterm)
     try:
-        code = app(args=_optional_values(sys.argv[1:]), standalone_mode=False)
+        code = app(args=_optional_values(_global_flags_first(sys.argv[1:])), prog_name="pipeline",
+                   standalone_mode=False)
     except INPUT_ERRORS as exc:
         typer.echo(f"error: {exc}", err=True)
         sys.exit(2)

@@ -32,7 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ingest import ros2
-from ingest.rmw_zenoh import LATCHED, TRAJECTORY_TOPIC, Qos, Ros2Node
+from ingest.rmw_zenoh import LATCHED, Qos, Ros2Node
+from ingest.ros2_names import TRAJECTORY_TOPIC
 from playback._record import joint_transforms, ros_joy, static_transforms
 from playback._robot import Robot
 

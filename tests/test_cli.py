@@ -435,3 +435,19 @@ def test_the_session_carries_a_tf_tree_and_the_robot_description(demo_dir):
     hand = (pose @ np.append(robot.end_effector_offset, 1.0))[:3]
     q = np.array(found["/joint_states"].position)[robot.chain_indices]
     assert hand == pytest.approx(HandChain(robot).forward(q[None])[0], abs=1e-9)
+
+
+def test_a_bare_command_prints_its_help_and_exits_0():
+    for args in ([], ["database"]):
+        done = run(*args)
+        assert done.returncode == 0 and done.stdout.startswith("Usage: pipeline") and done.stderr == ""
+
+
+def test_quiet_hides_the_progress_bar_and_flags_work_after_the_subcommand(tmp_path, database_path):
+    ingest = ("ingest", SAMPLES / "spiral_a.csv", "--database", database_path, "--out")
+    code, shown = on_a_terminal(*ingest, tmp_path / "a.mcap")
+    assert code == 0 and "ingesting" in shown
+    code, quiet = on_a_terminal(*ingest, tmp_path / "b.mcap", "-q")
+    assert code == 0 and "ingesting" not in quiet and (tmp_path / "b.mcap").is_file()
+    done = run(*ingest, tmp_path / "c.mcap", "-v")
+    assert done.returncode == 0 and "INFO ingest" in done.stderr

@@ -18,10 +18,14 @@ import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from dictionary.plugins import load_plugins
 from ingest._errors import IngestError
-from ingest._types import UNIT_TO_M, Recording
+from ingest._units import UNIT_TO_M
+
+if TYPE_CHECKING:
+    from ingest._types import Recording
 
 logger = logging.getLogger(__name__)
 

@@ -1,0 +1,78 @@
+"""Start-up: the CPU that `pipeline --version` and `pipeline -h` cost, against `python -c pass`.
+
+    python benchmarks/bench_startup.py [--repeats 10] [--json]
+
+Each command runs ``--repeats`` times as a child process; its user + system CPU
+comes from ``getrusage(RUSAGE_CHILDREN)``, so other load on the machine adds
+little. The floor, ``python -c pass``, is measured in the same run and every
+figure is also given above it. Targets: ``--version`` <= 0.15 s, ``-h`` <= 0.3 s.
+``-h`` is measured with stdout on a pipe (plain help); on a terminal the help is
+drawn with rich, which costs about 0.2 s more (reported as ``-h (terminal)``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pty
+import resource
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+PIPELINE = shutil.which("pipeline", path=str(Path(sys.executable).parent)) or "pipeline"
+COMMANDS = {
+    "python -c pass": ([sys.executable, "-c", "pass"], False),
+    "pipeline --version": ([PIPELINE, "--version"], False),
+    "pipeline -h": ([PIPELINE, "-h"], False),
+    "pipeline -h (terminal)": ([PIPELINE, "-h"], True),
+}
+
+
+def _on_a_terminal(argv: list[str]) -> None:
+    """Run with stdout on a pseudo-terminal, reading (and dropping) everything it draws."""
+    master, slave = pty.openpty()
+    child = subprocess.Popen(argv, stdout=slave, stderr=slave)
+    os.close(slave)
+    try:
+        while os.read(master, 65536):
+            pass
+    except OSError:  # EIO: the child closed its end
+        pass
+    finally:
+        os.close(master)
+    child.wait()
+
+
+def _cpu_s(argv: list[str], terminal: bool) -> float:
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if terminal:
+        _on_a_terminal(argv)
+    else:
+        subprocess.run(argv, stdout=subprocess.DEVNULL, check=True)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=10)
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+    results = {}
+    for name, (argv, terminal) in COMMANDS.items():
+        times = sorted(_cpu_s(argv, terminal) for _ in range(args.repeats))
+        results[name] = times[len(times) // 2]
+    floor = results["python -c pass"]
+    if args.json:
+        print(json.dumps({"median_cpu_s": results, "floor_s": floor}, indent=1))
+        return
+    print(f"{'command':26} {'CPU s':>7} {'above python':>13}")
+    for name, cpu in results.items():
+        print(f"{name:26} {cpu:7.3f} {cpu - floor:13.3f}")
+
+
+if __name__ == "__main__":
+    main()
