@@ -57,6 +57,7 @@ from ingest.ros2 import COMPRESSIONS
 from pipeline._database import resolve_database
 from pipeline._errors import BatchError
 from pipeline._select import selection_record, write_json
+from pipeline._times import as_text, as_utc, timestamp_type, utc_now
 from playback import PlaybackError
 
 logger = logging.getLogger(__name__)
@@ -316,6 +317,7 @@ def process(job: Job, database: str, out: str) -> dict:
         row |= {"status": "error", "key": None,
                 "error": f"internal error {type(exc).__name__}: {exc} ({Path(last.filename).name}:{last.lineno})"}
     row["total_s"] = time.perf_counter() - start
+    row["processed_at"] = utc_now()
     logger.info("%s: %s in %.2f s%s", job.path, row["status"], row["total_s"],
              f" ({row['error']})" if row.get("error") else "")
     try:
@@ -470,7 +472,7 @@ def _job_row(job: Job) -> dict:
 
 def _dead_worker_row(job: Job) -> dict:
     logger.warning("%s: its worker died twice; marked as an error", job.path)
-    return _job_row(job) | {"status": "error", "key": None,
+    return _job_row(job) | {"status": "error", "key": None, "processed_at": utc_now(),
                             "error": "the worker processing it died twice (killed by the operating system: out of "
                                      "memory?)"}
 
@@ -583,7 +585,7 @@ def results_schema():
         ("objective", number), ("kkt_violation", number), ("solve_ms", number), ("read_s", number),
         ("clean_s", number), ("select_s", number), ("write_s", number), ("total_s", number),
         ("hand_error_p95_m", number), ("max_joint_limit_violation_rad", number), ("play_s", number),
-        ("lambda", number), ("warnings", pa.list_(text)),
+        ("lambda", number), ("warnings", pa.list_(text)), ("processed_at", timestamp_type()),
     ])
 
 
@@ -594,8 +596,8 @@ def write_tables(out: Path, rows: list[dict]) -> None:
 
     schema = results_schema()
     columns = schema.names
-    table = pa.Table.from_pylist([{k: row.get(k) for k in columns} for row in rows],
-                                 schema=schema)
+    table = pa.Table.from_pylist([{k: row.get(k) for k in columns} | {"processed_at": as_utc(row.get("processed_at"))}
+                                  for row in rows], schema=schema)
     write_atomic(out / "results.parquet", lambda handle: pq.write_table(table, handle))
     text = io.StringIO()
     writer = csv.DictWriter(text, fieldnames=columns, lineterminator="\n")
@@ -620,5 +622,5 @@ def read_results(out: Path) -> list[dict]:
     missing = [c for c in ("path", "folder", "status") if c not in table.column_names]
     if missing:
         raise BatchError(f"{path}: not a 'pipeline batch' results table (no column {', '.join(missing)})")
-    return table.to_pylist()
+    return [{k: as_text(v) for k, v in row.items()} for row in table.to_pylist()]
 

@@ -37,6 +37,7 @@ from dictionary.files import read_text, remove_stale_temporaries
 from pipeline._errors import BatchError
 from pipeline._play import _scene_and_database, open_device
 from pipeline._select import read_selection, write_json
+from pipeline._times import as_utc, timestamp_type, utc_now
 from playback import (
     FAIR_ORACLE,
     ControlLoop,
@@ -291,9 +292,10 @@ def write_trials(out: Path, rows: list[dict]) -> None:
                         ("error_shape_m", pa.float64()), ("oracle_error_rms_relative", pa.float64()),
                         ("duration_s", pa.float64()), ("start_s", pa.float64()),
                         ("end_s", pa.float64()), ("weights", pa.list_(pa.float64())),
-                        ("sticks", pa.list_(pa.float64())), ("wall_time", pa.string()), ("status", pa.string()),
+                        ("sticks", pa.list_(pa.float64())), ("wall_time", timestamp_type()), ("status", pa.string()),
                         ("reason", pa.string())])
-    table = pa.Table.from_pylist([{k: r.get(k) for k in TRIAL_COLUMNS} for r in rows], schema=schema)
+    table = pa.Table.from_pylist([{k: r.get(k) for k in TRIAL_COLUMNS} | {"wall_time": as_utc(r.get("wall_time"))}
+                                  for r in rows], schema=schema)
     write_atomic(out / "trials.parquet", lambda handle: pq.write_table(table, handle))
     text = io.StringIO()
     writer = csv.DictWriter(text, fieldnames=TRIAL_COLUMNS, lineterminator="\n")
@@ -521,7 +523,7 @@ def _row(settings: StudySettings, result: TrialResult, session: int, oracle: flo
             "target": settings.target, "operator": settings.operator, "session": session, **result.errors,
             "oracle_error_rms_relative": oracle, "duration_s": result.end_s - result.start_s,
             "start_s": result.start_s, "end_s": result.end_s, "weights": result.weights, "sticks": result.sticks,
-            "wall_time": datetime.now(UTC).isoformat(timespec="seconds"), "status": result.status,
+            "wall_time": utc_now(), "status": result.status,
             "reason": result.reason}
 
 

@@ -43,3 +43,24 @@ def database_path(database):
 def write_csv(path: Path, text: str) -> Path:
     path.write_text(text)
     return path
+
+
+def assert_utc_times(parquet, column: str) -> None:
+    """A time column reads as a UTC timestamp in pyarrow, polars and duckdb, and its CSV twin parses too."""
+    from datetime import UTC, datetime, timedelta
+
+    import duckdb
+    import polars as pl
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    assert pq.read_schema(parquet).field(column).type == pa.timestamp("us", tz="UTC")
+    frame = pl.read_parquet(parquet)
+    assert frame.schema[column] == pl.Datetime("us", "UTC")
+    now = datetime.now(UTC)
+    assert all(now - timedelta(hours=1) < t <= now for t in frame[column].drop_nulls())
+    (kind,), = duckdb.sql(f"select typeof({column}) from read_parquet('{parquet}') limit 1").fetchall()
+    assert kind == "TIMESTAMP WITH TIME ZONE"
+    text = pl.read_csv(parquet.with_suffix(".csv"), infer_schema=False)[column]
+    parsed = text.str.to_datetime(time_zone="UTC")
+    assert parsed.drop_nulls().to_list() == frame[column].drop_nulls().to_list()

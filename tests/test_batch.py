@@ -11,7 +11,7 @@ import pytest
 
 from pipeline._batch import BatchError, discover, run_batch
 from pipeline._batch import process as _original_process
-from tests.conftest import SAMPLES
+from tests.conftest import SAMPLES, assert_utc_times
 from tests.test_cli import PIPELINE, run
 
 CONFIG = 'axes = "-z,-x,y"\nscale = 0.333\n'
@@ -193,6 +193,7 @@ def test_two_batches_read_together_whatever_their_rows(tmp_path, database_path):
     assert together.num_rows == a.num_rows + b.num_rows
     frame = pl.scan_parquet(str(tmp_path / "results-*" / "results.parquet")).collect()
     assert frame.height == together.num_rows and frame.columns == a.schema.names
+    assert_utc_times(tmp_path / "results-b" / "results.parquet", "processed_at")
 
 
 @pytest.mark.parametrize("workers", ["1", pytest.param("2", marks=pytest.mark.slow)])

@@ -6,6 +6,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from tests.conftest import assert_utc_times
 from tests.test_cli import run
 
 
@@ -43,6 +44,7 @@ def test_a_model_study_is_scored_from_what_the_robot_did(tmp_path, selection, in
     assert summary["trials"] == 4 and (out / "trials.parquet").is_file() and (out / "session-1.rrd").is_file()
     table = pq.read_table(out / "trials.parquet").to_pylist()
     assert [r["trial"] for r in table] == [1, 2, 3, 4] and {r["interface"] for r in table} == {interface}
+    assert_utc_times(out / "trials.parquet", "wall_time")
     target = np.array(json.loads((out / "target.json").read_text())["path"])
     if interface == "spiral":  # the trials table agrees with the executed hand paths in the session MCAP
         paths = hand_paths(out / "session-1.mcap")
