@@ -88,7 +88,7 @@ def refine_database(db: MovementDatabase, db_path: Path, demos: Sequence[tuple[P
     ys = _check_samples(db, demos)
     held = _check_samples(db, held_out) if held_out else np.empty((0, ys.shape[1]))
     learner = OnlineDictionaryLearning(lam=settings.lam, n_passes=settings.passes, frozen=settings.frozen,
-                                       anchor=settings.anchor, seed=settings.seed)
+                                       anchor=settings.anchor, random_state=settings.seed)
     learned = learner.fit(ys, dict_init=db.matrix, progress=progress)
     wanted = learned.dictionary_.T.reshape(db.trajectories.shape)
     changed = np.linalg.norm(wanted - db.trajectories, axis=(1, 2)) > 1e-12

@@ -89,3 +89,33 @@ def test_learner_checks_its_settings(database):
         OnlineDictionaryLearning(anchor=0).fit(ys, dict_init=database.matrix)
     with pytest.raises(DatabaseError, match="values"):
         OnlineDictionaryLearning().fit(np.ones((1, 5)), dict_init=database.matrix)
+
+
+@pytest.mark.slow  # about 45 s of lasso solves: make test-slow (CI runs it)
+def test_the_learner_passes_scikit_learns_estimator_checks():
+    """check_estimator passes, or skips with scikit-learn's own reasons (n_dims 0: data that are not paths)."""
+    import warnings
+
+    from sklearn.utils.estimator_checks import check_estimator
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        results = check_estimator(OnlineDictionaryLearning(n_passes=1, n_dims=0), on_fail=None)
+    failed = [(r["check_name"], str(r["exception"])) for r in results if r["status"] == "failed"]
+    assert not failed and len(results) > 40
+    assert all(r["exception"] for r in results if r["status"] == "skipped")  # each skip gives its reason
+
+
+def test_the_learner_clones_and_codes_as_a_scikit_learn_transformer(database):
+    from sklearn.base import clone
+
+    ys = database.matrix[:, [3, 40]].T * 1.05
+    learner = OnlineDictionaryLearning(dict_init=database.matrix, n_passes=1, random_state=7)
+    twin = clone(learner).set_params(n_passes=1)
+    assert twin.get_params()["random_state"] == 7
+    np.testing.assert_array_equal(twin.get_params()["dict_init"], database.matrix)
+    codes = learner.fit(ys).transform(ys)
+    assert codes.shape == (2, database.n_bases) and learner.n_features_in_ == ys.shape[1]
+    np.testing.assert_array_equal(twin.fit(ys).dictionary_, learner.dictionary_)
+    np.testing.assert_array_equal(OnlineDictionaryLearning(n_passes=1, seed=7).fit(ys, dict_init=database.matrix)
+                                  .dictionary_, learner.dictionary_)  # seed: the former name, the same order
