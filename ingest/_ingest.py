@@ -338,8 +338,11 @@ def _demonstration(n: int, segment: Segment, t, robot, smooth, options: IngestOp
     path = _resampled(t, smooth, start, stop, options)
     scale = _scale(path, options, bases, recording.source)
     path = path * scale
+    origin = np.array([np.interp(start, t, smooth[:, k]) for k in range(3)])  # robot axes, unscaled
     if options.origin == "centroid":
+        origin = origin + path.mean(axis=0) / scale
         path = path - path.mean(axis=0)
+    provenance = provenance | {"frame": _frame(parse_axes(options.axes), origin, scale)}
     inside = slice(segment.start, segment.stop + 1)
     quality = common | {
         "movement": n + 1, "duration_s": stop - start, "segment_s": [start, stop], "alignment": alignment,
@@ -351,6 +354,14 @@ def _demonstration(n: int, segment: Segment, t, robot, smooth, options: IngestOp
     return Demonstration(time_s=np.linspace(0.0, options.duration_s, options.n_samples), trajectory=path,
                          quality=QualityReport.from_dict(quality), provenance=provenance,
                          recording=_raw(recording, start, stop, options))
+
+
+def _frame(axes: np.ndarray, origin: np.ndarray, scale: float) -> dict:
+    """Where robot_home sits in the lab: a robot-frame point h is the lab point axes^T h / scale + origin_lab_m.
+
+    ``lab_axes`` rows are the lab's signed axes for the robot's x, y and z (as --axes gives them).
+    """
+    return {"lab_axes": axes.tolist(), "origin_lab_m": (axes.T @ origin).tolist(), "scale": float(scale)}
 
 
 def _raw(recording: Recording, start: float, stop: float, options: IngestOptions) -> Recording | None:

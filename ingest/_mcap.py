@@ -8,8 +8,17 @@ Layout (documented in the README):
 * ``/demonstration/hand``: ``nav_msgs/msg/Path``, one message, the aligned
   hand path in the robot frame (origin at the movement's start), metres,
   each pose stamped with its time on the database's grid.
+* ``/mocap/markers/<label>``: ``geometry_msgs/msg/PointStamped``, the same
+  markers one channel each, so their labels survive tools that drop metadata
+  (a rosbags conversion, a ROS 1 round trip).
+* ``/tf_static``: ``lab`` -> ``robot_home`` (where the aligned path starts, axes
+  as ``--axes`` maps them; scaling is not a rigid transform, so a path scaled
+  by ``--scale`` overlays its markers only at scale 1; a mirroring ``--axes``
+  has no rotation and gets no such transform) and, when the robot is known,
+  ``robot_home`` -> the robot's root link.
 * metadata ``demonstration``: ``schema_version``, ``labels``, ``quality``,
-  ``provenance`` (JSON strings).
+  ``provenance`` (JSON strings; ``provenance.frame`` holds ``lab_axes``,
+  ``origin_lab_m`` and ``scale``).
 """
 
 from __future__ import annotations
@@ -43,6 +52,48 @@ def _markers(recording, start_ns: int) -> Iterator[tuple[int, str, str, bytes]]:
             yield int(t), MARKERS_TOPIC, "geometry_msgs/msg/PoseArray", data
 
 
+def _marker_channels(recording, start_ns: int) -> Iterator[tuple[int, str, str, bytes]]:
+    """Each marker on its own PointStamped channel, named by its label (made a valid ROS name)."""
+    ns = start_ns + np.round(recording.time_s * 1e9).astype(np.int64)
+    topics = [f"{MARKERS_TOPIC}/{name}" for name in _topic_names(recording.labels)]
+    for a in range(0, recording.n_frames, CHUNK_FRAMES):
+        b = min(a + CHUNK_FRAMES, recording.n_frames)
+        metres = recording.positions[a:b] * UNIT_TO_M[recording.units]
+        per_marker = [ros2.points_stamped(ns[a:b] * 1e-9, metres[:, m], "lab") for m in range(len(topics))]
+        for f in range(b - a):
+            for topic, messages in zip(topics, per_marker, strict=True):
+                yield int(ns[a + f]), topic, "geometry_msgs/msg/PointStamped", messages[f]
+
+
+def _topic_names(labels) -> list[str]:
+    """Labels as ROS name tokens (letters, digits, _; not starting with a digit), unique."""
+    names: list[str] = []
+    for i, label in enumerate(labels):
+        name = "".join(c if c.isascii() and (c.isalnum() or c == "_") else "_" for c in str(label)) or f"m{i}"
+        name = f"m{name}" if name[0].isdigit() else name
+        names.append(name if name not in names else f"{name}_{i}")
+    return names
+
+
+def _static_frames(demo: Demonstration, stamp_s: float, robot_frame) -> bytes | None:
+    """/tf_static: lab -> robot_home (a proper rotation only) and robot_home -> the robot's root."""
+    from scipy.spatial.transform import Rotation
+
+    links: list[tuple[str, str, np.ndarray, np.ndarray]] = []  # parent, child, translation, quaternion
+    frame = demo.provenance.get("frame") or {}
+    axes = np.array(frame.get("lab_axes", np.zeros((3, 3))), dtype=float)
+    if np.linalg.det(axes) > 0:  # a mirror is no rotation; a file from before frames were kept has none
+        links.append(("lab", "robot_home", np.array(frame["origin_lab_m"]), Rotation.from_matrix(axes.T).as_quat()))
+    if robot_frame is not None:
+        root, home = robot_frame
+        links.append(("robot_home", root, -np.asarray(home, dtype=float), np.array([0.0, 0.0, 0.0, 1.0])))
+    if not links:
+        return None
+    parents, children, moves, turns = zip(*links, strict=True)
+    return ros2.tf_messages(np.array([stamp_s]), list(parents), list(children), np.array([moves], dtype=float),
+                            np.array([turns], dtype=float))[0]
+
+
 def _movement_times(demo: Demonstration) -> np.ndarray:
     """The aligned path's samples at the movement's own times in the recording (one time base per file)."""
     start, stop = demo.quality.segment_s if len(demo.quality.segment_s) == 2 else (0.0, demo.time_s[-1])
@@ -50,7 +101,7 @@ def _movement_times(demo: Demonstration) -> np.ndarray:
     return start + grid / max(grid[-1], 1e-12) * (stop - start)
 
 
-def _write(handle, demo: Demonstration, compression: str) -> None:
+def _write(handle, demo: Demonstration, compression: str, robot_frame) -> None:
     writer = Ros2McapWriter(handle, compression=compression)
     recording = demo.recording
     labels: list[str] = list(recording.labels) if recording is not None else []
@@ -60,7 +111,11 @@ def _write(handle, demo: Demonstration, compression: str) -> None:
     times = relative + start_ns * 1e-9
     hand = (start_ns + int(round(relative[0] * 1e9)), HAND_TOPIC, "nav_msgs/msg/Path",
             ros2.path(float(times[0]), "robot_home", times, demo.trajectory))
-    writer.add_merged(_markers(recording, start_ns) if recording is not None else iter(()), iter([hand]))
+    first_ns = start_ns + int(round(float(recording.time_s[0]) * 1e9)) if recording is not None else hand[0]
+    static = _static_frames(demo, min(first_ns, hand[0]) * 1e-9, robot_frame)
+    frames = [(min(first_ns, hand[0]), "/tf_static", "tf2_msgs/msg/TFMessage", static)] if static else []
+    raw = (_markers(recording, start_ns), _marker_channels(recording, start_ns)) if recording is not None else ()
+    writer.add_merged(iter(frames), *raw, iter([hand]))
     writer.metadata("demonstration", {
         "schema_version": str(SCHEMA_VERSION),
         "labels": json.dumps(labels),
@@ -73,14 +128,17 @@ def _write(handle, demo: Demonstration, compression: str) -> None:
     writer.finish()
 
 
-def write_demonstration(path: str | Path, demo: Demonstration, *, compression: str = "lz4") -> Path:
+def write_demonstration(path: str | Path, demo: Demonstration, *, compression: str = "lz4",
+                        robot_frame: tuple[str, np.ndarray] | None = None) -> Path:
     """Write a demonstration MCAP atomically: a failure leaves no file behind.
 
     compression : {"lz4", "zstd", "none"}
         Of the MCAP chunks; zstd files are smaller, lz4 ones faster to write and read.
+    robot_frame : (root link, hand home of shape (3,) in it, metres), optional
+        Where robot_home is on the robot, for the ``robot_home`` -> root transform.
     """
     path = Path(path)
-    write_atomic(path, lambda handle: _write(handle, demo, compression))
+    write_atomic(path, lambda handle: _write(handle, demo, compression, robot_frame))
     return path
 
 

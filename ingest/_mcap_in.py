@@ -182,7 +182,8 @@ def _samples(path: Path, chosen: list[dict]) -> tuple[dict, dict]:
 def read_mcap(path: str | Path, *, units: str | None = None, topic: str | None = None) -> Recording:
     """Read markers from an MCAP file into a Recording (lab frame as recorded, NaN where unseen)."""
     path = Path(path)
-    chosen = _choose(path, list_topics(path), topic)
+    available = list_topics(path)
+    chosen = _choose(path, available, topic)
     fast = _pose_arrays(path, chosen) if len(chosen) == 1 and chosen[0]["type"] == POSE_ARRAY else None
     if fast is not None:
         times, positions, meta = fast
@@ -192,7 +193,7 @@ def read_mcap(path: str | Path, *, units: str | None = None, topic: str | None =
         times, positions, labels = _from_frames(frames)
     if len(times) < MIN_FRAMES:
         raise IngestError(path, f"only {len(times)} frames; at least {MIN_FRAMES} are needed", hint=HINT)
-    names = _stored_labels(path, meta, labels) if chosen[0]["topic"] == "/mocap/markers" else {}
+    names = _stored_labels(path, meta, labels, available) if chosen[0]["topic"] == "/mocap/markers" else {}
     zeros_to_nan(positions)
     rate = float(1.0 / np.median(np.diff(times)))
     return Recording(
@@ -214,10 +215,13 @@ def _from_frames(frames: dict) -> tuple[np.ndarray, np.ndarray, list[str]]:
     return times, positions, labels
 
 
-def _stored_labels(path: Path, meta: dict, labels: list[str]) -> dict[str, str]:
-    """A demonstration's raw markers are poses in the order of its ``labels`` metadata."""
+def _stored_labels(path: Path, meta: dict, labels: list[str], available: list[dict]) -> dict[str, str]:
+    """A demonstration's raw markers are poses in the order of its ``labels`` metadata; where a tool
+    dropped the metadata, its one channel per marker, ``/mocap/markers/<label>``, names them in order."""
     if "demonstration" not in meta:
-        return {}
+        channels = [t["topic"].removeprefix("/mocap/markers/") for t in available
+                    if t["topic"].startswith("/mocap/markers/")]
+        return dict(zip(labels, channels, strict=True)) if len(channels) == len(labels) else {}
     try:
         stored = json.loads(meta["demonstration"].get("labels", "[]"))
     except json.JSONDecodeError:

@@ -16,90 +16,61 @@ import struct
 import numpy as np
 
 SEP = "=" * 80
-HEADER = f"""{SEP}
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-{SEP}
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-"""
-QUATERNION = f"""{SEP}
-MSG: geometry_msgs/Quaternion
-float64 x
-float64 y
-float64 z
-float64 w
-"""
-POSE = f"""{SEP}
-MSG: geometry_msgs/Pose
-Point position
-Quaternion orientation
-{SEP}
-MSG: geometry_msgs/Point
-float64 x
-float64 y
-float64 z
-""" + QUATERNION
-DEFINITIONS = {
-    "geometry_msgs/msg/PoseArray": "std_msgs/Header header\ngeometry_msgs/Pose[] poses\n" + HEADER + POSE,
-    "nav_msgs/msg/Path": f"""std_msgs/Header header
-geometry_msgs/PoseStamped[] poses
-{SEP}
-MSG: geometry_msgs/PoseStamped
-std_msgs/Header header
-Pose pose
-""" + HEADER + POSE,
-    "sensor_msgs/msg/JointState": """std_msgs/Header header
-string[] name
-float64[] position
-float64[] velocity
-float64[] effort
-""" + HEADER,
+# Each message's ROS 2 Jazzy .msg text, comments and blank lines stripped (tests/data/ros2_msgs holds the
+# originals, with their sources): what `ros2 interface show` gives, and what ROS 2 tools parse.
+MSG = {
+    "builtin_interfaces/Time": "int32 sec\nuint32 nanosec\n",
+    "builtin_interfaces/Duration": "int32 sec\nuint32 nanosec\n",
+    "std_msgs/Header": "builtin_interfaces/Time stamp\nstring frame_id\n",
+    "std_msgs/String": "string data\n",
+    "geometry_msgs/Point": "float64 x\nfloat64 y\nfloat64 z\n",
+    "geometry_msgs/Vector3": "float64 x\nfloat64 y\nfloat64 z\n",
+    "geometry_msgs/Quaternion": "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n",
+    "geometry_msgs/Pose": "Point position\nQuaternion orientation\n",
+    "geometry_msgs/PoseArray": "std_msgs/Header header\nPose[] poses\n",
+    "geometry_msgs/PoseStamped": "std_msgs/Header header\nPose pose\n",
+    "geometry_msgs/PointStamped": "std_msgs/Header header\nPoint point\n",
+    "geometry_msgs/Transform": "Vector3 translation\nQuaternion rotation\n",
+    "geometry_msgs/TransformStamped": "std_msgs/Header header\nstring child_frame_id\nTransform transform\n",
+    "nav_msgs/Path": "std_msgs/Header header\ngeometry_msgs/PoseStamped[] poses\n",
+    "sensor_msgs/JointState": ("std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\n"
+                               "float64[] effort\n"),
+    "sensor_msgs/Joy": "std_msgs/Header header\nfloat32[] axes\nint32[] buttons\n",
+    "tf2_msgs/TFMessage": "geometry_msgs/TransformStamped[] transforms\n",
+    "trajectory_msgs/JointTrajectory": "std_msgs/Header header\nstring[] joint_names\nJointTrajectoryPoint[] points\n",
+    "trajectory_msgs/JointTrajectoryPoint": ("float64[] positions\nfloat64[] velocities\nfloat64[] accelerations\n"
+                                             "float64[] effort\nbuiltin_interfaces/Duration time_from_start\n"),
 }
-DEFINITIONS["sensor_msgs/msg/Joy"] = "std_msgs/Header header\nfloat32[] axes\nint32[] buttons\n" + HEADER
-DEFINITIONS["trajectory_msgs/msg/JointTrajectory"] = f"""std_msgs/Header header
-string[] joint_names
-JointTrajectoryPoint[] points
-{SEP}
-MSG: trajectory_msgs/JointTrajectoryPoint
-float64[] positions
-float64[] velocities
-float64[] accelerations
-float64[] effort
-builtin_interfaces/Duration time_from_start
-{SEP}
-MSG: builtin_interfaces/Duration
-int32 sec
-uint32 nanosec
-""" + HEADER
-DEFINITIONS["std_msgs/msg/String"] = "string data\n"
-DEFINITIONS["geometry_msgs/msg/PointStamped"] = f"""std_msgs/Header header
-geometry_msgs/Point point
-{SEP}
-MSG: geometry_msgs/Point
-float64 x
-float64 y
-float64 z
-""" + HEADER
-DEFINITIONS["geometry_msgs/msg/PoseStamped"] = "std_msgs/Header header\ngeometry_msgs/Pose pose\n" + HEADER + POSE
-DEFINITIONS["tf2_msgs/msg/TFMessage"] = f"""geometry_msgs/TransformStamped[] transforms
-{SEP}
-MSG: geometry_msgs/TransformStamped
-std_msgs/Header header
-string child_frame_id
-Transform transform
-{SEP}
-MSG: geometry_msgs/Transform
-Vector3 translation
-Quaternion rotation
-{SEP}
-MSG: geometry_msgs/Vector3
-float64 x
-float64 y
-float64 z
-""" + QUATERNION + HEADER
+_BUILTIN = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32",
+            "int64", "uint64", "string", "wstring"}
+
+
+def _dependencies(name: str) -> list[str]:
+    """Every message ``name`` uses, depth first in field order, each once (as rosbag2 lists them)."""
+    package = name.split("/")[0]
+    seen: list[str] = []
+    for line in MSG[name].splitlines():
+        kind = line.split()[0].split("[")[0].split("<=")[0]
+        if kind in _BUILTIN:
+            continue
+        full = kind if "/" in kind else f"{package}/{kind}"
+        for dependency in (full, *_dependencies(full)):
+            if dependency not in seen:
+                seen.append(dependency)
+    return seen
+
+
+def _definition(name: str) -> str:
+    """The ros2msg schema text of ``name``: its .msg, then each message it uses under a MSG: line."""
+    blocks = [MSG[name]] + [f"{SEP}\nMSG: {d}\n{MSG[d]}" for d in _dependencies(name)]
+    return "".join(blocks)
+
+
+WRITTEN = ("geometry_msgs/PoseArray", "nav_msgs/Path", "sensor_msgs/JointState", "sensor_msgs/Joy",
+           "trajectory_msgs/JointTrajectory", "std_msgs/String", "geometry_msgs/PointStamped",
+           "geometry_msgs/PoseStamped", "tf2_msgs/TFMessage")
+DEFINITIONS = {name.replace("/", "/msg/"): _definition(name) for name in WRITTEN}
+
 ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little-endian
 _FOREVER = "\n    sec: 2147483647\n    nsec: 4294967295"
 LATCHED_TOPICS = ("/tf_static", "/robot_description")
@@ -185,6 +156,21 @@ def pose_arrays(times_s: np.ndarray, positions: np.ndarray, frame_id: str) -> li
     poses[..., :3] = positions
     poses[..., 6] = 1.0
     data[:, prefix:] = poses.reshape(n_frames, -1).view(np.uint8)
+    return [row.tobytes() for row in data]
+
+
+def points_stamped(times_s: np.ndarray, positions: np.ndarray, frame_id: str) -> list[bytes]:
+    """One geometry_msgs/PointStamped per time, positions (n_times, 3), from one template filled by numpy."""
+    template = CdrWriter()
+    template.header(0.0, frame_id)
+    template.align(8)
+    prefix = len(template.buffer)
+    data = np.zeros((len(times_s), prefix + 24), dtype=np.uint8)
+    data[:, :prefix] = np.frombuffer(template.bytes(), dtype=np.uint8)
+    ns = np.round(np.asarray(times_s, dtype=float) * 1e9).astype(np.int64)
+    data[:, 4:8] = (ns // 1_000_000_000).astype("<i4")[:, None].view(np.uint8)
+    data[:, 8:12] = (ns % 1_000_000_000).astype("<u4")[:, None].view(np.uint8)
+    data[:, prefix:] = np.ascontiguousarray(positions, dtype="<f8").view(np.uint8)
     return [row.tobytes() for row in data]
 
 

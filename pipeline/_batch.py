@@ -54,7 +54,7 @@ from ingest import (
     write_demonstration,
 )
 from ingest.ros2 import COMPRESSIONS
-from pipeline._database import resolve_database
+from pipeline._database import resolve_database, robot_frame
 from pipeline._errors import BatchError
 from pipeline._select import selection_record, write_json
 from pipeline._times import as_text, as_utc, timestamp_type, utc_now
@@ -302,7 +302,10 @@ def process(job: Job, database: str, out: str) -> dict:
         sel = _selector(state, job.options).fit(state["db"].matrix, demo.trajectory.ravel()).selection_
         t3 = time.perf_counter()
         compression = job.options.get("compression", "lz4")
-        write_demonstration(folder / "demonstration.mcap", demo, compression=compression)
+        if "robot_frame" not in state:  # once per worker, as the database is
+            state["robot_frame"] = robot_frame(state["db"])
+        write_demonstration(folder / "demonstration.mcap", demo, compression=compression,
+                            robot_frame=state["robot_frame"])
         record = selection_record(sel, demo, state["db"], state["db_path"], folder / "demonstration.mcap")
         write_json(folder / "selection.json", record)
         t4 = time.perf_counter()

@@ -128,3 +128,9 @@ def resolve_database(path: str | Path | None, robot: Robot | None = None) -> tup
     logger.info("building the default database on %s (cached in %s)", (robot or load_robot()).name, cached)
     build_database(robot=robot).save(cached)
     return load_database(cached), cached
+
+
+def robot_frame(db: MovementDatabase) -> tuple[str, np.ndarray]:
+    """The database robot's root link and the hand's home in it: where a demonstration's robot_home sits."""
+    robot = Robot.from_database(db)
+    return robot.root_link, HandChain(robot).home()

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from dictionary import SparseSelector
 from ingest import IngestError, IngestOptions, ingest_file, write_demonstration
-from pipeline._database import REPO_ROOT, resolve_database
+from pipeline._database import REPO_ROOT, resolve_database, robot_frame
 from pipeline._play import play_selection
 from pipeline._plots import plot_selection
 from pipeline._select import select_demonstration, selection_record, write_json
@@ -37,7 +37,7 @@ def run_demo(out: Path, *, sample: str = "spiral_a", progress: Callable[[str], N
     files = {"demonstration.mcap": out / "demonstration.mcap", "selection.json": out / "selection.json",
              "selection.png": out / "selection.png", "playback.rrd": out / "playback.rrd",
              "joints.mcap": out / "joints.mcap"}
-    write_demonstration(files["demonstration.mcap"], demo)
+    write_demonstration(files["demonstration.mcap"], demo, robot_frame=robot_frame(db))
     progress(f"ingested {recording.name}: {demo.quality['frames']} frames, movement {demo.quality['duration_s']:.2f} s")
     sel = select_demonstration(demo, db, SparseSelector())
     record = selection_record(sel, demo, db, db_path, files["demonstration.mcap"])

@@ -305,7 +305,7 @@ def ingest_command(
 ) -> None:
     """Clean a recording into a demonstration in the robot's frame, resampled to the database."""
     from ingest import IngestOptions, ingest_recording, read_recording, split_recording, write_demonstration
-    from pipeline._database import resolve_database
+    from pipeline._database import resolve_database, robot_frame
 
     values = option_values(options, INGEST_OPTIONS)
     source = _ingest_source(input, live, ros2, duration)
@@ -333,8 +333,9 @@ def ingest_command(
         step()
         targets = [out] if not split else [out.with_name(f"{out.stem}-{n + 1}{out.suffix}")
                                            for n in range(len(demos))]
+        frame = robot_frame(db)
         for target, demo in zip(targets, demos, strict=True):
-            write_demonstration(target, demo, compression=compression.value)
+            write_demonstration(target, demo, compression=compression.value, robot_frame=frame)
         step()
     for demo in demos:
         for warning in demo.quality["warnings"]:

@@ -740,7 +740,8 @@ class ControlLoop:
                                                              "robot": self.robot.to_metadata()},
                            frame_id=self.robot.root_link, home=self.home, epoch_s=self._epoch_s,
                            robot=self.robot, compression=self.sinks.compression,
-                           feedback=self.ros2.feedback(self._epoch_s) if self.ros2 is not None else None)
+                           feedback=self.ros2.feedback(self._epoch_s) if self.ros2 is not None else None,
+                           paths=log.paths)
         if self.sinks.csv is not None:
             write_trajectory_csv(self.sinks.csv, self.robot.joint_names, trajectories)
 

@@ -56,12 +56,29 @@ def blueprint(k: int) -> rrb.Blueprint:
     )
 
 
-class RerunLog:
+# The paths a session shows that its MCAP carries too, as nav_msgs/Path: entity -> topic.
+MCAP_PATHS = {"demonstration": "/demonstration", "reconstruction": "/reconstruction", "study/target": "/target",
+              "preview": "/hand/preview"}
+
+
+class PathsForMcap:
+    """The shown paths the session MCAP also carries: (topic, session time or None for static, points)."""
+
+    def __init__(self) -> None:
+        self.paths: list[tuple[str, float | None, np.ndarray]] = []
+
+    def keep(self, entity: str, t: float | None, points: np.ndarray) -> None:
+        if entity in MCAP_PATHS:
+            self.paths.append((MCAP_PATHS[entity], t, np.array(points, dtype=float)))
+
+
+class RerunLog(PathsForMcap):
     """A Rerun recording: to a file (renamed into place only when complete), a gRPC server a viewer
     attaches to (``serve``), a running viewer (``connect``), or any combination."""
 
     def __init__(self, path: str | Path | None, robot: Robot, *, k: int, app_id: str = "spiralkit",
                  serve: bool = False, connect: str | None = None):
+        super().__init__()
         self.path = Path(path) if path is not None else None
         self._tmp = None
         sinks: list[Any] = []
@@ -83,9 +100,11 @@ class RerunLog:
         self._tree.log_urdf_to_recording(self.stream)
 
     def static_path(self, entity: str, points: np.ndarray, color, radius: float = 0.0015) -> None:
+        self.keep(entity, None, points)
         self.stream.log(entity, rr.LineStrips3D([points], colors=[color], radii=[radius]), static=True)
 
     def path_at(self, entity: str, t: float, points: np.ndarray, color, radius: float = 0.0015) -> None:
+        self.keep(entity, t, points)
         self.stream.set_time(TIMELINE, duration=t)
         self.stream.log(entity, rr.LineStrips3D([points], colors=[color], radii=[radius]))
 
@@ -132,12 +151,19 @@ class NullLog(RerunLog):
     """No Rerun recording at all (a session that writes only its MCAP, such as a batch of model studies)."""
 
     def __init__(self) -> None:  # no stream, no sinks
+        PathsForMcap.__init__(self)
         self.path = None
 
-    def static_path(self, *args, **kwargs) -> None:
+    def static_path(self, entity: str, points: np.ndarray, *args, **kwargs) -> None:
+        self.keep(entity, None, points)
+
+    def path_at(self, entity: str, t: float, points: np.ndarray, *args, **kwargs) -> None:
+        self.keep(entity, t, points)
+
+    def _nothing(self, *args, **kwargs) -> None:
         pass
 
-    path_at = point_at = scalars = joints = hand = static_path
+    point_at = scalars = joints = hand = _nothing
 
     def close(self) -> None:
         return None
@@ -151,7 +177,8 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
                        hand_paths: Sequence[tuple[float, np.ndarray, float]] = (), metadata: dict | None = None,
                        frame_id: str = "base_link", home: np.ndarray | None = None, epoch_s: float = 0.0,
                        robot: Robot | None = None, compression: str = "lz4",
-                       feedback: tuple[np.ndarray, np.ndarray] | None = None) -> Path:
+                       feedback: tuple[np.ndarray, np.ndarray] | None = None,
+                       paths: Sequence[tuple[str, float | None, np.ndarray]] = ()) -> Path:
     """The session for ROS 2 tools, Foxglove and Rerun: CDR channels only, in log-time order.
 
     * ``/joint_states`` sensor_msgs/msg/JointState, one message per row of q (n_times, n_joints);
@@ -166,6 +193,8 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
       row of q, so Foxglove's 3-D panel shows the robot moving;
     * ``/robot/joint_states`` sensor_msgs/msg/JointState, the real robot's own report of its joints
       (``feedback``: session times and positions (n, n_joints)), beside the simulated ``/joint_states``;
+    * ``/demonstration``, ``/reconstruction``, ``/target`` and ``/hand/preview`` nav_msgs/msg/Path in
+      ``frame_id``, what the viewer shows (``paths``: topic, session time or None for the start, points);
     * metadata: one record per entry of ``metadata`` (e.g. ``settings``, ``report``), values as JSON.
 
     Every stamp and log time is ``epoch_s`` plus the session's time (a live session passes the wall
@@ -202,6 +231,13 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
             yield (_ns(end), "/hand/executed", "nav_msgs/msg/Path",
                    ros2.path(float(end), frame_id, stamps, offset + np.asarray(points)))
 
+    def shown():
+        start = time_s[0] if len(time_s) else epoch_s
+        timed = sorted((((start if t is None else t + epoch_s), topic, points) for topic, t, points in paths),
+                       key=lambda shown: shown[0])
+        for t, topic, points in timed:  # every pose of a shown path at the moment it is shown
+            yield _ns(t), topic, "nav_msgs/msg/Path", ros2.path(float(t), frame_id, np.full(len(points), t), points)
+
     def description():
         if robot is None or not len(time_s):
             return
@@ -229,7 +265,8 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
 
     def write(handle) -> None:
         writer = Ros2McapWriter(handle, compression=compression)
-        writer.add_merged(description(), states(), transforms(), commanded(), sticks(), hands(), reported())
+        writer.add_merged(description(), states(), transforms(), commanded(), sticks(), hands(), reported(),
+                          shown())
         records = dict(metadata or {})
         if joy is not None:
             records["joy"] = joy_mapping(joy[2])

@@ -214,8 +214,9 @@ def test_the_direct_interface_logs_the_same_signals(tmp_path, demo_dir):
     _limits_hold(tmp_path / "d.mcap", robot)
     with open(tmp_path / "d.mcap", "rb") as handle:
         summary = make_reader(handle).get_summary()
-    assert {c.topic for c in summary.channels.values()} == {"/joint_states", "/joint_trajectory", "/joy",
-                                                            "/hand/executed", "/tf", "/robot_description"}
+    assert {c.topic for c in summary.channels.values()} == {
+        "/joint_states", "/joint_trajectory", "/joy", "/hand/executed", "/tf", "/robot_description",
+        "/demonstration", "/reconstruction", "/hand/preview"}  # what the viewer shows, as paths
     entities = {c.entity_path for c in RrdReader(str(tmp_path / "d.rrd")).stream()}
     assert {"/sticks/axis0", "/hand", "/executed", "/preview", "/demonstration"} <= entities
     assert any(e.startswith("/robot/joints/") for e in entities)

@@ -8,11 +8,13 @@ import json
 import socket
 import struct
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
 from mcap.reader import make_reader
 
+from ingest import ros2
 from tests.conftest import SAMPLES, write_csv
 from tests.test_cli import PIPELINE, on_a_terminal, run
 
@@ -48,8 +50,10 @@ def test_a_recording_with_a_start_time_keeps_it_on_every_topic(tmp_path):
     from mcap_ros2.reader import read_ros2_messages
 
     for message in read_ros2_messages(str(out)):  # header stamps on the same clock as the log times
-        stamp = message.ros_msg.header.stamp
-        assert abs(stamp.sec + stamp.nanosec * 1e-9 - message.log_time_ns * 1e-9) < 1e-6
+        headers = [t.header for t in message.ros_msg.transforms] if message.channel.topic == "/tf_static" \
+            else [message.ros_msg.header]
+        for stamp in (h.stamp for h in headers):
+            assert abs(stamp.sec + stamp.nanosec * 1e-9 - message.log_time_ns * 1e-9) < 1e-6
     with open(out, "rb") as handle:
         meta = {m.name: m.metadata for m in make_reader(handle).iter_metadata()}["demonstration"]
     assert json.loads(meta["start_time_source"]) == "preamble"
@@ -333,3 +337,83 @@ def test_joint_transforms_for_one_posture_and_for_many_agree(robot):
         _, _, one_t, one_q = joint_transforms(robot, q[k])
         np.testing.assert_allclose(one_t[0], many_t[k], atol=1e-15)
         np.testing.assert_allclose(one_q[0], many_q[k], atol=1e-12)
+
+
+ROS2_MSGS = Path(__file__).parent / "data" / "ros2_msgs"  # ROS 2 Jazzy's own texts; SOURCE.md names them
+
+
+def _stripped(text: str) -> str:
+    """A .msg text without comments or blank lines: what the toolkit writes for it."""
+    lines = (line.split("#", 1)[0].rstrip() for line in text.splitlines())
+    return "".join(f"{line}\n" for line in lines if line)
+
+
+@pytest.mark.parametrize("type_name", sorted(ros2.DEFINITIONS))
+def test_every_definition_is_ros2_jazzys_own_text(type_name):
+    """Each block of each written schema equals the Jazzy .msg of its type, comments stripped."""
+    blocks = ros2.DEFINITIONS[type_name].split(ros2.SEP + "\n")
+    named = [(type_name.replace("/msg/", "/"), blocks[0])]
+    named += [tuple(block.split("\n", 1)) for block in blocks[1:]]
+    for name, text in named:
+        package, message = name.removeprefix("MSG: ").split("/")
+        original = (ROS2_MSGS / package / "msg" / f"{message}.msg").read_text(encoding="utf-8")
+        assert text == _stripped(original), name
+    assert len({name for name, _ in named}) == len(named)  # each message once
+
+
+def test_marker_labels_and_frames_survive_a_rosbags_round_trip(tmp_path, database_path):
+    """Written through rosbags (which drops MCAP metadata), the markers keep their labels and values, and
+    /tf_static still links the lab through robot_home to the robot's root."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from ingest import read_recording
+
+    mcap = tmp_path / "d.mcap"
+    assert run("ingest", SAMPLES / "spiral_a.csv", "--axes", "-z,-x,y", "--scale", "0.333", "--out", mcap,
+               "--database", database_path).returncode == 0
+    copy = tmp_path / "copy"
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with AnyReader([mcap], default_typestore=store) as reader, \
+            Writer(copy, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        out = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=store) for c in reader.connections}
+        for conn, stamp, raw in reader.messages():
+            writer.write(out[conn.id], stamp, raw)
+        frames = [reader.deserialize(raw, conn.msgtype) for conn, _, raw in reader.messages()
+                  if conn.topic == "/tf_static"][0]
+    original, again = read_recording(mcap), read_recording(next(copy.glob("*.mcap")))
+    assert original.labels == again.labels == ("RH1", "RH2", "RH3")
+    np.testing.assert_array_equal(again.positions, original.positions)
+    links = [(t.header.frame_id, t.child_frame_id) for t in frames.transforms]
+    assert links == [("lab", "robot_home"), ("robot_home", "torso")]
+
+
+def test_the_lab_to_robot_home_transform_puts_the_path_on_its_markers(tmp_path, database_path):
+    """At scale 1, lab <- robot_home applied to the aligned path lands on the hand markers' centroid."""
+    from scipy.spatial.transform import Rotation
+
+    from ingest import read_demonstration, read_recording
+
+    mcap = tmp_path / "d.mcap"
+    assert run("ingest", SAMPLES / "spiral_a.csv", "--axes", "-z,-x,y", "--scale", "1", "--out", mcap,
+               "--database", database_path).returncode == 0
+    demo = read_demonstration(mcap)
+    (_, _, frame), = [(c, m, msg) for _, c, m, msg in _decoded(mcap, "/tf_static")]
+    lab = frame.transforms[0].transform
+    rotation = Rotation.from_quat([lab.rotation.x, lab.rotation.y, lab.rotation.z, lab.rotation.w])
+    on_lab = rotation.apply(demo.trajectory) + [lab.translation.x, lab.translation.y, lab.translation.z]
+    raw = read_recording(mcap)  # the raw markers it keeps, in metres, time from their first frame
+    raw_t = raw.time_s + raw.metadata["time_offset_s"] - demo.provenance["start_time_ns"] * 1e-9
+    start, stop = demo.quality["segment_s"]
+    times = np.linspace(start, stop, len(on_lab))
+    centroid = np.nanmean(raw.positions, axis=1)
+    markers = np.stack([np.interp(times, raw_t, centroid[:, k]) for k in range(3)], axis=1)
+    assert np.percentile(np.linalg.norm(on_lab - markers, axis=1), 50) < 0.005  # low-passed, so mm apart
+
+
+def _decoded(path, topic):
+    from mcap_ros2.decoder import DecoderFactory
+
+    with open(path, "rb") as handle:
+        yield from make_reader(handle, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=[topic])
