@@ -23,6 +23,9 @@ MSG = {
     "builtin_interfaces/Duration": "int32 sec\nuint32 nanosec\n",
     "std_msgs/Header": "builtin_interfaces/Time stamp\nstring frame_id\n",
     "std_msgs/String": "string data\n",
+    "std_msgs/Float64MultiArray": "MultiArrayLayout  layout\nfloat64[]         data\n",
+    "std_msgs/MultiArrayLayout": "MultiArrayDimension[] dim\nuint32 data_offset\n",
+    "std_msgs/MultiArrayDimension": "string label\nuint32 size\nuint32 stride\n",
     "geometry_msgs/Point": "float64 x\nfloat64 y\nfloat64 z\n",
     "geometry_msgs/Vector3": "float64 x\nfloat64 y\nfloat64 z\n",
     "geometry_msgs/Quaternion": "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n",
@@ -68,7 +71,7 @@ def _definition(name: str) -> str:
 
 WRITTEN = ("geometry_msgs/PoseArray", "nav_msgs/Path", "sensor_msgs/JointState", "sensor_msgs/Joy",
            "trajectory_msgs/JointTrajectory", "std_msgs/String", "geometry_msgs/PointStamped",
-           "geometry_msgs/PoseStamped", "tf2_msgs/TFMessage")
+           "geometry_msgs/PoseStamped", "tf2_msgs/TFMessage", "std_msgs/Float64MultiArray")
 DEFINITIONS = {name.replace("/", "/msg/"): _definition(name) for name in WRITTEN}
 
 ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little-endian
@@ -156,6 +159,21 @@ def pose_arrays(times_s: np.ndarray, positions: np.ndarray, frame_id: str) -> li
     poses[..., :3] = positions
     poses[..., 6] = 1.0
     data[:, prefix:] = poses.reshape(n_frames, -1).view(np.uint8)
+    return [row.tobytes() for row in data]
+
+
+def float64_arrays(values: np.ndarray) -> list[bytes]:
+    """One std_msgs/Float64MultiArray per row of values (n, m): no layout dimensions, the row as data."""
+    n, m = values.shape
+    template = CdrWriter()
+    template.uint32(0)  # layout.dim: none
+    template.uint32(0)  # layout.data_offset
+    template.uint32(m)
+    template.align(8)
+    prefix = len(template.buffer)
+    data = np.zeros((n, prefix + 8 * m), dtype=np.uint8)
+    data[:, :prefix] = np.frombuffer(template.bytes(), dtype=np.uint8)
+    data[:, prefix:] = np.ascontiguousarray(values, dtype="<f8").view(np.uint8)
     return [row.tobytes() for row in data]
 
 

@@ -34,6 +34,7 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -256,3 +257,9 @@ class FoxgloveLive:
 
     def close(self) -> None:
         self.server.close()
+
+
+def foxglove_layout() -> Path:
+    """The shipped Foxglove layout (Layouts > Import from file): the robot, the hand paths and the markers in
+    a 3-D panel, plots of the sticks and the weights; for a session MCAP with its demonstration MCAP."""
+    return Path(__file__).parent / "layouts" / "foxglove.json"

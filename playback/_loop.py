@@ -720,8 +720,10 @@ class ControlLoop:
         ticks = np.array(timeline.ticks)
         if len(ticks):
             log.scalars("sticks", "axis", ticks, np.nan_to_num(np.array(timeline.axes).reshape(-1, 4), nan=0.0))
+        weights = None
         if timeline.weights and len(timeline.weights) == len(ticks):
-            log.scalars("weights", "w", ticks, np.array(timeline.weights))
+            weights = (ticks, np.array(timeline.weights))
+            log.scalars("weights", "w", *weights)
         for end, path, _ in timeline.hand_paths:
             log.path_at("executed", end, self.home + path, COLORS["executed"], 0.002)
         trajectories = list(timeline.trajectories)
@@ -741,7 +743,7 @@ class ControlLoop:
                            frame_id=self.robot.root_link, home=self.home, epoch_s=self._epoch_s,
                            robot=self.robot, compression=self.sinks.compression,
                            feedback=self.ros2.feedback(self._epoch_s) if self.ros2 is not None else None,
-                           paths=log.paths)
+                           paths=log.paths, weights=weights)
         if self.sinks.csv is not None:
             write_trajectory_csv(self.sinks.csv, self.robot.joint_names, trajectories)
 

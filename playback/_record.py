@@ -178,7 +178,8 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
                        frame_id: str = "base_link", home: np.ndarray | None = None, epoch_s: float = 0.0,
                        robot: Robot | None = None, compression: str = "lz4",
                        feedback: tuple[np.ndarray, np.ndarray] | None = None,
-                       paths: Sequence[tuple[str, float | None, np.ndarray]] = ()) -> Path:
+                       paths: Sequence[tuple[str, float | None, np.ndarray]] = (),
+                       weights: tuple[np.ndarray, np.ndarray] | None = None) -> Path:
     """The session for ROS 2 tools, Foxglove and Rerun: CDR channels only, in log-time order.
 
     * ``/joint_states`` sensor_msgs/msg/JointState, one message per row of q (n_times, n_joints);
@@ -195,6 +196,8 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
       (``feedback``: session times and positions (n, n_joints)), beside the simulated ``/joint_states``;
     * ``/demonstration``, ``/reconstruction``, ``/target`` and ``/hand/preview`` nav_msgs/msg/Path in
       ``frame_id``, what the viewer shows (``paths``: topic, session time or None for the start, points);
+    * ``/weights`` std_msgs/msg/Float64MultiArray, the interface's weights at every tick (``weights``:
+      times, values (n_times, k)), for a plot beside the sticks;
     * metadata: one record per entry of ``metadata`` (e.g. ``settings``, ``report``), values as JSON.
 
     Every stamp and log time is ``epoch_s`` plus the session's time (a live session passes the wall
@@ -231,6 +234,13 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
             yield (_ns(end), "/hand/executed", "nav_msgs/msg/Path",
                    ros2.path(float(end), frame_id, stamps, offset + np.asarray(points)))
 
+    def weighted():
+        if weights is None:
+            return
+        times = np.asarray(weights[0], dtype=float) + epoch_s
+        for t, data in zip(times, ros2.float64_arrays(np.asarray(weights[1], dtype=float)), strict=True):
+            yield _ns(t), "/weights", "std_msgs/msg/Float64MultiArray", data
+
     def shown():
         start = time_s[0] if len(time_s) else epoch_s
         timed = sorted((((start if t is None else t + epoch_s), topic, points) for topic, t, points in paths),
@@ -266,7 +276,7 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
     def write(handle) -> None:
         writer = Ros2McapWriter(handle, compression=compression)
         writer.add_merged(description(), states(), transforms(), commanded(), sticks(), hands(), reported(),
-                          shown())
+                          shown(), weighted())
         records = dict(metadata or {})
         if joy is not None:
             records["joy"] = joy_mapping(joy[2])

@@ -417,3 +417,24 @@ def _decoded(path, topic):
 
     with open(path, "rb") as handle:
         yield from make_reader(handle, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=[topic])
+
+
+def test_the_shipped_foxglove_layout_names_only_topics_the_files_have(demo_dir):
+    """Every topic the layout shows exists in the demo's session or demonstration MCAP; the robot, sticks
+    and weights come from the session, the markers from the demonstration."""
+    import re
+
+    from playback import foxglove_layout
+
+    out, _ = demo_dir
+    layout = json.loads(foxglove_layout().read_text())
+    named = set(layout["configById"]["3D!scene"]["topics"])
+    named |= {layer["topic"] for layer in layout["configById"]["3D!scene"]["layers"].values() if "topic" in layer}
+    for panel in ("Plot!sticks", "Plot!weights"):
+        named |= {re.match(r"(/[\w/]+)\.", p["value"])[1] for p in layout["configById"][panel]["paths"]}
+    session, demonstration = ({c.topic for c in _summary(out / name).channels.values()}
+                              for name in ("joints.mcap", "demonstration.mcap"))
+    assert named - {"/target"} <= session | demonstration  # /target: a study's session (test_study)
+    assert {"/robot_description", "/joy", "/weights", "/hand/preview"} <= session
+    assert {"/mocap/markers", "/demonstration/hand"} <= demonstration
+    assert layout["layout"]["first"] == "3D!scene"

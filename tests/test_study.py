@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from mcap.reader import make_reader
 
 from tests.conftest import assert_utc_times
 from tests.test_cli import run
@@ -45,6 +46,9 @@ def test_a_model_study_is_scored_from_what_the_robot_did(tmp_path, selection, in
     table = pq.read_table(out / "trials.parquet").to_pylist()
     assert [r["trial"] for r in table] == [1, 2, 3, 4] and {r["interface"] for r in table} == {interface}
     assert_utc_times(out / "trials.parquet", "wall_time")
+    with open(out / "session-1.mcap", "rb") as handle:
+        topics = {c.topic for c in make_reader(handle).get_summary().channels.values()}
+    assert {"/target", "/hand/executed", "/tf"} <= topics  # the whole scene, as the shipped layout shows it
     target = np.array(json.loads((out / "target.json").read_text())["path"])
     if interface == "spiral":  # the trials table agrees with the executed hand paths in the session MCAP
         paths = hand_paths(out / "session-1.mcap")
