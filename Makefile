@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow test-all lint bench fit fuzz sensitivity fairness figures samples clean
+.PHONY: demo test test-slow test-all lint lerobot-env bench fit fuzz sensitivity fairness figures samples clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -19,7 +19,17 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -m "not slow" -q -n 2 --dist loadfile
 
-test-slow: $(STAMP)
+# LeRobot's own reader for the export test: torch and torchvision (CPU wheels on this disk; a CUDA build
+# elsewhere) in an environment of their own, so the toolkit never depends on them.
+LEROBOT := .venv-lerobot
+$(LEROBOT)/.installed:
+	test -x $(LEROBOT)/bin/python || $(PYTHON) -m venv $(LEROBOT)
+	$(LEROBOT)/bin/python -m pip install --quiet torch==2.14.1 torchvision==0.29.1 lerobot-dataset==0.4.4
+	touch $@
+
+lerobot-env: $(LEROBOT)/.installed
+
+test-slow: $(STAMP) $(LEROBOT)/.installed
 	$(BIN)/python -m pytest -m slow -q
 
 test-all: test test-slow

@@ -940,6 +940,41 @@ def figures_command(
 
 # --- demo -------------------------------------------------------------------------------------
 
+export_app = typer.Typer(help="Write sessions in the formats other tools train or analyse on.",
+                         context_settings=CONTEXT, rich_markup_mode=MARKUP, invoke_without_command=True)
+app.add_typer(export_app, name="export")
+
+
+@export_app.callback()
+def _export_root(context: typer.Context) -> None:
+    """Write sessions in the formats other tools train or analyse on."""
+    _help_without_a_command(context)
+
+
+@export_app.command("lerobot")
+def export_lerobot_command(
+    sessions: Annotated[list[Path], typer.Argument(
+        help="Session MCAPs ('pipeline play --mcap'), or study or demo folders holding them.")],
+    *,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for the LeRobot dataset (format v3.0).")],
+    as_json: JsonOption = False,
+) -> None:
+    """Write sessions as a LeRobot dataset: one episode per session, a frame per tick (joints, sticks, hand)."""
+    from pipeline._lerobot import export_lerobot, session_files
+
+    files = session_files(sessions)
+    if out.exists() and not out.is_dir():
+        raise BatchError(f"{out}: is a file", field="--out", hint="name a folder for the dataset")
+    if (out / "meta" / "info.json").is_file():
+        raise BatchError(f"{out}: already holds a dataset", field="--out", hint="name a new folder")
+    with _progress(len(files), "reading sessions") as step:
+        info = export_lerobot(sessions, out, progress=lambda done, total: step())
+    _emit(as_json, {"output": str(out), **{k: info[k] for k in ("total_episodes", "total_frames", "total_tasks",
+                                                                "fps", "robot_type")}},
+          [f"wrote {out}: {info['total_episodes']} episodes, {info['total_frames']} frames at {info['fps']} fps, "
+           f"{info['total_tasks']} task(s)"])
+
+
 @app.command("demo")
 def demo_command(
     *,
