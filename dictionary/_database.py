@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import zipfile
 from dataclasses import dataclass, field
@@ -117,7 +118,9 @@ class MovementDatabase:
             "joint_names": np.array(self.joint_names, dtype=str),
             "metadata": np.array(json.dumps(self.metadata, sort_keys=True)),
         }
-        write_atomic(path, lambda handle: np.savez(handle, **arrays))
+        buffer = io.BytesIO()  # built in memory (a few MB): a full disk then fails in one write, not in the zip
+        np.savez(buffer, **arrays)
+        write_atomic(path, lambda handle: handle.write(buffer.getbuffer()))
         return path
 
 

@@ -498,6 +498,8 @@ def refine_command(
     from pipeline._plots import plot_refinement
     from pipeline._refine import RefineSettings, refine_database
 
+    if not (math.isfinite(lam) and lam >= 0):  # typer's min= lets NaN through in some releases
+        raise DatabaseError(f"must be a finite number >= 0, not {lam}", field="--lambda")
     check_outputs({"--out": out, "--plot": plot}, (database, *(demos or []), *(held_out or [])))
     db, db_path = resolve_database(database)
     settings = RefineSettings(lam=lam, passes=passes, frozen=_parse_indices(freeze, db.n_bases), anchor=anchor,

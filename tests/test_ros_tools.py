@@ -107,10 +107,11 @@ async def _watch(port: int, seconds: float, subprotocol: str = "foxglove.sdk.v1"
     """A Foxglove WebSocket client offering one subprotocol: subscribe to every advertised channel;
     (schemas by topic, messages by topic)."""
     import websockets
+    from websockets.asyncio.client import connect  # the client of websockets >= 13, as the server is
 
     for _ in range(300):  # the server starts once the command has loaded the robot
         try:
-            ws = await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=[subprotocol])
+            ws = await connect(f"ws://127.0.0.1:{port}", subprotocols=[subprotocol])
             assert ws.subprotocol == subprotocol
             break
         except OSError:
@@ -194,6 +195,7 @@ def test_latched_topics_go_only_to_the_subscriber_that_just_subscribed():
     its one copy. A client offering neither subprotocol is refused at the handshake."""
     pytest.importorskip("websockets", reason="websockets is in the dev extra")
     import websockets
+    from websockets.asyncio.client import connect
 
     from playback._foxglove import FoxgloveServer
 
@@ -201,7 +203,7 @@ def test_latched_topics_go_only_to_the_subscriber_that_just_subscribed():
                                               "/live": ("std_msgs/msg/String", "string data\n")})
 
     async def client(subprotocol, subscribe_to):
-        ws = await websockets.connect(f"ws://127.0.0.1:{server.port}", subprotocols=[subprotocol])
+        ws = await connect(f"ws://127.0.0.1:{server.port}", subprotocols=[subprotocol])
         info, advertise = json.loads(await ws.recv()), json.loads(await ws.recv())
         assert info["op"] == "serverInfo" and advertise["op"] == "advertise"
         ids = {c["topic"]: c["id"] for c in advertise["channels"]}
@@ -230,7 +232,7 @@ def test_latched_topics_go_only_to_the_subscriber_that_just_subscribed():
         assert [(f[0], f[1], f[2]) for f in late] == [(10 + ids["/latched"], 5, b"robot")]
         assert await frames(first) == []  # nothing sent again to the first client
         with pytest.raises(websockets.InvalidHandshake):
-            await websockets.connect(f"ws://127.0.0.1:{server.port}", subprotocols=["something.else"])
+            await connect(f"ws://127.0.0.1:{server.port}", subprotocols=["something.else"])
         await first.close()
         await second.close()
 
