@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow test-all lint lerobot-env bench fit fuzz sensitivity fairness figures samples clean
+.PHONY: demo test test-slow test-all test-lowest test-newest lint lerobot-env bench fit fuzz sensitivity fairness figures samples clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -33,6 +33,20 @@ test-slow: $(STAMP) $(LEROBOT)/.installed
 	$(BIN)/python -m pytest -m slow -q
 
 test-all: test test-slow
+
+# The dependency bounds, proven: the tests at the lowest versions pyproject allows (uv's lowest-direct
+# resolution) and at the newest the registry offers, each in a fresh environment of its own.
+test-lowest: $(STAMP)
+	rm -rf .venv-lowest
+	$(BIN)/uv venv --quiet .venv-lowest --python $(PYTHON)
+	$(BIN)/uv pip install --quiet --python .venv-lowest/bin/python --resolution lowest-direct -e '.[dev]'
+	.venv-lowest/bin/python -m pytest -m "not slow" -q -n 2 --dist loadfile
+
+test-newest: $(STAMP)
+	rm -rf .venv-newest
+	$(BIN)/uv venv --quiet .venv-newest --python $(PYTHON)
+	$(BIN)/uv pip install --quiet --python .venv-newest/bin/python --resolution highest --upgrade -e '.[dev]'
+	.venv-newest/bin/python -m pytest -m "not slow" -q -n 2 --dist loadfile
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
