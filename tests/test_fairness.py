@@ -2,6 +2,7 @@
 per-person statistics, and human mode that cannot end quietly short."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -272,3 +273,21 @@ def test_summarize_takes_counterbalanced_folders_once_each(selection, tmp_path):
     shutil.copytree(tmp_path / "P02", tmp_path / "copy")
     with pytest.raises(INPUT_ERRORS, match="participant P02 on the spiral interface"):
         summarize([tmp_path / "P02", tmp_path / "copy"])
+
+
+@pytest.mark.slow  # three counterbalanced participants, about 20 s
+def test_the_readmes_summarize_example_runs_as_written(selection, tmp_path):
+    """The README's `study summarize` line, taken from the README itself, on counterbalanced folders."""
+    import shlex
+
+    readme = (Path(__file__).parents[1] / "README.md").read_text(encoding="utf-8")
+    line = next(line for line in readme.splitlines() if line.startswith("pipeline study summarize study/"))
+    for participant in ("P01", "P02", "P03"):
+        done = run("study", selection, "--operator", f"model:{participant[-1]}", "--target", "modulated:3",
+                   "--participant", participant, "--interface", "counterbalanced", "--trials", "1",
+                   "--out", tmp_path / "study" / participant)
+        assert done.returncode == 0, done.stderr
+    done = run(*shlex.split(line)[1:], "--json", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    assert summary["participants"] == ["P01", "P02", "P03"] and summary["direct_over_spiral"]["n"] == 3
