@@ -63,6 +63,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_study.py
 	$(BIN)/python benchmarks/bench_live.py
 	$(BIN)/python benchmarks/bench_startup.py
+	$(BIN)/python benchmarks/bench_warp.py
 
 fit: $(STAMP)
 	$(BIN)/python benchmarks/bench_fit.py --n 40 --held-out --plot out/fit.png

@@ -54,6 +54,17 @@ def dp_warp(target: np.ndarray, demo: np.ndarray, *, segments: int = SEGMENTS,
     return np.interp(np.arange(n), np.linspace(0.0, n - 1, segments + 1), knots)
 
 
+def _at_samples(y: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """y (n, 3) at fractional sample indices ``at`` (any shape, within [0, n - 1]): what ``resample``
+    gives, by indexing instead of a search (the same arithmetic as np.interp, so the same values)."""
+    j = np.minimum(at.astype(int), len(y) - 2)
+    f = (at - j)[..., None]
+    out = (y[j + 1] - y[j]) * f + y[j]
+    last = at == len(y) - 1
+    out[last] = y[-1]  # np.interp returns the last value itself there
+    return out
+
+
 def _dp(target: np.ndarray, demo: np.ndarray, candidates: np.ndarray, segments: int,
         max_slope: float) -> np.ndarray:
     """Knot values (segments + 1,), each from its row of ``candidates``, first 0 and last n - 1."""
@@ -67,15 +78,16 @@ def _dp(target: np.ndarray, demo: np.ndarray, candidates: np.ndarray, segments: 
     for s in range(segments):
         a, b = candidates[s], candidates[s + 1]
         slope = (b[None, :] - a[:, None]) / span
-        allowed = (slope >= 1.0 / max_slope - 1e-12) & (slope <= max_slope + 1e-12)
+        allowed = (slope >= 1.0 / max_slope - 1e-12) & (slope <= max_slope + 1e-12) & np.isfinite(cost)[:, None]
         if s == segments - 1:
             allowed &= np.isclose(b, n - 1)[None, :]  # the warp ends where the demonstration ends
         samples = np.flatnonzero(owner == s)
         u = (samples - grid[s]) / span
-        at = a[:, None, None] + u[None, None, :] * (b[None, :, None] - a[:, None, None])
-        fitted = resample(demo, np.clip(at, 0, n - 1).ravel()).reshape(m, m, len(samples), 3)
-        seg = np.sum((fitted - target[samples][None, None]) ** 2, axis=(2, 3))
-        total = np.where(allowed, cost[:, None] + seg, np.inf)  # (a, b)
+        ia, ib = np.nonzero(allowed)  # only the pairs the slope bound admits from a reachable knot
+        at = np.clip(a[ia, None] + u[None, :] * (b[ib] - a[ia])[:, None], 0, n - 1)
+        seg = np.sum((_at_samples(demo, at) - target[samples][None]) ** 2, axis=(1, 2))
+        total = np.full((m, m), np.inf)
+        total[ia, ib] = cost[ia] + seg  # (a, b)
         choice[s] = np.argmin(total, axis=0)
         cost = total[choice[s], np.arange(m)]
     knots = np.empty(segments + 1)

@@ -241,3 +241,13 @@ def test_family_readings_build_and_the_original_keeps_its_key():
     assert np.allclose(tilt[0], both[0]) and not np.allclose(tilt[1], both[1])  # rotation 0 is the same spiral
     with pytest.raises(DatabaseError, match="rotation must be one of"):
         Spirals(rotation="spin")
+
+
+def test_the_warps_indexed_interpolation_is_np_interp_exactly():
+    """The DP scores knot pairs by indexing; the values are resample's (np.interp) to the last bit."""
+    from dictionary._warp import _at_samples, resample
+
+    rng = np.random.default_rng(3)
+    y = rng.normal(size=(200, 3))
+    at = np.concatenate([rng.uniform(0, 199, 5000), np.arange(200.0), [199.0, 0.0]])
+    np.testing.assert_array_equal(_at_samples(y, at.reshape(-1, 2)).reshape(-1, 3), resample(y, at))
