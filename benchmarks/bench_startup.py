@@ -7,7 +7,8 @@ comes from ``getrusage(RUSAGE_CHILDREN)``, so other load on the machine adds
 little. The floor, ``python -c pass``, is measured in the same run and every
 figure is also given above it. Targets: ``--version`` <= 0.15 s, ``-h`` <= 0.3 s.
 ``-h`` is measured with stdout on a pipe (plain help); on a terminal the help is
-drawn with rich, which costs about 0.2 s more (reported as ``-h (terminal)``).
+drawn with rich, which costs about 0.2 s more (reported as ``-h (terminal)``). Each command runs
+once before it is measured, with bytecode writing on, as in a user's installation.
 """
 
 from __future__ import annotations
@@ -31,10 +32,15 @@ COMMANDS = {
 }
 
 
+# As a user's installation runs: with its bytecode written (pip compiles a wheel's modules; an editable
+# checkout writes them on first import), even where this shell sets PYTHONDONTWRITEBYTECODE.
+ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
 def _on_a_terminal(argv: list[str]) -> None:
     """Run with stdout on a pseudo-terminal, reading (and dropping) everything it draws."""
     master, slave = pty.openpty()
-    child = subprocess.Popen(argv, stdout=slave, stderr=slave)
+    child = subprocess.Popen(argv, stdout=slave, stderr=slave, env=ENV)
     os.close(slave)
     try:
         while os.read(master, 65536):
@@ -51,7 +57,7 @@ def _cpu_s(argv: list[str], terminal: bool) -> float:
     if terminal:
         _on_a_terminal(argv)
     else:
-        subprocess.run(argv, stdout=subprocess.DEVNULL, check=True)
+        subprocess.run(argv, stdout=subprocess.DEVNULL, check=True, env=ENV)
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
@@ -62,6 +68,8 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     results = {}
+    for argv, terminal in COMMANDS.values():  # once first, so the bytecode is there
+        _cpu_s(argv, terminal)
     for name, (argv, terminal) in COMMANDS.items():
         times = sorted(_cpu_s(argv, terminal) for _ in range(args.repeats))
         results[name] = times[len(times) // 2]
