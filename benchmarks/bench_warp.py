@@ -52,13 +52,7 @@ def reference_dp(target, demo, candidates, segments, max_slope):
         total = np.where(allowed, cost[:, None] + seg, np.inf)
         choice[s] = np.argmin(total, axis=0)
         cost = total[choice[s], np.arange(m)]
-    knots = np.empty(segments + 1)
-    j = int(np.argmin(cost))
-    knots[-1] = candidates[-1, j]
-    for s in range(segments - 1, -1, -1):
-        j = choice[s, j]
-        knots[s] = candidates[s, j]
-    return knots
+    return warp.backtrack(candidates, choice, cost)
 
 
 def main() -> None:

@@ -90,6 +90,12 @@ def _dp(target: np.ndarray, demo: np.ndarray, candidates: np.ndarray, segments: 
         total[ia, ib] = cost[ia] + seg  # (a, b)
         choice[s] = np.argmin(total, axis=0)
         cost = total[choice[s], np.arange(m)]
+    return backtrack(candidates, choice, cost)
+
+
+def backtrack(candidates: np.ndarray, choice: np.ndarray, cost: np.ndarray) -> np.ndarray:
+    """The knots of the cheapest warp, from the last knot's costs and each stretch's best first knot."""
+    segments = len(choice)
     knots = np.empty(segments + 1)
     j = int(np.argmin(cost))
     knots[-1] = candidates[-1, j]
