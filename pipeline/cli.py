@@ -970,7 +970,7 @@ def export_lerobot_command(
     if (out / "meta" / "info.json").is_file():
         raise BatchError(f"{out}: already holds a dataset", field="--out", hint="name a new folder")
     with _progress(len(files), "reading sessions") as step:
-        info = export_lerobot(sessions, out, progress=lambda done, total: step())
+        info = export_lerobot(files, out, progress=lambda done, total: step())
     _emit(as_json, {"output": str(out), **{k: info[k] for k in ("total_episodes", "total_frames", "total_tasks",
                                                                 "fps", "robot_type")}},
           [f"wrote {out}: {info['total_episodes']} episodes, {info['total_frames']} frames at {info['fps']} fps, "

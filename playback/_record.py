@@ -66,10 +66,18 @@ class PathsForMcap:
 
     def __init__(self) -> None:
         self.paths: list[tuple[str, float | None, np.ndarray]] = []
+        self._last: dict[str, np.ndarray] = {}
 
     def keep(self, entity: str, t: float | None, points: np.ndarray) -> None:
-        if entity in MCAP_PATHS:
-            self.paths.append((MCAP_PATHS[entity], t, np.array(points, dtype=float)))
+        """Keep a shown path, unless it is the one its topic already shows (an idle preview, for hours)."""
+        topic = MCAP_PATHS.get(entity)
+        if topic is None:
+            return
+        last = self._last.get(topic)
+        if last is not None and np.array_equal(last, points):
+            return
+        self._last[topic] = kept = np.array(points, dtype=float)
+        self.paths.append((topic, t, kept))
 
 
 class RerunLog(PathsForMcap):
