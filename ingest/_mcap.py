@@ -8,9 +8,9 @@ Layout (documented in the README):
 * ``/demonstration/hand``: ``nav_msgs/msg/Path``, one message, the aligned
   hand path in the robot frame (origin at the movement's start), metres,
   each pose stamped with its time on the database's grid.
-* ``/mocap/markers/<label>``: ``geometry_msgs/msg/PointStamped``, the same
-  markers one channel each, so their labels survive tools that drop metadata
-  (a rosbags conversion, a ROS 1 round trip).
+* ``/mocap/markers/<label>``: ``geometry_msgs/msg/PointStamped``, one channel
+  per marker with one message, the marker in the first frame, so the labels
+  survive tools that drop metadata (a rosbags conversion, a ROS 1 round trip).
 * ``/tf_static``: ``lab`` -> ``robot_home`` (where the aligned path starts, axes
   as ``--axes`` maps them; scaling is not a rigid transform, so a path scaled
   by ``--scale`` overlays its markers only at scale 1; a mirroring ``--axes``
@@ -53,16 +53,18 @@ def _markers(recording, start_ns: int) -> Iterator[tuple[int, str, str, bytes]]:
 
 
 def _marker_channels(recording, start_ns: int) -> Iterator[tuple[int, str, str, bytes]]:
-    """Each marker on its own PointStamped channel, named by its label (made a valid ROS name)."""
-    ns = start_ns + np.round(recording.time_s * 1e9).astype(np.int64)
-    topics = [f"{MARKERS_TOPIC}/{name}" for name in _topic_names(recording.labels)]
-    for a in range(0, recording.n_frames, CHUNK_FRAMES):
-        b = min(a + CHUNK_FRAMES, recording.n_frames)
-        metres = recording.positions[a:b] * UNIT_TO_M[recording.units]
-        per_marker = [ros2.points_stamped(ns[a:b] * 1e-9, metres[:, m], "lab") for m in range(len(topics))]
-        for f in range(b - a):
-            for topic, messages in zip(topics, per_marker, strict=True):
-                yield int(ns[a + f]), topic, "geometry_msgs/msg/PointStamped", messages[f]
+    """A channel per marker, named by its label (made a valid ROS name), in pose order, with one message:
+    where the marker is in the first frame (NaN if unseen), stamped as that frame.
+
+    The positions stay in /mocap/markers; these channels carry the labels through tools that drop the
+    metadata, and their points tie each label to its pose. A copy of every frame would triple the file's
+    writing time.
+    """
+    metres = recording.positions[0] * UNIT_TO_M[recording.units]
+    ns = start_ns + int(round(float(recording.time_s[0]) * 1e9))
+    points = ros2.points_stamped(np.full(len(metres), ns * 1e-9), metres, "lab")
+    for name, message in zip(_topic_names(recording.labels), points, strict=True):
+        yield ns, f"{MARKERS_TOPIC}/{name}", "geometry_msgs/msg/PointStamped", message
 
 
 def _topic_names(labels) -> list[str]:

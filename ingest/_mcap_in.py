@@ -193,7 +193,8 @@ def read_mcap(path: str | Path, *, units: str | None = None, topic: str | None =
         times, positions, labels = _from_frames(frames)
     if len(times) < MIN_FRAMES:
         raise IngestError(path, f"only {len(times)} frames; at least {MIN_FRAMES} are needed", hint=HINT)
-    names = _stored_labels(path, meta, labels, available) if chosen[0]["topic"] == "/mocap/markers" else {}
+    names = (_stored_labels(path, meta, labels, available, positions[0])
+             if chosen[0]["topic"] == "/mocap/markers" else {})
     zeros_to_nan(positions)
     rate = float(1.0 / np.median(np.diff(times)))
     return Recording(
@@ -215,13 +216,13 @@ def _from_frames(frames: dict) -> tuple[np.ndarray, np.ndarray, list[str]]:
     return times, positions, labels
 
 
-def _stored_labels(path: Path, meta: dict, labels: list[str], available: list[dict]) -> dict[str, str]:
+def _stored_labels(path: Path, meta: dict, labels: list[str], available: list[dict],
+                   first: np.ndarray) -> dict[str, str]:
     """A demonstration's raw markers are poses in the order of its ``labels`` metadata; where a tool
-    dropped the metadata, its one channel per marker, ``/mocap/markers/<label>``, names them in order."""
+    dropped the metadata, its channels ``/mocap/markers/<label>`` name them (``first``: the poses of
+    the first frame, which tie each channel to its pose)."""
     if "demonstration" not in meta:
-        channels = [t["topic"].removeprefix("/mocap/markers/") for t in available
-                    if t["topic"].startswith("/mocap/markers/")]
-        return dict(zip(labels, channels, strict=True)) if len(channels) == len(labels) else {}
+        return _labels_from_channels(path, available, labels, first)
     try:
         stored = json.loads(meta["demonstration"].get("labels", "[]"))
     except json.JSONDecodeError:
@@ -230,6 +231,24 @@ def _stored_labels(path: Path, meta: dict, labels: list[str], available: list[di
         raise IngestError(path, f"the demonstration's labels do not name its {len(labels)} markers",
                           field="demonstration.labels", hint="write it with 'pipeline ingest'")
     return dict(zip(labels, stored, strict=True))
+
+
+def _labels_from_channels(path: Path, available: list[dict], labels: list[str], first: np.ndarray) -> dict:
+    """Each label channel's point is one pose of the first frame: that pose gets its name. Channels that
+    fit no pose, or fit several, name nothing (the poses keep their numbers)."""
+    topics = [t["topic"] for t in available if t["topic"].startswith("/mocap/markers/")]
+    if len(topics) != len(labels):
+        return {}
+    points: dict[str, np.ndarray] = {}
+    with open(path, "rb") as handle:
+        for _, channel, _, msg in decoding_reader(handle).iter_decoded_messages(topics=topics):
+            points.setdefault(channel.topic, np.array([msg.point.x, msg.point.y, msg.point.z]))
+    names = {}
+    for topic, point in points.items():
+        fits = [i for i in range(len(labels)) if np.array_equal(first[i], point, equal_nan=True)]
+        if len(fits) == 1:
+            names[labels[fits[0]]] = topic.removeprefix("/mocap/markers/")
+    return names if len(set(names.values())) == len(names) == len(labels) else {}
 
 
 POSE_ARRAY = "geometry_msgs/msg/PoseArray"

@@ -103,7 +103,7 @@ def test_demonstration_mcap_round_trip_is_lossless(tmp_path, database):
     topics = {c.topic: summary.statistics.channel_message_counts[c.id] for c in summary.channels.values()}
     n = demo.quality["frames"]
     assert topics == {"/mocap/markers": n, "/demonstration/hand": 1, "/tf_static": 1,
-                      **{f"/mocap/markers/{label}": n for label in ("RH1", "RH2", "RH3")}}
+                      **{f"/mocap/markers/{label}": 1 for label in ("RH1", "RH2", "RH3")}}
     # The raw markers decode with the ROS 2 reader to exactly what was recorded (NaN where unseen).
     from mcap_ros2.reader import read_ros2_messages
 

@@ -379,7 +379,8 @@ def test_marker_labels_and_frames_survive_a_rosbags_round_trip(tmp_path, databas
     store = get_typestore(Stores.ROS2_JAZZY)
     with AnyReader([mcap], default_typestore=store) as reader, \
             Writer(copy, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        out = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=store) for c in reader.connections}
+        # In reverse order, as a tool that reorders channels would: the labels must not depend on it.
+        out = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=store) for c in reader.connections[::-1]}
         for conn, stamp, raw in reader.messages():
             writer.write(out[conn.id], stamp, raw)
         frames = [reader.deserialize(raw, conn.msgtype) for conn, _, raw in reader.messages()
