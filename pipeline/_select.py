@@ -101,9 +101,19 @@ def write_json(path: Path, record: dict) -> Path:
     database = record.get("database")
     if isinstance(database, str) and not Path(database).is_absolute() and Path(database).exists():
         record = record | {"database": os.path.relpath(Path(database).resolve(), Path(path).resolve().parent)}
-    text = json.dumps(record, indent=1, allow_nan=False)
+    text = readable_json(record) + "\n"
     write_atomic(Path(path), lambda handle: handle.write(text.encode()))
     return Path(path)
+
+
+def readable_json(value, depth: int = 0) -> str:
+    """JSON with a line per key of the first two levels and each value on one line: readable, and written
+    by json's C encoder (``indent`` makes json fall back to Python: ten times slower on a selection)."""
+    if isinstance(value, dict) and value and depth < 2:
+        pad = " " * (depth + 1)
+        items = ",\n".join(f"{pad}{json.dumps(str(k))}: {readable_json(v, depth + 1)}" for k, v in value.items())
+        return "{\n" + items + "\n" + " " * depth + "}"
+    return json.dumps(value, allow_nan=False)
 
 
 MAX_WEIGHT = 1e6  # beyond this a weight is an edit gone wrong, not a movement
