@@ -55,3 +55,7 @@ def test_a_wheel_installed_outside_the_repository_runs_the_demo(tmp_path):
     result = json.loads(demo.stdout)
     assert result["selected"][0] == 56 and (away / "out" / "playback.rrd").is_file()
     assert result["max_joint_limit_violation_rad"] == 0.0
+    layout = subprocess.run([str(python), "-c", "import json, playback; "
+                             "print(sorted(json.loads(playback.foxglove_layout().read_text())['configById']))"],
+                            cwd=away, capture_output=True, text=True, env=env)
+    assert layout.returncode == 0 and "3D!scene" in layout.stdout, layout.stderr  # the package data shipped

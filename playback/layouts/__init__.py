@@ -1,0 +1,1 @@
+"""The Foxglove layout that ships with the toolkit (see playback.foxglove_layout)."""
