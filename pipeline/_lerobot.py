@@ -111,27 +111,15 @@ def _sampled(at: np.ndarray, times: np.ndarray, values: np.ndarray) -> np.ndarra
 
 
 def _commanded(ticks: np.ndarray, trajectories: list, state: np.ndarray) -> np.ndarray:
-    """The posture commanded at each tick: inside a movement its trajectory, else the last one commanded
-    (the state until the first)."""
+    """The posture commanded at each tick: the latest trajectory begun, followed in time and held at its
+    end (np.interp holds the last point); the state itself until the first."""
     action = state.copy()
-    held = None
-    starts = [(t, m) for t, m in trajectories]
-    order = iter(sorted(starts, key=lambda s: s[0]))
-    upcoming = next(order, None)
-    current: tuple[np.ndarray, np.ndarray] | None = None
-    for i, t in enumerate(ticks):
-        while upcoming is not None and upcoming[0] <= t + 1e-9:
-            start, message = upcoming
-            times = start + np.array([p.time_from_start.sec + p.time_from_start.nanosec * 1e-9
-                                      for p in message.points])
-            current = (times, np.array([p.positions for p in message.points]))
-            upcoming = next(order, None)
-        if current is not None:
-            times, positions = current
-            action[i] = _sampled(np.array([t]), times, positions)[0]
-            held = positions[-1]
-        elif held is not None:
-            action[i] = held
+    order = sorted(trajectories, key=lambda started: started[0])
+    for start, message in order:
+        times = start + np.array([p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in message.points])
+        positions = np.array([p.positions for p in message.points])
+        after = ticks >= start - 1e-9  # a later trajectory overrides this one from its own start
+        action[after] = _sampled(ticks[after], times, positions)
     return action
 
 
