@@ -114,8 +114,9 @@ def _write(handle, demo: Demonstration, compression: str, robot_frame) -> None:
     hand = (start_ns + int(round(relative[0] * 1e9)), HAND_TOPIC, "nav_msgs/msg/Path",
             ros2.path(float(times[0]), "robot_home", times, demo.trajectory))
     first_ns = start_ns + int(round(float(recording.time_s[0]) * 1e9)) if recording is not None else hand[0]
-    static = _static_frames(demo, min(first_ns, hand[0]) * 1e-9, robot_frame)
-    frames = [(min(first_ns, hand[0]), "/tf_static", "tf2_msgs/msg/TFMessage", static)] if static else []
+    static_ns = min(first_ns, hand[0])  # the file's first instant: the frames hold from there
+    static = _static_frames(demo, static_ns * 1e-9, robot_frame)
+    frames = [(static_ns, "/tf_static", "tf2_msgs/msg/TFMessage", static)] if static else []
     raw = (_markers(recording, start_ns), _marker_channels(recording, start_ns)) if recording is not None else ()
     writer.add_merged(iter(frames), *raw, iter([hand]))
     writer.metadata("demonstration", {

@@ -138,6 +138,21 @@ def _poses(positions: np.ndarray) -> np.ndarray:
     return out
 
 
+def _filled(template: CdrWriter, doubles: np.ndarray, times_s: np.ndarray | None = None) -> list[bytes]:
+    """Messages of one layout, encoded at once: ``template`` (the fields before the doubles, 8-aligned), then
+    each row of ``doubles`` (n, m); with ``times_s``, each header's stamp (bytes 4-12) set to its time."""
+    prefix = len(template.buffer)
+    values = np.ascontiguousarray(doubles, dtype="<f8").reshape(len(doubles), -1)
+    data = np.zeros((len(values), prefix + 8 * values.shape[1]), dtype=np.uint8)
+    data[:, :prefix] = np.frombuffer(template.bytes(), dtype=np.uint8)
+    if times_s is not None:
+        ns = np.round(np.asarray(times_s, dtype=float) * 1e9).astype(np.int64)
+        data[:, 4:8] = (ns // 1_000_000_000).astype("<i4")[:, None].view(np.uint8)
+        data[:, 8:12] = (ns % 1_000_000_000).astype("<u4")[:, None].view(np.uint8)
+    data[:, prefix:] = values.view(np.uint8)
+    return [row.tobytes() for row in data]
+
+
 def pose_arrays(times_s: np.ndarray, positions: np.ndarray, frame_id: str) -> list[bytes]:
     """One PoseArray per frame, positions (n_frames, n_poses, 3), encoded at once.
 
@@ -149,32 +164,20 @@ def pose_arrays(times_s: np.ndarray, positions: np.ndarray, frame_id: str) -> li
     template.header(0.0, frame_id)
     template.uint32(n_poses)
     template.align(8)
-    prefix = len(template.buffer)
-    data = np.zeros((n_frames, prefix + 56 * n_poses), dtype=np.uint8)
-    data[:, :prefix] = np.frombuffer(template.bytes(), dtype=np.uint8)
-    ns = np.round(np.asarray(times_s, dtype=float) * 1e9).astype(np.int64)
-    data[:, 4:8] = (ns // 1_000_000_000).astype("<i4")[:, None].view(np.uint8)
-    data[:, 8:12] = (ns % 1_000_000_000).astype("<u4")[:, None].view(np.uint8)
     poses = np.zeros((n_frames, n_poses, 7), dtype="<f8")
     poses[..., :3] = positions
     poses[..., 6] = 1.0
-    data[:, prefix:] = poses.reshape(n_frames, -1).view(np.uint8)
-    return [row.tobytes() for row in data]
+    return _filled(template, poses, times_s)
 
 
 def float64_arrays(values: np.ndarray) -> list[bytes]:
     """One std_msgs/Float64MultiArray per row of values (n, m): no layout dimensions, the row as data."""
-    n, m = values.shape
     template = CdrWriter()
     template.uint32(0)  # layout.dim: none
     template.uint32(0)  # layout.data_offset
-    template.uint32(m)
+    template.uint32(values.shape[1])
     template.align(8)
-    prefix = len(template.buffer)
-    data = np.zeros((n, prefix + 8 * m), dtype=np.uint8)
-    data[:, :prefix] = np.frombuffer(template.bytes(), dtype=np.uint8)
-    data[:, prefix:] = np.ascontiguousarray(values, dtype="<f8").view(np.uint8)
-    return [row.tobytes() for row in data]
+    return _filled(template, values)
 
 
 def points_stamped(times_s: np.ndarray, positions: np.ndarray, frame_id: str) -> list[bytes]:
@@ -182,14 +185,7 @@ def points_stamped(times_s: np.ndarray, positions: np.ndarray, frame_id: str) ->
     template = CdrWriter()
     template.header(0.0, frame_id)
     template.align(8)
-    prefix = len(template.buffer)
-    data = np.zeros((len(times_s), prefix + 24), dtype=np.uint8)
-    data[:, :prefix] = np.frombuffer(template.bytes(), dtype=np.uint8)
-    ns = np.round(np.asarray(times_s, dtype=float) * 1e9).astype(np.int64)
-    data[:, 4:8] = (ns // 1_000_000_000).astype("<i4")[:, None].view(np.uint8)
-    data[:, 8:12] = (ns % 1_000_000_000).astype("<u4")[:, None].view(np.uint8)
-    data[:, prefix:] = np.ascontiguousarray(positions, dtype="<f8").view(np.uint8)
-    return [row.tobytes() for row in data]
+    return _filled(template, positions, times_s)
 
 
 @functools.lru_cache(maxsize=32)

@@ -12,7 +12,11 @@ from datetime import UTC, datetime
 
 def utc_now() -> str:
     """Now, as ``2026-12-17T13:48:35.123456Z``."""
-    return datetime.now(UTC).isoformat(timespec="microseconds").replace("+00:00", "Z")
+    return _iso(datetime.now(UTC))
+
+
+def _iso(when: datetime) -> str:
+    return when.astimezone(UTC).isoformat(timespec="microseconds").replace("+00:00", "Z")
 
 
 def as_utc(value: object) -> datetime | None:
@@ -25,9 +29,7 @@ def as_utc(value: object) -> datetime | None:
 
 def as_text(value: object) -> object:
     """A datetime read back from a table, as the rows carry it; anything else unchanged."""
-    if isinstance(value, datetime):
-        return value.astimezone(UTC).isoformat(timespec="microseconds").replace("+00:00", "Z")
-    return value
+    return _iso(value) if isinstance(value, datetime) else value
 
 
 def timestamp_type():
