@@ -39,9 +39,10 @@ import scipy.sparse as sparse
 from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from dictionary._bnb import best_subset
 from dictionary._errors import DatabaseError, InputError
 from dictionary._select_options import METHODS, PAPER_LAMBDA, SELECT_OPTIONS, TOPK  # noqa: F401 - re-exported
-from dictionary._subsets import best_subset, greedy_support, swap_search
+from dictionary._subsets import greedy_support, swap_search
 from dictionary._warp import alternate
 
 # The k kept bases reconstruct the demonstration this badly or worse: say so, and what to try.
@@ -302,7 +303,7 @@ class SparseSelector(RegressorMixin, BaseEstimator):
         ``magnitude`` keeps the k largest |x*| with their lasso weights, as in
         the paper; ``refit`` keeps the same k bases but refits their weights
         by least squares; ``best`` keeps the k bases whose refit error is
-        least over all k-subsets (exact search, dictionary._subsets);
+        least over all admissible k-subsets (branch and bound, dictionary._bnb);
         ``path`` keeps the first k bases to enter along the lasso path, refit.
         Every rule but ``magnitude`` departs from the paper.
     method : {"clarabel", "cvxpy"}, default "clarabel"

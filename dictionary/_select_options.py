@@ -14,8 +14,8 @@ SELECT_OPTIONS = OptionSchema((
     Option("lambda", float, PAPER_LAMBDA, "The paper's lambda, with y and D in metres.", attr="lam", minimum=0.0),
     Option("k", int, 4, "Bases to keep (the gamepad has four axes).", minimum=1, maximum=1000, short="-k"),
     Option("topk", str, "magnitude", "'magnitude' keeps the k largest |x*| (the paper); 'refit' refits their "
-           "weights by least squares; 'best' the k bases with the least refit error (exact search); 'path' "
-           "the first k bases on the lasso path, refit.", choices=TOPK),
+           "weights by least squares; 'best' the k bases with the least refit error (proven by branch and "
+           "bound); 'path' the first k bases on the lasso path, refit.", choices=TOPK),
     Option("max_bases", int, None, "Raise lambda until fewer than N bases are non-zero (the paper's intent: "
            "fewer than ten); the lambda used is reported.", minimum=1, maximum=100000, nullable=True),
     Option("warp", str, "none", "'dp': estimate a monotone time warp of the demonstration with the code "

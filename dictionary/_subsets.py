@@ -1,37 +1,36 @@
-"""The best k stored movements for a demonstration: exact subset search on the Gram matrix.
+"""The best k stored movements for a demonstration: subset search on the Gram matrix.
 
 The gamepad drives k weights, so what matters to a user is how well k bases
 refit by least squares reconstruct the demonstration. For a support S the
 refit error is ``||y||^2 - c_S^T G_SS^{-1} c_S`` (c = D^T y, G = D^T D), so
 the search never forms a residual of 3 * n_samples values.
 
-Exact search enumerates every (k-2)-subset T and scores every pair {i, j}
+``exact_best`` enumerates every (k-2)-subset T and scores every pair {i, j}
 added to it at once, in closed form: with T projected out of the Gram
 matrix (R) and of the correlations (r), the pair explains
 
     (r_i^2 R_jj - 2 r_i r_j R_ij + r_j^2 R_ii) / (R_ii R_jj - R_ij^2)
 
-more energy. So C(N, k-2) small solves and one N x N array each cover all
-C(N, k) subsets: C(96, 2) = 4 560 pairs for k = 4, under a second in numpy.
+more. So C(N, k-2) small solves and one N x N array each cover all C(N, k)
+subsets: C(96, 2) = 4 560 pairs for k = 4, under a second in numpy. It is
+the reference the branch and bound of ``dictionary._bnb`` (which scores each
+subset once and proves its answer in a tenth of the time) is tested against.
 
-Where that is too many (``exact_limit``), a local search: start from the
-best of the lasso's support, the greedy (orthogonal matching pursuit) fit
-and the lasso path's first k bases, then swap one basis at a time for the
-best replacement (the same extension formula, over k x N candidates) until
-no swap improves. The result is a 1-swap local optimum, flagged
-``exact=False``; benchmarks/bench_fit.py reports its gap to the exact
-optimum where both can be computed.
+``swap_search`` is the local search: start from the best of the lasso's
+support, the greedy (orthogonal matching pursuit) fit and the lasso path's
+first k bases, then swap one basis at a time for the best replacement (the
+same extension formula, over k x N candidates) until no swap improves. The
+result is a 1-swap local optimum, flagged ``exact=False``; it is the branch
+and bound's first incumbent, and the answer where the tree is too wide.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from itertools import combinations, islice
-from math import comb
 
 import numpy as np
 
-EXACT_LIMIT = 50_000_000  # subsets the exact search may score (exact_cost): k = 4 of 96 is 2.1e7
 PAIR_BATCH = 64  # (k-2)-subsets scored at once: 64 N x N arrays
 # A subset is admissible only if each basis keeps this share of its (unit) energy outside the span of the
 # others: sin^2 of its angle to them, here 10 % of the norm (5.7 degrees). Nearly parallel spirals otherwise
@@ -61,11 +60,6 @@ class SubsetFit:
     relative_error: float
     exact: bool
     candidates: int
-
-
-def exact_cost(n_bases: int, k: int) -> int:
-    """Subsets the exact search scores: C(N, k-2) subsets, each with N (N - 1) / 2 pairs to add."""
-    return comb(n_bases, max(k - 2, 0)) * n_bases * (n_bases - 1) // 2
 
 
 def _normalised(gram: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -217,17 +211,3 @@ def greedy_support(gram: np.ndarray, c: np.ndarray, k: int) -> list[int]:
         _, extra = _extend(gn, cn, np.array([support], dtype=int))
         support.append(int(extra[0]))
     return support
-
-
-def best_subset(gram: np.ndarray, c: np.ndarray, energy: float, k: int, *, starts: list | None = None,
-                exact_limit: int = EXACT_LIMIT) -> SubsetFit:
-    """The best k bases: exact where C(N, k-1) * N <= ``exact_limit``, else a swap search.
-
-    starts : k-subsets to start a local search from (e.g. the lasso's top k); OMP's is always added.
-    """
-    n = len(c)
-    k = min(k, n)
-    if exact_cost(n, k) <= exact_limit:
-        return exact_best(gram, c, energy, k)
-    seeds = [greedy_support(gram, c, k)] + [list(s)[:k] for s in (starts or []) if len(s) >= k]
-    return swap_search(gram, c, energy, seeds)

@@ -1,0 +1,346 @@
+"""The best k stored movements, certified: branch and bound over supports, on the Gram matrix.
+
+The tree enumerates each k-subset once, as an ascending run of indices in a
+fixed order of the bases (the most correlated with the demonstration first).
+A node is a prefix F whose last index is b; every support below it lies in
+F and the bases after b (the tail), so it explains no more than F and the
+whole tail together (leaps and bounds: projection only grows with its span).
+One backward elimination gives, for every b, the Gram matrix and the
+correlations with the tail projected out, so a node's bound is one
+|F| x |F| solve. A node whose bound cannot beat the best support found is cut.
+
+At depth k - 2 the node T is a leaf: the pair {i, j} from the tail that T
+misses the most is found in closed form for every pair at once. With T
+projected out (R, r, d = diag R) the pair explains
+
+    r_i^2 / d_i + (r_j - R_ij r_i / d_i)^2 / (d_j - R_ij^2 / d_i)
+
+more. The first incumbent is the swap search's local optimum, which is
+usually the answer; the tree proves it or finds better.
+
+Admissibility is the exhaustive search's own (``dictionary._subsets``): a
+support counts if it can be built as a (k-2)-subset, in ascending index
+order, and then a pair, each basis keeping DEGENERATE of its energy outside
+what came before. The leaf keeps a necessary condition for that (det G_SS >
+DEGENERATE^(k-2)); the winner of each leaf is checked in full, so the
+optimum is the exhaustive search's, support for support.
+
+The search counts the pairs it scores; past ``max_pairs`` it stops and
+returns the best admissible support found, flagged ``exact=False``.
+"""
+
+from __future__ import annotations
+
+from itertools import combinations
+from math import comb
+
+import numpy as np
+
+from dictionary._subsets import (
+    DEGENERATE,
+    SubsetFit,
+    _admissible,
+    _fit,
+    _normalised,
+    exact_best,
+    greedy_support,
+    swap_search,
+)
+
+MAX_PAIRS = 100_000_000  # pairs a search may score before it gives up its certificate (k = 5 of 96: 6e7)
+MAX_NODES = 2_000_000  # nodes a level may keep (each leaf holds up to C(N, 2) pairs)
+NODE_BATCH = 400_000  # node-basis cells expanded at once (a bound batch of 50 MB at k = 6)
+CHUNK = 1_048_576  # leaf pairs scored per array operation: fewer, larger calls beat cache-sized ones
+PIVOT = 1e-9  # a tail basis this close to the span of the later ones ends the tail bounds (they stay E)
+MARGIN = 1e-9  # a node is cut only when its bound is below the incumbent by this share of the energy
+
+
+def _quadratic(g: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """r^T g^-1 r for a stack of small positive definite g (B, m, m), by a Cholesky written out over
+    the stack (numpy's batched linalg costs microseconds a matrix); ok is False where a pivot fails."""
+    m = g.shape[1]
+    chol = np.zeros_like(g)
+    z = np.zeros_like(r)
+    ok = np.ones(len(g), dtype=bool)
+    for i in range(m):
+        pivot = g[:, i, i] - np.einsum("bk,bk->b", chol[:, i, :i], chol[:, i, :i])
+        ok &= pivot > PIVOT
+        root = np.sqrt(np.where(ok, pivot, 1.0))
+        chol[:, i, i] = root
+        for j in range(i + 1, m):
+            chol[:, j, i] = (g[:, j, i] - np.einsum("bk,bk->b", chol[:, j, :i], chol[:, i, :i])) / root
+        z[:, i] = (r[:, i] - np.einsum("bk,bk->b", chol[:, i, :i], z[:, :i])) / root
+    return np.einsum("bm,bm->b", z, z), ok
+
+
+def _pairs(n: int, last: np.ndarray) -> np.ndarray:
+    length = np.maximum(n - 1 - np.asarray(last, dtype=np.int64), 0)
+    return length * (length - 1) // 2
+
+
+def admissible(gn: np.ndarray, support) -> bool:
+    """True if some split of ``support`` into a (k-2)-subset (ascending) and a pair keeps every step
+    above DEGENERATE: the exhaustive search's rule, on the normalised Gram matrix ``gn``."""
+    s = sorted(int(v) for v in support)
+    if len(s) < 2:
+        return True
+    for i, j in combinations(s, 2):
+        t = np.array([v for v in s if v not in (i, j)], dtype=int)
+        if not _admissible(gn, t[None])[0]:
+            continue
+        pair = np.array([i, j])
+        r = gn[np.ix_(pair, pair)]
+        if len(t):
+            r = r - gn[np.ix_(pair, t)] @ np.linalg.solve(gn[np.ix_(t, t)], gn[np.ix_(t, pair)])
+        if r[0, 0] > DEGENERATE and r[1, 1] > DEGENERATE and r[0, 0] * r[1, 1] - r[0, 1] ** 2 > DEGENERATE:
+            return True
+    return False
+
+
+def _explained(gn: np.ndarray, cn: np.ndarray, support) -> float:
+    s = np.asarray(list(support), dtype=int)
+    return float(cn[s] @ np.linalg.solve(gn[np.ix_(s, s)], cn[s]))
+
+
+class _Tails:
+    """For every b: the Gram matrix and correlations with the bases after b projected out, and the
+    energy those bases explain (one backward elimination, N rank-1 updates)."""
+
+    def __init__(self, gp: np.ndarray, cp: np.ndarray, energy: float):
+        n = len(cp)
+        self.energy = energy
+        self.gram = np.empty((n, n, n))
+        self.corr = np.zeros((n, n))
+        self.explained = np.full(n, energy)
+        g, c, explained = gp.copy(), cp.copy(), 0.0
+        for b in range(n - 1, -1, -1):
+            self.gram[b], self.corr[b], self.explained[b] = g, c, explained
+            pivot = g[b, b]
+            if pivot <= PIVOT:  # the tail spans (numerically) the rest: no bound below E from here on,
+                self.gram[:b] = np.eye(n)  # an identity block and no correlation: the bound is E itself
+                break
+            column = g[:, b] / pivot
+            explained += c[b] ** 2 / pivot
+            c = c - column * c[b]
+            g = g - np.outer(column, g[b])
+
+    def bound(self, prefixes: np.ndarray) -> np.ndarray:
+        """Per row F (ascending, last index b): what F and the bases after b explain together."""
+        b = prefixes[:, -1]
+        g = self.gram[b[:, None, None], prefixes[:, :, None], prefixes[:, None, :]]
+        r = self.corr[b[:, None], prefixes]
+        gain, ok = _quadratic(g, r)
+        gain[~ok] = self.energy  # F (nearly) inside the tail's span: no bound
+        out = self.explained[b] + gain
+        out[~np.isfinite(out) | (gain < 0)] = self.energy
+        return np.minimum(out, self.energy)
+
+
+class _Search:
+    def __init__(self, gram: np.ndarray, c: np.ndarray, energy: float, k: int, max_pairs: int):
+        self.gn, self.cn, _ = _normalised(gram, c)
+        self.n, self.k, self.max_pairs = len(c), k, max_pairs
+        self.order = np.argsort(-self.cn**2, kind="stable")
+        self.gp = self.gn[np.ix_(self.order, self.order)]
+        self.cp = self.cn[self.order]
+        self.energy = energy
+        self.pairs = 0
+        self.rescored = 0  # leaves scored again, their winner refused
+        self.best_value = -np.inf
+        self.best_support: list[int] | None = None
+        # R with the first basis of T projected out, for every first basis: the leaves start from it.
+        self.first = self.gp[None] - self.gp[:, :, None] * self.gp[:, None, :]
+
+    def offer(self, support, value: float | None = None) -> bool:
+        """Take ``support`` (original indices) as the incumbent if it is admissible and explains more."""
+        if not admissible(self.gn, support):
+            return False
+        value = _explained(self.gn, self.cn, support) if value is None else value
+        if value > self.best_value:
+            self.best_value, self.best_support = value, sorted(int(i) for i in support)
+        return True
+
+    def prefixes(self) -> np.ndarray | None:
+        """The (k-2)-prefixes whose bounds survive; None when their leaves would exceed the budget."""
+        n, k = self.n, self.k
+        tails = _Tails(self.gp, self.cp, self.energy)
+        cut = self.best_value - MARGIN * self.energy
+        nodes = np.zeros((1, 0), dtype=int)
+        j = np.arange(n)
+        for m in range(1, k - 1):
+            last = nodes[:, -1] if m > 1 else np.full(1, -1)
+            grown = []
+            for start in range(0, len(nodes), NODE_BATCH // n):
+                rows, cols = np.nonzero((j[None, :] > last[start:start + NODE_BATCH // n, None])
+                                        & (j[None, :] <= n - 1 - (k - m)))
+                children = np.concatenate([nodes[start + rows], cols[:, None]], axis=1)
+                grown.append(children[tails.bound(children) > cut])
+            nodes = np.concatenate(grown)
+            if len(nodes) > MAX_NODES:  # a tree this wide would not be searched within the budget anyway
+                return None
+        # The leaves are scored in full: stop before the budget is spent on them.
+        return None if _pairs(n, nodes[:, -1]).sum() > self.max_pairs else nodes
+
+    def run(self) -> bool:
+        """Score every surviving leaf, then settle their winners best first; True when the search
+        finished within the budget."""
+        nodes = self.prefixes()
+        if nodes is None:
+            return False
+        jobs = []
+        for b in np.unique(nodes[:, -1]):
+            length = self.n - b - 1
+            block = nodes[nodes[:, -1] == b]
+            step = max(1, CHUNK // (length * length))
+            jobs += [(block[i:i + step], int(b)) for i in range(0, len(block), step) if length >= 2]
+        scores = [self._score(*job) for job in jobs]
+        self.pairs += int(sum(len(part) * _pairs(self.n, np.array([b]))[0] for part, b in jobs))
+        values = np.concatenate([v for v, _ in scores]) if scores else np.zeros(0)
+        where = np.concatenate([w for _, w in scores]) if scores else np.zeros(0, int)
+        leaves = [(part[i], b) for part, b in jobs for i in range(len(part))]
+        for row in np.argsort(-values, kind="stable"):
+            if not values[row] > self.best_value:
+                break
+            t, b = leaves[row]
+            self._settle(t, b, float(values[row]), int(where[row]))
+        return True
+
+    def _settle(self, t: np.ndarray, b: int, value: float, flat: int) -> None:
+        """A leaf's winner beats the incumbent: take it if admissible, else the leaf's next best."""
+        length = self.n - b - 1
+        gains = None
+        while value > self.best_value:
+            i, j = divmod(flat, length)
+            if i != j and self.offer(self.order[[*t, b + 1 + i, b + 1 + j]], value):
+                return
+            if gains is None:  # rare: score this leaf again with every pair's full mask
+                gains = self._strict(t, b)
+                self.rescored += 1
+            gains[flat] = gains[i * length + j] = gains[j * length + i] = -np.inf
+            flat = int(np.argmax(gains))
+            value = float(gains[flat])
+
+    def _strict(self, t: np.ndarray, b: int) -> np.ndarray:
+        """One leaf's whole pair table, flat, with -inf wherever the necessary condition fails."""
+        projected = self._projected(t[None], b)
+        return (self._gains(projected, t[None], b, strict=True)[0] + projected[0][0]).ravel()
+
+    def _score(self, part: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray]:
+        """Per leaf: the best value and its flat (i * L + j) place in the tail's pair table."""
+        projected = self._projected(part, b)
+        gains = self._gains(projected, part, b, strict=False).reshape(len(part), -1)
+        where = np.argmax(gains, axis=1)
+        best = gains[np.arange(len(part)), where]
+        return best + projected[0], where
+
+    def _gains(self, projected, part: np.ndarray, b: int, strict: bool) -> np.ndarray:
+        """What each pair (i, j) of T's tail adds to T and i, plus what i adds: (B, L, L).
+
+        The table is symmetric in i and j; both halves are scored, as one contiguous array is faster
+        than the triangle alone.
+
+        A pair outside the necessary condition scores less than it explains (or -inf with ``strict``);
+        ``_settle`` checks every winner, so such a pair never wins unseen.
+        """
+        _, r, d, w, det_t = projected
+        tail = slice(b + 1, self.n)
+        big_r = self.first[part[:, 0], tail, tail]
+        for wq in w[1:]:
+            big_r -= wq[:, tail, None] * wq[:, None, tail]
+        floor = DEGENERATE ** (self.k - 2)  # det G_SS = det_T d_i (d_j - R_ij^2 / d_i) must pass it
+        # A basis (nearly) inside T's span cannot be in an admissible pair: its row scores as if absent.
+        dead = d * det_t[:, None] <= floor
+        d_safe = np.maximum(d, floor)
+        inv_d = np.where(dead, 0.0, 1.0 / d_safe)
+        with np.errstate(all="ignore"):
+            x = big_r * (r * inv_d)[:, :, None]  # R_ij r_i / d_i
+            np.subtract(r[:, None, :], x, out=x)
+            x *= x
+            big_r *= big_r
+            big_r *= inv_d[:, :, None]
+            np.subtract(d[:, None, :], big_r, out=big_r)  # d_j - R_ij^2 / d_i: what j keeps beside T and i
+            threshold = (floor / (det_t[:, None] * d_safe))[:, :, None]
+            bad = (big_r <= threshold) | dead[:, :, None] if strict else None
+            # Clamped, not masked (a mask costs more than the rest): a pair below the threshold scores
+            # less than it explains, and any winner is checked in full.
+            np.maximum(big_r, threshold, out=big_r)
+            x /= big_r
+            x += (r * r * inv_d)[:, :, None]  # what i adds to T (nothing, for a dead row)
+            if bad is not None:
+                x[bad] = -np.inf
+        return x
+
+    def _projected(self, part: np.ndarray, b: int):
+        """Per leaf T: (explained by T, r and d over the tail, T's directions w, det G_TT).
+
+        Gram-Schmidt over T's bases, vectorised over the leaves: w[q] is every basis's coordinate on
+        T's q-th orthonormal direction, so the Cholesky factor of G_TT is w read at T's own columns.
+        """
+        gp, cp = self.gp, self.cp
+        tail = slice(b + 1, self.n)
+        rows = np.arange(len(part))
+        w = [gp[part[:, 0]]]  # (B, N): unit diagonal, so the first direction is the basis itself
+        z = [cp[part[:, 0]]]
+        det_t = np.ones(len(part))
+        for q in range(1, part.shape[1]):
+            u = gp[part[:, q]].copy()
+            zq = cp[part[:, q]].copy()
+            for p, wp in enumerate(w):
+                at = wp[rows, part[:, q]]
+                u -= at[:, None] * wp
+                zq -= at * z[p]
+            pivot = np.maximum(u[rows, part[:, q]], np.finfo(float).tiny)
+            det_t *= pivot
+            w.append(u / np.sqrt(pivot)[:, None])
+            z.append(zq / np.sqrt(pivot))
+        r = cp[tail][None] - sum(zq[:, None] * wq[:, tail] for zq, wq in zip(z, w, strict=True))
+        d = 1.0 - sum(wq[:, tail] ** 2 for wq in w)
+        return sum(zq**2 for zq in z), r, d, w, det_t
+
+
+def certified_best(gram: np.ndarray, c: np.ndarray, energy: float, k: int, *, starts: list | None = None,
+                   max_pairs: int = MAX_PAIRS) -> SubsetFit:
+    """The admissible k-subset with the least refit error, by branch and bound.
+
+    Parameters
+    ----------
+    gram : ndarray of shape (N, N)
+        D^T D.
+    c : ndarray of shape (N,)
+        D^T y.
+    energy : float
+        y^T y.
+    k : int
+        Bases to keep.
+    starts : list of k-subsets, optional
+        Supports to start the local search from (e.g. the lasso's top k); OMP's is always added.
+    max_pairs : int
+        Pairs the tree may score before it stops; the result is then the best found, ``exact=False``.
+
+    Returns
+    -------
+    SubsetFit
+        ``exact=True`` when the tree was searched to the end; ``candidates`` counts the pairs scored.
+    """
+    n = len(c)
+    k = min(k, n)
+    if k <= 2:  # every pair in one table: nothing to branch on
+        return exact_best(gram, c, energy, k)
+    seeds = [greedy_support(gram, c, k)] + [list(s)[:k] for s in (starts or []) if len(s) >= k]
+    local = swap_search(gram, c, energy, seeds)
+    if comb(n, k) > 2 * max_pairs:  # each subset is one pair of one leaf; cuts rarely halve them
+        return local
+    search = _Search(gram, c, energy, k, max_pairs)
+    for support in (local.support, *seeds):
+        search.offer(support)
+    finished = search.run()
+    if search.best_support is None:  # nothing admissible anywhere: the local optimum, unproven
+        return local
+    return _fit(gram, c, energy, search.best_support, finished, search.pairs)
+
+
+def best_subset(gram: np.ndarray, c: np.ndarray, energy: float, k: int, *, starts: list | None = None,
+                exact_limit: int = MAX_PAIRS) -> SubsetFit:
+    """The best k bases: proven by branch and bound within ``exact_limit`` pairs, else a swap search
+    (``exact=False``). See ``certified_best``."""
+    return certified_best(gram, c, energy, k, starts=starts, max_pairs=exact_limit)

@@ -1,0 +1,101 @@
+"""Branch and bound over supports: the exhaustive search's optimum, proven, on problems it did not shape."""
+
+from itertools import combinations
+
+import numpy as np
+import pytest
+
+from dictionary import SparseSelector, best_subset, certified_best, exact_best, swap_search
+from dictionary._bnb import admissible
+
+
+def _problem(seed: int, n_rows: int = 60, n_bases: int = 16, twins: int = 3):
+    """Random bases with a few near-twins (the database's rotated spirals are alike in the same way)."""
+    rng = np.random.default_rng(seed)
+    d = rng.normal(size=(n_rows, n_bases))
+    for t in range(twins):
+        d[:, n_bases - 1 - t] = d[:, t] + rng.uniform(0.02, 0.3) * rng.normal(size=n_rows)
+    y = d[:, :5] @ rng.normal(size=5) + 0.3 * rng.normal(size=n_rows)
+    return d.T @ d, d.T @ y, float(y @ y)
+
+
+def _brute_force(gram, c, energy, k):
+    """Every k-subset the admissibility rule allows, scored by least squares."""
+    scale = np.sqrt(np.diag(gram))
+    gn, cn = gram / np.outer(scale, scale), c / scale
+    best, support = -np.inf, None
+    for s in combinations(range(len(c)), k):
+        s = list(s)
+        if admissible(gn, s):
+            value = cn[s] @ np.linalg.solve(gn[np.ix_(s, s)], cn[s])
+            if value > best:
+                best, support = value, s
+    return set(support), float(np.sqrt(max(energy - best, 0.0) / energy))
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("k", [3, 4])
+def test_the_same_support_and_weights_as_the_exhaustive_search(seed, k):
+    gram, c, energy = _problem(seed)
+    tree, full = certified_best(gram, c, energy, k), exact_best(gram, c, energy, k)
+    assert tree.exact
+    assert set(tree.support.tolist()) == set(full.support.tolist())
+    np.testing.assert_allclose(np.sort(tree.weights), np.sort(full.weights), atol=1e-9, rtol=0)
+    assert tree.relative_error == pytest.approx(full.relative_error, abs=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("k", [5, 6])
+def test_beyond_the_exhaustive_search_it_is_the_optimum_of_every_subset(seed, k):
+    gram, c, energy = _problem(seed + 10, n_bases=13)
+    tree = certified_best(gram, c, energy, k)
+    support, error = _brute_force(gram, c, energy, k)
+    assert tree.exact
+    assert set(tree.support.tolist()) == support
+    assert tree.relative_error == pytest.approx(error, abs=1e-12)
+
+
+def test_a_spent_budget_gives_up_the_certificate_not_the_answer():
+    gram, c, energy = _problem(2, n_bases=24)
+    bounded = certified_best(gram, c, energy, 5, max_pairs=10)
+    assert not bounded.exact and len(bounded.support) == 5
+    full = certified_best(gram, c, energy, 5)
+    assert full.exact and full.relative_error <= bounded.relative_error + 1e-12
+    scale = np.sqrt(np.diag(gram))
+    assert admissible(gram / np.outer(scale, scale), bounded.support)
+
+
+def test_the_winner_is_never_a_cancelling_pair():
+    """A support the rule refuses (two columns 0.1 degrees apart) never wins, however much it explains."""
+    rng = np.random.default_rng(4)
+    d = rng.normal(size=(40, 12))
+    d[:, 7] = d[:, 2] + 2e-3 * rng.normal(size=40)
+    y = 300 * (d[:, 2] - d[:, 7]) + d[:, 5] + d[:, 9]
+    gram, c, energy = d.T @ d, d.T @ y, float(y @ y)
+    for k in (3, 4):
+        fit = certified_best(gram, c, energy, k)
+        assert fit.exact and not {2, 7} <= set(fit.support.tolist())
+        assert set(fit.support.tolist()) == set(exact_best(gram, c, energy, k).support.tolist())
+
+
+def test_on_the_database_the_tree_proves_what_the_exhaustive_search_finds(database):
+    """A demonstration drawn off the database's grid (another radius law and phase) against 96 spirals."""
+    t = np.linspace(0, 1, database.n_samples)
+    turns = 2.6 * np.pi * 2 * t
+    radius = 0.03 * (1 - 0.6 * t) ** 1.4
+    y = np.stack([radius * np.cos(turns + 0.7), 0.012 * np.sin(3 * t), radius * np.sin(turns + 0.7)], 1)
+    y = (y + database.matrix[:, 0].reshape(-1, 3).mean(0)).ravel()
+    d = database.matrix
+    gram, c, energy = d.T @ d, d.T @ y, float(y @ y)
+    tree, full = certified_best(gram, c, energy, 4), exact_best(gram, c, energy, 4)
+    assert tree.exact and set(tree.support.tolist()) == set(full.support.tolist())
+    local = swap_search(gram, c, energy, [list(tree.support)])
+    assert local.relative_error == pytest.approx(tree.relative_error, abs=1e-12)
+    selection = SparseSelector(topk="best").fit(d, y).selection_
+    assert selection.exact and set(selection.selected.tolist()) == set(full.support.tolist())
+
+
+def test_best_subset_keeps_its_limit_semantics():
+    gram, c, energy = _problem(5)
+    assert not best_subset(gram, c, energy, 4, exact_limit=0).exact
+    assert best_subset(gram, c, energy, 4).exact
