@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow test-all test-lowest test-newest lint lerobot-env bench fit fuzz sensitivity fairness figures samples clean
+.PHONY: demo test test-slow test-all test-lowest test-newest lint docs lerobot-env bench fit fuzz sensitivity fairness figures samples clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -53,7 +53,21 @@ lint: $(STAMP)
 	$(BIN)/python -m mypy ingest dictionary playback pipeline
 	PYTHONPATH=.ci $(BIN)/lint-imports
 
-bench: $(STAMP)
+# The site: docs/*.md, the CLI reference written from the CLI, the API from the docstrings; any warning fails.
+DOCS_STAMP := $(VENV)/.docs
+$(DOCS_STAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[dev,docs]'
+	touch $@
+
+docs: $(DOCS_STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet --site-dir site
+
+BENCH_STAMP := $(VENV)/.bench
+$(BENCH_STAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[dev,bench]'
+	touch $@
+
+bench: $(BENCH_STAMP)
 	$(BIN)/python benchmarks/bench_ik.py
 	$(BIN)/python benchmarks/bench_select.py
 	$(BIN)/python benchmarks/sample_sweep.py
@@ -64,6 +78,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_live.py
 	$(BIN)/python benchmarks/bench_startup.py
 	$(BIN)/python benchmarks/bench_warp.py
+	$(BIN)/python benchmarks/bench_subset.py
 
 fit: $(STAMP)
 	$(BIN)/python benchmarks/bench_fit.py --n 40 --held-out --plot out/fit.png
@@ -84,4 +99,4 @@ samples: $(STAMP)
 	$(BIN)/python samples/make_samples.py
 
 clean:
-	rm -rf out .pytest_cache
+	rm -rf out site .pytest_cache

@@ -1,33 +1,45 @@
-"""Lasso selection on the default database and the shipped samples: the project against two baselines.
+"""Lasso selection on the default database: the project against the solvers a user would pick instead.
 
-    python benchmarks/bench_select.py [--repeats 15] [--json]
+    python benchmarks/bench_select.py [--repeats 15] [--offgrid 8] [--json]
 
-All three solve the paper's problem, ||y - D x||^2 + lambda ||x||_1 with
-lambda = 0.001, for each sample, in the same run (the machine is shared and
-noisy, so only ratios travel):
+All solve the paper's problem, ||y - D x||^2 + lambda ||x||_1 with
+lambda = 0.001, for each shipped sample and for off-grid spirals of
+benchmarks/offgrid.py (held-out seeds), in the same run (the machine is
+shared and noisy, so only ratios travel):
 
 * project: ``SparseSelector().fit`` (Clarabel on a working set, polish, KKT);
 * scikit-learn: ``Lasso`` coordinate descent with the Gram matrix
   precomputed, alpha = lambda / (2 * rows), tol 1e-8;
+* celer and skglm (working-set coordinate descent, compiled with numba;
+  the bench extra), alpha = lambda / (2 * rows), tol 1e-10, warmed up first
+  so their compilation is not timed;
 * naive: cvxpy ``sum_squares(y - D @ x) + lambda * norm1(x)``, built and
-  solved by Clarabel for each demonstration, as a first script would.
+  solved by Clarabel for each demonstration, as a first script would;
+* the floor: one solve of the 96 x 96 Gram system (numpy), what any exact
+  method pays at least once.
 
-Objective gaps are against the best of the three, per sample.
+Objective gaps are against the best of all, per demonstration; the project's
+answer is also KKT-certified (``kkt_violation``), the others' are not.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
+from pathlib import Path
 
 import cvxpy as cp
 import numpy as np
 from sklearn.linear_model import Lasso
 
-from dictionary import SparseSelector, lasso_objective
-from ingest import IngestOptions, ingest_file
-from pipeline import SAMPLE_OPTIONS, resolve_database, samples_dir
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import offgrid  # noqa: E402
+
+from dictionary import SparseSelector, lasso_objective  # noqa: E402
+from ingest import IngestOptions, ingest_file, ingest_recording  # noqa: E402
+from pipeline import SAMPLE_OPTIONS, resolve_database, samples_dir  # noqa: E402
 
 LAMBDA = 0.001
 
@@ -41,63 +53,85 @@ def _median_ms(run, repeats: int) -> tuple[float, np.ndarray]:
     return float(np.median(times) * 1e3), x
 
 
-def _targets(db) -> list[np.ndarray]:
+def _targets(db, offgrid_n: int) -> list[tuple[str, np.ndarray]]:
     options = IngestOptions(**SAMPLE_OPTIONS, n_samples=db.n_samples, duration_s=db.duration_s)
-    return [ingest_file(path, options, bases=db.trajectories).trajectory.ravel()
-            for path in sorted(samples_dir().glob("spiral_*.csv"))]
+    out = [(path.stem, ingest_file(path, options, bases=db.trajectories).trajectory.ravel())
+           for path in sorted(samples_dir().glob("spiral_*.csv"))]
+    options = IngestOptions(axes=offgrid.AXES, scale=offgrid.SCALE, n_samples=db.n_samples,
+                            duration_s=db.duration_s)
+    return out + [(f"offgrid-{seed}", ingest_recording(offgrid.demonstration(seed), options,
+                                                       db.trajectories).trajectory.ravel())
+                  for seed in range(200_000, 200_000 + offgrid_n)]
 
 
-def bench(repeats: int) -> dict:
+def _peers(d: np.ndarray) -> dict:
+    """The compiled coordinate-descent solvers that install here, warmed up (numba compiles on first use)."""
+    alpha = LAMBDA / (2 * d.shape[0])
+    peers = {}
+    for name in ("celer", "skglm"):
+        try:
+            module = __import__(name)
+        except ImportError:
+            continue
+        model = module.Lasso(alpha=alpha, fit_intercept=False, tol=1e-10, max_iter=1000, max_epochs=100_000)
+        model.fit(d, d[:, 0])
+        peers[name] = model
+    return peers
+
+
+def bench(repeats: int, offgrid_n: int) -> dict:
     db, _ = resolve_database(None)
     d = db.matrix
+    targets = _targets(db, offgrid_n)
     selector = SparseSelector(lam=LAMBDA)
-    selector.fit(d, _targets(db)[0])  # set-up once per database, as in a session
-    sklearn = Lasso(alpha=LAMBDA / (2 * d.shape[0]), fit_intercept=False, precompute=d.T @ d, tol=1e-8,
+    selector.fit(d, targets[0][1])  # set-up once per database, as in a session
+    gram = d.T @ d
+    sklearn = Lasso(alpha=LAMBDA / (2 * d.shape[0]), fit_intercept=False, precompute=gram, tol=1e-8,
                     max_iter=1_000_000)
+    peers = _peers(d)
     rows = []
-    for y in _targets(db):
+    for name, y in targets:
         def naive(y=y):
             x = cp.Variable(d.shape[1])
             cp.Problem(cp.Minimize(cp.sum_squares(y - d @ x) + LAMBDA * cp.norm1(x))).solve(solver=cp.CLARABEL)
             return x.value
 
-        project_ms, x_project = _median_ms(lambda y=y: selector.fit(d, y).coef_, repeats)
-        sklearn_ms, x_sklearn = _median_ms(lambda y=y: sklearn.fit(d, y).coef_.copy(), repeats)
-        naive_ms, x_naive = _median_ms(naive, max(3, repeats // 5))
-        objectives = {name: lasso_objective(d, y, x, LAMBDA)
-                      for name, x in (("project", x_project), ("sklearn", x_sklearn), ("naive", x_naive))}
+        runs = {"project": lambda y=y: selector.fit(d, y).coef_,
+                "sklearn": lambda y=y: sklearn.fit(d, y).coef_.copy(),
+                **{peer: (lambda y=y, m=model: m.fit(d, y).coef_.copy()) for peer, model in peers.items()}}
+        times, xs = {}, {}
+        for solver, run in runs.items():
+            times[solver], xs[solver] = _median_ms(run, repeats)
+        times["naive"], xs["naive"] = _median_ms(naive, max(3, repeats // 5))
+        times["floor"], _ = _median_ms(lambda y=y: np.linalg.solve(gram, d.T @ y), repeats)
+        objectives = {solver: lasso_objective(d, y, x, LAMBDA) for solver, x in xs.items()}
         best = min(objectives.values())
-        rows.append({"project_ms": project_ms, "sklearn_ms": sklearn_ms, "naive_ms": naive_ms,
-                     "nnz": int(np.count_nonzero(x_project)),
+        rows.append({"target": name, "ms": times, "nnz": int(np.count_nonzero(xs["project"])),
+                     "kkt_violation": selector.fit(d, y).selection_.kkt_violation,
                      "objective_gap": {k: v - best for k, v in objectives.items()}})
-    project_ms = float(np.median([r["project_ms"] for r in rows]))
-    sklearn_ms = float(np.median([r["sklearn_ms"] for r in rows]))
-    naive_ms = float(np.median([r["naive_ms"] for r in rows]))
-    return {
-        "samples": len(rows), "project_ms": project_ms, "sklearn_ms": sklearn_ms, "naive_ms": naive_ms,
-        "project_vs_sklearn": project_ms / sklearn_ms, "naive_vs_project": naive_ms / project_ms,
-        "max_objective_gap": max(r["objective_gap"]["project"] for r in rows),
-        "max_objective_gap_sklearn": max(r["objective_gap"]["sklearn"] for r in rows),
-        "max_objective_gap_naive": max(r["objective_gap"]["naive"] for r in rows),
-        "per_sample": rows,
-    }
+    solvers = list(rows[0]["ms"])
+    median = {s: float(np.median([r["ms"][s] for r in rows])) for s in solvers}
+    return {"demonstrations": len(rows), "median_ms": median,
+            "ratio_to_project": {s: median[s] / median["project"] for s in solvers},
+            "max_objective_gap": {s: max(r["objective_gap"][s] for r in rows) for s in solvers if s != "floor"},
+            "per_demonstration": rows}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=15)
+    parser.add_argument("--offgrid", type=int, default=8, help="off-grid spirals beside the shipped samples")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    r = bench(args.repeats)
+    r = bench(args.repeats, args.offgrid)
     if args.json:
         print(json.dumps(r, indent=2))
         return
-    print(f"median over {r['samples']} samples, lambda = {LAMBDA}:")
-    print(f"  project (Clarabel, working set)  {r['project_ms']:7.2f} ms   objective gap {r['max_objective_gap']:.1e}")
-    print(f"  scikit-learn (Gram, CD)          {r['sklearn_ms']:7.2f} ms   objective gap "
-          f"{r['max_objective_gap_sklearn']:.1e}   project/sklearn = {r['project_vs_sklearn']:.2f}x")
-    print(f"  naive cvxpy                      {r['naive_ms']:7.2f} ms   objective gap "
-          f"{r['max_objective_gap_naive']:.1e}   naive/project = {r['naive_vs_project']:.0f}x")
+    print(f"median over {r['demonstrations']} demonstrations, lambda = {LAMBDA}:")
+    for solver, ms in r["median_ms"].items():
+        gap = r["max_objective_gap"].get(solver)
+        gap_text = f"   objective gap {gap:.1e}" if gap is not None else "   (one Gram solve)"
+        print(f"  {solver:8s} {ms:8.2f} ms   {r['ratio_to_project'][solver]:6.2f}x the project{gap_text}")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """Visualeyez-style CSV, wide layout: one row per frame, a triple of columns per marker.
 
-The layout is the one ../shared/FORMATS.md defines (and the README repeats):
+The layout is the one ../shared/FORMATS.md defines (and docs/ingestion.md repeats):
 optional preamble lines, then a header with a time column and marker
 triples, then one row per frame. Missing samples are empty cells, ``nan`` or
 all three coordinates exactly 0 (how Visualeyez reports an unseen LED).
@@ -26,7 +26,7 @@ TIME_SECONDS = {"time", "time (s)", "time_s", "timestamp (s)", "time(s)", "times
 TIME_MICROSECONDS = {"time (us)", "time_us", "timestamp (us)", "time(us)", "timestamp_us"}
 MARKER_COLUMN = re.compile(r"^(?P<label>.+?)[ _:.\-](?P<axis>[xyz])(?:\s*\((?P<unit>mm|cm|m)\))?$", re.IGNORECASE)
 MIN_FRAMES = 10
-HINT_FORMAT = "see 'Visualeyez-style CSV' in the README for the accepted layout"
+HINT_FORMAT = "see 'Visualeyez-style CSV' in docs/ingestion.md for the accepted layout"
 
 
 def _decode(path: Path, data: bytes, first_line: int = 1) -> str:

@@ -33,7 +33,7 @@ from ingest._types import Recording, zeros_to_nan
 
 REQUIRED = ("tcm", "led", "x", "y", "z")
 UNIT_SUFFIX = re.compile(r"\s*\((mm|cm|m)\)$", re.IGNORECASE)
-HINT = "the long layout needs the columns tcm, led, x, y, z and time; see the README"
+HINT = "the long layout needs the columns tcm, led, x, y, z and time; see docs/ingestion.md"
 
 
 def _columns(cells: list[str]) -> dict | None:

@@ -1,6 +1,6 @@
 """Demonstration files: MCAP with ROS 2 messages, readable by ROS 2 tools, Foxglove and Rerun.
 
-Layout (documented in the README):
+Layout (documented in docs/ingestion.md):
 
 * ``/mocap/markers``: ``geometry_msgs/msg/PoseArray``, one message per
   recorded frame, the raw markers in the lab frame in metres (NaN where a

@@ -39,7 +39,7 @@ HELP = """From a motion-captured hand demonstration to a gamepad interface for a
 
 The stages in order: 'database build' (once), 'ingest' a recording, 'select' stored movements,
 'play' them with a gamepad; 'refine' the database, 'batch' a whole study, 'study' and 'figures'
-for the paper's evaluation. Bad input: one line on stderr, exit 2. See the README for the formats.
+for the paper's evaluation. Bad input: one line on stderr, exit 2. See docs/ingestion.md for the formats.
 """
 # Rich panels on a terminal; plain help for pipes, scripts and the generated reference, where loading rich
 # (about 0.2 s of CPU, more than the rest of 'pipeline -h') buys nothing.
@@ -181,7 +181,7 @@ def database_build(
     *,
     out: Annotated[Path, typer.Option("--out", "-o", help="Where to write the database (.npz).")],
     samples: Annotated[int, typer.Option("--samples", "-m", help="Samples per spiral.", min=10)] = 200,
-    family: Annotated[Path | None, typer.Option(help="TOML with the family's values (see README).")] = None,
+    family: Annotated[Path | None, typer.Option(help="TOML with the family's values (see docs/database.md).")] = None,
     robot: Annotated[Path | None, typer.Option(
         help="Robot description TOML (default: the shipped humanoid; see playback/robot/).")] = None,
     as_json: JsonOption = False,

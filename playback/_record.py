@@ -1,6 +1,6 @@
 """Logging a session: a Rerun recording (.rrd) and ROS 2 joint states in MCAP.
 
-Rerun entity paths (stable, documented in the README):
+Rerun entity paths (stable, documented in docs/viewing.md and docs/play.md):
 
 * ``/robot/...``           the URDF (static), animated through ``/robot/joints/<joint>``
 * ``/demonstration``       the person's aligned hand path (static)

@@ -276,12 +276,12 @@ def test_summarize_takes_counterbalanced_folders_once_each(selection, tmp_path):
 
 
 @pytest.mark.slow  # three counterbalanced participants, about 20 s
-def test_the_readmes_summarize_example_runs_as_written(selection, tmp_path):
-    """The README's `study summarize` line, taken from the README itself, on counterbalanced folders."""
+def test_the_docs_summarize_example_runs_as_written(selection, tmp_path):
+    """The studies page's `study summarize` line, taken from the page itself, on counterbalanced folders."""
     import shlex
 
-    readme = (Path(__file__).parents[1] / "README.md").read_text(encoding="utf-8")
-    line = next(line for line in readme.splitlines() if line.startswith("pipeline study summarize study/"))
+    page = (Path(__file__).parents[1] / "docs" / "studies.md").read_text(encoding="utf-8")
+    line = next(line for line in page.splitlines() if line.startswith("pipeline study summarize study/"))
     for participant in ("P01", "P02", "P03"):
         done = run("study", selection, "--operator", f"model:{participant[-1]}", "--target", "modulated:3",
                    "--participant", participant, "--interface", "counterbalanced", "--trials", "1",
