@@ -993,8 +993,22 @@ def demo_command(
         f"reconstruction error {result['relative_error']:.1%}; hand error p95 "
         f"{result['hand_error_p95_m'] * 1e3:.2f} mm",
         *[f"  {name}: {path}" for name, path in result["files"].items()],
-        f"open the recording with: rerun {result['files']['playback.rrd']}",
+        f"open the recording with: {_rerun_command()} {result['files']['playback.rrd']}",
     ])
+
+
+def _rerun_command() -> str:
+    """How to start the viewer installed beside this Python: `rerun` when its folder is on PATH (an
+    activated environment), else its path (`make demo` runs the environment without activating it)."""
+    import shutil
+
+    beside = Path(sys.executable).parent / "rerun"
+    if not beside.exists() or shutil.which("rerun") == str(beside):
+        return "rerun"
+    try:
+        return str(beside.relative_to(Path.cwd()))
+    except ValueError:
+        return str(beside)
 
 
 def _usage_line(exc: Exception) -> str:
