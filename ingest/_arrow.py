@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import io
 import mmap
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -64,12 +64,12 @@ def read_numeric(path: Path, offset: int, n_columns: int, delimiter: str,
     size = path.stat().st_size
     spans = _parts(path, offset, size)
     out, rows, parts = column_array(len(columns), 0), 0, []
-    with open(path, "rb", buffering=0) as handle, ThreadPoolExecutor(1) as reader:
+    # The next part is parsed on a thread while this one is copied in; a one-part file needs no thread.
+    with open(path, "rb", buffering=0) as handle, ThreadPoolExecutor(1) if len(spans) > 1 else _Inline() as reader:
         def parse(span: tuple[int, int]):
             handle.seek(span[0])
             return _parse(_Slice(handle, span[1] - span[0]), n_columns, delimiter, columns)
 
-        # The next part is parsed while this one is copied in.
         pending = reader.submit(parse, spans[0])
         for i, (start, stop) in enumerate(spans):
             table = pending.result()
@@ -85,6 +85,24 @@ def read_numeric(path: Path, offset: int, n_columns: int, delimiter: str,
             parts.append(Part(start, stop, rows))
             rows += n
     return out[:, :rows], parts
+
+
+class _Inline:
+    """The part of an executor ``column_array``'s reader uses, run on the calling thread."""
+
+    def __enter__(self) -> _Inline:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def submit(self, function, *args):
+        future: Future = Future()
+        try:
+            future.set_result(function(*args))
+        except BaseException as exc:  # noqa: BLE001 - delivered by result(), as a thread's would be
+            future.set_exception(exc)
+        return future
 
 
 def narrow(path: Path, start: int, stop: int, n_columns: int, delimiter: str, columns: list[int], *,

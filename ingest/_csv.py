@@ -11,14 +11,13 @@ from __future__ import annotations
 import csv
 import re
 from bisect import bisect_right
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
 from ingest._arrow import Refused, narrow, read_numeric
 from ingest._errors import IngestError
-from ingest._threads import threads_for
+from ingest._threads import map_threads, threads_for
 from ingest._types import UNIT_TO_M, Recording, zeros_to_nan
 
 DELIMITERS = (",", "\t", ";")
@@ -260,8 +259,7 @@ def _fast_body(path: Path, offset: int, n_columns: int, delimiter: str, columns:
     time_raw, markers = values[0], values[1:].reshape(n_markers, 3, -1)
     if (row := _first_bad_time(time_raw)) is not None:  # the lines of the row before it, and its own
         raise _Recheck(_row_span(path, parts, (max(row - 1, 0), row), layout))
-    with ThreadPoolExecutor(threads_for(markers.size)) as pool:
-        largest = max(pool.map(_unseen_and_largest, markers), default=0.0)
+    largest = max(map_threads(_unseen_and_largest, markers, threads_for(markers.size)), default=0.0)
     if not largest <= 1e7:  # inf, or a value no lab measures
         row = _first_implausible_row(markers)
         raise _Recheck(_row_span(path, parts, (row, row), layout))

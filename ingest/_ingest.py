@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Iterator
-from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -29,7 +28,7 @@ from ingest._clean import (
 from ingest._errors import IngestError
 from ingest._options import INGEST_OPTIONS
 from ingest._quality import QualityReport
-from ingest._threads import threads_for
+from ingest._threads import map_threads, threads_for
 from ingest._types import UNIT_TO_M, Demonstration, Recording, recording_start
 from ingest.formats import format_names, read_recording
 
@@ -195,8 +194,7 @@ def _clean_in_place(recording: Recording, markers: np.ndarray, indices: list[int
         track[glitch] = np.nan
         return len(glitch), fill_gaps(recording.time_s, track, options.max_gap_s, out=track)[1]
 
-    with ThreadPoolExecutor(threads_for(markers.size)) as pool:  # markers are independent
-        done = list(pool.map(clean, range(len(labels))))
+    done = map_threads(clean, range(len(labels)), threads_for(markers.size))  # markers are independent
     gaps = {label: gap for label, (_, gap) in zip(labels, done, strict=True)}
     report = {label: {"outliers_removed": removed, "gaps_filled": gap.filled,
                       "longest_gap_filled_s": gap.longest_filled_s, "gaps_unfilled": gap.unfilled,

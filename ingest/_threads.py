@@ -3,6 +3,12 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Callable, Iterable
+from concurrent.futures import ThreadPoolExecutor
+from typing import TypeVar
+
+T = TypeVar("T")
+R = TypeVar("R")
 
 LIMIT: int | None = None  # None: a core each; batch workers, already one per core, set 1
 
@@ -27,3 +33,12 @@ def threads_for(size: int) -> int:
         return max(1, LIMIT)
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
     return max(1, min(4, cores))
+
+
+def map_threads(function: Callable[[T], R], items: Iterable[T], threads: int) -> list[R]:
+    """``map`` on ``threads`` threads, in order; inline for one (starting a pool costs more than a short
+    recording's pass: a few milliseconds a recording in a batch)."""
+    if threads <= 1:
+        return [function(item) for item in items]
+    with ThreadPoolExecutor(threads) as pool:
+        return list(pool.map(function, items))
