@@ -26,6 +26,10 @@ _WHERE = {
     "scene_from_selection": "pipeline._play",
     "select_demonstration": "pipeline._select",
     "selection_record": "pipeline._select",
+    "StudyPlan": "pipeline._plan",
+    "make_plan": "pipeline._plan",
+    "report_stats": "pipeline._report",
+    "study_report": "pipeline._report",
 }
 
 
@@ -63,4 +67,8 @@ __all__ = [
     "scene_from_selection",
     "select_demonstration",
     "selection_record",
+    "StudyPlan",
+    "make_plan",
+    "report_stats",
+    "study_report",
 ]

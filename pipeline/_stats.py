@@ -18,6 +18,7 @@ Trials that failed, were not run, or are practice count for no mean.
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -63,10 +64,14 @@ def median_ci(values: Sequence[float], level: float = 0.95, seed: int = 0) -> di
 
 
 def by_person(rows: Sequence[dict]) -> dict[str, dict[str, list[dict]]]:
-    """participant -> interface -> that person's counted trials, in trial order."""
+    """participant -> interface -> that person's counted trials, in trial order, numbered from the first
+    counted one (a plan's practice trials come first and shift no block of five)."""
+    practice = Counter((r["participant"], r["interface"]) for r in rows if r.get("practice"))
     people: dict[str, dict[str, list[dict]]] = {}
     for r in scored(rows):
-        people.setdefault(r["participant"], {}).setdefault(r["interface"], []).append(r)
+        shift = practice[(r["participant"], r["interface"])]
+        row = {**r, "trial": r["trial"] - shift} if shift else r
+        people.setdefault(r["participant"], {}).setdefault(r["interface"], []).append(row)
     for interfaces in people.values():
         for trials in interfaces.values():
             trials.sort(key=lambda r: r["trial"])

@@ -70,7 +70,7 @@ logger = logging.getLogger(__name__)
 STUDY_SCHEMA = 2
 TRIAL_COLUMNS = ("participant", "interface", "trial", "target", "operator", "session", "error_rms_m",
                  "error_rms_relative", "error_shape_m", "oracle_error_rms_relative", "duration_s", "start_s",
-                 "end_s", "weights", "sticks", "wall_time", "status", "reason")
+                 "end_s", "weights", "sticks", "wall_time", "status", "reason", "practice")
 FLOAT_COLUMNS = ("error_rms_m", "error_rms_relative", "error_shape_m", "oracle_error_rms_relative", "duration_s",
                  "start_s", "end_s")
 SECONDS_PER_TRIAL_CAP = 60.0  # a model study that has not ended by then has gone wrong: stop it
@@ -175,12 +175,14 @@ class StudySettings:
     speed_m_s: float | None = None
     time_scale: float | None = None
     mapping: dict | None = None
+    practice: int = 0  # the first trials, recorded and flagged, counted in no statistic
 
     def difference(self, other: dict) -> str | None:
         """The first setting (other than ``trials``, which may grow) that differs from a stored study's."""
         for key, value in asdict(self).items():
-            if key != "trials" and other.get(key, "(not stored)") != value:
-                return f"{key} is {other.get(key, '(not stored)')!r} there, {value!r} now"
+            stored = other.get(key, 0 if key == "practice" else "(not stored)")  # before practice: none
+            if key != "trials" and stored != value:
+                return f"{key} is {stored!r} there, {value!r} now"
         return None
 
 
@@ -231,7 +233,8 @@ class StudyReport:
     interface: str = ""
 
     def summary(self) -> dict:
-        errors = [r["error_rms_relative"] for r in self.trials if r.get("status", "ok") == "ok"]
+        errors = [r["error_rms_relative"] for r in self.trials
+                  if r.get("status", "ok") == "ok" and not r.get("practice")]
         first, last = errors[:5], errors[-5:]
         out = {"folder": self.folder, "trials": len(self.trials), "sessions": self.sessions,
                "resumed_at_trial": self.resumed_at, "wall_s": self.wall_s,
@@ -271,6 +274,7 @@ def read_rows(out: Path) -> list[dict]:
             row["weights"] = json.loads(row["weights"]) if row["weights"] else None
             row["sticks"] = json.loads(row["sticks"]) if row["sticks"] else []
             row["status"], row["reason"] = row.get("status") or "ok", row.get("reason") or ""
+            row["practice"] = row.get("practice") in ("True", "true", "1")
     except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError, csv.Error) as exc:
         raise BatchError(f"{path}: not a study's trials table ({exc})",
                          hint="restore it, or move the folder aside and run the study again") from None
@@ -293,8 +297,9 @@ def write_trials(out: Path, rows: list[dict]) -> None:
                         ("duration_s", pa.float64()), ("start_s", pa.float64()),
                         ("end_s", pa.float64()), ("weights", pa.list_(pa.float64())),
                         ("sticks", pa.list_(pa.float64())), ("wall_time", timestamp_type()), ("status", pa.string()),
-                        ("reason", pa.string())])
-    table = pa.Table.from_pylist([{k: r.get(k) for k in TRIAL_COLUMNS} | {"wall_time": as_utc(r.get("wall_time"))}
+                        ("reason", pa.string()), ("practice", pa.bool_())])
+    table = pa.Table.from_pylist([{k: r.get(k) for k in TRIAL_COLUMNS}
+                                  | {"wall_time": as_utc(r.get("wall_time")), "practice": bool(r.get("practice"))}
                                   for r in rows], schema=schema)
     write_atomic(out / "trials.parquet", lambda handle: pq.write_table(table, handle))
     text = io.StringIO()
@@ -524,7 +529,7 @@ def _row(settings: StudySettings, result: TrialResult, session: int, oracle: flo
             "oracle_error_rms_relative": oracle, "duration_s": result.end_s - result.start_s,
             "start_s": result.start_s, "end_s": result.end_s, "weights": result.weights, "sticks": result.sticks,
             "wall_time": utc_now(), "status": result.status,
-            "reason": result.reason}
+            "reason": result.reason, "practice": result.trial <= settings.practice}
 
 
 def counterbalanced(participant: str) -> tuple[str, str]:

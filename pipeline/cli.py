@@ -785,8 +785,9 @@ class StudyInterfaceChoice(StrEnum):
 @app.command("study")
 def study_command(
     args: Annotated[list[str], typer.Argument(
-        help="SELECTION.json to run a study on, or 'summarize DIR...' to aggregate study folders.",
-        metavar="SELECTION.json | summarize DIR...")],
+        help="SELECTION.json to run a study on; 'plan SELECTION.json' to write a plan for --participants; "
+             "'summarize DIR...' or 'report DIR...' to aggregate study folders.",
+        metavar="SELECTION.json | plan SELECTION.json | summarize DIR... | report DIR...")],
     *,
     interface: Annotated[StudyInterfaceChoice, typer.Option(
         help="'spiral' (the paper's), 'direct' (the baseline), or 'counterbalanced': both, in the order the "
@@ -810,6 +811,17 @@ def study_command(
         "--time-scale", help="Direct interface: the cursor takes the target's duration times this; 'auto' "
                              "stretches it just enough for the speed to follow the target.")] = "auto",
     rerun: Annotated[str | None, typer.Option(help="'serve': a Rerun server the viewer attaches to, live.")] = None,
+    plan: Annotated[Path | None, typer.Option(
+        help="A plan from 'study plan': run --participant's blocks, in the plan's order, on its targets, "
+             "into OUT/<interface>.")] = None,
+    participants: Annotated[int | None, typer.Option(help="'study plan': how many participants.")] = None,
+    practice: Annotated[int, typer.Option(
+        help="'study plan': practice trials before each block's counted ones (recorded, flagged, not "
+             "counted).")] = 3,
+    interfaces: Annotated[str, typer.Option(
+        help="'study plan': the interfaces compared, comma-separated; their order per participant is a "
+             "balanced Latin square.")] = "spiral,direct",
+    seed: Annotated[int, typer.Option(help="'study plan': seeds every block's target.")] = 0,
     as_json: JsonOption = False,
 ) -> None:
     """Target-following trials with a person or the model operator (the paper's figures 6 and 7); resumable.
@@ -825,24 +837,34 @@ def study_command(
         info = summarize([Path(a) for a in args[1:]])
         _emit(as_json, info, _summary_lines(info))
         return
+    if args[0] in ("plan", "report"):
+        _study_plan_or_report(args, out, participants, trials, practice, interfaces, seed, as_json)
+        return
     if len(args) != 1:
-        raise BatchError("study takes one SELECTION.json (or: study summarize DIR...)")
+        raise BatchError("study takes one SELECTION.json (or: study plan | summarize | report ...)")
     if not trials >= 1:
         raise BatchError(f"--trials: must be at least 1, not {trials}")
+    blocks: list[tuple[str, str]] = []
+    if plan is not None:
+        blocks, trials, practice = _planned_blocks(plan, participant, target)
+    else:
+        practice = 0
     speed_m_s, scale = _auto_number("--speed", speed, 1e-6), _auto_number("--time-scale", time_scale, 0.1)
-    if operator is None or target is None or out is None:
-        raise BatchError("study needs --operator, --target and --out", hint="see 'pipeline study -h'")
+    if operator is None or (target is None and not blocks) or out is None:
+        raise BatchError("study needs --operator, --target (or --plan) and --out", hint="see 'pipeline study -h'")
     mapping_values = Mapping.from_toml(mapping).to_dict() if mapping else None
-    order = (counterbalanced(participant) if interface is StudyInterfaceChoice.counterbalanced
-             else (interface.value,))
+    if not blocks:
+        order = (counterbalanced(participant) if interface is StudyInterfaceChoice.counterbalanced
+                 else (interface.value,))
+        blocks = [(name, str(target)) for name in order]
     live = operator == "gamepad"
     selection = Path(args[0])
     reports = []
-    for name in order:
+    for name, block_target in blocks:
         settings = StudySettings(selection=str(selection), interface=name, operator=operator,
-                                 target=target, trials=trials, participant=participant, speed_m_s=speed_m_s,
-                                 time_scale=scale, mapping=mapping_values)
-        folder = out / name if len(order) > 1 else out
+                                 target=block_target, trials=trials + practice, participant=participant,
+                                 speed_m_s=speed_m_s, time_scale=scale, mapping=mapping_values, practice=practice)
+        folder = out / name if len(blocks) > 1 else out
         if live:
             _note(f"{participant}: {name} interface, {trials} trials; A executes, Back quits (resume later)")
         try:
@@ -886,6 +908,49 @@ def _study_line(r: dict) -> str:
         line += (f"; unfair: a perfect direct controller misses by {_percent(r['oracles']['direct'])} "
                  "(over 5 %) at this --speed and --time-scale")
     return line
+
+
+def _planned_blocks(plan: Path, participant: str, target: str | None) -> tuple[list[tuple[str, str]], int, int]:
+    """A participant's (interface, target) blocks from a plan, and the plan's counted and practice trials."""
+    from pipeline._plan import StudyPlan
+
+    if target is not None:
+        raise BatchError("--target and --plan: the plan holds every block's target; give one or the other")
+    study_plan = StudyPlan.load(plan)
+    person = study_plan.participant(participant)
+    return [(b.interface, b.target) for b in person.blocks], study_plan.trials, study_plan.practice
+
+
+def _study_plan_or_report(args: list[str], out: Path | None, participants: int | None, trials: int,
+                          practice: int, interfaces: str, seed: int, as_json: bool) -> None:
+    """'study plan SELECTION.json --participants N --out PLAN' and 'study report DIR... --out REPORT'."""
+    if out is None:
+        raise BatchError(f"study {args[0]} needs --out")
+    if args[0] == "report":
+        from pipeline._report import study_report
+
+        if len(args) < 2:
+            raise BatchError("study report needs study folders: pipeline study report DIR... --out REPORT")
+        stats = study_report([Path(a) for a in args[1:]], out)
+        comparison = stats.get("direct_vs_spiral") or {}
+        line = f"report: {len(stats['participants'])} participants -> {out / 'report.html'}"
+        if comparison:
+            line += (f"; direct/spiral median {comparison['ratio']['median']:.2f}, paired t p = "
+                     f"{comparison['t_test']['p']:.3g} (n = {comparison['n']})")
+        _emit(as_json, stats, [line])
+        return
+    from pipeline._plan import make_plan
+
+    if len(args) != 2:
+        raise BatchError("study plan takes one SELECTION.json: pipeline study plan SELECTION.json --participants N")
+    if participants is None:
+        raise BatchError("study plan needs --participants N")
+    made = make_plan(Path(args[1]), participants, trials, practice,
+                     tuple(i.strip() for i in interfaces.split(",") if i.strip()), seed)
+    made.save(out)
+    _emit(as_json, made.to_dict() | {"file": str(out)}, [
+        f"plan: {participants} participants, {len(made.interfaces)} interfaces, {made.practice} practice + "
+        f"{made.trials} trials a block -> {out}"])
 
 
 def _summary_lines(info: dict) -> list[str]:

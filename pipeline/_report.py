@@ -1,0 +1,203 @@
+"""`pipeline study report`: a plan's participants in one folder a lab can attach to a paper.
+
+Written to REPORT/:
+
+* ``trials.parquet`` and ``trials.csv``: every trial of every participant,
+  one row each, practice trials flagged (``practice``), for R or pandas;
+* ``stats.json``: the statistics below, each with its method and n;
+* ``report.html``: one self-contained page (figures embedded as PNG).
+
+The statistics take the participant as the unit (``pipeline._stats``):
+
+* per participant and interface, the mean error of the first and the last
+  five counted trials;
+* direct against spiral on the last five: a paired Wilcoxon signed-rank
+  test (``scipy.stats.wilcoxon``, two-sided) with the matched-pairs
+  rank-biserial correlation r, a paired t-test (``scipy.stats.ttest_rel``)
+  with Cohen's d_z (the mean difference over its sd), and the median of the
+  per-participant ratios with a 95 % percentile bootstrap interval;
+* learning, per interface: each participant's least-squares slope of
+  log(error) over counted trials (``scipy.stats.linregress``), their mean
+  with a 95 % t interval across participants, and the median last-5/first-5
+  ratio with its bootstrap interval.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+
+from dictionary import write_atomic
+from pipeline._errors import BatchError
+from pipeline._stats import BLOCK, by_person, mean_ci, median_ci, person_numbers
+
+
+def collect_rows(folders: list[Path]) -> list[dict]:
+    """Every trial row under the study folders given (a counterbalanced or planned folder holds one per
+    interface); each folder once."""
+    from pipeline._study import read_rows, study_folders
+
+    rows = [r for folder in study_folders(folders) for r in read_rows(folder)]
+    if not rows:
+        raise BatchError(f"no trials under {', '.join(str(f) for f in folders)}",
+                         hint="give the folders 'pipeline study --out' wrote")
+    return rows
+
+
+def _paired(people: dict, numerator: str, denominator: str) -> dict | None:
+    """Paired tests of the last-five means, numerator against denominator, across participants."""
+    from scipy import stats
+
+    pairs = [(person_numbers(ifs[numerator])["last5_mean"], person_numbers(ifs[denominator])["last5_mean"], pid)
+             for pid, ifs in sorted(people.items()) if numerator in ifs and denominator in ifs]
+    if len(pairs) < 2:
+        return None
+    a, b = np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
+    diff = a - b
+    out: dict = {"n": len(pairs), "participants": [p[2] for p in pairs], "measure": "mean error of the last "
+                 f"{BLOCK} counted trials, per participant", "numerator": numerator, "denominator": denominator}
+    if np.any(diff != 0):
+        w = stats.wilcoxon(a, b, alternative="two-sided")
+        ranks = stats.rankdata(np.abs(diff[diff != 0]))
+        positive = float(ranks[diff[diff != 0] > 0].sum())
+        negative = float(ranks[diff[diff != 0] < 0].sum())
+        out["wilcoxon"] = {"statistic": float(w.statistic), "p": float(w.pvalue),
+                           "rank_biserial_r": (positive - negative) / (positive + negative),
+                           "method": "scipy.stats.wilcoxon, two-sided, zero differences dropped (wilcox); "
+                                     "r = (W+ - W-) / (W+ + W-)"}
+    t = stats.ttest_rel(a, b)
+    sd = float(diff.std(ddof=1))
+    out["t_test"] = {"statistic": float(t.statistic), "p": float(t.pvalue), "df": len(pairs) - 1,
+                     "cohens_dz": float(diff.mean() / sd) if sd > 0 else None,
+                     "mean_difference": float(diff.mean()),
+                     "method": "scipy.stats.ttest_rel, two-sided; d_z = mean(difference) / sd(difference, ddof 1)"}
+    out["ratio"] = median_ci(a / np.maximum(b, 1e-12)) | {
+        "method": "median of per-participant ratios; 95 % percentile bootstrap (scipy.stats.bootstrap, 9999 "
+                  "resamples, seed 0)"}
+    return out
+
+
+def _learning(trials_by_person: dict[str, list[dict]]) -> dict:
+    from scipy import stats
+
+    slopes, ratios = [], []
+    for trials in trials_by_person.values():
+        t = np.array([r["trial"] for r in trials], dtype=float)
+        e = np.array([r["error_rms_relative"] for r in trials])
+        if len(t) >= 2 and np.all(e > 0) and np.ptp(t) > 0:
+            slopes.append(float(stats.linregress(t, np.log(e)).slope))
+        ratios.append(person_numbers(trials)["last_over_first"])
+    return {"log_error_slope_per_trial": mean_ci(slopes) | {
+                "method": "per participant, scipy.stats.linregress of log(error) on counted trial number; mean "
+                          "across participants with a 95 % t interval"},
+            "last5_over_first5": median_ci(ratios) | {
+                "method": "median of per-participant ratios; 95 % percentile bootstrap"}}
+
+
+def report_stats(rows: list[dict]) -> dict:
+    """The report's statistics (see the module), from the trial rows of every participant."""
+    people = by_person(rows)
+    interfaces = sorted({i for ifs in people.values() for i in ifs})
+    out: dict = {"participants": sorted(people), "interfaces": interfaces, "unit": "participant",
+                 "practice_trials_excluded": sum(bool(r.get("practice")) for r in rows),
+                 "failed_trials_excluded": sum(r.get("status") == "failed" for r in rows),
+                 "per_participant": {pid: {name: person_numbers(trials) for name, trials in ifs.items()}
+                                     for pid, ifs in sorted(people.items())},
+                 "learning": {name: _learning({pid: ifs[name] for pid, ifs in people.items() if name in ifs})
+                              for name in interfaces}}
+    if "direct" in interfaces and "spiral" in interfaces:
+        out["direct_vs_spiral"] = _paired(people, "direct", "spiral")
+    return out
+
+
+def _figure(people: dict, interfaces: list[str]) -> bytes:
+    """Error per counted trial: the mean across participants with its 95 % t band, per interface."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
+    for name in interfaces:
+        mine = [ifs[name] for ifs in people.values() if name in ifs]
+        n = max(r["trial"] for trials in mine for r in trials)
+        x, centre, low, high = [], [], [], []
+        for trial in range(1, n + 1):
+            values = [r["error_rms_relative"] * 100 for trials in mine for r in trials if r["trial"] == trial]
+            if not values:
+                continue
+            stats = mean_ci(values)
+            x.append(trial)
+            centre.append(stats["mean"])
+            band = stats["ci95"] or [stats["mean"], stats["mean"]]
+            low.append(band[0])
+            high.append(band[1])
+        ax.plot(x, centre, label=f"{name} (n = {len(mine)})")
+        ax.fill_between(x, low, high, alpha=0.25)
+    ax.set_xlabel("counted trial")
+    ax.set_ylabel("error, % of the target's size")
+    ax.set_title("Mean across participants, 95 % t interval")
+    ax.legend()
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png")
+    plt.close(fig)
+    return buffer.getvalue()
+
+
+def _html(stats: dict, figure: bytes) -> str:
+    def cell(v) -> str:
+        return html.escape(f"{v:.4g}" if isinstance(v, float) else str(v))
+
+    rows = "".join(f"<tr><td>{cell(pid)}</td><td>{cell(name)}</td><td>{cell(n['first5_mean'])}</td>"
+                   f"<td>{cell(n['last5_mean'])}</td><td>{cell(n['trials'])}</td></tr>"
+                   for pid, ifs in stats["per_participant"].items() for name, n in ifs.items())
+    comparison = stats.get("direct_vs_spiral")
+    tests = "<p>Fewer than two participants with both interfaces: no paired test.</p>"
+    if comparison:
+        w, t, ratio = comparison.get("wilcoxon"), comparison["t_test"], comparison["ratio"]
+        tests = (f"<p>Direct against spiral, last five counted trials, n = {comparison['n']} participants.</p><ul>"
+                 + (f"<li>Wilcoxon signed-rank: W = {cell(w['statistic'])}, p = {cell(w['p'])}, rank-biserial "
+                    f"r = {cell(w['rank_biserial_r'])}</li>" if w else "")
+                 + f"<li>Paired t-test: t({t['df']}) = {cell(t['statistic'])}, p = {cell(t['p'])}, "
+                   f"Cohen's d<sub>z</sub> = {cell(t['cohens_dz'])}</li>"
+                   f"<li>Median ratio direct/spiral {cell(ratio['median'])}, 95 % bootstrap CI "
+                   f"{cell(ratio['ci95'])}</li></ul>")
+    learning = "".join(f"<li>{cell(name)}: slope of log error {cell(v['log_error_slope_per_trial']['mean'])} per "
+                       f"trial (95 % CI {cell(v['log_error_slope_per_trial']['ci95'])}), last 5 / first 5 "
+                       f"{cell(v['last5_over_first5']['median'])}</li>" for name, v in stats["learning"].items())
+    image = base64.b64encode(figure).decode()
+    return f"""<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>Study report</title>
+<style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}}td,th{{padding:.2em .8em}}</style></head>
+<body><h1>Study report</h1>
+<p>Participants: {cell(", ".join(stats["participants"]))}.
+Practice trials excluded: {stats["practice_trials_excluded"]};
+failed trials excluded: {stats["failed_trials_excluded"]}. Every spread is across participants.</p>
+<h2>Error per trial</h2><img alt="error per counted trial" src="data:image/png;base64,{image}">
+<h2>Comparison</h2>{tests}
+<h2>Learning</h2><ul>{learning}</ul>
+<h2>Per participant</h2><table><tr><th>participant</th><th>interface</th><th>first 5</th><th>last 5</th>
+<th>counted trials</th></tr>{rows}</table>
+<p>Methods and every number: stats.json beside this page.</p></body></html>
+"""
+
+
+def study_report(folders: list[Path], out: Path) -> dict:
+    """Write REPORT/ (tables, stats.json, report.html) for the study folders given; returns the stats."""
+    from pipeline._study import write_trials
+
+    rows = collect_rows(folders)
+    out.mkdir(parents=True, exist_ok=True)
+    write_trials(out, rows)
+    stats = report_stats(rows)
+    write_atomic(out / "stats.json", lambda handle: handle.write((json.dumps(stats, indent=1) + "\n").encode()))
+    page = _html(stats, _figure(by_person(rows), stats["interfaces"]))
+    write_atomic(out / "report.html", lambda handle: handle.write(page.encode()))
+    return stats | {"files": {name: str(out / name) for name in ("trials.parquet", "trials.csv", "stats.json",
+                                                                  "report.html")}}
