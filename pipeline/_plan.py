@@ -148,3 +148,60 @@ def make_plan(selection: Path, participants: int, trials: int = 30, practice: in
         blocks = tuple(Block(name, f"modulated:{seed + SEED_STRIDE * (i + 1) + b}") for b, name in enumerate(order))
         people.append(Participant(f"P{i + 1:0{width}d}", order, blocks))
     return StudyPlan(str(selection), trials, practice, tuple(interfaces), seed, tuple(people))
+
+
+POWER = 0.8
+ALPHA = 0.05
+
+
+def paired_t_power(dz: float, n: int, alpha: float = ALPHA) -> float:
+    """Power of a two-sided paired t-test with n pairs at effect size d_z (the noncentral t)."""
+    from scipy import stats
+
+    df = n - 1
+    critical = stats.t.ppf(1 - alpha / 2, df)
+    shift = dz * n**0.5
+    return float(stats.nct.sf(critical, df, shift) + stats.nct.cdf(-critical, df, shift))
+
+
+def participants_for_power(dz: float, power: float = POWER, alpha: float = ALPHA, limit: int = 10_000) -> int | None:
+    """The fewest pairs (at least 2) for which the paired t-test reaches ``power``; None past ``limit``."""
+    if not dz or not abs(dz) < float("inf"):
+        return None if not dz else 2
+    for n in range(2, limit + 1):
+        if paired_t_power(abs(dz), n, alpha) >= power:
+            return n
+    return None
+
+
+def power_from_model(plan: StudyPlan, out: Path, *, seeds: int = 4, database: Path | None = None,
+                     status=lambda line: None) -> dict:
+    """Run the model operator as a pilot on the plan's first ``seeds`` participants' blocks (seed = their
+    number), and say how many participants the direct-against-spiral comparison needs for 80 % power.
+
+    The model's spread between seeds stands in for the spread between people: an assumption, said in
+    the result, not a measurement of people.
+    """
+    from pipeline._report import _paired
+    from pipeline._stats import by_person
+    from pipeline._study import StudySettings, run_study
+
+    rows: list[dict] = []
+    for number, person in enumerate(plan.participants[:seeds], start=1):
+        for block in person.blocks:
+            settings = StudySettings(selection=plan.selection, interface=block.interface, operator=f"model:{number}",
+                                     target=block.target, trials=plan.trials + plan.practice,
+                                     participant=person.id, practice=plan.practice)
+            status(f"pilot {person.id}: {block.interface} on {block.target}")
+            rows += run_study(settings, out / person.id / block.interface, database=database, rrd=False).trials
+    comparison = _paired(by_person(rows), "direct", "spiral") if set(plan.interfaces) >= {"direct", "spiral"} else None
+    if comparison is None:
+        raise BatchError("the power analysis compares direct and spiral: plan both, with two pilot seeds or more",
+                         field="--interfaces")
+    dz = comparison["t_test"]["cohens_dz"]
+    return {"pilot_folder": str(out), "pilot_seeds": min(seeds, len(plan.participants)), "cohens_dz": dz,
+            "alpha": ALPHA, "power": POWER, "participants_needed": participants_for_power(dz or 0.0),
+            "test": "paired t-test, two-sided, on each participant's mean error of the last five counted trials",
+            "assumption": "the model operator's spread between seeds stands in for the spread between people; "
+                          "people vary more, so treat the number as a lower bound",
+            "pilot": comparison}

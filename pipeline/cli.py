@@ -822,6 +822,10 @@ def study_command(
         help="'study plan': the interfaces compared, comma-separated; their order per participant is a "
              "balanced Latin square.")] = "spiral,direct",
     seed: Annotated[int, typer.Option(help="'study plan': seeds every block's target.")] = 0,
+    power: Annotated[bool, typer.Option(
+        "--power", help="'study plan': run the model operator as a pilot on the plan's targets and report the "
+                        "participants needed for 80 % power (direct against spiral).")] = False,
+    pilot_seeds: Annotated[int, typer.Option(help="'study plan --power': model operators in the pilot.")] = 4,
     as_json: JsonOption = False,
 ) -> None:
     """Target-following trials with a person or the model operator (the paper's figures 6 and 7); resumable.
@@ -838,7 +842,8 @@ def study_command(
         _emit(as_json, info, _summary_lines(info))
         return
     if args[0] in ("plan", "report"):
-        _study_plan_or_report(args, out, participants, trials, practice, interfaces, seed, as_json)
+        _study_plan_or_report(args, out, participants, trials, practice, interfaces, seed, as_json,
+                              (pilot_seeds if power else 0, database))
         return
     if len(args) != 1:
         raise BatchError("study takes one SELECTION.json (or: study plan | summarize | report ...)")
@@ -922,7 +927,8 @@ def _planned_blocks(plan: Path, participant: str, target: str | None) -> tuple[l
 
 
 def _study_plan_or_report(args: list[str], out: Path | None, participants: int | None, trials: int,
-                          practice: int, interfaces: str, seed: int, as_json: bool) -> None:
+                          practice: int, interfaces: str, seed: int, as_json: bool,
+                          pilot: tuple[int, Path | None] = (0, None)) -> None:
     """'study plan SELECTION.json --participants N --out PLAN' and 'study report DIR... --out REPORT'."""
     if out is None:
         raise BatchError(f"study {args[0]} needs --out")
@@ -947,10 +953,24 @@ def _study_plan_or_report(args: list[str], out: Path | None, participants: int |
         raise BatchError("study plan needs --participants N")
     made = make_plan(Path(args[1]), participants, trials, practice,
                      tuple(i.strip() for i in interfaces.split(",") if i.strip()), seed)
+    if pilot[0] and pilot[0] < 2:
+        raise BatchError(f"must be at least 2 for a paired comparison, not {pilot[0]}", field="--pilot-seeds")
     made.save(out)
-    _emit(as_json, made.to_dict() | {"file": str(out)}, [
-        f"plan: {participants} participants, {len(made.interfaces)} interfaces, {made.practice} practice + "
-        f"{made.trials} trials a block -> {out}"])
+    payload = made.to_dict() | {"file": str(out)}
+    lines = [f"plan: {participants} participants, {len(made.interfaces)} interfaces, {made.practice} practice + "
+             f"{made.trials} trials a block -> {out}"]
+    if pilot[0]:
+        from pipeline._plan import power_from_model
+        from pipeline._select import write_json
+
+        found = power_from_model(made, out.with_name(out.stem + "-pilot"), seeds=pilot[0], database=pilot[1],
+                                 status=_note if not as_json else (lambda line: None))
+        write_json(out, made.to_dict() | {"power": found})
+        payload["power"] = found
+        lines.append(f"power: the model pilot ({found['pilot_seeds']} seeds) gives d_z = {found['cohens_dz']:.2f}; "
+                     f"{found['participants_needed']} participants for 80 % power (a lower bound: the model's "
+                     f"spread is an assumption)")
+    _emit(as_json, payload, lines)
 
 
 def _summary_lines(info: dict) -> list[str]:

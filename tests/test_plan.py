@@ -170,3 +170,25 @@ def test_report_statistics_are_scipys_on_synthetic_rows():
     assert slope["mean"] == pytest.approx(np.mean(slopes), rel=1e-12)
     low, high = stats.t.interval(0.95, len(slopes) - 1, loc=np.mean(slopes), scale=stats.sem(slopes))
     assert slope["ci95"] == pytest.approx([low, high], rel=1e-12)
+
+
+@pytest.mark.parametrize(("dz", "needed"), [(0.5, 34), (0.8, 15), (1.0, 10), (1.2, 8)])
+def test_participants_for_power_match_the_published_tables(dz, needed):
+    """Two-sided paired t at alpha 0.05 and 80 % power, as G*Power and Cohen's tables give them."""
+    from pipeline._plan import paired_t_power, participants_for_power
+
+    assert participants_for_power(dz) == needed
+    assert paired_t_power(dz, needed) >= 0.8 > paired_t_power(dz, needed - 1)
+
+
+@pytest.mark.slow  # a model pilot of two seeds on both interfaces: about 30 s
+def test_plan_power_runs_a_model_pilot_and_stores_its_answer(tmp_path, database):
+    assert run("demo", "--out", tmp_path / "demo").returncode == 0
+    done = run("study", "plan", tmp_path / "demo" / "selection.json", "--participants", "4", "--trials", "2",
+               "--practice", "0", "--power", "--pilot-seeds", "2", "--out", tmp_path / "plan.json", "--json")
+    assert done.returncode == 0, done.stderr
+    power = json.loads(done.stdout)["power"]
+    assert power["pilot"]["n"] == 2 and power["participants_needed"] >= 2
+    assert "assumption" in power and (tmp_path / "plan-pilot" / "P02" / "direct" / "trials.parquet").is_file()
+    assert json.loads((tmp_path / "plan.json").read_text())["power"] == power
+    assert StudyPlan.load(tmp_path / "plan.json").trials == 2
