@@ -198,7 +198,7 @@ def power_from_model(plan: StudyPlan, out: Path, *, seeds: int = 4, database: Pa
     if comparison is None:
         raise BatchError("the power analysis compares direct and spiral: plan both, with two pilot seeds or more",
                          field="--interfaces")
-    dz = comparison["t_test"]["cohens_dz"]
+    dz = comparison["t_test"]["cohens_dz"] if comparison["t_test"] else None
     return {"pilot_folder": str(out), "pilot_seeds": min(seeds, len(plan.participants)), "cohens_dz": dz,
             "alpha": ALPHA, "power": POWER, "participants_needed": participants_for_power(dz or 0.0),
             "test": "paired t-test, two-sided, on each participant's mean error of the last five counted trials",

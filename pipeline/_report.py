@@ -70,16 +70,25 @@ def _paired(people: dict, numerator: str, denominator: str) -> dict | None:
                            "rank_biserial_r": (positive - negative) / (positive + negative),
                            "method": "scipy.stats.wilcoxon, two-sided, zero differences dropped (wilcox); "
                                      "r = (W+ - W-) / (W+ + W-)"}
-    t = stats.ttest_rel(a, b)
-    sd = float(diff.std(ddof=1))
-    out["t_test"] = {"statistic": float(t.statistic), "p": float(t.pvalue), "df": len(pairs) - 1,
-                     "cohens_dz": float(diff.mean() / sd) if sd > 0 else None,
-                     "mean_difference": float(diff.mean()),
-                     "method": "scipy.stats.ttest_rel, two-sided; d_z = mean(difference) / sd(difference, ddof 1)"}
+    out["t_test"] = _t_test(a, b)
     out["ratio"] = median_ci(a / np.maximum(b, 1e-12)) | {
         "method": "median of per-participant ratios; 95 % percentile bootstrap (scipy.stats.bootstrap, 9999 "
                   "resamples, seed 0)"}
     return out
+
+
+def _t_test(a: np.ndarray, b: np.ndarray) -> dict | None:
+    """A paired t-test with Cohen's d_z; None where every difference is the same (no spread to test)."""
+    from scipy import stats
+
+    diff = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
+    sd = float(diff.std(ddof=1))
+    if not sd > 0:
+        return None
+    t = stats.ttest_rel(a, b)
+    return {"statistic": float(t.statistic), "p": float(t.pvalue), "df": len(diff) - 1,
+            "cohens_dz": float(diff.mean() / sd), "mean_difference": float(diff.mean()),
+            "method": "scipy.stats.ttest_rel, two-sided; d_z = mean(difference) / sd(difference, ddof 1)"}
 
 
 def _learning(trials_by_person: dict[str, list[dict]]) -> dict:
@@ -99,8 +108,31 @@ def _learning(trials_by_person: dict[str, list[dict]]) -> dict:
                 "method": "median of per-participant ratios; 95 % percentile bootstrap"}}
 
 
-def report_stats(rows: list[dict]) -> dict:
-    """The report's statistics (see the module), from the trial rows of every participant."""
+def _questionnaire_stats(answers: list[dict]) -> dict:
+    """NASA-TLX (raw) and SUS per interface across participants, and direct against spiral, paired."""
+    from scipy import stats
+
+    out: dict = {"n_rows": len(answers), "method": "raw NASA-TLX: mean of six 0-100 scales (Hart 2006); SUS: "
+                 "Brooke 1996; mean across participants with a 95 % t interval; paired tests over participants "
+                 "with both interfaces (scipy.stats.wilcoxon, scipy.stats.ttest_rel)"}
+    for measure in ("tlx_raw", "sus_score"):
+        by = {(r["participant"], r["interface"]): float(r[measure]) for r in answers}
+        interfaces = sorted({i for _, i in by})
+        entry: dict = {name: mean_ci([v for (_, i), v in by.items() if i == name]) for name in interfaces}
+        both = sorted(p for p, i in by if i == "direct" and (p, "spiral") in by)
+        if len(both) >= 2:
+            a, b = [by[(p, "direct")] for p in both], [by[(p, "spiral")] for p in both]
+            entry["direct_vs_spiral"] = {"n": len(both), "t_test": _t_test(np.array(a), np.array(b))}
+            if any(x != y for x, y in zip(a, b, strict=True)):
+                w = stats.wilcoxon(a, b)
+                entry["direct_vs_spiral"]["wilcoxon"] = {"statistic": float(w.statistic), "p": float(w.pvalue)}
+        out[measure] = entry
+    return out
+
+
+def report_stats(rows: list[dict], answers: list[dict] | None = None) -> dict:
+    """The report's statistics (see the module), from the trial rows (and questionnaire answers) of every
+    participant."""
     people = by_person(rows)
     interfaces = sorted({i for ifs in people.values() for i in ifs})
     out: dict = {"participants": sorted(people), "interfaces": interfaces, "unit": "participant",
@@ -112,6 +144,8 @@ def report_stats(rows: list[dict]) -> dict:
                               for name in interfaces}}
     if "direct" in interfaces and "spiral" in interfaces:
         out["direct_vs_spiral"] = _paired(people, "direct", "spiral")
+    if answers:
+        out["questionnaires"] = _questionnaire_stats(answers)
     return out
 
 
@@ -164,14 +198,22 @@ def _html(stats: dict, figure: bytes) -> str:
         tests = (f"<p>Direct against spiral, last five counted trials, n = {comparison['n']} participants.</p><ul>"
                  + (f"<li>Wilcoxon signed-rank: W = {cell(w['statistic'])}, p = {cell(w['p'])}, rank-biserial "
                     f"r = {cell(w['rank_biserial_r'])}</li>" if w else "")
-                 + f"<li>Paired t-test: t({t['df']}) = {cell(t['statistic'])}, p = {cell(t['p'])}, "
-                   f"Cohen's d<sub>z</sub> = {cell(t['cohens_dz'])}</li>"
-                   f"<li>Median ratio direct/spiral {cell(ratio['median'])}, 95 % bootstrap CI "
+                 + (f"<li>Paired t-test: t({t['df']}) = {cell(t['statistic'])}, p = {cell(t['p'])}, "
+                    f"Cohen's d<sub>z</sub> = {cell(t['cohens_dz'])}</li>" if t else
+                    "<li>Paired t-test: every difference is the same; no test</li>")
+                 + f"<li>Median ratio direct/spiral {cell(ratio['median'])}, 95 % bootstrap CI "
                    f"{cell(ratio['ci95'])}</li></ul>")
     learning = "".join(f"<li>{cell(name)}: slope of log error {cell(v['log_error_slope_per_trial']['mean'])} per "
                        f"trial (95 % CI {cell(v['log_error_slope_per_trial']['ci95'])}), last 5 / first 5 "
                        f"{cell(v['last5_over_first5']['median'])}</li>" for name, v in stats["learning"].items())
     image = base64.b64encode(figure).decode()
+    forms = stats.get("questionnaires")
+    questionnaires = "<p>No questionnaires in these folders.</p>"
+    if forms:
+        questionnaires = "<ul>" + "".join(
+            f"<li>{cell(label)}, {cell(name)}: {cell(v['mean'])} (95 % CI {cell(v['ci95'])}, n = {v['n']})</li>"
+            for measure, label in (("tlx_raw", "raw NASA-TLX"), ("sus_score", "SUS"))
+            for name, v in forms[measure].items() if name != "direct_vs_spiral") + "</ul>"
     return f"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>Study report</title>
 <style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}}td,th{{padding:.2em .8em}}</style></head>
@@ -182,6 +224,7 @@ failed trials excluded: {stats["failed_trials_excluded"]}. Every spread is acros
 <h2>Error per trial</h2><img alt="error per counted trial" src="data:image/png;base64,{image}">
 <h2>Comparison</h2>{tests}
 <h2>Learning</h2><ul>{learning}</ul>
+<h2>Workload and usability</h2>{questionnaires}
 <h2>Per participant</h2><table><tr><th>participant</th><th>interface</th><th>first 5</th><th>last 5</th>
 <th>counted trials</th></tr>{rows}</table>
 <p>Methods and every number: stats.json beside this page.</p></body></html>
@@ -190,14 +233,19 @@ failed trials excluded: {stats["failed_trials_excluded"]}. Every spread is acros
 
 def study_report(folders: list[Path], out: Path) -> dict:
     """Write REPORT/ (tables, stats.json, report.html) for the study folders given; returns the stats."""
+    from pipeline._questionnaires import read_stored, store
     from pipeline._study import write_trials
 
     rows = collect_rows(folders)
+    answers = [a for folder in folders for a in read_stored(folder)]
     out.mkdir(parents=True, exist_ok=True)
     write_trials(out, rows)
-    stats = report_stats(rows)
+    if answers:
+        store(out, answers)
+    stats = report_stats(rows, answers)
     write_atomic(out / "stats.json", lambda handle: handle.write((json.dumps(stats, indent=1) + "\n").encode()))
     page = _html(stats, _figure(by_person(rows), stats["interfaces"]))
     write_atomic(out / "report.html", lambda handle: handle.write(page.encode()))
-    return stats | {"files": {name: str(out / name) for name in ("trials.parquet", "trials.csv", "stats.json",
-                                                                  "report.html")}}
+    names: tuple[str, ...] = ("trials.parquet", "trials.csv", "stats.json", "report.html")
+    names += ("questionnaires.parquet", "questionnaires.csv") if answers else ()
+    return stats | {"files": {name: str(out / name) for name in names}}

@@ -38,6 +38,8 @@ def mean_ci(values: Sequence[float], level: float = 0.95) -> dict:
     from scipy import stats
 
     x = np.asarray(values, dtype=float)
+    if not len(x):
+        return {"mean": None, "sd": None, "n": 0, "ci95": None}
     out: dict = {"mean": float(x.mean()), "sd": float(x.std(ddof=1)) if len(x) > 1 else 0.0, "n": len(x),
                  "ci95": None}
     if len(x) > 1:

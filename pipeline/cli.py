@@ -826,6 +826,9 @@ def study_command(
         "--power", help="'study plan': run the model operator as a pilot on the plan's targets and report the "
                         "participants needed for 80 % power (direct against spiral).")] = False,
     pilot_seeds: Annotated[int, typer.Option(help="'study plan --power': model operators in the pilot.")] = 4,
+    questionnaires: Annotated[Path | None, typer.Option(
+        help="Answers collected on paper (CSV: participant, interface, tlx_*, sus_1..sus_10) instead of asking "
+             "the NASA-TLX and SUS on the terminal after each block; a model operator answers none.")] = None,
     as_json: JsonOption = False,
 ) -> None:
     """Target-following trials with a person or the model operator (the paper's figures 6 and 7); resumable.
@@ -863,6 +866,7 @@ def study_command(
                  else (interface.value,))
         blocks = [(name, str(target)) for name in order]
     live = operator == "gamepad"
+    answers = _paper_answers(questionnaires, participant, [name for name, _ in blocks])
     selection = Path(args[0])
     reports = []
     for name, block_target in blocks:
@@ -882,6 +886,7 @@ def study_command(
             typer.echo(f"error: {exc}", err=True)
             sys.exit(exc.exit_code)
         reports.append(report.summary() | {"interface": name, "selection": str(selection)})
+        _questionnaire_after_block(out, participant, name, answers, live)
     payload = reports[0] if len(reports) == 1 else {"studies": reports}
     _emit(as_json, payload, [_study_line(r) for r in reports])
 
@@ -915,6 +920,34 @@ def _study_line(r: dict) -> str:
     return line
 
 
+def _paper_answers(path: Path | None, participant: str, interfaces: list[str]) -> dict[str, dict] | None:
+    """The participant's rows of a questionnaire CSV, one per block's interface, checked before any trial."""
+    if path is None:
+        return None
+    from pipeline._questionnaires import read_answers
+
+    mine = {r["interface"]: r for r in read_answers(path) if r["participant"] == participant}
+    missing = [name for name in interfaces if name not in mine]
+    if missing:
+        raise BatchError(f"no answers for {participant} on {', '.join(missing)}", path=path,
+                         hint="add a row per participant and interface")
+    return mine
+
+
+def _questionnaire_after_block(out: Path, participant: str, interface: str, answers: dict[str, dict] | None,
+                               live: bool) -> None:
+    """Store the block's NASA-TLX and SUS: from the paper answers, or asked on the terminal after a person's
+    block (a model operator or a stick script answers none)."""
+    from pipeline._questionnaires import ask, store
+
+    if answers is not None:
+        store(out, [answers[interface]])
+    elif live and sys.stdin.isatty():
+        store(out, [ask(participant, interface, sys.stdin, sys.stderr)])
+    elif live:
+        _note("questionnaires: stdin is not a terminal; give --questionnaires FILE.csv with the answers")
+
+
 def _planned_blocks(plan: Path, participant: str, target: str | None) -> tuple[list[tuple[str, str]], int, int]:
     """A participant's (interface, target) blocks from a plan, and the plan's counted and practice trials."""
     from pipeline._plan import StudyPlan
@@ -941,8 +974,9 @@ def _study_plan_or_report(args: list[str], out: Path | None, participants: int |
         comparison = stats.get("direct_vs_spiral") or {}
         line = f"report: {len(stats['participants'])} participants -> {out / 'report.html'}"
         if comparison:
-            line += (f"; direct/spiral median {comparison['ratio']['median']:.2f}, paired t p = "
-                     f"{comparison['t_test']['p']:.3g} (n = {comparison['n']})")
+            line += f"; direct/spiral median {comparison['ratio']['median']:.2f} (n = {comparison['n']})"
+            if comparison["t_test"]:
+                line += f", paired t p = {comparison['t_test']['p']:.3g}"
         _emit(as_json, stats, [line])
         return
     from pipeline._plan import make_plan
@@ -967,7 +1001,8 @@ def _study_plan_or_report(args: list[str], out: Path | None, participants: int |
                                  status=_note if not as_json else (lambda line: None))
         write_json(out, made.to_dict() | {"power": found})
         payload["power"] = found
-        lines.append(f"power: the model pilot ({found['pilot_seeds']} seeds) gives d_z = {found['cohens_dz']:.2f}; "
+        dz = found["cohens_dz"] or 0.0
+        lines.append(f"power: the model pilot ({found['pilot_seeds']} seeds) gives d_z = {dz:.2f}; "
                      f"{found['participants_needed']} participants for 80 % power (a lower bound: the model's "
                      f"spread is an assumption)")
     _emit(as_json, payload, lines)
