@@ -78,6 +78,7 @@ def test_a_person_answers_on_a_terminal_one_question_at_a_time():
     assert "[16/16]" in text
 
 
+@pytest.mark.slow  # a demo and three counterbalanced model studies: about 25 s
 def test_a_study_stores_paper_answers_and_the_report_tests_them(tmp_path, database):
     assert run("demo", "--out", tmp_path / "demo").returncode == 0
     rows = [[f"P0{p}", name, *([40, 20, 30, 50, 45, 10] if name == "direct" else [20, 10, 15, 25, 20, 5]),
