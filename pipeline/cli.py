@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Annotated, Literal
 
 import typer
 import typer.exceptions
+from typer.core import TyperGroup
 
 # Only what the options need at start-up: 'pipeline -h' loads neither numpy nor a stage.
 from dictionary import SELECT_OPTIONS, DatabaseError, InputError, printable, read_toml
@@ -782,12 +783,26 @@ class StudyInterfaceChoice(StrEnum):
     counterbalanced = "counterbalanced"
 
 
-@app.command("study")
+class _StudyGroup(TyperGroup):
+    """'pipeline study SELECTION.json ...' is 'pipeline study run SELECTION.json ...': the study's commands
+    beside the one users type most."""
+
+    def parse_args(self, ctx, args: list[str]) -> list[str]:
+        if args and args[0] not in self.commands and args[0] not in ctx.help_option_names:
+            args = ["run", *args]
+        return super().parse_args(ctx, args)
+
+
+study_app = typer.Typer(
+    cls=_StudyGroup, context_settings=CONTEXT, no_args_is_help=True, rich_markup_mode=MARKUP,
+    help="Target-following trials with people or the model operator (the paper's figures 6 and 7): plan a study, "
+         "run a participant, summarize or report. 'pipeline study SELECTION.json ...' is 'study run'.")
+app.add_typer(study_app, name="study")
+
+
+@study_app.command("run")
 def study_command(
-    args: Annotated[list[str], typer.Argument(
-        help="SELECTION.json to run a study on; 'plan SELECTION.json' to write a plan for --participants; "
-             "'summarize DIR...' or 'report DIR...' to aggregate study folders.",
-        metavar="SELECTION.json | plan SELECTION.json | summarize DIR... | report DIR...")],
+    selection: Annotated[Path, typer.Argument(help="The SELECTION.json to study.", metavar="SELECTION.json")],
     *,
     interface: Annotated[StudyInterfaceChoice, typer.Option(
         help="'spiral' (the paper's), 'direct' (the baseline), or 'counterbalanced': both, in the order the "
@@ -814,18 +829,6 @@ def study_command(
     plan: Annotated[Path | None, typer.Option(
         help="A plan from 'study plan': run --participant's blocks, in the plan's order, on its targets, "
              "into OUT/<interface>.")] = None,
-    participants: Annotated[int | None, typer.Option(help="'study plan': how many participants.")] = None,
-    practice: Annotated[int, typer.Option(
-        help="'study plan': practice trials before each block's counted ones (recorded, flagged, not "
-             "counted).")] = 3,
-    interfaces: Annotated[str, typer.Option(
-        help="'study plan': the interfaces compared, comma-separated; their order per participant is a "
-             "balanced Latin square.")] = "spiral,direct",
-    seed: Annotated[int, typer.Option(help="'study plan': seeds every block's target.")] = 0,
-    power: Annotated[bool, typer.Option(
-        "--power", help="'study plan': run the model operator as a pilot on the plan's targets and report the "
-                        "participants needed for 80 % power (direct against spiral).")] = False,
-    pilot_seeds: Annotated[int, typer.Option(help="'study plan --power': model operators in the pilot.")] = 4,
     questionnaires: Annotated[Path | None, typer.Option(
         help="Answers collected on paper (CSV: participant, interface, tlx_*, sus_1..sus_10) instead of asking "
              "the NASA-TLX and SUS on the terminal after each block; a model operator answers none.")] = None,
@@ -835,21 +838,9 @@ def study_command(
 
     Each study says how close a perfect controller could come (the oracle); direct over 5 % is flagged unfair.
     """
-    from pipeline._study import StudyIncomplete, StudySettings, counterbalanced, run_study, summarize
+    from pipeline._study import StudyIncomplete, StudySettings, counterbalanced, run_study
     from playback import Mapping
 
-    if args[0] == "summarize":
-        if len(args) < 2:
-            raise BatchError("study summarize needs study folders: pipeline study summarize DIR...")
-        info = summarize([Path(a) for a in args[1:]])
-        _emit(as_json, info, _summary_lines(info))
-        return
-    if args[0] in ("plan", "report"):
-        _study_plan_or_report(args, out, participants, trials, practice, interfaces, seed, as_json,
-                              (pilot_seeds if power else 0, database))
-        return
-    if len(args) != 1:
-        raise BatchError("study takes one SELECTION.json (or: study plan | summarize | report ...)")
     if not trials >= 1:
         raise BatchError(f"--trials: must be at least 1, not {trials}")
     blocks: list[tuple[str, str]] = []
@@ -867,7 +858,6 @@ def study_command(
         blocks = [(name, str(target)) for name in order]
     live = operator == "gamepad"
     answers = _paper_answers(questionnaires, participant, [name for name, _ in blocks])
-    selection = Path(args[0])
     reports = []
     for name, block_target in blocks:
         settings = StudySettings(selection=str(selection), interface=name, operator=operator,
@@ -959,45 +949,41 @@ def _planned_blocks(plan: Path, participant: str, target: str | None) -> tuple[l
     return [(b.interface, b.target) for b in person.blocks], study_plan.trials, study_plan.practice
 
 
-def _study_plan_or_report(args: list[str], out: Path | None, participants: int | None, trials: int,
-                          practice: int, interfaces: str, seed: int, as_json: bool,
-                          pilot: tuple[int, Path | None] = (0, None)) -> None:
-    """'study plan SELECTION.json --participants N --out PLAN' and 'study report DIR... --out REPORT'."""
-    if out is None:
-        raise BatchError(f"study {args[0]} needs --out")
-    if args[0] == "report":
-        from pipeline._report import study_report
+@study_app.command("plan")
+def study_plan_command(
+    selection: Annotated[Path, typer.Argument(help="The SELECTION.json every participant is studied on.",
+                                              metavar="SELECTION.json")],
+    *,
+    participants: Annotated[int, typer.Option(help="How many participants (P01, P02, ...).")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="The plan file to write (JSON).")],
+    trials: Annotated[int, typer.Option(help="Counted trials per block.")] = 30,
+    practice: Annotated[int, typer.Option(
+        help="Practice trials before each block's counted ones (recorded, flagged, not counted).")] = 3,
+    interfaces: Annotated[str, typer.Option(
+        help="The interfaces compared, comma-separated; their order per participant is a balanced Latin "
+             "square.")] = "spiral,direct",
+    seed: Annotated[int, typer.Option(help="Seeds every block's target.")] = 0,
+    power: Annotated[bool, typer.Option(
+        "--power", help="Run the model operator as a pilot on the plan's targets and store the participants "
+                        "needed for 80 % power (direct against spiral).")] = False,
+    pilot_seeds: Annotated[int, typer.Option(help="With --power: model operators in the pilot.")] = 4,
+    database: DatabaseOption = None,
+    as_json: JsonOption = False,
+) -> None:
+    """Write a study plan: each participant's order of interfaces, a target per block, practice trials."""
+    from pipeline._plan import make_plan, power_from_model
+    from pipeline._select import write_json
 
-        if len(args) < 2:
-            raise BatchError("study report needs study folders: pipeline study report DIR... --out REPORT")
-        stats = study_report([Path(a) for a in args[1:]], out)
-        comparison = stats.get("direct_vs_spiral") or {}
-        line = f"report: {len(stats['participants'])} participants -> {out / 'report.html'}"
-        if comparison:
-            line += f"; direct/spiral median {comparison['ratio']['median']:.2f} (n = {comparison['n']})"
-            if comparison["t_test"]:
-                line += f", paired t p = {comparison['t_test']['p']:.3g}"
-        _emit(as_json, stats, [line])
-        return
-    from pipeline._plan import make_plan
-
-    if len(args) != 2:
-        raise BatchError("study plan takes one SELECTION.json: pipeline study plan SELECTION.json --participants N")
-    if participants is None:
-        raise BatchError("study plan needs --participants N")
-    made = make_plan(Path(args[1]), participants, trials, practice,
+    made = make_plan(selection, participants, trials, practice,
                      tuple(i.strip() for i in interfaces.split(",") if i.strip()), seed)
-    if pilot[0] and pilot[0] < 2:
-        raise BatchError(f"must be at least 2 for a paired comparison, not {pilot[0]}", field="--pilot-seeds")
+    if power and pilot_seeds < 2:
+        raise BatchError(f"must be at least 2 for a paired comparison, not {pilot_seeds}", field="--pilot-seeds")
     made.save(out)
     payload = made.to_dict() | {"file": str(out)}
     lines = [f"plan: {participants} participants, {len(made.interfaces)} interfaces, {made.practice} practice + "
              f"{made.trials} trials a block -> {out}"]
-    if pilot[0]:
-        from pipeline._plan import power_from_model
-        from pipeline._select import write_json
-
-        found = power_from_model(made, out.with_name(out.stem + "-pilot"), seeds=pilot[0], database=pilot[1],
+    if power:
+        found = power_from_model(made, out.with_name(out.stem + "-pilot"), seeds=pilot_seeds, database=database,
                                  status=_note if not as_json else (lambda line: None))
         write_json(out, made.to_dict() | {"power": found})
         payload["power"] = found
@@ -1006,6 +992,41 @@ def _study_plan_or_report(args: list[str], out: Path | None, participants: int |
                      f"{found['participants_needed']} participants for 80 % power (a lower bound: the model's "
                      f"spread is an assumption)")
     _emit(as_json, payload, lines)
+
+
+@study_app.command("summarize")
+def study_summarize_command(
+    folders: Annotated[list[Path], typer.Argument(help="Study folders (a counterbalanced or planned one holds "
+                                                       "one per interface).", metavar="DIR")],
+    *,
+    as_json: JsonOption = False,
+) -> None:
+    """Per interface and per participant: blocks of five, first and last five, ratios across participants."""
+    from pipeline._study import summarize
+
+    info = summarize(folders)
+    _emit(as_json, info, _summary_lines(info))
+
+
+@study_app.command("report")
+def study_report_command(
+    folders: Annotated[list[Path], typer.Argument(help="Every participant's study folder.", metavar="DIR")],
+    *,
+    out: Annotated[Path, typer.Option("--out", "-o", help="The report folder.")],
+    as_json: JsonOption = False,
+) -> None:
+    """A report a lab can attach to a paper: tidy tables, stats.json (paired tests, effect sizes, learning)
+    and a self-contained report.html."""
+    from pipeline._report import study_report
+
+    stats = study_report(folders, out)
+    comparison = stats.get("direct_vs_spiral") or {}
+    line = f"report: {len(stats['participants'])} participants -> {out / 'report.html'}"
+    if comparison:
+        line += f"; direct/spiral median {comparison['ratio']['median']:.2f} (n = {comparison['n']})"
+        if comparison["t_test"]:
+            line += f", paired t p = {comparison['t_test']['p']:.3g}"
+    _emit(as_json, stats, [line])
 
 
 def _summary_lines(info: dict) -> list[str]:

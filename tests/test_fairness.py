@@ -287,7 +287,7 @@ def test_the_docs_summarize_example_runs_as_written(selection, tmp_path):
                    "--participant", participant, "--interface", "counterbalanced", "--trials", "1",
                    "--out", tmp_path / "study" / participant)
         assert done.returncode == 0, done.stderr
-    done = run(*shlex.split(line)[1:], "--json", cwd=tmp_path)
+    done = run(*shlex.split(line, comments=True)[1:], "--json", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     summary = json.loads(done.stdout)
     assert summary["participants"] == ["P01", "P02", "P03"] and summary["direct_over_spiral"]["n"] == 3
