@@ -107,3 +107,48 @@ def test_a_study_stores_paper_answers_and_the_report_tests_them(tmp_path, databa
     assert forms["sus_score"]["direct_vs_spiral"]["t_test"]["p"] == pytest.approx(expected.pvalue, rel=1e-12)
     assert "raw NASA-TLX" in (tmp_path / "r" / "report.html").read_text()
     assert tlx_spiral[0] < tlx_direct[0]
+
+
+@pytest.mark.slow  # real time on the virtual pad (about 20 s): run alone (make test-slow)
+def test_a_planned_person_on_the_virtual_pad_practises_plays_and_answers(tmp_path, database, monkeypatch):
+    """A person's whole planned session, in process as the CLI runs it: SDL's virtual game controller
+    presses execute, a practice trial comes first in each block, and the questionnaires are answered on a
+    pseudo-terminal after each block, in the plan's order."""
+    pytest.importorskip("pygame", reason="pygame (SDL) is in the dev extra")
+    import pipeline._study as study
+    from playback import DrivenGamepad, RecordingPad, VirtualGamepad
+
+    assert run("demo", "--out", tmp_path / "demo").returncode == 0
+    selection = tmp_path / "demo" / "selection.json"
+    assert run("study", "plan", selection, "--participants", "2", "--trials", "2", "--practice", "1",
+               "--out", tmp_path / "plan.json").returncode == 0
+    virtual = VirtualGamepad()
+
+    def person(t):  # a slight push on one stick, execute every 2.5 s
+        return [0.2, 0.0, 0.0, 0.0], (t % 2.5) < 0.05
+
+    monkeypatch.setattr(study, "open_device", lambda source, record=None: RecordingPad(
+        DrivenGamepad(virtual, person), record))
+    master, slave = pty.openpty()
+    block = ["50", "20", "35", "30", "40", "15", *["4", "2"] * 5]  # one block's sixteen answers
+    os.write(master, ("\n".join(block + ["105"] + block) + "\n").encode())  # 105 is off the scale: asked again
+    with open(slave, encoding="utf-8", closefd=False) as terminal:
+        monkeypatch.setattr(sys, "stdin", terminal)
+        try:
+            done = run("study", selection, "--plan", tmp_path / "plan.json", "--participant", "P02",
+                       "--operator", "gamepad", "--out", tmp_path / "P02")
+        finally:
+            virtual.detach()
+    os.close(master)
+    os.close(slave)
+    assert done.returncode == 0, done.stderr
+    assert done.stderr.index("P02: direct interface") < done.stderr.index("P02: spiral interface")  # BA for P02
+    assert done.stderr.count("[16/16]") == 2 and "not an answer on this scale" in done.stderr
+    for interface in ("direct", "spiral"):
+        rows = pq.read_table(tmp_path / "P02" / interface / "trials.parquet").to_pylist()
+        assert [(r["trial"], r["practice"]) for r in rows] == [(1, True), (2, False), (3, False)]
+        assert all(r["status"] == "ok" for r in rows)
+    forms = pq.read_table(tmp_path / "P02" / "questionnaires.parquet").to_pylist()
+    assert [(f["interface"], f["sus_score"], f["source"]) for f in forms] == [("direct", 75.0, "terminal"),
+                                                                               ("spiral", 75.0, "terminal")]
+    assert forms[0]["tlx_raw"] == pytest.approx(190 / 6)
