@@ -865,7 +865,9 @@ def study_command(
                                  speed_m_s=speed_m_s, time_scale=scale, mapping=mapping_values, practice=practice)
         folder = out / name if len(blocks) > 1 else out
         if live:
-            _note(f"{participant}: {name} interface, {trials} trials; A executes, Back quits (resume later)")
+            practising = f"{practice} practice + " if practice else ""
+            _note(f"{participant}: {name} interface, {practising}{trials} trials; A executes, Back quits "
+                  "(resume later)")
         try:
             report = run_study(settings, folder, database=database, serve=rerun == "serve",
                                status=(lambda line: _note(line)) if live or not as_json else (lambda line: None))
@@ -928,10 +930,12 @@ def _questionnaire_after_block(out: Path, participant: str, interface: str, answ
                                live: bool) -> None:
     """Store the block's NASA-TLX and SUS: from the paper answers, or asked on the terminal after a person's
     block (a model operator or a stick script answers none)."""
-    from pipeline._questionnaires import ask, store
+    from pipeline._questionnaires import ask, read_stored, store
 
     if answers is not None:
         store(out, [answers[interface]])
+    elif live and any(r["participant"] == participant and r["interface"] == interface for r in read_stored(out)):
+        return  # answered in an earlier session of this study: a resumed block is not asked again
     elif live and sys.stdin.isatty():
         store(out, [ask(participant, interface, sys.stdin, sys.stderr)])
     elif live:

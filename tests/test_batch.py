@@ -198,7 +198,7 @@ def test_two_batches_read_together_whatever_their_rows(tmp_path, database_path):
 
 @pytest.mark.parametrize("workers", ["1", pytest.param("2", marks=pytest.mark.slow)])
 def test_ctrl_c_finishes_the_tables_prints_the_summary_and_exits_130(tmp_path, database_path, workers):
-    data = _dataset(tmp_path / "data", copies=4)
+    data = _dataset(tmp_path / "data", copies=40)  # 121 files: seconds of work, so the signal lands mid-batch
     out = tmp_path / "out"
     batch = subprocess.Popen([*PIPELINE, "batch", str(data), "--out", str(out), "--workers", workers],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -210,7 +210,7 @@ def test_ctrl_c_finishes_the_tables_prints_the_summary_and_exits_130(tmp_path, d
     assert batch.returncode == 130, stderr
     assert "interrupted" in stdout and "recordings" in stdout and "Traceback" not in stderr
     rows = pq.read_table(out / "results.parquet").to_pylist()
-    assert 1 <= len(rows) < 13 and all(r["status"] in ("ok", "error") for r in rows)
+    assert 1 <= len(rows) < 121 and all(r["status"] in ("ok", "error") for r in rows)
     assert not [p for p in out.rglob("*.tmp")]
     again = run("batch", data, "--out", out, "--json")  # and a rerun finishes the rest, reusing what was done
     assert again.returncode == 0 and json.loads(again.stdout)["reused"] >= len([r for r in rows if r["status"] == "ok"])

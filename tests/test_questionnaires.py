@@ -1,5 +1,6 @@
 """NASA-TLX and SUS: the instruments' scoring, paper answers, and the questions asked on a real terminal."""
 
+import io
 import json
 import os
 import pty
@@ -152,3 +153,8 @@ def test_a_planned_person_on_the_virtual_pad_practises_plays_and_answers(tmp_pat
     assert [(f["interface"], f["sus_score"], f["source"]) for f in forms] == [("direct", 75.0, "terminal"),
                                                                                ("spiral", 75.0, "terminal")]
     assert forms[0]["tlx_raw"] == pytest.approx(190 / 6)
+    monkeypatch.setattr(sys, "stdin", io.StringIO(""))
+    again = run("study", selection, "--plan", tmp_path / "plan.json", "--participant", "P02",
+                "--operator", "gamepad", "--out", tmp_path / "P02")  # resumed, finished: nothing asked again
+    assert again.returncode == 0, again.stderr
+    assert "[1/16]" not in again.stderr and "questionnaires:" not in again.stderr
