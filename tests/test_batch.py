@@ -198,10 +198,13 @@ def test_two_batches_read_together_whatever_their_rows(tmp_path, database_path):
 
 @pytest.mark.parametrize("workers", ["1", pytest.param("2", marks=pytest.mark.slow)])
 def test_ctrl_c_finishes_the_tables_prints_the_summary_and_exits_130(tmp_path, database_path, workers):
-    data = _dataset(tmp_path / "data", copies=40)  # 121 files: seconds of work, so the signal lands mid-batch
+    data = _dataset(tmp_path / "data", copies=10)  # 31 files: enough work that the signal lands mid-batch
     out = tmp_path / "out"
+    # Ctrl-C as a terminal delivers it: the batch starts with SIGINT at its default, even when this test
+    # runs under a launcher that ignores it (a background job of a non-interactive shell does).
     batch = subprocess.Popen([*PIPELINE, "batch", str(data), "--out", str(out), "--workers", workers],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 60
     while not list(out.rglob("result.json")) and time.time() < deadline:
         time.sleep(0.05)
@@ -210,7 +213,7 @@ def test_ctrl_c_finishes_the_tables_prints_the_summary_and_exits_130(tmp_path, d
     assert batch.returncode == 130, stderr
     assert "interrupted" in stdout and "recordings" in stdout and "Traceback" not in stderr
     rows = pq.read_table(out / "results.parquet").to_pylist()
-    assert 1 <= len(rows) < 121 and all(r["status"] in ("ok", "error") for r in rows)
+    assert 1 <= len(rows) < 31 and all(r["status"] in ("ok", "error") for r in rows)
     assert not [p for p in out.rglob("*.tmp")]
     again = run("batch", data, "--out", out, "--json")  # and a rerun finishes the rest, reusing what was done
     assert again.returncode == 0 and json.loads(again.stdout)["reused"] >= len([r for r in rows if r["status"] == "ok"])
