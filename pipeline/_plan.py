@@ -25,7 +25,6 @@ import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from dictionary import write_atomic
 from pipeline._errors import BatchError
 
 PLAN_SCHEMA = 1
@@ -83,8 +82,11 @@ class StudyPlan:
         out = asdict(self)
         return {"schema": PLAN_SCHEMA, **out}
 
-    def save(self, path: Path) -> None:
-        write_atomic(path, lambda handle: handle.write((json.dumps(self.to_dict(), indent=1) + "\n").encode()))
+    def save(self, path: Path, power: dict | None = None) -> None:
+        """The plan file, atomically; with ``power``, the pilot's answer under that key."""
+        from pipeline._select import write_json
+
+        write_json(path, self.to_dict() | ({"power": power} if power is not None else {}))
 
     @classmethod
     def load(cls, path: Path) -> StudyPlan:

@@ -27,13 +27,13 @@ from __future__ import annotations
 import base64
 import html
 import io
-import json
 from pathlib import Path
 
 import numpy as np
 
 from dictionary import write_atomic
 from pipeline._errors import BatchError
+from pipeline._select import write_json
 from pipeline._stats import BLOCK, by_person, mean_ci, median_ci, person_numbers
 
 
@@ -51,16 +51,28 @@ def collect_rows(folders: list[Path]) -> list[dict]:
 
 def _paired(people: dict, numerator: str, denominator: str) -> dict | None:
     """Paired tests of the last-five means, numerator against denominator, across participants."""
-    from scipy import stats
 
     pairs = [(person_numbers(ifs[numerator])["last5_mean"], person_numbers(ifs[denominator])["last5_mean"], pid)
              for pid, ifs in sorted(people.items()) if numerator in ifs and denominator in ifs]
     if len(pairs) < 2:
         return None
     a, b = np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
-    diff = a - b
     out: dict = {"n": len(pairs), "participants": [p[2] for p in pairs], "measure": "mean error of the last "
                  f"{BLOCK} counted trials, per participant", "numerator": numerator, "denominator": denominator}
+    out |= _paired_tests(a, b)
+    out["ratio"] = median_ci(a / np.maximum(b, 1e-12)) | {
+        "method": "median of per-participant ratios; 95 % percentile bootstrap (scipy.stats.bootstrap, 9999 "
+                  "resamples, seed 0)"}
+    return out
+
+
+def _paired_tests(a: np.ndarray, b: np.ndarray) -> dict:
+    """The Wilcoxon signed-rank test with its rank-biserial r (where any difference is not zero) and the
+    paired t-test, of a against b."""
+    from scipy import stats
+
+    out: dict = {"t_test": _t_test(a, b)}
+    diff = a - b
     if np.any(diff != 0):
         w = stats.wilcoxon(a, b, alternative="two-sided")
         ranks = stats.rankdata(np.abs(diff[diff != 0]))
@@ -70,10 +82,6 @@ def _paired(people: dict, numerator: str, denominator: str) -> dict | None:
                            "rank_biserial_r": (positive - negative) / (positive + negative),
                            "method": "scipy.stats.wilcoxon, two-sided, zero differences dropped (wilcox); "
                                      "r = (W+ - W-) / (W+ + W-)"}
-    out["t_test"] = _t_test(a, b)
-    out["ratio"] = median_ci(a / np.maximum(b, 1e-12)) | {
-        "method": "median of per-participant ratios; 95 % percentile bootstrap (scipy.stats.bootstrap, 9999 "
-                  "resamples, seed 0)"}
     return out
 
 
@@ -110,8 +118,6 @@ def _learning(trials_by_person: dict[str, list[dict]]) -> dict:
 
 def _questionnaire_stats(answers: list[dict]) -> dict:
     """NASA-TLX (raw) and SUS per interface across participants, and direct against spiral, paired."""
-    from scipy import stats
-
     out: dict = {"n_rows": len(answers), "method": "raw NASA-TLX: mean of six 0-100 scales (Hart 2006); SUS: "
                  "Brooke 1996; mean across participants with a 95 % t interval; paired tests over participants "
                  "with both interfaces (scipy.stats.wilcoxon, scipy.stats.ttest_rel)"}
@@ -121,11 +127,8 @@ def _questionnaire_stats(answers: list[dict]) -> dict:
         entry: dict = {name: mean_ci([v for (_, i), v in by.items() if i == name]) for name in interfaces}
         both = sorted(p for p, i in by if i == "direct" and (p, "spiral") in by)
         if len(both) >= 2:
-            a, b = [by[(p, "direct")] for p in both], [by[(p, "spiral")] for p in both]
-            entry["direct_vs_spiral"] = {"n": len(both), "t_test": _t_test(np.array(a), np.array(b))}
-            if any(x != y for x, y in zip(a, b, strict=True)):
-                w = stats.wilcoxon(a, b)
-                entry["direct_vs_spiral"]["wilcoxon"] = {"statistic": float(w.statistic), "p": float(w.pvalue)}
+            a, b = np.array([by[(p, "direct")] for p in both]), np.array([by[(p, "spiral")] for p in both])
+            entry["direct_vs_spiral"] = {"n": len(both)} | _paired_tests(a, b)
         out[measure] = entry
     return out
 
@@ -243,7 +246,7 @@ def study_report(folders: list[Path], out: Path) -> dict:
     if answers:
         store(out, answers)
     stats = report_stats(rows, answers)
-    write_atomic(out / "stats.json", lambda handle: handle.write((json.dumps(stats, indent=1) + "\n").encode()))
+    write_json(out / "stats.json", stats)
     page = _html(stats, _figure(by_person(rows), stats["interfaces"]))
     write_atomic(out / "report.html", lambda handle: handle.write(page.encode()))
     names: tuple[str, ...] = ("trials.parquet", "trials.csv", "stats.json", "report.html")

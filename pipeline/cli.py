@@ -976,7 +976,6 @@ def study_plan_command(
 ) -> None:
     """Write a study plan: each participant's order of interfaces, a target per block, practice trials."""
     from pipeline._plan import make_plan, power_from_model
-    from pipeline._select import write_json
 
     made = make_plan(selection, participants, trials, practice,
                      tuple(i.strip() for i in interfaces.split(",") if i.strip()), seed)
@@ -989,7 +988,7 @@ def study_plan_command(
     if power:
         found = power_from_model(made, out.with_name(out.stem + "-pilot"), seeds=pilot_seeds, database=database,
                                  status=_note if not as_json else (lambda line: None))
-        write_json(out, made.to_dict() | {"power": found})
+        made.save(out, power=found)
         payload["power"] = found
         dz = found["cohens_dz"] or 0.0
         lines.append(f"power: the model pilot ({found['pilot_seeds']} seeds) gives d_z = {dz:.2f}; "
