@@ -14,6 +14,8 @@ _WHERE = {
     "MovementDatabase": "dictionary._database",
     "OnlineDictionaryLearning": "dictionary._refine",
     "PAPER_LAMBDA": "dictionary._select_options",
+    "PAPER_RULES": "dictionary._select_options",
+    "default_family": "dictionary._spirals",
     "SELECT_OPTIONS": "dictionary._select_options",
     "SCHEMA_VERSION": "dictionary._database",
     "Selection": "dictionary._select",
@@ -53,6 +55,8 @@ __getattr__, __dir__ = lazy_attributes(globals(), _WHERE)
 
 __all__ = [
     "PAPER_LAMBDA",
+    "PAPER_RULES",
+    "default_family",
     "SELECT_OPTIONS",
     "SCHEMA_VERSION",
     "DatabaseError",

@@ -144,7 +144,7 @@ class OnlineDictionaryLearning(TransformerMixin, BaseEstimator):
         self._check(d, ys)
         frozen = np.zeros(d.shape[1], dtype=bool)
         frozen[list(self.frozen)] = True
-        selector = SparseSelector(lam=self.lam)
+        selector = SparseSelector.lasso(self.lam)
         rng = np.random.default_rng([self._order_seed, self.n_steps_])  # a fresh order each pass, reproducibly
         for i in rng.permutation(len(ys)):
             x = _code(selector, d, ys[i])
@@ -160,7 +160,7 @@ class OnlineDictionaryLearning(TransformerMixin, BaseEstimator):
         """Each demonstration's sparse code: the lasso's weights x* on the learnt atoms, (n_demos, n_bases)."""
         check_is_fitted(self, "dictionary_")
         ys = self._demonstrations(X, first=False)
-        selector = SparseSelector(lam=self.lam)
+        selector = SparseSelector.lasso(self.lam)
         return np.array([_code(selector, self.dictionary_, y) for y in ys]).reshape(len(ys), -1)
 
     def _demonstrations(self, X, first: bool) -> np.ndarray:
@@ -189,7 +189,7 @@ class OnlineDictionaryLearning(TransformerMixin, BaseEstimator):
         self._max_norm = np.linalg.norm(d, axis=0)
         self.dictionary_ = d
         if not getattr(self, "objective_", None):
-            self.objective_ = [total_objective(d, ys, SparseSelector(lam=self.lam))]
+            self.objective_ = [total_objective(d, ys, SparseSelector.lasso(self.lam))]
 
     def _seed(self) -> int:
         """The int that orders the passes: ``seed`` or ``random_state`` as given, else one drawn from it."""

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
+from typing import Any
 
 import clarabel
 import numpy as np
@@ -41,7 +42,13 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from dictionary._bnb import best_subset
 from dictionary._errors import DatabaseError, InputError
-from dictionary._select_options import METHODS, PAPER_LAMBDA, SELECT_OPTIONS, TOPK  # noqa: F401 - re-exported
+from dictionary._select_options import (  # noqa: F401 - re-exported
+    METHODS,
+    PAPER_LAMBDA,
+    PAPER_RULES,
+    SELECT_OPTIONS,
+    TOPK,
+)
 from dictionary._subsets import greedy_support, swap_search
 from dictionary._warp import alternate
 
@@ -282,7 +289,12 @@ class Selection:
         error = self.relative_error_topk
         if error <= POOR_FIT:
             return []
-        tries = "try --topk best, --max-bases 10, --warp dp, 'pipeline refine', or another family"
+        if self.topk == "magnitude":  # the paper's rule: the defaults are what fits people's spirals better
+            tries = ("the defaults fit people's own spirals better: select without --paper (--topk best, "
+                     "--warp dp, on the tilt+phase database)")
+        else:
+            tries = "try " + ("--warp dp, " if self.warp is None else "") + (
+                "--max-bases 10, 'pipeline refine', or another family")
         if error > NO_FIT:
             return [f"the {len(self.selected)} kept bases reconstruct the demonstration worse than no movement "
                     f"at all (error {error:.0%}); {tries}"]
@@ -299,13 +311,13 @@ class SparseSelector(RegressorMixin, BaseEstimator):
         The paper's lambda, in ``||y - D x||^2 + lam ||x||_1`` with metres.
     k : int, default 4
         How many bases to keep (the gamepad's four axes).
-    topk : {"magnitude", "refit", "best", "path"}, default "magnitude"
+    topk : {"best", "magnitude", "refit", "path"}, default "best"
+        ``best`` keeps the k bases whose refit error is least over all
+        admissible k-subsets (branch and bound, dictionary._bnb);
         ``magnitude`` keeps the k largest |x*| with their lasso weights, as in
-        the paper; ``refit`` keeps the same k bases but refits their weights
-        by least squares; ``best`` keeps the k bases whose refit error is
-        least over all admissible k-subsets (branch and bound, dictionary._bnb);
-        ``path`` keeps the first k bases to enter along the lasso path, refit.
-        Every rule but ``magnitude`` departs from the paper.
+        the paper; ``refit`` keeps those k bases but refits their weights by
+        least squares; ``path`` keeps the first k bases to enter along the
+        lasso path, refit.
     method : {"clarabel", "cvxpy"}, default "clarabel"
         Clarabel's API on a working set of bases (fast), or the Gram form
         compiled in cvxpy; both reach the same certified optimum.
@@ -313,9 +325,18 @@ class SparseSelector(RegressorMixin, BaseEstimator):
         Raise lambda (bisection on the path, from ``lam`` to lambda_max) until
         fewer than ``max_bases`` weights are non-zero; ``selection_.lam`` is
         the lambda used.
-    warp : {"none", "dp"}, default "none"
+    warp : {"dp", "none"}, default "dp"
         ``dp`` alternates the code with a monotone time warp of the
-        demonstration (dictionary._warp), slopes within [1/warp_slope, warp_slope].
+        demonstration (dictionary._warp), slopes within [1/warp_slope, warp_slope];
+        ``none`` takes the demonstration's timing as it is. A warp needs ``y``
+        to be a trajectory (x, y, z per sample); give ``warp="none"`` for
+        other regression data.
+    warp_slope : float, default 2.0
+        The warp's largest speed-up or slow-down.
+
+    The defaults fit people's own spirals best on held-out generated ones
+    (docs/selection.md); ``SparseSelector.paper()`` applies the paper's rules
+    (``PAPER_RULES``: the four largest |x*| on the demonstration's timing).
 
     Attributes
     ----------
@@ -325,8 +346,8 @@ class SparseSelector(RegressorMixin, BaseEstimator):
     selection_ : Selection
     """
 
-    def __init__(self, lam: float = PAPER_LAMBDA, k: int = 4, topk: str = "magnitude", method: str = "clarabel",
-                 max_bases: int | None = None, warp: str = "none", warp_slope: float = 2.0):
+    def __init__(self, lam: float = PAPER_LAMBDA, k: int = 4, topk: str = "best", method: str = "clarabel",
+                 max_bases: int | None = None, warp: str = "dp", warp_slope: float = 2.0):
         self.lam = lam
         self.k = k
         self.topk = topk
@@ -334,6 +355,17 @@ class SparseSelector(RegressorMixin, BaseEstimator):
         self.max_bases = max_bases
         self.warp = warp
         self.warp_slope = warp_slope
+
+    @classmethod
+    def paper(cls, **params: Any) -> SparseSelector:
+        """The paper's selector: its lambda and k, the four largest |x*|, the demonstration's timing."""
+        return cls(**(PAPER_RULES | params))
+
+    @classmethod
+    def lasso(cls, lam: float = PAPER_LAMBDA) -> SparseSelector:
+        """The lasso's code alone, on the demonstration's timing, with no subset search: what refinement and
+        objectives need (``coef_`` is x*)."""
+        return cls(lam=lam, topk="magnitude", warp="none")
 
     def _check_params(self) -> None:
         try:

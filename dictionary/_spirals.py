@@ -41,6 +41,10 @@ from dictionary._errors import DatabaseError
 # tilted and the spiral turned about it by the same angle, or the start phase alone about a
 # straight-ahead axis. benchmarks/bench_fit.py measures them on off-grid spirals.
 ROTATIONS = ("tilt", "tilt+phase", "phase")
+# The toolkit's default reading, chosen by measurement on held-out generated spirals (docs/selection.md).
+# A family written without a rotation (a file, a database's metadata) means "tilt", the paper's reading,
+# as it always has.
+DEFAULT_ROTATION = "tilt+phase"
 
 
 @dataclass(frozen=True)
@@ -113,6 +117,11 @@ class SpiralFamily:
             raise DatabaseError(f"unknown spiral family keys {sorted(unknown)}; known: {sorted(known)}")
         converted: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
         return cls(**converted)
+
+
+def default_family(paper: bool = False) -> SpiralFamily:
+    """The default database's family: 96 spirals read as tilt+phase, or, with ``paper``, the paper's (tilt)."""
+    return SpiralFamily() if paper else SpiralFamily(rotation=DEFAULT_ROTATION)
 
 
 def minimum_jerk(u: np.ndarray) -> np.ndarray:

@@ -33,6 +33,7 @@ from pathlib import Path
 
 from dictionary import (
     NO_FIT,
+    PAPER_RULES,
     POOR_FIT,
     SELECT_OPTIONS,
     DatabaseError,
@@ -198,8 +199,10 @@ def _from_folder(root: Path, defaults: dict, exclude: Path | None) -> list[Job]:
     return jobs
 
 
-def discover(dataset: Path, config: Path | None = None, out: Path | None = None) -> list[Job]:
-    """The jobs of a dataset folder or manifest, options merged: config < manifest columns."""
+def discover(dataset: Path, config: Path | None = None, out: Path | None = None, *, paper: bool = False
+             ) -> list[Job]:
+    """The jobs of a dataset folder or manifest, options merged: the paper's rules (``paper``) < config <
+    manifest columns."""
     dataset = Path(dataset)
     if not dataset.exists():
         raise BatchError(f"{dataset}: no such dataset folder or manifest")
@@ -207,6 +210,7 @@ def discover(dataset: Path, config: Path | None = None, out: Path | None = None)
     if config is None and (home / CONFIG_NAME).is_file():
         config = home / CONFIG_NAME
     defaults = _resolve_sticks(read_config(config), Path(config).parent) if config is not None else {}
+    defaults = (dict(PAPER_RULES) if paper else {}) | defaults
     if dataset.is_dir():
         jobs = _from_folder(dataset, defaults, out.resolve() if out is not None else None)
     elif dataset.suffix.lower() in (".csv", ".toml"):
@@ -499,15 +503,17 @@ def _run_dask(jobs: list[Job], database: str, out: str, scheduler: str, on_row) 
 
 def run_batch(dataset: Path, out: Path, *, database: Path | None = None, workers: int = 1,
               scheduler: str | None = None, config: Path | None = None,
-              on_row: Callable[[dict], None] = lambda row: None, jobs: list[Job] | None = None) -> BatchReport:
+              on_row: Callable[[dict], None] = lambda row: None, jobs: list[Job] | None = None,
+              paper: bool = False) -> BatchReport:
     """Process a dataset; returns every row (reused ones included) in the dataset's order.
 
     jobs : the dataset's jobs, when the caller has discovered them already.
+    paper : the paper's rules where the config does not say otherwise, and its database by default.
     """
     out = Path(out)
-    jobs = discover(Path(dataset), config, out) if jobs is None else jobs
+    jobs = discover(Path(dataset), config, out, paper=paper) if jobs is None else jobs
     with _batch_lock(out):
-        return _run_locked(out, jobs, database, workers, scheduler, on_row)
+        return _run_locked(out, jobs, database, workers, scheduler, on_row, paper)
 
 
 ARTIFACTS = ("demonstration.mcap", "selection.json", "result.json", "joints.mcap", "playback.rrd", "results.parquet",
@@ -529,12 +535,13 @@ def _batch_lock(out: Path):
         yield
 
 
-def _run_locked(out: Path, jobs: list[Job], database, workers: int, scheduler, on_row) -> BatchReport:
+def _run_locked(out: Path, jobs: list[Job], database, workers: int, scheduler, on_row, paper: bool = False
+                ) -> BatchReport:
     # A batch killed mid-write leaves a hidden temporary file beside an artifact: those, and only those, go.
     for stale in out.rglob(".*.tmp"):
         if STALE.match(stale.name):
             stale.unlink(missing_ok=True)
-    db, db_path = resolve_database(database)  # builds the default database once, before any worker
+    db, db_path = resolve_database(database, paper=paper)  # built once, before any worker
     db_path = db_path.resolve()
     db_sha = file_sha256(db_path)
     start = time.perf_counter()

@@ -17,9 +17,11 @@ from typing import Annotated, Any
 
 import typer
 
+from dictionary import InputError
 from dictionary.options import Option, OptionSchema
 
 PANEL = "Options from the option table"
+CONTEXT = "_typer_context"
 
 
 def _choices_enum(option: Option) -> type[enum.Enum]:
@@ -51,10 +53,13 @@ def _name(option: Option) -> str:
     return f"{option.name}_option"  # "lambda" is a keyword: every table name gets a suffix
 
 
-def with_options(*schemas: OptionSchema, panel: str = PANEL, skip: tuple[str, ...] = ()) -> Callable:
+def with_options(*schemas: OptionSchema, panel: str = PANEL, skip: tuple[str, ...] = (),
+                 paper: dict | None = None) -> Callable:
     """Decorate a command that takes ``options: dict``; its table options become CLI options.
 
     skip : options the command declares itself (or does not take).
+    paper : the values the command's own ``--paper`` flag sets (``dictionary.PAPER_RULES``); an option
+        given on the command line that disagrees with them is refused.
     """
     table = OptionSchema(tuple(o for schema in schemas for o in schema if o.name not in skip))
 
@@ -64,14 +69,33 @@ def with_options(*schemas: OptionSchema, panel: str = PANEL, skip: tuple[str, ..
 
         @functools.wraps(command)
         def run(**kwargs: Any) -> Any:
+            context = kwargs.pop(CONTEXT)
             given = {o.name: kwargs.pop(_name(o)) for o in table}
+            if paper is not None and kwargs.get("paper"):
+                given |= _paper_values(table, given, paper, context)
             return command(**kwargs, options=table.check(given))
 
-        params = own + [_parameter(o, panel) for o in table]
+        # The context says which options were typed (click's parameter source), for --paper's conflicts.
+        context_parameter = inspect.Parameter(CONTEXT, inspect.Parameter.KEYWORD_ONLY, annotation=typer.Context)
+        params = own + [_parameter(o, panel) for o in table] + [context_parameter]
         run.__signature__ = signature.replace(parameters=params)  # type: ignore[attr-defined]
         return run
 
     return decorate
+
+
+def _paper_values(table: OptionSchema, given: dict, paper: dict, context: typer.Context) -> dict:
+    """The paper's values for ``--paper``, refusing an option the user typed that says otherwise."""
+    for option in table:
+        source = context.get_parameter_source(_name(option))
+        if option.name not in paper or source is None or source.name == "DEFAULT":
+            continue
+        value = given[option.name]
+        value = value.value if isinstance(value, enum.Enum) else value
+        if value != paper[option.name]:
+            raise InputError(f"--paper keeps {option.flag} {paper[option.name]}, not {value}", field=option.flag,
+                             hint=f"drop {option.flag} or --paper")
+    return dict(paper)
 
 
 def option_values(options: dict, schema: OptionSchema) -> dict:

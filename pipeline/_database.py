@@ -15,7 +15,7 @@ from dictionary import (
     DatabaseError,
     Family,
     MovementDatabase,
-    Spirals,
+    default_family,
     family_conditioning,
     load_database,
 )
@@ -62,11 +62,12 @@ def _relative(path: Path) -> str:
 
 def build_database(family: Family | None = None, samples: int = DEFAULT_SAMPLES,
                    robot: Robot | None = None) -> MovementDatabase:
-    """Generate the family and solve every spiral by IK from the robot's home position.
+    """Generate the family (default: the toolkit's, tilt+phase) and solve every spiral by IK from the
+    robot's home position.
 
     Raises DatabaseError when a spiral is out of the robot's reach, naming it.
     """
-    family = family or Spirals()
+    family = family or default_family()
     robot = robot or load_robot()
     trajectories, time_s = family.generate(samples)
     chain = HandChain(robot)
@@ -103,30 +104,36 @@ def build_database(family: Family | None = None, samples: int = DEFAULT_SAMPLES,
                             joint_names=tuple(robot.joint_names), metadata=metadata)
 
 
-def default_database_path(samples: int = DEFAULT_SAMPLES, robot: Robot | None = None) -> Path:
-    """The cache file of the default family on a robot: keyed by the family, sample count and robot hash.
+def default_database_path(samples: int = DEFAULT_SAMPLES, robot: Robot | None = None, *,
+                          paper: bool = False) -> Path:
+    """The cache file of the default family (or the paper's) on a robot: keyed by the family, sample count
+    and robot hash.
 
     The robot's hash covers its URDF and its TOML, so editing the hand offset
     or the rest posture builds a new database instead of serving a stale one.
     """
     robot = robot or load_robot()
-    key = json.dumps({"family": Spirals().to_dict(), "samples": samples, "robot": robot.sha256(),
+    key = json.dumps({"family": default_family(paper).to_dict(), "samples": samples, "robot": robot.sha256(),
                       "schema": SCHEMA_VERSION}, sort_keys=True)
     return cache_dir() / f"database-{hashlib.sha256(key.encode()).hexdigest()[:16]}.npz"
 
 
-def resolve_database(path: str | Path | None, robot: Robot | None = None) -> tuple[MovementDatabase, Path]:
-    """The database at ``path``, or the default one on ``robot`` (built on first use and cached)."""
+def resolve_database(path: str | Path | None, robot: Robot | None = None, *,
+                     paper: bool = False) -> tuple[MovementDatabase, Path]:
+    """The database at ``path``, or the default one on ``robot`` (built on first use and cached): the
+    toolkit's tilt+phase family, or with ``paper`` the paper's."""
     if path is not None:
         return load_database(path), Path(path)
-    cached = default_database_path(robot=robot)
+    cached = default_database_path(robot=robot, paper=paper)
     if cached.exists():
         try:
             return load_database(cached), cached
         except DatabaseError as exc:  # the cache is the toolkit's own: a damaged copy is built again
             logger.warning("the cached database %s is damaged (%s); building it again", cached, exc.problem)
-    logger.info("building the default database on %s (cached in %s)", (robot or load_robot()).name, cached)
-    build_database(robot=robot).save(cached)
+    family = default_family(paper)
+    logger.info("building the %s database on %s (cached in %s)", "paper's" if paper else "default",
+                (robot or load_robot()).name, cached)
+    build_database(family, robot=robot).save(cached)
     return load_database(cached), cached
 
 

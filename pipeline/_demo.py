@@ -23,14 +23,16 @@ def samples_dir() -> Path:
 SAMPLE_OPTIONS = {"axes": "-z,-x,y", "scale": 0.333}
 
 
-def run_demo(out: Path, *, sample: str = "spiral_a", progress: Callable[[str], None] = lambda _: None) -> dict:
+def run_demo(out: Path, *, sample: str = "spiral_a", progress: Callable[[str], None] = lambda _: None,
+             paper: bool = False) -> dict:
+    """A shipped sample ingested, selected and played, by the defaults or, with ``paper``, the paper's rules."""
     out = Path(out)
     samples = samples_dir()
     recording = samples / f"{sample}.csv"
     if not recording.is_file():
         raise IngestError(recording, f"no shipped sample {sample!r}",
                           hint="choose one of " + ", ".join(sorted(p.stem for p in samples.glob("spiral_*.csv"))))
-    db, db_path = resolve_database(None)
+    db, db_path = resolve_database(None, paper=paper)
     progress(f"database: {db_path}")
     options = IngestOptions(**SAMPLE_OPTIONS, n_samples=db.n_samples, duration_s=db.duration_s)
     demo = ingest_file(recording, options, bases=db.trajectories)
@@ -39,18 +41,19 @@ def run_demo(out: Path, *, sample: str = "spiral_a", progress: Callable[[str], N
              "joints.mcap": out / "joints.mcap"}
     write_demonstration(files["demonstration.mcap"], demo, robot_frame=robot_frame(db))
     progress(f"ingested {recording.name}: {demo.quality['frames']} frames, movement {demo.quality['duration_s']:.2f} s")
-    sel = select_demonstration(demo, db, SparseSelector())
+    sel = select_demonstration(demo, db, SparseSelector.paper() if paper else SparseSelector())
     record = selection_record(sel, demo, db, db_path, files["demonstration.mcap"])
     write_json(files["selection.json"], record)
     plot_selection(record, db, files["selection.png"])
     progress(f"selected {record['selected']} ({record['nnz']} non-zero) in {record['solve_ms']:.1f} ms")
     report = play_selection(files["selection.json"], samples / "sticks.csv", rrd=files["playback.rrd"],
-                            mcap=files["joints.mcap"])
+                            mcap=files["joints.mcap"], timing="database" if paper else "auto")
     if report.interrupted:  # Ctrl-C or SIGTERM during the play step: its files are whole, the demo is not
         raise KeyboardInterrupt
     progress(f"played {report.n_executions} movement(s)")
     return {
-        "sample": sample, "nnz": record["nnz"], "selected": record["selected"], "weights": record["weights"],
+        "sample": sample, "rules": "the paper's" if paper else "the defaults",
+        "nnz": record["nnz"], "selected": record["selected"], "weights": record["weights"],
         "relative_error": record["relative_error"], "relative_error_topk": record["relative_error_topk"],
         "hand_error_p95_m": report.hand_error_p95_m,
         "max_joint_limit_violation_rad": report.max_joint_limit_violation_rad,

@@ -36,14 +36,16 @@ SAMPLES = ("spiral_a", "spiral_b", "spiral_c")
 STOP_GRACE_S = 1.5  # after Ctrl-C or SIGTERM, how long workers get to stop before they are killed
 
 
-def _selections(out: Path, database: Path | None) -> dict[str, Path]:
-    """Each shipped sample ingested and selected (the paper's three demonstrations)."""
+def _selections(out: Path, database: Path, paper: bool = False) -> dict[str, Path]:
+    """Each shipped sample ingested and selected (the paper's three demonstrations), by the defaults or,
+    with ``paper``, by the paper's rules."""
     db, db_path = resolve_database(database)
+    selector = SparseSelector.paper() if paper else SparseSelector()
     found = {}
     for sample in SAMPLES:
         options = IngestOptions(**SAMPLE_OPTIONS, n_samples=db.n_samples, duration_s=db.duration_s)
         demo = ingest_file(samples_dir() / f"{sample}.csv", options, db.trajectories)
-        record = selection_record(select_demonstration(demo, db, SparseSelector()), demo, db, db_path, None)
+        record = selection_record(select_demonstration(demo, db, selector), demo, db, db_path, None)
         found[sample] = write_json(out / "selections" / f"{sample}.json", record)
     return found
 
@@ -51,6 +53,9 @@ def _selections(out: Path, database: Path | None) -> dict[str, Path]:
 def _modulated(record: dict, db, extreme: float = 1.0) -> list[np.ndarray]:
     """y~ with each stick axis at +-extreme in turn (the paper's Fig. 4 (C), (F), (I))."""
     x = np.asarray(record["x_star"], dtype=float)
+    if not record.get("keeps_rest", record.get("topk", "magnitude") == "magnitude"):
+        x = np.zeros_like(x)  # a refit rule's interface is its k bases at their refit weights, nothing else
+        x[record["selected"]] = record["weights"]
     gains = Mapping().gains(len(record["selected"]))
     paths = []
     for axis in range(min(4, len(record["selected"]))):
@@ -330,11 +335,16 @@ def _window(mcap: Path, row: dict) -> np.ndarray:
 
 
 def make_figures(out: Path, *, operators: int = 10, trials: int = 30, participants: Sequence[Path] = (),
-                 database: Path | None = None, workers: int = 2, progress=lambda: None) -> dict:
-    """Fig. 4, 6 and 7 as PNGs in ``out``, and figures.json with every plotted number."""
+                 database: Path | None = None, workers: int = 2, progress=lambda: None,
+                 paper: bool = False) -> dict:
+    """Fig. 4, 6 and 7 as PNGs in ``out``, and figures.json with every plotted number.
+
+    paper : the paper's rules (its tilt family's database, the four largest |x*|), as the paper drew them.
+    """
     out = Path(out)
-    selections = _selections(out, database)
-    numbers = {"fig4": figure4(selections, database, out / "fig4.png")}
+    db_path = database if database is not None else resolve_database(None, paper=paper)[1]
+    selections = _selections(out, db_path, paper)
+    numbers = {"fig4": figure4(selections, db_path, out / "fig4.png")}
     studies = run_operator_studies(selections["spiral_a"], out / "studies", operators, trials, database, workers,
                                    progress)
     numbers["fig6"] = figure6(studies, list(participants), out / "fig6.png")

@@ -27,7 +27,7 @@ from playback import (
 
 logger = logging.getLogger(__name__)
 
-TIMINGS = ("database", "demonstrated")
+TIMINGS = ("auto", "database", "demonstrated")
 
 
 def scene_from_selection(record: dict, database: Path | None = None, timing: str = "database") -> PlaybackScene:
@@ -39,7 +39,25 @@ def scene_from_selection(record: dict, database: Path | None = None, timing: str
     return _scene_and_database(record, database, timing)[0]
 
 
+def resolve_timing(record: dict, timing: str) -> str:
+    """ "auto" is the person's timing when the selection holds a time warp (select's default), else the
+    database's; the other two are themselves."""
+    if timing == "auto":
+        return "database" if record.get("warp") is None else "demonstrated"
+    return timing
+
+
+def check_paper_selection(record: dict, path: Path) -> None:
+    """--paper plays and studies only what the paper's rules selected: the k largest |x*|, no warp."""
+    topk, warp = record.get("topk", "magnitude"), record.get("warp") is not None
+    if topk != "magnitude" or warp:
+        made = f"--topk {topk}" + (" --warp dp" if warp else "")
+        raise PlaybackError(f"selected with {made}, not the paper's rules", path=path,
+                            hint="select again with --paper, or drop --paper here")
+
+
 def _time_base(record: dict, db, timing: str) -> np.ndarray:
+    timing = resolve_timing(record, timing)
     if timing == "database":
         return db.time_s
     if record.get("warp") is None:
@@ -92,18 +110,21 @@ def play_selection(selection: Path, sticks: Path | str, *, rrd: Path | None, mca
                    mapping: Mapping | None = None, record: Path | None = None, interface: str = "spiral",
                    speed_m_s: float = 0.1, serve: bool = False, connect: str | None = None, csv: Path | None = None,
                    duration_s: float | None = None, foxglove: int | None = None,
-                   compression: str = "lz4", timing: str = "database", ros2: Ros2Link | None = None) -> SessionReport:
+                   compression: str = "lz4", timing: str = "auto", ros2: Ros2Link | None = None) -> SessionReport:
     """Play a selection with a stick script or a live pad ("gamepad"); returns the session's report.
 
     record : where to write what the pad did, as a stick script that replays the session exactly.
     foxglove : a port to serve the session on, live, over the Foxglove WebSocket protocol.
     ros2 : a ROS 2 graph to join over Zenoh: the session's topics published, the robot commanded.
     compression : of the session MCAP: "lz4", "zstd" or "none".
-    timing : "database" (the stored movements' timing) or "demonstrated" (the selection's time warp).
+    timing : "database" (the stored movements' timing), "demonstrated" (the selection's time warp) or
+        "auto" (the default: demonstrated when the selection holds a warp, else the database's).
     interface : a registered interface (``playback.INTERFACES``): "spiral" (the paper's: sticks modulate
         the kept weights) or "direct" (the baseline: sticks move the hand, ``speed_m_s`` at full deflection).
     """
-    scene, db = _scene_and_database(read_selection(selection), database, timing)
+    chosen_record = read_selection(selection)
+    timing = resolve_timing(chosen_record, timing)
+    scene, db = _scene_and_database(chosen_record, database, timing)
     robot = Robot.from_database(db)  # the robot the database was built on, never a default
     chosen = make_interface(interface, scene, mapping=mapping, speed_m_s=speed_m_s)
     settings = {"selection": str(selection), "input": str(sticks), "database": str(database) if database else None,

@@ -75,7 +75,7 @@ def _reachable(chain: HandChain, robot: Robot, wanted: np.ndarray, old: Movement
 
 
 def _errors(d: np.ndarray, ys: np.ndarray, lam: float) -> list[float]:
-    selector = SparseSelector(lam=lam)
+    selector = SparseSelector.lasso(lam)
     return [float(selector.fit(d, y).selection_.relative_error) for y in ys]
 
 

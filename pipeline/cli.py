@@ -22,7 +22,7 @@ import typer.exceptions
 from typer.core import TyperGroup
 
 # Only what the options need at start-up: 'pipeline -h' loads neither numpy nor a stage.
-from dictionary import SELECT_OPTIONS, DatabaseError, InputError, printable, read_toml
+from dictionary import PAPER_RULES, SELECT_OPTIONS, DatabaseError, InputError, printable, read_toml
 from dictionary.files import check_outputs, file_sha256
 from ingest import INGEST_OPTIONS, IngestError
 from ingest.ros2_names import TRAJECTORY_TOPIC
@@ -66,11 +66,15 @@ class Compression(StrEnum):
 class Timing(StrEnum):
     """Whose timing playback follows: the database's, or the demonstration's (through the selection's warp)."""
 
+    auto = "auto"
     database = "database"
     demonstrated = "demonstrated"
 
 
 JsonOption = Annotated[bool, typer.Option("--json", help="Print only a JSON summary on stdout.")]
+PaperOption = Annotated[bool, typer.Option(
+    "--paper", help="The paper's rules exactly: the tilt family's database, the four largest |x*| and the "
+                    "database's timing (the defaults fit people's own spirals better; docs/selection.md).")]
 DatabaseOption = Annotated[
     Path | None, typer.Option("--database", "-d", help="Movement database (.npz); default: built and cached.")
 ]
@@ -162,15 +166,22 @@ def _progress(total: int, label: str):
 
 # --- database ---------------------------------------------------------------------------------
 
-def _family(path: Path | None) -> Family:
-    from dictionary import Spirals, family_from_dict
+def _family(path: Path | None, paper: bool = False) -> Family:
+    """The family to build: the default (tilt+phase), the paper's, or a file's, whose spirals are read as
+    the command's default rotation unless the file names one."""
+    from dictionary import default_family, family_from_dict
 
     if path is None:
-        return Spirals()
+        return default_family(paper)
     values = read_toml(path, "family file", DatabaseError)
     table = values.get("family", values)
     if not isinstance(table, dict):
         raise DatabaseError("[family] must be a table", path=path)
+    if table.get("kind", "spiral") == "spiral":
+        rotation = table.setdefault("rotation", default_family(paper).rotation)
+        if paper and rotation != "tilt":
+            raise DatabaseError(f"--paper reads rotation as the paper's tilt, not {rotation!r}", path=path,
+                                field="rotation", hint="drop --paper, or the file's rotation")
     try:
         return family_from_dict(table)
     except DatabaseError as exc:
@@ -185,6 +196,9 @@ def database_build(
     family: Annotated[Path | None, typer.Option(help="TOML with the family's values (see docs/database.md).")] = None,
     robot: Annotated[Path | None, typer.Option(
         help="Robot description TOML (default: the shipped humanoid; see playback/robot/).")] = None,
+    paper: Annotated[bool, typer.Option(
+        "--paper", help="The paper's family: its 96 spirals with rotation read as the axis tilt (the default, "
+                        "tilt+phase, also turns each spiral's start; docs/database.md).")] = False,
     as_json: JsonOption = False,
 ) -> None:
     """Generate the movement family on the robot, solve it by IK and save it (the robot travels with it)."""
@@ -192,7 +206,7 @@ def database_build(
     from playback import load_robot
 
     check_outputs({"--out": out}, (family, robot))  # before the build, which takes minutes
-    db = build_database(_family(family), samples, robot=load_robot(robot) if robot else None)
+    db = build_database(_family(family, paper), samples, robot=load_robot(robot) if robot else None)
     db.save(out)
     worst = max(db.metadata["ik_error_m"])
     _emit(as_json, {"output": str(out), "n_bases": db.n_bases, "n_samples": db.n_samples,
@@ -301,6 +315,7 @@ def ingest_command(
     database: DatabaseOption = None,
     split: Annotated[bool, typer.Option(help="One output per movement: OUT-1.mcap, OUT-2.mcap, ...")] = False,
     compression: Annotated[Compression, typer.Option(help="MCAP chunk compression.")] = Compression.lz4,
+    paper: PaperOption = False,
     as_json: JsonOption = False,
     options: dict,
 ) -> None:
@@ -319,7 +334,7 @@ def ingest_command(
         raise IngestError(source, "--out is missing", hint="name the demonstration MCAP to write, or use --list")
     check_outputs({"--out": out}, (input, database))
     IngestOptions(**values)  # every option checked before any file is read
-    db, _ = resolve_database(database)
+    db, _ = resolve_database(database, paper=paper)
     ingest_options = IngestOptions(**values, n_samples=db.n_samples, duration_s=db.duration_s)
     if live is not None:
         assert ros2 is not None and duration is not None
@@ -397,7 +412,7 @@ def _capture(live: str, endpoint: str, domain: int | None, duration: float):
 # --- select -----------------------------------------------------------------------------------
 
 @app.command("select")
-@with_options(SELECT_OPTIONS)
+@with_options(SELECT_OPTIONS, paper=PAPER_RULES)
 def select_command(
     demos: Annotated[list[Path], typer.Argument(help="Demonstration MCAP(s) from 'pipeline ingest'.")],
     *,
@@ -407,10 +422,12 @@ def select_command(
     lambda_path: Annotated[Path | None, typer.Option(
         "--lambda-path", help="PNG of support size and error over a lambda grid (first demo); "
                               "the path is stored in the JSON too.")] = None,
+    paper: PaperOption = False,
     as_json: JsonOption = False,
     options: dict,
 ) -> None:
-    """Solve the paper's lasso for each demonstration and keep the k largest weights."""
+    """Solve the paper's lasso for each demonstration and keep k bases: the best k (default) or, with
+    --paper, the k largest weights."""
     from dictionary import SparseSelector
     from ingest import read_demonstration
     from pipeline._database import resolve_database
@@ -429,7 +446,7 @@ def select_command(
     several = len(demos) > 1  # several demos: --out is a folder
     check_outputs({"--out": None if several else out, "--plot": plot, "--lambda-path": lambda_path},
                   (*demos, database, *((out,) if several else ())))
-    db, db_path = resolve_database(database)
+    db, db_path = resolve_database(database, paper=paper)
     selector = SparseSelector(**values)
     records = []
     for i, demo_path in enumerate(demos):
@@ -546,6 +563,9 @@ def batch_command(
     scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address, e.g. tcp://host:8786.")] = None,
     config: Annotated[Path | None, typer.Option(
         help="TOML of option defaults (default: pipeline.toml beside the data).")] = None,
+    paper: Annotated[bool, typer.Option(
+        "--paper", help="The paper's rules (its tilt family's database, the four largest |x*|, no warp) where "
+                        "the config does not set them.")] = False,
     as_json: JsonOption = False,
 ) -> None:
     """Ingest and select every recording of a dataset: resumable, parallel, on a cluster if asked."""
@@ -557,10 +577,10 @@ def batch_command(
     if scheduler is not None and not re.fullmatch(r"(tcp|tls|inproc|ucx|ws|wss)://[^\s/]+(:\d+)?/?", scheduler):
         raise BatchError(f"--scheduler: {scheduler!r} is not a Dask scheduler address",
                          hint="give one like tcp://host:8786")
-    jobs = discover(dataset, config, out)
+    jobs = discover(dataset, config, out, paper=paper)
     with _progress(len(jobs), "recordings") as step:
         report = run_batch(dataset, out, database=database, workers=workers, scheduler=scheduler, config=config,
-                           on_row=lambda row: step(), jobs=jobs)
+                           on_row=lambda row: step(), jobs=jobs, paper=paper)
     plot_batch(report.rows, report.n_bases, out / "summary.png")
     s = report.summary()
     lines = [f"{s['recordings']} recordings: {s['ok']} ok, {s['errors']} errors, {s['reused']} reused from an "
@@ -568,8 +588,8 @@ def batch_command(
              *[f"  slow: {r['path']} {r['total_s']:.2f} s" for r in s["slowest"][:3]],
              *[f"  error: {r['path']}: {r['error']}" for r in s["error_messages"][:5]],
              *([f"  warning: {s['poor_fits']} selection(s) fit poorly (kept bases' error above 25 %), "
-                f"{s['worse_than_empty']} worse than no movement; try topk = \"best\", max_bases = 10, "
-                "warp = \"dp\" or refinement (column 'warnings')"] if s["poor_fits"] else []),
+                f"{s['worse_than_empty']} worse than no movement (column 'warnings' says what to try)"]
+               if s["poor_fits"] else []),
              f"results: {out / 'results.parquet'} and results.csv; summary plot {out / 'summary.png'}"]
     if report.interrupted:
         lines.insert(0, "interrupted: the tables hold the recordings finished so far; run again to finish")
@@ -624,11 +644,15 @@ def play_command(
     compression: Annotated[Compression, typer.Option(help="MCAP chunk compression.")] = Compression.lz4,
     timing: Annotated[Timing, typer.Option(
         help="'database': the stored movements' timing; 'demonstrated': the person's, from the selection's "
-             "time warp (select --warp dp).")] = Timing.database,
+             "time warp (select --warp dp); 'auto': demonstrated when the selection holds a warp.")] = Timing.auto,
+    paper: Annotated[bool, typer.Option(
+        "--paper", help="The paper's rules: the database's timing, on a selection made by 'select --paper'."
+    )] = False,
     as_json: JsonOption = False,
 ) -> None:
     """Drive the kept weights with a gamepad or a script; execute on the simulated humanoid; log it all."""
-    from pipeline._play import play_selection
+    from pipeline._play import check_paper_selection, play_selection
+    from pipeline._select import read_selection
     from playback import Mapping, registered_interfaces
 
     link = _ros2_link(ros2, domain, trajectory_topic, feedback, deadman, dry_run, sim_namespace)
@@ -644,6 +668,12 @@ def play_command(
               else Mapping(**({"gain": gain} if gain is not None else {})))  # --gain 0 means 0
     check_outputs({"--mcap": mcap, "--rrd": rrd, "--csv": csv, "--record": record},
                   (selection, input if input != "gamepad" else None, database, mapping))
+    if paper:
+        if timing is Timing.demonstrated:
+            raise PlaybackError("--paper plays the database's timing", field="--timing",
+                                hint="drop --timing demonstrated or --paper")
+        check_paper_selection(read_selection(selection), selection)
+        timing = Timing.database
     sinks = list(rerun or [])
     serve = "serve" in sinks
     connect = next((u.removeprefix("connect=") for u in sinks if u != "serve"), None)
@@ -832,6 +862,9 @@ def study_command(
     questionnaires: Annotated[Path | None, typer.Option(
         help="Answers collected on paper (CSV: participant, interface, tlx_*, sus_1..sus_10) instead of asking "
              "the NASA-TLX and SUS on the terminal after each block; a model operator answers none.")] = None,
+    paper: Annotated[bool, typer.Option(
+        "--paper", help="Study only a selection made by the paper's rules ('select --paper'); trials play the "
+                        "database's timing either way.")] = False,
     as_json: JsonOption = False,
 ) -> None:
     """Target-following trials with a person or the model operator (the paper's figures 6 and 7); resumable.
@@ -843,6 +876,11 @@ def study_command(
 
     if not trials >= 1:
         raise BatchError(f"--trials: must be at least 1, not {trials}")
+    if paper:
+        from pipeline._play import check_paper_selection
+        from pipeline._select import read_selection
+
+        check_paper_selection(read_selection(selection), selection)
     blocks: list[tuple[str, str]] = []
     if plan is not None:
         blocks, trials, practice = _planned_blocks(plan, participant, target)
@@ -1061,6 +1099,9 @@ def figures_command(
         help="A real participant's study folder to overlay on Fig. 6 (repeatable).")] = None,
     workers: Annotated[int, typer.Option(help="Studies run at once (processes).")] = 2,
     database: DatabaseOption = None,
+    paper: Annotated[bool, typer.Option(
+        "--paper", help="As the paper drew them: the tilt family's database and the four largest |x*| "
+                        "(default: the toolkit's defaults, which fit people's own spirals better).")] = False,
     as_json: JsonOption = False,
 ) -> None:
     """Regenerate the paper's figures 4, 6 and 7 with the model operator (and real participants, if given)."""
@@ -1071,7 +1112,7 @@ def figures_command(
             raise BatchError(f"{name}: must be at least 1, not {value}")
     with _progress(3 * operators, "model studies") as step:
         numbers = make_figures(out, operators=operators, trials=trials, participants=participants or [],
-                               database=database, workers=workers, progress=step)
+                               database=database, workers=workers, progress=step, paper=paper)
     s = numbers["summary"]
     lines = [f"wrote {', '.join(numbers['files'].values())} and {out / 'figures.json'}",
              f"spiral interface (watching the preview): trials 1-5 {s['spiral_first5']:.1%}, last five "
@@ -1125,16 +1166,21 @@ def export_lerobot_command(
 def demo_command(
     *,
     out: Annotated[Path, typer.Option("--out", "-o", help="Folder for the outputs.")] = Path("out/demo"),
-    sample: Annotated[str, typer.Option(help="Which shipped sample to use.")] = "spiral_a",
+    sample: Annotated[str, typer.Option(help="Which shipped sample to use: spiral_a, spiral_b or spiral_c.")
+                      ] = "spiral_a",
+    paper: Annotated[bool, typer.Option(
+        "--paper", help="The paper's path: its tilt family's database, the four largest |x*|, the database's "
+                        "timing.")] = False,
     as_json: JsonOption = False,
 ) -> None:
     """The main job: a shipped sample through ingest, select and play."""
     from pipeline._demo import run_demo
 
-    result = run_demo(out, sample=sample, progress=_note)
+    result = run_demo(out, sample=sample, progress=_note, paper=paper)
     _emit(as_json, result, [
         f"demo: {result['sample']} -> {result['nnz']} bases non-zero, kept {result['selected']}, "
-        f"reconstruction error {result['relative_error']:.1%}; hand error p95 "
+        f"reconstruction error {result['relative_error_topk']:.1%} with those {len(result['selected'])}"
+        f" ({result['rules']}); hand error p95 "
         f"{result['hand_error_p95_m'] * 1e3:.2f} mm",
         *[f"  {name}: {path}" for name, path in result["files"].items()],
         f"open the recording with: {_rerun_command()} {result['files']['playback.rrd']}",

@@ -40,6 +40,22 @@ def database_path(database):
     return default_database_path()
 
 
+@pytest.fixture(scope="session")
+def paper_database():
+    """The paper's database (its tilt family), for what the paper claims of it."""
+    from pipeline import resolve_database
+
+    db, _ = resolve_database(None, paper=True)
+    return db
+
+
+@pytest.fixture(scope="session")
+def paper_database_path(paper_database):
+    from pipeline import default_database_path
+
+    return default_database_path(paper=True)
+
+
 def write_csv(path: Path, text: str) -> Path:
     path.write_text(text)
     return path

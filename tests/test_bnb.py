@@ -91,7 +91,7 @@ def test_on_the_database_the_tree_proves_what_the_exhaustive_search_finds(databa
     assert tree.exact and set(tree.support.tolist()) == set(full.support.tolist())
     local = swap_search(gram, c, energy, [list(tree.support)])
     assert local.relative_error == pytest.approx(tree.relative_error, abs=1e-12)
-    selection = SparseSelector(topk="best").fit(d, y).selection_
+    selection = SparseSelector.paper(topk="best").fit(d, y).selection_
     assert selection.exact and set(selection.selected.tolist()) == set(full.support.tolist())
 
 
@@ -99,3 +99,13 @@ def test_best_subset_keeps_its_limit_semantics():
     gram, c, energy = _problem(5)
     assert not best_subset(gram, c, energy, 4, exact_limit=0).exact
     assert best_subset(gram, c, energy, 4).exact
+
+
+def test_with_no_admissible_subset_the_most_correlated_bases_are_kept_unproven():
+    """Collinear columns (as scikit-learn's estimator checks draw): k distinct bases, exact False, no crash."""
+    d = np.ones((10, 3))
+    y = np.arange(10.0)
+    fit = exact_best(d.T @ d, d.T @ y, float(y @ y), 2)
+    assert fit.exact is False and sorted(fit.support.tolist()) == [0, 1]
+    sel = SparseSelector(warp="none", k=2).fit(d, y).selection_
+    assert len(set(sel.selected.tolist())) == 2 and sel.exact is False

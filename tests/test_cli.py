@@ -149,7 +149,9 @@ def test_selection_json_holds_the_documented_fields(demo_dir):
     assert np.count_nonzero(x) == record["nnz"] and len(x) == 96
     assert np.array(record["demonstration"]).shape == (200, 3)
     assert np.array(record["reconstruction"]).shape == (200, 3)
-    assert record["weights"] == [x[i] for i in record["selected"]]
+    # The defaults: the best four, refit, on a time warp; the paper's rule would keep x*'s own weights.
+    assert record["topk"] == "best" and record["keeps_rest"] is False and record["exact"] is True
+    assert len(record["warp"]["demonstration_time_s"]) == 200 and len(record["weights"]) == 4
 
 
 def test_joint_states_mcap_respects_limits(demo_dir, robot):

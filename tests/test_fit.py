@@ -43,7 +43,7 @@ def test_topk_best_matches_brute_force_on_small_databases(seed, k):
     d[:, 3] = d[:, 2] + 1e-3 * rng.normal(size=40)  # two nearly equal bases, as neighbouring spirals are
     y = d[:, [1, 5, 7]] @ rng.normal(size=3) + 0.3 * rng.normal(size=40)
     support, error = _brute_force(d, y, k)
-    sel = SparseSelector(k=k, topk="best", lam=1e-3).fit(d, y).selection_
+    sel = SparseSelector.paper(k=k, topk="best", lam=1e-3).fit(d, y).selection_
     assert set(sel.selected.tolist()) == support and sel.exact
     assert sel.relative_error_topk == pytest.approx(error, rel=1e-9)
     assert sel.relative_error_topk == pytest.approx(np.linalg.norm(y - sel.reconstruction_topk) / np.linalg.norm(y))
@@ -55,10 +55,10 @@ def test_best_on_spirals_matches_brute_force_and_beats_every_other_rule():
     rng = np.random.default_rng(7)
     y = d @ np.where(rng.random(32) < 0.3, rng.normal(size=32), 0.0) + 1e-3 * rng.normal(size=len(d))
     support, error = _brute_force(d, y, 3)
-    best = SparseSelector(k=3, topk="best").fit(d, y).selection_
+    best = SparseSelector.paper(k=3, topk="best").fit(d, y).selection_
     assert set(best.selected.tolist()) == support and best.relative_error_topk == pytest.approx(error, rel=1e-9)
     for rule in ("magnitude", "refit", "path"):
-        assert SparseSelector(k=3, topk=rule).fit(d, y).selection_.relative_error_topk >= error - 1e-12
+        assert SparseSelector.paper(k=3, topk=rule).fit(d, y).selection_.relative_error_topk >= error - 1e-12
 
 
 def test_best_never_steers_by_cancelling_nearly_parallel_bases():
@@ -67,7 +67,7 @@ def test_best_never_steers_by_cancelling_nearly_parallel_bases():
     d = rng.normal(size=(50, 8))
     d[:, 1] = d[:, 0] + 1e-3 * rng.normal(size=50)
     y = 1000 * (d[:, 0] - d[:, 1]) + d[:, 4]
-    sel = SparseSelector(k=2, topk="best").fit(d, y).selection_
+    sel = SparseSelector.paper(k=2, topk="best").fit(d, y).selection_
     assert not {0, 1} <= set(sel.selected.tolist()) and np.abs(sel.weights).max() < 100
 
 
@@ -98,37 +98,38 @@ def test_max_bases_holds_its_bound_across_a_lambda_path(database):
         y = d @ np.where(rng.random(d.shape[1]) < 0.4, rng.normal(size=d.shape[1]), 0) + 1e-3 * rng.normal(size=len(d))
         for lam in (1e-5, 1e-4, 1e-3, 1e-2):
             for bound in (2, 5, 10):
-                sel = SparseSelector(lam=lam, max_bases=bound).fit(d, y).selection_
+                sel = SparseSelector.paper(lam=lam, max_bases=bound).fit(d, y).selection_
                 assert sel.nnz < bound, (trial, lam, bound)
                 assert sel.lam >= lam and sel.kkt_violation < 1e-6
                 assert sel.lambda_requested == (lam if sel.lam != lam else None)
-    plain = SparseSelector(lam=1e-2).fit(d, y).selection_
-    loose = SparseSelector(lam=1e-2, max_bases=plain.nnz + 1).fit(d, y).selection_
+    plain = SparseSelector.paper(lam=1e-2).fit(d, y).selection_
+    loose = SparseSelector.paper(lam=1e-2, max_bases=plain.nnz + 1).fit(d, y).selection_
     assert loose.lam == 1e-2 and loose.nnz == plain.nnz  # already under the bound: lambda untouched
 
 
-def test_path_keeps_the_first_bases_to_enter(database):
-    d = database.matrix
+def test_path_keeps_the_first_bases_to_enter(paper_database):
+    d = paper_database.matrix
     rng = np.random.default_rng(5)
     y = d[:, [10, 40, 70]] @ np.array([1.0, 0.6, 0.3]) + 1e-4 * rng.normal(size=len(d))
-    sel = SparseSelector(k=1, topk="path").fit(d, y).selection_
+    sel = SparseSelector.paper(k=1, topk="path").fit(d, y).selection_
     c = d.T @ y
     assert sel.selected[0] == int(np.argmax(np.abs(c)))  # at lambda_max the most correlated basis enters first
-    three = SparseSelector(k=3, topk="path").fit(d, y).selection_
+    three = SparseSelector.paper(k=3, topk="path").fit(d, y).selection_
     # The same support as a fine path walked from lambda_max down to its first point with three bases.
     top = 2 * np.abs(c).max()
-    path = SparseSelector().lambda_path(d, y, np.geomspace(top, top * 1e-6, 600))
+    path = SparseSelector.paper().lambda_path(d, y, np.geomspace(top, top * 1e-6, 600))
     first = next(s for s in path if s.nnz >= 3)
     assert set(three.selected.tolist()) == set(np.argsort(-np.abs(first.x_star))[:3].tolist())
     weights = np.linalg.lstsq(d[:, three.selected], y, rcond=None)[0]
     assert three.weights == pytest.approx(weights)  # refit on that support
 
 
-def test_the_warp_recovers_a_known_warp(database):
+def test_the_warp_recovers_a_known_warp(paper_database):
     """A stored spiral drawn with another timing: the estimated warp is the one applied, within a sample or two,
     and the warped demonstration fits with fewer bases and less error."""
     from dictionary._warp import resample
 
+    database = paper_database
     basis = database.trajectories[56]
     n = len(basis)
     knots = np.linspace(0, n - 1, 9)
@@ -138,8 +139,8 @@ def test_the_warp_recovers_a_known_warp(database):
     demo = resample(basis, np.interp(np.arange(n), truth, np.arange(n)))
     estimated = dp_warp(basis, demo)
     assert np.abs(estimated - truth).max() < 2.5
-    plain = SparseSelector(topk="best").fit(database.matrix, demo.ravel()).selection_
-    warped = SparseSelector(topk="best", warp="dp").fit(database.matrix, demo.ravel()).selection_
+    plain = SparseSelector.paper(topk="best").fit(database.matrix, demo.ravel()).selection_
+    warped = SparseSelector.paper(topk="best", warp="dp").fit(database.matrix, demo.ravel()).selection_
     assert warped.warp is not None and np.all(np.diff(warped.warp) > 0)
     assert warped.relative_error_topk < 0.02 < plain.relative_error_topk
     assert warped.nnz < plain.nnz
@@ -149,8 +150,8 @@ def test_the_warp_recovers_a_known_warp(database):
 def test_the_warp_never_makes_a_fit_worse(database):
     d = database.matrix
     y = d[:, [3, 50]] @ np.array([1.0, 0.5])
-    plain = SparseSelector(topk="best").fit(d, y).selection_
-    warped = SparseSelector(topk="best", warp="dp").fit(d, y).selection_
+    plain = SparseSelector.paper(topk="best").fit(d, y).selection_
+    warped = SparseSelector.paper(topk="best", warp="dp").fit(d, y).selection_
     assert warped.relative_error_topk <= plain.relative_error_topk + 1e-9
 
 
@@ -174,8 +175,10 @@ def test_a_mismatched_demonstration_is_warned_about(tmp_path, database_path):
     assert done.returncode == 0, done.stderr
     payload = json.loads(done.stdout)
     assert payload["relative_error_topk"] > 0.25 and payload["warnings"]
-    assert "--topk best" in payload["warnings"][0] and "warning:" in done.stderr
+    assert "--max-bases 10" in payload["warnings"][0] and "warning:" in done.stderr  # the defaults: what else
     assert json.loads((tmp_path / "s.json").read_text())["warnings"] == payload["warnings"]
+    paper = run("select", demo, "--out", tmp_path / "p.json", "--database", database_path, "--json", "--paper")
+    assert "without --paper" in json.loads(paper.stdout)["warnings"][0]  # the paper's rule: the defaults
     good = run("select", tmp_path / "zz.mcap", "--out", tmp_path / "t.json", "--database", database_path,
                "--json", "-k", "1")
     assert json.loads(good.stdout)["warnings"]  # one basis fits a zigzag no better
@@ -218,7 +221,7 @@ def test_a_refit_interface_is_the_k_bases_alone(database_path, database, tmp_pat
     y = database.trajectories[[5, 60, 80]].transpose(1, 2, 0) @ np.array([1.0, 0.4, 0.2])
     y += rng.normal(0, 1e-4, y.shape)
     for topk, keeps in (("magnitude", True), ("best", False), ("refit", False)):
-        sel = SparseSelector(k=2, topk=topk).fit(database.matrix, y.ravel()).selection_
+        sel = SparseSelector.paper(k=2, topk=topk).fit(database.matrix, y.ravel()).selection_
         record = {"x_star": sel.x_star.tolist(), "selected": sel.selected.tolist(), "weights": sel.weights.tolist(),
                   "demonstration": y.tolist(), "topk": topk, "keeps_rest": sel.keeps_rest}
         scene = scene_from_selection(record, database_path)

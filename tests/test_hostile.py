@@ -149,7 +149,12 @@ CASES = [
     ("selection keeps_rest text", lambda d: _play(d, _selection_variant(d, "p.json", keeps_rest="yes")),
      "keeps_rest"),
     ("selection missing file", lambda d: _play(d, str(d["in"] / "gone.json")), "no such selection file"),
-    ("timing without a warp", lambda d: _play(d, str(d["selection"]), "--timing", "demonstrated"), "--warp dp"),
+    ("timing without a warp", lambda d: _play(d, _selection_variant(d, "w.json", warp=None), "--timing",
+                                              "demonstrated"), "--warp dp"),
+    ("paper on a best selection", lambda d: _play(d, str(d["selection"]), "--paper"), "select again with --paper"),
+    ("paper against a typed topk", lambda d: _select(d, "--paper", "--topk", "best"), "--paper keeps --topk"),
+    ("paper and demonstrated timing", lambda d: _play(d, str(d["selection"]), "--paper", "--timing",
+                                                      "demonstrated"), "--paper plays the database's timing"),
     # --- stick scripts and mappings ---
     *[(f"sticks {what}", lambda d, n=name, t=text: ["play", str(d["selection"]), "--input", _file(d, n, t),
                                                     "--mcap", str(d["out"] / "s.mcap")], expected)

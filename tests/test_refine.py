@@ -28,7 +28,8 @@ def split():
 
 
 @pytest.fixture(scope="module")
-def squashed(database, database_path, split):
+def squashed(paper_database, paper_database_path, split):
+    database, database_path = paper_database, paper_database_path  # the paper's family, refined
     train, held = split
     return refine_database(database, database_path, _demos(database, train, 0.6, 1), RefineSettings(passes=4),
                            _demos(database, held, 0.6, 2))
@@ -52,7 +53,8 @@ def test_refinement_changes_little_where_the_database_already_fits(database, dat
     assert report["max_atom_moved_rms_m"] < 2e-3
 
 
-def test_refined_atoms_are_reachable_and_recorded(squashed, database, database_path, robot):
+def test_refined_atoms_are_reachable_and_recorded(squashed, paper_database_path, robot):
+    database_path = paper_database_path
     refined, report = squashed
     moved = [a["index"] for a in report["atoms"] if a["status"] in ("refined", "projected")]
     assert moved and report["atoms_moved"] == len(moved)

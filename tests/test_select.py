@@ -19,7 +19,7 @@ def _target(database, seed=0):
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_lasso_agrees_with_coordinate_descent(database, seed, method):
     d, y = database.matrix, _target(database, seed)
-    sel = SparseSelector(lam=0.001, method=method).fit(d, y).selection_
+    sel = SparseSelector.paper(lam=0.001, method=method).fit(d, y).selection_
     # scikit-learn minimises ||y - Xw||^2 / (2 n) + alpha ||w||_1: alpha = lambda / (2 n).
     reference = Lasso(alpha=0.001 / (2 * d.shape[0]), fit_intercept=False, tol=1e-12, max_iter=200_000)
     reference.fit(d, y)
@@ -29,7 +29,7 @@ def test_lasso_agrees_with_coordinate_descent(database, seed, method):
 
 def test_support_is_exact_and_optimality_certified(database):
     d, y = database.matrix, _target(database, 3)
-    sel = SparseSelector().fit(d, y).selection_
+    sel = SparseSelector.paper().fit(d, y).selection_
     off = sel.x_star[sel.x_star != 0]
     assert sel.nnz == off.size and sel.nnz < database.n_bases
     assert np.all(np.abs(off) > 1e-6)  # no solver residue counted as a selection
@@ -39,17 +39,17 @@ def test_support_is_exact_and_optimality_certified(database):
 
 def test_top_k_by_magnitude_and_refit(database):
     d, y = database.matrix, _target(database, 4)
-    paper = SparseSelector(k=2).fit(d, y).selection_
+    paper = SparseSelector.paper(k=2).fit(d, y).selection_
     assert list(paper.selected) == list(np.argsort(-np.abs(paper.x_star))[:2])
     assert np.array_equal(paper.weights, paper.x_star[paper.selected])
-    refit = SparseSelector(k=2, topk="refit").fit(d, y).selection_
+    refit = SparseSelector.paper(k=2, topk="refit").fit(d, y).selection_
     assert list(refit.selected) == list(paper.selected)
     assert refit.relative_error_topk <= paper.relative_error_topk + 1e-12
 
 
 def test_larger_lambda_selects_fewer(database):
     d, y = database.matrix, _target(database, 5)
-    path = SparseSelector().lambda_path(d, y, [1e-4, 1e-3, 1e-2, 1e-1])
+    path = SparseSelector.paper().lambda_path(d, y, [1e-4, 1e-3, 1e-2, 1e-1])
     sizes = [s.nnz for s in path]
     assert sizes == sorted(sizes, reverse=True) and sizes[-1] < sizes[0]
 
@@ -57,7 +57,7 @@ def test_larger_lambda_selects_fewer(database):
 def test_working_set_grows_until_every_basis_is_optimal(database):
     """A working set that starts with none of the right bases still ends at the full lasso."""
     d, y = database.matrix, _target(database, 6)
-    full = SparseSelector(method="cvxpy").fit(d, y).selection_
+    full = SparseSelector.paper(method="cvxpy").fit(d, y).selection_
     problem = LassoProblem(d)
     wrong = np.argsort(np.abs(d.T @ y))[:5]  # the five least correlated bases
     x, _ = problem.solve(y, 0.001, warm=wrong)
@@ -70,11 +70,11 @@ def test_working_set_grows_until_every_basis_is_optimal(database):
 
 def test_bad_requests_are_refused(database):
     with pytest.raises(DatabaseError, match="lambda"):
-        SparseSelector(lam=-1).fit(database.matrix, _target(database))
+        SparseSelector.paper(lam=-1).fit(database.matrix, _target(database))
     with pytest.raises(DatabaseError, match="method"):
-        SparseSelector(method="magic").fit(database.matrix, _target(database))
+        SparseSelector.paper(method="magic").fit(database.matrix, _target(database))
     with pytest.raises(DatabaseError, match="values"):
-        SparseSelector().fit(database.matrix, np.ones(7))
+        SparseSelector.paper().fit(database.matrix, np.ones(7))
 
 
 @pytest.mark.parametrize(("edit", "message"), [
@@ -114,7 +114,7 @@ def _selection_record():
     db, db_path = resolve_database(None)
     demo = ingest_file(SAMPLES / "spiral_a.csv", IngestOptions(**SAMPLE_OPTIONS, n_samples=db.n_samples,
                                                                duration_s=db.duration_s), db.trajectories)
-    return selection_record(select_demonstration(demo, db, SparseSelector()), demo, db, db_path, None)
+    return selection_record(select_demonstration(demo, db, SparseSelector.paper()), demo, db, db_path, None)
 
 
 def test_the_selector_is_a_scikit_learn_estimator(database):
@@ -125,7 +125,9 @@ def test_the_selector_is_a_scikit_learn_estimator(database):
     from sklearn.model_selection import GridSearchCV
     from sklearn.utils.estimator_checks import check_estimator
 
-    selector = SparseSelector(lam=0.002, k=3)
+    assert SparseSelector().get_params() == {"lam": 0.001, "k": 4, "topk": "best", "method": "clarabel",
+                                             "max_bases": None, "warp": "dp", "warp_slope": 2.0}
+    selector = SparseSelector.paper(lam=0.002, k=3)
     twin = clone(selector)
     assert twin.get_params() == {"lam": 0.002, "k": 3, "topk": "magnitude", "method": "clarabel", "max_bases": None,
                                  "warp": "none", "warp_slope": 2.0}
@@ -136,11 +138,11 @@ def test_the_selector_is_a_scikit_learn_estimator(database):
     assert fitted is twin and twin.n_features_in_ == database.n_bases
     assert twin.predict(database.matrix) == pytest.approx(database.matrix @ twin.coef_)
     assert 0.9 < twin.score(database.matrix, y) <= 1.0
-    search = GridSearchCV(SparseSelector(), {"lam": [1e-4, 1e-3, 1e-2]}, cv=3).fit(database.matrix, y)
+    search = GridSearchCV(SparseSelector.paper(), {"lam": [1e-4, 1e-3, 1e-2]}, cv=3).fit(database.matrix, y)
     assert search.best_params_["lam"] in (1e-4, 1e-3, 1e-2)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        results = check_estimator(SparseSelector(), on_fail=None)
+        results = check_estimator(SparseSelector(warp="none"), on_fail=None)  # a warp needs a trajectory
     failed = [r["check_name"] for r in results if r["status"] == "failed"]
     assert failed == [] and sum(r["status"] == "passed" for r in results) >= 48
 
