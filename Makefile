@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow test-all test-lowest test-newest lint docs lerobot-env bench fit fuzz sensitivity fairness figures samples clean
+.PHONY: demo demo-paper test test-slow test-all test-lowest test-newest lint docs lerobot-env bench fit fuzz sensitivity fairness figures samples clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -14,6 +14,10 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(BIN)/pipeline demo --out out/demo
+
+# The paper's path: its tilt family's database, the four largest |x*|, the database's timing.
+demo-paper: $(STAMP)
+	$(BIN)/pipeline demo --paper --out out/demo-paper
 
 # Two workers, one per core; a file's tests stay on one worker, so its fixtures are built once.
 test: $(STAMP)
@@ -93,7 +97,7 @@ fairness: $(STAMP)
 	$(BIN)/python benchmarks/study_fairness.py --operators 3 --plot out/fairness.png
 
 figures: $(STAMP)
-	$(BIN)/pipeline figures --out out/figures
+	$(BIN)/pipeline figures --paper --out out/figures
 
 samples: $(STAMP)
 	$(BIN)/python samples/make_samples.py

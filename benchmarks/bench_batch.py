@@ -1,6 +1,6 @@
 """Batch throughput on a synthetic dataset: one worker (the baseline) against two, in the same run.
 
-    python benchmarks/bench_batch.py [--recordings 500] [--keep DIR] [--json]
+    python benchmarks/bench_batch.py [--recordings 500] [--keep DIR] [--defaults] [--json]
 
 The dataset: ten-second, 100 Hz recordings with three LEDs on the hand, in
 the shipped samples' lab frame (a person imitating a random stored spiral,
@@ -11,6 +11,11 @@ and with 2 workers. Printed: throughput (recordings/s) for each and their
 ratio; per recording, the time in read, clean (with database alignment),
 select and write; and the batch machinery's own overhead (wall time per
 recording with one worker, minus those four) against the solve time.
+
+The selection follows the paper's rules (``batch --paper``: the four largest
+|x*|, no warp), the configuration the throughput target was set on;
+``--defaults`` measures the toolkit's defaults instead (the best four by
+branch and bound, with the time warp: about 0.2 s a recording more).
 """
 
 from __future__ import annotations
@@ -52,26 +57,27 @@ def write_dataset(root: Path, n: int, seed: int = 7) -> None:
     (root / "pipeline.toml").write_text('axes = "-z,-x,y"\nscale = 0.333\n')
 
 
-def _run(dataset: Path, out: Path, workers: int) -> dict:
-    report = run_batch(dataset, out, workers=workers)
+def _run(dataset: Path, out: Path, workers: int, paper: bool = True) -> dict:
+    report = run_batch(dataset, out, workers=workers, paper=paper)
     ok = [r for r in report.rows if r["status"] == "ok"]
     split = {k: float(np.mean([r[k] for r in ok])) for k in ("read_s", "clean_s", "select_s", "write_s")}
     return {"throughput": len(report.rows) / report.wall_s, "wall_s": report.wall_s, "ok": len(ok),
             "errors": len(report.rows) - len(ok), "split": split}
 
 
-def bench(n: int, keep: Path | None) -> dict:
+def bench(n: int, keep: Path | None, paper: bool = True) -> dict:
     with tempfile.TemporaryDirectory() as scratch:
         dataset = keep or Path(scratch) / "dataset"
         if not (dataset / "pipeline.toml").is_file() or len(list(dataset.rglob("*.csv"))) != n:
             print(f"writing {n} recordings to {dataset}", file=sys.stderr)
             write_dataset(dataset, n)
-        one = _run(dataset, Path(scratch) / "out1", 1)
-        two = _run(dataset, Path(scratch) / "out2", 2)
+        one = _run(dataset, Path(scratch) / "out1", 1, paper)
+        two = _run(dataset, Path(scratch) / "out2", 2, paper)
     work = sum(one["split"].values())
     overhead = one["wall_s"] / n - work
     return {
-        "recordings": n, "throughput_1": one["throughput"], "throughput_2": two["throughput"],
+        "recordings": n, "rules": "paper" if paper else "defaults",
+        "throughput_1": one["throughput"], "throughput_2": two["throughput"],
         "ratio": two["throughput"] / one["throughput"], "errors": one["errors"],
         "per_recording_ms": {k.removesuffix("_s"): v * 1e3 for k, v in one["split"].items()},
         "batch_overhead_ms": overhead * 1e3, "solve_ms": one["split"]["select_s"] * 1e3,
@@ -82,14 +88,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--recordings", type=int, default=500)
     parser.add_argument("--keep", type=Path, help="write the dataset here and reuse it on later runs")
+    parser.add_argument("--defaults", action="store_true", help="select by the defaults, not the paper's rules")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    r = bench(args.recordings, args.keep)
+    r = bench(args.recordings, args.keep, paper=not args.defaults)
     if args.json:
         print(json.dumps(r, indent=2))
         return
     split = ", ".join(f"{k} {v:.1f}" for k, v in r["per_recording_ms"].items())
-    print(f"{r['recordings']} recordings of {SECONDS:.0f} s at {RATE_HZ:.0f} Hz ({r['errors']} errors)")
+    print(f"{r['recordings']} recordings of {SECONDS:.0f} s at {RATE_HZ:.0f} Hz ({r['errors']} errors), "
+          f"selected by the {'paper' + chr(39) + 's rules' if r['rules'] == 'paper' else 'defaults'}")
     print(f"  1 worker (baseline)  {r['throughput_1']:6.1f} recordings/s")
     print(f"  2 workers            {r['throughput_2']:6.1f} recordings/s   ratio {r['ratio']:.2f}x")
     print(f"  per recording (ms): {split}")

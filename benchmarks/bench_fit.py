@@ -15,8 +15,11 @@ interface's error (median, 90th percentile, worst) and the time per
 selection; the k = 2..6 sweep; the local search's gap to the exact best four;
 and refinement: each person's held-out spirals before and after learning
 from ten others of theirs (``refine_database``, with IK, as 'pipeline
-refine' runs it). The baseline every row is compared with is the paper's
-rule (``--topk magnitude``) on the same demonstrations.
+refine' runs it). Every strategy row is the named rule over the paper's
+(``SparseSelector.paper(**params)``); "select's defaults" is ``SparseSelector()``
+on the default database, what ``pipeline select`` does. The baseline every
+row is compared with is the paper's rules (``select --paper``: the tilt
+family, ``--topk magnitude``, no warp) on the same demonstrations.
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ from dictionary import SparseSelector, Spirals, exact_best, greedy_support, swap
 from ingest import IngestOptions, ingest_recording  # noqa: E402
 from pipeline import RefineSettings, build_database, refine_database, resolve_database  # noqa: E402
 
-STRATEGIES = {  # name -> SparseSelector parameters
+STRATEGIES = {  # name -> SparseSelector parameters over the paper's rules (SparseSelector.paper)
     "magnitude": {},
     "refit": {"topk": "refit"},
     "path": {"topk": "path"},
@@ -48,6 +51,7 @@ STRATEGIES = {  # name -> SparseSelector parameters
     "magnitude, warp": {"warp": "dp"},
     "best, warp": {"topk": "best", "warp": "dp"},
 }
+DEFAULTS = "select's defaults"  # SparseSelector() on the default database: what 'pipeline select' does
 FAMILIES = {"tilt": {}, "phase": {"rotation": "phase"}, "tilt+phase": {"rotation": "tilt+phase"}}
 FAMILY_STRATEGIES = ("magnitude", "best", "best, warp")  # on the other readings
 HELD_OUT_SEED = 200_000  # 100000-100039 were a first held-out set, seen before the last change
@@ -56,8 +60,8 @@ _STATE: dict = {}
 
 
 def _database(reading: str):
-    if reading == "tilt":
-        return resolve_database(None)[0]
+    if reading in ("tilt", "tilt+phase"):  # the paper's database and the default one, as the CLI builds them
+        return resolve_database(None, paper=reading == "tilt")[0]
     return build_database(Spirals(**FAMILIES[reading]))
 
 
@@ -78,12 +82,15 @@ def _one(job: tuple[int, str, tuple[str, ...]]) -> dict:
     out: dict = {"seed": seed, "family": reading, "strategies": {}}
     for name in strategies:
         start = time.perf_counter()
-        s = SparseSelector(**STRATEGIES[name]).fit(db.matrix, y).selection_
+        selector = SparseSelector() if name == DEFAULTS else SparseSelector.paper(**STRATEGIES[name])
+        s = selector.fit(db.matrix, y).selection_
         out["strategies"][name] = {"nnz": s.nnz, "lasso_error": s.relative_error, "topk_error": s.relative_error_topk,
                                    "ms": (time.perf_counter() - start) * 1e3, "lambda": s.lam}
     if reading == "tilt":
-        out["k_sweep"] = {k: {"magnitude": SparseSelector(k=k).fit(db.matrix, y).selection_.relative_error_topk,
-                              "best": SparseSelector(k=k, topk="best").fit(db.matrix, y).selection_.relative_error_topk}
+        def error(k: int, rule: str) -> float:
+            return SparseSelector.paper(k=k, topk=rule).fit(db.matrix, y).selection_.relative_error_topk
+
+        out["k_sweep"] = {k: {rule: error(k, rule) for rule in ("magnitude", "best")}
                           for k in range(2, 7)}
         out["local_vs_exact"] = _gap(db.matrix, y)
     return out
@@ -94,7 +101,7 @@ def _gap(d: np.ndarray, y: np.ndarray) -> dict:
     start = time.perf_counter()
     exact = exact_best(gram, c, energy, 4)
     exact_ms = (time.perf_counter() - start) * 1e3
-    lasso = SparseSelector().fit(d, y).selection_.selected
+    lasso = SparseSelector.paper().fit(d, y).selection_.selected
     start = time.perf_counter()
     local = swap_search(gram, c, energy, [greedy_support(gram, c, 4), list(lasso)])
     return {"exact": exact.relative_error, "local": local.relative_error, "exact_ms": exact_ms,
@@ -104,7 +111,7 @@ def _gap(d: np.ndarray, y: np.ndarray) -> dict:
 
 def _refinement(seed: int, n_people: int) -> list[dict]:
     """Per person: held-out spirals' four-basis error before and after refining on ten of theirs."""
-    db, _ = resolve_database(None)
+    db, _ = resolve_database(None, paper=True)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         parent = Path(tmp) / "db.npz"
@@ -116,7 +123,8 @@ def _refinement(seed: int, n_people: int) -> list[dict]:
             row = {"person": p}
             for name, d in (("before", db.matrix), ("after", refined.matrix)):
                 for rule in ("magnitude", "best"):
-                    errors = [SparseSelector(topk=rule).fit(d, y).selection_.relative_error_topk for y in ys[10:]]
+                    errors = [SparseSelector.paper(topk=rule).fit(d, y).selection_.relative_error_topk
+                              for y in ys[10:]]
                     row[f"{rule}_{name}"] = float(np.median(errors))
             rows.append(row)
     return rows
@@ -194,7 +202,8 @@ def run(n: int, held_out: bool, workers: int, refine_people: int,
         first_seed: int | None = None) -> tuple[dict, list[dict]]:
     first = first_seed if first_seed is not None else HELD_OUT_SEED if held_out else 0
     jobs = [(s, "tilt", tuple(STRATEGIES)) for s in range(first, first + n)]
-    jobs += [(s, r, FAMILY_STRATEGIES) for r in FAMILIES if r != "tilt" for s in range(first, first + n)]
+    jobs += [(s, r, FAMILY_STRATEGIES + ((DEFAULTS,) if r == "tilt+phase" else ())) for r in FAMILIES if r != "tilt"
+             for s in range(first, first + n)]
     with ProcessPoolExecutor(workers, initializer=_init, initargs=(list(FAMILIES),)) as pool:
         results = list(pool.map(_one, jobs))
     summary = summarise(results)
@@ -222,11 +231,11 @@ def main() -> None:
         return
     base = summary["table"]["tilt / magnitude"]["topk_error"]["median"]
     print(f"{summary['demonstrations']} off-grid spirals, seeds {summary['seeds'][0]}..{summary['seeds'][1]}; "
-          f"baseline: the paper's rule (tilt / magnitude), median four-basis error {base:.1%}")
-    print(f"{'family / strategy':32} {'bases med/p90':>13} {'<10':>5} {'lasso':>7} "
+          f"baseline: the paper's rules (tilt / magnitude: 'select --paper'), median four-basis error {base:.1%}")
+    print(f"{'family / strategy':36} {'bases med/p90':>13} {'<10':>5} {'lasso':>7} "
           f"{'4-basis med':>11} {'p90':>6} {'worst':>6} {'vs base':>8} {'ms':>7}")
     for name, row in summary["table"].items():
-        print(f"{name:32} {row['nnz']['median']:6.1f}/{row['nnz']['p90']:<6.1f} {row['under_ten']:5.0%} "
+        print(f"{name:36} {row['nnz']['median']:6.1f}/{row['nnz']['p90']:<6.1f} {row['under_ten']:5.0%} "
               f"{row['lasso_error']['median']:7.1%} {row['topk_error']['median']:11.1%} "
               f"{row['topk_error']['p90']:6.1%} {row['topk_error']['max']:6.1%} "
               f"{row['topk_error']['median'] / base:7.2f}x {row['ms']['median']:7.1f}")

@@ -21,7 +21,7 @@ from playback import HandChain, Simulation, load_robot
 def main() -> None:
     robot = load_robot()
     chain = HandChain(robot)
-    db, _ = resolve_database(None)
+    db, _ = resolve_database(None, paper=True)
     targets = chain.home() + db.trajectories[::12]
     start = time.perf_counter()
     single = [chain.solve_paths(path) for path in targets]

@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-DEMO = Path("out/demo")
+DEMO = Path("out/demo-paper")  # the paper's path (make demo-paper), on which the published numbers were measured
 PERIOD_S = 0.01
 SESSION = """
 import json, sys
@@ -183,7 +183,7 @@ def main() -> None:
     if not (DEMO / "selection.json").is_file():
         from pipeline import run_demo
 
-        run_demo(DEMO)
+        run_demo(DEMO, paper=True)
     rows = [measure(DEMO / "selection.json", args.seconds, args.every, background)
             for background in (True, False)]
     ours, peer = rows

@@ -29,7 +29,7 @@ import numpy as np
 from pipeline import read_selection, run_demo, scene_from_selection
 from playback import DrivenGamepad, HandChain, ScriptedSticks, VirtualGamepad, load_robot, plan_execution, play
 
-DEMO = Path("out/demo")
+DEMO = Path("out/demo-paper")  # the paper's path (make demo-paper), on which the published numbers were measured
 
 
 def _script(path: Path, seconds: float) -> Path:
@@ -47,7 +47,7 @@ def _sticks(t: float):
 
 def bench(seconds: float) -> dict:
     if not (DEMO / "selection.json").is_file():
-        run_demo(DEMO)
+        run_demo(DEMO, paper=True)
     robot = load_robot()
     scene = scene_from_selection(read_selection(DEMO / "selection.json"))
     with tempfile.TemporaryDirectory() as folder:

@@ -7,7 +7,7 @@ lambda = 0.001, for each shipped sample and for off-grid spirals of
 benchmarks/offgrid.py (held-out seeds), in the same run (the machine is
 shared and noisy, so only ratios travel):
 
-* project: ``SparseSelector().fit`` (Clarabel on a working set, polish, KKT);
+* project: ``SparseSelector.lasso().fit`` (Clarabel on a working set, polish, KKT);
 * scikit-learn: ``Lasso`` coordinate descent with the Gram matrix
   precomputed, alpha = lambda / (2 * rows), tol 1e-8;
 * celer and skglm (working-set coordinate descent, compiled with numba;
@@ -80,10 +80,10 @@ def _peers(d: np.ndarray) -> dict:
 
 
 def bench(repeats: int, offgrid_n: int) -> dict:
-    db, _ = resolve_database(None)
+    db, _ = resolve_database(None, paper=True)
     d = db.matrix
     targets = _targets(db, offgrid_n)
-    selector = SparseSelector(lam=LAMBDA)
+    selector = SparseSelector.lasso(LAMBDA)
     selector.fit(d, targets[0][1])  # set-up once per database, as in a session
     gram = d.T @ d
     sklearn = Lasso(alpha=LAMBDA / (2 * d.shape[0]), fit_intercept=False, precompute=gram, tol=1e-8,

@@ -23,7 +23,7 @@ import numpy as np
 from pipeline import play_selection, run_demo
 from pipeline._study import StudySettings, run_study
 
-DEMO = Path("out/demo")
+DEMO = Path("out/demo-paper")  # the paper's path (make demo-paper), on which the published numbers were measured
 
 
 def _script(path: Path, executions: int) -> Path:
@@ -37,7 +37,7 @@ def _script(path: Path, executions: int) -> Path:
 
 def bench(trials: int) -> dict:
     if not (DEMO / "selection.json").is_file():
-        run_demo(DEMO)
+        run_demo(DEMO, paper=True)
     selection = DEMO / "selection.json"
     folder = Path(tempfile.mkdtemp())
     try:

@@ -38,16 +38,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from offgrid import AXES, SCALE, demonstration  # noqa: E402
 
-from dictionary import Spirals, certified_best, exact_best, greedy_support, swap_search  # noqa: E402
+from dictionary import certified_best, exact_best, greedy_support, swap_search  # noqa: E402
 from dictionary._bnb import admissible  # noqa: E402
 from ingest import IngestOptions, ingest_recording  # noqa: E402
-from pipeline import build_database, resolve_database  # noqa: E402
+from pipeline import resolve_database  # noqa: E402
 
 HELD_OUT_SEED = 200_000
 
 
 def _databases():
-    return {"tilt": resolve_database(None)[0], "tilt+phase": build_database(Spirals(rotation="tilt+phase"))}
+    return {"tilt": resolve_database(None, paper=True)[0], "tilt+phase": resolve_database(None)[0]}
 
 
 def _demonstrations(db, n: int) -> list[np.ndarray]:

@@ -60,7 +60,7 @@ def main() -> None:
     parser.add_argument("--n", type=int, default=12)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    db, _ = resolve_database(None)
+    db, _ = resolve_database(None, paper=True)
     options = IngestOptions(axes=offgrid.AXES, scale=offgrid.SCALE, n_samples=db.n_samples,
                             duration_s=db.duration_s)
     fast = warp.dp_warp

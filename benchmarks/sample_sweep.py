@@ -31,8 +31,8 @@ SAMPLE_OPTIONS = {"axes": "-z,-x,y", "scale": 0.333}
 
 
 def sweep(n_seeds: int) -> dict:
-    db, _ = resolve_database(None)
-    selector = SparseSelector(lam=0.001, k=4)
+    db, _ = resolve_database(None, paper=True)
+    selector = SparseSelector.paper(lam=0.001, k=4)
     results: dict[str, list[tuple[int, float]]] = {"database": [], "none": []}
     with tempfile.TemporaryDirectory() as folder:
         for seed in range(n_seeds):

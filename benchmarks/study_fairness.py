@@ -29,7 +29,7 @@ from pipeline import run_demo
 from pipeline._stats import median_ci
 from pipeline._study import StudySettings, run_study
 
-DEMO = Path("out/demo")
+DEMO = Path("out/demo-paper")  # the paper's path (make demo-paper), on which the published numbers were measured
 SPEEDS = (0.1, 0.3, None)  # None: derived from the robot
 SCALES = (1.0, 2.0, None)  # None: just long enough for the speed
 
@@ -43,7 +43,7 @@ def _last5(job: tuple) -> tuple[float, float, dict]:
 
 def sweep(operators: int, trials: int, workers: int) -> dict:
     if not (DEMO / "selection.json").is_file():
-        run_demo(DEMO)
+        run_demo(DEMO, paper=True)
     selection = str(DEMO / "selection.json")
 
     def settings(interface: str, seed: int, speed=None, scale=None) -> StudySettings:

@@ -24,12 +24,12 @@ from pipeline import run_demo
 from pipeline._study import StudySettings, run_study
 from playback import OperatorParams
 
-DEMO = Path("out/demo")
+DEMO = Path("out/demo-paper")  # the paper's path (make demo-paper), on which the published numbers were measured
 
 
 def sweep(operators: int, trials: int) -> list[dict]:
     if not (DEMO / "selection.json").is_file():
-        run_demo(DEMO)
+        run_demo(DEMO, paper=True)
     rows = []
     with tempfile.TemporaryDirectory() as folder:
         for delay, noise in product((0.1, 0.2, 0.3), (0.05, 0.10)):

@@ -47,8 +47,20 @@ def selection_record(sel: Selection, demo: Demonstration, db: MovementDatabase, 
         "lambda_requested": sel.lambda_requested,  # set when --max-bases raised lambda to "lambda"
         "exact": sel.exact,  # --topk best: the support is the proven optimum over every k-subset
         "keeps_rest": sel.keeps_rest,  # the sticks modulate the kept bases over the rest of D x* (the paper)
-        "warnings": sel.warnings,
+        "warnings": sel.warnings + _better_rule(sel, demo, db),
     } | _warp_fields(sel, db)
+
+
+def _better_rule(sel: Selection, demo: Demonstration, db: MovementDatabase) -> list[str]:
+    """Under the paper's rule, a poor fit measured against the default rule on the same database."""
+    if sel.topk != "magnitude" or not sel.warnings:
+        return []
+    best = SparseSelector(lam=sel.lam, k=len(sel.selected), warp="none").fit(db.matrix, demo.trajectory.ravel())
+    error = best.selection_.relative_error_topk
+    if error >= 0.9 * sel.relative_error_topk:  # no better by a margin a person would notice
+        return []
+    return [f"the default rule (--topk best) keeps {len(sel.selected)} bases of this database at error "
+            f"{error:.0%} instead of {sel.relative_error_topk:.0%}"]
 
 
 def _warp_fields(sel: Selection, db: MovementDatabase) -> dict:
