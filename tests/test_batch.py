@@ -15,9 +15,12 @@ from tests.conftest import SAMPLES, assert_utc_times
 from tests.test_cli import PIPELINE, run
 
 CONFIG = 'axes = "-z,-x,y"\nscale = 0.333\n'
+# The paper's rules: a selection in milliseconds, for the tests of the batch machinery (the defaults' best
+# four with a warp take a few hundred ms each; test_folder_dataset_gives_a_row_per_recording runs them).
+FAST = CONFIG + 'topk = "magnitude"\nwarp = "none"\n'
 
 
-def _dataset(root, copies=1):
+def _dataset(root, copies=1, config=FAST):
     """Two participants with the three samples, and one file that is not a recording."""
     for n in range(copies):
         for participant, names in (("p01", ("spiral_a", "spiral_b")), ("p02", ("spiral_c",))):
@@ -25,7 +28,7 @@ def _dataset(root, copies=1):
             for name in names:
                 shutil.copy(SAMPLES / f"{name}.csv", root / participant / f"{name}_{n}.csv")
     (root / "p02" / "notes.csv").write_text("time,A X\n1,2\n")
-    (root / "pipeline.toml").write_text(CONFIG)
+    (root / "pipeline.toml").write_text(config)
     return root
 
 
@@ -34,7 +37,7 @@ def _table(out):
 
 
 def test_folder_dataset_gives_a_row_per_recording(tmp_path, database_path):
-    data = _dataset(tmp_path / "data")
+    data = _dataset(tmp_path / "data", config=CONFIG)  # select's defaults
     result = run("batch", data, "--out", tmp_path / "out", "--json")
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
@@ -47,7 +50,9 @@ def test_folder_dataset_gives_a_row_per_recording(tmp_path, database_path):
         assert a[key] is not None
     bad = rows["p02/notes.csv"]
     assert bad["status"] == "error" and "notes.csv:1" in bad["error"] and bad["nnz"] is None
-    assert (tmp_path / "out" / "p01" / "spiral_a_0" / "selection.json").is_file()
+    selection = json.loads((tmp_path / "out" / "p01" / "spiral_a_0" / "selection.json").read_text())
+    assert selection["topk"] == "best" and selection["warp"] is not None
+    assert selection["database"] == str(database_path)
     assert (tmp_path / "out" / "summary.png").stat().st_size > 10_000
     header = (tmp_path / "out" / "results.csv").read_text().splitlines()[0].split(",")
     assert {"path", "participant", "trial", "status", "error", "nnz", "selected", "weights"} <= set(header)
@@ -60,7 +65,8 @@ def test_manifest_columns_override_the_config(tmp_path, database_path):
     report = run_batch(manifest, tmp_path / "out")
     by_path = {r["path"]: r for r in report.rows}
     assert [r["participant"] for r in report.rows] == ["alice", "bob"]
-    assert json.loads(by_path["p01/spiral_b_0.csv"]["options"]) == {"axes": "-z,-x,y", "scale": 0.333, "lambda": 0.05}
+    assert json.loads(by_path["p01/spiral_b_0.csv"]["options"]) == {"axes": "-z,-x,y", "scale": 0.333, "lambda": 0.05,
+                                                                    "topk": "magnitude", "warp": "none"}
     assert by_path["p01/spiral_b_0.csv"]["nnz"] < by_path["p01/spiral_a_0.csv"]["nnz"]
     shutil.copy(SAMPLES / "sticks.csv", data / "sticks.csv")
     toml = data / "manifest.toml"
@@ -82,7 +88,7 @@ def test_rerun_skips_what_is_done_and_redoes_what_changed(tmp_path, database_pat
     text = (data / "p01" / "spiral_a_0.csv").read_text()
     (data / "p01" / "spiral_a_0.csv").write_text(text.replace("Trial,", "Trial,edited-", 1))
     assert run_batch(data, tmp_path / "out").reused == 2
-    (data / "pipeline.toml").write_text(CONFIG + "lambda = 0.002\n")
+    (data / "pipeline.toml").write_text(FAST + "lambda = 0.002\n")
     assert run_batch(data, tmp_path / "out").reused == 0
     # Another command writes into the batch's folder: that result no longer vouches for its files.
     folder = tmp_path / "out" / "p01" / "spiral_b_0"
@@ -274,3 +280,13 @@ def test_a_manifest_row_naming_a_missing_file_is_an_input_error_row(tmp_path, da
     assert rows["gone.csv"]["status"] == "error" and "no such file" in rows["gone.csv"]["error"]
     assert "internal error" not in rows["gone.csv"]["error"]
     assert sum(r["status"] == "ok" for r in report.rows) == 1
+
+
+def test_batch_paper_takes_the_paper_rules_where_the_config_is_silent(tmp_path, paper_database_path):
+    data = _dataset(tmp_path / "data", config=CONFIG + "k = 3\n")
+    (data / "p02" / "notes.csv").unlink()
+    result = run("batch", data, "--out", tmp_path / "out", "--paper", "--json")
+    assert result.returncode == 0, result.stderr
+    selection = json.loads((tmp_path / "out" / "p02" / "spiral_c_0" / "selection.json").read_text())
+    assert (selection["topk"], selection["warp"], selection["k"]) == ("magnitude", None, 3)  # k: the config's
+    assert selection["database"] == str(paper_database_path)

@@ -11,6 +11,7 @@ import resource
 import shutil
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -167,25 +168,51 @@ def _not_a_file(tmp_path: Path, kind: str) -> Path:
     return Path("/dev/zero")
 
 
+NOT_FILE_COMMANDS = ("sticks", "mapping", "family", "robot", "config", "target")
+
+# Every case in one child process (the CLI in process there, as tests.test_cli.run calls it): a FIFO would
+# hang a reader that does not check, and /dev/zero fill its memory, so none runs in the test's own process;
+# one child instead of twelve saves half a minute of interpreter start-ups.
+_EVERY_CASE = """
+import json, sys
+from tests.test_cli import run
+done = {name: run(*args) for name, args in json.loads(sys.argv[1]).items()}
+print(json.dumps({name: [d.returncode, d.stderr] for name, d in done.items()}))
+"""
+
+
+@pytest.fixture(scope="module")
+def not_a_file(demo, tmp_path_factory):
+    """Each command given a FIFO and /dev/zero where it reads a file: {(command, kind): (code, stderr)}."""
+    cases = {}
+    for kind in ("fifo", "zero"):
+        tmp = tmp_path_factory.mktemp(f"not-a-file-{kind}")
+        path = _not_a_file(tmp, kind)
+        sel, sticks = demo / "selection.json", SAMPLES / "sticks.csv"
+        args = {
+            "sticks": ["play", sel, "--input", path, "--mcap", tmp / "s.mcap"],
+            "mapping": ["play", sel, "--input", sticks, "--mcap", tmp / "s.mcap", "--mapping", path],
+            "family": ["database", "build", "--out", tmp / "db.npz", "--family", path],
+            "robot": ["database", "build", "--out", tmp / "db.npz", "--robot", path],
+            "config": ["batch", SAMPLES, "--out", tmp / "b", "--config", path],
+            "target": ["study", sel, "--interface", "spiral", "--operator", "model", "--target", path,
+                       "--trials", "1", "--out", tmp / "st"],
+        }
+        cases |= {f"{command} {kind}": [str(a) for a in args[command]] for command in NOT_FILE_COMMANDS}
+    done = subprocess.run([sys.executable, "-c", _EVERY_CASE, json.dumps(cases)], capture_output=True, text=True,
+                          timeout=300, cwd=Path(__file__).resolve().parent.parent)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
 @pytest.mark.parametrize("kind", ["fifo", "zero"])
-@pytest.mark.parametrize("command", ["sticks", "mapping", "family", "robot", "config", "target"])
-def test_a_pipe_or_a_device_is_refused_not_read(demo, tmp_path, kind, command):
+@pytest.mark.parametrize("command", NOT_FILE_COMMANDS)
+def test_a_pipe_or_a_device_is_refused_not_read(not_a_file, kind, command):
     """A FIFO would hang a reader, /dev/zero fill memory: both are refused before a byte is read."""
-    path = _not_a_file(tmp_path, kind)
-    sel, sticks = demo / "selection.json", SAMPLES / "sticks.csv"
-    args = {
-        "sticks": ["play", sel, "--input", path, "--mcap", tmp_path / "s.mcap"],
-        "mapping": ["play", sel, "--input", sticks, "--mcap", tmp_path / "s.mcap", "--mapping", path],
-        "family": ["database", "build", "--out", tmp_path / "db.npz", "--family", path],
-        "robot": ["database", "build", "--out", tmp_path / "db.npz", "--robot", path],
-        "config": ["batch", SAMPLES, "--out", tmp_path / "b", "--config", path],
-        "target": ["study", sel, "--interface", "spiral", "--operator", "model", "--target", path,
-                   "--trials", "1", "--out", tmp_path / "st"],
-    }[command]
-    done = subprocess.run([*PIPELINE, *map(str, args)], capture_output=True, text=True, timeout=120)
-    assert done.returncode == 2, done.stderr
-    assert "not a regular file" in done.stderr and "Traceback" not in done.stderr
-    assert len(done.stderr.strip().splitlines()) == 1
+    code, stderr = not_a_file[f"{command} {kind}"]
+    assert code == 2, stderr
+    assert "not a regular file" in stderr and "Traceback" not in stderr
+    assert len(stderr.strip().splitlines()) == 1
 
 
 def test_a_toml_nested_fifty_thousand_deep_is_one_line(tmp_path):
