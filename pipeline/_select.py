@@ -100,8 +100,12 @@ def lambda_grid(db: MovementDatabase, demo: Demonstration, lam: float, n: int = 
 
 def lambda_path_rows(selector: SparseSelector, db: MovementDatabase, demo: Demonstration,
                      lambdas: np.ndarray) -> list[dict]:
-    """The selection at each lambda of a grid (largest first, each warm-started from the last)."""
-    path = selector.lambda_path(db.matrix, demo.trajectory.ravel(), lambdas)
+    """The selection at each lambda of a grid (largest first, each warm-started from the last), on the
+    demonstration's own timing: the grid is made from it, and a warp per lambda would move the target."""
+    from sklearn.base import clone
+
+    plain = clone(selector).set_params(warp="none")
+    path = plain.lambda_path(db.matrix, demo.trajectory.ravel(), lambdas)
     return [{"lambda": s.lam, "nnz": s.nnz, "relative_error": s.relative_error,
              "relative_error_topk": s.relative_error_topk, "selected": [int(i) for i in s.selected]}
             for s in path]

@@ -207,7 +207,10 @@ def test_select_best_bounded_and_warped_end_to_end_and_playback_timing(tmp_path,
         assert played.returncode == 0, played.stderr
         report = json.loads(played.stdout)
         assert report["settings"]["timing"] == timing and report["max_joint_limit_violation_rad"] == 0.0
-    plain = run("select", demo, "--out", tmp_path / "plain.json", "--database", database_path)
+    played = run("play", tmp_path / "s.json", "--input", SAMPLES / "sticks.csv", "--mcap", tmp_path / "p.mcap",
+                 "--database", database_path, "--json")
+    assert json.loads(played.stdout)["settings"]["timing"] == "demonstrated"  # auto: the selection has a warp
+    plain = run("select", demo, "--out", tmp_path / "plain.json", "--database", database_path, "--warp", "none")
     assert plain.returncode == 0
     refused = run("play", tmp_path / "plain.json", "--input", SAMPLES / "sticks.csv", "--mcap", tmp_path / "q.mcap",
                   "--database", database_path, "--timing", "demonstrated")
