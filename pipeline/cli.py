@@ -211,7 +211,8 @@ def database_build(
     worst = max(db.metadata["ik_error_m"])
     _emit(as_json, {"output": str(out), "n_bases": db.n_bases, "n_samples": db.n_samples,
                     "ik_error_max_m": worst, **db.metadata["conditioning"]},
-          [f"wrote {out}: {db.n_bases} spirals x {db.n_samples} samples, largest IK error {worst * 1e6:.1f} um"])
+          [f"wrote {out}: {db.n_bases} {db.metadata['family_kind'].replace('_', '-')} movements x {db.n_samples} "
+           f"samples, largest IK error {worst * 1e6:.1f} um"])
 
 
 @database_app.command("info")

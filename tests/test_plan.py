@@ -95,9 +95,11 @@ def test_the_reports_numbers_are_scipys_on_the_tables(planned_study):
     root, printed = planned_study
     saved = json.loads((root / "report" / "stats.json").read_text())
     assert printed["direct_vs_spiral"] == saved["direct_vs_spiral"]
-    rows = [r for r in pq.read_table(root / "report" / "trials.parquet").to_pylist()
-            if not r["practice"] and r["status"] == "ok"]
-    assert len(rows) == 6 * 2 * 3 and saved["practice_trials_excluded"] == 12
+    counted = [r for r in pq.read_table(root / "report" / "trials.parquet").to_pylist() if not r["practice"]]
+    assert len(counted) == 6 * 2 * 3 and saved["practice_trials_excluded"] == 12
+    # A trial can fail (a direct hand that does not get home in time): it is kept, flagged, and in no statistic.
+    assert all(r["status"] == "ok" or (r["status"] == "failed" and r["reason"]) for r in counted)
+    rows = [r for r in counted if r["status"] == "ok"]
     last5 = {(r["participant"], r["interface"]): np.mean([q["error_rms_relative"] for q in rows
                                                          if (q["participant"], q["interface"])
                                                          == (r["participant"], r["interface"])])
