@@ -34,12 +34,22 @@ import bisect
 import logging
 import sys
 import time
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from playback._commands import (
+    Command,
+    Execute,
+    InputDevice,
+    Interface,
+    Movement,
+    Preview,
+    RobotState,
+    Tick,
+    Track,
+)
 from playback._kinematics import HandChain
 from playback._motion import (
     LIMIT_MARGIN_RAD,
@@ -54,12 +64,13 @@ from playback._motion import (
 )
 from playback._record import COLORS, NullLog, RerunLog, write_joint_states, write_trajectory_csv
 from playback._robot import Robot
+from playback._session import ExecutionReport, SessionReport, SessionSinks
 from playback._sim import Simulation
 from playback._sticks import PadState
 
 if TYPE_CHECKING:
     from playback._foxglove import FoxgloveLive
-    from playback._ros2_live import Ros2Link, Ros2Live
+    from playback._ros2_live import Ros2Live
 
 logger = logging.getLogger(__name__)
 
@@ -69,202 +80,6 @@ SWITCH_INTERVAL_S = sys.getswitchinterval()  # the interpreter's own, restored w
 __all__ = ["LOOP_HZ", "plan_execution"]  # re-exported: the loop's rate and planning live in playback._motion
 
 
-# --- what the loop talks to ------------------------------------------------------------------
-
-@runtime_checkable
-class InputDevice(Protocol):
-    """A source of pad readings: a real gamepad, a stick script, a virtual pad, a recorder around any of them.
-
-    ``live`` devices are paced to the wall clock; ``duration_s`` is where a
-    script ends (None: until quit, ``--duration`` or Ctrl-C).
-    """
-
-    live: bool
-
-    @property
-    def duration_s(self) -> float | None: ...
-
-    def connect(self) -> InputDevice: ...
-
-    def read(self, t: float) -> PadState: ...
-
-    def disconnect(self) -> None: ...
-
-    def __enter__(self) -> InputDevice: ...
-
-    def __exit__(self, *exc: object) -> None: ...
-
-
-@dataclass(frozen=True)
-class RobotState:
-    """The robot at a tick, as measured in simulation.
-
-    Attributes
-    ----------
-    time_s : float
-    q : ndarray of shape (n_joints,)
-        Joint angles, radians.
-    hand : ndarray of shape (3,)
-        The hand point relative to its home position, robot frame, metres.
-    busy : bool
-        An executed movement is still under way.
-    reachable : ndarray of shape (3,) or None
-        Where the last tracked target could be reached (relative to home),
-        when it could not be reached exactly; an interface clamps its target
-        there so it does not run away beyond the arm's reach.
-    """
-
-    time_s: float
-    q: np.ndarray
-    hand: np.ndarray
-    busy: bool = False
-    reachable: np.ndarray | None = None
-
-
-@dataclass(frozen=True)
-class Movement:
-    """An executed movement as measured: the hand path on the commanded path (after the ease-in)."""
-
-    start_s: float
-    end_s: float
-    path: np.ndarray  # (n_steps, 3), relative to home, at the simulation's rate
-
-
-@dataclass(frozen=True)
-class Tick:
-    """What an interface is told each tick: the time, the pad, its buttons' rising edges, the robot,
-    and the executed movement that finished since the last tick, if one did."""
-
-    time_s: float
-    dt: float
-    pad: PadState
-    pressed: dict[str, bool]
-    robot: RobotState
-    finished: Movement | None = None
-
-
-@dataclass(frozen=True)
-class Preview:
-    """Show a movement (and the weights behind it) without moving the robot."""
-
-    path: np.ndarray | None = None  # (n_samples, 3), relative to home
-    weights: np.ndarray | None = None
-
-
-@dataclass(frozen=True)
-class Execute:
-    """Run a hand path on the robot: solved by IK, eased in, slowed to the velocity limits, executed."""
-
-    path: np.ndarray  # (n_samples, 3), relative to home
-    time_s: np.ndarray  # (n_samples,)
-    weights: np.ndarray | None = None
-
-
-@dataclass(frozen=True)
-class Track:
-    """Move the hand towards a target this tick (velocity-limited), as direct control does."""
-
-    target: np.ndarray  # (3,), relative to home
-    path: np.ndarray | None = None  # an optional reference to show, e.g. the target being followed
-    weights: np.ndarray | None = None
-
-
-Command = Preview | Execute | Track
-
-
-class Interface(Protocol):
-    """A way of turning pad readings into robot commands; the loop asks it once a tick.
-
-    ``n_weights`` sizes the viewer's weight plot (0: none); ``begin`` logs
-    static context (a demonstration, the kept bases) once; ``settings`` is
-    recorded in the session MCAP; ``finished`` ends the session (a study
-    after its last trial).
-    """
-
-    name: str
-    finished: bool
-
-    @property
-    def n_weights(self) -> int: ...
-
-    def begin(self, log: RerunLog, home: np.ndarray) -> None: ...
-
-    def step(self, tick: Tick) -> Command: ...
-
-    def settings(self) -> dict: ...
-
-
-# --- what the loop reports -------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class ExecutionReport:
-    """One executed movement: when, how it was timed, how well the robot followed it."""
-
-    start_s: float
-    duration_s: float
-    hand_error_p95_m: float
-    time_scale: float
-    ease_s: float
-    ik_error_max_m: float
-    unreachable_samples: int
-    ik_error_m: list[float]
-    clipped_samples: int = 0  # samples of the path held inside the limits' margin
-
-
-@dataclass(frozen=True)
-class SessionReport:
-    """What a session did; ``to_dict()`` gives the JSON that ``pipeline play --json`` prints."""
-
-    interface: str
-    ticks: int
-    held_ticks: int
-    samples: int
-    executions: tuple[ExecutionReport, ...]
-    tracked_ticks: int
-    interrupted: bool
-    loop_hz: float
-    latency_ms_p95: float
-    hand_error_p95_m: float
-    hand_error_max_m: float
-    max_joint_limit_violation_rad: float
-    settings: dict = field(default_factory=dict)
-    files: dict[str, str | None] = field(default_factory=dict)
-    limit_stops: int = 0  # joint-steps that met a hard stop: the physics would have carried them past a limit
-    limit_stop_depth_rad: float = 0.0  # how far past, at most, before the stop
-    # Paced sessions only (None for a script run as fast as it can): the wall-clock gaps between ticks.
-    tick_gap_ms_max: float | None = None
-    tick_gap_ms_p99: float | None = None
-    stalls: int | None = None  # ticks that came more than STALL_PERIODS periods after the one before
-    late_plan_ticks: int = 0  # ticks a live movement held still, waiting for the rest of its plan
-    robot: dict | None = None  # with --ros2: the real robot's feedback, tracking error, stops (Ros2Live.tracking)
-
-    @property
-    def n_executions(self) -> int:
-        """Executed movements; a tracking session counts as one."""
-        return len(self.executions) + (1 if self.tracked_ticks else 0)
-
-    def summary(self) -> dict:
-        """The figures without per-execution detail (stored as the MCAP's ``report`` metadata)."""
-        out = {k: v for k, v in asdict(self).items() if k not in ("executions", "settings", "files")}
-        return out | {"executions": self.n_executions}
-
-    def to_dict(self) -> dict:
-        return self.summary() | {"execution_details": [asdict(e) for e in self.executions],
-                                 "settings": self.settings, **self.files}
-
-
-@dataclass(frozen=True)
-class SessionSinks:
-    """Where a session is logged: an .rrd file, a gRPC server (``serve``), a viewer URL, the MCAP, a CSV."""
-
-    mcap: str | Path
-    rrd: str | Path | None = None
-    serve: bool = False
-    connect: str | None = None
-    csv: str | Path | None = None
-    foxglove: int | None = None  # a port: the session live over the Foxglove WebSocket protocol
-    ros2: Ros2Link | None = None  # a ROS 2 graph over Zenoh: the session's topics, and the robot commanded
-    compression: str = "lz4"  # of the session MCAP's chunks: lz4, zstd or none
 
 
 # --- the loop --------------------------------------------------------------------------------

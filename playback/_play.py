@@ -4,10 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from playback._loop import ControlLoop, InputDevice, SessionReport, SessionSinks
+from playback._commands import InputDevice
+from playback._loop import ControlLoop
 from playback._modulate import Mapping
 from playback._robot import Robot
 from playback._scene import PlaybackScene
+from playback._session import SessionReport, SessionSinks
 from playback.interfaces.direct import DEFAULT_SPEED_M_S, DirectInterface
 from playback.interfaces.spiral import SpiralInterface
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from playback._loop import Command, Execute, Preview, Tick, Track
+from playback._commands import Command, Execute, Preview, Tick, Track
 from playback._modulate import Mapping
 from playback._oracle import REACTION_ALLOWANCE_S, direct_window
 from playback._record import RerunLog

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from playback._loop import Command, Tick, Track
+from playback._commands import Command, Tick, Track
 from playback._record import RerunLog
 from playback._scene import PlaybackScene, log_reference
 from playback.interfaces import register_interface

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from playback._loop import Command, Execute, Preview, Tick
+from playback._commands import Command, Execute, Preview, Tick
 from playback._modulate import Mapping, WeightModulator
 from playback._record import RerunLog
 from playback._scene import PlaybackScene, log_reference
