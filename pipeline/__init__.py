@@ -13,7 +13,7 @@ _WHERE = {
     "build_database": "pipeline._database",
     "refine_database": "pipeline._refine",
     "run_batch": "pipeline._batch",
-    "discover": "pipeline._batch",
+    "discover": "pipeline._batch_jobs",
     "summarise": "pipeline._review",
     "default_database_path": "pipeline._database",
     "play_selection": "pipeline._play",

@@ -10,16 +10,17 @@ key is unchanged and whose status is ok, and redoes the rest, so a batch
 killed at any moment (even by SIGKILL) loses nothing it finished. The
 tables ``results.parquet`` and ``results.csv`` are rebuilt from the results
 at the end.
+
+The jobs come from ``pipeline._batch_jobs`` (discovery, manifests, options)
+and the tables are written by ``pipeline._batch_tables``; this module runs
+one recording, the pool or the Dask cluster, and the lock on OUT.
 """
 
 from __future__ import annotations
 
-import csv
 import hashlib
-import io
 import json
 import logging
-import os
 import re
 import time
 import traceback
@@ -27,203 +28,38 @@ from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed, wait
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
 
 from dictionary import (
     NO_FIT,
-    PAPER_RULES,
     POOR_FIT,
     SELECT_OPTIONS,
     DatabaseError,
-    InputError,
     SparseSelector,
     file_sha256,
-    read_toml,
-    write_atomic,
 )
-from dictionary.files import read_text
-from dictionary.options import Option, OptionSchema
 from ingest import (
     INGEST_OPTIONS,
     IngestError,
     IngestOptions,
     ingest_recording,
     read_recording,
-    recording_suffixes,
     write_demonstration,
 )
-from ingest.ros2 import COMPRESSIONS
+from pipeline._batch_jobs import Job, discover, utf8_name
+from pipeline._batch_tables import write_tables
 from pipeline._database import resolve_database, robot_frame
 from pipeline._errors import BatchError
 from pipeline._select import selection_record, write_json
-from pipeline._times import as_text, as_utc, timestamp_type, utc_now
+from pipeline._times import utc_now
 from playback import PlaybackError
 
 logger = logging.getLogger(__name__)
 
 RESULT_SCHEMA = 1
-CONFIG_NAME = "pipeline.toml"
-# Every option a batch takes: the ingest and select tables, and a stick script to play each selection with.
-BATCH_OPTIONS = INGEST_OPTIONS + SELECT_OPTIONS + OptionSchema((
-    Option("sticks", str, None, "A stick script: play each selection on the robot, for export.", nullable=True),
-    Option("compression", str, "lz4", "MCAP chunk compression: lz4 (fast), zstd (smaller) or none.",
-           choices=COMPRESSIONS),
-))
 INPUT_ERRORS = (IngestError, DatabaseError, PlaybackError)
-
-
-@dataclass(frozen=True)
-class Job:
-    source: str  # absolute path of the recording
-    path: str  # the recording's path relative to the dataset (or as the manifest wrote it)
-    participant: str | None = None
-    trial: str | None = None
-    options: dict = field(default_factory=dict)
-
-    @property
-    def folder(self) -> str:
-        """Where its artifacts go, relative to OUT: the path without its suffix.
-
-        A manifest may name files outside its folder ("../other/x.csv"); their
-        artifacts stay inside OUT all the same.
-        """
-        return _utf8(str(Path(self.path).with_suffix("")).lstrip("/").replace("..", "__"))
-
-
-def _utf8(name: str) -> str:
-    """A file name as UTF-8 text: bytes that are not UTF-8 written as \\xNN, so the tables (Parquet, CSV, JSON)
-    can hold it and the folder named after it can be found from them again."""
-    return os.fsencode(name).decode("utf-8", errors="backslashreplace")
-
-
-# --- options ----------------------------------------------------------------------------------
-
-def _key_line(text: str, key: str) -> int | None:
-    """The line of a TOML file that sets ``key`` (for a message that sends the user straight to it)."""
-    for number, line in enumerate(text.splitlines(), start=1):
-        if re.match(rf"\s*{re.escape(key)}\s*=", line):
-            return number
-    return None
-
-
-def _checked(values: dict, where: str, text: str | None = None) -> dict:
-    """Options checked against the tables; a bad one named with the file, its line and the key."""
-    out: dict = {}
-    for key, value in values.items():
-        line = _key_line(text, key) if text is not None else None
-        try:
-            out |= BATCH_OPTIONS.check({key: value}, where=f"{where}:{line}" if line else where)
-        except InputError as exc:
-            raise BatchError(str(exc)) from None
-    return out
-
-
-def read_config(path: Path) -> dict:
-    """Options from a TOML file whose keys are option names (e.g. axes = "-z,-x,y", lambda = 0.001)."""
-    values = read_toml(path, "config file", BatchError)  # a regular file it could read: reading it again is safe
-    return _checked(values, str(path), read_text(path, "config file", BatchError))
-
-
-# --- discovery --------------------------------------------------------------------------------
-
-def _manifest_rows(path: Path) -> list[tuple[str, dict]]:
-    """(where, row) per recording of a CSV or TOML manifest."""
-    if path.suffix.lower() == ".toml":
-        table = read_toml(path, "manifest", BatchError)
-        extra = set(table) - {"recording"}
-        if extra or not isinstance(table.get("recording"), list):
-            raise BatchError(f"{path}: a TOML manifest holds [[recording]] tables only (found {sorted(extra)})")
-        return [(f"{path}: recording {i + 1}", row) for i, row in enumerate(table["recording"])]
-    text = read_text(path, "manifest", BatchError, encoding="utf-8-sig")
-    reader = csv.DictReader(io.StringIO(text))
-    try:
-        if "path" not in (reader.fieldnames or []):
-            raise BatchError(f"{path}: a manifest needs a 'path' column (header: {reader.fieldnames})")
-        return [(f"{path}:{n + 2}", {k: v for k, v in row.items() if k is not None and v not in ("", None)})
-                for n, row in enumerate(reader)]
-    except csv.Error as exc:  # a cell of 128 kB or more, a NUL byte
-        raise BatchError(f"{path}:{reader.line_num}: not a manifest CSV ({exc})") from None
-
-
-def _from_manifest(path: Path, defaults: dict) -> list[Job]:
-    jobs = []
-    for where, row in _manifest_rows(path):
-        if "path" not in row:
-            raise BatchError(f"{where}: no path")
-        if not isinstance(row["path"], str) or not Path(row["path"]).name or Path(row["path"]).name in (".", ".."):
-            raise BatchError(f"{where}: path {str(row['path'])[:80]!r} does not name a recording file")
-        options = dict(defaults)
-        options.update(_resolve_sticks(_checked({k: v for k, v in row.items()
-                                                 if k not in ("path", "participant", "trial")}, where), path.parent))
-        try:
-            source = (path.parent / str(row["path"])).resolve()
-        except (RuntimeError, OSError, ValueError) as exc:  # a symlink loop, a NUL byte
-            raise BatchError(f"{where}: path {str(row['path'])[:80]!r} cannot be followed ({exc})") from None
-        jobs.append(Job(source=str(source), path=str(row["path"]), participant=_text(row.get("participant")),
-                        trial=_text(row.get("trial")), options=options))
-    return jobs
-
-
-def _resolve_sticks(options: dict, base: Path) -> dict:
-    """A stick script named relative to the file that names it, checked now rather than per recording."""
-    if "sticks" in options:
-        sticks = (base / options["sticks"]).resolve()
-        if not sticks.is_file():
-            raise BatchError(f"{base}: sticks file {options['sticks']!r} not found (looked for {sticks})")
-        options["sticks"] = str(sticks)
-    return options
-
-
-def _text(value) -> str | None:
-    return None if value is None else str(value)
-
-
-def _from_folder(root: Path, defaults: dict, exclude: Path | None) -> list[Job]:
-    """Every recording below ``root`` (by the readers' suffixes), except hidden ones, the output folder's,
-    and the files the options name (a stick script kept beside the data is not a recording)."""
-    suffixes = recording_suffixes()
-    named = {str(Path(v).resolve()) for k, v in defaults.items() if k == "sticks"}
-    jobs = []
-    for file in sorted(root.rglob("*")):
-        relative = file.relative_to(root)
-        if (not file.is_file() or file.suffix.lower() not in suffixes
-                or any(part.startswith(".") for part in relative.parts)
-                or (exclude is not None and exclude in file.resolve().parents)
-                or str(file.resolve()) in named):
-            continue
-        participant = relative.parts[0] if len(relative.parts) > 1 else None
-        jobs.append(Job(source=str(file.resolve()), path=relative.as_posix(), participant=participant,
-                        trial=file.stem, options=dict(defaults)))
-    return jobs
-
-
-def discover(dataset: Path, config: Path | None = None, out: Path | None = None, *, paper: bool = False
-             ) -> list[Job]:
-    """The jobs of a dataset folder or manifest, options merged: the paper's rules (``paper``) < config <
-    manifest columns."""
-    dataset = Path(dataset)
-    if not dataset.exists():
-        raise BatchError(f"{dataset}: no such dataset folder or manifest")
-    home = dataset if dataset.is_dir() else dataset.parent
-    if config is None and (home / CONFIG_NAME).is_file():
-        config = home / CONFIG_NAME
-    defaults = _resolve_sticks(read_config(config), Path(config).parent) if config is not None else {}
-    defaults = (dict(PAPER_RULES) if paper else {}) | defaults
-    if dataset.is_dir():
-        jobs = _from_folder(dataset, defaults, out.resolve() if out is not None else None)
-    elif dataset.suffix.lower() in (".csv", ".toml"):
-        jobs = _from_manifest(dataset, defaults)
-    else:
-        raise BatchError(f"{dataset}: a dataset is a folder of recordings or a .csv/.toml manifest")
-    if not jobs:
-        raise BatchError(f"{dataset}: no recordings found (looked for {', '.join(sorted(recording_suffixes()))})")
-    folders = [j.folder for j in jobs]
-    if len(set(folders)) != len(folders):
-        twice = sorted({f for f in folders if folders.count(f) > 1})[0]
-        raise BatchError(f"{dataset}: two recordings would share the output folder {twice!r}; rename one")
-    return jobs
 
 
 # --- one recording ----------------------------------------------------------------------------
@@ -472,9 +308,9 @@ def _pool(jobs: list[Job], database: str, out: str, workers: int, on_row):
 
 def _job_row(job: Job) -> dict:
     """The columns every row has, whatever became of the recording."""
-    return {"path": _utf8(job.path), "participant": job.participant and _utf8(job.participant),
-            "trial": job.trial and _utf8(job.trial),
-            "source": _utf8(job.source), "folder": job.folder, "options": json.dumps(job.options, sort_keys=True)}
+    return {"path": utf8_name(job.path), "participant": job.participant and utf8_name(job.participant),
+            "trial": job.trial and utf8_name(job.trial),
+            "source": utf8_name(job.source), "folder": job.folder, "options": json.dumps(job.options, sort_keys=True)}
 
 
 def _dead_worker_row(job: Job) -> dict:
@@ -574,63 +410,3 @@ def _run_locked(out: Path, jobs: list[Job], database, workers: int, scheduler, o
                          n_bases=db.n_bases, interrupted=interrupted)
     write_tables(out, report.rows)
     return report
-
-
-# --- tables -----------------------------------------------------------------------------------
-
-def results_schema():
-    """The results table's columns, order and types: the same whatever the rows hold (an error is always text)."""
-    import pyarrow as pa
-
-    text, number, whole = pa.string(), pa.float64(), pa.int64()
-    return pa.schema([
-        ("path", text), ("participant", text), ("trial", text), ("source", text), ("folder", text),
-        ("options", text), ("status", text), ("error", text), ("key", text),
-        ("frames", whole), ("rate_hz", number), ("markers", whole), ("missing_fraction", number),
-        ("gaps_filled", whole), ("longest_gap_filled_s", number), ("duration_s", number),
-        ("recording_duration_s", number), ("peak_speed_m_s", number), ("extent_m", number),
-        ("segment_start_s", number), ("segment_stop_s", number), ("alignment_shift_start_s", number),
-        ("alignment_shift_stop_s", number), ("nnz", whole), ("selected", pa.list_(whole)),
-        ("weights", pa.list_(number)), ("relative_error", number), ("relative_error_topk", number),
-        ("objective", number), ("kkt_violation", number), ("solve_ms", number), ("read_s", number),
-        ("clean_s", number), ("select_s", number), ("write_s", number), ("total_s", number),
-        ("hand_error_p95_m", number), ("max_joint_limit_violation_rad", number), ("play_s", number),
-        ("lambda", number), ("warnings", pa.list_(text)), ("processed_at", timestamp_type()),
-    ])
-
-
-def write_tables(out: Path, rows: list[dict]) -> None:
-    """results.parquet and results.csv (lists as JSON text in the CSV), each atomically, in one fixed schema."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    schema = results_schema()
-    columns = schema.names
-    table = pa.Table.from_pylist([{k: row.get(k) for k in columns} | {"processed_at": as_utc(row.get("processed_at"))}
-                                  for row in rows], schema=schema)
-    write_atomic(out / "results.parquet", lambda handle: pq.write_table(table, handle))
-    text = io.StringIO()
-    writer = csv.DictWriter(text, fieldnames=columns, lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({k: json.dumps(v) if isinstance(v, list) else ("" if v is None else v)
-                         for k, v in ((k, row.get(k)) for k in columns)})
-    write_atomic(out / "results.csv", lambda handle: handle.write(text.getvalue().encode()))
-
-
-def read_results(out: Path) -> list[dict]:
-    """The rows of a batch's results.parquet."""
-    import pyarrow.parquet as pq
-
-    path = Path(out) / "results.parquet"
-    if not path.is_file():
-        raise BatchError(f"{out}: no results.parquet; run 'pipeline batch DATASET --out {out}' first")
-    try:
-        table = pq.read_table(path)
-    except Exception as exc:  # pyarrow raises several unrelated types for a bad file
-        raise BatchError(f"{path}: not a readable results table ({exc})") from None
-    missing = [c for c in ("path", "folder", "status") if c not in table.column_names]
-    if missing:
-        raise BatchError(f"{path}: not a 'pipeline batch' results table (no column {', '.join(missing)})")
-    return [{k: as_text(v) for k, v in row.items()} for row in table.to_pylist()]
-

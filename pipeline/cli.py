@@ -525,7 +525,7 @@ def refine_command(
                               seed=seed)
     paths = list(demos or [])
     if from_batch is not None:
-        from pipeline._batch import read_results
+        from pipeline._batch_tables import read_results
 
         paths += [from_batch / r["folder"] / "demonstration.mcap" for r in read_results(from_batch)
                   if r["status"] == "ok"]
