@@ -341,10 +341,33 @@ def run_batch(dataset: Path, out: Path, *, database: Path | None = None, workers
               scheduler: str | None = None, config: Path | None = None,
               on_row: Callable[[dict], None] = lambda row: None, jobs: list[Job] | None = None,
               paper: bool = False) -> BatchReport:
-    """Process a dataset; returns every row (reused ones included) in the dataset's order.
+    """Ingest and select every recording of a dataset, reusing results whose key is unchanged.
 
-    jobs : the dataset's jobs, when the caller has discovered them already.
-    paper : the paper's rules where the config does not say otherwise, and its database by default.
+    Parameters
+    ----------
+    dataset : Path
+        A folder of recordings, or a manifest (.csv or .toml).
+    out : Path
+        Where each recording's artifacts and the results tables go (locked while the batch runs).
+    database : Path, optional
+        Default: the default database (with ``paper``, the paper's), built once before any worker.
+    workers : int
+        Local worker processes (1: this process).
+    scheduler : str, optional
+        A Dask scheduler address (tcp://host:port) instead of local workers.
+    config : Path, optional
+        Option defaults (TOML); default: pipeline.toml beside the data.
+    on_row : callable(dict)
+        Called with each row as it is finished or reused.
+    jobs : list of Job, optional
+        The dataset's jobs, when the caller has discovered them already.
+    paper : bool
+        The paper's rules where the config does not say otherwise, and its database by default.
+
+    Returns
+    -------
+    BatchReport
+        Every row (reused ones included) in the dataset's order, with the counts and timings.
     """
     out = Path(out)
     jobs = discover(Path(dataset), config, out, paper=paper) if jobs is None else jobs

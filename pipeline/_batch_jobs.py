@@ -153,8 +153,25 @@ def _from_folder(root: Path, defaults: dict, exclude: Path | None) -> list[Job]:
 
 def discover(dataset: Path, config: Path | None = None, out: Path | None = None, *, paper: bool = False
              ) -> list[Job]:
-    """The jobs of a dataset folder or manifest, options merged: the paper's rules (``paper``) < config <
-    manifest columns."""
+    """The jobs of a dataset folder or manifest, each with its options merged and checked.
+
+    Parameters
+    ----------
+    dataset : Path
+        A folder of recordings (first level: the participant) or a .csv/.toml manifest.
+    config : Path, optional
+        Option defaults; default: pipeline.toml beside the data, if there is one.
+    out : Path, optional
+        The batch's output folder, skipped if it lies inside the dataset.
+    paper : bool
+        Start from the paper's rules (``dictionary.PAPER_RULES``); the config and the manifest's
+        columns override them, in that order.
+
+    Returns
+    -------
+    list of Job
+        One per recording, in the dataset's order.
+    """
     dataset = Path(dataset)
     if not dataset.exists():
         raise BatchError(f"{dataset}: no such dataset folder or manifest")

@@ -62,10 +62,27 @@ def _relative(path: Path) -> str:
 
 def build_database(family: Family | None = None, samples: int = DEFAULT_SAMPLES,
                    robot: Robot | None = None) -> MovementDatabase:
-    """Generate the family (default: the toolkit's, tilt+phase) and solve every spiral by IK from the
-    robot's home position.
+    """Generate the family and solve every movement by IK from the robot's home position.
 
-    Raises DatabaseError when a spiral is out of the robot's reach, naming it.
+    Parameters
+    ----------
+    family : Family, optional
+        Default: the toolkit's (96 spirals, tilt+phase; ``dictionary.default_family``).
+    samples : int
+        Samples per movement (M).
+    robot : Robot, optional
+        Default: the shipped humanoid.
+
+    Returns
+    -------
+    MovementDatabase
+        N movements: hand paths (N, M, 3) in metres from the hand's home (robot frame), joint
+        trajectories (N, M, J) in radians, the family, the robot and the IK errors in its metadata.
+
+    Raises
+    ------
+    DatabaseError
+        When a movement is out of the robot's reach, naming it.
     """
     family = family or default_family()
     robot = robot or load_robot()
@@ -106,11 +123,23 @@ def build_database(family: Family | None = None, samples: int = DEFAULT_SAMPLES,
 
 def default_database_path(samples: int = DEFAULT_SAMPLES, robot: Robot | None = None, *,
                           paper: bool = False) -> Path:
-    """The cache file of the default family (or the paper's) on a robot: keyed by the family, sample count
-    and robot hash.
+    """The cache file of the default family (or the paper's) on a robot.
 
-    The robot's hash covers its URDF and its TOML, so editing the hand offset
-    or the rest posture builds a new database instead of serving a stale one.
+    Parameters
+    ----------
+    samples : int
+        Samples per movement.
+    robot : Robot, optional
+        Default: the shipped humanoid.
+    paper : bool
+        The paper's family (tilt) instead of the default (tilt+phase).
+
+    Returns
+    -------
+    Path
+        In ``cache_dir()``, named by a hash of the family, the sample count and the robot. The robot's
+        hash covers its URDF and its TOML, so editing the hand offset or the rest posture builds a new
+        database instead of serving a stale one.
     """
     robot = robot or load_robot()
     key = json.dumps({"family": default_family(paper).to_dict(), "samples": samples, "robot": robot.sha256(),
@@ -120,8 +149,22 @@ def default_database_path(samples: int = DEFAULT_SAMPLES, robot: Robot | None = 
 
 def resolve_database(path: str | Path | None, robot: Robot | None = None, *,
                      paper: bool = False) -> tuple[MovementDatabase, Path]:
-    """The database at ``path``, or the default one on ``robot`` (built on first use and cached): the
-    toolkit's tilt+phase family, or with ``paper`` the paper's."""
+    """The database at ``path``, or the default one on ``robot``, built on first use and cached.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A database .npz; None for the default.
+    robot : Robot, optional
+        The default database's robot (default: the shipped humanoid).
+    paper : bool
+        Without ``path``: the paper's tilt family instead of the toolkit's tilt+phase.
+
+    Returns
+    -------
+    (MovementDatabase, Path)
+        The database and the file it was read from.
+    """
     if path is not None:
         return load_database(path), Path(path)
     cached = default_database_path(robot=robot, paper=paper)

@@ -14,7 +14,14 @@ from pipeline._select import select_demonstration, selection_record, write_json
 
 
 def samples_dir() -> Path:
-    """The shipped samples: installed beside this package (pipeline/samples, from a wheel), or the checkout's."""
+    """The shipped samples' folder: installed beside this package (pipeline/samples, from a wheel), or the
+    checkout's samples/.
+
+    Returns
+    -------
+    Path
+        Holds spiral_a.csv, spiral_b.csv, spiral_c.csv (lab frame, mm) and sticks.csv.
+    """
     installed = Path(__file__).resolve().parent / "samples"
     return installed if (installed / "sticks.csv").is_file() else REPO_ROOT / "samples"
 
@@ -25,7 +32,26 @@ SAMPLE_OPTIONS = {"axes": "-z,-x,y", "scale": 0.333}
 
 def run_demo(out: Path, *, sample: str = "spiral_a", progress: Callable[[str], None] = lambda _: None,
              paper: bool = False) -> dict:
-    """A shipped sample ingested, selected and played, by the defaults or, with ``paper``, the paper's rules."""
+    """A shipped sample ingested, selected and played: ``make demo``.
+
+    Parameters
+    ----------
+    out : Path
+        Folder for demonstration.mcap, selection.json, selection.png, playback.rrd and joints.mcap.
+    sample : str
+        spiral_a, spiral_b or spiral_c.
+    progress : callable(str)
+        Told what each stage did.
+    paper : bool
+        The paper's rules (its tilt family's database, the four largest |x*|, the database's timing)
+        instead of the defaults.
+
+    Returns
+    -------
+    dict
+        JSON types: the rules used, the selection (nnz, selected, weights, relative errors), the hand
+        error (p95, metres), the largest joint-limit violation (radians) and the files written.
+    """
     out = Path(out)
     samples = samples_dir()
     recording = samples / f"{sample}.csv"

@@ -62,7 +62,23 @@ class Participant:
 
 @dataclass(frozen=True)
 class StudyPlan:
-    """What every participant of a study does; see the module's documentation for the file."""
+    """What every participant of a study does; see the module's documentation for the file.
+
+    Attributes
+    ----------
+    selection : str
+        The SELECTION.json every block plays.
+    trials : int
+        Counted trials per block.
+    practice : int
+        Practice trials opening each block, recorded and flagged, counted in no statistic.
+    interfaces : tuple of str
+        The interfaces, in the order the Latin square is built from.
+    seed : int
+        Where every block's target seed is drawn from.
+    participants : tuple of Participant
+        Each with an id (P01, ...) and its blocks: an interface and a target (``modulated:SEED``), in order.
+    """
 
     selection: str
     trials: int

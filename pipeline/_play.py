@@ -33,8 +33,21 @@ TIMINGS = ("auto", "database", "demonstrated")
 def scene_from_selection(record: dict, database: Path | None = None, timing: str = "database") -> PlaybackScene:
     """The kept bases, their weights and the rest of D x*, from a selection and its database.
 
-    timing : "database" plays the stored movements' timing; "demonstrated" the person's, from the
-        selection's time warp (``select --warp dp``).
+    Parameters
+    ----------
+    record : dict
+        A selection, as ``read_selection`` gives it.
+    database : Path, optional
+        Default: the selection's own database (checked against its SHA-256).
+    timing : {"database", "demonstrated", "auto"}
+        "database" plays the stored movements' timing; "demonstrated" the person's, from the
+        selection's time warp (``select --warp dp``); "auto" the latter when there is a warp.
+
+    Returns
+    -------
+    PlaybackScene
+        The time base (M,) in seconds, the kept bases (k, M, 3) and the rest (M, 3) in metres from the
+        hand's home, the weights (k,), the demonstration and its reconstruction (M, 3), the labels.
     """
     return _scene_and_database(record, database, timing)[0]
 
@@ -111,16 +124,47 @@ def play_selection(selection: Path, sticks: Path | str, *, rrd: Path | None, mca
                    speed_m_s: float = 0.1, serve: bool = False, connect: str | None = None, csv: Path | None = None,
                    duration_s: float | None = None, foxglove: int | None = None,
                    compression: str = "lz4", timing: str = "auto", ros2: Ros2Link | None = None) -> SessionReport:
-    """Play a selection with a stick script or a live pad ("gamepad"); returns the session's report.
+    """Play a selection with a stick script or a live pad on the simulated robot, and log the session.
 
-    record : where to write what the pad did, as a stick script that replays the session exactly.
-    foxglove : a port to serve the session on, live, over the Foxglove WebSocket protocol.
-    ros2 : a ROS 2 graph to join over Zenoh: the session's topics published, the robot commanded.
-    compression : of the session MCAP: "lz4", "zstd" or "none".
-    timing : "database" (the stored movements' timing), "demonstrated" (the selection's time warp) or
-        "auto" (the default: demonstrated when the selection holds a warp, else the database's).
-    interface : a registered interface (``playback.INTERFACES``): "spiral" (the paper's: sticks modulate
-        the kept weights) or "direct" (the baseline: sticks move the hand, ``speed_m_s`` at full deflection).
+    Parameters
+    ----------
+    selection : Path
+        A SELECTION.json.
+    sticks : Path or "gamepad"
+        A stick script (CSV) or a live pad.
+    rrd, mcap : Path
+        The Rerun recording (None: none) and the session MCAP.
+    database : Path, optional
+        Default: the selection's own.
+    mapping : Mapping, optional
+        How the sticks modulate the weights (gain, deadzone, clamp).
+    record : Path, optional
+        Where to write what the pad did, as a stick script that replays the session exactly.
+    interface : str
+        A registered interface (``playback.INTERFACES``): "spiral" (the paper's: sticks modulate the
+        kept weights) or "direct" (the baseline: sticks move the hand).
+    speed_m_s : float
+        Direct interface: hand speed at full deflection, m/s.
+    serve, connect : bool, str
+        Also stream to Rerun: a gRPC server, or a viewer's URL.
+    csv : Path, optional
+        The executed joint trajectories as CSV.
+    duration_s : float, optional
+        Stop a live session after this long.
+    foxglove : int, optional
+        A port to serve the session on, live, over the Foxglove WebSocket protocol.
+    compression : {"lz4", "zstd", "none"}
+        Of the session MCAP's chunks.
+    timing : {"auto", "database", "demonstrated"}
+        "database": the stored movements' timing; "demonstrated": the selection's time warp; "auto"
+        (the default): demonstrated when the selection holds a warp, else the database's.
+    ros2 : Ros2Link, optional
+        A ROS 2 graph to join over Zenoh: the session's topics published, the robot commanded.
+
+    Returns
+    -------
+    SessionReport
+        Ticks, executions, hand error (metres), joint-limit violation (radians), pacing and files.
     """
     chosen_record = read_selection(selection)
     timing = resolve_timing(chosen_record, timing)

@@ -28,6 +28,22 @@ MAX_PROJECTION_M = 5e-3
 
 @dataclass(frozen=True)
 class RefineSettings:
+    """How ``refine_database`` learns (Mairal et al. 2009, warm-started from the database).
+
+    Attributes
+    ----------
+    lam : float
+        The lasso's lambda for the codes, with y and D in metres (the paper's 0.001).
+    passes : int
+        Passes over the demonstrations, each in a fresh order.
+    frozen : tuple of int
+        Bases that never change.
+    anchor : float
+        Weight of the starting atoms in the learner's statistics (Mairal's slow start).
+    seed : int
+        Orders the passes, reproducibly.
+    """
+
     lam: float = PAPER_LAMBDA
     passes: int = 10
     frozen: tuple[int, ...] = ()
@@ -82,7 +98,30 @@ def _errors(d: np.ndarray, ys: np.ndarray, lam: float) -> list[float]:
 def refine_database(db: MovementDatabase, db_path: Path, demos: Sequence[tuple[Path, Demonstration]],
                     settings: RefineSettings = RefineSettings(), held_out: Sequence[tuple[Path, Demonstration]] = (),
                     robot: Robot | None = None, progress=lambda done, total: None) -> tuple[MovementDatabase, dict]:
-    """Refine ``db`` on ``demos``; return the new database and a report (JSON types)."""
+    """Refine ``db`` on ``demos`` by online dictionary learning, then solve the moved atoms by IK.
+
+    Parameters
+    ----------
+    db : MovementDatabase
+        The database to start from (N bases of M samples).
+    db_path : Path
+        Its file, recorded as the new database's parent (with its SHA-256).
+    demos : sequence of (Path, Demonstration)
+        The demonstrations to learn from, each of M samples (x, y, z in metres, robot frame).
+    settings : RefineSettings
+    held_out : sequence of (Path, Demonstration)
+        Demonstrations scored before and after, never learnt from.
+    robot : Robot, optional
+        Default: the robot the database was built on.
+    progress : callable(done, total)
+        Called after each learning step.
+
+    Returns
+    -------
+    (MovementDatabase, dict)
+        The refined database (atoms the robot cannot follow projected onto its reach or kept) and the
+        report: errors before and after (lasso, relative), the objective per pass, each atom's status.
+    """
     if not demos:
         raise DatabaseError("refinement needs at least one demonstration")
     ys = _check_samples(db, demos)

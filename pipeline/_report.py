@@ -135,7 +135,23 @@ def _questionnaire_stats(answers: list[dict]) -> dict:
 
 def report_stats(rows: list[dict], answers: list[dict] | None = None) -> dict:
     """The report's statistics (see the module), from the trial rows (and questionnaire answers) of every
-    participant."""
+    participant.
+
+    Parameters
+    ----------
+    rows : list of dict
+        Trial rows as trials.parquet holds them (participant, interface, trial, error_rms_relative,
+        status, practice).
+    answers : list of dict, optional
+        Questionnaire rows (participant, interface, tlx_*, sus_*).
+
+    Returns
+    -------
+    dict
+        JSON types: per participant and interface the first and last five trials' mean error; direct
+        against spiral (Wilcoxon with r, paired t with d_z, the median ratio with a bootstrap CI);
+        learning slopes; TLX and SUS; each with its method and n.
+    """
     people = by_person(rows)
     interfaces = sorted({i for ifs in people.values() for i in ifs})
     out: dict = {"participants": sorted(people), "interfaces": interfaces, "unit": "participant",
@@ -235,7 +251,20 @@ failed trials excluded: {stats["failed_trials_excluded"]}. Every spread is acros
 
 
 def study_report(folders: list[Path], out: Path) -> dict:
-    """Write REPORT/ (tables, stats.json, report.html) for the study folders given; returns the stats."""
+    """Write a study's report: tidy tables, stats.json and a self-contained report.html.
+
+    Parameters
+    ----------
+    folders : list of Path
+        Every participant's study folder (or its interface folders).
+    out : Path
+        The report folder.
+
+    Returns
+    -------
+    dict
+        What stats.json holds (see ``report_stats``), with the participants.
+    """
     from pipeline._questionnaires import read_stored, store
     from pipeline._study import write_trials
 

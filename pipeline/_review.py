@@ -85,7 +85,19 @@ def _margins(states, robot: Robot) -> dict:
 
 
 def summarise(path: Path) -> dict:
-    """The summary of an .rrd or .mcap file."""
+    """What a recording holds, without a viewer.
+
+    Parameters
+    ----------
+    path : Path
+        A Rerun .rrd or a session/demonstration .mcap written by the toolkit.
+
+    Returns
+    -------
+    dict
+        JSON types: the file's kind, its time span, its entities or topics with their counts, and
+        the session's report when it has one.
+    """
     path = Path(path)
     if not path.is_file():
         raise PlaybackError(f"{path}: no such file; review takes a .rrd or .mcap written by 'pipeline play'")

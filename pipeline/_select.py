@@ -19,7 +19,26 @@ SELECTION_SCHEMA = 1
 
 def selection_record(sel: Selection, demo: Demonstration, db: MovementDatabase, db_path: Path,
                      demo_path: Path | None) -> dict:
-    """Everything SELECTION.json holds, in plain JSON types."""
+    """Everything SELECTION.json holds, in plain JSON types (docs/selection.md lists the keys).
+
+    Parameters
+    ----------
+    sel : Selection
+        What ``select_demonstration`` returned.
+    demo : Demonstration
+        The demonstration it was made from.
+    db : MovementDatabase
+    db_path : Path
+        The database's file (recorded with its SHA-256, so play can check it).
+    demo_path : Path, optional
+        The demonstration's file.
+
+    Returns
+    -------
+    dict
+        Paths and hashes, lambda, x* (N), the kept bases, weights and errors, the demonstration and
+        reconstructions (M, 3) in metres, the warp, and warnings with what to try.
+    """
     labels = db.labels()
     return {
         "schema_version": SELECTION_SCHEMA,
@@ -82,6 +101,21 @@ def summary(record: dict) -> dict:
 
 
 def select_demonstration(demo: Demonstration, db: MovementDatabase, selector: SparseSelector) -> Selection:
+    """Select the kept bases of ``db`` for ``demo``.
+
+    Parameters
+    ----------
+    demo : Demonstration
+        M samples (x, y, z in metres, robot frame, from the hand's home), as ``ingest`` writes it.
+    db : MovementDatabase
+        Of the same M samples.
+    selector : SparseSelector
+        The rules: ``SparseSelector()`` (the defaults) or ``SparseSelector.paper()``.
+
+    Returns
+    -------
+    Selection
+    """
     if demo.n_samples != db.n_samples:
         raise DatabaseError(
             f"the demonstration has {demo.n_samples} samples, the database {db.n_samples}; "
@@ -235,8 +269,19 @@ def _check_warp(record: dict, path: Path, n: int) -> None:
 
 
 def read_selection(path: Path) -> dict:
-    """A selection file's record, checked (see SelectionFile); ``x_star`` as an array; a relative ``database``
-    found beside the file first (where it is written from), then from the working folder (older files)."""
+    """A selection file's record, checked (see SelectionFile).
+
+    Parameters
+    ----------
+    path : Path
+        A SELECTION.json.
+
+    Returns
+    -------
+    dict
+        Its keys, ``x_star`` as an array of shape (N,); a relative ``database`` is found beside the file
+        first (where it is written from), then from the working folder (older files).
+    """
     selection = SelectionFile.load(path)
     record = selection.record | {"x_star": selection.x_star}
     stored = Path(record["database"])

@@ -1,0 +1,27 @@
+"""The Python API is documented where users call it: numpydoc sections with shapes and units."""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+
+import pytest
+
+SECTIONS = ("Parameters\n", "Attributes\n", "Returns\n")
+
+
+def _undocumented(package: str) -> list[str]:
+    module = importlib.import_module(package)
+    missing = []
+    for name in module.__all__:
+        obj = getattr(module, name)
+        if not (inspect.isfunction(obj) or inspect.isclass(obj)) or name == "main":
+            continue
+        if not any(section in (inspect.getdoc(obj) or "") for section in SECTIONS):
+            missing.append(name)
+    return missing
+
+
+@pytest.mark.parametrize("package", ["pipeline"])
+def test_every_function_and_class_a_package_exports_has_numpydoc_sections(package):
+    assert _undocumented(package) == []
