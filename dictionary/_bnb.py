@@ -342,5 +342,17 @@ def certified_best(gram: np.ndarray, c: np.ndarray, energy: float, k: int, *, st
 def best_subset(gram: np.ndarray, c: np.ndarray, energy: float, k: int, *, starts: list | None = None,
                 exact_limit: int = MAX_PAIRS) -> SubsetFit:
     """The best k bases: proven by branch and bound within ``exact_limit`` pairs, else a swap search
-    (``exact=False``). See ``certified_best``."""
+    (``exact=False``). See ``certified_best``.
+
+    Parameters
+    ----------
+    gram, c, energy, k, starts
+        As ``certified_best``.
+    exact_limit : int
+        Pairs the tree may score.
+
+    Returns
+    -------
+    SubsetFit
+    """
     return certified_best(gram, c, energy, k, starts=starts, max_pairs=exact_limit)

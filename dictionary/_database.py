@@ -125,7 +125,17 @@ class MovementDatabase:
 
 
 def load_database(path: str | Path) -> MovementDatabase:
-    """Read a database NPZ; never unpickles. Raises DatabaseError naming the file and the problem."""
+    """Read a database NPZ; never unpickles. Raises DatabaseError naming the file and the problem.
+
+    Parameters
+    ----------
+    path : str or Path
+        A database .npz (schema 1 or 2).
+
+    Returns
+    -------
+    MovementDatabase
+    """
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as npz:

@@ -6,7 +6,17 @@ from pathlib import Path
 
 
 def printable(text: str) -> str:
-    """A file name or value as one line: control characters (a newline in a file name) escaped."""
+    """A file name or value as one line: control characters (a newline in a file name) escaped.
+
+    Parameters
+    ----------
+    text : str
+
+    Returns
+    -------
+    str
+        ``text`` with control characters written as escapes, on one line.
+    """
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
@@ -42,4 +52,10 @@ class InputError(ValueError):
 
 
 class DatabaseError(InputError):
-    """A database file, family or selection request that cannot be used, with what to do about it."""
+    """A database file, family or selection request that cannot be used, with what to do about it.
+
+    Parameters
+    ----------
+    problem, path, line, field, hint
+        As ``InputError``: what is wrong, where (file, line, field) and what to do.
+    """

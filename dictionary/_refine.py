@@ -53,7 +53,18 @@ def _code(selector: SparseSelector, d: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 
 def total_objective(d: np.ndarray, ys: np.ndarray, selector: SparseSelector) -> float:
-    """sum_t min_x ||y_t - D x||^2 + lam ||x||_1 over the demonstrations ys (n, n_features), lam the selector's."""
+    """sum_t min_x ||y_t - D x||^2 + lam ||x||_1 over the demonstrations ys (n, n_features), lam the selector's.
+
+    Parameters
+    ----------
+    d : ndarray of shape (3M, N)
+    ys : ndarray of shape (n, 3M)
+    selector : SparseSelector
+
+    Returns
+    -------
+    float
+    """
     return float(sum(selector.fit(d, y).selection_.objective for y in ys if np.any(y)))
 
 

@@ -64,7 +64,20 @@ WORKING_SET_ROUNDS = 8
 
 
 def lasso_objective(d: np.ndarray, y: np.ndarray, x: np.ndarray, lam: float) -> float:
-    """The paper's objective, ||y - D x||^2 + lam ||x||_1."""
+    """The paper's objective, ||y - D x||^2 + lam ||x||_1.
+
+    Parameters
+    ----------
+    d : ndarray of shape (3M, N)
+    y : ndarray of shape (3M,)
+        Metres.
+    x : ndarray of shape (N,)
+    lam : float
+
+    Returns
+    -------
+    float
+    """
     r = y - d @ x
     return float(r @ r + lam * np.abs(x).sum())
 
@@ -75,6 +88,19 @@ def kkt_violation(gram: np.ndarray, c: np.ndarray, x: np.ndarray, lam: float) ->
     With g = 2 (G x - c), the gradient of the squared error, x is optimal when
     g_i = -lam sign(x_i) where x_i != 0 and |g_i| <= lam where x_i == 0. The
     value is the largest violation, in the objective's units per unit weight.
+
+    Parameters
+    ----------
+    gram : ndarray of shape (N, N)
+        D^T D.
+    c : ndarray of shape (N,)
+        D^T y.
+    x : ndarray of shape (N,)
+    lam : float
+
+    Returns
+    -------
+    float
     """
     g = 2.0 * (gram @ x - c)
     active = x != 0
@@ -305,6 +331,10 @@ class Selection:
 class SparseSelector(RegressorMixin, BaseEstimator):
     """Select a few stored movements for a demonstration, the scikit-learn way.
 
+    The defaults fit people's own spirals best on held-out generated ones
+    (docs/selection.md); ``SparseSelector.paper()`` applies the paper's rules
+    (``PAPER_RULES``: the four largest |x*| on the demonstration's timing).
+
     Parameters
     ----------
     lam : float, default 0.001
@@ -333,10 +363,6 @@ class SparseSelector(RegressorMixin, BaseEstimator):
         other regression data.
     warp_slope : float, default 2.0
         The warp's largest speed-up or slow-down.
-
-    The defaults fit people's own spirals best on held-out generated ones
-    (docs/selection.md); ``SparseSelector.paper()`` applies the paper's rules
-    (``PAPER_RULES``: the four largest |x*| on the demonstration's timing).
 
     Attributes
     ----------

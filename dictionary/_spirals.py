@@ -54,6 +54,22 @@ class SpiralFamily:
     The family is the product ``sizes_m × lengths_m × rotations``, in that
     order: basis ``i`` has size ``i // (len(lengths_m) * n_rot)`` and so on.
     It is the ``"spiral"`` kind of ``dictionary.Family``.
+
+    Attributes
+    ----------
+    sizes_m : tuple of float
+        Outer radii, metres; turns are spaced ``turn_spacing_m`` apart.
+    lengths_m : tuple of float
+        Travel along the spiral's axis, metres (a conical spiral).
+    rotation_azimuths_deg, rotation_tilts_deg : tuple of float
+        Where each rotation tilts the axis (degrees), one tilt per azimuth.
+    turn_spacing_m : float
+    duration_s : float
+        Every spiral, rest to rest.
+    axis, reference : tuple of float
+        Straight ahead, and where a spiral starts to turn (robot frame).
+    rotation : {"tilt", "tilt+phase", "phase"}
+        What a rotation angle turns (the paper's reading: "tilt").
     """
 
     kind: ClassVar[str] = "spiral"
@@ -120,12 +136,34 @@ class SpiralFamily:
 
 
 def default_family(paper: bool = False) -> SpiralFamily:
-    """The default database's family: 96 spirals read as tilt+phase, or, with ``paper``, the paper's (tilt)."""
+    """The default database's family: 96 spirals read as tilt+phase, or, with ``paper``, the paper's (tilt).
+
+    Parameters
+    ----------
+    paper : bool
+        The paper's reading of "rotation" (the axis tilt only) instead of tilt+phase.
+
+    Returns
+    -------
+    SpiralFamily
+        4 sizes x 3 lengths x 8 rotations.
+    """
     return SpiralFamily() if paper else SpiralFamily(rotation=DEFAULT_ROTATION)
 
 
 def minimum_jerk(u: np.ndarray) -> np.ndarray:
-    """The minimum-jerk profile from 0 to 1 over u in [0, 1]."""
+    """The minimum-jerk profile from 0 to 1 over u in [0, 1].
+
+    Parameters
+    ----------
+    u : ndarray
+        Normalised time, 0 to 1.
+
+    Returns
+    -------
+    ndarray
+        The same shape: 10u^3 - 15u^4 + 6u^5.
+    """
     return u**3 * (10 - 15 * u + 6 * u * u)
 
 
@@ -207,7 +245,18 @@ def generate_family(family: SpiralFamily, n_samples: int) -> tuple[np.ndarray, n
 
 
 def family_conditioning(trajectories: np.ndarray) -> dict:
-    """Numerical rank and condition number of D with unit-norm columns."""
+    """Numerical rank and condition number of D with unit-norm columns.
+
+    Parameters
+    ----------
+    trajectories : ndarray of shape (N, M, 3)
+
+    Returns
+    -------
+    dict
+        ``condition_number``, ``rank_1e-3`` and ``rank_1e-6`` (singular values above that fraction of the
+        largest), ``max_column_cosine`` (the two closest columns).
+    """
     d = trajectories.reshape(len(trajectories), -1).T
     d = d / np.linalg.norm(d, axis=0)
     s = np.linalg.svd(d, compute_uv=False)

@@ -126,6 +126,19 @@ def exact_best(gram: np.ndarray, c: np.ndarray, energy: float, k: int) -> Subset
 
     With T projected out (R = G - G_:T G_TT^-1 G_T:, r = c - G_:T G_TT^-1 c_T), the pair {i, j} explains
     (r_i^2 R_jj - 2 r_i r_j R_ij + r_j^2 R_ii) / (R_ii R_jj - R_ij^2) more; that is one N x N array per T.
+
+    Parameters
+    ----------
+    gram : ndarray of shape (N, N)
+    c : ndarray of shape (N,)
+    energy : float
+        y^T y.
+    k : int
+
+    Returns
+    -------
+    SubsetFit
+        ``exact=False`` only when no k-subset is admissible (the k most correlated bases are kept).
     """
     n = len(c)
     k = min(k, n)
@@ -184,7 +197,21 @@ def _admissible(gn: np.ndarray, block: np.ndarray) -> np.ndarray:
 
 def swap_search(gram: np.ndarray, c: np.ndarray, energy: float, starts: list, max_rounds: int = 100) -> SubsetFit:
     """A 1-swap local optimum from the best of ``starts`` (each a k-subset): remove one basis, add the
-    best replacement, keep the best such swap while it explains more; every start is followed."""
+    best replacement, keep the best such swap while it explains more; every start is followed.
+
+    Parameters
+    ----------
+    gram : ndarray of shape (N, N)
+    c : ndarray of shape (N,)
+    energy : float
+    starts : list of k-subsets
+    max_rounds : int
+
+    Returns
+    -------
+    SubsetFit
+        ``exact=False``.
+    """
     gn, cn, _ = _normalised(gram, c)
     best_value, best_support, evaluated = -np.inf, None, 0
     for start in starts:
@@ -205,7 +232,18 @@ def swap_search(gram: np.ndarray, c: np.ndarray, energy: float, starts: list, ma
 
 
 def greedy_support(gram: np.ndarray, c: np.ndarray, k: int) -> list[int]:
-    """Orthogonal matching pursuit's k bases (each step: the best single addition, refit)."""
+    """Orthogonal matching pursuit's k bases (each step: the best single addition, refit).
+
+    Parameters
+    ----------
+    gram : ndarray of shape (N, N)
+    c : ndarray of shape (N,)
+    k : int
+
+    Returns
+    -------
+    list of int
+    """
     gn, cn, _ = _normalised(gram, c)
     support: list[int] = []
     for _ in range(min(k, len(c))):

@@ -44,7 +44,19 @@ def dp_warp(target: np.ndarray, demo: np.ndarray, *, segments: int = SEGMENTS,
     Two passes: knots on a grid of every other sample, then each knot within two samples of the
     first answer at a quarter-sample step (a sample is millimetres on a spiral's outer turn).
 
-    target, demo : ndarray of shape (n, 3). Returns ndarray of shape (n,), w[0] = 0, w[-1] = n - 1.
+    Parameters
+    ----------
+    target : ndarray of shape (M, 3)
+    demo : ndarray of shape (M, 3)
+    segments : int
+        Linear stretches of the warp.
+    max_slope : float
+        Each stretch's slope within [1/max_slope, max_slope].
+
+    Returns
+    -------
+    ndarray of shape (M,)
+        Increasing sample indices into ``demo``, w[0] = 0 and w[-1] = M - 1.
     """
     n = len(target)
     coarse = np.tile(np.linspace(0.0, n - 1, min(n, KNOT_VALUES)), (segments + 1, 1))

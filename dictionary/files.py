@@ -83,6 +83,16 @@ def write_atomic(path: str | Path, write: Callable[[IO[bytes]], object]) -> Path
 
     A reader never sees half a file, and a failure (or Ctrl-C) leaves the
     old file, if any, untouched and no temporary file behind.
+
+    Parameters
+    ----------
+    path : str or Path
+    write : callable(binary file)
+
+    Returns
+    -------
+    Path
+        ``path``.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -159,7 +169,17 @@ def read_toml(path: str | Path, what: str, error: type[Exception]) -> dict:
     """A TOML file's table, or ``error`` with one line naming the file (and line) when it is missing, not a
     regular file, too large, nested deeper than TOML_DEPTH, or not TOML.
 
-    what : what the file is, for the message ("config file", "mapping file", ...).
+    Parameters
+    ----------
+    path : str or Path
+    what : str
+        What the file is, for the message ("config file", "mapping file", ...).
+    error : type
+        The exception to raise (an ``InputError``).
+
+    Returns
+    -------
+    dict
     """
     import tomllib
 
@@ -182,7 +202,17 @@ def _sha256(path: str, size: int, mtime_ns: int) -> str:
 
 
 def file_sha256(path: str | Path) -> str:
-    """The file's SHA-256, remembered while its size and modification time stay the same."""
+    """The file's SHA-256, remembered while its size and modification time stay the same.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    str
+        64 hexadecimal digits.
+    """
     stat = os.stat(path)
     return _sha256(str(Path(path).resolve()), stat.st_size, stat.st_mtime_ns)
 

@@ -22,7 +22,16 @@ from dictionary.plugins import load_plugins
 
 @runtime_checkable
 class Family(Protocol):
-    """What the toolkit needs of a family of stored movements."""
+    """What the toolkit needs of a family of stored movements.
+
+    Attributes
+    ----------
+    kind : str
+        The name a family TOML and a database's metadata give it.
+    n_bases : int
+    duration : float
+        Seconds, rest to rest.
+    """
 
     kind: str
 
@@ -50,7 +59,12 @@ _LOADED = False
 
 
 def registered_families() -> dict[str, type]:
-    """Every registered family class by kind (the package's modules are imported on first use)."""
+    """Every registered family class by kind (the package's modules are imported on first use).
+
+    Returns
+    -------
+    dict of str to type
+    """
     global _LOADED
     if not _LOADED:
         _LOADED = True
@@ -65,13 +79,39 @@ def __getattr__(name: str):
 
 
 def register_family(cls: type) -> type:
-    """Class decorator: a family readable from ``kind = "..."`` in a family TOML and a database's metadata."""
+    """Class decorator: a family readable from ``kind = "..."`` in a family TOML and a database's metadata.
+
+    Parameters
+    ----------
+    cls : type
+        A frozen dataclass with the methods of ``Family`` and a ``kind``.
+
+    Returns
+    -------
+    type
+        ``cls``, registered.
+    """
     _FAMILIES[cls.kind] = cls  # type: ignore[attr-defined]
     return cls
 
 
 def family_from_dict(values: dict) -> Family:
-    """The family a dict describes (its ``kind``, default "spiral", and its values)."""
+    """The family a dict describes (its ``kind``, default "spiral", and its values).
+
+    Parameters
+    ----------
+    values : dict
+        ``kind`` (default "spiral") and the family's values, as a TOML's [family] table holds them.
+
+    Returns
+    -------
+    Family
+
+    Raises
+    ------
+    DatabaseError
+        An unknown kind or key, a value that is not a finite number, values the family refuses.
+    """
     values = dict(values)
     kind = values.pop("kind", "spiral")
     known_kinds = registered_families()

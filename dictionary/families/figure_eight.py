@@ -22,6 +22,15 @@ class FigureEights:
     minimum-jerk envelope, in ``duration_s``; ``tilt_deg`` turns the plane's
     normal away from straight ahead, and ``depth_m`` makes each lobe bulge
     forward so the figure is not flat.
+
+    Attributes
+    ----------
+    widths_m : tuple of float
+        Lobe-to-lobe widths, metres.
+    aspects : tuple of float
+        Height over width.
+    angles_deg : tuple of float
+        In-plane angles, degrees.
     """
 
     kind: ClassVar[str] = "figure_eight"
