@@ -71,8 +71,20 @@ def fill_gaps(time_s: np.ndarray, track: np.ndarray, max_gap_s: float, *,
     gap). Gaps at the ends and gaps longer than allowed are left missing and
     reported. All gaps are filled at once (an hour of 40 LEDs has many).
 
-    track : ndarray of shape (n_frames, 3), NaN where missing -> (filled copy, report)
-    out : where to write the filled track (``track`` itself to fill in place); a new array by default.
+    Parameters
+    ----------
+    time_s : ndarray of shape (n,)
+    track : ndarray of shape (n, 3)
+        One marker, NaN where unseen.
+    max_gap_s : float
+    context_s : float
+    out : ndarray of shape (n, 3), optional
+        Where to write the filled track (``track`` itself to fill in place); a new array by default.
+
+    Returns
+    -------
+    (ndarray of shape (n, 3), GapReport)
+        The filled copy, and what was filled.
     """
     missing = np.isnan(track[:, 0])
     out = _output(track, out)
@@ -129,7 +141,14 @@ def hand_point(positions: np.ndarray) -> np.ndarray:
     not jump when one drops out (for a rigid hand this is the full centroid).
     Vectorised over frames: no loop over which markers are missing.
 
-    positions : ndarray of shape (n_frames, n_markers, 3) -> ndarray of shape (n_frames, 3)
+    Parameters
+    ----------
+    positions : ndarray of shape (n, markers, 3)
+        NaN where a marker was not seen.
+
+    Returns
+    -------
+    ndarray of shape (n, 3)
     """
     seen = ~np.isnan(positions[..., 0])
     full = seen.all(axis=1)
@@ -166,6 +185,17 @@ def lowpass(signal: np.ndarray, rate_hz: float, cutoff_hz: float, order: int = 4
     scipy's import time). As filtfilt does, each end is extended by an odd
     reflection, long enough for the filter's response to die out, so the
     ends do not ring.
+
+    Parameters
+    ----------
+    signal : ndarray of shape (n, ...)
+    rate_hz, cutoff_hz : float
+    order : int
+
+    Returns
+    -------
+    ndarray
+        The same shape.
     """
     n = len(signal)
     if cutoff_hz <= 0 or cutoff_hz >= rate_hz / 2 or n < 16:
@@ -220,6 +250,19 @@ def find_movements(
     a hand at rest (noise, drift, filled gaps) never widens it further. The
     boundaries are rough by tens of milliseconds; the database alignment
     (ingest._align) refines them.
+
+    Parameters
+    ----------
+    time_s : ndarray of shape (n,)
+    path : ndarray of shape (n, 3)
+    threshold, rest : float
+        Fractions of the peak speed: in motion above ``threshold``, at rest below ``rest``.
+    min_duration_s : float
+    min_pause_s : float, optional
+
+    Returns
+    -------
+    list of Segment
     """
     speed = np.linalg.norm(np.gradient(path, time_s, axis=0), axis=1)
     peak = float(np.nanmax(speed)) if np.isfinite(speed).any() else 0.0
@@ -241,7 +284,20 @@ def find_movements(
 
 
 def find_movement(time_s: np.ndarray, path: np.ndarray, **options) -> Segment | None:
-    """The whole movement, from the first stretch of motion to the last (see find_movements)."""
+    """The whole movement, from the first stretch of motion to the last (see find_movements).
+
+    Parameters
+    ----------
+    time_s : ndarray of shape (n,)
+    path : ndarray of shape (n, 3)
+    **options
+        As ``find_movements``.
+
+    Returns
+    -------
+    Segment or None
+        None when the hand never moves.
+    """
     found = find_movements(time_s, path, **options)
     return found[0] if found else None
 
@@ -261,6 +317,14 @@ def parse_axes(spec: str) -> np.ndarray:
 
     Entry i names the signed lab axis that becomes robot axis i. Raises
     ValueError for anything that is not a signed permutation of x, y, z.
+
+    Parameters
+    ----------
+    spec : str
+
+    Returns
+    -------
+    ndarray of shape (3, 3)
     """
     parts = [p.strip().lower() for p in spec.split(",")]
     if len(parts) != 3:
@@ -288,8 +352,20 @@ def reject_outliers(time_s: np.ndarray, track: np.ndarray, max_speed: float, hal
     median ignores glitches of up to ``half_window`` frames, so a jump that
     lasts a few frames is caught as well as a single spike.
 
-    track : (n_frames, 3), NaN where missing; max_speed in track units per second (0: off).
     Returns the cleaned track (the same array when nothing was removed) and how many samples were removed.
+
+    Parameters
+    ----------
+    time_s : ndarray of shape (n,)
+    track : ndarray of shape (n, 3)
+    max_speed : float
+        Units of the track per second (0: off).
+    half_window : int
+
+    Returns
+    -------
+    (ndarray of shape (n, 3), int)
+        The track with the glitches set to NaN, and how many there were.
     """
     glitch = find_outliers(time_s, track, max_speed, half_window)
     if not len(glitch):
@@ -345,8 +421,18 @@ def rigid_fill(positions: np.ndarray, tolerance: float, *, out: np.ndarray | Non
     over frames). Frames with fewer markers, or markers that do not move as
     one body, are left alone.
 
-    positions : (n_frames, n_markers, 3) -> (filled copy, markers rebuilt)
-    out : where to write the result (``positions`` itself to fill in place); a new array by default.
+    Parameters
+    ----------
+    positions : ndarray of shape (n, markers, 3)
+    tolerance : float
+        rms fit of the seen markers to the body's shape, in the file's units.
+    out : ndarray, optional
+        Where to write the result (``positions`` itself to fill in place); a new array by default.
+
+    Returns
+    -------
+    (ndarray of shape (n, markers, 3), int)
+        The positions with rebuilt markers, and how many marker samples were rebuilt.
     """
     out = _output(positions, out)
     seen = ~np.isnan(positions[..., 0])
@@ -402,6 +488,17 @@ def resample_arclength(path: np.ndarray, n_samples: int) -> np.ndarray:
 
 
 def resample(time_s: np.ndarray, path: np.ndarray, n_samples: int) -> np.ndarray:
-    """The path at ``n_samples`` instants spread evenly over its time span (linear interpolation)."""
+    """The path at ``n_samples`` instants spread evenly over its time span (linear interpolation).
+
+    Parameters
+    ----------
+    time_s : ndarray of shape (n,)
+    path : ndarray of shape (n, 3)
+    n_samples : int
+
+    Returns
+    -------
+    ndarray of shape (n_samples, 3)
+    """
     grid = np.linspace(time_s[0], time_s[-1], n_samples)
     return np.stack([np.interp(grid, time_s, path[:, k]) for k in range(path.shape[1])], axis=1)

@@ -201,6 +201,15 @@ def read_wide_csv(path: str | Path, *, units: str | None = None) -> Recording:
     Well-formed files are parsed by pyarrow's CSV reader (multi-threaded, in
     bounded memory); anything it refuses, or that fails a check, is parsed
     again line by line to say exactly which line is wrong.
+
+    Parameters
+    ----------
+    path : str or Path
+    units : {"mm", "cm", "m"}, optional
+
+    Returns
+    -------
+    Recording
     """
     path = Path(path)
     head = read_head(path)

@@ -12,6 +12,15 @@ class IngestError(InputError):
 
     The message reads ``FILE:LINE: problem; what to try``, with the line (or
     a field name) where one is known, so a user can go straight to it.
+
+    Parameters
+    ----------
+    path : str or Path
+        The recording.
+    problem : str
+    line : int, optional
+    hint : str, optional
+    field : str, optional
     """
 
     def __init__(self, path: str | Path, problem: str, *, line: int | None = None, hint: str | None = None,

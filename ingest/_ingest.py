@@ -404,30 +404,75 @@ def _common_quality(recording: Recording, indices: list[int], report: dict, nois
 def ingest_recording(recording: Recording, options: IngestOptions, bases: np.ndarray | None = None) -> Demonstration:
     """Clean one recording into a demonstration in the robot's frame.
 
+    Parameters
+    ----------
+    recording : Recording
+        Marker positions (frames, markers, 3) in the lab frame, with their times.
+    options : IngestOptions
+        The cleaning (marker, axes, scale, gaps, filter, alignment) and the database's sample count
+        and duration.
     bases : ndarray of shape (n_bases, n_samples, 3), optional
         The database's trajectories; with ``options.align == "database"`` the
         movement's start and stop are refined against them (and ``scale="auto"``
         needs them).
+
+    Returns
+    -------
+    Demonstration
+        ``n_samples`` hand positions (metres, robot frame, from the start), their times and the
+        quality report.
     """
     return _demonstrations(recording, options, bases, split=False)[0]
 
 
 def split_recording(recording: Recording, options: IngestOptions,
                     bases: np.ndarray | None = None) -> list[Demonstration]:
-    """One demonstration per movement of a recording (movements apart by at least 0.5 s of rest)."""
+    """One demonstration per movement of a recording (movements apart by at least 0.5 s of rest).
+
+    Parameters
+    ----------
+    recording : Recording
+    options : IngestOptions
+    bases : ndarray of shape (n_bases, n_samples, 3), optional
+
+    Returns
+    -------
+    list of Demonstration
+    """
     return _demonstrations(recording, options, bases, split=True)
 
 
 def ingest_file(path: str | Path, options: IngestOptions | None = None,
                 bases: np.ndarray | None = None) -> Demonstration:
-    """Read and clean one recording file into a Demonstration (see ingest_recording)."""
+    """Read and clean one recording file into a Demonstration (see ingest_recording).
+
+    Parameters
+    ----------
+    path : str or Path
+    options : IngestOptions, optional
+    bases : ndarray of shape (n_bases, n_samples, 3), optional
+
+    Returns
+    -------
+    Demonstration
+    """
     options = options or IngestOptions()
     return ingest_recording(read_recording(path, units=options.units, format=options.format, topic=options.topic),
                             options, bases)
 
 
 def describe_recording(recording: Recording) -> dict:
-    """What a recording holds, for ``pipeline ingest --list``."""
+    """What a recording holds, for ``pipeline ingest --list``.
+
+    Parameters
+    ----------
+    recording : Recording
+
+    Returns
+    -------
+    dict
+        Frames, rate, time span, units, and each marker with its label and how often it was seen.
+    """
     missing = recording.missing_fraction()
     return {
         "file": str(recording.source), "format": recording.metadata.get("format", "unknown"),

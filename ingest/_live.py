@@ -26,7 +26,16 @@ MIN_FRAMES = 10
 
 
 def live_topic(source: str) -> str:
-    """The topic of a ``--live`` source such as ``ros2:/mocap/markers``."""
+    """The topic of a ``--live`` source such as ``ros2:/mocap/markers``.
+
+    Parameters
+    ----------
+    source : str
+
+    Returns
+    -------
+    str
+    """
     topic = source[len(LIVE_PREFIX):] if source.startswith(LIVE_PREFIX) else ""
     if topic == "/" or not is_ros2_name(topic):
         raise IngestError("--live", f"{source!r} is not a live source", hint="name a ROS 2 topic: ros2:/mocap/markers")
@@ -68,6 +77,18 @@ def capture(node: Ros2Node, topic: str, duration_s: float, progress: Callable[[f
 
     PoseArray messages give one marker per pose (labelled by index), PointStamped and PoseStamped one
     marker. Ctrl-C ends the capture early and keeps what came.
+
+    Parameters
+    ----------
+    node : Ros2Node
+    topic : str
+    duration_s : float
+    progress : callable(float), optional
+        Told the seconds captured so far.
+
+    Returns
+    -------
+    Recording
     """
     frames = _Frames()
     sub = node.subscribe(topic, None, frames.take)

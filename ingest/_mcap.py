@@ -135,10 +135,19 @@ def write_demonstration(path: str | Path, demo: Demonstration, *, compression: s
                         robot_frame: tuple[str, np.ndarray] | None = None) -> Path:
     """Write a demonstration MCAP atomically: a failure leaves no file behind.
 
+    Parameters
+    ----------
+    path : str or Path
+    demo : Demonstration
     compression : {"lz4", "zstd", "none"}
         Of the MCAP chunks; zstd files are smaller, lz4 ones faster to write and read.
     robot_frame : (root link, hand home of shape (3,) in it, metres), optional
         Where robot_home is on the robot, for the ``robot_home`` -> root transform.
+
+    Returns
+    -------
+    Path
+        ``path``.
     """
     path = Path(path)
     write_atomic(path, lambda handle: _write(handle, demo, compression, robot_frame))
@@ -150,7 +159,16 @@ def _stamp_seconds(stamp) -> float:
 
 
 def read_demonstration(path: str | Path) -> Demonstration:
-    """Read back a demonstration MCAP written by :func:`write_demonstration` (the aligned path, losslessly)."""
+    """Read back a demonstration MCAP written by :func:`write_demonstration` (the aligned path, losslessly).
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    Demonstration
+    """
     path = Path(path)
     if not path.is_file():
         raise IngestError(path, "no such file", hint="make one with 'pipeline ingest RECORDING --out FILE.mcap'")

@@ -53,7 +53,16 @@ def decoding_reader(handle):
 
 
 def list_topics(path: str | Path) -> list[dict]:
-    """Every topic of an MCAP file with its message type and count: ``[{"topic", "type", "messages"}]``."""
+    """Every topic of an MCAP file with its message type and count: ``[{"topic", "type", "messages"}]``.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    list of dict
+    """
     path = Path(path)
     try:
         with open(path, "rb") as handle:

@@ -14,6 +14,16 @@ class QualityReport(Mapping):
     Read it by attribute (``report.missing_fraction``) or, for JSON and
     tables, as the mapping ``to_dict()`` gives; keys a newer toolkit wrote
     that this one does not know are kept in ``extra``.
+
+    Attributes
+    ----------
+    frames : int
+    rate_hz : float
+    units : str
+        As read: "mm", "cm" or "m".
+    markers : int
+    missing_fraction : float
+        Of marker samples not seen, before any filling.
     """
 
     frames: int = 0

@@ -14,7 +14,12 @@ LIMIT: int | None = None  # None: a core each; batch workers, already one per co
 
 
 def set_thread_limit(n: int | None) -> None:
-    """Cap the threads a pass over the markers may use (None: a core each). Batch workers set 1."""
+    """Cap the threads a pass over the markers may use (None: a core each). Batch workers set 1.
+
+    Parameters
+    ----------
+    n : int or None
+    """
     global LIMIT
     if n is not None and n < 1:
         raise ValueError(f"the thread limit must be at least 1, got {n}")

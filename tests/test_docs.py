@@ -22,6 +22,6 @@ def _undocumented(package: str) -> list[str]:
     return missing
 
 
-@pytest.mark.parametrize("package", ["pipeline", "dictionary"])
+@pytest.mark.parametrize("package", ["pipeline", "dictionary", "ingest"])
 def test_every_function_and_class_a_package_exports_has_numpydoc_sections(package):
     assert _undocumented(package) == []

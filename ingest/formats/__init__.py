@@ -70,13 +70,28 @@ _LOADED = False
 
 
 def register_reader(reader: Reader) -> Reader:
-    """Add a format; registering a name again replaces it (a lab's reader may override a built-in)."""
+    """Add a format; registering a name again replaces it (a lab's reader may override a built-in).
+
+    Parameters
+    ----------
+    reader : Reader
+
+    Returns
+    -------
+    Reader
+        ``reader``, registered.
+    """
     _READERS[reader.name] = reader
     return reader
 
 
 def readers() -> dict[str, Reader]:
-    """Every registered reader, built-in ones first, in detection order."""
+    """Every registered reader, built-in ones first, in detection order.
+
+    Returns
+    -------
+    dict of str to Reader
+    """
     global _LOADED
     if not _LOADED:
         _LOADED = True
@@ -86,12 +101,23 @@ def readers() -> dict[str, Reader]:
 
 
 def format_names() -> tuple[str, ...]:
-    """What ``--format`` takes: "auto" and every reader's name."""
+    """What ``--format`` takes: "auto" and every reader's name.
+
+    Returns
+    -------
+    tuple of str
+    """
     return ("auto", *readers())
 
 
 def recording_suffixes() -> set[str]:
-    """The file endings batch discovery treats as recordings."""
+    """The file endings batch discovery treats as recordings.
+
+    Returns
+    -------
+    set of str
+        Lower-case, with the dot (".csv").
+    """
     return {s for reader in readers().values() for s in reader.suffixes}
 
 
@@ -102,7 +128,17 @@ def _head(path: Path) -> bytes:
 
 
 def detect_format(path: str | Path) -> str:
-    """The name of the reader for a file: one that recognises its content, else one that owns its suffix."""
+    """The name of the reader for a file: one that recognises its content, else one that owns its suffix.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    str
+        A registered reader's name.
+    """
     path = Path(path)
     head = _head(path)
     found = readers()
@@ -119,7 +155,22 @@ def detect_format(path: str | Path) -> str:
 
 def read_recording(path: str | Path, *, units: str | None = None, format: str = "auto",
                    topic: str | None = None) -> Recording:
-    """Read any registered recording format (``format="auto"``: detected from the file)."""
+    """Read any registered recording format (``format="auto"``: detected from the file).
+
+    Parameters
+    ----------
+    path : str or Path
+    units : {"mm", "cm", "m"}, optional
+        Default: what the file says, else the reader's default.
+    format : str
+        "auto" or a reader's name.
+    topic : str, optional
+        An MCAP file's topic.
+
+    Returns
+    -------
+    Recording
+    """
     path = Path(path)
     names = format_names()
     if format not in names:
