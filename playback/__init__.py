@@ -38,7 +38,7 @@ _WHERE = {
     "LimitGuard": "playback._ros2_live",
     "Ros2Link": "playback._ros2_live",
     "Ros2Live": "playback._ros2_live",
-    "TRAJECTORY_TOPIC": "ingest.rmw_zenoh",
+    "TRAJECTORY_TOPIC": "ingest.ros2_names",
     "SpiralInterface": "playback.interfaces.spiral",
     "Tick": "playback._commands",
     "Track": "playback._commands",

@@ -25,3 +25,16 @@ def _undocumented(package: str) -> list[str]:
 @pytest.mark.parametrize("package", ["pipeline", "dictionary", "ingest"])
 def test_every_function_and_class_a_package_exports_has_numpydoc_sections(package):
     assert _undocumented(package) == []
+
+
+@pytest.mark.parametrize("package", ["pipeline", "dictionary", "ingest", "playback"])
+def test_every_name_a_package_exports_can_be_imported(package):
+    """The packages load names on first use: a name whose module moved would fail only when called."""
+    module = importlib.import_module(package)
+    broken = []
+    for name in module.__all__:
+        try:
+            getattr(module, name)
+        except (AttributeError, ImportError) as exc:
+            broken.append(f"{name}: {exc}")
+    assert broken == []
