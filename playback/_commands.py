@@ -20,6 +20,11 @@ class InputDevice(Protocol):
 
     ``live`` devices are paced to the wall clock; ``duration_s`` is where a
     script ends (None: until quit, ``--duration`` or Ctrl-C).
+
+    Attributes
+    ----------
+    live : bool
+    duration_s : float or None
     """
 
     live: bool
@@ -66,7 +71,13 @@ class RobotState:
 
 @dataclass(frozen=True)
 class Movement:
-    """An executed movement as measured: the hand path on the commanded path (after the ease-in)."""
+    """An executed movement as measured: the hand path on the commanded path (after the ease-in).
+
+    Attributes
+    ----------
+    start_s, end_s : float
+    path : ndarray of shape (n, 3)
+    """
 
     start_s: float
     end_s: float
@@ -76,7 +87,16 @@ class Movement:
 @dataclass(frozen=True)
 class Tick:
     """What an interface is told each tick: the time, the pad, its buttons' rising edges, the robot,
-    and the executed movement that finished since the last tick, if one did."""
+    and the executed movement that finished since the last tick, if one did.
+
+    Attributes
+    ----------
+    time_s, dt : float
+    pad : PadState
+    pressed : dict of str to bool
+    robot : RobotState
+    finished : Movement, optional
+    """
 
     time_s: float
     dt: float
@@ -88,7 +108,13 @@ class Tick:
 
 @dataclass(frozen=True)
 class Preview:
-    """Show a movement (and the weights behind it) without moving the robot."""
+    """Show a movement (and the weights behind it) without moving the robot.
+
+    Attributes
+    ----------
+    path : ndarray of shape (n, 3), optional
+    weights : ndarray, optional
+    """
 
     path: np.ndarray | None = None  # (n_samples, 3), relative to home
     weights: np.ndarray | None = None
@@ -96,7 +122,15 @@ class Preview:
 
 @dataclass(frozen=True)
 class Execute:
-    """Run a hand path on the robot: solved by IK, eased in, slowed to the velocity limits, executed."""
+    """Run a hand path on the robot: solved by IK, eased in, slowed to the velocity limits, executed.
+
+    Attributes
+    ----------
+    path : ndarray of shape (n, 3)
+        Metres from home.
+    time_s : ndarray of shape (n,)
+    weights : ndarray, optional
+    """
 
     path: np.ndarray  # (n_samples, 3), relative to home
     time_s: np.ndarray  # (n_samples,)
@@ -105,7 +139,15 @@ class Execute:
 
 @dataclass(frozen=True)
 class Track:
-    """Move the hand towards a target this tick (velocity-limited), as direct control does."""
+    """Move the hand towards a target this tick (velocity-limited), as direct control does.
+
+    Attributes
+    ----------
+    target : ndarray of shape (3,)
+        Metres from home.
+    path : ndarray of shape (n, 3), optional
+    weights : ndarray, optional
+    """
 
     target: np.ndarray  # (3,), relative to home
     path: np.ndarray | None = None  # an optional reference to show, e.g. the target being followed
@@ -122,6 +164,12 @@ class Interface(Protocol):
     static context (a demonstration, the kept bases) once; ``settings`` is
     recorded in the session MCAP; ``finished`` ends the session (a study
     after its last trial).
+
+    Attributes
+    ----------
+    name : str
+    finished : bool
+    n_weights : int
     """
 
     name: str

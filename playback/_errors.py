@@ -4,4 +4,10 @@ from dictionary import InputError
 
 
 class PlaybackError(InputError):
-    """A robot description, selection or stick file that cannot be used, with what to do about it."""
+    """A robot description, selection or stick file that cannot be used, with what to do about it.
+
+    Parameters
+    ----------
+    problem, path, line, field, hint
+        As ``dictionary.InputError``.
+    """

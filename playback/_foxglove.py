@@ -261,5 +261,10 @@ class FoxgloveLive:
 
 def foxglove_layout() -> Path:
     """The shipped Foxglove layout (Layouts > Import from file): the robot, the hand paths and the markers in
-    a 3-D panel, plots of the sticks and the weights; for a session MCAP with its demonstration MCAP."""
+    a 3-D panel, plots of the sticks and the weights; for a session MCAP with its demonstration MCAP.
+
+    Returns
+    -------
+    Path
+    """
     return Path(__file__).parent / "layouts" / "foxglove.json"

@@ -53,7 +53,12 @@ def _buttons(pygame) -> dict[str, int]:
 
 
 def list_gamepads() -> list[dict]:
-    """The game controllers SDL sees now."""
+    """The game controllers SDL sees now.
+
+    Returns
+    -------
+    list of dict
+    """
     pygame, controller = _sdl()
     pygame.event.pump()
     return [{"index": i, "name": controller.name_forindex(i) or pygame.joystick.Joystick(i).get_name(),
@@ -65,6 +70,13 @@ class Gamepad:
 
     A pad that is unplugged reads as not connected, with NaN axes, and the
     control loop holds the robot still until one is back.
+
+    Parameters
+    ----------
+    index : int, optional
+        Which controller SDL lists (default: the first).
+    deadline_s : float, optional
+        How long to wait for one to appear.
     """
 
     live = True
@@ -121,7 +133,13 @@ class Gamepad:
 
 
 class VirtualGamepad:
-    """SDL's virtual game controller, driven from code: the real gamepad path, tested without hardware."""
+    """SDL's virtual game controller, driven from code: the real gamepad path, tested without hardware.
+
+    Attributes
+    ----------
+    index : int
+        Its SDL joystick index.
+    """
 
     def __init__(self) -> None:
         pygame, _ = _sdl()
@@ -162,7 +180,13 @@ class VirtualGamepad:
 
 
 class RecordingPad:
-    """Wraps a pad and writes what it read in the stick-script format, so a live session replays exactly."""
+    """Wraps a pad and writes what it read in the stick-script format, so a live session replays exactly.
+
+    Parameters
+    ----------
+    pad : InputDevice
+    path : str or Path
+    """
 
     def __init__(self, pad, path: str | Path):
         self.pad, self.path = pad, Path(path)
@@ -219,6 +243,12 @@ class DrivenGamepad:
     reads it through the real Gamepad code. For tests, benchmarks and demonstrations of the live path.
 
     script : t -> (four axes, execute pressed)
+
+    Parameters
+    ----------
+    virtual : VirtualGamepad
+    script : callable(float)
+        The pad's state at a time: axes and buttons.
     """
 
     live, duration_s = True, None

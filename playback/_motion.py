@@ -68,6 +68,19 @@ def plan_execution(robot: Robot, chain: HandChain, q_now: np.ndarray, target: np
     minimum-jerk ease from ``q_now`` to its first posture, and clipped to the
     position limits. The last time is a whole number of ticks, so the robot
     is sampled at tick times throughout.
+
+    Parameters
+    ----------
+    robot : Robot
+    chain : HandChain
+    q_now : ndarray of shape (J,)
+    target : ndarray of shape (n, 3)
+    time_s : ndarray of shape (n,)
+
+    Returns
+    -------
+    (ndarray, ndarray, dict)
+        Times (m,), postures (m, J) in radians, and the plan's report.
     """
     ik = chain.solve_paths(target, q0=q_now[robot.chain_indices])
     low, high = robot.lower + LIMIT_MARGIN_RAD, robot.upper - LIMIT_MARGIN_RAD

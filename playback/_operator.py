@@ -70,7 +70,17 @@ OPERATOR_SOURCES = {
 
 @dataclass(frozen=True)
 class OperatorParams:
-    """The model operator's parameters; ``OPERATOR_SOURCES`` says where each comes from."""
+    """The model operator's parameters; ``OPERATOR_SOURCES`` says where each comes from.
+
+    Attributes
+    ----------
+    weber_fraction, acuity_rad, view_distance_m, screen_per_metre
+        Perception.
+    motor_cv, reaction_s, delay_s, crossover_rad_s
+        Action.
+    sigma0, step_up, step_down, fixation_s, looks_per_trial
+        The search.
+    """
 
     weber_fraction: float = 0.03
     acuity_rad: float = np.radians(1.0 / 60.0)
@@ -97,7 +107,19 @@ class OperatorParams:
 
 def perceived_error(executed: np.ndarray, target: np.ndarray, params: OperatorParams,
                     rng: np.random.Generator) -> float:
-    """How far apart a person judges two paths: the mean distance, with Weber noise, floored at acuity."""
+    """How far apart a person judges two paths: the mean distance, with Weber noise, floored at acuity.
+
+    Parameters
+    ----------
+    executed, target : ndarray of shape (n, 3)
+    params : OperatorParams
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    float
+        Metres.
+    """
     a, b = resample(executed, len(target)), np.asarray(target, dtype=float)
     true = float(np.mean(np.linalg.norm(a - b, axis=1)))
     seen = true * (1.0 + params.weber_fraction * rng.standard_normal())
@@ -111,7 +133,15 @@ def _noisy(command: np.ndarray, params: OperatorParams, rng: np.random.Generator
 
 @dataclass
 class SearchState:
-    """The (1+1)-ES state the spiral operator carries between trials (saved, so a study can resume)."""
+    """The (1+1)-ES state the spiral operator carries between trials (saved, so a study can resume).
+
+    Attributes
+    ----------
+    best : list of float
+    best_seen : float, optional
+    sigma : float
+    trial : int
+    """
 
     best: list[float] = field(default_factory=lambda: [0.0] * N_AXES)
     best_seen: float | None = None
@@ -139,7 +169,16 @@ class _ModelDevice:
 
 
 class SpiralOperator(_ModelDevice):
-    """The model operator for spiral trials: a (1+1)-ES over the four stick axes, judged by eye."""
+    """The model operator for spiral trials: a (1+1)-ES over the four stick axes, judged by eye.
+
+    Parameters
+    ----------
+    display : StudyDisplay
+    seed : int
+    params : OperatorParams, optional
+    state : SearchState, optional
+    on_state : callable(SearchState)
+    """
 
     def __init__(self, display: StudyDisplay, seed: int = 0, params: OperatorParams | None = None,
                  state: SearchState | None = None, on_state=lambda state: None):
@@ -193,7 +232,16 @@ class SpiralOperator(_ModelDevice):
 
 
 class PursuitOperator(_ModelDevice):
-    """The model operator for direct trials: a delayed crossover-model pursuit controller with preview."""
+    """The model operator for direct trials: a delayed crossover-model pursuit controller with preview.
+
+    Parameters
+    ----------
+    display : StudyDisplay
+    speed_m_s : float
+        The direct interface's speed at full deflection.
+    seed : int
+    params : OperatorParams, optional
+    """
 
     def __init__(self, display: StudyDisplay, speed_m_s: float, seed: int = 0, params: OperatorParams | None = None):
         self.display, self.speed_m_s, self.seed = display, speed_m_s, seed
@@ -241,7 +289,18 @@ class PursuitOperator(_ModelDevice):
 
 @dataclass
 class PreviewState:
-    """The compass search the preview operator carries between trials (saved, so a study can resume)."""
+    """The compass search the preview operator carries between trials (saved, so a study can resume).
+
+    Attributes
+    ----------
+    sticks : list of float
+        The four axes' settings.
+    step : float
+        The compass search's step.
+    axis, sign : int, float
+        Where the search moves next.
+    failures, trial : int
+    """
 
     sticks: list[float] = field(default_factory=lambda: [0.0] * N_AXES)
     step: float = 1.0 / 3.0
@@ -262,6 +321,17 @@ class PreviewOperator(_ModelDevice):
     direction tried. Once every direction of every axis failed at a step,
     the step halves. After ``looks_per_trial`` adjustments, or once the step
     is below what the hand can set, it presses execute.
+
+    Parameters
+    ----------
+    display : StudyDisplay
+        What the operator sees.
+    seed : int
+    params : OperatorParams, optional
+    state : PreviewState, optional
+        The search resumed from a saved study.
+    on_state : callable(PreviewState)
+        Told the state after each trial, to save it.
     """
 
     def __init__(self, display: StudyDisplay, seed: int = 0, params: OperatorParams | None = None,

@@ -92,13 +92,36 @@ def direct_speed_limit(robot: Robot, points: np.ndarray, *, margin: float = SPEE
 
 def cursor_time_scale(target: np.ndarray, time_s: np.ndarray, speed_m_s: float,
                       margin: float = CURSOR_MARGIN) -> float:
-    """The smallest stretch (>= 1) of the target's timing whose fastest axis stays within margin x speed."""
+    """The smallest stretch (>= 1) of the target's timing whose fastest axis stays within margin x speed.
+
+    Parameters
+    ----------
+    target : ndarray of shape (n, 3)
+        Metres from home.
+    time_s : ndarray of shape (n,)
+    speed_m_s : float
+        The direct interface's speed per axis at full deflection.
+    margin : float
+
+    Returns
+    -------
+    float
+    """
     velocity = np.gradient(np.asarray(target, dtype=float), np.asarray(time_s, dtype=float), axis=0)
     return float(max(1.0, np.abs(velocity).max() / (margin * speed_m_s)))
 
 
 def direct_window(duration_s: float, time_scale: float, reaction_s: float) -> tuple[float, float]:
-    """(cursor_s, window_s): the cursor's run along the target, and the whole window (lead-in and run)."""
+    """(cursor_s, window_s): the cursor's run along the target, and the whole window (lead-in and run).
+
+    Parameters
+    ----------
+    duration_s, time_scale, reaction_s : float
+
+    Returns
+    -------
+    (float, float)
+    """
     cursor_s = duration_s * time_scale
     return cursor_s, cursor_s + reaction_s
 
@@ -126,6 +149,22 @@ def direct_oracle(target: np.ndarray, run_s: float, speed_m_s: float, workspace_
     cursor's run of ``run_s`` (one sample per tick) is scored against the
     target as a trial is: resampled to the target's samples over its own
     duration.
+
+    Parameters
+    ----------
+    target : ndarray of shape (n, 3)
+        Metres from home.
+    run_s : float
+        The cursor's run along the target.
+    speed_m_s : float
+    workspace_m : float
+        The hand's reach from home along each axis.
+    dt : float
+        The loop's tick.
+
+    Returns
+    -------
+    Oracle
     """
     import cvxpy as cp
 
@@ -148,6 +187,16 @@ def spiral_oracle(scene: PlaybackScene, mapping: Mapping, target: np.ndarray) ->
     absolute mode, the clamp in rate mode, never past the clamp); the others
     stay at x*. A bounded linear least-squares problem (scipy's
     ``lsq_linear``) gives its exact optimum.
+
+    Parameters
+    ----------
+    scene : PlaybackScene
+    mapping : Mapping
+    target : ndarray of shape (M, 3)
+
+    Returns
+    -------
+    Oracle
     """
     from scipy.optimize import lsq_linear
 

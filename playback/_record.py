@@ -38,7 +38,16 @@ COLORS = {"demonstration": (230, 120, 40), "reconstruction": (60, 140, 230), "pr
 
 def blueprint(k: int) -> rrb.Blueprint:
     """The viewer's layout: the scene (robot, demonstration, preview, executed path) beside the sticks,
-    the weights and the selection."""
+    the weights and the selection.
+
+    Parameters
+    ----------
+    k : int
+
+    Returns
+    -------
+    rerun.blueprint.Blueprint
+    """
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial3DView(name="robot and hand paths", origin="/",
@@ -82,7 +91,17 @@ class PathsForMcap:
 
 class RerunLog(PathsForMcap):
     """A Rerun recording: to a file (renamed into place only when complete), a gRPC server a viewer
-    attaches to (``serve``), a running viewer (``connect``), or any combination."""
+    attaches to (``serve``), a running viewer (``connect``), or any combination.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+    robot : Robot
+    k : int
+    app_id : str
+    serve : bool
+    connect : str, optional
+    """
 
     def __init__(self, path: str | Path | None, robot: Robot, *, k: int, app_id: str = "spiralkit",
                  serve: bool = False, connect: str | None = None):
@@ -210,6 +229,22 @@ def write_joint_states(path: str | Path, names: list[str], time_s: np.ndarray, q
 
     Every stamp and log time is ``epoch_s`` plus the session's time (a live session passes the wall
     clock at its start; a scripted one 0, so a replay writes the same file).
+
+    Parameters
+    ----------
+    path : str or Path
+    names : list of str
+        Joint names (J).
+    time_s : ndarray of shape (n,)
+    q : ndarray of shape (n, J)
+        Radians.
+    trajectories, joy, hand_paths, metadata, frame_id, home, epoch_s, robot, compression, feedback, paths
+        What else the session MCAP holds: commanded trajectories, the pad, hand paths, the robot's
+        description and transforms, the real robot's feedback.
+
+    Returns
+    -------
+    Path
     """
     path = Path(path)
     velocity = np.gradient(q, time_s, axis=0) if len(time_s) > 1 else np.zeros_like(q)  # before the epoch
@@ -393,7 +428,18 @@ def _ns(seconds: float) -> int:
 
 
 def write_trajectory_csv(path: str | Path, names: list[str], trajectories: list[dict]) -> Path:
-    """The executed joint trajectories as a plain table: movement, time_s, one column per joint (radians)."""
+    """The executed joint trajectories as a plain table: movement, time_s, one column per joint (radians).
+
+    Parameters
+    ----------
+    path : str or Path
+    names : list of str
+    trajectories : list of dict
+
+    Returns
+    -------
+    Path
+    """
     rows = ["movement,time_s," + ",".join(names)]
     for n, run in enumerate(trajectories, start=1):
         for t, q in zip(run["time_s"], run["positions"], strict=True):

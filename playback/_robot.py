@@ -35,6 +35,15 @@ class Joint:
 
     ``kind`` is "revolute", "continuous" or "fixed" (a fixed joint is a
     transform between two links: a mount, a flange, a tool frame).
+
+    Attributes
+    ----------
+    name, parent, child : str
+    origin_xyz : ndarray of shape (3,)
+    origin_rotation : ndarray of shape (3, 3)
+    axis : ndarray of shape (3,)
+    lower, upper, velocity, effort : float
+    kind : str
     """
 
     name: str
@@ -410,7 +419,16 @@ def robot_from_texts(description: str, urdf: str, *, urdf_path: Path, source: st
 
 
 def load_robot(description: str | Path | None = None) -> Robot:
-    """Load a robot from its description TOML (default: the shipped 25-joint humanoid)."""
+    """Load a robot from its description TOML (default: the shipped 25-joint humanoid).
+
+    Parameters
+    ----------
+    description : str or Path, optional
+
+    Returns
+    -------
+    Robot
+    """
     path = Path(description) if description is not None else DEFAULT_DESCRIPTION
     text = read_text(path, "robot description", PlaybackError)
     try:

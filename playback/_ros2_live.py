@@ -50,7 +50,19 @@ SIM_NAMESPACE = "/spiralkit"  # the simulated robot's topics beside a real robot
 
 @dataclass(frozen=True)
 class Ros2Link:
-    """Where and how a session reaches a ROS 2 robot (``play --ros2`` and its options)."""
+    """Where and how a session reaches a ROS 2 robot (``play --ros2`` and its options).
+
+    Attributes
+    ----------
+    endpoint : str
+        The Zenoh router, e.g. tcp/127.0.0.1:7447.
+    domain : int
+    trajectory_topic : str
+    feedback : bool
+    deadman : str, optional
+    feedback_topic : str
+    sim_namespace : str, optional
+    """
 
     endpoint: str
     domain: int = 0
@@ -75,6 +87,17 @@ class LimitGuard:
     ``step`` moves the commanded posture one period towards a target as far as
     the limits allow; ``ahead`` previews the next targets the same way without
     committing; ``brake`` gives the points that bring every joint to rest.
+
+    Parameters
+    ----------
+    lower, upper : ndarray of shape (J,)
+        Position limits, radians.
+    velocity : ndarray of shape (J,)
+        Velocity limits, rad/s.
+    q0 : ndarray of shape (J,)
+        The starting posture.
+    acceleration_time_s : float
+        Time to reach full speed (the acceleration limit is velocity over it).
     """
 
     def __init__(self, lower: np.ndarray, upper: np.ndarray, velocity: np.ndarray, q0: np.ndarray,

@@ -36,7 +36,15 @@ class PlaybackScene:
 
 
 def log_reference(log: RerunLog, scene: PlaybackScene, home: np.ndarray, *, bases: bool = True) -> None:
-    """The demonstration, its reconstruction and (optionally) the kept bases at their weights, once."""
+    """The demonstration, its reconstruction and (optionally) the kept bases at their weights, once.
+
+    Parameters
+    ----------
+    log : RerunLog
+    scene : PlaybackScene
+    home : ndarray of shape (3,)
+    bases : bool
+    """
     log.static_path("demonstration", home + scene.demonstration, COLORS["demonstration"])
     log.static_path("reconstruction", home + scene.reconstruction, COLORS["reconstruction"])
     if bases:

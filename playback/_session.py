@@ -12,7 +12,21 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class ExecutionReport:
-    """One executed movement: when, how it was timed, how well the robot followed it."""
+    """One executed movement: when, how it was timed, how well the robot followed it.
+
+    Attributes
+    ----------
+    start_s, duration_s : float
+    hand_error_p95_m : float
+        Executed against commanded hand path.
+    time_scale : float
+        How much the path was slowed to respect the velocity limits.
+    ease_s : float
+    ik_error_max_m : float
+    unreachable_samples : int
+    ik_error_m : list of float
+    clipped_samples : int
+    """
 
     start_s: float
     duration_s: float
@@ -27,7 +41,20 @@ class ExecutionReport:
 
 @dataclass(frozen=True)
 class SessionReport:
-    """What a session did; ``to_dict()`` gives the JSON that ``pipeline play --json`` prints."""
+    """What a session did; ``to_dict()`` gives the JSON that ``pipeline play --json`` prints.
+
+    Attributes
+    ----------
+    interface : str
+    ticks, held_ticks, samples, tracked_ticks : int
+    executions : tuple of ExecutionReport
+    interrupted : bool
+    loop_hz, latency_ms_p95 : float
+    hand_error_p95_m, hand_error_max_m : float
+        Metres.
+    max_joint_limit_violation_rad : float
+    settings, files : dict
+    """
 
     interface: str
     ticks: int
@@ -69,7 +96,19 @@ class SessionReport:
 
 @dataclass(frozen=True)
 class SessionSinks:
-    """Where a session is logged: an .rrd file, a gRPC server (``serve``), a viewer URL, the MCAP, a CSV."""
+    """Where a session is logged: an .rrd file, a gRPC server (``serve``), a viewer URL, the MCAP, a CSV.
+
+    Attributes
+    ----------
+    mcap : str or Path
+    rrd : str or Path, optional
+    serve : bool
+    connect : str, optional
+    csv : str or Path, optional
+    foxglove : int, optional
+    ros2 : Ros2Link, optional
+    compression : {"lz4", "zstd", "none"}
+    """
 
     mcap: str | Path
     rrd: str | Path | None = None

@@ -19,6 +19,11 @@ def stdout_to_stderr():
     ``--json`` promises that stdout holds only the JSON; PyBullet writes
     from C, below Python's ``sys.stdout``, so the file descriptor itself is
     redirected.
+
+    Returns
+    -------
+    contextmanager
+        stdout's file descriptor points at stderr inside it.
     """
     sys.stdout.flush()
     saved = os.dup(1)
@@ -79,6 +84,11 @@ class Simulation:
     """A PyBullet world with the robot's torso fixed in place; DIRECT mode (no window).
 
     Use as a context manager so the physics server is always disconnected.
+
+    Parameters
+    ----------
+    robot : Robot
+    time_step : float
     """
 
     def __init__(self, robot: Robot, *, time_step: float = 1.0 / 1000.0):

@@ -21,7 +21,15 @@ N_AXES = 4
 
 @dataclass(frozen=True)
 class PadState:
-    """One reading: four stick axes in [-1, 1] and named buttons (pressed or not)."""
+    """One reading: four stick axes in [-1, 1] and named buttons (pressed or not).
+
+    Attributes
+    ----------
+    time_s : float
+    axes : ndarray of shape (4,)
+    buttons : dict of str to bool
+    connected : bool
+    """
 
     time_s: float
     axes: np.ndarray  # (4,), NaN when the pad gave no reading
@@ -36,6 +44,11 @@ class ScriptedSticks:
     pad sampled then would: a session resumed part way through a script
     continues where the last one stopped. A recorded session may hold
     ``nan`` axes and a ``connected`` column of 0/1 where the pad was unplugged.
+
+    Parameters
+    ----------
+    path : str or Path
+    start_s : float
     """
 
     live = False
@@ -78,7 +91,17 @@ MAX_SCRIPT_S = 4 * 3600.0  # the longest stick script: a long user-study session
 
 
 def read_stick_file(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-    """Parse a stick script; raises PlaybackError naming the line and the problem."""
+    """Parse a stick script; raises PlaybackError naming the line and the problem.
+
+    Parameters
+    ----------
+    path : Path
+
+    Returns
+    -------
+    (ndarray, ndarray, dict)
+        Times (n,) in seconds, axes (n, 4) in [-1, 1] (NaN: no reading), and each button's (n,) column.
+    """
     text = read_text(path, "stick file", PlaybackError, encoding="utf-8-sig")  # not a pipe, not /dev/zero
     try:
         rows = list(csv.reader(text.splitlines()))

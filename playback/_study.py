@@ -58,6 +58,15 @@ def trial_errors(executed: np.ndarray, target: np.ndarray) -> dict[str, float]:
       ``error_rms_relative`` is that over the target's rms size;
     * ``error_shape_m``: shape only, the symmetric mean closest-point distance
       (timing ignored).
+
+    Parameters
+    ----------
+    executed, target : ndarray of shape (n, 3)
+        Metres from home.
+
+    Returns
+    -------
+    dict of str to float
     """
     target = np.asarray(target, dtype=float)
     executed = resample(executed, len(target))
@@ -73,6 +82,15 @@ class StudyDisplay:
     """What the screen shows during a study: the only thing a participant, or the model operator, sees.
 
     Paths are relative to the hand's home, robot frame, metres.
+
+    Attributes
+    ----------
+    target : ndarray of shape (n, 3)
+    target_time_s : ndarray of shape (n,)
+    interface : str
+    n_trials, trial : int
+    phase : str
+    preview, executed, cursor : ndarray, optional
     """
 
     target: np.ndarray
@@ -105,7 +123,19 @@ class StudyDisplay:
 
 @dataclass(frozen=True)
 class TrialResult:
-    """One scored trial; a ``failed`` one has NaN errors and says why in ``reason``."""
+    """One scored trial; a ``failed`` one has NaN errors and says why in ``reason``.
+
+    Attributes
+    ----------
+    trial : int
+    start_s, end_s : float
+    errors : dict of str to float
+    executed : ndarray of shape (n, 3)
+    weights : list of float, optional
+    sticks : list of float
+    status : {"ok", "failed"}
+    reason : str
+    """
 
     trial: int
     start_s: float
@@ -158,7 +188,15 @@ class _Trials:
 
 
 class SpiralTrials(_Trials):
-    """Spiral-interface trials: set the sticks against the preview, execute, be scored; the sticks carry over."""
+    """Spiral-interface trials: set the sticks against the preview, execute, be scored; the sticks carry over.
+
+    Parameters
+    ----------
+    scene : PlaybackScene
+    display : StudyDisplay
+    on_trial : callable(TrialResult)
+    mapping : Mapping, optional
+    """
 
     name = "study-spiral"
 
@@ -205,6 +243,14 @@ class DirectTrials(_Trials):
     opens the window: a lead-in of ``reaction_s`` with the cursor at the
     target's start, then the cursor's run along the target in its duration
     times ``time_scale``, over which the hand is scored.
+
+    Parameters
+    ----------
+    display : StudyDisplay
+    on_trial : callable(TrialResult)
+    speed_m_s, time_scale : float
+    scene : PlaybackScene, optional
+    reaction_s, home_timeout_s : float
     """
 
     name = "study-direct"

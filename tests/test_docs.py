@@ -22,7 +22,7 @@ def _undocumented(package: str) -> list[str]:
     return missing
 
 
-@pytest.mark.parametrize("package", ["pipeline", "dictionary", "ingest"])
+@pytest.mark.parametrize("package", ["pipeline", "dictionary", "ingest", "playback"])
 def test_every_function_and_class_a_package_exports_has_numpydoc_sections(package):
     assert _undocumented(package) == []
 

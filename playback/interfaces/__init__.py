@@ -21,13 +21,27 @@ _LOADED = False
 
 
 def register_interface(cls: type) -> type:
-    """Class decorator: make an interface selectable by its ``name``."""
+    """Class decorator: make an interface selectable by its ``name``.
+
+    Parameters
+    ----------
+    cls : type
+
+    Returns
+    -------
+    type
+    """
     _INTERFACES[cls.name] = cls  # type: ignore[attr-defined]
     return cls
 
 
 def registered_interfaces() -> dict[str, type]:
-    """Every registered interface class by name (the package's modules are imported on first use)."""
+    """Every registered interface class by name (the package's modules are imported on first use).
+
+    Returns
+    -------
+    dict of str to type
+    """
     global _LOADED
     if not _LOADED:
         _LOADED = True
@@ -42,7 +56,19 @@ def __getattr__(name: str):
 
 
 def make_interface(name: str, scene, **options):
-    """The registered interface ``name`` for a scene; options it does not take are ignored."""
+    """The registered interface ``name`` for a scene; options it does not take are ignored.
+
+    Parameters
+    ----------
+    name : str
+    scene : PlaybackScene
+    **options
+        Passed to the interface's ``from_scene``.
+
+    Returns
+    -------
+    Interface
+    """
     known = registered_interfaces()
     if name not in known:
         raise PlaybackError(f"no interface {name!r}", field="--interface",

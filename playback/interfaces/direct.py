@@ -19,6 +19,17 @@ def direct_velocity(axes: np.ndarray, gain_m_s: float) -> np.ndarray:
     The left stick moves the hand in the frontal plane (stick right: the
     robot's right, -y; stick up: up, +z), the right stick's y moves it
     forward (+x).
+
+    Parameters
+    ----------
+    axes : ndarray of shape (4,)
+        In [-1, 1].
+    gain_m_s : float
+        Speed at full deflection.
+
+    Returns
+    -------
+    ndarray of shape (3,)
     """
     axes = np.nan_to_num(np.clip(np.asarray(axes, dtype=float), -1, 1), nan=0.0)
     return gain_m_s * np.array([axes[3], -axes[0], axes[1]])
@@ -31,6 +42,14 @@ class DirectInterface:
     ``speed_m_s`` at full deflection, the target kept within ``workspace_m``
     of home along each axis and, where the arm cannot reach it, where the
     hand can go.
+
+    Parameters
+    ----------
+    speed_m_s : float
+    scene : PlaybackScene, optional
+        Shown for reference.
+    workspace_m : float
+        The target's reach from home along each axis, metres.
     """
 
     name = "direct"

@@ -17,6 +17,11 @@ class SpiralInterface:
 
     Buttons: ``execute`` runs y~; ``reset`` returns the weights to x*;
     ``next``/``previous`` cycle which kept bases the four axes drive.
+
+    Parameters
+    ----------
+    scene : PlaybackScene
+    mapping : Mapping, optional
     """
 
     name = "spiral"
