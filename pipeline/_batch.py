@@ -107,7 +107,7 @@ QUALITY_COLUMNS = ("frames", "rate_hz", "markers", "missing_fraction", "gaps_fil
                    "duration_s", "recording_duration_s", "peak_speed_m_s", "extent_m")
 
 
-def _ok_row(sel, demo, timings: dict) -> dict:
+def _ok_row(sel, demo, timings: dict, warnings: list[str]) -> dict:
     q = demo.quality
     row = {key: q.get(key) for key in QUALITY_COLUMNS}
     alignment = q.get("alignment", {})
@@ -117,7 +117,7 @@ def _ok_row(sel, demo, timings: dict) -> dict:
             "nnz": sel.nnz, "selected": [int(i) for i in sel.selected], "weights": [float(w) for w in sel.weights],
             "relative_error": sel.relative_error, "relative_error_topk": sel.relative_error_topk,
             "objective": sel.objective, "kkt_violation": sel.kkt_violation, "solve_ms": sel.solve_ms,
-            "lambda": sel.lam, "warnings": sel.warnings}
+            "lambda": sel.lam, "warnings": warnings}
     return row | timings
 
 
@@ -150,7 +150,8 @@ def process(job: Job, database: str, out: str) -> dict:
         write_json(folder / "selection.json", record)
         t4 = time.perf_counter()
         timings = {"read_s": t1 - t0, "clean_s": t2 - t1, "select_s": t3 - t2, "write_s": t4 - t3}
-        row |= {"status": "ok", "error": None, "key": key} | _ok_row(sel, demo, timings)
+        # The table's warnings are selection.json's, the measured alternative rule included.
+        row |= {"status": "ok", "error": None, "key": key} | _ok_row(sel, demo, timings, record["warnings"])
         if job.options.get("sticks"):
             row |= _play(folder, job.options["sticks"], state["db_path"], compression)
     except INPUT_ERRORS as exc:

@@ -27,7 +27,7 @@ from ingest import IngestOptions, ingest_file
 from pipeline._database import resolve_database
 from pipeline._demo import SAMPLE_OPTIONS, samples_dir
 from pipeline._plots import _axes3d, _save, plt
-from pipeline._select import select_demonstration, selection_record, write_json
+from pipeline._select import keeps_rest, select_demonstration, selection_record, write_json
 from pipeline._stats import BLOCK, by_person, median_ci, paired_ratio, scored, summarize_rows
 from pipeline._study import StudySettings, run_study, summarize
 from playback import FAIR_ORACLE, Mapping
@@ -53,7 +53,7 @@ def _selections(out: Path, database: Path, paper: bool = False) -> dict[str, Pat
 def _modulated(record: dict, db, extreme: float = 1.0) -> list[np.ndarray]:
     """y~ with each stick axis at +-extreme in turn (the paper's Fig. 4 (C), (F), (I))."""
     x = np.asarray(record["x_star"], dtype=float)
-    if not record.get("keeps_rest", record.get("topk", "magnitude") == "magnitude"):
+    if not keeps_rest(record):
         x = np.zeros_like(x)  # a refit rule's interface is its k bases at their refit weights, nothing else
         x[record["selected"]] = record["weights"]
     gains = Mapping().gains(len(record["selected"]))

@@ -9,7 +9,7 @@ import numpy as np
 
 from dictionary import file_sha256, load_database
 from pipeline._database import resolve_database
-from pipeline._select import read_selection
+from pipeline._select import keeps_rest, read_selection
 from playback import (
     ControlLoop,
     Gamepad,
@@ -102,7 +102,7 @@ def _scene_and_database(record: dict, database: Path | None, timing: str = "data
     selected = np.asarray(record["selected"], dtype=int)
     weights = np.asarray(record["weights"], dtype=float)
     # The paper's rule modulates the kept bases over the rest of x*; a refit rule's k bases are the interface.
-    others = x.copy() if record.get("keeps_rest", record.get("topk", "magnitude") == "magnitude") else 0.0 * x
+    others = x.copy() if keeps_rest(record) else 0.0 * x
     others[selected] = 0.0
     return PlaybackScene(
         time_s=_time_base(record, db, timing), bases=db.trajectories[selected], weights=weights,

@@ -268,6 +268,12 @@ def _check_warp(record: dict, path: Path, n: int) -> None:
                             field="warp.demonstration_time_s", hint="select again with --warp dp")
 
 
+def keeps_rest(record: dict) -> bool:
+    """Whether a selection's interface modulates its kept bases over the rest of D x* (the paper's rule), or
+    is the k bases alone at their refit weights; files written before ``keeps_rest`` say it by ``topk``."""
+    return bool(record.get("keeps_rest", record.get("topk", "magnitude") == "magnitude"))
+
+
 def read_selection(path: Path) -> dict:
     """A selection file's record, checked (see SelectionFile).
 
