@@ -335,9 +335,9 @@ def test_readers_come_from_one_registry(tmp_path):
         assert detect_format(odd) == "trc" and ".trc" in recording_suffixes()
         assert read_recording(odd).labels == ("M1",)
     finally:
-        import ingest.formats as registry
+        from ingest.formats import unregister_reader
 
-        registry._READERS.pop("trc")
+        unregister_reader("trc")
     assert "trc" not in readers()
 
 

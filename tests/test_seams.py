@@ -30,7 +30,7 @@ def test_a_third_interface_runs_in_the_same_loop(tmp_path, robot):
     from mcap_ros2.reader import read_ros2_messages
 
     from playback import ControlLoop, ScriptedSticks, SessionSinks, Track, make_interface, registered_interfaces
-    from playback.interfaces import _INTERFACES, register_interface
+    from playback.interfaces import register_interface, unregister_interface
 
     @register_interface
     class Square:
@@ -66,12 +66,12 @@ def test_a_third_interface_runs_in_the_same_loop(tmp_path, robot):
         states = list(read_ros2_messages(str(tmp_path / "s.mcap"), topics=["/joint_states"]))
         assert len(states) == 201 and report.hand_error_p95_m < 0.03
     finally:
-        _INTERFACES.pop("square", None)
+        unregister_interface("square")
 
 
 def test_a_third_family_builds_a_database(robot):
     from dictionary import DatabaseError, family_from_dict, minimum_jerk, register_family
-    from dictionary.families import _FAMILIES
+    from dictionary.families import unregister_family
     from pipeline import build_database
 
     @register_family
@@ -112,4 +112,4 @@ def test_a_third_family_builds_a_database(robot):
         with pytest.raises(DatabaseError, match="unknown circle family keys"):
             family_from_dict({"kind": "circle", "sizes_m": [0.01]})
     finally:
-        _FAMILIES.pop("circle", None)
+        unregister_family("circle")

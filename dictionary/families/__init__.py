@@ -17,7 +17,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from dictionary._errors import DatabaseError
-from dictionary.plugins import load_plugins
+from dictionary.plugins import Registry
 
 
 @runtime_checkable
@@ -54,8 +54,9 @@ class Family(Protocol):
     def to_dict(self) -> dict: ...
 
 
-_FAMILIES: dict[str, type] = {}
-_LOADED = False
+_REGISTRY: Registry[type] = Registry(__name__, __path__, "spiralkit.families",
+                                     key=lambda cls: cls.kind,  # type: ignore[attr-defined]
+                                     first=("spiral",))
 
 
 def registered_families() -> dict[str, type]:
@@ -65,11 +66,7 @@ def registered_families() -> dict[str, type]:
     -------
     dict of str to type
     """
-    global _LOADED
-    if not _LOADED:
-        _LOADED = True
-        load_plugins(__name__, __path__, "spiralkit.families", first=("spiral",))
-    return dict(_FAMILIES)
+    return _REGISTRY.items()
 
 
 def __getattr__(name: str):
@@ -91,8 +88,16 @@ def register_family(cls: type) -> type:
     type
         ``cls``, registered.
     """
-    _FAMILIES[cls.kind] = cls  # type: ignore[attr-defined]
-    return cls
+    return _REGISTRY.register(cls)
+
+def unregister_family(name: str) -> None:
+    """Remove the family registered as ``name``, if any (a test's or a session's own).
+
+    Parameters
+    ----------
+    name : str
+    """
+    _REGISTRY.unregister(name)
 
 
 def family_from_dict(values: dict) -> Family:
@@ -136,4 +141,4 @@ def family_from_dict(values: dict) -> Family:
         raise DatabaseError(f"bad {kind} family values ({exc})") from None
 
 
-__all__ = ["Family", "family_from_dict", "register_family", "registered_families"]
+__all__ = ["Family", "family_from_dict", "register_family", "registered_families", "unregister_family"]

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from dictionary.plugins import load_plugins
+from dictionary.plugins import Registry
 from ingest._errors import IngestError
 from ingest._units import UNIT_TO_M
 
@@ -30,7 +30,7 @@ if TYPE_CHECKING:
 logger = logging.getLogger(__name__)
 
 __all__ = ["Reader", "detect_format", "format_names", "read_recording", "readers", "recording_suffixes",
-           "register_reader"]
+           "register_reader", "unregister_reader"]
 
 
 @dataclass(frozen=True)
@@ -65,8 +65,9 @@ class Reader:
     generic: bool = False
 
 
-_READERS: dict[str, Reader] = {}
-_LOADED = False
+# The built-ins first, most specific first: a file either long or wide layout sniffs as long.
+_REGISTRY: Registry[Reader] = Registry(__name__, __path__, "spiralkit.readers", key=lambda reader: reader.name,
+                                       first=("mcap", "c3d", "vz_long", "vz_wide"))
 
 
 def register_reader(reader: Reader) -> Reader:
@@ -81,8 +82,16 @@ def register_reader(reader: Reader) -> Reader:
     Reader
         ``reader``, registered.
     """
-    _READERS[reader.name] = reader
-    return reader
+    return _REGISTRY.register(reader)
+
+def unregister_reader(name: str) -> None:
+    """Remove the reader registered as ``name``, if any (a test's or a session's own).
+
+    Parameters
+    ----------
+    name : str
+    """
+    _REGISTRY.unregister(name)
 
 
 def readers() -> dict[str, Reader]:
@@ -92,12 +101,7 @@ def readers() -> dict[str, Reader]:
     -------
     dict of str to Reader
     """
-    global _LOADED
-    if not _LOADED:
-        _LOADED = True
-        # The built-ins first, most specific first: a file either long or wide layout sniffs as long.
-        load_plugins(__name__, __path__, "spiralkit.readers", first=("mcap", "c3d", "vz_long", "vz_wide"))
-    return dict(_READERS)
+    return _REGISTRY.items()
 
 
 def format_names() -> tuple[str, ...]:

@@ -11,13 +11,14 @@ constructor, registered with ``@register_interface``. ``pipeline play
 
 from __future__ import annotations
 
-from dictionary.plugins import load_plugins
+from dictionary.plugins import Registry
 from playback._errors import PlaybackError
 
-__all__ = ["make_interface", "register_interface", "registered_interfaces"]
+__all__ = ["make_interface", "register_interface", "registered_interfaces", "unregister_interface"]
 
-_INTERFACES: dict[str, type] = {}
-_LOADED = False
+_REGISTRY: Registry[type] = Registry(__name__, __path__, "spiralkit.interfaces",
+                                     key=lambda cls: cls.name,  # type: ignore[attr-defined]
+                                     first=("spiral", "direct"))
 
 
 def register_interface(cls: type) -> type:
@@ -31,8 +32,7 @@ def register_interface(cls: type) -> type:
     -------
     type
     """
-    _INTERFACES[cls.name] = cls  # type: ignore[attr-defined]
-    return cls
+    return _REGISTRY.register(cls)
 
 
 def registered_interfaces() -> dict[str, type]:
@@ -42,11 +42,16 @@ def registered_interfaces() -> dict[str, type]:
     -------
     dict of str to type
     """
-    global _LOADED
-    if not _LOADED:
-        _LOADED = True
-        load_plugins(__name__, __path__, "spiralkit.interfaces", first=("spiral", "direct"))
-    return dict(_INTERFACES)
+    return _REGISTRY.items()
+
+def unregister_interface(name: str) -> None:
+    """Remove the interface registered as ``name``, if any (a test's or a session's own).
+
+    Parameters
+    ----------
+    name : str
+    """
+    _REGISTRY.unregister(name)
 
 
 def __getattr__(name: str):
