@@ -12,16 +12,64 @@ from __future__ import annotations
 import enum
 import functools
 import inspect
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Annotated, Any
 
 import typer
+from typer.core import TyperCommand
 
 from dictionary import InputError
 from dictionary.options import Option, OptionSchema
 
 PANEL = "Options from the option table"
 CONTEXT = "_typer_context"
+
+
+def choice_parser(names: Callable[[], Iterable[str]]) -> Callable[[str], str]:
+    """A typer ``parser`` accepting one of ``names()``, read when a value is parsed (not at start-up).
+
+    Parameters
+    ----------
+    names : callable () -> iterable of str
+        The choices: a registry's names, the shipped samples.
+
+    Returns
+    -------
+    callable (str) -> str
+    """
+    def parse(value: str) -> str:
+        choices = list(names())
+        if value not in choices:
+            raise typer.BadParameter(f"{value!r} is not one of {', '.join(map(repr, choices))}.")
+        return value
+
+    return parse
+
+
+def lazy_choices(**names: Callable[[], Iterable[str]]) -> type[TyperCommand]:
+    """A command class whose ``--help`` lists each named option's choices as read then, e.g. a registry's.
+
+    ``pipeline -h`` stays light (no registry is loaded to start), while a
+    command's own ``--help`` lists every name registered, a plugin's included.
+
+    Parameters
+    ----------
+    **names : callable () -> iterable of str
+        Per option (its Python name), where its choices come from.
+
+    Returns
+    -------
+    type
+        A ``TyperCommand`` subclass, for ``@app.command(cls=...)``.
+    """
+    class Command(TyperCommand):
+        def format_help(self, ctx, formatter) -> None:
+            for param in self.params:
+                if param.name in names:
+                    param.metavar = "[" + "|".join(names[param.name]()) + "]"
+            super().format_help(ctx, formatter)
+
+    return Command
 
 
 def _choices_enum(option: Option) -> type[enum.Enum]:

@@ -15,6 +15,7 @@ interface's oracle (the best any controller could do) is drawn dashed.
 
 from __future__ import annotations
 
+import zlib
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
@@ -30,7 +31,7 @@ from pipeline._plots import _axes3d, _save, plt
 from pipeline._select import keeps_rest, select_demonstration, selection_record, write_json
 from pipeline._stats import BLOCK, by_person, median_ci, paired_ratio, scored, summarize_rows
 from pipeline._study import StudySettings, run_study, summarize
-from playback import FAIR_ORACLE, Mapping
+from playback import FAIR_ORACLE, Mapping, trial_kind
 
 SAMPLES = ("spiral_a", "spiral_b", "spiral_c")
 STOP_GRACE_S = 1.5  # after Ctrl-C or SIGTERM, how long workers get to stop before they are killed
@@ -128,17 +129,36 @@ def _study(args: tuple) -> list[dict]:
 # The model studies behind Fig. 6 and 7: (name, interface, operator kind). One colour per name, in every figure.
 VARIANTS = (("spiral", "spiral", "model"), ("spiral-blind", "spiral", "model-blind"), ("direct", "direct", "model"))
 COLORS = {"spiral": "#1f77b4", "spiral-blind": "#17becf", "direct": "#d62728", "target": "#ff7f0e"}
+EXTRA_COLORS = ("#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22")  # other interfaces, in turn
 LABELS = {"spiral": "proposed (spiral), watching the preview", "spiral-blind": "proposed (spiral), blind (1+1)-ES",
           "direct": "direct"}
 
 
+def variants(interfaces: Sequence[str] = ()) -> tuple[tuple[str, str, str], ...]:
+    """The paper's three model studies, then one per other registered interface asked for (the model operator)."""
+    return VARIANTS + tuple((name, name, "model") for name in dict.fromkeys(interfaces)
+                            if name not in {v[0] for v in VARIANTS})
+
+
+def _color(name: str) -> str:
+    """A variant's colour: the paper's three fixed, another interface's picked by its name (the same each run)."""
+    return COLORS.get(name) or EXTRA_COLORS[zlib.crc32(name.encode()) % len(EXTRA_COLORS)]
+
+
+def _label(name: str) -> str:
+    return LABELS.get(name, name)
+
+
 def run_operator_studies(selection: Path, out: Path, operators: int, trials: int, database: Path | None,
-                         workers: int = 2, progress: Callable[[], None] = lambda: None) -> dict[str, list]:
-    """Per operator seed: a spiral study with the preview operator and with the blind one, and a direct study."""
+                         workers: int = 2, progress: Callable[[], None] = lambda: None,
+                         interfaces: Sequence[str] = ()) -> dict[str, list]:
+    """Per operator seed: a spiral study with the preview operator and with the blind one, a direct study, and
+    one on each other interface named (see ``variants``)."""
+    chosen = variants(interfaces)
     jobs = [(StudySettings(selection=str(selection), interface=interface, operator=f"{kind}:{seed}",
                            target=f"modulated:{seed}", trials=trials, participant=f"model-{seed}"),
              str(out / name / f"operator-{seed}"), database)
-            for name, interface, kind in VARIANTS for seed in range(operators)]
+            for name, interface, kind in chosen for seed in range(operators)]
     results: list[list[dict]] = []
     if workers <= 1:
         for job in jobs:
@@ -153,7 +173,7 @@ def run_operator_studies(selection: Path, out: Path, operators: int, trials: int
             except KeyboardInterrupt:
                 stop_workers(pool)
                 raise
-    return {name: results[i * operators:(i + 1) * operators] for i, (name, _, _) in enumerate(VARIANTS)}
+    return {name: results[i * operators:(i + 1) * operators] for i, (name, _, _) in enumerate(chosen)}
 
 
 def stop_workers(pool: ProcessPoolExecutor, grace_s: float = STOP_GRACE_S) -> None:
@@ -215,15 +235,15 @@ def _oracles(ax, oracles: dict[str, dict | None]) -> None:
     floor = bottom * 1.2
     below = 0
     for k, (name, oracle) in enumerate(oracles.items()):
-        if oracle is None:
+        if oracle is None or not np.isfinite(oracle["mean"]):  # an interface with no oracle
             continue
         value = oracle["mean"]
-        ax.axhline(max(value, floor), color=COLORS[name], ls="--", lw=1.0, dashes=(4, 2 + 2 * k))
+        ax.axhline(max(value, floor), color=_color(name), ls="--", lw=1.0, dashes=(4, 2 + 2 * k))
         if value < floor:
             text = f"< {100 * floor:.2g} %" if value < 1e-4 else f"{100 * value:.2g} %"
             ax.annotate(f"{name} oracle {text}", (0.0, floor), xycoords=("axes fraction", "data"),
                         xytext=(4, 3 + 10 * below), textcoords="offset points", ha="left", fontsize=7,
-                        color=COLORS[name])
+                        color=_color(name))
             below += 1
     ax.set_ylim(bottom, top)
 
@@ -239,9 +259,9 @@ def figure6(studies: dict[str, list], participants: list[Path], path: Path) -> d
         means = [b["mean"] for b in info["blocks"]]
         low = [b["ci95"][0] if b["ci95"] else b["mean"] for b in info["blocks"]]
         high = [b["ci95"][1] if b["ci95"] else b["mean"] for b in info["blocks"]]
-        ax.plot(centres, means, marker="o", color=COLORS[name], label=f"{LABELS[name]}: {info['participants']} "
+        ax.plot(centres, means, marker="o", color=_color(name), label=f"{_label(name)}: {info['participants']} "
                                                                        "model operators")
-        ax.fill_between(centres, np.maximum(low, 1e-4), high, color=COLORS[name], alpha=0.18, lw=0)
+        ax.fill_between(centres, np.maximum(low, 1e-4), high, color=_color(name), alpha=0.18, lw=0)
         oracle = info["oracle_error_rms_relative"]
         numbers[name] = {"trials": [b["trials"] for b in info["blocks"]], "mean": means, "ci95_low": low,
                          "ci95_high": high, "sd": [b["sd"] for b in info["blocks"]],
@@ -280,12 +300,12 @@ def figure7(studies: dict[str, list], out: Path, path: Path) -> dict:
         for col, index in enumerate((0, len(rows) - 1)):
             executed = _executed(folder, rows[index])
             ax = _axes3d(fig, (len(studies), 2, 2 * row + col + 1),
-                         f"{LABELS[name]}, trial {rows[index]['trial']}: {rows[index]['error_rms_relative']:.1%}")
+                         f"{_label(name)}, trial {rows[index]['trial']}: {rows[index]['error_rms_relative']:.1%}")
             ax.tick_params(labelsize=8)
             for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
                 axis.set_major_locator(plt.MaxNLocator(4))
             ax.plot(*(target * 100).T, color=COLORS["target"], lw=1.6, label="target")
-            ax.plot(*(executed * 100).T, color=COLORS[name], lw=1.0, label="executed")
+            ax.plot(*(executed * 100).T, color=_color(name), lw=1.0, label="executed")
             ax.legend(fontsize=8, loc="upper left")
             numbers[f"{name}_trial_{rows[index]['trial']}"] = {
                 "error_rms_relative": rows[index]["error_rms_relative"], "error_shape_m": rows[index]["error_shape_m"],
@@ -298,7 +318,7 @@ def figure7(studies: dict[str, list], out: Path, path: Path) -> dict:
 def _executed(folder: Path, row: dict) -> np.ndarray:
     """A trial's executed hand path, read back from its session MCAP (the measured path of its movement)."""
     mcap = folder / f"session-{row['session']}.mcap"
-    if row["interface"] != "spiral":  # the direct interface: the hand during the trial's window
+    if trial_kind(row["interface"]) == "track":  # the hand during the trial's window
         return _window(mcap, row)
     from pipeline._review import hand_paths
 
@@ -336,17 +356,18 @@ def _window(mcap: Path, row: dict) -> np.ndarray:
 
 def make_figures(out: Path, *, operators: int = 10, trials: int = 30, participants: Sequence[Path] = (),
                  database: Path | None = None, workers: int = 2, progress=lambda: None,
-                 paper: bool = False) -> dict:
+                 paper: bool = False, interfaces: Sequence[str] = ()) -> dict:
     """Fig. 4, 6 and 7 as PNGs in ``out``, and figures.json with every plotted number.
 
     paper : the paper's rules (its tilt family's database, the four largest |x*|), as the paper drew them.
+    interfaces : other registered interfaces to study with the model operator and draw beside the paper's.
     """
     out = Path(out)
     db_path = database if database is not None else resolve_database(None, paper=paper)[1]
     selections = _selections(out, db_path, paper)
     numbers = {"fig4": figure4(selections, db_path, out / "fig4.png")}
     studies = run_operator_studies(selections["spiral_a"], out / "studies", operators, trials, database, workers,
-                                   progress)
+                                   progress, interfaces)
     numbers["fig6"] = figure6(studies, list(participants), out / "fig6.png")
     numbers["fig7"] = figure7(studies, out / "studies", out / "fig7.png")
     numbers["learning"] = learning(studies)
@@ -368,5 +389,17 @@ def make_figures(out: Path, *, operators: int = 10, trials: int = 30, participan
         "fair": direct_oracle <= FAIR_ORACLE,
         "method": "each number across operators of their own means; ratios are medians of per-operator ratios"}
     numbers["files"] = {name: str(out / f"{name}.png") for name in ("fig4", "fig6", "fig7")}
+    numbers = _nan_as_null(numbers)  # an interface with no oracle: its oracle numbers are null
     write_json(out / "figures.json", numbers)
     return numbers
+
+
+def _nan_as_null(value):
+    """The same numbers with every NaN as None (JSON's null), in dicts and lists at any depth."""
+    if isinstance(value, dict):
+        return {k: _nan_as_null(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_nan_as_null(v) for v in value]
+    if isinstance(value, float) and value != value:
+        return None
+    return value

@@ -26,6 +26,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from pipeline._errors import BatchError
+from playback import registered_interfaces
 
 PLAN_SCHEMA = 1
 INTERFACES = ("spiral", "direct")
@@ -158,6 +159,11 @@ def make_plan(selection: Path, participants: int, trials: int = 30, practice: in
         raise BatchError(f"must be 0 or more, not {practice}", field="--practice")
     if len(set(interfaces)) != len(interfaces) or not interfaces:
         raise BatchError(f"give each interface once, not {','.join(interfaces)!r}", field="--interfaces")
+    known = registered_interfaces()
+    unknown = [name for name in interfaces if name not in known]
+    if unknown:
+        raise BatchError(f"no interface {unknown[0]!r}", field="--interfaces",
+                         hint=f"choose among {', '.join(known)}")
     rows = williams_square(len(interfaces))
     width = max(2, len(str(participants)))
     people = []

@@ -41,9 +41,9 @@ from pipeline._times import as_utc, timestamp_type, utc_now
 from playback import (
     FAIR_ORACLE,
     ControlLoop,
-    DirectTrials,
     Mapping,
     OperatorParams,
+    OracleProblem,
     PlaybackError,
     PlaybackScene,
     PreviewOperator,
@@ -54,14 +54,14 @@ from playback import (
     SearchState,
     SessionSinks,
     SpiralOperator,
-    SpiralTrials,
     StudyDisplay,
     TrialResult,
     cursor_time_scale,
-    direct_oracle,
     direct_speed_limit,
     direct_window,
-    spiral_oracle,
+    registered_interfaces,
+    study_interface,
+    trial_kind,
 )
 from playback.interfaces.direct import WORKSPACE_M
 
@@ -194,12 +194,13 @@ class StudyConditions:
     time_scale: float
     cursor_s: float
     window_s: float
-    oracles: dict[str, float]
+    oracles: dict[str, float | None]  # None: the interface has no oracle
 
     @property
     def fair(self) -> bool:
         """A perfect controller can win with the direct interface (its oracle within FAIR_ORACLE)."""
-        return self.oracles["direct"] <= FAIR_ORACLE
+        direct = self.oracles.get("direct")
+        return direct is not None and direct <= FAIR_ORACLE
 
     def to_dict(self) -> dict:
         return asdict(self) | {"fair": self.fair, "fair_oracle": FAIR_ORACLE}
@@ -217,8 +218,12 @@ def study_conditions(settings: StudySettings, scene: PlaybackScene, db: Movement
     if scale is None:
         scale = cursor_time_scale(target.path, target.time_s, speed)
     cursor_s, window_s = direct_window(float(target.time_s[-1] - target.time_s[0]), scale, REACTION_ALLOWANCE_S)
-    oracles = {"spiral": spiral_oracle(scene, mapping, target.path).error_rms_relative,
-               "direct": direct_oracle(target.path, cursor_s, speed, WORKSPACE_M, 1.0 / LOOP_HZ).error_rms_relative}
+    problem = OracleProblem(scene, target.path, mapping, speed, cursor_s, 1.0 / LOOP_HZ)
+    known = registered_interfaces()
+    oracles = {}
+    for name in dict.fromkeys(("spiral", "direct", settings.interface)):  # fairness needs direct's
+        oracle = getattr(known[name], "oracle", None)
+        oracles[name] = None if oracle is None else float(oracle(problem).error_rms_relative)
     return StudyConditions(speed, scale, cursor_s, window_s, oracles)
 
 
@@ -341,21 +346,16 @@ def run_study(settings: StudySettings, out: Path, *, database: Path | None = Non
     if scored:
         display.last_error, display.best_error = scored[-1], min(scored)
     kind, seed = operator_kind(settings.operator)
-    oracle = conditions.oracles[settings.interface]
+    known = conditions.oracles.get(settings.interface)
+    oracle = float("nan") if known is None else known  # an interface without an oracle
 
     def on_trial(result: TrialResult) -> None:
         rows.append(_row(settings, result, session, oracle))
         write_trials(out, rows)
         status(display.status() + (f" (trial {result.trial} failed: {result.reason})" if result.reason else ""))
 
-    interface: SpiralTrials | DirectTrials
-    if settings.interface == "spiral":
-        interface = SpiralTrials(scene, display, on_trial, mapping)
-    elif settings.interface == "direct":
-        interface = DirectTrials(display, on_trial, conditions.speed_m_s, conditions.time_scale, scene)
-    else:
-        raise PlaybackError(f"a study's interface is spiral or direct, not {settings.interface!r}",
-                            field="--interface")
+    interface = study_interface(settings.interface, scene, display, on_trial, time_scale=conditions.time_scale,
+                                mapping=mapping, speed_m_s=conditions.speed_m_s)
     state = out / "operator.json"
     if state.is_file():  # the state this session begins with: a session lost to a kill is redone from it
         shutil.copyfile(state, out / f"operator-at-session-{session}.json")
@@ -504,7 +504,7 @@ def _device(kind: str, seed: int, settings: StudySettings, conditions: StudyCond
     def save(state) -> None:
         write_json(out / "operator.json", asdict(state))
 
-    if kind in MODEL_OPERATORS and settings.interface == "direct":
+    if kind in MODEL_OPERATORS and trial_kind(settings.interface) == "track":
         return PursuitOperator(display, conditions.speed_m_s, seed, params)
     if kind == "model":
         return PreviewOperator(display, seed, params, _operator_state(out, kind), on_state=save)

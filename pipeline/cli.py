@@ -26,7 +26,7 @@ from dictionary import PAPER_RULES, SELECT_OPTIONS, DatabaseError, InputError, p
 from dictionary.files import check_outputs, file_sha256
 from ingest import INGEST_OPTIONS, IngestError
 from ingest.ros2_names import TRAJECTORY_TOPIC
-from pipeline._cli_options import option_values, with_options
+from pipeline._cli_options import choice_parser, lazy_choices, option_values, with_options
 from pipeline._errors import BatchError
 from playback import PlaybackError
 
@@ -601,7 +601,7 @@ def batch_command(
 
 # --- play -------------------------------------------------------------------------------------
 
-@app.command("play")
+@app.command("play", cls=lazy_choices(interface=lambda: _interface_names()))
 def play_command(
     selection: Annotated[Path, typer.Argument(help="SELECTION.json from 'pipeline select'.")],
     *,
@@ -617,8 +617,10 @@ def play_command(
     record: Annotated[Path | None, typer.Option(help="Write what the pad did as a replayable stick CSV.")] = None,
     duration: Annotated[float | None, typer.Option(help="Stop a live session after this many seconds.")] = None,
     csv: Annotated[Path | None, typer.Option(help="Also write the executed joint trajectories as a CSV.")] = None,
-    interface: Annotated[str, typer.Option(help="'spiral' (sticks modulate the kept weights) or 'direct' "
-                                                "(the baseline: sticks move the hand).")] = "spiral",
+    interface: Annotated[str, typer.Option(
+        parser=choice_parser(lambda: _interface_names()),
+        help="A registered interface: 'spiral' (sticks modulate the kept weights), 'direct' (the baseline: "
+             "sticks move the hand), or one a plugin adds.")] = "spiral",
     speed: Annotated[float, typer.Option(help="Direct interface: hand speed at full deflection, m/s.")] = 0.1,
     foxglove: Annotated[int | None, typer.Option(
         metavar="[PORT]", min=0, max=65535,
@@ -654,14 +656,12 @@ def play_command(
     """Drive the kept weights with a gamepad or a script; execute on the simulated humanoid; log it all."""
     from pipeline._play import check_paper_selection, play_selection
     from pipeline._select import read_selection
-    from playback import Mapping, registered_interfaces
+    from playback import Mapping
 
     link = _ros2_link(ros2, domain, trajectory_topic, feedback, deadman, dry_run, sim_namespace)
     if dry_run:
         return _dry_run(link, as_json)
 
-    if interface not in registered_interfaces():
-        raise PlaybackError(f"{interface!r} is not one of {', '.join(registered_interfaces())}", field="--interface")
     for option, value, low in (("--speed", speed, 0.0), ("--gain", gain, 0.0), ("--duration", duration, 0.0)):
         if value is not None and not (math.isfinite(value) and value >= low) or (option != "--gain" and value == 0):
             raise PlaybackError(f"must be a finite number above {low:g}, not {value}", field=option)
@@ -808,10 +808,15 @@ def review_command(
 
 # --- study ------------------------------------------------------------------------------------
 
-class StudyInterfaceChoice(StrEnum):
-    spiral = "spiral"
-    direct = "direct"
-    counterbalanced = "counterbalanced"
+def _interface_names() -> list[str]:
+    """The registered interfaces' names, for --interface (loaded only when a command needs them)."""
+    from playback import registered_interfaces
+
+    return list(registered_interfaces())
+
+
+def _study_interfaces() -> list[str]:
+    return [*_interface_names(), "counterbalanced"]
 
 
 class _StudyGroup(TyperGroup):
@@ -831,14 +836,15 @@ study_app = typer.Typer(
 app.add_typer(study_app, name="study")
 
 
-@study_app.command("run")
+@study_app.command("run", cls=lazy_choices(interface=lambda: _study_interfaces()))
 def study_command(
     selection: Annotated[Path, typer.Argument(help="The SELECTION.json to study.", metavar="SELECTION.json")],
     *,
-    interface: Annotated[StudyInterfaceChoice, typer.Option(
-        help="'spiral' (the paper's), 'direct' (the baseline), or 'counterbalanced': both, in the order the "
-             "participant's number gives (odd: spiral first), into OUT/spiral and OUT/direct.")] = (
-        StudyInterfaceChoice.spiral),
+    interface: Annotated[str, typer.Option(
+        parser=choice_parser(lambda: _study_interfaces()),
+        help="A registered interface: 'spiral' (the paper's), 'direct' (the baseline), one a plugin adds; or "
+             "'counterbalanced': spiral and direct, in the order the participant's number gives (odd: spiral "
+             "first), into OUT/spiral and OUT/direct.")] = "spiral",
     operator: Annotated[str | None, typer.Option(
         help="'gamepad' (a person), a stick script CSV, 'model[:SEED]' (the model operator, who watches the "
              "preview), or 'model-blind[:SEED]' (a model operator judging executed movements only).")] = None,
@@ -892,8 +898,7 @@ def study_command(
         raise BatchError("study needs --operator, --target (or --plan) and --out", hint="see 'pipeline study -h'")
     mapping_values = Mapping.from_toml(mapping).to_dict() if mapping else None
     if not blocks:
-        order = (counterbalanced(participant) if interface is StudyInterfaceChoice.counterbalanced
-                 else (interface.value,))
+        order = counterbalanced(participant) if interface == "counterbalanced" else (interface,)
         blocks = [(name, str(target)) for name in order]
     live = operator == "gamepad"
     answers = _paper_answers(questionnaires, participant, [name for name, _ in blocks])
@@ -1090,7 +1095,7 @@ def _summary_lines(info: dict) -> list[str]:
     return lines
 
 
-@app.command("figures")
+@app.command("figures", cls=lazy_choices(interface=lambda: _interface_names()))
 def figures_command(
     *,
     out: Annotated[Path, typer.Option("--out", "-o", help="Folder for fig4.png, fig6.png, fig7.png, figures.json.")],
@@ -1099,6 +1104,10 @@ def figures_command(
     participants: Annotated[list[Path] | None, typer.Option(
         help="A real participant's study folder to overlay on Fig. 6 (repeatable).")] = None,
     workers: Annotated[int, typer.Option(help="Studies run at once (processes).")] = 2,
+    interface: Annotated[list[str] | None, typer.Option(
+        parser=choice_parser(lambda: _interface_names()),
+        help="Also study this registered interface with the model operator and draw it in Fig. 6 and 7 "
+             "(repeatable).")] = None,
     database: DatabaseOption = None,
     paper: Annotated[bool, typer.Option(
         "--paper", help="As the paper drew them: the tilt family's database and the four largest |x*| "
@@ -1111,9 +1120,13 @@ def figures_command(
     for name, value in (("--operators", operators), ("--trials", trials), ("--workers", workers)):
         if value < 1:
             raise BatchError(f"{name}: must be at least 1, not {value}")
-    with _progress(3 * operators, "model studies") as step:
+    from pipeline._figures import variants
+
+    chosen = variants(interface or ())
+    with _progress(len(chosen) * operators, "model studies") as step:
         numbers = make_figures(out, operators=operators, trials=trials, participants=participants or [],
-                               database=database, workers=workers, progress=step, paper=paper)
+                               database=database, workers=workers, progress=step, paper=paper,
+                               interfaces=interface or ())
     s = numbers["summary"]
     lines = [f"wrote {', '.join(numbers['files'].values())} and {out / 'figures.json'}",
              f"spiral interface (watching the preview): trials 1-5 {s['spiral_first5']:.1%}, last five "
@@ -1121,6 +1134,9 @@ def figures_command(
              f"direct: last five {s['direct_last5']:.1%}, median {s['direct_over_spiral_last5']:.1f}x the "
              f"spiral's per operator; oracles: spiral {s['spiral_oracle']:.1%}, direct up to "
              f"{s['direct_oracle_worst']:.1%}"]
+    for name, _, _ in chosen[3:]:
+        info = numbers["fig6"]["summary"]["interfaces"][name]
+        lines.append(f"{name}: trials 1-5 {info['first5_mean']:.1%}, last five {info['last5_mean']:.1%}")
     if not s["fair"]:
         lines.append("unfair: a perfect direct controller misses by more than 5 %")
     _emit(as_json, numbers, lines)
@@ -1163,12 +1179,19 @@ def export_lerobot_command(
            f"{info['total_tasks']} task(s)"])
 
 
-@app.command("demo")
+def _sample_names() -> list[str]:
+    """The shipped samples' names, for demo --sample."""
+    from pipeline._demo import samples_dir
+
+    return sorted(p.stem for p in samples_dir().glob("spiral_*.csv"))
+
+
+@app.command("demo", cls=lazy_choices(sample=lambda: _sample_names()))
 def demo_command(
     *,
     out: Annotated[Path, typer.Option("--out", "-o", help="Folder for the outputs.")] = Path("out/demo"),
-    sample: Annotated[str, typer.Option(help="Which shipped sample to use: spiral_a, spiral_b or spiral_c.")
-                      ] = "spiral_a",
+    sample: Annotated[str, typer.Option(parser=choice_parser(lambda: _sample_names()),
+                                        help="Which shipped sample to use.")] = "spiral_a",
     paper: Annotated[bool, typer.Option(
         "--paper", help="The paper's path: its tilt family's database, the four largest |x*|, the database's "
                         "timing.")] = False,

@@ -60,6 +60,33 @@ class Oracle:
     sticks: np.ndarray | None = None
 
 
+@dataclass(frozen=True)
+class OracleProblem:
+    """What an interface's ``oracle`` is computed from: a study's target and its resolved settings.
+
+    Attributes
+    ----------
+    scene : PlaybackScene
+    target : ndarray of shape (n, 3)
+        Metres from home, robot frame.
+    mapping : Mapping
+        The sticks' mapping (what the spiral interface's weights may reach).
+    speed_m_s : float
+        A tracking interface's hand speed per axis at full deflection.
+    run_s : float
+        The cursor's run along the target, seconds.
+    dt : float
+        The loop's tick, seconds.
+    """
+
+    scene: PlaybackScene
+    target: np.ndarray
+    mapping: Mapping
+    speed_m_s: float
+    run_s: float
+    dt: float
+
+
 def direct_speed_limit(robot: Robot, points: np.ndarray, *, margin: float = SPEED_MARGIN,
                        coverage: float = SPEED_COVERAGE) -> float:
     """The per-axis hand speed (m/s) that the joint velocity limits allow across a workspace.

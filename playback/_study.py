@@ -1,16 +1,18 @@
-"""Target-following trials (the paper's Fig. 6 and 7) as interfaces of the one control loop.
+"""Target-following trials (the paper's Fig. 6 and 7) around any registered interface of the control loop.
 
-A trial shows a target hand path. With the spiral interface the participant
-sets the sticks while the preview follows, then presses execute: the robot
-performs y~ (about a second of movement) and the trial is scored. With the
-direct interface, execute opens a window in which the participant drives
-the hand along the target, a cursor showing where the hand should be now;
-the window opens with a lead-in of a reaction time, the cursor waiting at
-the start, then the cursor runs along the target in its duration times
-``time_scale`` and the hand is scored over that run (``playback._oracle``
-chooses both so that a perfect controller can follow every target). The hand is brought back home
-between trials; a hand that does not get home within ``HOME_TIMEOUT_S``
-fails that trial, with its reason, and the study goes on.
+A trial shows a target hand path. An interface's ``trial_kind`` says how it
+is scored. An ``execute`` interface (the spiral): the participant sets the
+sticks while the preview follows, then presses execute; the robot performs
+the movement (about a second) and the trial is scored. A ``track``
+interface (the direct baseline): execute opens a window in which the
+participant drives the hand along the target, a cursor showing where the
+hand should be now; the window opens with a lead-in of a reaction time,
+the cursor waiting at the start, then the cursor runs along the target in
+its duration times ``time_scale`` and the hand is scored over that run
+(``playback._oracle`` chooses both so that a perfect controller can follow
+every target). The hand is brought back home between trials; a hand that
+does not get home within ``HOME_TIMEOUT_S`` fails that trial, with its
+reason, and the study goes on.
 
 What the participant sees is a ``StudyDisplay``: the target, the preview,
 the last executed path and its error, the hand and the cursor. A model
@@ -25,12 +27,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from playback._commands import Command, Execute, Preview, Tick, Track
-from playback._modulate import Mapping
+from playback._errors import PlaybackError
 from playback._oracle import REACTION_ALLOWANCE_S, direct_window
 from playback._record import RerunLog
 from playback._scene import PlaybackScene
-from playback.interfaces.direct import DEFAULT_SPEED_M_S, DirectInterface
-from playback.interfaces.spiral import SpiralInterface
+from playback.interfaces import make_interface, registered_interfaces
 
 HOME_TOLERANCE_M = 0.003  # the direct interface's hand counts as home within this distance
 HOME_TIMEOUT_S = 5.0  # a hand not home this long after a direct trial fails the next trial
@@ -187,23 +188,24 @@ class _Trials:
         self.finished = d.done
 
 
-class SpiralTrials(_Trials):
-    """Spiral-interface trials: set the sticks against the preview, execute, be scored; the sticks carry over.
+class ExecuteTrials(_Trials):
+    """Trials of an interface that executes movements (``trial_kind = "execute"``, as the spiral's).
+
+    Set the sticks against the preview, execute, be scored on the executed
+    movement; the sticks carry over to the next trial.
 
     Parameters
     ----------
-    scene : PlaybackScene
+    inner : Interface
+        The registered interface, made for the study's scene.
     display : StudyDisplay
     on_trial : callable(TrialResult)
-    mapping : Mapping, optional
     """
 
-    name = "study-spiral"
-
-    def __init__(self, scene: PlaybackScene, display: StudyDisplay, on_trial: Callable[[TrialResult], None],
-                 mapping: Mapping | None = None):
+    def __init__(self, inner, display: StudyDisplay, on_trial: Callable[[TrialResult], None]):
         super().__init__(display, on_trial)
-        self.inner = SpiralInterface(scene, mapping)
+        self.inner = inner
+        self.name = f"study-{inner.name}"
         self._pending: tuple[float, list[float], list[float]] | None = None
 
     @property
@@ -233,35 +235,36 @@ class SpiralTrials(_Trials):
         return command
 
     def settings(self) -> dict:
-        return {"study": "spiral", "trials": self.display.n_trials, **self.inner.settings()}
+        return {"study": self.inner.name, "trials": self.display.n_trials, **self.inner.settings()}
 
 
-class DirectTrials(_Trials):
-    """Direct-interface trials: the hand returns home, execute opens a window, the hand follows the cursor.
+class TrackTrials(_Trials):
+    """Trials of an interface that drives the hand (``trial_kind = "track"``, as the direct baseline).
 
-    ``speed_m_s`` is the hand speed per axis at full deflection. Execute
-    opens the window: a lead-in of ``reaction_s`` with the cursor at the
-    target's start, then the cursor's run along the target in its duration
-    times ``time_scale``, over which the hand is scored.
+    The hand returns home; execute opens the window: a lead-in of
+    ``reaction_s`` with the cursor at the target's start, then the cursor's
+    run along the target in its duration times ``time_scale``, over which
+    the hand is scored. The interface keeps its hand target in ``target``
+    (metres from home), which the trials reset between windows.
 
     Parameters
     ----------
+    inner : Interface
+        The registered interface, made for the study's scene.
     display : StudyDisplay
     on_trial : callable(TrialResult)
-    speed_m_s, time_scale : float
-    scene : PlaybackScene, optional
+    time_scale : float
     reaction_s, home_timeout_s : float
+        Seconds.
     """
 
-    name = "study-direct"
-
-    def __init__(self, display: StudyDisplay, on_trial: Callable[[TrialResult], None],
-                 speed_m_s: float = DEFAULT_SPEED_M_S, time_scale: float = 1.0, scene: PlaybackScene | None = None,
-                 reaction_s: float = REACTION_ALLOWANCE_S, home_timeout_s: float = HOME_TIMEOUT_S):
+    def __init__(self, inner, display: StudyDisplay, on_trial: Callable[[TrialResult], None],
+                 time_scale: float = 1.0, reaction_s: float = REACTION_ALLOWANCE_S,
+                 home_timeout_s: float = HOME_TIMEOUT_S):
         super().__init__(display, on_trial)
-        self.inner = DirectInterface(speed_m_s, scene)
+        self.inner, self.name = inner, f"study-{inner.name}"
         self.time_scale, self.reaction_s, self.home_timeout_s = time_scale, reaction_s, home_timeout_s
-        self.n_weights = 0
+        self.n_weights = inner.n_weights
         self._path: list[np.ndarray] = []
         self._axes: list[list[float]] = []
         self._log: RerunLog | None = None
@@ -319,9 +322,60 @@ class DirectTrials(_Trials):
         return Track(target=np.zeros(3))  # back home, waiting for execute
 
     def settings(self) -> dict:
-        return {"study": "direct", "trials": self.display.n_trials, "time_scale": self.time_scale,
+        return {"study": self.inner.name, "trials": self.display.n_trials, "time_scale": self.time_scale,
                 "lead_in_s": self.reaction_s, "cursor_s": self.display.cursor_s,
                 "window_s": self.display.window_s, **self.inner.settings()}
+
+
+TRIAL_KINDS = {"execute": ExecuteTrials, "track": TrackTrials}
+
+
+def trial_kind(name: str) -> str:
+    """How a study scores the registered interface ``name``: "execute" or "track" (its ``trial_kind``).
+
+    Parameters
+    ----------
+    name : str
+
+    Returns
+    -------
+    str
+    """
+    known = registered_interfaces()
+    if name not in known:
+        raise PlaybackError(f"no interface {name!r}", field="interface",
+                            hint=f"choose one of {', '.join(known)}")
+    kind = getattr(known[name], "trial_kind", "execute")
+    if kind not in TRIAL_KINDS:
+        raise PlaybackError(f"interface {name!r} has trial_kind {kind!r}", field="trial_kind",
+                            hint=f"a study scores {' or '.join(TRIAL_KINDS)} trials")
+    return kind
+
+
+def study_interface(name: str, scene: PlaybackScene, display: StudyDisplay, on_trial: Callable[[TrialResult], None],
+                    *, time_scale: float = 1.0, **options: object) -> ExecuteTrials | TrackTrials:
+    """A study's trials on the registered interface ``name``, scored as its ``trial_kind`` says.
+
+    Parameters
+    ----------
+    name : str
+    scene : PlaybackScene
+    display : StudyDisplay
+    on_trial : callable(TrialResult)
+    time_scale : float
+        A tracking interface's cursor: the target's duration times this.
+    **options
+        The interface's own (``mapping``, ``speed_m_s``, ...); those it does not take are ignored.
+
+    Returns
+    -------
+    ExecuteTrials or TrackTrials
+    """
+    kind = trial_kind(name)
+    inner = make_interface(name, scene, **options)
+    if kind == "track":
+        return TrackTrials(inner, display, on_trial, time_scale)
+    return ExecuteTrials(inner, display, on_trial)
 
 
 def _at(path: np.ndarray, u: float) -> np.ndarray:

@@ -113,3 +113,120 @@ def test_a_third_family_builds_a_database(robot):
             family_from_dict({"kind": "circle", "sizes_m": [0.01]})
     finally:
         unregister_family("circle")
+
+
+POSITION_PLUGIN = '''"""Position control: the sticks' deflection is the hand's offset from home."""
+
+import numpy as np
+
+from playback import Track
+from playback.interfaces import register_interface
+
+
+@register_interface
+class PositionInterface:
+    name = "position"
+    trial_kind = "track"
+    finished = False
+    n_weights = 0
+
+    def __init__(self, reach_m=0.04):
+        self.reach_m = reach_m
+        self.target = np.zeros(3)
+
+    @classmethod
+    def from_scene(cls, scene, *, reach_m=0.04, **_):
+        return cls(reach_m)
+
+    def begin(self, log, home):
+        pass
+
+    def step(self, tick):
+        axes = np.nan_to_num(np.clip(np.asarray(tick.pad.axes, dtype=float), -1, 1))
+        self.target = self.reach_m * np.array([axes[3], -axes[0], axes[1]])
+        return Track(target=self.target.copy())
+
+    def settings(self):
+        return {"reach_m": self.reach_m}
+'''
+
+
+def _installed_plugin(root):
+    """A distribution on PYTHONPATH that registers one interface through an entry point, as pip would."""
+    (root / "labinterfaces").mkdir(parents=True)
+    (root / "labinterfaces" / "__init__.py").write_text("")
+    (root / "labinterfaces" / "position.py").write_text(POSITION_PLUGIN)
+    info = root / "labinterfaces-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: labinterfaces\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[spiralkit.interfaces]\nposition = labinterfaces.position\n")
+    return {"PYTHONPATH": str(root)}
+
+
+@pytest.mark.slow  # about 40 s: five commands in their own processes
+def test_an_installed_interface_is_played_studied_planned_and_drawn(tmp_path):
+    """A lab's interface, installed beside the toolkit and edited nowhere else, shows in every --help and runs
+    in play, study run, study plan and figures."""
+    import json
+
+    from tests.conftest import SAMPLES
+    from tests.test_cli import run
+
+    env = _installed_plugin(tmp_path / "site")
+    for command in (["play"], ["study", "run"], ["figures"]):
+        shown = run(*command, "--help", env=env | {"COLUMNS": "200"})
+        assert "position" in shown.stdout, shown.stdout
+    demo = run("demo", "--out", tmp_path / "demo", env=env)
+    assert demo.returncode == 0, demo.stderr
+    selection = tmp_path / "demo" / "selection.json"
+    played = run("play", selection, "-i", SAMPLES / "sticks.csv", "--mcap", tmp_path / "p.mcap",
+                 "--interface", "position", "--json", env=env)
+    assert played.returncode == 0, played.stderr
+    assert json.loads(played.stdout)["settings"]["reach_m"] == 0.04
+
+    studied = run("study", selection, "--interface", "position", "--operator", "model:1", "--target",
+                  "modulated:1", "--trials", "2", "--out", tmp_path / "study", "--json", env=env)
+    assert studied.returncode == 0, studied.stderr
+    summary = json.loads(studied.stdout)
+    assert summary["trials"] == 2 and summary["oracles"]["position"] is None  # it brings no oracle
+    assert summary["oracles"]["direct"] <= 0.05 and summary["interface"] == "position"
+
+    plan = run("study", "plan", selection, "--participants", "3", "--interfaces", "spiral,position,direct",
+               "--out", tmp_path / "plan.json", env=env)
+    assert plan.returncode == 0, plan.stderr
+    assert json.loads((tmp_path / "plan.json").read_text())["interfaces"] == ["spiral", "position", "direct"]
+
+    drawn = run("figures", "--out", tmp_path / "fig", "--operators", "1", "--trials", "2", "--interface",
+                "position", "--json", env=env)
+    assert drawn.returncode == 0, drawn.stderr
+    numbers = json.loads(drawn.stdout)
+    assert "position" in numbers["fig6"] and "position_trial_2" in numbers["fig7"]
+    assert numbers["learning"]["position"]["per_seed"][0]["oracle"] is None
+
+
+def test_an_unknown_interface_is_refused_with_the_registered_ones(tmp_path):
+    from tests.test_cli import run
+
+    done = run("study", tmp_path / "s.json", "--interface", "nope", "--operator", "model", "--target", "basis:0",
+               "--out", tmp_path / "o")
+    assert done.returncode == 2 and "'nope' is not one of 'spiral', 'direct'" in done.stderr
+    assert "'counterbalanced'" in done.stderr and len(done.stderr.strip().splitlines()) == 1
+    planned = run("study", "plan", tmp_path / "s.json", "--participants", "2", "--interfaces", "spiral,nope",
+                  "--out", tmp_path / "plan.json")
+    assert planned.returncode == 2 and "no interface 'nope'" in planned.stderr, planned.stderr
+
+
+def test_a_study_refuses_an_interface_it_cannot_score():
+    from playback import PlaybackError, trial_kind
+    from playback.interfaces import register_interface, unregister_interface
+
+    @register_interface
+    class Odd:
+        name, trial_kind, n_weights = "odd", "dance", 0
+
+    try:
+        assert trial_kind("spiral") == "execute" and trial_kind("direct") == "track"
+        with pytest.raises(PlaybackError, match="has trial_kind 'dance'"):
+            trial_kind("odd")
+    finally:
+        unregister_interface("odd")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from playback._commands import Command, Tick, Track
+from playback._oracle import Oracle, OracleProblem, direct_oracle
 from playback._record import RerunLog
 from playback._scene import PlaybackScene, log_reference
 from playback.interfaces import register_interface
@@ -53,6 +54,7 @@ class DirectInterface:
     """
 
     name = "direct"
+    trial_kind = "track"  # a study's trial is a window in which the hand follows a cursor along the target
     finished = False
     n_weights = 0
 
@@ -65,6 +67,10 @@ class DirectInterface:
     def from_scene(cls, scene: PlaybackScene, *, speed_m_s: float = DEFAULT_SPEED_M_S,
                    **_: object) -> DirectInterface:
         return cls(speed_m_s, scene)
+
+    @classmethod
+    def oracle(cls, problem: OracleProblem) -> Oracle:
+        return direct_oracle(problem.target, problem.run_s, problem.speed_m_s, WORKSPACE_M, problem.dt)
 
     def begin(self, log: RerunLog, home: np.ndarray) -> None:
         if self.scene is not None:

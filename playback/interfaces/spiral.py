@@ -6,6 +6,7 @@ import numpy as np
 
 from playback._commands import Command, Execute, Preview, Tick
 from playback._modulate import Mapping, WeightModulator
+from playback._oracle import Oracle, OracleProblem, spiral_oracle
 from playback._record import RerunLog
 from playback._scene import PlaybackScene, log_reference
 from playback.interfaces import register_interface
@@ -25,6 +26,7 @@ class SpiralInterface:
     """
 
     name = "spiral"
+    trial_kind = "execute"  # a study's trial is one executed movement
     finished = False
 
     def __init__(self, scene: PlaybackScene, mapping: Mapping | None = None):
@@ -35,6 +37,10 @@ class SpiralInterface:
     @classmethod
     def from_scene(cls, scene: PlaybackScene, *, mapping: Mapping | None = None, **_: object) -> SpiralInterface:
         return cls(scene, mapping)
+
+    @classmethod
+    def oracle(cls, problem: OracleProblem) -> Oracle:
+        return spiral_oracle(problem.scene, problem.mapping, problem.target)
 
     @property
     def n_weights(self) -> int:
