@@ -53,13 +53,17 @@ class Registry(Generic[T]):
     key : callable (item) -> str
         An item's name.
     first : tuple of str
-        Modules imported first (see ``load_plugins``).
+        Modules imported first (see ``load_plugins``); their items also come first, in this order, however
+        the modules happened to be imported (detection order and help listings stay the same).
+    origin : callable (item) -> str
+        The module an item comes from (default: its ``__module__``).
     """
 
     def __init__(self, package: str, path: Iterable[str], group: str, key: Callable[[T], str],
-                 first: tuple[str, ...] = ()):
+                 first: tuple[str, ...] = (), origin: Callable[[T], str] | None = None):
         self._package, self._path, self._group = package, list(path), group
         self._key, self._first = key, first
+        self._origin = origin or (lambda item: getattr(item, "__module__", ""))
         self._items: dict[str, T] = {}
         self._loaded = False
 
@@ -97,4 +101,7 @@ class Registry(Generic[T]):
         if not self._loaded:
             self._loaded = True  # before importing: a plugin registering itself must not recurse
             load_plugins(self._package, self._path, self._group, self._first)
-        return dict(self._items)
+        ours = [f"{self._package}.{name}" for name in self._first]
+        rank = {name: ours.index(self._origin(item)) if self._origin(item) in ours else len(ours)
+                for name, item in self._items.items()}
+        return {name: self._items[name] for name in sorted(self._items, key=rank.__getitem__)}  # stable

@@ -230,3 +230,14 @@ def test_a_study_refuses_an_interface_it_cannot_score():
             trial_kind("odd")
     finally:
         unregister_interface("odd")
+
+
+def test_a_registry_lists_its_built_ins_first_however_they_were_imported():
+    import subprocess
+    import sys
+
+    code = ("import ingest.formats.vz_wide, playback.interfaces.direct\n"
+            "from ingest.formats import readers\nfrom playback import registered_interfaces\n"
+            "print(list(readers())[:4], list(registered_interfaces())[:2])")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "['mcap', 'c3d', 'vz-long', 'vz-wide'] ['spiral', 'direct']"

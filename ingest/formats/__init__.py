@@ -67,7 +67,8 @@ class Reader:
 
 # The built-ins first, most specific first: a file either long or wide layout sniffs as long.
 _REGISTRY: Registry[Reader] = Registry(__name__, __path__, "spiralkit.readers", key=lambda reader: reader.name,
-                                       first=("mcap", "c3d", "vz_long", "vz_wide"))
+                                       first=("mcap", "c3d", "vz_long", "vz_wide"),
+                                       origin=lambda reader: reader.read.__module__)
 
 
 def register_reader(reader: Reader) -> Reader:
