@@ -16,12 +16,12 @@ from collections.abc import Callable, Iterable
 from typing import Annotated, Any
 
 import typer
-from typer.core import TyperCommand
+from typer.core import TyperCommand, TyperGroup
 
 from dictionary import InputError
 from dictionary.options import Option, OptionSchema
 
-PANEL = "Options from the option table"
+PANEL = "Method options"
 CONTEXT = "_typer_context"
 
 
@@ -44,6 +44,27 @@ def choice_parser(names: Callable[[], Iterable[str]]) -> Callable[[str], str]:
         return value
 
     return parse
+
+
+class Group(TyperGroup):
+    """The CLI's groups: a flag's help shows no ``<bool>`` type (it takes no value), in every command below."""
+
+    def __init__(self, *args: Any, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        for command in [self, *self.commands.values()]:
+            command.get_params = _untyped_flags(command.get_params)  # type: ignore[method-assign]
+
+
+def _untyped_flags(get_params: Callable) -> Callable:
+    """A command's parameters, each flag (``--help``, ``--json``, completion's) shown without a type."""
+    def params(ctx: Any) -> list:
+        found = get_params(ctx)
+        for param in found:
+            if getattr(param, "is_flag", False) and param.metavar is None:
+                param.metavar = ""
+        return found
+
+    return params
 
 
 def lazy_choices(**names: Callable[[], Iterable[str]]) -> type[TyperCommand]:

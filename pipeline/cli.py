@@ -19,14 +19,13 @@ from typing import TYPE_CHECKING, Annotated, Literal
 
 import typer
 import typer.exceptions
-from typer.core import TyperGroup
 
 # Only what the options need at start-up: 'pipeline -h' loads neither numpy nor a stage.
 from dictionary import PAPER_RULES, SELECT_OPTIONS, DatabaseError, InputError, printable, read_toml
 from dictionary.files import check_outputs, file_sha256
 from ingest import INGEST_OPTIONS, IngestError
 from ingest.ros2_names import TRAJECTORY_TOPIC
-from pipeline._cli_options import choice_parser, lazy_choices, option_values, with_options
+from pipeline._cli_options import Group, choice_parser, lazy_choices, option_values, with_options
 from pipeline._errors import BatchError
 from playback import PlaybackError
 
@@ -45,10 +44,9 @@ for the paper's evaluation. Bad input: one line on stderr, exit 2. See docs/inge
 # Rich panels on a terminal; plain help for pipes, scripts and the generated reference, where loading rich
 # (about 0.2 s of CPU, more than the rest of 'pipeline -h') buys nothing.
 MARKUP: Literal["rich"] | None = "rich" if sys.stdout.isatty() and os.environ.get("TYPER_USE_RICH") != "0" else None
-app = typer.Typer(help=HELP, context_settings=CONTEXT, invoke_without_command=True, pretty_exceptions_enable=False,
-                  rich_markup_mode=MARKUP,
-                  add_completion=True)
-database_app = typer.Typer(help="Build, inspect and plot movement databases.", context_settings=CONTEXT,
+app = typer.Typer(cls=Group, help=HELP, context_settings=CONTEXT, invoke_without_command=True,
+                  pretty_exceptions_enable=False, rich_markup_mode=MARKUP, add_completion=True)
+database_app = typer.Typer(cls=Group, help="Build, inspect and plot movement databases.", context_settings=CONTEXT,
                            rich_markup_mode=MARKUP, invoke_without_command=True)
 app.add_typer(database_app, name="database")
 
@@ -297,7 +295,7 @@ def _list_recording(input: Path, format: str, topic: str | None, units: str | No
 
 
 @app.command("ingest")
-@with_options(INGEST_OPTIONS)
+@with_options(INGEST_OPTIONS, panel="Cleaning and alignment")
 def ingest_command(
     input: Annotated[Path | None, typer.Argument(
         help="Recording: Visualeyez-style CSV (wide or long), C3D or MCAP (or --live).")] = None,
@@ -413,7 +411,7 @@ def _capture(live: str, endpoint: str, domain: int | None, duration: float):
 # --- select -----------------------------------------------------------------------------------
 
 @app.command("select")
-@with_options(SELECT_OPTIONS, paper=PAPER_RULES)
+@with_options(SELECT_OPTIONS, panel="Selection", paper=PAPER_RULES)
 def select_command(
     demos: Annotated[list[Path], typer.Argument(help="Demonstration MCAP(s) from 'pipeline ingest'.")],
     *,
@@ -819,7 +817,7 @@ def _study_interfaces() -> list[str]:
     return [*_interface_names(), "counterbalanced"]
 
 
-class _StudyGroup(TyperGroup):
+class _StudyGroup(Group):
     """'pipeline study SELECTION.json ...' is 'pipeline study run SELECTION.json ...': the study's commands
     beside the one users type most."""
 
@@ -1144,7 +1142,7 @@ def figures_command(
 
 # --- demo -------------------------------------------------------------------------------------
 
-export_app = typer.Typer(help="Write sessions in the formats other tools train or analyse on.",
+export_app = typer.Typer(cls=Group, help="Write sessions in the formats other tools train or analyse on.",
                          context_settings=CONTEXT, rich_markup_mode=MARKUP, invoke_without_command=True)
 app.add_typer(export_app, name="export")
 

@@ -334,6 +334,19 @@ def test_top_level_help_is_for_users_and_completion_is_offered():
     assert "--install-completion" in text and "study" in text and "figures" in text
 
 
+def test_help_on_a_terminal_shows_flags_without_a_type_and_panels_for_users():
+    """Rich help, as a shell shows it: a flag takes no value, so no <bool>; the table options' panel is named
+    for what they do."""
+    import re
+
+    code, text = on_a_terminal("select", "--help")
+    plain = re.sub(r"\x1b\[[0-9;]*m", "", text)
+    assert code == 0 and "--json" in plain and "--paper" in plain
+    assert "<bool>" not in plain and "option table" not in plain and "Selection" in plain
+    code, text = on_a_terminal("-h")
+    assert code == 0 and "<bool>" not in re.sub(r"\x1b\[[0-9;]*m", "", text)
+
+
 def _log_times_and_encodings(path):
     from mcap.reader import make_reader
 
