@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from playback._errors import PlaybackError
-from playback._sticks import N_AXES, PadState
+from playback._sticks import N_AXES, Device, PadState
 
 BUTTON_NAMES = ("execute", "reset", "next", "previous", "quit")
 
@@ -65,7 +65,7 @@ def list_gamepads() -> list[dict]:
              "game_controller": bool(controller.is_controller(i))} for i in range(pygame.joystick.get_count())]
 
 
-class Gamepad:
+class Gamepad(Device):
     """The first game controller SDL finds (or ``index``), read without blocking; plugging in and out is fine.
 
     A pad that is unplugged reads as not connected, with NaN axes, and the
@@ -110,12 +110,6 @@ class Gamepad:
         if self._pad is not None:
             self._pad.quit()
             self._pad = None
-
-    def __enter__(self) -> Gamepad:
-        return self.connect()
-
-    def __exit__(self, *exc) -> None:
-        self.disconnect()
 
     def read(self, t: float) -> PadState:
         pygame = self._pygame
@@ -179,7 +173,7 @@ class VirtualGamepad:
             self._pygame.event.pump()
 
 
-class RecordingPad:
+class RecordingPad(Device):
     """Wraps a pad and writes what it read in the stick-script format, so a live session replays exactly.
 
     Parameters
@@ -216,12 +210,6 @@ class RecordingPad:
         self.pad.disconnect()
         self.save()
 
-    def __enter__(self) -> RecordingPad:
-        return self.connect()
-
-    def __exit__(self, *exc) -> None:
-        self.disconnect()
-
     def save(self) -> Path:
         from dictionary import write_atomic
 
@@ -238,7 +226,7 @@ class RecordingPad:
         return self.path
 
 
-class DrivenGamepad:
+class DrivenGamepad(Device):
     """A live session with no one at the pad: each read sets SDL's virtual pad from ``script(t)`` and then
     reads it through the real Gamepad code. For tests, benchmarks and demonstrations of the live path.
 
@@ -262,12 +250,6 @@ class DrivenGamepad:
 
     def disconnect(self) -> None:
         self.pad.disconnect()
-
-    def __enter__(self) -> DrivenGamepad:
-        return self.connect()
-
-    def __exit__(self, *exc) -> None:
-        self.disconnect()
 
     def read(self, t: float) -> PadState:
         axes, execute = self.script(t)

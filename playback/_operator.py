@@ -35,7 +35,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from playback._sticks import N_AXES, PadState
+from playback._sticks import N_AXES, Device, PadState
 from playback._study import StudyDisplay, resample
 
 OPERATOR_SOURCES = {
@@ -149,23 +149,11 @@ class SearchState:
     trial: int = 0
 
 
-class _ModelDevice:
-    """What both model operators are as input devices: nothing to open or close, no wall clock."""
+class _ModelDevice(Device):
+    """What the model operators are as input devices: nothing to open or close, no wall clock."""
 
     live = False
     duration_s = None
-
-    def connect(self):
-        return self
-
-    def disconnect(self) -> None:
-        pass
-
-    def __enter__(self):
-        return self.connect()
-
-    def __exit__(self, *exc: object) -> None:
-        self.disconnect()
 
 
 class SpiralOperator(_ModelDevice):

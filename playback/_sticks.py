@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Self
 
 import numpy as np
 
@@ -17,6 +18,26 @@ from dictionary.files import read_text
 from playback._errors import PlaybackError
 
 N_AXES = 4
+
+
+class Device:
+    """What every input device shares: entering connects, leaving disconnects, also when the session fails.
+
+    A device overrides ``connect`` (open, read a file; returns itself) and
+    ``disconnect`` (close, save) as it needs, and ``read(t)``.
+    """
+
+    def connect(self) -> Self:
+        return self
+
+    def disconnect(self) -> None:
+        pass
+
+    def __enter__(self) -> Self:
+        return self.connect()
+
+    def __exit__(self, *exc: object) -> None:
+        self.disconnect()
 
 
 @dataclass(frozen=True)
@@ -37,7 +58,7 @@ class PadState:
     connected: bool = True
 
 
-class ScriptedSticks:
+class ScriptedSticks(Device):
     """A gamepad script: columns ``time_s``, ``axis0`` .. ``axis3``, optional ``button_<name>`` (0/1).
 
     ``read(t)`` returns the last row at or before time ``start_s + t``, as a
@@ -65,15 +86,6 @@ class ScriptedSticks:
         self.time_s, self.axes, self.buttons = read_stick_file(self.path)
         self.connected = self.buttons.pop("__connected__", np.ones(len(self.time_s), dtype=bool))
         return self
-
-    def disconnect(self) -> None:
-        pass
-
-    def __enter__(self) -> ScriptedSticks:
-        return self.connect()
-
-    def __exit__(self, *exc) -> None:
-        self.disconnect()
 
     @property
     def duration_s(self) -> float:
