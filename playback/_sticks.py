@@ -25,6 +25,13 @@ class Device:
 
     A device overrides ``connect`` (open, read a file; returns itself) and
     ``disconnect`` (close, save) as it needs, and ``read(t)``.
+
+    Attributes
+    ----------
+    live : bool
+        Set by each device: whether the loop runs on the wall clock (a person at a pad) or as fast as it can.
+    duration_s : float or None
+        Set by each device (or a property): how long a script lasts; None for a live device.
     """
 
     def connect(self) -> Self:
