@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import re
+from collections.abc import Mapping
 from pathlib import Path
+
+# A message names an option as a Python caller passes it, in backticks (`max_gap_s`); the CLI shows the flag.
+_NAMED = re.compile(r"`([A-Za-z_][A-Za-z0-9_]*)`")
 
 
 def printable(text: str) -> str:
@@ -18,6 +23,26 @@ def printable(text: str) -> str:
         ``text`` with control characters written as escapes, on one line.
     """
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
+def as_flags(text: str, flags: Mapping[str, str]) -> str:
+    """A message as the command line says it: each backticked option that ``flags`` knows, as its flag.
+
+    Library messages name options as a Python caller passes them
+    (`` `max_gap_s` ``); the CLI maps each to the flag the user typed
+    (``--max-gap``, ``-k``). Names ``flags`` does not know are left as they are.
+
+    Parameters
+    ----------
+    text : str
+    flags : mapping of str to str
+        Option name (an attribute, e.g. ``max_gap_s``) to its flag.
+
+    Returns
+    -------
+    str
+    """
+    return _NAMED.sub(lambda m: flags.get(m.group(1), m.group(0)), text)
 
 
 class InputError(ValueError):

@@ -316,11 +316,11 @@ class Selection:
         if error <= POOR_FIT:
             return []
         if self.topk == "magnitude":  # the paper's rule: the defaults are what fits people's spirals better
-            tries = ("the defaults fit people's own spirals better: select without --paper (--topk best, "
-                     "--warp dp, on the tilt+phase database)")
+            tries = ("the defaults fit people's own spirals better: select without `paper` (`topk` best, "
+                     "`warp` dp, on the tilt+phase database)")
         else:
-            tries = "try " + ("--warp dp, " if self.warp is None else "") + (
-                "--max-bases 10, 'pipeline refine', or another family")
+            tries = "try " + ("`warp` dp, " if self.warp is None else "") + (
+                "`max_bases` 10, 'pipeline refine', or another family")
         if error > NO_FIT:
             return [f"the {len(self.selected)} kept bases reconstruct the demonstration worse than no movement "
                     f"at all (error {error:.0%}); {tries}"]

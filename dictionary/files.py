@@ -217,7 +217,7 @@ def file_sha256(path: str | Path) -> str:
     return _sha256(str(Path(path).resolve()), stat.st_size, stat.st_mtime_ns)
 
 
-def check_output(path: str | Path, *inputs: str | Path | None, what: str = "--out") -> Path:
+def check_output(path: str | Path, *inputs: str | Path | None, what: str = "`out`") -> Path:
     """``path`` as an output, before any work: not a folder, not one of the inputs (by file or by name).
 
     Raises InputError naming the option, so a recording is never overwritten by its own conversion.

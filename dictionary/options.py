@@ -69,6 +69,11 @@ class Option:
         """The attribute of the options object it sets."""
         return self.attr or self.name
 
+    @property
+    def named(self) -> str:
+        """How a message names it: the attribute in backticks (the CLI shows the flag typed instead)."""
+        return f"`{self.field}`"
+
     def allowed(self) -> tuple[str, ...] | None:
         return self.choices() if callable(self.choices) else self.choices
 
@@ -105,7 +110,7 @@ class Option:
                 self.validate(converted)
             except ValueError as exc:  # the validator's message says it all
                 if where is None:
-                    raise InputError(str(exc), field=self.flag) from None
+                    raise InputError(str(exc), field=self.named) from None
                 raise InputError(f"option {self.name!r}: {exc}", path=where) from None
         return converted
 
@@ -148,7 +153,7 @@ class Option:
     def _refuse(self, value: object, problem: str, where: str | None) -> None:
         shown = repr(value) if not isinstance(value, str) or len(value) < 60 else repr(value[:57] + "...")
         if where is None:
-            raise InputError(f"{problem}, not {shown}", field=self.flag)
+            raise InputError(f"{problem}, not {shown}", field=self.named)
         raise InputError(f"option {self.name!r} {problem}, not {shown}", path=where)
 
 

@@ -140,10 +140,10 @@ def _units(path: Path, meta: dict[str, str], column_units: dict[str, str], overr
     if "units" in meta or "unit" in meta:
         found.add(meta.get("units", meta.get("unit", "")).strip().lower())
     if len(found) > 1:
-        raise IngestError(path, f"the file mixes units {sorted(found)}", hint="pass --units to say which applies")
+        raise IngestError(path, f"the file mixes units {sorted(found)}", hint="pass `units` to say which applies")
     units = found.pop() if found else "mm"
     if units not in UNIT_TO_M:
-        raise IngestError(path, f"unknown units {units!r}", hint="use mm, cm or m, or pass --units")
+        raise IngestError(path, f"unknown units {units!r}", hint="use mm, cm or m, or pass `units`")
     return units
 
 

@@ -139,15 +139,15 @@ def _marker_indices(recording: Recording, marker: str) -> list[int]:
     if unknown or not wanted:
         shown = ", ".join(recording.labels[:12]) + (" ..." if len(recording.labels) > 12 else "")
         raise IngestError(recording.source, f"no marker {', '.join(unknown) or marker!r} in the file",
-                          hint=f"markers here: {shown}; or use --marker centroid (see --list)")
+                          hint=f"markers here: {shown}; or use `marker` centroid (see 'pipeline ingest --list')")
     return [recording.labels.index(m) for m in wanted]
 
 
 def _check_options(recording: Recording, options: IngestOptions) -> np.ndarray:
     """The axes matrix; every option was checked against its table when the options were made."""
     if options.start_s is not None and options.end_s is not None and options.end_s <= options.start_s:
-        raise IngestError(recording.source, f"--end ({options.end_s}) must come after --start ({options.start_s})",
-                          field="--end")
+        raise IngestError(recording.source, f"{options.end_s} s must come after `start_s` ({options.start_s} s)",
+                          field="`end_s`")
     return parse_axes(options.axes)
 
 
@@ -183,7 +183,7 @@ def _clean_in_place(recording: Recording, markers: np.ndarray, indices: list[int
     for k, label in enumerate(labels):  # before anything changes: a refusal leaves nothing to put back
         if np.isnan(markers[:, k, 0]).all():
             raise IngestError(recording.source, f"marker {label!r} is never seen",
-                              hint="choose another with --marker, or check the LED (see --list)")
+                              hint="choose another with `marker`, or check the LED (see 'pipeline ingest --list')")
 
     def clean(k: int) -> tuple[int, GapReport]:
         track = markers[:, k]  # a view: column-major for the CSV reader
@@ -211,7 +211,8 @@ def _seen_range(recording: Recording, hand: np.ndarray, options: IngestOptions, 
     t = recording.time_s
     seen = ~np.isnan(hand[:, 0])
     if not seen.any():
-        raise IngestError(recording.source, "the hand is never seen", hint="check --marker (see --list)")
+        raise IngestError(recording.source, "the hand is never seen",
+                          hint="check `marker` (see 'pipeline ingest --list')")
     first, last = np.flatnonzero(seen)[[0, -1]]
     holes = [(a, b) for a, b in _runs(~seen) if a > first and b <= last]
     if not holes:
@@ -219,8 +220,8 @@ def _seen_range(recording: Recording, hand: np.ndarray, options: IngestOptions, 
     if options.long_gaps == "refuse":
         longest = max((g.longest_unfilled_s for g in gaps.values()), default=0.0)
         raise IngestError(recording.source, f"the hand is not seen for {longest:.2f} s from t = {t[holes[0][0]]:.2f} s",
-                          hint=f"allow longer gaps with --max-gap (now {options.max_gap_s} s), "
-                               "or keep the longest clean stretch with --long-gaps cut")
+                          hint=f"allow longer gaps with `max_gap_s` (now {options.max_gap_s} s), "
+                               "or keep the longest clean stretch with `long_gaps` cut")
     edges = [first, *[x for a, b in holes for x in (a - 1, b)], last]
     stretches = [(edges[i], edges[i + 1]) for i in range(0, len(edges), 2)]
     keep = max(stretches, key=lambda s: t[s[1]] - t[s[0]])
@@ -233,14 +234,14 @@ def _segments(t: np.ndarray, smooth: np.ndarray, options: IngestOptions, split: 
         a = np.searchsorted(t, options.start_s if options.start_s is not None else t[0])
         b = np.searchsorted(t, options.end_s if options.end_s is not None else t[-1], side="right") - 1
         if b - a < 10:
-            raise IngestError(source, f"--start/--end keep {max(b - a + 1, 0)} frames of {t[0]:.2f}-{t[-1]:.2f} s",
+            raise IngestError(source, f"`start_s`/`end_s` keep {max(b - a + 1, 0)} frames of {t[0]:.2f}-{t[-1]:.2f} s",
                               hint="give times inside the recording, at least 10 frames apart")
         speed = np.linalg.norm(np.gradient(smooth[a : b + 1], t[a : b + 1], axis=0), axis=1)
         return [Segment(int(a), int(b), float(speed.max()))]
     found = find_movements(t, smooth, min_pause_s=0.5 if split else None)
     if not found:
         raise IngestError(source, "no movement found: the hand stays still or moves for under 0.3 s",
-                          hint="check --marker, or give the movement's time with --start/--end")
+                          hint="check `marker`, or give the movement's time with `start_s`/`end_s`")
     return found
 
 
@@ -264,10 +265,10 @@ def _scale(path: np.ndarray, options: IngestOptions, bases: np.ndarray | None, s
     if options.scale != "auto":
         return float(options.scale)
     if bases is None:
-        raise IngestError(source, "--scale auto needs the database's spirals", hint="give a number, or a --database")
+        raise IngestError(source, "`scale` auto needs the database's spirals", hint="give a number, or a `database`")
     extent = float(np.ptp(path, axis=0).max())
     if extent <= 0:
-        raise IngestError(source, "the movement has no extent to scale", hint="give --scale a number")
+        raise IngestError(source, "the movement has no extent to scale", hint="give `scale` a number")
     return float(np.median(np.ptp(bases, axis=1).max(axis=1))) / extent
 
 
@@ -285,16 +286,16 @@ def _warnings(quality: dict, noise_m: float, options: IngestOptions) -> list[str
         out.append(f"the movement is short ({quality['duration_s']:.2f} s): is it the whole demonstration?")
     if quality["peak_speed_m_s"] / max(quality["scale"], 1e-12) > 3.0:
         out.append(f"the hand peaks at {quality['peak_speed_m_s'] / quality['scale']:.1f} m/s, fast for a "
-                   "drawn spiral: check --units")
+                   "drawn spiral: check `units`")
     extent = quality["extent_m"] / max(quality["scale"], 1e-12)
     if noise_m > 0.02 * extent:
         out.append(f"noise ({noise_m * 1e3:.1f} mm rms at rest) is over 2 % of the movement's extent: "
-                   "check the markers, or lower --cutoff")
+                   "check the markers, or lower `cutoff_hz`")
     if options.cutoff_hz > 0 and quality["filtered_out_m"] > max(3 * noise_m, 0.01 * extent):
         out.append(f"the {options.cutoff_hz:g} Hz filter takes {quality['filtered_out_m'] * 1e3:.1f} mm rms out of the "
-                   "movement itself: raise --cutoff")
+                   "movement itself: raise `cutoff_hz`")
     if options.cutoff_hz > 0 and options.cutoff_hz >= quality["rate_hz"] / 2:
-        out.append(f"--cutoff {options.cutoff_hz} Hz is at or above the Nyquist rate; the filter is off")
+        out.append(f"`cutoff_hz` {options.cutoff_hz} Hz is at or above the Nyquist rate; the filter is off")
     if quality.get("cut_s"):
         out.append(f"cut at {len(quality['cut_s'])} long gap(s): kept {quality['kept_s'][0]:.2f}-"
                    f"{quality['kept_s'][1]:.2f} s")

@@ -38,7 +38,7 @@ def live_topic(source: str) -> str:
     """
     topic = source[len(LIVE_PREFIX):] if source.startswith(LIVE_PREFIX) else ""
     if topic == "/" or not is_ros2_name(topic):
-        raise IngestError("--live", f"{source!r} is not a live source", hint="name a ROS 2 topic: ros2:/mocap/markers")
+        raise IngestError("`live`", f"{source!r} is not a live source", hint="name a ROS 2 topic: ros2:/mocap/markers")
     return topic
 
 

@@ -108,7 +108,7 @@ def _choose(path: Path, available: list[dict], topic: str | None) -> list[dict]:
         kinds = {t["type"] for t in chosen}
         if len(chosen) > 1 and not kinds <= PER_TOPIC:
             raise IngestError(path, f"several marker topics ({', '.join(t['topic'] for t in chosen)})",
-                              hint="choose one with --topic")
+                              hint="choose one with `topic`")
     if not chosen:
         raise IngestError(path, "no topic carries markers",
                           hint=f"topics here: {', '.join(t['topic'] + ' (' + t['type'] + ')' for t in available)}")

@@ -165,7 +165,7 @@ def parse_token(key: str) -> Entity | None:
     return Entity(kind, parts[2], namespace, node, demangle(parts[9]), type_name, parts[11], Qos.parse(parts[12]))
 
 
-def check_endpoint(text: str, option: str = "--ros2") -> str:
+def check_endpoint(text: str, option: str = "`ros2`") -> str:
     """A Zenoh locator such as ``tcp/192.168.1.20:7447``; Ros2Error naming the option otherwise."""
     m = _ENDPOINT.match(text.strip())
     if m is None or not 0 < int(m[3]) < 65536:
@@ -182,10 +182,10 @@ def check_domain(value: int | None) -> int:
             return 0
         if not env.isdigit():
             raise Ros2Error(f"ROS_DOMAIN_ID={env!r} is not a domain number", path="ROS_DOMAIN_ID",
-                            hint="set it to 0..232, or pass --domain")
+                            hint="set it to 0..232, or pass `domain`")
         value = int(env)
     if not 0 <= value <= 232:
-        raise Ros2Error(f"{value} is not a ROS 2 domain (0..232)", path="--domain")
+        raise Ros2Error(f"{value} is not a ROS 2 domain (0..232)", field="`domain`")
     return value
 
 
@@ -322,7 +322,7 @@ class Ros2Node:
             self.session = zenoh.open(session_config(self.endpoint))
         except zenoh.ZError as exc:
             why = "nothing answered" if "Unable to connect" in str(exc) else str(exc).splitlines()[0]
-            raise Ros2Error(f"cannot join the ROS 2 graph at {endpoint}: {why}", path="--ros2",
+            raise Ros2Error(f"cannot join the ROS 2 graph at {endpoint}: {why}", field="`ros2`",
                             hint="start the router (ros2 run rmw_zenoh_cpp rmw_zenohd) or check its address"
                             ) from None
         self.zid = str(self.session.zid())

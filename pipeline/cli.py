@@ -21,7 +21,7 @@ import typer
 import typer.exceptions
 
 # Only what the options need at start-up: 'pipeline -h' loads neither numpy nor a stage.
-from dictionary import PAPER_RULES, SELECT_OPTIONS, DatabaseError, InputError, printable, read_toml
+from dictionary import PAPER_RULES, SELECT_OPTIONS, DatabaseError, InputError, as_flags, printable, read_toml
 from dictionary.files import check_outputs, file_sha256
 from ingest import INGEST_OPTIONS, IngestError
 from ingest.ros2_names import TRAJECTORY_TOPIC
@@ -149,7 +149,24 @@ def _emit(as_json: bool, payload: dict, lines: list[str]) -> None:
 def _note(message: str) -> None:
     """One of the CLI's own lines on stderr (a warning, a file written, a trial's result); --quiet hides it."""
     notes = logging.getLogger("pipeline.notes")
+    message = _as_typed(message)
     notes.warning(message) if message.startswith("warning:") else notes.info(message)
+
+
+# Options the library names by their Python name (`speed_m_s`) that are not in an option table.
+_OTHER_FLAGS = {"speed_m_s": "--speed", "live": "--live", "out": "--out", "database": "--database",
+                "interface": "--interface", "input": "--input", "foxglove": "--foxglove", "ros2": "--ros2",
+                "domain": "--domain", "paper": "--paper"}
+
+
+def _as_typed(text: str, argv: list[str] | None = None) -> str:
+    """A library message with each option it names as the flag the user typed (``-k`` stays ``-k``)."""
+    argv = sys.argv[1:] if argv is None else argv
+    flags = dict(_OTHER_FLAGS)
+    for option in (*INGEST_OPTIONS, *SELECT_OPTIONS):
+        typed = option.short if option.short and option.short in argv else option.flag
+        flags[option.field] = flags[option.name] = typed
+    return as_flags(text, flags)
 
 
 @contextmanager
@@ -1328,7 +1345,7 @@ def main() -> None:
         code = app(args=_optional_values(_global_flags_first(sys.argv[1:])), prog_name="pipeline",
                    standalone_mode=False)
     except INPUT_ERRORS as exc:
-        typer.echo(f"error: {exc}", err=True)
+        typer.echo(f"error: {_as_typed(str(exc))}", err=True)
         sys.exit(2)
     except typer.Exit as exc:  # --help, --version
         sys.exit(exc.exit_code)

@@ -225,7 +225,7 @@ class FoxgloveLive:
             self.server = FoxgloveServer(host, port, channels)
         except (OSError, OverflowError) as exc:
             raise PlaybackError(f"cannot serve Foxglove on {host}:{port} ({getattr(exc, 'strerror', None) or exc})",
-                                field="--foxglove", hint="choose another port, e.g. --foxglove 8766") from None
+                                field="`foxglove`", hint="choose another port, e.g. `foxglove` 8766") from None
         self.port = self.server.port
         logger.info("Foxglove live view: open ws://%s:%d in Foxglove (Open connection > Foxglove WebSocket)",
                     host, self.port)

@@ -92,7 +92,8 @@ class Gamepad(Device):
         self._pygame, self._controller = _sdl()
         self._pygame.event.pump()
         if not self._open():
-            raise PlaybackError("no gamepad found: plug one in (see 'pipeline gamepad'), or use --input FILE.csv")
+            raise PlaybackError("no gamepad found: plug one in (see 'pipeline gamepad'), or give `input` a stick "
+                                "script CSV")
         return self
 
     def _open(self) -> bool:

@@ -73,7 +73,7 @@ def test_long_gaps_are_refused_or_cut_never_bridged():
     holed = rec.positions.copy()
     holed[80:130] = np.nan  # every LED out for 0.5 s, before the movement
     rec = Recording(time_s=T, positions=holed, labels=rec.labels, units="mm", rate_hz=RATE, source="gap.csv")
-    with pytest.raises(IngestError, match="not seen for 0.5.*--long-gaps cut"):
+    with pytest.raises(IngestError, match="not seen for 0.5.*`long_gaps` cut"):
         ingest_recording(rec, _options())
     demo = ingest_recording(rec, _options(long_gaps="cut"))
     assert demo.quality["cut_s"] == [[0.8, 1.29]] and demo.quality["kept_s"][0] == pytest.approx(1.3)
@@ -94,7 +94,7 @@ def test_split_finds_each_movement():
 def test_start_and_end_override_detection():
     demo = ingest_recording(_recording(_spiral(T, 1.0), T), _options(start_s=0.9, end_s=2.7))
     assert demo.quality["segment_s"] == pytest.approx([0.9, 2.7]) and demo.quality["alignment"]["method"] == "given"
-    with pytest.raises(IngestError, match="--end .* must come after --start"):
+    with pytest.raises(IngestError, match="`end_s`: 1.0 s must come after `start_s`"):
         ingest_recording(_recording(_spiral(T, 1.0), T), _options(start_s=2.0, end_s=1.0))
 
 
@@ -136,7 +136,7 @@ def test_quality_report_says_what_cleaning_did():
     fast = _recording(_spiral(T, 1.0, duration=0.25, radius=400.0), T)
     warnings = ingest_recording(fast, _options()).quality["warnings"]
     assert any("short" in w for w in warnings) and any("fast" in w for w in warnings)
-    assert any("raise --cutoff" in w for w in warnings)
+    assert any("raise `cutoff_hz`" in w for w in warnings)
 
 
 def _holed_noisy_recording():

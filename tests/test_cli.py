@@ -284,7 +284,8 @@ def test_progress_bars_work_on_a_terminal(tmp_path):
     (["ingest", "no-such-file.csv", "--out", "o.mcap", "--max-gap", "-1"], "--max-gap: must be >= 0"),
     (["ingest", "no-such-file.csv", "--out", "o.mcap", "--axes", "x,x,y"], "--axes: 'x,x,y' must name each"),
     (["select", "no-such-file.mcap", "--out", "o.json", "--lambda", "-1"], "--lambda: must be >= 0"),
-    (["select", "no-such-file.mcap", "--out", "o.json", "-k", "0"], "--k: must be >= 1"),
+    (["select", "no-such-file.mcap", "--out", "o.json", "-k", "0"], "-k: must be >= 1"),  # as typed
+    (["select", "no-such-file.mcap", "--out", "o.json", "--k", "0"], "--k: must be >= 1"),
     (["batch", "no-such-folder", "--out", "o", "--workers", "0"], "--workers"),
 ])
 def test_a_bad_option_is_refused_in_one_line_before_any_file_is_read(tmp_path, args, message):
@@ -466,3 +467,14 @@ def test_quiet_hides_the_progress_bar_and_flags_work_after_the_subcommand(tmp_pa
     assert code == 0 and "ingesting" not in quiet and (tmp_path / "b.mcap").is_file()
     done = run(*ingest, tmp_path / "c.mcap", "-v")
     assert done.returncode == 0 and "INFO ingest" in done.stderr
+
+
+def test_a_python_caller_is_told_the_parameter_and_the_command_line_the_flag(tmp_path):
+    """The library names an option as Python passes it; the CLI names the flag the user typed."""
+    from ingest import IngestError, IngestOptions, ingest_file
+
+    with pytest.raises(IngestError) as caught:
+        ingest_file(SAMPLES / "spiral_a.csv", IngestOptions(marker="nope", axes="-z,-x,y", scale=0.333))
+    assert "`marker`" in str(caught.value) and "--marker" not in str(caught.value)
+    done = run("ingest", SAMPLES / "spiral_a.csv", "--out", tmp_path / "d.mcap", "--marker", "nope")
+    assert done.returncode == 2 and "--marker centroid" in done.stderr and "`" not in done.stderr, done.stderr

@@ -175,10 +175,11 @@ def test_a_mismatched_demonstration_is_warned_about(tmp_path, database_path):
     assert done.returncode == 0, done.stderr
     payload = json.loads(done.stdout)
     assert payload["relative_error_topk"] > 0.25 and payload["warnings"]
-    assert "--max-bases 10" in payload["warnings"][0] and "warning:" in done.stderr  # the defaults: what else
+    assert "`max_bases` 10" in payload["warnings"][0] and "--max-bases 10" in done.stderr  # the defaults: what else
     assert json.loads((tmp_path / "s.json").read_text())["warnings"] == payload["warnings"]
     paper = run("select", demo, "--out", tmp_path / "p.json", "--database", database_path, "--json", "--paper")
-    assert "without --paper" in json.loads(paper.stdout)["warnings"][0]  # the paper's rule: the defaults
+    assert "without `paper`" in json.loads(paper.stdout)["warnings"][0]  # the paper's rule: the defaults
+    assert "without --paper (--topk best" in paper.stderr  # the terminal names the flags
     good = run("select", tmp_path / "zz.mcap", "--out", tmp_path / "t.json", "--database", database_path,
                "--json", "-k", "1")
     assert json.loads(good.stdout)["warnings"]  # one basis fits a zigzag no better

@@ -106,7 +106,7 @@ def test_ros2_marker_topics(tmp_path, kind):
 def test_foxglove_point_cloud_and_poses(tmp_path):
     t, xyz = _track()
     path = _write_foxglove(tmp_path / "f.mcap", t, xyz)
-    with pytest.raises(IngestError, match="several marker topics.*--topic"):
+    with pytest.raises(IngestError, match="several marker topics.*`topic`"):
         read_recording(path)
     for topic in ("/cloud", "/poses"):
         rec = read_recording(path, topic=topic)

@@ -102,7 +102,7 @@ def test_a_poor_fit_under_the_paper_rules_names_the_defaults_with_a_measurement(
     demo = _offgrid(1006, paper_database)
     sel = SparseSelector.paper().fit(paper_database.matrix, demo.trajectory.ravel()).selection_
     warnings = selection_record(sel, demo, paper_database, paper_database_path, None)["warnings"]
-    assert sel.relative_error_topk > 0.25 and "select without --paper" in warnings[0]
+    assert sel.relative_error_topk > 0.25 and "select without `paper`" in warnings[0]
     best = SparseSelector(warp="none").fit(paper_database.matrix, demo.trajectory.ravel()).selection_
     assert warnings[1] == (f"the default rule (--topk best) keeps 4 bases of this database at error "
                            f"{best.relative_error_topk:.0%} instead of {sel.relative_error_topk:.0%}")

@@ -139,9 +139,9 @@ def test_endpoints_and_domains_are_checked():
 
     assert check_endpoint("tcp/192.168.1.20:7447") == "tcp/192.168.1.20:7447"
     for bad in ("localhost", "tcp/host", "http://a:1", "tcp/a:0"):
-        with pytest.raises(Ros2Error, match="--ros2.*not a Zenoh endpoint"):
+        with pytest.raises(Ros2Error, match="`ros2`.*not a Zenoh endpoint"):
             check_endpoint(bad)
-    with pytest.raises(Ros2Error, match="--domain"):
+    with pytest.raises(Ros2Error, match="`domain`"):
         check_domain(300)
 
 

@@ -155,7 +155,7 @@ def detect_format(path: str | Path) -> str:
     if owners:
         return owners[0].name
     tried = "; ".join(f"{r.name} ({' '.join(r.suffixes) or 'by content'})" for r in found.values())
-    raise IngestError(path, "no reader recognises this file", hint=f"formats tried: {tried}; or name one with --format")
+    raise IngestError(path, "no reader recognises this file", hint=f"formats tried: {tried}; or name one with `format`")
 
 
 def read_recording(path: str | Path, *, units: str | None = None, format: str = "auto",
@@ -179,9 +179,9 @@ def read_recording(path: str | Path, *, units: str | None = None, format: str = 
     path = Path(path)
     names = format_names()
     if format not in names:
-        raise IngestError(path, f"--format must be one of {', '.join(names)}, not {format!r}", field="--format")
+        raise IngestError(path, f"must be one of {', '.join(names)}, not {format!r}", field="`format`")
     if units is not None and units not in UNIT_TO_M:
-        raise IngestError(path, f"--units must be mm, cm or m, not {units!r}", field="--units")
+        raise IngestError(path, f"must be mm, cm or m, not {units!r}", field="`units`")
     if path.exists() and not path.is_file() and not path.is_dir():  # a folder has its own message
         raise IngestError(path, "not a regular file (a FIFO, socket or device): it may never end",
                           hint="save the recording to a file first")
@@ -189,7 +189,7 @@ def read_recording(path: str | Path, *, units: str | None = None, format: str = 
     reader = readers()[kind]
     logger.debug("%s: reading as %s", path, kind)
     if topic and not reader.topics:
-        raise IngestError(path, f"--topic applies to MCAP files; this one reads as {kind}")
+        raise IngestError(path, f"`topic` applies to MCAP files; this one reads as {kind}")
     recording = reader.read(path, units=units, topic=topic)
     check_time_base(path, recording.time_s)
     return recording

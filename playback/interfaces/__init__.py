@@ -76,6 +76,6 @@ def make_interface(name: str, scene, **options):
     """
     known = registered_interfaces()
     if name not in known:
-        raise PlaybackError(f"no interface {name!r}", field="--interface",
+        raise PlaybackError(f"no interface {name!r}", field="`interface`",
                             hint=f"choose one of {', '.join(sorted(known))}")
     return known[name].from_scene(scene, **options)  # type: ignore[attr-defined]
