@@ -7,9 +7,6 @@ from dictionary.lazy import lazy_attributes
 # Names are imported on first use: 'pipeline --help' need not load the solver, the
 # simulator or the viewer's SDK.
 _WHERE = {
-    "DEFAULT_DESCRIPTION": "playback._robot",
-    "DEFAULT_GAIN": "playback._modulate",
-    "Execution": "playback._sim",
     "DrivenGamepad": "playback._gamepad",
     "FAIR_ORACLE": "playback._oracle",
     "REACTION_ALLOWANCE_S": "playback._oracle",
@@ -47,7 +44,6 @@ _WHERE = {
     "SearchState": "playback._operator",
     "SpiralOperator": "playback._operator",
     "OPERATOR_SOURCES": "playback._operator",
-    "perceived_error": "playback._operator",
     "ExecuteTrials": "playback._study",
     "TrackTrials": "playback._study",
     "study_interface": "playback._study",
@@ -67,7 +63,6 @@ _WHERE = {
     "RecordingPad": "playback._gamepad",
     "VirtualGamepad": "playback._gamepad",
     "list_gamepads": "playback._gamepad",
-    "write_trajectory_csv": "playback._record",
     "HandChain": "playback._kinematics",
     "IKResult": "playback._kinematics",
     "Joint": "playback._robot",
@@ -86,8 +81,6 @@ _WHERE = {
     "foxglove_layout": "playback._foxglove",
     "play": "playback._play",
     "read_stick_file": "playback._sticks",
-    "stdout_to_stderr": "playback._sim",
-    "write_joint_states": "playback._record",
 }
 
 
@@ -104,10 +97,7 @@ __all__ = [
     "spiral_oracle",
     "PreviewOperator",
     "PreviewState",
-    "DEFAULT_DESCRIPTION",
-    "DEFAULT_GAIN",
     "LOOP_HZ",
-    "Execution",
     "DrivenGamepad",
     "Gamepad",
     "direct_velocity",
@@ -135,7 +125,6 @@ __all__ = [
     "SearchState",
     "SpiralOperator",
     "OPERATOR_SOURCES",
-    "perceived_error",
     "ExecuteTrials",
     "TrackTrials",
     "study_interface",
@@ -155,7 +144,6 @@ __all__ = [
     "RecordingPad",
     "VirtualGamepad",
     "list_gamepads",
-    "write_trajectory_csv",
     "HandChain",
     "IKResult",
     "Joint",
@@ -173,6 +161,4 @@ __all__ = [
     "foxglove_layout",
     "play",
     "read_stick_file",
-    "stdout_to_stderr",
-    "write_joint_states",
 ]
