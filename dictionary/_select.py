@@ -372,8 +372,11 @@ class SparseSelector(RegressorMixin, BaseEstimator):
     selection_ : Selection
     """
 
-    def __init__(self, lam: float = PAPER_LAMBDA, k: int = 4, topk: str = "best", method: str = "clarabel",
-                 max_bases: int | None = None, warp: str = "dp", warp_slope: float = 2.0):
+    def __init__(self, lam: float = SELECT_OPTIONS.default("lambda"), k: int = SELECT_OPTIONS.default("k"),
+                 topk: str = SELECT_OPTIONS.default("topk"), method: str = SELECT_OPTIONS.default("method"),
+                 max_bases: int | None = SELECT_OPTIONS.default("max_bases"),
+                 warp: str = SELECT_OPTIONS.default("warp"),
+                 warp_slope: float = SELECT_OPTIONS.default("warp_slope")):  # the defaults: the option table's
         self.lam = lam
         self.k = k
         self.topk = topk

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 from dictionary._errors import InputError
 
@@ -182,6 +183,10 @@ class OptionSchema:
     @property
     def names(self) -> list[str]:
         return list(self._by_name)
+
+    def default(self, name: str) -> Any:
+        """The default of option ``name``: what the library's classes take as theirs, declared once here."""
+        return self._by_name[name].default
 
     def key(self, name: str) -> str | None:
         """The option a config or manifest key means (a dash may stand for the underscore), or None."""

@@ -7,6 +7,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -33,6 +34,11 @@ from ingest._types import UNIT_TO_M, Demonstration, Recording, recording_start
 from ingest.formats import format_names, read_recording
 
 logger = logging.getLogger(__name__)
+
+
+def _default(attr: str) -> Any:
+    """An IngestOptions default, read from the one table of ingest options (its ``max_gap`` is ``max_gap_s``)."""
+    return next(option.default for option in INGEST_OPTIONS if option.field == attr)
 
 
 @dataclass(frozen=True)
@@ -92,25 +98,25 @@ class IngestOptions:
         The database's sample count and duration, to which the movement is resampled.
     """
 
-    marker: str = "centroid"
-    units: str | None = None
-    format: str = "auto"
-    topic: str | None = None
-    axes: str = "x,y,z"
-    scale: float | str = 1.0
-    max_gap_s: float = 0.25
-    long_gaps: str = "refuse"
-    rigid: bool = True
-    max_speed_m_s: float = 10.0
-    cutoff_hz: float = 8.0
-    start_s: float | None = None
-    end_s: float | None = None
-    align: str = "database"
-    align_window_s: float = 0.2
-    origin: str = "start"
-    timing: str = "time"
-    raw: str = "context"
-    raw_context_s: float = 2.0
+    marker: str = _default("marker")
+    units: str | None = _default("units")
+    format: str = _default("format")
+    topic: str | None = _default("topic")
+    axes: str = _default("axes")
+    scale: float | str = _default("scale")
+    max_gap_s: float = _default("max_gap_s")
+    long_gaps: str = _default("long_gaps")
+    rigid: bool = _default("rigid")
+    max_speed_m_s: float = _default("max_speed_m_s")
+    cutoff_hz: float = _default("cutoff_hz")
+    start_s: float | None = _default("start_s")
+    end_s: float | None = _default("end_s")
+    align: str = _default("align")
+    align_window_s: float = _default("align_window_s")
+    origin: str = _default("origin")
+    timing: str = _default("timing")
+    raw: str = _default("raw")
+    raw_context_s: float = _default("raw_context_s")
     n_samples: int = 200
     duration_s: float = 1.2
 
