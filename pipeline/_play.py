@@ -122,7 +122,8 @@ def open_device(source: Path | str, record: Path | None = None):
 
 def play_selection(selection: Path, sticks: Path | str, *, rrd: Path | None, mcap: Path, database: Path | None = None,
                    mapping: Mapping | None = None, record: Path | None = None, interface: str = "spiral",
-                   speed_m_s: float = DEFAULT_SPEED_M_S, serve: bool = False, connect: str | None = None, csv: Path | None = None,
+                   speed_m_s: float = DEFAULT_SPEED_M_S, serve: bool = False, connect: str | None = None,
+                   csv: Path | None = None,
                    duration_s: float | None = None, foxglove: int | None = None,
                    compression: str = "lz4", timing: str = "auto", ros2: Ros2Link | None = None) -> SessionReport:
     """Play a selection with a stick script or a live pad on the simulated robot, and log the session.

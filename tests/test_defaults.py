@@ -35,8 +35,8 @@ def _pairs():
     from pipeline import build_database
     from pipeline._demo import run_demo
     from pipeline._figures import make_figures
-    from pipeline._play import play_selection
     from pipeline._plan import make_plan
+    from pipeline._play import play_selection
     from pipeline._refine import RefineSettings
     from pipeline._study import StudySettings
     from playback import DirectInterface
