@@ -69,7 +69,7 @@ def test_working_set_grows_until_every_basis_is_optimal(database):
 
 
 def test_bad_requests_are_refused(database):
-    with pytest.raises(DatabaseError, match="lambda"):
+    with pytest.raises(DatabaseError, match="`lam`: must be >= 0"):
         SparseSelector.paper(lam=-1).fit(database.matrix, _target(database))
     with pytest.raises(DatabaseError, match="method"):
         SparseSelector.paper(method="magic").fit(database.matrix, _target(database))
