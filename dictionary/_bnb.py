@@ -78,6 +78,18 @@ def _pairs(n: int, last: np.ndarray) -> np.ndarray:
     return length * (length - 1) // 2
 
 
+def _blocks(length: int, smallest: int = 16) -> list[tuple[slice, slice]]:
+    """Blocks (rows, columns) of a symmetric L x L pair table that hold every pair {i, j} at least once:
+    the first half of the rows against every column, then the rest likewise, down to ``smallest``."""
+    blocks, start = [], 0
+    while length - start > smallest:
+        half = start + (length - start) // 2
+        blocks.append((slice(start, half), slice(start, length)))
+        start = half
+    blocks.append((slice(start, length), slice(start, length)))
+    return blocks
+
+
 def admissible(gn: np.ndarray, support) -> bool:
     """True if some split of ``support`` into a (k-2)-subset (ascending) and a pair keeps every step
     above DEGENERATE: the exhaustive search's rule, on the normalised Gram matrix ``gn``."""
@@ -226,46 +238,61 @@ class _Search:
         return (self._gains(projected, t[None], b, strict=True)[0] + projected[0][0]).ravel()
 
     def _score(self, part: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray]:
-        """Per leaf: the best value and its flat (i * L + j) place in the tail's pair table."""
+        """Per leaf: the best value and its flat (i * L + j) place in the tail's pair table.
+
+        The table is symmetric in i and j, so not all of it is scored: the top half of the rows against
+        every column, then the rest again by halves (every pair {i, j} falls in one block, at about 70 %
+        of the whole table's work, in few large array operations)."""
         projected = self._projected(part, b)
-        gains = self._gains(projected, part, b, strict=False).reshape(len(part), -1)
-        where = np.argmax(gains, axis=1)
-        best = gains[np.arange(len(part)), where]
+        length = self.n - b - 1
+        best = np.full(len(part), -np.inf)
+        where = np.zeros(len(part), dtype=np.int64)
+        for rows, cols in _blocks(length):
+            gains = self._gains(projected, part, b, strict=False, rows=rows, cols=cols)
+            flat = gains.reshape(len(part), -1)
+            at = np.argmax(flat, axis=1)
+            value = flat[np.arange(len(part)), at]
+            better = value > best  # ties keep the earlier block: the lower row, as the whole table would
+            width = cols.stop - cols.start
+            best[better] = value[better]
+            where[better] = (rows.start + at[better] // width) * length + cols.start + at[better] % width
         return best + projected[0], where
 
-    def _gains(self, projected, part: np.ndarray, b: int, strict: bool) -> np.ndarray:
-        """What each pair (i, j) of T's tail adds to T and i, plus what i adds: (B, L, L).
+    def _gains(self, projected, part: np.ndarray, b: int, strict: bool, rows: slice | None = None,
+               cols: slice | None = None) -> np.ndarray:
+        """What each pair (i, j) of T's tail adds to T and i, plus what i adds: (B, rows, cols).
 
-        The table is symmetric in i and j; both halves are scored, as one contiguous array is faster
-        than the triangle alone.
-
+        ``rows`` and ``cols`` (positions in the tail; default all) say which block of the table.
         A pair outside the necessary condition scores less than it explains (or -inf with ``strict``);
         ``_settle`` checks every winner, so such a pair never wins unseen.
         """
         _, r, d, w, det_t = projected
-        tail = slice(b + 1, self.n)
-        big_r = self.first[part[:, 0], tail, tail]
+        length = self.n - b - 1
+        rows, cols = rows or slice(0, length), cols or slice(0, length)
+        at_rows, at_cols = slice(b + 1 + rows.start, b + 1 + rows.stop), slice(b + 1 + cols.start, b + 1 + cols.stop)
+        big_r = self.first[part[:, 0], at_rows, at_cols]
         for wq in w[1:]:
-            big_r -= wq[:, tail, None] * wq[:, None, tail]
+            big_r -= wq[:, at_rows, None] * wq[:, None, at_cols]
         floor = DEGENERATE ** (self.k - 2)  # det G_SS = det_T d_i (d_j - R_ij^2 / d_i) must pass it
         # A basis (nearly) inside T's span cannot be in an admissible pair: its row scores as if absent.
         dead = d * det_t[:, None] <= floor
         d_safe = np.maximum(d, floor)
         inv_d = np.where(dead, 0.0, 1.0 / d_safe)
+        r_i, inv_i, d_j = r[:, rows], inv_d[:, rows], d[:, cols]
         with np.errstate(all="ignore"):
-            x = big_r * (r * inv_d)[:, :, None]  # R_ij r_i / d_i
-            np.subtract(r[:, None, :], x, out=x)
+            x = big_r * (r_i * inv_i)[:, :, None]  # R_ij r_i / d_i
+            np.subtract(r[:, None, cols], x, out=x)
             x *= x
             big_r *= big_r
-            big_r *= inv_d[:, :, None]
-            np.subtract(d[:, None, :], big_r, out=big_r)  # d_j - R_ij^2 / d_i: what j keeps beside T and i
-            threshold = (floor / (det_t[:, None] * d_safe))[:, :, None]
-            bad = (big_r <= threshold) | dead[:, :, None] if strict else None
+            big_r *= inv_i[:, :, None]
+            np.subtract(d_j[:, None, :], big_r, out=big_r)  # d_j - R_ij^2 / d_i: what j keeps beside T and i
+            threshold = (floor / (det_t[:, None] * d_safe[:, rows]))[:, :, None]
+            bad = (big_r <= threshold) | dead[:, rows, None] if strict else None
             # Clamped, not masked (a mask costs more than the rest): a pair below the threshold scores
             # less than it explains, and any winner is checked in full.
             np.maximum(big_r, threshold, out=big_r)
             x /= big_r
-            x += (r * r * inv_d)[:, :, None]  # what i adds to T (nothing, for a dead row)
+            x += (r_i * r_i * inv_i)[:, :, None]  # what i adds to T (nothing, for a dead row)
             if bad is not None:
                 x[bad] = -np.inf
         return x

@@ -109,3 +109,14 @@ def test_with_no_admissible_subset_the_most_correlated_bases_are_kept_unproven()
     assert fit.exact is False and sorted(fit.support.tolist()) == [0, 1]
     sel = SparseSelector(warp="none", k=2).fit(d, y).selection_
     assert len(set(sel.selected.tolist())) == 2 and sel.exact is False
+
+
+@pytest.mark.parametrize("length", [2, 3, 16, 17, 40, 95])
+def test_the_scored_blocks_hold_every_pair_of_a_tail(length):
+    from dictionary._bnb import _blocks
+
+    seen = set()
+    for rows, cols in _blocks(length):
+        seen |= {frozenset((i, j)) for i in range(rows.start, rows.stop) for j in range(cols.start, cols.stop)}
+    assert seen == {frozenset((i, j)) for i in range(length) for j in range(length)}
+    assert sum((r.stop - r.start) * (c.stop - c.start) for r, c in _blocks(length)) <= 0.8 * length**2 + 256
