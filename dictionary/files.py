@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 import glob
 import hashlib
+import json
 import os
 import re
 import tempfile
@@ -283,3 +284,35 @@ def _check_writable(path: Path, what: str) -> None:
     except OSError as exc:
         raise InputError(f"cannot write in {folder} ({exc.strerror or exc})", path=path, field=what,
                          hint="choose a folder you can write to") from None
+
+
+def write_json(path: str | Path, record: dict) -> Path:
+    """A record (a selection, a report) as JSON, atomically; a relative ``database`` is written relative to the
+    file's own folder, so a folder moved whole still finds it.
+
+    Parameters
+    ----------
+    path : str or Path
+    record : dict
+        Plain JSON types; NaN and infinity are refused.
+
+    Returns
+    -------
+    Path
+    """
+    database = record.get("database")
+    if isinstance(database, str) and not Path(database).is_absolute() and Path(database).exists():
+        record = record | {"database": os.path.relpath(Path(database).resolve(), Path(path).resolve().parent)}
+    text = readable_json(record) + "\n"
+    write_atomic(Path(path), lambda handle: handle.write(text.encode()))
+    return Path(path)
+
+
+def readable_json(value, depth: int = 0) -> str:
+    """JSON with a line per key of the first two levels and each value on one line: readable, and written
+    by json's C encoder (``indent`` makes json fall back to Python: ten times slower on a selection)."""
+    if isinstance(value, dict) and value and depth < 2:
+        pad = " " * (depth + 1)
+        items = ",\n".join(f"{pad}{json.dumps(str(k))}: {readable_json(v, depth + 1)}" for k, v in value.items())
+        return "{\n" + items + "\n" + " " * depth + "}"
+    return json.dumps(value, allow_nan=False)

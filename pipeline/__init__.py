@@ -22,7 +22,7 @@ _WHERE = {
     "run_demo": "pipeline._demo",
     "samples_dir": "pipeline._demo",
     "SAMPLE_OPTIONS": "pipeline._demo",
-    "SelectionFile": "pipeline._select",
+    "SelectionFile": "dictionary",
     "scene_from_selection": "pipeline._play",
     "select_demonstration": "pipeline._select",
     "selection_record": "pipeline._select",

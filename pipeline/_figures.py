@@ -23,12 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
-from dictionary import SparseSelector
+from dictionary import SelectionFile, SparseSelector
 from ingest import IngestOptions, ingest_file
 from pipeline._database import resolve_database
 from pipeline._demo import SAMPLE_OPTIONS, samples_dir
 from pipeline._plots import _axes3d, _save, plt
-from pipeline._select import keeps_rest, select_demonstration, selection_record, write_json
+from pipeline._select import select_demonstration, selection_record, write_json
 from pipeline._stats import BLOCK, by_person, median_ci, paired_ratio, scored, summarize_rows
 from pipeline._study import StudySettings, run_study, summarize
 from playback import FAIR_ORACLE, Mapping, trial_kind
@@ -51,18 +51,18 @@ def _selections(out: Path, database: Path, paper: bool = False) -> dict[str, Pat
     return found
 
 
-def _modulated(record: dict, db, extreme: float = 1.0) -> list[np.ndarray]:
+def _modulated(selection: SelectionFile, db, extreme: float = 1.0) -> list[np.ndarray]:
     """y~ with each stick axis at +-extreme in turn (the paper's Fig. 4 (C), (F), (I))."""
-    x = np.asarray(record["x_star"], dtype=float)
-    if not keeps_rest(record):
+    x = selection.x_star.copy()
+    if not selection.keeps_rest:
         x = np.zeros_like(x)  # a refit rule's interface is its k bases at their refit weights, nothing else
-        x[record["selected"]] = record["weights"]
-    gains = Mapping().gains(len(record["selected"]))
+        x[list(selection.selected)] = selection.weights
+    gains = Mapping().gains(len(selection.selected))
     paths = []
-    for axis in range(min(4, len(record["selected"]))):
+    for axis in range(min(4, len(selection.selected))):
         for sign in (-1.0, 1.0):
             xt = x.copy()
-            i = record["selected"][axis]
+            i = selection.selected[axis]
             xt[i] = x[i] + sign * extreme * gains[axis] * abs(x[i])
             paths.append(np.tensordot(xt, db.trajectories, axes=1))
     return paths
@@ -78,14 +78,13 @@ def _fig4_axes(fig, position, title: str):
 
 
 def figure4(selections: dict[str, Path], database: Path | None, path: Path) -> dict:
-    import json
-
     db, _ = resolve_database(database)
     fig = plt.figure(figsize=(14, 4.4 * len(selections)))
     numbers = {}
-    for row, (sample, selection) in enumerate(selections.items()):
-        record = json.loads(Path(selection).read_text())
-        demo, recon = np.asarray(record["demonstration"]), np.asarray(record["reconstruction"])
+    for row, (sample, path_in) in enumerate(selections.items()):
+        selection = SelectionFile.load(path_in)
+        record = selection.record
+        demo, recon = selection.demonstration, np.asarray(record["reconstruction"])
         ax = _fig4_axes(fig, (len(selections), 3, 3 * row + 1), f"{sample}: demonstration and reconstruction "
                                                                 f"({record['relative_error']:.1%})")
         ax.plot(*(demo * 100).T, color=COLORS["target"], lw=1.4, label="demonstration")
@@ -96,7 +95,7 @@ def figure4(selections: dict[str, Path], database: Path | None, path: Path) -> d
             ax.plot(*(w * db.trajectories[i] * 100).T, lw=1.0, label=f"#{i} x {w:+.2f}")
         ax.legend(fontsize=7, loc="upper left")
         ax = _fig4_axes(fig, (len(selections), 3, 3 * row + 3), "modulated: each stick at its extremes")
-        modulated = _modulated(record, db)
+        modulated = _modulated(selection, db)
         for k, m in enumerate(modulated):
             ax.plot(*(m * 100).T, color="tab:green", lw=0.7, alpha=0.8,
                     label="y~, one stick at -1 or +1" if k == 0 else None)

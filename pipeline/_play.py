@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from dictionary import file_sha256, load_database
+from dictionary import SelectionFile, file_sha256, load_database
 from pipeline._database import resolve_database
-from pipeline._select import keeps_rest, read_selection
+from pipeline._select import read_selection
 from playback import (
     ControlLoop,
     Gamepad,
@@ -31,13 +31,14 @@ logger = logging.getLogger(__name__)
 TIMINGS = ("auto", "database", "demonstrated")
 
 
-def scene_from_selection(record: dict, database: Path | None = None, timing: str = "database") -> PlaybackScene:
+def scene_from_selection(selection: SelectionFile, database: Path | None = None,
+                         timing: str = "database") -> PlaybackScene:
     """The kept bases, their weights and the rest of D x*, from a selection and its database.
 
     Parameters
     ----------
-    record : dict
-        A selection, as ``read_selection`` gives it.
+    selection : SelectionFile
+        A checked selection (``SelectionFile.load``).
     database : Path, optional
         Default: the selection's own database (checked against its SHA-256).
     timing : {"database", "demonstrated", "auto"}
@@ -50,67 +51,66 @@ def scene_from_selection(record: dict, database: Path | None = None, timing: str
         The time base (M,) in seconds, the kept bases (k, M, 3) and the rest (M, 3) in metres from the
         hand's home, the weights (k,), the demonstration and its reconstruction (M, 3), the labels.
     """
-    return _scene_and_database(record, database, timing)[0]
+    return _scene_and_database(selection, database, timing)[0]
 
 
-def resolve_timing(record: dict, timing: str) -> str:
+def resolve_timing(selection: SelectionFile, timing: str) -> str:
     """ "auto" is the person's timing when the selection holds a time warp (select's default), else the
     database's; the other two are themselves."""
     if timing == "auto":
-        return "database" if record.get("warp") is None else "demonstrated"
+        return "database" if selection.warp_time_s is None else "demonstrated"
     return timing
 
 
-def check_paper_selection(record: dict, path: Path) -> None:
+def check_paper_selection(selection: SelectionFile, path: Path) -> None:
     """--paper plays and studies only what the paper's rules selected: the k largest |x*|, no warp."""
-    topk, warp = record.get("topk", "magnitude"), record.get("warp") is not None
+    topk, warp = selection.topk, selection.warp_time_s is not None
     if topk != "magnitude" or warp:
         made = f"--topk {topk}" + (" --warp dp" if warp else "")
         raise PlaybackError(f"selected with {made}, not the paper's rules", path=path,
                             hint="select again with --paper, or drop --paper here")
 
 
-def _time_base(record: dict, db, timing: str) -> np.ndarray:
-    timing = resolve_timing(record, timing)
+def _time_base(selection: SelectionFile, db, timing: str) -> np.ndarray:
+    timing = resolve_timing(selection, timing)
     if timing == "database":
         return db.time_s
-    if record.get("warp") is None:
+    if selection.warp_time_s is None:
         raise PlaybackError("the selection has no time warp, so no demonstrated timing", field="--timing",
                             hint="select again with --warp dp, or play with --timing database")
-    return np.asarray(record["warp"]["demonstration_time_s"], dtype=float)
+    return selection.warp_time_s
 
 
-def _scene_and_database(record: dict, database: Path | None, timing: str = "database"):
+def _scene_and_database(selection: SelectionFile, database: Path | None, timing: str = "database"):
+    """The selection's scene and its database: the one it names (checked against its SHA-256), or
+    ``database``; the file's own fields were checked when it was read, this checks it against the bases."""
     if database is None:
-        db_path = Path(record["database"])
+        db_path = selection.database
         if not db_path.exists():
             raise PlaybackError(f"the selection's database {db_path} is gone; pass --database")
-        if record.get("database_sha256") and file_sha256(db_path) != record["database_sha256"]:
+        if selection.database_sha256 and file_sha256(db_path) != selection.database_sha256:
             raise PlaybackError(f"{db_path} changed since the selection was made; select again or pass --database")
         db = load_database(db_path)
     else:
         db, db_path = resolve_database(database)
-        if record.get("database_sha256") and file_sha256(db_path) != record["database_sha256"]:
+        if selection.database_sha256 and file_sha256(db_path) != selection.database_sha256:
             logger.warning("%s is not the database the selection was made with (%s); its weights may not fit "
-                           "these bases: select again with it", db_path, record["database"])
-    x = np.asarray(record["x_star"], dtype=float)
+                           "these bases: select again with it", db_path, selection.record["database"])
+    x = selection.x_star
     if x.shape != (db.n_bases,):
         raise PlaybackError(f"the selection has {x.size} weights, the database {db.n_bases} bases",
                             field="x_star", hint="select again with this database")
-    if len(record["demonstration"]) != db.n_samples:
-        raise PlaybackError(f"the selection's demonstration has {len(record['demonstration'])} samples, the "
+    if len(selection.demonstration) != db.n_samples:
+        raise PlaybackError(f"the selection's demonstration has {len(selection.demonstration)} samples, the "
                             f"database {db.n_samples}", field="demonstration", hint="select again with this database")
-    selected = np.asarray(record["selected"], dtype=int)
-    weights = np.asarray(record["weights"], dtype=float)
+    selected = np.asarray(selection.selected, dtype=int)
     # The paper's rule modulates the kept bases over the rest of x*; a refit rule's k bases are the interface.
-    others = x.copy() if keeps_rest(record) else 0.0 * x
+    others = x.copy() if selection.keeps_rest else 0.0 * x
     others[selected] = 0.0
     return PlaybackScene(
-        time_s=_time_base(record, db, timing), bases=db.trajectories[selected], weights=weights,
-        rest=np.tensordot(others, db.trajectories, axes=1),
-        demonstration=np.asarray(record["demonstration"], dtype=float),
-        reconstruction=np.tensordot(x, db.trajectories, axes=1),
-        labels=[db.labels()[i] for i in selected],
+        time_s=_time_base(selection, db, timing), bases=db.trajectories[selected], weights=selection.weights,
+        rest=np.tensordot(others, db.trajectories, axes=1), demonstration=selection.demonstration,
+        reconstruction=np.tensordot(x, db.trajectories, axes=1), labels=[db.labels()[i] for i in selected],
     ), db
 
 
@@ -168,17 +168,17 @@ def play_selection(selection: Path, sticks: Path | str, *, rrd: Path | None, mca
     SessionReport
         Ticks, executions, hand error (metres), joint-limit violation (radians), pacing and files.
     """
-    chosen_record = read_selection(selection)
-    timing = resolve_timing(chosen_record, timing)
-    scene, db = _scene_and_database(chosen_record, database, timing)
+    chosen = read_selection(selection)
+    timing = resolve_timing(chosen, timing)
+    scene, db = _scene_and_database(chosen, database, timing)
     robot = Robot.from_database(db)  # the robot the database was built on, never a default
-    chosen = make_interface(interface, scene, mapping=mapping, speed_m_s=speed_m_s)
+    made = make_interface(interface, scene, mapping=mapping, speed_m_s=speed_m_s)
     settings = {"selection": str(selection), "input": str(sticks), "database": str(database) if database else None,
                 "timing": timing}
     sinks = SessionSinks(mcap=mcap, rrd=rrd, serve=serve, connect=connect, csv=csv, foxglove=foxglove,
                          compression=compression, ros2=ros2)
     with open_device(sticks, record) as pad:
-        return ControlLoop(robot, chosen, pad, sinks, duration_s=duration_s, settings=settings).run()
+        return ControlLoop(robot, made, pad, sinks, duration_s=duration_s, settings=settings).run()
 
 
 def ros2_graph(link: Ros2Link, wait_s: float = 1.0) -> dict:

@@ -2,19 +2,21 @@
 
 from __future__ import annotations
 
-import json
-import os
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from dictionary import DatabaseError, MovementDatabase, Selection, SparseSelector, file_sha256, write_atomic
-from dictionary.files import read_text
+from dictionary import (
+    SELECTION_SCHEMA,
+    DatabaseError,
+    MovementDatabase,
+    Selection,
+    SelectionFile,
+    SparseSelector,
+    file_sha256,
+)
+from dictionary.files import readable_json, write_json  # noqa: F401 - the pipeline's writers of records
 from ingest import Demonstration
-from playback import PlaybackError
-
-SELECTION_SCHEMA = 1
 
 
 def selection_record(sel: Selection, demo: Demonstration, db: MovementDatabase, db_path: Path,
@@ -145,137 +147,8 @@ def lambda_path_rows(selector: SparseSelector, db: MovementDatabase, demo: Demon
             for s in path]
 
 
-def write_json(path: Path, record: dict) -> Path:
-    """A selection (or any record) as JSON, atomically; a relative ``database`` is written relative to the
-    file's own folder, so a folder moved whole still finds it."""
-    database = record.get("database")
-    if isinstance(database, str) and not Path(database).is_absolute() and Path(database).exists():
-        record = record | {"database": os.path.relpath(Path(database).resolve(), Path(path).resolve().parent)}
-    text = readable_json(record) + "\n"
-    write_atomic(Path(path), lambda handle: handle.write(text.encode()))
-    return Path(path)
-
-
-def readable_json(value, depth: int = 0) -> str:
-    """JSON with a line per key of the first two levels and each value on one line: readable, and written
-    by json's C encoder (``indent`` makes json fall back to Python: ten times slower on a selection)."""
-    if isinstance(value, dict) and value and depth < 2:
-        pad = " " * (depth + 1)
-        items = ",\n".join(f"{pad}{json.dumps(str(k))}: {readable_json(v, depth + 1)}" for k, v in value.items())
-        return "{\n" + items + "\n" + " " * depth + "}"
-    return json.dumps(value, allow_nan=False)
-
-
-MAX_WEIGHT = 1e6  # beyond this a weight is an edit gone wrong, not a movement
-
-
-def _array(record: dict, key: str, path: Path, ndim: int, *, length: int | None = None) -> np.ndarray:
-    try:
-        value = np.asarray(record[key], dtype=float)
-    except (TypeError, ValueError):
-        raise PlaybackError(f"{key} must be numbers", path=path, field=key) from None
-    if value.ndim != ndim or (ndim == 2 and value.shape[1] != 3) or (length is not None and len(value) != length):
-        want = f"{length} numbers" if ndim == 1 else "rows of three numbers"
-        raise PlaybackError(f"{key} must be {want}, got shape {value.shape}", path=path, field=key)
-    if not np.all(np.isfinite(value)) or np.abs(value).max(initial=0.0) > MAX_WEIGHT:
-        raise PlaybackError(f"{key} holds NaN, infinite or huge values", path=path, field=key,
-                            hint="select again; SELECTION.json is written by 'pipeline select'")
-    return value
-
-
-@dataclass(frozen=True)
-class SelectionFile:
-    """SELECTION.json, checked: what the lasso chose for a demonstration, and everything else it records.
-
-    Attributes
-    ----------
-    path : Path
-    record : dict
-        The file's content (plain JSON types), every key checked.
-    x_star : ndarray of shape (n_bases,)
-    selected : tuple of int
-        Indices into the database, each within it, none twice.
-    weights : ndarray of shape (k,)
-    demonstration : ndarray of shape (n_samples, 3)
-    """
-
-    path: Path
-    record: dict
-    x_star: np.ndarray
-    selected: tuple[int, ...]
-    weights: np.ndarray
-    demonstration: np.ndarray
-
-    REQUIRED = ("schema_version", "database", "x_star", "selected", "weights", "demonstration")
-
-    @classmethod
-    def load(cls, path: str | Path) -> SelectionFile:
-        """Read and check a selection file; PlaybackError names the file and the field that is wrong."""
-        path = Path(path)
-        if not path.exists():
-            raise PlaybackError("no such selection file", path=path, hint="make one with 'pipeline select'")
-        try:
-            record = json.loads(read_text(path, "selection file", PlaybackError))
-        except (json.JSONDecodeError, RecursionError) as exc:
-            raise PlaybackError(f"not a selection JSON ({exc})", path=path) from None
-        return cls.from_record(record, path)
-
-    @classmethod
-    def from_record(cls, record: object, path: Path) -> SelectionFile:
-        if not isinstance(record, dict):
-            raise PlaybackError("a selection file holds one JSON object", path=path)
-        missing = [k for k in cls.REQUIRED if k not in record]
-        if missing:
-            raise PlaybackError(f"field(s) {', '.join(missing)} missing", path=path,
-                                hint="make it with 'pipeline select'")
-        if record["schema_version"] != SELECTION_SCHEMA:
-            raise PlaybackError(f"schema_version {record['schema_version']!r} is not supported "
-                                f"(expected {SELECTION_SCHEMA})", path=path, field="schema_version")
-        if not isinstance(record["database"], str):
-            raise PlaybackError("database must be a path", path=path, field="database")
-        x_star = _array(record, "x_star", path, 1)
-        selected = record["selected"]
-        if (not isinstance(selected, list) or not selected
-                or not all(isinstance(i, int) and not isinstance(i, bool) for i in selected)):
-            raise PlaybackError("selected must list basis indices (whole numbers)", path=path, field="selected")
-        bad = [i for i in selected if not 0 <= i < len(x_star)]
-        if bad or len(set(selected)) != len(selected):
-            raise PlaybackError(f"selected indices must be distinct and in 0..{len(x_star) - 1}, got {selected}",
-                                path=path, field="selected")
-        weights = _array(record, "weights", path, 1, length=len(selected))
-        demonstration = _array(record, "demonstration", path, 2)
-        if "time_s" in record:
-            _array(record, "time_s", path, 1, length=len(demonstration))
-        if not isinstance(record.get("keeps_rest", False), bool):
-            raise PlaybackError("keeps_rest must be true or false", path=path, field="keeps_rest")
-        _check_warp(record, path, len(demonstration))
-        return cls(path=path, record=record, x_star=x_star, selected=tuple(selected), weights=weights,
-                   demonstration=demonstration)
-
-    def save(self, path: str | Path | None = None) -> Path:
-        return write_json(Path(path) if path is not None else self.path, self.record)
-
-
-def _check_warp(record: dict, path: Path, n: int) -> None:
-    warp = record.get("warp")
-    if warp is None:
-        return
-    if not isinstance(warp, dict) or "demonstration_time_s" not in warp:
-        raise PlaybackError("warp must be null or an object with demonstration_time_s", path=path, field="warp")
-    times = _array(warp, "demonstration_time_s", path, 1, length=n)
-    if np.any(np.diff(times) <= 0) or times[0] < 0:
-        raise PlaybackError("warp.demonstration_time_s must increase from 0", path=path,
-                            field="warp.demonstration_time_s", hint="select again with --warp dp")
-
-
-def keeps_rest(record: dict) -> bool:
-    """Whether a selection's interface modulates its kept bases over the rest of D x* (the paper's rule), or
-    is the k bases alone at their refit weights; files written before ``keeps_rest`` say it by ``topk``."""
-    return bool(record.get("keeps_rest", record.get("topk", "magnitude") == "magnitude"))
-
-
-def read_selection(path: Path) -> dict:
-    """A selection file's record, checked (see SelectionFile).
+def read_selection(path: Path) -> SelectionFile:
+    """A selection file, checked: ``SelectionFile.load`` (kept here for scripts written against it).
 
     Parameters
     ----------
@@ -284,14 +157,7 @@ def read_selection(path: Path) -> dict:
 
     Returns
     -------
-    dict
-        Its keys, ``x_star`` as an array of shape (N,); a relative ``database`` is found beside the file
-        first (where it is written from), then from the working folder (older files).
+    SelectionFile
+        Its typed fields; ``database`` found beside the file first, then from the working folder.
     """
-    selection = SelectionFile.load(path)
-    record = selection.record | {"x_star": selection.x_star}
-    stored = Path(record["database"])
-    beside = Path(path).parent / stored
-    if not stored.is_absolute() and beside.exists():
-        record["database"] = str(beside)
-    return record
+    return SelectionFile.load(path)

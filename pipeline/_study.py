@@ -484,7 +484,7 @@ def selection_fingerprint(path: Path) -> str:
     and the demonstration (not the solver's timings, which differ each time the same selection is made)."""
     import hashlib
 
-    record = read_selection(path)
+    record = read_selection(path).record  # the JSON as written: the hash of a resumed study stays the same
     kept = {key: np.asarray(record[key]).tolist() if key == "x_star" else record.get(key) for key in SELECTION_KEYS}
     return hashlib.sha256(json.dumps(kept, sort_keys=True, default=str).encode()).hexdigest()
 

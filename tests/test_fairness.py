@@ -281,7 +281,7 @@ def test_the_docs_summarize_example_runs_as_written(selection, tmp_path):
     import shlex
 
     page = (Path(__file__).parents[1] / "docs" / "studies.md").read_text(encoding="utf-8")
-    line = next(line for line in page.splitlines() if line.startswith("pipeline study summarize study/"))
+    line = next(line for line in page.splitlines() if line.startswith("pipeline study summarize study/P01"))
     for participant in ("P01", "P02", "P03"):
         done = run("study", selection, "--operator", f"model:{participant[-1]}", "--target", "modulated:3",
                    "--participant", participant, "--interface", "counterbalanced", "--trials", "1",

@@ -219,6 +219,7 @@ def test_select_best_bounded_and_warped_end_to_end_and_playback_timing(tmp_path,
 
 
 def test_a_refit_interface_is_the_k_bases_alone(database_path, database, tmp_path):
+    from dictionary import SelectionFile
     from pipeline import scene_from_selection
 
     rng = np.random.default_rng(2)
@@ -226,9 +227,10 @@ def test_a_refit_interface_is_the_k_bases_alone(database_path, database, tmp_pat
     y += rng.normal(0, 1e-4, y.shape)
     for topk, keeps in (("magnitude", True), ("best", False), ("refit", False)):
         sel = SparseSelector.paper(k=2, topk=topk).fit(database.matrix, y.ravel()).selection_
-        record = {"x_star": sel.x_star.tolist(), "selected": sel.selected.tolist(), "weights": sel.weights.tolist(),
-                  "demonstration": y.tolist(), "topk": topk, "keeps_rest": sel.keeps_rest}
-        scene = scene_from_selection(record, database_path)
+        record = {"schema_version": 1, "database": str(database_path), "x_star": sel.x_star.tolist(),
+                  "selected": sel.selected.tolist(), "weights": sel.weights.tolist(), "demonstration": y.tolist(),
+                  "topk": topk, "keeps_rest": sel.keeps_rest}
+        scene = scene_from_selection(SelectionFile.from_record(record, tmp_path / "s.json"), database_path)
         assert sel.keeps_rest == keeps
         assert np.any(scene.rest != 0) == keeps
         at_rest = scene.rest + np.tensordot(scene.weights, scene.bases, axes=1)

@@ -108,19 +108,29 @@ def test_a_poor_fit_under_the_paper_rules_names_the_defaults_with_a_measurement(
                            f"{best.relative_error_topk:.0%} instead of {sel.relative_error_topk:.0%}")
 
 
+def _selection(**fields):
+    """A SelectionFile of two bases over two samples, with ``fields`` on top (``warp``, ``topk``)."""
+    from dictionary import SelectionFile
+
+    record = {"schema_version": 1, "database": "db.npz", "x_star": [0.5, 0.2], "selected": [0, 1],
+              "weights": [0.5, 0.2], "demonstration": [[0.0, 0.0, 0.0], [0.01, 0.0, 0.0]]} | fields
+    return SelectionFile.from_record(record, Path("s.json"))
+
+
 def test_play_timing_auto_follows_the_selection():
     from pipeline._play import check_paper_selection, resolve_timing
     from playback import PlaybackError
 
-    warped = {"warp": {"demonstration_time_s": [0.0, 1.0]}, "topk": "best"}
+    warp = {"warp": {"demonstration_time_s": [0.0, 1.0]}}
+    warped = _selection(**warp, topk="best")
     assert resolve_timing(warped, "auto") == "demonstrated"
-    assert resolve_timing({"topk": "magnitude"}, "auto") == "database"
+    assert resolve_timing(_selection(topk="magnitude"), "auto") == "database"
     assert resolve_timing(warped, "database") == "database"
-    check_paper_selection({"topk": "magnitude", "warp": None}, Path("s.json"))
-    check_paper_selection({}, Path("old.json"))  # written before topk was recorded: the paper's rule
-    for record in (warped, {"topk": "refit"}, {"topk": "magnitude", **warped}):
+    check_paper_selection(_selection(topk="magnitude", warp=None), Path("s.json"))
+    check_paper_selection(_selection(), Path("old.json"))  # written before topk was recorded: the paper's rule
+    for selection in (warped, _selection(topk="refit"), _selection(topk="magnitude", **warp)):
         with pytest.raises(PlaybackError, match="not the paper's rules"):
-            check_paper_selection(record, Path("s.json"))
+            check_paper_selection(selection, Path("s.json"))
 
 
 @pytest.mark.slow  # 40 selections by branch and bound with a warp, and as many by the paper's rules

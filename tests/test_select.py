@@ -89,8 +89,8 @@ def test_bad_requests_are_refused(database):
     (lambda r: r.pop("x_star"), "x_star missing"),
 ])
 def test_a_hand_edited_selection_is_refused_naming_the_field(tmp_path, edit, message):
+    from dictionary import DatabaseError
     from pipeline import SelectionFile
-    from playback import PlaybackError
     from tests.test_cli import run
 
     good = _selection_record()
@@ -98,7 +98,7 @@ def test_a_hand_edited_selection_is_refused_naming_the_field(tmp_path, edit, mes
     edit(record)
     path = tmp_path / "s.json"
     path.write_text(json.dumps(record))
-    with pytest.raises(PlaybackError, match=message):
+    with pytest.raises(DatabaseError, match=message):
         SelectionFile.load(path)
     done = run("play", path, "--input", SAMPLES / "sticks.csv", "--mcap", tmp_path / "p.mcap", "--rrd",
                tmp_path / "p.rrd")
