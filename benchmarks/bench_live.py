@@ -46,11 +46,11 @@ PERIOD_S = 0.01
 SESSION = """
 import json, sys
 from pathlib import Path
-from pipeline._play import scene_from_selection, _scene_and_database
+from pipeline._play import scene_from_selection, scene_and_database
 from pipeline._select import read_selection
 from playback import ControlLoop, Robot, Ros2Link, ScriptedSticks, SessionSinks, make_interface
 selection, script, port, out, background, link = sys.argv[1:7]
-scene, db = _scene_and_database(read_selection(Path(selection)), None)
+scene, db = scene_and_database(read_selection(Path(selection)), None)
 sinks = (SessionSinks(mcap=Path(out) / "s.mcap", foxglove=int(port)) if link == "foxglove" else
          SessionSinks(mcap=Path(out) / "s.mcap", ros2=Ros2Link(f"tcp/127.0.0.1:{port}", feedback=False)))
 with ScriptedSticks(Path(script)) as pad:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dictionary import SelectionFile, file_sha256, load_database
+from dictionary import MovementDatabase, SelectionFile, file_sha256, load_database
 from pipeline._database import resolve_database
 from pipeline._select import read_selection
 from playback import (
@@ -51,7 +51,7 @@ def scene_from_selection(selection: SelectionFile, database: Path | None = None,
         The time base (M,) in seconds, the kept bases (k, M, 3) and the rest (M, 3) in metres from the
         hand's home, the weights (k,), the demonstration and its reconstruction (M, 3), the labels.
     """
-    return _scene_and_database(selection, database, timing)[0]
+    return scene_and_database(selection, database, timing)[0]
 
 
 def resolve_timing(selection: SelectionFile, timing: str) -> str:
@@ -81,9 +81,21 @@ def _time_base(selection: SelectionFile, db, timing: str) -> np.ndarray:
     return selection.warp_time_s
 
 
-def _scene_and_database(selection: SelectionFile, database: Path | None, timing: str = "database"):
+def scene_and_database(selection: SelectionFile, database: Path | None,
+                       timing: str = "database") -> tuple[PlaybackScene, MovementDatabase]:
     """The selection's scene and its database: the one it names (checked against its SHA-256), or
-    ``database``; the file's own fields were checked when it was read, this checks it against the bases."""
+    ``database``; the file's own fields were checked when it was read, this checks it against the bases.
+
+    Parameters
+    ----------
+    selection : SelectionFile
+    database : Path, optional
+    timing : {"database", "demonstrated", "auto"}
+
+    Returns
+    -------
+    (PlaybackScene, MovementDatabase)
+    """
     if database is None:
         db_path = selection.database
         if not db_path.exists():
@@ -170,7 +182,7 @@ def play_selection(selection: Path, sticks: Path | str, *, rrd: Path | None, mca
     """
     chosen = read_selection(selection)
     timing = resolve_timing(chosen, timing)
-    scene, db = _scene_and_database(chosen, database, timing)
+    scene, db = scene_and_database(chosen, database, timing)
     robot = Robot.from_database(db)  # the robot the database was built on, never a default
     made = make_interface(interface, scene, mapping=mapping, speed_m_s=speed_m_s)
     settings = {"selection": str(selection), "input": str(sticks), "database": str(database) if database else None,

@@ -35,7 +35,7 @@ import numpy as np
 from dictionary import MovementDatabase, write_atomic
 from dictionary.files import read_text, remove_stale_temporaries
 from pipeline._errors import BatchError
-from pipeline._play import _scene_and_database, open_device
+from pipeline._play import open_device, scene_and_database
 from pipeline._select import read_selection, write_json
 from pipeline._times import as_utc, timestamp_type, utc_now
 from playback import (
@@ -327,7 +327,7 @@ def run_study(settings: StudySettings, out: Path, *, database: Path | None = Non
     started = time.perf_counter()
     if out.is_dir():  # what a killed run of this study left half-written, provably its own (a dead pid)
         remove_stale_temporaries(out)
-    scene, db = _scene_and_database(read_selection(Path(settings.selection)), database)
+    scene, db = scene_and_database(read_selection(Path(settings.selection)), database)
     robot = Robot.from_database(db)
     mapping = Mapping(**settings.mapping) if settings.mapping else Mapping()
     target = resolve_target(settings.target, scene, db, mapping)
