@@ -7,6 +7,7 @@ import os
 import shutil
 import subprocess
 from collections import defaultdict
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,52 @@ import numpy as np
 from playback import PlaybackError, Robot, load_robot
 
 
-def _rrd_summary(path: Path) -> dict:
+@dataclass(frozen=True)
+class ReviewSummary:
+    """What a recording holds, read without a viewer (``pipeline review --summary``).
+
+    Attributes
+    ----------
+    file : str
+    kind : {"rrd", "mcap"}
+    time_range_s : list of float or None
+        [first, last] logged time, seconds; None for a recording with no timed data.
+    executed_movements : int
+    entities : dict of str to int, optional
+        A Rerun recording's entity paths and their rows.
+    animated_joints, stick_samples, preview_updates : int, optional
+        A Rerun recording's joints, stick samples and preview updates.
+    topics : dict, optional
+        An MCAP's topics: each one's type and message count.
+    limit_margins_rad : dict, optional
+        How close the joint states came to a position limit: the smallest margin (radians; negative
+        beyond it), its joint, and every joint's.
+    settings, report, robot : dict, optional
+        A session MCAP's stored settings, its report and the robot it was played on.
+    """
+
+    file: str
+    kind: str
+    time_range_s: list[float] | None
+    executed_movements: int
+    entities: dict[str, int] | None = None
+    animated_joints: int | None = None
+    stick_samples: int | None = None
+    preview_updates: int | None = None
+    topics: dict[str, dict] | None = None
+    limit_margins_rad: dict | None = None
+    settings: dict | None = None
+    report: dict | None = None
+    robot: dict | None = None
+
+    def to_dict(self) -> dict:
+        """The JSON ``review --json`` prints: the fields this kind of file has."""
+        always = ("file", "kind", "time_range_s", "executed_movements")
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if f.name in always or getattr(self, f.name) is not None}
+
+
+def _rrd_summary(path: Path) -> ReviewSummary:
     from rerun.chunk import RrdReader
 
     rows: dict[str, int] = defaultdict(int)
@@ -32,15 +78,15 @@ def _rrd_summary(path: Path) -> dict:
     except Exception as exc:  # the reader raises its own types for a damaged file
         raise PlaybackError(f"{path}: not a readable Rerun recording ({type(exc).__name__}: {exc})") from None
     joints = sorted(e for e in rows if e.startswith("/robot/joints/"))
-    return {
-        "file": str(path), "kind": "rrd", "entities": dict(sorted(rows.items())),
-        "time_range_s": [float(start), float(stop)] if np.isfinite(start) else None,
-        "executed_movements": rows.get("/executed", 0), "animated_joints": len(joints),
-        "stick_samples": rows.get("/sticks/axis0", 0), "preview_updates": rows.get("/preview", 0),
-    }
+    return ReviewSummary(
+        file=str(path), kind="rrd", entities=dict(sorted(rows.items())),
+        time_range_s=[float(start), float(stop)] if np.isfinite(start) else None,
+        executed_movements=rows.get("/executed", 0), animated_joints=len(joints),
+        stick_samples=rows.get("/sticks/axis0", 0), preview_updates=rows.get("/preview", 0),
+    )
 
 
-def _mcap_summary(path: Path) -> dict:
+def _mcap_summary(path: Path) -> ReviewSummary:
     from mcap.reader import make_reader
     from mcap_ros2.reader import read_ros2_messages
 
@@ -52,24 +98,25 @@ def _mcap_summary(path: Path) -> dict:
         if summary is None or summary.statistics is None:
             raise ValueError("no summary section with statistics")
         counts = summary.statistics.channel_message_counts
-        topics = {c.topic: {"type": summary.schemas[c.schema_id].name, "messages": int(counts.get(c.id, 0))}
-                  for c in summary.channels.values()}
+        topics: dict[str, dict] = {
+            c.topic: {"type": summary.schemas[c.schema_id].name, "messages": int(counts.get(c.id, 0))}
+            for c in summary.channels.values()}
         states = [m.ros_msg for m in read_ros2_messages(str(path), topics=["/joint_states"])]
     except Exception as exc:  # mcap raises several unrelated types for a damaged file
         raise PlaybackError(f"{path}: not a readable MCAP file ({type(exc).__name__}: {exc})") from None
     stats = summary.statistics
-    out = {"file": str(path), "kind": "mcap", "topics": topics,
-           "time_range_s": [stats.message_start_time * 1e-9, stats.message_end_time * 1e-9],
-           "executed_movements": topics.get("/joint_trajectory", {}).get("messages", 0)}
     stored = {name: {k: json.loads(v) for k, v in values.items()} for name, values in meta.items()
               if name in ("settings", "report", "robot")}
     robot = Robot.from_metadata(stored["robot"]) if "robot" in stored else load_robot()
-    if states:
-        out["limit_margins_rad"] = _margins(states, robot)
-    out |= {name: stored[name] for name in ("settings", "report") if name in stored}
-    if "robot" in stored:
-        out["robot"] = {"name": robot.name, "sha256": robot.sha256(), "joints": len(robot.joints)}
-    return out
+    return ReviewSummary(
+        file=str(path), kind="mcap", topics=topics,
+        time_range_s=[stats.message_start_time * 1e-9, stats.message_end_time * 1e-9],
+        executed_movements=int(topics.get("/joint_trajectory", {}).get("messages", 0)),
+        limit_margins_rad=_margins(states, robot) if states else None,
+        settings=stored.get("settings"), report=stored.get("report"),
+        robot={"name": robot.name, "sha256": robot.sha256(), "joints": len(robot.joints)}
+        if "robot" in stored else None,
+    )
 
 
 def _margins(states, robot: Robot) -> dict:
@@ -84,7 +131,7 @@ def _margins(states, robot: Robot) -> dict:
             "per_joint": {robot.joint_names[i]: float(m) for i, m in zip(index, margin, strict=True)}}
 
 
-def summarise(path: Path) -> dict:
+def summarise(path: Path) -> ReviewSummary:
     """What a recording holds, without a viewer.
 
     Parameters
@@ -94,9 +141,9 @@ def summarise(path: Path) -> dict:
 
     Returns
     -------
-    dict
-        JSON types: the file's kind, its time span, its entities or topics with their counts, and
-        the session's report when it has one.
+    ReviewSummary
+        The file's kind, its time span, its entities or topics with their counts, and the session's
+        report when it has one; ``to_dict()`` gives its JSON.
     """
     path = Path(path)
     if not path.is_file():

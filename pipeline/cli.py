@@ -803,22 +803,22 @@ def review_command(
     if not summary and not as_json and open_viewer(file):
         _note(f"opened the Rerun viewer on {file}")
         return
-    lines = [f"{file}: {info['kind']}, time {info['time_range_s']}"]
-    if info["kind"] == "rrd":
-        lines += [f"  {info['executed_movements']} executed movement(s), {info['animated_joints']} animated joints, "
-                  f"{info['stick_samples']} stick samples, {info['preview_updates']} preview updates",
-                  *[f"  {entity}: {rows} rows" for entity, rows in info["entities"].items()]]
+    lines = [f"{file}: {info.kind}, time {info.time_range_s}"]
+    if info.kind == "rrd":
+        lines += [f"  {info.executed_movements} executed movement(s), {info.animated_joints} animated joints, "
+                  f"{info.stick_samples} stick samples, {info.preview_updates} preview updates",
+                  *[f"  {entity}: {rows} rows" for entity, rows in (info.entities or {}).items()]]
     else:
-        lines += [f"  {topic} ({t['type']}): {t['messages']} messages" for topic, t in info["topics"].items()]
-        if "limit_margins_rad" in info:
-            m = info["limit_margins_rad"]
+        lines += [f"  {topic} ({t['type']}): {t['messages']} messages" for topic, t in (info.topics or {}).items()]
+        if info.limit_margins_rad is not None:
+            m = info.limit_margins_rad
             lines.append(f"  closest to a joint limit: {m['joint']} at {m['smallest']:.3f} rad")
-        if "report" in info:
-            lines.append(f"  hand error p95 {info['report']['hand_error_p95_m'] * 1e3:.2f} mm, "
-                         f"{info['report']['executions']} execution(s)")
+        if info.report is not None:
+            lines.append(f"  hand error p95 {info.report['hand_error_p95_m'] * 1e3:.2f} mm, "
+                         f"{info.report['executions']} execution(s)")
     if not summary and not as_json:
         lines.append("no display here: this is the summary (on a desktop, review opens the viewer)")
-    _emit(as_json, info, lines)
+    _emit(as_json, info.to_dict(), lines)
 
 
 # --- study ------------------------------------------------------------------------------------
