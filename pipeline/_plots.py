@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -11,6 +12,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from dictionary import MovementDatabase, write_atomic  # noqa: E402
+
+if TYPE_CHECKING:
+    from pipeline._refine import RefineReport
 
 
 def _save(fig, path: Path) -> Path:
@@ -96,20 +100,20 @@ def plot_lambda_path(path_rows: list[dict], lam: float, path: Path) -> Path:
     return _save(fig, path)
 
 
-def plot_refinement(before: MovementDatabase, after: MovementDatabase, report: dict, path: Path,
+def plot_refinement(before: MovementDatabase, after: MovementDatabase, report: RefineReport, path: Path,
                     n_atoms: int = 4) -> Path:
     """The learning curve, and the atoms that moved most, before (dashed) and after."""
     fig = plt.figure(figsize=(12, 4.2))
     curve = fig.add_subplot(1, 1 + n_atoms, 1)
-    curve.plot(range(len(report["objective"])), report["objective"], marker="o", ms=3)
+    curve.plot(range(len(report.objective)), report.objective, marker="o", ms=3)
     curve.set_xlabel("pass over the demonstrations", fontsize=8)
     curve.set_ylabel("sum of lasso objectives", fontsize=8)
     curve.set_title("learning curve", fontsize=9)
     curve.tick_params(labelsize=7)
-    moved = sorted(report["atoms"], key=lambda a: -a["moved_rms_m"])[:n_atoms]
+    moved = sorted(report.atoms, key=lambda a: -a.moved_rms_m)[:n_atoms]
     for k, atom in enumerate(moved):
-        i = atom["index"]
-        ax = _axes3d(fig, (1, 1 + n_atoms, 2 + k), f"{atom['label']}\nmoved {atom['moved_rms_m'] * 1e3:.1f} mm rms")
+        i = atom.index
+        ax = _axes3d(fig, (1, 1 + n_atoms, 2 + k), f"{atom.label}\nmoved {atom.moved_rms_m * 1e3:.1f} mm rms")
         old, new = before.trajectories[i] * 100, after.trajectories[i] * 100
         ax.plot(*old.T, color="0.55", ls="--", lw=1, label="stored")
         ax.plot(*new.T, color="tab:blue", lw=1.2, label="refined")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -97,7 +97,8 @@ def _errors(d: np.ndarray, ys: np.ndarray, lam: float) -> list[float]:
 
 def refine_database(db: MovementDatabase, db_path: Path, demos: Sequence[tuple[Path, Demonstration]],
                     settings: RefineSettings = RefineSettings(), held_out: Sequence[tuple[Path, Demonstration]] = (),
-                    robot: Robot | None = None, progress=lambda done, total: None) -> tuple[MovementDatabase, dict]:
+                    robot: Robot | None = None,
+                    progress=lambda done, total: None) -> tuple[MovementDatabase, RefineReport]:
     """Refine ``db`` on ``demos`` by online dictionary learning, then solve the moved atoms by IK.
 
     Parameters
@@ -118,7 +119,7 @@ def refine_database(db: MovementDatabase, db_path: Path, demos: Sequence[tuple[P
 
     Returns
     -------
-    (MovementDatabase, dict)
+    (MovementDatabase, RefineReport)
         The refined database (atoms the robot cannot follow projected onto its reach or kept) and the
         report: errors before and after (lasso, relative), the objective per pass, each atom's status.
     """
@@ -149,31 +150,95 @@ def refine_database(db: MovementDatabase, db_path: Path, demos: Sequence[tuple[P
     return refined, _report(db, refined, ys, held, held_out, learned, notes, settings)
 
 
-def _report(db, refined, ys, held, held_out, learned, notes, settings) -> dict:
+@dataclass(frozen=True)
+class AtomChange:
+    """What refinement did to one stored movement.
+
+    Attributes
+    ----------
+    index : int
+    label : str
+    moved_rms_m : float
+        RMS distance per sample between the stored and the refined movement, metres.
+    moved_relative : float
+        That change's norm over the stored movement's.
+    status : {"refined", "projected", "kept", "frozen", "unused", "unchanged"}
+    """
+
+    index: int
+    label: str
+    moved_rms_m: float
+    moved_relative: float
+    status: str
+
+
+@dataclass(frozen=True)
+class RefineReport:
+    """What ``refine_database`` learnt and what it cost (``pipeline refine --json`` prints ``to_dict()``).
+
+    Attributes
+    ----------
+    demonstrations : int
+    objective : list of float
+        The learning objective after each pass.
+    training_error_before, training_error_after : float
+        The lasso's mean relative reconstruction error on the training demonstrations.
+    atoms_moved, atoms_projected, atoms_kept_unreachable : int
+    max_atom_moved_rms_m : float
+    atoms : tuple of AtomChange
+    held_out_error_before, held_out_error_after : float or None
+        The same on the held-out demonstrations (None without them).
+    held_out : tuple of dict
+        Per held-out demonstration: path, error_before, error_after.
+    """
+
+    demonstrations: int
+    objective: list[float]
+    training_error_before: float
+    training_error_after: float
+    atoms_moved: int
+    max_atom_moved_rms_m: float
+    atoms_projected: int
+    atoms_kept_unreachable: int
+    atoms: tuple[AtomChange, ...]
+    held_out_error_before: float | None = None
+    held_out_error_after: float | None = None
+    held_out: tuple[dict, ...] = ()
+
+    def to_dict(self) -> dict:
+        """Its JSON: the held-out keys only when there were held-out demonstrations."""
+        out = asdict(self)
+        if self.held_out_error_before is None:
+            for key in ("held_out_error_before", "held_out_error_after", "held_out"):
+                out.pop(key)
+        else:
+            out["held_out"] = list(self.held_out)
+        out["atoms"] = [asdict(a) for a in self.atoms]
+        return out
+
+
+def _report(db, refined, ys, held, held_out, learned, notes, settings) -> RefineReport:
     delta = refined.trajectories - db.trajectories
     moved = np.sqrt(np.mean(np.sum(delta**2, axis=2), axis=1))  # RMS distance per sample, metres
     relative = np.linalg.norm(delta, axis=(1, 2)) / np.linalg.norm(db.trajectories, axis=(1, 2))
     status = {n["index"]: n["status"] for n in notes}
     labels = db.labels()
-    atoms = [{"index": i, "label": labels[i], "moved_rms_m": float(moved[i]),
-              "moved_relative": float(relative[i]),
-              "status": "frozen" if i in settings.frozen else status.get(i, "refined" if moved[i] > 0 else (
-                  "unused" if not learned.used_[i] else "unchanged"))}
-             for i in range(db.n_bases)]
-    report = {
-        "demonstrations": len(ys), "objective": learned.objective_,
-        "training_error_before": float(np.mean(_errors(db.matrix, ys, settings.lam))),
-        "training_error_after": float(np.mean(_errors(refined.matrix, ys, settings.lam))),
-        "atoms_moved": int(np.count_nonzero(moved > 0)), "max_atom_moved_rms_m": float(moved.max()),
-        "atoms_projected": sum(a["status"] == "projected" for a in atoms),
-        "atoms_kept_unreachable": sum(a["status"] == "kept" for a in atoms),
-        "atoms": atoms,
-    }
+    atoms = tuple(AtomChange(i, labels[i], float(moved[i]), float(relative[i]),
+                             "frozen" if i in settings.frozen else status.get(i, "refined" if moved[i] > 0 else (
+                                 "unused" if not learned.used_[i] else "unchanged")))
+                  for i in range(db.n_bases))
+    held_fields: dict = {}
     if len(held):
         before, after = _errors(db.matrix, held, settings.lam), _errors(refined.matrix, held, settings.lam)
-        report |= {
+        held_fields = {
             "held_out_error_before": float(np.mean(before)), "held_out_error_after": float(np.mean(after)),
-            "held_out": [{"path": str(p), "error_before": b, "error_after": a}
-                         for (p, _), b, a in zip(held_out, before, after, strict=True)],
+            "held_out": tuple({"path": str(p), "error_before": b, "error_after": a}
+                              for (p, _), b, a in zip(held_out, before, after, strict=True)),
         }
-    return report
+    return RefineReport(
+        demonstrations=len(ys), objective=list(learned.objective_),
+        training_error_before=float(np.mean(_errors(db.matrix, ys, settings.lam))),
+        training_error_after=float(np.mean(_errors(refined.matrix, ys, settings.lam))),
+        atoms_moved=int(np.count_nonzero(moved > 0)), max_atom_moved_rms_m=float(moved.max()),
+        atoms_projected=sum(a.status == "projected" for a in atoms),
+        atoms_kept_unreachable=sum(a.status == "kept" for a in atoms), atoms=atoms, **held_fields)

@@ -559,12 +559,12 @@ def refine_command(
     refined.save(out)
     if plot is not None:
         plot_refinement(db, refined, report, plot)
-    lines = [f"wrote {out}: {report['atoms_moved']} of {db.n_bases} atoms moved "
-             f"(most {report['max_atom_moved_rms_m'] * 1e3:.1f} mm rms), training error "
-             f"{report['training_error_before']:.1%} -> {report['training_error_after']:.1%}"]
-    if "held_out_error_before" in report:
-        lines.append(f"held-out error {report['held_out_error_before']:.1%} -> {report['held_out_error_after']:.1%}")
-    _emit(as_json, report | {"output": str(out)}, lines)
+    lines = [f"wrote {out}: {report.atoms_moved} of {db.n_bases} atoms moved "
+             f"(most {report.max_atom_moved_rms_m * 1e3:.1f} mm rms), training error "
+             f"{report.training_error_before:.1%} -> {report.training_error_after:.1%}"]
+    if report.held_out_error_before is not None:
+        lines.append(f"held-out error {report.held_out_error_before:.1%} -> {report.held_out_error_after:.1%}")
+    _emit(as_json, report.to_dict() | {"output": str(out)}, lines)
 
 
 # --- batch ------------------------------------------------------------------------------------

@@ -37,27 +37,27 @@ def squashed(paper_database, paper_database_path, split):
 
 def test_refinement_learns_a_shape_the_database_lacks(squashed):
     _, report = squashed
-    assert report["held_out_error_before"] > 0.08
-    assert report["held_out_error_after"] < 0.7 * report["held_out_error_before"]
-    assert report["training_error_after"] < report["training_error_before"]
-    objective = report["objective"]
+    assert report.held_out_error_before > 0.08
+    assert report.held_out_error_after < 0.7 * report.held_out_error_before
+    assert report.training_error_after < report.training_error_before
+    objective = report.objective
     assert all(b <= a + 1e-12 for a, b in zip(objective, objective[1:], strict=False))
-    assert len(report["held_out"]) == 8
+    assert len(report.held_out) == 8
 
 
 def test_refinement_changes_little_where_the_database_already_fits(database, database_path, split):
     train, held = split
     _, report = refine_database(database, database_path, _demos(database, train, 1.0, 3), RefineSettings(passes=3),
                                 _demos(database, held, 1.0, 4))
-    assert report["held_out_error_after"] == pytest.approx(report["held_out_error_before"], abs=0.005)
-    assert report["max_atom_moved_rms_m"] < 2e-3
+    assert report.held_out_error_after == pytest.approx(report.held_out_error_before, abs=0.005)
+    assert report.max_atom_moved_rms_m < 2e-3
 
 
 def test_refined_atoms_are_reachable_and_recorded(squashed, paper_database_path, robot):
     database_path = paper_database_path
     refined, report = squashed
-    moved = [a["index"] for a in report["atoms"] if a["status"] in ("refined", "projected")]
-    assert moved and report["atoms_moved"] == len(moved)
+    moved = [a.index for a in report.atoms if a.status in ("refined", "projected")]
+    assert moved and report.atoms_moved == len(moved)
     chain = HandChain(robot)
     joints = [robot.joint_names.index(j.name) for j in chain.joints]
     for i in moved[:10]:
@@ -75,7 +75,7 @@ def test_unused_and_frozen_atoms_never_change(database, database_path, split):
     demos = _demos(database, train[:6], 0.6, 5)
     frozen = tuple(int(i) for i in train[:2])
     refined, report = refine_database(database, database_path, demos, RefineSettings(passes=2, frozen=frozen))
-    status = {a["index"]: a["status"] for a in report["atoms"]}
+    status = {a.index: a.status for a in report.atoms}
     for i in range(database.n_bases):
         if status[i] in ("frozen", "unused"):
             assert np.array_equal(refined.trajectories[i], database.trajectories[i]), i
