@@ -160,8 +160,6 @@ class _Search:
         self.rescored = 0  # leaves scored again, their winner refused
         self.best_value = -np.inf
         self.best_support: list[int] | None = None
-        # R with the first basis of T projected out, for every first basis: the leaves start from it.
-        self.first = self.gp[None] - self.gp[:, :, None] * self.gp[:, None, :]
 
     def offer(self, support, value: float | None = None) -> bool:
         """Take ``support`` (original indices) as the incumbent if it is admissible and explains more."""
@@ -270,9 +268,11 @@ class _Search:
         length = self.n - b - 1
         rows, cols = rows or slice(0, length), cols or slice(0, length)
         at_rows, at_cols = slice(b + 1 + rows.start, b + 1 + rows.stop), slice(b + 1 + cols.start, b + 1 + cols.stop)
-        big_r = self.first[part[:, 0], at_rows, at_cols]
-        for wq in w[1:]:
-            big_r -= wq[:, at_rows, None] * wq[:, None, at_cols]
+        # R: the block of the Gram matrix with T's directions projected out, in one batched product of
+        # (rows, |T|) by (|T|, cols) (no N^3 table of first projections to build for each selection).
+        big_r = np.matmul(np.stack([wq[:, at_rows] for wq in w], axis=2),
+                          np.stack([wq[:, at_cols] for wq in w], axis=1))
+        np.subtract(self.gp[at_rows, at_cols], big_r, out=big_r)
         floor = DEGENERATE ** (self.k - 2)  # det G_SS = det_T d_i (d_j - R_ij^2 / d_i) must pass it
         # A basis (nearly) inside T's span cannot be in an admissible pair: its row scores as if absent.
         dead = d * det_t[:, None] <= floor
