@@ -44,9 +44,14 @@ def write_dataset(root: Path, n: int, seed: int = 7) -> None:
     spec_base = dict(make_samples.SPIRALS["spiral_a"])
     for i in range(n):
         p = params[rng.integers(len(params))]
-        spec = spec_base | {"radius": 3 * p["size_m"], "turns": p["turns"], "travel": 3 * p["length_m"],
-                            "tilt": p["tilt_deg"] + rng.normal(0, 3), "azimuth": p["azimuth_deg"] + rng.normal(0, 3),
-                            "duration": rng.uniform(1.4, 2.2)}
+        spec = spec_base | {
+            "radius": 3 * p["size_m"],
+            "turns": p["turns"],
+            "travel": 3 * p["length_m"],
+            "tilt": p["tilt_deg"] + rng.normal(0, 3),
+            "azimuth": p["azimuth_deg"] + rng.normal(0, 3),
+            "duration": rng.uniform(1.4, 2.2),
+        }
         rest = rng.uniform(2.0, 6.0)
         t = np.arange(0.0, SECONDS, 1.0 / RATE_HZ)
         hand = make_samples.human_spiral(rng, spec, t - rest)
@@ -60,9 +65,16 @@ def write_dataset(root: Path, n: int, seed: int = 7) -> None:
 def _run(dataset: Path, out: Path, workers: int, paper: bool = True) -> dict:
     report = run_batch(dataset, out, workers=workers, paper=paper)
     ok = [r for r in report.rows if r["status"] == "ok"]
-    split = {k: float(np.mean([r[k] for r in ok])) for k in ("read_s", "clean_s", "select_s", "write_s")}
-    return {"throughput": len(report.rows) / report.wall_s, "wall_s": report.wall_s, "ok": len(ok),
-            "errors": len(report.rows) - len(ok), "split": split}
+    split = {
+        k: float(np.mean([r[k] for r in ok])) for k in ("read_s", "clean_s", "select_s", "write_s")
+    }
+    return {
+        "throughput": len(report.rows) / report.wall_s,
+        "wall_s": report.wall_s,
+        "ok": len(ok),
+        "errors": len(report.rows) - len(ok),
+        "split": split,
+    }
 
 
 def bench(n: int, keep: Path | None, paper: bool = True) -> dict:
@@ -76,19 +88,27 @@ def bench(n: int, keep: Path | None, paper: bool = True) -> dict:
     work = sum(one["split"].values())
     overhead = one["wall_s"] / n - work
     return {
-        "recordings": n, "rules": "paper" if paper else "defaults",
-        "throughput_1": one["throughput"], "throughput_2": two["throughput"],
-        "ratio": two["throughput"] / one["throughput"], "errors": one["errors"],
+        "recordings": n,
+        "rules": "paper" if paper else "defaults",
+        "throughput_1": one["throughput"],
+        "throughput_2": two["throughput"],
+        "ratio": two["throughput"] / one["throughput"],
+        "errors": one["errors"],
         "per_recording_ms": {k.removesuffix("_s"): v * 1e3 for k, v in one["split"].items()},
-        "batch_overhead_ms": overhead * 1e3, "solve_ms": one["split"]["select_s"] * 1e3,
+        "batch_overhead_ms": overhead * 1e3,
+        "solve_ms": one["split"]["select_s"] * 1e3,
     }
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--recordings", type=int, default=500)
-    parser.add_argument("--keep", type=Path, help="write the dataset here and reuse it on later runs")
-    parser.add_argument("--defaults", action="store_true", help="select by the defaults, not the paper's rules")
+    parser.add_argument(
+        "--keep", type=Path, help="write the dataset here and reuse it on later runs"
+    )
+    parser.add_argument(
+        "--defaults", action="store_true", help="select by the defaults, not the paper's rules"
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     r = bench(args.recordings, args.keep, paper=not args.defaults)
@@ -96,12 +116,18 @@ def main() -> None:
         print(json.dumps(r, indent=2))
         return
     split = ", ".join(f"{k} {v:.1f}" for k, v in r["per_recording_ms"].items())
-    print(f"{r['recordings']} recordings of {SECONDS:.0f} s at {RATE_HZ:.0f} Hz ({r['errors']} errors), "
-          f"selected by the {'paper' + chr(39) + 's rules' if r['rules'] == 'paper' else 'defaults'}")
+    print(
+        f"{r['recordings']} recordings of {SECONDS:.0f} s at {RATE_HZ:.0f} Hz ({r['errors']} "
+        "errors), "
+        f"selected by the {'paper' + chr(39) + 's rules' if r['rules'] == 'paper' else 'defaults'}"
+    )
     print(f"  1 worker (baseline)  {r['throughput_1']:6.1f} recordings/s")
     print(f"  2 workers            {r['throughput_2']:6.1f} recordings/s   ratio {r['ratio']:.2f}x")
     print(f"  per recording (ms): {split}")
-    print(f"  batch overhead {r['batch_overhead_ms']:.1f} ms per recording, solve {r['solve_ms']:.1f} ms")
+    print(
+        f"  batch overhead {r['batch_overhead_ms']:.1f} ms per recording, solve "
+        f"{r['solve_ms']:.1f} ms"
+    )
 
 
 if __name__ == "__main__":

@@ -38,27 +38,41 @@ def main() -> None:
         for path in targets[:2]:
             sim.reset(robot.rest)
             for target in path:
-                q = p.calculateInverseKinematics(body, ee, target.tolist(), maxNumIterations=100,
-                                                 residualThreshold=1e-6, physicsClientId=sim._client)
+                q = p.calculateInverseKinematics(
+                    body,
+                    ee,
+                    target.tolist(),
+                    maxNumIterations=100,
+                    residualThreshold=1e-6,
+                    physicsClientId=sim._client,
+                )
                 for index, value in zip(range(len(q)), q, strict=True):
                     p.resetJointState(body, index, value, physicsClientId=sim._client)
                 # PyBullet targets the link origin: compare that point.
                 bullet_errors.append(np.linalg.norm(np.array(p.getLinkState(body, ee)[4]) - target))
         bullet = (time.perf_counter() - start) / (2 * targets.shape[1])
     result = {
-        "ik_ms_per_sample": ours_single * 1e3, "ik_batched_ms_per_sample": ours_batch * 1e3,
-        "pybullet_ms_per_sample": bullet * 1e3, "speedup_vs_pybullet": bullet / ours_single,
-        "error_p95_m": float(np.percentile(errors, 95)), "error_max_m": float(errors.max()),
+        "ik_ms_per_sample": ours_single * 1e3,
+        "ik_batched_ms_per_sample": ours_batch * 1e3,
+        "pybullet_ms_per_sample": bullet * 1e3,
+        "speedup_vs_pybullet": bullet / ours_single,
+        "error_p95_m": float(np.percentile(errors, 95)),
+        "error_max_m": float(errors.max()),
         "batched_error_p95_m": float(np.percentile(batch.error, 95)),
         "pybullet_error_p95_m": float(np.percentile(bullet_errors, 95)),
     }
     if "--json" in sys.argv:
         print(json.dumps(result, indent=1))
         return
-    print(f"project IK:  {result['ik_ms_per_sample']:.3f} ms/sample one path at a time, "
-          f"{result['ik_batched_ms_per_sample']:.4f} ms/sample batched; p95 error {result['error_p95_m'] * 1e3:.4f} mm")
-    print(f"PyBullet IK: {result['pybullet_ms_per_sample']:.3f} ms/sample; p95 error "
-          f"{result['pybullet_error_p95_m'] * 1e3:.3f} mm (to the link origin)")
+    print(
+        f"project IK:  {result['ik_ms_per_sample']:.3f} ms/sample one path at a time, "
+        f"{result['ik_batched_ms_per_sample']:.4f} ms/sample batched; p95 error "
+        f"{result['error_p95_m'] * 1e3:.4f} mm"
+    )
+    print(
+        f"PyBullet IK: {result['pybullet_ms_per_sample']:.3f} ms/sample; p95 error "
+        f"{result['pybullet_error_p95_m'] * 1e3:.3f} mm (to the link origin)"
+    )
     print(f"ratio: project is {result['speedup_vs_pybullet']:.1f}x faster than PyBullet's IK")
 
 

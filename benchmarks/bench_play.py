@@ -1,4 +1,5 @@
-"""The live loop: rate, stick-to-preview latency and IK time, with the scripted source as the baseline.
+"""The live loop: rate, stick-to-preview latency and IK time, with the scripted source as the
+baseline.
 
     python benchmarks/bench_play.py [--seconds 5] [--json]
 
@@ -27,15 +28,27 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import read_selection, run_demo, scene_from_selection
-from playback import DrivenGamepad, HandChain, ScriptedSticks, VirtualGamepad, load_robot, plan_execution, play
+from playback import (
+    DrivenGamepad,
+    HandChain,
+    ScriptedSticks,
+    VirtualGamepad,
+    load_robot,
+    plan_execution,
+    play,
+)
 
-DEMO = Path("out/demo-paper")  # the paper's path (make demo-paper), on which the published numbers were measured
+DEMO = Path(
+    "out/demo-paper"
+)  # the paper's path (make demo-paper), on which the published numbers were measured
 
 
 def _script(path: Path, seconds: float) -> Path:
     t = np.arange(0.0, seconds, 0.01)
     rows = ["time_s,axis0,axis1,axis2,axis3,button_execute"]
-    rows += [f"{ti:.2f},{np.sin(3 * ti):.4f},{np.cos(2 * ti):.4f},{np.sin(ti):.4f},0.3,0" for ti in t]
+    rows += [
+        f"{ti:.2f},{np.sin(3 * ti):.4f},{np.cos(2 * ti):.4f},{np.sin(ti):.4f},0.3,0" for ti in t
+    ]
     path.write_text("\n".join(rows) + "\n")
     return path
 
@@ -60,7 +73,14 @@ def bench(seconds: float) -> dict:
         try:
             with DrivenGamepad(virtual, _sticks) as pad:
                 start = time.perf_counter()
-                live = play(robot, scene, pad, rrd=folder / "g.rrd", mcap=folder / "g.mcap", duration_s=seconds)
+                live = play(
+                    robot,
+                    scene,
+                    pad,
+                    rrd=folder / "g.rrd",
+                    mcap=folder / "g.mcap",
+                    duration_s=seconds,
+                )
                 live_s = time.perf_counter() - start
         finally:
             virtual.detach()
@@ -70,8 +90,13 @@ def bench(seconds: float) -> dict:
     plan_execution(robot, chain, robot.rest, target, scene.time_s)
     ik_ms = (time.perf_counter() - start) / len(target) * 1e3
     return {
-        "seconds": seconds, "loop_hz": live.loop_hz, "session_s": live_s, "latency_ms_p95": live.latency_ms_p95,
-        "ik_ms_per_sample": ik_ms, "scripted_loop_hz": scripted.loop_hz, "scripted_session_s": scripted_s,
+        "seconds": seconds,
+        "loop_hz": live.loop_hz,
+        "session_s": live_s,
+        "latency_ms_p95": live.latency_ms_p95,
+        "ik_ms_per_sample": ik_ms,
+        "scripted_loop_hz": scripted.loop_hz,
+        "scripted_session_s": scripted_s,
         "scripted_latency_ms_p95": scripted.latency_ms_p95,
         "latency_vs_scripted": live.latency_ms_p95 / max(scripted.latency_ms_p95, 1e-9),
     }
@@ -86,10 +111,14 @@ def main() -> None:
     if args.json:
         print(json.dumps(r, indent=2))
         return
-    print(f"scripted source (baseline)  loop {r['scripted_loop_hz']:7.0f} Hz as fast as it goes, "
-          f"latency p95 {r['scripted_latency_ms_p95']:.2f} ms")
-    print(f"gamepad (SDL virtual pad)   loop {r['loop_hz']:7.1f} Hz against the wall clock, "
-          f"latency p95 {r['latency_ms_p95']:.2f} ms ({r['latency_vs_scripted']:.1f}x the scripted)")
+    print(
+        f"scripted source (baseline)  loop {r['scripted_loop_hz']:7.0f} Hz as fast as it goes, "
+        f"latency p95 {r['scripted_latency_ms_p95']:.2f} ms"
+    )
+    print(
+        f"gamepad (SDL virtual pad)   loop {r['loop_hz']:7.1f} Hz against the wall clock, "
+        f"latency p95 {r['latency_ms_p95']:.2f} ms ({r['latency_vs_scripted']:.1f}x the scripted)"
+    )
     print(f"IK {r['ik_ms_per_sample']:.3f} ms per sample")
 
 

@@ -1,4 +1,5 @@
-"""Lasso selection on the default database: the project against the solvers a user would pick instead.
+"""Lasso selection on the default database: the project against the solvers a user would pick
+instead.
 
     python benchmarks/bench_select.py [--repeats 15] [--offgrid 8] [--json]
 
@@ -55,17 +56,27 @@ def _median_ms(run, repeats: int) -> tuple[float, np.ndarray]:
 
 def _targets(db, offgrid_n: int) -> list[tuple[str, np.ndarray]]:
     options = IngestOptions(**SAMPLE_OPTIONS, n_samples=db.n_samples, duration_s=db.duration_s)
-    out = [(path.stem, ingest_file(path, options, bases=db.trajectories).trajectory.ravel())
-           for path in sorted(samples_dir().glob("spiral_*.csv"))]
-    options = IngestOptions(axes=offgrid.AXES, scale=offgrid.SCALE, n_samples=db.n_samples,
-                            duration_s=db.duration_s)
-    return out + [(f"offgrid-{seed}", ingest_recording(offgrid.demonstration(seed), options,
-                                                       db.trajectories).trajectory.ravel())
-                  for seed in range(200_000, 200_000 + offgrid_n)]
+    out = [
+        (path.stem, ingest_file(path, options, bases=db.trajectories).trajectory.ravel())
+        for path in sorted(samples_dir().glob("spiral_*.csv"))
+    ]
+    options = IngestOptions(
+        axes=offgrid.AXES, scale=offgrid.SCALE, n_samples=db.n_samples, duration_s=db.duration_s
+    )
+    return out + [
+        (
+            f"offgrid-{seed}",
+            ingest_recording(
+                offgrid.demonstration(seed), options, db.trajectories
+            ).trajectory.ravel(),
+        )
+        for seed in range(200_000, 200_000 + offgrid_n)
+    ]
 
 
 def _peers(d: np.ndarray) -> dict:
-    """The compiled coordinate-descent solvers that install here, warmed up (numba compiles on first use)."""
+    """The compiled coordinate-descent solvers that install here, warmed up (numba compiles on first
+    use)."""
     alpha = LAMBDA / (2 * d.shape[0])
     peers = {}
     for name in ("celer", "skglm"):
@@ -73,7 +84,9 @@ def _peers(d: np.ndarray) -> dict:
             module = __import__(name)
         except ImportError:
             continue
-        model = module.Lasso(alpha=alpha, fit_intercept=False, tol=1e-10, max_iter=1000, max_epochs=100_000)
+        model = module.Lasso(
+            alpha=alpha, fit_intercept=False, tol=1e-10, max_iter=1000, max_epochs=100_000
+        )
         model.fit(d, d[:, 0])
         peers[name] = model
     return peers
@@ -86,19 +99,32 @@ def bench(repeats: int, offgrid_n: int) -> dict:
     selector = SparseSelector.lasso(LAMBDA)
     selector.fit(d, targets[0][1])  # set-up once per database, as in a session
     gram = d.T @ d
-    sklearn = Lasso(alpha=LAMBDA / (2 * d.shape[0]), fit_intercept=False, precompute=gram, tol=1e-8,
-                    max_iter=1_000_000)
+    sklearn = Lasso(
+        alpha=LAMBDA / (2 * d.shape[0]),
+        fit_intercept=False,
+        precompute=gram,
+        tol=1e-8,
+        max_iter=1_000_000,
+    )
     peers = _peers(d)
     rows = []
     for name, y in targets:
+
         def naive(y=y):
             x = cp.Variable(d.shape[1])
-            cp.Problem(cp.Minimize(cp.sum_squares(y - d @ x) + LAMBDA * cp.norm1(x))).solve(solver=cp.CLARABEL)
+            cp.Problem(cp.Minimize(cp.sum_squares(y - d @ x) + LAMBDA * cp.norm1(x))).solve(
+                solver=cp.CLARABEL
+            )
             return x.value
 
-        runs = {"project": lambda y=y: selector.fit(d, y).coef_,
-                "sklearn": lambda y=y: sklearn.fit(d, y).coef_.copy(),
-                **{peer: (lambda y=y, m=model: m.fit(d, y).coef_.copy()) for peer, model in peers.items()}}
+        runs = {
+            "project": lambda y=y: selector.fit(d, y).coef_,
+            "sklearn": lambda y=y: sklearn.fit(d, y).coef_.copy(),
+            **{
+                peer: (lambda y=y, m=model: m.fit(d, y).coef_.copy())
+                for peer, model in peers.items()
+            },
+        }
         times, xs = {}, {}
         for solver, run in runs.items():
             times[solver], xs[solver] = _median_ms(run, repeats)
@@ -106,21 +132,34 @@ def bench(repeats: int, offgrid_n: int) -> dict:
         times["floor"], _ = _median_ms(lambda y=y: np.linalg.solve(gram, d.T @ y), repeats)
         objectives = {solver: lasso_objective(d, y, x, LAMBDA) for solver, x in xs.items()}
         best = min(objectives.values())
-        rows.append({"target": name, "ms": times, "nnz": int(np.count_nonzero(xs["project"])),
-                     "kkt_violation": selector.fit(d, y).selection_.kkt_violation,
-                     "objective_gap": {k: v - best for k, v in objectives.items()}})
+        rows.append(
+            {
+                "target": name,
+                "ms": times,
+                "nnz": int(np.count_nonzero(xs["project"])),
+                "kkt_violation": selector.fit(d, y).selection_.kkt_violation,
+                "objective_gap": {k: v - best for k, v in objectives.items()},
+            }
+        )
     solvers = list(rows[0]["ms"])
     median = {s: float(np.median([r["ms"][s] for r in rows])) for s in solvers}
-    return {"demonstrations": len(rows), "median_ms": median,
-            "ratio_to_project": {s: median[s] / median["project"] for s in solvers},
-            "max_objective_gap": {s: max(r["objective_gap"][s] for r in rows) for s in solvers if s != "floor"},
-            "per_demonstration": rows}
+    return {
+        "demonstrations": len(rows),
+        "median_ms": median,
+        "ratio_to_project": {s: median[s] / median["project"] for s in solvers},
+        "max_objective_gap": {
+            s: max(r["objective_gap"][s] for r in rows) for s in solvers if s != "floor"
+        },
+        "per_demonstration": rows,
+    }
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=15)
-    parser.add_argument("--offgrid", type=int, default=8, help="off-grid spirals beside the shipped samples")
+    parser.add_argument(
+        "--offgrid", type=int, default=8, help="off-grid spirals beside the shipped samples"
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     r = bench(args.repeats, args.offgrid)
@@ -131,7 +170,10 @@ def main() -> None:
     for solver, ms in r["median_ms"].items():
         gap = r["max_objective_gap"].get(solver)
         gap_text = f"   objective gap {gap:.1e}" if gap is not None else "   (one Gram solve)"
-        print(f"  {solver:8s} {ms:8.2f} ms   {r['ratio_to_project'][solver]:6.2f}x the project{gap_text}")
+        print(
+            f"  {solver:8s} {ms:8.2f} ms   {r['ratio_to_project'][solver]:6.2f}x the "
+            f"project{gap_text}"
+        )
 
 
 if __name__ == "__main__":

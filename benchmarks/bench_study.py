@@ -23,11 +23,14 @@ import numpy as np
 from pipeline import play_selection, run_demo
 from pipeline._study import StudySettings, run_study
 
-DEMO = Path("out/demo-paper")  # the paper's path (make demo-paper), on which the published numbers were measured
+DEMO = Path(
+    "out/demo-paper"
+)  # the paper's path (make demo-paper), on which the published numbers were measured
 
 
 def _script(path: Path, executions: int) -> Path:
-    """A stick script that presses execute every 2 s: one movement each (about 1.6 s with easing)."""
+    """A stick script that presses execute every 2 s: one movement each (about 1.6 s with
+    easing)."""
     t = np.arange(0.0, 2.0 * executions, 0.01)
     rows = ["time_s,axis0,axis1,axis2,axis3,button_execute"]
     rows += [f"{ti:.2f},0.3,-0.2,0.1,0.0,{int((ti % 2.0) < 0.005)}" for ti in t]
@@ -42,16 +45,34 @@ def bench(trials: int) -> dict:
     folder = Path(tempfile.mkdtemp())
     try:
         start = time.perf_counter()
-        played = play_selection(selection, _script(folder / "s.csv", trials), rrd=None, mcap=folder / "p.mcap")
+        played = play_selection(
+            selection, _script(folder / "s.csv", trials), rrd=None, mcap=folder / "p.mcap"
+        )
         baseline_s = time.perf_counter() - start
-        out = {"trials": trials, "baseline_play_s": baseline_s, "baseline_executions": played.n_executions}
+        out = {
+            "trials": trials,
+            "baseline_play_s": baseline_s,
+            "baseline_executions": played.n_executions,
+        }
         for interface in ("spiral", "direct"):
             start = time.perf_counter()
-            report = run_study(StudySettings(selection=str(selection), interface=interface, operator="model:0",
-                                             target="modulated:0", trials=trials), folder / interface, rrd=False)
+            report = run_study(
+                StudySettings(
+                    selection=str(selection),
+                    interface=interface,
+                    operator="model:0",
+                    target="modulated:0",
+                    trials=trials,
+                ),
+                folder / interface,
+                rrd=False,
+            )
             seconds = time.perf_counter() - start
-            out |= {f"{interface}_study_s": seconds, f"{interface}_trials": len(report.trials),
-                    f"{interface}_vs_baseline": seconds / baseline_s}
+            out |= {
+                f"{interface}_study_s": seconds,
+                f"{interface}_trials": len(report.trials),
+                f"{interface}_vs_baseline": seconds / baseline_s,
+            }
         return out
     finally:
         shutil.rmtree(folder, ignore_errors=True)
@@ -66,10 +87,16 @@ def main() -> None:
     if args.json:
         print(json.dumps(r, indent=2))
         return
-    print(f"baseline: play, {r['baseline_executions']} executions from a stick script   {r['baseline_play_s']:6.1f} s")
+    print(
+        f"baseline: play, {r['baseline_executions']} executions from a stick script   "
+        f"{r['baseline_play_s']:6.1f} s"
+    )
     for interface in ("spiral", "direct"):
-        print(f"{interface} study, {r[f'{interface}_trials']} trials, model operator          "
-              f"{r[f'{interface}_study_s']:6.1f} s ({r[f'{interface}_vs_baseline']:.2f}x the baseline; target < 30 s)")
+        print(
+            f"{interface} study, {r[f'{interface}_trials']} trials, model operator          "
+            f"{r[f'{interface}_study_s']:6.1f} s ({r[f'{interface}_vs_baseline']:.2f}x the "
+            "baseline; target < 30 s)"
+        )
 
 
 if __name__ == "__main__":

@@ -1,6 +1,8 @@
-"""The best k stored movements, certified: the branch and bound against every peer a user might pick.
+"""The best k stored movements, certified: the branch and bound against every peer a user might
+pick.
 
-    python benchmarks/bench_subset.py [--n 8] [--k 4 5 6] [--scip-cases 2] [--scip-seconds 30] [--json]
+    python benchmarks/bench_subset.py [--n 8] [--k 4 5 6] [--scip-cases 2] [--scip-seconds 30]
+    [--json]
 
 Each demonstration is an off-grid spiral of benchmarks/offgrid.py (held-out
 seeds, 200000 and up), ingested as a user's file would be, against two
@@ -51,9 +53,15 @@ def _databases():
 
 
 def _demonstrations(db, n: int) -> list[np.ndarray]:
-    options = IngestOptions(axes=AXES, scale=SCALE, n_samples=db.n_samples, duration_s=db.duration_s)
-    return [ingest_recording(demonstration(HELD_OUT_SEED + i), options, db.trajectories).trajectory.ravel()
-            for i in range(n)]
+    options = IngestOptions(
+        axes=AXES, scale=SCALE, n_samples=db.n_samples, duration_s=db.duration_s
+    )
+    return [
+        ingest_recording(
+            demonstration(HELD_OUT_SEED + i), options, db.trajectories
+        ).trajectory.ravel()
+        for i in range(n)
+    ]
 
 
 def _timed(function, *args, **kwargs):
@@ -79,7 +87,8 @@ def _abess(d: np.ndarray, y: np.ndarray, k: int):
 
 
 def _scip(gn: np.ndarray, cn: np.ndarray, k: int, big_m: float, seconds: float):
-    """(support, status, gap) of the MIQP on the normalised Gram matrix, or None without pyscipopt."""
+    """(support, status, gap) of the MIQP on the normalised Gram matrix, or None without
+    pyscipopt."""
     try:
         import pyscipopt
     except ImportError:
@@ -107,8 +116,13 @@ def _case(d, y, k: int, scip: tuple[bool, float]) -> dict:
     gram, c, energy = d.T @ d, d.T @ y, float(y @ y)
     tree, tree_ms = _timed(certified_best, gram, c, energy, k)
     ours = set(tree.support.tolist())
-    row: dict = {"k": k, "exact": tree.exact, "bnb_ms": tree_ms, "error": tree.relative_error,
-                 "pairs": tree.candidates}
+    row: dict = {
+        "k": k,
+        "exact": tree.exact,
+        "bnb_ms": tree_ms,
+        "error": tree.relative_error,
+        "pairs": tree.candidates,
+    }
     if k <= 4:
         full, row["exhaustive_ms"] = _timed(exact_best, gram, c, energy, k)
         row["exhaustive_same"] = set(full.support.tolist()) == ours
@@ -118,18 +132,25 @@ def _case(d, y, k: int, scip: tuple[bool, float]) -> dict:
     gn, cn = gram / np.outer(scale, scale), c / scale
     found, abess_ms = _timed(_abess, d, y, k)
     if found is not None:
-        row.update(abess_ms=abess_ms, abess_same=set(found.tolist()) == ours,
-                   abess_admissible=len(found) == k and admissible(gn, found),
-                   abess_error=_error(d, y, found) if len(found) else 1.0)
+        row.update(
+            abess_ms=abess_ms,
+            abess_same=set(found.tolist()) == ours,
+            abess_admissible=len(found) == k and admissible(gn, found),
+            abess_error=_error(d, y, found) if len(found) else 1.0,
+        )
     if scip[0]:
         big_m = 10 * float(np.abs(tree.weights * scale[tree.support]).max())
         out, scip_ms = _timed(_scip, gn, cn, k, big_m, scip[1])
         if out is not None:
             support, status, gap = out
-            row.update(scip_ms=scip_ms, scip_status=status, scip_gap=float(gap),
-                       scip_same=set(support.tolist()) == ours,
-                       scip_admissible=len(support) == k and admissible(gn, support),
-                       scip_error=_error(d, y, support) if len(support) else 1.0)
+            row.update(
+                scip_ms=scip_ms,
+                scip_status=status,
+                scip_gap=float(gap),
+                scip_same=set(support.tolist()) == ours,
+                scip_admissible=len(support) == k and admissible(gn, support),
+                scip_error=_error(d, y, support) if len(support) else 1.0,
+            )
     return row
 
 
@@ -138,55 +159,84 @@ def _summary(rows: list[dict]) -> dict:
     for k in sorted({r["k"] for r in rows}):
         mine = [r for r in rows if r["k"] == k]
         bnb = np.array([r["bnb_ms"] for r in mine])
-        s: dict = {"cases": len(mine), "certified": sum(r["exact"] for r in mine),
-                   "bnb_ms_median": float(np.median(bnb)), "bnb_ms_max": float(bnb.max()),
-                   "swap_found_optimum": sum(r["swap_same"] for r in mine if r["exact"])}
+        s: dict = {
+            "cases": len(mine),
+            "certified": sum(r["exact"] for r in mine),
+            "bnb_ms_median": float(np.median(bnb)),
+            "bnb_ms_max": float(bnb.max()),
+            "swap_found_optimum": sum(r["swap_same"] for r in mine if r["exact"]),
+        }
         if "exhaustive_ms" in mine[0]:
             full = np.array([r["exhaustive_ms"] for r in mine])
-            s.update(exhaustive_ms_median=float(np.median(full)),
-                     exhaustive_same=sum(r["exhaustive_same"] for r in mine),
-                     exhaustive_over_bnb=float(np.median(full / bnb)))
+            s.update(
+                exhaustive_ms_median=float(np.median(full)),
+                exhaustive_same=sum(r["exhaustive_same"] for r in mine),
+                exhaustive_over_bnb=float(np.median(full / bnb)),
+            )
         if "abess_ms" in mine[0]:
             ab = np.array([r["abess_ms"] for r in mine])
-            s.update(abess_ms_median=float(np.median(ab)), abess_found_optimum=sum(r["abess_same"] for r in mine),
-                     abess_admissible=sum(r["abess_admissible"] for r in mine),
-                     abess_over_bnb=float(np.median(ab / bnb)),
-                     abess_error_over_ours_median=float(np.median([r["abess_error"] / r["error"] for r in mine])))
+            s.update(
+                abess_ms_median=float(np.median(ab)),
+                abess_found_optimum=sum(r["abess_same"] for r in mine),
+                abess_admissible=sum(r["abess_admissible"] for r in mine),
+                abess_over_bnb=float(np.median(ab / bnb)),
+                abess_error_over_ours_median=float(
+                    np.median([r["abess_error"] / r["error"] for r in mine])
+                ),
+            )
         scip = [r for r in mine if "scip_ms" in r]
         if scip:
-            s.update(scip_cases=len(scip), scip_ms_median=float(np.median([r["scip_ms"] for r in scip])),
-                     scip_optimal=sum(r["scip_status"] == "optimal" for r in scip),
-                     scip_gap_median=float(np.median([r["scip_gap"] for r in scip])),
-                     scip_found_optimum=sum(r["scip_same"] for r in scip),
-                     scip_over_bnb=float(np.median([r["scip_ms"] / r["bnb_ms"] for r in scip])))
+            s.update(
+                scip_cases=len(scip),
+                scip_ms_median=float(np.median([r["scip_ms"] for r in scip])),
+                scip_optimal=sum(r["scip_status"] == "optimal" for r in scip),
+                scip_gap_median=float(np.median([r["scip_gap"] for r in scip])),
+                scip_found_optimum=sum(r["scip_same"] for r in scip),
+                scip_over_bnb=float(np.median([r["scip_ms"] / r["bnb_ms"] for r in scip])),
+            )
         out[str(k)] = s
     return out
 
 
 def _print(summary: dict) -> None:
     for k, s in summary.items():
-        print(f"k = {k}: {s['cases']} cases, certified {s['certified']}; branch and bound median "
-              f"{s['bnb_ms_median']:.0f} ms, max {s['bnb_ms_max']:.0f} ms; the swap search alone found the "
-              f"optimum {s['swap_found_optimum']} times")
+        print(
+            f"k = {k}: {s['cases']} cases, certified {s['certified']}; branch and bound median "
+            f"{s['bnb_ms_median']:.0f} ms, max {s['bnb_ms_max']:.0f} ms; the swap search alone "
+            "found the "
+            f"optimum {s['swap_found_optimum']} times"
+        )
         if "exhaustive_ms_median" in s:
-            print(f"  exhaustive search: median {s['exhaustive_ms_median']:.0f} ms, "
-                  f"{s['exhaustive_over_bnb']:.1f}x the tree's time, "
-                  f"the same support {s['exhaustive_same']}/{s['cases']}")
+            print(
+                f"  exhaustive search: median {s['exhaustive_ms_median']:.0f} ms, "
+                f"{s['exhaustive_over_bnb']:.1f}x the tree's time, "
+                f"the same support {s['exhaustive_same']}/{s['cases']}"
+            )
         if "abess_ms_median" in s:
-            print(f"  abess: median {s['abess_ms_median']:.1f} ms ({s['abess_over_bnb']:.2f}x), the optimum "
-                  f"{s['abess_found_optimum']}/{s['cases']}, admissible {s['abess_admissible']}/{s['cases']}, "
-                  f"error {s['abess_error_over_ours_median']:.2f}x ours (median)")
+            print(
+                f"  abess: median {s['abess_ms_median']:.1f} ms ({s['abess_over_bnb']:.2f}x), the "
+                "optimum "
+                f"{s['abess_found_optimum']}/{s['cases']}, admissible "
+                f"{s['abess_admissible']}/{s['cases']}, "
+                f"error {s['abess_error_over_ours_median']:.2f}x ours (median)"
+            )
         if "scip_cases" in s:
-            print(f"  SCIP MIQP: median {s['scip_ms_median']:.0f} ms ({s['scip_over_bnb']:.0f}x), optimal "
-                  f"{s['scip_optimal']}/{s['scip_cases']} within the limit, median gap {s['scip_gap_median']:.2g}, "
-                  f"the same support {s['scip_found_optimum']}/{s['scip_cases']}")
+            print(
+                f"  SCIP MIQP: median {s['scip_ms_median']:.0f} ms ({s['scip_over_bnb']:.0f}x), "
+                "optimal "
+                f"{s['scip_optimal']}/{s['scip_cases']} within the limit, median gap "
+                f"{s['scip_gap_median']:.2g}, "
+                f"the same support {s['scip_found_optimum']}/{s['scip_cases']}"
+            )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=8, help="demonstrations per database reading")
     parser.add_argument("--k", type=int, nargs="+", default=[4, 5, 6])
-    parser.add_argument("--scip-cases", type=int, default=2, help="demonstrations per reading and k given to SCIP")
+    parser.add_argument(
+        "--scip-cases", type=int, default=2, help="demonstrations per reading and k given to SCIP"
+    )
     parser.add_argument("--scip-seconds", type=float, default=30.0)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
@@ -196,8 +246,11 @@ def main() -> None:
             for k in args.k:
                 row = _case(db.matrix, y, k, (i < args.scip_cases, args.scip_seconds))
                 rows.append({"reading": reading, "seed": HELD_OUT_SEED + i, **row})
-                print(f"{reading} {HELD_OUT_SEED + i} k={k}: {row['bnb_ms']:.0f} ms exact={row['exact']}",
-                      file=sys.stderr)
+                print(
+                    f"{reading} {HELD_OUT_SEED + i} k={k}: {row['bnb_ms']:.0f} ms "
+                    f"exact={row['exact']}",
+                    file=sys.stderr,
+                )
     summary = _summary(rows)
     if args.json:
         print(json.dumps({"summary": summary, "cases": rows}, indent=1, default=str))

@@ -1,4 +1,5 @@
-"""The time warp of `select --warp dp`: milliseconds per selection, against the search-based reference.
+"""The time warp of `select --warp dp`: milliseconds per selection, against the search-based
+reference.
 
     python benchmarks/bench_warp.py [--n 12] [--json]
 
@@ -30,7 +31,8 @@ from pipeline import resolve_database  # noqa: E402
 
 
 def reference_dp(target, demo, candidates, segments, max_slope):
-    """The DP scoring every (a, b) knot pair, allowed or not, through np.interp (the former code)."""
+    """The DP scoring every (a, b) knot pair, allowed or not, through np.interp (the former
+    code)."""
     n = len(target)
     grid = np.linspace(0.0, n - 1, segments + 1)
     span = grid[1] - grid[0]
@@ -61,8 +63,9 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     db, _ = resolve_database(None, paper=True)
-    options = IngestOptions(axes=offgrid.AXES, scale=offgrid.SCALE, n_samples=db.n_samples,
-                            duration_s=db.duration_s)
+    options = IngestOptions(
+        axes=offgrid.AXES, scale=offgrid.SCALE, n_samples=db.n_samples, duration_s=db.duration_s
+    )
     fast = warp.dp_warp
     calls: list[tuple[float, float, bool]] = []
 
@@ -87,19 +90,30 @@ def main() -> None:
         per_selection.append([c[0] for c in calls[before:]])
     mine = np.array([sum(s) for s in per_selection]) * 1e3
     reference = np.array([c[1] for c in calls]).sum() / len(per_selection) * 1e3
-    result = {"selections": len(per_selection), "warps": len(calls), "identical": all(c[2] for c in calls),
-              "warp_ms_per_selection_median": float(np.median(mine)), "warp_ms_per_selection_max": float(mine.max()),
-              "reference_ms_per_selection_mean": float(reference),
-              "speedup_vs_reference": float(reference / mine.mean())}
+    result = {
+        "selections": len(per_selection),
+        "warps": len(calls),
+        "identical": all(c[2] for c in calls),
+        "warp_ms_per_selection_median": float(np.median(mine)),
+        "warp_ms_per_selection_max": float(mine.max()),
+        "reference_ms_per_selection_mean": float(reference),
+        "speedup_vs_reference": float(reference / mine.mean()),
+    }
     if args.json:
         print(json.dumps(result, indent=1))
         return
-    print(f"{result['selections']} selections, {result['warps']} warps, identical to the reference: "
-          f"{result['identical']}")
-    print(f"warping per selection: median {result['warp_ms_per_selection_median']:.1f} ms, "
-          f"max {result['warp_ms_per_selection_max']:.1f} ms (target <= 100 ms)")
-    print(f"reference (np.interp on every knot pair): {reference:.1f} ms per selection, "
-          f"{result['speedup_vs_reference']:.1f}x slower")
+    print(
+        f"{result['selections']} selections, {result['warps']} warps, identical to the reference: "
+        f"{result['identical']}"
+    )
+    print(
+        f"warping per selection: median {result['warp_ms_per_selection_median']:.1f} ms, "
+        f"max {result['warp_ms_per_selection_max']:.1f} ms (target <= 100 ms)"
+    )
+    print(
+        f"reference (np.interp on every knot pair): {reference:.1f} ms per selection, "
+        f"{result['speedup_vs_reference']:.1f}x slower"
+    )
 
 
 if __name__ == "__main__":

@@ -50,13 +50,19 @@ class Style:
 
     @classmethod
     def random(cls, rng: np.random.Generator) -> Style:
-        return cls(growth=rng.uniform(0.8, 1.25), beta=rng.uniform(0.0, 0.4), aspect=rng.uniform(0.85, 1.0),
-                   ellipse_deg=rng.uniform(0, 180), wobble=rng.uniform(0.0, 0.08),
-                   tilt_azimuth_deg=rng.uniform(0, 360))
+        return cls(
+            growth=rng.uniform(0.8, 1.25),
+            beta=rng.uniform(0.0, 0.4),
+            aspect=rng.uniform(0.85, 1.0),
+            ellipse_deg=rng.uniform(0, 180),
+            wobble=rng.uniform(0.0, 0.08),
+            tilt_azimuth_deg=rng.uniform(0, 360),
+        )
 
 
 def _axis_frame(tilt: float, azimuth: float) -> np.ndarray:
-    """Rows: the spiral's axis (from straight ahead, robot x, tilted) and two in-plane directions."""
+    """Rows: the spiral's axis (from straight ahead, robot x, tilted) and two in-plane
+    directions."""
     forward, up, left = np.eye(3)[0], np.eye(3)[2], np.eye(3)[1]
     towards = np.cos(azimuth) * up + np.sin(azimuth) * left
     axis = np.cos(tilt) * forward + np.sin(tilt) * towards
@@ -69,8 +75,11 @@ def _shape(rng, style: Style, n: int = 4000) -> np.ndarray:
     """The path (n, 3) in metres, robot frame, person scale, from its centre outwards."""
     radius, turns, travel = rng.uniform(0.045, 0.115), rng.uniform(1.0, 3.3), rng.uniform(0.0, 0.10)
     tilt = np.radians(rng.uniform(0, 45))
-    azimuth = np.radians(style.tilt_azimuth_deg + rng.normal(0, 30) if style.tilt_azimuth_deg is not None
-                         else rng.uniform(0, 360))
+    azimuth = np.radians(
+        style.tilt_azimuth_deg + rng.normal(0, 30)
+        if style.tilt_azimuth_deg is not None
+        else rng.uniform(0, 360)
+    )
     phase = rng.uniform(0, 2 * np.pi)
     f = np.linspace(0, 1, n)
     angle = 2 * np.pi * turns * f
@@ -87,7 +96,8 @@ def _shape(rng, style: Style, n: int = 4000) -> np.ndarray:
 
 
 def _timing(rng, style: Style, path: np.ndarray, n_frames: int) -> np.ndarray:
-    """Where along ``path`` (fractional index) the hand is at each of n_frames evenly spaced times."""
+    """Where along ``path`` (fractional index) the hand is at each of n_frames evenly spaced
+    times."""
     step = np.linalg.norm(np.diff(path, axis=0), axis=1)
     radius = np.linalg.norm(path - path[0], axis=1)[1:]
     radius = np.maximum(radius, 0.15 * radius.max())
@@ -95,7 +105,9 @@ def _timing(rng, style: Style, path: np.ndarray, n_frames: int) -> np.ndarray:
     progress /= progress[-1]
     u = np.linspace(0, 1, n_frames)
     amplitude = rng.uniform(-0.1, 0.1)  # a smooth monotone warp of the envelope's clock
-    warped = u + amplitude * np.sin(np.pi * u) ** 2 * np.sin(2 * np.pi * u + rng.uniform(0, np.pi)) / (2 * np.pi)
+    warped = u + amplitude * np.sin(np.pi * u) ** 2 * np.sin(
+        2 * np.pi * u + rng.uniform(0, np.pi)
+    ) / (2 * np.pi)
     warped = np.maximum.accumulate(np.clip(warped, 0, 1))
     envelope = warped**3 * (10 - 15 * warped + 6 * warped**2)
     return np.interp(envelope, progress, np.arange(len(path)))
@@ -110,12 +122,22 @@ def demonstration(seed: int, style: Style | None = None) -> Recording:
     at = _timing(rng, style, path, int(round(duration * RATE_HZ)) + 1)
     moving = np.stack([np.interp(at, np.arange(len(path)), path[:, k]) for k in range(3)], axis=1)
     before, after = (int(rng.uniform(0.6, 1.2) * RATE_HZ) for _ in range(2))
-    robot = np.concatenate([np.repeat(moving[:1], before, 0), moving, np.repeat(moving[-1:], after, 0)])
-    lab = np.stack([-robot[:, 1], robot[:, 2], -robot[:, 0]], axis=1) * 1e3  # robot x,y,z = lab -z,-x,y
+    robot = np.concatenate(
+        [np.repeat(moving[:1], before, 0), moving, np.repeat(moving[-1:], after, 0)]
+    )
+    lab = (
+        np.stack([-robot[:, 1], robot[:, 2], -robot[:, 0]], axis=1) * 1e3
+    )  # robot x,y,z = lab -z,-x,y
     lab += rng.uniform([800, 1000, 1200], [1200, 1400, 1600]) + rng.normal(0, 0.3, lab.shape)
     t = np.arange(len(lab)) / RATE_HZ
-    return Recording(time_s=t, positions=lab[:, None, :], labels=("hand",), units="mm", rate_hz=RATE_HZ,
-                     source=Path(f"offgrid-{seed}.csv"))
+    return Recording(
+        time_s=t,
+        positions=lab[:, None, :],
+        labels=("hand",),
+        units="mm",
+        rate_hz=RATE_HZ,
+        source=Path(f"offgrid-{seed}.csv"),
+    )
 
 
 def people(n_people: int, per_person: int, seed: int) -> list[list[Recording]]:

@@ -39,8 +39,12 @@ def sweep(n_seeds: int) -> dict:
             make_samples.write_samples(Path(folder), seed)
             for name in make_samples.SPIRALS:
                 for align in results:
-                    options = IngestOptions(**SAMPLE_OPTIONS, n_samples=db.n_samples, duration_s=db.duration_s,
-                                            align=align)
+                    options = IngestOptions(
+                        **SAMPLE_OPTIONS,
+                        n_samples=db.n_samples,
+                        duration_s=db.duration_s,
+                        align=align,
+                    )
                     demo = ingest_file(Path(folder) / f"{name}.csv", options, bases=db.trajectories)
                     sel = selector.fit(db.matrix, demo.trajectory.ravel()).selection_
                     results[align].append((sel.nnz, sel.relative_error))
@@ -67,9 +71,13 @@ def main() -> None:
         print(json.dumps(report, indent=2))
         return
     for align, r in report.items():
-        label = "aligned to the database" if align == "database" else "speed thresholds only (baseline)"
-        print(f"{label:34s} {r['fewer_than_ten']}/{r['demonstrations']} select < 10 bases, "
-              f"median nnz {r['median_nnz']:.0f}, median error {r['median_relative_error']:.1%}")
+        label = (
+            "aligned to the database" if align == "database" else "speed thresholds only (baseline)"
+        )
+        print(
+            f"{label:34s} {r['fewer_than_ten']}/{r['demonstrations']} select < 10 bases, "
+            f"median nnz {r['median_nnz']:.0f}, median error {r['median_relative_error']:.1%}"
+        )
 
 
 if __name__ == "__main__":

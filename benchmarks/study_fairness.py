@@ -1,6 +1,8 @@
-"""Where the paper's claim holds: the direct interface's speed and window swept, each with its oracle.
+"""Where the paper's claim holds: the direct interface's speed and window swept, each with its
+oracle.
 
-    python benchmarks/study_fairness.py [--operators 3] [--trials 30] [--workers 2] [--json] [--plot FIG.png]
+    python benchmarks/study_fairness.py [--operators 3] [--trials 30] [--workers 2] [--json] [--plot
+    FIG.png]
                                         [--from-json EARLIER.json]
 
 The spiral interface does not depend on the direct interface's settings, so
@@ -29,7 +31,9 @@ from pipeline import run_demo
 from pipeline._stats import median_ci
 from pipeline._study import StudySettings, run_study
 
-DEMO = Path("out/demo-paper")  # the paper's path (make demo-paper), on which the published numbers were measured
+DEMO = Path(
+    "out/demo-paper"
+)  # the paper's path (make demo-paper), on which the published numbers were measured
 SPEEDS = (0.1, 0.3, None)  # None: derived from the robot
 SCALES = (1.0, 2.0, None)  # None: just long enough for the speed
 
@@ -47,27 +51,46 @@ def sweep(operators: int, trials: int, workers: int) -> dict:
     selection = str(DEMO / "selection.json")
 
     def settings(interface: str, seed: int, speed=None, scale=None) -> StudySettings:
-        return StudySettings(selection=selection, interface=interface, operator=f"model:{seed}",
-                             target=f"modulated:{seed}", trials=trials, speed_m_s=speed, time_scale=scale)
+        return StudySettings(
+            selection=selection,
+            interface=interface,
+            operator=f"model:{seed}",
+            target=f"modulated:{seed}",
+            trials=trials,
+            speed_m_s=speed,
+            time_scale=scale,
+        )
 
     with tempfile.TemporaryDirectory() as folder:
         jobs = [(settings("spiral", seed), f"{folder}/spiral-{seed}") for seed in range(operators)]
-        jobs += [(settings("direct", seed, speed, scale), f"{folder}/direct-{speed}-{scale}-{seed}")
-                 for speed, scale in product(SPEEDS, SCALES) for seed in range(operators)]
+        jobs += [
+            (settings("direct", seed, speed, scale), f"{folder}/direct-{speed}-{scale}-{seed}")
+            for speed, scale in product(SPEEDS, SCALES)
+            for seed in range(operators)
+        ]
         with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork")) as pool:
             results = list(pool.map(_last5, jobs))
     spiral = [r[0] for r in results[:operators]]
     rows = []
     for k, (speed, scale) in enumerate(product(SPEEDS, SCALES)):
-        mine = results[operators * (k + 1):operators * (k + 2)]
+        mine = results[operators * (k + 1) : operators * (k + 2)]
         direct = [r[0] for r in mine]
         summary = mine[0][2]
         ratio = median_ci([d / s for d, s in zip(direct, spiral, strict=True)])
-        rows.append({"speed": "auto" if speed is None else speed, "time_scale": "auto" if scale is None else scale,
-                     "speed_m_s": summary["speed_m_s"], "time_scale_used": [r[2]["time_scale"] for r in mine],
-                     "direct_oracle": [r[1] for r in mine], "fair": all(r[1] <= 0.05 for r in mine),
-                     "direct_last5": float(np.mean(direct)), "spiral_last5": float(np.mean(spiral)),
-                     "direct_over_spiral": ratio["median"], "ci95": ratio["ci95"]})
+        rows.append(
+            {
+                "speed": "auto" if speed is None else speed,
+                "time_scale": "auto" if scale is None else scale,
+                "speed_m_s": summary["speed_m_s"],
+                "time_scale_used": [r[2]["time_scale"] for r in mine],
+                "direct_oracle": [r[1] for r in mine],
+                "fair": all(r[1] <= 0.05 for r in mine),
+                "direct_last5": float(np.mean(direct)),
+                "spiral_last5": float(np.mean(spiral)),
+                "direct_over_spiral": ratio["median"],
+                "ci95": ratio["ci95"],
+            }
+        )
     return {"operators": operators, "trials": trials, "rows": rows}
 
 
@@ -100,7 +123,9 @@ def plot(result: dict, path: Path) -> None:
     right.set_xlabel("--speed (m/s) and --time-scale", fontsize=9)
     right.set_ylabel("direct oracle, worst target (%)")
     right.set_title("the best any controller could do with the direct interface", fontsize=9)
-    fig.suptitle(f"Where the claim holds: {result['operators']} model operators, {result['trials']} trials")
+    fig.suptitle(
+        f"Where the claim holds: {result['operators']} model operators, {result['trials']} trials"
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
@@ -112,7 +137,9 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--plot", type=Path)
-    parser.add_argument("--from-json", type=Path, help="Plot or print an earlier run's --json instead of running.")
+    parser.add_argument(
+        "--from-json", type=Path, help="Plot or print an earlier run's --json instead of running."
+    )
     args = parser.parse_args()
     if args.from_json:
         result = json.loads(args.from_json.read_text())
@@ -123,14 +150,20 @@ def main() -> None:
     if args.json:
         print(json.dumps(result, indent=1))
         return
-    print("| --speed | --time-scale | direct oracle (worst) | direct, trials 26-30 | spiral, trials 26-30 | "
-          "direct / spiral (95 % CI) |")
+    print(
+        "| --speed | --time-scale | direct oracle (worst) | direct, trials 26-30 | spiral, trials "
+        "26-30 | "
+        "direct / spiral (95 % CI) |"
+    )
     print("| --- | --- | --- | --- | --- | --- |")
     for r in result["rows"]:
         ci = f" ({r['ci95'][0]:.2f}-{r['ci95'][1]:.2f})" if r["ci95"] else ""
         flag = "" if r["fair"] else " (unfair)"
-        print(f"| {r['speed']} | {r['time_scale']} | {max(r['direct_oracle']):.1%}{flag} | {r['direct_last5']:.1%} "
-              f"| {r['spiral_last5']:.1%} | {r['direct_over_spiral']:.2f}×{ci} |")
+        print(
+            f"| {r['speed']} | {r['time_scale']} | {max(r['direct_oracle']):.1%}{flag} | "
+            f"{r['direct_last5']:.1%} "
+            f"| {r['spiral_last5']:.1%} | {r['direct_over_spiral']:.2f}×{ci} |"
+        )
 
 
 if __name__ == "__main__":

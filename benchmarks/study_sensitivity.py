@@ -24,7 +24,9 @@ from pipeline import run_demo
 from pipeline._study import StudySettings, run_study
 from playback import OperatorParams
 
-DEMO = Path("out/demo-paper")  # the paper's path (make demo-paper), on which the published numbers were measured
+DEMO = Path(
+    "out/demo-paper"
+)  # the paper's path (make demo-paper), on which the published numbers were measured
 
 
 def sweep(operators: int, trials: int) -> list[dict]:
@@ -38,14 +40,26 @@ def sweep(operators: int, trials: int) -> list[dict]:
             for interface in ("spiral", "direct"):
                 errors = []
                 for seed in range(operators):
-                    settings = StudySettings(selection=str(DEMO / "selection.json"), interface=interface,
-                                             operator=f"model:{seed}", target=f"modulated:{seed}", trials=trials)
+                    settings = StudySettings(
+                        selection=str(DEMO / "selection.json"),
+                        interface=interface,
+                        operator=f"model:{seed}",
+                        target=f"modulated:{seed}",
+                        trials=trials,
+                    )
                     out = Path(folder) / f"{delay}-{noise}-{interface}-{seed}"
                     report = run_study(settings, out, rrd=False, params=params)
                     errors.append(np.mean([r["error_rms_relative"] for r in report.trials[-5:]]))
                 last[interface] = float(np.mean(errors))
-            rows.append({"delay_s": delay, "motor_cv": noise, "spiral_last5": last["spiral"],
-                         "direct_last5": last["direct"], "direct_over_spiral": last["direct"] / last["spiral"]})
+            rows.append(
+                {
+                    "delay_s": delay,
+                    "motor_cv": noise,
+                    "spiral_last5": last["spiral"],
+                    "direct_last5": last["direct"],
+                    "direct_over_spiral": last["direct"] / last["spiral"],
+                }
+            )
     return rows
 
 
@@ -61,8 +75,11 @@ def main() -> None:
         return
     print("delay (s)  motor cv  spiral last 5  direct last 5  direct / spiral")
     for r in rows:
-        print(f"{r['delay_s']:9.1f}  {r['motor_cv']:8.2f}  {r['spiral_last5']:13.1%}  {r['direct_last5']:13.1%}  "
-              f"{r['direct_over_spiral']:15.1f}")
+        print(
+            f"{r['delay_s']:9.1f}  {r['motor_cv']:8.2f}  {r['spiral_last5']:13.1%}  "
+            f"{r['direct_last5']:13.1%}  "
+            f"{r['direct_over_spiral']:15.1f}"
+        )
 
 
 if __name__ == "__main__":

@@ -47,17 +47,26 @@ from dictionary._subsets import (
     swap_search,
 )
 
-MAX_PAIRS = 100_000_000  # pairs a search may score before it gives up its certificate (k = 5 of 96: 6e7)
+MAX_PAIRS = (
+    100_000_000  # pairs a search may score before it gives up its certificate (k = 5 of 96: 6e7)
+)
 MAX_NODES = 2_000_000  # nodes a level may keep (each leaf holds up to C(N, 2) pairs)
 NODE_BATCH = 400_000  # node-basis cells expanded at once (a bound batch of 50 MB at k = 6)
-CHUNK = 1_048_576  # leaf pairs scored per array operation: fewer, larger calls beat cache-sized ones
-PIVOT = 1e-9  # a tail basis this close to the span of the later ones ends the tail bounds (they stay E)
-MARGIN = 1e-9  # a node is cut only when its bound is below the incumbent by this share of the energy
+CHUNK = (
+    1_048_576  # leaf pairs scored per array operation: fewer, larger calls beat cache-sized ones
+)
+PIVOT = (
+    1e-9  # a tail basis this close to the span of the later ones ends the tail bounds (they stay E)
+)
+MARGIN = (
+    1e-9  # a node is cut only when its bound is below the incumbent by this share of the energy
+)
 
 
 def _quadratic(g: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """r^T g^-1 r for a stack of small positive definite g (B, m, m), by a Cholesky written out over
-    the stack (numpy's batched linalg costs microseconds a matrix); ok is False where a pivot fails."""
+    the stack (numpy's batched linalg costs microseconds a matrix); ok is False where a pivot
+    fails."""
     m = g.shape[1]
     chol = np.zeros_like(g)
     z = np.zeros_like(r)
@@ -68,7 +77,9 @@ def _quadratic(g: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         root = np.sqrt(np.where(ok, pivot, 1.0))
         chol[:, i, i] = root
         for j in range(i + 1, m):
-            chol[:, j, i] = (g[:, j, i] - np.einsum("bk,bk->b", chol[:, j, :i], chol[:, i, :i])) / root
+            chol[:, j, i] = (
+                g[:, j, i] - np.einsum("bk,bk->b", chol[:, j, :i], chol[:, i, :i])
+            ) / root
         z[:, i] = (r[:, i] - np.einsum("bk,bk->b", chol[:, i, :i], z[:, :i])) / root
     return np.einsum("bm,bm->b", z, z), ok
 
@@ -79,8 +90,9 @@ def _pairs(n: int, last: np.ndarray) -> np.ndarray:
 
 
 def _blocks(length: int, smallest: int = 16) -> list[tuple[slice, slice]]:
-    """Blocks (rows, columns) of a symmetric L x L pair table that hold every pair {i, j} at least once:
-    the first half of the rows against every column, then the rest likewise, down to ``smallest``."""
+    """Blocks (rows, columns) of a symmetric L x L pair table that hold every pair {i, j} at least
+    once: the first half of the rows against every column, then the rest likewise, down to
+    ``smallest``."""
     blocks, start = [], 0
     while length - start > smallest:
         half = start + (length - start) // 2
@@ -104,7 +116,11 @@ def admissible(gn: np.ndarray, support) -> bool:
         r = gn[np.ix_(pair, pair)]
         if len(t):
             r = r - gn[np.ix_(pair, t)] @ np.linalg.solve(gn[np.ix_(t, t)], gn[np.ix_(t, pair)])
-        if r[0, 0] > DEGENERATE and r[1, 1] > DEGENERATE and r[0, 0] * r[1, 1] - r[0, 1] ** 2 > DEGENERATE:
+        if (
+            r[0, 0] > DEGENERATE
+            and r[1, 1] > DEGENERATE
+            and r[0, 0] * r[1, 1] - r[0, 1] ** 2 > DEGENERATE
+        ):
             return True
     return False
 
@@ -128,8 +144,12 @@ class _Tails:
         for b in range(n - 1, -1, -1):
             self.gram[b], self.corr[b], self.explained[b] = g, c, explained
             pivot = g[b, b]
-            if pivot <= PIVOT:  # the tail spans (numerically) the rest: no bound below E from here on,
-                self.gram[:b] = np.eye(n)  # an identity block and no correlation: the bound is E itself
+            if (
+                pivot <= PIVOT
+            ):  # the tail spans (numerically) the rest: no bound below E from here on,
+                self.gram[:b] = np.eye(
+                    n
+                )  # an identity block and no correlation: the bound is E itself
                 break
             column = g[:, b] / pivot
             explained += c[b] ** 2 / pivot
@@ -152,7 +172,7 @@ class _Search:
     def __init__(self, gram: np.ndarray, c: np.ndarray, energy: float, k: int, max_pairs: int):
         self.gn, self.cn, _ = _normalised(gram, c)
         self.n, self.k, self.max_pairs = len(c), k, max_pairs
-        self.order = np.argsort(-self.cn**2, kind="stable")
+        self.order = np.argsort(-(self.cn**2), kind="stable")
         self.gp = self.gn[np.ix_(self.order, self.order)]
         self.cp = self.cn[self.order]
         self.energy = energy
@@ -162,7 +182,8 @@ class _Search:
         self.best_support: list[int] | None = None
 
     def offer(self, support, value: float | None = None) -> bool:
-        """Take ``support`` (original indices) as the incumbent if it is admissible and explains more."""
+        """Take ``support`` (original indices) as the incumbent if it is admissible and explains
+        more."""
         if not admissible(self.gn, support):
             return False
         value = _explained(self.gn, self.cn, support) if value is None else value
@@ -171,7 +192,8 @@ class _Search:
         return True
 
     def prefixes(self) -> np.ndarray | None:
-        """The (k-2)-prefixes whose bounds survive; None when their leaves would exceed the budget."""
+        """The (k-2)-prefixes whose bounds survive; None when their leaves would exceed the
+        budget."""
         n, k = self.n, self.k
         tails = _Tails(self.gp, self.cp, self.energy)
         cut = self.best_value - MARGIN * self.energy
@@ -181,12 +203,16 @@ class _Search:
             last = nodes[:, -1] if m > 1 else np.full(1, -1)
             grown = []
             for start in range(0, len(nodes), NODE_BATCH // n):
-                rows, cols = np.nonzero((j[None, :] > last[start:start + NODE_BATCH // n, None])
-                                        & (j[None, :] <= n - 1 - (k - m)))
+                rows, cols = np.nonzero(
+                    (j[None, :] > last[start : start + NODE_BATCH // n, None])
+                    & (j[None, :] <= n - 1 - (k - m))
+                )
                 children = np.concatenate([nodes[start + rows], cols[:, None]], axis=1)
                 grown.append(children[tails.bound(children) > cut])
             nodes = np.concatenate(grown)
-            if len(nodes) > MAX_NODES:  # a tree this wide would not be searched within the budget anyway
+            if (
+                len(nodes) > MAX_NODES
+            ):  # a tree this wide would not be searched within the budget anyway
                 return None
         # The leaves are scored in full: stop before the budget is spent on them.
         return None if _pairs(n, nodes[:, -1]).sum() > self.max_pairs else nodes
@@ -202,7 +228,9 @@ class _Search:
             length = self.n - b - 1
             block = nodes[nodes[:, -1] == b]
             step = max(1, CHUNK // (length * length))
-            jobs += [(block[i:i + step], int(b)) for i in range(0, len(block), step) if length >= 2]
+            jobs += [
+                (block[i : i + step], int(b)) for i in range(0, len(block), step) if length >= 2
+            ]
         scores = [self._score(*job) for job in jobs]
         self.pairs += int(sum(len(part) * _pairs(self.n, np.array([b]))[0] for part, b in jobs))
         values = np.concatenate([v for v, _ in scores]) if scores else np.zeros(0)
@@ -238,9 +266,9 @@ class _Search:
     def _score(self, part: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray]:
         """Per leaf: the best value and its flat (i * L + j) place in the tail's pair table.
 
-        The table is symmetric in i and j, so not all of it is scored: the top half of the rows against
-        every column, then the rest again by halves (every pair {i, j} falls in one block, at about 70 %
-        of the whole table's work, in few large array operations)."""
+        The table is symmetric in i and j, so not all of it is scored: the top half of the rows
+        against every column, then the rest again by halves (every pair {i, j} falls in one block,
+        at about 70 % of the whole table's work, in few large array operations)."""
         projected = self._projected(part, b)
         length = self.n - b - 1
         best = np.full(len(part), -np.inf)
@@ -250,31 +278,50 @@ class _Search:
             flat = gains.reshape(len(part), -1)
             at = np.argmax(flat, axis=1)
             value = flat[np.arange(len(part)), at]
-            better = value > best  # ties keep the earlier block: the lower row, as the whole table would
+            better = (
+                value > best
+            )  # ties keep the earlier block: the lower row, as the whole table would
             width = cols.stop - cols.start
             best[better] = value[better]
-            where[better] = (rows.start + at[better] // width) * length + cols.start + at[better] % width
+            where[better] = (
+                (rows.start + at[better] // width) * length + cols.start + at[better] % width
+            )
         return best + projected[0], where
 
-    def _gains(self, projected, part: np.ndarray, b: int, strict: bool, rows: slice | None = None,
-               cols: slice | None = None) -> np.ndarray:
+    def _gains(
+        self,
+        projected,
+        part: np.ndarray,
+        b: int,
+        strict: bool,
+        rows: slice | None = None,
+        cols: slice | None = None,
+    ) -> np.ndarray:
         """What each pair (i, j) of T's tail adds to T and i, plus what i adds: (B, rows, cols).
 
         ``rows`` and ``cols`` (positions in the tail; default all) say which block of the table.
-        A pair outside the necessary condition scores less than it explains (or -inf with ``strict``);
-        ``_settle`` checks every winner, so such a pair never wins unseen.
+        A pair outside the necessary condition scores less than it explains (or -inf with
+        ``strict``); ``_settle`` checks every winner, so such a pair never wins unseen.
         """
         _, r, d, w, det_t = projected
         length = self.n - b - 1
         rows, cols = rows or slice(0, length), cols or slice(0, length)
-        at_rows, at_cols = slice(b + 1 + rows.start, b + 1 + rows.stop), slice(b + 1 + cols.start, b + 1 + cols.stop)
-        # R: the block of the Gram matrix with T's directions projected out, in one batched product of
-        # (rows, |T|) by (|T|, cols) (no N^3 table of first projections to build for each selection).
-        big_r = np.matmul(np.stack([wq[:, at_rows] for wq in w], axis=2),
-                          np.stack([wq[:, at_cols] for wq in w], axis=1))
+        at_rows, at_cols = (
+            slice(b + 1 + rows.start, b + 1 + rows.stop),
+            slice(b + 1 + cols.start, b + 1 + cols.stop),
+        )
+        # R: the block of the Gram matrix with T's directions projected out, in one batched product
+        # of
+        # (rows, |T|) by (|T|, cols) (no N^3 table of first projections to build for each
+        # selection).
+        big_r = np.matmul(
+            np.stack([wq[:, at_rows] for wq in w], axis=2),
+            np.stack([wq[:, at_cols] for wq in w], axis=1),
+        )
         np.subtract(self.gp[at_rows, at_cols], big_r, out=big_r)
         floor = DEGENERATE ** (self.k - 2)  # det G_SS = det_T d_i (d_j - R_ij^2 / d_i) must pass it
-        # A basis (nearly) inside T's span cannot be in an admissible pair: its row scores as if absent.
+        # A basis (nearly) inside T's span cannot be in an admissible pair: its row scores as if
+        # absent.
         dead = d * det_t[:, None] <= floor
         d_safe = np.maximum(d, floor)
         inv_d = np.where(dead, 0.0, 1.0 / d_safe)
@@ -285,10 +332,13 @@ class _Search:
             x *= x
             big_r *= big_r
             big_r *= inv_i[:, :, None]
-            np.subtract(d_j[:, None, :], big_r, out=big_r)  # d_j - R_ij^2 / d_i: what j keeps beside T and i
+            np.subtract(
+                d_j[:, None, :], big_r, out=big_r
+            )  # d_j - R_ij^2 / d_i: what j keeps beside T and i
             threshold = (floor / (det_t[:, None] * d_safe[:, rows]))[:, :, None]
             bad = (big_r <= threshold) | dead[:, rows, None] if strict else None
-            # Clamped, not masked (a mask costs more than the rest): a pair below the threshold scores
+            # Clamped, not masked (a mask costs more than the rest): a pair below the threshold
+            # scores
             # less than it explains, and any winner is checked in full.
             np.maximum(big_r, threshold, out=big_r)
             x /= big_r
@@ -325,8 +375,15 @@ class _Search:
         return sum(zq**2 for zq in z), r, d, w, det_t
 
 
-def certified_best(gram: np.ndarray, c: np.ndarray, energy: float, k: int, *, starts: list | None = None,
-                   max_pairs: int = MAX_PAIRS) -> SubsetFit:
+def certified_best(
+    gram: np.ndarray,
+    c: np.ndarray,
+    energy: float,
+    k: int,
+    *,
+    starts: list | None = None,
+    max_pairs: int = MAX_PAIRS,
+) -> SubsetFit:
     """The admissible k-subset with the least refit error, by branch and bound.
 
     Parameters
@@ -342,12 +399,14 @@ def certified_best(gram: np.ndarray, c: np.ndarray, energy: float, k: int, *, st
     starts : list of k-subsets, optional
         Supports to start the local search from (e.g. the lasso's top k); OMP's is always added.
     max_pairs : int
-        Pairs the tree may score before it stops; the result is then the best found, ``exact=False``.
+        Pairs the tree may score before it stops; the result is then the best found,
+        ``exact=False``.
 
     Returns
     -------
     SubsetFit
-        ``exact=True`` when the tree was searched to the end; ``candidates`` counts the pairs scored.
+        ``exact=True`` when the tree was searched to the end; ``candidates`` counts the pairs
+        scored.
     """
     n = len(c)
     k = min(k, n)
@@ -366,8 +425,15 @@ def certified_best(gram: np.ndarray, c: np.ndarray, energy: float, k: int, *, st
     return _fit(gram, c, energy, search.best_support, finished, search.pairs)
 
 
-def best_subset(gram: np.ndarray, c: np.ndarray, energy: float, k: int, *, starts: list | None = None,
-                exact_limit: int = MAX_PAIRS) -> SubsetFit:
+def best_subset(
+    gram: np.ndarray,
+    c: np.ndarray,
+    energy: float,
+    k: int,
+    *,
+    starts: list | None = None,
+    exact_limit: int = MAX_PAIRS,
+) -> SubsetFit:
     """The best k bases: proven by branch and bound within ``exact_limit`` pairs, else a swap search
     (``exact=False``). See ``certified_best``.
 

@@ -19,7 +19,11 @@ SUPPORTED_VERSIONS = (1, 2)
 REQUIRED_KEYS = ("trajectories", "time_s", "joint_trajectories", "joint_names", "metadata")
 
 
-MAX_MAGNITUDE = {"trajectories": 100.0, "time_s": 1e6, "joint_trajectories": 1e3}  # m, s, rad: beyond is an edit
+MAX_MAGNITUDE = {
+    "trajectories": 100.0,
+    "time_s": 1e6,
+    "joint_trajectories": 1e3,
+}  # m, s, rad: beyond is an edit
 
 
 def _check_array(name: str, value, ndim: int) -> np.ndarray:
@@ -32,8 +36,10 @@ def _check_array(name: str, value, ndim: int) -> np.ndarray:
     if not np.all(np.isfinite(array)):
         raise DatabaseError(f"{name} holds NaN or infinite values")
     if np.abs(array).max(initial=0.0) > MAX_MAGNITUDE.get(name, np.inf):
-        raise DatabaseError(f"{name} holds values up to {np.abs(array).max():.3g}, beyond "
-                            f"{MAX_MAGNITUDE[name]:g}: not a database the toolkit wrote")
+        raise DatabaseError(
+            f"{name} holds values up to {np.abs(array).max():.3g}, beyond "
+            f"{MAX_MAGNITUDE[name]:g}: not a database the toolkit wrote"
+        )
     return array
 
 
@@ -64,7 +70,9 @@ class MovementDatabase:
         time_s = _check_array("time_s", self.time_s, 1)
         joints = _check_array("joint_trajectories", self.joint_trajectories, 3)
         if traj.shape[2] != 3 or traj.shape[0] < 1 or traj.shape[1] < 2:
-            raise DatabaseError(f"trajectories must be (n_bases >= 1, n_samples >= 2, 3), got {traj.shape}")
+            raise DatabaseError(
+                f"trajectories must be (n_bases >= 1, n_samples >= 2, 3), got {traj.shape}"
+            )
         if len(time_s) != traj.shape[1] or joints.shape[:2] != traj.shape[:2]:
             raise DatabaseError(
                 f"shapes disagree: trajectories {traj.shape}, time_s {time_s.shape}, "
@@ -91,7 +99,8 @@ class MovementDatabase:
 
     @property
     def matrix(self) -> np.ndarray:
-        """D of shape (3 * n_samples, n_bases): each column a flattened trajectory (x0, y0, z0, x1, ...)."""
+        """D of shape (3 * n_samples, n_bases): each column a flattened trajectory (x0, y0, z0, x1,
+        ...)."""
         return self.trajectories.reshape(self.n_bases, -1).T
 
     def labels(self) -> list[str]:
@@ -103,8 +112,10 @@ class MovementDatabase:
         if len(params) != self.n_bases:
             return [f"basis {i}" for i in range(self.n_bases)]
         return [
-            f"#{p['index']} r={p['size_m'] * 100:.1f}cm L={p['length_m'] * 100:.0f}cm rot{p['rotation']}"
-            if isinstance(p, dict) and {"index", "size_m", "length_m", "rotation"} <= set(p) else f"basis {i}"
+            f"#{p['index']} r={p['size_m'] * 100:.1f}cm L={p['length_m'] * 100:.0f}cm "
+            f"rot{p['rotation']}"
+            if isinstance(p, dict) and {"index", "size_m", "length_m", "rotation"} <= set(p)
+            else f"basis {i}"
             for i, p in enumerate(params)
         ]
 
@@ -118,7 +129,9 @@ class MovementDatabase:
             "joint_names": np.array(self.joint_names, dtype=str),
             "metadata": np.array(json.dumps(self.metadata, sort_keys=True)),
         }
-        buffer = io.BytesIO()  # built in memory (a few MB): a full disk then fails in one write, not in the zip
+        buffer = (
+            io.BytesIO()
+        )  # built in memory (a few MB): a full disk then fails in one write, not in the zip
         np.savez(buffer, **arrays)
         write_atomic(path, lambda handle: handle.write(buffer.getbuffer()))
         return path
@@ -141,10 +154,14 @@ def load_database(path: str | Path) -> MovementDatabase:
         with np.load(path, allow_pickle=False) as npz:
             missing = [k for k in REQUIRED_KEYS if k not in npz.files]
             if missing:
-                raise DatabaseError(f"{path}: not a movement database (missing {', '.join(missing)})")
+                raise DatabaseError(
+                    f"{path}: not a movement database (missing {', '.join(missing)})"
+                )
             arrays: dict[str, Any] = {k: npz[k] for k in REQUIRED_KEYS}
     except FileNotFoundError:
-        raise DatabaseError(f"{path}: no such file; build one with 'pipeline database build --out {path}'") from None
+        raise DatabaseError(
+            f"{path}: no such file; build one with 'pipeline database build --out {path}'"
+        ) from None
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
         if isinstance(exc, DatabaseError):
             raise
@@ -154,14 +171,20 @@ def load_database(path: str | Path) -> MovementDatabase:
     except json.JSONDecodeError as exc:
         raise DatabaseError(f"{path}: field metadata is not JSON ({exc})") from None
     if not isinstance(metadata, dict):
-        raise DatabaseError(f"{path}: field metadata must be a JSON object, not {type(metadata).__name__}")
+        raise DatabaseError(
+            f"{path}: field metadata must be a JSON object, not {type(metadata).__name__}"
+        )
     version = metadata.get("schema_version")
     if version not in SUPPORTED_VERSIONS:
-        raise DatabaseError(f"{path}: schema_version {version!r} is not supported (expected {SCHEMA_VERSION})")
+        raise DatabaseError(
+            f"{path}: schema_version {version!r} is not supported (expected {SCHEMA_VERSION})"
+        )
     names = arrays["joint_names"]
     if names.ndim != 1 or names.dtype.kind not in "US":
-        raise DatabaseError(f"{path}: field joint_names must be a list of names, got {names.dtype} of shape "
-                            f"{names.shape}")
+        raise DatabaseError(
+            f"{path}: field joint_names must be a list of names, got {names.dtype} of shape "
+            f"{names.shape}"
+        )
     try:
         return MovementDatabase(
             trajectories=arrays["trajectories"],

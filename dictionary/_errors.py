@@ -1,4 +1,5 @@
-"""Input errors: one structured base for all four rooms, which the CLI turns into one line and exit code 2."""
+"""Input errors: one structured base for all four rooms, which the CLI turns into one line and exit
+code 2."""
 
 from __future__ import annotations
 
@@ -6,7 +7,8 @@ import re
 from collections.abc import Mapping
 from pathlib import Path
 
-# A message names an option as a Python caller passes it, in backticks (`max_gap_s`); the CLI shows the flag.
+# A message names an option as a Python caller passes it, in backticks (`max_gap_s`); the CLI shows
+# the flag.
 _NAMED = re.compile(r"`([A-Za-z_][A-Za-z0-9_]*)`")
 
 
@@ -26,7 +28,8 @@ def printable(text: str) -> str:
 
 
 def as_flags(text: str, flags: Mapping[str, str]) -> str:
-    """A message as the command line says it: each backticked option that ``flags`` knows, as its flag.
+    """A message as the command line says it: each backticked option that ``flags`` knows, as its
+    flag.
 
     Library messages name options as a Python caller passes them
     (`` `max_gap_s` ``); the CLI maps each to the flag the user typed
@@ -63,8 +66,15 @@ class InputError(ValueError):
         What to do about it.
     """
 
-    def __init__(self, problem: str, *, path: str | Path | None = None, line: int | None = None,
-                 field: str | None = None, hint: str | None = None):
+    def __init__(
+        self,
+        problem: str,
+        *,
+        path: str | Path | None = None,
+        line: int | None = None,
+        field: str | None = None,
+        hint: str | None = None,
+    ):
         self.path = Path(path) if path is not None else None
         self.problem, self.line, self.field, self.hint = problem, line, field, hint
         where = printable(str(path)) if path is not None else ""

@@ -14,7 +14,9 @@ from __future__ import annotations
 import numpy as np
 
 
-def greedy_residuals(d: np.ndarray, ys: np.ndarray, k: int, gram: np.ndarray | None = None) -> np.ndarray:
+def greedy_residuals(
+    d: np.ndarray, ys: np.ndarray, k: int, gram: np.ndarray | None = None
+) -> np.ndarray:
     """Relative residual ||y - D_S x|| / ||y|| of a k-term greedy fit, per candidate.
 
     Parameters

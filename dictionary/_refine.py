@@ -48,12 +48,14 @@ def _project(atom: np.ndarray, max_norm: float, n_dims: int) -> np.ndarray:
 
 
 def _code(selector: SparseSelector, d: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """The lasso's x* for y; 0 for y = 0, which the selection refuses as no movement but a code has."""
+    """The lasso's x* for y; 0 for y = 0, which the selection refuses as no movement but a code
+    has."""
     return selector.fit(d, y).coef_ if np.any(y) else np.zeros(d.shape[1])
 
 
 def total_objective(d: np.ndarray, ys: np.ndarray, selector: SparseSelector) -> float:
-    """sum_t min_x ||y_t - D x||^2 + lam ||x||_1 over the demonstrations ys (n, n_features), lam the selector's.
+    """sum_t min_x ||y_t - D x||^2 + lam ||x||_1 over the demonstrations ys (n, n_features), lam the
+    selector's.
 
     Parameters
     ----------
@@ -114,9 +116,18 @@ class OnlineDictionaryLearning(TransformerMixin, BaseEstimator):
         Values per demonstration.
     """
 
-    def __init__(self, dict_init: np.ndarray | None = None, lam: float = PAPER_LAMBDA, n_passes: int = 10,
-                 frozen=(), n_dims: int = 3, anchor: float = 1.0, n_components: int | None = None,
-                 random_state=0, seed: int | None = None):
+    def __init__(
+        self,
+        dict_init: np.ndarray | None = None,
+        lam: float = PAPER_LAMBDA,
+        n_passes: int = 10,
+        frozen=(),
+        n_dims: int = 3,
+        anchor: float = 1.0,
+        n_components: int | None = None,
+        random_state=0,
+        seed: int | None = None,
+    ):
         self.dict_init = dict_init
         self.lam = lam
         self.anchor = anchor
@@ -127,12 +138,18 @@ class OnlineDictionaryLearning(TransformerMixin, BaseEstimator):
         self.random_state = random_state
         self.seed = seed
 
-    def fit(self, X: np.ndarray, y=None, *, dict_init: np.ndarray | None = None,
-            progress=lambda done, total: None):
+    def fit(
+        self,
+        X: np.ndarray,
+        y=None,
+        *,
+        dict_init: np.ndarray | None = None,
+        progress=lambda done, total: None,
+    ):
         """Learn from demonstrations X (n_demos, n_features): ``n_passes`` passes from scratch.
 
-        ``dict_init`` here overrides the parameter. Returns self, with ``dictionary_``, ``objective_``
-        (before learning and after each pass) and ``used_``.
+        ``dict_init`` here overrides the parameter. Returns self, with ``dictionary_``,
+        ``objective_`` (before learning and after each pass) and ``used_``.
         """
         for attribute in ("A_", "B_", "dictionary_", "n_steps_", "objective_", "_order_seed"):
             self.__dict__.pop(attribute, None)
@@ -143,10 +160,11 @@ class OnlineDictionaryLearning(TransformerMixin, BaseEstimator):
         return self
 
     def partial_fit(self, X: np.ndarray, y=None, *, dict_init: np.ndarray | None = None):
-        """One pass over X, in a random order, continuing from the statistics A and B of earlier calls.
+        """One pass over X, in a random order, continuing from the statistics A and B of earlier
+        calls.
 
-        The first call starts from the initial atoms with A = anchor I and B = anchor D0; later calls keep
-        learning (a study can stream its demonstrations in). Returns self.
+        The first call starts from the initial atoms with A = anchor I and B = anchor D0; later
+        calls keep learning (a study can stream its demonstrations in). Returns self.
         """
         ys = self._demonstrations(X, first=not hasattr(self, "dictionary_"))
         if not hasattr(self, "dictionary_"):
@@ -156,19 +174,24 @@ class OnlineDictionaryLearning(TransformerMixin, BaseEstimator):
         frozen = np.zeros(d.shape[1], dtype=bool)
         frozen[list(self.frozen)] = True
         selector = SparseSelector.lasso(self.lam)
-        rng = np.random.default_rng([self._order_seed, self.n_steps_])  # a fresh order each pass, reproducibly
+        rng = np.random.default_rng(
+            [self._order_seed, self.n_steps_]
+        )  # a fresh order each pass, reproducibly
         for i in rng.permutation(len(ys)):
             x = _code(selector, d, ys[i])
             self.A_ += np.outer(x, x)
             self.B_ += np.outer(ys[i], x)
-            d = self._update(d, self.A_, self.B_, frozen | (np.diag(self.A_) <= self._start), self._max_norm)
+            d = self._update(
+                d, self.A_, self.B_, frozen | (np.diag(self.A_) <= self._start), self._max_norm
+            )
             self.n_steps_ += 1
         self.dictionary_: np.ndarray = d
         self.objective_ = [*getattr(self, "objective_", []), total_objective(d, ys, selector)]
         return self
 
     def transform(self, X: np.ndarray) -> np.ndarray:
-        """Each demonstration's sparse code: the lasso's weights x* on the learnt atoms, (n_demos, n_bases)."""
+        """Each demonstration's sparse code: the lasso's weights x* on the learnt atoms, (n_demos,
+        n_bases)."""
         check_is_fitted(self, "dictionary_")
         ys = self._demonstrations(X, first=False)
         selector = SparseSelector.lasso(self.lam)
@@ -187,7 +210,9 @@ class OnlineDictionaryLearning(TransformerMixin, BaseEstimator):
             return np.array(given, dtype=float)
         n = len(ys) if self.n_components is None else int(self.n_components)
         if not 1 <= n <= len(ys):
-            raise DatabaseError(f"n_components must be in 1..{len(ys)} (the demonstrations), got {n}")
+            raise DatabaseError(
+                f"n_components must be in 1..{len(ys)} (the demonstrations), got {n}"
+            )
         return ys[:n].T.copy()
 
     def _start_from(self, d: np.ndarray, ys: np.ndarray) -> None:
@@ -203,17 +228,22 @@ class OnlineDictionaryLearning(TransformerMixin, BaseEstimator):
             self.objective_ = [total_objective(d, ys, SparseSelector.lasso(self.lam))]
 
     def _seed(self) -> int:
-        """The int that orders the passes: ``seed`` or ``random_state`` as given, else one drawn from it."""
+        """The int that orders the passes: ``seed`` or ``random_state`` as given, else one drawn
+        from it."""
         if self.seed is not None:
             return int(self.seed)
         if isinstance(self.random_state, numbers.Integral):
             return int(self.random_state)
-        return int(check_random_state(self.random_state).randint(2**31 - 1)) \
-            if not isinstance(self.random_state, np.random.Generator) else int(self.random_state.integers(2**31 - 1))
+        return (
+            int(check_random_state(self.random_state).randint(2**31 - 1))
+            if not isinstance(self.random_state, np.random.Generator)
+            else int(self.random_state.integers(2**31 - 1))
+        )
 
     @property
     def components_(self) -> np.ndarray:
-        """The atoms as rows (n_bases, n_features), as scikit-learn's dictionary learners hold them."""
+        """The atoms as rows (n_bases, n_features), as scikit-learn's dictionary learners hold
+        them."""
         return self.dictionary_.T
 
     @property
@@ -237,7 +267,9 @@ class OnlineDictionaryLearning(TransformerMixin, BaseEstimator):
 
     def _check(self, d: np.ndarray, ys: np.ndarray) -> None:
         if ys.shape[1] != d.shape[0]:
-            raise DatabaseError(f"demonstrations have {ys.shape[1]} values, the database {d.shape[0]} per basis")
+            raise DatabaseError(
+                f"demonstrations have {ys.shape[1]} values, the database {d.shape[0]} per basis"
+            )
         if not len(ys):
             raise DatabaseError("refinement needs at least one demonstration")
         if not (np.isfinite(self.anchor) and self.anchor > 0):

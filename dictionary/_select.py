@@ -110,7 +110,8 @@ def kkt_violation(gram: np.ndarray, c: np.ndarray, x: np.ndarray, lam: float) ->
 
 
 def _upper_hessian(gram: np.ndarray) -> sparse.csc_matrix:
-    """The upper triangle of blkdiag(2 G, 0) in CSC, built directly (scipy's block helpers cost more than the solve)."""
+    """The upper triangle of blkdiag(2 G, 0) in CSC, built directly (scipy's block helpers cost more
+    than the solve)."""
     n = len(gram)
     rows, cols = np.triu_indices(n)
     order = np.lexsort((rows, cols))  # column-major, as CSC stores it
@@ -127,7 +128,9 @@ def _bounds(n: int) -> sparse.csc_matrix:
     return sparse.csc_matrix((data, rows, np.arange(0, 4 * n + 1, 2)), shape=(2 * n, 2 * n))
 
 
-def clarabel_lasso(gram: np.ndarray, c: np.ndarray, lam: float, tol: float = SOLVER_TOL) -> np.ndarray:
+def clarabel_lasso(
+    gram: np.ndarray, c: np.ndarray, lam: float, tol: float = SOLVER_TOL
+) -> np.ndarray:
     """The lasso min x^T G x - 2 c^T x + lam ||x||_1 by Clarabel, as a QP with bounds -t <= x <= t.
 
     (The split x = x+ - x- is the other textbook form; it doubles the dense
@@ -137,8 +140,14 @@ def clarabel_lasso(gram: np.ndarray, c: np.ndarray, lam: float, tol: float = SOL
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = tol
-    solver = clarabel.DefaultSolver(_upper_hessian(gram), np.concatenate([-2.0 * c, np.full(n, lam)]),
-                                    _bounds(n), np.zeros(2 * n), [clarabel.NonnegativeConeT(2 * n)], settings)
+    solver = clarabel.DefaultSolver(
+        _upper_hessian(gram),
+        np.concatenate([-2.0 * c, np.full(n, lam)]),
+        _bounds(n),
+        np.zeros(2 * n),
+        [clarabel.NonnegativeConeT(2 * n)],
+        settings,
+    )
     solution = solver.solve()
     if str(solution.status) not in ("Solved", "AlmostSolved"):
         raise DatabaseError(f"the lasso solver stopped with status {solution.status}")
@@ -182,7 +191,9 @@ class LassoProblem:
         assert problem.is_dpp()
         return problem, x, c, lam
 
-    def solve(self, y: np.ndarray, lam: float, warm: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+    def solve(
+        self, y: np.ndarray, lam: float, warm: np.ndarray | None = None
+    ) -> tuple[np.ndarray, float]:
         """Raw solver output for one target: (x of shape (n_bases,), seconds in solve).
 
         warm : optional indices to start the working set with (e.g. the support at a nearby lambda).
@@ -190,10 +201,15 @@ class LassoProblem:
         c = self.d.T @ y
         start = time.perf_counter()
         if lam >= 2.0 * np.abs(c).max():
-            # At or above lambda_max the lasso's answer is exactly zero: no solver residue to polish.
+            # At or above lambda_max the lasso's answer is exactly zero: no solver residue to
+            # polish.
             self.rounds = 0
             return np.zeros_like(c), time.perf_counter() - start
-        x = self._solve_cvxpy(c, lam) if self.method == "cvxpy" else self._solve_working_set(c, lam, warm)
+        x = (
+            self._solve_cvxpy(c, lam)
+            if self.method == "cvxpy"
+            else self._solve_working_set(c, lam, warm)
+        )
         return x, time.perf_counter() - start
 
     def _solve_cvxpy(self, c: np.ndarray, lam: float) -> np.ndarray:
@@ -247,7 +263,9 @@ class LassoProblem:
         scale = max(np.abs(x).max(initial=0.0), 1e-300)
         # A basis is in the support when its weight is clearly not a solver
         # residue and its gradient sits on the boundary |g_i| = lam.
-        support = (np.abs(x) > 1e-7 * scale) & (np.abs(np.abs(g) - lam) < 1e-3 * max(lam, 1e-12) + 1e-9)
+        support = (np.abs(x) > 1e-7 * scale) & (
+            np.abs(np.abs(g) - lam) < 1e-3 * max(lam, 1e-12) + 1e-9
+        )
         truncated = np.where(support, x, 0.0)
         signs = np.sign(x)
         for _ in range(8):
@@ -267,7 +285,9 @@ class LassoProblem:
         polished = np.zeros_like(x)
         polished[index] = x_s
         # Keep the polished point only where it is the better certified one.
-        if flipped.any() or kkt_violation(self.gram, c, polished, lam) > kkt_violation(self.gram, c, truncated, lam):
+        if flipped.any() or kkt_violation(self.gram, c, polished, lam) > kkt_violation(
+            self.gram, c, truncated, lam
+        ):
             return truncated
         return polished
 
@@ -301,12 +321,15 @@ class Selection:
     reconstruction_topk: np.ndarray  # (n_features,) = D[:, selected] weights
     lambda_requested: float | None = None  # the lambda asked for, when --max-bases raised it
     exact: bool | None = None  # topk "best": the support is the proven optimum over all k-subsets
-    target: np.ndarray | None = None  # the demonstration as coded (warped, with a warp), (n_features,)
+    target: np.ndarray | None = (
+        None  # the demonstration as coded (warped, with a warp), (n_features,)
+    )
     warp: np.ndarray | None = None  # (n_samples,) demonstration sample for each database sample
 
     @property
     def keeps_rest(self) -> bool:
-        """The paper's rule keeps the rest of x* under the sticks; the refit rules are the k bases alone."""
+        """The paper's rule keeps the rest of x* under the sticks; the refit rules are the k bases
+        alone."""
         return self.topk == "magnitude"
 
     @property
@@ -315,17 +338,31 @@ class Selection:
         error = self.relative_error_topk
         if error <= POOR_FIT:
             return []
-        if self.topk == "magnitude":  # the paper's rule: the defaults are what fits people's spirals better
-            tries = ("the defaults fit people's own spirals better: select without `paper` (`topk` best, "
-                     "`warp` dp, on the tilt+phase database)")
+        if (
+            self.topk == "magnitude"
+        ):  # the paper's rule: the defaults are what fits people's spirals better
+            tries = (
+                "the defaults fit people's own spirals better: select without `paper` (`topk` "
+                "best, "
+                "`warp` dp, on the tilt+phase database)"
+            )
         else:
-            tries = "try " + ("`warp` dp, " if self.warp is None else "") + (
-                "`max_bases` 10, 'pipeline refine', or another family")
+            tries = (
+                "try "
+                + ("`warp` dp, " if self.warp is None else "")
+                + ("`max_bases` 10, 'pipeline refine', or another family")
+            )
         if error > NO_FIT:
-            return [f"the {len(self.selected)} kept bases reconstruct the demonstration worse than no movement "
-                    f"at all (error {error:.0%}); {tries}"]
-        return [f"the {len(self.selected)} kept bases reconstruct the demonstration poorly (error {error:.0%}, "
-                f"above {POOR_FIT:.0%}); {tries}"]
+            return [
+                f"the {len(self.selected)} kept bases reconstruct the demonstration worse than no "
+                "movement "
+                f"at all (error {error:.0%}); {tries}"
+            ]
+        return [
+            f"the {len(self.selected)} kept bases reconstruct the demonstration poorly (error "
+            f"{error:.0%}, "
+            f"above {POOR_FIT:.0%}); {tries}"
+        ]
 
 
 class SparseSelector(RegressorMixin, BaseEstimator):
@@ -372,11 +409,16 @@ class SparseSelector(RegressorMixin, BaseEstimator):
     selection_ : Selection
     """
 
-    def __init__(self, lam: float = SELECT_OPTIONS.default("lambda"), k: int = SELECT_OPTIONS.default("k"),
-                 topk: str = SELECT_OPTIONS.default("topk"), method: str = SELECT_OPTIONS.default("method"),
-                 max_bases: int | None = SELECT_OPTIONS.default("max_bases"),
-                 warp: str = SELECT_OPTIONS.default("warp"),
-                 warp_slope: float = SELECT_OPTIONS.default("warp_slope")):  # the defaults: the option table's
+    def __init__(
+        self,
+        lam: float = SELECT_OPTIONS.default("lambda"),
+        k: int = SELECT_OPTIONS.default("k"),
+        topk: str = SELECT_OPTIONS.default("topk"),
+        method: str = SELECT_OPTIONS.default("method"),
+        max_bases: int | None = SELECT_OPTIONS.default("max_bases"),
+        warp: str = SELECT_OPTIONS.default("warp"),
+        warp_slope: float = SELECT_OPTIONS.default("warp_slope"),
+    ):  # the defaults: the option table's
         self.lam = lam
         self.k = k
         self.topk = topk
@@ -387,13 +429,14 @@ class SparseSelector(RegressorMixin, BaseEstimator):
 
     @classmethod
     def paper(cls, **params: Any) -> SparseSelector:
-        """The paper's selector: its lambda and k, the four largest |x*|, the demonstration's timing."""
+        """The paper's selector: its lambda and k, the four largest |x*|, the demonstration's
+        timing."""
         return cls(**(PAPER_RULES | params))
 
     @classmethod
     def lasso(cls, lam: float = PAPER_LAMBDA) -> SparseSelector:
-        """The lasso's code alone, on the demonstration's timing, with no subset search: what refinement and
-        objectives need (``coef_`` is x*)."""
+        """The lasso's code alone, on the demonstration's timing, with no subset search: what
+        refinement and objectives need (``coef_`` is x*)."""
         return cls(lam=lam, topk="magnitude", warp="none")
 
     def _check_params(self) -> None:
@@ -404,20 +447,35 @@ class SparseSelector(RegressorMixin, BaseEstimator):
 
     def problem_for(self, d: np.ndarray) -> LassoProblem:
         """The compiled problem for D, reused while D is the same array."""
-        p: LassoProblem | None = getattr(self, "_problem", None)  # compiled on first use, not in __init__
-        if p is None or p.method != self.method or p.d.shape != d.shape or not np.array_equal(p.d, d):
+        p: LassoProblem | None = getattr(
+            self, "_problem", None
+        )  # compiled on first use, not in __init__
+        if (
+            p is None
+            or p.method != self.method
+            or p.d.shape != d.shape
+            or not np.array_equal(p.d, d)
+        ):
             p = self._problem = LassoProblem(d, self.method)
         return p
 
     def fit(self, d: np.ndarray, y: np.ndarray, warm: np.ndarray | None = None) -> SparseSelector:
-        """Solve the lasso for target y of shape (n_features,) against D of shape (n_features, n_bases).
+        """Solve the lasso for target y of shape (n_features,) against D of shape (n_features,
+        n_bases).
 
         warm : optional basis indices to start the working set with.
         """
         self._check_params()
-        if isinstance(d, np.ndarray) and isinstance(y, np.ndarray) and d.ndim == 2 and y.ndim == 1 \
-                and len(y) != len(d):  # plain arrays of the wrong length: say it as the toolkit does
-            raise DatabaseError(f"demonstration has {len(y)} values, the database {len(d)} per basis")
+        if (
+            isinstance(d, np.ndarray)
+            and isinstance(y, np.ndarray)
+            and d.ndim == 2
+            and y.ndim == 1
+            and len(y) != len(d)
+        ):  # plain arrays of the wrong length: say it as the toolkit does
+            raise DatabaseError(
+                f"demonstration has {len(y)} values, the database {len(d)} per basis"
+            )
         # scikit-learn's own checks (shapes, NaN, y given, a column y) and n_features_in_:
         try:
             d, y = validate_data(self, d, y, y_numeric=True, dtype=float)
@@ -427,19 +485,27 @@ class SparseSelector(RegressorMixin, BaseEstimator):
             raise DatabaseError("demonstration is empty: every value is 0")
         problem = self.problem_for(d)
         start = time.perf_counter()
-        self._last_support: np.ndarray | tuple = ()  # carried between a warp's rounds, never between fits
+        self._last_support: (
+            np.ndarray | tuple
+        ) = ()  # carried between a warp's rounds, never between fits
         if self.warp == "dp":
             if len(y) % 3:
-                raise DatabaseError(f"a warp needs x, y, z per sample; the demonstration has {len(y)} values")
+                raise DatabaseError(
+                    f"a warp needs x, y, z per sample; the demonstration has {len(y)} values"
+                )
 
             def code(target: np.ndarray):
-                # While warping, "best" is a swap search from the last support (milliseconds); exact at the end.
+                # While warping, "best" is a swap search from the last support (milliseconds); exact
+                # at the end.
                 sel = self._select(problem, target.ravel(), warm, start, local=True)
                 return sel, sel.reconstruction_topk.reshape(-1, 3), sel.relative_error_topk
 
             _, warp, warped = alternate(code, y.reshape(-1, 3), max_slope=float(self.warp_slope))
-            selection = replace(self._select(problem, warped.ravel(), warm, start), warp=warp,
-                                solve_ms=(time.perf_counter() - start) * 1e3)
+            selection = replace(
+                self._select(problem, warped.ravel(), warm, start),
+                warp=warp,
+                solve_ms=(time.perf_counter() - start) * 1e3,
+            )
         else:
             selection = self._select(problem, y, warm, start)
         self.selection_ = selection
@@ -448,20 +514,34 @@ class SparseSelector(RegressorMixin, BaseEstimator):
         self.weights_ = self.selection_.weights
         return self
 
-    def _select(self, problem: LassoProblem, y: np.ndarray, warm: np.ndarray | None, start: float,
-                local: bool = False) -> Selection:
+    def _select(
+        self,
+        problem: LassoProblem,
+        y: np.ndarray,
+        warm: np.ndarray | None,
+        start: float,
+        local: bool = False,
+    ) -> Selection:
         c = problem.d.T @ y
         lam, x = self._lasso(problem, y, c, warm)
         return self._summarise(problem, y, c, x, lam, time.perf_counter() - start, local)
 
-    def _solve(self, problem: LassoProblem, y: np.ndarray, c: np.ndarray, lam: float,
-               warm: np.ndarray | None) -> np.ndarray:
+    def _solve(
+        self,
+        problem: LassoProblem,
+        y: np.ndarray,
+        c: np.ndarray,
+        lam: float,
+        warm: np.ndarray | None,
+    ) -> np.ndarray:
         raw, _ = problem.solve(y, lam, warm)
         return problem.polish(raw, c, lam)
 
-    def _lasso(self, problem: LassoProblem, y: np.ndarray, c: np.ndarray,
-               warm: np.ndarray | None) -> tuple[float, np.ndarray]:
-        """(lambda, x*): at ``lam``, or, with ``max_bases``, at the smallest lambda found with fewer non-zero.
+    def _lasso(
+        self, problem: LassoProblem, y: np.ndarray, c: np.ndarray, warm: np.ndarray | None
+    ) -> tuple[float, np.ndarray]:
+        """(lambda, x*): at ``lam``, or, with ``max_bases``, at the smallest lambda found with fewer
+        non-zero.
 
         The support size is not monotone in lambda, so the bisection keeps as its upper end a lambda
         whose solution it has checked: the bound always holds, whatever the path does in between.
@@ -470,12 +550,23 @@ class SparseSelector(RegressorMixin, BaseEstimator):
         if self.max_bases is None or np.count_nonzero(x) < self.max_bases:
             return float(self.lam), x
         top = 2.0 * float(np.abs(c).max())  # lambda_max: x* = 0
-        _, _, high, x_high = self._bisect(problem, y, c, self.max_bases, max(float(self.lam), top * 1e-9), x,
-                                          top, np.zeros_like(c))
+        _, _, high, x_high = self._bisect(
+            problem,
+            y,
+            c,
+            self.max_bases,
+            max(float(self.lam), top * 1e-9),
+            x,
+            top,
+            np.zeros_like(c),
+        )
         return high, x_high
 
-    def _path_support(self, problem: LassoProblem, y: np.ndarray, c: np.ndarray, k: int) -> np.ndarray:
-        """The first k bases to enter the lasso path (from lambda_max down), ties broken by |weight|."""
+    def _path_support(
+        self, problem: LassoProblem, y: np.ndarray, c: np.ndarray, k: int
+    ) -> np.ndarray:
+        """The first k bases to enter the lasso path (from lambda_max down), ties broken by
+        |weight|."""
         top = 2.0 * float(np.abs(c).max())
         previous, x_previous = top, np.zeros_like(c)
         x = x_previous
@@ -483,29 +574,54 @@ class SparseSelector(RegressorMixin, BaseEstimator):
             x = self._solve(problem, y, c, lam, np.flatnonzero(x_previous))
             if np.count_nonzero(x) >= k:
                 # Where several bases enter between grid points: the largest lambda with k or more.
-                _, x, _, _ = self._bisect(problem, y, c, k, lam, x, previous, x_previous, stop_at_n=True)
+                _, x, _, _ = self._bisect(
+                    problem, y, c, k, lam, x, previous, x_previous, stop_at_n=True
+                )
                 break
             previous, x_previous = lam, x
         return np.argsort(-np.abs(x), kind="stable")[: min(k, np.count_nonzero(x))]
 
-    def _bisect(self, problem: LassoProblem, y: np.ndarray, c: np.ndarray, n: int, low: float, x_low: np.ndarray,
-                high: float, x_high: np.ndarray, stop_at_n: bool = False) -> tuple[float, np.ndarray, float,
-                                                                                   np.ndarray]:
-        """Bisect lambda in log between ``low`` (n or more non-zero weights) and ``high`` (fewer), to a part in
-        a thousand (or, ``stop_at_n``, until ``low`` holds exactly n). The support size is not monotone in
-        lambda, so both ends stay lambdas whose solutions were checked: (low, x_low, high, x_high)."""
+    def _bisect(
+        self,
+        problem: LassoProblem,
+        y: np.ndarray,
+        c: np.ndarray,
+        n: int,
+        low: float,
+        x_low: np.ndarray,
+        high: float,
+        x_high: np.ndarray,
+        stop_at_n: bool = False,
+    ) -> tuple[float, np.ndarray, float, np.ndarray]:
+        """Bisect lambda in log between ``low`` (n or more non-zero weights) and ``high`` (fewer),
+        to a part in a thousand (or, ``stop_at_n``, until ``low`` holds exactly n). The support size
+        is not monotone in lambda, so both ends stay lambdas whose solutions were checked: (low,
+        x_low, high, x_high)."""
         for _ in range(BISECTIONS):
             if high / low < 1.001 or (stop_at_n and np.count_nonzero(x_low) == n):
                 break
             mid = float(np.sqrt(low * high))
-            x_mid = self._solve(problem, y, c, mid, np.flatnonzero(x_high) if x_high.any() else np.flatnonzero(x_low))
+            x_mid = self._solve(
+                problem,
+                y,
+                c,
+                mid,
+                np.flatnonzero(x_high) if x_high.any() else np.flatnonzero(x_low),
+            )
             if np.count_nonzero(x_mid) < n:
                 high, x_high = mid, x_mid
             else:
                 low, x_low = mid, x_mid
         return low, x_low, high, x_high
 
-    def _kept(self, problem: LassoProblem, y: np.ndarray, c: np.ndarray, x: np.ndarray, local: bool = False):
+    def _kept(
+        self,
+        problem: LassoProblem,
+        y: np.ndarray,
+        c: np.ndarray,
+        x: np.ndarray,
+        local: bool = False,
+    ):
         """(selected, weights, exact) by the topk rule (``local``: "best" by swap search only)."""
         k = int(self.k)
         order = np.argsort(-np.abs(x), kind="stable")
@@ -514,8 +630,13 @@ class SparseSelector(RegressorMixin, BaseEstimator):
             return selected, x[selected], None
         if self.topk == "best":
             starts = [list(s) for s in (selected, self._last_support) if len(s) == k]
-            fit = (swap_search(problem.gram, c, float(y @ y), [greedy_support(problem.gram, c, k), *starts])
-                   if local else best_subset(problem.gram, c, float(y @ y), k, starts=starts))
+            fit = (
+                swap_search(
+                    problem.gram, c, float(y @ y), [greedy_support(problem.gram, c, k), *starts]
+                )
+                if local
+                else best_subset(problem.gram, c, float(y @ y), k, starts=starts)
+            )
             self._last_support = fit.support
             return fit.support, fit.weights, fit.exact
         if self.topk == "path":
@@ -528,30 +649,49 @@ class SparseSelector(RegressorMixin, BaseEstimator):
         order = np.argsort(-np.abs(weights), kind="stable")
         return selected[order], weights[order], None
 
-    def _summarise(self, problem: LassoProblem, y: np.ndarray, c: np.ndarray, x: np.ndarray, lam: float,
-                   seconds: float, local: bool = False) -> Selection:
+    def _summarise(
+        self,
+        problem: LassoProblem,
+        y: np.ndarray,
+        c: np.ndarray,
+        x: np.ndarray,
+        lam: float,
+        seconds: float,
+        local: bool = False,
+    ) -> Selection:
         selected, weights, exact = self._kept(problem, y, c, x, local)
         norm_y = float(np.linalg.norm(y))
         recon = problem.d @ x
         recon_k = problem.d[:, selected] @ weights
         return Selection(
-            x_star=x, selected=np.asarray(selected, dtype=int), weights=np.asarray(weights, dtype=float),
-            lam=lam, nnz=int(np.count_nonzero(x)), objective=lasso_objective(problem.d, y, x, lam),
+            x_star=x,
+            selected=np.asarray(selected, dtype=int),
+            weights=np.asarray(weights, dtype=float),
+            lam=lam,
+            nnz=int(np.count_nonzero(x)),
+            objective=lasso_objective(problem.d, y, x, lam),
             relative_error=float(np.linalg.norm(y - recon) / norm_y),
             relative_error_topk=float(np.linalg.norm(y - recon_k) / norm_y),
             kkt_violation=kkt_violation(problem.gram, c, x, lam),
-            solve_ms=seconds * 1e3, topk=self.topk, reconstruction=recon, reconstruction_topk=recon_k,
-            lambda_requested=float(self.lam) if lam != self.lam else None, exact=exact, target=y,
+            solve_ms=seconds * 1e3,
+            topk=self.topk,
+            reconstruction=recon,
+            reconstruction_topk=recon_k,
+            lambda_requested=float(self.lam) if lam != self.lam else None,
+            exact=exact,
+            target=y,
         )
 
     def predict(self, X: np.ndarray) -> np.ndarray:
-        """D x* for the rows of X (shape (n_features, n_bases) -> (n_features,)); no intercept, as in the paper."""
+        """D x* for the rows of X (shape (n_features, n_bases) -> (n_features,)); no intercept, as
+        in the paper."""
         check_is_fitted(self, "coef_")
         X = validate_data(self, X, reset=False, dtype=float)
         return X @ self.coef_
 
     def lambda_path(self, d: np.ndarray, y: np.ndarray, lambdas: np.ndarray) -> list[Selection]:
-        """Fit once per lambda on the same compiled problem; the estimator ends fitted at the last one."""
+        """Fit once per lambda on the same compiled problem; the estimator ends fitted at the last
+        one."""
         original, out, warm = self.lam, [], None
         try:
             for lam in lambdas:

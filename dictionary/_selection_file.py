@@ -22,23 +22,34 @@ SELECTION_SCHEMA = 1
 MAX_WEIGHT = 1e6  # beyond this a weight is an edit gone wrong, not a movement
 
 
-def _array(record: dict, key: str, path: Path, ndim: int, *, length: int | None = None) -> np.ndarray:
+def _array(
+    record: dict, key: str, path: Path, ndim: int, *, length: int | None = None
+) -> np.ndarray:
     try:
         value = np.asarray(record[key], dtype=float)
     except (TypeError, ValueError):
         raise DatabaseError(f"{key} must be numbers", path=path, field=key) from None
-    if value.ndim != ndim or (ndim == 2 and value.shape[1] != 3) or (length is not None and len(value) != length):
+    if (
+        value.ndim != ndim
+        or (ndim == 2 and value.shape[1] != 3)
+        or (length is not None and len(value) != length)
+    ):
         want = f"{length} numbers" if ndim == 1 else "rows of three numbers"
         raise DatabaseError(f"{key} must be {want}, got shape {value.shape}", path=path, field=key)
     if not np.all(np.isfinite(value)) or np.abs(value).max(initial=0.0) > MAX_WEIGHT:
-        raise DatabaseError(f"{key} holds NaN, infinite or huge values", path=path, field=key,
-                            hint="select again; SELECTION.json is written by 'pipeline select'")
+        raise DatabaseError(
+            f"{key} holds NaN, infinite or huge values",
+            path=path,
+            field=key,
+            hint="select again; SELECTION.json is written by 'pipeline select'",
+        )
     return value
 
 
 @dataclass(frozen=True)
 class SelectionFile:
-    """SELECTION.json, checked: what the lasso chose for a demonstration, and everything else it records.
+    """SELECTION.json, checked: what the lasso chose for a demonstration, and everything else it
+    records.
 
     Attributes
     ----------
@@ -62,8 +73,8 @@ class SelectionFile:
 
     @property
     def database(self) -> Path:
-        """The database it was made with: a relative path is found beside the file first (where it is
-        written from), then from the working folder (older files)."""
+        """The database it was made with: a relative path is found beside the file first (where it
+        is written from), then from the working folder (older files)."""
         stored = Path(self.record["database"])
         beside = self.path.parent / stored
         return beside if not stored.is_absolute() and beside.exists() else stored
@@ -78,8 +89,9 @@ class SelectionFile:
 
     @property
     def keeps_rest(self) -> bool:
-        """Whether the interface modulates the kept bases over the rest of D x* (the paper's rule), or is
-        the k bases alone at their refit weights; files written before ``keeps_rest`` say it by ``topk``."""
+        """Whether the interface modulates the kept bases over the rest of D x* (the paper's rule),
+        or is the k bases alone at their refit weights; files written before ``keeps_rest`` say it
+        by ``topk``."""
         return bool(self.record.get("keeps_rest", self.topk == "magnitude"))
 
     @property
@@ -90,10 +102,13 @@ class SelectionFile:
 
     @classmethod
     def load(cls, path: str | Path) -> SelectionFile:
-        """Read and check a selection file; DatabaseError names the file and the field that is wrong."""
+        """Read and check a selection file; DatabaseError names the file and the field that is
+        wrong."""
         path = Path(path)
         if not path.exists():
-            raise DatabaseError("no such selection file", path=path, hint="make one with 'pipeline select'")
+            raise DatabaseError(
+                "no such selection file", path=path, hint="make one with 'pipeline select'"
+            )
         try:
             record = json.loads(read_text(path, "selection file", DatabaseError))
         except (json.JSONDecodeError, RecursionError) as exc:
@@ -119,22 +134,37 @@ class SelectionFile:
             raise DatabaseError("a selection file holds one JSON object", path=path)
         missing = [k for k in cls.REQUIRED if k not in record]
         if missing:
-            raise DatabaseError(f"field(s) {', '.join(missing)} missing", path=path,
-                                hint="make it with 'pipeline select'")
+            raise DatabaseError(
+                f"field(s) {', '.join(missing)} missing",
+                path=path,
+                hint="make it with 'pipeline select'",
+            )
         if record["schema_version"] != SELECTION_SCHEMA:
-            raise DatabaseError(f"schema_version {record['schema_version']!r} is not supported "
-                                f"(expected {SELECTION_SCHEMA})", path=path, field="schema_version")
+            raise DatabaseError(
+                f"schema_version {record['schema_version']!r} is not supported "
+                f"(expected {SELECTION_SCHEMA})",
+                path=path,
+                field="schema_version",
+            )
         if not isinstance(record["database"], str):
             raise DatabaseError("database must be a path", path=path, field="database")
         x_star = _array(record, "x_star", path, 1)
         selected = record["selected"]
-        if (not isinstance(selected, list) or not selected
-                or not all(isinstance(i, int) and not isinstance(i, bool) for i in selected)):
-            raise DatabaseError("selected must list basis indices (whole numbers)", path=path, field="selected")
+        if (
+            not isinstance(selected, list)
+            or not selected
+            or not all(isinstance(i, int) and not isinstance(i, bool) for i in selected)
+        ):
+            raise DatabaseError(
+                "selected must list basis indices (whole numbers)", path=path, field="selected"
+            )
         bad = [i for i in selected if not 0 <= i < len(x_star)]
         if bad or len(set(selected)) != len(selected):
-            raise DatabaseError(f"selected indices must be distinct and in 0..{len(x_star) - 1}, got {selected}",
-                                path=path, field="selected")
+            raise DatabaseError(
+                f"selected indices must be distinct and in 0..{len(x_star) - 1}, got {selected}",
+                path=path,
+                field="selected",
+            )
         weights = _array(record, "weights", path, 1, length=len(selected))
         demonstration = _array(record, "demonstration", path, 2)
         if "time_s" in record:
@@ -147,8 +177,15 @@ class SelectionFile:
         if not isinstance(warnings, list) or not all(isinstance(w, str) for w in warnings):
             raise DatabaseError("warnings must be a list of text", path=path, field="warnings")
         warp = _check_warp(record, path, len(demonstration))
-        return cls(path=path, record=record, x_star=x_star, selected=tuple(selected), weights=weights,
-                   demonstration=demonstration, warp_time_s=warp)
+        return cls(
+            path=path,
+            record=record,
+            x_star=x_star,
+            selected=tuple(selected),
+            weights=weights,
+            demonstration=demonstration,
+            warp_time_s=warp,
+        )
 
     def save(self, path: str | Path | None = None) -> Path:
         """Write it (atomically) to ``path``, or back where it was read.
@@ -169,9 +206,15 @@ def _check_warp(record: dict, path: Path, n: int) -> np.ndarray | None:
     if warp is None:
         return None
     if not isinstance(warp, dict) or "demonstration_time_s" not in warp:
-        raise DatabaseError("warp must be null or an object with demonstration_time_s", path=path, field="warp")
+        raise DatabaseError(
+            "warp must be null or an object with demonstration_time_s", path=path, field="warp"
+        )
     times = _array(warp, "demonstration_time_s", path, 1, length=n)
     if np.any(np.diff(times) <= 0) or times[0] < 0:
-        raise DatabaseError("warp.demonstration_time_s must increase from 0", path=path,
-                            field="warp.demonstration_time_s", hint="select again with `warp` dp")
+        raise DatabaseError(
+            "warp.demonstration_time_s must increase from 0",
+            path=path,
+            field="warp.demonstration_time_s",
+            hint="select again with `warp` dp",
+        )
     return times

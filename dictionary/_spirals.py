@@ -37,12 +37,15 @@ import numpy as np
 
 from dictionary._errors import DatabaseError
 
-# Readings of the paper's "rotation angle": the axis tilted towards an azimuth (the default), the axis
+# Readings of the paper's "rotation angle": the axis tilted towards an azimuth (the default), the
+# axis
 # tilted and the spiral turned about it by the same angle, or the start phase alone about a
 # straight-ahead axis. benchmarks/bench_fit.py measures them on off-grid spirals.
 ROTATIONS = ("tilt", "tilt+phase", "phase")
-# The toolkit's default reading, chosen by measurement on held-out generated spirals (docs/selection.md).
-# A family written without a rotation (a file, a database's metadata) means "tilt", the paper's reading,
+# The toolkit's default reading, chosen by measurement on held-out generated spirals
+# (docs/selection.md).
+# A family written without a rotation (a file, a database's metadata) means "tilt", the paper's
+# reading,
 # as it always has.
 DEFAULT_ROTATION = "tilt+phase"
 
@@ -82,17 +85,27 @@ class SpiralFamily:
     duration_s: float = 1.2
     axis: tuple[float, float, float] = (1.0, 0.0, 0.0)  # robot x: straight ahead
     reference: tuple[float, float, float] = (0.0, 0.0, 1.0)  # where a spiral starts to turn: up
-    rotation: str = "tilt"  # what a rotation angle turns: "tilt" (the axis), "tilt+phase" or "phase"
+    rotation: str = (
+        "tilt"  # what a rotation angle turns: "tilt" (the axis), "tilt+phase" or "phase"
+    )
 
     def __post_init__(self) -> None:
         if len(self.rotation_azimuths_deg) != len(self.rotation_tilts_deg):
-            raise DatabaseError("rotation_azimuths_deg and rotation_tilts_deg must have the same length")
-        if min(self.sizes_m, default=0) <= 0 or min(self.lengths_m, default=-1) < 0 or self.turn_spacing_m <= 0:
+            raise DatabaseError(
+                "rotation_azimuths_deg and rotation_tilts_deg must have the same length"
+            )
+        if (
+            min(self.sizes_m, default=0) <= 0
+            or min(self.lengths_m, default=-1) < 0
+            or self.turn_spacing_m <= 0
+        ):
             raise DatabaseError("sizes and the turn spacing must be positive, lengths not negative")
         if self.duration_s <= 0:
             raise DatabaseError("duration_s must be positive")
         if self.rotation not in ROTATIONS:
-            raise DatabaseError(f"rotation must be one of {', '.join(ROTATIONS)}, got {self.rotation!r}")
+            raise DatabaseError(
+                f"rotation must be one of {', '.join(ROTATIONS)}, got {self.rotation!r}"
+            )
 
     @property
     def n_bases(self) -> int:
@@ -104,23 +117,40 @@ class SpiralFamily:
 
     def params(self) -> list[dict]:
         """One entry per basis, in column order; ``group`` names its panel in the database plot."""
-        rotations = list(enumerate(zip(self.rotation_azimuths_deg, self.rotation_tilts_deg, strict=True)))
+        rotations = list(
+            enumerate(zip(self.rotation_azimuths_deg, self.rotation_tilts_deg, strict=True))
+        )
         return [
-            {"index": i, "size_m": s, "length_m": length, "rotation": r, "azimuth_deg": az, "tilt_deg": tilt,
-             "turns": s / self.turn_spacing_m, "group": f"size {s * 100:.2f} cm, length {length * 100:.0f} cm"}
-            for i, (s, length, (r, (az, tilt))) in enumerate(product(self.sizes_m, self.lengths_m, rotations))
+            {
+                "index": i,
+                "size_m": s,
+                "length_m": length,
+                "rotation": r,
+                "azimuth_deg": az,
+                "tilt_deg": tilt,
+                "turns": s / self.turn_spacing_m,
+                "group": f"size {s * 100:.2f} cm, length {length * 100:.0f} cm",
+            }
+            for i, (s, length, (r, (az, tilt))) in enumerate(
+                product(self.sizes_m, self.lengths_m, rotations)
+            )
         ]
 
     def generate(self, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
         return generate_family(self, n_samples)
 
     def labels(self) -> list[str]:
-        return [f"#{p['index']} r={p['size_m'] * 100:.1f}cm L={p['length_m'] * 100:.0f}cm rot{p['rotation']}"
-                for p in self.params()]
+        return [
+            f"#{p['index']} r={p['size_m'] * 100:.1f}cm L={p['length_m'] * 100:.0f}cm "
+            f"rot{p['rotation']}"
+            for p in self.params()
+        ]
 
     def to_dict(self) -> dict:
         values = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
-        if values["rotation"] == "tilt":  # the default: written as before it had a name, so cache keys stay
+        if (
+            values["rotation"] == "tilt"
+        ):  # the default: written as before it had a name, so cache keys stay
             del values["rotation"]
         return {"kind": self.kind, **values}
 
@@ -130,13 +160,18 @@ class SpiralFamily:
         known = set(cls.__dataclass_fields__)
         unknown = set(values) - known
         if unknown:
-            raise DatabaseError(f"unknown spiral family keys {sorted(unknown)}; known: {sorted(known)}")
-        converted: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+            raise DatabaseError(
+                f"unknown spiral family keys {sorted(unknown)}; known: {sorted(known)}"
+            )
+        converted: dict[str, Any] = {
+            k: tuple(v) if isinstance(v, list) else v for k, v in values.items()
+        }
         return cls(**converted)
 
 
 def default_family(paper: bool = False) -> SpiralFamily:
-    """The default database's family: 96 spirals read as tilt+phase, or, with ``paper``, the paper's (tilt).
+    """The default database's family: 96 spirals read as tilt+phase, or, with ``paper``, the paper's
+    (tilt).
 
     Parameters
     ----------
@@ -177,7 +212,9 @@ def power_law_progress(local: np.ndarray) -> np.ndarray:
     """
     radius = np.linalg.norm(local[:, 1:], axis=1)
     radius = np.maximum(radius, 0.15 * radius.max())
-    step = np.linalg.norm(np.diff(local, axis=0), axis=1) / np.cbrt(0.5 * (radius[1:] + radius[:-1]))
+    step = np.linalg.norm(np.diff(local, axis=0), axis=1) / np.cbrt(
+        0.5 * (radius[1:] + radius[:-1])
+    )
     progress = np.concatenate([[0.0], np.cumsum(step)])
     return progress / progress[-1]
 
@@ -198,20 +235,24 @@ def _frame(axis: np.ndarray, reference: np.ndarray, azimuth: float, tilt: float)
 
 
 def _turned(frame: np.ndarray, phase: float) -> np.ndarray:
-    """The frame with its two in-plane directions turned by ``phase`` about the axis: the spiral starts
-    turning from another direction."""
+    """The frame with its two in-plane directions turned by ``phase`` about the axis: the spiral
+    starts turning from another direction."""
     u = np.cos(phase) * frame[1] + np.sin(phase) * frame[2]
     return np.stack([frame[0], u, np.cross(frame[0], u)])
 
 
-def spiral(size: float, length: float, frame: np.ndarray, turns: float, n_samples: int) -> np.ndarray:
+def spiral(
+    size: float, length: float, frame: np.ndarray, turns: float, n_samples: int
+) -> np.ndarray:
     """One conical spiral from its centre outwards, starting at the origin.
 
     Returns an ndarray of shape (n_samples, 3), metres.
     """
     fine = np.linspace(0.0, 1.0, max(4000, 20 * n_samples))
     angle = 2 * np.pi * turns * fine
-    local = np.stack([length * fine, size * fine * np.cos(angle), size * fine * np.sin(angle)], axis=1)
+    local = np.stack(
+        [length * fine, size * fine * np.cos(angle), size * fine * np.sin(angle)], axis=1
+    )
     path = local @ frame
     at = np.interp(minimum_jerk(np.linspace(0.0, 1.0, n_samples)), power_law_progress(local), fine)
     return np.stack([np.interp(at, fine, path[:, k]) for k in range(3)], axis=1)
@@ -254,8 +295,8 @@ def family_conditioning(trajectories: np.ndarray) -> dict:
     Returns
     -------
     dict
-        ``condition_number``, ``rank_1e-3`` and ``rank_1e-6`` (singular values above that fraction of the
-        largest), ``max_column_cosine`` (the two closest columns).
+        ``condition_number``, ``rank_1e-3`` and ``rank_1e-6`` (singular values above that fraction
+        of the largest), ``max_column_cosine`` (the two closest columns).
     """
     d = trajectories.reshape(len(trajectories), -1).T
     d = d / np.linalg.norm(d, axis=0)

@@ -32,8 +32,10 @@ from itertools import combinations, islice
 import numpy as np
 
 PAIR_BATCH = 64  # (k-2)-subsets scored at once: 64 N x N arrays
-# A subset is admissible only if each basis keeps this share of its (unit) energy outside the span of the
-# others: sin^2 of its angle to them, here 10 % of the norm (5.7 degrees). Nearly parallel spirals otherwise
+# A subset is admissible only if each basis keeps this share of its (unit) energy outside the span
+# of the
+# others: sin^2 of its angle to them, here 10 % of the norm (5.7 degrees). Nearly parallel spirals
+# otherwise
 # fit by cancelling each other with weights of +30 and -15, which no one could steer with a stick.
 DEGENERATE = 0.01
 
@@ -68,7 +70,8 @@ def _normalised(gram: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray
 
 
 def _extend(gn: np.ndarray, cn: np.ndarray, bases: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """For each row T of ``bases`` (B, m): the energy T explains plus the best single addition, and which.
+    """For each row T of ``bases`` (B, m): the energy T explains plus the best single addition, and
+    which.
 
     Returns (explained of shape (B,), the best j per row of shape (B,)); -inf where T is degenerate.
     """
@@ -92,7 +95,11 @@ def _extend(gn: np.ndarray, cn: np.ndarray, bases: np.ndarray) -> tuple[np.ndarr
     base = np.einsum("bm,bm->b", z, z)
     residual_corr = cn[None, :] - np.einsum("bm,bmn->bn", z, v)
     residual_norm = 1.0 - np.einsum("bmn,bmn->bn", v, v)
-    gains = np.where(residual_norm > DEGENERATE, residual_corr**2 / np.maximum(residual_norm, DEGENERATE), -np.inf)
+    gains = np.where(
+        residual_norm > DEGENERATE,
+        residual_corr**2 / np.maximum(residual_norm, DEGENERATE),
+        -np.inf,
+    )
     gains[np.arange(len(bases))[:, None], bases] = -np.inf
     best = np.argmax(gains, axis=1)
     explained = base + gains[np.arange(len(bases)), best]
@@ -112,20 +119,29 @@ def _cholesky_each(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return out, ok
 
 
-def _fit(gram: np.ndarray, c: np.ndarray, energy: float, support, exact: bool, candidates: int) -> SubsetFit:
+def _fit(
+    gram: np.ndarray, c: np.ndarray, energy: float, support, exact: bool, candidates: int
+) -> SubsetFit:
     support = np.asarray(sorted(int(i) for i in support), dtype=int)
     weights = np.linalg.lstsq(gram[np.ix_(support, support)], c[support], rcond=None)[0]
     residual = max(energy - float(c[support] @ weights), 0.0)
     order = np.argsort(-np.abs(weights), kind="stable")
-    return SubsetFit(support=support[order], weights=weights[order],
-                     relative_error=float(np.sqrt(residual / energy)), exact=exact, candidates=candidates)
+    return SubsetFit(
+        support=support[order],
+        weights=weights[order],
+        relative_error=float(np.sqrt(residual / energy)),
+        exact=exact,
+        candidates=candidates,
+    )
 
 
 def exact_best(gram: np.ndarray, c: np.ndarray, energy: float, k: int) -> SubsetFit:
-    """The k-subset with the least refit error: every (k-2)-subset T, and the best pair to add, in closed form.
+    """The k-subset with the least refit error: every (k-2)-subset T, and the best pair to add, in
+    closed form.
 
-    With T projected out (R = G - G_:T G_TT^-1 G_T:, r = c - G_:T G_TT^-1 c_T), the pair {i, j} explains
-    (r_i^2 R_jj - 2 r_i r_j R_ij + r_j^2 R_ii) / (R_ii R_jj - R_ij^2) more; that is one N x N array per T.
+    With T projected out (R = G - G_:T G_TT^-1 G_T:, r = c - G_:T G_TT^-1 c_T), the pair {i, j}
+    explains (r_i^2 R_jj - 2 r_i r_j R_ij + r_j^2 R_ii) / (R_ii R_jj - R_ij^2) more; that is one N x
+    N array per T.
 
     Parameters
     ----------
@@ -153,10 +169,18 @@ def exact_best(gram: np.ndarray, c: np.ndarray, energy: float, k: int) -> Subset
         rr, r, explained = _projected(gn, cn, block)  # (B, n, n), (B, n), (B,)
         diag = np.diagonal(rr, axis1=1, axis2=2)  # (B, n)
         det = diag[:, :, None] * diag[:, None, :] - rr**2
-        num = (r[:, :, None] ** 2 * diag[:, None, :] - 2 * r[:, :, None] * r[:, None, :] * rr
-               + r[:, None, :] ** 2 * diag[:, :, None])
-        valid = (upper[None] & (det > DEGENERATE) & (diag[:, :, None] > DEGENERATE) & (diag[:, None, :] > DEGENERATE)
-                 & _admissible(gn, block)[:, None, None])
+        num = (
+            r[:, :, None] ** 2 * diag[:, None, :]
+            - 2 * r[:, :, None] * r[:, None, :] * rr
+            + r[:, None, :] ** 2 * diag[:, :, None]
+        )
+        valid = (
+            upper[None]
+            & (det > DEGENERATE)
+            & (diag[:, :, None] > DEGENERATE)
+            & (diag[:, None, :] > DEGENERATE)
+            & _admissible(gn, block)[:, None, None]
+        )
         gain = np.where(valid, num / np.where(valid, det, 1.0), -np.inf)
         flat = gain.reshape(len(block), -1)
         best = np.argmax(flat, axis=1)
@@ -165,19 +189,25 @@ def exact_best(gram: np.ndarray, c: np.ndarray, energy: float, k: int) -> Subset
         b = int(np.argmax(value))
         if value[b] > best_value:
             best_value, best_support = value[b], [*block[b], *divmod(int(best[b]), n)]
-    if best_support is None:  # no admissible pair anywhere (collinear or zero columns): the k most correlated
+    if (
+        best_support is None
+    ):  # no admissible pair anywhere (collinear or zero columns): the k most correlated
         return _fit(gram, c, energy, np.argsort(-np.abs(cn), kind="stable")[:k], False, evaluated)
     return _fit(gram, c, energy, best_support, True, evaluated)
 
 
-def _projected(gn: np.ndarray, cn: np.ndarray, block: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per row's subset T: the Gram matrix and correlations of every basis with T projected out, and the
-    energy T explains (c_T^T G_TT^-1 c_T), from one solve of G_TT against [G_T:, c_T]."""
+def _projected(
+    gn: np.ndarray, cn: np.ndarray, block: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per row's subset T: the Gram matrix and correlations of every basis with T projected out, and
+    the energy T explains (c_T^T G_TT^-1 c_T), from one solve of G_TT against [G_T:, c_T]."""
     if block.shape[1] == 0:
         return gn[None], cn[None], np.zeros(len(block))
     g_tt = gn[block[:, :, None], block[:, None, :]]
     g_tn, c_t = gn[block], cn[block]  # (B, m, n), (B, m)
-    solved = np.linalg.solve(g_tt + np.eye(block.shape[1]) * 1e-14, np.concatenate([g_tn, c_t[..., None]], axis=2))
+    solved = np.linalg.solve(
+        g_tt + np.eye(block.shape[1]) * 1e-14, np.concatenate([g_tn, c_t[..., None]], axis=2)
+    )
     to_bases, to_y = solved[..., :-1], solved[..., -1]  # G_TT^-1 G_T:, G_TT^-1 c_T
     rr = gn[None] - np.einsum("bmi,bmj->bij", g_tn, to_bases)
     r = cn[None] - np.einsum("bmi,bm->bi", to_bases, c_t)
@@ -185,7 +215,8 @@ def _projected(gn: np.ndarray, cn: np.ndarray, block: np.ndarray) -> tuple[np.nd
 
 
 def _admissible(gn: np.ndarray, block: np.ndarray) -> np.ndarray:
-    """Per row: every basis of the subset keeps DEGENERATE of its energy outside the others' span."""
+    """Per row: every basis of the subset keeps DEGENERATE of its energy outside the others'
+    span."""
     m = block.shape[1]
     if m < 2:
         return np.ones(len(block), dtype=bool)
@@ -195,9 +226,11 @@ def _admissible(gn: np.ndarray, block: np.ndarray) -> np.ndarray:
     return ok & np.all(np.diagonal(chol, axis1=1, axis2=2) ** 2 > DEGENERATE, axis=1)
 
 
-def swap_search(gram: np.ndarray, c: np.ndarray, energy: float, starts: list, max_rounds: int = 100) -> SubsetFit:
-    """A 1-swap local optimum from the best of ``starts`` (each a k-subset): remove one basis, add the
-    best replacement, keep the best such swap while it explains more; every start is followed.
+def swap_search(
+    gram: np.ndarray, c: np.ndarray, energy: float, starts: list, max_rounds: int = 100
+) -> SubsetFit:
+    """A 1-swap local optimum from the best of ``starts`` (each a k-subset): remove one basis, add
+    the best replacement, keep the best such swap while it explains more; every start is followed.
 
     Parameters
     ----------

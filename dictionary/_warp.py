@@ -36,8 +36,9 @@ def resample(y: np.ndarray, at: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(at, index, y[:, k]) for k in range(y.shape[1])], axis=1)
 
 
-def dp_warp(target: np.ndarray, demo: np.ndarray, *, segments: int = SEGMENTS,
-            max_slope: float = MAX_SLOPE) -> np.ndarray:
+def dp_warp(
+    target: np.ndarray, demo: np.ndarray, *, segments: int = SEGMENTS, max_slope: float = MAX_SLOPE
+) -> np.ndarray:
     """The warp (sample indices into ``demo``, one per sample of ``target``) minimising
     sum_i |demo(w(i)) - target(i)|^2 over piecewise-linear monotone warps with bounded slopes.
 
@@ -61,14 +62,17 @@ def dp_warp(target: np.ndarray, demo: np.ndarray, *, segments: int = SEGMENTS,
     n = len(target)
     coarse = np.tile(np.linspace(0.0, n - 1, min(n, KNOT_VALUES)), (segments + 1, 1))
     knots = _dp(target, demo, coarse, segments, max_slope)
-    fine = np.clip(knots[:, None] + np.linspace(-REFINE_SAMPLES, REFINE_SAMPLES, REFINE_STEPS)[None], 0, n - 1)
+    fine = np.clip(
+        knots[:, None] + np.linspace(-REFINE_SAMPLES, REFINE_SAMPLES, REFINE_STEPS)[None], 0, n - 1
+    )
     knots = _dp(target, demo, fine, segments, max_slope)
     return np.interp(np.arange(n), np.linspace(0.0, n - 1, segments + 1), knots)
 
 
 def _at_samples(y: np.ndarray, at: np.ndarray) -> np.ndarray:
-    """y (n, 3) at fractional sample indices ``at`` (any shape, within [0, n - 1]): what ``resample``
-    gives, by indexing instead of a search (the same arithmetic as np.interp, so the same values)."""
+    """y (n, 3) at fractional sample indices ``at`` (any shape, within [0, n - 1]): what
+    ``resample`` gives, by indexing instead of a search (the same arithmetic as np.interp, so the
+    same values)."""
     j = np.minimum(at.astype(int), len(y) - 2)
     f = (at - j)[..., None]
     out = (y[j + 1] - y[j]) * f + y[j]
@@ -77,8 +81,9 @@ def _at_samples(y: np.ndarray, at: np.ndarray) -> np.ndarray:
     return out
 
 
-def _dp(target: np.ndarray, demo: np.ndarray, candidates: np.ndarray, segments: int,
-        max_slope: float) -> np.ndarray:
+def _dp(
+    target: np.ndarray, demo: np.ndarray, candidates: np.ndarray, segments: int, max_slope: float
+) -> np.ndarray:
     """Knot values (segments + 1,), each from its row of ``candidates``, first 0 and last n - 1."""
     n = len(target)
     grid = np.linspace(0.0, n - 1, segments + 1)
@@ -86,11 +91,17 @@ def _dp(target: np.ndarray, demo: np.ndarray, candidates: np.ndarray, segments: 
     m = candidates.shape[1]
     cost = np.where(np.isclose(candidates[0], 0.0), 0.0, np.inf)
     choice = np.zeros((segments, m), dtype=int)
-    owner = np.minimum((np.arange(n) / span).astype(int), segments - 1)  # the stretch each sample lies in
+    owner = np.minimum(
+        (np.arange(n) / span).astype(int), segments - 1
+    )  # the stretch each sample lies in
     for s in range(segments):
         a, b = candidates[s], candidates[s + 1]
         slope = (b[None, :] - a[:, None]) / span
-        allowed = (slope >= 1.0 / max_slope - 1e-12) & (slope <= max_slope + 1e-12) & np.isfinite(cost)[:, None]
+        allowed = (
+            (slope >= 1.0 / max_slope - 1e-12)
+            & (slope <= max_slope + 1e-12)
+            & np.isfinite(cost)[:, None]
+        )
         if s == segments - 1:
             allowed &= np.isclose(b, n - 1)[None, :]  # the warp ends where the demonstration ends
         samples = np.flatnonzero(owner == s)
@@ -106,7 +117,8 @@ def _dp(target: np.ndarray, demo: np.ndarray, candidates: np.ndarray, segments: 
 
 
 def backtrack(candidates: np.ndarray, choice: np.ndarray, cost: np.ndarray) -> np.ndarray:
-    """The knots of the cheapest warp, from the last knot's costs and each stretch's best first knot."""
+    """The knots of the cheapest warp, from the last knot's costs and each stretch's best first
+    knot."""
     segments = len(choice)
     knots = np.empty(segments + 1)
     j = int(np.argmin(cost))
@@ -117,8 +129,14 @@ def backtrack(candidates: np.ndarray, choice: np.ndarray, cost: np.ndarray) -> n
     return knots
 
 
-def alternate(code: Callable[[np.ndarray], tuple[object, np.ndarray, float]], y: np.ndarray, *,
-              segments: int = SEGMENTS, max_slope: float = MAX_SLOPE, rounds: int = ROUNDS):
+def alternate(
+    code: Callable[[np.ndarray], tuple[object, np.ndarray, float]],
+    y: np.ndarray,
+    *,
+    segments: int = SEGMENTS,
+    max_slope: float = MAX_SLOPE,
+    rounds: int = ROUNDS,
+):
     """Alternate coding and warping; returns (the best code, its warp, the warped demonstration).
 
     code : y (n, 3) -> (result, its k-basis reconstruction (n, 3), its k-basis relative error).
@@ -132,5 +150,11 @@ def alternate(code: Callable[[np.ndarray], tuple[object, np.ndarray, float]], y:
         result, candidate, candidate_error = code(warped)
         if candidate_error >= error * (1 - 1e-3):
             break
-        best, reconstruction, error, best_warp, best_y = result, candidate, candidate_error, warp, warped
+        best, reconstruction, error, best_warp, best_y = (
+            result,
+            candidate,
+            candidate_error,
+            warp,
+            warped,
+        )
     return best, best_warp, best_y

@@ -18,18 +18,36 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO
 
-__all__ = ["UMASK", "TEXT_LIMIT_BYTES", "check_output", "check_outputs", "check_regular", "file_sha256", "read_text",
-           "read_toml", "remove_stale_temporaries", "temporary_path", "write_atomic"]
+__all__ = [
+    "UMASK",
+    "TEXT_LIMIT_BYTES",
+    "check_output",
+    "check_outputs",
+    "check_regular",
+    "file_sha256",
+    "read_text",
+    "read_toml",
+    "remove_stale_temporaries",
+    "temporary_path",
+    "write_atomic",
+]
 
-TEXT_LIMIT_BYTES = 64 << 20  # a settings file, a URDF, a stick script or a JSON result: far below this
-TOML_DEPTH = 64  # tables nested deeper than any real settings file (Python's parser recurses per level)
+TEXT_LIMIT_BYTES = (
+    64 << 20
+)  # a settings file, a URDF, a stick script or a JSON result: far below this
+TOML_DEPTH = (
+    64  # tables nested deeper than any real settings file (Python's parser recurses per level)
+)
 
 NAME_MAX_BYTES = 255  # a file name's limit on every file system users write to
-_TMP_BYTES = 200  # what of the output's own name a temporary name keeps: '.NAME.' + 8 random + '.tmp' fits
+_TMP_BYTES = (
+    200  # what of the output's own name a temporary name keeps: '.NAME.' + 8 random + '.tmp' fits
+)
 
 
 def _short(name: str, limit: int = _TMP_BYTES) -> str:
-    """``name`` cut to ``limit`` bytes of UTF-8, never inside a character (bytes that are not UTF-8 dropped)."""
+    """``name`` cut to ``limit`` bytes of UTF-8, never inside a character (bytes that are not UTF-8
+    dropped)."""
     return os.fsencode(name)[:limit].decode("utf-8", errors="ignore") or "out"
 
 
@@ -37,9 +55,9 @@ _STALE = re.compile(r"^\..+\.(\d+)-[0-9a-f]{8}\.tmp$")
 
 
 def remove_stale_temporaries(folder: str | Path, output: str | Path | None = None) -> list[Path]:
-    """Remove the temporary files in ``folder`` (of ``output`` alone, if given) that a killed run of the toolkit
-    left: named by :func:`temporary_path` with the id of a process that no longer runs. Others' files are
-    never touched."""
+    """Remove the temporary files in ``folder`` (of ``output`` alone, if given) that a killed run of
+    the toolkit left: named by :func:`temporary_path` with the id of a process that no longer runs.
+    Others' files are never touched."""
     removed = []
     pattern = f".{glob.escape(_short(Path(output).name))}.*.tmp" if output is not None else ".*.tmp"
     for entry in Path(folder).glob(pattern):
@@ -98,8 +116,12 @@ def write_atomic(path: str | Path, write: Callable[[IO[bytes]], object]) -> Path
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(path.parent, path)  # what a killed earlier write of this file left
-    tmp = temporary_path(path)  # carries this process's id: a later run can tell it was left by a kill
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # as readable as any other result
+    tmp = temporary_path(
+        path
+    )  # carries this process's id: a later run can tell it was left by a kill
+    fd = os.open(
+        tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666
+    )  # as readable as any other result
     try:
         with os.fdopen(fd, "wb") as handle:
             write(handle)
@@ -110,9 +132,12 @@ def write_atomic(path: str | Path, write: Callable[[IO[bytes]], object]) -> Path
     return path
 
 
-def check_regular(path: str | Path, what: str, error: type[Exception], limit: int | None = None) -> Path:
-    """``path`` if it is a regular file (not a FIFO, a device, a folder) of at most ``limit`` bytes, else
-    ``error`` in one line: a pipe that never ends or ``/dev/zero`` is refused before it is read."""
+def check_regular(
+    path: str | Path, what: str, error: type[Exception], limit: int | None = None
+) -> Path:
+    """``path`` if it is a regular file (not a FIFO, a device, a folder) of at most ``limit`` bytes,
+    else ``error`` in one line: a pipe that never ends or ``/dev/zero`` is refused before it is
+    read."""
     import stat
 
     path = Path(path)
@@ -123,20 +148,27 @@ def check_regular(path: str | Path, what: str, error: type[Exception], limit: in
     except OSError as exc:
         raise error(f"{path}: cannot read the {what} ({exc.strerror or exc})") from None
     if not stat.S_ISREG(info.st_mode):
-        kind = "a folder" if stat.S_ISDIR(info.st_mode) else "not a regular file (a pipe or a device)"
+        kind = (
+            "a folder" if stat.S_ISDIR(info.st_mode) else "not a regular file (a pipe or a device)"
+        )
         raise error(f"{path}: the {what} is {kind}; name a file")
     if limit is not None and info.st_size > limit:
-        raise error(f"{path}: the {what} is {info.st_size / 2**20:.0f} MB, more than a {what} can be "
-                    f"({limit >> 20} MB)")
+        raise error(
+            f"{path}: the {what} is {info.st_size / 2**20:.0f} MB, more than a {what} can be "
+            f"({limit >> 20} MB)"
+        )
     return path
 
 
 def read_text(path: str | Path, what: str, error: type[Exception], encoding: str = "utf-8") -> str:
-    """A settings-sized text file, checked by :func:`check_regular` first; ``error`` in one line otherwise."""
+    """A settings-sized text file, checked by :func:`check_regular` first; ``error`` in one line
+    otherwise."""
     path = check_regular(path, what, error, TEXT_LIMIT_BYTES)
     try:
         with open(path, "rb") as handle:
-            data = handle.read(TEXT_LIMIT_BYTES + 1)  # bounded even if the file grows while it is read
+            data = handle.read(
+                TEXT_LIMIT_BYTES + 1
+            )  # bounded even if the file grows while it is read
     except OSError as exc:
         raise error(f"{path}: cannot read the {what} ({exc.strerror or exc})") from None
     if len(data) > TEXT_LIMIT_BYTES:
@@ -148,7 +180,8 @@ def read_text(path: str | Path, what: str, error: type[Exception], encoding: str
 
 
 def _toml_depth(text: str) -> int:
-    """How deep brackets and braces nest outside strings: a bound checked before tomllib recurses."""
+    """How deep brackets and braces nest outside strings: a bound checked before tomllib
+    recurses."""
     depth = deepest = 0
     quote = None
     for ch in text:
@@ -167,8 +200,8 @@ def _toml_depth(text: str) -> int:
 
 
 def read_toml(path: str | Path, what: str, error: type[Exception]) -> dict:
-    """A TOML file's table, or ``error`` with one line naming the file (and line) when it is missing, not a
-    regular file, too large, nested deeper than TOML_DEPTH, or not TOML.
+    """A TOML file's table, or ``error`` with one line naming the file (and line) when it is
+    missing, not a regular file, too large, nested deeper than TOML_DEPTH, or not TOML.
 
     Parameters
     ----------
@@ -219,7 +252,8 @@ def file_sha256(path: str | Path) -> str:
 
 
 def check_output(path: str | Path, *inputs: str | Path | None, what: str = "`out`") -> Path:
-    """``path`` as an output, before any work: not a folder, not one of the inputs (by file or by name).
+    """``path`` as an output, before any work: not a folder, not one of the inputs (by file or by
+    name).
 
     Raises InputError naming the option, so a recording is never overwritten by its own conversion.
     """
@@ -236,15 +270,22 @@ def check_output(path: str | Path, *inputs: str | Path | None, what: str = "`out
         if not same and path.exists() and source.exists():
             same = os.path.samefile(path, source)
         if same:
-            raise InputError(f"would overwrite the input {source}", path=path, field=what,
-                             hint="write to another file")
+            raise InputError(
+                f"would overwrite the input {source}",
+                path=path,
+                field=what,
+                hint="write to another file",
+            )
     _check_writable(path, what)
     return path
 
 
-def check_outputs(outputs: dict[str, str | Path | None], inputs: tuple[str | Path | None, ...] = ()) -> None:
-    """Every output of a command, before any work: each one a file to write (not ``-``, not a folder), none of
-    them an input, and no two of them the same file. ``outputs`` maps each option (``--out``) to its path.
+def check_outputs(
+    outputs: dict[str, str | Path | None], inputs: tuple[str | Path | None, ...] = ()
+) -> None:
+    """Every output of a command, before any work: each one a file to write (not ``-``, not a
+    folder), none of them an input, and no two of them the same file. ``outputs`` maps each option
+    (``--out``) to its path.
 
     Raises InputError naming the option, so no command overwrites what it reads or writes twice."""
     from dictionary._errors import InputError
@@ -252,13 +293,19 @@ def check_outputs(outputs: dict[str, str | Path | None], inputs: tuple[str | Pat
     given = [(option, Path(path)) for option, path in outputs.items() if path is not None]
     for option, path in given:
         if str(path) == "-":
-            raise InputError("writing to standard output is not supported here", path=path, field=option,
-                             hint="name a file")
+            raise InputError(
+                "writing to standard output is not supported here",
+                path=path,
+                field=option,
+                hint="name a file",
+            )
         check_output(path, *inputs, what=option)
     for i, (option, path) in enumerate(given):
         for other, other_path in given[:i]:
             if _same(path, other_path):
-                raise InputError(f"is also {other}", path=path, field=option, hint="name two different files")
+                raise InputError(
+                    f"is also {other}", path=path, field=option, hint="name two different files"
+                )
 
 
 def _same(a: Path, b: Path) -> bool:
@@ -268,27 +315,34 @@ def _same(a: Path, b: Path) -> bool:
 
 
 def _check_writable(path: Path, what: str) -> None:
-    """The nearest existing folder above ``path`` must be a folder we can create a file in (tried, not guessed:
-    root passes every permission check, and /proc or /sys refuse files whatever the mode bits say)."""
+    """The nearest existing folder above ``path`` must be a folder we can create a file in (tried,
+    not guessed: root passes every permission check, and /proc or /sys refuse files whatever the
+    mode bits say)."""
     from dictionary._errors import InputError
 
     folder = path.parent
     while not folder.exists() and folder != folder.parent:
         folder = folder.parent
     if not folder.is_dir():
-        raise InputError(f"{folder} is a file, not a folder", path=path, field=what, hint="choose another place")
+        raise InputError(
+            f"{folder} is a file, not a folder", path=path, field=what, hint="choose another place"
+        )
     try:
         fd, probe = tempfile.mkstemp(prefix=".write-check.", dir=folder)
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        raise InputError(f"cannot write in {folder} ({exc.strerror or exc})", path=path, field=what,
-                         hint="choose a folder you can write to") from None
+        raise InputError(
+            f"cannot write in {folder} ({exc.strerror or exc})",
+            path=path,
+            field=what,
+            hint="choose a folder you can write to",
+        ) from None
 
 
 def write_json(path: str | Path, record: dict) -> Path:
-    """A record (a selection, a report) as JSON, atomically; a relative ``database`` is written relative to the
-    file's own folder, so a folder moved whole still finds it.
+    """A record (a selection, a report) as JSON, atomically; a relative ``database`` is written
+    relative to the file's own folder, so a folder moved whole still finds it.
 
     Parameters
     ----------
@@ -302,17 +356,22 @@ def write_json(path: str | Path, record: dict) -> Path:
     """
     database = record.get("database")
     if isinstance(database, str) and not Path(database).is_absolute() and Path(database).exists():
-        record = record | {"database": os.path.relpath(Path(database).resolve(), Path(path).resolve().parent)}
+        record = record | {
+            "database": os.path.relpath(Path(database).resolve(), Path(path).resolve().parent)
+        }
     text = readable_json(record) + "\n"
     write_atomic(Path(path), lambda handle: handle.write(text.encode()))
     return Path(path)
 
 
 def readable_json(value, depth: int = 0) -> str:
-    """JSON with a line per key of the first two levels and each value on one line: readable, and written
-    by json's C encoder (``indent`` makes json fall back to Python: ten times slower on a selection)."""
+    """JSON with a line per key of the first two levels and each value on one line: readable, and
+    written by json's C encoder (``indent`` makes json fall back to Python: ten times slower on a
+    selection)."""
     if isinstance(value, dict) and value and depth < 2:
         pad = " " * (depth + 1)
-        items = ",\n".join(f"{pad}{json.dumps(str(k))}: {readable_json(v, depth + 1)}" for k, v in value.items())
+        items = ",\n".join(
+            f"{pad}{json.dumps(str(k))}: {readable_json(v, depth + 1)}" for k, v in value.items()
+        )
         return "{\n" + items + "\n" + " " * depth + "}"
     return json.dumps(value, allow_nan=False)

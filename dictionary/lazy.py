@@ -7,7 +7,8 @@ from collections.abc import Callable
 
 
 def lazy_attributes(package: dict, where: dict[str, str]) -> tuple[Callable, Callable]:
-    """``__getattr__`` and ``__dir__`` for a package whose names live in the submodules ``where`` names.
+    """``__getattr__`` and ``__dir__`` for a package whose names live in the submodules ``where``
+    names.
 
     package : the package's ``globals()``; a name, once imported, is stored there.
     """

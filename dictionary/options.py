@@ -1,4 +1,5 @@
-"""Options declared once: type, default, choices, unit, range and help, checked the same way everywhere.
+"""Options declared once: type, default, choices, unit, range and help, checked the same way
+everywhere.
 
 The ingest and select options are tables of ``Option``; the CLI's
 parameters (with their choices in ``--help``), batch configs and manifests,
@@ -72,7 +73,8 @@ class Option:
 
     @property
     def named(self) -> str:
-        """How a message names it: the attribute in backticks (the CLI shows the flag typed instead)."""
+        """How a message names it: the attribute in backticks (the CLI shows the flag typed
+        instead)."""
         return f"`{self.field}`"
 
     def allowed(self) -> tuple[str, ...] | None:
@@ -87,10 +89,13 @@ class Option:
     def describe(self) -> str:
         """The help text with the unit and range (choices are listed by the CLI itself)."""
         extra = [text for text in (self.unit, self.range_text()) if text]
-        return self.help + (f" ({'; '.join(extra)})" if extra else "")  # not [...]: rich reads that as markup
+        return self.help + (
+            f" ({'; '.join(extra)})" if extra else ""
+        )  # not [...]: rich reads that as markup
 
     def check(self, value: object, *, where: str | None = None) -> object:
-        """The value converted to the option's type, or InputError naming the option and what is allowed.
+        """The value converted to the option's type, or InputError naming the option and what is
+        allowed.
 
         where : the file (and line) it came from; the flag is named otherwise.
         """
@@ -117,7 +122,9 @@ class Option:
 
     def _convert(self, value: object, where: str | None) -> object:
         kind = self.kind
-        if hasattr(value, "value") and not isinstance(value, str | int | float):  # an Enum from the CLI
+        if hasattr(value, "value") and not isinstance(
+            value, str | int | float
+        ):  # an Enum from the CLI
             value = value.value  # type: ignore[attr-defined]
         if kind is str:
             if not isinstance(value, str):
@@ -136,7 +143,9 @@ class Option:
             number = float(value)  # type: ignore[arg-type]
         except (TypeError, ValueError):
             words = f" or {', '.join(self.words)}" if self.words else ""
-            self._refuse(value, f"must be {'a whole number' if kind is int else 'a number'}{words}", where)
+            self._refuse(
+                value, f"must be {'a whole number' if kind is int else 'a number'}{words}", where
+            )
         if not math.isfinite(number):
             self._refuse(value, "must be finite", where)
         if kind is int:
@@ -146,13 +155,19 @@ class Option:
         return number
 
     def _check_range(self, number: float, where: str | None) -> None:
-        low_ok = self.minimum is None or (number > self.minimum if self.above else number >= self.minimum)
+        low_ok = self.minimum is None or (
+            number > self.minimum if self.above else number >= self.minimum
+        )
         high_ok = self.maximum is None or number <= self.maximum
         if not (low_ok and high_ok):
             self._refuse(number, f"must be {self.range_text()}", where)
 
     def _refuse(self, value: object, problem: str, where: str | None) -> None:
-        shown = repr(value) if not isinstance(value, str) or len(value) < 60 else repr(value[:57] + "...")
+        shown = (
+            repr(value)
+            if not isinstance(value, str) or len(value) < 60
+            else repr(value[:57] + "...")
+        )
         if where is None:
             raise InputError(f"{problem}, not {shown}", field=self.named)
         raise InputError(f"option {self.name!r} {problem}, not {shown}", path=where)
@@ -160,7 +175,8 @@ class Option:
 
 @dataclass(frozen=True)
 class OptionSchema:
-    """A table of options: look-up by name or attribute, defaults, and a check of many values at once."""
+    """A table of options: look-up by name or attribute, defaults, and a check of many values at
+    once."""
 
     options: tuple[Option, ...]
     _by_name: dict[str, Option] = field(init=False, repr=False, compare=False)
@@ -185,11 +201,13 @@ class OptionSchema:
         return list(self._by_name)
 
     def default(self, name: str) -> Any:
-        """The default of option ``name``: what the library's classes take as theirs, declared once here."""
+        """The default of option ``name``: what the library's classes take as theirs, declared once
+        here."""
         return self._by_name[name].default
 
     def key(self, name: str) -> str | None:
-        """The option a config or manifest key means (a dash may stand for the underscore), or None."""
+        """The option a config or manifest key means (a dash may stand for the underscore), or
+        None."""
         key = name.strip().replace("-", "_")
         return key if key in self._by_name else None
 
@@ -207,7 +225,11 @@ class OptionSchema:
     def fields(self, values: dict, names: Iterable[str] | None = None) -> dict:
         """Checked values keyed by the attributes they set (``max_gap`` -> ``max_gap_s``)."""
         wanted = set(names) if names is not None else None
-        return {self[k].field: v for k, v in values.items() if k in self and (wanted is None or k in wanted)}
+        return {
+            self[k].field: v
+            for k, v in values.items()
+            if k in self and (wanted is None or k in wanted)
+        }
 
     def check_fields(self, obj: object) -> None:
         """Check the attributes of an options object (a dataclass built from this table)."""

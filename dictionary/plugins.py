@@ -1,4 +1,5 @@
-"""Finding the modules that register a reader, a family or an interface: one registry type serves all three.
+"""Finding the modules that register a reader, a family or an interface: one registry type serves
+all three.
 
 A ``Registry`` imports its plugins once, on first use: every module of its
 package (each registers itself), then every entry point of its group, so
@@ -18,8 +19,11 @@ __all__ = ["Registry", "load_plugins"]
 T = TypeVar("T")
 
 
-def load_plugins(package: str, path: Iterable[str], group: str, first: tuple[str, ...] = ()) -> None:
-    """Import every module of ``package`` (those named in ``first`` first), then the entry points of ``group``.
+def load_plugins(
+    package: str, path: Iterable[str], group: str, first: tuple[str, ...] = ()
+) -> None:
+    """Import every module of ``package`` (those named in ``first`` first), then the entry points of
+    ``group``.
 
     Parameters
     ----------
@@ -33,14 +37,17 @@ def load_plugins(package: str, path: Iterable[str], group: str, first: tuple[str
         Modules imported before the rest, in this order (detection order, defaults).
     """
     names = sorted(m.name for m in pkgutil.iter_modules(list(path)) if not m.name.startswith("_"))
-    for name in sorted(names, key=lambda n: (n not in first, first.index(n) if n in first else 0, n)):
+    for name in sorted(
+        names, key=lambda n: (n not in first, first.index(n) if n in first else 0, n)
+    ):
         importlib.import_module(f"{package}.{name}")
     for entry in entry_points(group=group):
         entry.load()
 
 
 class Registry(Generic[T]):
-    """Named items (readers, family classes, interface classes), filled by the plugins of one package.
+    """Named items (readers, family classes, interface classes), filled by the plugins of one
+    package.
 
     Parameters
     ----------
@@ -53,14 +60,22 @@ class Registry(Generic[T]):
     key : callable (item) -> str
         An item's name.
     first : tuple of str
-        Modules imported first (see ``load_plugins``); their items also come first, in this order, however
-        the modules happened to be imported (detection order and help listings stay the same).
+        Modules imported first (see ``load_plugins``); their items also come first, in this order,
+        however the modules happened to be imported (detection order and help listings stay the
+        same).
     origin : callable (item) -> str
         The module an item comes from (default: its ``__module__``).
     """
 
-    def __init__(self, package: str, path: Iterable[str], group: str, key: Callable[[T], str],
-                 first: tuple[str, ...] = (), origin: Callable[[T], str] | None = None):
+    def __init__(
+        self,
+        package: str,
+        path: Iterable[str],
+        group: str,
+        key: Callable[[T], str],
+        first: tuple[str, ...] = (),
+        origin: Callable[[T], str] | None = None,
+    ):
         self._package, self._path, self._group = package, list(path), group
         self._key, self._first = key, first
         self._origin = origin or (lambda item: getattr(item, "__module__", ""))
@@ -68,7 +83,8 @@ class Registry(Generic[T]):
         self._loaded = False
 
     def register(self, item: T) -> T:
-        """Add ``item`` under its name; registering a name again replaces it (a lab's may override ours).
+        """Add ``item`` under its name; registering a name again replaces it (a lab's may override
+        ours).
 
         Parameters
         ----------
@@ -92,7 +108,8 @@ class Registry(Generic[T]):
         self._items.pop(name, None)
 
     def items(self) -> dict[str, T]:
-        """Every registered item by name, in registration order (the plugins are imported on first use).
+        """Every registered item by name, in registration order (the plugins are imported on first
+        use).
 
         Returns
         -------
@@ -102,6 +119,10 @@ class Registry(Generic[T]):
             self._loaded = True  # before importing: a plugin registering itself must not recurse
             load_plugins(self._package, self._path, self._group, self._first)
         ours = [f"{self._package}.{name}" for name in self._first]
-        rank = {name: ours.index(self._origin(item)) if self._origin(item) in ours else len(ours)
-                for name, item in self._items.items()}
-        return {name: self._items[name] for name in sorted(self._items, key=rank.__getitem__)}  # stable
+        rank = {
+            name: ours.index(self._origin(item)) if self._origin(item) in ours else len(ours)
+            for name, item in self._items.items()
+        }
+        return {
+            name: self._items[name] for name in sorted(self._items, key=rank.__getitem__)
+        }  # stable

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from dictionary.lazy import lazy_attributes
 
-# Names are imported on first use: reading a CSV need not load scipy's filters, nor the MCAP readers.
+# Names are imported on first use: reading a CSV need not load scipy's filters, nor the MCAP
+# readers.
 _WHERE = {
     "Demonstration": "ingest._types",
     "FORMATS": "ingest._ingest",

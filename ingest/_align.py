@@ -36,8 +36,9 @@ class Alignment:
     residual_detected: float  # the same at the boundaries the speed thresholds found
 
 
-def between(time_s: np.ndarray, path: np.ndarray, starts: np.ndarray, stops: np.ndarray,
-            n_samples: int) -> np.ndarray:
+def between(
+    time_s: np.ndarray, path: np.ndarray, starts: np.ndarray, stops: np.ndarray, n_samples: int
+) -> np.ndarray:
     """The path resampled evenly between each start and stop, moved to start at the origin.
 
     Returns an ndarray of shape (n_candidates, n_samples, 3).
@@ -49,8 +50,13 @@ def between(time_s: np.ndarray, path: np.ndarray, starts: np.ndarray, stops: np.
     return out - out[:, :1]
 
 
-def _candidates(centre: tuple[float, float], half_width: float, step: float,
-                limits: tuple[float, float], min_duration_s: float) -> tuple[np.ndarray, np.ndarray]:
+def _candidates(
+    centre: tuple[float, float],
+    half_width: float,
+    step: float,
+    limits: tuple[float, float],
+    min_duration_s: float,
+) -> tuple[np.ndarray, np.ndarray]:
     offsets = np.arange(-half_width, half_width + step / 2, step)
     starts = np.clip(centre[0] + offsets, *limits)
     stops = np.clip(centre[1] + offsets, *limits)
@@ -59,8 +65,17 @@ def _candidates(centre: tuple[float, float], half_width: float, step: float,
     return starts[keep], stops[keep]
 
 
-def align_to_bases(time_s: np.ndarray, path: np.ndarray, start_s: float, stop_s: float, bases: np.ndarray, *,
-                   window_s: float = 0.2, k: int = 4, min_duration_s: float = 0.3) -> Alignment:
+def align_to_bases(
+    time_s: np.ndarray,
+    path: np.ndarray,
+    start_s: float,
+    stop_s: float,
+    bases: np.ndarray,
+    *,
+    window_s: float = 0.2,
+    k: int = 4,
+    min_duration_s: float = 0.3,
+) -> Alignment:
     """Refine a movement's start and stop to where k stored movements explain it best.
 
     Parameters
@@ -82,8 +97,13 @@ def align_to_bases(time_s: np.ndarray, path: np.ndarray, start_s: float, stop_s:
     detected = float(score(np.array([start_s]), np.array([stop_s]))[0])
     best, residual = (start_s, stop_s), detected
     for half_width, step in STAGES:
-        starts, stops = _candidates(best, window_s if half_width is None else min(half_width, window_s), step,
-                                    limits, min_duration_s)
+        starts, stops = _candidates(
+            best,
+            window_s if half_width is None else min(half_width, window_s),
+            step,
+            limits,
+            min_duration_s,
+        )
         if not len(starts):
             break
         residuals = score(starts, stops)

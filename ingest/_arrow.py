@@ -21,13 +21,16 @@ import numpy as np
 
 PART_BYTES = 64 << 20
 SPAN_BYTES = 64 << 10  # narrow() stops halving at this: the line-by-line reader reads no more
-BLOCK_BYTES = 2 << 20  # pyarrow's unit of parallel parsing: 32 per part; each becomes a chunk to copy
+BLOCK_BYTES = (
+    2 << 20
+)  # pyarrow's unit of parallel parsing: 32 per part; each becomes a chunk to copy
 NULLS = ["", "nan", "NaN", "NAN", "na", "NA", "n/a", "N/A", "-nan"]
 
 
 def read_columns(path: Path, offset: int, n_columns: int, delimiter: str, columns: list[int]):
     """Columns of the CSV body from byte ``offset`` on, as float64 pyarrow ChunkedArrays (parsed
-    multi-threaded, in blocks); None where pyarrow refuses the body (the line-by-line reader then says why)."""
+    multi-threaded, in blocks); None where pyarrow refuses the body (the line-by-line reader then
+    says why)."""
     import pyarrow as pa
 
     with pa.OSFile(str(path)) as source:
@@ -53,10 +56,12 @@ class Part:
     first_row: int  # the body row its first line becomes
 
 
-def read_numeric(path: Path, offset: int, n_columns: int, delimiter: str,
-                 columns: list[int]) -> tuple[np.ndarray, list[Part]]:
+def read_numeric(
+    path: Path, offset: int, n_columns: int, delimiter: str, columns: list[int]
+) -> tuple[np.ndarray, list[Part]]:
     """The chosen columns of the CSV body as one float64 array of shape (len(columns), rows), each
-    column contiguous, and the parts it was read in; raises Refused for the first part pyarrow refuses.
+    column contiguous, and the parts it was read in; raises Refused for the first part pyarrow
+    refuses.
 
     The array is a view of a larger allocation whose unused end is never
     touched, so it costs no memory.
@@ -64,8 +69,13 @@ def read_numeric(path: Path, offset: int, n_columns: int, delimiter: str,
     size = path.stat().st_size
     spans = _parts(path, offset, size)
     out, rows, parts = column_array(len(columns), 0), 0, []
-    # The next part is parsed on a thread while this one is copied in; a one-part file needs no thread.
-    with open(path, "rb", buffering=0) as handle, ThreadPoolExecutor(1) if len(spans) > 1 else _Inline() as reader:
+    # The next part is parsed on a thread while this one is copied in; a one-part file needs no
+    # thread.
+    with (
+        open(path, "rb", buffering=0) as handle,
+        ThreadPoolExecutor(1) if len(spans) > 1 else _Inline() as reader,
+    ):
+
         def parse(span: tuple[int, int]):
             handle.seek(span[0])
             return _parse(_Slice(handle, span[1] - span[0]), n_columns, delimiter, columns)
@@ -79,8 +89,14 @@ def read_numeric(path: Path, offset: int, n_columns: int, delimiter: str,
                 pending = reader.submit(parse, spans[i + 1])
             n, arrays = table.num_rows, [table.column(k) for k in range(table.num_columns)]
             del table  # the arrays alone hold the memory now: each is freed once copied
-            if rows + n > out.shape[1]:  # the first part, or later rows shorter than the first part's
-                out = _grown(out, rows, _capacity(n, stop - start, size - offset) if not i else 2 * (rows + n))
+            if (
+                rows + n > out.shape[1]
+            ):  # the first part, or later rows shorter than the first part's
+                out = _grown(
+                    out,
+                    rows,
+                    _capacity(n, stop - start, size - offset) if not i else 2 * (rows + n),
+                )
             _copy_in(arrays, out, rows)
             parts.append(Part(start, stop, rows))
             rows += n
@@ -105,10 +121,19 @@ class _Inline:
         return future
 
 
-def narrow(path: Path, start: int, stop: int, n_columns: int, delimiter: str, columns: list[int], *,
-           rows: tuple[int, int] | None = None) -> tuple[int, int]:
+def narrow(
+    path: Path,
+    start: int,
+    stop: int,
+    n_columns: int,
+    delimiter: str,
+    columns: list[int],
+    *,
+    rows: tuple[int, int] | None = None,
+) -> tuple[int, int]:
     """A span of whole lines, of about SPAN_BYTES, within bytes [start, stop) of a CSV body, holding
-    the first line pyarrow refuses there, or (given ``rows``) rows first to last, counted from ``start``.
+    the first line pyarrow refuses there, or (given ``rows``) rows first to last, counted from
+    ``start``.
 
     Halving with pyarrow finds it in a big file in about the time of one
     parse of [start, stop), so the line-by-line reader need only read the
@@ -124,7 +149,9 @@ def narrow(path: Path, start: int, stop: int, n_columns: int, delimiter: str, co
             table = _parse(_Slice(handle, middle - start), n_columns, delimiter, columns)
             if rows is None:
                 start, stop = (start, middle) if table is None else (middle, stop)
-            elif table is None or rows[0] < table.num_rows <= rows[1]:  # the rows lie on either side
+            elif (
+                table is None or rows[0] < table.num_rows <= rows[1]
+            ):  # the rows lie on either side
                 break
             elif rows[1] < table.num_rows:
                 stop = middle
@@ -150,8 +177,14 @@ def column_array(n_columns: int, capacity: int) -> np.ndarray:
     written.
     """
     nbytes = max(n_columns * capacity * 8, 8)
-    memory = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE) if hasattr(mmap, "MAP_PRIVATE") else bytearray(nbytes)
-    return np.frombuffer(memory, dtype=np.float64, count=n_columns * capacity).reshape(n_columns, capacity)
+    memory = (
+        mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE)
+        if hasattr(mmap, "MAP_PRIVATE")
+        else bytearray(nbytes)
+    )
+    return np.frombuffer(memory, dtype=np.float64, count=n_columns * capacity).reshape(
+        n_columns, capacity
+    )
 
 
 def _parse(source, n_columns: int, delimiter: str, columns: list[int]):
@@ -163,10 +196,15 @@ def _parse(source, n_columns: int, delimiter: str, columns: list[int]):
     wanted = [names[c] for c in columns]
     try:
         return pacsv.read_csv(
-            source, read_options=pacsv.ReadOptions(column_names=names, block_size=BLOCK_BYTES),
+            source,
+            read_options=pacsv.ReadOptions(column_names=names, block_size=BLOCK_BYTES),
             parse_options=pacsv.ParseOptions(delimiter=delimiter),
-            convert_options=pacsv.ConvertOptions(include_columns=wanted, null_values=NULLS,
-                                                 column_types=dict.fromkeys(wanted, pa.float64())))
+            convert_options=pacsv.ConvertOptions(
+                include_columns=wanted,
+                null_values=NULLS,
+                column_types=dict.fromkeys(wanted, pa.float64()),
+            ),
+        )
     except (pa.ArrowInvalid, pa.ArrowTypeError, OSError, ValueError):
         return None
 
@@ -212,7 +250,8 @@ def _grown(out: np.ndarray, rows: int, capacity: int) -> np.ndarray:
 
 
 def _copy_in(arrays: list, out: np.ndarray, at: int) -> None:
-    """Copy each ChunkedArray into its row of ``out`` from column ``at`` on, dropping each once copied."""
+    """Copy each ChunkedArray into its row of ``out`` from column ``at`` on, dropping each once
+    copied."""
     for k in range(len(arrays)):
         column, arrays[k] = arrays[k], None
         start = at

@@ -57,7 +57,9 @@ def read_c3d(path: str | Path, *, units: str | None = None, one_read: bool = Tru
     import c3d
 
     path = Path(path)
-    read_head(path, 512)  # the same one-line errors as every reader for a missing, empty or folder path
+    read_head(
+        path, 512
+    )  # the same one-line errors as every reader for a missing, empty or folder path
     caught: list[str] = []
     with open(path, "rb") as handle, warnings.catch_warnings(record=True) as log:
         warnings.simplefilter("always")
@@ -66,30 +68,46 @@ def read_c3d(path: str | Path, *, units: str | None = None, one_read: bool = Tru
             rate = float(reader.point_rate)
             n_points = int(reader.point_used)
         except Exception as exc:  # the c3d package fails on damaged files in many unrelated ways
-            raise IngestError(path, f"not a readable C3D file ({type(exc).__name__}: {exc})"[:300], hint=HINT) from None
+            raise IngestError(
+                path, f"not a readable C3D file ({type(exc).__name__}: {exc})"[:300], hint=HINT
+            ) from None
         try:
             read = _all_frames(reader, handle, path) if one_read else None
-        except Exception:  # a header too odd to decode at once: the package's own loop reads, or refuses, it
+        except (
+            Exception
+        ):  # a header too odd to decode at once: the package's own loop reads, or refuses, it
             read = None
         positions, valid = read if read is not None else _frame_by_frame(reader, path, caught)
         labels, file_units = _labels(reader, n_points), _units(reader)  # reading these warns too
         caught += [str(w.message).split("\n")[0][:200] for w in log]
     if len(positions) < MIN_FRAMES:
-        raise IngestError(path, f"only {len(positions)} frames; at least {MIN_FRAMES} are needed", hint=HINT)
+        raise IngestError(
+            path, f"only {len(positions)} frames; at least {MIN_FRAMES} are needed", hint=HINT
+        )
     if not (np.isfinite(rate) and rate > 0) or n_points < 1:
-        raise IngestError(path, f"the C3D header says rate {rate} Hz and {n_points} points", hint=HINT)
+        raise IngestError(
+            path, f"the C3D header says rate {rate} Hz and {n_points} points", hint=HINT
+        )
     positions[~valid] = np.nan
     zeros_to_nan(positions)
     return Recording(
-        time_s=np.arange(len(positions)) / rate, positions=positions, labels=tuple(labels),
-        units=units or file_units, rate_hz=rate, source=path,
-        metadata={"format": "c3d", "first_frame": int(getattr(reader, "first_frame", 1)),
-                  "reader_warnings": sorted(set(caught))},
+        time_s=np.arange(len(positions)) / rate,
+        positions=positions,
+        labels=tuple(labels),
+        units=units or file_units,
+        rate_hz=rate,
+        source=path,
+        metadata={
+            "format": "c3d",
+            "first_frame": int(getattr(reader, "first_frame", 1)),
+            "reader_warnings": sorted(set(caught)),
+        },
     )
 
 
 def _frame_by_frame(reader, path: Path, caught: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """(positions, valid) from the c3d package's frame loop; a damaged frame ends the recording there."""
+    """(positions, valid) from the c3d package's frame loop; a damaged frame ends the recording
+    there."""
     frames, valid = [], []
     try:
         for _, points, _ in reader.read_frames(copy=False):
@@ -97,16 +115,21 @@ def _frame_by_frame(reader, path: Path, caught: list[str]) -> tuple[np.ndarray, 
             valid.append(points[:, 3] >= 0)
     except Exception as exc:  # the c3d package fails on damaged files in many unrelated ways
         if len(frames) < MIN_FRAMES:
-            raise IngestError(path, f"not a readable C3D file ({type(exc).__name__}: {exc})"[:300], hint=HINT) from None
+            raise IngestError(
+                path, f"not a readable C3D file ({type(exc).__name__}: {exc})"[:300], hint=HINT
+            ) from None
         caught.append(f"stopped after frame {len(frames)}: {exc}")
     if not frames:
-        return np.zeros((0, int(reader.point_used), 3)), np.zeros((0, int(reader.point_used)), dtype=bool)
+        return np.zeros((0, int(reader.point_used), 3)), np.zeros(
+            (0, int(reader.point_used)), dtype=bool
+        )
     return np.stack(frames), np.stack(valid)
 
 
 def _all_frames(reader, handle, path: Path) -> tuple[np.ndarray, np.ndarray] | None:
     """(positions, valid) of every frame the file holds, in one read, decoded as Reader.read_frames
-    decodes each frame (same warnings too); None for DEC floats, which that loop converts word by word."""
+    decodes each frame (same warnings too); None for DEC floats, which that loop converts word by
+    word."""
     order = {"INTEL": "<", "MIPS": ">"}.get(reader.proc_type)
     scale = float(reader.point_scale)
     if order is None or not np.isfinite(scale):
@@ -114,24 +137,40 @@ def _all_frames(reader, handle, path: Path) -> tuple[np.ndarray, np.ndarray] | N
     is_float, n_points = scale < 0, int(reader.point_used)
     word = np.dtype(order + ("f4" if is_float else "i2"))
     point_bytes = 4 * n_points * word.itemsize
-    frame_bytes = point_bytes + int(reader.analog_used) * int(reader.analog_per_frame) * (4 if is_float else 2)
+    frame_bytes = point_bytes + int(reader.analog_used) * int(reader.analog_per_frame) * (
+        4 if is_float else 2
+    )
     start, size = (int(reader.header.data_block) - 1) * 512, path.stat().st_size
     wanted = max(0, int(reader.last_frame) - int(reader.first_frame) + 1)
     held = min(wanted, max(0, size - start) // frame_bytes) if frame_bytes else 0
     handle.seek(start)
     data = handle.read(held * frame_bytes)
-    words = np.ndarray((held, n_points, 4), dtype=word, buffer=data,
-                       strides=(frame_bytes, 4 * word.itemsize, word.itemsize))  # past each frame's analog words
+    words = np.ndarray(
+        (held, n_points, 4),
+        dtype=word,
+        buffer=data,
+        strides=(frame_bytes, 4 * word.itemsize, word.itemsize),
+    )  # past each frame's analog words
     if is_float:  # float32 to float64 is exact: as the loop's float32 buffer, then float64
         xyz, last = words[..., :3].astype(np.float64), words[..., 3].astype(np.int32)
     else:  # scaled in float64, rounded to the loop's float32 buffer
-        xyz, last = (words[..., :3] * abs(scale)).astype(np.float32).astype(np.float64), words[..., 3]
+        xyz, last = (
+            (words[..., :3] * abs(scale)).astype(np.float32).astype(np.float64),
+            words[..., 3],
+        )
     finite = np.isfinite(xyz).all(axis=-1)  # the residual, a byte times a finite scale, always is
     if not finite.all():
         xyz[~finite] = 0.0
     if held < wanted:
-        warnings.warn(f"reached end of file (EOF) while reading POINT data at frame index {held}", stacklevel=2)
+        warnings.warn(
+            f"reached end of file (EOF) while reading POINT data at frame index {held}",
+            stacklevel=2,
+        )
     elif size - (start + held * frame_bytes) >= 512:
-        warnings.warn(f"incomplete reading of data blocks. {size - (start + held * frame_bytes)} bytes remained "
-                      "after all datablocks were read!", stacklevel=2)
+        warnings.warn(
+            f"incomplete reading of data blocks. {size - (start + held * frame_bytes)} bytes "
+            "remained "
+            "after all datablocks were read!",
+            stacklevel=2,
+        )
     return xyz, (last >= 0) & finite

@@ -23,9 +23,17 @@ def _runs(missing: np.ndarray) -> np.ndarray:
     return edges.reshape(-1, 2)
 
 
-def _edge_states(time_s: np.ndarray, track: np.ndarray, missing: np.ndarray, edges: np.ndarray, direction: int,
-                 context_s: float, step_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Position and velocity at each edge frame, from least-squares quadratics over the seen samples beside it.
+def _edge_states(
+    time_s: np.ndarray,
+    track: np.ndarray,
+    missing: np.ndarray,
+    edges: np.ndarray,
+    direction: int,
+    context_s: float,
+    step_s: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Position and velocity at each edge frame, from least-squares quadratics over the seen samples
+    beside it.
 
     Fitting, rather than passing through the last sample, keeps measurement
     noise from being read as a velocity and swung across the gap. Batched
@@ -37,31 +45,56 @@ def _edge_states(time_s: np.ndarray, track: np.ndarray, missing: np.ndarray, edg
     inside = (index >= 0) & (index < len(time_s))
     index = np.clip(index, 0, len(time_s) - 1)
     dt = time_s[index] - time_s[edges][:, None]
-    use = np.logical_and.accumulate(inside & ~missing[index] & (np.abs(dt) <= context_s + 1e-9), axis=1)
-    u = np.where(use, dt / max(context_s, 1e-9), 0.0)  # in [-1, 1]: the normal equations stay well conditioned
+    use = np.logical_and.accumulate(
+        inside & ~missing[index] & (np.abs(dt) <= context_s + 1e-9), axis=1
+    )
+    u = np.where(
+        use, dt / max(context_s, 1e-9), 0.0
+    )  # in [-1, 1]: the normal equations stay well conditioned
     u2 = u * u  # products, not u ** 3: numpy's general power is ten times slower
     values = np.where(use[..., None], track[index], 0.0)  # (g, w, 3)
-    r0, r1, r2 = values.sum(axis=1), np.einsum("gw,gwk->gk", u, values), np.einsum("gw,gwk->gk", u2, values)
+    r0, r1, r2 = (
+        values.sum(axis=1),
+        np.einsum("gw,gwk->gk", u, values),
+        np.einsum("gw,gwk->gk", u2, values),
+    )
     # The normal matrix [[n00 n01 n02] [n01 n11 n12] [n02 n12 n22]]; where there are too few samples
     # for a term, its row and column are the identity's and its coefficient is 0.
     count = use.sum(axis=1)
     quadratic, linear = count >= 3, count >= 2
-    n00, n01, n11 = count.astype(float), np.where(linear, u.sum(axis=1), 0.0), np.where(linear, u2.sum(axis=1), 1.0)
+    n00, n01, n11 = (
+        count.astype(float),
+        np.where(linear, u.sum(axis=1), 0.0),
+        np.where(linear, u2.sum(axis=1), 1.0),
+    )
     n02 = np.where(quadratic, n11, 0.0)
-    n12, n22 = np.where(quadratic, (u2 * u).sum(axis=1), 0.0), np.where(quadratic, (u2 * u2).sum(axis=1), 1.0)
+    n12, n22 = (
+        np.where(quadratic, (u2 * u).sum(axis=1), 0.0),
+        np.where(quadratic, (u2 * u2).sum(axis=1), 1.0),
+    )
     r1, r2 = np.where(linear[:, None], r1, 0.0), np.where(quadratic[:, None], r2, 0.0)
-    # The first two rows of its inverse, by cofactors (3 x 3, symmetric: no batched LAPACK call needed).
+    # The first two rows of its inverse, by cofactors (3 x 3, symmetric: no batched LAPACK call
+    # needed).
     c00, c01, c02 = n11 * n22 - n12 * n12, n02 * n12 - n01 * n22, n01 * n12 - n02 * n11
     c11, c12 = n00 * n22 - n02 * n02, n01 * n02 - n00 * n12
     det = (n00 * c00 + n01 * c01 + n02 * c02)[:, None]
     position = (c00[:, None] * r0 + c01[:, None] * r1 + c02[:, None] * r2) / det
-    velocity = (c01[:, None] * r0 + c11[:, None] * r1 + c12[:, None] * r2) / det / max(context_s, 1e-9)
+    velocity = (
+        (c01[:, None] * r0 + c11[:, None] * r1 + c12[:, None] * r2) / det / max(context_s, 1e-9)
+    )
     return position, velocity
 
 
-def fill_gaps(time_s: np.ndarray, track: np.ndarray, max_gap_s: float, *,
-              context_s: float = 0.06, out: np.ndarray | None = None) -> tuple[np.ndarray, GapReport]:
-    """Fill interior gaps of one marker up to ``max_gap_s`` with a cubic from the motion on either side.
+def fill_gaps(
+    time_s: np.ndarray,
+    track: np.ndarray,
+    max_gap_s: float,
+    *,
+    context_s: float = 0.06,
+    out: np.ndarray | None = None,
+) -> tuple[np.ndarray, GapReport]:
+    """Fill interior gaps of one marker up to ``max_gap_s`` with a cubic from the motion on either
+    side.
 
     Position and velocity at each edge of a gap come from a quadratic fitted to
     the ``context_s`` seconds of seen samples beside it, and a cubic Hermite
@@ -93,26 +126,41 @@ def fill_gaps(time_s: np.ndarray, track: np.ndarray, max_gap_s: float, *,
     runs = _runs(missing)
     interior = (runs[:, 0] > 0) & (runs[:, 1] < len(track))
     runs = runs[interior]
-    duration = time_s[np.minimum(runs[:, 1], len(track) - 1)] - time_s[np.maximum(runs[:, 0] - 1, 0)]
+    duration = (
+        time_s[np.minimum(runs[:, 1], len(track) - 1)] - time_s[np.maximum(runs[:, 0] - 1, 0)]
+    )
     fill = duration <= max_gap_s
     todo = runs[fill]
     if len(todo):
         t0, t1 = time_s[todo[:, 0] - 1], time_s[todo[:, 1]]
-        # The frame step, from the frames beside the gaps (a median over the whole recording costs more).
-        step = float(np.median(time_s[np.minimum(todo[:, 1] + 1, len(track) - 1)] - time_s[todo[:, 1]]))
+        # The frame step, from the frames beside the gaps (a median over the whole recording costs
+        # more).
+        step = float(
+            np.median(time_s[np.minimum(todo[:, 1] + 1, len(track) - 1)] - time_s[todo[:, 1]])
+        )
         if not step > 0:  # the gaps are all at the last frames
             step = float(np.median(np.diff(time_s)))
         p0, v0 = _edge_states(time_s, track, missing, todo[:, 0] - 1, -1, context_s, step)
         p1, v1 = _edge_states(time_s, track, missing, todo[:, 1], 1, context_s, step)
         gap = np.repeat(np.arange(len(todo)), todo[:, 1] - todo[:, 0])
-        frames = np.concatenate([np.arange(a, b) for a, b in todo]) if len(todo) < 64 else _ranges(todo)
+        frames = (
+            np.concatenate([np.arange(a, b) for a, b in todo]) if len(todo) < 64 else _ranges(todo)
+        )
         h = (t1 - t0)[gap, None]
         u = (time_s[frames] - t0[gap])[:, None] / h
-        out[frames] = ((2 * u**3 - 3 * u**2 + 1) * p0[gap] + (u**3 - 2 * u**2 + u) * h * v0[gap]
-                       + (-2 * u**3 + 3 * u**2) * p1[gap] + (u**3 - u**2) * h * v1[gap])
+        out[frames] = (
+            (2 * u**3 - 3 * u**2 + 1) * p0[gap]
+            + (u**3 - 2 * u**2 + u) * h * v0[gap]
+            + (-2 * u**3 + 3 * u**2) * p1[gap]
+            + (u**3 - u**2) * h * v1[gap]
+        )
     filled, unfilled = duration[fill], duration[~fill]
-    return out, GapReport(int(len(filled)), float(filled.max(initial=0.0)), int(len(unfilled)),
-                          float(unfilled.max(initial=0.0)))
+    return out, GapReport(
+        int(len(filled)),
+        float(filled.max(initial=0.0)),
+        int(len(unfilled)),
+        float(unfilled.max(initial=0.0)),
+    )
 
 
 def _output(source: np.ndarray, out: np.ndarray | None) -> np.ndarray:
@@ -161,8 +209,13 @@ def hand_point(positions: np.ndarray) -> np.ndarray:
         # Summed stretch by stretch of full frames: no temporary the size of the recording.
         starts = _runs(full).ravel()
         starts = starts[:-1] if starts[-1] == len(full) else starts
-        flat = positions.reshape(len(positions), -1)  # a view for C-ordered and column-major arrays alike
-        mean_position = np.add.reduceat(flat, starts, axis=0)[0::2].sum(axis=0).reshape(positions.shape[1:]) / n_full
+        flat = positions.reshape(
+            len(positions), -1
+        )  # a view for C-ordered and column-major arrays alike
+        mean_position = (
+            np.add.reduceat(flat, starts, axis=0)[0::2].sum(axis=0).reshape(positions.shape[1:])
+            / n_full
+        )
         offsets = mean_position.mean(axis=0) - mean_position
     partial = np.flatnonzero(~full)
     mask = seen[partial]
@@ -175,7 +228,8 @@ def hand_point(positions: np.ndarray) -> np.ndarray:
 
 
 def lowpass(signal: np.ndarray, rate_hz: float, cutoff_hz: float, order: int = 4) -> np.ndarray:
-    """Zero-phase Butterworth low-pass along the first axis: a 4th-order filter run forwards and backwards.
+    """Zero-phase Butterworth low-pass along the first axis: a 4th-order filter run forwards and
+    backwards.
 
     Applied in the frequency domain, with the gain of the forward-backward
     pair, 1 / (1 + (tan(pi f / fs) / tan(pi fc / fs)) ** (2 order)) -- the
@@ -201,9 +255,12 @@ def lowpass(signal: np.ndarray, rate_hz: float, cutoff_hz: float, order: int = 4
     if cutoff_hz <= 0 or cutoff_hz >= rate_hz / 2 or n < 16:
         return signal.copy()
     pad = min(n - 1, int(np.ceil(4 * rate_hz / cutoff_hz)))  # four periods of the cut-off
-    tail = min(n - 1, _fast_length(n + 2 * pad) - n - pad)  # a length the FFT is quick at, where it can be
-    extended = np.concatenate([2 * signal[0] - signal[pad:0:-1], signal,
-                               2 * signal[-1] - signal[-2 : -tail - 2 : -1]])
+    tail = min(
+        n - 1, _fast_length(n + 2 * pad) - n - pad
+    )  # a length the FFT is quick at, where it can be
+    extended = np.concatenate(
+        [2 * signal[0] - signal[pad:0:-1], signal, 2 * signal[-1] - signal[-2 : -tail - 2 : -1]]
+    )
     frequency = np.fft.rfftfreq(len(extended), d=1.0 / rate_hz)
     ratio = np.tan(np.pi * frequency / rate_hz) / np.tan(np.pi * cutoff_hz / rate_hz)
     with np.errstate(over="ignore"):
@@ -235,8 +292,13 @@ class Segment:
 
 
 def find_movements(
-    time_s: np.ndarray, path: np.ndarray, *, threshold: float = 0.05, rest: float = 0.005,
-    min_duration_s: float = 0.3, min_pause_s: float | None = None,
+    time_s: np.ndarray,
+    path: np.ndarray,
+    *,
+    threshold: float = 0.05,
+    rest: float = 0.005,
+    min_duration_s: float = 0.3,
+    min_pause_s: float | None = None,
 ) -> list[Segment]:
     """The movements of a recording, from the hand's speed relative to its peak.
 
@@ -341,8 +403,9 @@ def parse_axes(spec: str) -> np.ndarray:
     return matrix
 
 
-def reject_outliers(time_s: np.ndarray, track: np.ndarray, max_speed: float, half_window: int = 3
-                    ) -> tuple[np.ndarray, int]:
+def reject_outliers(
+    time_s: np.ndarray, track: np.ndarray, max_speed: float, half_window: int = 3
+) -> tuple[np.ndarray, int]:
     """Mark as missing the samples a hand could not have reached: glitches beyond ``max_speed``.
 
     Each seen sample is compared with the median of itself and its
@@ -352,7 +415,8 @@ def reject_outliers(time_s: np.ndarray, track: np.ndarray, max_speed: float, hal
     median ignores glitches of up to ``half_window`` frames, so a jump that
     lasts a few frames is caught as well as a single spike.
 
-    Returns the cleaned track (the same array when nothing was removed) and how many samples were removed.
+    Returns the cleaned track (the same array when nothing was removed) and how many samples were
+    removed.
 
     Parameters
     ----------
@@ -375,7 +439,9 @@ def reject_outliers(time_s: np.ndarray, track: np.ndarray, max_speed: float, hal
     return out, int(len(glitch))
 
 
-def find_outliers(time_s: np.ndarray, track: np.ndarray, max_speed: float, half_window: int = 3) -> np.ndarray:
+def find_outliers(
+    time_s: np.ndarray, track: np.ndarray, max_speed: float, half_window: int = 3
+) -> np.ndarray:
     """The frames reject_outliers would mark as missing, ascending."""
     seen = np.flatnonzero(~np.isnan(track[:, 0]))
     if max_speed <= 0 or len(seen) < 2 * half_window + 1:
@@ -384,23 +450,36 @@ def find_outliers(time_s: np.ndarray, track: np.ndarray, max_speed: float, half_
     fast = _fast_steps(time_s, track, seen, max_speed)
     if not len(fast):
         return np.zeros(0, dtype=np.intp)
-    near = np.unique(np.clip((fast[:, None] + np.arange(-half_window, half_window + 2)).ravel(), 0, len(seen) - 1))
-    window = seen[np.clip(near[:, None] + np.arange(-half_window, half_window + 1), 0, len(seen) - 1)]
+    near = np.unique(
+        np.clip(
+            (fast[:, None] + np.arange(-half_window, half_window + 2)).ravel(), 0, len(seen) - 1
+        )
+    )
+    window = seen[
+        np.clip(near[:, None] + np.arange(-half_window, half_window + 1), 0, len(seen) - 1)
+    ]
     median = np.median(track[window], axis=1)  # (near, 3): only around the fast steps
     span = np.abs(time_s[window] - time_s[seen[near], None]).max(axis=1)
-    glitch = near[np.linalg.norm(track[seen[near]] - median, axis=1) > max_speed * np.maximum(span, 1e-9)]
+    glitch = near[
+        np.linalg.norm(track[seen[near]] - median, axis=1) > max_speed * np.maximum(span, 1e-9)
+    ]
     return seen[glitch]
 
 
-def _fast_steps(time_s: np.ndarray, track: np.ndarray, seen: np.ndarray, max_speed: float) -> np.ndarray:
-    """Indices j into ``seen`` where the step from seen[j] to seen[j + 1] is faster than ``max_speed``.
+def _fast_steps(
+    time_s: np.ndarray, track: np.ndarray, seen: np.ndarray, max_speed: float
+) -> np.ndarray:
+    """Indices j into ``seen`` where the step from seen[j] to seen[j + 1] is faster than
+    ``max_speed``.
 
     Steps between neighbouring frames come from whole-column differences
     (contiguous for a column-major track, and no gathered copy of it); the
     few steps across a gap are taken one by one.
     """
     squared = np.zeros(len(track) - 1)
-    for k in range(track.shape[1]):  # a coordinate at a time: temporaries of one column, not of the track
+    for k in range(
+        track.shape[1]
+    ):  # a coordinate at a time: temporaries of one column, not of the track
         step = np.diff(track[:, k])
         squared += step * step  # NaN beside a missing frame: never fast
     limit = (max_speed * np.diff(time_s)) ** 2
@@ -411,7 +490,9 @@ def _fast_steps(time_s: np.ndarray, track: np.ndarray, seen: np.ndarray, max_spe
     return np.union1d(np.searchsorted(seen, adjacent), across[jump])
 
 
-def rigid_fill(positions: np.ndarray, tolerance: float, *, out: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+def rigid_fill(
+    positions: np.ndarray, tolerance: float, *, out: np.ndarray | None = None
+) -> tuple[np.ndarray, int]:
     """Rebuild missing markers of a rigid body from the ones seen in the same frame.
 
     The body's shape is taken from the first frame where every marker is
@@ -454,8 +535,13 @@ def rigid_fill(positions: np.ndarray, tolerance: float, *, out: np.ndarray | Non
     flip = np.ones((len(frames), 3))
     flip[:, 2] = d
     rotation = np.einsum("fji,fj,fkj->fik", vt, flip, u)  # V diag(1, 1, d) U^T
-    fitted = np.einsum("fij,mj->fmi", rotation, template) + (b - np.einsum("fij,fj->fi", rotation, a))[:, None]
-    error = np.where(w[..., 0] > 0, np.sum((fitted - points) ** 2, axis=2), 0.0).sum(axis=1) / n[:, 0]
+    fitted = (
+        np.einsum("fij,mj->fmi", rotation, template)
+        + (b - np.einsum("fij,fj->fi", rotation, a))[:, None]
+    )
+    error = (
+        np.where(w[..., 0] > 0, np.sum((fitted - points) ** 2, axis=2), 0.0).sum(axis=1) / n[:, 0]
+    )
     good = np.sqrt(error) <= tolerance
     fill = ~seen[frames] & good[:, None]
     block = out[frames]
@@ -464,7 +550,9 @@ def rigid_fill(positions: np.ndarray, tolerance: float, *, out: np.ndarray | Non
     return out, int(fill.sum())
 
 
-def noise_estimate(raw: np.ndarray, smooth: np.ndarray, rate_hz: float, window_s: float = 0.5) -> float:
+def noise_estimate(
+    raw: np.ndarray, smooth: np.ndarray, rate_hz: float, window_s: float = 0.5
+) -> float:
     """Measurement noise, rms per coordinate: what the low-pass removes where the hand is stillest.
 
     During a movement the filter also removes some of the movement, so the
@@ -484,7 +572,9 @@ def resample_arclength(path: np.ndarray, n_samples: int) -> np.ndarray:
         return np.repeat(path[:1], n_samples, axis=0)
     keep = np.concatenate([[True], np.diff(distance) > 0])
     grid = np.linspace(0.0, distance[-1], n_samples)
-    return np.stack([np.interp(grid, distance[keep], path[keep, k]) for k in range(path.shape[1])], axis=1)
+    return np.stack(
+        [np.interp(grid, distance[keep], path[keep, k]) for k in range(path.shape[1])], axis=1
+    )
 
 
 def resample(time_s: np.ndarray, path: np.ndarray, n_samples: int) -> np.ndarray:

@@ -23,7 +23,9 @@ from ingest._types import UNIT_TO_M, Recording, zeros_to_nan
 DELIMITERS = (",", "\t", ";")
 TIME_SECONDS = {"time", "time (s)", "time_s", "timestamp (s)", "time(s)", "timestamp_s"}
 TIME_MICROSECONDS = {"time (us)", "time_us", "timestamp (us)", "time(us)", "timestamp_us"}
-MARKER_COLUMN = re.compile(r"^(?P<label>.+?)[ _:.\-](?P<axis>[xyz])(?:\s*\((?P<unit>mm|cm|m)\))?$", re.IGNORECASE)
+MARKER_COLUMN = re.compile(
+    r"^(?P<label>.+?)[ _:.\-](?P<axis>[xyz])(?:\s*\((?P<unit>mm|cm|m)\))?$", re.IGNORECASE
+)
 MIN_FRAMES = 10
 HINT_FORMAT = "see 'Visualeyez-style CSV' in docs/ingestion.md for the accepted layout"
 
@@ -31,16 +33,25 @@ HINT_FORMAT = "see 'Visualeyez-style CSV' in docs/ingestion.md for the accepted 
 def _decode(path: Path, data: bytes, first_line: int = 1) -> str:
     """The text of ``data``, which starts at line ``first_line`` of the file."""
     if b"\x00" in data[:65536]:
-        raise IngestError(path, "this is a binary file, not a CSV", hint="pass a text export, or a .c3d/.mcap file")
+        raise IngestError(
+            path,
+            "this is a binary file, not a CSV",
+            hint="pass a text export, or a .c3d/.mcap file",
+        )
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         line = first_line + data[: exc.start].count(b"\n")
-        raise IngestError(path, "the file is not UTF-8 text", line=line, hint="re-export it as UTF-8 CSV") from None
+        raise IngestError(
+            path, "the file is not UTF-8 text", line=line, hint="re-export it as UTF-8 CSV"
+        ) from None
 
 
-def _header_columns(cells: list[str]) -> tuple[int, float, dict[str, dict[str, int]], dict[str, str]] | None:
-    """(time column, time scale to s, label -> axis -> column, label -> unit) if the cells form a header."""
+def _header_columns(
+    cells: list[str],
+) -> tuple[int, float, dict[str, dict[str, int]], dict[str, str]] | None:
+    """(time column, time scale to s, label -> axis -> column, label -> unit) if the cells form a
+    header."""
     names = [c.strip().strip('"').strip() for c in cells]
     time_col, scale = None, 1.0
     triples: dict[str, dict[str, int]] = {}
@@ -68,7 +79,8 @@ class _Duplicate(Exception):
 
 
 def is_header(cells: list[str]) -> bool:
-    """Whether the cells form a wide-layout header (one with a duplicate column is one: the reader says so)."""
+    """Whether the cells form a wide-layout header (one with a duplicate column is one: the reader
+    says so)."""
     try:
         return _header_columns(cells) is not None
     except _Duplicate:
@@ -93,12 +105,20 @@ def _find_header(path: Path, lines: list[str]):
             try:
                 found = _header_columns(split_header(line, delimiter))
             except _Duplicate as dup:
-                raise IngestError(path, f"column {str(dup)!r} appears twice in the header", line=number,
-                                  hint="give each marker its own label") from None
+                raise IngestError(
+                    path,
+                    f"column {str(dup)!r} appears twice in the header",
+                    line=number,
+                    hint="give each marker its own label",
+                ) from None
             if found is not None:
                 return number, delimiter, found
-    raise IngestError(path, "no header row with a time column and marker X/Y/Z columns", line=None,
-                      hint="the header needs e.g. 'time (s)' and 'RH1 X,RH1 Y,RH1 Z'; " + HINT_FORMAT)
+    raise IngestError(
+        path,
+        "no header row with a time column and marker X/Y/Z columns",
+        line=None,
+        hint="the header needs e.g. 'time (s)' and 'RH1 X,RH1 Y,RH1 Z'; " + HINT_FORMAT,
+    )
 
 
 def _preamble(lines: list[str]) -> dict[str, str]:
@@ -110,18 +130,28 @@ def _preamble(lines: list[str]) -> dict[str, str]:
     return meta
 
 
-def _parse_float(path: Path, cell: str, line: int, column: str, *, coordinate: bool = True) -> float:
+def _parse_float(
+    path: Path, cell: str, line: int, column: str, *, coordinate: bool = True
+) -> float:
     text = cell.strip().strip('"')
     if not text or text.lower() in ("nan", "na", "n/a", "-nan"):
         return np.nan
     try:
         value = float(text)
     except ValueError:
-        raise IngestError(path, f"column {column!r} holds {text[:30]!r}, not a number", line=line,
-                          hint="leave a missing sample empty or write nan") from None
+        raise IngestError(
+            path,
+            f"column {column!r} holds {text[:30]!r}, not a number",
+            line=line,
+            hint="leave a missing sample empty or write nan",
+        ) from None
     if coordinate and (not np.isfinite(value) or abs(value) > 1e7):
-        raise IngestError(path, f"column {column!r} holds {text[:30]!r}, not a plausible coordinate", line=line,
-                          hint="check the export; missing samples are empty, nan or 0,0,0")
+        raise IngestError(
+            path,
+            f"column {column!r} holds {text[:30]!r}, not a plausible coordinate",
+            line=line,
+            hint="check the export; missing samples are empty, nan or 0,0,0",
+        )
     return value
 
 
@@ -129,37 +159,54 @@ def _check_triples(path: Path, header_line: int, triples: dict[str, dict[str, in
     for label, axes in triples.items():
         missing = sorted(set("xyz") - set(axes))
         if missing:
-            raise IngestError(path, f"marker {label!r} has no {'/'.join(a.upper() for a in missing)} column",
-                              line=header_line, hint="every marker needs X, Y and Z columns")
+            raise IngestError(
+                path,
+                f"marker {label!r} has no {'/'.join(a.upper() for a in missing)} column",
+                line=header_line,
+                hint="every marker needs X, Y and Z columns",
+            )
 
 
-def _units(path: Path, meta: dict[str, str], column_units: dict[str, str], override: str | None) -> str:
+def _units(
+    path: Path, meta: dict[str, str], column_units: dict[str, str], override: str | None
+) -> str:
     if override:
         return override
     found = set(column_units.values())
     if "units" in meta or "unit" in meta:
         found.add(meta.get("units", meta.get("unit", "")).strip().lower())
     if len(found) > 1:
-        raise IngestError(path, f"the file mixes units {sorted(found)}", hint="pass `units` to say which applies")
+        raise IngestError(
+            path, f"the file mixes units {sorted(found)}", hint="pass `units` to say which applies"
+        )
     units = found.pop() if found else "mm"
     if units not in UNIT_TO_M:
         raise IngestError(path, f"unknown units {units!r}", hint="use mm, cm or m, or pass `units`")
     return units
 
 
-def _rate(path: Path, meta: dict[str, str], time_s: np.ndarray, warnings: list[str] | None = None) -> float:
-    """The preamble's rate where it agrees with the time column (within 10 %); else the column's, with a warning."""
+def _rate(
+    path: Path, meta: dict[str, str], time_s: np.ndarray, warnings: list[str] | None = None
+) -> float:
+    """The preamble's rate where it agrees with the time column (within 10 %); else the column's,
+    with a warning."""
     measured = float(1.0 / np.median(np.diff(time_s))) if len(time_s) > 1 else 0.0
     for key in ("rate", "sample rate", "sample rate (hz)", "rate (hz)", "frame rate"):
         if key in meta:
             try:
                 value = float(meta[key].lower().replace("hz", "").strip())
             except ValueError:
-                raise IngestError(path, f"preamble field {key!r} is {meta[key]!r}, not a rate in Hz") from None
-            if measured and not (np.isfinite(value) and value > 0 and abs(value / measured - 1) <= 0.1):
+                raise IngestError(
+                    path, f"preamble field {key!r} is {meta[key]!r}, not a rate in Hz"
+                ) from None
+            if measured and not (
+                np.isfinite(value) and value > 0 and abs(value / measured - 1) <= 0.1
+            ):
                 if warnings is not None:
-                    warnings.append(f"the preamble's {key} {meta[key]!r} contradicts the time column "
-                                    f"({measured:.4g} Hz); the time column's rate is used")
+                    warnings.append(
+                        f"the preamble's {key} {meta[key]!r} contradicts the time column "
+                        f"({measured:.4g} Hz); the time column's rate is used"
+                    )
                 return measured
             if value > 0:
                 return value
@@ -170,15 +217,19 @@ HEAD_BYTES = 1 << 20  # the preamble and header must lie within the first MiB
 
 
 def read_head(path: Path, size: int = HEAD_BYTES) -> bytes:
-    """The first ``size`` bytes of a file, or one clear error for a missing, unreadable or empty one."""
+    """The first ``size`` bytes of a file, or one clear error for a missing, unreadable or empty
+    one."""
     try:
         with open(path, "rb") as handle:
             head = handle.read(size)
     except FileNotFoundError:
         raise IngestError(path, "no such file") from None
     except IsADirectoryError:
-        raise IngestError(path, "this is a folder, not a recording",
-                          hint="for a whole folder use 'pipeline batch'") from None
+        raise IngestError(
+            path,
+            "this is a folder, not a recording",
+            hint="for a whole folder use 'pipeline batch'",
+        ) from None
     except OSError as exc:
         raise IngestError(path, f"cannot read the file ({exc.strerror})") from None
     if not head.strip():
@@ -214,8 +265,13 @@ def read_wide_csv(path: str | Path, *, units: str | None = None) -> Recording:
     path = Path(path)
     head = read_head(path)
     raw_lines = _head_lines(path, head)
-    lines = [line.decode("utf-8-sig" if i == 0 else "utf-8").rstrip("\r") for i, line in enumerate(raw_lines)]
-    header_line, delimiter, (time_col, time_scale, triples, column_units) = _find_header(path, lines)
+    lines = [
+        line.decode("utf-8-sig" if i == 0 else "utf-8").rstrip("\r")
+        for i, line in enumerate(raw_lines)
+    ]
+    header_line, delimiter, (time_col, time_scale, triples, column_units) = _find_header(
+        path, lines
+    )
     _check_triples(path, header_line, triples)
     header = [c.strip().strip('"') for c in split_header(lines[header_line - 1], delimiter)]
     meta = _preamble(lines[: header_line - 1])
@@ -223,7 +279,9 @@ def read_wide_csv(path: str | Path, *, units: str | None = None) -> Recording:
     columns = [time_col] + [triples[label][axis] for label in labels for axis in "xyz"]
     body_offset = sum(len(line) + 1 for line in raw_lines[:header_line])
     try:
-        time_raw, positions = _fast_body(path, body_offset, len(header), delimiter, columns, len(labels))
+        time_raw, positions = _fast_body(
+            path, body_offset, len(header), delimiter, columns, len(labels)
+        )
     except _Recheck as recheck:
         if recheck.span is not None:  # find the bad line there first: a big file is not read twice
             _check_span(path, header, delimiter, columns, *recheck.span)
@@ -233,23 +291,34 @@ def read_wide_csv(path: str | Path, *, units: str | None = None) -> Recording:
     warnings: list[str] = []
     rate = _rate(path, meta, time_s, warnings)
     return Recording(
-        time_s=time_s - time_s[0], positions=positions, labels=tuple(labels),
-        units=_units(path, meta, column_units, units), rate_hz=rate, source=path,
-        metadata={"format": "vz-wide", "delimiter": delimiter, "preamble": meta, "time_offset_s": float(time_s[0]),
-                  "reader_warnings": warnings},
+        time_s=time_s - time_s[0],
+        positions=positions,
+        labels=tuple(labels),
+        units=_units(path, meta, column_units, units),
+        rate_hz=rate,
+        source=path,
+        metadata={
+            "format": "vz-wide",
+            "delimiter": delimiter,
+            "preamble": meta,
+            "time_offset_s": float(time_s[0]),
+            "reader_warnings": warnings,
+        },
     )
 
 
 class _Recheck(Exception):
-    """The fast path cannot vouch for the body: read it line by line, starting with ``span`` if known."""
+    """The fast path cannot vouch for the body: read it line by line, starting with ``span`` if
+    known."""
 
     def __init__(self, span: tuple[int, int] | None = None) -> None:
         super().__init__(span)
         self.span = span
 
 
-def _fast_body(path: Path, offset: int, n_columns: int, delimiter: str, columns: list[int],
-               n_markers: int) -> tuple[np.ndarray, np.ndarray]:
+def _fast_body(
+    path: Path, offset: int, n_columns: int, delimiter: str, columns: list[int], n_markers: int
+) -> tuple[np.ndarray, np.ndarray]:
     """(time, positions, NaN where unseen) by pyarrow; raises _Recheck where pyarrow refuses the
     body or a check the slow path makes per cell fails, with the bytes that hold the bad line.
 
@@ -266,7 +335,9 @@ def _fast_body(path: Path, offset: int, n_columns: int, delimiter: str, columns:
     if values.shape[1] < MIN_FRAMES:
         raise _Recheck()
     time_raw, markers = values[0], values[1:].reshape(n_markers, 3, -1)
-    if (row := _first_bad_time(time_raw)) is not None:  # the lines of the row before it, and its own
+    if (
+        row := _first_bad_time(time_raw)
+    ) is not None:  # the lines of the row before it, and its own
         raise _Recheck(_row_span(path, parts, (max(row - 1, 0), row), layout))
     largest = max(map_threads(_unseen_and_largest, markers, threads_for(markers.size)), default=0.0)
     if not largest <= 1e7:  # inf, or a value no lab measures
@@ -287,11 +358,18 @@ def _row_span(path: Path, parts: list, rows: tuple[int, int], layout: tuple) -> 
     """A few KB of whole lines holding body rows first to last, from the parts that hold them."""
     starts = [p.first_row for p in parts]
     first, last = (parts[bisect_right(starts, row) - 1] for row in rows)
-    return narrow(path, first.start, last.stop, *layout, rows=(rows[0] - first.first_row, rows[1] - first.first_row))
+    return narrow(
+        path,
+        first.start,
+        last.stop,
+        *layout,
+        rows=(rows[0] - first.first_row, rows[1] - first.first_row),
+    )
 
 
 def _unseen_and_largest(xyz: np.ndarray) -> float:
-    """For one marker's (3, frames) rows: 0, 0, 0 marked unseen in place, then the largest magnitude."""
+    """For one marker's (3, frames) rows: 0, 0, 0 marked unseen in place, then the largest
+    magnitude."""
     zeros_to_nan(xyz.T[:, None, :])
     high, low = np.fmax.reduce(xyz, axis=None), np.fmin.reduce(xyz, axis=None)
     return 0.0 if np.isnan(high) else float(max(high, -low))  # NaN: never seen
@@ -302,37 +380,65 @@ def _first_implausible_row(markers: np.ndarray) -> int:
     return int(min(r[0] for r in rows if r.size))
 
 
-def _rows(path: Path, lines: list[str], first_line: int, header: list[str], delimiter: str,
-          columns: list[int]) -> tuple[list[int], list[list[float]]]:
-    """Line numbers and the chosen columns' values of body lines, raising IngestError at the first bad one."""
+def _rows(
+    path: Path,
+    lines: list[str],
+    first_line: int,
+    header: list[str],
+    delimiter: str,
+    columns: list[int],
+) -> tuple[list[int], list[list[float]]]:
+    """Line numbers and the chosen columns' values of body lines, raising IngestError at the first
+    bad one."""
     numbers, rows = [], []
     for number, line in enumerate(lines, start=first_line):
         if not line.strip():
             continue
         cells = line.split(delimiter)
         if len(cells) != len(header):
-            raise IngestError(path, f"row has {len(cells)} cells, the header {len(header)}", line=number,
-                              hint="check for a truncated row or a mixed delimiter")
+            raise IngestError(
+                path,
+                f"row has {len(cells)} cells, the header {len(header)}",
+                line=number,
+                hint="check for a truncated row or a mixed delimiter",
+            )
         numbers.append(number)
-        rows.append([_parse_float(path, cells[c], number, header[c], coordinate=k > 0) for k, c in enumerate(columns)])
+        rows.append(
+            [
+                _parse_float(path, cells[c], number, header[c], coordinate=k > 0)
+                for k, c in enumerate(columns)
+            ]
+        )
     return numbers, rows
 
 
-def _slow_body(path: Path, header_line: int, header: list[str], delimiter: str, columns: list[int],
-               n_markers: int) -> tuple[np.ndarray, np.ndarray]:
+def _slow_body(
+    path: Path,
+    header_line: int,
+    header: list[str],
+    delimiter: str,
+    columns: list[int],
+    n_markers: int,
+) -> tuple[np.ndarray, np.ndarray]:
     """Parse the body line by line, raising IngestError at the first bad line."""
     lines = _decode(path, path.read_bytes()).splitlines()
     numbers, rows = _rows(path, lines[header_line:], header_line + 1, header, delimiter, columns)
     if len(rows) < MIN_FRAMES:
-        raise IngestError(path, f"only {len(rows)} frames; at least {MIN_FRAMES} are needed",
-                          hint="is this the whole recording?")
+        raise IngestError(
+            path,
+            f"only {len(rows)} frames; at least {MIN_FRAMES} are needed",
+            hint="is this the whole recording?",
+        )
     values = np.array(rows)
     _check_time(path, values[:, 0], numbers)
     return values[:, 0], values[:, 1:].reshape(len(rows), n_markers, 3)
 
 
-def _check_span(path: Path, header: list[str], delimiter: str, columns: list[int], start: int, stop: int) -> None:
-    """The checks of the slow path on bytes [start, stop) of the body alone: IngestError at a bad line there."""
+def _check_span(
+    path: Path, header: list[str], delimiter: str, columns: list[int], start: int, stop: int
+) -> None:
+    """The checks of the slow path on bytes [start, stop) of the body alone: IngestError at a bad
+    line there."""
     lines, first_line = span_lines(path, start, stop)
     numbers, rows = _rows(path, lines, first_line, header, delimiter, columns)
     if rows:
@@ -352,11 +458,17 @@ def span_lines(path: Path, start: int, stop: int, block: int = 1 << 24) -> tuple
 def _check_time(path: Path, time_s: np.ndarray, line_numbers: list[int]) -> None:
     bad = np.flatnonzero(~np.isfinite(time_s))
     if bad.size:
-        raise IngestError(path, "the time cell is empty", line=line_numbers[bad[0]], hint="every row needs a time")
+        raise IngestError(
+            path, "the time cell is empty", line=line_numbers[bad[0]], hint="every row needs a time"
+        )
     step = np.diff(time_s)
     bad = np.flatnonzero(step <= 0)
     if bad.size:
         i = bad[0] + 1
         what = "repeats the previous time" if step[bad[0]] == 0 else "goes back in time"
-        raise IngestError(path, f"time {time_s[i]:g} {what} ({time_s[i - 1]:g})", line=line_numbers[i],
-                          hint="rows must be in time order, one per frame")
+        raise IngestError(
+            path,
+            f"time {time_s[i]:g} {what} ({time_s[i - 1]:g})",
+            line=line_numbers[i],
+            hint="rows must be in time order, one per frame",
+        )

@@ -23,6 +23,13 @@ class IngestError(InputError):
     field : str, optional
     """
 
-    def __init__(self, path: str | Path, problem: str, *, line: int | None = None, hint: str | None = None,
-                 field: str | None = None):
+    def __init__(
+        self,
+        path: str | Path,
+        problem: str,
+        *,
+        line: int | None = None,
+        hint: str | None = None,
+        field: str | None = None,
+    ):
         super().__init__(problem, path=path, line=line, hint=hint, field=field)

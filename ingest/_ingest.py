@@ -37,7 +37,8 @@ logger = logging.getLogger(__name__)
 
 
 def _default(attr: str) -> Any:
-    """An IngestOptions default, read from the one table of ingest options (its ``max_gap`` is ``max_gap_s``)."""
+    """An IngestOptions default, read from the one table of ingest options (its ``max_gap`` is
+    ``max_gap_s``)."""
     return next(option.default for option in INGEST_OPTIONS if option.field == attr)
 
 
@@ -121,11 +122,15 @@ class IngestOptions:
     duration_s: float = 1.2
 
     def __post_init__(self) -> None:
-        # Checked at construction against the one table of options: a typo is refused before a file is read.
+        # Checked at construction against the one table of options: a typo is refused before a file
+        # is read.
         INGEST_OPTIONS.check_fields(self)
         if self.n_samples < 2 or not (np.isfinite(self.duration_s) and self.duration_s > 0):
-            raise IngestError("options", f"n_samples ({self.n_samples}) and duration_s ({self.duration_s}) "
-                              "must come from a database")
+            raise IngestError(
+                "options",
+                f"n_samples ({self.n_samples}) and duration_s ({self.duration_s}) "
+                "must come from a database",
+            )
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -144,23 +149,35 @@ def _marker_indices(recording: Recording, marker: str) -> list[int]:
     unknown = [m for m in wanted if m not in recording.labels]
     if unknown or not wanted:
         shown = ", ".join(recording.labels[:12]) + (" ..." if len(recording.labels) > 12 else "")
-        raise IngestError(recording.source, f"no marker {', '.join(unknown) or marker!r} in the file",
-                          hint=f"markers here: {shown}; or use `marker` centroid (see 'pipeline ingest --list')")
+        raise IngestError(
+            recording.source,
+            f"no marker {', '.join(unknown) or marker!r} in the file",
+            hint=f"markers here: {shown}; or use `marker` centroid (see 'pipeline ingest --list')",
+        )
     return [recording.labels.index(m) for m in wanted]
 
 
 def _check_options(recording: Recording, options: IngestOptions) -> np.ndarray:
     """The axes matrix; every option was checked against its table when the options were made."""
-    if options.start_s is not None and options.end_s is not None and options.end_s <= options.start_s:
-        raise IngestError(recording.source, f"{options.end_s} s must come after `start_s` ({options.start_s} s)",
-                          field="`end_s`")
+    if (
+        options.start_s is not None
+        and options.end_s is not None
+        and options.end_s <= options.start_s
+    ):
+        raise IngestError(
+            recording.source,
+            f"{options.end_s} s must come after `start_s` ({options.start_s} s)",
+            field="`end_s`",
+        )
     return parse_axes(options.axes)
 
 
 @contextmanager
-def _cleaned_markers(recording: Recording, indices: list[int],
-                     options: IngestOptions) -> Iterator[tuple[np.ndarray, dict]]:
-    """Outliers out, short gaps filled, longer ones rebuilt rigidly: the chosen markers (file units), a report.
+def _cleaned_markers(
+    recording: Recording, indices: list[int], options: IngestOptions
+) -> Iterator[tuple[np.ndarray, dict]]:
+    """Outliers out, short gaps filled, longer ones rebuilt rigidly: the chosen markers (file
+    units), a report.
 
     Interpolation bridges the short gaps of each marker; where a gap is
     longer than ``max_gap_s`` and other markers of the same rigid hand are
@@ -172,8 +189,12 @@ def _cleaned_markers(recording: Recording, indices: list[int],
     put back exactly when the block ends, error or not (a recording is not
     to be shared with another thread meanwhile).
     """
-    everything = indices == list(range(len(recording.labels))) and recording.positions.flags.writeable
-    markers = recording.positions if everything else recording.positions[:, indices]  # a subset is a copy
+    everything = (
+        indices == list(range(len(recording.labels))) and recording.positions.flags.writeable
+    )
+    markers = (
+        recording.positions if everything else recording.positions[:, indices]
+    )  # a subset is a copy
     saved: list[tuple[int, np.ndarray, np.ndarray]] = []  # (marker, frames, raw rows) to put back
     try:
         yield _clean_in_place(recording, markers, indices, options, saved if everything else None)
@@ -182,14 +203,25 @@ def _cleaned_markers(recording: Recording, indices: list[int],
             markers[frames, k] = rows
 
 
-def _clean_in_place(recording: Recording, markers: np.ndarray, indices: list[int], options: IngestOptions,
-                    saved: list | None) -> tuple[np.ndarray, dict]:
+def _clean_in_place(
+    recording: Recording,
+    markers: np.ndarray,
+    indices: list[int],
+    options: IngestOptions,
+    saved: list | None,
+) -> tuple[np.ndarray, dict]:
     unit = UNIT_TO_M[recording.units]
     labels = [recording.labels[i] for i in indices]
-    for k, label in enumerate(labels):  # before anything changes: a refusal leaves nothing to put back
+    for k, label in enumerate(
+        labels
+    ):  # before anything changes: a refusal leaves nothing to put back
         if np.isnan(markers[:, k, 0]).all():
-            raise IngestError(recording.source, f"marker {label!r} is never seen",
-                              hint="choose another with `marker`, or check the LED (see 'pipeline ingest --list')")
+            raise IngestError(
+                recording.source,
+                f"marker {label!r} is never seen",
+                hint="choose another with `marker`, or check the LED "
+                "(see 'pipeline ingest --list')",
+            )
 
     def clean(k: int) -> tuple[int, GapReport]:
         track = markers[:, k]  # a view: column-major for the CSV reader
@@ -200,34 +232,52 @@ def _clean_in_place(recording: Recording, markers: np.ndarray, indices: list[int
         track[glitch] = np.nan
         return len(glitch), fill_gaps(recording.time_s, track, options.max_gap_s, out=track)[1]
 
-    done = map_threads(clean, range(len(labels)), threads_for(markers.size))  # markers are independent
+    done = map_threads(
+        clean, range(len(labels)), threads_for(markers.size)
+    )  # markers are independent
     gaps = {label: gap for label, (_, gap) in zip(labels, done, strict=True)}
-    report = {label: {"outliers_removed": removed, "gaps_filled": gap.filled,
-                      "longest_gap_filled_s": gap.longest_filled_s, "gaps_unfilled": gap.unfilled,
-                      "longest_gap_unfilled_s": gap.longest_unfilled_s}
-              for label, (removed, gap) in zip(labels, done, strict=True)}
+    report = {
+        label: {
+            "outliers_removed": removed,
+            "gaps_filled": gap.filled,
+            "longest_gap_filled_s": gap.longest_filled_s,
+            "gaps_unfilled": gap.unfilled,
+            "longest_gap_unfilled_s": gap.longest_unfilled_s,
+        }
+        for label, (removed, gap) in zip(labels, done, strict=True)
+    }
     rebuilt = 0
     if options.rigid and any(g.unfilled for g in gaps.values()):
-        rebuilt = rigid_fill(markers, tolerance=0.005 / unit, out=markers)[1]  # 5 mm: beyond that it is not rigid
+        rebuilt = rigid_fill(markers, tolerance=0.005 / unit, out=markers)[
+            1
+        ]  # 5 mm: beyond that it is not rigid
     return markers, {"markers": report, "rebuilt_rigid": rebuilt, "gaps": gaps}
 
 
-def _seen_range(recording: Recording, hand: np.ndarray, options: IngestOptions, gaps: dict) -> tuple[int, int, list]:
+def _seen_range(
+    recording: Recording, hand: np.ndarray, options: IngestOptions, gaps: dict
+) -> tuple[int, int, list]:
     """First and last frame to keep: where the hand is seen, cut or refused at long gaps."""
     t = recording.time_s
     seen = ~np.isnan(hand[:, 0])
     if not seen.any():
-        raise IngestError(recording.source, "the hand is never seen",
-                          hint="check `marker` (see 'pipeline ingest --list')")
+        raise IngestError(
+            recording.source,
+            "the hand is never seen",
+            hint="check `marker` (see 'pipeline ingest --list')",
+        )
     first, last = np.flatnonzero(seen)[[0, -1]]
     holes = [(a, b) for a, b in _runs(~seen) if a > first and b <= last]
     if not holes:
         return int(first), int(last), []
     if options.long_gaps == "refuse":
         longest = max((g.longest_unfilled_s for g in gaps.values()), default=0.0)
-        raise IngestError(recording.source, f"the hand is not seen for {longest:.2f} s from t = {t[holes[0][0]]:.2f} s",
-                          hint=f"allow longer gaps with `max_gap_s` (now {options.max_gap_s} s), "
-                               "or keep the longest clean stretch with `long_gaps` cut")
+        raise IngestError(
+            recording.source,
+            f"the hand is not seen for {longest:.2f} s from t = {t[holes[0][0]]:.2f} s",
+            hint=f"allow longer gaps with `max_gap_s` (now {options.max_gap_s} s), "
+            "or keep the longest clean stretch with `long_gaps` cut",
+        )
     edges = [first, *[x for a, b in holes for x in (a - 1, b)], last]
     stretches = [(edges[i], edges[i + 1]) for i in range(0, len(edges), 2)]
     keep = max(stretches, key=lambda s: t[s[1]] - t[s[0]])
@@ -235,24 +285,40 @@ def _seen_range(recording: Recording, hand: np.ndarray, options: IngestOptions, 
     return int(keep[0]), int(keep[1]), cut
 
 
-def _segments(t: np.ndarray, smooth: np.ndarray, options: IngestOptions, split: bool, source) -> list[Segment]:
+def _segments(
+    t: np.ndarray, smooth: np.ndarray, options: IngestOptions, split: bool, source
+) -> list[Segment]:
     if options.start_s is not None or options.end_s is not None:
         a = np.searchsorted(t, options.start_s if options.start_s is not None else t[0])
-        b = np.searchsorted(t, options.end_s if options.end_s is not None else t[-1], side="right") - 1
+        b = (
+            np.searchsorted(t, options.end_s if options.end_s is not None else t[-1], side="right")
+            - 1
+        )
         if b - a < 10:
-            raise IngestError(source, f"`start_s`/`end_s` keep {max(b - a + 1, 0)} frames of {t[0]:.2f}-{t[-1]:.2f} s",
-                              hint="give times inside the recording, at least 10 frames apart")
+            raise IngestError(
+                source,
+                f"`start_s`/`end_s` keep {max(b - a + 1, 0)} frames of {t[0]:.2f}-{t[-1]:.2f} s",
+                hint="give times inside the recording, at least 10 frames apart",
+            )
         speed = np.linalg.norm(np.gradient(smooth[a : b + 1], t[a : b + 1], axis=0), axis=1)
         return [Segment(int(a), int(b), float(speed.max()))]
     found = find_movements(t, smooth, min_pause_s=0.5 if split else None)
     if not found:
-        raise IngestError(source, "no movement found: the hand stays still or moves for under 0.3 s",
-                          hint="check `marker`, or give the movement's time with `start_s`/`end_s`")
+        raise IngestError(
+            source,
+            "no movement found: the hand stays still or moves for under 0.3 s",
+            hint="check `marker`, or give the movement's time with `start_s`/`end_s`",
+        )
     return found
 
 
-def _boundaries(t: np.ndarray, smooth: np.ndarray, segment: Segment, options: IngestOptions,
-                bases: np.ndarray | None) -> tuple[float, float, dict]:
+def _boundaries(
+    t: np.ndarray,
+    smooth: np.ndarray,
+    segment: Segment,
+    options: IngestOptions,
+    bases: np.ndarray | None,
+) -> tuple[float, float, dict]:
     """Start and stop of the movement, seconds, and how they were found."""
     start, stop = float(t[segment.start]), float(t[segment.stop])
     if options.start_s is not None or options.end_s is not None:
@@ -260,21 +326,35 @@ def _boundaries(t: np.ndarray, smooth: np.ndarray, segment: Segment, options: In
     if bases is None or options.align == "none":
         return start, stop, {"method": "speed"}
     found = align_to_bases(t, smooth, start, stop, bases, window_s=options.align_window_s)
-    return found.start_s, found.stop_s, {
-        "method": "database", "shift_start_s": found.start_s - start, "shift_stop_s": found.stop_s - stop,
-        "fit_residual_k4": found.residual, "fit_residual_k4_detected": found.residual_detected,
-    }
+    return (
+        found.start_s,
+        found.stop_s,
+        {
+            "method": "database",
+            "shift_start_s": found.start_s - start,
+            "shift_stop_s": found.stop_s - stop,
+            "fit_residual_k4": found.residual,
+            "fit_residual_k4_detected": found.residual_detected,
+        },
+    )
 
 
 def _scale(path: np.ndarray, options: IngestOptions, bases: np.ndarray | None, source) -> float:
-    """The scale to apply: the given one, or the database's median extent over the demonstration's."""
+    """The scale to apply: the given one, or the database's median extent over the
+    demonstration's."""
     if options.scale != "auto":
         return float(options.scale)
     if bases is None:
-        raise IngestError(source, "`scale` auto needs the database's spirals", hint="give a number, or a `database`")
+        raise IngestError(
+            source,
+            "`scale` auto needs the database's spirals",
+            hint="give a number, or a `database`",
+        )
     extent = float(np.ptp(path, axis=0).max())
     if extent <= 0:
-        raise IngestError(source, "the movement has no extent to scale", hint="give `scale` a number")
+        raise IngestError(
+            source, "the movement has no extent to scale", hint="give `scale` a number"
+        )
     return float(np.median(np.ptp(bases, axis=1).max(axis=1))) / extent
 
 
@@ -289,32 +369,49 @@ def _resampled(t, smooth, start, stop, options: IngestOptions) -> np.ndarray:
 def _warnings(quality: dict, noise_m: float, options: IngestOptions) -> list[str]:
     out = []
     if quality["duration_s"] < 0.5:
-        out.append(f"the movement is short ({quality['duration_s']:.2f} s): is it the whole demonstration?")
+        out.append(
+            f"the movement is short ({quality['duration_s']:.2f} s): is it the whole demonstration?"
+        )
     if quality["peak_speed_m_s"] / max(quality["scale"], 1e-12) > 3.0:
-        out.append(f"the hand peaks at {quality['peak_speed_m_s'] / quality['scale']:.1f} m/s, fast for a "
-                   "drawn spiral: check `units`")
+        out.append(
+            f"the hand peaks at {quality['peak_speed_m_s'] / quality['scale']:.1f} m/s, fast for a "
+            "drawn spiral: check `units`"
+        )
     extent = quality["extent_m"] / max(quality["scale"], 1e-12)
     if noise_m > 0.02 * extent:
-        out.append(f"noise ({noise_m * 1e3:.1f} mm rms at rest) is over 2 % of the movement's extent: "
-                   "check the markers, or lower `cutoff_hz`")
+        out.append(
+            f"noise ({noise_m * 1e3:.1f} mm rms at rest) is over 2 % of the movement's extent: "
+            "check the markers, or lower `cutoff_hz`"
+        )
     if options.cutoff_hz > 0 and quality["filtered_out_m"] > max(3 * noise_m, 0.01 * extent):
-        out.append(f"the {options.cutoff_hz:g} Hz filter takes {quality['filtered_out_m'] * 1e3:.1f} mm rms out of the "
-                   "movement itself: raise `cutoff_hz`")
+        out.append(
+            f"the {options.cutoff_hz:g} Hz filter takes {quality['filtered_out_m'] * 1e3:.1f} mm "
+            "rms out of the "
+            "movement itself: raise `cutoff_hz`"
+        )
     if options.cutoff_hz > 0 and options.cutoff_hz >= quality["rate_hz"] / 2:
-        out.append(f"`cutoff_hz` {options.cutoff_hz} Hz is at or above the Nyquist rate; the filter is off")
+        out.append(
+            f"`cutoff_hz` {options.cutoff_hz} Hz is at or above the Nyquist rate; the filter is off"
+        )
     if quality.get("cut_s"):
-        out.append(f"cut at {len(quality['cut_s'])} long gap(s): kept {quality['kept_s'][0]:.2f}-"
-                   f"{quality['kept_s'][1]:.2f} s")
+        out.append(
+            f"cut at {len(quality['cut_s'])} long gap(s): kept {quality['kept_s'][0]:.2f}-"
+            f"{quality['kept_s'][1]:.2f} s"
+        )
     stored, moved = getattr(options, "duration_s", None), quality["duration_s"]
     if stored and moved > 0 and not 0.2 <= stored / moved <= 5.0:
-        out.append(f"the movement lasts {moved:.2f} s but the database's spirals {stored:g} s: resampled onto "
-                   f"them it plays {max(stored / moved, moved / stored):.0f}x "
-                   f"{'slower' if stored > moved else 'faster'}; check the database's family")
+        out.append(
+            f"the movement lasts {moved:.2f} s but the database's spirals {stored:g} s: resampled "
+            "onto "
+            f"them it plays {max(stored / moved, moved / stored):.0f}x "
+            f"{'slower' if stored > moved else 'faster'}; check the database's family"
+        )
     return out
 
 
-def _demonstrations(recording: Recording, options: IngestOptions, bases: np.ndarray | None,
-                    split: bool) -> list[Demonstration]:
+def _demonstrations(
+    recording: Recording, options: IngestOptions, bases: np.ndarray | None, split: bool
+) -> list[Demonstration]:
     axes = _check_options(recording, options)
     indices = _marker_indices(recording, options.marker)
     with _cleaned_markers(recording, indices, options) as (markers, report):
@@ -325,19 +422,45 @@ def _demonstrations(recording: Recording, options: IngestOptions, bases: np.ndar
     smooth = lowpass(robot, recording.rate_hz, options.cutoff_hz)
     noise_m = noise_estimate(robot, smooth, recording.rate_hz)
     common = _common_quality(recording, indices, report, noise_m, cut, t)
-    provenance = {"source": str(recording.source), "format": recording.metadata.get("format", "unknown"),
-                  "units": recording.units, "options": options.to_dict(),
-                  "reader_warnings": recording.metadata.get("reader_warnings", [])}
+    provenance = {
+        "source": str(recording.source),
+        "format": recording.metadata.get("format", "unknown"),
+        "units": recording.units,
+        "options": options.to_dict(),
+        "reader_warnings": recording.metadata.get("reader_warnings", []),
+    }
     provenance["start_time_ns"], provenance["start_time_source"] = recording_start(recording)
     segments = _segments(t, smooth, options, split, recording.source)
-    logger.info("%s: %d frames at %.3f Hz, %d marker(s) used, %.1f%% missing; %d movement(s)", recording.source,
-             recording.n_frames, recording.rate_hz, len(indices), 100 * common["missing_fraction"], len(segments))
-    return [_demonstration(n, segment, t, robot, smooth, options, bases, common, noise_m, provenance, recording)
-            for n, segment in enumerate(segments)]
+    logger.info(
+        "%s: %d frames at %.3f Hz, %d marker(s) used, %.1f%% missing; %d movement(s)",
+        recording.source,
+        recording.n_frames,
+        recording.rate_hz,
+        len(indices),
+        100 * common["missing_fraction"],
+        len(segments),
+    )
+    return [
+        _demonstration(
+            n, segment, t, robot, smooth, options, bases, common, noise_m, provenance, recording
+        )
+        for n, segment in enumerate(segments)
+    ]
 
 
-def _demonstration(n: int, segment: Segment, t, robot, smooth, options: IngestOptions, bases, common: dict,
-                   noise_m: float, provenance: dict, recording: Recording) -> Demonstration:
+def _demonstration(
+    n: int,
+    segment: Segment,
+    t,
+    robot,
+    smooth,
+    options: IngestOptions,
+    bases,
+    common: dict,
+    noise_m: float,
+    provenance: dict,
+    recording: Recording,
+) -> Demonstration:
     """One movement of a cleaned recording: aligned, resampled, scaled, with its quality report."""
     start, stop, alignment = _boundaries(t, smooth, segment, options, bases)
     path = _resampled(t, smooth, start, stop, options)
@@ -350,26 +473,43 @@ def _demonstration(n: int, segment: Segment, t, robot, smooth, options: IngestOp
     provenance = provenance | {"frame": _frame(parse_axes(options.axes), origin, scale)}
     inside = slice(segment.start, segment.stop + 1)
     quality = common | {
-        "movement": n + 1, "duration_s": stop - start, "segment_s": [start, stop], "alignment": alignment,
-        "scale": scale, "peak_speed_m_s": segment.peak_speed * scale, "extent_m": float(np.ptp(path, axis=0).max()),
-        # What the low-pass took out of the movement itself (noise, and signal if the cut-off is too low).
+        "movement": n + 1,
+        "duration_s": stop - start,
+        "segment_s": [start, stop],
+        "alignment": alignment,
+        "scale": scale,
+        "peak_speed_m_s": segment.peak_speed * scale,
+        "extent_m": float(np.ptp(path, axis=0).max()),
+        # What the low-pass took out of the movement itself (noise, and signal if the cut-off is too
+        # low).
         "filtered_out_m": float(np.sqrt(np.mean((robot[inside] - smooth[inside]) ** 2))),
     }
     quality["warnings"] = _warnings(quality, noise_m, options) + common["reader_warnings"]
-    return Demonstration(time_s=np.linspace(0.0, options.duration_s, options.n_samples), trajectory=path,
-                         quality=QualityReport.from_dict(quality), provenance=provenance,
-                         recording=_raw(recording, start, stop, options))
+    return Demonstration(
+        time_s=np.linspace(0.0, options.duration_s, options.n_samples),
+        trajectory=path,
+        quality=QualityReport.from_dict(quality),
+        provenance=provenance,
+        recording=_raw(recording, start, stop, options),
+    )
 
 
 def _frame(axes: np.ndarray, origin: np.ndarray, scale: float) -> dict:
-    """Where robot_home sits in the lab: a robot-frame point h is the lab point axes^T h / scale + origin_lab_m.
+    """Where robot_home sits in the lab: a robot-frame point h is the lab point axes^T h / scale +
+    origin_lab_m.
 
     ``lab_axes`` rows are the lab's signed axes for the robot's x, y and z (as --axes gives them).
     """
-    return {"lab_axes": axes.tolist(), "origin_lab_m": (axes.T @ origin).tolist(), "scale": float(scale)}
+    return {
+        "lab_axes": axes.tolist(),
+        "origin_lab_m": (axes.T @ origin).tolist(),
+        "scale": float(scale),
+    }
 
 
-def _raw(recording: Recording, start: float, stop: float, options: IngestOptions) -> Recording | None:
+def _raw(
+    recording: Recording, start: float, stop: float, options: IngestOptions
+) -> Recording | None:
     """The raw markers the demonstration file keeps (a view, not a copy)."""
     if options.raw == "none":
         return None
@@ -378,13 +518,20 @@ def _raw(recording: Recording, start: float, stop: float, options: IngestOptions
     t = recording.time_s
     a = int(np.searchsorted(t, start - options.raw_context_s))
     b = int(np.searchsorted(t, stop + options.raw_context_s, side="right"))
-    return Recording(time_s=t[a:b], positions=recording.positions[a:b], labels=recording.labels,
-                     units=recording.units, rate_hz=recording.rate_hz, source=recording.source,
-                     metadata=recording.metadata | {"excerpt_s": [float(t[a]), float(t[b - 1])]})
+    return Recording(
+        time_s=t[a:b],
+        positions=recording.positions[a:b],
+        labels=recording.labels,
+        units=recording.units,
+        rate_hz=recording.rate_hz,
+        source=recording.source,
+        metadata=recording.metadata | {"excerpt_s": [float(t[a]), float(t[b - 1])]},
+    )
 
 
-def _common_quality(recording: Recording, indices: list[int], report: dict, noise_m: float, cut: list,
-                    t: np.ndarray) -> dict:
+def _common_quality(
+    recording: Recording, indices: list[int], report: dict, noise_m: float, cut: list, t: np.ndarray
+) -> dict:
     missing = recording.missing_fraction()[indices]
     markers = report["markers"]
     return {
@@ -394,9 +541,13 @@ def _common_quality(recording: Recording, indices: list[int], report: dict, nois
         "markers": len(indices),
         "marker_labels": [recording.labels[i] for i in indices],
         "missing_fraction": float(missing.mean()),
-        "missing_fraction_per_marker": {recording.labels[i]: float(m) for i, m in zip(indices, missing, strict=True)},
+        "missing_fraction_per_marker": {
+            recording.labels[i]: float(m) for i, m in zip(indices, missing, strict=True)
+        },
         "gaps_filled": int(sum(m["gaps_filled"] for m in markers.values())),
-        "longest_gap_filled_s": float(max((m["longest_gap_filled_s"] for m in markers.values()), default=0.0)),
+        "longest_gap_filled_s": float(
+            max((m["longest_gap_filled_s"] for m in markers.values()), default=0.0)
+        ),
         "outliers_removed": int(sum(m["outliers_removed"] for m in markers.values())),
         "markers_rebuilt_rigid": report["rebuilt_rigid"],
         "per_marker": markers,
@@ -408,7 +559,9 @@ def _common_quality(recording: Recording, indices: list[int], report: dict, nois
     }
 
 
-def ingest_recording(recording: Recording, options: IngestOptions, bases: np.ndarray | None = None) -> Demonstration:
+def ingest_recording(
+    recording: Recording, options: IngestOptions, bases: np.ndarray | None = None
+) -> Demonstration:
     """Clean one recording into a demonstration in the robot's frame.
 
     Parameters
@@ -432,8 +585,9 @@ def ingest_recording(recording: Recording, options: IngestOptions, bases: np.nda
     return _demonstrations(recording, options, bases, split=False)[0]
 
 
-def split_recording(recording: Recording, options: IngestOptions,
-                    bases: np.ndarray | None = None) -> list[Demonstration]:
+def split_recording(
+    recording: Recording, options: IngestOptions, bases: np.ndarray | None = None
+) -> list[Demonstration]:
     """One demonstration per movement of a recording (movements apart by at least 0.5 s of rest).
 
     Parameters
@@ -449,8 +603,9 @@ def split_recording(recording: Recording, options: IngestOptions,
     return _demonstrations(recording, options, bases, split=True)
 
 
-def ingest_file(path: str | Path, options: IngestOptions | None = None,
-                bases: np.ndarray | None = None) -> Demonstration:
+def ingest_file(
+    path: str | Path, options: IngestOptions | None = None, bases: np.ndarray | None = None
+) -> Demonstration:
     """Read and clean one recording file into a Demonstration (see ingest_recording).
 
     Parameters
@@ -464,8 +619,11 @@ def ingest_file(path: str | Path, options: IngestOptions | None = None,
     Demonstration
     """
     options = options or IngestOptions()
-    return ingest_recording(read_recording(path, units=options.units, format=options.format, topic=options.topic),
-                            options, bases)
+    return ingest_recording(
+        read_recording(path, units=options.units, format=options.format, topic=options.topic),
+        options,
+        bases,
+    )
 
 
 def describe_recording(recording: Recording) -> dict:
@@ -482,10 +640,16 @@ def describe_recording(recording: Recording) -> dict:
     """
     missing = recording.missing_fraction()
     return {
-        "file": str(recording.source), "format": recording.metadata.get("format", "unknown"),
-        "markers": list(recording.labels), "frames": recording.n_frames, "rate_hz": recording.rate_hz,
-        "units": recording.units, "time_span_s": [0.0, float(recording.time_s[-1])],
-        "missing_fraction_per_marker": {label: float(m) for label, m in zip(recording.labels, missing, strict=True)},
+        "file": str(recording.source),
+        "format": recording.metadata.get("format", "unknown"),
+        "markers": list(recording.labels),
+        "frames": recording.n_frames,
+        "rate_hz": recording.rate_hz,
+        "units": recording.units,
+        "time_span_s": [0.0, float(recording.time_s[-1])],
+        "missing_fraction_per_marker": {
+            label: float(m) for label, m in zip(recording.labels, missing, strict=True)
+        },
         "marker_topics": recording.metadata.get("topics"),
         "reader_warnings": recording.metadata.get("reader_warnings", []),
     }

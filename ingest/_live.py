@@ -36,9 +36,13 @@ def live_topic(source: str) -> str:
     -------
     str
     """
-    topic = source[len(LIVE_PREFIX):] if source.startswith(LIVE_PREFIX) else ""
+    topic = source[len(LIVE_PREFIX) :] if source.startswith(LIVE_PREFIX) else ""
     if topic == "/" or not is_ros2_name(topic):
-        raise IngestError("`live`", f"{source!r} is not a live source", hint="name a ROS 2 topic: ros2:/mocap/markers")
+        raise IngestError(
+            "`live`",
+            f"{source!r} is not a live source",
+            hint="name a ROS 2 topic: ros2:/mocap/markers",
+        )
     return topic
 
 
@@ -62,7 +66,9 @@ class _Frames:
             self.foreign.add(kind)
             return
         with self.lock:
-            self.times.append(stamp_s if stamp_s > 0 else time.time())  # a driver that leaves stamps at 0
+            self.times.append(
+                stamp_s if stamp_s > 0 else time.time()
+            )  # a driver that leaves stamps at 0
             self.markers.append(xyz)
             self.kinds.add(kind)
 
@@ -71,12 +77,17 @@ class _Frames:
             return len(self.times)
 
 
-def capture(node: Ros2Node, topic: str, duration_s: float, progress: Callable[[float], None] | None = None,
-            ) -> Recording:
-    """Record markers from ``topic`` for ``duration_s`` seconds; a Recording in the lab frame, metres.
+def capture(
+    node: Ros2Node,
+    topic: str,
+    duration_s: float,
+    progress: Callable[[float], None] | None = None,
+) -> Recording:
+    """Record markers from ``topic`` for ``duration_s`` seconds; a Recording in the lab frame,
+    metres.
 
-    PoseArray messages give one marker per pose (labelled by index), PointStamped and PoseStamped one
-    marker. Ctrl-C ends the capture early and keeps what came.
+    PoseArray messages give one marker per pose (labelled by index), PointStamped and PoseStamped
+    one marker. Ctrl-C ends the capture early and keeps what came.
 
     Parameters
     ----------
@@ -111,19 +122,33 @@ def _recording(frames: _Frames, topic: str, duration_s: float) -> Recording:
         times, markers, kinds = np.array(frames.times), list(frames.markers), sorted(frames.kinds)
     if len(times) < MIN_FRAMES:
         why = f" (it carries {', '.join(sorted(frames.foreign))})" if frames.foreign else ""
-        raise IngestError(source, f"{len(times)} marker messages in {duration_s:g} s; at least {MIN_FRAMES} are "
-                                  f"needed{why}", hint=f"publish {' or '.join(ros2.MARKER_TYPES)} on {topic}, "
-                                                       "check it with 'pipeline play SEL --ros2 ... --dry-run'")
+        raise IngestError(
+            source,
+            f"{len(times)} marker messages in {duration_s:g} s; at least {MIN_FRAMES} are "
+            f"needed{why}",
+            hint=f"publish {' or '.join(ros2.MARKER_TYPES)} on {topic}, "
+            "check it with 'pipeline play SEL --ros2 ... --dry-run'",
+        )
     order = np.argsort(times, kind="stable")
     keep = np.concatenate([[True], np.diff(times[order]) > 0])  # one frame per time stamp
     order = order[keep]
     n = max(len(m) for m in markers)
     positions = np.full((len(order), n, 3), np.nan)
     for row, i in enumerate(order):
-        positions[row, :len(markers[i])] = markers[i]
+        positions[row, : len(markers[i])] = markers[i]
     times = times[order]
     zeros_to_nan(positions)  # as from a file: a driver's (0, 0, 0) is a marker it did not see
-    return Recording(time_s=times - times[0], positions=positions, labels=tuple(str(i) for i in range(n)),
-                     units="m", rate_hz=float(1.0 / np.median(np.diff(times))), source=source,
-                     metadata={"format": "ros2-live", "topics": [topic], "types": kinds,
-                               "time_offset_s": float(times[0])})
+    return Recording(
+        time_s=times - times[0],
+        positions=positions,
+        labels=tuple(str(i) for i in range(n)),
+        units="m",
+        rate_hz=float(1.0 / np.median(np.diff(times))),
+        source=source,
+        metadata={
+            "format": "ros2-live",
+            "topics": [topic],
+            "types": kinds,
+            "time_offset_s": float(times[0]),
+        },
+    )

@@ -1,4 +1,5 @@
-"""Visualeyez-style CSV, long layout: one row per marker sample, as Phoenix's streaming API delivers them.
+"""Visualeyez-style CSV, long layout: one row per marker sample, as Phoenix's streaming API delivers
+them.
 
 Header columns ``tcm``, ``led``, ``x``, ``y``, ``z`` and a time column (any
 case, unit suffixes as in the wide layout), optionally ``good`` or
@@ -63,7 +64,9 @@ def looks_long(lines: list[str]) -> bool:
     times = TIME_SECONDS | TIME_MICROSECONDS
     for line in lines[:200]:
         for d in DELIMITERS:
-            if d in line and any(c.strip().strip('"').strip().lower() in times for c in line.split(d)):
+            if d in line and any(
+                c.strip().strip('"').strip().lower() in times for c in line.split(d)
+            ):
                 return _columns(line.split(d)) is not None
     return False
 
@@ -76,14 +79,18 @@ def _find_header(path: Path, lines: list[str]) -> tuple[int, str, dict]:
     raise IngestError(path, "no long-layout header row", hint=HINT)
 
 
-def _parse_rows(path: Path, header_line: int, delimiter: str, cols: dict, n_header: int) -> dict[str, np.ndarray]:
-    """Every body row's fields, line by line, with the line numbers (IngestError at the first bad one)."""
+def _parse_rows(
+    path: Path, header_line: int, delimiter: str, cols: dict, n_header: int
+) -> dict[str, np.ndarray]:
+    """Every body row's fields, line by line, with the line numbers (IngestError at the first bad
+    one)."""
     lines = _decode(path, path.read_bytes()).splitlines()
     return _parse_lines(path, lines[header_line:], header_line + 1, delimiter, cols, n_header)
 
 
-def _parse_lines(path: Path, lines: list[str], first_line: int, delimiter: str, cols: dict,
-                 n_header: int) -> dict[str, np.ndarray]:
+def _parse_lines(
+    path: Path, lines: list[str], first_line: int, delimiter: str, cols: dict, n_header: int
+) -> dict[str, np.ndarray]:
     names = ["time", "tcm", "led", "x", "y", "z"] + (["good"] if "good" in cols else [])
     out: dict[str, list] = {n: [] for n in (*names, "line")}
     for number, line in enumerate(lines, start=first_line):
@@ -91,21 +98,31 @@ def _parse_lines(path: Path, lines: list[str], first_line: int, delimiter: str, 
             continue
         cells = line.split(delimiter)
         if len(cells) != n_header:
-            raise IngestError(path, f"row has {len(cells)} cells, the header {n_header}", line=number,
-                              hint="check for a truncated row or a mixed delimiter")
+            raise IngestError(
+                path,
+                f"row has {len(cells)} cells, the header {n_header}",
+                line=number,
+                hint="check for a truncated row or a mixed delimiter",
+            )
         for name in names:
             text = cells[cols[name]].strip().strip('"')
             try:
                 value = np.nan if (text in NULLS and name in ("x", "y", "z")) else float(text)
             except ValueError:
-                raise IngestError(path, f"column {name!r} holds {text[:30]!r}, not a number", line=number,
-                                  hint="tcm, led and time must be numbers; a missing x, y, z may be empty") from None
+                raise IngestError(
+                    path,
+                    f"column {name!r} holds {text[:30]!r}, not a number",
+                    line=number,
+                    hint="tcm, led and time must be numbers; a missing x, y, z may be empty",
+                ) from None
             out[name].append(value)
         out["line"].append(number)
     return {k: np.array(v) for k, v in out.items()}
 
 
-def _fast_rows(path: Path, offset: int, delimiter: str, cols: dict, n_header: int) -> dict[str, np.ndarray]:
+def _fast_rows(
+    path: Path, offset: int, delimiter: str, cols: dict, n_header: int
+) -> dict[str, np.ndarray]:
     """Every body row's fields by pyarrow; raises _Recheck where pyarrow refuses the body or a
     check fails, with the few KB of lines that hold the first bad one (found by halving)."""
     fields = [n for n in ("time", "tcm", "led", "x", "y", "z", "good") if n in cols]
@@ -121,7 +138,8 @@ def _fast_rows(path: Path, offset: int, delimiter: str, cols: dict, n_header: in
 
 
 def _first_problem(rows: dict[str, np.ndarray]) -> int | None:
-    """The first row with an empty id or time, a time before the last, or an id not a whole number."""
+    """The first row with an empty id or time, a time before the last, or an id not a whole
+    number."""
     time = rows["time"]
     bad = np.isnan(time) | _bad_ids(rows)  # NaN ids are not whole numbers either
     bad[1:] |= np.diff(time) < 0
@@ -137,8 +155,12 @@ def _check(path: Path, rows: dict[str, np.ndarray]) -> None:
 
     step = np.diff(rows["time"])
     if (bad := np.flatnonzero(step < 0)).size:
-        raise IngestError(path, f"time {rows['time'][bad[0] + 1]:g} goes back in time", line=at(bad[0] + 1),
-                          hint="rows must be in time order; one frame's rows share a time")
+        raise IngestError(
+            path,
+            f"time {rows['time'][bad[0] + 1]:g} goes back in time",
+            line=at(bad[0] + 1),
+            hint="rows must be in time order; one frame's rows share a time",
+        )
     if (bad := np.flatnonzero(_bad_ids(rows))).size:
         i = int(bad[0])
         ids = [float(rows["tcm"][i]), float(rows["led"][i])]
@@ -151,8 +173,11 @@ def _bad_ids(rows: dict[str, np.ndarray]) -> np.ndarray:
     return ((ids != np.round(ids)) | (ids < 0)).any(axis=1)
 
 
-def _check_span(path: Path, start: int, stop: int, delimiter: str, cols: dict, n_header: int) -> None:
-    """The line-by-line checks on bytes [start, stop) of the body alone: IngestError at a bad line there."""
+def _check_span(
+    path: Path, start: int, stop: int, delimiter: str, cols: dict, n_header: int
+) -> None:
+    """The line-by-line checks on bytes [start, stop) of the body alone: IngestError at a bad line
+    there."""
     rows = _parse_lines(path, *span_lines(path, start, stop), delimiter, cols, n_header)
     if len(rows["line"]):
         _check(path, rows)
@@ -162,7 +187,9 @@ def read_long_csv(path: str | Path, *, units: str | None = None) -> Recording:
     """Read a long-layout Visualeyez-style CSV into a Recording."""
     path = Path(path)
     raw = _head_lines(path, read_head(path))
-    lines = [line.decode("utf-8-sig" if i == 0 else "utf-8").rstrip("\r") for i, line in enumerate(raw)]
+    lines = [
+        line.decode("utf-8-sig" if i == 0 else "utf-8").rstrip("\r") for i, line in enumerate(raw)
+    ]
     header_line, delimiter, cols = _find_header(path, lines)
     n_header = len(lines[header_line - 1].split(delimiter))
     offset = sum(len(line) + 1 for line in raw[:header_line])
@@ -171,12 +198,16 @@ def read_long_csv(path: str | Path, *, units: str | None = None) -> Recording:
     except _Recheck as recheck:
         if recheck.span is not None:  # find the bad line there first: a big file is not read twice
             _check_span(path, *recheck.span, delimiter, cols, n_header)
-        rows = _parse_rows(path, header_line, delimiter, cols, n_header)  # exact line of what is wrong
+        rows = _parse_rows(
+            path, header_line, delimiter, cols, n_header
+        )  # exact line of what is wrong
         _check(path, rows)
     return _to_recording(path, rows, cols, _preamble(lines[: header_line - 1]), units, delimiter)
 
 
-def _to_recording(path: Path, rows: dict, cols: dict, meta: dict, units: str | None, delimiter: str) -> Recording:
+def _to_recording(
+    path: Path, rows: dict, cols: dict, meta: dict, units: str | None, delimiter: str
+) -> Recording:
     time_raw = rows["time"] * cols["time_scale"]
     if not len(time_raw):
         raise IngestError(path, "no rows after the header", hint="is this the whole recording?")
@@ -185,13 +216,20 @@ def _to_recording(path: Path, rows: dict, cols: dict, meta: dict, units: str | N
     starts = np.concatenate([[True], np.diff(time_raw) > 0])
     frame, frame_times = np.cumsum(starts) - 1, time_raw[starts]
     if len(frame_times) < MIN_FRAMES:
-        raise IngestError(path, f"only {len(frame_times)} frames; at least {MIN_FRAMES} are needed",
-                          hint="is this the whole recording?")
+        raise IngestError(
+            path,
+            f"only {len(frame_times)} frames; at least {MIN_FRAMES} are needed",
+            hint="is this the whole recording?",
+        )
     ids = np.stack([rows["tcm"], rows["led"]], axis=1)
     if len(ids) and ids.max() >= 2**31:  # a whole number, but no tracker or LED is numbered so
         line = int(rows["line"][np.argmax(ids.max(axis=1))]) if "line" in rows else None
-        raise IngestError(path, f"a tcm or led id of {ids.max():.3g} is out of range", line=line,
-                          hint="ids are small whole numbers such as 1:3")
+        raise IngestError(
+            path,
+            f"a tcm or led id of {ids.max():.3g} is out of range",
+            line=line,
+            hint="ids are small whole numbers such as 1:3",
+        )
     ids = ids.astype(np.int64)
     pairs, marker = _markers(ids)
     cell = frame * len(pairs) + marker
@@ -200,8 +238,11 @@ def _to_recording(path: Path, rows: dict, cols: dict, meta: dict, units: str | N
     if np.count_nonzero(taken) != len(cell):
         dup = _first_duplicate(cell)
         where = f" (line {int(rows['line'][dup])})" if "line" in rows else ""
-        raise IngestError(path, f"marker {ids[dup][0]}:{ids[dup][1]} appears twice at time {time_raw[dup]:g}{where}",
-                          hint="each marker has at most one row per frame")
+        raise IngestError(
+            path,
+            f"marker {ids[dup][0]}:{ids[dup][1]} appears twice at time {time_raw[dup]:g}{where}",
+            hint="each marker has at most one row per frame",
+        )
     positions = np.full((len(frame_times), len(pairs), 3), np.nan)
     xyz = np.stack([rows["x"], rows["y"], rows["z"]], axis=1)
     if "good" in rows:
@@ -211,11 +252,19 @@ def _to_recording(path: Path, rows: dict, cols: dict, meta: dict, units: str | N
     warnings: list[str] = []
     rate = _rate(path, meta, frame_times, warnings)
     return Recording(
-        time_s=frame_times - frame_times[0], positions=positions, labels=tuple(f"{t}:{led}" for t, led in pairs),
+        time_s=frame_times - frame_times[0],
+        positions=positions,
+        labels=tuple(f"{t}:{led}" for t, led in pairs),
         units=_units(path, meta, {str(i): u for i, u in enumerate(sorted(cols["units"]))}, units),
-        rate_hz=rate, source=path,
-        metadata={"format": "vz-long", "delimiter": delimiter, "preamble": meta,
-                  "time_offset_s": float(frame_times[0]), "reader_warnings": warnings},
+        rate_hz=rate,
+        source=path,
+        metadata={
+            "format": "vz-long",
+            "delimiter": delimiter,
+            "preamble": meta,
+            "time_offset_s": float(frame_times[0]),
+            "reader_warnings": warnings,
+        },
     )
 
 

@@ -53,12 +53,12 @@ def _markers(recording, start_ns: int) -> Iterator[tuple[int, str, str, bytes]]:
 
 
 def _marker_channels(recording, start_ns: int) -> Iterator[tuple[int, str, str, bytes]]:
-    """A channel per marker, named by its label (made a valid ROS name), in pose order, with one message:
-    where the marker is in the first frame (NaN if unseen), stamped as that frame.
+    """A channel per marker, named by its label (made a valid ROS name), in pose order, with one
+    message: where the marker is in the first frame (NaN if unseen), stamped as that frame.
 
-    The positions stay in /mocap/markers; these channels carry the labels through tools that drop the
-    metadata, and their points tie each label to its pose. A copy of every frame would triple the file's
-    writing time.
+    The positions stay in /mocap/markers; these channels carry the labels through tools that drop
+    the metadata, and their points tie each label to its pose. A copy of every frame would triple
+    the file's writing time.
     """
     metres = recording.positions[0] * UNIT_TO_M[recording.units]
     ns = start_ns + int(round(float(recording.time_s[0]) * 1e9))
@@ -71,7 +71,10 @@ def _topic_names(labels) -> list[str]:
     """Labels as ROS name tokens (letters, digits, _; not starting with a digit), unique."""
     names: list[str] = []
     for i, label in enumerate(labels):
-        name = "".join(c if c.isascii() and (c.isalnum() or c == "_") else "_" for c in str(label)) or f"m{i}"
+        name = (
+            "".join(c if c.isascii() and (c.isalnum() or c == "_") else "_" for c in str(label))
+            or f"m{i}"
+        )
         name = f"m{name}" if name[0].isdigit() else name
         names.append(name if name not in names else f"{name}_{i}")
     return names
@@ -81,24 +84,45 @@ def _static_frames(demo: Demonstration, stamp_s: float, robot_frame) -> bytes | 
     """/tf_static: lab -> robot_home (a proper rotation only) and robot_home -> the robot's root."""
     from scipy.spatial.transform import Rotation
 
-    links: list[tuple[str, str, np.ndarray, np.ndarray]] = []  # parent, child, translation, quaternion
+    links: list[
+        tuple[str, str, np.ndarray, np.ndarray]
+    ] = []  # parent, child, translation, quaternion
     frame = demo.provenance.get("frame") or {}
     axes = np.array(frame.get("lab_axes", np.zeros((3, 3))), dtype=float)
-    if np.linalg.det(axes) > 0:  # a mirror is no rotation; a file from before frames were kept has none
-        links.append(("lab", "robot_home", np.array(frame["origin_lab_m"]), Rotation.from_matrix(axes.T).as_quat()))
+    if (
+        np.linalg.det(axes) > 0
+    ):  # a mirror is no rotation; a file from before frames were kept has none
+        links.append(
+            (
+                "lab",
+                "robot_home",
+                np.array(frame["origin_lab_m"]),
+                Rotation.from_matrix(axes.T).as_quat(),
+            )
+        )
     if robot_frame is not None:
         root, home = robot_frame
-        links.append(("robot_home", root, -np.asarray(home, dtype=float), np.array([0.0, 0.0, 0.0, 1.0])))
+        links.append(
+            ("robot_home", root, -np.asarray(home, dtype=float), np.array([0.0, 0.0, 0.0, 1.0]))
+        )
     if not links:
         return None
     parents, children, moves, turns = zip(*links, strict=True)
-    return ros2.tf_messages(np.array([stamp_s]), list(parents), list(children), np.array([moves], dtype=float),
-                            np.array([turns], dtype=float))[0]
+    return ros2.tf_messages(
+        np.array([stamp_s]),
+        list(parents),
+        list(children),
+        np.array([moves], dtype=float),
+        np.array([turns], dtype=float),
+    )[0]
 
 
 def _movement_times(demo: Demonstration) -> np.ndarray:
-    """The aligned path's samples at the movement's own times in the recording (one time base per file)."""
-    start, stop = demo.quality.segment_s if len(demo.quality.segment_s) == 2 else (0.0, demo.time_s[-1])
+    """The aligned path's samples at the movement's own times in the recording (one time base per
+    file)."""
+    start, stop = (
+        demo.quality.segment_s if len(demo.quality.segment_s) == 2 else (0.0, demo.time_s[-1])
+    )
     grid = demo.time_s - demo.time_s[0]
     return start + grid / max(grid[-1], 1e-12) * (stop - start)
 
@@ -107,32 +131,57 @@ def _write(handle, demo: Demonstration, compression: str, robot_frame) -> None:
     writer = Ros2McapWriter(handle, compression=compression)
     recording = demo.recording
     labels: list[str] = list(recording.labels) if recording is not None else []
-    # One time base for every topic: the recording's own clock where it has one, else time since its first frame.
+    # One time base for every topic: the recording's own clock where it has one, else time since its
+    # first frame.
     start_ns = int(demo.provenance.get("start_time_ns", 0))
     relative = _movement_times(demo)
     times = relative + start_ns * 1e-9
-    hand = (start_ns + int(round(relative[0] * 1e9)), HAND_TOPIC, "nav_msgs/msg/Path",
-            ros2.path(float(times[0]), "robot_home", times, demo.trajectory))
-    first_ns = start_ns + int(round(float(recording.time_s[0]) * 1e9)) if recording is not None else hand[0]
+    hand = (
+        start_ns + int(round(relative[0] * 1e9)),
+        HAND_TOPIC,
+        "nav_msgs/msg/Path",
+        ros2.path(float(times[0]), "robot_home", times, demo.trajectory),
+    )
+    first_ns = (
+        start_ns + int(round(float(recording.time_s[0]) * 1e9))
+        if recording is not None
+        else hand[0]
+    )
     static_ns = min(first_ns, hand[0])  # the file's first instant: the frames hold from there
     static = _static_frames(demo, static_ns * 1e-9, robot_frame)
     frames = [(static_ns, "/tf_static", "tf2_msgs/msg/TFMessage", static)] if static else []
-    raw = (_markers(recording, start_ns), _marker_channels(recording, start_ns)) if recording is not None else ()
+    raw = (
+        (_markers(recording, start_ns), _marker_channels(recording, start_ns))
+        if recording is not None
+        else ()
+    )
     writer.add_merged(iter(frames), *raw, iter([hand]))
-    writer.metadata("demonstration", {
-        "schema_version": str(SCHEMA_VERSION),
-        "labels": json.dumps(labels),
-        "quality": json.dumps(demo.quality.to_dict()),
-        "provenance": json.dumps(demo.provenance),
-        "grid_duration_s": json.dumps(float(demo.time_s[-1] - demo.time_s[0])),  # the path's own time grid
-        "start_time_ns": json.dumps(start_ns),  # 0: stamps count from the recording's first frame
-        "start_time_source": json.dumps(demo.provenance.get("start_time_source", "none")),
-    })
+    writer.metadata(
+        "demonstration",
+        {
+            "schema_version": str(SCHEMA_VERSION),
+            "labels": json.dumps(labels),
+            "quality": json.dumps(demo.quality.to_dict()),
+            "provenance": json.dumps(demo.provenance),
+            "grid_duration_s": json.dumps(
+                float(demo.time_s[-1] - demo.time_s[0])
+            ),  # the path's own time grid
+            "start_time_ns": json.dumps(
+                start_ns
+            ),  # 0: stamps count from the recording's first frame
+            "start_time_source": json.dumps(demo.provenance.get("start_time_source", "none")),
+        },
+    )
     writer.finish()
 
 
-def write_demonstration(path: str | Path, demo: Demonstration, *, compression: str = "lz4",
-                        robot_frame: tuple[str, np.ndarray] | None = None) -> Path:
+def write_demonstration(
+    path: str | Path,
+    demo: Demonstration,
+    *,
+    compression: str = "lz4",
+    robot_frame: tuple[str, np.ndarray] | None = None,
+) -> Path:
     """Write a demonstration MCAP atomically: a failure leaves no file behind.
 
     Parameters
@@ -159,7 +208,8 @@ def _stamp_seconds(stamp) -> float:
 
 
 def read_demonstration(path: str | Path) -> Demonstration:
-    """Read back a demonstration MCAP written by :func:`write_demonstration` (the aligned path, losslessly).
+    """Read back a demonstration MCAP written by :func:`write_demonstration` (the aligned path,
+    losslessly).
 
     Parameters
     ----------
@@ -171,52 +221,94 @@ def read_demonstration(path: str | Path) -> Demonstration:
     """
     path = Path(path)
     if not path.is_file():
-        raise IngestError(path, "no such file", hint="make one with 'pipeline ingest RECORDING --out FILE.mcap'")
+        raise IngestError(
+            path, "no such file", hint="make one with 'pipeline ingest RECORDING --out FILE.mcap'"
+        )
     try:
         with open(path, "rb") as handle:  # one pass: the metadata and the path from the same reader
             reader = decoding_reader(handle)
             meta = {m.name: m.metadata for m in reader.iter_metadata()}
             messages = [msg for _, _, _, msg in reader.iter_decoded_messages(topics=[HAND_TOPIC])]
-    except Exception as exc:  # mcap, lz4, zstd and the CDR decoder raise unrelated types on a damaged file
-        raise IngestError(path, f"not a readable demonstration MCAP ({type(exc).__name__}: {str(exc)[:120]})",
-                          hint="write it with 'pipeline ingest'") from None
+    except (
+        Exception
+    ) as exc:  # mcap, lz4, zstd and the CDR decoder raise unrelated types on a damaged file
+        raise IngestError(
+            path,
+            f"not a readable demonstration MCAP ({type(exc).__name__}: {str(exc)[:120]})",
+            hint="write it with 'pipeline ingest'",
+        ) from None
     if "demonstration" not in meta or not messages:
-        raise IngestError(path, f"no {HAND_TOPIC} path or demonstration metadata in this MCAP",
-                          hint="write it with 'pipeline ingest'")
+        raise IngestError(
+            path,
+            f"no {HAND_TOPIC} path or demonstration metadata in this MCAP",
+            hint="write it with 'pipeline ingest'",
+        )
     poses = messages[-1].poses
     info = meta["demonstration"]
-    quality, provenance = _field(path, info, "quality", dict), _field(path, info, "provenance", dict)
-    if "grid_duration_s" in info:  # stamped at the movement's times; the demonstration's grid is stored
+    quality, provenance = (
+        _field(path, info, "quality", dict),
+        _field(path, info, "provenance", dict),
+    )
+    if (
+        "grid_duration_s" in info
+    ):  # stamped at the movement's times; the demonstration's grid is stored
         duration = _field(path, info, "grid_duration_s", float)
         if not (np.isfinite(duration) and 0 < duration < 3600):
-            raise IngestError(path, f"grid_duration_s {duration!r} is not a movement's duration",
-                              field="demonstration.grid_duration_s", hint="write it with 'pipeline ingest'")
+            raise IngestError(
+                path,
+                f"grid_duration_s {duration!r} is not a movement's duration",
+                field="demonstration.grid_duration_s",
+                hint="write it with 'pipeline ingest'",
+            )
         time_s = np.linspace(0.0, duration, len(poses))
     else:  # written before: stamped on the grid itself
         time_s = np.array([_stamp_seconds(p.header.stamp) for p in poses])
-    trajectory = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in poses])
+    trajectory = np.array(
+        [[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in poses]
+    )
     if not len(poses) or not np.all(np.isfinite(trajectory)):
-        raise IngestError(path, f"the {HAND_TOPIC} path is empty or not finite", field=HAND_TOPIC,
-                          hint="write it with 'pipeline ingest'")
+        raise IngestError(
+            path,
+            f"the {HAND_TOPIC} path is empty or not finite",
+            field=HAND_TOPIC,
+            hint="write it with 'pipeline ingest'",
+        )
     try:
-        return Demonstration(time_s=time_s, trajectory=trajectory.reshape(-1, 3), quality=quality,
-                             provenance=provenance)
+        return Demonstration(
+            time_s=time_s,
+            trajectory=trajectory.reshape(-1, 3),
+            quality=quality,
+            provenance=provenance,
+        )
     except (TypeError, ValueError) as exc:  # quality fields of the wrong types
-        raise IngestError(path, f"demonstration metadata does not fit ({exc})", field="demonstration.quality",
-                          hint="write it with 'pipeline ingest'") from None
+        raise IngestError(
+            path,
+            f"demonstration metadata does not fit ({exc})",
+            field="demonstration.quality",
+            hint="write it with 'pipeline ingest'",
+        ) from None
 
 
 def _field(path: Path, info: dict, key: str, kind: type):
-    """One JSON value of the demonstration metadata, of the type it must have (a missing one: empty)."""
+    """One JSON value of the demonstration metadata, of the type it must have (a missing one:
+    empty)."""
     text = info.get(key, "{}" if kind is dict else "null")
     try:
         value = json.loads(text)
     except (json.JSONDecodeError, RecursionError):
-        raise IngestError(path, f"{key} is not JSON", field=f"demonstration.{key}",
-                          hint="write it with 'pipeline ingest'") from None
+        raise IngestError(
+            path,
+            f"{key} is not JSON",
+            field=f"demonstration.{key}",
+            hint="write it with 'pipeline ingest'",
+        ) from None
     if kind is float and isinstance(value, int | float) and not isinstance(value, bool):
         return float(value)
     if not isinstance(value, kind):
-        raise IngestError(path, f"{key} must be a JSON {'object' if kind is dict else 'number'}, not {value!r:.40}",
-                          field=f"demonstration.{key}", hint="write it with 'pipeline ingest'")
+        raise IngestError(
+            path,
+            f"{key} must be a JSON {'object' if kind is dict else 'number'}, not {value!r:.40}",
+            field=f"demonstration.{key}",
+            hint="write it with 'pipeline ingest'",
+        )
     return value

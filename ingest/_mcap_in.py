@@ -1,4 +1,5 @@
-"""Marker recordings from MCAP files: ROS 2 and Foxglove messages, and the toolkit's own demonstrations.
+"""Marker recordings from MCAP files: ROS 2 and Foxglove messages, and the toolkit's own
+demonstrations.
 
 Each supported message type says how it holds markers:
 
@@ -38,8 +39,11 @@ FOXGLOVE_TYPES = {1: "<u1", 2: "<i1", 3: "<u2", 4: "<i2", 5: "<u4", 6: "<i4", 7:
 
 
 def _open_error(path: Path, exc: Exception) -> IngestError:
-    return IngestError(path, f"not a readable MCAP file ({type(exc).__name__}: {exc})"[:300],
-                       hint="was it cut short? re-record or re-export it")
+    return IngestError(
+        path,
+        f"not a readable MCAP file ({type(exc).__name__}: {exc})"[:300],
+        hint="was it cut short? re-record or re-export it",
+    )
 
 
 def decoding_reader(handle):
@@ -49,11 +53,14 @@ def decoding_reader(handle):
     from mcap_ros2.decoder import DecoderFactory as Ros2Decoder
 
     # CRCs checked: a flipped bit in a chunk is a refusal, not wrong markers.
-    return make_reader(handle, validate_crcs=True, decoder_factories=[Ros2Decoder(), ProtobufDecoder()])
+    return make_reader(
+        handle, validate_crcs=True, decoder_factories=[Ros2Decoder(), ProtobufDecoder()]
+    )
 
 
 def list_topics(path: str | Path) -> list[dict]:
-    """Every topic of an MCAP file with its message type and count: ``[{"topic", "type", "messages"}]``.
+    """Every topic of an MCAP file with its message type and count: ``[{"topic", "type",
+    "messages"}]``.
 
     Parameters
     ----------
@@ -72,19 +79,32 @@ def list_topics(path: str | Path) -> list[dict]:
     except Exception as exc:  # mcap's own errors have no common base
         raise _open_error(path, exc) from None
     if summary is None:
-        raise IngestError(path, "the MCAP file has no summary section (cut short?)", hint="re-record or re-export it")
+        raise IngestError(
+            path,
+            "the MCAP file has no summary section (cut short?)",
+            hint="re-record or re-export it",
+        )
     counts = summary.statistics.channel_message_counts if summary.statistics else _count(path)
-    return [{"topic": c.topic, "type": summary.schemas[c.schema_id].name if c.schema_id in summary.schemas else "",
-             "messages": int(counts.get(c.id, 0))} for c in summary.channels.values()]
+    return [
+        {
+            "topic": c.topic,
+            "type": summary.schemas[c.schema_id].name if c.schema_id in summary.schemas else "",
+            "messages": int(counts.get(c.id, 0)),
+        }
+        for c in summary.channels.values()
+    ]
 
 
 def _count(path: Path) -> dict[int, int]:
-    """Messages per channel of a file written without a statistics record (allowed by the specification)."""
+    """Messages per channel of a file written without a statistics record (allowed by the
+    specification)."""
     from collections import Counter
 
     try:
         with open(path, "rb") as handle:
-            return dict(Counter(channel.id for _, channel, _ in decoding_reader(handle).iter_messages()))
+            return dict(
+                Counter(channel.id for _, channel, _ in decoding_reader(handle).iter_messages())
+            )
     except Exception as exc:  # mcap's own errors have no common base
         raise _open_error(path, exc) from None
 
@@ -95,23 +115,37 @@ def _choose(path: Path, available: list[dict], topic: str | None) -> list[dict]:
         chosen = [t for t in available if t["topic"] in wanted]
         missing = sorted(set(wanted) - {t["topic"] for t in chosen})
         if missing:
-            raise IngestError(path, f"no topic {', '.join(missing)} in this file",
-                              hint=f"topics here: {', '.join(t['topic'] for t in available) or 'none'}")
+            raise IngestError(
+                path,
+                f"no topic {', '.join(missing)} in this file",
+                hint=f"topics here: {', '.join(t['topic'] for t in available) or 'none'}",
+            )
         bad = [t for t in chosen if t["type"] not in SUPPORTED]
         if bad:
-            raise IngestError(path, f"topic {bad[0]['topic']} holds {bad[0]['type']}, which carries no markers",
-                              hint=f"marker types: {', '.join(sorted(SUPPORTED))}")
+            raise IngestError(
+                path,
+                f"topic {bad[0]['topic']} holds {bad[0]['type']}, which carries no markers",
+                hint=f"marker types: {', '.join(sorted(SUPPORTED))}",
+            )
     else:
         chosen = [t for t in available if t["type"] in SUPPORTED]
         if any(t["topic"] == "/mocap/markers" for t in chosen):
-            chosen = [t for t in chosen if t["topic"] == "/mocap/markers"]  # a demonstration's raw markers
+            chosen = [
+                t for t in chosen if t["topic"] == "/mocap/markers"
+            ]  # a demonstration's raw markers
         kinds = {t["type"] for t in chosen}
         if len(chosen) > 1 and not kinds <= PER_TOPIC:
-            raise IngestError(path, f"several marker topics ({', '.join(t['topic'] for t in chosen)})",
-                              hint="choose one with `topic`")
+            raise IngestError(
+                path,
+                f"several marker topics ({', '.join(t['topic'] for t in chosen)})",
+                hint="choose one with `topic`",
+            )
     if not chosen:
-        raise IngestError(path, "no topic carries markers",
-                          hint=f"topics here: {', '.join(t['topic'] + ' (' + t['type'] + ')' for t in available)}")
+        raise IngestError(
+            path,
+            "no topic carries markers",
+            hint="topics here: " + ", ".join(f"{t['topic']} ({t['type']})" for t in available),
+        )
     empty = [t["topic"] for t in chosen if t["messages"] == 0]
     if empty:
         raise IngestError(path, f"topic {empty[0]} has no messages", hint=HINT)
@@ -138,8 +172,13 @@ def _points(kind: str, topic: str, msg) -> list[tuple[str, tuple[float, float, f
         p = msg.pose.position
         return [(topic, (p.x, p.y, p.z))]
     if kind == "tf2_msgs/msg/TFMessage":
-        return [(t.child_frame_id, (t.transform.translation.x, t.transform.translation.y,
-                                    t.transform.translation.z)) for t in msg.transforms]
+        return [
+            (
+                t.child_frame_id,
+                (t.transform.translation.x, t.transform.translation.y, t.transform.translation.z),
+            )
+            for t in msg.transforms
+        ]
     if kind == "foxglove.PointCloud":
         return [(str(i), tuple(p)) for i, p in enumerate(_cloud(msg))]
     return [(str(i), (p.position.x, p.position.y, p.position.z)) for i, p in enumerate(msg.poses)]
@@ -183,7 +222,9 @@ def _samples(path: Path, chosen: list[dict]) -> tuple[dict, dict]:
                 frames[t].update(_points(kind, channel.topic, msg))
     except IngestError:
         raise
-    except Exception as exc:  # mcap, protobuf and the ROS 2 decoder raise unrelated types on a cut file
+    except (
+        Exception
+    ) as exc:  # mcap, protobuf and the ROS 2 decoder raise unrelated types on a cut file
         raise _open_error(path, exc) from None
     return frames, meta
 
@@ -193,7 +234,9 @@ def read_mcap(path: str | Path, *, units: str | None = None, topic: str | None =
     path = Path(path)
     available = list_topics(path)
     chosen = _choose(path, available, topic)
-    fast = _pose_arrays(path, chosen) if len(chosen) == 1 and chosen[0]["type"] == POSE_ARRAY else None
+    fast = (
+        _pose_arrays(path, chosen) if len(chosen) == 1 and chosen[0]["type"] == POSE_ARRAY else None
+    )
     if fast is not None:
         times, positions, meta = fast
         labels = [str(i) for i in range(positions.shape[1])]
@@ -201,16 +244,29 @@ def read_mcap(path: str | Path, *, units: str | None = None, topic: str | None =
         frames, meta = _samples(path, chosen)
         times, positions, labels = _from_frames(frames)
     if len(times) < MIN_FRAMES:
-        raise IngestError(path, f"only {len(times)} frames; at least {MIN_FRAMES} are needed", hint=HINT)
-    names = (_stored_labels(path, meta, labels, available, positions[0])
-             if chosen[0]["topic"] == "/mocap/markers" else {})
+        raise IngestError(
+            path, f"only {len(times)} frames; at least {MIN_FRAMES} are needed", hint=HINT
+        )
+    names = (
+        _stored_labels(path, meta, labels, available, positions[0])
+        if chosen[0]["topic"] == "/mocap/markers"
+        else {}
+    )
     zeros_to_nan(positions)
     rate = float(1.0 / np.median(np.diff(times)))
     return Recording(
-        time_s=times - times[0], positions=positions, labels=tuple(names.get(lb, lb) for lb in labels),
-        units=units or "m", rate_hz=rate, source=path,
-        metadata={"format": "mcap", "topics": [t["topic"] for t in chosen], "types": [t["type"] for t in chosen],
-                  "time_offset_s": float(times[0])},
+        time_s=times - times[0],
+        positions=positions,
+        labels=tuple(names.get(lb, lb) for lb in labels),
+        units=units or "m",
+        rate_hz=rate,
+        source=path,
+        metadata={
+            "format": "mcap",
+            "topics": [t["topic"] for t in chosen],
+            "types": [t["type"] for t in chosen],
+            "time_offset_s": float(times[0]),
+        },
     )
 
 
@@ -225,8 +281,9 @@ def _from_frames(frames: dict) -> tuple[np.ndarray, np.ndarray, list[str]]:
     return times, positions, labels
 
 
-def _stored_labels(path: Path, meta: dict, labels: list[str], available: list[dict],
-                   first: np.ndarray) -> dict[str, str]:
+def _stored_labels(
+    path: Path, meta: dict, labels: list[str], available: list[dict], first: np.ndarray
+) -> dict[str, str]:
     """A demonstration's raw markers are poses in the order of its ``labels`` metadata; where a tool
     dropped the metadata, its channels ``/mocap/markers/<label>`` name them (``first``: the poses of
     the first frame, which tie each channel to its pose)."""
@@ -236,15 +293,25 @@ def _stored_labels(path: Path, meta: dict, labels: list[str], available: list[di
         stored = json.loads(meta["demonstration"].get("labels", "[]"))
     except json.JSONDecodeError:
         stored = None
-    if not isinstance(stored, list) or len(stored) != len(labels) or not all(isinstance(x, str) for x in stored):
-        raise IngestError(path, f"the demonstration's labels do not name its {len(labels)} markers",
-                          field="demonstration.labels", hint="write it with 'pipeline ingest'")
+    if (
+        not isinstance(stored, list)
+        or len(stored) != len(labels)
+        or not all(isinstance(x, str) for x in stored)
+    ):
+        raise IngestError(
+            path,
+            f"the demonstration's labels do not name its {len(labels)} markers",
+            field="demonstration.labels",
+            hint="write it with 'pipeline ingest'",
+        )
     return dict(zip(labels, stored, strict=True))
 
 
-def _labels_from_channels(path: Path, available: list[dict], labels: list[str], first: np.ndarray) -> dict:
-    """Each label channel's point is one pose of the first frame: that pose gets its name. Channels that
-    fit no pose, or fit several, name nothing (the poses keep their numbers)."""
+def _labels_from_channels(
+    path: Path, available: list[dict], labels: list[str], first: np.ndarray
+) -> dict:
+    """Each label channel's point is one pose of the first frame: that pose gets its name. Channels
+    that fit no pose, or fit several, name nothing (the poses keep their numbers)."""
     topics = [t["topic"] for t in available if t["topic"].startswith("/mocap/markers/")]
     if len(topics) != len(labels):
         return {}
@@ -264,11 +331,13 @@ POSE_ARRAY = "geometry_msgs/msg/PoseArray"
 
 
 def _pose_arrays(path: Path, chosen: list[dict]) -> tuple[np.ndarray, np.ndarray, dict] | None:
-    """One PoseArray topic read straight from its CDR bytes: (times, positions (frames, poses, 3), metadata).
+    """One PoseArray topic read straight from its CDR bytes: (times, positions (frames, poses, 3),
+    metadata).
 
-    The general path decodes each message into Python objects, which for an hour of markers takes minutes;
-    a PoseArray's layout is fixed, so numpy reads each message's doubles in place. None (use the general
-    path) for anything else: big-endian CDR, pose counts that change, time stamps out of order.
+    The general path decodes each message into Python objects, which for an hour of markers takes
+    minutes; a PoseArray's layout is fixed, so numpy reads each message's doubles in place. None
+    (use the general path) for anything else: big-endian CDR, pose counts that change, time stamps
+    out of order.
     """
     times, frames = [], []
     try:
@@ -276,7 +345,9 @@ def _pose_arrays(path: Path, chosen: list[dict]) -> tuple[np.ndarray, np.ndarray
             reader = decoding_reader(handle)
             meta = {m.name: m.metadata for m in reader.iter_metadata()}
             for _, channel, message in reader.iter_messages(topics=[chosen[0]["topic"]]):
-                parsed = _pose_array_cdr(message.data) if channel.message_encoding == "cdr" else None
+                parsed = (
+                    _pose_array_cdr(message.data) if channel.message_encoding == "cdr" else None
+                )
                 if parsed is None:
                     return None
                 stamp, xyz = parsed
@@ -290,7 +361,8 @@ def _pose_arrays(path: Path, chosen: list[dict]) -> tuple[np.ndarray, np.ndarray
 
 
 def _pose_array_cdr(data: bytes) -> tuple[float, np.ndarray] | None:
-    """(stamp, positions (n, 3)) of a little-endian CDR geometry_msgs/PoseArray, or None if it is not one."""
+    """(stamp, positions (n, 3)) of a little-endian CDR geometry_msgs/PoseArray, or None if it is
+    not one."""
     body = memoryview(data)[4:]  # after the encapsulation header; alignment counts from here
     if len(data) < 16 or data[1] != 1 or len(body) < 12:
         return None

@@ -1,4 +1,5 @@
-"""The quality report of a demonstration: what cleaning found and did, typed, and readable as a mapping."""
+"""The quality report of a demonstration: what cleaning found and did, typed, and readable as a
+mapping."""
 
 from __future__ import annotations
 
@@ -9,7 +10,8 @@ from typing import Any
 
 @dataclass(frozen=True)
 class QualityReport(Mapping):
-    """What ingestion found in a recording and did to it (``--json``, and the demonstration's metadata).
+    """What ingestion found in a recording and did to it (``--json``, and the demonstration's
+    metadata).
 
     Read it by attribute (``report.missing_fraction``) or, for JSON and
     tables, as the mapping ``to_dict()`` gives; keys a newer toolkit wrote
@@ -57,11 +59,14 @@ class QualityReport(Mapping):
     @classmethod
     def from_dict(cls, values: Mapping) -> QualityReport:
         known = {f.name for f in fields(cls)} - {"extra"}
-        return cls(**{k: v for k, v in values.items() if k in known},
-                   extra={k: v for k, v in values.items() if k not in known and k != "extra"})
+        return cls(
+            **{k: v for k, v in values.items() if k in known},
+            extra={k: v for k, v in values.items() if k not in known and k != "extra"},
+        )
 
     def __post_init__(self) -> None:
-        # Built once: a batch reads a report many times, and asdict() deep-copies every value each time.
+        # Built once: a batch reads a report many times, and asdict() deep-copies every value each
+        # time.
         values = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "extra"}
         object.__setattr__(self, "_values", values | self.extra)
 

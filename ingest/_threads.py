@@ -27,7 +27,8 @@ def set_thread_limit(n: int | None) -> None:
 
 
 def threads_for(size: int) -> int:
-    """Threads for ``size`` samples: one for a short recording (threads cost more than they save), else a core each.
+    """Threads for ``size`` samples: one for a short recording (threads cost more than they save),
+    else a core each.
 
     Markers are independent, and numpy lets go of the GIL on whole tracks, so
     passes that go marker by marker run on every core the process may use.
@@ -36,13 +37,15 @@ def threads_for(size: int) -> int:
         return 1
     if LIMIT is not None:
         return max(1, LIMIT)
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    cores = (
+        len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    )
     return max(1, min(4, cores))
 
 
 def map_threads(function: Callable[[T], R], items: Iterable[T], threads: int) -> list[R]:
-    """``map`` on ``threads`` threads, in order; inline for one (starting a pool costs more than a short
-    recording's pass: a few milliseconds a recording in a batch)."""
+    """``map`` on ``threads`` threads, in order; inline for one (starting a pool costs more than a
+    short recording's pass: a few milliseconds a recording in a batch)."""
     if threads <= 1:
         return [function(item) for item in items]
     with ThreadPoolExecutor(threads) as pool:

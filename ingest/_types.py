@@ -67,8 +67,17 @@ class Recording:
 
 
 # Preamble keys that name when a recording started (lower case, as the CSV readers store them).
-START_KEYS = ("start time", "start_time", "recording start", "recorded", "datetime", "timestamp", "capture time")
-EPOCH_MIN_S = 1e9  # 2001-09-09: a time stamp above this is wall-clock time, not time since the recording began
+START_KEYS = (
+    "start time",
+    "start_time",
+    "recording start",
+    "recorded",
+    "datetime",
+    "timestamp",
+    "capture time",
+)
+# 2001-09-09: a time stamp above this is wall-clock time, not time since the recording began
+EPOCH_MIN_S = 1e9
 
 
 def _parse_datetime(text: str) -> datetime | None:
@@ -80,7 +89,8 @@ def _parse_datetime(text: str) -> datetime | None:
 
 
 def recording_start(recording: Recording) -> tuple[int, str]:
-    """When the recording's first frame was taken, as (nanoseconds since 1970, where that came from).
+    """When the recording's first frame was taken, as (nanoseconds since 1970, where that came
+    from).
 
     Sources, best first: time stamps that are themselves wall-clock time (an
     MCAP's log times, an epoch time column), then a date in a CSV preamble
@@ -127,7 +137,9 @@ class Demonstration:
         if not isinstance(self.quality, QualityReport):  # a plain dict, e.g. read back from a file
             object.__setattr__(self, "quality", QualityReport.from_dict(self.quality))
         if self.trajectory.shape != (len(self.time_s), 3):
-            raise ValueError(f"trajectory must be ({len(self.time_s)}, 3), got {self.trajectory.shape}")
+            raise ValueError(
+                f"trajectory must be ({len(self.time_s)}, 3), got {self.trajectory.shape}"
+            )
 
     @property
     def n_samples(self) -> int:

@@ -61,28 +61,44 @@ class Qos:
     depth: int = 10
 
     def __post_init__(self) -> None:
-        if self.reliability not in _RELIABILITY or self.durability not in _DURABILITY or self.depth < 1:
+        if (
+            self.reliability not in _RELIABILITY
+            or self.durability not in _DURABILITY
+            or self.depth < 1
+        ):
             raise ValueError(f"not a QoS rmw_zenoh can state: {self}")
 
     def keyexpr(self) -> str:
-        """rmw_zenoh's ``<reliability>:<durability>:<history>,<depth>:<deadline>:<lifespan>:<liveliness>``;
+        """rmw_zenoh's
+        ``<reliability>:<durability>:<history>,<depth>:<deadline>:<lifespan>:<liveliness>``;
         deadline, lifespan and liveliness are left at their defaults (infinite, automatic)."""
-        return (f"{_RELIABILITY[self.reliability]}:{_DURABILITY[self.durability]}:{_KEEP_LAST},{self.depth}"
-                ":,:,:,,")
+        return (
+            f"{_RELIABILITY[self.reliability]}:{_DURABILITY[self.durability]}:{_KEEP_LAST},{self.depth}"
+            ":,:,:,,"
+        )
 
     @classmethod
     def parse(cls, text: str) -> Qos | None:
-        """The reliability, durability and depth of a token's QoS part (None where it cannot be read)."""
+        """The reliability, durability and depth of a token's QoS part (None where it cannot be
+        read)."""
         parts = text.split(":")
         if len(parts) < 3:
             return None
-        names = {str(v): k for k, v in _RELIABILITY.items()}, {str(v): k for k, v in _DURABILITY.items()}
+        names = (
+            {str(v): k for k, v in _RELIABILITY.items()},
+            {str(v): k for k, v in _DURABILITY.items()},
+        )
         depth = parts[2].partition(",")[2]
-        return cls(names[0].get(parts[0], "reliable"), names[1].get(parts[1], "volatile"),
-                   int(depth) if depth.isdigit() and int(depth) > 0 else 10)
+        return cls(
+            names[0].get(parts[0], "reliable"),
+            names[1].get(parts[1], "volatile"),
+            int(depth) if depth.isdigit() and int(depth) > 0 else 10,
+        )
 
 
-LATCHED = Qos(durability="transient_local", depth=1)  # /tf_static and /robot_description, as ROS 2 latches them
+LATCHED = Qos(
+    durability="transient_local", depth=1
+)  # /tf_static and /robot_description, as ROS 2 latches them
 
 
 def mangle(name: str) -> str:
@@ -100,14 +116,27 @@ def topic_key(domain: int, topic: str, type_name: str) -> str:
 
 
 def node_token(domain: int, zid: str, node_id: int, namespace: str, node: str) -> str:
-    return f"{ADMIN_SPACE}/{domain}/{zid}/{node_id}/{node_id}/{NODE}/%/{mangle(namespace)}/{mangle(node)}"
+    names = f"{mangle(namespace)}/{mangle(node)}"
+    return f"{ADMIN_SPACE}/{domain}/{zid}/{node_id}/{node_id}/{NODE}/%/{names}"
 
 
-def entity_token(domain: int, zid: str, node_id: int, entity_id: int, kind: str, namespace: str, node: str,
-                 topic: str, type_name: str, qos: Qos) -> str:
+def entity_token(
+    domain: int,
+    zid: str,
+    node_id: int,
+    entity_id: int,
+    kind: str,
+    namespace: str,
+    node: str,
+    topic: str,
+    type_name: str,
+    qos: Qos,
+) -> str:
     """The liveliness token of a publisher (``MP``) or subscription (``MS``)."""
-    return (f"{ADMIN_SPACE}/{domain}/{zid}/{node_id}/{entity_id}/{kind}/%/{mangle(namespace)}/{mangle(node)}/"
-            f"{mangle(topic)}/{dds_name(type_name)}/{type_hash(type_name)}/{qos.keyexpr()}")
+    return (
+        f"{ADMIN_SPACE}/{domain}/{zid}/{node_id}/{entity_id}/{kind}/%/{mangle(namespace)}/{mangle(node)}/"
+        f"{mangle(topic)}/{dds_name(type_name)}/{type_hash(type_name)}/{qos.keyexpr()}"
+    )
 
 
 def gid(token: str) -> bytes:
@@ -118,7 +147,8 @@ def gid(token: str) -> bytes:
 
 
 def attachment(sequence: int, source_ns: int, source_gid: bytes) -> bytes:
-    """A sample's attachment: int64 sequence number, int64 source time (ns), the GID as a byte sequence."""
+    """A sample's attachment: int64 sequence number, int64 source time (ns), the GID as a byte
+    sequence."""
     from zenoh.ext import Int64, z_serialize
 
     return z_serialize((Int64(sequence), Int64(source_ns), source_gid)).to_bytes()
@@ -128,8 +158,11 @@ def parse_attachment(data: bytes) -> tuple[int, int, bytes]:
     """(sequence number, source time in ns, GID) of a sample's attachment."""
     if len(data) < 17 or data[16] != 16 or len(data) != 33:
         raise ValueError(f"not an rmw_zenoh attachment ({len(data)} bytes)")
-    return int.from_bytes(data[:8], "little", signed=True), int.from_bytes(data[8:16], "little", signed=True), \
-        data[17:33]
+    return (
+        int.from_bytes(data[:8], "little", signed=True),
+        int.from_bytes(data[8:16], "little", signed=True),
+        data[17:33],
+    )
 
 
 @dataclass(frozen=True)
@@ -162,15 +195,27 @@ def parse_token(key: str) -> Entity | None:
         type_name = ros_name(parts[10])
     except ValueError:
         type_name = parts[10]
-    return Entity(kind, parts[2], namespace, node, demangle(parts[9]), type_name, parts[11], Qos.parse(parts[12]))
+    return Entity(
+        kind,
+        parts[2],
+        namespace,
+        node,
+        demangle(parts[9]),
+        type_name,
+        parts[11],
+        Qos.parse(parts[12]),
+    )
 
 
 def check_endpoint(text: str, option: str = "`ros2`") -> str:
     """A Zenoh locator such as ``tcp/192.168.1.20:7447``; Ros2Error naming the option otherwise."""
     m = _ENDPOINT.match(text.strip())
     if m is None or not 0 < int(m[3]) < 65536:
-        raise Ros2Error(f"{text!r} is not a Zenoh endpoint", path=option,
-                        hint=f"give the router's address as PROTOCOL/HOST:PORT, e.g. {DEFAULT_ENDPOINT}")
+        raise Ros2Error(
+            f"{text!r} is not a Zenoh endpoint",
+            path=option,
+            hint=f"give the router's address as PROTOCOL/HOST:PORT, e.g. {DEFAULT_ENDPOINT}",
+        )
     return text.strip()
 
 
@@ -181,8 +226,11 @@ def check_domain(value: int | None) -> int:
         if not env:
             return 0
         if not env.isdigit():
-            raise Ros2Error(f"ROS_DOMAIN_ID={env!r} is not a domain number", path="ROS_DOMAIN_ID",
-                            hint="set it to 0..232, or pass `domain`")
+            raise Ros2Error(
+                f"ROS_DOMAIN_ID={env!r} is not a domain number",
+                path="ROS_DOMAIN_ID",
+                hint="set it to 0..232, or pass `domain`",
+            )
         value = int(env)
     if not 0 <= value <= 232:
         raise Ros2Error(f"{value} is not a ROS 2 domain (0..232)", field="`domain`")
@@ -192,8 +240,9 @@ def check_domain(value: int | None) -> int:
 def session_config(endpoint: str):
     """A peer that connects to ``endpoint`` only: no multicast, no gossip, no listening socket.
 
-    The router (rmw_zenohd, with its default ``peers_failover_brokering``) routes between this peer and
-    the robot's. ``ZENOH_SESSION_CONFIG_URI``, as rmw_zenoh reads it, gives the rest of the configuration.
+    The router (rmw_zenohd, with its default ``peers_failover_brokering``) routes between this peer
+    and the robot's. ``ZENOH_SESSION_CONFIG_URI``, as rmw_zenoh reads it, gives the rest of the
+    configuration.
     """
     import zenoh
 
@@ -205,7 +254,9 @@ def session_config(endpoint: str):
         config.insert_json5("listen/endpoints", "[]")
         config.insert_json5("scouting/multicast/enabled", "false")
         config.insert_json5("scouting/gossip/enabled", "false")
-    config.insert_json5("timestamping/enabled", "true")  # transient local's cache orders samples by time stamp
+    config.insert_json5(
+        "timestamping/enabled", "true"
+    )  # transient local's cache orders samples by time stamp
     # A router that does not answer is an error now, not a session that silently waits for one.
     config.insert_json5("connect/timeout_ms", str(CONNECT_TIMEOUT_MS))
     config.insert_json5("connect/exit_on_failure", "true")
@@ -220,8 +271,18 @@ class Publisher:
 
         self.topic, self.type_name, self.qos = topic, type_name, qos
         self.key = topic_key(node.domain, topic, type_name)
-        self.token_key = entity_token(node.domain, node.zid, node.node_id, entity_id, PUBLISHER, node.namespace,
-                                      node.name, topic, type_name, qos)
+        self.token_key = entity_token(
+            node.domain,
+            node.zid,
+            node.node_id,
+            entity_id,
+            PUBLISHER,
+            node.namespace,
+            node.name,
+            topic,
+            type_name,
+            qos,
+        )
         self.gid = gid(self.token_key)
         self.sequence = 0
         self._kept: deque[tuple[bytes, bytes]] = deque(maxlen=qos.depth)
@@ -231,7 +292,11 @@ class Publisher:
         session = node.session
         if qos.durability == "transient_local":
             self._pub = zenoh.ext.declare_advanced_publisher(
-                session, self.key, cache=zenoh.ext.CacheConfig(max_samples=qos.depth), publisher_detection=True)
+                session,
+                self.key,
+                cache=zenoh.ext.CacheConfig(max_samples=qos.depth),
+                publisher_detection=True,
+            )
             self._legacy = session.declare_queryable(f"{node.zid}/{self.key}", self._answer)
         else:
             self._pub = session.declare_publisher(self.key)
@@ -246,28 +311,46 @@ class Publisher:
             self._pub.put(payload, attachment=extra)
 
     def _answer(self, query) -> None:
-        """A querying subscriber of rmw_zenoh before Zenoh 1.2 asks ``*/<key>``: the kept samples, on the key."""
+        """A querying subscriber of rmw_zenoh before Zenoh 1.2 asks ``*/<key>``: the kept samples,
+        on the key."""
         for payload, extra in list(self._kept):
             try:
                 query.reply(self.key, payload, attachment=extra)
-            except Exception:  # noqa: BLE001 - a querier that does not accept the data key gets nothing
+            except Exception:  # noqa: BLE001 - a querier refusing the data key gets nothing
                 return
 
     def close(self) -> None:
         """Undeclare it (again: nothing)."""
-        parts, self._token, self._legacy, self._pub = (self._token, self._legacy, self._pub), None, None, None
+        parts, self._token, self._legacy, self._pub = (
+            (self._token, self._legacy, self._pub),
+            None,
+            None,
+            None,
+        )
         for part in parts:
             if part is not None:
                 part.undeclare()
 
 
 class Subscription:
-    """A topic's subscription: ``callback(type_name, payload)`` for each sample, on Zenoh's thread."""
+    """A topic's subscription: ``callback(type_name, payload)`` for each sample, on Zenoh's
+    thread."""
 
-    def __init__(self, node: Ros2Node, topic: str, type_name: str | None, callback: Callable[[str, bytes], None],
-                 qos: Qos, entity_id: int):
+    def __init__(
+        self,
+        node: Ros2Node,
+        topic: str,
+        type_name: str | None,
+        callback: Callable[[str, bytes], None],
+        qos: Qos,
+        entity_id: int,
+    ):
         self.topic, self.type_name = topic, type_name
-        key = topic_key(node.domain, topic, type_name) if type_name else f"{node.domain}/{topic.strip('/')}/*/*"
+        key = (
+            topic_key(node.domain, topic, type_name)
+            if type_name
+            else f"{node.domain}/{topic.strip('/')}/*/*"
+        )
 
         def take(sample) -> None:
             kind = type_name or _type_of(str(sample.key_expr))
@@ -277,12 +360,25 @@ class Subscription:
         import zenoh
 
         # Another node's samples only: this node's own /joint_states is not the robot's.
-        self._sub: Any = node.session.declare_subscriber(key, take, allowed_origin=zenoh.Locality.REMOTE)
+        self._sub: Any = node.session.declare_subscriber(
+            key, take, allowed_origin=zenoh.Locality.REMOTE
+        )
         self._token: Any = None
         if type_name:  # a subscription of any type announces none: ROS's graph has no such entity
-            self._token = node.session.liveliness().declare_token(entity_token(
-                node.domain, node.zid, node.node_id, entity_id, SUBSCRIPTION, node.namespace, node.name, topic,
-                type_name, qos))
+            self._token = node.session.liveliness().declare_token(
+                entity_token(
+                    node.domain,
+                    node.zid,
+                    node.node_id,
+                    entity_id,
+                    SUBSCRIPTION,
+                    node.namespace,
+                    node.name,
+                    topic,
+                    type_name,
+                    qos,
+                )
+            )
 
     def close(self) -> None:
         """Undeclare it (again: nothing)."""
@@ -302,7 +398,8 @@ def _type_of(key: str) -> str | None:
 
 
 class Ros2Node:
-    """A ROS 2 node on a Zenoh session, with its publishers and subscriptions; close it (or use ``with``).
+    """A ROS 2 node on a Zenoh session, with its publishers and subscriptions; close it (or use
+    ``with``).
 
     Parameters
     ----------
@@ -314,24 +411,36 @@ class Ros2Node:
         The node's name and namespace, as ``ros2 node list`` shows them.
     """
 
-    def __init__(self, endpoint: str, domain: int = 0, name: str = "spiralkit", namespace: str = "/"):
+    def __init__(
+        self, endpoint: str, domain: int = 0, name: str = "spiralkit", namespace: str = "/"
+    ):
         import zenoh
 
-        self.endpoint, self.domain, self.name, self.namespace = check_endpoint(endpoint), domain, name, namespace
+        self.endpoint, self.domain, self.name, self.namespace = (
+            check_endpoint(endpoint),
+            domain,
+            name,
+            namespace,
+        )
         try:
             self.session = zenoh.open(session_config(self.endpoint))
         except zenoh.ZError as exc:
-            why = "nothing answered" if "Unable to connect" in str(exc) else str(exc).splitlines()[0]
-            raise Ros2Error(f"cannot join the ROS 2 graph at {endpoint}: {why}", field="`ros2`",
-                            hint="start the router (ros2 run rmw_zenoh_cpp rmw_zenohd) or check its address"
-                            ) from None
+            why = (
+                "nothing answered" if "Unable to connect" in str(exc) else str(exc).splitlines()[0]
+            )
+            raise Ros2Error(
+                f"cannot join the ROS 2 graph at {endpoint}: {why}",
+                field="`ros2`",
+                hint="start the router (ros2 run rmw_zenoh_cpp rmw_zenohd) or check its address",
+            ) from None
         self.zid = str(self.session.zid())
         self.node_id = 0  # rmw_zenoh numbers a context's node and entities from one counter
         self._next_id = 1
         self._parts: list[Publisher | Subscription] = []
         self._lock = threading.Lock()
         self._token = self.session.liveliness().declare_token(
-            node_token(domain, self.zid, self.node_id, namespace, name))
+            node_token(domain, self.zid, self.node_id, namespace, name)
+        )
 
     def _entity_id(self) -> int:
         with self._lock:
@@ -343,8 +452,13 @@ class Ros2Node:
         self._parts.append(pub)
         return pub
 
-    def subscribe(self, topic: str, type_name: str | None, callback: Callable[[str, bytes], None],
-                  qos: Qos = Qos()) -> Subscription:
+    def subscribe(
+        self,
+        topic: str,
+        type_name: str | None,
+        callback: Callable[[str, bytes], None],
+        qos: Qos = Qos(),
+    ) -> Subscription:
         """Subscribe to ``topic``; ``type_name`` None takes whatever type is published on it."""
         sub = Subscription(self, topic, type_name, callback, qos, self._entity_id())
         self._parts.append(sub)
@@ -353,7 +467,9 @@ class Ros2Node:
     def graph(self, timeout_s: float = 1.0) -> list[Entity]:
         """Every entity the domain's liveliness tokens announce now, this node's own among them."""
         entities = []
-        for reply in self.session.liveliness().get(f"{ADMIN_SPACE}/{self.domain}/**", timeout=timeout_s):
+        for reply in self.session.liveliness().get(
+            f"{ADMIN_SPACE}/{self.domain}/**", timeout=timeout_s
+        ):
             if reply.ok is not None:
                 entity = parse_token(str(reply.ok.key_expr))
                 if entity is not None:

@@ -16,7 +16,8 @@ import struct
 import numpy as np
 
 SEP = "=" * 80
-# Each message's ROS 2 Jazzy .msg text, comments and blank lines stripped (tests/data/ros2_msgs holds the
+# Each message's ROS 2 Jazzy .msg text, comments and blank lines stripped (tests/data/ros2_msgs
+# holds the
 # originals, with their sources): what `ros2 interface show` gives, and what ROS 2 tools parse.
 MSG = {
     "builtin_interfaces/Time": "int32 sec\nuint32 nanosec\n",
@@ -34,22 +35,44 @@ MSG = {
     "geometry_msgs/PoseStamped": "std_msgs/Header header\nPose pose\n",
     "geometry_msgs/PointStamped": "std_msgs/Header header\nPoint point\n",
     "geometry_msgs/Transform": "Vector3 translation\nQuaternion rotation\n",
-    "geometry_msgs/TransformStamped": "std_msgs/Header header\nstring child_frame_id\nTransform transform\n",
+    "geometry_msgs/TransformStamped": "std_msgs/Header header\nstring child_frame_id\nTransform "
+    "transform\n",
     "nav_msgs/Path": "std_msgs/Header header\ngeometry_msgs/PoseStamped[] poses\n",
-    "sensor_msgs/JointState": ("std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\n"
-                               "float64[] effort\n"),
+    "sensor_msgs/JointState": (
+        "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\n"
+        "float64[] effort\n"
+    ),
     "sensor_msgs/Joy": "std_msgs/Header header\nfloat32[] axes\nint32[] buttons\n",
     "tf2_msgs/TFMessage": "geometry_msgs/TransformStamped[] transforms\n",
-    "trajectory_msgs/JointTrajectory": "std_msgs/Header header\nstring[] joint_names\nJointTrajectoryPoint[] points\n",
-    "trajectory_msgs/JointTrajectoryPoint": ("float64[] positions\nfloat64[] velocities\nfloat64[] accelerations\n"
-                                             "float64[] effort\nbuiltin_interfaces/Duration time_from_start\n"),
+    "trajectory_msgs/JointTrajectory": "std_msgs/Header header\nstring[] "
+    "joint_names\nJointTrajectoryPoint[] points\n",
+    "trajectory_msgs/JointTrajectoryPoint": (
+        "float64[] positions\nfloat64[] velocities\nfloat64[] accelerations\n"
+        "float64[] effort\nbuiltin_interfaces/Duration time_from_start\n"
+    ),
 }
-_BUILTIN = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32",
-            "int64", "uint64", "string", "wstring"}
+_BUILTIN = {
+    "bool",
+    "byte",
+    "char",
+    "float32",
+    "float64",
+    "int8",
+    "uint8",
+    "int16",
+    "uint16",
+    "int32",
+    "uint32",
+    "int64",
+    "uint64",
+    "string",
+    "wstring",
+}
 
 
 def _dependencies(name: str) -> list[str]:
-    """Every message ``name`` uses, depth first in field order, each once (as rosbag2 lists them)."""
+    """Every message ``name`` uses, depth first in field order, each once (as rosbag2 lists
+    them)."""
     package = name.split("/")[0]
     seen: list[str] = []
     for line in MSG[name].splitlines():
@@ -64,24 +87,37 @@ def _dependencies(name: str) -> list[str]:
 
 
 def _definition(name: str) -> str:
-    """The ros2msg schema text of ``name``: its .msg, then each message it uses under a MSG: line."""
+    """The ros2msg schema text of ``name``: its .msg, then each message it uses under a MSG:
+    line."""
     blocks = [MSG[name]] + [f"{SEP}\nMSG: {d}\n{MSG[d]}" for d in _dependencies(name)]
     return "".join(blocks)
 
 
-WRITTEN = ("geometry_msgs/PoseArray", "nav_msgs/Path", "sensor_msgs/JointState", "sensor_msgs/Joy",
-           "trajectory_msgs/JointTrajectory", "std_msgs/String", "geometry_msgs/PointStamped",
-           "geometry_msgs/PoseStamped", "tf2_msgs/TFMessage", "std_msgs/Float64MultiArray")
+WRITTEN = (
+    "geometry_msgs/PoseArray",
+    "nav_msgs/Path",
+    "sensor_msgs/JointState",
+    "sensor_msgs/Joy",
+    "trajectory_msgs/JointTrajectory",
+    "std_msgs/String",
+    "geometry_msgs/PointStamped",
+    "geometry_msgs/PoseStamped",
+    "tf2_msgs/TFMessage",
+    "std_msgs/Float64MultiArray",
+)
 DEFINITIONS = {name.replace("/", "/msg/"): _definition(name) for name in WRITTEN}
 
 ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little-endian
 _FOREVER = "\n    sec: 2147483647\n    nsec: 4294967295"
 LATCHED_TOPICS = ("/tf_static", "/robot_description")
-# The QoS rosbag2 records for a reliable, volatile publisher; the ros2 profile of MCAP asks every channel
+# The QoS rosbag2 records for a reliable, volatile publisher; the ros2 profile of MCAP asks every
+# channel
 # for its offered_qos_profiles, so that 'ros2 bag play' offers the topics as they were published.
-OFFERED_QOS = ("- history: 3\n  depth: 0\n  reliability: 1\n  durability: 2\n"
-               f"  deadline:{_FOREVER}\n  lifespan:{_FOREVER}\n  liveliness: 1\n"
-               f"  liveliness_lease_duration:{_FOREVER}\n  avoid_ros_namespace_conventions: false")
+OFFERED_QOS = (
+    "- history: 3\n  depth: 0\n  reliability: 1\n  durability: 2\n"
+    f"  deadline:{_FOREVER}\n  lifespan:{_FOREVER}\n  liveliness: 1\n"
+    f"  liveliness_lease_duration:{_FOREVER}\n  avoid_ros_namespace_conventions: false"
+)
 
 
 def stamp(seconds: float) -> tuple[int, int]:
@@ -138,9 +174,12 @@ def _poses(positions: np.ndarray) -> np.ndarray:
     return out
 
 
-def _filled(template: CdrWriter, doubles: np.ndarray, times_s: np.ndarray | None = None) -> list[bytes]:
-    """Messages of one layout, encoded at once: ``template`` (the fields before the doubles, 8-aligned), then
-    each row of ``doubles`` (n, m); with ``times_s``, each header's stamp (bytes 4-12) set to its time."""
+def _filled(
+    template: CdrWriter, doubles: np.ndarray, times_s: np.ndarray | None = None
+) -> list[bytes]:
+    """Messages of one layout, encoded at once: ``template`` (the fields before the doubles,
+    8-aligned), then each row of ``doubles`` (n, m); with ``times_s``, each header's stamp (bytes
+    4-12) set to its time."""
     prefix = len(template.buffer)
     values = np.ascontiguousarray(doubles, dtype="<f8").reshape(len(doubles), -1)
     data = np.zeros((len(values), prefix + 8 * values.shape[1]), dtype=np.uint8)
@@ -171,7 +210,8 @@ def pose_arrays(times_s: np.ndarray, positions: np.ndarray, frame_id: str) -> li
 
 
 def float64_arrays(values: np.ndarray) -> list[bytes]:
-    """One std_msgs/Float64MultiArray per row of values (n, m): no layout dimensions, the row as data."""
+    """One std_msgs/Float64MultiArray per row of values (n, m): no layout dimensions, the row as
+    data."""
     template = CdrWriter()
     template.uint32(0)  # layout.dim: none
     template.uint32(0)  # layout.data_offset
@@ -181,7 +221,8 @@ def float64_arrays(values: np.ndarray) -> list[bytes]:
 
 
 def points_stamped(times_s: np.ndarray, positions: np.ndarray, frame_id: str) -> list[bytes]:
-    """One geometry_msgs/PointStamped per time, positions (n_times, 3), from one template filled by numpy."""
+    """One geometry_msgs/PointStamped per time, positions (n_times, 3), from one template filled by
+    numpy."""
     template = CdrWriter()
     template.header(0.0, frame_id)
     template.align(8)
@@ -190,7 +231,8 @@ def points_stamped(times_s: np.ndarray, positions: np.ndarray, frame_id: str) ->
 
 @functools.lru_cache(maxsize=32)
 def _path_layout(frame_id: str, n: int) -> tuple[bytes, np.ndarray, np.ndarray]:
-    """A nav_msgs/Path of n poses with zero stamps and poses, and where each stamp and each pose begins.
+    """A nav_msgs/Path of n poses with zero stamps and poses, and where each stamp and each pose
+    begins.
 
     Offsets count from the buffer's start; CDR aligns from after the 4-byte encapsulation header.
     """
@@ -200,7 +242,9 @@ def _path_layout(frame_id: str, n: int) -> tuple[bytes, np.ndarray, np.ndarray]:
     header.uint32(n)
     stamps, lengths, poses = [4], [], []
     at = len(header.buffer)
-    for _ in range(n):  # integers only: a long executed path is laid out in a fraction of a millisecond
+    for _ in range(
+        n
+    ):  # integers only: a long executed path is laid out in a fraction of a millisecond
         at += -(at - 4) % 4
         stamps.append(at)
         lengths.append(at + 8)
@@ -209,10 +253,12 @@ def _path_layout(frame_id: str, n: int) -> tuple[bytes, np.ndarray, np.ndarray]:
         poses.append(at)
         at += 56
     data = np.zeros(at, dtype=np.uint8)
-    data[:len(header.buffer)] = np.frombuffer(header.bytes(), dtype=np.uint8)
+    data[: len(header.buffer)] = np.frombuffer(header.bytes(), dtype=np.uint8)
     starts = np.array(lengths, dtype=int)
     if n:
-        data[starts[:, None] + np.arange(4)] = np.frombuffer(struct.pack("<I", len(name)), dtype=np.uint8)
+        data[starts[:, None] + np.arange(4)] = np.frombuffer(
+            struct.pack("<I", len(name)), dtype=np.uint8
+        )
         data[starts[:, None] + 4 + np.arange(len(name))] = np.frombuffer(name, dtype=np.uint8)
     return data.tobytes(), np.array(stamps), np.array(poses, dtype=int)
 
@@ -227,13 +273,17 @@ def path(seconds: float, frame_id: str, times_s: np.ndarray, positions: np.ndarr
     positions = np.asarray(positions, dtype=float)
     template, stamp_at, pose_at = _path_layout(frame_id, len(positions))
     data = np.frombuffer(template, dtype=np.uint8).copy()
-    ns = np.round(np.concatenate([[seconds], np.asarray(times_s, dtype=float)]) * 1e9).astype(np.int64)
+    ns = np.round(np.concatenate([[seconds], np.asarray(times_s, dtype=float)]) * 1e9).astype(
+        np.int64
+    )
     stamp_bytes = np.empty((len(ns), 2), dtype="<u4")
     stamp_bytes[:, 0] = (ns // 1_000_000_000).astype("<i4").view("<u4")
     stamp_bytes[:, 1] = ns % 1_000_000_000
     data[stamp_at[:, None] + np.arange(8)] = stamp_bytes.view(np.uint8).reshape(-1, 8)
     if len(positions):
-        data[pose_at[:, None] + np.arange(56)] = _poses(positions).astype("<f8").view(np.uint8).reshape(-1, 56)
+        data[pose_at[:, None] + np.arange(56)] = (
+            _poses(positions).astype("<f8").view(np.uint8).reshape(-1, 56)
+        )
     return data.tobytes()
 
 
@@ -245,8 +295,11 @@ def string_message(text: str) -> bytes:
 
 
 @functools.lru_cache(maxsize=32)
-def _tf_layout(parents: tuple[str, ...], children: tuple[str, ...]) -> tuple[bytes, list[int], list[int]]:
-    """A TFMessage's bytes with zero stamps and doubles, and where each transform's stamp and doubles begin."""
+def _tf_layout(
+    parents: tuple[str, ...], children: tuple[str, ...]
+) -> tuple[bytes, list[int], list[int]]:
+    """A TFMessage's bytes with zero stamps and doubles, and where each transform's stamp and
+    doubles begin."""
     template = CdrWriter()
     template.uint32(len(parents))
     stamps, doubles = [], []
@@ -261,12 +314,18 @@ def _tf_layout(parents: tuple[str, ...], children: tuple[str, ...]) -> tuple[byt
     return template.bytes(), stamps, doubles
 
 
-def tf_messages(times_s: np.ndarray, parents: list[str], children: list[str], translations: np.ndarray,
-                quaternions: np.ndarray) -> list[bytes]:
+def tf_messages(
+    times_s: np.ndarray,
+    parents: list[str],
+    children: list[str],
+    translations: np.ndarray,
+    quaternions: np.ndarray,
+) -> list[bytes]:
     """One tf2_msgs/TFMessage per time: transform j from ``parents[j]`` to ``children[j]``.
 
-    translations (n_times, n_transforms, 3), quaternions (n_times, n_transforms, 4) as x, y, z, w. Every
-    message has the same layout, so one template is written and its stamps and doubles filled by numpy.
+    translations (n_times, n_transforms, 3), quaternions (n_times, n_transforms, 4) as x, y, z, w.
+    Every message has the same layout, so one template is written and its stamps and doubles filled
+    by numpy.
     """
     template, stamps, doubles = _tf_layout(tuple(parents), tuple(children))
     n = len(times_s)
@@ -275,14 +334,15 @@ def tf_messages(times_s: np.ndarray, parents: list[str], children: list[str], tr
     sec, nsec = (ns // 1_000_000_000).astype("<i4"), (ns % 1_000_000_000).astype("<u4")
     values = np.concatenate([translations, quaternions], axis=2).astype("<f8")  # (n, J, 7)
     for j, (at, first) in enumerate(zip(stamps, doubles, strict=True)):
-        data[:, at:at + 4] = sec[:, None].view(np.uint8)
-        data[:, at + 4:at + 8] = nsec[:, None].view(np.uint8)
-        data[:, first:first + 56] = values[:, j].view(np.uint8).reshape(n, 56)
+        data[:, at : at + 4] = sec[:, None].view(np.uint8)
+        data[:, at + 4 : at + 8] = nsec[:, None].view(np.uint8)
+        data[:, first : first + 56] = values[:, j].view(np.uint8).reshape(n, 56)
     return [row.tobytes() for row in data]
 
 
 def joy(seconds: float, axes: np.ndarray, buttons: np.ndarray, frame_id: str = "joy") -> bytes:
-    """sensor_msgs/Joy: axes as float32, buttons as int32 (NaN axes, where the pad was away, as 0)."""
+    """sensor_msgs/Joy: axes as float32, buttons as int32 (NaN axes, where the pad was away, as
+    0)."""
     w = CdrWriter()
     w.header(seconds, frame_id)
     w.uint32(len(axes))
@@ -293,17 +353,30 @@ def joy(seconds: float, axes: np.ndarray, buttons: np.ndarray, frame_id: str = "
     return w.bytes()
 
 
-def joint_trajectory(seconds: float, names: list[str], times_s: np.ndarray, positions: np.ndarray,
-                     velocities: np.ndarray | None = None) -> bytes:
-    """trajectory_msgs/JointTrajectory: positions and velocities (by default their gradient) at each time
-    from the start; a zero ``seconds`` stamp means "start on arrival" to a JointTrajectoryController."""
+def joint_trajectory(
+    seconds: float,
+    names: list[str],
+    times_s: np.ndarray,
+    positions: np.ndarray,
+    velocities: np.ndarray | None = None,
+) -> bytes:
+    """trajectory_msgs/JointTrajectory: positions and velocities (by default their gradient) at each
+    time from the start; a zero ``seconds`` stamp means "start on arrival" to a
+    JointTrajectoryController."""
     w = CdrWriter()
     w.header(seconds, "")
     w.uint32(len(names))
     for name in names:
         w.string(name)
-    velocity = velocities if velocities is not None else (
-        np.gradient(positions, times_s, axis=0) if len(times_s) > 1 else np.zeros_like(positions))
+    velocity = (
+        velocities
+        if velocities is not None
+        else (
+            np.gradient(positions, times_s, axis=0)
+            if len(times_s) > 1
+            else np.zeros_like(positions)
+        )
+    )
     w.uint32(len(times_s))
     for t, q, v in zip(times_s, positions, velocity, strict=True):
         w.float64_sequence(q)
@@ -314,8 +387,13 @@ def joint_trajectory(seconds: float, names: list[str], times_s: np.ndarray, posi
     return w.bytes()
 
 
-def joint_state(seconds: float, names: list[str], position: np.ndarray, velocity: np.ndarray,
-                effort: np.ndarray | None = None) -> bytes:
+def joint_state(
+    seconds: float,
+    names: list[str],
+    position: np.ndarray,
+    velocity: np.ndarray,
+    effort: np.ndarray | None = None,
+) -> bytes:
     """sensor_msgs/JointState."""
     w = CdrWriter()
     w.header(seconds, "")
@@ -332,15 +410,22 @@ COMPRESSIONS = ("lz4", "zstd", "none")
 
 
 class Ros2McapWriter:
-    """An MCAP writer for ROS 2 messages already encoded as CDR: schemas and channels on first use."""
+    """An MCAP writer for ROS 2 messages already encoded as CDR: schemas and channels on first
+    use."""
 
     def __init__(self, handle, compression: str = "lz4") -> None:
         from mcap.writer import CompressionType, Writer
 
         if compression not in COMPRESSIONS:
-            raise ValueError(f"compression must be one of {', '.join(COMPRESSIONS)}, got {compression!r}")
+            raise ValueError(
+                f"compression must be one of {', '.join(COMPRESSIONS)}, got {compression!r}"
+            )
         # LZ4 by default: an hour of raw markers is hundreds of MB, and zstd takes longer to write.
-        kind = {"lz4": CompressionType.LZ4, "zstd": CompressionType.ZSTD, "none": CompressionType.NONE}[compression]
+        kind = {
+            "lz4": CompressionType.LZ4,
+            "zstd": CompressionType.ZSTD,
+            "none": CompressionType.NONE,
+        }[compression]
         self._writer = Writer(handle, compression=kind)
         self._writer.start(profile="ros2", library="spiralkit")
         self._schemas: dict[str, int] = {}
@@ -349,19 +434,31 @@ class Ros2McapWriter:
     def add(self, topic: str, type_name: str, data: bytes, log_time_ns: int) -> None:
         if type_name not in self._schemas:
             self._schemas[type_name] = self._writer.register_schema(
-                name=type_name, encoding="ros2msg", data=DEFINITIONS[type_name].encode())
+                name=type_name, encoding="ros2msg", data=DEFINITIONS[type_name].encode()
+            )
         if topic not in self._channels:
             # /tf_static and /robot_description are latched in ROS: transient local, depth 1.
-            qos = (OFFERED_QOS.replace("durability: 2", "durability: 1").replace("depth: 0", "depth: 1")
-                   if topic in LATCHED_TOPICS else OFFERED_QOS)
+            qos = (
+                OFFERED_QOS.replace("durability: 2", "durability: 1").replace(
+                    "depth: 0", "depth: 1"
+                )
+                if topic in LATCHED_TOPICS
+                else OFFERED_QOS
+            )
             self._channels[topic] = self._writer.register_channel(
-                topic=topic, message_encoding="cdr", schema_id=self._schemas[type_name],
-                metadata={"offered_qos_profiles": qos})
-        self._writer.add_message(self._channels[topic], log_time=log_time_ns, data=data, publish_time=log_time_ns)
+                topic=topic,
+                message_encoding="cdr",
+                schema_id=self._schemas[type_name],
+                metadata={"offered_qos_profiles": qos},
+            )
+        self._writer.add_message(
+            self._channels[topic], log_time=log_time_ns, data=data, publish_time=log_time_ns
+        )
 
     def add_merged(self, *streams) -> None:
-        """Messages from several streams, each of (log_time_ns, topic, type_name, data) in time order,
-        written in log-time order across them (a k-way merge: nothing is held but one message a stream)."""
+        """Messages from several streams, each of (log_time_ns, topic, type_name, data) in time
+        order, written in log-time order across them (a k-way merge: nothing is held but one message
+        a stream)."""
         for log_time, topic, type_name, data in heapq.merge(*streams, key=lambda m: m[0]):
             self.add(topic, type_name, data, log_time)
 
@@ -373,12 +470,16 @@ class Ros2McapWriter:
 
 
 class CdrReader:
-    """Read little-endian CDR fields in order, with their alignment; ValueError on a cut or foreign message."""
+    """Read little-endian CDR fields in order, with their alignment; ValueError on a cut or foreign
+    message."""
 
     def __init__(self, data: bytes):
         if len(data) < 4 or data[:2] != ENCAPSULATION[:2]:
             raise ValueError("not a little-endian CDR message")
-        self.body, self.at = memoryview(data)[4:], 0  # alignment counts from after the encapsulation header
+        self.body, self.at = (
+            memoryview(data)[4:],
+            0,
+        )  # alignment counts from after the encapsulation header
 
     def _take(self, fmt: str, size: int) -> tuple:
         self.at += -self.at % size
@@ -399,7 +500,7 @@ class CdrReader:
         n = self.uint32()
         if n == 0 or self.at + n > len(self.body):
             raise ValueError("a string runs past the message")
-        text = bytes(self.body[self.at:self.at + n - 1]).decode("utf-8", errors="replace")
+        text = bytes(self.body[self.at : self.at + n - 1]).decode("utf-8", errors="replace")
         self.at += n
         return text
 
@@ -423,17 +524,24 @@ class CdrReader:
 
 
 def read_joint_state(data: bytes) -> tuple[float, list[str], np.ndarray, np.ndarray]:
-    """(stamp, names, positions, velocities) of a sensor_msgs/JointState; velocities may be empty."""
+    """(stamp, names, positions, velocities) of a sensor_msgs/JointState; velocities may be
+    empty."""
     r = CdrReader(data)
     stamp_s = r.header()
     names = [r.string() for _ in range(r.uint32())]
     position, velocity = r.float64_sequence(), r.float64_sequence()
     if len(position) != len(names) or len(velocity) not in (0, len(names)):
-        raise ValueError(f"{len(names)} names but {len(position)} positions and {len(velocity)} velocities")
+        raise ValueError(
+            f"{len(names)} names but {len(position)} positions and {len(velocity)} velocities"
+        )
     return stamp_s, names, position, velocity
 
 
-MARKER_TYPES = ("geometry_msgs/msg/PoseArray", "geometry_msgs/msg/PointStamped", "geometry_msgs/msg/PoseStamped")
+MARKER_TYPES = (
+    "geometry_msgs/msg/PoseArray",
+    "geometry_msgs/msg/PointStamped",
+    "geometry_msgs/msg/PoseStamped",
+)
 
 
 def read_markers(type_name: str, data: bytes) -> tuple[float, np.ndarray]:

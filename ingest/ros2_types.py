@@ -17,13 +17,31 @@ import re
 
 from ingest import ros2
 
-# rosidl's field type ids (type_description_interfaces/msg/FieldType); .msg 'char' is uint8, 'byte' is octet
-_PRIMITIVES = {"int8": 2, "uint8": 3, "char": 3, "int16": 4, "uint16": 5, "int32": 6, "uint32": 7, "int64": 8,
-               "uint64": 9, "float32": 10, "float64": 11, "bool": 15, "byte": 16, "string": 17, "wstring": 18}
+# rosidl's field type ids (type_description_interfaces/msg/FieldType); .msg 'char' is uint8, 'byte'
+# is octet
+_PRIMITIVES = {
+    "int8": 2,
+    "uint8": 3,
+    "char": 3,
+    "int16": 4,
+    "uint16": 5,
+    "int32": 6,
+    "uint32": 7,
+    "int64": 8,
+    "uint64": 9,
+    "float32": 10,
+    "float64": 11,
+    "bool": 15,
+    "byte": 16,
+    "string": 17,
+    "wstring": 18,
+}
 _NESTED, _BOUNDED_STRING, _BOUNDED_WSTRING = 1, 21, 22
 _ARRAY, _BOUNDED_SEQUENCE, _SEQUENCE = 48, 96, 144  # added to the element's id
-_FIELD = re.compile(r"^(?P<base>[A-Za-z_][\w/]*)(?:<=(?P<string_bound>\d+))?"
-                    r"(?P<array>\[(?P<bounded><=)?(?P<size>\d*)\])?$")
+_FIELD = re.compile(
+    r"^(?P<base>[A-Za-z_][\w/]*)(?:<=(?P<string_bound>\d+))?"
+    r"(?P<array>\[(?P<bounded><=)?(?P<size>\d*)\])?$"
+)
 
 
 def dds_name(type_name: str) -> str:
@@ -38,19 +56,24 @@ def ros_name(dds: str) -> str:
     """The inverse of :func:`dds_name`."""
     parts = dds.split("::")
     if len(parts) != 4 or parts[2] != "dds_" or not parts[3].endswith("_"):
-        raise ValueError(f"{dds!r} is not a DDS type name such as sensor_msgs::msg::dds_::JointState_")
+        raise ValueError(
+            f"{dds!r} is not a DDS type name such as sensor_msgs::msg::dds_::JointState_"
+        )
     return f"{parts[0]}/{parts[1]}/{parts[3][:-1]}"
 
 
 def _split(type_name: str) -> tuple[str, str, str]:
     parts = type_name.split("/")
     if len(parts) != 3 or parts[1] not in ("msg", "srv", "action") or not all(parts):
-        raise ValueError(f"{type_name!r} is not a ROS 2 type name such as sensor_msgs/msg/JointState")
+        raise ValueError(
+            f"{type_name!r} is not a ROS 2 type name such as sensor_msgs/msg/JointState"
+        )
     return parts[0], parts[1], parts[2]
 
 
 def _field_type(spec: str, package: str) -> dict:
-    """A .msg field type (``float64[]``, ``string<=8``, ``Point``, ``std_msgs/Header[3]``) as rosidl describes it."""
+    """A .msg field type (``float64[]``, ``string<=8``, ``Point``, ``std_msgs/Header[3]``) as rosidl
+    describes it."""
     m = _FIELD.match(spec)
     if m is None:
         raise ValueError(f"field type {spec!r} is not one a .msg file may hold")
@@ -70,8 +93,12 @@ def _field_type(spec: str, package: str) -> dict:
         else:
             capacity = int(m["size"])
             type_id += _BOUNDED_SEQUENCE if m["bounded"] else _ARRAY
-    return {"type_id": type_id, "capacity": capacity, "string_capacity": int(m["string_bound"] or 0),
-            "nested_type_name": nested}
+    return {
+        "type_id": type_id,
+        "capacity": capacity,
+        "string_capacity": int(m["string_bound"] or 0),
+        "nested_type_name": nested,
+    }
 
 
 def _fields(text: str, package: str) -> list[dict]:
@@ -86,12 +113,15 @@ def _fields(text: str, package: str) -> list[dict]:
             continue  # a constant: TYPE NAME=VALUE
         fields.append({"name": name, "type": _field_type(spec, package)})
     if not fields:  # rosidl gives an empty message one placeholder field
-        fields.append({"name": "structure_needs_at_least_one_member", "type": _field_type("uint8", package)})
+        fields.append(
+            {"name": "structure_needs_at_least_one_member", "type": _field_type("uint8", package)}
+        )
     return fields
 
 
 def _blocks(type_name: str, definition: str) -> dict[str, str]:
-    """A definition as MCAP's ros2msg encoding holds it: the type's text, then ``MSG: pkg/Name`` blocks."""
+    """A definition as MCAP's ros2msg encoding holds it: the type's text, then ``MSG: pkg/Name``
+    blocks."""
     texts = {}
     pieces = re.split(r"^=+\s*$", definition, flags=re.M)
     texts[type_name] = pieces[0]
@@ -99,7 +129,9 @@ def _blocks(type_name: str, definition: str) -> dict[str, str]:
         head, _, body = piece.strip("\n").partition("\n")
         m = re.fullmatch(r"MSG: (\w+)/(?:msg/)?(\w+)", head.strip())
         if m is None:
-            raise ValueError(f"{type_name}: definition block {head!r} does not start with 'MSG: pkg/Name'")
+            raise ValueError(
+                f"{type_name}: definition block {head!r} does not start with 'MSG: pkg/Name'"
+            )
         texts[f"{m[1]}/msg/{m[2]}"] = body
     return texts
 
@@ -122,7 +154,10 @@ def type_description(type_name: str, definition: str) -> dict:
             continue
         referenced[name] = individual(name)
         queue.extend(f["type"]["nested_type_name"] for f in referenced[name]["fields"])
-    return {"type_description": top, "referenced_type_descriptions": [referenced[n] for n in sorted(referenced)]}
+    return {
+        "type_description": top,
+        "referenced_type_descriptions": [referenced[n] for n in sorted(referenced)],
+    }
 
 
 def rihs01(description: dict) -> str:
@@ -136,5 +171,7 @@ def rihs01(description: dict) -> str:
 def type_hash(type_name: str) -> str:
     """The RIHS01 hash of one of the messages in ``ingest.ros2.DEFINITIONS``."""
     if type_name not in ros2.DEFINITIONS:
-        raise ValueError(f"no definition of {type_name} (known: {', '.join(sorted(ros2.DEFINITIONS))})")
+        raise ValueError(
+            f"no definition of {type_name} (known: {', '.join(sorted(ros2.DEFINITIONS))})"
+        )
     return rihs01(type_description(type_name, ros2.DEFINITIONS[type_name]))

@@ -1,4 +1,5 @@
-"""The pipeline: the CLI, database building, batch runs and the end-to-end demo; the only room that knows all three."""
+"""The pipeline: the CLI, database building, batch runs and the end-to-end demo; the only room that
+knows all three."""
 
 from __future__ import annotations
 
@@ -39,7 +40,8 @@ __getattr__, __dir__ = lazy_attributes(globals(), _WHERE)
 
 
 def main() -> None:
-    """The ``pipeline`` command. ``--version`` answers before the CLI (typer, the option tables) is loaded."""
+    """The ``pipeline`` command. ``--version`` answers before the CLI (typer, the option tables) is
+    loaded."""
     import sys
 
     if sys.argv[1:] == ["--version"]:
@@ -48,6 +50,7 @@ def main() -> None:
     from pipeline.cli import main as cli_main
 
     cli_main()
+
 
 __all__ = [
     "__version__",

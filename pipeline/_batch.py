@@ -1,4 +1,5 @@
-"""Whole datasets: every recording through ingest and select, resumable, in parallel or on a Dask cluster.
+"""Whole datasets: every recording through ingest and select, resumable, in parallel or on a Dask
+cluster.
 
 A batch is a list of jobs (one per recording, with its merged options). Each
 job runs in a worker (this process, a local process pool, or a Dask worker)
@@ -64,6 +65,7 @@ INPUT_ERRORS = (IngestError, DatabaseError, PlaybackError)
 
 # --- one recording ----------------------------------------------------------------------------
 
+
 def _toolkit_version() -> str:
     from pipeline import __version__
 
@@ -73,9 +75,17 @@ def _toolkit_version() -> str:
 def job_key(job: Job, database_sha256: str) -> str:
     """What a result depends on: the recording's bytes, its options, the database, the toolkit."""
     sticks = job.options.get("sticks")
-    text = json.dumps({"file": file_sha256(job.source), "options": job.options, "database": database_sha256,
-                       "sticks": file_sha256(sticks) if sticks else None,
-                       "toolkit": _toolkit_version(), "schema": RESULT_SCHEMA}, sort_keys=True)
+    text = json.dumps(
+        {
+            "file": file_sha256(job.source),
+            "options": job.options,
+            "database": database_sha256,
+            "sticks": file_sha256(sticks) if sticks else None,
+            "toolkit": _toolkit_version(),
+            "schema": RESULT_SCHEMA,
+        },
+        sort_keys=True,
+    )
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -103,72 +113,128 @@ def _selector(state, options: dict) -> SparseSelector:
     return state["selectors"][key]
 
 
-QUALITY_COLUMNS = ("frames", "rate_hz", "markers", "missing_fraction", "gaps_filled", "longest_gap_filled_s",
-                   "duration_s", "recording_duration_s", "peak_speed_m_s", "extent_m")
+QUALITY_COLUMNS = (
+    "frames",
+    "rate_hz",
+    "markers",
+    "missing_fraction",
+    "gaps_filled",
+    "longest_gap_filled_s",
+    "duration_s",
+    "recording_duration_s",
+    "peak_speed_m_s",
+    "extent_m",
+)
 
 
 def _ok_row(sel, demo, timings: dict, warnings: list[str]) -> dict:
     q = demo.quality
     row = {key: q.get(key) for key in QUALITY_COLUMNS}
     alignment = q.get("alignment", {})
-    row |= {"segment_start_s": q["segment_s"][0], "segment_stop_s": q["segment_s"][1],
-            "alignment_shift_start_s": alignment.get("shift_start_s"),
-            "alignment_shift_stop_s": alignment.get("shift_stop_s"),
-            "nnz": sel.nnz, "selected": [int(i) for i in sel.selected], "weights": [float(w) for w in sel.weights],
-            "relative_error": sel.relative_error, "relative_error_topk": sel.relative_error_topk,
-            "objective": sel.objective, "kkt_violation": sel.kkt_violation, "solve_ms": sel.solve_ms,
-            "lambda": sel.lam, "warnings": warnings}
+    row |= {
+        "segment_start_s": q["segment_s"][0],
+        "segment_stop_s": q["segment_s"][1],
+        "alignment_shift_start_s": alignment.get("shift_start_s"),
+        "alignment_shift_stop_s": alignment.get("shift_stop_s"),
+        "nnz": sel.nnz,
+        "selected": [int(i) for i in sel.selected],
+        "weights": [float(w) for w in sel.weights],
+        "relative_error": sel.relative_error,
+        "relative_error_topk": sel.relative_error_topk,
+        "objective": sel.objective,
+        "kkt_violation": sel.kkt_violation,
+        "solve_ms": sel.solve_ms,
+        "lambda": sel.lam,
+        "warnings": warnings,
+    }
     return row | timings
 
 
 def process(job: Job, database: str, out: str) -> dict:
-    """Ingest and select one recording; write its artifacts and result. Never raises for bad input."""
+    """Ingest and select one recording; write its artifacts and result. Never raises for bad
+    input."""
     start = time.perf_counter()
     state = _state(database)
     folder = Path(out) / job.folder
     row = _job_row(job)
     try:
         if not Path(job.source).is_file():
-            raise IngestError(job.source, "no such file" if not Path(job.source).exists() else "not a regular file",
-                              hint="check the manifest's path")
+            raise IngestError(
+                job.source,
+                "no such file" if not Path(job.source).exists() else "not a regular file",
+                hint="check the manifest's path",
+            )
         key = job_key(job, state["sha"])
         timings = {}
         t0 = time.perf_counter()
         options = _ingest_options(job.options, state["db"])
-        recording = read_recording(job.source, units=options.units, format=options.format, topic=options.topic)
+        recording = read_recording(
+            job.source, units=options.units, format=options.format, topic=options.topic
+        )
         t1 = time.perf_counter()
         demo = ingest_recording(recording, options, state["db"].trajectories)
         t2 = time.perf_counter()
-        sel = _selector(state, job.options).fit(state["db"].matrix, demo.trajectory.ravel()).selection_
+        sel = (
+            _selector(state, job.options)
+            .fit(state["db"].matrix, demo.trajectory.ravel())
+            .selection_
+        )
         t3 = time.perf_counter()
         compression = job.options.get("compression", "lz4")
         if "robot_frame" not in state:  # once per worker, as the database is
             state["robot_frame"] = robot_frame(state["db"])
-        write_demonstration(folder / "demonstration.mcap", demo, compression=compression,
-                            robot_frame=state["robot_frame"])
-        record = selection_record(sel, demo, state["db"], state["db_path"], folder / "demonstration.mcap")
+        write_demonstration(
+            folder / "demonstration.mcap",
+            demo,
+            compression=compression,
+            robot_frame=state["robot_frame"],
+        )
+        record = selection_record(
+            sel, demo, state["db"], state["db_path"], folder / "demonstration.mcap"
+        )
         write_json(folder / "selection.json", record)
         t4 = time.perf_counter()
         timings = {"read_s": t1 - t0, "clean_s": t2 - t1, "select_s": t3 - t2, "write_s": t4 - t3}
         # The table's warnings are selection.json's, the measured alternative rule included.
-        row |= {"status": "ok", "error": None, "key": key} | _ok_row(sel, demo, timings, record["warnings"])
+        row |= {"status": "ok", "error": None, "key": key} | _ok_row(
+            sel, demo, timings, record["warnings"]
+        )
         if job.options.get("sticks"):
             row |= _play(folder, job.options["sticks"], state["db_path"], compression)
     except INPUT_ERRORS as exc:
         row |= {"status": "error", "error": str(exc), "key": None}
     except Exception as exc:  # a bug: recorded, and the batch goes on
         last = traceback.extract_tb(exc.__traceback__)[-1]
-        row |= {"status": "error", "key": None,
-                "error": f"internal error {type(exc).__name__}: {exc} ({Path(last.filename).name}:{last.lineno})"}
+        row |= {
+            "status": "error",
+            "key": None,
+            "error": f"internal error {type(exc).__name__}: {exc} "
+            f"({Path(last.filename).name}:{last.lineno})",
+        }
     row["total_s"] = time.perf_counter() - start
     row["processed_at"] = utc_now()
-    logger.info("%s: %s in %.2f s%s", job.path, row["status"], row["total_s"],
-             f" ({row['error']})" if row.get("error") else "")
+    logger.info(
+        "%s: %s in %.2f s%s",
+        job.path,
+        row["status"],
+        row["total_s"],
+        f" ({row['error']})" if row.get("error") else "",
+    )
     try:
-        write_json(folder / "result.json", {"schema_version": RESULT_SCHEMA, "row": row,
-                                            "outputs": _outputs(folder) if row["status"] == "ok" else {}})
+        write_json(
+            folder / "result.json",
+            {
+                "schema_version": RESULT_SCHEMA,
+                "row": row,
+                "outputs": _outputs(folder) if row["status"] == "ok" else {},
+            },
+        )
     except OSError as exc:  # e.g. a folder named result.json: the row still reaches the tables
-        row |= {"status": "error", "key": None, "error": f"cannot write {folder / 'result.json'} ({exc.strerror})"}
+        row |= {
+            "status": "error",
+            "key": None,
+            "error": f"cannot write {folder / 'result.json'} ({exc.strerror})",
+        }
     return row
 
 
@@ -176,11 +242,19 @@ def _play(folder: Path, sticks: str, database: Path, compression: str) -> dict:
     from pipeline._play import play_selection
 
     start = time.perf_counter()
-    report = play_selection(folder / "selection.json", Path(sticks), rrd=folder / "playback.rrd",
-                            mcap=folder / "joints.mcap", database=database, compression=compression)
-    return {"hand_error_p95_m": report.hand_error_p95_m,
-            "max_joint_limit_violation_rad": report.max_joint_limit_violation_rad,
-            "play_s": time.perf_counter() - start}
+    report = play_selection(
+        folder / "selection.json",
+        Path(sticks),
+        rrd=folder / "playback.rrd",
+        mcap=folder / "joints.mcap",
+        database=database,
+        compression=compression,
+    )
+    return {
+        "hand_error_p95_m": report.hand_error_p95_m,
+        "max_joint_limit_violation_rad": report.max_joint_limit_violation_rad,
+        "play_s": time.perf_counter() - start,
+    }
 
 
 OUTPUTS = ("demonstration.mcap", "selection.json")  # what a result vouches for, by content
@@ -191,20 +265,26 @@ def _outputs(folder: Path) -> dict[str, str]:
 
 
 def _reusable(job: Job, out: Path, database_sha256: str) -> dict | None:
-    """A finished result of this very job whose files are the ones it wrote (not, say, an ingest run into the
-    folder since); None when it must be done again."""
+    """A finished result of this very job whose files are the ones it wrote (not, say, an ingest run
+    into the folder since); None when it must be done again."""
     folder = out / job.folder
     try:
         stored = json.loads((folder / "result.json").read_text())
         row, outputs = stored["row"], stored.get("outputs")
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    if not isinstance(row, dict) or row.get("status") != "ok" or not (folder / "selection.json").is_file():
+    if (
+        not isinstance(row, dict)
+        or row.get("status") != "ok"
+        or not (folder / "selection.json").is_file()
+    ):
         return None
     try:
         if row.get("key") != job_key(job, database_sha256):
             return None
-        if outputs is not None and outputs != _outputs(folder):  # a result from before outputs were kept: as is
+        if outputs is not None and outputs != _outputs(
+            folder
+        ):  # a result from before outputs were kept: as is
             logger.warning("%s: its files changed since the batch wrote them; done again", folder)
             return None
     except OSError:
@@ -213,6 +293,7 @@ def _reusable(job: Job, out: Path, database_sha256: str) -> dict | None:
 
 
 # --- the batch --------------------------------------------------------------------------------
+
 
 @dataclass
 class BatchReport:
@@ -227,15 +308,26 @@ class BatchReport:
     def summary(self) -> dict:
         ok = [r for r in self.rows if r["status"] == "ok"]
         done = len(self.rows) - self.reused
-        slowest = sorted((r for r in self.rows if r.get("total_s")), key=lambda r: -r["total_s"])[:5]
+        slowest = sorted((r for r in self.rows if r.get("total_s")), key=lambda r: -r["total_s"])[
+            :5
+        ]
         return {
-            "recordings": len(self.rows), "ok": len(ok), "errors": len(self.rows) - len(ok), "reused": self.reused,
-            "processed": done, "wall_s": self.wall_s,
+            "recordings": len(self.rows),
+            "ok": len(ok),
+            "errors": len(self.rows) - len(ok),
+            "reused": self.reused,
+            "processed": done,
+            "wall_s": self.wall_s,
             "throughput_per_s": done / self.wall_s if self.wall_s > 0 and done else 0.0,
-            "workers": self.workers, "scheduler": self.scheduler, "interrupted": self.interrupted,
+            "workers": self.workers,
+            "scheduler": self.scheduler,
+            "interrupted": self.interrupted,
             "slowest": [{"path": r["path"], "total_s": r["total_s"]} for r in slowest],
-            "error_messages": [{"path": r["path"], "error": r["error"]} for r in self.rows if r["status"] != "ok"][:20],
-            # selections whose kept bases reconstruct poorly (above 25 %) or worse than no movement (above 100 %)
+            "error_messages": [
+                {"path": r["path"], "error": r["error"]} for r in self.rows if r["status"] != "ok"
+            ][:20],
+            # selections whose kept bases reconstruct poorly (above 25 %) or worse than no movement
+            # (above 100 %)
             "poor_fits": sum(1 for r in ok if (r.get("relative_error_topk") or 0) > POOR_FIT),
             "worse_than_empty": sum(1 for r in ok if (r.get("relative_error_topk") or 0) > NO_FIT),
         }
@@ -250,7 +342,8 @@ def _worker_start() -> None:
 
 
 def _one_thread() -> None:
-    """Workers are the parallelism: a BLAS or cleaning thread pool in each would oversubscribe the cores."""
+    """Workers are the parallelism: a BLAS or cleaning thread pool in each would oversubscribe the
+    cores."""
     from threadpoolctl import threadpool_limits
 
     from ingest import set_thread_limit
@@ -264,8 +357,10 @@ def _run_local(jobs: list[Job], database: str, out: str, workers: int, on_row) -
         for job in jobs:
             yield on_row(process(job, database, out))
         return
-    # A worker the OS kills (the OOM killer, SIGKILL) breaks the whole pool, and every recording in it
-    # fails, whichever killed it. Each is then run alone in a fresh worker, where a death is its own: one
+    # A worker the OS kills (the OOM killer, SIGKILL) breaks the whole pool, and every recording in
+    # it
+    # fails, whichever killed it. Each is then run alone in a fresh worker, where a death is its
+    # own: one
     # that dies alone is retried once more, then marked.
     broken = yield from _pool(jobs, database, out, workers, on_row)
     for job in broken:
@@ -280,7 +375,9 @@ def _pool(jobs: list[Job], database: str, out: str, workers: int, on_row):
     """Run jobs in a pool; yields their rows, and returns the jobs whose worker died under them."""
     broken: list[Job] = []
     # fork: workers inherit the imported toolkit instead of importing it again (a second each).
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork"), initializer=_worker_start) as pool:
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=get_context("fork"), initializer=_worker_start
+    ) as pool:
         futures = {pool.submit(process, job, database, out): job for job in jobs}
         told: set = set()
         try:
@@ -293,7 +390,8 @@ def _pool(jobs: list[Job], database: str, out: str, workers: int, on_row):
                     continue
                 yield on_row(row)
         except KeyboardInterrupt:
-            # What has not started will not; what runs finishes its files, and its row is in the tables too,
+            # What has not started will not; what runs finishes its files, and its row is in the
+            # tables too,
             # so the tables hold every result written on disk.
             running = [f for f in futures if not f.cancel() and f not in told]
             for future in wait(running).done:
@@ -309,16 +407,25 @@ def _pool(jobs: list[Job], database: str, out: str, workers: int, on_row):
 
 def _job_row(job: Job) -> dict:
     """The columns every row has, whatever became of the recording."""
-    return {"path": utf8_name(job.path), "participant": job.participant and utf8_name(job.participant),
-            "trial": job.trial and utf8_name(job.trial),
-            "source": utf8_name(job.source), "folder": job.folder, "options": json.dumps(job.options, sort_keys=True)}
+    return {
+        "path": utf8_name(job.path),
+        "participant": job.participant and utf8_name(job.participant),
+        "trial": job.trial and utf8_name(job.trial),
+        "source": utf8_name(job.source),
+        "folder": job.folder,
+        "options": json.dumps(job.options, sort_keys=True),
+    }
 
 
 def _dead_worker_row(job: Job) -> dict:
     logger.warning("%s: its worker died twice; marked as an error", job.path)
-    return _job_row(job) | {"status": "error", "key": None, "processed_at": utc_now(),
-                            "error": "the worker processing it died twice (killed by the operating system: out of "
-                                     "memory?)"}
+    return _job_row(job) | {
+        "status": "error",
+        "key": None,
+        "processed_at": utc_now(),
+        "error": "the worker processing it died twice (killed by the operating system: out of "
+        "memory?)",
+    }
 
 
 def _run_dask(jobs: list[Job], database: str, out: str, scheduler: str, on_row) -> Iterable[dict]:
@@ -326,7 +433,9 @@ def _run_dask(jobs: list[Job], database: str, out: str, scheduler: str, on_row) 
         from distributed import Client
         from distributed import as_completed as dask_completed
     except ImportError:
-        raise BatchError("--scheduler needs Dask distributed: pip install 'spiralkit[cluster]'") from None
+        raise BatchError(
+            "--scheduler needs Dask distributed: pip install 'spiralkit[cluster]'"
+        ) from None
     try:
         client = Client(scheduler, timeout=10)
     except (OSError, TimeoutError) as exc:
@@ -338,10 +447,18 @@ def _run_dask(jobs: list[Job], database: str, out: str, scheduler: str, on_row) 
             yield on_row(future.result())
 
 
-def run_batch(dataset: Path, out: Path, *, database: Path | None = None, workers: int = 1,
-              scheduler: str | None = None, config: Path | None = None,
-              on_row: Callable[[dict], None] = lambda row: None, jobs: list[Job] | None = None,
-              paper: bool = False) -> BatchReport:
+def run_batch(
+    dataset: Path,
+    out: Path,
+    *,
+    database: Path | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
+    config: Path | None = None,
+    on_row: Callable[[dict], None] = lambda row: None,
+    jobs: list[Job] | None = None,
+    paper: bool = False,
+) -> BatchReport:
     """Ingest and select every recording of a dataset, reusing results whose key is unchanged.
 
     Parameters
@@ -376,14 +493,25 @@ def run_batch(dataset: Path, out: Path, *, database: Path | None = None, workers
         return _run_locked(out, jobs, database, workers, scheduler, on_row, paper)
 
 
-ARTIFACTS = ("demonstration.mcap", "selection.json", "result.json", "joints.mcap", "playback.rrd", "results.parquet",
-             "results.csv", "summary.png")
-STALE = re.compile(r"^\.(" + "|".join(re.escape(a) for a in ARTIFACTS) + r")(\.[A-Za-z0-9_]+)?\.tmp$")
+ARTIFACTS = (
+    "demonstration.mcap",
+    "selection.json",
+    "result.json",
+    "joints.mcap",
+    "playback.rrd",
+    "results.parquet",
+    "results.csv",
+    "summary.png",
+)
+STALE = re.compile(
+    r"^\.(" + "|".join(re.escape(a) for a in ARTIFACTS) + r")(\.[A-Za-z0-9_]+)?\.tmp$"
+)
 
 
 @contextmanager
 def _batch_lock(out: Path):
-    """One batch at a time in an output folder: a second one is refused, not left to race the first."""
+    """One batch at a time in an output folder: a second one is refused, not left to race the
+    first."""
     import fcntl
 
     out.mkdir(parents=True, exist_ok=True)
@@ -391,13 +519,17 @@ def _batch_lock(out: Path):
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            raise BatchError(f"{out}: another batch is writing here now; wait for it, or use another --out") from None
+            raise BatchError(
+                f"{out}: another batch is writing here now; wait for it, or use another --out"
+            ) from None
         yield
 
 
-def _run_locked(out: Path, jobs: list[Job], database, workers: int, scheduler, on_row, paper: bool = False
-                ) -> BatchReport:
-    # A batch killed mid-write leaves a hidden temporary file beside an artifact: those, and only those, go.
+def _run_locked(
+    out: Path, jobs: list[Job], database, workers: int, scheduler, on_row, paper: bool = False
+) -> BatchReport:
+    # A batch killed mid-write leaves a hidden temporary file beside an artifact: those, and only
+    # those, go.
     for stale in out.rglob(".*.tmp"):
         if STALE.match(stale.name):
             stale.unlink(missing_ok=True)
@@ -421,16 +553,25 @@ def _run_locked(out: Path, jobs: list[Job], database, workers: int, scheduler, o
         on_row(row)
         return row
 
-    runner = (_run_dask(todo, str(db_path), str(out), scheduler, collect) if scheduler
-              else _run_local(todo, str(db_path), str(out), workers, collect))
+    runner = (
+        _run_dask(todo, str(db_path), str(out), scheduler, collect)
+        if scheduler
+        else _run_local(todo, str(db_path), str(out), workers, collect)
+    )
     interrupted = False
     try:
         for _ in runner:
             pass
     except KeyboardInterrupt:  # the tables are still made, from every recording finished so far
         interrupted = True
-    report = BatchReport(rows=[rows[j.folder] for j in jobs if j.folder in rows], reused=reused,
-                         wall_s=time.perf_counter() - start, workers=workers, scheduler=scheduler,
-                         n_bases=db.n_bases, interrupted=interrupted)
+    report = BatchReport(
+        rows=[rows[j.folder] for j in jobs if j.folder in rows],
+        reused=reused,
+        wall_s=time.perf_counter() - start,
+        workers=workers,
+        scheduler=scheduler,
+        n_bases=db.n_bases,
+        interrupted=interrupted,
+    )
     write_tables(out, report.rows)
     return report

@@ -1,5 +1,6 @@
-"""A batch's jobs: the dataset (a folder or a manifest) read into one job per recording, each with its
-options merged and checked (the paper's rules with ``--paper`` < the config < the manifest's columns)."""
+"""A batch's jobs: the dataset (a folder or a manifest) read into one job per recording, each with
+its options merged and checked (the paper's rules with ``--paper`` < the config < the manifest's
+columns)."""
 
 from __future__ import annotations
 
@@ -18,12 +19,30 @@ from ingest.ros2 import COMPRESSIONS
 from pipeline._errors import BatchError
 
 CONFIG_NAME = "pipeline.toml"
-# Every option a batch takes: the ingest and select tables, and a stick script to play each selection with.
-BATCH_OPTIONS = INGEST_OPTIONS + SELECT_OPTIONS + OptionSchema((
-    Option("sticks", str, None, "A stick script: play each selection on the robot, for export.", nullable=True),
-    Option("compression", str, "lz4", "MCAP chunk compression: lz4 (fast), zstd (smaller) or none.",
-           choices=COMPRESSIONS),
-))
+# Every option a batch takes: the ingest and select tables, and a stick script to play each
+# selection with.
+BATCH_OPTIONS = (
+    INGEST_OPTIONS
+    + SELECT_OPTIONS
+    + OptionSchema(
+        (
+            Option(
+                "sticks",
+                str,
+                None,
+                "A stick script: play each selection on the robot, for export.",
+                nullable=True,
+            ),
+            Option(
+                "compression",
+                str,
+                "lz4",
+                "MCAP chunk compression: lz4 (fast), zstd (smaller) or none.",
+                choices=COMPRESSIONS,
+            ),
+        )
+    )
+)
 
 
 @dataclass(frozen=True)
@@ -45,15 +64,17 @@ class Job:
 
 
 def utf8_name(name: str) -> str:
-    """A file name as UTF-8 text: bytes that are not UTF-8 written as \\xNN, so the tables (Parquet, CSV, JSON)
-    can hold it and the folder named after it can be found from them again."""
+    """A file name as UTF-8 text: bytes that are not UTF-8 written as \\xNN, so the tables (Parquet,
+    CSV, JSON) can hold it and the folder named after it can be found from them again."""
     return os.fsencode(name).decode("utf-8", errors="backslashreplace")
 
 
 # --- options ----------------------------------------------------------------------------------
 
+
 def _key_line(text: str, key: str) -> int | None:
-    """The line of a TOML file that sets ``key`` (for a message that sends the user straight to it)."""
+    """The line of a TOML file that sets ``key`` (for a message that sends the user straight to
+    it)."""
     for number, line in enumerate(text.splitlines(), start=1):
         if re.match(rf"\s*{re.escape(key)}\s*=", line):
             return number
@@ -73,12 +94,16 @@ def _checked(values: dict, where: str, text: str | None = None) -> dict:
 
 
 def read_config(path: Path) -> dict:
-    """Options from a TOML file whose keys are option names (e.g. axes = "-z,-x,y", lambda = 0.001)."""
-    values = read_toml(path, "config file", BatchError)  # a regular file it could read: reading it again is safe
+    """Options from a TOML file whose keys are option names (e.g. axes = "-z,-x,y", lambda =
+    0.001)."""
+    values = read_toml(
+        path, "config file", BatchError
+    )  # a regular file it could read: reading it again is safe
     return _checked(values, str(path), read_text(path, "config file", BatchError))
 
 
 # --- discovery --------------------------------------------------------------------------------
+
 
 def _manifest_rows(path: Path) -> list[tuple[str, dict]]:
     """(where, row) per recording of a CSV or TOML manifest."""
@@ -86,15 +111,24 @@ def _manifest_rows(path: Path) -> list[tuple[str, dict]]:
         table = read_toml(path, "manifest", BatchError)
         extra = set(table) - {"recording"}
         if extra or not isinstance(table.get("recording"), list):
-            raise BatchError(f"{path}: a TOML manifest holds [[recording]] tables only (found {sorted(extra)})")
+            raise BatchError(
+                f"{path}: a TOML manifest holds [[recording]] tables only (found {sorted(extra)})"
+            )
         return [(f"{path}: recording {i + 1}", row) for i, row in enumerate(table["recording"])]
     text = read_text(path, "manifest", BatchError, encoding="utf-8-sig")
     reader = csv.DictReader(io.StringIO(text))
     try:
         if "path" not in (reader.fieldnames or []):
-            raise BatchError(f"{path}: a manifest needs a 'path' column (header: {reader.fieldnames})")
-        return [(f"{path}:{n + 2}", {k: v for k, v in row.items() if k is not None and v not in ("", None)})
-                for n, row in enumerate(reader)]
+            raise BatchError(
+                f"{path}: a manifest needs a 'path' column (header: {reader.fieldnames})"
+            )
+        return [
+            (
+                f"{path}:{n + 2}",
+                {k: v for k, v in row.items() if k is not None and v not in ("", None)},
+            )
+            for n, row in enumerate(reader)
+        ]
     except csv.Error as exc:  # a cell of 128 kB or more, a NUL byte
         raise BatchError(f"{path}:{reader.line_num}: not a manifest CSV ({exc})") from None
 
@@ -104,26 +138,51 @@ def _from_manifest(path: Path, defaults: dict) -> list[Job]:
     for where, row in _manifest_rows(path):
         if "path" not in row:
             raise BatchError(f"{where}: no path")
-        if not isinstance(row["path"], str) or not Path(row["path"]).name or Path(row["path"]).name in (".", ".."):
-            raise BatchError(f"{where}: path {str(row['path'])[:80]!r} does not name a recording file")
+        if (
+            not isinstance(row["path"], str)
+            or not Path(row["path"]).name
+            or Path(row["path"]).name in (".", "..")
+        ):
+            raise BatchError(
+                f"{where}: path {str(row['path'])[:80]!r} does not name a recording file"
+            )
         options = dict(defaults)
-        options.update(_resolve_sticks(_checked({k: v for k, v in row.items()
-                                                 if k not in ("path", "participant", "trial")}, where), path.parent))
+        options.update(
+            _resolve_sticks(
+                _checked(
+                    {k: v for k, v in row.items() if k not in ("path", "participant", "trial")},
+                    where,
+                ),
+                path.parent,
+            )
+        )
         try:
             source = (path.parent / str(row["path"])).resolve()
         except (RuntimeError, OSError, ValueError) as exc:  # a symlink loop, a NUL byte
-            raise BatchError(f"{where}: path {str(row['path'])[:80]!r} cannot be followed ({exc})") from None
-        jobs.append(Job(source=str(source), path=str(row["path"]), participant=_text(row.get("participant")),
-                        trial=_text(row.get("trial")), options=options))
+            raise BatchError(
+                f"{where}: path {str(row['path'])[:80]!r} cannot be followed ({exc})"
+            ) from None
+        jobs.append(
+            Job(
+                source=str(source),
+                path=str(row["path"]),
+                participant=_text(row.get("participant")),
+                trial=_text(row.get("trial")),
+                options=options,
+            )
+        )
     return jobs
 
 
 def _resolve_sticks(options: dict, base: Path) -> dict:
-    """A stick script named relative to the file that names it, checked now rather than per recording."""
+    """A stick script named relative to the file that names it, checked now rather than per
+    recording."""
     if "sticks" in options:
         sticks = (base / options["sticks"]).resolve()
         if not sticks.is_file():
-            raise BatchError(f"{base}: sticks file {options['sticks']!r} not found (looked for {sticks})")
+            raise BatchError(
+                f"{base}: sticks file {options['sticks']!r} not found (looked for {sticks})"
+            )
         options["sticks"] = str(sticks)
     return options
 
@@ -133,26 +192,38 @@ def _text(value) -> str | None:
 
 
 def _from_folder(root: Path, defaults: dict, exclude: Path | None) -> list[Job]:
-    """Every recording below ``root`` (by the readers' suffixes), except hidden ones, the output folder's,
-    and the files the options name (a stick script kept beside the data is not a recording)."""
+    """Every recording below ``root`` (by the readers' suffixes), except hidden ones, the output
+    folder's, and the files the options name (a stick script kept beside the data is not a
+    recording)."""
     suffixes = recording_suffixes()
     named = {str(Path(v).resolve()) for k, v in defaults.items() if k == "sticks"}
     jobs = []
     for file in sorted(root.rglob("*")):
         relative = file.relative_to(root)
-        if (not file.is_file() or file.suffix.lower() not in suffixes
-                or any(part.startswith(".") for part in relative.parts)
-                or (exclude is not None and exclude in file.resolve().parents)
-                or str(file.resolve()) in named):
+        if (
+            not file.is_file()
+            or file.suffix.lower() not in suffixes
+            or any(part.startswith(".") for part in relative.parts)
+            or (exclude is not None and exclude in file.resolve().parents)
+            or str(file.resolve()) in named
+        ):
             continue
         participant = relative.parts[0] if len(relative.parts) > 1 else None
-        jobs.append(Job(source=str(file.resolve()), path=relative.as_posix(), participant=participant,
-                        trial=file.stem, options=dict(defaults)))
+        jobs.append(
+            Job(
+                source=str(file.resolve()),
+                path=relative.as_posix(),
+                participant=participant,
+                trial=file.stem,
+                options=dict(defaults),
+            )
+        )
     return jobs
 
 
-def discover(dataset: Path, config: Path | None = None, out: Path | None = None, *, paper: bool = False
-             ) -> list[Job]:
+def discover(
+    dataset: Path, config: Path | None = None, out: Path | None = None, *, paper: bool = False
+) -> list[Job]:
     """The jobs of a dataset folder or manifest, each with its options merged and checked.
 
     Parameters
@@ -178,7 +249,9 @@ def discover(dataset: Path, config: Path | None = None, out: Path | None = None,
     home = dataset if dataset.is_dir() else dataset.parent
     if config is None and (home / CONFIG_NAME).is_file():
         config = home / CONFIG_NAME
-    defaults = _resolve_sticks(read_config(config), Path(config).parent) if config is not None else {}
+    defaults = (
+        _resolve_sticks(read_config(config), Path(config).parent) if config is not None else {}
+    )
     defaults = (dict(PAPER_RULES) if paper else {}) | defaults
     if dataset.is_dir():
         jobs = _from_folder(dataset, defaults, out.resolve() if out is not None else None)
@@ -187,9 +260,13 @@ def discover(dataset: Path, config: Path | None = None, out: Path | None = None,
     else:
         raise BatchError(f"{dataset}: a dataset is a folder of recordings or a .csv/.toml manifest")
     if not jobs:
-        raise BatchError(f"{dataset}: no recordings found (looked for {', '.join(sorted(recording_suffixes()))})")
+        raise BatchError(
+            f"{dataset}: no recordings found (looked for {', '.join(sorted(recording_suffixes()))})"
+        )
     folders = [j.folder for j in jobs]
     if len(set(folders)) != len(folders):
         twice = sorted({f for f in folders if folders.count(f) > 1})[0]
-        raise BatchError(f"{dataset}: two recordings would share the output folder {twice!r}; rename one")
+        raise BatchError(
+            f"{dataset}: two recordings would share the output folder {twice!r}; rename one"
+        )
     return jobs

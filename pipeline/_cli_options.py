@@ -26,7 +26,8 @@ CONTEXT = "_typer_context"
 
 
 def choice_parser(names: Callable[[], Iterable[str]]) -> Callable[[str], str]:
-    """A typer ``parser`` accepting one of ``names()``, read when a value is parsed (not at start-up).
+    """A typer ``parser`` accepting one of ``names()``, read when a value is parsed (not at
+    start-up).
 
     Parameters
     ----------
@@ -37,6 +38,7 @@ def choice_parser(names: Callable[[], Iterable[str]]) -> Callable[[str], str]:
     -------
     callable (str) -> str
     """
+
     def parse(value: str) -> str:
         choices = list(names())
         if value not in choices:
@@ -47,16 +49,27 @@ def choice_parser(names: Callable[[], Iterable[str]]) -> Callable[[str], str]:
 
 
 class Group(TyperGroup):
-    """The CLI's groups: a flag's help shows no ``<bool>`` type (it takes no value), in every command below."""
+    """The CLI's groups: in every command below, a flag's help shows no ``<bool>`` type (it takes
+    no value), and help text is wrapped to the terminal, not where the source lines break."""
 
     def __init__(self, *args: Any, **kwargs: Any):
         super().__init__(*args, **kwargs)
         for command in [self, *self.commands.values()]:
             command.get_params = _untyped_flags(command.get_params)  # type: ignore[method-assign]
+            command.help = _paragraphs(command.help)
+
+
+def _paragraphs(text: str | None) -> str | None:
+    """Help text with each paragraph on one line (rich keeps single newlines as hard breaks)."""
+    if not text:
+        return text
+    return "\n\n".join(" ".join(p.split()) for p in inspect.cleandoc(text).split("\n\n"))
 
 
 def _untyped_flags(get_params: Callable) -> Callable:
-    """A command's parameters, each flag (``--help``, ``--json``, completion's) shown without a type."""
+    """A command's parameters, each flag (``--help``, ``--json``, completion's) shown without a
+    type."""
+
     def params(ctx: Any) -> list:
         found = get_params(ctx)
         for param in found:
@@ -68,7 +81,8 @@ def _untyped_flags(get_params: Callable) -> Callable:
 
 
 def lazy_choices(**names: Callable[[], Iterable[str]]) -> type[TyperCommand]:
-    """A command class whose ``--help`` lists each named option's choices as read then, e.g. a registry's.
+    """A command class whose ``--help`` lists each named option's choices as read then, e.g. a
+    registry's.
 
     ``pipeline -h`` stays light (no registry is loaded to start), while a
     command's own ``--help`` lists every name registered, a plugin's included.
@@ -83,6 +97,7 @@ def lazy_choices(**names: Callable[[], Iterable[str]]) -> type[TyperCommand]:
     type
         A ``TyperCommand`` subclass, for ``@app.command(cls=...)``.
     """
+
     class Command(TyperCommand):
         def format_help(self, ctx, formatter) -> None:
             for param in self.params:
@@ -95,8 +110,11 @@ def lazy_choices(**names: Callable[[], Iterable[str]]) -> type[TyperCommand]:
 
 def _choices_enum(option: Option) -> type[enum.Enum]:
     choices = option.allowed() or ()
-    made: type[enum.Enum] = enum.Enum(option.name.title().replace("_", ""),  # type: ignore[assignment,misc]
-                                      {c: c for c in choices}, type=str)
+    made: type[enum.Enum] = enum.Enum(
+        option.name.title().replace("_", ""),  # type: ignore[assignment,misc]
+        {c: c for c in choices},
+        type=str,
+    )
     return made
 
 
@@ -113,27 +131,40 @@ def _parameter(option: Option, panel: str) -> inspect.Parameter:
     flags = [option.flag] if option.kind is not bool else [f"{option.flag}/--no-{option.flag[2:]}"]
     if option.short:
         flags.append(option.short)
-    info = typer.Option(*flags, help=option.describe(), rich_help_panel=panel, show_default=default is not None)
-    return inspect.Parameter(_name(option), inspect.Parameter.KEYWORD_ONLY, default=default,
-                             annotation=Annotated[kind, info])
+    info = typer.Option(
+        *flags, help=option.describe(), rich_help_panel=panel, show_default=default is not None
+    )
+    return inspect.Parameter(
+        _name(option),
+        inspect.Parameter.KEYWORD_ONLY,
+        default=default,
+        annotation=Annotated[kind, info],
+    )
 
 
 def _name(option: Option) -> str:
     return f"{option.name}_option"  # "lambda" is a keyword: every table name gets a suffix
 
 
-def with_options(*schemas: OptionSchema, panel: str = PANEL, skip: tuple[str, ...] = (),
-                 paper: dict | None = None) -> Callable:
+def with_options(
+    *schemas: OptionSchema,
+    panel: str = PANEL,
+    skip: tuple[str, ...] = (),
+    paper: dict | None = None,
+) -> Callable:
     """Decorate a command that takes ``options: dict``; its table options become CLI options.
 
     skip : options the command declares itself (or does not take).
-    paper : the values the command's own ``--paper`` flag sets (``dictionary.PAPER_RULES``); an option
+    paper : the values the command's own ``--paper`` flag sets (``dictionary.PAPER_RULES``); an
+    option
         given on the command line that disagrees with them is refused.
     """
     table = OptionSchema(tuple(o for schema in schemas for o in schema if o.name not in skip))
 
     def decorate(command: Callable) -> Callable:
-        signature = inspect.signature(command, eval_str=True)  # the command's own annotations, evaluated
+        signature = inspect.signature(
+            command, eval_str=True
+        )  # the command's own annotations, evaluated
         own = [p for p in signature.parameters.values() if p.name != "options"]
 
         @functools.wraps(command)
@@ -144,8 +175,11 @@ def with_options(*schemas: OptionSchema, panel: str = PANEL, skip: tuple[str, ..
                 given |= _paper_values(table, given, paper, context)
             return command(**kwargs, options=table.check(given))
 
-        # The context says which options were typed (click's parameter source), for --paper's conflicts.
-        context_parameter = inspect.Parameter(CONTEXT, inspect.Parameter.KEYWORD_ONLY, annotation=typer.Context)
+        # The context says which options were typed (click's parameter source), for --paper's
+        # conflicts.
+        context_parameter = inspect.Parameter(
+            CONTEXT, inspect.Parameter.KEYWORD_ONLY, annotation=typer.Context
+        )
         params = own + [_parameter(o, panel) for o in table] + [context_parameter]
         run.__signature__ = signature.replace(parameters=params)  # type: ignore[attr-defined]
         return run
@@ -162,8 +196,11 @@ def _paper_values(table: OptionSchema, given: dict, paper: dict, context: typer.
         value = given[option.name]
         value = value.value if isinstance(value, enum.Enum) else value
         if value != paper[option.name]:
-            raise InputError(f"--paper keeps {option.flag} {paper[option.name]}, not {value}", field=option.flag,
-                             hint=f"drop {option.flag} or --paper")
+            raise InputError(
+                f"--paper keeps {option.flag} {paper[option.name]}, not {value}",
+                field=option.flag,
+                hint=f"drop {option.flag} or --paper",
+            )
     return dict(paper)
 
 

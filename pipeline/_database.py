@@ -1,4 +1,5 @@
-"""Building the movement database: the spiral family (dictionary) solved by IK on the robot (playback)."""
+"""Building the movement database: the spiral family (dictionary) solved by IK on the robot
+(playback)."""
 
 from __future__ import annotations
 
@@ -29,14 +30,16 @@ MAX_IK_ERROR_M = 5e-4
 
 
 def cache_dir() -> Path:
-    """Where built databases are cached: $SPIRALKIT_CACHE, else ~/.cache/spiralkit (else, where that cannot be
-    made, as with HOME=/proc, a folder of this user's in the temporary folder)."""
+    """Where built databases are cached: $SPIRALKIT_CACHE, else ~/.cache/spiralkit (else, where that
+    cannot be made, as with HOME=/proc, a folder of this user's in the temporary folder)."""
     given = os.environ.get("SPIRALKIT_CACHE")
     if given:
         folder = Path(given)
         if folder.exists() and not folder.is_dir():
-            raise DatabaseError(f"SPIRALKIT_CACHE={given} is a file, not a folder",
-                                hint="point it at a folder, or unset it")
+            raise DatabaseError(
+                f"SPIRALKIT_CACHE={given} is a file, not a folder",
+                hint="point it at a folder, or unset it",
+            )
         return folder
     folder = Path.home() / ".cache" / "spiralkit"
     try:
@@ -48,8 +51,13 @@ def cache_dir() -> Path:
     except OSError:
         import tempfile
 
-        fallback = Path(tempfile.gettempdir()) / f"spiralkit-cache-{os.getuid() if hasattr(os, 'getuid') else 0}"
-        logger.warning("cannot cache in %s; caching in %s (set SPIRALKIT_CACHE to choose)", folder, fallback)
+        fallback = (
+            Path(tempfile.gettempdir())
+            / f"spiralkit-cache-{os.getuid() if hasattr(os, 'getuid') else 0}"
+        )
+        logger.warning(
+            "cannot cache in %s; caching in %s (set SPIRALKIT_CACHE to choose)", folder, fallback
+        )
         return fallback
 
 
@@ -60,8 +68,9 @@ def _relative(path: Path) -> str:
         return str(path)
 
 
-def build_database(family: Family | None = None, samples: int = DEFAULT_SAMPLES,
-                   robot: Robot | None = None) -> MovementDatabase:
+def build_database(
+    family: Family | None = None, samples: int = DEFAULT_SAMPLES, robot: Robot | None = None
+) -> MovementDatabase:
     """Generate the family and solve every movement by IK from the robot's home position.
 
     Parameters
@@ -95,7 +104,8 @@ def build_database(family: Family | None = None, samples: int = DEFAULT_SAMPLES,
     if unreachable.size:
         i = int(unreachable[0])
         raise DatabaseError(
-            f"{unreachable.size} spirals are out of the robot's reach (e.g. basis {i}: {params[i]}, "
+            f"{unreachable.size} spirals are out of the robot's reach (e.g. basis {i}: "
+            f"{params[i]}, "
             f"IK error {worst[i] * 1e3:.1f} mm); make the family's movements smaller"
         )
     joints = np.stack([robot.full_posture(q) for q in ik.q])
@@ -106,23 +116,35 @@ def build_database(family: Family | None = None, samples: int = DEFAULT_SAMPLES,
         "family_kind": family.kind,
         "labels": family.labels(),
         "robot_file": _relative(robot.urdf_path),
-        "robot_sha256": robot.sha256(),  # over the URDF and the TOML: the cache key and the check before play
-        "robot": robot.to_metadata() | {"description_file": _relative(robot.description_path)
-                                        if robot.description_path else None,
-                                        "urdf_file": _relative(robot.urdf_path)},
+        # over the URDF and the TOML: the cache key and the check before play
+        "robot_sha256": robot.sha256(),
+        "robot": robot.to_metadata()
+        | {
+            "description_file": _relative(robot.description_path)
+            if robot.description_path
+            else None,
+            "urdf_file": _relative(robot.urdf_path),
+        },
         "end_effector_link": robot.end_effector_link,
         "end_effector_offset": robot.end_effector_offset.tolist(),
         "home_position_m": chain.home().tolist(),
         "ik_error_m": worst.tolist(),
         "conditioning": family_conditioning(trajectories),
-        "frame": "robot torso frame (x forward, y left, z up), origin moved to the hand's home position",
+        "frame": "robot torso frame (x forward, y left, z up), origin moved to the hand's home "
+        "position",
     }
-    return MovementDatabase(trajectories=trajectories, time_s=time_s, joint_trajectories=joints,
-                            joint_names=tuple(robot.joint_names), metadata=metadata)
+    return MovementDatabase(
+        trajectories=trajectories,
+        time_s=time_s,
+        joint_trajectories=joints,
+        joint_names=tuple(robot.joint_names),
+        metadata=metadata,
+    )
 
 
-def default_database_path(samples: int = DEFAULT_SAMPLES, robot: Robot | None = None, *,
-                          paper: bool = False) -> Path:
+def default_database_path(
+    samples: int = DEFAULT_SAMPLES, robot: Robot | None = None, *, paper: bool = False
+) -> Path:
     """The cache file of the default family (or the paper's) on a robot.
 
     Parameters
@@ -137,18 +159,26 @@ def default_database_path(samples: int = DEFAULT_SAMPLES, robot: Robot | None = 
     Returns
     -------
     Path
-        In ``cache_dir()``, named by a hash of the family, the sample count and the robot. The robot's
-        hash covers its URDF and its TOML, so editing the hand offset or the rest posture builds a new
-        database instead of serving a stale one.
+        In ``cache_dir()``, named by a hash of the family, the sample count and the robot. The
+        robot's hash covers its URDF and its TOML, so editing the hand offset or the rest posture
+        builds a new database instead of serving a stale one.
     """
     robot = robot or load_robot()
-    key = json.dumps({"family": default_family(paper).to_dict(), "samples": samples, "robot": robot.sha256(),
-                      "schema": SCHEMA_VERSION}, sort_keys=True)
+    key = json.dumps(
+        {
+            "family": default_family(paper).to_dict(),
+            "samples": samples,
+            "robot": robot.sha256(),
+            "schema": SCHEMA_VERSION,
+        },
+        sort_keys=True,
+    )
     return cache_dir() / f"database-{hashlib.sha256(key.encode()).hexdigest()[:16]}.npz"
 
 
-def resolve_database(path: str | Path | None, robot: Robot | None = None, *,
-                     paper: bool = False) -> tuple[MovementDatabase, Path]:
+def resolve_database(
+    path: str | Path | None, robot: Robot | None = None, *, paper: bool = False
+) -> tuple[MovementDatabase, Path]:
     """The database at ``path``, or the default one on ``robot``, built on first use and cached.
 
     Parameters
@@ -171,16 +201,25 @@ def resolve_database(path: str | Path | None, robot: Robot | None = None, *,
     if cached.exists():
         try:
             return load_database(cached), cached
-        except DatabaseError as exc:  # the cache is the toolkit's own: a damaged copy is built again
-            logger.warning("the cached database %s is damaged (%s); building it again", cached, exc.problem)
+        except (
+            DatabaseError
+        ) as exc:  # the cache is the toolkit's own: a damaged copy is built again
+            logger.warning(
+                "the cached database %s is damaged (%s); building it again", cached, exc.problem
+            )
     family = default_family(paper)
-    logger.info("building the %s database on %s (cached in %s)", "paper's" if paper else "default",
-                (robot or load_robot()).name, cached)
+    logger.info(
+        "building the %s database on %s (cached in %s)",
+        "paper's" if paper else "default",
+        (robot or load_robot()).name,
+        cached,
+    )
     build_database(family, robot=robot).save(cached)
     return load_database(cached), cached
 
 
 def robot_frame(db: MovementDatabase) -> tuple[str, np.ndarray]:
-    """The database robot's root link and the hand's home in it: where a demonstration's robot_home sits."""
+    """The database robot's root link and the hand's home in it: where a demonstration's robot_home
+    sits."""
     robot = Robot.from_database(db)
     return robot.root_link, HandChain(robot).home()

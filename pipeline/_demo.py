@@ -14,8 +14,8 @@ from pipeline._select import select_demonstration, selection_record, write_json
 
 
 def samples_dir() -> Path:
-    """The shipped samples' folder: installed beside this package (pipeline/samples, from a wheel), or the
-    checkout's samples/.
+    """The shipped samples' folder: installed beside this package (pipeline/samples, from a wheel),
+    or the checkout's samples/.
 
     Returns
     -------
@@ -30,8 +30,13 @@ def samples_dir() -> Path:
 SAMPLE_OPTIONS = {"axes": "-z,-x,y", "scale": 0.333}
 
 
-def run_demo(out: Path, *, sample: str = "spiral_a", progress: Callable[[str], None] = lambda _: None,
-             paper: bool = False) -> dict:
+def run_demo(
+    out: Path,
+    *,
+    sample: str = "spiral_a",
+    progress: Callable[[str], None] = lambda _: None,
+    paper: bool = False,
+) -> dict:
     """A shipped sample ingested, selected and played: ``make demo``.
 
     Parameters
@@ -49,38 +54,61 @@ def run_demo(out: Path, *, sample: str = "spiral_a", progress: Callable[[str], N
     Returns
     -------
     dict
-        JSON types: the rules used, the selection (nnz, selected, weights, relative errors), the hand
-        error (p95, metres), the largest joint-limit violation (radians) and the files written.
+        JSON types: the rules used, the selection (nnz, selected, weights, relative errors), the
+        hand error (p95, metres), the largest joint-limit violation (radians) and the files written.
     """
     out = Path(out)
     samples = samples_dir()
     recording = samples / f"{sample}.csv"
     if not recording.is_file():
-        raise IngestError(recording, f"no shipped sample {sample!r}",
-                          hint="choose one of " + ", ".join(sorted(p.stem for p in samples.glob("spiral_*.csv"))))
+        raise IngestError(
+            recording,
+            f"no shipped sample {sample!r}",
+            hint="choose one of " + ", ".join(sorted(p.stem for p in samples.glob("spiral_*.csv"))),
+        )
     db, db_path = resolve_database(None, paper=paper)
     progress(f"database: {db_path}")
     options = IngestOptions(**SAMPLE_OPTIONS, n_samples=db.n_samples, duration_s=db.duration_s)
     demo = ingest_file(recording, options, bases=db.trajectories)
-    files = {"demonstration.mcap": out / "demonstration.mcap", "selection.json": out / "selection.json",
-             "selection.png": out / "selection.png", "playback.rrd": out / "playback.rrd",
-             "joints.mcap": out / "joints.mcap"}
+    files = {
+        "demonstration.mcap": out / "demonstration.mcap",
+        "selection.json": out / "selection.json",
+        "selection.png": out / "selection.png",
+        "playback.rrd": out / "playback.rrd",
+        "joints.mcap": out / "joints.mcap",
+    }
     write_demonstration(files["demonstration.mcap"], demo, robot_frame=robot_frame(db))
-    progress(f"ingested {recording.name}: {demo.quality['frames']} frames, movement {demo.quality['duration_s']:.2f} s")
+    progress(
+        f"ingested {recording.name}: {demo.quality['frames']} frames, movement "
+        f"{demo.quality['duration_s']:.2f} s"
+    )
     sel = select_demonstration(demo, db, SparseSelector.paper() if paper else SparseSelector())
     record = selection_record(sel, demo, db, db_path, files["demonstration.mcap"])
     write_json(files["selection.json"], record)
     plot_selection(record, db, files["selection.png"])
-    progress(f"selected {record['selected']} ({record['nnz']} non-zero) in {record['solve_ms']:.1f} ms")
-    report = play_selection(files["selection.json"], samples / "sticks.csv", rrd=files["playback.rrd"],
-                            mcap=files["joints.mcap"], timing="database" if paper else "auto")
-    if report.interrupted:  # Ctrl-C or SIGTERM during the play step: its files are whole, the demo is not
+    progress(
+        f"selected {record['selected']} ({record['nnz']} non-zero) in {record['solve_ms']:.1f} ms"
+    )
+    report = play_selection(
+        files["selection.json"],
+        samples / "sticks.csv",
+        rrd=files["playback.rrd"],
+        mcap=files["joints.mcap"],
+        timing="database" if paper else "auto",
+    )
+    if (
+        report.interrupted
+    ):  # Ctrl-C or SIGTERM during the play step: its files are whole, the demo is not
         raise KeyboardInterrupt
     progress(f"played {report.n_executions} movement(s)")
     return {
-        "sample": sample, "rules": "the paper's" if paper else "the defaults",
-        "nnz": record["nnz"], "selected": record["selected"], "weights": record["weights"],
-        "relative_error": record["relative_error"], "relative_error_topk": record["relative_error_topk"],
+        "sample": sample,
+        "rules": "the paper's" if paper else "the defaults",
+        "nnz": record["nnz"],
+        "selected": record["selected"],
+        "weights": record["weights"],
+        "relative_error": record["relative_error"],
+        "relative_error_topk": record["relative_error_topk"],
         "hand_error_p95_m": report.hand_error_p95_m,
         "max_joint_limit_violation_rad": report.max_joint_limit_violation_rad,
         "files": {name: str(path) for name, path in files.items()},

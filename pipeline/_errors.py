@@ -1,4 +1,5 @@
-"""The pipeline's own input error (the stages have theirs: IngestError, DatabaseError, PlaybackError)."""
+"""The pipeline's own input error (the stages have theirs: IngestError, DatabaseError,
+PlaybackError)."""
 
 from dictionary import InputError
 

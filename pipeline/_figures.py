@@ -1,4 +1,5 @@
-"""The paper's figures, regenerated: Fig. 4 (selection and modulation), Fig. 6 (learning), Fig. 7 (interfaces).
+"""The paper's figures, regenerated: Fig. 4 (selection and modulation), Fig. 6 (learning), Fig. 7
+(interfaces).
 
 Every plotted number also goes into ``figures.json``. The studies behind
 Fig. 6 and 7 are model-operator studies (``pipeline study --operator
@@ -38,8 +39,8 @@ STOP_GRACE_S = 1.5  # after Ctrl-C or SIGTERM, how long workers get to stop befo
 
 
 def _selections(out: Path, database: Path, paper: bool = False) -> dict[str, Path]:
-    """Each shipped sample ingested and selected (the paper's three demonstrations), by the defaults or,
-    with ``paper``, by the paper's rules."""
+    """Each shipped sample ingested and selected (the paper's three demonstrations), by the defaults
+    or, with ``paper``, by the paper's rules."""
     db, db_path = resolve_database(database)
     selector = SparseSelector.paper() if paper else SparseSelector()
     found = {}
@@ -55,7 +56,9 @@ def _modulated(selection: SelectionFile, db, extreme: float = 1.0) -> list[np.nd
     """y~ with each stick axis at +-extreme in turn (the paper's Fig. 4 (C), (F), (I))."""
     x = selection.x_star.copy()
     if not selection.keeps_rest:
-        x = np.zeros_like(x)  # a refit rule's interface is its k bases at their refit weights, nothing else
+        x = np.zeros_like(
+            x
+        )  # a refit rule's interface is its k bases at their refit weights, nothing else
         x[list(selection.selected)] = selection.weights
     gains = Mapping().gains(len(selection.selected))
     paths = []
@@ -69,7 +72,8 @@ def _modulated(selection: SelectionFile, db, extreme: float = 1.0) -> list[np.nd
 
 
 def _fig4_axes(fig, position, title: str):
-    """A 3-D panel with few, readable ticks (three panels a row must not crowd each other's labels)."""
+    """A 3-D panel with few, readable ticks (three panels a row must not crowd each other's
+    labels)."""
     ax = _axes3d(fig, position, title)
     ax.tick_params(labelsize=7, pad=0)
     for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
@@ -85,27 +89,45 @@ def figure4(selections: dict[str, Path], database: Path | None, path: Path) -> d
         selection = SelectionFile.load(path_in)
         record = selection.record
         demo, recon = selection.demonstration, np.asarray(record["reconstruction"])
-        ax = _fig4_axes(fig, (len(selections), 3, 3 * row + 1), f"{sample}: demonstration and reconstruction "
-                                                                f"({record['relative_error']:.1%})")
+        ax = _fig4_axes(
+            fig,
+            (len(selections), 3, 3 * row + 1),
+            f"{sample}: demonstration and reconstruction ({record['relative_error']:.1%})",
+        )
         ax.plot(*(demo * 100).T, color=COLORS["target"], lw=1.4, label="demonstration")
         ax.plot(*(recon * 100).T, color=COLORS["spiral"], lw=1.0, label="D x*")
         ax.legend(fontsize=7, loc="upper left")
-        ax = _fig4_axes(fig, (len(selections), 3, 3 * row + 2), f"the {len(record['selected'])} kept bases")
+        ax = _fig4_axes(
+            fig, (len(selections), 3, 3 * row + 2), f"the {len(record['selected'])} kept bases"
+        )
         for i, w in zip(record["selected"], record["weights"], strict=True):
             ax.plot(*(w * db.trajectories[i] * 100).T, lw=1.0, label=f"#{i} x {w:+.2f}")
         ax.legend(fontsize=7, loc="upper left")
-        ax = _fig4_axes(fig, (len(selections), 3, 3 * row + 3), "modulated: each stick at its extremes")
+        ax = _fig4_axes(
+            fig, (len(selections), 3, 3 * row + 3), "modulated: each stick at its extremes"
+        )
         modulated = _modulated(selection, db)
         for k, m in enumerate(modulated):
-            ax.plot(*(m * 100).T, color="tab:green", lw=0.7, alpha=0.8,
-                    label="y~, one stick at -1 or +1" if k == 0 else None)
+            ax.plot(
+                *(m * 100).T,
+                color="tab:green",
+                lw=0.7,
+                alpha=0.8,
+                label="y~, one stick at -1 or +1" if k == 0 else None,
+            )
         ax.plot(*(recon * 100).T, color=COLORS["spiral"], lw=1.2, label="D x* (sticks centred)")
         ax.legend(fontsize=7, loc="upper left")
-        numbers[sample] = {"selected": record["selected"], "weights": record["weights"], "nnz": record["nnz"],
-                           "relative_error": record["relative_error"],
-                           "relative_error_topk": record["relative_error_topk"],
-                           "modulated_extent_m": [float(np.ptp(m, axis=0).max()) for m in modulated]}
-    fig.suptitle("Fig. 4: demonstrated and reconstructed spirals, kept bases, modulated spirals (cm)")
+        numbers[sample] = {
+            "selected": record["selected"],
+            "weights": record["weights"],
+            "nnz": record["nnz"],
+            "relative_error": record["relative_error"],
+            "relative_error_topk": record["relative_error_topk"],
+            "modulated_extent_m": [float(np.ptp(m, axis=0).max()) for m in modulated],
+        }
+    fig.suptitle(
+        "Fig. 4: demonstrated and reconstructed spirals, kept bases, modulated spirals (cm)"
+    )
     _save(fig, path)
     return numbers
 
@@ -119,28 +141,49 @@ def _study(args: tuple) -> list[dict]:
         import os
 
         if multiprocessing.parent_process() is not None:
-            # A worker stopped by SIGTERM (stop_workers) ends here, its study's trials saved and temporary
+            # A worker stopped by SIGTERM (stop_workers) ends here, its study's trials saved and
+            # temporary
             # files gone: the pool would otherwise swallow the signal and take the next job.
             os._exit(143)
         raise
 
 
-# The model studies behind Fig. 6 and 7: (name, interface, operator kind). One colour per name, in every figure.
-VARIANTS = (("spiral", "spiral", "model"), ("spiral-blind", "spiral", "model-blind"), ("direct", "direct", "model"))
+# The model studies behind Fig. 6 and 7: (name, interface, operator kind). One colour per name, in
+# every figure.
+VARIANTS = (
+    ("spiral", "spiral", "model"),
+    ("spiral-blind", "spiral", "model-blind"),
+    ("direct", "direct", "model"),
+)
 COLORS = {"spiral": "#1f77b4", "spiral-blind": "#17becf", "direct": "#d62728", "target": "#ff7f0e"}
-EXTRA_COLORS = ("#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22")  # other interfaces, in turn
-LABELS = {"spiral": "proposed (spiral), watching the preview", "spiral-blind": "proposed (spiral), blind (1+1)-ES",
-          "direct": "direct"}
+EXTRA_COLORS = (
+    "#2ca02c",
+    "#9467bd",
+    "#8c564b",
+    "#e377c2",
+    "#7f7f7f",
+    "#bcbd22",
+)  # other interfaces, in turn
+LABELS = {
+    "spiral": "proposed (spiral), watching the preview",
+    "spiral-blind": "proposed (spiral), blind (1+1)-ES",
+    "direct": "direct",
+}
 
 
 def variants(interfaces: Sequence[str] = ()) -> tuple[tuple[str, str, str], ...]:
-    """The paper's three model studies, then one per other registered interface asked for (the model operator)."""
-    return VARIANTS + tuple((name, name, "model") for name in dict.fromkeys(interfaces)
-                            if name not in {v[0] for v in VARIANTS})
+    """The paper's three model studies, then one per other registered interface asked for (the model
+    operator)."""
+    return VARIANTS + tuple(
+        (name, name, "model")
+        for name in dict.fromkeys(interfaces)
+        if name not in {v[0] for v in VARIANTS}
+    )
 
 
 def _color(name: str) -> str:
-    """A variant's colour: the paper's three fixed, another interface's picked by its name (the same each run)."""
+    """A variant's colour: the paper's three fixed, another interface's picked by its name (the same
+    each run)."""
     return COLORS.get(name) or EXTRA_COLORS[zlib.crc32(name.encode()) % len(EXTRA_COLORS)]
 
 
@@ -148,16 +191,35 @@ def _label(name: str) -> str:
     return LABELS.get(name, name)
 
 
-def run_operator_studies(selection: Path, out: Path, operators: int, trials: int, database: Path | None,
-                         workers: int = 2, progress: Callable[[], None] = lambda: None,
-                         interfaces: Sequence[str] = ()) -> dict[str, list]:
-    """Per operator seed: a spiral study with the preview operator and with the blind one, a direct study, and
-    one on each other interface named (see ``variants``)."""
+def run_operator_studies(
+    selection: Path,
+    out: Path,
+    operators: int,
+    trials: int,
+    database: Path | None,
+    workers: int = 2,
+    progress: Callable[[], None] = lambda: None,
+    interfaces: Sequence[str] = (),
+) -> dict[str, list]:
+    """Per operator seed: a spiral study with the preview operator and with the blind one, a direct
+    study, and one on each other interface named (see ``variants``)."""
     chosen = variants(interfaces)
-    jobs = [(StudySettings(selection=str(selection), interface=interface, operator=f"{kind}:{seed}",
-                           target=f"modulated:{seed}", trials=trials, participant=f"model-{seed}"),
-             str(out / name / f"operator-{seed}"), database)
-            for name, interface, kind in chosen for seed in range(operators)]
+    jobs = [
+        (
+            StudySettings(
+                selection=str(selection),
+                interface=interface,
+                operator=f"{kind}:{seed}",
+                target=f"modulated:{seed}",
+                trials=trials,
+                participant=f"model-{seed}",
+            ),
+            str(out / name / f"operator-{seed}"),
+            database,
+        )
+        for name, interface, kind in chosen
+        for seed in range(operators)
+    ]
     results: list[list[dict]] = []
     if workers <= 1:
         for job in jobs:
@@ -172,18 +234,26 @@ def run_operator_studies(selection: Path, out: Path, operators: int, trials: int
             except KeyboardInterrupt:
                 stop_workers(pool)
                 raise
-    return {name: results[i * operators:(i + 1) * operators] for i, (name, _, _) in enumerate(chosen)}
+    return {
+        name: results[i * operators : (i + 1) * operators] for i, (name, _, _) in enumerate(chosen)
+    }
 
 
 def stop_workers(pool: ProcessPoolExecutor, grace_s: float = STOP_GRACE_S) -> None:
-    """Ctrl-C or SIGTERM: what has not started will not, and the workers stop now, not after their queue.
+    """Ctrl-C or SIGTERM: what has not started will not, and the workers stop now, not after their
+    queue.
 
-    Each worker was forked with the CLI's SIGTERM handler, so it stops as the command does (its study keeps
-    the trials it finished, its temporary files go); one still running after ``grace_s`` is killed."""
+    Each worker was forked with the CLI's SIGTERM handler, so it stops as the command does (its
+    study keeps the trials it finished, its temporary files go); one still running after ``grace_s``
+    is killed."""
     import time
 
-    processes = list((getattr(pool, "_processes", None) or {}).values())  # 3.14 has terminate_workers()
-    pool.shutdown(wait=False, cancel_futures=True)  # (which forgets the processes: they are taken first)
+    processes = list(
+        (getattr(pool, "_processes", None) or {}).values()
+    )  # 3.14 has terminate_workers()
+    pool.shutdown(
+        wait=False, cancel_futures=True
+    )  # (which forgets the processes: they are taken first)
     for process in processes:
         process.terminate()
     end = time.monotonic() + grace_s
@@ -194,12 +264,16 @@ def stop_workers(pool: ProcessPoolExecutor, grace_s: float = STOP_GRACE_S) -> No
 
 
 def _as_participants(studies: dict[str, list]) -> list[dict]:
-    """Every model study's rows, each seed a participant and each variant an interface of its own."""
-    return [r | {"interface": name} for name, runs in studies.items() for rows in runs for r in rows]
+    """Every model study's rows, each seed a participant and each variant an interface of its
+    own."""
+    return [
+        r | {"interface": name} for name, runs in studies.items() for rows in runs for r in rows
+    ]
 
 
 def learning(studies: dict[str, list]) -> dict:
-    """Per variant and seed: last five over first five, over trial 1, and the excess over the oracle; CIs."""
+    """Per variant and seed: last five over first five, over trial 1, and the excess over the
+    oracle; CIs."""
     out = {}
     for name, runs in studies.items():
         per_seed = []
@@ -207,12 +281,24 @@ def learning(studies: dict[str, list]) -> dict:
             counted = scored(rows)
             errors = np.array([r["error_rms_relative"] for r in counted])
             oracle = float(counted[0]["oracle_error_rms_relative"]) if counted else float("nan")
-            per_seed.append({"last5_over_first5": float(errors[-BLOCK:].mean() / max(errors[:BLOCK].mean(), 1e-12)),
-                             "last5_over_trial1": float(errors[-BLOCK:].mean() / max(errors[0], 1e-12)),
-                             "last5_minus_oracle": float(errors[-BLOCK:].mean() - oracle), "oracle": oracle})
-        out[name] = {"per_seed": per_seed, **{key: median_ci([s[key] for s in per_seed]) for key in
-                                              ("last5_over_first5", "last5_over_trial1", "last5_minus_oracle")},
-                     "seeds_halving": sum(s["last5_over_first5"] <= 0.5 for s in per_seed)}
+            per_seed.append(
+                {
+                    "last5_over_first5": float(
+                        errors[-BLOCK:].mean() / max(errors[:BLOCK].mean(), 1e-12)
+                    ),
+                    "last5_over_trial1": float(errors[-BLOCK:].mean() / max(errors[0], 1e-12)),
+                    "last5_minus_oracle": float(errors[-BLOCK:].mean() - oracle),
+                    "oracle": oracle,
+                }
+            )
+        out[name] = {
+            "per_seed": per_seed,
+            **{
+                key: median_ci([s[key] for s in per_seed])
+                for key in ("last5_over_first5", "last5_over_trial1", "last5_minus_oracle")
+            },
+            "seeds_halving": sum(s["last5_over_first5"] <= 0.5 for s in per_seed),
+        }
     return out
 
 
@@ -228,7 +314,8 @@ def _percent_axis(ax) -> None:
 
 
 def _oracles(ax, oracles: dict[str, dict | None]) -> None:
-    """Each oracle dashed; one below the data's range sits on the axis' floor, its value written beside it."""
+    """Each oracle dashed; one below the data's range sits on the axis' floor, its value written
+    beside it."""
     bottom, top = ax.get_ylim()
     bottom = bottom / 3.0  # room under the data for the oracles that lie below it
     floor = bottom * 1.2
@@ -240,15 +327,23 @@ def _oracles(ax, oracles: dict[str, dict | None]) -> None:
         ax.axhline(max(value, floor), color=_color(name), ls="--", lw=1.0, dashes=(4, 2 + 2 * k))
         if value < floor:
             text = f"< {100 * floor:.2g} %" if value < 1e-4 else f"{100 * value:.2g} %"
-            ax.annotate(f"{name} oracle {text}", (0.0, floor), xycoords=("axes fraction", "data"),
-                        xytext=(4, 3 + 10 * below), textcoords="offset points", ha="left", fontsize=7,
-                        color=_color(name))
+            ax.annotate(
+                f"{name} oracle {text}",
+                (0.0, floor),
+                xycoords=("axes fraction", "data"),
+                xytext=(4, 3 + 10 * below),
+                textcoords="offset points",
+                ha="left",
+                fontsize=7,
+                color=_color(name),
+            )
             below += 1
     ax.set_ylim(bottom, top)
 
 
 def figure6(studies: dict[str, list], participants: list[Path], path: Path) -> dict:
-    """Error over trials: each variant's mean across operators with a 95 % CI band, its oracle dashed."""
+    """Error over trials: each variant's mean across operators with a 95 % CI band, its oracle
+    dashed."""
     models = summarize_rows(_as_participants(studies))
     numbers: dict = {"operators": len(studies["spiral"]), "method": models["method"]}
     fig, ax = plt.subplots(figsize=(9, 4.6))
@@ -258,30 +353,52 @@ def figure6(studies: dict[str, list], participants: list[Path], path: Path) -> d
         means = [b["mean"] for b in info["blocks"]]
         low = [b["ci95"][0] if b["ci95"] else b["mean"] for b in info["blocks"]]
         high = [b["ci95"][1] if b["ci95"] else b["mean"] for b in info["blocks"]]
-        ax.plot(centres, means, marker="o", color=_color(name), label=f"{_label(name)}: {info['participants']} "
-                                                                       "model operators")
+        ax.plot(
+            centres,
+            means,
+            marker="o",
+            color=_color(name),
+            label=f"{_label(name)}: {info['participants']} model operators",
+        )
         ax.fill_between(centres, np.maximum(low, 1e-4), high, color=_color(name), alpha=0.18, lw=0)
         oracle = info["oracle_error_rms_relative"]
-        numbers[name] = {"trials": [b["trials"] for b in info["blocks"]], "mean": means, "ci95_low": low,
-                         "ci95_high": high, "sd": [b["sd"] for b in info["blocks"]],
-                         "oracle_error_rms_relative": oracle}
+        numbers[name] = {
+            "trials": [b["trials"] for b in info["blocks"]],
+            "mean": means,
+            "ci95_low": low,
+            "ci95_high": high,
+            "sd": [b["sd"] for b in info["blocks"]],
+            "oracle_error_rms_relative": oracle,
+        }
     if participants:
         people = summarize(participants)
         numbers["participants"] = people
         for interface, info in people["interfaces"].items():
             centres = [np.mean(b["trials"]) for b in info["blocks"]]
-            ax.errorbar(centres, [b["mean"] for b in info["blocks"]],
-                        yerr=[[b["mean"] - (b["ci95"] or [b["mean"]] * 2)[0] for b in info["blocks"]],
-                              [(b["ci95"] or [b["mean"]] * 2)[1] - b["mean"] for b in info["blocks"]]],
-                        marker="s", ls=":", capsize=3, color=COLORS.get(interface, "black"),
-                        label=f"{interface}: {info['participants']} participant(s), 95 % CI")
+            ax.errorbar(
+                centres,
+                [b["mean"] for b in info["blocks"]],
+                yerr=[
+                    [b["mean"] - (b["ci95"] or [b["mean"]] * 2)[0] for b in info["blocks"]],
+                    [(b["ci95"] or [b["mean"]] * 2)[1] - b["mean"] for b in info["blocks"]],
+                ],
+                marker="s",
+                ls=":",
+                capsize=3,
+                color=COLORS.get(interface, "black"),
+                label=f"{interface}: {info['participants']} participant(s), 95 % CI",
+            )
     ax.set_xlabel("trial", fontsize=10)
     ax.set_ylabel("error (rms, relative to the target's size)", fontsize=10)
     _percent_axis(ax)
     _oracles(ax, {name: numbers[name]["oracle_error_rms_relative"] for name in studies})
     ax.plot([], [], color="grey", ls="--", lw=1.0, label="oracle: the best the interface allows")
-    ax.set_title("Fig. 6: error over trials, mean per five trials, 95 % CI across operators", fontsize=10)
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)  # beside the data
+    ax.set_title(
+        "Fig. 6: error over trials, mean per five trials, 95 % CI across operators", fontsize=10
+    )
+    ax.legend(
+        fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False
+    )  # beside the data
     _save(fig, path)
     numbers["summary"] = models
     return numbers
@@ -298,8 +415,12 @@ def figure7(studies: dict[str, list], out: Path, path: Path) -> dict:
         rows = scored(studies[name][0])
         for col, index in enumerate((0, len(rows) - 1)):
             executed = _executed(folder, rows[index])
-            ax = _axes3d(fig, (len(studies), 2, 2 * row + col + 1),
-                         f"{_label(name)}, trial {rows[index]['trial']}: {rows[index]['error_rms_relative']:.1%}")
+            ax = _axes3d(
+                fig,
+                (len(studies), 2, 2 * row + col + 1),
+                f"{_label(name)}, trial {rows[index]['trial']}: "
+                f"{rows[index]['error_rms_relative']:.1%}",
+            )
             ax.tick_params(labelsize=8)
             for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
                 axis.set_major_locator(plt.MaxNLocator(4))
@@ -307,27 +428,35 @@ def figure7(studies: dict[str, list], out: Path, path: Path) -> dict:
             ax.plot(*(executed * 100).T, color=_color(name), lw=1.0, label="executed")
             ax.legend(fontsize=8, loc="upper left")
             numbers[f"{name}_trial_{rows[index]['trial']}"] = {
-                "error_rms_relative": rows[index]["error_rms_relative"], "error_shape_m": rows[index]["error_shape_m"],
-                "oracle_error_rms_relative": rows[index]["oracle_error_rms_relative"]}
-    fig.suptitle("Fig. 7: target and executed hand paths, first and last trial, the same model operator (cm)")
+                "error_rms_relative": rows[index]["error_rms_relative"],
+                "error_shape_m": rows[index]["error_shape_m"],
+                "oracle_error_rms_relative": rows[index]["oracle_error_rms_relative"],
+            }
+    fig.suptitle(
+        "Fig. 7: target and executed hand paths, first and last trial, the same model operator (cm)"
+    )
     _save(fig, path)
     return numbers
 
 
 def _executed(folder: Path, row: dict) -> np.ndarray:
-    """A trial's executed hand path, read back from its session MCAP (the measured path of its movement)."""
+    """A trial's executed hand path, read back from its session MCAP (the measured path of its
+    movement)."""
     mcap = folder / f"session-{row['session']}.mcap"
     if trial_kind(row["interface"]) == "track":  # the hand during the trial's window
         return _window(mcap, row)
     from pipeline._review import hand_paths
 
-    paths = hand_paths(mcap)  # the movement that ended when the trial did (a resumed session starts later)
+    paths = hand_paths(
+        mcap
+    )  # the movement that ended when the trial did (a resumed session starts later)
     end = _epoch_s(mcap) + row["end_s"]
     return min(paths, key=lambda p: abs(p[0] - end))[1]
 
 
 def _epoch_s(mcap: Path) -> float:
-    """What a session adds to its own times in the file (a live session: the wall clock at its start)."""
+    """What a session adds to its own times in the file (a live session: the wall clock at its
+    start)."""
     import json
 
     from mcap.reader import make_reader
@@ -338,7 +467,8 @@ def _epoch_s(mcap: Path) -> float:
 
 
 def _window(mcap: Path, row: dict) -> np.ndarray:
-    """The hand during a direct trial's window, by forward kinematics of the session's joint states."""
+    """The hand during a direct trial's window, by forward kinematics of the session's joint
+    states."""
     from mcap_ros2.reader import read_ros2_messages
 
     from pipeline._review import session_robot
@@ -353,40 +483,70 @@ def _window(mcap: Path, row: dict) -> np.ndarray:
     return chain.forward(q[inside]) - chain.home()
 
 
-def make_figures(out: Path, *, operators: int = 10, trials: int = 30, participants: Sequence[Path] = (),
-                 database: Path | None = None, workers: int = 2, progress=lambda: None,
-                 paper: bool = False, interfaces: Sequence[str] = ()) -> dict:
+def make_figures(
+    out: Path,
+    *,
+    operators: int = 10,
+    trials: int = 30,
+    participants: Sequence[Path] = (),
+    database: Path | None = None,
+    workers: int = 2,
+    progress=lambda: None,
+    paper: bool = False,
+    interfaces: Sequence[str] = (),
+) -> dict:
     """Fig. 4, 6 and 7 as PNGs in ``out``, and figures.json with every plotted number.
 
-    paper : the paper's rules (its tilt family's database, the four largest |x*|), as the paper drew them.
-    interfaces : other registered interfaces to study with the model operator and draw beside the paper's.
+    paper : the paper's rules (its tilt family's database, the four largest |x*|), as the paper drew
+    them.
+    interfaces : other registered interfaces to study with the model operator and draw beside the
+    paper's.
     """
     out = Path(out)
     db_path = database if database is not None else resolve_database(None, paper=paper)[1]
     selections = _selections(out, db_path, paper)
     numbers = {"fig4": figure4(selections, db_path, out / "fig4.png")}
-    studies = run_operator_studies(selections["spiral_a"], out / "studies", operators, trials, database, workers,
-                                   progress, interfaces)
+    studies = run_operator_studies(
+        selections["spiral_a"],
+        out / "studies",
+        operators,
+        trials,
+        database,
+        workers,
+        progress,
+        interfaces,
+    )
     numbers["fig6"] = figure6(studies, list(participants), out / "fig6.png")
     numbers["fig7"] = figure7(studies, out / "studies", out / "fig7.png")
     numbers["learning"] = learning(studies)
     models = numbers["fig6"]["summary"]
     spiral, direct = models["interfaces"]["spiral"], models["interfaces"]["direct"]
-    per_seed = paired_ratio(by_person(_as_participants(studies)), "direct", "spiral", lambda n: n["last5_mean"])
-    blind = paired_ratio(by_person(_as_participants(studies)), "direct", "spiral-blind", lambda n: n["last5_mean"])
+    per_seed = paired_ratio(
+        by_person(_as_participants(studies)), "direct", "spiral", lambda n: n["last5_mean"]
+    )
+    blind = paired_ratio(
+        by_person(_as_participants(studies)), "direct", "spiral-blind", lambda n: n["last5_mean"]
+    )
     assert per_seed is not None and blind is not None
     direct_oracle = max(s[0]["oracle_error_rms_relative"] for s in studies["direct"])
     numbers["summary"] = {
-        "spiral_first5": spiral["first5_mean"], "spiral_last5": spiral["last5_mean"],
+        "spiral_first5": spiral["first5_mean"],
+        "spiral_last5": spiral["last5_mean"],
         "spiral_last_over_first": numbers["learning"]["spiral"]["last5_over_first5"]["median"],
         "spiral_blind_first5": models["interfaces"]["spiral-blind"]["first5_mean"],
         "spiral_blind_last5": models["interfaces"]["spiral-blind"]["last5_mean"],
-        "direct_first5": direct["first5_mean"], "direct_last5": direct["last5_mean"],
-        "direct_over_spiral_last5": per_seed["median"], "direct_over_spiral_last5_ci95": per_seed["ci95"],
-        "direct_over_spiral_blind_last5": blind["median"], "direct_over_spiral_blind_last5_ci95": blind["ci95"],
-        "spiral_oracle": spiral["oracle_error_rms_relative"]["mean"], "direct_oracle_worst": direct_oracle,
+        "direct_first5": direct["first5_mean"],
+        "direct_last5": direct["last5_mean"],
+        "direct_over_spiral_last5": per_seed["median"],
+        "direct_over_spiral_last5_ci95": per_seed["ci95"],
+        "direct_over_spiral_blind_last5": blind["median"],
+        "direct_over_spiral_blind_last5_ci95": blind["ci95"],
+        "spiral_oracle": spiral["oracle_error_rms_relative"]["mean"],
+        "direct_oracle_worst": direct_oracle,
         "fair": direct_oracle <= FAIR_ORACLE,
-        "method": "each number across operators of their own means; ratios are medians of per-operator ratios"}
+        "method": "each number across operators of their own means; ratios are medians of "
+        "per-operator ratios",
+    }
     numbers["files"] = {name: str(out / f"{name}.png") for name in ("fig4", "fig6", "fig7")}
     numbers = _nan_as_null(numbers)  # an interface with no oracle: its oracle numbers are null
     write_json(out / "figures.json", numbers)

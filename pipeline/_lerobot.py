@@ -1,4 +1,5 @@
-"""Sessions as a LeRobot dataset (format v3.0): one episode per session MCAP, one frame per control tick.
+"""Sessions as a LeRobot dataset (format v3.0): one episode per session MCAP, one frame per control
+tick.
 
 Layout, as LeRobot's ``LeRobotDataset`` reads it (no video):
 
@@ -52,8 +53,8 @@ class Episode:
 
 
 def session_files(paths: list[Path]) -> list[Path]:
-    """The session MCAPs named, or found in the folders named (a study's ``session-N.mcap``, a demo's
-    ``joints.mcap``), in order; BatchError when there is none."""
+    """The session MCAPs named, or found in the folders named (a study's ``session-N.mcap``, a
+    demo's ``joints.mcap``), in order; BatchError when there is none."""
     found: list[Path] = []
     for path in paths:
         if path.is_dir():
@@ -63,8 +64,10 @@ def session_files(paths: list[Path]) -> list[Path]:
         else:
             raise BatchError(f"{path}: no such file or folder")
     if not found:
-        raise BatchError(f"no session MCAP in {', '.join(map(str, paths))}",
-                         hint="name session MCAPs, or study folders holding session-N.mcap")
+        raise BatchError(
+            f"no session MCAP in {', '.join(map(str, paths))}",
+            hint="name session MCAPs, or study folders holding session-N.mcap",
+        )
     return list(dict.fromkeys(found))
 
 
@@ -73,18 +76,30 @@ def read_episode(path: Path) -> Episode:
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
-    topics: dict[str, list] = {"/joint_states": [], "/robot/joint_states": [], "/joy": [], "/joint_trajectory": []}
+    topics: dict[str, list] = {
+        "/joint_states": [],
+        "/robot/joint_states": [],
+        "/joy": [],
+        "/joint_trajectory": [],
+    }
     try:
         with open(path, "rb") as handle:
             reader = make_reader(handle, decoder_factories=[DecoderFactory()])
-            meta = {m.name: {k: json.loads(v) for k, v in m.metadata.items()} for m in reader.iter_metadata()}
+            meta = {
+                m.name: {k: json.loads(v) for k, v in m.metadata.items()}
+                for m in reader.iter_metadata()
+            }
             for _, channel, message, decoded in reader.iter_decoded_messages(topics=list(topics)):
                 topics[channel.topic].append((message.log_time * 1e-9, decoded))
-    except Exception as exc:  # mcap and its decoders raise unrelated types on a file that is not a session
+    except (
+        Exception
+    ) as exc:  # mcap and its decoders raise unrelated types on a file that is not a session
         raise BatchError(f"{path}: not a readable session MCAP ({exc})") from None
     if "settings" not in meta or not topics["/joy"] or not topics["/joint_states"]:
-        raise BatchError(f"{path}: not a session MCAP (no settings, /joy or /joint_states)",
-                         hint="export what 'pipeline play' or 'pipeline study' wrote")
+        raise BatchError(
+            f"{path}: not a session MCAP (no settings, /joy or /joint_states)",
+            hint="export what 'pipeline play' or 'pipeline study' wrote",
+        )
     return _episode(path, meta, topics)
 
 
@@ -93,7 +108,9 @@ def _episode(path: Path, meta: dict, topics: dict) -> Episode:
     ticks = np.array([t for t, _ in topics["/joy"]])
     names = list(topics["/joint_states"][0][1].name)
     measured = topics["/robot/joint_states"] or topics["/joint_states"]
-    state = _sampled(ticks, np.array([t for t, _ in measured]), np.array([m.position for _, m in measured]))
+    state = _sampled(
+        ticks, np.array([t for t, _ in measured]), np.array([m.position for _, m in measured])
+    )
     action = _commanded(ticks, topics["/joint_trajectory"], state)
     sticks = np.array([m.axes[:4] for _, m in topics["/joy"]], dtype=float)
     robot = _robot(meta)
@@ -101,22 +118,35 @@ def _episode(path: Path, meta: dict, topics: dict) -> Episode:
     task = f"{study.get('interface', settings.get('interface', 'spiral'))} interface"
     if settings.get("target"):
         task += f", target {settings['target']}"
-    return Episode(path, task, ticks - ticks[0], state, action, sticks, _hand(robot, state), names,
-                   float(settings.get("loop_hz", 1.0 / np.median(np.diff(ticks)))), robot.name)
+    return Episode(
+        path,
+        task,
+        ticks - ticks[0],
+        state,
+        action,
+        sticks,
+        _hand(robot, state),
+        names,
+        float(settings.get("loop_hz", 1.0 / np.median(np.diff(ticks)))),
+        robot.name,
+    )
 
 
 def _sampled(at: np.ndarray, times: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """values (n, m) at times, each column linearly interpolated at ``at`` (held beyond the ends)."""
+    """values (n, m) at times, each column linearly interpolated at ``at`` (held beyond the
+    ends)."""
     return np.stack([np.interp(at, times, values[:, j]) for j in range(values.shape[1])], axis=1)
 
 
 def _commanded(ticks: np.ndarray, trajectories: list, state: np.ndarray) -> np.ndarray:
-    """The posture commanded at each tick: the latest trajectory begun, followed in time and held at its
-    end (np.interp holds the last point); the state itself until the first."""
+    """The posture commanded at each tick: the latest trajectory begun, followed in time and held at
+    its end (np.interp holds the last point); the state itself until the first."""
     action = state.copy()
     order = sorted(trajectories, key=lambda started: started[0])
     for start, message in order:
-        times = start + np.array([p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in message.points])
+        times = start + np.array(
+            [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in message.points]
+        )
         positions = np.array([p.positions for p in message.points])
         after = ticks >= start - 1e-9  # a later trajectory overrides this one from its own start
         action[after] = _sampled(ticks[after], times, positions)
@@ -127,7 +157,9 @@ def _robot(meta: dict):
     from playback import Robot
 
     if "robot" not in meta:
-        raise BatchError("a session MCAP without its robot metadata", hint="export what 'pipeline play' wrote")
+        raise BatchError(
+            "a session MCAP without its robot metadata", hint="export what 'pipeline play' wrote"
+        )
     return Robot.from_metadata(meta["robot"])
 
 
@@ -138,7 +170,8 @@ def _hand(robot, state: np.ndarray) -> np.ndarray:
 
 
 def export_lerobot(paths: list[Path], out: Path, *, progress=lambda done, total: None) -> dict:
-    """Write the sessions in ``paths`` as a LeRobot v3.0 dataset in ``out``; returns its info.json."""
+    """Write the sessions in ``paths`` as a LeRobot v3.0 dataset in ``out``; returns its
+    info.json."""
     files = session_files(paths)
     episodes = []
     for n, path in enumerate(files):
@@ -162,8 +195,10 @@ def _check_compatible(episodes: list[Episode]) -> None:
     first = episodes[0]
     for e in episodes[1:]:
         if e.joint_names != first.joint_names or abs(e.fps - first.fps) > 1e-9:
-            raise BatchError(f"{e.source}: other joints or rate than {first.source}",
-                             hint="one dataset holds sessions of one robot at one loop rate")
+            raise BatchError(
+                f"{e.source}: other joints or rate than {first.source}",
+                hint="one dataset holds sessions of one robot at one loop rate",
+            )
 
 
 def _frames(episodes: list[Episode], tasks: list[str]) -> dict[str, np.ndarray]:
@@ -182,33 +217,52 @@ def _frames(episodes: list[Episode], tasks: list[str]) -> dict[str, np.ndarray]:
 
 
 def _features(first: Episode) -> dict:
-    joints = {"dtype": "float32", "shape": [len(first.joint_names)], "names": list(first.joint_names)}
+    joints = {
+        "dtype": "float32",
+        "shape": [len(first.joint_names)],
+        "names": list(first.joint_names),
+    }
     scalar = {"shape": [1], "names": None}
     return {
-        "observation.state": joints, "action": dict(joints),
+        "observation.state": joints,
+        "action": dict(joints),
         "observation.sticks": {"dtype": "float32", "shape": [4], "names": STICKS},
         "observation.hand": {"dtype": "float32", "shape": [3], "names": ["x", "y", "z"]},
         "timestamp": {"dtype": "float32", **scalar},
-        **{name: {"dtype": "int64", **scalar} for name in ("frame_index", "episode_index", "index", "task_index")},
+        **{
+            name: {"dtype": "int64", **scalar}
+            for name in ("frame_index", "episode_index", "index", "task_index")
+        },
     }
 
 
 def _info(episodes: list[Episode], tasks: list[str], features: dict) -> dict:
     return {
-        "codebase_version": CODEBASE_VERSION, "robot_type": episodes[0].robot,
-        "total_episodes": len(episodes), "total_frames": int(sum(len(e.time_s) for e in episodes)),
-        "total_tasks": len(tasks), "chunks_size": 1000, "data_files_size_in_mb": 100,
-        "video_files_size_in_mb": 200, "fps": int(round(episodes[0].fps)),
+        "codebase_version": CODEBASE_VERSION,
+        "robot_type": episodes[0].robot,
+        "total_episodes": len(episodes),
+        "total_frames": int(sum(len(e.time_s) for e in episodes)),
+        "total_tasks": len(tasks),
+        "chunks_size": 1000,
+        "data_files_size_in_mb": 100,
+        "video_files_size_in_mb": 200,
+        "fps": int(round(episodes[0].fps)),
         "splits": {"train": f"0:{len(episodes)}"},
-        "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet", "video_path": None,
+        "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
+        "video_path": None,
         "features": features,
     }
 
 
 def _stats_of(values: np.ndarray) -> dict[str, list]:
     column = values.reshape(len(values), -1).astype(np.float64)
-    return {"min": column.min(axis=0).tolist(), "max": column.max(axis=0).tolist(),
-            "mean": column.mean(axis=0).tolist(), "std": column.std(axis=0).tolist(), "count": [len(column)]}
+    return {
+        "min": column.min(axis=0).tolist(),
+        "max": column.max(axis=0).tolist(),
+        "mean": column.mean(axis=0).tolist(),
+        "std": column.std(axis=0).tolist(),
+        "count": [len(column)],
+    }
 
 
 def _stats(frames: dict[str, np.ndarray]) -> dict:
@@ -216,35 +270,72 @@ def _stats(frames: dict[str, np.ndarray]) -> dict:
 
 
 def _episode_rows(episodes: list[Episode], frames: dict[str, np.ndarray]) -> dict[str, list]:
-    rows: dict[str, list] = {"episode_index": [], "tasks": [], "length": [], "data/chunk_index": [],
-                             "data/file_index": [], "dataset_from_index": [], "dataset_to_index": [],
-                             "meta/episodes/chunk_index": [], "meta/episodes/file_index": []}
+    rows: dict[str, list] = {
+        "episode_index": [],
+        "tasks": [],
+        "length": [],
+        "data/chunk_index": [],
+        "data/file_index": [],
+        "dataset_from_index": [],
+        "dataset_to_index": [],
+        "meta/episodes/chunk_index": [],
+        "meta/episodes/file_index": [],
+    }
     start = 0
     for n, e in enumerate(episodes):
         length = len(e.time_s)
-        for key, value in (("episode_index", n), ("tasks", [e.task]), ("length", length),
-                           ("data/chunk_index", 0), ("data/file_index", 0), ("dataset_from_index", start),
-                           ("dataset_to_index", start + length), ("meta/episodes/chunk_index", 0),
-                           ("meta/episodes/file_index", 0)):
+        for key, value in (
+            ("episode_index", n),
+            ("tasks", [e.task]),
+            ("length", length),
+            ("data/chunk_index", 0),
+            ("data/file_index", 0),
+            ("dataset_from_index", start),
+            ("dataset_to_index", start + length),
+            ("meta/episodes/chunk_index", 0),
+            ("meta/episodes/file_index", 0),
+        ):
             rows[key].append(value)
         for name, values in frames.items():
-            for stat, value in _stats_of(values[start:start + length]).items():
+            for stat, value in _stats_of(values[start : start + length]).items():
                 rows.setdefault(f"stats/{name}/{stat}", []).append(value)
         start += length
     return rows
 
 
 def _tasks_table(tasks: list[str]):
-    """tasks.parquet as pandas writes a frame indexed by task: LeRobot reads the task from the index."""
+    """tasks.parquet as pandas writes a frame indexed by task: LeRobot reads the task from the
+    index."""
     import pyarrow as pa
 
-    pandas = {"index_columns": ["task"], "column_indexes": [],
-              "columns": [{"name": "task_index", "field_name": "task_index", "pandas_type": "int64",
-                           "numpy_type": "int64", "metadata": None},
-                          {"name": "task", "field_name": "task", "pandas_type": "unicode", "numpy_type": "object",
-                           "metadata": None}],
-              "creator": {"library": "pyarrow", "version": pa.__version__}, "pandas_version": "2.2.0"}
-    table = pa.table({"task_index": pa.array(range(len(tasks)), pa.int64()), "task": pa.array(tasks, pa.string())})
+    pandas = {
+        "index_columns": ["task"],
+        "column_indexes": [],
+        "columns": [
+            {
+                "name": "task_index",
+                "field_name": "task_index",
+                "pandas_type": "int64",
+                "numpy_type": "int64",
+                "metadata": None,
+            },
+            {
+                "name": "task",
+                "field_name": "task",
+                "pandas_type": "unicode",
+                "numpy_type": "object",
+                "metadata": None,
+            },
+        ],
+        "creator": {"library": "pyarrow", "version": pa.__version__},
+        "pandas_version": "2.2.0",
+    }
+    table = pa.table(
+        {
+            "task_index": pa.array(range(len(tasks)), pa.int64()),
+            "task": pa.array(tasks, pa.string()),
+        }
+    )
     return table.replace_schema_metadata({b"pandas": json.dumps(pandas).encode()})
 
 
@@ -260,7 +351,11 @@ def _write_parquet(path: Path, columns) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = columns if isinstance(columns, pa.Table) else pa.table({k: _arrow(v) for k, v in columns.items()})
+    table = (
+        columns
+        if isinstance(columns, pa.Table)
+        else pa.table({k: _arrow(v) for k, v in columns.items()})
+    )
     path.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(path, lambda handle: pq.write_table(table, handle))
 

@@ -78,7 +78,8 @@ class StudyPlan:
     seed : int
         Where every block's target seed is drawn from.
     participants : tuple of Participant
-        Each with an id (P01, ...) and its blocks: an interface and a target (``modulated:SEED``), in order.
+        Each with an id (P01, ...) and its blocks: an interface and a target (``modulated:SEED``),
+        in order.
     """
 
     selection: str
@@ -93,7 +94,9 @@ class StudyPlan:
             if p.id == pid:
                 return p
         known = ", ".join(p.id for p in self.participants)
-        raise BatchError(f"participant {pid!r} is not in the plan (it holds {known})", field="--participant")
+        raise BatchError(
+            f"participant {pid!r} is not in the plan (it holds {known})", field="--participant"
+        )
 
     def to_dict(self) -> dict:
         out = asdict(self)
@@ -111,11 +114,15 @@ class StudyPlan:
         try:
             data = json.loads(Path(path).read_text(encoding="utf-8"))
         except (OSError, UnicodeDecodeError, ValueError) as exc:
-            raise BatchError(f"{path}: not a study plan ({exc})", hint="write one with 'pipeline study plan'") from None
+            raise BatchError(
+                f"{path}: not a study plan ({exc})", hint="write one with 'pipeline study plan'"
+            ) from None
         try:
             return _parse(data)
         except (KeyError, TypeError, ValueError) as exc:
-            raise BatchError(f"{path}: not a study plan ({exc})", hint="write one with 'pipeline study plan'") from None
+            raise BatchError(
+                f"{path}: not a study plan ({exc})", hint="write one with 'pipeline study plan'"
+            ) from None
 
 
 def _parse(data: dict) -> StudyPlan:
@@ -126,26 +133,39 @@ def _parse(data: dict) -> StudyPlan:
     for p in data["participants"]:
         blocks = tuple(Block(str(b["interface"]), str(b["target"])) for b in p["blocks"])
         if sorted(b.interface for b in blocks) != sorted(interfaces):
-            raise ValueError(f"participant {p['id']}: blocks must cover {', '.join(interfaces)} once each")
+            raise ValueError(
+                f"participant {p['id']}: blocks must cover {', '.join(interfaces)} once each"
+            )
         people.append(Participant(str(p["id"]), tuple(str(o) for o in p["order"]), blocks))
     trials, practice = int(data["trials"]), int(data["practice"])
     if trials < 1 or practice < 0:
         raise ValueError("trials must be at least 1 and practice at least 0")
-    return StudyPlan(str(data["selection"]), trials, practice, interfaces, int(data["seed"]), tuple(people))
+    return StudyPlan(
+        str(data["selection"]), trials, practice, interfaces, int(data["seed"]), tuple(people)
+    )
 
 
-def make_plan(selection: Path, participants: int, trials: int = 30, practice: int = 3,
-              interfaces: tuple[str, ...] = INTERFACES, seed: int = 0) -> StudyPlan:
-    """A plan for ``participants`` people: ids P01..., orders from a balanced Latin square, a target each block.
+def make_plan(
+    selection: Path,
+    participants: int,
+    trials: int = 30,
+    practice: int = 3,
+    interfaces: tuple[str, ...] = INTERFACES,
+    seed: int = 0,
+) -> StudyPlan:
+    """A plan for ``participants`` people: ids P01..., orders from a balanced Latin square, a target
+    each block.
 
     Parameters
     ----------
     selection : Path
         The SELECTION.json every participant is studied on.
     participants : int
-        How many; a multiple of the square's rows (len(interfaces), doubled when odd) balances the order.
+        How many; a multiple of the square's rows (len(interfaces), doubled when odd) balances the
+        order.
     trials, practice : int
-        Counted trials per block, and the practice trials before them (recorded, flagged, not counted).
+        Counted trials per block, and the practice trials before them (recorded, flagged, not
+        counted).
     interfaces : tuple of str
         The interfaces compared, each a block.
     seed : int
@@ -158,18 +178,26 @@ def make_plan(selection: Path, participants: int, trials: int = 30, practice: in
     if practice < 0:
         raise BatchError(f"must be 0 or more, not {practice}", field="--practice")
     if len(set(interfaces)) != len(interfaces) or not interfaces:
-        raise BatchError(f"give each interface once, not {','.join(interfaces)!r}", field="--interfaces")
+        raise BatchError(
+            f"give each interface once, not {','.join(interfaces)!r}", field="--interfaces"
+        )
     known = registered_interfaces()
     unknown = [name for name in interfaces if name not in known]
     if unknown:
-        raise BatchError(f"no interface {unknown[0]!r}", field="--interfaces",
-                         hint=f"choose among {', '.join(known)}")
+        raise BatchError(
+            f"no interface {unknown[0]!r}",
+            field="--interfaces",
+            hint=f"choose among {', '.join(known)}",
+        )
     rows = williams_square(len(interfaces))
     width = max(2, len(str(participants)))
     people = []
     for i in range(participants):
         order = tuple(interfaces[j] for j in rows[i % len(rows)])
-        blocks = tuple(Block(name, f"modulated:{seed + SEED_STRIDE * (i + 1) + b}") for b, name in enumerate(order))
+        blocks = tuple(
+            Block(name, f"modulated:{seed + SEED_STRIDE * (i + 1) + b}")
+            for b, name in enumerate(order)
+        )
         people.append(Participant(f"P{i + 1:0{width}d}", order, blocks))
     return StudyPlan(str(selection), trials, practice, tuple(interfaces), seed, tuple(people))
 
@@ -188,8 +216,11 @@ def paired_t_power(dz: float, n: int, alpha: float = ALPHA) -> float:
     return float(stats.nct.sf(critical, df, shift) + stats.nct.cdf(-critical, df, shift))
 
 
-def participants_for_power(dz: float, power: float = POWER, alpha: float = ALPHA, limit: int = 10_000) -> int | None:
-    """The fewest pairs (at least 2) for which the paired t-test reaches ``power``; None past ``limit``."""
+def participants_for_power(
+    dz: float, power: float = POWER, alpha: float = ALPHA, limit: int = 10_000
+) -> int | None:
+    """The fewest pairs (at least 2) for which the paired t-test reaches ``power``; None past
+    ``limit``."""
     if not dz or not abs(dz) < float("inf"):
         return None if not dz else 2
     for n in range(2, limit + 1):
@@ -198,10 +229,17 @@ def participants_for_power(dz: float, power: float = POWER, alpha: float = ALPHA
     return None
 
 
-def power_from_model(plan: StudyPlan, out: Path, *, seeds: int = 4, database: Path | None = None,
-                     status=lambda line: None) -> dict:
-    """Run the model operator as a pilot on the plan's first ``seeds`` participants' blocks (seed = their
-    number), and say how many participants the direct-against-spiral comparison needs for 80 % power.
+def power_from_model(
+    plan: StudyPlan,
+    out: Path,
+    *,
+    seeds: int = 4,
+    database: Path | None = None,
+    status=lambda line: None,
+) -> dict:
+    """Run the model operator as a pilot on the plan's first ``seeds`` participants' blocks (seed =
+    their number), and say how many participants the direct-against-spiral comparison needs for 80 %
+    power.
 
     The model's spread between seeds stands in for the spread between people: an assumption, said in
     the result, not a measurement of people.
@@ -213,19 +251,42 @@ def power_from_model(plan: StudyPlan, out: Path, *, seeds: int = 4, database: Pa
     rows: list[dict] = []
     for number, person in enumerate(plan.participants[:seeds], start=1):
         for block in person.blocks:
-            settings = StudySettings(selection=plan.selection, interface=block.interface, operator=f"model:{number}",
-                                     target=block.target, trials=plan.trials + plan.practice,
-                                     participant=person.id, practice=plan.practice)
+            settings = StudySettings(
+                selection=plan.selection,
+                interface=block.interface,
+                operator=f"model:{number}",
+                target=block.target,
+                trials=plan.trials + plan.practice,
+                participant=person.id,
+                practice=plan.practice,
+            )
             status(f"pilot {person.id}: {block.interface} on {block.target}")
-            rows += run_study(settings, out / person.id / block.interface, database=database, rrd=False).trials
-    comparison = _paired(by_person(rows), "direct", "spiral") if set(plan.interfaces) >= {"direct", "spiral"} else None
+            rows += run_study(
+                settings, out / person.id / block.interface, database=database, rrd=False
+            ).trials
+    comparison = (
+        _paired(by_person(rows), "direct", "spiral")
+        if set(plan.interfaces) >= {"direct", "spiral"}
+        else None
+    )
     if comparison is None:
-        raise BatchError("the power analysis compares direct and spiral: plan both, with two pilot seeds or more",
-                         field="--interfaces")
+        raise BatchError(
+            "the power analysis compares direct and spiral: plan both, with two pilot seeds "
+            "or more",
+            field="--interfaces",
+        )
     dz = comparison["t_test"]["cohens_dz"] if comparison["t_test"] else None
-    return {"pilot_folder": str(out), "pilot_seeds": min(seeds, len(plan.participants)), "cohens_dz": dz,
-            "alpha": ALPHA, "power": POWER, "participants_needed": participants_for_power(dz or 0.0),
-            "test": "paired t-test, two-sided, on each participant's mean error of the last five counted trials",
-            "assumption": "the model operator's spread between seeds stands in for the spread between people; "
-                          "people vary more, so treat the number as a lower bound",
-            "pilot": comparison}
+    return {
+        "pilot_folder": str(out),
+        "pilot_seeds": min(seeds, len(plan.participants)),
+        "cohens_dz": dz,
+        "alpha": ALPHA,
+        "power": POWER,
+        "participants_needed": participants_for_power(dz or 0.0),
+        "test": "paired t-test, two-sided, on each participant's mean error of the last five "
+        "counted trials",
+        "assumption": "the model operator's spread between seeds stands in for the spread between "
+        "people; "
+        "people vary more, so treat the number as a lower bound",
+        "pilot": comparison,
+    }

@@ -1,4 +1,5 @@
-"""Playing a selection: the database's kept bases handed to playback as a scene, run in the control loop."""
+"""Playing a selection: the database's kept bases handed to playback as a scene, run in the control
+loop."""
 
 from __future__ import annotations
 
@@ -31,8 +32,9 @@ logger = logging.getLogger(__name__)
 TIMINGS = ("auto", "database", "demonstrated")
 
 
-def scene_from_selection(selection: SelectionFile, database: Path | None = None,
-                         timing: str = "database") -> PlaybackScene:
+def scene_from_selection(
+    selection: SelectionFile, database: Path | None = None, timing: str = "database"
+) -> PlaybackScene:
     """The kept bases, their weights and the rest of D x*, from a selection and its database.
 
     Parameters
@@ -48,27 +50,32 @@ def scene_from_selection(selection: SelectionFile, database: Path | None = None,
     Returns
     -------
     PlaybackScene
-        The time base (M,) in seconds, the kept bases (k, M, 3) and the rest (M, 3) in metres from the
-        hand's home, the weights (k,), the demonstration and its reconstruction (M, 3), the labels.
+        The time base (M,) in seconds, the kept bases (k, M, 3) and the rest (M, 3) in metres from
+        the hand's home, the weights (k,), the demonstration and its reconstruction (M, 3), the
+        labels.
     """
     return scene_and_database(selection, database, timing)[0]
 
 
 def resolve_timing(selection: SelectionFile, timing: str) -> str:
-    """ "auto" is the person's timing when the selection holds a time warp (select's default), else the
-    database's; the other two are themselves."""
+    """ "auto" is the person's timing when the selection holds a time warp (select's default), else
+    the database's; the other two are themselves."""
     if timing == "auto":
         return "database" if selection.warp_time_s is None else "demonstrated"
     return timing
 
 
 def check_paper_selection(selection: SelectionFile, path: Path) -> None:
-    """--paper plays and studies only what the paper's rules selected: the k largest |x*|, no warp."""
+    """--paper plays and studies only what the paper's rules selected: the k largest |x*|, no
+    warp."""
     topk, warp = selection.topk, selection.warp_time_s is not None
     if topk != "magnitude" or warp:
         made = f"--topk {topk}" + (" --warp dp" if warp else "")
-        raise PlaybackError(f"selected with {made}, not the paper's rules", path=path,
-                            hint="select again with --paper, or drop --paper here")
+        raise PlaybackError(
+            f"selected with {made}, not the paper's rules",
+            path=path,
+            hint="select again with --paper, or drop --paper here",
+        )
 
 
 def _time_base(selection: SelectionFile, db, timing: str) -> np.ndarray:
@@ -76,15 +83,20 @@ def _time_base(selection: SelectionFile, db, timing: str) -> np.ndarray:
     if timing == "database":
         return db.time_s
     if selection.warp_time_s is None:
-        raise PlaybackError("the selection has no time warp, so no demonstrated timing", field="--timing",
-                            hint="select again with --warp dp, or play with --timing database")
+        raise PlaybackError(
+            "the selection has no time warp, so no demonstrated timing",
+            field="--timing",
+            hint="select again with --warp dp, or play with --timing database",
+        )
     return selection.warp_time_s
 
 
-def scene_and_database(selection: SelectionFile, database: Path | None,
-                       timing: str = "database") -> tuple[PlaybackScene, MovementDatabase]:
+def scene_and_database(
+    selection: SelectionFile, database: Path | None, timing: str = "database"
+) -> tuple[PlaybackScene, MovementDatabase]:
     """The selection's scene and its database: the one it names (checked against its SHA-256), or
-    ``database``; the file's own fields were checked when it was read, this checks it against the bases.
+    ``database``; the file's own fields were checked when it was read, this checks it against the
+    bases.
 
     Parameters
     ----------
@@ -101,44 +113,78 @@ def scene_and_database(selection: SelectionFile, database: Path | None,
         if not db_path.exists():
             raise PlaybackError(f"the selection's database {db_path} is gone; pass --database")
         if selection.database_sha256 and file_sha256(db_path) != selection.database_sha256:
-            raise PlaybackError(f"{db_path} changed since the selection was made; select again or pass --database")
+            raise PlaybackError(
+                f"{db_path} changed since the selection was made; select again or pass --database"
+            )
         db = load_database(db_path)
     else:
         db, db_path = resolve_database(database)
         if selection.database_sha256 and file_sha256(db_path) != selection.database_sha256:
-            logger.warning("%s is not the database the selection was made with (%s); its weights may not fit "
-                           "these bases: select again with it", db_path, selection.record["database"])
+            logger.warning(
+                "%s is not the database the selection was made with (%s); its weights may not fit "
+                "these bases: select again with it",
+                db_path,
+                selection.record["database"],
+            )
     x = selection.x_star
     if x.shape != (db.n_bases,):
-        raise PlaybackError(f"the selection has {x.size} weights, the database {db.n_bases} bases",
-                            field="x_star", hint="select again with this database")
+        raise PlaybackError(
+            f"the selection has {x.size} weights, the database {db.n_bases} bases",
+            field="x_star",
+            hint="select again with this database",
+        )
     if len(selection.demonstration) != db.n_samples:
-        raise PlaybackError(f"the selection's demonstration has {len(selection.demonstration)} samples, the "
-                            f"database {db.n_samples}", field="demonstration", hint="select again with this database")
+        raise PlaybackError(
+            f"the selection's demonstration has {len(selection.demonstration)} samples, the "
+            f"database {db.n_samples}",
+            field="demonstration",
+            hint="select again with this database",
+        )
     selected = np.asarray(selection.selected, dtype=int)
-    # The paper's rule modulates the kept bases over the rest of x*; a refit rule's k bases are the interface.
+    # The paper's rule modulates the kept bases over the rest of x*; a refit rule's k bases are the
+    # interface.
     others = x.copy() if selection.keeps_rest else 0.0 * x
     others[selected] = 0.0
     return PlaybackScene(
-        time_s=_time_base(selection, db, timing), bases=db.trajectories[selected], weights=selection.weights,
-        rest=np.tensordot(others, db.trajectories, axes=1), demonstration=selection.demonstration,
-        reconstruction=np.tensordot(x, db.trajectories, axes=1), labels=[db.labels()[i] for i in selected],
+        time_s=_time_base(selection, db, timing),
+        bases=db.trajectories[selected],
+        weights=selection.weights,
+        rest=np.tensordot(others, db.trajectories, axes=1),
+        demonstration=selection.demonstration,
+        reconstruction=np.tensordot(x, db.trajectories, axes=1),
+        labels=[db.labels()[i] for i in selected],
     ), db
 
 
 def open_device(source: Path | str, record: Path | None = None):
-    """The input device for ``--input``: "gamepad" (a live pad) or a stick script; wrapped in a recorder if asked."""
+    """The input device for ``--input``: "gamepad" (a live pad) or a stick script; wrapped in a
+    recorder if asked."""
     pad = Gamepad() if str(source) == "gamepad" else ScriptedSticks(Path(source))
     return RecordingPad(pad, record) if record is not None else pad
 
 
-def play_selection(selection: Path, sticks: Path | str, *, rrd: Path | None, mcap: Path, database: Path | None = None,
-                   mapping: Mapping | None = None, record: Path | None = None, interface: str = "spiral",
-                   speed_m_s: float = DEFAULT_SPEED_M_S, serve: bool = False, connect: str | None = None,
-                   csv: Path | None = None,
-                   duration_s: float | None = None, foxglove: int | None = None,
-                   compression: str = "lz4", timing: str = "auto", ros2: Ros2Link | None = None) -> SessionReport:
-    """Play a selection with a stick script or a live pad on the simulated robot, and log the session.
+def play_selection(
+    selection: Path,
+    sticks: Path | str,
+    *,
+    rrd: Path | None,
+    mcap: Path,
+    database: Path | None = None,
+    mapping: Mapping | None = None,
+    record: Path | None = None,
+    interface: str = "spiral",
+    speed_m_s: float = DEFAULT_SPEED_M_S,
+    serve: bool = False,
+    connect: str | None = None,
+    csv: Path | None = None,
+    duration_s: float | None = None,
+    foxglove: int | None = None,
+    compression: str = "lz4",
+    timing: str = "auto",
+    ros2: Ros2Link | None = None,
+) -> SessionReport:
+    """Play a selection with a stick script or a live pad on the simulated robot, and log the
+    session.
 
     Parameters
     ----------
@@ -185,20 +231,32 @@ def play_selection(selection: Path, sticks: Path | str, *, rrd: Path | None, mca
     scene, db = scene_and_database(chosen, database, timing)
     robot = Robot.from_database(db)  # the robot the database was built on, never a default
     made = make_interface(interface, scene, mapping=mapping, speed_m_s=speed_m_s)
-    settings = {"selection": str(selection), "input": str(sticks), "database": str(database) if database else None,
-                "timing": timing}
-    sinks = SessionSinks(mcap=mcap, rrd=rrd, serve=serve, connect=connect, csv=csv, foxglove=foxglove,
-                         compression=compression, ros2=ros2)
+    settings = {
+        "selection": str(selection),
+        "input": str(sticks),
+        "database": str(database) if database else None,
+        "timing": timing,
+    }
+    sinks = SessionSinks(
+        mcap=mcap,
+        rrd=rrd,
+        serve=serve,
+        connect=connect,
+        csv=csv,
+        foxglove=foxglove,
+        compression=compression,
+        ros2=ros2,
+    )
     with open_device(sticks, record) as pad:
         return ControlLoop(robot, made, pad, sinks, duration_s=duration_s, settings=settings).run()
 
 
 def ros2_graph(link: Ros2Link, wait_s: float = 1.0) -> dict:
-    """``play --ros2 ... --dry-run``: join the graph, wait for discovery, and say what is there; nothing is
-    published but this node's own liveliness token.
+    """``play --ros2 ... --dry-run``: join the graph, wait for discovery, and say what is there;
+    nothing is published but this node's own liveliness token.
 
-    Returns the nodes, each topic with its type and its publishers' and subscriptions' nodes, and whether
-    a controller listens on the trajectory topic and the robot publishes its joint states.
+    Returns the nodes, each topic with its type and its publishers' and subscriptions' nodes, and
+    whether a controller listens on the trajectory topic and the robot publishes its joint states.
     """
     import time
 
@@ -210,11 +268,16 @@ def ros2_graph(link: Ros2Link, wait_s: float = 1.0) -> dict:
     topics: dict[str, dict] = {}
     for e in entities:
         if e.kind in (PUBLISHER, SUBSCRIPTION) and e.topic:
-            row = topics.setdefault(e.topic, {"topic": e.topic, "type": e.type_name, "publishers": [],
-                                              "subscriptions": []})
+            row = topics.setdefault(
+                e.topic,
+                {"topic": e.topic, "type": e.type_name, "publishers": [], "subscriptions": []},
+            )
             row["publishers" if e.kind == PUBLISHER else "subscriptions"].append(e.node_name)
-    return {"endpoint": link.endpoint, "domain": link.domain,
-            "nodes": sorted({e.node_name for e in entities if e.kind == NODE}),
-            "topics": [topics[t] for t in sorted(topics)],
-            "controller": bool(topics.get(link.trajectory_topic, {}).get("subscriptions")),
-            "joint_states": bool(topics.get(link.feedback_topic, {}).get("publishers"))}
+    return {
+        "endpoint": link.endpoint,
+        "domain": link.domain,
+        "nodes": sorted({e.node_name for e in entities if e.kind == NODE}),
+        "topics": [topics[t] for t in sorted(topics)],
+        "controller": bool(topics.get(link.trajectory_topic, {}).get("subscriptions")),
+        "joint_states": bool(topics.get(link.feedback_topic, {}).get("publishers")),
+    }

@@ -19,7 +19,9 @@ if TYPE_CHECKING:
 
 def _save(fig, path: Path) -> Path:
     path = Path(path)
-    write_atomic(path, lambda handle: fig.savefig(handle, format="png", dpi=110, bbox_inches="tight"))
+    write_atomic(
+        path, lambda handle: fig.savefig(handle, format="png", dpi=110, bbox_inches="tight")
+    )
     plt.close(fig)
     return path
 
@@ -35,7 +37,8 @@ def _axes3d(fig, position, title: str):
 
 
 def plot_database(db: MovementDatabase, path: Path) -> Path:
-    """One small 3-D panel per group of the family (for spirals, each size and length), members overlaid."""
+    """One small 3-D panel per group of the family (for spirals, each size and length), members
+    overlaid."""
     params = db.metadata.get("params") if isinstance(db.metadata.get("params"), list) else []
     groups: dict[str, list[int]] = {}
     for i in range(db.n_bases):
@@ -60,7 +63,11 @@ def plot_selection(selection: dict, db: MovementDatabase, path: Path) -> Path:
     demo = np.asarray(selection["demonstration"]) * 100
     recon = np.asarray(selection["reconstruction"]) * 100
     fig = plt.figure(figsize=(13, 4.2))
-    ax = _axes3d(fig, (1, 3, 1), f"demonstration and reconstruction (error {selection['relative_error']:.1%})")
+    ax = _axes3d(
+        fig,
+        (1, 3, 1),
+        f"demonstration and reconstruction (error {selection['relative_error']:.1%})",
+    )
     ax.plot(*demo.T, color="tab:orange", lw=1.4, label="demonstration")
     ax.plot(*recon.T, color="tab:blue", lw=1.0, label="reconstruction D x*")
     ax.legend(fontsize=7)
@@ -72,11 +79,16 @@ def plot_selection(selection: dict, db: MovementDatabase, path: Path) -> Path:
     ax.legend(fontsize=6)
     ax = fig.add_subplot(1, 3, 3)
     x = np.asarray(selection["x_star"])
-    ax.bar(np.arange(len(x)), x, color=["tab:red" if i in selection["selected"] else "tab:gray"
-                                        for i in range(len(x))])
+    ax.bar(
+        np.arange(len(x)),
+        x,
+        color=["tab:red" if i in selection["selected"] else "tab:gray" for i in range(len(x))],
+    )
     ax.set_xlabel("basis", fontsize=8)
     ax.set_ylabel("x*", fontsize=8)
-    ax.set_title(f"lasso weights, lambda={selection['lambda']:g}: {selection['nnz']} non-zero", fontsize=9)
+    ax.set_title(
+        f"lasso weights, lambda={selection['lambda']:g}: {selection['nnz']} non-zero", fontsize=9
+    )
     return _save(fig, path)
 
 
@@ -100,8 +112,13 @@ def plot_lambda_path(path_rows: list[dict], lam: float, path: Path) -> Path:
     return _save(fig, path)
 
 
-def plot_refinement(before: MovementDatabase, after: MovementDatabase, report: RefineReport, path: Path,
-                    n_atoms: int = 4) -> Path:
+def plot_refinement(
+    before: MovementDatabase,
+    after: MovementDatabase,
+    report: RefineReport,
+    path: Path,
+    n_atoms: int = 4,
+) -> Path:
     """The learning curve, and the atoms that moved most, before (dashed) and after."""
     fig = plt.figure(figsize=(12, 4.2))
     curve = fig.add_subplot(1, 1 + n_atoms, 1)
@@ -113,7 +130,9 @@ def plot_refinement(before: MovementDatabase, after: MovementDatabase, report: R
     moved = sorted(report.atoms, key=lambda a: -a.moved_rms_m)[:n_atoms]
     for k, atom in enumerate(moved):
         i = atom.index
-        ax = _axes3d(fig, (1, 1 + n_atoms, 2 + k), f"{atom.label}\nmoved {atom.moved_rms_m * 1e3:.1f} mm rms")
+        ax = _axes3d(
+            fig, (1, 1 + n_atoms, 2 + k), f"{atom.label}\nmoved {atom.moved_rms_m * 1e3:.1f} mm rms"
+        )
         old, new = before.trajectories[i] * 100, after.trajectories[i] * 100
         ax.plot(*old.T, color="0.55", ls="--", lw=1, label="stored")
         ax.plot(*new.T, color="tab:blue", lw=1.2, label="refined")
@@ -123,12 +142,24 @@ def plot_refinement(before: MovementDatabase, after: MovementDatabase, report: R
 
 
 def plot_batch(rows: list[dict], n_bases: int, path: Path) -> Path:
-    """A dataset at a glance: reconstruction errors, support sizes, and how often each basis is kept."""
+    """A dataset at a glance: reconstruction errors, support sizes, and how often each basis is
+    kept."""
     ok = [r for r in rows if r.get("status") == "ok"]
     fig, (errors, sizes, bases) = plt.subplots(1, 3, figsize=(13, 3.6))
-    errors.hist([100 * r["relative_error"] for r in ok], bins=20, color="tab:blue", alpha=0.8, label="all of x*")
-    errors.hist([100 * r["relative_error_topk"] for r in ok], bins=20, color="tab:orange", alpha=0.6,
-                label="top k kept")
+    errors.hist(
+        [100 * r["relative_error"] for r in ok],
+        bins=20,
+        color="tab:blue",
+        alpha=0.8,
+        label="all of x*",
+    )
+    errors.hist(
+        [100 * r["relative_error_topk"] for r in ok],
+        bins=20,
+        color="tab:orange",
+        alpha=0.6,
+        label="top k kept",
+    )
     errors.set_xlabel("reconstruction error (%)")
     errors.set_ylabel("recordings")
     errors.legend(fontsize=8)

@@ -28,15 +28,33 @@ from pipeline._errors import BatchError
 from pipeline._times import as_utc, timestamp_type, utc_now
 
 TLX = (  # (column, the question) as the instrument asks it
-    ("tlx_mental", "Mental demand: how mentally demanding was the task? (0 very low - 100 very high)"),
-    ("tlx_physical", "Physical demand: how physically demanding was the task? (0 very low - 100 very high)"),
-    ("tlx_temporal", "Temporal demand: how hurried or rushed was the pace? (0 very low - 100 very high)"),
-    ("tlx_performance", "Performance: how successful were you in doing what you were asked? (0 perfect - 100 "
-                        "failure)"),
-    ("tlx_effort", "Effort: how hard did you have to work for your level of performance? (0 very low - 100 "
-                   "very high)"),
-    ("tlx_frustration", "Frustration: how insecure, discouraged, irritated, stressed or annoyed were you? (0 "
-                        "very low - 100 very high)"),
+    (
+        "tlx_mental",
+        "Mental demand: how mentally demanding was the task? (0 very low - 100 very high)",
+    ),
+    (
+        "tlx_physical",
+        "Physical demand: how physically demanding was the task? (0 very low - 100 very high)",
+    ),
+    (
+        "tlx_temporal",
+        "Temporal demand: how hurried or rushed was the pace? (0 very low - 100 very high)",
+    ),
+    (
+        "tlx_performance",
+        "Performance: how successful were you in doing what you were asked? (0 perfect - 100 "
+        "failure)",
+    ),
+    (
+        "tlx_effort",
+        "Effort: how hard did you have to work for your level of performance? (0 very low - 100 "
+        "very high)",
+    ),
+    (
+        "tlx_frustration",
+        "Frustration: how insecure, discouraged, irritated, stressed or annoyed were you? (0 "
+        "very low - 100 very high)",
+    ),
 )
 SUS = (
     "I think that I would like to use this system frequently.",
@@ -61,7 +79,8 @@ def tlx_raw(answers: dict) -> float:
 
 
 def sus_score(answers: dict) -> float:
-    """The SUS score, 0-100: 2.5 x (sum over odd items of (a - 1) + sum over even items of (5 - a))."""
+    """The SUS score, 0-100: 2.5 x (sum over odd items of (a - 1) + sum over even items of (5 -
+    a))."""
     values = [int(answers[c]) for c in SUS_COLUMNS]
     return 2.5 * sum((v - 1) if i % 2 == 0 else (5 - v) for i, v in enumerate(values))
 
@@ -78,23 +97,36 @@ def _check(column: str, value: str) -> int | None:
 
 
 def scored(row: dict, source: str) -> dict:
-    return row | {"tlx_raw": tlx_raw(row), "sus_score": sus_score(row), "source": source, "wall_time": utc_now()}
+    return row | {
+        "tlx_raw": tlx_raw(row),
+        "sus_score": sus_score(row),
+        "source": source,
+        "wall_time": utc_now(),
+    }
 
 
 def ask(participant: str, interface: str, read: TextIO, write: TextIO) -> dict:
     """Ask both instruments on a terminal, one question at a time; a wrong answer is asked again."""
     row: dict = {"participant": participant, "interface": interface}
-    write.write(f"\n{participant}, the {interface} interface: six questions on workload, then ten on usability.\n")
+    write.write(
+        f"\n{participant}, the {interface} interface: six questions on workload, then ten on "
+        "usability.\n"
+    )
     questions = [(c, q, "0-100, in steps of 5") for c, q in TLX]
-    questions += [(c, s, "1 strongly disagree - 5 strongly agree") for c, s in zip(SUS_COLUMNS, SUS, strict=True)]
+    questions += [
+        (c, s, "1 strongly disagree - 5 strongly agree")
+        for c, s in zip(SUS_COLUMNS, SUS, strict=True)
+    ]
     for number, (column, question, scale) in enumerate(questions, start=1):
         while True:
             write.write(f"[{number}/{len(questions)}] {question}\n  {scale}: ")
             write.flush()
             line = read.readline()
             if not line:
-                raise BatchError("the questionnaire's input ended before the last answer",
-                                 hint="run the same command to continue; answers already given are not kept")
+                raise BatchError(
+                    "the questionnaire's input ended before the last answer",
+                    hint="run the same command to continue; answers already given are not kept",
+                )
             value = _check(column, line)
             if value is not None:
                 row[column] = value
@@ -104,8 +136,8 @@ def ask(participant: str, interface: str, read: TextIO, write: TextIO) -> dict:
 
 
 def read_answers(path: Path) -> list[dict]:
-    """Answers collected on paper: a CSV with ``QUESTIONNAIRE_COLUMNS``, one row per participant and interface;
-    a bad value is one line naming the file, line and column."""
+    """Answers collected on paper: a CSV with ``QUESTIONNAIRE_COLUMNS``, one row per participant and
+    interface; a bad value is one line naming the file, line and column."""
     try:
         text = Path(path).read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
@@ -113,17 +145,28 @@ def read_answers(path: Path) -> list[dict]:
     reader = csv.DictReader(io.StringIO(text))
     missing = [c for c in QUESTIONNAIRE_COLUMNS if c not in (reader.fieldnames or [])]
     if missing:
-        raise BatchError(f"missing columns {', '.join(missing)}", path=path, line=1,
-                         hint=f"the header is {','.join(QUESTIONNAIRE_COLUMNS)}")
+        raise BatchError(
+            f"missing columns {', '.join(missing)}",
+            path=path,
+            line=1,
+            hint=f"the header is {','.join(QUESTIONNAIRE_COLUMNS)}",
+        )
     rows = []
     for line, raw in enumerate(reader, start=2):
-        row: dict = {"participant": raw["participant"].strip(), "interface": raw["interface"].strip()}
+        row: dict = {
+            "participant": raw["participant"].strip(),
+            "interface": raw["interface"].strip(),
+        }
         for column in QUESTIONNAIRE_COLUMNS[2:]:
             value = _check(column, raw[column] or "")
             if value is None:
                 scale = "0-100 in steps of 5" if column.startswith("tlx_") else "1-5"
-                raise BatchError(f"{raw[column]!r} is not an answer on this scale ({scale})", path=path, line=line,
-                                 field=column)
+                raise BatchError(
+                    f"{raw[column]!r} is not an answer on this scale ({scale})",
+                    path=path,
+                    line=line,
+                    field=column,
+                )
             row[column] = value
         rows.append(scored(row, f"file:{Path(path).name}"))
     return rows
@@ -142,8 +185,8 @@ def read_stored(folder: Path) -> list[dict]:
 
 
 def store(folder: Path, rows: list[dict]) -> None:
-    """Add ``rows`` to the folder's questionnaires (a participant and interface answered again replaces
-    its row), as questionnaires.parquet and questionnaires.csv."""
+    """Add ``rows`` to the folder's questionnaires (a participant and interface answered again
+    replaces its row), as questionnaires.parquet and questionnaires.csv."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -153,8 +196,13 @@ def store(folder: Path, rows: list[dict]) -> None:
     fields = [("participant", pa.string()), ("interface", pa.string())]
     fields += [(c, pa.float64()) for c in (*QUESTIONNAIRE_COLUMNS[2:], "tlx_raw", "sus_score")]
     fields += [("source", pa.string()), ("wall_time", timestamp_type())]
-    table = pa.Table.from_pylist([{k: r.get(k) for k in STORED_COLUMNS} | {"wall_time": as_utc(r.get("wall_time"))}
-                                  for r in table_rows], schema=pa.schema(fields))
+    table = pa.Table.from_pylist(
+        [
+            {k: r.get(k) for k in STORED_COLUMNS} | {"wall_time": as_utc(r.get("wall_time"))}
+            for r in table_rows
+        ],
+        schema=pa.schema(fields),
+    )
     folder.mkdir(parents=True, exist_ok=True)
     write_atomic(folder / "questionnaires.parquet", lambda handle: pq.write_table(table, handle))
     text = io.StringIO()
@@ -162,4 +210,6 @@ def store(folder: Path, rows: list[dict]) -> None:
     writer.writeheader()
     for r in table_rows:
         writer.writerow({k: r.get(k) for k in STORED_COLUMNS})
-    write_atomic(folder / "questionnaires.csv", lambda handle: handle.write(text.getvalue().encode()))
+    write_atomic(
+        folder / "questionnaires.csv", lambda handle: handle.write(text.getvalue().encode())
+    )

@@ -1,4 +1,5 @@
-"""Refining a database on demonstrations: learning (dictionary), reachability (playback), provenance."""
+"""Refining a database on demonstrations: learning (dictionary), reachability (playback),
+provenance."""
 
 from __future__ import annotations
 
@@ -54,13 +55,16 @@ class RefineSettings:
 def _check_samples(db: MovementDatabase, demos: Sequence[tuple[Path, Demonstration]]) -> np.ndarray:
     for path, demo in demos:
         if demo.n_samples != db.n_samples:
-            raise DatabaseError(f"{path}: {demo.n_samples} samples, the database {db.n_samples}; "
-                                "ingest it again with --database pointing at this database")
+            raise DatabaseError(
+                f"{path}: {demo.n_samples} samples, the database {db.n_samples}; "
+                "ingest it again with --database pointing at this database"
+            )
     return np.stack([demo.trajectory.ravel() for _, demo in demos])
 
 
-def _reachable(chain: HandChain, robot: Robot, wanted: np.ndarray, old: MovementDatabase,
-               changed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
+def _reachable(
+    chain: HandChain, robot: Robot, wanted: np.ndarray, old: MovementDatabase, changed: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
     """Solve the changed atoms by IK; project or restore the ones the robot cannot follow."""
     trajectories = wanted.copy()
     joints = old.joint_trajectories.copy()
@@ -86,7 +90,9 @@ def _reachable(chain: HandChain, robot: Robot, wanted: np.ndarray, old: Movement
         joints[i] = robot.full_posture(ik.q[k])
         ik_error[i] = worst
         if status == "projected":
-            notes.append({"index": int(i), "status": status, "ik_error_m": float(ik.error[k].max())})
+            notes.append(
+                {"index": int(i), "status": status, "ik_error_m": float(ik.error[k].max())}
+            )
     return trajectories, joints, ik_error, notes
 
 
@@ -95,10 +101,15 @@ def _errors(d: np.ndarray, ys: np.ndarray, lam: float) -> list[float]:
     return [float(selector.fit(d, y).selection_.relative_error) for y in ys]
 
 
-def refine_database(db: MovementDatabase, db_path: Path, demos: Sequence[tuple[Path, Demonstration]],
-                    settings: RefineSettings = RefineSettings(), held_out: Sequence[tuple[Path, Demonstration]] = (),
-                    robot: Robot | None = None,
-                    progress=lambda done, total: None) -> tuple[MovementDatabase, RefineReport]:
+def refine_database(
+    db: MovementDatabase,
+    db_path: Path,
+    demos: Sequence[tuple[Path, Demonstration]],
+    settings: RefineSettings = RefineSettings(),
+    held_out: Sequence[tuple[Path, Demonstration]] = (),
+    robot: Robot | None = None,
+    progress=lambda done, total: None,
+) -> tuple[MovementDatabase, RefineReport]:
     """Refine ``db`` on ``demos`` by online dictionary learning, then solve the moved atoms by IK.
 
     Parameters
@@ -120,15 +131,21 @@ def refine_database(db: MovementDatabase, db_path: Path, demos: Sequence[tuple[P
     Returns
     -------
     (MovementDatabase, RefineReport)
-        The refined database (atoms the robot cannot follow projected onto its reach or kept) and the
-        report: errors before and after (lasso, relative), the objective per pass, each atom's status.
+        The refined database (atoms the robot cannot follow projected onto its reach or kept) and
+        the report: errors before and after (lasso, relative), the objective per pass, each atom's
+        status.
     """
     if not demos:
         raise DatabaseError("refinement needs at least one demonstration")
     ys = _check_samples(db, demos)
     held = _check_samples(db, held_out) if held_out else np.empty((0, ys.shape[1]))
-    learner = OnlineDictionaryLearning(lam=settings.lam, n_passes=settings.passes, frozen=settings.frozen,
-                                       anchor=settings.anchor, random_state=settings.seed)
+    learner = OnlineDictionaryLearning(
+        lam=settings.lam,
+        n_passes=settings.passes,
+        frozen=settings.frozen,
+        anchor=settings.anchor,
+        random_state=settings.seed,
+    )
     learned = learner.fit(ys, dict_init=db.matrix, progress=progress)
     wanted = learned.dictionary_.T.reshape(db.trajectories.shape)
     changed = np.linalg.norm(wanted - db.trajectories, axis=(1, 2)) > 1e-12
@@ -139,14 +156,24 @@ def refine_database(db: MovementDatabase, db_path: Path, demos: Sequence[tuple[P
     metadata["parent"] = {"path": str(db_path), "sha256": file_sha256(db_path)}
     metadata["refinement"] = {
         "method": "online dictionary learning (Mairal et al. 2009), warm-started from the parent",
-        "lambda": settings.lam, "passes": settings.passes, "frozen": list(settings.frozen),
-        "anchor": settings.anchor, "seed": settings.seed,
-        "demonstrations": [{"path": str(p), "sha256": file_sha256(p) if Path(p).is_file() else None}
-                           for p, _ in demos],
+        "lambda": settings.lam,
+        "passes": settings.passes,
+        "frozen": list(settings.frozen),
+        "anchor": settings.anchor,
+        "seed": settings.seed,
+        "demonstrations": [
+            {"path": str(p), "sha256": file_sha256(p) if Path(p).is_file() else None}
+            for p, _ in demos
+        ],
         "objective": learned.objective_,
     }
-    refined = MovementDatabase(trajectories=trajectories, time_s=db.time_s, joint_trajectories=joints,
-                               joint_names=db.joint_names, metadata=metadata)
+    refined = MovementDatabase(
+        trajectories=trajectories,
+        time_s=db.time_s,
+        joint_trajectories=joints,
+        joint_names=db.joint_names,
+        metadata=metadata,
+    )
     return refined, _report(db, refined, ys, held, held_out, learned, notes, settings)
 
 
@@ -174,7 +201,8 @@ class AtomChange:
 
 @dataclass(frozen=True)
 class RefineReport:
-    """What ``refine_database`` learnt and what it cost (``pipeline refine --json`` prints ``to_dict()``).
+    """What ``refine_database`` learnt and what it cost (``pipeline refine --json`` prints
+    ``to_dict()``).
 
     Attributes
     ----------
@@ -223,22 +251,44 @@ def _report(db, refined, ys, held, held_out, learned, notes, settings) -> Refine
     relative = np.linalg.norm(delta, axis=(1, 2)) / np.linalg.norm(db.trajectories, axis=(1, 2))
     status = {n["index"]: n["status"] for n in notes}
     labels = db.labels()
-    atoms = tuple(AtomChange(i, labels[i], float(moved[i]), float(relative[i]),
-                             "frozen" if i in settings.frozen else status.get(i, "refined" if moved[i] > 0 else (
-                                 "unused" if not learned.used_[i] else "unchanged")))
-                  for i in range(db.n_bases))
+    atoms = tuple(
+        AtomChange(
+            i,
+            labels[i],
+            float(moved[i]),
+            float(relative[i]),
+            "frozen"
+            if i in settings.frozen
+            else status.get(
+                i,
+                "refined" if moved[i] > 0 else ("unused" if not learned.used_[i] else "unchanged"),
+            ),
+        )
+        for i in range(db.n_bases)
+    )
     held_fields: dict = {}
     if len(held):
-        before, after = _errors(db.matrix, held, settings.lam), _errors(refined.matrix, held, settings.lam)
+        before, after = (
+            _errors(db.matrix, held, settings.lam),
+            _errors(refined.matrix, held, settings.lam),
+        )
         held_fields = {
-            "held_out_error_before": float(np.mean(before)), "held_out_error_after": float(np.mean(after)),
-            "held_out": tuple({"path": str(p), "error_before": b, "error_after": a}
-                              for (p, _), b, a in zip(held_out, before, after, strict=True)),
+            "held_out_error_before": float(np.mean(before)),
+            "held_out_error_after": float(np.mean(after)),
+            "held_out": tuple(
+                {"path": str(p), "error_before": b, "error_after": a}
+                for (p, _), b, a in zip(held_out, before, after, strict=True)
+            ),
         }
     return RefineReport(
-        demonstrations=len(ys), objective=list(learned.objective_),
+        demonstrations=len(ys),
+        objective=list(learned.objective_),
         training_error_before=float(np.mean(_errors(db.matrix, ys, settings.lam))),
         training_error_after=float(np.mean(_errors(refined.matrix, ys, settings.lam))),
-        atoms_moved=int(np.count_nonzero(moved > 0)), max_atom_moved_rms_m=float(moved.max()),
+        atoms_moved=int(np.count_nonzero(moved > 0)),
+        max_atom_moved_rms_m=float(moved.max()),
         atoms_projected=sum(a.status == "projected" for a in atoms),
-        atoms_kept_unreachable=sum(a.status == "kept" for a in atoms), atoms=atoms, **held_fields)
+        atoms_kept_unreachable=sum(a.status == "kept" for a in atoms),
+        atoms=atoms,
+        **held_fields,
+    )

@@ -38,37 +38,53 @@ from pipeline._stats import BLOCK, by_person, mean_ci, median_ci, person_numbers
 
 
 def collect_rows(folders: list[Path]) -> list[dict]:
-    """Every trial row under the study folders given (a counterbalanced or planned folder holds one per
-    interface); each folder once."""
+    """Every trial row under the study folders given (a counterbalanced or planned folder holds one
+    per interface); each folder once."""
     from pipeline._study import read_rows, study_folders
 
     rows = [r for folder in study_folders(folders) for r in read_rows(folder)]
     if not rows:
-        raise BatchError(f"no trials under {', '.join(str(f) for f in folders)}",
-                         hint="give the folders 'pipeline study --out' wrote")
+        raise BatchError(
+            f"no trials under {', '.join(str(f) for f in folders)}",
+            hint="give the folders 'pipeline study --out' wrote",
+        )
     return rows
 
 
 def _paired(people: dict, numerator: str, denominator: str) -> dict | None:
     """Paired tests of the last-five means, numerator against denominator, across participants."""
 
-    pairs = [(person_numbers(ifs[numerator])["last5_mean"], person_numbers(ifs[denominator])["last5_mean"], pid)
-             for pid, ifs in sorted(people.items()) if numerator in ifs and denominator in ifs]
+    pairs = [
+        (
+            person_numbers(ifs[numerator])["last5_mean"],
+            person_numbers(ifs[denominator])["last5_mean"],
+            pid,
+        )
+        for pid, ifs in sorted(people.items())
+        if numerator in ifs and denominator in ifs
+    ]
     if len(pairs) < 2:
         return None
     a, b = np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
-    out: dict = {"n": len(pairs), "participants": [p[2] for p in pairs], "measure": "mean error of the last "
-                 f"{BLOCK} counted trials, per participant", "numerator": numerator, "denominator": denominator}
+    out: dict = {
+        "n": len(pairs),
+        "participants": [p[2] for p in pairs],
+        "measure": f"mean error of the last {BLOCK} counted trials, per participant",
+        "numerator": numerator,
+        "denominator": denominator,
+    }
     out |= _paired_tests(a, b)
     out["ratio"] = median_ci(a / np.maximum(b, 1e-12)) | {
-        "method": "median of per-participant ratios; 95 % percentile bootstrap (scipy.stats.bootstrap, 9999 "
-                  "resamples, seed 0)"}
+        "method": "median of per-participant ratios; 95 % percentile bootstrap "
+        "(scipy.stats.bootstrap, 9999 "
+        "resamples, seed 0)"
+    }
     return out
 
 
 def _paired_tests(a: np.ndarray, b: np.ndarray) -> dict:
-    """The Wilcoxon signed-rank test with its rank-biserial r (where any difference is not zero) and the
-    paired t-test, of a against b."""
+    """The Wilcoxon signed-rank test with its rank-biserial r (where any difference is not zero) and
+    the paired t-test, of a against b."""
     from scipy import stats
 
     out: dict = {"t_test": _t_test(a, b)}
@@ -78,15 +94,19 @@ def _paired_tests(a: np.ndarray, b: np.ndarray) -> dict:
         ranks = stats.rankdata(np.abs(diff[diff != 0]))
         positive = float(ranks[diff[diff != 0] > 0].sum())
         negative = float(ranks[diff[diff != 0] < 0].sum())
-        out["wilcoxon"] = {"statistic": float(w.statistic), "p": float(w.pvalue),
-                           "rank_biserial_r": (positive - negative) / (positive + negative),
-                           "method": "scipy.stats.wilcoxon, two-sided, zero differences dropped (wilcox); "
-                                     "r = (W+ - W-) / (W+ + W-)"}
+        out["wilcoxon"] = {
+            "statistic": float(w.statistic),
+            "p": float(w.pvalue),
+            "rank_biserial_r": (positive - negative) / (positive + negative),
+            "method": "scipy.stats.wilcoxon, two-sided, zero differences dropped (wilcox); "
+            "r = (W+ - W-) / (W+ + W-)",
+        }
     return out
 
 
 def _t_test(a: np.ndarray, b: np.ndarray) -> dict | None:
-    """A paired t-test with Cohen's d_z; None where every difference is the same (no spread to test)."""
+    """A paired t-test with Cohen's d_z; None where every difference is the same (no spread to
+    test)."""
     from scipy import stats
 
     diff = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
@@ -94,9 +114,15 @@ def _t_test(a: np.ndarray, b: np.ndarray) -> dict | None:
     if not sd > 0:
         return None
     t = stats.ttest_rel(a, b)
-    return {"statistic": float(t.statistic), "p": float(t.pvalue), "df": len(diff) - 1,
-            "cohens_dz": float(diff.mean() / sd), "mean_difference": float(diff.mean()),
-            "method": "scipy.stats.ttest_rel, two-sided; d_z = mean(difference) / sd(difference, ddof 1)"}
+    return {
+        "statistic": float(t.statistic),
+        "p": float(t.pvalue),
+        "df": len(diff) - 1,
+        "cohens_dz": float(diff.mean() / sd),
+        "mean_difference": float(diff.mean()),
+        "method": "scipy.stats.ttest_rel, two-sided; d_z = mean(difference) / sd(difference, ddof "
+        "1)",
+    }
 
 
 def _learning(trials_by_person: dict[str, list[dict]]) -> dict:
@@ -109,33 +135,48 @@ def _learning(trials_by_person: dict[str, list[dict]]) -> dict:
         if len(t) >= 2 and np.all(e > 0) and np.ptp(t) > 0:
             slopes.append(float(stats.linregress(t, np.log(e)).slope))
         ratios.append(person_numbers(trials)["last_over_first"])
-    return {"log_error_slope_per_trial": mean_ci(slopes) | {
-                "method": "per participant, scipy.stats.linregress of log(error) on counted trial number; mean "
-                          "across participants with a 95 % t interval"},
-            "last5_over_first5": median_ci(ratios) | {
-                "method": "median of per-participant ratios; 95 % percentile bootstrap"}}
+    return {
+        "log_error_slope_per_trial": mean_ci(slopes)
+        | {
+            "method": "per participant, scipy.stats.linregress of log(error) on counted trial "
+            "number; mean "
+            "across participants with a 95 % t interval"
+        },
+        "last5_over_first5": median_ci(ratios)
+        | {"method": "median of per-participant ratios; 95 % percentile bootstrap"},
+    }
 
 
 def _questionnaire_stats(answers: list[dict]) -> dict:
-    """NASA-TLX (raw) and SUS per interface across participants, and direct against spiral, paired."""
-    out: dict = {"n_rows": len(answers), "method": "raw NASA-TLX: mean of six 0-100 scales (Hart 2006); SUS: "
-                 "Brooke 1996; mean across participants with a 95 % t interval; paired tests over participants "
-                 "with both interfaces (scipy.stats.wilcoxon, scipy.stats.ttest_rel)"}
+    """NASA-TLX (raw) and SUS per interface across participants, and direct against spiral,
+    paired."""
+    out: dict = {
+        "n_rows": len(answers),
+        "method": "raw NASA-TLX: mean of six 0-100 scales (Hart 2006); SUS: "
+        "Brooke 1996; mean across participants with a 95 % t interval; paired tests over "
+        "participants "
+        "with both interfaces (scipy.stats.wilcoxon, scipy.stats.ttest_rel)",
+    }
     for measure in ("tlx_raw", "sus_score"):
         by = {(r["participant"], r["interface"]): float(r[measure]) for r in answers}
         interfaces = sorted({i for _, i in by})
-        entry: dict = {name: mean_ci([v for (_, i), v in by.items() if i == name]) for name in interfaces}
+        entry: dict = {
+            name: mean_ci([v for (_, i), v in by.items() if i == name]) for name in interfaces
+        }
         both = sorted(p for p, i in by if i == "direct" and (p, "spiral") in by)
         if len(both) >= 2:
-            a, b = np.array([by[(p, "direct")] for p in both]), np.array([by[(p, "spiral")] for p in both])
+            a, b = (
+                np.array([by[(p, "direct")] for p in both]),
+                np.array([by[(p, "spiral")] for p in both]),
+            )
             entry["direct_vs_spiral"] = {"n": len(both)} | _paired_tests(a, b)
         out[measure] = entry
     return out
 
 
 def report_stats(rows: list[dict], answers: list[dict] | None = None) -> dict:
-    """The report's statistics (see the module), from the trial rows (and questionnaire answers) of every
-    participant.
+    """The report's statistics (see the module), from the trial rows (and questionnaire answers) of
+    every participant.
 
     Parameters
     ----------
@@ -154,13 +195,21 @@ def report_stats(rows: list[dict], answers: list[dict] | None = None) -> dict:
     """
     people = by_person(rows)
     interfaces = sorted({i for ifs in people.values() for i in ifs})
-    out: dict = {"participants": sorted(people), "interfaces": interfaces, "unit": "participant",
-                 "practice_trials_excluded": sum(bool(r.get("practice")) for r in rows),
-                 "failed_trials_excluded": sum(r.get("status") == "failed" for r in rows),
-                 "per_participant": {pid: {name: person_numbers(trials) for name, trials in ifs.items()}
-                                     for pid, ifs in sorted(people.items())},
-                 "learning": {name: _learning({pid: ifs[name] for pid, ifs in people.items() if name in ifs})
-                              for name in interfaces}}
+    out: dict = {
+        "participants": sorted(people),
+        "interfaces": interfaces,
+        "unit": "participant",
+        "practice_trials_excluded": sum(bool(r.get("practice")) for r in rows),
+        "failed_trials_excluded": sum(r.get("status") == "failed" for r in rows),
+        "per_participant": {
+            pid: {name: person_numbers(trials) for name, trials in ifs.items()}
+            for pid, ifs in sorted(people.items())
+        },
+        "learning": {
+            name: _learning({pid: ifs[name] for pid, ifs in people.items() if name in ifs})
+            for name in interfaces
+        },
+    }
     if "direct" in interfaces and "spiral" in interfaces:
         out["direct_vs_spiral"] = _paired(people, "direct", "spiral")
     if answers:
@@ -181,7 +230,12 @@ def _figure(people: dict, interfaces: list[str]) -> bytes:
         n = max(r["trial"] for trials in mine for r in trials)
         x, centre, low, high = [], [], [], []
         for trial in range(1, n + 1):
-            values = [r["error_rms_relative"] * 100 for trials in mine for r in trials if r["trial"] == trial]
+            values = [
+                r["error_rms_relative"] * 100
+                for trials in mine
+                for r in trials
+                if r["trial"] == trial
+            ]
             if not values:
                 continue
             stats = mean_ci(values)
@@ -207,35 +261,60 @@ def _html(stats: dict, figure: bytes) -> str:
     def cell(v) -> str:
         return html.escape(f"{v:.4g}" if isinstance(v, float) else str(v))
 
-    rows = "".join(f"<tr><td>{cell(pid)}</td><td>{cell(name)}</td><td>{cell(n['first5_mean'])}</td>"
-                   f"<td>{cell(n['last5_mean'])}</td><td>{cell(n['trials'])}</td></tr>"
-                   for pid, ifs in stats["per_participant"].items() for name, n in ifs.items())
+    rows = "".join(
+        f"<tr><td>{cell(pid)}</td><td>{cell(name)}</td><td>{cell(n['first5_mean'])}</td>"
+        f"<td>{cell(n['last5_mean'])}</td><td>{cell(n['trials'])}</td></tr>"
+        for pid, ifs in stats["per_participant"].items()
+        for name, n in ifs.items()
+    )
     comparison = stats.get("direct_vs_spiral")
     tests = "<p>Fewer than two participants with both interfaces: no paired test.</p>"
     if comparison:
         w, t, ratio = comparison.get("wilcoxon"), comparison["t_test"], comparison["ratio"]
-        tests = (f"<p>Direct against spiral, last five counted trials, n = {comparison['n']} participants.</p><ul>"
-                 + (f"<li>Wilcoxon signed-rank: W = {cell(w['statistic'])}, p = {cell(w['p'])}, rank-biserial "
-                    f"r = {cell(w['rank_biserial_r'])}</li>" if w else "")
-                 + (f"<li>Paired t-test: t({t['df']}) = {cell(t['statistic'])}, p = {cell(t['p'])}, "
-                    f"Cohen's d<sub>z</sub> = {cell(t['cohens_dz'])}</li>" if t else
-                    "<li>Paired t-test: every difference is the same; no test</li>")
-                 + f"<li>Median ratio direct/spiral {cell(ratio['median'])}, 95 % bootstrap CI "
-                   f"{cell(ratio['ci95'])}</li></ul>")
-    learning = "".join(f"<li>{cell(name)}: slope of log error {cell(v['log_error_slope_per_trial']['mean'])} per "
-                       f"trial (95 % CI {cell(v['log_error_slope_per_trial']['ci95'])}), last 5 / first 5 "
-                       f"{cell(v['last5_over_first5']['median'])}</li>" for name, v in stats["learning"].items())
+        tests = (
+            f"<p>Direct against spiral, last five counted trials, n = {comparison['n']} "
+            "participants.</p><ul>"
+            + (
+                f"<li>Wilcoxon signed-rank: W = {cell(w['statistic'])}, p = {cell(w['p'])}, "
+                "rank-biserial "
+                f"r = {cell(w['rank_biserial_r'])}</li>"
+                if w
+                else ""
+            )
+            + (
+                f"<li>Paired t-test: t({t['df']}) = {cell(t['statistic'])}, p = {cell(t['p'])}, "
+                f"Cohen's d<sub>z</sub> = {cell(t['cohens_dz'])}</li>"
+                if t
+                else "<li>Paired t-test: every difference is the same; no test</li>"
+            )
+            + f"<li>Median ratio direct/spiral {cell(ratio['median'])}, 95 % bootstrap CI "
+            f"{cell(ratio['ci95'])}</li></ul>"
+        )
+    learning = "".join(
+        f"<li>{cell(name)}: slope of log error {cell(v['log_error_slope_per_trial']['mean'])} per "
+        f"trial (95 % CI {cell(v['log_error_slope_per_trial']['ci95'])}), last 5 / first 5 "
+        f"{cell(v['last5_over_first5']['median'])}</li>"
+        for name, v in stats["learning"].items()
+    )
     image = base64.b64encode(figure).decode()
     forms = stats.get("questionnaires")
     questionnaires = "<p>No questionnaires in these folders.</p>"
     if forms:
-        questionnaires = "<ul>" + "".join(
-            f"<li>{cell(label)}, {cell(name)}: {cell(v['mean'])} (95 % CI {cell(v['ci95'])}, n = {v['n']})</li>"
-            for measure, label in (("tlx_raw", "raw NASA-TLX"), ("sus_score", "SUS"))
-            for name, v in forms[measure].items() if name != "direct_vs_spiral") + "</ul>"
+        questionnaires = (
+            "<ul>"
+            + "".join(
+                f"<li>{cell(label)}, {cell(name)}: {cell(v['mean'])} (95 % CI {cell(v['ci95'])}, n "
+                f"= {v['n']})</li>"
+                for measure, label in (("tlx_raw", "raw NASA-TLX"), ("sus_score", "SUS"))
+                for name, v in forms[measure].items()
+                if name != "direct_vs_spiral"
+            )
+            + "</ul>"
+        )
     return f"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>Study report</title>
-<style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}}td,th{{padding:.2em .8em}}</style></head>
+<style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}}
+td,th{{padding:.2em .8em}}</style></head>
 <body><h1>Study report</h1>
 <p>Participants: {cell(", ".join(stats["participants"]))}.
 Practice trials excluded: {stats["practice_trials_excluded"]};
@@ -244,7 +323,8 @@ failed trials excluded: {stats["failed_trials_excluded"]}. Every spread is acros
 <h2>Comparison</h2>{tests}
 <h2>Learning</h2><ul>{learning}</ul>
 <h2>Workload and usability</h2>{questionnaires}
-<h2>Per participant</h2><table><tr><th>participant</th><th>interface</th><th>first 5</th><th>last 5</th>
+<h2>Per participant</h2><table>
+<tr><th>participant</th><th>interface</th><th>first 5</th><th>last 5</th>
 <th>counted trials</th></tr>{rows}</table>
 <p>Methods and every number: stats.json beside this page.</p></body></html>
 """

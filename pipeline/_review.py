@@ -1,4 +1,5 @@
-"""What a recording holds, without a viewer: entities and series of an .rrd, topics and limits of an .mcap."""
+"""What a recording holds, without a viewer: entities and series of an .rrd, topics and limits of an
+.mcap."""
 
 from __future__ import annotations
 
@@ -56,8 +57,11 @@ class ReviewSummary:
     def to_dict(self) -> dict:
         """The JSON ``review --json`` prints: the fields this kind of file has."""
         always = ("file", "kind", "time_range_s", "executed_movements")
-        return {f.name: getattr(self, f.name) for f in fields(self)
-                if f.name in always or getattr(self, f.name) is not None}
+        return {
+            f.name: getattr(self, f.name)
+            for f in fields(self)
+            if f.name in always or getattr(self, f.name) is not None
+        }
 
 
 def _rrd_summary(path: Path) -> ReviewSummary:
@@ -72,17 +76,27 @@ def _rrd_summary(path: Path) -> ReviewSummary:
             rows[chunk.entity_path] += chunk.num_rows
             if "time" in chunk.timeline_names and not chunk.is_static:
                 batch = chunk.to_record_batch()
-                times = batch.column(batch.schema.names.index("time")).cast("int64").to_numpy(zero_copy_only=False)
+                times = (
+                    batch.column(batch.schema.names.index("time"))
+                    .cast("int64")
+                    .to_numpy(zero_copy_only=False)
+                )
                 if len(times):
                     start, stop = min(start, times.min() * 1e-9), max(stop, times.max() * 1e-9)
     except Exception as exc:  # the reader raises its own types for a damaged file
-        raise PlaybackError(f"{path}: not a readable Rerun recording ({type(exc).__name__}: {exc})") from None
+        raise PlaybackError(
+            f"{path}: not a readable Rerun recording ({type(exc).__name__}: {exc})"
+        ) from None
     joints = sorted(e for e in rows if e.startswith("/robot/joints/"))
     return ReviewSummary(
-        file=str(path), kind="rrd", entities=dict(sorted(rows.items())),
+        file=str(path),
+        kind="rrd",
+        entities=dict(sorted(rows.items())),
         time_range_s=[float(start), float(stop)] if np.isfinite(start) else None,
-        executed_movements=rows.get("/executed", 0), animated_joints=len(joints),
-        stick_samples=rows.get("/sticks/axis0", 0), preview_updates=rows.get("/preview", 0),
+        executed_movements=rows.get("/executed", 0),
+        animated_joints=len(joints),
+        stick_samples=rows.get("/sticks/axis0", 0),
+        preview_updates=rows.get("/preview", 0),
     )
 
 
@@ -99,23 +113,36 @@ def _mcap_summary(path: Path) -> ReviewSummary:
             raise ValueError("no summary section with statistics")
         counts = summary.statistics.channel_message_counts
         topics: dict[str, dict] = {
-            c.topic: {"type": summary.schemas[c.schema_id].name, "messages": int(counts.get(c.id, 0))}
-            for c in summary.channels.values()}
+            c.topic: {
+                "type": summary.schemas[c.schema_id].name,
+                "messages": int(counts.get(c.id, 0)),
+            }
+            for c in summary.channels.values()
+        }
         states = [m.ros_msg for m in read_ros2_messages(str(path), topics=["/joint_states"])]
     except Exception as exc:  # mcap raises several unrelated types for a damaged file
-        raise PlaybackError(f"{path}: not a readable MCAP file ({type(exc).__name__}: {exc})") from None
+        raise PlaybackError(
+            f"{path}: not a readable MCAP file ({type(exc).__name__}: {exc})"
+        ) from None
     stats = summary.statistics
-    stored = {name: {k: json.loads(v) for k, v in values.items()} for name, values in meta.items()
-              if name in ("settings", "report", "robot")}
+    stored = {
+        name: {k: json.loads(v) for k, v in values.items()}
+        for name, values in meta.items()
+        if name in ("settings", "report", "robot")
+    }
     robot = Robot.from_metadata(stored["robot"]) if "robot" in stored else load_robot()
     return ReviewSummary(
-        file=str(path), kind="mcap", topics=topics,
+        file=str(path),
+        kind="mcap",
+        topics=topics,
         time_range_s=[stats.message_start_time * 1e-9, stats.message_end_time * 1e-9],
         executed_movements=int(topics.get("/joint_trajectory", {}).get("messages", 0)),
         limit_margins_rad=_margins(states, robot) if states else None,
-        settings=stored.get("settings"), report=stored.get("report"),
+        settings=stored.get("settings"),
+        report=stored.get("report"),
         robot={"name": robot.name, "sha256": robot.sha256(), "joints": len(robot.joints)}
-        if "robot" in stored else None,
+        if "robot" in stored
+        else None,
     )
 
 
@@ -127,8 +154,11 @@ def _margins(states, robot: Robot) -> dict:
     q = np.array([s.position for s in states])[:, columns]
     margin = np.minimum(q - robot.lower[index], robot.upper[index] - q).min(axis=0)
     closest = int(np.argmin(margin))
-    return {"smallest": float(margin[closest]), "joint": robot.joint_names[index[closest]],
-            "per_joint": {robot.joint_names[i]: float(m) for i, m in zip(index, margin, strict=True)}}
+    return {
+        "smallest": float(margin[closest]),
+        "joint": robot.joint_names[index[closest]],
+        "per_joint": {robot.joint_names[i]: float(m) for i, m in zip(index, margin, strict=True)},
+    }
 
 
 def summarise(path: Path) -> ReviewSummary:
@@ -147,7 +177,9 @@ def summarise(path: Path) -> ReviewSummary:
     """
     path = Path(path)
     if not path.is_file():
-        raise PlaybackError(f"{path}: no such file; review takes a .rrd or .mcap written by 'pipeline play'")
+        raise PlaybackError(
+            f"{path}: no such file; review takes a .rrd or .mcap written by 'pipeline play'"
+        )
     suffix = path.suffix.lower()
     if suffix == ".rrd":
         return _rrd_summary(path)
@@ -170,8 +202,8 @@ def open_viewer(path: Path) -> bool:
 
 
 def hand_paths(path: Path) -> list[tuple[float, np.ndarray]]:
-    """The measured hand path of each movement in a session MCAP (``/hand/executed``): (end time, (n, 3)),
-    relative to the hand's home, as the study and the database measure movements."""
+    """The measured hand path of each movement in a session MCAP (``/hand/executed``): (end time,
+    (n, 3)), relative to the hand's home, as the study and the database measure movements."""
     from mcap_ros2.reader import read_ros2_messages
 
     from playback import HandChain
@@ -179,13 +211,16 @@ def hand_paths(path: Path) -> list[tuple[float, np.ndarray]]:
     home = HandChain(session_robot(path)).home()
     out = []
     for m in read_ros2_messages(str(path), topics=["/hand/executed"]):
-        points = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in m.ros_msg.poses])
+        points = np.array(
+            [[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in m.ros_msg.poses]
+        )
         out.append((m.log_time_ns * 1e-9, points.reshape(-1, 3) - home))
     return out
 
 
 def session_robot(path: Path) -> Robot:
-    """The robot a session MCAP says it played (its ``robot`` metadata), else the default humanoid."""
+    """The robot a session MCAP says it played (its ``robot`` metadata), else the default
+    humanoid."""
     from mcap.reader import make_reader
 
     with open(path, "rb") as handle:

@@ -15,12 +15,13 @@ from dictionary import (
     SparseSelector,
     file_sha256,
 )
-from dictionary.files import readable_json, write_json  # noqa: F401 - the pipeline's writers of records
+from dictionary.files import readable_json, write_json  # noqa: F401 - re-exported
 from ingest import Demonstration
 
 
-def selection_record(sel: Selection, demo: Demonstration, db: MovementDatabase, db_path: Path,
-                     demo_path: Path | None) -> dict:
+def selection_record(
+    sel: Selection, demo: Demonstration, db: MovementDatabase, db_path: Path, demo_path: Path | None
+) -> dict:
     """Everything SELECTION.json holds, in plain JSON types (docs/selection.md lists the keys).
 
     Parameters
@@ -65,9 +66,12 @@ def selection_record(sel: Selection, demo: Demonstration, db: MovementDatabase, 
         "reconstruction": sel.reconstruction.reshape(-1, 3).tolist(),
         "reconstruction_topk": sel.reconstruction_topk.reshape(-1, 3).tolist(),
         "quality": demo.quality.to_dict(),
-        "lambda_requested": sel.lambda_requested,  # set when --max-bases raised lambda to "lambda"
-        "exact": sel.exact,  # --topk best: the support is the proven optimum over every k-subset
-        "keeps_rest": sel.keeps_rest,  # the sticks modulate the kept bases over the rest of D x* (the paper)
+        # set when --max-bases raised lambda to "lambda"
+        "lambda_requested": sel.lambda_requested,
+        # --topk best: the support is the proven optimum over every k-subset
+        "exact": sel.exact,
+        # the sticks modulate the kept bases over the rest of D x* (the paper)
+        "keeps_rest": sel.keeps_rest,
         "warnings": sel.warnings + _better_rule(sel, demo, db),
     } | _warp_fields(sel, db)
 
@@ -76,33 +80,57 @@ def _better_rule(sel: Selection, demo: Demonstration, db: MovementDatabase) -> l
     """Under the paper's rule, a poor fit measured against the default rule on the same database."""
     if sel.topk != "magnitude" or not sel.warnings:
         return []
-    best = SparseSelector(lam=sel.lam, k=len(sel.selected), warp="none").fit(db.matrix, demo.trajectory.ravel())
+    best = SparseSelector(lam=sel.lam, k=len(sel.selected), warp="none").fit(
+        db.matrix, demo.trajectory.ravel()
+    )
     error = best.selection_.relative_error_topk
     if error >= 0.9 * sel.relative_error_topk:  # no better by a margin a person would notice
         return []
-    return [f"the default rule (--topk best) keeps {len(sel.selected)} bases of this database at error "
-            f"{error:.0%} instead of {sel.relative_error_topk:.0%}"]
+    return [
+        f"the default rule (--topk best) keeps {len(sel.selected)} bases of this database at error "
+        f"{error:.0%} instead of {sel.relative_error_topk:.0%}"
+    ]
 
 
 def _warp_fields(sel: Selection, db: MovementDatabase) -> dict:
-    """With a time warp: where in the demonstration's time each database sample lies, and the warped path."""
+    """With a time warp: where in the demonstration's time each database sample lies, and the warped
+    path."""
     if sel.warp is None:
         return {"warp": None}
     dt = float(db.time_s[1] - db.time_s[0]) if len(db.time_s) > 1 else 0.0
     assert sel.target is not None
-    return {"warp": {"method": "dp", "demonstration_time_s": (sel.warp * dt).tolist()},
-            "demonstration_warped": sel.target.reshape(-1, 3).tolist()}
+    return {
+        "warp": {"method": "dp", "demonstration_time_s": (sel.warp * dt).tolist()},
+        "demonstration_warped": sel.target.reshape(-1, 3).tolist(),
+    }
 
 
-SUMMARY_KEYS = ("database", "lambda", "lambda_requested", "topk", "selected", "selected_labels", "weights", "nnz",
-                "objective", "relative_error", "relative_error_topk", "exact", "kkt_violation", "solve_ms", "warnings")
+SUMMARY_KEYS = (
+    "database",
+    "lambda",
+    "lambda_requested",
+    "topk",
+    "selected",
+    "selected_labels",
+    "weights",
+    "nnz",
+    "objective",
+    "relative_error",
+    "relative_error_topk",
+    "exact",
+    "kkt_violation",
+    "solve_ms",
+    "warnings",
+)
 
 
 def summary(record: dict) -> dict:
     return {key: record.get(key) for key in SUMMARY_KEYS}
 
 
-def select_demonstration(demo: Demonstration, db: MovementDatabase, selector: SparseSelector) -> Selection:
+def select_demonstration(
+    demo: Demonstration, db: MovementDatabase, selector: SparseSelector
+) -> Selection:
     """Select the kept bases of ``db`` for ``demo``.
 
     Parameters
@@ -134,17 +162,26 @@ def lambda_grid(db: MovementDatabase, demo: Demonstration, lam: float, n: int = 
     return np.unique(np.concatenate([grid, [lam]] if lam > 0 else [grid]))[::-1]
 
 
-def lambda_path_rows(selector: SparseSelector, db: MovementDatabase, demo: Demonstration,
-                     lambdas: np.ndarray) -> list[dict]:
-    """The selection at each lambda of a grid (largest first, each warm-started from the last), on the
-    demonstration's own timing: the grid is made from it, and a warp per lambda would move the target."""
+def lambda_path_rows(
+    selector: SparseSelector, db: MovementDatabase, demo: Demonstration, lambdas: np.ndarray
+) -> list[dict]:
+    """The selection at each lambda of a grid (largest first, each warm-started from the last), on
+    the demonstration's own timing: the grid is made from it, and a warp per lambda would move the
+    target."""
     from sklearn.base import clone
 
     plain = clone(selector).set_params(warp="none")
     path = plain.lambda_path(db.matrix, demo.trajectory.ravel(), lambdas)
-    return [{"lambda": s.lam, "nnz": s.nnz, "relative_error": s.relative_error,
-             "relative_error_topk": s.relative_error_topk, "selected": [int(i) for i in s.selected]}
-            for s in path]
+    return [
+        {
+            "lambda": s.lam,
+            "nnz": s.nnz,
+            "relative_error": s.relative_error,
+            "relative_error_topk": s.relative_error_topk,
+            "selected": [int(i) for i in s.selected],
+        }
+        for s in path
+    ]
 
 
 def read_selection(path: Path) -> SelectionFile:

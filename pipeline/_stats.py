@@ -29,45 +29,68 @@ BOOTSTRAP_RESAMPLES = 9999
 
 def scored(rows: Sequence[dict]) -> list[dict]:
     """The rows that count: scored, not failed, not practice."""
-    return [r for r in rows if r.get("status", "ok") == "ok" and not r.get("practice")
-            and np.isfinite(r["error_rms_relative"])]
+    return [
+        r
+        for r in rows
+        if r.get("status", "ok") == "ok"
+        and not r.get("practice")
+        and np.isfinite(r["error_rms_relative"])
+    ]
 
 
 def mean_ci(values: Sequence[float], level: float = 0.95) -> dict:
-    """Mean, sd (ddof 1), n and a t interval of the mean across people; no interval for one person."""
+    """Mean, sd (ddof 1), n and a t interval of the mean across people; no interval for one
+    person."""
     from scipy import stats
 
     x = np.asarray(values, dtype=float)
     if not len(x):
         return {"mean": None, "sd": None, "n": 0, "ci95": None}
-    out: dict = {"mean": float(x.mean()), "sd": float(x.std(ddof=1)) if len(x) > 1 else 0.0, "n": len(x),
-                 "ci95": None}
+    out: dict = {
+        "mean": float(x.mean()),
+        "sd": float(x.std(ddof=1)) if len(x) > 1 else 0.0,
+        "n": len(x),
+        "ci95": None,
+    }
     if len(x) > 1:
         sem = float(stats.sem(x))
-        low, high = stats.t.interval(level, len(x) - 1, loc=out["mean"], scale=sem) if sem > 0 else (
-            out["mean"], out["mean"])
+        low, high = (
+            stats.t.interval(level, len(x) - 1, loc=out["mean"], scale=sem)
+            if sem > 0
+            else (out["mean"], out["mean"])
+        )
         out["ci95"] = [float(low), float(high)]
     return out
 
 
 def median_ci(values: Sequence[float], level: float = 0.95, seed: int = 0) -> dict:
-    """Median, n and a percentile bootstrap interval of the median across people (none for one person)."""
+    """Median, n and a percentile bootstrap interval of the median across people (none for one
+    person)."""
     from scipy import stats
 
     x = np.asarray(values, dtype=float)
     out: dict = {"median": float(np.median(x)), "n": len(x), "ci95": None, "values": x.tolist()}
     if len(x) > 1 and np.ptp(x) > 0:
-        result = stats.bootstrap((x,), np.median, confidence_level=level, n_resamples=BOOTSTRAP_RESAMPLES,
-                                 method="percentile", random_state=np.random.default_rng(seed))
-        out["ci95"] = [float(result.confidence_interval.low), float(result.confidence_interval.high)]
+        result = stats.bootstrap(
+            (x,),
+            np.median,
+            confidence_level=level,
+            n_resamples=BOOTSTRAP_RESAMPLES,
+            method="percentile",
+            random_state=np.random.default_rng(seed),
+        )
+        out["ci95"] = [
+            float(result.confidence_interval.low),
+            float(result.confidence_interval.high),
+        ]
     elif len(x) > 1:
         out["ci95"] = [out["median"], out["median"]]
     return out
 
 
 def by_person(rows: Sequence[dict]) -> dict[str, dict[str, list[dict]]]:
-    """participant -> interface -> that person's counted trials, in trial order, numbered from the first
-    counted one (a plan's practice trials come first and shift no block of five)."""
+    """participant -> interface -> that person's counted trials, in trial order, numbered from the
+    first counted one (a plan's practice trials come first and shift no block of five)."""
     practice = Counter((r["participant"], r["interface"]) for r in rows if r.get("practice"))
     people: dict[str, dict[str, list[dict]]] = {}
     for r in scored(rows):
@@ -86,58 +109,101 @@ def person_numbers(trials: Sequence[dict]) -> dict:
     oracle = [r.get("oracle_error_rms_relative") for r in trials]
     oracle_values = [o for o in oracle if o is not None and np.isfinite(o)]
     first, last = float(errors[:BLOCK].mean()), float(errors[-BLOCK:].mean())
-    return {"trials": len(errors), "first5_mean": first, "last5_mean": last,
-            "last_over_first": last / max(first, 1e-12), "best": float(errors.min()),
-            "oracle_error_rms_relative": float(np.mean(oracle_values)) if oracle_values else None}
+    return {
+        "trials": len(errors),
+        "first5_mean": first,
+        "last5_mean": last,
+        "last_over_first": last / max(first, 1e-12),
+        "best": float(errors.min()),
+        "oracle_error_rms_relative": float(np.mean(oracle_values)) if oracle_values else None,
+    }
 
 
 def blocks(people: dict[str, list[dict]]) -> list[dict]:
-    """Per block of five trials: each person's own block mean, then their mean, sd and CI across people."""
+    """Per block of five trials: each person's own block mean, then their mean, sd and CI across
+    people."""
     n = max(r["trial"] for trials in people.values() for r in trials)
     out = []
     for start in range(1, n + 1, BLOCK):
-        means = [np.mean([r["error_rms_relative"] for r in trials if start <= r["trial"] < start + BLOCK])
-                 for trials in people.values()
-                 if any(start <= r["trial"] < start + BLOCK for r in trials)]
-        out.append({"trials": [start, min(start + BLOCK - 1, n)], **mean_ci(means),
-                    "trial_count": sum(start <= r["trial"] < start + BLOCK
-                                       for trials in people.values() for r in trials)})
+        means = [
+            np.mean(
+                [r["error_rms_relative"] for r in trials if start <= r["trial"] < start + BLOCK]
+            )
+            for trials in people.values()
+            if any(start <= r["trial"] < start + BLOCK for r in trials)
+        ]
+        out.append(
+            {
+                "trials": [start, min(start + BLOCK - 1, n)],
+                **mean_ci(means),
+                "trial_count": sum(
+                    start <= r["trial"] < start + BLOCK
+                    for trials in people.values()
+                    for r in trials
+                ),
+            }
+        )
     return out
 
 
-def paired_ratio(people: dict[str, dict[str, list[dict]]], numerator: str, denominator: str,
-                 measure: Callable[[dict], float]) -> dict | None:
-    """The median across people of each person's own ratio numerator/denominator, with its bootstrap CI."""
-    ratios = [measure(person_numbers(ifs[numerator])) / max(measure(person_numbers(ifs[denominator])), 1e-12)
-              for ifs in people.values() if numerator in ifs and denominator in ifs]
+def paired_ratio(
+    people: dict[str, dict[str, list[dict]]],
+    numerator: str,
+    denominator: str,
+    measure: Callable[[dict], float],
+) -> dict | None:
+    """The median across people of each person's own ratio numerator/denominator, with its bootstrap
+    CI."""
+    ratios = [
+        measure(person_numbers(ifs[numerator]))
+        / max(measure(person_numbers(ifs[denominator])), 1e-12)
+        for ifs in people.values()
+        if numerator in ifs and denominator in ifs
+    ]
     return median_ci(ratios) if ratios else None
 
 
 def summarize_rows(rows: Sequence[dict]) -> dict:
-    """Every person's trials: per interface the blocks, each person's own numbers, ratios across people."""
+    """Every person's trials: per interface the blocks, each person's own numbers, ratios across
+    people."""
     people = by_person(rows)
     interfaces = sorted({i for ifs in people.values() for i in ifs})
-    out: dict = {"participants": sorted(people), "interfaces": {}, "per_participant": {}, "method": {
-        "unit": "participant: each spread is across participants of their own means",
-        "blocks": "mean of the participants' own block means; sd across participants (ddof 1); 95 % t interval",
-        "ratios": f"median of per-participant ratios; 95 % percentile bootstrap ({BOOTSTRAP_RESAMPLES} "
-                  "resamples, seed 0)"}}
+    out: dict = {
+        "participants": sorted(people),
+        "interfaces": {},
+        "per_participant": {},
+        "method": {
+            "unit": "participant: each spread is across participants of their own means",
+            "blocks": "mean of the participants' own block means; sd across participants (ddof 1); "
+            "95 % t interval",
+            "ratios": "median of per-participant ratios; 95 % percentile bootstrap "
+            f"({BOOTSTRAP_RESAMPLES} "
+            "resamples, seed 0)",
+        },
+    }
     for pid, ifs in people.items():
         out["per_participant"][pid] = {name: person_numbers(trials) for name, trials in ifs.items()}
     for name in interfaces:
         mine = {pid: ifs[name] for pid, ifs in people.items() if name in ifs}
         numbers = [person_numbers(trials) for trials in mine.values()]
         rows_here = [r for r in rows if r["interface"] == name]
-        oracles = [n["oracle_error_rms_relative"] for n in numbers if n["oracle_error_rms_relative"] is not None]
+        oracles = [
+            n["oracle_error_rms_relative"]
+            for n in numbers
+            if n["oracle_error_rms_relative"] is not None
+        ]
         block_list = blocks(mine)
         out["interfaces"][name] = {
-            "participants": len(mine), "blocks": block_list,
-            "first5_mean": block_list[0]["mean"], "last5_mean": block_list[-1]["mean"],
+            "participants": len(mine),
+            "blocks": block_list,
+            "first5_mean": block_list[0]["mean"],
+            "last5_mean": block_list[-1]["mean"],
             "first5": mean_ci([n["first5_mean"] for n in numbers]),
             "last5": mean_ci([n["last5_mean"] for n in numbers]),
             "last_over_first": median_ci([n["last_over_first"] for n in numbers]),
             "oracle_error_rms_relative": mean_ci(oracles) if oracles else None,
-            "failed_trials": sum(r.get("status") == "failed" for r in rows_here)}
+            "failed_trials": sum(r.get("status") == "failed" for r in rows_here),
+        }
     ratio = paired_ratio(people, "direct", "spiral", lambda n: n["last5_mean"])
     if ratio is not None:
         out["direct_over_spiral_last5"] = ratio["median"]
@@ -146,8 +212,11 @@ def summarize_rows(rows: Sequence[dict]) -> dict:
     if direct is not None:
         from playback import FAIR_ORACLE
 
-        worst = max(n["direct"]["oracle_error_rms_relative"] or 0.0 for n in out["per_participant"].values()
-                    if "direct" in n)
+        worst = max(
+            n["direct"]["oracle_error_rms_relative"] or 0.0
+            for n in out["per_participant"].values()
+            if "direct" in n
+        )
         out["fair"] = worst <= FAIR_ORACLE
         out["direct_oracle_worst"] = worst
     return out

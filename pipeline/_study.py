@@ -1,4 +1,5 @@
-"""Studies: target-following trials with people or a model operator, recorded for analysis (Fig. 6 and 7).
+"""Studies: target-following trials with people or a model operator, recorded for analysis (Fig. 6
+and 7).
 
 One study folder holds one participant on one interface: ``study.json``
 (the settings), ``target.json``, ``trials.csv`` and ``trials.parquet`` (one
@@ -68,24 +69,51 @@ from playback.interfaces.direct import WORKSPACE_M
 logger = logging.getLogger(__name__)
 
 STUDY_SCHEMA = 2
-TRIAL_COLUMNS = ("participant", "interface", "trial", "target", "operator", "session", "error_rms_m",
-                 "error_rms_relative", "error_shape_m", "oracle_error_rms_relative", "duration_s", "start_s",
-                 "end_s", "weights", "sticks", "wall_time", "status", "reason", "practice")
-FLOAT_COLUMNS = ("error_rms_m", "error_rms_relative", "error_shape_m", "oracle_error_rms_relative", "duration_s",
-                 "start_s", "end_s")
+TRIAL_COLUMNS = (
+    "participant",
+    "interface",
+    "trial",
+    "target",
+    "operator",
+    "session",
+    "error_rms_m",
+    "error_rms_relative",
+    "error_shape_m",
+    "oracle_error_rms_relative",
+    "duration_s",
+    "start_s",
+    "end_s",
+    "weights",
+    "sticks",
+    "wall_time",
+    "status",
+    "reason",
+    "practice",
+)
+FLOAT_COLUMNS = (
+    "error_rms_m",
+    "error_rms_relative",
+    "error_shape_m",
+    "oracle_error_rms_relative",
+    "duration_s",
+    "start_s",
+    "end_s",
+)
 SECONDS_PER_TRIAL_CAP = 60.0  # a model study that has not ended by then has gone wrong: stop it
 MODEL_OPERATORS = ("model", "model-blind")  # the preview-using operator, and the blind (1+1)-ES
 
 
 class StudyIncomplete(Exception):
-    """A study session ended with fewer trials than asked (the trials done are saved; the CLI exits 3)."""
+    """A study session ended with fewer trials than asked (the trials done are saved; the CLI exits
+    3)."""
 
     exit_code = 3
 
 
 @dataclass(frozen=True)
 class Target:
-    """The path a study asks for: relative to the hand's home, robot frame, metres, on its time grid."""
+    """The path a study asks for: relative to the hand's home, robot frame, metres, on its time
+    grid."""
 
     label: str
     path: np.ndarray
@@ -95,12 +123,17 @@ class Target:
         return {"label": self.label, "path": self.path.tolist(), "time_s": self.time_s.tolist()}
 
 
-def resolve_target(spec: str, scene: PlaybackScene, db: MovementDatabase, mapping: Mapping) -> Target:
-    """``basis:N``, ``modulated:SEED``, a demonstration MCAP, or a target file (JSON with path, time_s)."""
+def resolve_target(
+    spec: str, scene: PlaybackScene, db: MovementDatabase, mapping: Mapping
+) -> Target:
+    """``basis:N``, ``modulated:SEED``, a demonstration MCAP, or a target file (JSON with path,
+    time_s)."""
     if spec.startswith("basis:"):
         index = _integer(spec, "basis:N")
         if not 0 <= index < db.n_bases:
-            raise PlaybackError(f"basis {index} is not in the database (0..{db.n_bases - 1})", field="--target")
+            raise PlaybackError(
+                f"basis {index} is not in the database (0..{db.n_bases - 1})", field="--target"
+            )
         return Target(spec, db.trajectories[index], db.time_s)
     if spec.startswith("modulated:"):
         rng = np.random.default_rng(_integer(spec, "modulated:SEED"))
@@ -108,7 +141,9 @@ def resolve_target(spec: str, scene: PlaybackScene, db: MovementDatabase, mappin
         gains = mapping.gains(len(scene.weights))
         weights = scene.weights.copy()
         driven = min(4, len(weights))
-        weights[:driven] = weights[:driven] + gains[:driven] * np.abs(weights[:driven]) * axes[:driven]
+        weights[:driven] = (
+            weights[:driven] + gains[:driven] * np.abs(weights[:driven]) * axes[:driven]
+        )
         return Target(spec, scene.rest + np.tensordot(weights, scene.bases, axes=1), scene.time_s)
     path = Path(spec)
     if path.suffix.lower() == ".mcap":
@@ -129,37 +164,57 @@ def _integer(spec: str, form: str) -> int:
     return value
 
 
-MAX_TARGET_S = 120.0  # a drawn movement: a target spanning hours is a unit slip, and would run for hours
+MAX_TARGET_S = (
+    120.0  # a drawn movement: a target spanning hours is a unit slip, and would run for hours
+)
 
 
 def _target_file(path: Path) -> Target:
     if not path.exists():
-        raise PlaybackError("no such target file", path=path,
-                            hint="use basis:N, modulated:SEED, a demonstration .mcap or a JSON target")
+        raise PlaybackError(
+            "no such target file",
+            path=path,
+            hint="use basis:N, modulated:SEED, a demonstration .mcap or a JSON target",
+        )
     text = read_text(path, "target file", PlaybackError)  # not a pipe, not /dev/zero
     try:
         data = json.loads(text)
         points = np.asarray(data["path"], dtype=float)
         times = np.asarray(data.get("time_s", np.linspace(0.0, 1.2, len(points))), dtype=float)
     except (ValueError, KeyError, TypeError, RecursionError) as exc:
-        raise PlaybackError(f"not a target file ({exc})", path=path,
-                            hint='a JSON object with "path": [[x, y, z], ...] (metres) and "time_s"') from None
+        raise PlaybackError(
+            f"not a target file ({exc})",
+            path=path,
+            hint='a JSON object with "path": [[x, y, z], ...] (metres) and "time_s"',
+        ) from None
     if points.ndim != 2 or points.shape[1] != 3 or len(points) < 2 or times.shape != (len(points),):
-        raise PlaybackError("path must be rows of three numbers, with one time each", path=path, field="path")
+        raise PlaybackError(
+            "path must be rows of three numbers, with one time each", path=path, field="path"
+        )
     if not (np.all(np.isfinite(points)) and np.all(np.diff(times) > 0)):
         raise PlaybackError("path must be finite and time_s increasing", path=path, field="path")
     if not np.all(np.isfinite(times)) or times[-1] - times[0] > MAX_TARGET_S:
-        raise PlaybackError(f"time_s spans {times[-1] - times[0]:.3g} s; a target is a movement of at most "
-                            f"{MAX_TARGET_S:g} s", path=path, field="time_s", hint="give time_s in seconds")
+        raise PlaybackError(
+            f"time_s spans {times[-1] - times[0]:.3g} s; a target is a movement of at most "
+            f"{MAX_TARGET_S:g} s",
+            path=path,
+            field="time_s",
+            hint="give time_s in seconds",
+        )
     if np.abs(points - points[0]).max() > WORKSPACE_M * 10:
-        raise PlaybackError(f"path reaches {np.abs(points - points[0]).max():.3g} m from its start; a hand "
-                            "target is in metres, within reach", path=path, field="path")
+        raise PlaybackError(
+            f"path reaches {np.abs(points - points[0]).max():.3g} m from its start; a hand "
+            "target is in metres, within reach",
+            path=path,
+            field="path",
+        )
     return Target(str(path), points - points[0], times - times[0])
 
 
 @dataclass(frozen=True)
 class StudySettings:
-    """What a study is: everything its trials depend on, stored in ``study.json`` and checked on resume.
+    """What a study is: everything its trials depend on, stored in ``study.json`` and checked on
+    resume.
 
     ``speed_m_s`` and ``time_scale`` of None are derived (the direct
     interface's speed from the robot's joint velocity limits, the cursor's
@@ -178,9 +233,12 @@ class StudySettings:
     practice: int = 0  # the first trials, recorded and flagged, counted in no statistic
 
     def difference(self, other: dict) -> str | None:
-        """The first setting (other than ``trials``, which may grow) that differs from a stored study's."""
+        """The first setting (other than ``trials``, which may grow) that differs from a stored
+        study's."""
         for key, value in asdict(self).items():
-            stored = other.get(key, 0 if key == "practice" else "(not stored)")  # before practice: none
+            stored = other.get(
+                key, 0 if key == "practice" else "(not stored)"
+            )  # before practice: none
             if key != "trials" and stored != value:
                 return f"{key} is {stored!r} there, {value!r} now"
         return None
@@ -188,7 +246,8 @@ class StudySettings:
 
 @dataclass(frozen=True)
 class StudyConditions:
-    """The interface settings a study resolved, and what a perfect controller could do on its target."""
+    """The interface settings a study resolved, and what a perfect controller could do on its
+    target."""
 
     speed_m_s: float
     time_scale: float
@@ -198,7 +257,8 @@ class StudyConditions:
 
     @property
     def fair(self) -> bool:
-        """A perfect controller can win with the direct interface (its oracle within FAIR_ORACLE)."""
+        """A perfect controller can win with the direct interface (its oracle within
+        FAIR_ORACLE)."""
         direct = self.oracles.get("direct")
         return direct is not None and direct <= FAIR_ORACLE
 
@@ -206,9 +266,16 @@ class StudyConditions:
         return asdict(self) | {"fair": self.fair, "fair_oracle": FAIR_ORACLE}
 
 
-def study_conditions(settings: StudySettings, scene: PlaybackScene, db: MovementDatabase, mapping: Mapping,
-                     target: Target, robot: Robot) -> StudyConditions:
-    """Resolve the direct interface's speed and window, and both interfaces' oracles on the target."""
+def study_conditions(
+    settings: StudySettings,
+    scene: PlaybackScene,
+    db: MovementDatabase,
+    mapping: Mapping,
+    target: Target,
+    robot: Robot,
+) -> StudyConditions:
+    """Resolve the direct interface's speed and window, and both interfaces' oracles on the
+    target."""
     from playback import LOOP_HZ, REACTION_ALLOWANCE_S
 
     speed = settings.speed_m_s
@@ -217,7 +284,9 @@ def study_conditions(settings: StudySettings, scene: PlaybackScene, db: Movement
     scale = settings.time_scale
     if scale is None:
         scale = cursor_time_scale(target.path, target.time_s, speed)
-    cursor_s, window_s = direct_window(float(target.time_s[-1] - target.time_s[0]), scale, REACTION_ALLOWANCE_S)
+    cursor_s, window_s = direct_window(
+        float(target.time_s[-1] - target.time_s[0]), scale, REACTION_ALLOWANCE_S
+    )
     problem = OracleProblem(scene, target.path, mapping, speed, cursor_s, 1.0 / LOOP_HZ)
     known = registered_interfaces()
     oracles = {}
@@ -238,20 +307,34 @@ class StudyReport:
     interface: str = ""
 
     def summary(self) -> dict:
-        errors = [r["error_rms_relative"] for r in self.trials
-                  if r.get("status", "ok") == "ok" and not r.get("practice")]
+        errors = [
+            r["error_rms_relative"]
+            for r in self.trials
+            if r.get("status", "ok") == "ok" and not r.get("practice")
+        ]
         first, last = errors[:5], errors[-5:]
-        out = {"folder": self.folder, "trials": len(self.trials), "sessions": self.sessions,
-               "resumed_at_trial": self.resumed_at, "wall_s": self.wall_s,
-               "failed_trials": sum(r.get("status") == "failed" for r in self.trials),
-               "error_first5_mean": float(np.mean(first)) if first else None,
-               "error_last5_mean": float(np.mean(last)) if last else None,
-               "error_best": float(np.min(errors)) if errors else None,
-               "trials_table": str(Path(self.folder) / "trials.parquet")}
+        out = {
+            "folder": self.folder,
+            "trials": len(self.trials),
+            "sessions": self.sessions,
+            "resumed_at_trial": self.resumed_at,
+            "wall_s": self.wall_s,
+            "failed_trials": sum(r.get("status") == "failed" for r in self.trials),
+            "error_first5_mean": float(np.mean(first)) if first else None,
+            "error_last5_mean": float(np.mean(last)) if last else None,
+            "error_best": float(np.min(errors)) if errors else None,
+            "trials_table": str(Path(self.folder) / "trials.parquet"),
+        }
         if self.conditions is not None:
             c = self.conditions
-            out |= {"oracle_error_rms_relative": c.oracles.get(self.interface), "oracles": c.oracles,
-                    "fair": c.fair, "speed_m_s": c.speed_m_s, "time_scale": c.time_scale, "window_s": c.window_s}
+            out |= {
+                "oracle_error_rms_relative": c.oracles.get(self.interface),
+                "oracles": c.oracles,
+                "fair": c.fair,
+                "speed_m_s": c.speed_m_s,
+                "time_scale": c.time_scale,
+                "window_s": c.window_s,
+            }
         return out
 
 
@@ -260,29 +343,36 @@ def operator_kind(operator: str) -> tuple[str, int]:
     name, _, seed = operator.partition(":")
     if name in MODEL_OPERATORS:
         if not (seed or "0").isdigit():
-            raise PlaybackError(f"{operator!r}: the model operator's seed must be a whole number, 0 or more",
-                                field="--operator")
+            raise PlaybackError(
+                f"{operator!r}: the model operator's seed must be a whole number, 0 or more",
+                field="--operator",
+            )
         return name, int(seed or 0)
     return ("gamepad", 0) if operator == "gamepad" else ("script", 0)
 
 
 def read_rows(out: Path) -> list[dict]:
-    """A study folder's trials.csv as rows (numbers parsed; a table from before the oracle reads as NaN)."""
+    """A study folder's trials.csv as rows (numbers parsed; a table from before the oracle reads as
+    NaN)."""
     path = out / "trials.csv"
     if not path.is_file():
         return []
     try:
         rows = list(csv.DictReader(io.StringIO(path.read_text(encoding="utf-8"))))
         for row in rows:
-            row.update({k: _number(row.get(k)) for k in FLOAT_COLUMNS}
-                       | {"trial": int(row["trial"]), "session": int(row["session"])})
+            row.update(
+                {k: _number(row.get(k)) for k in FLOAT_COLUMNS}
+                | {"trial": int(row["trial"]), "session": int(row["session"])}
+            )
             row["weights"] = json.loads(row["weights"]) if row["weights"] else None
             row["sticks"] = json.loads(row["sticks"]) if row["sticks"] else []
             row["status"], row["reason"] = row.get("status") or "ok", row.get("reason") or ""
             row["practice"] = row.get("practice") in ("True", "true", "1")
     except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError, csv.Error) as exc:
-        raise BatchError(f"{path}: not a study's trials table ({exc})",
-                         hint="restore it, or move the folder aside and run the study again") from None
+        raise BatchError(
+            f"{path}: not a study's trials table ({exc})",
+            hint="restore it, or move the folder aside and run the study again",
+        ) from None
     return rows
 
 
@@ -295,29 +385,63 @@ def write_trials(out: Path, rows: list[dict]) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    schema = pa.schema([("participant", pa.string()), ("interface", pa.string()), ("trial", pa.int64()),
-                        ("target", pa.string()), ("operator", pa.string()), ("session", pa.int64()),
-                        ("error_rms_m", pa.float64()), ("error_rms_relative", pa.float64()),
-                        ("error_shape_m", pa.float64()), ("oracle_error_rms_relative", pa.float64()),
-                        ("duration_s", pa.float64()), ("start_s", pa.float64()),
-                        ("end_s", pa.float64()), ("weights", pa.list_(pa.float64())),
-                        ("sticks", pa.list_(pa.float64())), ("wall_time", timestamp_type()), ("status", pa.string()),
-                        ("reason", pa.string()), ("practice", pa.bool_())])
-    table = pa.Table.from_pylist([{k: r.get(k) for k in TRIAL_COLUMNS}
-                                  | {"wall_time": as_utc(r.get("wall_time")), "practice": bool(r.get("practice"))}
-                                  for r in rows], schema=schema)
+    schema = pa.schema(
+        [
+            ("participant", pa.string()),
+            ("interface", pa.string()),
+            ("trial", pa.int64()),
+            ("target", pa.string()),
+            ("operator", pa.string()),
+            ("session", pa.int64()),
+            ("error_rms_m", pa.float64()),
+            ("error_rms_relative", pa.float64()),
+            ("error_shape_m", pa.float64()),
+            ("oracle_error_rms_relative", pa.float64()),
+            ("duration_s", pa.float64()),
+            ("start_s", pa.float64()),
+            ("end_s", pa.float64()),
+            ("weights", pa.list_(pa.float64())),
+            ("sticks", pa.list_(pa.float64())),
+            ("wall_time", timestamp_type()),
+            ("status", pa.string()),
+            ("reason", pa.string()),
+            ("practice", pa.bool_()),
+        ]
+    )
+    table = pa.Table.from_pylist(
+        [
+            {k: r.get(k) for k in TRIAL_COLUMNS}
+            | {"wall_time": as_utc(r.get("wall_time")), "practice": bool(r.get("practice"))}
+            for r in rows
+        ],
+        schema=schema,
+    )
     write_atomic(out / "trials.parquet", lambda handle: pq.write_table(table, handle))
     text = io.StringIO()
     writer = csv.DictWriter(text, fieldnames=TRIAL_COLUMNS, lineterminator="\n")
     writer.writeheader()
     for r in rows:
-        writer.writerow({k: json.dumps(r[k]) if isinstance(r.get(k), list) else ("" if r.get(k) is None else r[k])
-                         for k in TRIAL_COLUMNS})
+        writer.writerow(
+            {
+                k: json.dumps(r[k])
+                if isinstance(r.get(k), list)
+                else ("" if r.get(k) is None else r[k])
+                for k in TRIAL_COLUMNS
+            }
+        )
     write_atomic(out / "trials.csv", lambda handle: handle.write(text.getvalue().encode()))
 
 
-def run_study(settings: StudySettings, out: Path, *, database: Path | None = None, rrd: bool = True,
-              serve: bool = False, status=lambda line: None, params: OperatorParams | None = None) -> StudyReport:
+def run_study(
+    settings: StudySettings,
+    out: Path,
+    *,
+    database: Path | None = None,
+    rrd: bool = True,
+    serve: bool = False,
+    status=lambda line: None,
+    params: OperatorParams | None = None,
+) -> StudyReport:
     """Run (or continue) one participant's trials on one interface; returns every trial so far.
 
     Raises ``StudyIncomplete`` (after saving every trial, and listing those
@@ -325,23 +449,34 @@ def run_study(settings: StudySettings, out: Path, *, database: Path | None = Non
     """
     out = Path(out)
     started = time.perf_counter()
-    if out.is_dir():  # what a killed run of this study left half-written, provably its own (a dead pid)
+    if (
+        out.is_dir()
+    ):  # what a killed run of this study left half-written, provably its own (a dead pid)
         remove_stale_temporaries(out)
     scene, db = scene_and_database(read_selection(Path(settings.selection)), database)
     robot = Robot.from_database(db)
     mapping = Mapping(**settings.mapping) if settings.mapping else Mapping()
     target = resolve_target(settings.target, scene, db, mapping)
-    rows, conditions = _resume(settings, out, target, lambda: study_conditions(settings, scene, db, mapping,
-                                                                                target, robot),
-                               inputs_fingerprint(settings, db))
+    rows, conditions = _resume(
+        settings,
+        out,
+        target,
+        lambda: study_conditions(settings, scene, db, mapping, target, robot),
+        inputs_fingerprint(settings, db),
+    )
     session = max((r["session"] for r in rows), default=0) + 1
     resumed_at = len(rows) + 1
     report = StudyReport(str(out), rows, session, resumed_at, 0.0, conditions, settings.interface)
     if resumed_at > settings.trials:
         report.wall_s = time.perf_counter() - started
         return report
-    display = StudyDisplay(target=target.path, target_time_s=target.time_s, interface=settings.interface,
-                           n_trials=settings.trials, trial=resumed_at)
+    display = StudyDisplay(
+        target=target.path,
+        target_time_s=target.time_s,
+        interface=settings.interface,
+        n_trials=settings.trials,
+        trial=resumed_at,
+    )
     scored = [r["error_rms_relative"] for r in rows if r["status"] == "ok"]
     if scored:
         display.last_error, display.best_error = scored[-1], min(scored)
@@ -352,21 +487,49 @@ def run_study(settings: StudySettings, out: Path, *, database: Path | None = Non
     def on_trial(result: TrialResult) -> None:
         rows.append(_row(settings, result, session, oracle))
         write_trials(out, rows)
-        status(display.status() + (f" (trial {result.trial} failed: {result.reason})" if result.reason else ""))
+        status(
+            display.status()
+            + (f" (trial {result.trial} failed: {result.reason})" if result.reason else "")
+        )
 
-    interface = study_interface(settings.interface, scene, display, on_trial, time_scale=conditions.time_scale,
-                                mapping=mapping, speed_m_s=conditions.speed_m_s)
+    interface = study_interface(
+        settings.interface,
+        scene,
+        display,
+        on_trial,
+        time_scale=conditions.time_scale,
+        mapping=mapping,
+        speed_m_s=conditions.speed_m_s,
+    )
     state = out / "operator.json"
-    if state.is_file():  # the state this session begins with: a session lost to a kill is redone from it
+    if (
+        state.is_file()
+    ):  # the state this session begins with: a session lost to a kill is redone from it
         shutil.copyfile(state, out / f"operator-at-session-{session}.json")
     device = _device(kind, seed, settings, conditions, display, out, session, rows, params)
-    sinks = SessionSinks(mcap=out / f"session-{session}.mcap", rrd=out / f"session-{session}.rrd" if rrd else None,
-                         serve=serve)
-    cap = SECONDS_PER_TRIAL_CAP * (settings.trials - resumed_at + 1) if kind in MODEL_OPERATORS else None
+    sinks = SessionSinks(
+        mcap=out / f"session-{session}.mcap",
+        rrd=out / f"session-{session}.rrd" if rrd else None,
+        serve=serve,
+    )
+    cap = (
+        SECONDS_PER_TRIAL_CAP * (settings.trials - resumed_at + 1)
+        if kind in MODEL_OPERATORS
+        else None
+    )
     with device:
-        loop = ControlLoop(robot, interface, device, sinks, duration_s=cap,
-                           settings={"study": asdict(settings), "target": target.label,
-                                     "conditions": conditions.to_dict()})
+        loop = ControlLoop(
+            robot,
+            interface,
+            device,
+            sinks,
+            duration_s=cap,
+            settings={
+                "study": asdict(settings),
+                "target": target.label,
+                "conditions": conditions.to_dict(),
+            },
+        )
         result = loop.run()
     report.sessions, report.wall_s = session, time.perf_counter() - started
     if result.interrupted:
@@ -376,26 +539,39 @@ def run_study(settings: StudySettings, out: Path, *, database: Path | None = Non
     return report
 
 
-def _incomplete(settings: StudySettings, out: Path, rows: list[dict], session: int, kind: str,
-                oracle: float) -> None:
+def _incomplete(
+    settings: StudySettings, out: Path, rows: list[dict], session: int, kind: str, oracle: float
+) -> None:
     """The session ended short: list the trials not run in the table, then say why."""
     done = len(rows)
     why = {"script": "the stick script ran out", "gamepad": "quit was pressed"}.get(
-        kind, f"the model operator took more than {SECONDS_PER_TRIAL_CAP:g} s a trial")
-    missing = [TrialResult.failed(trial, float("nan"), why) for trial in range(done + 1, settings.trials + 1)]
+        kind, f"the model operator took more than {SECONDS_PER_TRIAL_CAP:g} s a trial"
+    )
+    missing = [
+        TrialResult.failed(trial, float("nan"), why)
+        for trial in range(done + 1, settings.trials + 1)
+    ]
     shown = rows + [_row(settings, r, session, oracle) | {"status": "not_run"} for r in missing]
     write_trials(out, shown)
-    raise StudyIncomplete(f"{out}: {why} after {done} of {settings.trials} trials; the trials not run are marked "
-                          f"not_run in trials.csv; run the same command to continue"
-                          + (" with a longer script" if kind == "script" else ""))
+    raise StudyIncomplete(
+        f"{out}: {why} after {done} of {settings.trials} trials; the trials not run are marked "
+        f"not_run in trials.csv; run the same command to continue"
+        + (" with a longer script" if kind == "script" else "")
+    )
 
 
-def _resume(settings: StudySettings, out: Path, target: Target, resolve,
-            inputs: dict[str, str | None] | None = None) -> tuple[list[dict], StudyConditions]:
-    """The trials already done in ``out`` by the same study (none for a new one), and its conditions.
+def _resume(
+    settings: StudySettings,
+    out: Path,
+    target: Target,
+    resolve,
+    inputs: dict[str, str | None] | None = None,
+) -> tuple[list[dict], StudyConditions]:
+    """The trials already done in ``out`` by the same study (none for a new one), and its
+    conditions.
 
-    A study there with any other setting, or whose selection file, database, target or operator script
-    changed since, is refused in one line naming the difference.
+    A study there with any other setting, or whose selection file, database, target or operator
+    script changed since, is refused in one line naming the difference.
     """
     inputs = inputs or {}
     stored = out / "study.json"
@@ -403,44 +579,70 @@ def _resume(settings: StudySettings, out: Path, target: Target, resolve,
     if stored.is_file():
         try:
             before = json.loads(stored.read_text(encoding="utf-8"))
-            settings_before, conditions = before["settings"], StudyConditions(**before["conditions"])
+            settings_before, conditions = (
+                before["settings"],
+                StudyConditions(**before["conditions"]),
+            )
         except (OSError, ValueError, KeyError, TypeError):
-            raise BatchError(f"{stored}: not a study file of this version",
-                             hint="use a new --out folder") from None
+            raise BatchError(
+                f"{stored}: not a study file of this version", hint="use a new --out folder"
+            ) from None
         changed = settings.difference(settings_before)
         if changed:
-            raise BatchError(f"{out} holds another study: {changed}",
-                             hint="run it with its own settings, or use a new --out folder")
+            raise BatchError(
+                f"{out} holds another study: {changed}",
+                hint="run it with its own settings, or use a new --out folder",
+            )
         if before.get("selection_sha256") not in (None, selection_sha256):
-            raise BatchError(f"{out}: the selection {settings.selection} changed since this study began",
-                             hint="restore it, or use a new --out folder")
+            raise BatchError(
+                f"{out}: the selection {settings.selection} changed since this study began",
+                hint="restore it, or use a new --out folder",
+            )
         for name, sha in inputs.items():
-            stored_sha = (before.get("inputs") or {}).get(name, sha)  # a study from before inputs were stored
+            stored_sha = (before.get("inputs") or {}).get(
+                name, sha
+            )  # a study from before inputs were stored
             if stored_sha != sha:
-                raise BatchError(f"{out}: the {name} changed since this study began",
-                                 hint="restore it, or use a new --out folder")
+                raise BatchError(
+                    f"{out}: the {name} changed since this study began",
+                    hint="restore it, or use a new --out folder",
+                )
         _check_target(out, target)
         return _recorded(out, [r for r in read_rows(out) if r["status"] != "not_run"]), conditions
     conditions = resolve()
-    write_json(stored, {"schema_version": STUDY_SCHEMA, "settings": asdict(settings),
-                        "conditions": asdict(conditions),
-                        "fair": conditions.fair, "selection_sha256": selection_sha256, "inputs": inputs,
-                        "started": datetime.now(UTC).isoformat()})
+    write_json(
+        stored,
+        {
+            "schema_version": STUDY_SCHEMA,
+            "settings": asdict(settings),
+            "conditions": asdict(conditions),
+            "fair": conditions.fair,
+            "selection_sha256": selection_sha256,
+            "inputs": inputs,
+            "started": datetime.now(UTC).isoformat(),
+        },
+    )
     write_json(out / "target.json", target.to_dict())
     return [], conditions
 
 
 def _recorded(out: Path, rows: list[dict]) -> list[dict]:
-    """The trials whose session recording exists. A session killed outright (SIGKILL, a power cut) left its
-    rows in trials.csv but never wrote its MCAP: its trials, and any after, are run again, from the operator
-    state that session began with, so no trial's recording is lost."""
-    lost = sorted({r["session"] for r in rows if not (out / f"session-{r['session']}.mcap").is_file()})
+    """The trials whose session recording exists. A session killed outright (SIGKILL, a power cut)
+    left its rows in trials.csv but never wrote its MCAP: its trials, and any after, are run again,
+    from the operator state that session began with, so no trial's recording is lost."""
+    lost = sorted(
+        {r["session"] for r in rows if not (out / f"session-{r['session']}.mcap").is_file()}
+    )
     if not lost:
         return rows
     first = lost[0]
     kept = [r for r in rows if r["session"] < first]
-    logger.warning("%s: session %d's recording is missing; its %d trial(s) are run again", out, first,
-                   len(rows) - len(kept))
+    logger.warning(
+        "%s: session %d's recording is missing; its %d trial(s) are run again",
+        out,
+        first,
+        len(rows) - len(kept),
+    )
     began = out / f"operator-at-session-{first}.json"
     if began.is_file():
         os.replace(began, out / "operator.json")
@@ -451,41 +653,64 @@ def _recorded(out: Path, rows: list[dict]) -> list[dict]:
 
 
 def inputs_fingerprint(settings: StudySettings, db: MovementDatabase) -> dict[str, str | None]:
-    """SHA-256s of what a study's trials depend on beyond its settings and selection: the database's bases
-    and, for a scripted operator, its stick script."""
+    """SHA-256s of what a study's trials depend on beyond its settings and selection: the database's
+    bases and, for a scripted operator, its stick script."""
     import hashlib
 
     from dictionary import file_sha256
 
     script = Path(settings.operator)
     scripted = operator_kind(settings.operator)[0] == "script" and script.is_file()
-    return {"database": hashlib.sha256(np.ascontiguousarray(db.trajectories).tobytes()).hexdigest(),
-            "operator script": file_sha256(script) if scripted else None}
+    return {
+        "database": hashlib.sha256(np.ascontiguousarray(db.trajectories).tobytes()).hexdigest(),
+        "operator script": file_sha256(script) if scripted else None,
+    }
 
 
 def _check_target(out: Path, target: Target) -> None:
-    """The target a resumed study asks for must be the one its first trials had (a target file edited, a
-    demonstration replaced)."""
+    """The target a resumed study asks for must be the one its first trials had (a target file
+    edited, a demonstration replaced)."""
     stored = out / "target.json"
     try:
-        before = np.asarray(json.loads(read_text(stored, "target file", BatchError))["path"], dtype=float)
+        before = np.asarray(
+            json.loads(read_text(stored, "target file", BatchError))["path"], dtype=float
+        )
     except (ValueError, KeyError, TypeError):
         raise BatchError(f"{stored}: not a study's target", hint="use a new --out folder") from None
-    if before.shape != target.path.shape or not np.allclose(before, target.path, rtol=0, atol=1e-12):
-        raise BatchError(f"{out}: the target {target.label} changed since this study began",
-                         hint="restore it, or use a new --out folder")
+    if before.shape != target.path.shape or not np.allclose(
+        before, target.path, rtol=0, atol=1e-12
+    ):
+        raise BatchError(
+            f"{out}: the target {target.label} changed since this study began",
+            hint="restore it, or use a new --out folder",
+        )
 
 
-SELECTION_KEYS = ("x_star", "selected", "weights", "topk", "keeps_rest", "database_sha256", "demonstration", "warp")
+SELECTION_KEYS = (
+    "x_star",
+    "selected",
+    "weights",
+    "topk",
+    "keeps_rest",
+    "database_sha256",
+    "demonstration",
+    "warp",
+)
 
 
 def selection_fingerprint(path: Path) -> str:
-    """A SHA-256 of what a study's trials depend on in a selection: the weights, the kept bases, the database
-    and the demonstration (not the solver's timings, which differ each time the same selection is made)."""
+    """A SHA-256 of what a study's trials depend on in a selection: the weights, the kept bases, the
+    database and the demonstration (not the solver's timings, which differ each time the same
+    selection is made)."""
     import hashlib
 
-    record = read_selection(path).record  # the JSON as written: the hash of a resumed study stays the same
-    kept = {key: np.asarray(record[key]).tolist() if key == "x_star" else record.get(key) for key in SELECTION_KEYS}
+    record = read_selection(
+        path
+    ).record  # the JSON as written: the hash of a resumed study stays the same
+    kept = {
+        key: np.asarray(record[key]).tolist() if key == "x_star" else record.get(key)
+        for key in SELECTION_KEYS
+    }
     return hashlib.sha256(json.dumps(kept, sort_keys=True, default=str).encode()).hexdigest()
 
 
@@ -494,13 +719,24 @@ def _operator_state(out: Path, kind: str) -> SearchState | PreviewState | None:
     if not path.is_file():
         return None
     try:
-        return (PreviewState if kind == "model" else SearchState)(**json.loads(path.read_text(encoding="utf-8")))
+        return (PreviewState if kind == "model" else SearchState)(
+            **json.loads(path.read_text(encoding="utf-8"))
+        )
     except (OSError, ValueError, TypeError):
         return None
 
 
-def _device(kind: str, seed: int, settings: StudySettings, conditions: StudyConditions, display: StudyDisplay,
-            out: Path, session: int, rows: list[dict], params: OperatorParams | None):
+def _device(
+    kind: str,
+    seed: int,
+    settings: StudySettings,
+    conditions: StudyConditions,
+    display: StudyDisplay,
+    out: Path,
+    session: int,
+    rows: list[dict],
+    params: OperatorParams | None,
+):
     def save(state) -> None:
         write_json(out / "operator.json", asdict(state))
 
@@ -516,51 +752,78 @@ def _device(kind: str, seed: int, settings: StudySettings, conditions: StudyCond
 
 
 def script_offset(rows: list[dict]) -> float:
-    """Where in a stick script the next session starts: the end of each earlier session's last trial."""
+    """Where in a stick script the next session starts: the end of each earlier session's last
+    trial."""
     ends: dict[int, float] = {}
     for r in rows:
-        ends[r["session"]] = max(ends.get(r["session"], 0.0), r["end_s"] if np.isfinite(r["end_s"]) else 0.0)
+        ends[r["session"]] = max(
+            ends.get(r["session"], 0.0), r["end_s"] if np.isfinite(r["end_s"]) else 0.0
+        )
     return float(sum(ends.values()))
 
 
 def _row(settings: StudySettings, result: TrialResult, session: int, oracle: float) -> dict:
-    return {"participant": settings.participant, "interface": settings.interface, "trial": result.trial,
-            "target": settings.target, "operator": settings.operator, "session": session, **result.errors,
-            "oracle_error_rms_relative": oracle, "duration_s": result.end_s - result.start_s,
-            "start_s": result.start_s, "end_s": result.end_s, "weights": result.weights, "sticks": result.sticks,
-            "wall_time": utc_now(), "status": result.status,
-            "reason": result.reason, "practice": result.trial <= settings.practice}
+    return {
+        "participant": settings.participant,
+        "interface": settings.interface,
+        "trial": result.trial,
+        "target": settings.target,
+        "operator": settings.operator,
+        "session": session,
+        **result.errors,
+        "oracle_error_rms_relative": oracle,
+        "duration_s": result.end_s - result.start_s,
+        "start_s": result.start_s,
+        "end_s": result.end_s,
+        "weights": result.weights,
+        "sticks": result.sticks,
+        "wall_time": utc_now(),
+        "status": result.status,
+        "reason": result.reason,
+        "practice": result.trial <= settings.practice,
+    }
 
 
 def counterbalanced(participant: str) -> tuple[str, str]:
-    """The interface order for a participant: alternating by the number in its id (P01 spiral first)."""
+    """The interface order for a participant: alternating by the number in its id (P01 spiral
+    first)."""
     digits = "".join(c for c in participant if c.isdigit())
     return ("spiral", "direct") if not digits or int(digits) % 2 == 1 else ("direct", "spiral")
 
 
 def study_folders(paths: list[Path]) -> list[Path]:
-    """Study folders under the paths given (a counterbalanced folder holds spiral/ and direct/); each once.
+    """Study folders under the paths given (a counterbalanced folder holds spiral/ and direct/);
+    each once.
 
     The same folder given twice, by any path, is refused: it would count its participant twice.
     """
     found: list[Path] = []
     for path in map(Path, paths):
-        inside = [path] if (path / "study.json").is_file() else sorted(p.parent for p in path.glob("*/study.json"))
+        inside = (
+            [path]
+            if (path / "study.json").is_file()
+            else sorted(p.parent for p in path.glob("*/study.json"))
+        )
         if not inside:
-            raise BatchError(f"{path}: no study here (no study.json and trials.csv, nor in a folder below)",
-                             hint="give the --out folder of a study")
+            raise BatchError(
+                f"{path}: no study here (no study.json and trials.csv, nor in a folder below)",
+                hint="give the --out folder of a study",
+            )
         found += inside
     seen: dict[Path, Path] = {}
     for folder in found:
         real = folder.resolve()
         if real in seen:
-            raise BatchError(f"{folder}: the same study as {seen[real]}; give each study folder once")
+            raise BatchError(
+                f"{folder}: the same study as {seen[real]}; give each study folder once"
+            )
         seen[real] = folder
     return found
 
 
 def summarize(folders: list[Path]) -> dict:
-    """Study folders' trials, per interface and per person: see ``pipeline._stats.summarize_rows``."""
+    """Study folders' trials, per interface and per person: see
+    ``pipeline._stats.summarize_rows``."""
     from pipeline._stats import summarize_rows
 
     rows: list[dict] = []
@@ -569,8 +832,10 @@ def summarize(folders: list[Path]) -> dict:
         mine = [r for r in read_rows(folder) if r["status"] != "not_run"]
         for key in {(r["participant"], r["interface"]) for r in mine}:
             if key in owner:
-                raise BatchError(f"{folder}: participant {key[0]} on the {key[1]} interface is in {owner[key]} "
-                                 "too; give each participant's study once")
+                raise BatchError(
+                    f"{folder}: participant {key[0]} on the {key[1]} interface is in {owner[key]} "
+                    "too; give each participant's study once"
+                )
             owner[key] = folder
         rows += mine
     if not rows:

@@ -1,4 +1,5 @@
-"""Wall-clock columns: one UTC form in every table, a timestamp type that polars, duckdb and pandas read.
+"""Wall-clock columns: one UTC form in every table, a timestamp type that polars, duckdb and pandas
+read.
 
 Rows carry the time as ISO 8601 text ending in ``Z`` (JSON-able, as in
 ``result.json``); tables store it as ``timestamp[us, tz=UTC]``; the CSV twin
@@ -20,7 +21,8 @@ def _iso(when: datetime) -> str:
 
 
 def as_utc(value: object) -> datetime | None:
-    """A row's time (ISO text with ``Z`` or an offset, or a datetime) as an aware UTC datetime; None stays."""
+    """A row's time (ISO text with ``Z`` or an offset, or a datetime) as an aware UTC datetime; None
+    stays."""
     if value is None or value == "":
         return None
     when = value if isinstance(value, datetime) else datetime.fromisoformat(str(value))

@@ -1,4 +1,5 @@
-"""Playback: the robot model, inverse kinematics, input devices, modulation, simulation and logging."""
+"""Playback: the robot model, inverse kinematics, input devices, modulation, simulation and
+logging."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
-"""What the control loop talks to: the device it reads, the interface it asks, the ticks and commands
-that pass between them (``playback.ControlLoop`` runs them)."""
+"""What the control loop talks to: the device it reads, the interface it asks, the ticks and
+commands that pass between them (``playback.ControlLoop`` runs them)."""
 
 from __future__ import annotations
 
@@ -16,7 +16,8 @@ if TYPE_CHECKING:
 
 @runtime_checkable
 class InputDevice(Protocol):
-    """A source of pad readings: a real gamepad, a stick script, a virtual pad, a recorder around any of them.
+    """A source of pad readings: a real gamepad, a stick script, a virtual pad, a recorder around
+    any of them.
 
     ``live`` devices are paced to the wall clock; ``duration_s`` is where a
     script ends (None: until quit, ``--duration`` or Ctrl-C).
@@ -122,7 +123,8 @@ class Preview:
 
 @dataclass(frozen=True)
 class Execute:
-    """Run a hand path on the robot: solved by IK, eased in, slowed to the velocity limits, executed.
+    """Run a hand path on the robot: solved by IK, eased in, slowed to the velocity limits,
+    executed.
 
     Attributes
     ----------

@@ -47,7 +47,10 @@ from playback._robot import Robot
 logger = logging.getLogger(__name__)
 
 DEFAULT_PORT = 8765  # Foxglove's own default for a WebSocket connection
-SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")  # the SDK's name first, the original second
+SUBPROTOCOLS = (
+    "foxglove.sdk.v1",
+    "foxglove.websocket.v1",
+)  # the SDK's name first, the original second
 BACKLOG = 1024  # data messages queued per client before the oldest are dropped
 TOPICS = {
     "/joint_states": "sensor_msgs/msg/JointState",
@@ -63,7 +66,8 @@ LATCHED = ("/robot_description", "/tf_static")
 
 @dataclass
 class _Client:
-    """One connected client: its subscriptions (channel id -> subscription id) and its outgoing queue."""
+    """One connected client: its subscriptions (channel id -> subscription id) and its outgoing
+    queue."""
 
     connection: Any
     subscriptions: dict[int, int] = field(default_factory=dict)
@@ -72,12 +76,14 @@ class _Client:
 
 
 def message_frame(subscription: int, log_time_ns: int, payload: bytes) -> bytes:
-    """Message Data: opcode 0x01, the subscription id (uint32), the time (uint64 ns), the payload."""
+    """Message Data: opcode 0x01, the subscription id (uint32), the time (uint64 ns), the
+    payload."""
     return struct.pack("<BIQ", 1, subscription, log_time_ns) + payload
 
 
 class FoxgloveServer:
-    """The Foxglove WebSocket protocol v1 on a thread of its own: channels advertised, messages fanned out.
+    """The Foxglove WebSocket protocol v1 on a thread of its own: channels advertised, messages
+    fanned out.
 
     Parameters
     ----------
@@ -87,18 +93,32 @@ class FoxgloveServer:
         Topic -> (schema name, ros2msg definition); every channel carries CDR.
     """
 
-    def __init__(self, host: str, port: int, channels: dict[str, tuple[str, str]], name: str = "spiralkit"):
+    def __init__(
+        self, host: str, port: int, channels: dict[str, tuple[str, str]], name: str = "spiralkit"
+    ):
         self.name = name
-        self.channels = [{"id": i + 1, "topic": topic, "encoding": "cdr", "schemaName": schema,
-                          "schema": definition, "schemaEncoding": "ros2msg"}
-                         for i, (topic, (schema, definition)) in enumerate(channels.items())]
+        self.channels = [
+            {
+                "id": i + 1,
+                "topic": topic,
+                "encoding": "cdr",
+                "schemaName": schema,
+                "schema": definition,
+                "schemaEncoding": "ros2msg",
+            }
+            for i, (topic, (schema, definition)) in enumerate(channels.items())
+        ]
         self.ids: dict[str, int] = {topic: i + 1 for i, topic in enumerate(channels)}
-        self.latched: dict[int, tuple[int, bytes]] = {}  # channel id -> (time, payload), for late subscribers
+        self.latched: dict[
+            int, tuple[int, bytes]
+        ] = {}  # channel id -> (time, payload), for late subscribers
         self.clients: list[_Client] = []
         self._loop = asyncio.new_event_loop()
         self._started = threading.Event()
         self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._serve, args=(host, port), name="foxglove", daemon=True)
+        self._thread = threading.Thread(
+            target=self._serve, args=(host, port), name="foxglove", daemon=True
+        )
         self._thread.start()
         self._started.wait()
         if self._error is not None:
@@ -110,7 +130,10 @@ class FoxgloveServer:
         asyncio.set_event_loop(self._loop)
         try:
             self._server = self._loop.run_until_complete(self._start(host, port))
-        except (OSError, OverflowError) as exc:  # the port is taken, not ours to bind, or no port at all
+        except (
+            OSError,
+            OverflowError,
+        ) as exc:  # the port is taken, not ours to bind, or no port at all
             self._error = exc
             self._started.set()
             return
@@ -124,9 +147,15 @@ class FoxgloveServer:
         from websockets.asyncio.server import serve
         from websockets.typing import Subprotocol
 
-        return await serve(self._handle, host, port, subprotocols=[Subprotocol(p) for p in SUBPROTOCOLS],
-                           compression=None,
-                           max_size=1 << 20, server_header=None)
+        return await serve(
+            self._handle,
+            host,
+            port,
+            subprotocols=[Subprotocol(p) for p in SUBPROTOCOLS],
+            compression=None,
+            max_size=1 << 20,
+            server_header=None,
+        )
 
     async def _stop(self) -> None:
         self._server.close()
@@ -137,9 +166,18 @@ class FoxgloveServer:
         self.clients.append(client)
         sender = asyncio.ensure_future(self._send(client))
         try:
-            await connection.send(json.dumps({"op": "serverInfo", "name": self.name, "capabilities": [],
-                                              "supportedEncodings": [], "metadata": {},
-                                              "sessionId": str(time.time_ns())}))
+            await connection.send(
+                json.dumps(
+                    {
+                        "op": "serverInfo",
+                        "name": self.name,
+                        "capabilities": [],
+                        "supportedEncodings": [],
+                        "metadata": {},
+                        "sessionId": str(time.time_ns()),
+                    }
+                )
+            )
             await connection.send(json.dumps({"op": "advertise", "channels": self.channels}))
             async for message in connection:
                 if isinstance(message, str):
@@ -187,11 +225,13 @@ class FoxgloveServer:
     # the session's thread
 
     def log(self, topic: str, payload: bytes, log_time_ns: int) -> None:
-        """Send a message to every subscriber of the topic (returns at once: the server's thread sends it)."""
+        """Send a message to every subscriber of the topic (returns at once: the server's thread
+        sends it)."""
         self._loop.call_soon_threadsafe(self._fanout, self.ids[topic], log_time_ns, payload)
 
     def latch(self, topic: str, payload: bytes, log_time_ns: int) -> None:
-        """Keep a message for every later subscriber of the topic, and send it to the present ones."""
+        """Keep a message for every later subscriber of the topic, and send it to the present
+        ones."""
         channel = self.ids[topic]
 
         def keep() -> None:
@@ -207,7 +247,8 @@ class FoxgloveServer:
 
 
 class FoxgloveLive:
-    """Publish a session as it runs, for Foxglove's 3-D, plot and raw-message panels (``play --foxglove``).
+    """Publish a session as it runs, for Foxglove's 3-D, plot and raw-message panels (``play
+    --foxglove``).
 
     Parameters
     ----------
@@ -215,7 +256,8 @@ class FoxgloveLive:
         TCP port on 127.0.0.1 (0: any free port; ``self.port`` tells which).
     robot : Robot
     home : ndarray of shape (3,)
-        The hand's home in the robot's root frame: paths are sent relative to the root, as in the MCAP.
+        The hand's home in the robot's root frame: paths are sent relative to the root, as in the
+        MCAP.
     """
 
     def __init__(self, port: int, robot: Robot, home: np.ndarray, host: str = "127.0.0.1"):
@@ -224,44 +266,69 @@ class FoxgloveLive:
         try:
             self.server = FoxgloveServer(host, port, channels)
         except (OSError, OverflowError) as exc:
-            raise PlaybackError(f"cannot serve Foxglove on {host}:{port} ({getattr(exc, 'strerror', None) or exc})",
-                                field="`foxglove`", hint="choose another port, e.g. `foxglove` 8766") from None
+            raise PlaybackError(
+                f"cannot serve Foxglove on {host}:{port} ({getattr(exc, 'strerror', None) or exc})",
+                field="`foxglove`",
+                hint="choose another port, e.g. `foxglove` 8766",
+            ) from None
         self.port = self.server.port
-        logger.info("Foxglove live view: open ws://%s:%d in Foxglove (Open connection > Foxglove WebSocket)",
-                    host, self.port)
+        logger.info(
+            "Foxglove live view: open ws://%s:%d in Foxglove "
+            "(Open connection > Foxglove WebSocket)",
+            host,
+            self.port,
+        )
 
     def start(self, t: float) -> None:
-        """The robot's description and fixed transforms, kept for every client that subscribes later."""
+        """The robot's description and fixed transforms, kept for every client that subscribes
+        later."""
         self.server.latch("/robot_description", ros2.string_message(self.robot.urdf_text), _ns(t))
         static = static_transforms(self.robot, t)
         if static is not None:
             self.server.latch("/tf_static", static, _ns(t))
 
-    def state(self, t: float, q: np.ndarray, axes: np.ndarray, buttons: dict[str, bool],
-              velocity: np.ndarray | None = None) -> None:
-        """One tick: the robot's posture at time t (seconds since 1970) and its joint velocities (rad/s),
-        its transforms and the pad."""
+    def state(
+        self,
+        t: float,
+        q: np.ndarray,
+        axes: np.ndarray,
+        buttons: dict[str, bool],
+        velocity: np.ndarray | None = None,
+    ) -> None:
+        """One tick: the robot's posture at time t (seconds since 1970) and its joint velocities
+        (rad/s), its transforms and the pad."""
         ns = _ns(t)
         velocity = np.zeros_like(q) if velocity is None else velocity
-        self.server.log("/joint_states", ros2.joint_state(t, self.robot.joint_names, q, velocity), ns)
+        self.server.log(
+            "/joint_states", ros2.joint_state(t, self.robot.joint_names, q, velocity), ns
+        )
         parents, children, translations, quaternions = joint_transforms(self.robot, q[None])
-        self.server.log("/tf", ros2.tf_messages(np.array([t]), parents, children, translations, quaternions)[0], ns)
-        ros_axes, ros_buttons = ros_joy(np.asarray(axes, dtype=float)[None],
-                                        {n: np.array([b]) for n, b in buttons.items()})
+        self.server.log(
+            "/tf",
+            ros2.tf_messages(np.array([t]), parents, children, translations, quaternions)[0],
+            ns,
+        )
+        ros_axes, ros_buttons = ros_joy(
+            np.asarray(axes, dtype=float)[None], {n: np.array([b]) for n, b in buttons.items()}
+        )
         self.server.log("/joy", ros2.joy(t, ros_axes[0], ros_buttons[0]), ns)
 
     def path(self, topic: str, t: float, points: np.ndarray, step_s: float = 0.0) -> None:
-        """A hand path relative to home (n, 3): each pose stamped ``step_s`` after the last, ending at t."""
+        """A hand path relative to home (n, 3): each pose stamped ``step_s`` after the last, ending
+        at t."""
         stamps = t - step_s * np.arange(len(points))[::-1]
-        self.server.log(topic, ros2.path(t, self.frame_id, stamps, self.home + np.asarray(points)), _ns(t))
+        self.server.log(
+            topic, ros2.path(t, self.frame_id, stamps, self.home + np.asarray(points)), _ns(t)
+        )
 
     def close(self) -> None:
         self.server.close()
 
 
 def foxglove_layout() -> Path:
-    """The shipped Foxglove layout (Layouts > Import from file): the robot, the hand paths and the markers in
-    a 3-D panel, plots of the sticks and the weights; for a session MCAP with its demonstration MCAP.
+    """The shipped Foxglove layout (Layouts > Import from file): the robot, the hand paths and the
+    markers in a 3-D panel, plots of the sticks and the weights; for a session MCAP with its
+    demonstration MCAP.
 
     Returns
     -------

@@ -1,4 +1,5 @@
-"""A real gamepad through SDL's game-controller API (pygame), SDL's virtual pad for tests, and a session recorder.
+"""A real gamepad through SDL's game-controller API (pygame), SDL's virtual pad for tests, and a
+session recorder.
 
 SDL's game-controller layer maps any known pad (Xbox, PlayStation, Switch,
 most generic ones) onto one layout, so the sticks and buttons mean the same
@@ -42,14 +43,22 @@ def _sdl():
 
 
 def _layout(pygame) -> tuple[tuple[int, float], ...]:
-    return ((pygame.CONTROLLER_AXIS_LEFTX, 1.0), (pygame.CONTROLLER_AXIS_LEFTY, -1.0),
-            (pygame.CONTROLLER_AXIS_RIGHTX, 1.0), (pygame.CONTROLLER_AXIS_RIGHTY, -1.0))
+    return (
+        (pygame.CONTROLLER_AXIS_LEFTX, 1.0),
+        (pygame.CONTROLLER_AXIS_LEFTY, -1.0),
+        (pygame.CONTROLLER_AXIS_RIGHTX, 1.0),
+        (pygame.CONTROLLER_AXIS_RIGHTY, -1.0),
+    )
 
 
 def _buttons(pygame) -> dict[str, int]:
-    return {"execute": pygame.CONTROLLER_BUTTON_A, "reset": pygame.CONTROLLER_BUTTON_B,
-            "next": pygame.CONTROLLER_BUTTON_RIGHTSHOULDER, "previous": pygame.CONTROLLER_BUTTON_LEFTSHOULDER,
-            "quit": pygame.CONTROLLER_BUTTON_BACK}
+    return {
+        "execute": pygame.CONTROLLER_BUTTON_A,
+        "reset": pygame.CONTROLLER_BUTTON_B,
+        "next": pygame.CONTROLLER_BUTTON_RIGHTSHOULDER,
+        "previous": pygame.CONTROLLER_BUTTON_LEFTSHOULDER,
+        "quit": pygame.CONTROLLER_BUTTON_BACK,
+    }
 
 
 def list_gamepads() -> list[dict]:
@@ -61,12 +70,19 @@ def list_gamepads() -> list[dict]:
     """
     pygame, controller = _sdl()
     pygame.event.pump()
-    return [{"index": i, "name": controller.name_forindex(i) or pygame.joystick.Joystick(i).get_name(),
-             "game_controller": bool(controller.is_controller(i))} for i in range(pygame.joystick.get_count())]
+    return [
+        {
+            "index": i,
+            "name": controller.name_forindex(i) or pygame.joystick.Joystick(i).get_name(),
+            "game_controller": bool(controller.is_controller(i)),
+        }
+        for i in range(pygame.joystick.get_count())
+    ]
 
 
 class Gamepad(Device):
-    """The first game controller SDL finds (or ``index``), read without blocking; plugging in and out is fine.
+    """The first game controller SDL finds (or ``index``), read without blocking; plugging in and
+    out is fine.
 
     A pad that is unplugged reads as not connected, with NaN axes, and the
     control loop holds the robot still until one is back.
@@ -92,8 +108,10 @@ class Gamepad(Device):
         self._pygame, self._controller = _sdl()
         self._pygame.event.pump()
         if not self._open():
-            raise PlaybackError("no gamepad found: plug one in (see 'pipeline gamepad'), or give `input` a stick "
-                                "script CSV")
+            raise PlaybackError(
+                "no gamepad found: plug one in (see 'pipeline gamepad'), or give `input` a stick "
+                "script CSV"
+            )
         return self
 
     def _open(self) -> bool:
@@ -114,21 +132,30 @@ class Gamepad(Device):
 
     def read(self, t: float) -> PadState:
         pygame = self._pygame
-        for event in pygame.event.get((pygame.CONTROLLERDEVICEADDED, pygame.CONTROLLERDEVICEREMOVED)):
+        for event in pygame.event.get(
+            (pygame.CONTROLLERDEVICEADDED, pygame.CONTROLLERDEVICEREMOVED)
+        ):
             if event.type == pygame.CONTROLLERDEVICEREMOVED or self._pad is None:
                 self.disconnect()
                 self._open()
         pygame.event.pump()
         if self._pad is None or not self._pad.attached():
-            return PadState(time_s=t, axes=np.full(N_AXES, np.nan), buttons=dict.fromkeys(BUTTON_NAMES, False),
-                            connected=False)
-        axes = np.array([sign * self._pad.get_axis(axis) / 32767.0 for axis, sign in _layout(pygame)])
+            return PadState(
+                time_s=t,
+                axes=np.full(N_AXES, np.nan),
+                buttons=dict.fromkeys(BUTTON_NAMES, False),
+                connected=False,
+            )
+        axes = np.array(
+            [sign * self._pad.get_axis(axis) / 32767.0 for axis, sign in _layout(pygame)]
+        )
         buttons = {name: bool(self._pad.get_button(b)) for name, b in _buttons(pygame).items()}
         return PadState(time_s=t, axes=np.clip(axes, -1.0, 1.0), buttons=buttons)
 
 
 class VirtualGamepad:
-    """SDL's virtual game controller, driven from code: the real gamepad path, tested without hardware.
+    """SDL's virtual game controller, driven from code: the real gamepad path, tested without
+    hardware.
 
     Attributes
     ----------
@@ -138,18 +165,32 @@ class VirtualGamepad:
 
     def __init__(self) -> None:
         pygame, _ = _sdl()
-        found = glob.glob(os.path.join(os.path.dirname(pygame.__file__), "..", "pygame.libs", "libSDL2-2*.so*"))
+        found = glob.glob(
+            os.path.join(os.path.dirname(pygame.__file__), "..", "pygame.libs", "libSDL2-2*.so*")
+        )
         try:
             self._sdl = ctypes.CDLL(found[0] if found else "libSDL2-2.0.so.0")
         except OSError as exc:
-            raise PlaybackError(f"SDL's library is not loadable for a virtual pad ({exc})") from None
+            raise PlaybackError(
+                f"SDL's library is not loadable for a virtual pad ({exc})"
+            ) from None
         self._sdl.SDL_JoystickAttachVirtual.argtypes = [ctypes.c_int] * 4
         self._sdl.SDL_JoystickOpen.restype = ctypes.c_void_p
-        self._sdl.SDL_JoystickSetVirtualAxis.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int16]
-        self._sdl.SDL_JoystickSetVirtualButton.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_uint8]
+        self._sdl.SDL_JoystickSetVirtualAxis.argtypes = [
+            ctypes.c_void_p,
+            ctypes.c_int,
+            ctypes.c_int16,
+        ]
+        self._sdl.SDL_JoystickSetVirtualButton.argtypes = [
+            ctypes.c_void_p,
+            ctypes.c_int,
+            ctypes.c_uint8,
+        ]
         self._sdl.SDL_JoystickClose.argtypes = [ctypes.c_void_p]
         self._pygame = pygame
-        self.index = self._sdl.SDL_JoystickAttachVirtual(1, 6, 15, 0)  # a game controller: 6 axes, 15 buttons
+        self.index = self._sdl.SDL_JoystickAttachVirtual(
+            1, 6, 15, 0
+        )  # a game controller: 6 axes, 15 buttons
         if self.index < 0:
             raise PlaybackError("SDL could not attach a virtual gamepad")
         self._handle = self._sdl.SDL_JoystickOpen(self.index)
@@ -158,11 +199,15 @@ class VirtualGamepad:
     def set_axes(self, values) -> None:
         """Sticks as the pad reports them, axes 0-3 in [-1, 1] (up and right positive)."""
         for (axis, sign), v in zip(_layout(self._pygame), values, strict=True):
-            self._sdl.SDL_JoystickSetVirtualAxis(self._handle, axis, int(np.clip(sign * v, -1, 1) * 32767))
+            self._sdl.SDL_JoystickSetVirtualAxis(
+                self._handle, axis, int(np.clip(sign * v, -1, 1) * 32767)
+            )
         self._pygame.event.pump()
 
     def set_button(self, name: str, pressed: bool) -> None:
-        self._sdl.SDL_JoystickSetVirtualButton(self._handle, _buttons(self._pygame)[name], int(pressed))
+        self._sdl.SDL_JoystickSetVirtualButton(
+            self._handle, _buttons(self._pygame)[name], int(pressed)
+        )
         self._pygame.event.pump()
 
     def detach(self) -> None:
@@ -175,7 +220,8 @@ class VirtualGamepad:
 
 
 class RecordingPad(Device):
-    """Wraps a pad and writes what it read in the stick-script format, so a live session replays exactly.
+    """Wraps a pad and writes what it read in the stick-script format, so a live session replays
+    exactly.
 
     Parameters
     ----------
@@ -192,7 +238,9 @@ class RecordingPad(Device):
         return self.pad.live
 
     @property
-    def duration_s(self) -> float | None:  # asked once connected: a script knows its length only when read
+    def duration_s(
+        self,
+    ) -> float | None:  # asked once connected: a script knows its length only when read
         return self.pad.duration_s
 
     def connect(self) -> RecordingPad:
@@ -217,19 +265,32 @@ class RecordingPad(Device):
         names = sorted({name for s in self.rows for name in s.buttons})
         text = io.StringIO()
         writer = csv.writer(text, lineterminator="\n")
-        writer.writerow(["time_s", *(f"axis{i}" for i in range(N_AXES)), *(f"button_{n}" for n in names),
-                         "connected"])
+        writer.writerow(
+            [
+                "time_s",
+                *(f"axis{i}" for i in range(N_AXES)),
+                *(f"button_{n}" for n in names),
+                "connected",
+            ]
+        )
         for s in self.rows:
             axes = ["nan" if not np.isfinite(a) else repr(float(a)) for a in s.axes]
-            writer.writerow([repr(float(s.time_s)), *axes, *(int(s.buttons.get(n, False)) for n in names),
-                             int(s.connected)])
+            writer.writerow(
+                [
+                    repr(float(s.time_s)),
+                    *axes,
+                    *(int(s.buttons.get(n, False)) for n in names),
+                    int(s.connected),
+                ]
+            )
         write_atomic(self.path, lambda handle: handle.write(text.getvalue().encode()))
         return self.path
 
 
 class DrivenGamepad(Device):
-    """A live session with no one at the pad: each read sets SDL's virtual pad from ``script(t)`` and then
-    reads it through the real Gamepad code. For tests, benchmarks and demonstrations of the live path.
+    """A live session with no one at the pad: each read sets SDL's virtual pad from ``script(t)``
+    and then reads it through the real Gamepad code. For tests, benchmarks and demonstrations of the
+    live path.
 
     script : t -> (four axes, execute pressed)
 

@@ -45,7 +45,8 @@ def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
 
 
 def _effective_chain(robot: Robot) -> tuple[list[Joint], np.ndarray]:
-    """The chain's joints with every transform between them folded into their origins, and the hand offset.
+    """The chain's joints with every transform between them folded into their origins, and the hand
+    offset.
 
     Walking from the URDF's root to the hand's link, fixed joints (a mount, a
     flange, ``tool0``) and movable joints outside the chain (held at their
@@ -67,8 +68,10 @@ def _effective_chain(robot: Robot) -> tuple[list[Joint], np.ndarray]:
         angle = rest.get(joint.name, 0.0) if joint.kind != "fixed" else 0.0
         rot, pos = origin_rot @ _rotation(joint.axis, angle), origin_xyz
     if [j.name for j in joints] != list(robot.chain):
-        raise PlaybackError(f"{robot.urdf_path}: the chain {list(robot.chain)} does not lead to "
-                            f"{robot.end_effector_link}")
+        raise PlaybackError(
+            f"{robot.urdf_path}: the chain {list(robot.chain)} does not lead to "
+            f"{robot.end_effector_link}"
+        )
     return joints, pos + rot @ robot.end_effector_offset
 
 
@@ -95,7 +98,8 @@ class HandChain:
         return len(self.joints)
 
     def _frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Hand points (M, 3), joint axes (M, n, 3) and joint origins (M, n, 3) in the root frame."""
+        """Hand points (M, 3), joint axes (M, n, 3) and joint origins (M, n, 3) in the root
+        frame."""
         m = len(q)
         rot = np.broadcast_to(np.eye(3), (m, 3, 3)).copy()
         pos = np.zeros((m, 3))
@@ -108,7 +112,9 @@ class HandChain:
             origins[:, i] = pos
             s, c = np.sin(q[:, i]), np.cos(q[:, i])
             # Rodrigues' formula, one rotation per sample.
-            rot = rot @ (np.eye(3) + s[:, None, None] * self._k[i] + (1 - c)[:, None, None] * self._k2[i])
+            rot = rot @ (
+                np.eye(3) + s[:, None, None] * self._k[i] + (1 - c)[:, None, None] * self._k2[i]
+            )
         return pos + rot @ self.offset, axes, origins
 
     def forward(self, q: np.ndarray) -> np.ndarray:
@@ -153,7 +159,11 @@ class HandChain:
         """
         targets = np.atleast_2d(np.asarray(targets, dtype=float))
         m = len(targets)
-        q = np.tile(self.rest, (m, 1)) if q0 is None else np.clip(np.array(q0, dtype=float), self.lower, self.upper)
+        q = (
+            np.tile(self.rest, (m, 1))
+            if q0 is None
+            else np.clip(np.array(q0, dtype=float), self.lower, self.upper)
+        )
         free = np.ones((m, self.n))
         eye3, eyen = np.eye(3), np.eye(self.n)
         iterations = 0
@@ -181,7 +191,9 @@ class HandChain:
         error = np.linalg.norm(targets - self.forward(q), axis=1)
         return IKResult(q=q, error=error, iterations=iterations)
 
-    def solve_paths(self, paths: np.ndarray, *, q0: np.ndarray | None = None, **options) -> IKResult:
+    def solve_paths(
+        self, paths: np.ndarray, *, q0: np.ndarray | None = None, **options
+    ) -> IKResult:
         """Follow hand paths sample by sample, each step starting from the last posture.
 
         Walking along the path keeps the posture continuous (a pointwise
@@ -207,7 +219,11 @@ class HandChain:
         single = paths.ndim == 2
         paths = paths[None] if single else paths
         n_paths, n_samples, _ = paths.shape
-        q = np.tile(self.rest, (n_paths, 1)) if q0 is None else np.broadcast_to(q0, (n_paths, self.n)).copy()
+        q = (
+            np.tile(self.rest, (n_paths, 1))
+            if q0 is None
+            else np.broadcast_to(q0, (n_paths, self.n)).copy()
+        )
         qs = np.empty((n_paths, n_samples, self.n))
         errors = np.empty((n_paths, n_samples))
         worst = 0

@@ -1,4 +1,5 @@
-"""The one control loop: read a device, ask an interface what to do, move the robot, log the session.
+"""The one control loop: read a device, ask an interface what to do, move the robot, log the
+session.
 
 Every interface (the paper's spiral modulation, the direct Cartesian
 baseline, a study trial) runs in this loop, so pacing, holding, quitting,
@@ -76,13 +77,17 @@ logger = logging.getLogger(__name__)
 
 PREVIEW_EVERY = 10  # ticks between logged previews: 10 Hz is plenty for the viewer
 STALL_PERIODS = 2.0  # a tick later than this many periods after the last one is a stall
-SWITCH_INTERVAL_S = sys.getswitchinterval()  # the interpreter's own, restored when a live session ends
-__all__ = ["LOOP_HZ", "plan_execution"]  # re-exported: the loop's rate and planning live in playback._motion
-
-
+SWITCH_INTERVAL_S = (
+    sys.getswitchinterval()
+)  # the interpreter's own, restored when a live session ends
+__all__ = [
+    "LOOP_HZ",
+    "plan_execution",
+]  # re-exported: the loop's rate and planning live in playback._motion
 
 
 # --- the loop --------------------------------------------------------------------------------
+
 
 class _Timeline:
     """The robot sampled at every tick time, and what each tick read and chose."""
@@ -97,7 +102,9 @@ class _Timeline:
         self.weights: list[np.ndarray] = []
         self.latency_s: list[float] = []
         self.trajectories: list[dict] = []  # commanded, per movement: start_s, time_s, positions
-        self.hand_paths: list[tuple[float, np.ndarray, float]] = []  # measured: end, path from home, step
+        self.hand_paths: list[
+            tuple[float, np.ndarray, float]
+        ] = []  # measured: end, path from home, step
         self.hand_errors: list[np.ndarray] = []
         self.executions: list[ExecutionReport] = []
         self.track_t: list[float] = []
@@ -117,8 +124,12 @@ class _Timeline:
         self.robot_hand.append(hand)
 
     def button_columns(self) -> dict[str, np.ndarray]:
-        names = dict.fromkeys(name for row in self.buttons for name in row)  # every button, first seen first
-        return {n: np.array([row.get(n, False) for row in self.buttons], dtype=np.int32) for n in names}
+        names = dict.fromkeys(
+            name for row in self.buttons for name in row
+        )  # every button, first seen first
+        return {
+            n: np.array([row.get(n, False) for row in self.buttons], dtype=np.int32) for n in names
+        }
 
 
 class ControlLoop:
@@ -141,9 +152,17 @@ class ControlLoop:
         live benchmark measures that as its peer.
     """
 
-    def __init__(self, robot: Robot, interface: Interface, device: InputDevice, sinks: SessionSinks, *,
-                 duration_s: float | None = None, settings: dict | None = None,
-                 background_planning: bool | None = None):
+    def __init__(
+        self,
+        robot: Robot,
+        interface: Interface,
+        device: InputDevice,
+        sinks: SessionSinks,
+        *,
+        duration_s: float | None = None,
+        settings: dict | None = None,
+        background_planning: bool | None = None,
+    ):
         self.robot, self.interface, self.device, self.sinks = robot, interface, device, sinks
         self.duration_s = duration_s if duration_s is not None else device.duration_s
         self.extra_settings = settings or {}
@@ -157,29 +176,54 @@ class ControlLoop:
         self._epoch_s = 0.0
         self.planner = Planner(background=False)
         self.motion: StreamedMotion | None = None  # the movement being executed, a tick at a time
-        self._eased: tuple[tuple[bytes, bytes], Ease] | None = None  # the ease-in ready for the next press
+        self._eased: tuple[tuple[bytes, bytes], Ease] | None = (
+            None  # the ease-in ready for the next press
+        )
         self._ended: StreamedMotion | None = None  # a movement that ended, its report not yet made
         self._live_q: np.ndarray | None = None  # the posture last sent to the live view
         self._live_weights: np.ndarray | None = None  # the weights of the last preview sent there
         self.log: RerunLog | None = None
-        self.live: FoxgloveLive | Ros2Live | _Views | None = None  # while the session is served live
+        self.live: FoxgloveLive | Ros2Live | _Views | None = (
+            None  # while the session is served live
+        )
         self.ros2: Ros2Live | None = None  # while a ROS 2 robot is commanded
 
     def run(self) -> SessionReport:
-        """Run until the device's quit button, the duration, the script's end or Ctrl-C; write every file."""
+        """Run until the device's quit button, the duration, the script's end or Ctrl-C; write every
+        file."""
         sinks = self.sinks
-        log = self.log = (RerunLog(sinks.rrd, self.robot, k=self.interface.n_weights, serve=sinks.serve,
-                                   connect=sinks.connect) if sinks.rrd or sinks.serve or sinks.connect else NullLog())
+        log = self.log = (
+            RerunLog(
+                sinks.rrd,
+                self.robot,
+                k=self.interface.n_weights,
+                serve=sinks.serve,
+                connect=sinks.connect,
+            )
+            if sinks.rrd or sinks.serve or sinks.connect
+            else NullLog()
+        )
         try:
             self.live = self._open_views()
             self.interface.begin(log, self.home)
             timeline = _Timeline()
             interrupted, loop_s = self._run_ticks(timeline, log)
-            settings = {"interface": self.interface.name, **self.interface.settings(), "loop_hz": LOOP_HZ,
-                        "epoch_s": self._epoch_s, **self.extra_settings}  # the files' time = epoch + session
+            settings = {
+                "interface": self.interface.name,
+                **self.interface.settings(),
+                "loop_hz": LOOP_HZ,
+                "epoch_s": self._epoch_s,
+                **self.extra_settings,
+            }  # the files' time = epoch + session
             report = self._report(timeline, interrupted, loop_s, settings)
-            logger.info("%s session: %d ticks at %.0f Hz, %d movement(s), hand error p95 %.2f mm", report.interface,
-                     report.ticks, report.loop_hz, report.n_executions, report.hand_error_p95_m * 1e3)
+            logger.info(
+                "%s session: %d ticks at %.0f Hz, %d movement(s), hand error p95 %.2f mm",
+                report.interface,
+                report.ticks,
+                report.loop_hz,
+                report.n_executions,
+                report.hand_error_p95_m * 1e3,
+            )
             self._write(timeline, log, report)
             log.close()
         except BaseException:
@@ -191,7 +235,8 @@ class ControlLoop:
         return report
 
     def _open_views(self) -> FoxgloveLive | Ros2Live | _Views | None:
-        """The live sinks asked for: Foxglove's WebSocket server, a ROS 2 graph (each only when asked for)."""
+        """The live sinks asked for: Foxglove's WebSocket server, a ROS 2 graph (each only when
+        asked for)."""
         views: list = []
         try:
             if self.sinks.foxglove is not None:
@@ -212,13 +257,16 @@ class ControlLoop:
 
     def _run_ticks(self, timeline: _Timeline, log: RerunLog) -> tuple[bool, float]:
         interrupted = False
-        # A live session (a pad, or a script watched live) is stamped by the wall clock; a script alone by 0.
+        # A live session (a pad, or a script watched live) is stamped by the wall clock; a script
+        # alone by 0.
         self._epoch_s = 0.0  # set again at the first tick of a live session
         background = self._paced if self.background_planning is None else self.background_planning
         self.planner = Planner(background, self.robot)  # live: plan in a worker, the ticks go on
         with Simulation(self.robot) as sim:
             timeline.add_robot(0.0, sim.joint_positions(), sim.hand_point())
-            start = time.perf_counter()  # the loop's own rate: the simulator's start-up is not a tick
+            start = (
+                time.perf_counter()
+            )  # the loop's own rate: the simulator's start-up is not a tick
             try:
                 self._ticks(sim, timeline, log)
             except KeyboardInterrupt:
@@ -248,8 +296,10 @@ class ControlLoop:
         paced = self._paced
         if paced:  # the wall clock at tick 0: every stamp is when its tick was due
             self._epoch_s = time.time()
-            # The live view's server thread waits for the interpreter's lock while a tick steps the physics;
-            # a 1 ms switch interval (Python's default is 5 ms) lets it send each tick's messages on time.
+            # The live view's server thread waits for the interpreter's lock while a tick steps the
+            # physics;
+            # a 1 ms switch interval (Python's default is 5 ms) lets it send each tick's messages on
+            # time.
             sys.setswitchinterval(0.001)
         if self.live is not None:
             self.live.start(self._epoch_s)
@@ -268,26 +318,35 @@ class ControlLoop:
             held = not pad.connected or not np.all(np.isfinite(pad.axes))
             settled = self._settle(timeline)
             state = self._state(timeline, t)
-            tick = Tick(t, self.dt, pad, pressed, state, None if state.busy else self._finished(timeline))
+            tick = Tick(
+                t, self.dt, pad, pressed, state, None if state.busy else self._finished(timeline)
+            )
             if not held:
                 command = self.interface.step(tick)
-            elif isinstance(command, Execute):  # a held pad never executes: keep showing what it would do
+            elif isinstance(
+                command, Execute
+            ):  # a held pad never executes: keep showing what it would do
                 command = Preview(command.path, command.weights)
             timeline.latency_s.append(time.perf_counter() - started)
             self._record(timeline, log, i, pad, command, held)
             self._act(sim, timeline, i, command, warm=not settled)
             if self.ros2 is not None:
-                self.ros2.command(self._commanded(timeline, command), not held and self.ros2.enabled(pad.buttons))
+                self.ros2.command(
+                    self._commanded(timeline, command), not held and self.ros2.enabled(pad.buttons)
+                )
             if self.live is not None:
                 self._publish(tick, command, i)
             i += 1
         i = self._complete(sim, timeline, i, wall0)
-        if not has_execute and timeline.ticks:  # a script without an execute column runs once, at its end
+        if (
+            not has_execute and timeline.ticks
+        ):  # a script without an execute column runs once, at its end
             self._final_execute(sim, timeline, log, i - 1)
 
     def _complete(self, sim: Simulation, timeline: _Timeline, i: int, wall0: float) -> int:
-        """A movement under way when the session ends (its duration, quit) plays to its end, on time;
-        the device is no longer read. (Ctrl-C does not come here: the robot holds where it is.)"""
+        """A movement under way when the session ends (its duration, quit) plays to its end, on
+        time; the device is no longer read. (Ctrl-C does not come here: the robot holds where it
+        is.)"""
         while self.motion is not None or self.planner.pending:
             t = i * self.dt
             if self._paced:
@@ -295,25 +354,29 @@ class ControlLoop:
             timeline.wall.append(time.perf_counter())
             self._act(sim, timeline, i, Preview())
             if self.ros2 is not None:  # the pad is no longer read: a deadman cannot be seen held
-                self.ros2.command(self._commanded(timeline, Preview()), self.ros2.link.deadman is None)
+                self.ros2.command(
+                    self._commanded(timeline, Preview()), self.ros2.link.deadman is None
+                )
             if self.live is not None:
                 self._publish_state(t, self._state(timeline, t).q, np.zeros(4), {})
             i += 1
         return i
 
     def _commanded(self, timeline: _Timeline, command: Command) -> np.ndarray | None:
-        """The postures the robot is to take over the next ticks (n, n_joints), from the one the simulated
-        robot was just sent; None when nothing moves."""
+        """The postures the robot is to take over the next ticks (n, n_joints), from the one the
+        simulated robot was just sent; None when nothing moves."""
         motion = self.motion
         if motion is not None and motion.done_steps:
-            return motion.plan.targets[motion.done_steps - 1::motion.per_tick]
+            return motion.plan.targets[motion.done_steps - 1 :: motion.per_tick]
         if isinstance(command, Track) and timeline.track_q:
             return np.asarray(timeline.track_q[-1])[None]
         return None
 
-    def _publish_state(self, time_s: float, q: np.ndarray, axes: np.ndarray, buttons: dict[str, bool]) -> None:
-        """The robot and the pad on the live view at session time ``time_s``; velocities are the joints'
-        change since the last tick sent."""
+    def _publish_state(
+        self, time_s: float, q: np.ndarray, axes: np.ndarray, buttons: dict[str, bool]
+    ) -> None:
+        """The robot and the pad on the live view at session time ``time_s``; velocities are the
+        joints' change since the last tick sent."""
         assert self.live is not None
         last = q if self._live_q is None else self._live_q
         self.live.state(self._epoch_s + time_s, q, axes, buttons, (q - last) / self.dt)
@@ -337,8 +400,12 @@ class ControlLoop:
             self._live_weights = weights
         if tick.finished is not None:
             path = tick.finished.path
-            self.live.path("/hand/executed", self._epoch_s + tick.finished.end_s, path,
-                           (tick.finished.end_s - tick.finished.start_s) / max(len(path) - 1, 1))
+            self.live.path(
+                "/hand/executed",
+                self._epoch_s + tick.finished.end_s,
+                path,
+                (tick.finished.end_s - tick.finished.start_s) / max(len(path) - 1, 1),
+            )
 
     def _finished(self, timeline: _Timeline) -> Movement | None:
         """The latest executed movement, once, on the first tick after it ends."""
@@ -349,14 +416,23 @@ class ControlLoop:
         return Movement(start_s=timeline.executions[-1].start_s, end_s=end, path=path)
 
     def _state(self, timeline: _Timeline, t: float) -> RobotState:
-        """The robot at tick time t: the timeline's sample at t, or the latest before it; busy while a
-        movement is being planned or played."""
+        """The robot at tick time t: the timeline's sample at t, or the latest before it; busy while
+        a movement is being planned or played."""
         busy = self.motion is not None or self.planner.pending
         at = bisect.bisect_right(timeline.robot_t, t + 1e-9) - 1
-        return RobotState(t, timeline.robot_q[at], timeline.robot_hand[at] - self.home, busy, self._reachable)
+        return RobotState(
+            t, timeline.robot_q[at], timeline.robot_hand[at] - self.home, busy, self._reachable
+        )
 
-    def _record(self, timeline: _Timeline, log: RerunLog, i: int, pad: PadState, command: Command,
-                held: bool) -> None:
+    def _record(
+        self,
+        timeline: _Timeline,
+        log: RerunLog,
+        i: int,
+        pad: PadState,
+        command: Command,
+        held: bool,
+    ) -> None:
         t = i * self.dt
         timeline.ticks.append(t)
         timeline.axes.append(np.asarray(pad.axes, dtype=float))
@@ -375,10 +451,14 @@ class ControlLoop:
         self._ended = None
         return True
 
-    def _act(self, sim: Simulation, timeline: _Timeline, i: int, command: Command, warm: bool = True) -> None:
-        """Move the robot from tick time t to the next: one tick of a movement, of tracking, or of holding.
+    def _act(
+        self, sim: Simulation, timeline: _Timeline, i: int, command: Command, warm: bool = True
+    ) -> None:
+        """Move the robot from tick time t to the next: one tick of a movement, of tracking, or of
+        holding.
 
-        ``warm``: an idle tick may prepare the next movement's ease-in (not one that already did other work).
+        ``warm``: an idle tick may prepare the next movement's ease-in (not one that already did
+        other work).
         """
         t = i * self.dt
         if self.motion is None and isinstance(command, Execute):
@@ -397,28 +477,36 @@ class ControlLoop:
                 self._ease(sim, self.home + command.path[0])  # ready for the press
 
     def _start(self, sim: Simulation, t: float, command: Execute) -> None:
-        """Begin a movement now. Live, it starts on its ease-in while a worker plans the rest; otherwise it is
-        planned whole at once. Both run the same steps."""
+        """Begin a movement now. Live, it starts on its ease-in while a worker plans the rest;
+        otherwise it is planned whole at once. Both run the same steps."""
         q_now, path = sim.joint_positions(), self.home + command.path
-        self.planner.submit(self.robot, self.chain, q_now, path, command.time_s, sim.time_step, command.weights)
+        self.planner.submit(
+            self.robot, self.chain, q_now, path, command.time_s, sim.time_step, command.weights
+        )
         ready = self.planner.take() if not self.planner.background else None
         plan = ready or plan_ease(self._ease(sim, path[0]), path, command.time_s, command.weights)
         per_tick = max(int(round(self.dt / sim.time_step)), 1)
         self.motion = StreamedMotion(plan, t, per_tick, self.dt)
 
     def _ease(self, sim: Simulation, first_point: np.ndarray) -> Ease:
-        """The ease-in from where the robot is to a path's first point, kept while both stay the same.
+        """The ease-in from where the robot is to a path's first point, kept while both stay the
+        same.
 
-        Idle ticks prepare it for the preview's path (every path of the spiral interface starts at the same
-        point), so the tick that starts a movement need not solve IK on top of its physics."""
+        Idle ticks prepare it for the preview's path (every path of the spiral interface starts at
+        the same point), so the tick that starts a movement need not solve IK on top of its
+        physics."""
         q_now = sim.joint_positions()
         key = (q_now.tobytes(), np.asarray(first_point, dtype=float).tobytes())
         if self._eased is None or self._eased[0] != key:
-            self._eased = (key, plan_ease_in(self.robot, self.chain, q_now, first_point, sim.time_step))
+            self._eased = (
+                key,
+                plan_ease_in(self.robot, self.chain, q_now, first_point, sim.time_step),
+            )
         return self._eased[1]
 
     def _stream(self, sim: Simulation, timeline: _Timeline, t: float) -> None:
-        """One tick of the movement under way; its last steps, short of a whole tick, run with the last tick."""
+        """One tick of the movement under way; its last steps, short of a whole tick, run with the
+        last tick."""
         motion = self.motion
         assert motion is not None
         sample = motion.advance(sim)
@@ -429,7 +517,10 @@ class ControlLoop:
         if motion.plan.complete and len(motion.plan.steps) - motion.done_steps < motion.per_tick:
             while not motion.finished:
                 motion.advance(sim)
-            self._ended, self.motion = motion, None  # its report is made on the next tick, an idle one
+            self._ended, self.motion = (
+                motion,
+                None,
+            )  # its report is made on the next tick, an idle one
 
     def _final_execute(self, sim: Simulation, timeline: _Timeline, log: RerunLog, i: int) -> None:
         t = i * self.dt
@@ -438,7 +529,9 @@ class ControlLoop:
         command = self.interface.step(tick)
         if isinstance(command, Execute) and not tick.robot.busy:
             self.planner.close()
-            self.planner = Planner(background=False)  # the session is over: nothing to keep answering
+            self.planner = Planner(
+                background=False
+            )  # the session is over: nothing to keep answering
             while True:  # the whole movement, tick after tick
                 self._act(sim, timeline, i, command)
                 if self.motion is None:
@@ -450,26 +543,44 @@ class ControlLoop:
     def _finish(self, timeline: _Timeline, motion: StreamedMotion) -> None:
         """A movement ended (or was stopped part way): its measured path, errors and report."""
         plan, t0 = motion.plan, motion.start_s
-        timeline.trajectories.append({"start_s": t0, "time_s": plan.times, "positions": plan.postures})
+        timeline.trajectories.append(
+            {"start_s": t0, "time_s": plan.times, "positions": plan.postures}
+        )
         timeline.late_ticks += motion.late_ticks
         done = len(motion.measured)
         run_t, measured, hand = plan.steps[:done], np.array(motion.measured), np.array(motion.hand)
         ease_s, scale = plan.info["ease_s"], plan.info["time_scale"]
         on_path = run_t >= ease_s
         path_t = plan.time_s - plan.time_s[0]
-        wanted = np.stack([np.interp((run_t[on_path] - ease_s) / scale, path_t, plan.path[:, k]) for k in range(3)],
-                          1)
+        wanted = np.stack(
+            [
+                np.interp((run_t[on_path] - ease_s) / scale, path_t, plan.path[:, k])
+                for k in range(3)
+            ],
+            1,
+        )
         errors = np.linalg.norm(hand[on_path] - wanted, axis=1) if on_path.any() else np.zeros(1)
-        timeline.violation = max(timeline.violation, _beyond(self.robot, measured),
-                                 _beyond(self.robot, plan.targets[:done]))
+        timeline.violation = max(
+            timeline.violation,
+            _beyond(self.robot, measured),
+            _beyond(self.robot, plan.targets[:done]),
+        )
         timeline.hand_errors.append(errors)
         end = motion.time_of(done - 1)
         timeline.hand_paths.append((end, hand[on_path] - self.home, plan.steps[0]))
-        timeline.executions.append(ExecutionReport(
-            start_s=t0, duration_s=float(run_t[-1]), hand_error_p95_m=float(np.percentile(errors, 95)),
-            time_scale=scale, ease_s=ease_s, ik_error_max_m=plan.info["ik_error_max_m"],
-            unreachable_samples=plan.info["unreachable_samples"], ik_error_m=plan.info["ik_error_m"],
-            clipped_samples=plan.info["clipped_samples"]))
+        timeline.executions.append(
+            ExecutionReport(
+                start_s=t0,
+                duration_s=float(run_t[-1]),
+                hand_error_p95_m=float(np.percentile(errors, 95)),
+                time_scale=scale,
+                ease_s=ease_s,
+                ik_error_max_m=plan.info["ik_error_max_m"],
+                unreachable_samples=plan.info["unreachable_samples"],
+                ik_error_m=plan.info["ik_error_m"],
+                clipped_samples=plan.info["clipped_samples"],
+            )
+        )
         timeline.samples += len(plan.path)
 
     def _track(self, sim: Simulation, timeline: _Timeline, t: float, command: Track) -> None:
@@ -486,7 +597,9 @@ class ControlLoop:
         q_next = np.clip(q + np.clip(wanted - q, -self.step_limit, self.step_limit), low, high)
         run = sim.execute(np.array([0.0, self.dt]), np.stack([q, q_next]))
         timeline.add_robot(t + self.dt, run.measured[-1], run.hand[-1])
-        timeline.violation = max(timeline.violation, _beyond(self.robot, run.measured), _beyond(self.robot, q_next))
+        timeline.violation = max(
+            timeline.violation, _beyond(self.robot, run.measured), _beyond(self.robot, q_next)
+        )
         timeline.track_t.append(t + self.dt)
         timeline.track_q.append(q_next)
         timeline.track_targets.append(reached)
@@ -494,32 +607,55 @@ class ControlLoop:
 
     # the session's report and files
 
-    def _report(self, timeline: _Timeline, interrupted: bool, loop_s: float, settings: dict) -> SessionReport:
+    def _report(
+        self, timeline: _Timeline, interrupted: bool, loop_s: float, settings: dict
+    ) -> SessionReport:
         errors = list(timeline.hand_errors)
         if timeline.track_t:
-            errors.append(np.linalg.norm(np.array(timeline.track_hand) - np.array(timeline.track_targets), axis=1))
+            errors.append(
+                np.linalg.norm(
+                    np.array(timeline.track_hand) - np.array(timeline.track_targets), axis=1
+                )
+            )
         every = np.concatenate(errors) if errors else np.zeros(1)
         latency = timeline.latency_s
         return SessionReport(
-            interface=self.interface.name, ticks=len(timeline.ticks), held_ticks=timeline.held,
+            interface=self.interface.name,
+            ticks=len(timeline.ticks),
+            held_ticks=timeline.held,
             samples=timeline.samples + len(timeline.track_t),
-            executions=tuple(timeline.executions), tracked_ticks=len(timeline.track_t), interrupted=interrupted,
+            executions=tuple(timeline.executions),
+            tracked_ticks=len(timeline.track_t),
+            interrupted=interrupted,
             loop_hz=len(timeline.ticks) / loop_s if loop_s > 0 else 0.0,
             latency_ms_p95=float(np.percentile(latency, 95) * 1e3) if latency else 0.0,
-            hand_error_p95_m=float(np.percentile(every, 95)), hand_error_max_m=float(every.max()),
-            max_joint_limit_violation_rad=timeline.violation, settings=settings,
-            limit_stops=timeline.stops, limit_stop_depth_rad=timeline.stop_depth_rad,
-            **self._gaps(timeline), late_plan_ticks=timeline.late_ticks,
+            hand_error_p95_m=float(np.percentile(every, 95)),
+            hand_error_max_m=float(every.max()),
+            max_joint_limit_violation_rad=timeline.violation,
+            settings=settings,
+            limit_stops=timeline.stops,
+            limit_stop_depth_rad=timeline.stop_depth_rad,
+            **self._gaps(timeline),
+            late_plan_ticks=timeline.late_ticks,
             robot=self.ros2.tracking(self._hand_points) if self.ros2 is not None else None,
-            files={"rrd": _text(self.sinks.rrd), "mcap": _text(self.sinks.mcap), "csv": _text(self.sinks.csv)})
+            files={
+                "rrd": _text(self.sinks.rrd),
+                "mcap": _text(self.sinks.mcap),
+                "csv": _text(self.sinks.csv),
+            },
+        )
 
     def _gaps(self, timeline: _Timeline) -> dict:
-        """Wall-clock gaps between ticks of a paced session (a script run flat out has none to speak of)."""
+        """Wall-clock gaps between ticks of a paced session (a script run flat out has none to speak
+        of)."""
         if not self._paced or len(timeline.wall) < 2:
             return {}
         gaps = np.diff(timeline.wall)
-        return {"tick_gap_ms_max": float(gaps.max() * 1e3), "tick_gap_ms_p99": float(np.percentile(gaps, 99) * 1e3),
-                "stalls": int(np.sum(gaps > STALL_PERIODS * self.dt))}
+        return {
+            "tick_gap_ms_max": float(gaps.max() * 1e3),
+            "tick_gap_ms_p99": float(np.percentile(gaps, 99) * 1e3),
+            "stalls": int(np.sum(gaps > STALL_PERIODS * self.dt)),
+        }
 
     def _hand_points(self, q: np.ndarray) -> np.ndarray:
         """The hand point of whole-robot postures (n, n_joints), in the root frame."""
@@ -534,7 +670,12 @@ class ControlLoop:
         log.hand(t, hand)
         ticks = np.array(timeline.ticks)
         if len(ticks):
-            log.scalars("sticks", "axis", ticks, np.nan_to_num(np.array(timeline.axes).reshape(-1, 4), nan=0.0))
+            log.scalars(
+                "sticks",
+                "axis",
+                ticks,
+                np.nan_to_num(np.array(timeline.axes).reshape(-1, 4), nan=0.0),
+            )
         weights = None
         if timeline.weights and len(timeline.weights) == len(ticks):
             weights = (ticks, np.array(timeline.weights))
@@ -548,23 +689,43 @@ class ControlLoop:
             log.path_at("preview", end, np.array(timeline.track_targets), COLORS["preview"])
             log.path_at("executed", end, np.array(timeline.track_hand), COLORS["executed"], 0.002)
             start = timeline.track_t[0] - self.dt
-            trajectories.append({"start_s": start, "time_s": np.array(timeline.track_t) - start,
-                                 "positions": np.array(timeline.track_q)})
+            trajectories.append(
+                {
+                    "start_s": start,
+                    "time_s": np.array(timeline.track_t) - start,
+                    "positions": np.array(timeline.track_q),
+                }
+            )
             hand_paths.append((end, np.array(timeline.track_hand) - self.home, self.dt))
-        write_joint_states(self.sinks.mcap, self.robot.joint_names, t, q, trajectories=trajectories,
-                           joy=(ticks, np.array(timeline.axes).reshape(-1, 4), timeline.button_columns()),
-                           hand_paths=hand_paths, metadata={"settings": report.settings, "report": report.summary(),
-                                                             "robot": self.robot.to_metadata()},
-                           frame_id=self.robot.root_link, home=self.home, epoch_s=self._epoch_s,
-                           robot=self.robot, compression=self.sinks.compression,
-                           feedback=self.ros2.feedback(self._epoch_s) if self.ros2 is not None else None,
-                           paths=log.paths, weights=weights)
+        write_joint_states(
+            self.sinks.mcap,
+            self.robot.joint_names,
+            t,
+            q,
+            trajectories=trajectories,
+            joy=(ticks, np.array(timeline.axes).reshape(-1, 4), timeline.button_columns()),
+            hand_paths=hand_paths,
+            metadata={
+                "settings": report.settings,
+                "report": report.summary(),
+                "robot": self.robot.to_metadata(),
+            },
+            frame_id=self.robot.root_link,
+            home=self.home,
+            epoch_s=self._epoch_s,
+            robot=self.robot,
+            compression=self.sinks.compression,
+            feedback=self.ros2.feedback(self._epoch_s) if self.ros2 is not None else None,
+            paths=log.paths,
+            weights=weights,
+        )
         if self.sinks.csv is not None:
             write_trajectory_csv(self.sinks.csv, self.robot.joint_names, trajectories)
 
 
 def _beyond(robot: Robot, q: np.ndarray) -> float:
-    """How far any joint of q (n, n_joints) or (n_joints,) is beyond its position limits, radians."""
+    """How far any joint of q (n, n_joints) or (n_joints,) is beyond its position limits,
+    radians."""
     q = np.atleast_2d(q)
     return float(max(np.maximum(q - robot.upper, 0).max(), np.maximum(robot.lower - q, 0).max()))
 
@@ -583,8 +744,14 @@ class _Views:
         for view in self.views:
             view.start(t)
 
-    def state(self, t: float, q: np.ndarray, axes: np.ndarray, buttons: dict[str, bool],
-              velocity: np.ndarray | None = None) -> None:
+    def state(
+        self,
+        t: float,
+        q: np.ndarray,
+        axes: np.ndarray,
+        buttons: dict[str, bool],
+        velocity: np.ndarray | None = None,
+    ) -> None:
         for view in self.views:
             view.state(t, q, axes, buttons, velocity)
 

@@ -1,4 +1,5 @@
-"""From stick axes to weights and a new movement: x~ = x* + dx, y~ = D x~, by a documented mapping."""
+"""From stick axes to weights and a new movement: x~ = x* + dx, y~ = D x~, by a documented
+mapping."""
 
 from __future__ import annotations
 
@@ -43,7 +44,9 @@ class Mapping:
     def __post_init__(self) -> None:
         gains = np.atleast_1d(np.asarray(self.gain, dtype=float))
         if self.mode not in MODES:
-            raise PlaybackError(f"mapping mode must be one of {', '.join(MODES)}, not {self.mode!r}")
+            raise PlaybackError(
+                f"mapping mode must be one of {', '.join(MODES)}, not {self.mode!r}"
+            )
         if gains.size not in (1, 4) or not np.all(np.isfinite(gains)):
             raise PlaybackError(f"mapping gain must be one number or four, got {self.gain!r}")
         if not 0 <= self.deadzone < 1 or not (np.isfinite(self.clamp) and self.clamp >= 0):
@@ -59,18 +62,26 @@ class Mapping:
 
     @classmethod
     def from_toml(cls, path: str | Path, **overrides) -> Mapping:
-        """A mapping from a TOML file such as: mode = "rate", gain = [0.5, 0.5, 0.3, 0.3], deadzone = 0.08."""
+        """A mapping from a TOML file such as: mode = "rate", gain = [0.5, 0.5, 0.3, 0.3], deadzone
+        = 0.08."""
         values = read_toml(path, "mapping file", PlaybackError)
         unknown = set(values) - set(cls.__dataclass_fields__)
         if unknown:
-            raise PlaybackError(f"{path}: unknown mapping key(s) {sorted(unknown)}; known: mode, gain, deadzone, clamp")
+            raise PlaybackError(
+                f"{path}: unknown mapping key(s) {sorted(unknown)}; known: mode, gain, deadzone, "
+                "clamp"
+            )
         if isinstance(values.get("gain"), list):
             values["gain"] = tuple(values["gain"])
         for key, value in values.items():  # the types first: a string gain is a typo, not a bug
-            numeric = key != "mode" and all(isinstance(v, int | float) and not isinstance(v, bool)
-                                             for v in (value if isinstance(value, tuple) else (value,)))
+            numeric = key != "mode" and all(
+                isinstance(v, int | float) and not isinstance(v, bool)
+                for v in (value if isinstance(value, tuple) else (value,))
+            )
             if (key == "mode" and not isinstance(value, str)) or (key != "mode" and not numeric):
-                raise PlaybackError(f"{path}: {key} = {value!r} is not {'a word' if key == 'mode' else 'a number'}")
+                raise PlaybackError(
+                    f"{path}: {key} = {value!r} is not {'a word' if key == 'mode' else 'a number'}"
+                )
         try:
             return cls(**(values | {k: v for k, v in overrides.items() if v is not None}))
         except (TypeError, ValueError) as exc:
@@ -102,7 +113,9 @@ class WeightModulator:
     weights: np.ndarray
     rest: np.ndarray
     mapping: Mapping = field(default_factory=Mapping)
-    offset: int = 0  # which kept bases the four axes drive: offset .. offset + 3 (cycled by the pad)
+    offset: int = (
+        0  # which kept bases the four axes drive: offset .. offset + 3 (cycled by the pad)
+    )
 
     def __post_init__(self) -> None:
         self.bases = np.asarray(self.bases, dtype=float)

@@ -1,4 +1,5 @@
-"""A movement planned off the control loop's tick path, then streamed to the simulator one tick at a time.
+"""A movement planned off the control loop's tick path, then streamed to the simulator one tick at a
+time.
 
 Planning a movement (IK along the path, timing within the velocity limits,
 an ease-in, the physics targets) takes a large part of a second; a loop
@@ -27,8 +28,12 @@ from playback._sim import Simulation, physics_targets
 LOOP_HZ = 100.0
 VELOCITY_MARGIN = 0.9  # plan for 90 % of each joint's velocity limit
 MIN_EASE_S = 0.4
-LIMIT_MARGIN_RAD = 0.02  # every command stays this far inside the limits: a joint stopped at speed overshoots
-SOFT_BAND_RAD = 0.1  # an executed path bends smoothly towards a limit's margin over this last stretch
+LIMIT_MARGIN_RAD = (
+    0.02  # every command stays this far inside the limits: a joint stopped at speed overshoots
+)
+SOFT_BAND_RAD = (
+    0.1  # an executed path bends smoothly towards a limit's margin over this last stretch
+)
 
 
 def quintic(q0: np.ndarray, q1: np.ndarray, n: int) -> np.ndarray:
@@ -43,8 +48,11 @@ def time_scale(time_s: np.ndarray, q: np.ndarray, limits: np.ndarray) -> float:
     return float(max(1.0, (velocity / (VELOCITY_MARGIN * limits)).max()))
 
 
-def soft_limits(q: np.ndarray, low: np.ndarray, high: np.ndarray, band: float = SOFT_BAND_RAD) -> np.ndarray:
-    """q with each joint bent smoothly (tanh) into [low, high] over the last ``band`` before either bound.
+def soft_limits(
+    q: np.ndarray, low: np.ndarray, high: np.ndarray, band: float = SOFT_BAND_RAD
+) -> np.ndarray:
+    """q with each joint bent smoothly (tanh) into [low, high] over the last ``band`` before either
+    bound.
 
     Unlike a clip, the path's slope goes to zero at the bound, so a joint
     decelerates on its way there instead of stopping dead at speed (which
@@ -58,9 +66,11 @@ def soft_limits(q: np.ndarray, low: np.ndarray, high: np.ndarray, band: float = 
     return np.where(below, bottom - band * np.tanh((bottom - out) / band), out)
 
 
-def plan_execution(robot: Robot, chain: HandChain, q_now: np.ndarray, target: np.ndarray,
-                   time_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
-    """Joint trajectory (times, postures) for the hand path ``target`` (root frame), eased in from ``q_now``.
+def plan_execution(
+    robot: Robot, chain: HandChain, q_now: np.ndarray, target: np.ndarray, time_s: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Joint trajectory (times, postures) for the hand path ``target`` (root frame), eased in from
+    ``q_now``.
 
     The path is solved by IK from the current posture (an unreachable sample
     is clamped to the nearest hand position IK reaches), slowed down where a
@@ -94,17 +104,26 @@ def plan_execution(robot: Robot, chain: HandChain, q_now: np.ndarray, target: np
     end = np.ceil(times[-1] * LOOP_HZ - 1e-6) / LOOP_HZ
     if end > times[-1] + 1e-9:  # hold the last posture to the next tick
         times, postures = np.append(times, end), np.vstack([postures, postures[-1]])
-    info = {"time_scale": scale, "ease_s": ease_s, "ik_error_max_m": float(ik.error.max()),
-            "unreachable_samples": int(np.sum(ik.error > 5e-4)), "ik_error_m": ik.error.tolist(),
-            "clipped_samples": int(np.sum(np.any(np.abs(raw - q) > 1e-3, axis=1)))}
+    info = {
+        "time_scale": scale,
+        "ease_s": ease_s,
+        "ik_error_max_m": float(ik.error.max()),
+        "unreachable_samples": int(np.sum(ik.error > 5e-4)),
+        "ik_error_m": ik.error.tolist(),
+        "clipped_samples": int(np.sum(np.any(np.abs(raw - q) > 1e-3, axis=1))),
+    }
     return times, np.clip(postures, low, high), info
 
 
-def ease_in(robot: Robot, q_now: np.ndarray, q_first: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-    """(ease_s, times, postures): the minimum-jerk ease from q_now to a path's first posture, within the
-    velocity limits and never shorter than MIN_EASE_S."""
+def ease_in(
+    robot: Robot, q_now: np.ndarray, q_first: np.ndarray
+) -> tuple[float, np.ndarray, np.ndarray]:
+    """(ease_s, times, postures): the minimum-jerk ease from q_now to a path's first posture, within
+    the velocity limits and never shorter than MIN_EASE_S."""
     distance = np.abs(q_first - q_now)
-    ease_s = max(MIN_EASE_S, float((1.875 * distance / (VELOCITY_MARGIN * robot.velocity_limits)).max()))
+    ease_s = max(
+        MIN_EASE_S, float((1.875 * distance / (VELOCITY_MARGIN * robot.velocity_limits)).max())
+    )
     n_ease = max(int(ease_s * LOOP_HZ), 2)
     return ease_s, np.linspace(0.0, ease_s, n_ease), quintic(q_now, q_first, n_ease)
 
@@ -134,21 +153,41 @@ class PlannedMotion:
     velocities: np.ndarray
     info: dict
     weights: np.ndarray | None = None
-    complete: bool = True  # False: only the ease-in, while the rest is being planned (``plan_ease``)
+    complete: bool = (
+        True  # False: only the ease-in, while the rest is being planned (``plan_ease``)
+    )
 
 
-def plan_motion(robot: Robot, chain: HandChain, q_now: np.ndarray, path: np.ndarray, time_s: np.ndarray,
-                time_step: float, weights: np.ndarray | None = None) -> PlannedMotion:
-    """Plan a hand path (root frame) from posture q_now, down to the physics targets; no simulator needed."""
+def plan_motion(
+    robot: Robot,
+    chain: HandChain,
+    q_now: np.ndarray,
+    path: np.ndarray,
+    time_s: np.ndarray,
+    time_step: float,
+    weights: np.ndarray | None = None,
+) -> PlannedMotion:
+    """Plan a hand path (root frame) from posture q_now, down to the physics targets; no simulator
+    needed."""
     times, postures, info = plan_execution(robot, chain, q_now, path, time_s)
     steps, targets, velocities = physics_targets(robot, time_step, times, postures)
-    return PlannedMotion(path, np.asarray(time_s, dtype=float), times, postures, steps, targets, velocities, info,
-                         weights)
+    return PlannedMotion(
+        path,
+        np.asarray(time_s, dtype=float),
+        times,
+        postures,
+        steps,
+        targets,
+        velocities,
+        info,
+        weights,
+    )
 
 
 @dataclass(frozen=True)
 class Ease:
-    """The start of a movement from q_now to a path's first point: its ease-in down to the physics targets."""
+    """The start of a movement from q_now to a path's first point: its ease-in down to the physics
+    targets."""
 
     times: np.ndarray
     postures: np.ndarray
@@ -158,8 +197,9 @@ class Ease:
     info: dict
 
 
-def plan_ease_in(robot: Robot, chain: HandChain, q_now: np.ndarray, first_point: np.ndarray,
-                 time_step: float) -> Ease:
+def plan_ease_in(
+    robot: Robot, chain: HandChain, q_now: np.ndarray, first_point: np.ndarray, time_step: float
+) -> Ease:
     """The ease-in to a path that starts at ``first_point`` (root frame): one IK solve, a few ms.
 
     Its physics targets are those of the whole plan (``plan_motion``) to the
@@ -168,21 +208,43 @@ def plan_ease_in(robot: Robot, chain: HandChain, q_now: np.ndarray, first_point:
     the velocities begin to depend on the path after it.
     """
     low, high = robot.lower + LIMIT_MARGIN_RAD, robot.upper - LIMIT_MARGIN_RAD
-    first = chain.solve(np.asarray(first_point, dtype=float)[None], q0=q_now[robot.chain_indices][None])
+    first = chain.solve(
+        np.asarray(first_point, dtype=float)[None], q0=q_now[robot.chain_indices][None]
+    )
     q_first = soft_limits(robot.full_posture(first.q), low, high)[0]
     ease_s, times, postures = ease_in(robot, q_now, q_first)
-    steps, targets, velocities = physics_targets(robot, time_step, times, np.clip(postures, low, high))
+    steps, targets, velocities = physics_targets(
+        robot, time_step, times, np.clip(postures, low, high)
+    )
     keep = steps < ease_s - 2.5 * time_step
-    info = {"time_scale": 1.0, "ease_s": ease_s, "ik_error_max_m": float(first.error.max()),
-            "unreachable_samples": int(np.sum(first.error > 5e-4)), "ik_error_m": first.error.tolist(),
-            "clipped_samples": 0}
+    info = {
+        "time_scale": 1.0,
+        "ease_s": ease_s,
+        "ik_error_max_m": float(first.error.max()),
+        "unreachable_samples": int(np.sum(first.error > 5e-4)),
+        "ik_error_m": first.error.tolist(),
+        "clipped_samples": 0,
+    }
     return Ease(times, postures, steps[keep], targets[keep], velocities[keep], info)
 
 
-def plan_ease(ease: Ease, path: np.ndarray, time_s: np.ndarray, weights: np.ndarray | None = None) -> PlannedMotion:
-    """A movement that can start on its ease-in alone while the rest is planned (``complete`` False)."""
-    return PlannedMotion(path, np.asarray(time_s, dtype=float), ease.times, ease.postures, ease.steps,
-                         ease.targets, ease.velocities, ease.info, weights, complete=False)
+def plan_ease(
+    ease: Ease, path: np.ndarray, time_s: np.ndarray, weights: np.ndarray | None = None
+) -> PlannedMotion:
+    """A movement that can start on its ease-in alone while the rest is planned (``complete``
+    False)."""
+    return PlannedMotion(
+        path,
+        np.asarray(time_s, dtype=float),
+        ease.times,
+        ease.postures,
+        ease.steps,
+        ease.targets,
+        ease.velocities,
+        ease.info,
+        weights,
+        complete=False,
+    )
 
 
 class Planner:
@@ -206,8 +268,16 @@ class Planner:
     def pending(self) -> bool:
         return self._asked > 0 or self._done is not None
 
-    def submit(self, robot: Robot, chain: HandChain, q_now: np.ndarray, path: np.ndarray, time_s: np.ndarray,
-               time_step: float, weights: np.ndarray | None = None) -> None:
+    def submit(
+        self,
+        robot: Robot,
+        chain: HandChain,
+        q_now: np.ndarray,
+        path: np.ndarray,
+        time_s: np.ndarray,
+        time_step: float,
+        weights: np.ndarray | None = None,
+    ) -> None:
         if self._worker is None:
             self._done = plan_motion(robot, chain, q_now, path, time_s, time_step, weights)
         else:
@@ -215,7 +285,8 @@ class Planner:
             self._asked += 1
 
     def take(self) -> PlannedMotion | None:
-        """The planned movement, once; None while it is still being planned (or none was asked for)."""
+        """The planned movement, once; None while it is still being planned (or none was asked
+        for)."""
         if self._worker is not None and self._asked:
             answer = self._worker.poll()  # a planning error surfaces here
             if answer is not None:
@@ -263,8 +334,8 @@ class StreamedMotion:
         self.plan = plan
 
     def advance(self, sim: Simulation) -> tuple[float, np.ndarray, np.ndarray] | None:
-        """Step the physics to the next tick; the robot there (time, joints, hand), or None (past the end, or
-        waiting for the rest of the plan)."""
+        """Step the physics to the next tick; the robot there (time, joints, hand), or None (past
+        the end, or waiting for the rest of the plan)."""
         if not self.plan.complete and self.done_steps + self.per_tick > len(self.plan.steps):
             self.late_ticks += 1
             return None

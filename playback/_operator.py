@@ -1,4 +1,5 @@
-"""A model operator: a seeded, documented model of a person at the gamepad, for studies without people.
+"""A model operator: a seeded, documented model of a person at the gamepad, for studies without
+people.
 
 It is an input device: it reads what the screen shows (``StudyDisplay``:
 the target, the preview, the last executed path, the hand, the cursor) and
@@ -40,31 +41,40 @@ from playback._study import StudyDisplay, resample
 
 OPERATOR_SOURCES = {
     "weber_fraction": "visual length and extent discrimination, Weber fraction about 0.03 "
-                      "(Teghtsoonian 1971, Psychol. Rev. 78:71-80)",
+    "(Teghtsoonian 1971, Psychol. Rev. 78:71-80)",
     "acuity_rad": "normal visual acuity, one minute of arc (Snellen's 20/20 standard)",
-    "view_distance_m, screen_per_metre": "the viewer's scene on a desktop screen: 0.6 m away, the robot's "
-                                          "workspace shown about 2.5 times life size (an assumption of the setup)",
-    "motor_cv": "signal-dependent motor noise, SD proportional to the command (Harris & Wolpert 1998, "
-                "Nature 394:780); a coefficient of variation of about 0.05 for isometric thumb and finger "
-                "forces (Jones, Hamilton & Wolpert 2002, J. Neurophysiol. 88:1533)",
+    "view_distance_m, screen_per_metre": "the viewer's scene on a desktop screen: 0.6 m away, the "
+    "robot's "
+    "workspace shown about 2.5 times life size (an assumption of the setup)",
+    "motor_cv": "signal-dependent motor noise, SD proportional to the command (Harris & Wolpert "
+    "1998, "
+    "Nature 394:780); a coefficient of variation of about 0.05 for isometric thumb and finger "
+    "forces (Jones, Hamilton & Wolpert 2002, J. Neurophysiol. 88:1533)",
     "reaction_s": "simple visual reaction time, about 0.2-0.3 s (Luce 1986, Response Times)",
-    "sigma0, step_up, step_down": "(1+1)-ES with the 1/5 success rule (Rechenberg 1973; Beyer & Schwefel 2002, "
-                                  "Nat. Comput. 1:3-52): step x exp(1/3) on success, x exp(-1/12) on failure; "
-                                  "initial step a third of the half-range, so the optimum lies within m +- 3 sigma "
-                                  "(Hansen 2016, The CMA Evolution Strategy: a tutorial)",
-    "delay_s": "visual-motor effective time delay, about 0.2 s (McRuer & Jex 1967, IEEE Trans. HFE-8:231-249)",
-    "crossover_rad_s": "crossover frequency for a velocity (K/s) controlled element, about 4 rad/s; the operator "
-                       "acts as a gain omega_c / K (McRuer & Jex 1967)",
-    "preview": "with the target's path in view the operator anticipates its velocity (pursuit/precognitive "
-               "behaviour: Krendel & McRuer 1960, J. Franklin Inst. 269:24-42)",
-    "fixation_s": "one fixation to compare the preview with the target, about 0.3 s (scene perception: "
-                  "Rayner 1998, Psychol. Bull. 124:372-422); each adjustment costs a fixation and a reaction",
-    "looks_per_trial": "adjustments judged before the operator presses execute: 8, about 4.4 s of setting per "
-                       "trial (an assumption of the set-up: the paper gives no setting time, each movement takes "
-                       "about a second)",
-    "compass search": "one stick at a time, each way, the step halved once no direction helps (Hooke & Jeeves "
-                      "1961, J. ACM 8:212-229; Kolda, Lewis & Torczon 2003, SIAM Rev. 45:385-482); the first "
-                      "step is sigma0, the last one the motor noise can resolve (motor_cv)",
+    "sigma0, step_up, step_down": "(1+1)-ES with the 1/5 success rule (Rechenberg 1973; Beyer & "
+    "Schwefel 2002, "
+    "Nat. Comput. 1:3-52): step x exp(1/3) on success, x exp(-1/12) on failure; "
+    "initial step a third of the half-range, so the optimum lies within m +- 3 sigma "
+    "(Hansen 2016, The CMA Evolution Strategy: a tutorial)",
+    "delay_s": "visual-motor effective time delay, about 0.2 s (McRuer & Jex 1967, IEEE Trans. "
+    "HFE-8:231-249)",
+    "crossover_rad_s": "crossover frequency for a velocity (K/s) controlled element, about 4 "
+    "rad/s; the operator "
+    "acts as a gain omega_c / K (McRuer & Jex 1967)",
+    "preview": "with the target's path in view the operator anticipates its velocity "
+    "(pursuit/precognitive "
+    "behaviour: Krendel & McRuer 1960, J. Franklin Inst. 269:24-42)",
+    "fixation_s": "one fixation to compare the preview with the target, about 0.3 s (scene "
+    "perception: "
+    "Rayner 1998, Psychol. Bull. 124:372-422); each adjustment costs a fixation and a reaction",
+    "looks_per_trial": "adjustments judged before the operator presses execute: 8, about 4.4 s of "
+    "setting per "
+    "trial (an assumption of the set-up: the paper gives no setting time, each movement takes "
+    "about a second)",
+    "compass search": "one stick at a time, each way, the step halved once no direction helps "
+    "(Hooke & Jeeves "
+    "1961, J. ACM 8:212-229; Kolda, Lewis & Torczon 2003, SIAM Rev. 45:385-482); the first "
+    "step is sigma0, the last one the motor noise can resolve (motor_cv)",
 }
 
 
@@ -105,9 +115,11 @@ class OperatorParams:
         return asdict(self) | {"acuity_m": self.acuity_m}
 
 
-def perceived_error(executed: np.ndarray, target: np.ndarray, params: OperatorParams,
-                    rng: np.random.Generator) -> float:
-    """How far apart a person judges two paths: the mean distance, with Weber noise, floored at acuity.
+def perceived_error(
+    executed: np.ndarray, target: np.ndarray, params: OperatorParams, rng: np.random.Generator
+) -> float:
+    """How far apart a person judges two paths: the mean distance, with Weber noise, floored at
+    acuity.
 
     Parameters
     ----------
@@ -128,7 +140,9 @@ def perceived_error(executed: np.ndarray, target: np.ndarray, params: OperatorPa
 
 def _noisy(command: np.ndarray, params: OperatorParams, rng: np.random.Generator) -> np.ndarray:
     """Signal-dependent motor noise: SD = cv |command|, per axis; a stick stays within [-1, 1]."""
-    return np.clip(command + params.motor_cv * np.abs(command) * rng.standard_normal(command.shape), -1.0, 1.0)
+    return np.clip(
+        command + params.motor_cv * np.abs(command) * rng.standard_normal(command.shape), -1.0, 1.0
+    )
 
 
 @dataclass
@@ -168,8 +182,14 @@ class SpiralOperator(_ModelDevice):
     on_state : callable(SearchState)
     """
 
-    def __init__(self, display: StudyDisplay, seed: int = 0, params: OperatorParams | None = None,
-                 state: SearchState | None = None, on_state=lambda state: None):
+    def __init__(
+        self,
+        display: StudyDisplay,
+        seed: int = 0,
+        params: OperatorParams | None = None,
+        state: SearchState | None = None,
+        on_state=lambda state: None,
+    ):
         self.display, self.seed, self.on_state = display, seed, on_state
         self.params = params or OperatorParams()
         self.state = state or SearchState(sigma=self.params.sigma0)
@@ -220,7 +240,8 @@ class SpiralOperator(_ModelDevice):
 
 
 class PursuitOperator(_ModelDevice):
-    """The model operator for direct trials: a delayed crossover-model pursuit controller with preview.
+    """The model operator for direct trials: a delayed crossover-model pursuit controller with
+    preview.
 
     Parameters
     ----------
@@ -231,7 +252,13 @@ class PursuitOperator(_ModelDevice):
     params : OperatorParams, optional
     """
 
-    def __init__(self, display: StudyDisplay, speed_m_s: float, seed: int = 0, params: OperatorParams | None = None):
+    def __init__(
+        self,
+        display: StudyDisplay,
+        speed_m_s: float,
+        seed: int = 0,
+        params: OperatorParams | None = None,
+    ):
         self.display, self.speed_m_s, self.seed = display, speed_m_s, seed
         self.params = params or OperatorParams()
         self._seen: deque[tuple[float, np.ndarray]] = deque()
@@ -259,25 +286,40 @@ class PursuitOperator(_ModelDevice):
         self._seen.append((t, np.asarray(d.hand, dtype=float).copy()))
         if d.phase == "ready":
             home = np.linalg.norm(self._delayed_hand(t)) < 0.002
-            self._ready_since = (self._ready_since if self._ready_since is not None else t) if home else None
-            press = self._ready_since is not None and t - self._ready_since >= self.params.reaction_s
-            return PadState(time_s=t, axes=np.zeros(N_AXES), buttons={"execute": bool(press and not d.done)})
+            self._ready_since = (
+                (self._ready_since if self._ready_since is not None else t) if home else None
+            )
+            press = (
+                self._ready_since is not None and t - self._ready_since >= self.params.reaction_s
+            )
+            return PadState(
+                time_s=t, axes=np.zeros(N_AXES), buttons={"execute": bool(press and not d.done)}
+            )
         self._ready_since = None
         elapsed = t - d.window_start_s  # negative during the lead-in: the cursor waits at the start
         seen_target, _ = self._target_at(elapsed - self.params.delay_s)
         _, ahead_velocity = self._target_at(elapsed)  # preview: the path ahead is in view
         if elapsed < 0 or elapsed > d.cursor_s:
             ahead_velocity = np.zeros(3)
-        # Crossover model for a K/s element: a gain omega_c / K on the (delayed) error, plus the previewed velocity.
-        velocity = self.params.crossover_rad_s * (seen_target - self._delayed_hand(t)) + ahead_velocity
-        sticks = np.array([-velocity[1], velocity[2], 0.0, velocity[0]]) / self.speed_m_s  # the direct mapping
-        return PadState(time_s=t, axes=_noisy(np.clip(sticks, -1.0, 1.0), self.params, self._rng),
-                        buttons={"execute": False})
+        # Crossover model for a K/s element: a gain omega_c / K on the (delayed) error, plus the
+        # previewed velocity.
+        velocity = (
+            self.params.crossover_rad_s * (seen_target - self._delayed_hand(t)) + ahead_velocity
+        )
+        sticks = (
+            np.array([-velocity[1], velocity[2], 0.0, velocity[0]]) / self.speed_m_s
+        )  # the direct mapping
+        return PadState(
+            time_s=t,
+            axes=_noisy(np.clip(sticks, -1.0, 1.0), self.params, self._rng),
+            buttons={"execute": False},
+        )
 
 
 @dataclass
 class PreviewState:
-    """The compass search the preview operator carries between trials (saved, so a study can resume).
+    """The compass search the preview operator carries between trials (saved, so a study can
+    resume).
 
     Attributes
     ----------
@@ -299,7 +341,8 @@ class PreviewState:
 
 
 class PreviewOperator(_ModelDevice):
-    """The model operator for spiral trials as a person plays them: adjust, watch the preview, execute.
+    """The model operator for spiral trials as a person plays them: adjust, watch the preview,
+    execute.
 
     Each trial starts from the sticks it ended the last one with. An
     adjustment moves one axis by the current step (motor noise on the new
@@ -322,8 +365,14 @@ class PreviewOperator(_ModelDevice):
         Told the state after each trial, to save it.
     """
 
-    def __init__(self, display: StudyDisplay, seed: int = 0, params: OperatorParams | None = None,
-                 state: PreviewState | None = None, on_state=lambda state: None):
+    def __init__(
+        self,
+        display: StudyDisplay,
+        seed: int = 0,
+        params: OperatorParams | None = None,
+        state: PreviewState | None = None,
+        on_state=lambda state: None,
+    ):
         self.display, self.seed, self.on_state = display, seed, on_state
         self.params = params or OperatorParams()
         self.state = state or PreviewState(step=self.params.sigma0)
@@ -340,7 +389,8 @@ class PreviewOperator(_ModelDevice):
         return self.params.fixation_s + self.params.reaction_s
 
     def _rng(self, purpose: int) -> np.random.Generator:
-        # One stream per trial, look and purpose: a resumed study draws what an uninterrupted one would.
+        # One stream per trial, look and purpose: a resumed study draws what an uninterrupted one
+        # would.
         return np.random.default_rng([self.seed, self.state.trial, self._looks, purpose])
 
     def _see(self) -> float:

@@ -1,4 +1,5 @@
-"""What a perfect controller could do: the direct interface's limits from the robot, and oracle bounds.
+"""What a perfect controller could do: the direct interface's limits from the robot, and oracle
+bounds.
 
 A comparison between two interfaces is fair only if each can, in principle,
 produce the target: a perfect operator (no delay, no noise, full knowledge
@@ -31,11 +32,15 @@ from playback._modulate import Mapping
 from playback._robot import Robot
 from playback._scene import PlaybackScene
 
-SPEED_MARGIN = 0.8  # of what the joints allow: the tracking controller needs room to catch up and turn
+SPEED_MARGIN = (
+    0.8  # of what the joints allow: the tracking controller needs room to catch up and turn
+)
 SPEED_COVERAGE = 0.95  # the speed holds at this share of the workspace's points
 CURSOR_MARGIN = 0.8  # the cursor's fastest axis runs at this fraction of the speed limit at most
-# The window opens with this lead-in, the cursor waiting at the target's start: a simple visual reaction time,
-# about 0.2-0.3 s (Luce 1986, Response Times), so the operator's reaction to the press is not scored.
+# The window opens with this lead-in, the cursor waiting at the target's start: a simple visual
+# reaction time,
+# about 0.2-0.3 s (Luce 1986, Response Times), so the operator's reaction to the press is not
+# scored.
 REACTION_ALLOWANCE_S = 0.25
 FAIR_ORACLE = 0.05  # an interface whose oracle misses by more than this cannot be compared fairly
 
@@ -87,8 +92,13 @@ class OracleProblem:
     dt: float
 
 
-def direct_speed_limit(robot: Robot, points: np.ndarray, *, margin: float = SPEED_MARGIN,
-                       coverage: float = SPEED_COVERAGE) -> float:
+def direct_speed_limit(
+    robot: Robot,
+    points: np.ndarray,
+    *,
+    margin: float = SPEED_MARGIN,
+    coverage: float = SPEED_COVERAGE,
+) -> float:
     """The per-axis hand speed (m/s) that the joint velocity limits allow across a workspace.
 
     The direct interface drives each axis at up to the limit at once, so
@@ -111,15 +121,19 @@ def direct_speed_limit(robot: Robot, points: np.ndarray, *, margin: float = SPEE
     if len(reached) == 0:
         reached = chain.rest[None]
     _, jac = chain.jacobian(reached)
-    need = np.abs(np.linalg.pinv(jac)).sum(axis=2)  # joint speed per unit of per-axis hand speed, (m, n)
+    need = np.abs(np.linalg.pinv(jac)).sum(
+        axis=2
+    )  # joint speed per unit of per-axis hand speed, (m, n)
     limits = robot.velocity_limits[robot.chain_indices]
     allowed = np.min(limits[None, :] / np.maximum(need, 1e-12), axis=1)
     return float(margin * np.quantile(allowed, 1.0 - coverage))
 
 
-def cursor_time_scale(target: np.ndarray, time_s: np.ndarray, speed_m_s: float,
-                      margin: float = CURSOR_MARGIN) -> float:
-    """The smallest stretch (>= 1) of the target's timing whose fastest axis stays within margin x speed.
+def cursor_time_scale(
+    target: np.ndarray, time_s: np.ndarray, speed_m_s: float, margin: float = CURSOR_MARGIN
+) -> float:
+    """The smallest stretch (>= 1) of the target's timing whose fastest axis stays within margin x
+    speed.
 
     Parameters
     ----------
@@ -139,7 +153,8 @@ def cursor_time_scale(target: np.ndarray, time_s: np.ndarray, speed_m_s: float,
 
 
 def direct_window(duration_s: float, time_scale: float, reaction_s: float) -> tuple[float, float]:
-    """(cursor_s, window_s): the cursor's run along the target, and the whole window (lead-in and run).
+    """(cursor_s, window_s): the cursor's run along the target, and the whole window (lead-in and
+    run).
 
     Parameters
     ----------
@@ -154,21 +169,24 @@ def direct_window(duration_s: float, time_scale: float, reaction_s: float) -> tu
 
 
 def resampling(n_from: int, n_to: int) -> np.ndarray:
-    """The matrix (n_to, n_from) of linear interpolation at n_to points evenly over n_from samples."""
+    """The matrix (n_to, n_from) of linear interpolation at n_to points evenly over n_from
+    samples."""
     old = np.linspace(0.0, 1.0, n_from)
     new = np.linspace(0.0, 1.0, n_to)
     return np.stack([np.interp(new, old, row) for row in np.eye(n_from)], axis=1)
 
 
 def relative_rms(path: np.ndarray, target: np.ndarray) -> float:
-    """A path's time-normalised rms distance from the target over the target's rms size (a trial's score)."""
+    """A path's time-normalised rms distance from the target over the target's rms size (a trial's
+    score)."""
     from playback._study import trial_errors  # one scoring rule for trials and oracles
 
     return trial_errors(path, target)["error_rms_relative"]
 
 
-def direct_oracle(target: np.ndarray, run_s: float, speed_m_s: float, workspace_m: float,
-                  dt: float) -> Oracle:
+def direct_oracle(
+    target: np.ndarray, run_s: float, speed_m_s: float, workspace_m: float, dt: float
+) -> Oracle:
     """The best hand path the direct interface allows: a convex QP per axis, solved by Clarabel.
 
     The hand starts at home; each tick it moves by at most ``speed_m_s * dt``
@@ -208,7 +226,8 @@ def direct_oracle(target: np.ndarray, run_s: float, speed_m_s: float, workspace_
 
 
 def spiral_oracle(scene: PlaybackScene, mapping: Mapping, target: np.ndarray) -> Oracle:
-    """The best movement the spiral interface allows: weights within the sticks' ranges, least squares.
+    """The best movement the spiral interface allows: weights within the sticks' ranges, least
+    squares.
 
     The four driven weights move within x*_i +- r_i |x*_i| (r: the gain in
     absolute mode, the clamp in rate mode, never past the clamp); the others
@@ -231,7 +250,11 @@ def spiral_oracle(scene: PlaybackScene, mapping: Mapping, target: np.ndarray) ->
     k = len(scene.weights)
     driven = np.arange(min(4, k))
     gains = mapping.gains(k)[driven]
-    reach = np.minimum(gains, mapping.clamp) if mapping.mode == "absolute" else np.full(len(driven), mapping.clamp)
+    reach = (
+        np.minimum(gains, mapping.clamp)
+        if mapping.mode == "absolute"
+        else np.full(len(driven), mapping.clamp)
+    )
     radius = reach * np.abs(scene.weights[driven])
     resample = resampling(len(scene.rest), len(target))
     fixed = scene.rest + np.tensordot(scene.weights, scene.bases, axes=1)  # the movement at x*

@@ -1,4 +1,5 @@
-"""The planning worker of a live session: a process of its own, spoken to in plain arrays over pipes.
+"""The planning worker of a live session: a process of its own, spoken to in plain arrays over
+pipes.
 
 ``python -m playback._planner`` reads from stdin and answers on stdout,
 every message a length (8 bytes, little-endian) and an ``.npz`` archive:
@@ -59,8 +60,11 @@ class PlannerProcess:
     """The parent's side: start the worker, send requests, collect answers on a reader thread."""
 
     def __init__(self, robot) -> None:
-        self.process = subprocess.Popen([sys.executable, "-m", "playback._planner"], stdin=subprocess.PIPE,
-                                        stdout=subprocess.PIPE)
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "playback._planner"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+        )
         self.answers: queue.Queue = queue.Queue()
         self._reader = threading.Thread(target=self._read, name="planner-reader", daemon=True)
         self._reader.start()
@@ -69,8 +73,8 @@ class PlannerProcess:
         self.ready = False
 
     def wait_ready(self) -> None:
-        """Block until the worker has loaded the robot (call before the first tick: the first plan then
-        does not wait for the worker's imports)."""
+        """Block until the worker has loaded the robot (call before the first tick: the first plan
+        then does not wait for the worker's imports)."""
         if self.ready:
             return
         try:
@@ -90,8 +94,12 @@ class PlannerProcess:
 
     def submit(self, q_now, path, time_s, time_step: float, weights) -> None:
         assert self.process.stdin is not None
-        arrays = {"q_now": np.asarray(q_now, dtype=float), "path": np.asarray(path, dtype=float),
-                  "time_s": np.asarray(time_s, dtype=float), "time_step": np.array(time_step)}
+        arrays = {
+            "q_now": np.asarray(q_now, dtype=float),
+            "path": np.asarray(path, dtype=float),
+            "time_s": np.asarray(time_s, dtype=float),
+            "time_step": np.array(time_step),
+        }
         if weights is not None:
             arrays["weights"] = np.asarray(weights, dtype=float)
         write_message(self.process.stdin, arrays)
@@ -109,8 +117,11 @@ class PlannerProcess:
             raise PlaybackError("the planning worker stopped", hint="see the messages above")
         if "error" in message:
             raise PlaybackError(f"planning failed: {message['error']}")
-        return PlannedMotion(*(message[name] for name in PLAN_ARRAYS), info=json.loads(str(message["info"])),
-                             weights=message.get("weights"))
+        return PlannedMotion(
+            *(message[name] for name in PLAN_ARRAYS),
+            info=json.loads(str(message["info"])),
+            weights=message.get("weights"),
+        )
 
     def close(self) -> None:
         if self.process.stdin is not None and not self.process.stdin.closed:
@@ -137,12 +148,21 @@ def serve(stdin, stdout) -> None:
     write_message(stdout, {"ready": np.array(1)})
     while (request := read_message(stdin)) is not None:
         try:
-            plan = plan_motion(robot, chain, request["q_now"], request["path"], request["time_s"],
-                               float(request["time_step"]), request.get("weights"))
+            plan = plan_motion(
+                robot,
+                chain,
+                request["q_now"],
+                request["path"],
+                request["time_s"],
+                float(request["time_step"]),
+                request.get("weights"),
+            )
         except Exception as exc:  # said back to the session, which stops with it
             write_message(stdout, {"error": np.array(f"{type(exc).__name__}: {exc}")})
             continue
-        answer = {name: getattr(plan, name) for name in PLAN_ARRAYS} | {"info": np.array(json.dumps(plan.info))}
+        answer = {name: getattr(plan, name) for name in PLAN_ARRAYS} | {
+            "info": np.array(json.dumps(plan.info))
+        }
         if plan.weights is not None:
             answer["weights"] = np.asarray(plan.weights, dtype=float)
         write_message(stdout, answer)
@@ -152,9 +172,12 @@ if __name__ == "__main__":
     import os
     import signal
 
-    # Ctrl-C on a terminal reaches the whole process group: the session handles it, and this worker ends
+    # Ctrl-C on a terminal reaches the whole process group: the session handles it, and this worker
+    # ends
     # when the session closes its input.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    answers = os.fdopen(os.dup(1), "wb")  # the protocol's own stream; anything printed goes to stderr
+    answers = os.fdopen(
+        os.dup(1), "wb"
+    )  # the protocol's own stream; anything printed goes to stderr
     os.dup2(2, 1)
     serve(sys.stdin.buffer, answers)

@@ -14,10 +14,20 @@ from playback.interfaces.direct import DEFAULT_SPEED_M_S, DirectInterface
 from playback.interfaces.spiral import SpiralInterface
 
 
-def play(robot: Robot, scene: PlaybackScene, pad: InputDevice, *, rrd: str | Path | None, mcap: str | Path,
-         mapping: Mapping | None = None, serve: bool = False, connect: str | None = None,
-         csv: str | Path | None = None, duration_s: float | None = None,
-         settings: dict | None = None) -> SessionReport:
+def play(
+    robot: Robot,
+    scene: PlaybackScene,
+    pad: InputDevice,
+    *,
+    rrd: str | Path | None,
+    mcap: str | Path,
+    mapping: Mapping | None = None,
+    serve: bool = False,
+    connect: str | None = None,
+    csv: str | Path | None = None,
+    duration_s: float | None = None,
+    settings: dict | None = None,
+) -> SessionReport:
     """The paper's interface: the pad modulates the kept weights, execute runs y~ on the humanoid.
 
     A live pad runs until its quit button, ``duration_s``, or Ctrl-C;
@@ -38,15 +48,27 @@ def play(robot: Robot, scene: PlaybackScene, pad: InputDevice, *, rrd: str | Pat
     SessionReport
     """
     sinks = SessionSinks(mcap=mcap, rrd=rrd, serve=serve, connect=connect, csv=csv)
-    return ControlLoop(robot, SpiralInterface(scene, mapping), pad, sinks, duration_s=duration_s,
-                       settings=settings).run()
+    return ControlLoop(
+        robot, SpiralInterface(scene, mapping), pad, sinks, duration_s=duration_s, settings=settings
+    ).run()
 
 
-def play_direct(robot: Robot, pad: InputDevice, *, rrd: str | Path | None, mcap: str | Path,
-                gain_m_s: float = DEFAULT_SPEED_M_S, duration_s: float | None = None, serve: bool = False,
-                connect: str | None = None, csv: str | Path | None = None, settings: dict | None = None,
-                scene: PlaybackScene | None = None) -> SessionReport:
-    """The baseline: the sticks drive the hand's velocity directly (``scene`` is shown for reference).
+def play_direct(
+    robot: Robot,
+    pad: InputDevice,
+    *,
+    rrd: str | Path | None,
+    mcap: str | Path,
+    gain_m_s: float = DEFAULT_SPEED_M_S,
+    duration_s: float | None = None,
+    serve: bool = False,
+    connect: str | None = None,
+    csv: str | Path | None = None,
+    settings: dict | None = None,
+    scene: PlaybackScene | None = None,
+) -> SessionReport:
+    """The baseline: the sticks drive the hand's velocity directly (``scene`` is shown for
+    reference).
 
     Parameters
     ----------
@@ -65,5 +87,11 @@ def play_direct(robot: Robot, pad: InputDevice, *, rrd: str | Path | None, mcap:
     SessionReport
     """
     sinks = SessionSinks(mcap=mcap, rrd=rrd, serve=serve, connect=connect, csv=csv)
-    return ControlLoop(robot, DirectInterface(gain_m_s, scene), pad, sinks, duration_s=duration_s,
-                       settings=settings).run()
+    return ControlLoop(
+        robot,
+        DirectInterface(gain_m_s, scene),
+        pad,
+        sinks,
+        duration_s=duration_s,
+        settings=settings,
+    ).run()

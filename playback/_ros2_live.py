@@ -1,4 +1,5 @@
-"""A session on a real ROS 2 robot, over Zenoh (``play --ros2``): the topics, the commands and their guards.
+"""A session on a real ROS 2 robot, over Zenoh (``play --ros2``): the topics, the commands and their
+guards.
 
 The robot is commanded the way teleoperation drives ros2_control's
 JointTrajectoryController: every tick of a movement sends a short
@@ -43,8 +44,15 @@ HORIZON_TICKS = 10  # each command holds the next 0.1 s at 100 Hz
 WATCHDOG_S = 0.1  # no tick for this long: the robot is stopped
 ACCELERATION_TIME_S = 0.1  # the acceleration limit: a joint's velocity limit reached in this long
 LIMIT_MARGIN_RAD = 1e-3  # commanded postures stay this far inside the position limits
-TOPICS = {"/joint_states": "sensor_msgs/msg/JointState", "/tf": "tf2_msgs/msg/TFMessage", "/joy": "sensor_msgs/msg/Joy"}
-LATCHED_TOPICS = {"/tf_static": "tf2_msgs/msg/TFMessage", "/robot_description": "std_msgs/msg/String"}
+TOPICS = {
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/joy": "sensor_msgs/msg/Joy",
+}
+LATCHED_TOPICS = {
+    "/tf_static": "tf2_msgs/msg/TFMessage",
+    "/robot_description": "std_msgs/msg/String",
+}
 SIM_NAMESPACE = "/spiralkit"  # the simulated robot's topics beside a real robot
 
 
@@ -70,12 +78,15 @@ class Ros2Link:
     feedback: bool = True  # subscribe to the robot's /joint_states and start from its posture
     deadman: str | None = None  # a button that must be held for the robot to move
     feedback_topic: str = "/joint_states"
-    sim_namespace: str | None = None  # where the simulated robot's topics go; None: SIM_NAMESPACE with feedback
+    sim_namespace: str | None = (
+        None  # where the simulated robot's topics go; None: SIM_NAMESPACE with feedback
+    )
 
     @property
     def namespace(self) -> str:
         """The simulated robot's topics sit at the root for a graph without a robot, and under
-        SIM_NAMESPACE beside a real robot, whose own /joint_states and /tf they must not mix with."""
+        SIM_NAMESPACE beside a real robot, whose own /joint_states and /tf they must not mix
+        with."""
         if self.sim_namespace is not None:
             return self.sim_namespace.rstrip("/")
         return SIM_NAMESPACE if self.feedback else ""
@@ -100,8 +111,14 @@ class LimitGuard:
         Time to reach full speed (the acceleration limit is velocity over it).
     """
 
-    def __init__(self, lower: np.ndarray, upper: np.ndarray, velocity: np.ndarray, q0: np.ndarray,
-                 acceleration_time_s: float = ACCELERATION_TIME_S):
+    def __init__(
+        self,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        velocity: np.ndarray,
+        q0: np.ndarray,
+        acceleration_time_s: float = ACCELERATION_TIME_S,
+    ):
         self.lower, self.upper = lower + LIMIT_MARGIN_RAD, upper - LIMIT_MARGIN_RAD
         self.v_max = np.asarray(velocity, dtype=float)
         self.a_max = self.v_max / acceleration_time_s
@@ -109,14 +126,20 @@ class LimitGuard:
         self.v = np.zeros_like(self.q)
         self.limited = 0  # steps on which a target could not be reached within the limits
 
-    def _next(self, q: np.ndarray, v: np.ndarray, target: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        # Towards a limit no faster than can still stop before it, braking at a_max a step at a time:
+    def _next(
+        self, q: np.ndarray, v: np.ndarray, target: np.ndarray, dt: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        # Towards a limit no faster than can still stop before it, braking at a_max a step at a
+        # time:
         # v^2/(2 a) + 3 v dt/2 <= distance (the step itself, then a discrete stop).
         half = 1.5 * self.a_max * dt
         up = np.sqrt(half**2 + 2.0 * self.a_max * np.maximum(self.upper - q, 0.0)) - half
         down = np.sqrt(half**2 + 2.0 * self.a_max * np.maximum(q - self.lower, 0.0)) - half
-        wanted = np.clip((np.clip(target, self.lower, self.upper) - q) / dt,
-                         -np.minimum(self.v_max, down), np.minimum(self.v_max, up))
+        wanted = np.clip(
+            (np.clip(target, self.lower, self.upper) - q) / dt,
+            -np.minimum(self.v_max, down),
+            np.minimum(self.v_max, up),
+        )
         v_new = v + np.clip(wanted - v, -self.a_max * dt, self.a_max * dt)
         q_new = np.clip(q + v_new * dt, self.lower, self.upper)
         return q_new, (q_new - q) / dt
@@ -137,7 +160,8 @@ class LimitGuard:
         return np.array(qs), np.array(vs)
 
     def brake(self, q: np.ndarray, v: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Points from posture q moving at v that bring every joint to rest at the acceleration limit."""
+        """Points from posture q moving at v that bring every joint to rest at the acceleration
+        limit."""
         qs: list[np.ndarray] = []
         vs: list[np.ndarray] = []
         while np.any(v) or not qs:
@@ -149,7 +173,10 @@ class LimitGuard:
 
     def reset(self, q: np.ndarray) -> None:
         """Start again from a posture the robot reports, at rest."""
-        self.q, self.v = np.clip(np.asarray(q, dtype=float), self.lower, self.upper), np.zeros_like(self.q)
+        self.q, self.v = (
+            np.clip(np.asarray(q, dtype=float), self.lower, self.upper),
+            np.zeros_like(self.q),
+        )
 
 
 class Ros2Live:
@@ -170,11 +197,17 @@ class Ros2Live:
         self.names = list(robot.joint_names)
         self.node = Ros2Node(link.endpoint, link.domain)
         ns = link.namespace  # /joy is the pad's, never the simulated robot's: it stays at the root
-        self.pubs = {topic: self.node.publisher(topic if topic == "/joy" else ns + topic, kind)
-                     for topic, kind in TOPICS.items()}
-        self.pubs |= {topic: self.node.publisher(ns + topic, kind, LATCHED) for topic, kind in LATCHED_TOPICS.items()}
-        self.trajectory = self.node.publisher(link.trajectory_topic, "trajectory_msgs/msg/JointTrajectory",
-                                              Qos(depth=1))
+        self.pubs = {
+            topic: self.node.publisher(topic if topic == "/joy" else ns + topic, kind)
+            for topic, kind in TOPICS.items()
+        }
+        self.pubs |= {
+            topic: self.node.publisher(ns + topic, kind, LATCHED)
+            for topic, kind in LATCHED_TOPICS.items()
+        }
+        self.trajectory = self.node.publisher(
+            link.trajectory_topic, "trajectory_msgs/msg/JointTrajectory", Qos(depth=1)
+        )
         self.guard = LimitGuard(robot.lower, robot.upper, robot.velocity_limits, q0)
         self._lock = threading.Lock()
         self.feedback_t: list[float] = []  # wall clock of each robot /joint_states heard
@@ -185,18 +218,27 @@ class Ros2Live:
         self._moving = False  # commands sent since the last stop
         self._held = False  # stopped part way through a movement: no more commands until the next
         self._window = (np.zeros((1, len(self.names))), np.zeros((1, len(self.names))), 0.0)
-        self._synced = not link.feedback  # the guard starts from the robot's own posture once it is heard
+        self._synced = (
+            not link.feedback
+        )  # the guard starts from the robot's own posture once it is heard
         self._last_tick = time.perf_counter()
         self._closing = threading.Event()
         self._told_deadman = False
         self._told_waiting = False
         self._foreign = ""  # why the robot's joint states were not taken, if they were not
         if link.feedback:
-            self.node.subscribe(link.feedback_topic, "sensor_msgs/msg/JointState", self._heard, Qos(depth=5))
+            self.node.subscribe(
+                link.feedback_topic, "sensor_msgs/msg/JointState", self._heard, Qos(depth=5)
+            )
         self._watchdog = threading.Thread(target=self._watch, name="ros2-watchdog", daemon=True)
         self._watchdog.start()
-        logger.info("ROS 2: node /%s on %s, domain %d; commands on %s", self.node.name, link.endpoint, link.domain,
-                    link.trajectory_topic)
+        logger.info(
+            "ROS 2: node /%s on %s, domain %d; commands on %s",
+            self.node.name,
+            link.endpoint,
+            link.domain,
+            link.trajectory_topic,
+        )
 
     # what the robot says
 
@@ -204,13 +246,17 @@ class Ros2Live:
         try:
             _, names, position, _ = ros2.read_joint_state(payload)
         except ValueError as exc:
-            logger.warning("ROS 2: a %s message that cannot be read (%s)", self.link.feedback_topic, exc)
+            logger.warning(
+                "ROS 2: a %s message that cannot be read (%s)", self.link.feedback_topic, exc
+            )
             return
         index = {n: i for i, n in enumerate(names)}
         missing = [n for n in self.names if n not in index]
         if missing:  # another node's joints (a hand, a base), or another robot: not this one's
-            self._foreign = f"; the {self.link.feedback_topic} heard lacks {', '.join(missing[:3])}" + (
-                f" and {len(missing) - 3} more" if len(missing) > 3 else "")
+            self._foreign = (
+                f"; the {self.link.feedback_topic} heard lacks {', '.join(missing[:3])}"
+                + (f" and {len(missing) - 3} more" if len(missing) > 3 else "")
+            )
             return
         q = position[[index[n] for n in self.names]]
         with self._lock:
@@ -229,15 +275,25 @@ class Ros2Live:
         if static is not None:
             self.pubs["/tf_static"].publish(static)
 
-    def state(self, t: float, q: np.ndarray, axes: np.ndarray, buttons: dict[str, bool],
-              velocity: np.ndarray | None = None) -> None:
-        """The simulated robot and the pad at time t (seconds since 1970): /joint_states, /tf and /joy."""
+    def state(
+        self,
+        t: float,
+        q: np.ndarray,
+        axes: np.ndarray,
+        buttons: dict[str, bool],
+        velocity: np.ndarray | None = None,
+    ) -> None:
+        """The simulated robot and the pad at time t (seconds since 1970): /joint_states, /tf and
+        /joy."""
         velocity = np.zeros_like(q) if velocity is None else velocity
         self.pubs["/joint_states"].publish(ros2.joint_state(t, self.names, q, velocity))
         parents, children, translations, quaternions = joint_transforms(self.robot, q[None])
-        self.pubs["/tf"].publish(ros2.tf_messages(np.array([t]), parents, children, translations, quaternions)[0])
-        ros_axes, ros_buttons = ros_joy(np.asarray(axes, dtype=float)[None],
-                                        {n: np.array([b]) for n, b in buttons.items()})
+        self.pubs["/tf"].publish(
+            ros2.tf_messages(np.array([t]), parents, children, translations, quaternions)[0]
+        )
+        ros_axes, ros_buttons = ros_joy(
+            np.asarray(axes, dtype=float)[None], {n: np.array([b]) for n, b in buttons.items()}
+        )
         self.pubs["/joy"].publish(ros2.joy(t, ros_axes[0], ros_buttons[0]))
 
     def path(self, topic: str, t: float, points: np.ndarray, step_s: float = 0.0) -> None:
@@ -249,24 +305,33 @@ class Ros2Live:
             return True
         if self.link.deadman not in buttons and buttons and not self._told_deadman:
             self._told_deadman = True
-            logger.warning("ROS 2: the pad has no button %r (it has %s): the robot will not move",
-                           self.link.deadman, ", ".join(sorted(buttons)))
+            logger.warning(
+                "ROS 2: the pad has no button %r (it has %s): the robot will not move",
+                self.link.deadman,
+                ", ".join(sorted(buttons)),
+            )
         return bool(buttons.get(self.link.deadman, False))
 
     def command(self, targets: np.ndarray | None, allowed: bool) -> None:
-        """One tick: the next commanded postures (n, n_joints) of a movement (None between movements).
+        """One tick: the next commanded postures (n, n_joints) of a movement (None between
+        movements).
 
-        ``allowed`` is False when the pad is away or the deadman is let go: the robot is stopped, and stays
-        so until the next movement starts."""
+        ``allowed`` is False when the pad is away or the deadman is let go: the robot is stopped,
+        and stays so until the next movement starts."""
         self._last_tick = time.perf_counter()
         with self._lock:
             if targets is None or not len(targets):
-                self._moving = self._held = self._told_waiting = False  # the last command ran to its end, at rest
+                self._moving = self._held = self._told_waiting = (
+                    False  # the last command ran to its end, at rest
+                )
                 return
             if not self._synced:
                 if not self._told_waiting:  # once a movement, not at every tick
-                    logger.warning("ROS 2: no %s from the robot yet; it is not commanded%s",
-                                   self.link.feedback_topic, self._foreign)
+                    logger.warning(
+                        "ROS 2: no %s from the robot yet; it is not commanded%s",
+                        self.link.feedback_topic,
+                        self._foreign,
+                    )
                     self._told_waiting = True
                 return
             if not allowed or self._held:
@@ -287,9 +352,12 @@ class Ros2Live:
         self._last_tick = time.perf_counter()
 
     def _send(self, positions: np.ndarray, velocities: np.ndarray) -> None:
-        """A trajectory that starts on arrival; every one ends at rest, so a robot that hears no more stops."""
+        """A trajectory that starts on arrival; every one ends at rest, so a robot that hears no
+        more stops."""
         times = self.dt * np.arange(1, len(positions) + 1)
-        self.trajectory.publish(ros2.joint_trajectory(0.0, self.names, times, positions, velocities))
+        self.trajectory.publish(
+            ros2.joint_trajectory(0.0, self.names, times, positions, velocities)
+        )
         self._window = (positions, velocities, time.perf_counter())
 
     def _stop(self, why: str) -> None:
@@ -320,24 +388,38 @@ class Ros2Live:
         return t, q
 
     def tracking(self, forward: Callable[[np.ndarray], np.ndarray] | None = None) -> dict:
-        """How far the robot's reported postures were from the commanded ones at the same moments; with
-        ``forward`` (postures (n, n_joints) -> hand points (n, 3)), how far its hand was too: the measured
-        path is then the robot's own."""
+        """How far the robot's reported postures were from the commanded ones at the same moments;
+        with ``forward`` (postures (n, n_joints) -> hand points (n, 3)), how far its hand was too:
+        the measured path is then the robot's own."""
         with self._lock:
-            ft, fq, ct, cq = (np.array(self.feedback_t), np.array(self.feedback_q), np.array(self.commanded_t),
-                              np.array(self.commanded_q))
-        out: dict = {"feedback_samples": len(ft), "robot_holds": self.holds, "limited_commands": self.guard.limited}
+            ft, fq, ct, cq = (
+                np.array(self.feedback_t),
+                np.array(self.feedback_q),
+                np.array(self.commanded_t),
+                np.array(self.commanded_q),
+            )
+        out: dict = {
+            "feedback_samples": len(ft),
+            "robot_holds": self.holds,
+            "limited_commands": self.guard.limited,
+        }
         if len(ct) and len(ft):
             inside = (ft >= ct[0]) & (ft <= ct[-1])
             if inside.any():
-                wanted = np.stack([np.interp(ft[inside], ct, cq[:, j]) for j in range(cq.shape[1])], 1)
+                wanted = np.stack(
+                    [np.interp(ft[inside], ct, cq[:, j]) for j in range(cq.shape[1])], 1
+                )
                 error = np.abs(fq[inside] - wanted).max(axis=1)
-                out |= {"tracking_error_rad_p95": float(np.percentile(error, 95)),
-                        "tracking_error_rad_max": float(error.max())}
+                out |= {
+                    "tracking_error_rad_p95": float(np.percentile(error, 95)),
+                    "tracking_error_rad_max": float(error.max()),
+                }
                 if forward is not None:
                     hand = np.linalg.norm(forward(fq[inside]) - forward(wanted), axis=1)
-                    out |= {"hand_tracking_error_m_p95": float(np.percentile(hand, 95)),
-                            "hand_tracking_error_m_max": float(hand.max())}
+                    out |= {
+                        "hand_tracking_error_m_p95": float(np.percentile(hand, 95)),
+                        "hand_tracking_error_m_max": float(hand.max()),
+                    }
         return out
 
     def close(self) -> None:

@@ -1,4 +1,5 @@
-"""The scene a session plays: the kept bases, their weights and the demonstration, in the robot frame."""
+"""The scene a session plays: the kept bases, their weights and the demonstration, in the robot
+frame."""
 
 from __future__ import annotations
 
@@ -35,7 +36,9 @@ class PlaybackScene:
     labels: list[str] = field(default_factory=list)
 
 
-def log_reference(log: RerunLog, scene: PlaybackScene, home: np.ndarray, *, bases: bool = True) -> None:
+def log_reference(
+    log: RerunLog, scene: PlaybackScene, home: np.ndarray, *, bases: bool = True
+) -> None:
     """The demonstration, its reconstruction and (optionally) the kept bases at their weights, once.
 
     Parameters

@@ -65,18 +65,27 @@ class Execution:
     hand: np.ndarray
 
 
-def physics_targets(robot: Robot, time_step: float, time_s: np.ndarray,
-                    q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """What position control is sent at each physics step of a joint trajectory: (steps, targets, velocities).
+def physics_targets(
+    robot: Robot, time_step: float, time_s: np.ndarray, q: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What position control is sent at each physics step of a joint trajectory: (steps, targets,
+    velocities).
 
     Pure arithmetic, no simulator: a movement can be prepared off the control
     loop's tick path and then stepped a tick at a time (``Simulation.run``).
     The target sent before a step is where the joint should be after it.
     """
     steps = np.arange(time_step, time_s[-1] - time_s[0] + 1e-12, time_step)
-    targets = np.clip(np.stack([np.interp(steps, time_s - time_s[0], q[:, j]) for j in range(q.shape[1])], axis=1),
-                      robot.lower, robot.upper)
-    velocities = np.gradient(targets, time_step, axis=0) if len(steps) > 1 else np.zeros_like(targets)
+    targets = np.clip(
+        np.stack(
+            [np.interp(steps, time_s - time_s[0], q[:, j]) for j in range(q.shape[1])], axis=1
+        ),
+        robot.lower,
+        robot.upper,
+    )
+    velocities = (
+        np.gradient(targets, time_step, axis=0) if len(steps) > 1 else np.zeros_like(targets)
+    )
     return steps, targets, velocities
 
 
@@ -103,12 +112,18 @@ class Simulation:
         p = self._p
         with stdout_to_stderr():
             self._client = p.connect(p.DIRECT)
-            self._body = p.loadURDF(str(self.robot.urdf_path), useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE,
-                                    physicsClientId=self._client)
+            self._body = p.loadURDF(
+                str(self.robot.urdf_path),
+                useFixedBase=True,
+                flags=p.URDF_USE_INERTIA_FROM_FILE,
+                physicsClientId=self._client,
+            )
         p.setGravity(0, 0, -9.81, physicsClientId=self._client)
         p.setTimeStep(self.time_step, physicsClientId=self._client)
-        infos = [p.getJointInfo(self._body, j, physicsClientId=self._client)
-                 for j in range(p.getNumJoints(self._body, physicsClientId=self._client))]
+        infos = [
+            p.getJointInfo(self._body, j, physicsClientId=self._client)
+            for j in range(p.getNumJoints(self._body, physicsClientId=self._client))
+        ]
         names = [info[1].decode() for info in infos]
         links = [info[12].decode() for info in infos]  # PyBullet's link j is joint j's child
         self._indices = [names.index(n) for n in self.robot.joint_names]
@@ -124,20 +139,24 @@ class Simulation:
     def reset(self, q: np.ndarray) -> None:
         """Place the robot at posture q (all joints, radians) at rest."""
         for index, value in zip(self._indices, q, strict=True):
-            self._p.resetJointState(self._body, index, float(value), 0.0, physicsClientId=self._client)
+            self._p.resetJointState(
+                self._body, index, float(value), 0.0, physicsClientId=self._client
+            )
 
     def joint_positions(self) -> np.ndarray:
         states = self._p.getJointStates(self._body, self._indices, physicsClientId=self._client)
         return np.array([s[0] for s in states])
 
     def hand_point(self) -> np.ndarray:
-        state = self._p.getLinkState(self._body, self._ee, computeForwardKinematics=True,
-                                     physicsClientId=self._client)
+        state = self._p.getLinkState(
+            self._body, self._ee, computeForwardKinematics=True, physicsClientId=self._client
+        )
         rotation = np.array(self._p.getMatrixFromQuaternion(state[5])).reshape(3, 3)
         return np.array(state[4]) + rotation @ self.robot.end_effector_offset
 
     def execute(self, time_s: np.ndarray, q: np.ndarray) -> Execution:
-        """Track joint trajectory q (n_samples, n_joints) given at times time_s with position control.
+        """Track joint trajectory q (n_samples, n_joints) given at times time_s with position
+        control.
 
         Targets between samples are interpolated linearly at the physics
         rate and clipped to the joint limits before they are sent.
@@ -147,7 +166,8 @@ class Simulation:
         return Execution(time_s=steps, commanded=targets, measured=measured, hand=hand)
 
     def run(self, targets: np.ndarray, velocities: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """One physics step per row of targets (n_steps, n_joints): the measured joints and hand after each."""
+        """One physics step per row of targets (n_steps, n_joints): the measured joints and hand
+        after each."""
         p, body, indices, client = self._p, self._body, self._indices, self._client
         lower, upper = self.robot.lower, self.robot.upper
         effort = [j.effort for j in self.robot.joints]
@@ -155,17 +175,28 @@ class Simulation:
         measured = np.empty_like(targets)
         hand = np.empty((len(targets), 3))
         # Lists made once for the whole chunk: a live session steps ten of these every tick.
-        for i, (target, velocity) in enumerate(zip(targets.tolist(), velocities.tolist(), strict=True)):
-            p.setJointMotorControlArray(body, indices, p.POSITION_CONTROL, targetPositions=target,
-                                        targetVelocities=velocity, forces=effort, positionGains=gains,
-                                        velocityGains=gains, physicsClientId=client)
+        for i, (target, velocity) in enumerate(
+            zip(targets.tolist(), velocities.tolist(), strict=True)
+        ):
+            p.setJointMotorControlArray(
+                body,
+                indices,
+                p.POSITION_CONTROL,
+                targetPositions=target,
+                targetVelocities=velocity,
+                forces=effort,
+                positionGains=gains,
+                velocityGains=gains,
+                physicsClientId=client,
+            )
             p.stepSimulation(physicsClientId=client)
             measured[i] = self._hard_stops(self.joint_positions(), lower, upper)
             hand[i] = self.hand_point()
         return measured, hand
 
     def _hard_stops(self, q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-        """A joint the physics carried past its limit stops there, at rest, as on a real servo's end stop.
+        """A joint the physics carried past its limit stops there, at rest, as on a real servo's end
+        stop.
 
         PyBullet's joint limits are soft constraints: a joint swung hard into one (or pushed by its
         neighbours' coupling) goes past it by a few hundredths of a radian before it is pulled back.
@@ -178,6 +209,7 @@ class Simulation:
         self.stops += int(beyond.sum())
         self.stop_depth_rad = max(self.stop_depth_rad, float(np.abs(q - stopped).max()))
         for j in np.flatnonzero(beyond):
-            self._p.resetJointState(self._body, self._indices[j], float(stopped[j]), 0.0,
-                                    physicsClientId=self._client)
+            self._p.resetJointState(
+                self._body, self._indices[j], float(stopped[j]), 0.0, physicsClientId=self._client
+            )
         return stopped

@@ -21,7 +21,8 @@ N_AXES = 4
 
 
 class Device:
-    """What every input device shares: entering connects, leaving disconnects, also when the session fails.
+    """What every input device shares: entering connects, leaving disconnects, also when the session
+    fails.
 
     A device overrides ``connect`` (open, read a file; returns itself) and
     ``disconnect`` (close, save) as it needs, and ``read(t)``.
@@ -29,7 +30,8 @@ class Device:
     Attributes
     ----------
     live : bool
-        Set by each device: whether the loop runs on the wall clock (a person at a pad) or as fast as it can.
+        Set by each device: whether the loop runs on the wall clock (a person at a pad) or as fast
+        as it can.
     duration_s : float or None
         Set by each device (or a property): how long a script lasts; None for a live device.
     """
@@ -66,7 +68,8 @@ class PadState:
 
 
 class ScriptedSticks(Device):
-    """A gamepad script: columns ``time_s``, ``axis0`` .. ``axis3``, optional ``button_<name>`` (0/1).
+    """A gamepad script: columns ``time_s``, ``axis0`` .. ``axis3``, optional ``button_<name>``
+    (0/1).
 
     ``read(t)`` returns the last row at or before time ``start_s + t``, as a
     pad sampled then would: a session resumed part way through a script
@@ -101,9 +104,12 @@ class ScriptedSticks(Device):
 
     def read(self, t: float) -> PadState:
         i = max(int(np.searchsorted(self.time_s, self.start_s + t, side="right")) - 1, 0)
-        return PadState(time_s=t, axes=self.axes[i].copy(),
-                        buttons={name: bool(values[i]) for name, values in self.buttons.items()},
-                        connected=bool(self.connected[i]))
+        return PadState(
+            time_s=t,
+            axes=self.axes[i].copy(),
+            buttons={name: bool(values[i]) for name, values in self.buttons.items()},
+            connected=bool(self.connected[i]),
+        )
 
 
 MAX_SCRIPT_S = 4 * 3600.0  # the longest stick script: a long user-study session
@@ -119,21 +125,30 @@ def read_stick_file(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.nd
     Returns
     -------
     (ndarray, ndarray, dict)
-        Times (n,) in seconds, axes (n, 4) in [-1, 1] (NaN: no reading), and each button's (n,) column.
+        Times (n,) in seconds, axes (n, 4) in [-1, 1] (NaN: no reading), and each button's (n,)
+        column.
     """
-    text = read_text(path, "stick file", PlaybackError, encoding="utf-8-sig")  # not a pipe, not /dev/zero
+    text = read_text(
+        path, "stick file", PlaybackError, encoding="utf-8-sig"
+    )  # not a pipe, not /dev/zero
     try:
         rows = list(csv.reader(text.splitlines()))
     except csv.Error as exc:  # a cell of 128 kB or more, a NUL byte
         raise PlaybackError(f"{path}: not a stick CSV ({exc})") from None
     if not rows:
-        raise PlaybackError(f"{path}: the stick file is empty; it needs time_s,axis0,axis1,axis2,axis3")
+        raise PlaybackError(
+            f"{path}: the stick file is empty; it needs time_s,axis0,axis1,axis2,axis3"
+        )
     header = [h.strip() for h in rows[0]]
     needed = ["time_s"] + [f"axis{i}" for i in range(N_AXES)]
     missing = [n for n in needed if n not in header]
     if missing:
-        raise PlaybackError(f"{path}:1: missing column(s) {', '.join(missing)}; the header needs {','.join(needed)}")
-    buttons = [h for h in header if h.startswith("button_")] + (["connected"] if "connected" in header else [])
+        raise PlaybackError(
+            f"{path}:1: missing column(s) {', '.join(missing)}; the header needs {','.join(needed)}"
+        )
+    buttons = [h for h in header if h.startswith("button_")] + (
+        ["connected"] if "connected" in header else []
+    )
     columns = [header.index(n) for n in needed + buttons]
     values = []
     for number, row in enumerate(rows[1:], start=2):
@@ -150,13 +165,24 @@ def read_stick_file(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.nd
     data = np.array(values)
     if not np.all(np.isfinite(data[:, 0])) or np.any(np.diff(data[:, 0]) <= 0):
         raise PlaybackError(f"{path}: time_s must increase from row to row")
-    if data[-1, 0] - data[0, 0] > MAX_SCRIPT_S:  # the loop would run for days: a unit mistake, not a session
-        raise PlaybackError(f"{path}: time_s spans {data[-1, 0] - data[0, 0]:.3g} s, more than a script's "
-                            f"{MAX_SCRIPT_S / 3600:.0f} h; time_s is in seconds")
+    if (
+        data[-1, 0] - data[0, 0] > MAX_SCRIPT_S
+    ):  # the loop would run for days: a unit mistake, not a session
+        raise PlaybackError(
+            f"{path}: time_s spans {data[-1, 0] - data[0, 0]:.3g} s, more than a script's "
+            f"{MAX_SCRIPT_S / 3600:.0f} h; time_s is in seconds"
+        )
     axes = data[:, 1 : 1 + N_AXES]
     bad = np.flatnonzero(~np.all((np.abs(axes) <= 1.0) | np.isnan(axes), axis=1))
     if bad.size:
-        raise PlaybackError(f"{path}:{bad[0] + 2}: axis values must lie in [-1, 1] (or be nan: no reading)")
-    pressed = {("__connected__" if name == "connected" else name.removeprefix("button_")):
-               data[:, 1 + N_AXES + i] > 0.5 for i, name in enumerate(buttons)}
+        raise PlaybackError(
+            f"{path}:{bad[0] + 2}: axis values must lie in [-1, 1] (or be nan: no reading)"
+        )
+    pressed = {
+        ("__connected__" if name == "connected" else name.removeprefix("button_")): data[
+            :, 1 + N_AXES + i
+        ]
+        > 0.5
+        for i, name in enumerate(buttons)
+    }
     return data[:, 0] - data[0, 0], axes, pressed

@@ -1,4 +1,5 @@
-"""Target-following trials (the paper's Fig. 6 and 7) around any registered interface of the control loop.
+"""Target-following trials (the paper's Fig. 6 and 7) around any registered interface of the control
+loop.
 
 A trial shows a target hand path. An interface's ``trial_kind`` says how it
 is scored. An ``execute`` interface (the spiral): the participant sets the
@@ -75,12 +76,17 @@ def trial_errors(executed: np.ndarray, target: np.ndarray) -> dict[str, float]:
     dense_e, dense_t = resample(executed, 400), resample(target, 400)
     d = np.linalg.norm(dense_e[:, None, :] - dense_t[None, :, :], axis=2)
     shape = 0.5 * float(d.min(axis=1).mean() + d.min(axis=0).mean())
-    return {"error_rms_m": rms, "error_rms_relative": rms / max(rms_size(target), 1e-12), "error_shape_m": shape}
+    return {
+        "error_rms_m": rms,
+        "error_rms_relative": rms / max(rms_size(target), 1e-12),
+        "error_shape_m": shape,
+    }
 
 
 @dataclass
 class StudyDisplay:
-    """What the screen shows during a study: the only thing a participant, or the model operator, sees.
+    """What the screen shows during a study: the only thing a participant, or the model operator,
+    sees.
 
     Paths are relative to the hand's home, robot frame, metres.
 
@@ -119,7 +125,8 @@ class StudyDisplay:
     def status(self) -> str:
         last = f"{self.last_error:.1%}" if self.last_error is not None else "-"
         best = f"{self.best_error:.1%}" if self.best_error is not None else "-"
-        return f"trial {min(self.trial, self.n_trials)} of {self.n_trials}: last error {last}, best {best}"
+        trial = min(self.trial, self.n_trials)
+        return f"trial {trial} of {self.n_trials}: last error {last}, best {best}"
 
 
 @dataclass(frozen=True)
@@ -171,10 +178,21 @@ class _Trials:
     def _score(self, trial_start: float, end: float, executed: np.ndarray, weights, sticks) -> None:
         d = self.display
         errors = trial_errors(executed, d.target)
-        result = TrialResult(trial=d.trial, start_s=trial_start, end_s=end, errors=errors, executed=executed,
-                             weights=weights, sticks=sticks)
+        result = TrialResult(
+            trial=d.trial,
+            start_s=trial_start,
+            end_s=end,
+            errors=errors,
+            executed=executed,
+            weights=weights,
+            sticks=sticks,
+        )
         d.executed, d.last_error = executed, errors["error_rms_relative"]
-        d.best_error = errors["error_rms_relative"] if d.best_error is None else min(d.best_error, d.last_error)
+        d.best_error = (
+            errors["error_rms_relative"]
+            if d.best_error is None
+            else min(d.best_error, d.last_error)
+        )
         self._next(result)
 
     def _fail(self, time_s: float, reason: str) -> None:
@@ -231,7 +249,11 @@ class ExecuteTrials(_Trials):
                 return Preview(command.path, command.weights)
             d.phase = "moving"
             weights = np.asarray(command.weights, dtype=float).tolist()
-            self._pending = (tick.time_s, weights, np.nan_to_num(np.asarray(tick.pad.axes, float)).tolist())
+            self._pending = (
+                tick.time_s,
+                weights,
+                np.nan_to_num(np.asarray(tick.pad.axes, float)).tolist(),
+            )
         return command
 
     def settings(self) -> dict:
@@ -239,7 +261,8 @@ class ExecuteTrials(_Trials):
 
 
 class TrackTrials(_Trials):
-    """Trials of an interface that drives the hand (``trial_kind = "track"``, as the direct baseline).
+    """Trials of an interface that drives the hand (``trial_kind = "track"``, as the direct
+    baseline).
 
     The hand returns home; execute opens the window: a lead-in of
     ``reaction_s`` with the cursor at the target's start, then the cursor's
@@ -258,12 +281,22 @@ class TrackTrials(_Trials):
         Seconds.
     """
 
-    def __init__(self, inner, display: StudyDisplay, on_trial: Callable[[TrialResult], None],
-                 time_scale: float = 1.0, reaction_s: float = REACTION_ALLOWANCE_S,
-                 home_timeout_s: float = HOME_TIMEOUT_S):
+    def __init__(
+        self,
+        inner,
+        display: StudyDisplay,
+        on_trial: Callable[[TrialResult], None],
+        time_scale: float = 1.0,
+        reaction_s: float = REACTION_ALLOWANCE_S,
+        home_timeout_s: float = HOME_TIMEOUT_S,
+    ):
         super().__init__(display, on_trial)
         self.inner, self.name = inner, f"study-{inner.name}"
-        self.time_scale, self.reaction_s, self.home_timeout_s = time_scale, reaction_s, home_timeout_s
+        self.time_scale, self.reaction_s, self.home_timeout_s = (
+            time_scale,
+            reaction_s,
+            home_timeout_s,
+        )
         self.n_weights = inner.n_weights
         self._path: list[np.ndarray] = []
         self._axes: list[list[float]] = []
@@ -290,7 +323,9 @@ class TrackTrials(_Trials):
         elapsed = tick.time_s - d.window_start_s  # negative during the lead-in
         d.cursor = _at(d.target, np.clip(elapsed / max(d.cursor_s, 1e-9), 0.0, 1.0))
         if self._log is not None and self._ticks % 5 == 0:  # the cursor at 20 Hz
-            self._log.point_at("study/cursor", tick.time_s, self._home + d.cursor, TARGET_COLOR, 0.004)
+            self._log.point_at(
+                "study/cursor", tick.time_s, self._home + d.cursor, TARGET_COLOR, 0.004
+            )
         self._ticks += 1
         command = self.inner.step(tick)
         if elapsed < -1e-9:
@@ -304,8 +339,8 @@ class TrackTrials(_Trials):
         return command
 
     def _ready(self, tick: Tick) -> Command | None:
-        """Between trials: bring the hand home; execute there opens the window (None: it opened this tick);
-        a hand away from home for too long fails the trial."""
+        """Between trials: bring the hand home; execute there opens the window (None: it opened this
+        tick); a hand away from home for too long fails the trial."""
         d = self.display
         self._ready_since = tick.time_s if self._ready_since is None else self._ready_since
         away = float(np.linalg.norm(tick.robot.hand))
@@ -314,24 +349,38 @@ class TrackTrials(_Trials):
             self.inner.target = tick.robot.hand.copy()
             self._path, self._axes, self._ticks = [], [], 0
             return None
-        if away >= HOME_TOLERANCE_M and tick.time_s - self._ready_since > self.home_timeout_s and not self.finished:
+        if (
+            away >= HOME_TOLERANCE_M
+            and tick.time_s - self._ready_since > self.home_timeout_s
+            and not self.finished
+        ):
             self._ready_since = None
-            self._fail(tick.time_s, f"the hand did not return home within {self.home_timeout_s:g} s "
-                                    f"({away * 1e3:.1f} mm away)")
+            self._fail(
+                tick.time_s,
+                f"the hand did not return home within {self.home_timeout_s:g} s "
+                f"({away * 1e3:.1f} mm away)",
+            )
         self.inner.target = np.zeros(3)
         return Track(target=np.zeros(3))  # back home, waiting for execute
 
     def settings(self) -> dict:
-        return {"study": self.inner.name, "trials": self.display.n_trials, "time_scale": self.time_scale,
-                "lead_in_s": self.reaction_s, "cursor_s": self.display.cursor_s,
-                "window_s": self.display.window_s, **self.inner.settings()}
+        return {
+            "study": self.inner.name,
+            "trials": self.display.n_trials,
+            "time_scale": self.time_scale,
+            "lead_in_s": self.reaction_s,
+            "cursor_s": self.display.cursor_s,
+            "window_s": self.display.window_s,
+            **self.inner.settings(),
+        }
 
 
 TRIAL_KINDS = {"execute": ExecuteTrials, "track": TrackTrials}
 
 
 def trial_kind(name: str) -> str:
-    """How a study scores the registered interface ``name``: "execute" or "track" (its ``trial_kind``).
+    """How a study scores the registered interface ``name``: "execute" or "track" (its
+    ``trial_kind``).
 
     Parameters
     ----------
@@ -343,17 +392,28 @@ def trial_kind(name: str) -> str:
     """
     known = registered_interfaces()
     if name not in known:
-        raise PlaybackError(f"no interface {name!r}", field="interface",
-                            hint=f"choose one of {', '.join(known)}")
+        raise PlaybackError(
+            f"no interface {name!r}", field="interface", hint=f"choose one of {', '.join(known)}"
+        )
     kind = getattr(known[name], "trial_kind", "execute")
     if kind not in TRIAL_KINDS:
-        raise PlaybackError(f"interface {name!r} has trial_kind {kind!r}", field="trial_kind",
-                            hint=f"a study scores {' or '.join(TRIAL_KINDS)} trials")
+        raise PlaybackError(
+            f"interface {name!r} has trial_kind {kind!r}",
+            field="trial_kind",
+            hint=f"a study scores {' or '.join(TRIAL_KINDS)} trials",
+        )
     return kind
 
 
-def study_interface(name: str, scene: PlaybackScene, display: StudyDisplay, on_trial: Callable[[TrialResult], None],
-                    *, time_scale: float = 1.0, **options: object) -> ExecuteTrials | TrackTrials:
+def study_interface(
+    name: str,
+    scene: PlaybackScene,
+    display: StudyDisplay,
+    on_trial: Callable[[TrialResult], None],
+    *,
+    time_scale: float = 1.0,
+    **options: object,
+) -> ExecuteTrials | TrackTrials:
     """A study's trials on the registered interface ``name``, scored as its ``trial_kind`` says.
 
     Parameters

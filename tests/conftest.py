@@ -62,7 +62,8 @@ def write_csv(path: Path, text: str) -> Path:
 
 
 def assert_utc_times(parquet, column: str) -> None:
-    """A time column reads as a UTC timestamp in pyarrow, polars and duckdb, and its CSV twin parses too."""
+    """A time column reads as a UTC timestamp in pyarrow, polars and duckdb, and its CSV twin parses
+    too."""
     from datetime import UTC, datetime, timedelta
 
     import duckdb
@@ -75,7 +76,9 @@ def assert_utc_times(parquet, column: str) -> None:
     assert frame.schema[column] == pl.Datetime("us", "UTC")
     now = datetime.now(UTC)
     assert all(now - timedelta(hours=1) < t <= now for t in frame[column].drop_nulls())
-    (kind,), = duckdb.sql(f"select typeof({column}) from read_parquet('{parquet}') limit 1").fetchall()
+    ((kind,),) = duckdb.sql(
+        f"select typeof({column}) from read_parquet('{parquet}') limit 1"
+    ).fetchall()
     assert kind == "TIMESTAMP WITH TIME ZONE"
     text = pl.read_csv(parquet.with_suffix(".csv"), infer_schema=False)[column]
     parsed = text.str.to_datetime(time_zone="UTC")

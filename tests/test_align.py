@@ -69,10 +69,16 @@ def test_rest_jitter_does_not_widen_the_movement():
 
 def test_shipped_samples_select_fewer_than_ten_bases(paper_database):
     database = paper_database  # the paper's claim, on the paper's database
-    options = IngestOptions(**SAMPLE_OPTIONS, n_samples=database.n_samples, duration_s=database.duration_s)
+    options = IngestOptions(
+        **SAMPLE_OPTIONS, n_samples=database.n_samples, duration_s=database.duration_s
+    )
     for name in ("spiral_a", "spiral_b", "spiral_c"):
         demo = ingest_file(SAMPLES / f"{name}.csv", options, bases=database.trajectories)
         assert demo.quality["alignment"]["method"] == "database"
-        sel = SparseSelector.paper(lam=0.001, k=4).fit(database.matrix, demo.trajectory.ravel()).selection_
+        sel = (
+            SparseSelector.paper(lam=0.001, k=4)
+            .fit(database.matrix, demo.trajectory.ravel())
+            .selection_
+        )
         assert 4 <= sel.nnz < 10, name
         assert sel.relative_error < 0.05, name

@@ -1,4 +1,5 @@
-"""A corpus of malformed and hostile recordings: each gets exit code 2 and one clear line, fast, and no output."""
+"""A corpus of malformed and hostile recordings: each gets exit code 2 and one clear line, fast, and
+no output."""
 
 import sys
 import tomllib
@@ -21,8 +22,9 @@ def test_the_corpus_is_complete():
 @pytest.mark.parametrize("name", sorted(EXPECTED))
 def test_bad_input_fails_with_one_line(name, tmp_path, monkeypatch, capsys, database_path):
     out = tmp_path / "out.mcap"
-    monkeypatch.setattr(sys, "argv", ["pipeline", "ingest", str(CORPUS / name), "--out", str(out),
-                                      "--axes=-z,-x,y"])
+    monkeypatch.setattr(
+        sys, "argv", ["pipeline", "ingest", str(CORPUS / name), "--out", str(out), "--axes=-z,-x,y"]
+    )
     with pytest.raises(SystemExit) as exit_info:
         main()
     captured = capsys.readouterr()

@@ -15,8 +15,10 @@ from tests.conftest import SAMPLES, assert_utc_times
 from tests.test_cli import PIPELINE, run
 
 CONFIG = 'axes = "-z,-x,y"\nscale = 0.333\n'
-# The paper's rules: a selection in milliseconds, for the tests of the batch machinery (the defaults' best
-# four with a warp take a few hundred ms each; test_folder_dataset_gives_a_row_per_recording runs them).
+# The paper's rules: a selection in milliseconds, for the tests of the batch machinery (the
+# defaults' best
+# four with a warp take a few hundred ms each; test_folder_dataset_gives_a_row_per_recording runs
+# them).
 FAST = CONFIG + 'topk = "magnitude"\nwarp = "none"\n'
 
 
@@ -46,7 +48,14 @@ def test_folder_dataset_gives_a_row_per_recording(tmp_path, database_path):
     a = rows["p01/spiral_a_0.csv"]
     assert (a["participant"], a["trial"], a["status"]) == ("p01", "spiral_a_0", "ok")
     assert 4 <= a["nnz"] < 10 and len(a["selected"]) == 4 and len(a["weights"]) == 4
-    for key in ("relative_error", "relative_error_topk", "frames", "missing_fraction", "read_s", "select_s"):
+    for key in (
+        "relative_error",
+        "relative_error_topk",
+        "frames",
+        "missing_fraction",
+        "read_s",
+        "select_s",
+    ):
         assert a[key] is not None
     bad = rows["p02/notes.csv"]
     assert bad["status"] == "error" and "notes.csv:1" in bad["error"] and bad["nnz"] is None
@@ -55,22 +64,34 @@ def test_folder_dataset_gives_a_row_per_recording(tmp_path, database_path):
     assert selection["database"] == str(database_path)
     assert (tmp_path / "out" / "summary.png").stat().st_size > 10_000
     header = (tmp_path / "out" / "results.csv").read_text().splitlines()[0].split(",")
-    assert {"path", "participant", "trial", "status", "error", "nnz", "selected", "weights"} <= set(header)
+    assert {"path", "participant", "trial", "status", "error", "nnz", "selected", "weights"} <= set(
+        header
+    )
 
 
 def test_manifest_columns_override_the_config(tmp_path, database_path):
     data = _dataset(tmp_path / "data")
     manifest = data / "manifest.csv"
-    manifest.write_text("path,participant,trial,lambda\np01/spiral_a_0.csv,alice,1,\np01/spiral_b_0.csv,bob,2,0.05\n")
+    manifest.write_text(
+        "path,participant,trial,lambda\np01/spiral_a_0.csv,alice,1,\np01/spiral_b_0.csv,bob,2,0.05\n"
+    )
     report = run_batch(manifest, tmp_path / "out")
     by_path = {r["path"]: r for r in report.rows}
     assert [r["participant"] for r in report.rows] == ["alice", "bob"]
-    assert json.loads(by_path["p01/spiral_b_0.csv"]["options"]) == {"axes": "-z,-x,y", "scale": 0.333, "lambda": 0.05,
-                                                                    "topk": "magnitude", "warp": "none"}
+    assert json.loads(by_path["p01/spiral_b_0.csv"]["options"]) == {
+        "axes": "-z,-x,y",
+        "scale": 0.333,
+        "lambda": 0.05,
+        "topk": "magnitude",
+        "warp": "none",
+    }
     assert by_path["p01/spiral_b_0.csv"]["nnz"] < by_path["p01/spiral_a_0.csv"]["nnz"]
     shutil.copy(SAMPLES / "sticks.csv", data / "sticks.csv")
     toml = data / "manifest.toml"
-    toml.write_text('[[recording]]\npath = "p02/spiral_c_0.csv"\nparticipant = "carol"\nk = 3\nsticks = "sticks.csv"\n')
+    toml.write_text(
+        '[[recording]]\npath = "p02/spiral_c_0.csv"\nparticipant = "carol"\nk = 3\nsticks = '
+        '"sticks.csv"\n'
+    )
     (row,) = run_batch(toml, tmp_path / "out2").rows
     assert row["status"] == "ok" and len(row["selected"]) == 3 and row["participant"] == "carol"
     # With a stick script, each selection is also played on the robot, for export.
@@ -83,7 +104,9 @@ def test_rerun_skips_what_is_done_and_redoes_what_changed(tmp_path, database_pat
     data = _dataset(tmp_path / "data")
     first = run_batch(data, tmp_path / "out")
     again = run_batch(data, tmp_path / "out")
-    assert again.reused == 3 and again.summary()["processed"] == 1  # only the bad file is tried again
+    assert (
+        again.reused == 3 and again.summary()["processed"] == 1
+    )  # only the bad file is tried again
     assert [r.get("weights") for r in again.rows] == [r.get("weights") for r in first.rows]
     text = (data / "p01" / "spiral_a_0.csv").read_text()
     (data / "p01" / "spiral_a_0.csv").write_text(text.replace("Trial,", "Trial,edited-", 1))
@@ -92,17 +115,27 @@ def test_rerun_skips_what_is_done_and_redoes_what_changed(tmp_path, database_pat
     assert run_batch(data, tmp_path / "out").reused == 0
     # Another command writes into the batch's folder: that result no longer vouches for its files.
     folder = tmp_path / "out" / "p01" / "spiral_b_0"
-    shutil.copy(tmp_path / "out" / "p01" / "spiral_a_0" / "selection.json", folder / "selection.json")
+    shutil.copy(
+        tmp_path / "out" / "p01" / "spiral_a_0" / "selection.json", folder / "selection.json"
+    )
     again = run_batch(data, tmp_path / "out")
-    assert again.reused == 2 and json.loads((folder / "selection.json").read_text())["demonstration"] != json.loads(
-        (tmp_path / "out" / "p01" / "spiral_a_0" / "selection.json").read_text())["demonstration"]
+    assert (
+        again.reused == 2
+        and json.loads((folder / "selection.json").read_text())["demonstration"]
+        != json.loads((tmp_path / "out" / "p01" / "spiral_a_0" / "selection.json").read_text())[
+            "demonstration"
+        ]
+    )
 
 
 def test_a_killed_batch_loses_nothing_finished(tmp_path, database_path):
     data = _dataset(tmp_path / "data", copies=4)
     out = tmp_path / "out"
-    process = subprocess.Popen([*PIPELINE, "batch", str(data), "--out", str(out)], stderr=subprocess.DEVNULL,
-                               stdout=subprocess.DEVNULL)
+    process = subprocess.Popen(
+        [*PIPELINE, "batch", str(data), "--out", str(out)],
+        stderr=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+    )
     deadline = time.time() + 60
     while time.time() < deadline and len(list(out.rglob("result.json"))) < 3:
         time.sleep(0.02)
@@ -113,7 +146,9 @@ def test_a_killed_batch_loses_nothing_finished(tmp_path, database_path):
     for result in finished:  # every file that exists under its real name is whole
         assert json.loads(result.read_text())["row"]["status"] in ("ok", "error")
     report = run_batch(data, out)
-    assert report.reused >= len([f for f in finished if json.loads(f.read_text())["row"]["status"] == "ok"])
+    assert report.reused >= len(
+        [f for f in finished if json.loads(f.read_text())["row"]["status"] == "ok"]
+    )
     assert report.summary()["ok"] == 12 and not list(out.rglob("*.tmp"))
 
 
@@ -123,8 +158,9 @@ def test_two_workers_and_a_dask_cluster_agree_with_one(tmp_path, database_path):
     data = _dataset(tmp_path / "data")
     one = run_batch(data, tmp_path / "one")
     two = run_batch(data, tmp_path / "two", workers=2)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None) as cluster:
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
         dask = run_batch(data, tmp_path / "dask", scheduler=cluster.scheduler_address)
     key = ("path", "status", "nnz", "selected", "weights", "relative_error")
     rows = [[tuple(r.get(k) for k in key) for r in report.rows] for report in (one, two, dask)]
@@ -134,20 +170,34 @@ def test_two_workers_and_a_dask_cluster_agree_with_one(tmp_path, database_path):
 
 def test_a_batch_that_cannot_run_exits_2(tmp_path, database_path):
     result = run("batch", tmp_path / "nowhere", "--out", tmp_path / "out")
-    assert result.returncode == 2 and "no such dataset" in result.stderr and "Traceback" not in result.stderr
+    assert (
+        result.returncode == 2
+        and "no such dataset" in result.stderr
+        and "Traceback" not in result.stderr
+    )
     (tmp_path / "empty").mkdir()
-    assert "no recordings found" in run("batch", tmp_path / "empty", "--out", tmp_path / "out").stderr
+    assert (
+        "no recordings found" in run("batch", tmp_path / "empty", "--out", tmp_path / "out").stderr
+    )
     data = _dataset(tmp_path / "data")
     (data / "pipeline.toml").write_text('axes = "-z,-x,y"\nscael = 0.3\n')
     with pytest.raises(BatchError, match=r"pipeline.toml:2: unknown option 'scael'"):
         discover(data)
     (data / "pipeline.toml").write_text('axes = "-z,-x,y"\nk = "four"\n')
     result = run("batch", data, "--out", tmp_path / "out")
-    assert result.returncode == 2 and "pipeline.toml:2: option 'k' must be a whole number" in result.stderr
+    assert (
+        result.returncode == 2
+        and "pipeline.toml:2: option 'k' must be a whole number" in result.stderr
+    )
     assert len(result.stderr.strip().splitlines()) == 1
-    (data / "pipeline.toml").write_text('align = "databse"\n')  # a typo in a choice: refused before any work
+    (data / "pipeline.toml").write_text(
+        'align = "databse"\n'
+    )  # a typo in a choice: refused before any work
     result = run("batch", data, "--out", tmp_path / "out")
-    assert result.returncode == 2 and "pipeline.toml:1: option 'align' must be one of database, none" in result.stderr
+    assert (
+        result.returncode == 2
+        and "pipeline.toml:1: option 'align' must be one of database, none" in result.stderr
+    )
     (data / "pipeline.toml").write_text('axes = "-z,-x,y"\nk = = 3\n')
     result = run("batch", data, "--out", tmp_path / "out")
     assert result.returncode == 2 and "line 2" in result.stderr and "pipeline.toml" in result.stderr
@@ -156,13 +206,23 @@ def test_a_batch_that_cannot_run_exits_2(tmp_path, database_path):
 def test_refine_from_a_batch(tmp_path, database_path):
     data = _dataset(tmp_path / "data")
     run_batch(data, tmp_path / "out")
-    result = run("refine", "--from-batch", tmp_path / "out", "--out", tmp_path / "refined.npz", "--passes", "1",
-                 "--json")
+    result = run(
+        "refine",
+        "--from-batch",
+        tmp_path / "out",
+        "--out",
+        tmp_path / "refined.npz",
+        "--passes",
+        "1",
+        "--json",
+    )
     assert result.returncode == 0, result.stderr
     assert json.loads(result.stdout)["demonstrations"] == 3
 
 
-def test_batch_removes_only_its_own_temporary_files_and_refuses_a_second_batch(tmp_path, database_path):
+def test_batch_removes_only_its_own_temporary_files_and_refuses_a_second_batch(
+    tmp_path, database_path
+):
     import fcntl
 
     data = _dataset(tmp_path / "data")
@@ -182,7 +242,8 @@ def test_batch_removes_only_its_own_temporary_files_and_refuses_a_second_batch(t
 
 
 def test_two_batches_read_together_whatever_their_rows(tmp_path, database_path):
-    """One batch with an error row and one without share one schema: data tools read them as one table."""
+    """One batch with an error row and one without share one schema: data tools read them as one
+    table."""
     import polars as pl
     import pyarrow.dataset as ds
 
@@ -194,8 +255,13 @@ def test_two_batches_read_together_whatever_their_rows(tmp_path, database_path):
     a = pq.read_table(tmp_path / "results-a" / "results.parquet")
     b = pq.read_table(tmp_path / "results-b" / "results.parquet")
     assert a.schema == b.schema and str(a.schema.field("error").type) == "string"
-    assert a.column("status").to_pylist().count("error") == 0 and b.column("status").to_pylist().count("error") == 1
-    together = ds.dataset([str(tmp_path / f"results-{x}" / "results.parquet") for x in "ab"]).to_table()
+    assert (
+        a.column("status").to_pylist().count("error") == 0
+        and b.column("status").to_pylist().count("error") == 1
+    )
+    together = ds.dataset(
+        [str(tmp_path / f"results-{x}" / "results.parquet") for x in "ab"]
+    ).to_table()
     assert together.num_rows == a.num_rows + b.num_rows
     frame = pl.scan_parquet(str(tmp_path / "results-*" / "results.parquet")).collect()
     assert frame.height == together.num_rows and frame.columns == a.schema.names
@@ -203,14 +269,23 @@ def test_two_batches_read_together_whatever_their_rows(tmp_path, database_path):
 
 
 @pytest.mark.parametrize("workers", ["1", pytest.param("2", marks=pytest.mark.slow)])
-def test_ctrl_c_finishes_the_tables_prints_the_summary_and_exits_130(tmp_path, database_path, workers):
-    data = _dataset(tmp_path / "data", copies=10)  # 31 files: enough work that the signal lands mid-batch
+def test_ctrl_c_finishes_the_tables_prints_the_summary_and_exits_130(
+    tmp_path, database_path, workers
+):
+    data = _dataset(
+        tmp_path / "data", copies=10
+    )  # 31 files: enough work that the signal lands mid-batch
     out = tmp_path / "out"
-    # Ctrl-C as a terminal delivers it: the batch starts with SIGINT at its default, even when this test
+    # Ctrl-C as a terminal delivers it: the batch starts with SIGINT at its default, even when this
+    # test
     # runs under a launcher that ignores it (a background job of a non-interactive shell does).
-    batch = subprocess.Popen([*PIPELINE, "batch", str(data), "--out", str(out), "--workers", workers],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    batch = subprocess.Popen(
+        [*PIPELINE, "batch", str(data), "--out", str(out), "--workers", workers],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     deadline = time.time() + 60
     while not list(out.rglob("result.json")) and time.time() < deadline:
         time.sleep(0.05)
@@ -221,12 +296,17 @@ def test_ctrl_c_finishes_the_tables_prints_the_summary_and_exits_130(tmp_path, d
     rows = pq.read_table(out / "results.parquet").to_pylist()
     assert 1 <= len(rows) < 31 and all(r["status"] in ("ok", "error") for r in rows)
     assert not [p for p in out.rglob("*.tmp")]
-    again = run("batch", data, "--out", out, "--json")  # and a rerun finishes the rest, reusing what was done
-    assert again.returncode == 0 and json.loads(again.stdout)["reused"] >= len([r for r in rows if r["status"] == "ok"])
+    again = run(
+        "batch", data, "--out", out, "--json"
+    )  # and a rerun finishes the rest, reusing what was done
+    assert again.returncode == 0 and json.loads(again.stdout)["reused"] >= len(
+        [r for r in rows if r["status"] == "ok"]
+    )
 
 
 def _process_that_kills_its_worker(job, database, out):
-    """What the OOM killer does to a worker: SIGKILL, no goodbye. spiral_b always; spiral_c only the first time."""
+    """What the OOM killer does to a worker: SIGKILL, no goodbye. spiral_b always; spiral_c only the
+    first time."""
     import os
     from pathlib import Path
 
@@ -239,21 +319,30 @@ def _process_that_kills_its_worker(job, database, out):
     return _original_process(job, database, out)
 
 
-def test_a_dead_worker_is_retried_once_then_its_recording_marked(tmp_path, database_path, monkeypatch):
+def test_a_dead_worker_is_retried_once_then_its_recording_marked(
+    tmp_path, database_path, monkeypatch
+):
     import pipeline._batch as batch
 
     data = _dataset(tmp_path / "data")
     out = tmp_path / "out"
-    monkeypatch.setattr(batch, "process", _process_that_kills_its_worker)  # forked workers inherit it
+    monkeypatch.setattr(
+        batch, "process", _process_that_kills_its_worker
+    )  # forked workers inherit it
     report = run_batch(data, out, workers=2)
     rows = {r["path"]: r for r in report.rows}
     assert rows["p01/spiral_a_0.csv"]["status"] == "ok"
-    assert rows["p02/spiral_c_0.csv"]["status"] == "ok", rows["p02/spiral_c_0.csv"]["error"]  # died once, then done
-    assert rows["p01/spiral_b_0.csv"]["status"] == "error" and "died twice" in rows["p01/spiral_b_0.csv"]["error"]
+    assert rows["p02/spiral_c_0.csv"]["status"] == "ok", rows["p02/spiral_c_0.csv"][
+        "error"
+    ]  # died once, then done
+    assert (
+        rows["p01/spiral_b_0.csv"]["status"] == "error"
+        and "died twice" in rows["p01/spiral_b_0.csv"]["error"]
+    )
     assert set(_table(out)) == set(rows) and (out / "spiral_c-killed-once").exists()
 
 
-@pytest.mark.parametrize("damage", ["null", "[]", "{\"row\": 5}", "folder", "garbage"])
+@pytest.mark.parametrize("damage", ["null", "[]", '{"row": 5}', "folder", "garbage"])
 def test_a_damaged_result_is_redone_not_fatal(tmp_path, database_path, damage):
     data = _dataset(tmp_path / "data")
     out = tmp_path / "out"
@@ -266,15 +355,25 @@ def test_a_damaged_result_is_redone_not_fatal(tmp_path, database_path, damage):
         result.write_text(damage)
     report = run_batch(data, out)
     rows = {r["path"]: r for r in report.rows}
-    assert report.reused == 2 and len(rows) == 4  # the other two reused; the damaged one processed again
+    assert (
+        report.reused == 2 and len(rows) == 4
+    )  # the other two reused; the damaged one processed again
     if damage == "folder":  # not ours to delete: the row says why it cannot be written
-        assert rows["p01/spiral_a_0.csv"]["status"] == "error" and "result.json" in rows["p01/spiral_a_0.csv"]["error"]
+        assert (
+            rows["p01/spiral_a_0.csv"]["status"] == "error"
+            and "result.json" in rows["p01/spiral_a_0.csv"]["error"]
+        )
     else:
-        assert rows["p01/spiral_a_0.csv"]["status"] == "ok" and json.loads(result.read_text())["row"]["status"] == "ok"
+        assert (
+            rows["p01/spiral_a_0.csv"]["status"] == "ok"
+            and json.loads(result.read_text())["row"]["status"] == "ok"
+        )
 
 
 def test_a_manifest_row_naming_a_missing_file_is_an_input_error_row(tmp_path, database_path):
-    (tmp_path / "m.csv").write_text(f"path,axes,scale\n{SAMPLES / 'spiral_a.csv'},\"-z,-x,y\",0.333\ngone.csv,,\n")
+    (tmp_path / "m.csv").write_text(
+        f'path,axes,scale\n{SAMPLES / "spiral_a.csv"},"-z,-x,y",0.333\ngone.csv,,\n'
+    )
     report = run_batch(tmp_path / "m.csv", tmp_path / "out")
     rows = {r["path"]: r for r in report.rows}
     assert rows["gone.csv"]["status"] == "error" and "no such file" in rows["gone.csv"]["error"]
@@ -282,11 +381,17 @@ def test_a_manifest_row_naming_a_missing_file_is_an_input_error_row(tmp_path, da
     assert sum(r["status"] == "ok" for r in report.rows) == 1
 
 
-def test_batch_paper_takes_the_paper_rules_where_the_config_is_silent(tmp_path, paper_database_path):
+def test_batch_paper_takes_the_paper_rules_where_the_config_is_silent(
+    tmp_path, paper_database_path
+):
     data = _dataset(tmp_path / "data", config=CONFIG + "k = 3\n")
     (data / "p02" / "notes.csv").unlink()
     result = run("batch", data, "--out", tmp_path / "out", "--paper", "--json")
     assert result.returncode == 0, result.stderr
     selection = json.loads((tmp_path / "out" / "p02" / "spiral_c_0" / "selection.json").read_text())
-    assert (selection["topk"], selection["warp"], selection["k"]) == ("magnitude", None, 3)  # k: the config's
+    assert (selection["topk"], selection["warp"], selection["k"]) == (
+        "magnitude",
+        None,
+        3,
+    )  # k: the config's
     assert selection["database"] == str(paper_database_path)

@@ -1,4 +1,5 @@
-"""Branch and bound over supports: the exhaustive search's optimum, proven, on problems it did not shape."""
+"""Branch and bound over supports: the exhaustive search's optimum, proven, on problems it did not
+shape."""
 
 from itertools import combinations
 
@@ -10,7 +11,8 @@ from dictionary._bnb import admissible
 
 
 def _problem(seed: int, n_rows: int = 60, n_bases: int = 16, twins: int = 3):
-    """Random bases with a few near-twins (the database's rotated spirals are alike in the same way)."""
+    """Random bases with a few near-twins (the database's rotated spirals are alike in the same
+    way)."""
     rng = np.random.default_rng(seed)
     d = rng.normal(size=(n_rows, n_bases))
     for t in range(twins):
@@ -66,7 +68,8 @@ def test_a_spent_budget_gives_up_the_certificate_not_the_answer():
 
 
 def test_the_winner_is_never_a_cancelling_pair():
-    """A support the rule refuses (two columns 0.1 degrees apart) never wins, however much it explains."""
+    """A support the rule refuses (two columns 0.1 degrees apart) never wins, however much it
+    explains."""
     rng = np.random.default_rng(4)
     d = rng.normal(size=(40, 12))
     d[:, 7] = d[:, 2] + 2e-3 * rng.normal(size=40)
@@ -79,11 +82,14 @@ def test_the_winner_is_never_a_cancelling_pair():
 
 
 def test_on_the_database_the_tree_proves_what_the_exhaustive_search_finds(database):
-    """A demonstration drawn off the database's grid (another radius law and phase) against 96 spirals."""
+    """A demonstration drawn off the database's grid (another radius law and phase) against 96
+    spirals."""
     t = np.linspace(0, 1, database.n_samples)
     turns = 2.6 * np.pi * 2 * t
     radius = 0.03 * (1 - 0.6 * t) ** 1.4
-    y = np.stack([radius * np.cos(turns + 0.7), 0.012 * np.sin(3 * t), radius * np.sin(turns + 0.7)], 1)
+    y = np.stack(
+        [radius * np.cos(turns + 0.7), 0.012 * np.sin(3 * t), radius * np.sin(turns + 0.7)], 1
+    )
     y = (y + database.matrix[:, 0].reshape(-1, 3).mean(0)).ravel()
     d = database.matrix
     gram, c, energy = d.T @ d, d.T @ y, float(y @ y)
@@ -102,7 +108,8 @@ def test_best_subset_keeps_its_limit_semantics():
 
 
 def test_with_no_admissible_subset_the_most_correlated_bases_are_kept_unproven():
-    """Collinear columns (as scikit-learn's estimator checks draw): k distinct bases, exact False, no crash."""
+    """Collinear columns (as scikit-learn's estimator checks draw): k distinct bases, exact False,
+    no crash."""
     d = np.ones((10, 3))
     y = np.arange(10.0)
     fit = exact_best(d.T @ d, d.T @ y, float(y @ y), 2)
@@ -117,6 +124,13 @@ def test_the_scored_blocks_hold_every_pair_of_a_tail(length):
 
     seen = set()
     for rows, cols in _blocks(length):
-        seen |= {frozenset((i, j)) for i in range(rows.start, rows.stop) for j in range(cols.start, cols.stop)}
+        seen |= {
+            frozenset((i, j))
+            for i in range(rows.start, rows.stop)
+            for j in range(cols.start, cols.stop)
+        }
     assert seen == {frozenset((i, j)) for i in range(length) for j in range(length)}
-    assert sum((r.stop - r.start) * (c.stop - c.start) for r, c in _blocks(length)) <= 0.8 * length**2 + 256
+    assert (
+        sum((r.stop - r.start) * (c.stop - c.start) for r, c in _blocks(length))
+        <= 0.8 * length**2 + 256
+    )

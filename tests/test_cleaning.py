@@ -1,4 +1,5 @@
-"""Cleaning choices: outliers, rigid rebuild, long gaps, splitting, overrides, scale, origin, timing."""
+"""Cleaning choices: outliers, rigid rebuild, long gaps, splitting, overrides, scale, origin,
+timing."""
 
 import numpy as np
 import pytest
@@ -19,18 +20,33 @@ RATE = 100.0
 def _spiral(t, start, duration=1.5, radius=40.0):
     u = np.clip((t - start) / duration, 0, 1)
     s = u**3 * (10 - 15 * u + 6 * u * u)
-    return np.stack([radius * s * np.cos(4 * np.pi * s), radius * s * np.sin(4 * np.pi * s), 30 * s], 1)
+    return np.stack(
+        [radius * s * np.cos(4 * np.pi * s), radius * s * np.sin(4 * np.pi * s), 30 * s], 1
+    )
 
 
 def _recording(hand, t, offsets=((0, 30, 0), (26, -15, 0), (-26, -15, 8), (0, 0, 20))):
     """A rigid hand of LEDs (mm) that also turns about z as it moves."""
     angle = 0.3 * np.sin(t)
-    rot = np.stack([np.stack([np.cos(angle), -np.sin(angle), 0 * angle], 1),
-                    np.stack([np.sin(angle), np.cos(angle), 0 * angle], 1),
-                    np.stack([0 * angle, 0 * angle, 1 + 0 * angle], 1)], 1)
-    positions = hand[:, None, :] + np.einsum("fij,mj->fmi", rot, np.asarray(offsets, float)) + 1000.0
-    return Recording(time_s=t, positions=positions, labels=tuple(f"L{i}" for i in range(len(offsets))), units="mm",
-                     rate_hz=RATE, source="synthetic.csv")
+    rot = np.stack(
+        [
+            np.stack([np.cos(angle), -np.sin(angle), 0 * angle], 1),
+            np.stack([np.sin(angle), np.cos(angle), 0 * angle], 1),
+            np.stack([0 * angle, 0 * angle, 1 + 0 * angle], 1),
+        ],
+        1,
+    )
+    positions = (
+        hand[:, None, :] + np.einsum("fij,mj->fmi", rot, np.asarray(offsets, float)) + 1000.0
+    )
+    return Recording(
+        time_s=t,
+        positions=positions,
+        labels=tuple(f"L{i}" for i in range(len(offsets))),
+        units="mm",
+        rate_hz=RATE,
+        source="synthetic.csv",
+    )
 
 
 def _options(**kw):
@@ -72,11 +88,15 @@ def test_long_gaps_are_refused_or_cut_never_bridged():
     rec = _recording(_spiral(T, 2.6, duration=1.4), T)
     holed = rec.positions.copy()
     holed[80:130] = np.nan  # every LED out for 0.5 s, before the movement
-    rec = Recording(time_s=T, positions=holed, labels=rec.labels, units="mm", rate_hz=RATE, source="gap.csv")
+    rec = Recording(
+        time_s=T, positions=holed, labels=rec.labels, units="mm", rate_hz=RATE, source="gap.csv"
+    )
     with pytest.raises(IngestError, match="not seen for 0.5.*`long_gaps` cut"):
         ingest_recording(rec, _options())
     demo = ingest_recording(rec, _options(long_gaps="cut"))
-    assert demo.quality["cut_s"] == [[0.8, 1.29]] and demo.quality["kept_s"][0] == pytest.approx(1.3)
+    assert demo.quality["cut_s"] == [[0.8, 1.29]] and demo.quality["kept_s"][0] == pytest.approx(
+        1.3
+    )
     assert any("cut at 1 long gap" in w for w in demo.quality["warnings"])
 
 
@@ -93,13 +113,18 @@ def test_split_finds_each_movement():
 
 def test_start_and_end_override_detection():
     demo = ingest_recording(_recording(_spiral(T, 1.0), T), _options(start_s=0.9, end_s=2.7))
-    assert demo.quality["segment_s"] == pytest.approx([0.9, 2.7]) and demo.quality["alignment"]["method"] == "given"
+    assert (
+        demo.quality["segment_s"] == pytest.approx([0.9, 2.7])
+        and demo.quality["alignment"]["method"] == "given"
+    )
     with pytest.raises(IngestError, match="`end_s`: 1.0 s must come after `start_s`"):
         ingest_recording(_recording(_spiral(T, 1.0), T), _options(start_s=2.0, end_s=1.0))
 
 
 def test_scale_auto_matches_the_database_extent(database):
-    options = IngestOptions(scale="auto", n_samples=database.n_samples, duration_s=database.duration_s)
+    options = IngestOptions(
+        scale="auto", n_samples=database.n_samples, duration_s=database.duration_s
+    )
     demo = ingest_recording(_recording(_spiral(T, 1.0), T), options, database.trajectories)
     target = np.median(np.ptp(database.trajectories, axis=1).max(axis=1))
     assert demo.quality["extent_m"] == pytest.approx(target, rel=1e-9)
@@ -124,11 +149,19 @@ def test_quality_report_says_what_cleaning_did():
     positions = rec.positions.copy()
     positions[200, 0] += 500.0  # a spike
     positions[120:135, 1] = np.nan  # a short occlusion
-    noisy = Recording(time_s=T, positions=positions + np.random.default_rng(0).normal(0, 0.3, positions.shape),
-                      labels=rec.labels, units="mm", rate_hz=RATE, source="q.csv")
+    noisy = Recording(
+        time_s=T,
+        positions=positions + np.random.default_rng(0).normal(0, 0.3, positions.shape),
+        labels=rec.labels,
+        units="mm",
+        rate_hz=RATE,
+        source="q.csv",
+    )
     q = ingest_recording(noisy, _options(rigid=False)).quality
     assert q["outliers_removed"] == 1 and q["per_marker"]["L0"]["outliers_removed"] == 1
-    assert q["gaps_filled"] == 2 and q["longest_gap_filled_s"] == pytest.approx(0.16)  # the occlusion, the spike
+    assert q["gaps_filled"] == 2 and q["longest_gap_filled_s"] == pytest.approx(
+        0.16
+    )  # the occlusion, the spike
     assert 0.05e-3 < q["noise_m"] < 0.5e-3
     for key in ("missing_fraction_per_marker", "segment_s", "scale", "warnings", "units", "kept_s"):
         assert key in q
@@ -146,7 +179,9 @@ def _holed_noisy_recording():
     positions[120:135, 1] = np.nan  # a short occlusion
     positions[300:420, 2] = np.nan  # a long one, rebuilt rigidly
     positions[0:3, 3] = np.nan  # at the start: left missing
-    return Recording(time_s=T, positions=positions, labels=rec.labels, units="mm", rate_hz=RATE, source="r.csv")
+    return Recording(
+        time_s=T, positions=positions, labels=rec.labels, units="mm", rate_hz=RATE, source="r.csv"
+    )
 
 
 def test_cleaning_in_place_gives_the_raw_samples_back():
@@ -155,7 +190,9 @@ def test_cleaning_in_place_gives_the_raw_samples_back():
     demo = ingest_recording(rec, _options(max_gap_s=0.2))
     assert demo.quality["outliers_removed"] == 1 and demo.quality["markers_rebuilt_rigid"] > 0
     assert np.array_equal(rec.positions, raw, equal_nan=True)  # bit for bit, NaN where unseen
-    with pytest.raises(IngestError, match="keep 6 frames"):  # a refusal after cleaning puts them back too
+    with pytest.raises(
+        IngestError, match="keep 6 frames"
+    ):  # a refusal after cleaning puts them back too
         ingest_recording(rec, _options(max_gap_s=0.2, start_s=1.0, end_s=1.05))
     assert np.array_equal(rec.positions, raw, equal_nan=True)
 
@@ -173,11 +210,26 @@ def test_threads_clean_as_one_thread_does(monkeypatch):
 
 def test_column_major_recording_cleans_like_a_c_ordered_one():
     rec = _holed_noisy_recording()
-    column_major = rec.positions.transpose(1, 2, 0).copy().transpose(2, 0, 1)  # (markers, 3, frames) in memory
+    column_major = (
+        rec.positions.transpose(1, 2, 0).copy().transpose(2, 0, 1)
+    )  # (markers, 3, frames) in memory
     assert column_major.strides[0] == 8
-    other = Recording(time_s=T, positions=column_major, labels=rec.labels, units="mm", rate_hz=RATE, source="r.csv")
-    a, b = ingest_recording(rec, _options(max_gap_s=0.2)), ingest_recording(other, _options(max_gap_s=0.2))
-    assert np.allclose(a.trajectory, b.trajectory, atol=1e-12) and a.quality["per_marker"] == b.quality["per_marker"]
+    other = Recording(
+        time_s=T,
+        positions=column_major,
+        labels=rec.labels,
+        units="mm",
+        rate_hz=RATE,
+        source="r.csv",
+    )
+    a, b = (
+        ingest_recording(rec, _options(max_gap_s=0.2)),
+        ingest_recording(other, _options(max_gap_s=0.2)),
+    )
+    assert (
+        np.allclose(a.trajectory, b.trajectory, atol=1e-12)
+        and a.quality["per_marker"] == b.quality["per_marker"]
+    )
 
 
 @pytest.mark.parametrize("cutoff", [4.0, 8.0, 20.0])
@@ -188,7 +240,9 @@ def test_lowpass_matches_scipy_forward_backward_butterworth(cutoff):
 
     rng = np.random.default_rng(2)
     t = np.arange(0, 30, 1 / RATE)
-    signal = np.stack([np.sin(2 * np.pi * 0.7 * t), np.cos(3 * t) + 0.1 * t, 0.2 * np.sin(2 * np.pi * 12 * t)], 1)
+    signal = np.stack(
+        [np.sin(2 * np.pi * 0.7 * t), np.cos(3 * t) + 0.1 * t, 0.2 * np.sin(2 * np.pi * 12 * t)], 1
+    )
     signal += rng.normal(0, 0.02, signal.shape)
     ours = lowpass(signal, RATE, cutoff)
     # The same filter: equal to rounding once four periods of the cut-off from the ends, and close

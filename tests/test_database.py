@@ -12,8 +12,15 @@ def test_default_family_is_96_spirals_with_required_fields(database, tmp_path):
     assert database.joint_trajectories.shape == (96, 200, 25)
     assert np.allclose(database.trajectories[:, 0], 0.0)  # every spiral starts at the home position
     meta = database.metadata
-    for key in ("schema_version", "params", "robot_file", "robot_sha256", "end_effector_link",
-                "end_effector_offset", "ik_error_m"):
+    for key in (
+        "schema_version",
+        "params",
+        "robot_file",
+        "robot_sha256",
+        "end_effector_link",
+        "end_effector_offset",
+        "ik_error_m",
+    ):
         assert key in meta
     assert len(meta["params"]) == 96 and len(meta["ik_error_m"]) == 96
     assert meta["robot_file"] == "playback/robot/humanoid.urdf"
@@ -46,8 +53,12 @@ def test_family_is_not_degenerate(database):
 
 
 def test_family_values_are_configurable():
-    family = SpiralFamily(sizes_m=(0.02, 0.03), lengths_m=(0.01,), rotation_azimuths_deg=(0, 90),
-                          rotation_tilts_deg=(20, 20))
+    family = SpiralFamily(
+        sizes_m=(0.02, 0.03),
+        lengths_m=(0.01,),
+        rotation_azimuths_deg=(0, 90),
+        rotation_tilts_deg=(20, 20),
+    )
     assert family.n_bases == 4
     assert SpiralFamily.from_dict(family.to_dict()) == family
     with pytest.raises(DatabaseError, match="unknown spiral family keys"):
@@ -70,8 +81,15 @@ def test_unreachable_family_is_refused():
     from pipeline import build_database
 
     with pytest.raises(DatabaseError, match="out of the robot's reach"):
-        build_database(SpiralFamily(sizes_m=(0.3,), lengths_m=(0.2,), rotation_azimuths_deg=(0,),
-                                    rotation_tilts_deg=(0,)), samples=50)
+        build_database(
+            SpiralFamily(
+                sizes_m=(0.3,),
+                lengths_m=(0.2,),
+                rotation_azimuths_deg=(0,),
+                rotation_tilts_deg=(0,),
+            ),
+            samples=50,
+        )
 
 
 def test_files_written_atomically_are_as_readable_as_any_other(tmp_path):

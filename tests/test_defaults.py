@@ -1,4 +1,5 @@
-"""Each default the CLI shows is the library's: a Python caller and a shell user get the same run."""
+"""Each default the CLI shows is the library's: a Python caller and a shell user get the same
+run."""
 
 import dataclasses
 import inspect
@@ -17,12 +18,17 @@ def _cli_defaults(*path: str) -> dict:
 
 
 def _signature_defaults(function) -> dict:
-    return {name: p.default for name, p in inspect.signature(function).parameters.items()
-            if p.default is not inspect.Parameter.empty}
+    return {
+        name: p.default
+        for name, p in inspect.signature(function).parameters.items()
+        if p.default is not inspect.Parameter.empty
+    }
 
 
 def _field_defaults(cls) -> dict:
-    return {f.name: f.default for f in dataclasses.fields(cls) if f.default is not dataclasses.MISSING}
+    return {
+        f.name: f.default for f in dataclasses.fields(cls) if f.default is not dataclasses.MISSING
+    }
 
 
 def _value(default):
@@ -43,23 +49,65 @@ def _pairs():
 
     plan = _signature_defaults(make_plan)
     return [
-        (("play",), {"interface": "interface", "speed": "speed_m_s", "compression": "compression",
-                     "timing": "timing"}, _signature_defaults(play_selection)),
+        (
+            ("play",),
+            {
+                "interface": "interface",
+                "speed": "speed_m_s",
+                "compression": "compression",
+                "timing": "timing",
+            },
+            _signature_defaults(play_selection),
+        ),
         (("play",), {"speed": "speed_m_s"}, _signature_defaults(DirectInterface)),
-        (("study", "run"), {"trials": "trials", "participant": "participant"}, _field_defaults(StudySettings)),
+        (
+            ("study", "run"),
+            {"trials": "trials", "participant": "participant"},
+            _field_defaults(StudySettings),
+        ),
         (("study", "plan"), {"trials": "trials", "practice": "practice", "seed": "seed"}, plan),
-        (("study", "plan"), {"interfaces": "interfaces"}, {"interfaces": ",".join(plan["interfaces"])}),
-        (("figures",), {"operators": "operators", "trials": "trials", "workers": "workers"},
-         _signature_defaults(make_figures)),
+        (
+            ("study", "plan"),
+            {"interfaces": "interfaces"},
+            {"interfaces": ",".join(plan["interfaces"])},
+        ),
+        (
+            ("figures",),
+            {"operators": "operators", "trials": "trials", "workers": "workers"},
+            _signature_defaults(make_figures),
+        ),
         (("demo",), {"sample": "sample"}, _signature_defaults(run_demo)),
         (("database", "build"), {"samples": "samples"}, _signature_defaults(build_database)),
-        (("refine",), {"lam": "lam", "passes": "passes", "anchor": "anchor"}, _field_defaults(RefineSettings)),
-        (("select",), {"lambda_option": "lam", "k_option": "k", "topk_option": "topk", "warp_option": "warp",
-                       "warp_slope_option": "warp_slope", "max_bases_option": "max_bases",
-                       "method_option": "method"}, SparseSelector().get_params()),
-        (("ingest",), {"marker_option": "marker", "max_gap_option": "max_gap_s", "cutoff_option": "cutoff_hz",
-                       "scale_option": "scale", "align_option": "align", "raw_option": "raw"},
-         _field_defaults(IngestOptions)),
+        (
+            ("refine",),
+            {"lam": "lam", "passes": "passes", "anchor": "anchor"},
+            _field_defaults(RefineSettings),
+        ),
+        (
+            ("select",),
+            {
+                "lambda_option": "lam",
+                "k_option": "k",
+                "topk_option": "topk",
+                "warp_option": "warp",
+                "warp_slope_option": "warp_slope",
+                "max_bases_option": "max_bases",
+                "method_option": "method",
+            },
+            SparseSelector().get_params(),
+        ),
+        (
+            ("ingest",),
+            {
+                "marker_option": "marker",
+                "max_gap_option": "max_gap_s",
+                "cutoff_option": "cutoff_hz",
+                "scale_option": "scale",
+                "align_option": "align",
+                "raw_option": "raw",
+            },
+            _field_defaults(IngestOptions),
+        ),
     ]
 
 
@@ -69,6 +117,8 @@ def test_the_cli_and_the_library_default_to_the_same_values(index):
     shown = _cli_defaults(*path)
     for cli_name, library_name in names.items():
         cli, lib = _value(shown[cli_name]), library[library_name]
-        if isinstance(lib, float) and isinstance(cli, str):  # an option that also takes a word: "1.0"
+        if isinstance(lib, float) and isinstance(
+            cli, str
+        ):  # an option that also takes a word: "1.0"
             cli = float(cli)
         assert cli == lib, (path, cli_name, cli, lib)

@@ -34,7 +34,8 @@ def test_every_function_and_class_a_package_exports_has_numpydoc_sections(packag
 
 @pytest.mark.parametrize("package", ["pipeline", "dictionary", "ingest", "playback"])
 def test_every_name_a_package_exports_can_be_imported(package):
-    """The packages load names on first use: a name whose module moved would fail only when called."""
+    """The packages load names on first use: a name whose module moved would fail only when
+    called."""
     module = importlib.import_module(package)
     broken = []
     for name in module.__all__:
@@ -46,15 +47,21 @@ def test_every_name_a_package_exports_can_be_imported(package):
 
 
 ROOT = Path(__file__).resolve().parent.parent
-BLOCK = re.compile(r"(?:<!-- not runnable here: (?P<why>[^>]*?) -->\n)?```(?:sh|bash|shell|console)\n(?P<body>.*?)```",
-                   re.S)
+BLOCK = re.compile(
+    r"(?:<!-- not runnable here: (?P<why>[^>]*?) "
+    r"-->\n)?```(?:sh|bash|shell|console)\n(?P<body>.*?)```",
+    re.S,
+)
 
 
 def _shell_blocks() -> dict[str, list[tuple[str | None, str]]]:
-    """Each docs page's (and the README's) shell blocks: (why it cannot run here, or None; its text)."""
+    """Each docs page's (and the README's) shell blocks: (why it cannot run here, or None; its
+    text)."""
     pages = sorted((ROOT / "docs").glob("*.md")) + [ROOT / "README.md"]
-    found = {str(p.relative_to(ROOT)): [(m["why"], m["body"]) for m in BLOCK.finditer(p.read_text())]
-             for p in pages}
+    found = {
+        str(p.relative_to(ROOT)): [(m["why"], m["body"]) for m in BLOCK.finditer(p.read_text())]
+        for p in pages
+    }
     return {page: blocks for page, blocks in found.items() if blocks}
 
 
@@ -65,17 +72,27 @@ def test_every_shell_block_runs_or_says_why_not():
         for why, body in found:
             assert why is None or len(why.strip()) > 5, (page, body)
     runnable = [page for page, found in blocks.items() if any(why is None for why, _ in found)]
-    assert {"docs/robot.md", "docs/selection.md", "docs/studies.md", "docs/viewing.md"} <= set(runnable)
+    assert {"docs/robot.md", "docs/selection.md", "docs/studies.md", "docs/viewing.md"} <= set(
+        runnable
+    )
 
 
-@pytest.mark.slow  # about 2 minutes: the runnable blocks, each page's in order, as a user types them
-@pytest.mark.parametrize("page", [p for p, found in _shell_blocks().items() if any(w is None for w, _ in found)])
+# about 2 minutes: the runnable blocks, each page's in order, as a user types them
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "page", [p for p, found in _shell_blocks().items() if any(w is None for w, _ in found)]
+)
 def test_a_pages_runnable_shell_blocks_run(tmp_path, page):
     env = os.environ | {"PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
     for name in ("samples", "playback"):  # the inputs the pages name, as in a checkout
         (tmp_path / name).symlink_to(ROOT / name)
     for why, body in _shell_blocks()[page]:
         if why is None:
-            done = subprocess.run(["bash", "-euo", "pipefail", "-c", body], cwd=tmp_path, env=env,
-                                  capture_output=True, text=True)
+            done = subprocess.run(
+                ["bash", "-euo", "pipefail", "-c", body],
+                cwd=tmp_path,
+                env=env,
+                capture_output=True,
+                text=True,
+            )
             assert done.returncode == 0, (page, body, done.stderr[-2000:])

@@ -1,4 +1,5 @@
-"""A second movement family through the whole toolkit: build, plot, select and play figure-eights."""
+"""A second movement family through the whole toolkit: build, plot, select and play
+figure-eights."""
 
 import json
 
@@ -20,20 +21,26 @@ def test_families_come_from_the_registry():
         family_from_dict({"kind": "circle"})
     trajectories, time_s = eights.generate(100)
     assert trajectories.shape == (16, 100, 3) and np.allclose(trajectories[:, 0], 0.0)
-    assert np.allclose(trajectories[:, -1], 0.0, atol=1e-12)  # a figure-eight comes back to its start
+    assert np.allclose(
+        trajectories[:, -1], 0.0, atol=1e-12
+    )  # a figure-eight comes back to its start
 
 
 def _write_csv(path, t, positions_mm):
     """A Visualeyez-style wide CSV of one LED, lab frame (+Y up, the person facing -Z)."""
     rows = ["frame,time (s),LED1 X,LED1 Y,LED1 Z"]
-    rows += [f"{i},{ti:.4f},{x:.3f},{y:.3f},{z:.3f}"
-             for i, (ti, (x, y, z)) in enumerate(zip(t, positions_mm, strict=True))]
+    rows += [
+        f"{i},{ti:.4f},{x:.3f},{y:.3f},{z:.3f}"
+        for i, (ti, (x, y, z)) in enumerate(zip(t, positions_mm, strict=True))
+    ]
     path.write_text("\n".join(rows) + "\n")
 
 
 @pytest.mark.slow  # over 15 s: make test-slow (CI runs it)
 def test_figure_eights_build_plot_select_and_play(tmp_path):
-    (tmp_path / "eights.toml").write_text('[family]\nkind = "figure_eight"\nwidths_m = [0.02, 0.03, 0.04]\n')
+    (tmp_path / "eights.toml").write_text(
+        '[family]\nkind = "figure_eight"\nwidths_m = [0.02, 0.03, 0.04]\n'
+    )
     db = tmp_path / "eights.npz"
     built = run("database", "build", "--family", tmp_path / "eights.toml", "--out", db, "--json")
     assert built.returncode == 0, built.stderr
@@ -48,19 +55,49 @@ def test_figure_eights_build_plot_select_and_play(tmp_path):
     t, path = _recording_of(robot_path, start_s=1.0, duration_s=1.4)
     lab = np.stack([-path[:, 1], path[:, 2], -path[:, 0]], axis=1) * 1e3 + [400.0, 1200.0, 900.0]
     _write_csv(tmp_path / "eight.csv", t, lab)
-    assert run("ingest", tmp_path / "eight.csv", "--axes=-z,-x,y", "--scale", "0.333", "--database", db,
-               "--out", tmp_path / "d.mcap").returncode == 0
-    selected = run("select", tmp_path / "d.mcap", "--database", db, "--out", tmp_path / "s.json", "--json")
+    assert (
+        run(
+            "ingest",
+            tmp_path / "eight.csv",
+            "--axes=-z,-x,y",
+            "--scale",
+            "0.333",
+            "--database",
+            db,
+            "--out",
+            tmp_path / "d.mcap",
+        ).returncode
+        == 0
+    )
+    selected = run(
+        "select", tmp_path / "d.mcap", "--database", db, "--out", tmp_path / "s.json", "--json"
+    )
     assert selected.returncode == 0, selected.stderr
     sel = json.loads(selected.stdout)
     assert 13 in sel["selected"] and sel["relative_error"] < 0.1
     assert sel["selected_labels"][sel["selected"].index(13)].startswith("#13 8 w=")
-    played = run("play", tmp_path / "s.json", "--input", tmp_path.parent / "none.csv", "--mcap", tmp_path / "p.mcap")
+    played = run(
+        "play",
+        tmp_path / "s.json",
+        "--input",
+        tmp_path.parent / "none.csv",
+        "--mcap",
+        tmp_path / "p.mcap",
+    )
     assert played.returncode == 2  # a missing stick file: one line
     from tests.conftest import SAMPLES
 
-    played = run("play", tmp_path / "s.json", "--input", SAMPLES / "sticks.csv", "--mcap", tmp_path / "p.mcap",
-                 "--rrd", tmp_path / "p.rrd", "--json")
+    played = run(
+        "play",
+        tmp_path / "s.json",
+        "--input",
+        SAMPLES / "sticks.csv",
+        "--mcap",
+        tmp_path / "p.mcap",
+        "--rrd",
+        tmp_path / "p.rrd",
+        "--json",
+    )
     assert played.returncode == 0, played.stderr
     report = json.loads(played.stdout)
     assert len(report["executions"]) >= 1 and report["max_joint_limit_violation_rad"] == 0.0

@@ -1,4 +1,5 @@
-"""Every input format ingest reads: long layout, C3D (Phoenix's real exports too), MCAP topics, --list."""
+"""Every input format ingest reads: long layout, C3D (Phoenix's real exports too), MCAP topics,
+--list."""
 
 import json
 import warnings
@@ -7,30 +8,48 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ingest import IngestError, IngestOptions, detect_format, ingest_file, read_recording, write_demonstration
+from ingest import (
+    IngestError,
+    IngestOptions,
+    detect_format,
+    ingest_file,
+    read_recording,
+    write_demonstration,
+)
 from tests.conftest import SAMPLE_OPTIONS, SAMPLES, SHARED_MOCAP
 from tests.test_cli import run
 
 SEP = "=" * 80
-HEADER = f"{SEP}\nMSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n" \
-         f"{SEP}\nMSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
-VECTORS = f"{SEP}\nMSG: geometry_msgs/Point\nfloat64 x\nfloat64 y\nfloat64 z\n" \
-          f"{SEP}\nMSG: geometry_msgs/Quaternion\nfloat64 x\nfloat64 y\nfloat64 z\nfloat64 w\n"
+HEADER = (
+    f"{SEP}\nMSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
+    f"{SEP}\nMSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
+)
+VECTORS = (
+    f"{SEP}\nMSG: geometry_msgs/Point\nfloat64 x\nfloat64 y\nfloat64 z\n"
+    f"{SEP}\nMSG: geometry_msgs/Quaternion\nfloat64 x\nfloat64 y\nfloat64 z\nfloat64 w\n"
+)
 MSGDEFS = {
-    "geometry_msgs/msg/PointStamped": "std_msgs/Header header\ngeometry_msgs/Point point\n" + HEADER + VECTORS,
-    "geometry_msgs/msg/PoseStamped": "std_msgs/Header header\ngeometry_msgs/Pose pose\n" + HEADER
-    + f"{SEP}\nMSG: geometry_msgs/Pose\nPoint position\nQuaternion orientation\n" + VECTORS,
+    "geometry_msgs/msg/PointStamped": "std_msgs/Header header\ngeometry_msgs/Point point\n"
+    + HEADER
+    + VECTORS,
+    "geometry_msgs/msg/PoseStamped": "std_msgs/Header header\ngeometry_msgs/Pose pose\n"
+    + HEADER
+    + f"{SEP}\nMSG: geometry_msgs/Pose\nPoint position\nQuaternion orientation\n"
+    + VECTORS,
     "tf2_msgs/msg/TFMessage": "geometry_msgs/TransformStamped[] transforms\n"
     + f"{SEP}\nMSG: geometry_msgs/TransformStamped\nstd_msgs/Header header\nstring child_frame_id\n"
-      "Transform transform\n" + HEADER
+    "Transform transform\n"
+    + HEADER
     + f"{SEP}\nMSG: geometry_msgs/Transform\nVector3 translation\nQuaternion rotation\n"
-      f"{SEP}\nMSG: geometry_msgs/Vector3\nfloat64 x\nfloat64 y\nfloat64 z\n" + VECTORS,
+    f"{SEP}\nMSG: geometry_msgs/Vector3\nfloat64 x\nfloat64 y\nfloat64 z\n" + VECTORS,
 }
 
 
 def _track(n=60, markers=2):
     t = np.arange(n) * 0.01
-    return t, np.stack([np.stack([np.sin(t + m), np.cos(t) * (m + 1), t * 0.1 + m], 1) for m in range(markers)], 1)
+    return t, np.stack(
+        [np.stack([np.sin(t + m), np.cos(t) * (m + 1), t * 0.1 + m], 1) for m in range(markers)], 1
+    )
 
 
 def _stamp(t):
@@ -46,19 +65,40 @@ def _write_ros2(path, kind, t, xyz):
         for f, ti in enumerate(t):
             ns = int(round(ti * 1e9)) + 1
             if kind == "tf2_msgs/msg/TFMessage":
-                msg = {"transforms": [{"header": {"stamp": _stamp(ti + 1), "frame_id": "lab"},
-                                       "child_frame_id": f"led{m}", "transform": {
-                                           "translation": dict(zip("xyz", map(float, xyz[f, m]), strict=True)),
-                                           "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}}
-                                      for m in range(xyz.shape[1])]}
+                msg = {
+                    "transforms": [
+                        {
+                            "header": {"stamp": _stamp(ti + 1), "frame_id": "lab"},
+                            "child_frame_id": f"led{m}",
+                            "transform": {
+                                "translation": dict(zip("xyz", map(float, xyz[f, m]), strict=True)),
+                                "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                            },
+                        }
+                        for m in range(xyz.shape[1])
+                    ]
+                }
                 writer.write_message("/tf", schema, msg, log_time=ns, publish_time=ns)
                 continue
             for m in range(xyz.shape[1]):
                 point = dict(zip("xyz", map(float, xyz[f, m]), strict=True))
-                body = {"point": point} if kind.endswith("PointStamped") else {
-                    "pose": {"position": point, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}}
-                writer.write_message(f"/hand/led{m}", schema, {"header": {"stamp": _stamp(ti + 1), "frame_id": "lab"},
-                                                              **body}, log_time=ns, publish_time=ns)
+                body = (
+                    {"point": point}
+                    if kind.endswith("PointStamped")
+                    else {
+                        "pose": {
+                            "position": point,
+                            "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                        }
+                    }
+                )
+                writer.write_message(
+                    f"/hand/led{m}",
+                    schema,
+                    {"header": {"stamp": _stamp(ti + 1), "frame_id": "lab"}, **body},
+                    log_time=ns,
+                    publish_time=ns,
+                )
         writer.finish()
     return path
 
@@ -79,15 +119,36 @@ def _write_foxglove(path, t, xyz):
 
     writer = foxglove.open_mcap(str(path), allow_overwrite=True)
     cloud, poses = PointCloudChannel("/cloud"), PosesInFrameChannel("/poses")
-    fields = [PackedElementField(name=n, offset=8 * k, type=PackedElementFieldNumericType.Float64)
-              for k, n in enumerate("xyz")]
+    fields = [
+        PackedElementField(name=n, offset=8 * k, type=PackedElementFieldNumericType.Float64)
+        for k, n in enumerate("xyz")
+    ]
     for f, ti in enumerate(t):
         stamp = Timestamp(sec=int(ti) + 1, nsec=int(round((ti % 1) * 1e9)))
-        cloud.log(Cloud(timestamp=stamp, frame_id="lab", point_stride=24, fields=fields,
-                        data=np.ascontiguousarray(xyz[f], dtype="<f8").tobytes()), log_time=int(ti * 1e9) + 1)
-        poses.log(PosesInFrame(timestamp=stamp, frame_id="lab", poses=[
-            Pose(position=Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
-                 orientation=Quaternion(x=0, y=0, z=0, w=1)) for p in xyz[f]]), log_time=int(ti * 1e9) + 1)
+        cloud.log(
+            Cloud(
+                timestamp=stamp,
+                frame_id="lab",
+                point_stride=24,
+                fields=fields,
+                data=np.ascontiguousarray(xyz[f], dtype="<f8").tobytes(),
+            ),
+            log_time=int(ti * 1e9) + 1,
+        )
+        poses.log(
+            PosesInFrame(
+                timestamp=stamp,
+                frame_id="lab",
+                poses=[
+                    Pose(
+                        position=Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+                        orientation=Quaternion(x=0, y=0, z=0, w=1),
+                    )
+                    for p in xyz[f]
+                ],
+            ),
+            log_time=int(ti * 1e9) + 1,
+        )
     writer.close()
     return path
 
@@ -98,7 +159,9 @@ def test_ros2_marker_topics(tmp_path, kind):
     path = _write_ros2(tmp_path / "r.mcap", kind, t, xyz)
     rec = read_recording(path)
     assert rec.metadata["format"] == "mcap" and rec.units == "m" and rec.n_frames == len(t)
-    assert rec.labels == (("led0", "led1") if kind.startswith("tf2") else ("/hand/led0", "/hand/led1"))
+    assert rec.labels == (
+        ("led0", "led1") if kind.startswith("tf2") else ("/hand/led0", "/hand/led1")
+    )
     assert np.allclose(rec.positions, xyz, atol=1e-12)
     assert rec.time_s == pytest.approx(t, abs=1e-8) and rec.rate_hz == pytest.approx(100.0)
 
@@ -171,11 +234,17 @@ def test_residual_flags_in_c3d_are_honoured(tmp_path):
     assert np.isnan(rec.positions[4:6, 1]).all() and not np.isnan(rec.positions[:, 0]).any()
 
 
-PHOENIX = {"Dance.c3d": (499, 40, 65.053), "Dance1.c3d": (498, 40, 65.036),
-           "golfswing.c3d": (514, 29, 107.527), "golfswing1.c3d": (513, 29, 107.527)}
+PHOENIX = {
+    "Dance.c3d": (499, 40, 65.053),
+    "Dance1.c3d": (498, 40, 65.036),
+    "golfswing.c3d": (514, 29, 107.527),
+    "golfswing1.c3d": (513, 29, 107.527),
+}
 
 
-@pytest.mark.skipif(not SHARED_MOCAP.is_dir(), reason="the shared Visualeyez C3D files are not beside the checkout")
+@pytest.mark.skipif(
+    not SHARED_MOCAP.is_dir(), reason="the shared Visualeyez C3D files are not beside the checkout"
+)
 @pytest.mark.parametrize("name", sorted(PHOENIX))
 def test_phoenix_visualeyez_exports_ingest(tmp_path, name, database_path):
     frames, markers, rate = PHOENIX[name]
@@ -190,8 +259,18 @@ def test_phoenix_visualeyez_exports_ingest(tmp_path, name, database_path):
     assert info["rate_hz"] == pytest.approx(rate, abs=1e-3)
     out = tmp_path / "d.mcap"
     # Heights run along +X in these takes; the first marker is followed alone.
-    result = run("ingest", SHARED_MOCAP / name, "--out", out, "--marker", rec.labels[0], "--axes=y,z,x",
-                 "--scale", "auto", "--json")
+    result = run(
+        "ingest",
+        SHARED_MOCAP / name,
+        "--out",
+        out,
+        "--marker",
+        rec.labels[0],
+        "--axes=y,z,x",
+        "--scale",
+        "auto",
+        "--json",
+    )
     assert result.returncode == 0, result.stderr
     quality = json.loads(result.stdout)
     assert quality["frames"] == frames and quality["scale"] > 0 and out.is_file()
@@ -201,12 +280,20 @@ def test_list_prints_markers_without_converting(tmp_path):
     result = run("ingest", "--list", SAMPLES / "spiral_c.csv", "--json")
     assert result.returncode == 0, result.stderr
     info = json.loads(result.stdout)
-    assert info["markers"] == ["RH1", "RH2", "RH3"] and info["units"] == "mm" and info["frames"] > 300
-    assert info["rate_hz"] == pytest.approx(99.84) and set(info["missing_fraction_per_marker"]) == {"RH1", "RH2", "RH3"}
+    assert (
+        info["markers"] == ["RH1", "RH2", "RH3"] and info["units"] == "mm" and info["frames"] > 300
+    )
+    assert info["rate_hz"] == pytest.approx(99.84) and set(info["missing_fraction_per_marker"]) == {
+        "RH1",
+        "RH2",
+        "RH3",
+    }
     t, xyz = _track()
     mcap = _write_ros2(tmp_path / "p.mcap", "geometry_msgs/msg/PointStamped", t, xyz)
     info = json.loads(run("ingest", "--list", mcap, "--json").stdout)
-    assert {x["topic"] for x in info["topics"]} == {"/hand/led0", "/hand/led1"} and info["frames"] == len(t)
+    assert {x["topic"] for x in info["topics"]} == {"/hand/led0", "/hand/led1"} and info[
+        "frames"
+    ] == len(t)
 
 
 def test_c3d_reader_warnings_go_to_the_report_not_stderr(tmp_path):
@@ -228,7 +315,8 @@ def test_c3d_reader_warnings_go_to_the_report_not_stderr(tmp_path):
 
 
 def _c3d_file(path, *, point_scale, analog, frames=40, cut=0):
-    """A C3D with 3 points, the second invalid in frames 4-5, ``analog`` channels, ``cut`` bytes cut off the end."""
+    """A C3D with 3 points, the second invalid in frames 4-5, ``analog`` channels, ``cut`` bytes cut
+    off the end."""
     c3d = pytest.importorskip("c3d")
     writer = c3d.Writer(point_rate=100.0, analog_rate=100.0 * bool(analog), point_scale=point_scale)
     rng = np.random.default_rng(5)
@@ -247,20 +335,26 @@ def _c3d_file(path, *, point_scale, analog, frames=40, cut=0):
 
 @pytest.mark.parametrize("point_scale", [-1.0, 0.1])  # floats, and scaled 16-bit integers
 @pytest.mark.parametrize("analog", [0, 2])
-@pytest.mark.parametrize("cut", [0, 700])  # whole, and the last frames missing (as in Phoenix's exports)
+@pytest.mark.parametrize(
+    "cut", [0, 700]
+)  # whole, and the last frames missing (as in Phoenix's exports)
 def test_c3d_read_at_once_equals_the_frame_loop(tmp_path, point_scale, analog, cut):
     from ingest._c3d import read_c3d
 
     path = _c3d_file(tmp_path / "t.c3d", point_scale=point_scale, analog=analog, cut=cut)
     at_once, looped = read_c3d(path), read_c3d(path, one_read=False)
-    assert at_once.positions.shape == looped.positions.shape and (len(at_once.positions) < 40) == bool(cut)
+    assert at_once.positions.shape == looped.positions.shape and (
+        len(at_once.positions) < 40
+    ) == bool(cut)
     assert any("end of file" in w for w in at_once.metadata["reader_warnings"]) == bool(cut)
     assert np.array_equal(at_once.positions, looped.positions, equal_nan=True)
     assert at_once.metadata["reader_warnings"] == looped.metadata["reader_warnings"]
     assert np.isnan(at_once.positions[4:6, 1]).all() and not np.isnan(at_once.positions[:, 0]).any()
 
 
-@pytest.mark.skipif(not SHARED_MOCAP.is_dir(), reason="the shared Visualeyez C3D files are not beside the checkout")
+@pytest.mark.skipif(
+    not SHARED_MOCAP.is_dir(), reason="the shared Visualeyez C3D files are not beside the checkout"
+)
 @pytest.mark.parametrize("name", sorted(PHOENIX))
 def test_phoenix_c3d_read_at_once_equals_the_frame_loop(name):
     from ingest._c3d import read_c3d
@@ -275,7 +369,11 @@ def _long_file(path, frames=300, markers=3):
     rows = ["tcm,led,x,y,z,time"]
     for f in range(frames):
         for m in range(markers):
-            rows.append(f"1,{m + 1}," + ",".join(f"{v:.2f}" for v in rng.normal(1000, 50, 3)) + f",{f / 100:.2f}")
+            rows.append(
+                f"1,{m + 1},"
+                + ",".join(f"{v:.2f}" for v in rng.normal(1000, 50, 3))
+                + f",{f / 100:.2f}"
+            )
     path.write_text("Units,mm\n" + "\n".join(rows) + "\n")
     return path
 
@@ -285,12 +383,18 @@ LONG_DAMAGE = {  # what a long stream log can hold, at which line, and what the 
     "a word in x": (400, lambda cells: cells[:2] + ["abc"] + cells[3:], "not a number"),
     "a time before the last": (700, lambda cells: cells[:5] + ["0.5"], "goes back in time"),
     "an empty tcm": (250, lambda cells: [""] + cells[1:], "not a number"),
-    "a led that is not whole": (555, lambda cells: cells[:1] + ["2.5"] + cells[2:], "not whole numbers"),
+    "a led that is not whole": (
+        555,
+        lambda cells: cells[:1] + ["2.5"] + cells[2:],
+        "not whole numbers",
+    ),
 }
 
 
 @pytest.mark.parametrize("damage", LONG_DAMAGE, ids=list(LONG_DAMAGE))
-def test_a_bad_line_in_a_big_long_file_is_found_without_reading_it_all_again(tmp_path, monkeypatch, damage):
+def test_a_bad_line_in_a_big_long_file_is_found_without_reading_it_all_again(
+    tmp_path, monkeypatch, damage
+):
     import ingest._arrow as arrow
     import ingest._long as long
 
@@ -303,21 +407,26 @@ def test_a_bad_line_in_a_big_long_file_is_found_without_reading_it_all_again(tmp
         long._check(path, long._parse_rows(path, 2, ",", long._columns(lines[1].split(",")), 6))
     assert f":{line}:" in str(whole.value) and message in str(whole.value)
     monkeypatch.setattr(arrow, "SPAN_BYTES", 300)  # spans of a few lines
-    monkeypatch.setattr(long, "_parse_rows", lambda *a: pytest.fail("read the whole file line by line"))
+    monkeypatch.setattr(
+        long, "_parse_rows", lambda *a: pytest.fail("read the whole file line by line")
+    )
     with pytest.raises(IngestError) as found:
         read_recording(path)
     assert str(found.value) == str(whole.value)
 
 
 def test_readers_come_from_one_registry(tmp_path):
-    """--format choices, detection and batch discovery read the registry; an unclaimed file names the formats."""
+    """--format choices, detection and batch discovery read the registry; an unclaimed file names
+    the formats."""
     from ingest import Reader, format_names, readers, recording_suffixes, register_reader
 
     assert set(format_names()) == {"auto", "vz-wide", "vz-long", "c3d", "mcap"}
     assert recording_suffixes() == {".csv", ".tsv", ".txt", ".c3d", ".mcap"}
     odd = tmp_path / "take.trc"
     odd.write_text("PathFileType\t4\t(X/Y/Z)\ttake.trc\n")
-    with pytest.raises(IngestError, match=r"no reader recognises this file; formats tried: mcap \(\.mcap\); c3d"):
+    with pytest.raises(
+        IngestError, match=r"no reader recognises this file; formats tried: mcap \(\.mcap\); c3d"
+    ):
         detect_format(odd)
     done = run("ingest", odd, "--out", tmp_path / "o.mcap")
     assert done.returncode == 2 and "vz-wide (.csv .tsv .txt)" in done.stderr
@@ -327,10 +436,19 @@ def test_readers_come_from_one_registry(tmp_path):
 
         t = np.arange(0.0, 3.0, 0.01)
         xyz = np.stack([np.sin(t), np.zeros_like(t), np.zeros_like(t)], axis=1)[:, None, :]
-        return Recording(time_s=t, positions=xyz, labels=("M1",), units="m", rate_hz=100.0, source=Path(path))
+        return Recording(
+            time_s=t, positions=xyz, labels=("M1",), units="m", rate_hz=100.0, source=Path(path)
+        )
 
-    register_reader(Reader("trc", "test", (".trc",), sniff=lambda head, path: head.startswith(b"PathFileType"),
-                           read=read_trc))
+    register_reader(
+        Reader(
+            "trc",
+            "test",
+            (".trc",),
+            sniff=lambda head, path: head.startswith(b"PathFileType"),
+            read=read_trc,
+        )
+    )
     try:
         assert detect_format(odd) == "trc" and ".trc" in recording_suffixes()
         assert read_recording(odd).labels == ("M1",)
@@ -342,7 +460,8 @@ def test_readers_come_from_one_registry(tmp_path):
 
 
 def test_pose_arrays_read_in_place_equal_the_general_decoder(tmp_path, monkeypatch):
-    """The PoseArray fast path (numpy on the CDR bytes) reads what mcap-ros2-support's decoder reads."""
+    """The PoseArray fast path (numpy on the CDR bytes) reads what mcap-ros2-support's decoder
+    reads."""
     from pathlib import Path
 
     import ingest._mcap_in as mcap_in
@@ -352,8 +471,14 @@ def test_pose_arrays_read_in_place_equal_the_general_decoder(tmp_path, monkeypat
     rng = np.random.default_rng(4)
     positions = rng.normal(1000, 50, (300, 5, 3))
     positions[rng.random((300, 5)) < 0.1] = 0.0  # unseen, as Visualeyez writes them
-    recording = Recording(time_s=np.arange(300) / 120.0, positions=positions, labels=tuple("abcde"), units="mm",
-                          rate_hz=120.0, source=Path("x"))
+    recording = Recording(
+        time_s=np.arange(300) / 120.0,
+        positions=positions,
+        labels=tuple("abcde"),
+        units="mm",
+        rate_hz=120.0,
+        source=Path("x"),
+    )
     path = tmp_path / "poses.mcap"
     with open(path, "wb") as handle:
         writer = ros2.Ros2McapWriter(handle)
@@ -364,6 +489,10 @@ def test_pose_arrays_read_in_place_equal_the_general_decoder(tmp_path, monkeypat
     general = read_recording(path)
     assert fast.labels == general.labels and fast.n_frames == 300
     assert np.array_equal(np.isnan(fast.positions), np.isnan(general.positions))
-    assert np.allclose(np.nan_to_num(fast.positions), np.nan_to_num(general.positions), rtol=0, atol=1e-12)
-    assert np.allclose(fast.time_s, general.time_s, atol=1e-9) and fast.rate_hz == pytest.approx(120.0, rel=1e-4)
+    assert np.allclose(
+        np.nan_to_num(fast.positions), np.nan_to_num(general.positions), rtol=0, atol=1e-12
+    )
+    assert np.allclose(fast.time_s, general.time_s, atol=1e-9) and fast.rate_hz == pytest.approx(
+        120.0, rel=1e-4
+    )
     assert fast.metadata["time_offset_s"] == pytest.approx(1.7e9)

@@ -14,12 +14,23 @@ from ingest import (
 from tests.conftest import SAMPLE_OPTIONS, SAMPLES
 
 
-def _spiral_csv(path, *, delimiter=",", time_header="time (s)", time_scale=1.0, preamble="Rate,100\nUnits,mm\n",
-                newline="\n", zeros_at=()):
+def _spiral_csv(
+    path,
+    *,
+    delimiter=",",
+    time_header="time (s)",
+    time_scale=1.0,
+    preamble="Rate,100\nUnits,mm\n",
+    newline="\n",
+    zeros_at=(),
+):
     t = np.arange(0, 4.0, 0.01)
     u = np.clip((t - 1.0) / 2.0, 0, 1)
     s = u**3 * (10 - 15 * u + 6 * u * u)
-    hand = np.stack([100 * s * np.cos(4 * np.pi * s), 100 * s * np.sin(4 * np.pi * s), 30 * s], 1) + 1000
+    hand = (
+        np.stack([100 * s * np.cos(4 * np.pi * s), 100 * s * np.sin(4 * np.pi * s), 30 * s], 1)
+        + 1000
+    )
     header = delimiter.join(["frame", time_header] + [f"M{i} {a}" for i in range(2) for a in "XYZ"])
     lines = [header]
     for f, (ti, p) in enumerate(zip(t, hand, strict=True)):
@@ -33,9 +44,13 @@ def _spiral_csv(path, *, delimiter=",", time_header="time (s)", time_scale=1.0, 
 
 
 @pytest.mark.parametrize("delimiter", [",", "\t", ";"])
-@pytest.mark.parametrize("time_header,scale", [("time (s)", 1.0), ("time_us", 1e6), ("timestamp (s)", 1.0)])
+@pytest.mark.parametrize(
+    "time_header,scale", [("time (s)", 1.0), ("time_us", 1e6), ("timestamp (s)", 1.0)]
+)
 def test_wide_layout_variants_read_the_same(tmp_path, delimiter, time_header, scale):
-    path, t, hand = _spiral_csv(tmp_path / "r.csv", delimiter=delimiter, time_header=time_header, time_scale=scale)
+    path, t, hand = _spiral_csv(
+        tmp_path / "r.csv", delimiter=delimiter, time_header=time_header, time_scale=scale
+    )
     rec = read_wide_csv(path)
     assert rec.labels == ("M0", "M1")
     assert rec.units == "mm" and rec.rate_hz == 100.0
@@ -75,7 +90,9 @@ def test_centroid_does_not_jump_when_a_marker_drops_out():
 
 
 def test_samples_ingest_into_the_robot_frame(database):
-    options = IngestOptions(**SAMPLE_OPTIONS, n_samples=database.n_samples, duration_s=database.duration_s)
+    options = IngestOptions(
+        **SAMPLE_OPTIONS, n_samples=database.n_samples, duration_s=database.duration_s
+    )
     for name in ("spiral_a", "spiral_b", "spiral_c"):
         demo = ingest_file(SAMPLES / f"{name}.csv", options)
         q = demo.quality
@@ -100,10 +117,16 @@ def test_demonstration_mcap_round_trip_is_lossless(tmp_path, database):
 
     with open(path, "rb") as handle:
         summary = make_reader(handle).get_summary()
-    topics = {c.topic: summary.statistics.channel_message_counts[c.id] for c in summary.channels.values()}
+    topics = {
+        c.topic: summary.statistics.channel_message_counts[c.id] for c in summary.channels.values()
+    }
     n = demo.quality["frames"]
-    assert topics == {"/mocap/markers": n, "/demonstration/hand": 1, "/tf_static": 1,
-                      **{f"/mocap/markers/{label}": 1 for label in ("RH1", "RH2", "RH3")}}
+    assert topics == {
+        "/mocap/markers": n,
+        "/demonstration/hand": 1,
+        "/tf_static": 1,
+        **{f"/mocap/markers/{label}": 1 for label in ("RH1", "RH2", "RH3")},
+    }
     # The raw markers decode with the ROS 2 reader to exactly what was recorded (NaN where unseen).
     from mcap_ros2.reader import read_ros2_messages
 
@@ -113,7 +136,9 @@ def test_demonstration_mcap_round_trip_is_lossless(tmp_path, database):
     assert np.array_equal(np.isnan(raw), np.isnan(expected))
     assert np.allclose(raw[~np.isnan(raw)], expected[~np.isnan(expected)], rtol=0, atol=1e-15)
     stamps = np.array([f.header.stamp.sec + f.header.stamp.nanosec * 1e-9 for f in frames])
-    assert np.allclose(stamps, demo.recording.time_s, atol=1e-9) and frames[0].header.frame_id == "lab"
+    assert (
+        np.allclose(stamps, demo.recording.time_s, atol=1e-9) and frames[0].header.frame_id == "lab"
+    )
     assert frames[0].poses[0].orientation.w == 1.0
 
 
@@ -140,16 +165,19 @@ def _rows(n=20, bad_row=None, cell="abc", backwards=False, ragged=False):
     return "\n".join(lines) + "\n"
 
 
-@pytest.mark.parametrize("text,match", [
-    ("", "the file is empty"),
-    ("frame,A X,A Y,A Z\n1,1,2,3\n", "no header row"),
-    ("time (s),A X,A Y,B X,B Y,B Z\n", "marker 'A' has no Z column"),
-    (_rows(bad_row=5), r":7: column 'A Y' holds 'abc', not a number"),
-    (_rows(backwards=True), r":14: time 0.05 goes back in time"),
-    (_rows(ragged=True), r":9: row has 3 cells, the header 4"),
-    (_rows(n=5), "only 5 frames"),
-    (_rows(bad_row=3, cell="1e300"), "not a plausible coordinate"),
-])
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        ("", "the file is empty"),
+        ("frame,A X,A Y,A Z\n1,1,2,3\n", "no header row"),
+        ("time (s),A X,A Y,B X,B Y,B Z\n", "marker 'A' has no Z column"),
+        (_rows(bad_row=5), r":7: column 'A Y' holds 'abc', not a number"),
+        (_rows(backwards=True), r":14: time 0.05 goes back in time"),
+        (_rows(ragged=True), r":9: row has 3 cells, the header 4"),
+        (_rows(n=5), "only 5 frames"),
+        (_rows(bad_row=3, cell="1e300"), "not a plausible coordinate"),
+    ],
+)
 def test_bad_csv_gets_one_clear_error(tmp_path, text, match):
     path = tmp_path / "bad.csv"
     path.write_text(text)
@@ -181,7 +209,9 @@ def test_a_body_read_in_parts_equals_one_read(tmp_path, monkeypatch):
 
     path, _, _ = _spiral_csv(tmp_path / "parts.csv", zeros_at={(5, 0), (200, 1)})
     whole = read_wide_csv(path)
-    monkeypatch.setattr(arrow, "PART_BYTES", 997)  # dozens of parts, and a capacity that has to grow
+    monkeypatch.setattr(
+        arrow, "PART_BYTES", 997
+    )  # dozens of parts, and a capacity that has to grow
     monkeypatch.setattr(arrow, "_capacity", lambda rows, part, body: rows)
     parts = read_wide_csv(path)
     assert parts.positions.shape == whole.positions.shape == (400, 2, 3)
@@ -207,15 +237,25 @@ def _cells(line, column, text):
 BIG_FILE_DAMAGE = {  # what a long export can hold, and the line the error must name
     "truncated last row": (403, lambda line, before: line[:25], "row has"),
     "a word in a cell": (150, lambda line, before: _cells(line, 3, b"abc"), "not a number"),
-    "a repeated time": (333, lambda line, before: _cells(line, 1, before.split(b",")[1]), "repeats the previous"),
+    "a repeated time": (
+        333,
+        lambda line, before: _cells(line, 1, before.split(b",")[1]),
+        "repeats the previous",
+    ),
     "a huge value": (77, lambda line, before: _cells(line, 5, b"1e9"), "not a plausible"),
     "an empty time": (222, lambda line, before: _cells(line, 1, b""), "time cell is empty"),
-    "a byte that is not UTF-8": (260, lambda line, before: line[:8] + b"\xff" + line[9:], "not UTF-8"),
+    "a byte that is not UTF-8": (
+        260,
+        lambda line, before: line[:8] + b"\xff" + line[9:],
+        "not UTF-8",
+    ),
 }
 
 
 @pytest.mark.parametrize("damage", BIG_FILE_DAMAGE, ids=list(BIG_FILE_DAMAGE))
-def test_a_bad_line_in_a_big_file_is_found_without_reading_it_all_again(tmp_path, monkeypatch, damage):
+def test_a_bad_line_in_a_big_file_is_found_without_reading_it_all_again(
+    tmp_path, monkeypatch, damage
+):
     import ingest._arrow as arrow
     import ingest._csv as csv
 
@@ -226,7 +266,9 @@ def test_a_bad_line_in_a_big_file_is_found_without_reading_it_all_again(tmp_path
     assert f":{line}:" in str(whole.value) and message in str(whole.value)
     monkeypatch.setattr(arrow, "PART_BYTES", 4096)  # parts, and spans narrowed to a few lines
     monkeypatch.setattr(arrow, "SPAN_BYTES", 300)
-    monkeypatch.setattr(csv, "_slow_body", lambda *a: pytest.fail("read the whole file line by line"))
+    monkeypatch.setattr(
+        csv, "_slow_body", lambda *a: pytest.fail("read the whole file line by line")
+    )
     with pytest.raises(IngestError) as found:
         read_wide_csv(path)
     assert str(found.value) == str(whole.value)
@@ -243,23 +285,36 @@ def test_line_by_line_reading_takes_microsecond_times_beyond_the_coordinate_boun
     microseconds, is not held to the bound on coordinates (20 s is 2e7 us)."""
     path, t, hand = _spiral_csv(tmp_path / "us.csv", time_header="time_us")
     lines = path.read_text().splitlines()
-    lines[3:] = [",".join([str(f), f"{f * 50_000}"] + line.split(",")[2:]) for f, line in enumerate(lines[3:])]
+    lines[3:] = [
+        ",".join([str(f), f"{f * 50_000}"] + line.split(",")[2:])
+        for f, line in enumerate(lines[3:])
+    ]
     lines[10] = ",".join(lines[10].split(",")[:2] + ["N/a"] + lines[10].split(",")[3:])
     path.write_text("\n".join(lines) + "\n")
     recording = read_wide_csv(path)
     assert recording.n_frames == 400 and recording.time_s[-1] == pytest.approx(19.95)
-    assert np.isnan(recording.positions[7, 0, 0]) and np.allclose(recording.positions[8:, 0], hand[8:] - 10, atol=1e-3)
+    assert np.isnan(recording.positions[7, 0, 0]) and np.allclose(
+        recording.positions[8:, 0], hand[8:] - 10, atol=1e-3
+    )
 
 
 def test_the_quality_report_is_typed_and_round_trips(tmp_path, database):
     from ingest import QualityReport, read_demonstration
 
-    options = IngestOptions(**SAMPLE_OPTIONS, n_samples=database.n_samples, duration_s=database.duration_s)
+    options = IngestOptions(
+        **SAMPLE_OPTIONS, n_samples=database.n_samples, duration_s=database.duration_s
+    )
     demo = ingest_file(SAMPLES / "spiral_a.csv", options, database.trajectories)
     q = demo.quality
-    assert isinstance(q, QualityReport) and q.frames == q["frames"] > 400 and 0 < q.missing_fraction < 0.2
+    assert (
+        isinstance(q, QualityReport)
+        and q.frames == q["frames"] > 400
+        and 0 < q.missing_fraction < 0.2
+    )
     assert q.alignment["method"] == "database" and q.markers == len(q.marker_labels) == 3
     write_demonstration(tmp_path / "d.mcap", demo)
     again = read_demonstration(tmp_path / "d.mcap").quality
     assert isinstance(again, QualityReport) and again == q
-    assert QualityReport.from_dict({"frames": 3, "from_the_future": 1}).extra == {"from_the_future": 1}
+    assert QualityReport.from_dict({"frames": 3, "from_the_future": 1}).extra == {
+        "from_the_future": 1
+    }

@@ -1,4 +1,5 @@
-"""The streaming loop's parts: the ease-in planned in a tick, the planning worker, and what they promise."""
+"""The streaming loop's parts: the ease-in planned in a tick, the planning worker, and what they
+promise."""
 
 import io
 import time
@@ -36,7 +37,9 @@ def test_the_ease_in_is_the_start_of_the_whole_plan_to_the_bit(robot, movement):
     ease = plan_ease_in(robot, chain, q_now, path[0], 0.001)
     n = len(ease.steps)
     assert 0.35 < ease.steps[-1] < whole.info["ease_s"]  # nearly all of the ease, none of the path
-    assert np.array_equal(ease.targets, whole.targets[:n]) and np.array_equal(ease.velocities, whole.velocities[:n])
+    assert np.array_equal(ease.targets, whole.targets[:n]) and np.array_equal(
+        ease.velocities, whole.velocities[:n]
+    )
 
 
 def test_the_planning_worker_gives_the_plan_made_in_process(robot, movement):
@@ -53,7 +56,10 @@ def test_the_planning_worker_gives_the_plan_made_in_process(robot, movement):
     here = plan_motion(robot, chain, robot.rest, path, t, 0.001)
     for name in ("times", "postures", "steps", "targets", "velocities"):
         assert np.array_equal(getattr(answer, name), getattr(here, name)), name
-    assert answer.info == here.info and answer.weights.tolist() == [0.5, 0.25]  # JSON keeps every float
+    assert answer.info == here.info and answer.weights.tolist() == [
+        0.5,
+        0.25,
+    ]  # JSON keeps every float
     assert worker.process.returncode == 0  # it ended with its input
 
 

@@ -1,4 +1,5 @@
-"""Property-based tests: random valid files round-trip, random junk only ever raises the toolkit's input error."""
+"""Property-based tests: random valid files round-trip, random junk only ever raises the toolkit's
+input error."""
 
 import contextlib
 import itertools
@@ -9,20 +10,37 @@ from hypothesis import strategies as st
 
 from ingest import IngestError, fill_gaps, parse_axes, read_recording, reject_outliers
 
-SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-coordinate = st.floats(min_value=-5000, max_value=5000, allow_nan=False, width=64).filter(lambda v: v != 0.0)
+SETTINGS = settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+coordinate = st.floats(min_value=-5000, max_value=5000, allow_nan=False, width=64).filter(
+    lambda v: v != 0.0
+)
 
 
 @st.composite
 def wide_recordings(draw):
     n_markers = draw(st.integers(1, 4))
     n_frames = draw(st.integers(10, 40))
-    values = np.array(draw(st.lists(coordinate, min_size=n_frames * n_markers * 3,
-                                    max_size=n_frames * n_markers * 3))).reshape(n_frames, n_markers, 3)
-    unseen = np.array(draw(st.lists(st.sampled_from(["seen", "seen", "seen", "empty", "nan", "zeros"]),
-                                    min_size=n_frames * n_markers, max_size=n_frames * n_markers)))
+    values = np.array(
+        draw(
+            st.lists(
+                coordinate, min_size=n_frames * n_markers * 3, max_size=n_frames * n_markers * 3
+            )
+        )
+    ).reshape(n_frames, n_markers, 3)
+    unseen = np.array(
+        draw(
+            st.lists(
+                st.sampled_from(["seen", "seen", "seen", "empty", "nan", "zeros"]),
+                min_size=n_frames * n_markers,
+                max_size=n_frames * n_markers,
+            )
+        )
+    )
     unseen = unseen.reshape(n_frames, n_markers)
-    # 20 us to 50 ms between frames (50 kHz to 20 Hz): faster than any motion capture is refused as a unit error
+    # 20 us to 50 ms between frames (50 kHz to 20 Hz): faster than any motion capture is refused as
+    # a unit error
     steps = draw(st.lists(st.integers(20, 50_000), min_size=n_frames, max_size=n_frames))
     micros = np.cumsum(steps)
     return values, unseen, micros, draw(st.sampled_from([",", "\t", ";"])), draw(st.booleans())
@@ -37,8 +55,12 @@ def _wide_text(values, unseen, micros, delimiter, in_us):
         cells = [str(f), str(int(micros[f])) if in_us else repr(float(micros[f]) / 1e6)]
         for m in range(n_markers):
             kind = unseen[f, m]
-            cells += {"seen": [repr(float(v)) for v in values[f, m]], "empty": ["", "", ""],
-                      "nan": ["nan", "NaN", "nan"], "zeros": ["0", "0", "0"]}[kind]
+            cells += {
+                "seen": [repr(float(v)) for v in values[f, m]],
+                "empty": ["", "", ""],
+                "nan": ["nan", "NaN", "nan"],
+                "zeros": ["0", "0", "0"],
+            }[kind]
         lines.append(delimiter.join(cells))
     return "\n".join(lines) + "\n"
 
@@ -65,15 +87,29 @@ def test_random_long_files_round_trip(tmp_path, sample):
     rows = ["tcm,led,x,y,z,time_us"]
     for f, m in itertools.product(range(values.shape[0]), range(values.shape[1])):
         if unseen[f, m] == "seen":
-            rows.append(f"2,{m + 1}," + ",".join(repr(float(v)) for v in values[f, m]) + f",{int(micros[f])}")
+            rows.append(
+                f"2,{m + 1},"
+                + ",".join(repr(float(v)) for v in values[f, m])
+                + f",{int(micros[f])}"
+            )
         elif unseen[f, m] == "zeros":
             rows.append(f"2,{m + 1},0,0,0,{int(micros[f])}")
-    seen_frames = sorted({micros[f] for f in range(values.shape[0]) for m in range(values.shape[1])
-                          if unseen[f, m] in ("seen", "zeros")})
+    seen_frames = sorted(
+        {
+            micros[f]
+            for f in range(values.shape[0])
+            for m in range(values.shape[1])
+            if unseen[f, m] in ("seen", "zeros")
+        }
+    )
     path = tmp_path / "l.csv"
     path.write_text("\n".join(rows) + "\n")
-    markers_present = {m for f in range(values.shape[0]) for m in range(values.shape[1])
-                       if unseen[f, m] in ("seen", "zeros")}
+    markers_present = {
+        m
+        for f in range(values.shape[0])
+        for m in range(values.shape[1])
+        if unseen[f, m] in ("seen", "zeros")
+    }
     if len(seen_frames) < 10:
         try:
             read_recording(path)
@@ -86,7 +122,9 @@ def test_random_long_files_round_trip(tmp_path, sample):
     frame_of = {t: i for i, t in enumerate(seen_frames)}
     for f, m in itertools.product(range(values.shape[0]), sorted(markers_present)):
         if unseen[f, m] == "seen":
-            assert np.array_equal(rec.positions[frame_of[micros[f]], rec.labels.index(f"2:{m + 1}")], values[f, m])
+            assert np.array_equal(
+                rec.positions[frame_of[micros[f]], rec.labels.index(f"2:{m + 1}")], values[f, m]
+            )
 
 
 @SETTINGS
@@ -104,8 +142,18 @@ def test_junk_only_raises_the_input_error(tmp_path, data, suffix):
 @given(st.text(max_size=400), st.sampled_from([",", ";", "\t"]))
 def test_junk_text_only_raises_the_input_error(tmp_path, text, delimiter):
     path = tmp_path / "junk.csv"
-    path.write_text("frame" + delimiter + "time (s)" + delimiter + "A X" + delimiter + "A Y" + delimiter + "A Z\n"
-                    + text.replace(",", delimiter))
+    path.write_text(
+        "frame"
+        + delimiter
+        + "time (s)"
+        + delimiter
+        + "A X"
+        + delimiter
+        + "A Y"
+        + delimiter
+        + "A Z\n"
+        + text.replace(",", delimiter)
+    )
     try:
         read_recording(path)
     except IngestError as exc:
@@ -131,8 +179,14 @@ def test_gap_filling_never_touches_seen_samples(missing, max_gap):
 def test_outlier_rejection_keeps_any_movement_slower_than_the_limit(speed, frequency):
     t = np.arange(300) * 0.01
     radius = speed / (2 * np.pi * frequency)  # a circle at exactly `speed` m/s
-    track = np.stack([radius * np.cos(2 * np.pi * frequency * t), radius * np.sin(2 * np.pi * frequency * t),
-                      0 * t], 1)
+    track = np.stack(
+        [
+            radius * np.cos(2 * np.pi * frequency * t),
+            radius * np.sin(2 * np.pi * frequency * t),
+            0 * t,
+        ],
+        1,
+    )
     assert reject_outliers(t, track, max_speed=speed * 1.01)[1] == 0
 
 
@@ -162,7 +216,9 @@ DAMAGE = {  # a way a line goes wrong -> how to do it to a wide row
 
 @SETTINGS
 @given(wide_recordings(), st.integers(64, 2048), st.integers(40, 600), st.data())
-def test_reading_in_parts_reads_and_refuses_as_one_read_does(tmp_path, monkeypatch, sample, part, span, data):
+def test_reading_in_parts_reads_and_refuses_as_one_read_does(
+    tmp_path, monkeypatch, sample, part, span, data
+):
     import ingest._arrow as arrow
 
     values, unseen, micros, delimiter, in_us = sample
@@ -180,7 +236,9 @@ def test_reading_in_parts_reads_and_refuses_as_one_read_does(tmp_path, monkeypat
     whole = _outcome(path)
     monkeypatch.setattr(arrow, "PART_BYTES", part)
     monkeypatch.setattr(arrow, "SPAN_BYTES", span)
-    monkeypatch.setattr(arrow, "_capacity", lambda rows, part_bytes, body_bytes: rows)  # and grow, part by part
+    monkeypatch.setattr(
+        arrow, "_capacity", lambda rows, part_bytes, body_bytes: rows
+    )  # and grow, part by part
     parts = _outcome(path)
     if isinstance(whole, str):
         assert parts == whole

@@ -14,10 +14,22 @@ def _demos(database, indices, squash, seed):
     rng = np.random.default_rng(seed)
     out = []
     for i in indices:
-        path = database.trajectories[i] @ np.diag([1.0, squash, 1.0]) + rng.normal(0, 2e-4, (database.n_samples, 3))
+        path = database.trajectories[i] @ np.diag([1.0, squash, 1.0]) + rng.normal(
+            0, 2e-4, (database.n_samples, 3)
+        )
         path -= path[0]
-        out.append((Path(f"demo{i}.mcap"), Demonstration(time_s=database.time_s, trajectory=path, quality={},
-                                                          provenance={}, recording=None)))
+        out.append(
+            (
+                Path(f"demo{i}.mcap"),
+                Demonstration(
+                    time_s=database.time_s,
+                    trajectory=path,
+                    quality={},
+                    provenance={},
+                    recording=None,
+                ),
+            )
+        )
     return out
 
 
@@ -31,8 +43,13 @@ def split():
 def squashed(paper_database, paper_database_path, split):
     database, database_path = paper_database, paper_database_path  # the paper's family, refined
     train, held = split
-    return refine_database(database, database_path, _demos(database, train, 0.6, 1), RefineSettings(passes=4),
-                           _demos(database, held, 0.6, 2))
+    return refine_database(
+        database,
+        database_path,
+        _demos(database, train, 0.6, 1),
+        RefineSettings(passes=4),
+        _demos(database, held, 0.6, 2),
+    )
 
 
 def test_refinement_learns_a_shape_the_database_lacks(squashed):
@@ -47,8 +64,13 @@ def test_refinement_learns_a_shape_the_database_lacks(squashed):
 
 def test_refinement_changes_little_where_the_database_already_fits(database, database_path, split):
     train, held = split
-    _, report = refine_database(database, database_path, _demos(database, train, 1.0, 3), RefineSettings(passes=3),
-                                _demos(database, held, 1.0, 4))
+    _, report = refine_database(
+        database,
+        database_path,
+        _demos(database, train, 1.0, 3),
+        RefineSettings(passes=3),
+        _demos(database, held, 1.0, 4),
+    )
     assert report.held_out_error_after == pytest.approx(report.held_out_error_before, abs=0.005)
     assert report.max_atom_moved_rms_m < 2e-3
 
@@ -74,7 +96,9 @@ def test_unused_and_frozen_atoms_never_change(database, database_path, split):
     train, _ = split
     demos = _demos(database, train[:6], 0.6, 5)
     frozen = tuple(int(i) for i in train[:2])
-    refined, report = refine_database(database, database_path, demos, RefineSettings(passes=2, frozen=frozen))
+    refined, report = refine_database(
+        database, database_path, demos, RefineSettings(passes=2, frozen=frozen)
+    )
     status = {a.index: a.status for a in report.atoms}
     for i in range(database.n_bases):
         if status[i] in ("frozen", "unused"):
@@ -95,7 +119,8 @@ def test_learner_checks_its_settings(database):
 
 @pytest.mark.slow  # about 45 s of lasso solves: make test-slow (CI runs it)
 def test_the_learner_passes_scikit_learns_estimator_checks():
-    """check_estimator passes, or skips with scikit-learn's own reasons (n_dims 0: data that are not paths)."""
+    """check_estimator passes, or skips with scikit-learn's own reasons (n_dims 0: data that are not
+    paths)."""
     import warnings
 
     from sklearn.utils.estimator_checks import check_estimator
@@ -105,7 +130,9 @@ def test_the_learner_passes_scikit_learns_estimator_checks():
         results = check_estimator(OnlineDictionaryLearning(n_passes=1, n_dims=0), on_fail=None)
     failed = [(r["check_name"], str(r["exception"])) for r in results if r["status"] == "failed"]
     assert not failed and len(results) > 40
-    assert all(r["exception"] for r in results if r["status"] == "skipped")  # each skip gives its reason
+    assert all(
+        r["exception"] for r in results if r["status"] == "skipped"
+    )  # each skip gives its reason
 
 
 def test_the_learner_clones_and_codes_as_a_scikit_learn_transformer(database):
@@ -119,5 +146,7 @@ def test_the_learner_clones_and_codes_as_a_scikit_learn_transformer(database):
     codes = learner.fit(ys).transform(ys)
     assert codes.shape == (2, database.n_bases) and learner.n_features_in_ == ys.shape[1]
     np.testing.assert_array_equal(twin.fit(ys).dictionary_, learner.dictionary_)
-    np.testing.assert_array_equal(OnlineDictionaryLearning(n_passes=1, seed=7).fit(ys, dict_init=database.matrix)
-                                  .dictionary_, learner.dictionary_)  # seed: the former name, the same order
+    np.testing.assert_array_equal(
+        OnlineDictionaryLearning(n_passes=1, seed=7).fit(ys, dict_init=database.matrix).dictionary_,
+        learner.dictionary_,
+    )  # seed: the former name, the same order

@@ -15,8 +15,11 @@ def test_twenty_five_revolute_joints_nao_layout(robot):
     assert sum(n.startswith("Head") for n in names) == 2
     for side in "LR":
         arm = ("ShoulderPitch", "ShoulderRoll", "ElbowYaw", "ElbowRoll", "WristYaw", "Hand")
-        assert [n for n in names if n.startswith(side) and not any(p in n for p in ("Hip", "Knee", "Ankle"))] == [
-            f"{side}{j}" for j in arm]
+        assert [
+            n
+            for n in names
+            if n.startswith(side) and not any(p in n for p in ("Hip", "Knee", "Ankle"))
+        ] == [f"{side}{j}" for j in arm]
     legs = [n for n in names if any(p in n for p in ("Hip", "Knee", "Ankle"))]
     assert len(legs) == 11
     assert np.all(robot.lower < robot.upper)
@@ -35,7 +38,9 @@ def test_loads_in_pybullet_fixed_and_about_058_m_tall(robot):
             p.stepSimulation(physicsClientId=sim._client)
         after = p.getBasePositionAndOrientation(body, physicsClientId=sim._client)
     assert 0.55 < height < 0.61
-    assert all(m > 0 for m in masses[1:]) and 3.0 < sum(masses[1:]) < 5.0  # a fixed base reports mass 0
+    assert (
+        all(m > 0 for m in masses[1:]) and 3.0 < sum(masses[1:]) < 5.0
+    )  # a fixed base reports mass 0
     assert np.allclose(before[0], after[0])  # the torso is fixed
 
 

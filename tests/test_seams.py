@@ -1,4 +1,5 @@
-"""Each seam takes a newcomer's module as it is: a reader, a family or an interface, with no other edits."""
+"""Each seam takes a newcomer's module as it is: a reader, a family or an interface, with no other
+edits."""
 
 import sys
 from dataclasses import dataclass
@@ -26,10 +27,18 @@ def test_a_module_dropped_in_a_plugin_package_is_found(tmp_path, monkeypatch):
 
 
 def test_a_third_interface_runs_in_the_same_loop(tmp_path, robot):
-    """A new mode is one class: here the hand traces a small square, execute-free, in the one ControlLoop."""
+    """A new mode is one class: here the hand traces a small square, execute-free, in the one
+    ControlLoop."""
     from mcap_ros2.reader import read_ros2_messages
 
-    from playback import ControlLoop, ScriptedSticks, SessionSinks, Track, make_interface, registered_interfaces
+    from playback import (
+        ControlLoop,
+        ScriptedSticks,
+        SessionSinks,
+        Track,
+        make_interface,
+        registered_interfaces,
+    )
     from playback.interfaces import register_interface, unregister_interface
 
     @register_interface
@@ -59,8 +68,12 @@ def test_a_third_interface_runs_in_the_same_loop(tmp_path, robot):
         rows = ["time_s,axis0,axis1,axis2,axis3"] + [f"{i * 0.01:.2f},0,0,0,0" for i in range(200)]
         (tmp_path / "still.csv").write_text("\n".join(rows) + "\n")
         with ScriptedSticks(tmp_path / "still.csv") as pad:
-            report = ControlLoop(robot, make_interface("square", None, side_m=0.03), pad,
-                                 SessionSinks(mcap=tmp_path / "s.mcap", rrd=tmp_path / "s.rrd")).run()
+            report = ControlLoop(
+                robot,
+                make_interface("square", None, side_m=0.03),
+                pad,
+                SessionSinks(mcap=tmp_path / "s.mcap", rrd=tmp_path / "s.rrd"),
+            ).run()
         assert report.interface == "square" and report.settings["side_m"] == 0.03
         assert report.tracked_ticks == 200 and report.max_joint_limit_violation_rad == 0.0
         states = list(read_ros2_messages(str(tmp_path / "s.mcap"), topics=["/joint_states"]))
@@ -90,12 +103,18 @@ def test_a_third_family_builds_a_database(robot):
             return self.duration_s
 
         def params(self):
-            return [{"index": i, "radius_m": r, "group": "circles"} for i, r in enumerate(self.radii_m)]
+            return [
+                {"index": i, "radius_m": r, "group": "circles"} for i, r in enumerate(self.radii_m)
+            ]
 
         def generate(self, n_samples):
             angle = 2 * np.pi * minimum_jerk(np.linspace(0, 1, n_samples))
-            out = np.stack([np.stack([np.zeros_like(angle), r * np.sin(angle), r * (1 - np.cos(angle))], 1)
-                            for r in self.radii_m])
+            out = np.stack(
+                [
+                    np.stack([np.zeros_like(angle), r * np.sin(angle), r * (1 - np.cos(angle))], 1)
+                    for r in self.radii_m
+                ]
+            )
             return out, np.linspace(0, self.duration_s, n_samples)
 
         def labels(self):
@@ -152,21 +171,24 @@ class PositionInterface:
 
 
 def _installed_plugin(root):
-    """A distribution on PYTHONPATH that registers one interface through an entry point, as pip would."""
+    """A distribution on PYTHONPATH that registers one interface through an entry point, as pip
+    would."""
     (root / "labinterfaces").mkdir(parents=True)
     (root / "labinterfaces" / "__init__.py").write_text("")
     (root / "labinterfaces" / "position.py").write_text(POSITION_PLUGIN)
     info = root / "labinterfaces-0.1.dist-info"
     info.mkdir()
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: labinterfaces\nVersion: 0.1\n")
-    (info / "entry_points.txt").write_text("[spiralkit.interfaces]\nposition = labinterfaces.position\n")
+    (info / "entry_points.txt").write_text(
+        "[spiralkit.interfaces]\nposition = labinterfaces.position\n"
+    )
     return {"PYTHONPATH": str(root)}
 
 
 @pytest.mark.slow  # about 40 s: five commands in their own processes
 def test_an_installed_interface_is_played_studied_planned_and_drawn(tmp_path):
-    """A lab's interface, installed beside the toolkit and edited nowhere else, shows in every --help and runs
-    in play, study run, study plan and figures."""
+    """A lab's interface, installed beside the toolkit and edited nowhere else, shows in every
+    --help and runs in play, study run, study plan and figures."""
     import json
 
     from tests.conftest import SAMPLES
@@ -179,25 +201,74 @@ def test_an_installed_interface_is_played_studied_planned_and_drawn(tmp_path):
     demo = run("demo", "--out", tmp_path / "demo", env=env)
     assert demo.returncode == 0, demo.stderr
     selection = tmp_path / "demo" / "selection.json"
-    played = run("play", selection, "-i", SAMPLES / "sticks.csv", "--mcap", tmp_path / "p.mcap",
-                 "--interface", "position", "--json", env=env)
+    played = run(
+        "play",
+        selection,
+        "-i",
+        SAMPLES / "sticks.csv",
+        "--mcap",
+        tmp_path / "p.mcap",
+        "--interface",
+        "position",
+        "--json",
+        env=env,
+    )
     assert played.returncode == 0, played.stderr
     assert json.loads(played.stdout)["settings"]["reach_m"] == 0.04
 
-    studied = run("study", selection, "--interface", "position", "--operator", "model:1", "--target",
-                  "modulated:1", "--trials", "2", "--out", tmp_path / "study", "--json", env=env)
+    studied = run(
+        "study",
+        selection,
+        "--interface",
+        "position",
+        "--operator",
+        "model:1",
+        "--target",
+        "modulated:1",
+        "--trials",
+        "2",
+        "--out",
+        tmp_path / "study",
+        "--json",
+        env=env,
+    )
     assert studied.returncode == 0, studied.stderr
     summary = json.loads(studied.stdout)
     assert summary["trials"] == 2 and summary["oracles"]["position"] is None  # it brings no oracle
     assert summary["oracles"]["direct"] <= 0.05 and summary["interface"] == "position"
 
-    plan = run("study", "plan", selection, "--participants", "3", "--interfaces", "spiral,position,direct",
-               "--out", tmp_path / "plan.json", env=env)
+    plan = run(
+        "study",
+        "plan",
+        selection,
+        "--participants",
+        "3",
+        "--interfaces",
+        "spiral,position,direct",
+        "--out",
+        tmp_path / "plan.json",
+        env=env,
+    )
     assert plan.returncode == 0, plan.stderr
-    assert json.loads((tmp_path / "plan.json").read_text())["interfaces"] == ["spiral", "position", "direct"]
+    assert json.loads((tmp_path / "plan.json").read_text())["interfaces"] == [
+        "spiral",
+        "position",
+        "direct",
+    ]
 
-    drawn = run("figures", "--out", tmp_path / "fig", "--operators", "1", "--trials", "2", "--interface",
-                "position", "--json", env=env)
+    drawn = run(
+        "figures",
+        "--out",
+        tmp_path / "fig",
+        "--operators",
+        "1",
+        "--trials",
+        "2",
+        "--interface",
+        "position",
+        "--json",
+        env=env,
+    )
     assert drawn.returncode == 0, drawn.stderr
     numbers = json.loads(drawn.stdout)
     assert "position" in numbers["fig6"] and "position_trial_2" in numbers["fig7"]
@@ -207,12 +278,31 @@ def test_an_installed_interface_is_played_studied_planned_and_drawn(tmp_path):
 def test_an_unknown_interface_is_refused_with_the_registered_ones(tmp_path):
     from tests.test_cli import run
 
-    done = run("study", tmp_path / "s.json", "--interface", "nope", "--operator", "model", "--target", "basis:0",
-               "--out", tmp_path / "o")
+    done = run(
+        "study",
+        tmp_path / "s.json",
+        "--interface",
+        "nope",
+        "--operator",
+        "model",
+        "--target",
+        "basis:0",
+        "--out",
+        tmp_path / "o",
+    )
     assert done.returncode == 2 and "'nope' is not one of 'spiral', 'direct'" in done.stderr
     assert "'counterbalanced'" in done.stderr and len(done.stderr.strip().splitlines()) == 1
-    planned = run("study", "plan", tmp_path / "s.json", "--participants", "2", "--interfaces", "spiral,nope",
-                  "--out", tmp_path / "plan.json")
+    planned = run(
+        "study",
+        "plan",
+        tmp_path / "s.json",
+        "--participants",
+        "2",
+        "--interfaces",
+        "spiral,nope",
+        "--out",
+        tmp_path / "plan.json",
+    )
     assert planned.returncode == 2 and "no interface 'nope'" in planned.stderr, planned.stderr
 
 
@@ -236,8 +326,10 @@ def test_a_registry_lists_its_built_ins_first_however_they_were_imported():
     import subprocess
     import sys
 
-    code = ("import ingest.formats.vz_wide, playback.interfaces.direct\n"
-            "from ingest.formats import readers\nfrom playback import registered_interfaces\n"
-            "print(list(readers())[:4], list(registered_interfaces())[:2])")
+    code = (
+        "import ingest.formats.vz_wide, playback.interfaces.direct\n"
+        "from ingest.formats import readers\nfrom playback import registered_interfaces\n"
+        "print(list(readers())[:4], list(registered_interfaces())[:2])"
+    )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "['mcap', 'c3d', 'vz-long', 'vz-wide'] ['spiral', 'direct']"

@@ -21,7 +21,9 @@ def test_lasso_agrees_with_coordinate_descent(database, seed, method):
     d, y = database.matrix, _target(database, seed)
     sel = SparseSelector.paper(lam=0.001, method=method).fit(d, y).selection_
     # scikit-learn minimises ||y - Xw||^2 / (2 n) + alpha ||w||_1: alpha = lambda / (2 n).
-    reference = Lasso(alpha=0.001 / (2 * d.shape[0]), fit_intercept=False, tol=1e-12, max_iter=200_000)
+    reference = Lasso(
+        alpha=0.001 / (2 * d.shape[0]), fit_intercept=False, tol=1e-12, max_iter=200_000
+    )
     reference.fit(d, y)
     assert sel.objective == pytest.approx(lasso_objective(d, y, reference.coef_, 0.001), abs=1e-6)
     assert sel.objective <= lasso_objective(d, y, reference.coef_, 0.001) + 1e-9
@@ -77,17 +79,26 @@ def test_bad_requests_are_refused(database):
         SparseSelector.paper().fit(database.matrix, np.ones(7))
 
 
-@pytest.mark.parametrize(("edit", "message"), [
-    (lambda r: r.update(selected=[0, 96, 3, 4]), "selected indices must be distinct and in 0..95"),
-    (lambda r: r.update(selected=[-1, 2, 3, 4]), "selected indices"),
-    (lambda r: r.update(selected=[1.5, 2, 3, 4]), "whole numbers"),
-    (lambda r: r.update(weights=r["weights"][:2]), "weights must be 4 numbers"),
-    (lambda r: r.update(weights=[float("nan")] * 4), "weights holds NaN"),
-    (lambda r: r.update(weights=[1e300] * 4), "huge"),
-    (lambda r: r.update(demonstration=[[0.0, 0.0]] * 200), "demonstration must be rows of three"),
-    (lambda r: r.update(schema_version=7), "schema_version 7"),
-    (lambda r: r.pop("x_star"), "x_star missing"),
-])
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (
+            lambda r: r.update(selected=[0, 96, 3, 4]),
+            "selected indices must be distinct and in 0..95",
+        ),
+        (lambda r: r.update(selected=[-1, 2, 3, 4]), "selected indices"),
+        (lambda r: r.update(selected=[1.5, 2, 3, 4]), "whole numbers"),
+        (lambda r: r.update(weights=r["weights"][:2]), "weights must be 4 numbers"),
+        (lambda r: r.update(weights=[float("nan")] * 4), "weights holds NaN"),
+        (lambda r: r.update(weights=[1e300] * 4), "huge"),
+        (
+            lambda r: r.update(demonstration=[[0.0, 0.0]] * 200),
+            "demonstration must be rows of three",
+        ),
+        (lambda r: r.update(schema_version=7), "schema_version 7"),
+        (lambda r: r.pop("x_star"), "x_star missing"),
+    ],
+)
 def test_a_hand_edited_selection_is_refused_naming_the_field(tmp_path, edit, message):
     from dictionary import DatabaseError
     from pipeline import SelectionFile
@@ -100,9 +111,21 @@ def test_a_hand_edited_selection_is_refused_naming_the_field(tmp_path, edit, mes
     path.write_text(json.dumps(record))
     with pytest.raises(DatabaseError, match=message):
         SelectionFile.load(path)
-    done = run("play", path, "--input", SAMPLES / "sticks.csv", "--mcap", tmp_path / "p.mcap", "--rrd",
-               tmp_path / "p.rrd")
-    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1 and "Traceback" not in done.stderr
+    done = run(
+        "play",
+        path,
+        "--input",
+        SAMPLES / "sticks.csv",
+        "--mcap",
+        tmp_path / "p.mcap",
+        "--rrd",
+        tmp_path / "p.rrd",
+    )
+    assert (
+        done.returncode == 2
+        and len(done.stderr.strip().splitlines()) == 1
+        and "Traceback" not in done.stderr
+    )
     assert not (tmp_path / "p.mcap").exists()
 
 
@@ -112,9 +135,14 @@ def _selection_record():
     from pipeline import resolve_database, select_demonstration, selection_record
 
     db, db_path = resolve_database(None)
-    demo = ingest_file(SAMPLES / "spiral_a.csv", IngestOptions(**SAMPLE_OPTIONS, n_samples=db.n_samples,
-                                                               duration_s=db.duration_s), db.trajectories)
-    return selection_record(select_demonstration(demo, db, SparseSelector.paper()), demo, db, db_path, None)
+    demo = ingest_file(
+        SAMPLES / "spiral_a.csv",
+        IngestOptions(**SAMPLE_OPTIONS, n_samples=db.n_samples, duration_s=db.duration_s),
+        db.trajectories,
+    )
+    return selection_record(
+        select_demonstration(demo, db, SparseSelector.paper()), demo, db, db_path, None
+    )
 
 
 def test_the_selector_is_a_scikit_learn_estimator(database):
@@ -125,12 +153,26 @@ def test_the_selector_is_a_scikit_learn_estimator(database):
     from sklearn.model_selection import GridSearchCV
     from sklearn.utils.estimator_checks import check_estimator
 
-    assert SparseSelector().get_params() == {"lam": 0.001, "k": 4, "topk": "best", "method": "clarabel",
-                                             "max_bases": None, "warp": "dp", "warp_slope": 2.0}
+    assert SparseSelector().get_params() == {
+        "lam": 0.001,
+        "k": 4,
+        "topk": "best",
+        "method": "clarabel",
+        "max_bases": None,
+        "warp": "dp",
+        "warp_slope": 2.0,
+    }
     selector = SparseSelector.paper(lam=0.002, k=3)
     twin = clone(selector)
-    assert twin.get_params() == {"lam": 0.002, "k": 3, "topk": "magnitude", "method": "clarabel", "max_bases": None,
-                                 "warp": "none", "warp_slope": 2.0}
+    assert twin.get_params() == {
+        "lam": 0.002,
+        "k": 3,
+        "topk": "magnitude",
+        "method": "clarabel",
+        "max_bases": None,
+        "warp": "none",
+        "warp_slope": 2.0,
+    }
     with pytest.raises(NotFittedError):
         twin.predict(database.matrix)
     y = _target(database)
@@ -138,11 +180,15 @@ def test_the_selector_is_a_scikit_learn_estimator(database):
     assert fitted is twin and twin.n_features_in_ == database.n_bases
     assert twin.predict(database.matrix) == pytest.approx(database.matrix @ twin.coef_)
     assert 0.9 < twin.score(database.matrix, y) <= 1.0
-    search = GridSearchCV(SparseSelector.paper(), {"lam": [1e-4, 1e-3, 1e-2]}, cv=3).fit(database.matrix, y)
+    search = GridSearchCV(SparseSelector.paper(), {"lam": [1e-4, 1e-3, 1e-2]}, cv=3).fit(
+        database.matrix, y
+    )
     assert search.best_params_["lam"] in (1e-4, 1e-3, 1e-2)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        results = check_estimator(SparseSelector(warp="none"), on_fail=None)  # a warp needs a trajectory
+        results = check_estimator(
+            SparseSelector(warp="none"), on_fail=None
+        )  # a warp needs a trajectory
     failed = [r["check_name"] for r in results if r["status"] == "failed"]
     assert failed == [] and sum(r["status"] == "passed" for r in results) >= 48
 
@@ -151,12 +197,21 @@ def test_online_dictionary_learning_streams_and_fit_returns_self(database):
     from dictionary import OnlineDictionaryLearning
 
     rng = np.random.default_rng(0)
-    ys = np.stack([database.matrix[:, i] * 1.2 + rng.normal(0, 1e-4, database.matrix.shape[0]) for i in (3, 40)])
+    ys = np.stack(
+        [
+            database.matrix[:, i] * 1.2 + rng.normal(0, 1e-4, database.matrix.shape[0])
+            for i in (3, 40)
+        ]
+    )
     whole = OnlineDictionaryLearning(n_passes=2, seed=4)
     assert whole.fit(ys, dict_init=database.matrix) is whole and len(whole.objective_) == 3
     streamed = OnlineDictionaryLearning(n_passes=2, seed=4)
     streamed.partial_fit(ys, dict_init=database.matrix).partial_fit(ys)  # A and B carry over
-    assert streamed.n_steps_ == 4 and np.allclose(streamed.A_, whole.A_) and np.allclose(streamed.B_, whole.B_)
+    assert (
+        streamed.n_steps_ == 4
+        and np.allclose(streamed.A_, whole.A_)
+        and np.allclose(streamed.B_, whole.B_)
+    )
     assert np.allclose(streamed.components_, whole.components_) and streamed.used_[[3, 40]].all()
     again = whole.fit(ys, dict_init=database.matrix)  # a refit starts afresh, with the same result
     assert again.n_steps_ == 4 and np.allclose(again.dictionary_, streamed.dictionary_)

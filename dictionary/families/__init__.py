@@ -1,4 +1,5 @@
-"""Movement families behind one Protocol and a registry: spirals (the paper's), figure-eights, and yours.
+"""Movement families behind one Protocol and a registry: spirals (the paper's), figure-eights, and
+yours.
 
 A family knows its parameters, makes its movements (hand displacements from
 the home position, robot frame, metres) and names them. A database stores
@@ -42,7 +43,8 @@ class Family(Protocol):
     def duration(self) -> float: ...
 
     def params(self) -> list[dict]:
-        """One JSON-able entry per basis, in column order; ``group`` names the plot panel it is drawn in."""
+        """One JSON-able entry per basis, in column order; ``group`` names the plot panel it is
+        drawn in."""
         ...
 
     def generate(self, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
@@ -54,9 +56,13 @@ class Family(Protocol):
     def to_dict(self) -> dict: ...
 
 
-_REGISTRY: Registry[type] = Registry(__name__, __path__, "spiralkit.families",
-                                     key=lambda cls: cls.kind,  # type: ignore[attr-defined]
-                                     first=("spiral",))
+_REGISTRY: Registry[type] = Registry(
+    __name__,
+    __path__,
+    "spiralkit.families",
+    key=lambda cls: cls.kind,  # type: ignore[attr-defined]
+    first=("spiral",),
+)
 
 
 def registered_families() -> dict[str, type]:
@@ -76,7 +82,8 @@ def __getattr__(name: str):
 
 
 def register_family(cls: type) -> type:
-    """Class decorator: a family readable from ``kind = "..."`` in a family TOML and a database's metadata.
+    """Class decorator: a family readable from ``kind = "..."`` in a family TOML and a database's
+    metadata.
 
     Parameters
     ----------
@@ -89,6 +96,7 @@ def register_family(cls: type) -> type:
         ``cls``, registered.
     """
     return _REGISTRY.register(cls)
+
 
 def unregister_family(name: str) -> None:
     """Remove the family registered as ``name``, if any (a test's or a session's own).
@@ -121,18 +129,29 @@ def family_from_dict(values: dict) -> Family:
     kind = values.pop("kind", "spiral")
     known_kinds = registered_families()
     if kind not in known_kinds:
-        raise DatabaseError(f"unknown family kind {kind!r}", field="kind",
-                            hint=f"known kinds: {', '.join(sorted(known_kinds))}")
+        raise DatabaseError(
+            f"unknown family kind {kind!r}",
+            field="kind",
+            hint=f"known kinds: {', '.join(sorted(known_kinds))}",
+        )
     cls = known_kinds[kind]
     known = {f.name for f in fields(cls)}
     unknown = set(values) - known
     if unknown:
-        raise DatabaseError(f"unknown {kind} family keys {sorted(unknown)}", hint=f"known: {sorted(known)}")
-    for key, value in values.items():  # TOML allows nan and inf, which no family's geometry survives
+        raise DatabaseError(
+            f"unknown {kind} family keys {sorted(unknown)}", hint=f"known: {sorted(known)}"
+        )
+    for (
+        key,
+        value,
+    ) in values.items():  # TOML allows nan and inf, which no family's geometry survives
         for item in value if isinstance(value, list | tuple) else [value]:
             if isinstance(item, float) and not math.isfinite(item):
-                raise DatabaseError(f"{item} is not a finite number", field=key, hint="give sizes, lengths and "
-                                    "angles as plain numbers")
+                raise DatabaseError(
+                    f"{item} is not a finite number",
+                    field=key,
+                    hint="give sizes, lengths and angles as plain numbers",
+                )
     try:
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
     except (TypeError, ValueError) as exc:
@@ -141,4 +160,10 @@ def family_from_dict(values: dict) -> Family:
         raise DatabaseError(f"bad {kind} family values ({exc})") from None
 
 
-__all__ = ["Family", "family_from_dict", "register_family", "registered_families", "unregister_family"]
+__all__ = [
+    "Family",
+    "family_from_dict",
+    "register_family",
+    "registered_families",
+    "unregister_family",
+]

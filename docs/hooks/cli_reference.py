@@ -1,4 +1,5 @@
-"""The CLI reference, written from the CLI itself at every build: `pipeline ... --help` for each command.
+"""The CLI reference, written from the CLI itself at every build: `pipeline ... --help` for each
+command.
 
 The page docs/cli.md holds a marker; this hook replaces it with each command's
 help as the installed `pipeline` prints it on a pipe (plain text, 100
@@ -34,12 +35,17 @@ def _commands() -> list[list[str]]:
 
 def _help(path: list[str]) -> str:
     env = {**os.environ, "COLUMNS": "100", "NO_COLOR": "1", "TERM": "dumb"}
-    run = subprocess.run([sys.executable, "-m", "pipeline", *path, "--help"], capture_output=True, text=True,
-                         env=env, check=True)
+    run = subprocess.run(
+        [sys.executable, "-m", "pipeline", *path, "--help"],
+        capture_output=True,
+        text=True,
+        env=env,
+        check=True,
+    )
     return run.stdout.rstrip()
 
 
-def on_page_markdown(markdown: str, page, config, files) -> str:  # noqa: ARG001 - mkdocs' hook signature
+def on_page_markdown(markdown: str, page, config, files) -> str:  # noqa: ARG001 - mkdocs'
     if MARKER not in markdown:
         return markdown
     parts = []

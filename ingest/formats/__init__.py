@@ -29,8 +29,16 @@ if TYPE_CHECKING:
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["Reader", "detect_format", "format_names", "read_recording", "readers", "recording_suffixes",
-           "register_reader", "unregister_reader"]
+__all__ = [
+    "Reader",
+    "detect_format",
+    "format_names",
+    "read_recording",
+    "readers",
+    "recording_suffixes",
+    "register_reader",
+    "unregister_reader",
+]
 
 
 @dataclass(frozen=True)
@@ -66,9 +74,14 @@ class Reader:
 
 
 # The built-ins first, most specific first: a file either long or wide layout sniffs as long.
-_REGISTRY: Registry[Reader] = Registry(__name__, __path__, "spiralkit.readers", key=lambda reader: reader.name,
-                                       first=("mcap", "c3d", "vz_long", "vz_wide"),
-                                       origin=lambda reader: reader.read.__module__)
+_REGISTRY: Registry[Reader] = Registry(
+    __name__,
+    __path__,
+    "spiralkit.readers",
+    key=lambda reader: reader.name,
+    first=("mcap", "c3d", "vz_long", "vz_wide"),
+    origin=lambda reader: reader.read.__module__,
+)
 
 
 def register_reader(reader: Reader) -> Reader:
@@ -84,6 +97,7 @@ def register_reader(reader: Reader) -> Reader:
         ``reader``, registered.
     """
     return _REGISTRY.register(reader)
+
 
 def unregister_reader(name: str) -> None:
     """Remove the reader registered as ``name``, if any (a test's or a session's own).
@@ -133,7 +147,8 @@ def _head(path: Path) -> bytes:
 
 
 def detect_format(path: str | Path) -> str:
-    """The name of the reader for a file: one that recognises its content, else one that owns its suffix.
+    """The name of the reader for a file: one that recognises its content, else one that owns its
+    suffix.
 
     Parameters
     ----------
@@ -151,15 +166,22 @@ def detect_format(path: str | Path) -> str:
         if reader.sniff(head, path):
             return reader.name
     suffix = path.suffix.lower()
-    owners = sorted((r for r in found.values() if suffix in r.suffixes), key=lambda r: not r.generic)
+    owners = sorted(
+        (r for r in found.values() if suffix in r.suffixes), key=lambda r: not r.generic
+    )
     if owners:
         return owners[0].name
     tried = "; ".join(f"{r.name} ({' '.join(r.suffixes) or 'by content'})" for r in found.values())
-    raise IngestError(path, "no reader recognises this file", hint=f"formats tried: {tried}; or name one with `format`")
+    raise IngestError(
+        path,
+        "no reader recognises this file",
+        hint=f"formats tried: {tried}; or name one with `format`",
+    )
 
 
-def read_recording(path: str | Path, *, units: str | None = None, format: str = "auto",
-                   topic: str | None = None) -> Recording:
+def read_recording(
+    path: str | Path, *, units: str | None = None, format: str = "auto", topic: str | None = None
+) -> Recording:
     """Read any registered recording format (``format="auto"``: detected from the file).
 
     Parameters
@@ -179,12 +201,17 @@ def read_recording(path: str | Path, *, units: str | None = None, format: str = 
     path = Path(path)
     names = format_names()
     if format not in names:
-        raise IngestError(path, f"must be one of {', '.join(names)}, not {format!r}", field="`format`")
+        raise IngestError(
+            path, f"must be one of {', '.join(names)}, not {format!r}", field="`format`"
+        )
     if units is not None and units not in UNIT_TO_M:
         raise IngestError(path, f"must be mm, cm or m, not {units!r}", field="`units`")
     if path.exists() and not path.is_file() and not path.is_dir():  # a folder has its own message
-        raise IngestError(path, "not a regular file (a FIFO, socket or device): it may never end",
-                          hint="save the recording to a file first")
+        raise IngestError(
+            path,
+            "not a regular file (a FIFO, socket or device): it may never end",
+            hint="save the recording to a file first",
+        )
     kind = detect_format(path) if format == "auto" else format
     reader = readers()[kind]
     logger.debug("%s: reading as %s", path, kind)
@@ -200,7 +227,8 @@ MAX_SPAN_S = 24 * 3600.0
 
 
 def check_time_base(path: Path, time_s) -> None:
-    """Refuse time stamps whose unit cannot be right: the rate they imply, or their span, is implausible."""
+    """Refuse time stamps whose unit cannot be right: the rate they imply, or their span, is
+    implausible."""
     import numpy as np
 
     if len(time_s) < 2:
@@ -208,7 +236,13 @@ def check_time_base(path: Path, time_s) -> None:
     rate = 1.0 / float(np.median(np.diff(time_s)))
     span = float(time_s[-1] - time_s[0])
     if not MIN_RATE_HZ <= rate <= MAX_RATE_HZ or span > MAX_SPAN_S:
-        guess = "microseconds or nanoseconds" if rate < MIN_RATE_HZ or span > MAX_SPAN_S else "seconds"
-        raise IngestError(path, f"{len(time_s)} frames over {span:.3g} s imply {rate:.3g} Hz: the time stamps "
-                          f"are not in the unit the file says", hint=f"are they in {guess}? name the unit in "
-                          "the time column's header, e.g. 'time (s)' or 'time (us)'")
+        guess = (
+            "microseconds or nanoseconds" if rate < MIN_RATE_HZ or span > MAX_SPAN_S else "seconds"
+        )
+        raise IngestError(
+            path,
+            f"{len(time_s)} frames over {span:.3g} s imply {rate:.3g} Hz: the time stamps "
+            f"are not in the unit the file says",
+            hint=f"are they in {guess}? name the unit in "
+            "the time column's header, e.g. 'time (s)' or 'time (us)'",
+        )

@@ -13,5 +13,13 @@ def _read(path: Path, *, units: str | None = None, topic: str | None = None):
     return read_mcap(path, units=units, topic=topic)
 
 
-register_reader(Reader("mcap", "MCAP: ROS 2 / Foxglove marker topics", (".mcap",),
-                       sniff=lambda head, path: head.startswith(MAGIC), read=_read, topics=True))
+register_reader(
+    Reader(
+        "mcap",
+        "MCAP: ROS 2 / Foxglove marker topics",
+        (".mcap",),
+        sniff=lambda head, path: head.startswith(MAGIC),
+        read=_read,
+        topics=True,
+    )
+)

@@ -25,5 +25,12 @@ def _read(path: Path, *, units: str | None = None, topic: str | None = None):
     return read_long_csv(path, units=units)
 
 
-register_reader(Reader("vz-long", "Visualeyez-style CSV, one row per marker sample", (".csv", ".tsv", ".txt"),
-                       sniff=_sniff, read=_read))
+register_reader(
+    Reader(
+        "vz-long",
+        "Visualeyez-style CSV, one row per marker sample",
+        (".csv", ".tsv", ".txt"),
+        sniff=_sniff,
+        read=_read,
+    )
+)

@@ -11,7 +11,8 @@ def _sniff(head: bytes, path: Path) -> bool:
 
     lines = _text_lines(head)
     return lines is not None and any(
-        is_header(split_header(line, d)) for line in lines[:200] for d in DELIMITERS if d in line)
+        is_header(split_header(line, d)) for line in lines[:200] for d in DELIMITERS if d in line
+    )
 
 
 def _read(path: Path, *, units: str | None = None, topic: str | None = None):
@@ -20,5 +21,13 @@ def _read(path: Path, *, units: str | None = None, topic: str | None = None):
     return read_wide_csv(path, units=units)
 
 
-register_reader(Reader("vz-wide", "Visualeyez-style CSV, one row per frame", (".csv", ".tsv", ".txt"),
-                       sniff=_sniff, read=_read, generic=True))
+register_reader(
+    Reader(
+        "vz-wide",
+        "Visualeyez-style CSV, one row per frame",
+        (".csv", ".tsv", ".txt"),
+        sniff=_sniff,
+        read=_read,
+        generic=True,
+    )
+)

@@ -16,9 +16,13 @@ from playback._errors import PlaybackError
 
 __all__ = ["make_interface", "register_interface", "registered_interfaces", "unregister_interface"]
 
-_REGISTRY: Registry[type] = Registry(__name__, __path__, "spiralkit.interfaces",
-                                     key=lambda cls: cls.name,  # type: ignore[attr-defined]
-                                     first=("spiral", "direct"))
+_REGISTRY: Registry[type] = Registry(
+    __name__,
+    __path__,
+    "spiralkit.interfaces",
+    key=lambda cls: cls.name,  # type: ignore[attr-defined]
+    first=("spiral", "direct"),
+)
 
 
 def register_interface(cls: type) -> type:
@@ -43,6 +47,7 @@ def registered_interfaces() -> dict[str, type]:
     dict of str to type
     """
     return _REGISTRY.items()
+
 
 def unregister_interface(name: str) -> None:
     """Remove the interface registered as ``name``, if any (a test's or a session's own).
@@ -76,6 +81,9 @@ def make_interface(name: str, scene, **options):
     """
     known = registered_interfaces()
     if name not in known:
-        raise PlaybackError(f"no interface {name!r}", field="`interface`",
-                            hint=f"choose one of {', '.join(sorted(known))}")
+        raise PlaybackError(
+            f"no interface {name!r}",
+            field="`interface`",
+            hint=f"choose one of {', '.join(sorted(known))}",
+        )
     return known[name].from_scene(scene, **options)  # type: ignore[attr-defined]

@@ -38,7 +38,8 @@ def direct_velocity(axes: np.ndarray, gain_m_s: float) -> np.ndarray:
 
 @register_interface
 class DirectInterface:
-    """The baseline the paper compares against (its Fig. 7(B)): the sticks drive the hand's velocity.
+    """The baseline the paper compares against (its Fig. 7(B)): the sticks drive the hand's
+    velocity.
 
     ``speed_m_s`` at full deflection, the target kept within ``workspace_m``
     of home along each axis and, where the arm cannot reach it, where the
@@ -54,23 +55,32 @@ class DirectInterface:
     """
 
     name = "direct"
-    trial_kind = "track"  # a study's trial is a window in which the hand follows a cursor along the target
+    trial_kind = (
+        "track"  # a study's trial is a window in which the hand follows a cursor along the target
+    )
     finished = False
     n_weights = 0
 
-    def __init__(self, speed_m_s: float = DEFAULT_SPEED_M_S, scene: PlaybackScene | None = None,
-                 workspace_m: float = WORKSPACE_M):
+    def __init__(
+        self,
+        speed_m_s: float = DEFAULT_SPEED_M_S,
+        scene: PlaybackScene | None = None,
+        workspace_m: float = WORKSPACE_M,
+    ):
         self.speed_m_s, self.scene, self.workspace_m = speed_m_s, scene, workspace_m
         self.target = np.zeros(3)
 
     @classmethod
-    def from_scene(cls, scene: PlaybackScene, *, speed_m_s: float = DEFAULT_SPEED_M_S,
-                   **_: object) -> DirectInterface:
+    def from_scene(
+        cls, scene: PlaybackScene, *, speed_m_s: float = DEFAULT_SPEED_M_S, **_: object
+    ) -> DirectInterface:
         return cls(speed_m_s, scene)
 
     @classmethod
     def oracle(cls, problem: OracleProblem) -> Oracle:
-        return direct_oracle(problem.target, problem.run_s, problem.speed_m_s, WORKSPACE_M, problem.dt)
+        return direct_oracle(
+            problem.target, problem.run_s, problem.speed_m_s, WORKSPACE_M, problem.dt
+        )
 
     def begin(self, log: RerunLog, home: np.ndarray) -> None:
         if self.scene is not None:

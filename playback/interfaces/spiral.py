@@ -1,4 +1,5 @@
-"""The paper's interface: the sticks modulate the kept weights, execute plays the modulated movement."""
+"""The paper's interface: the sticks modulate the kept weights, execute plays the modulated
+movement."""
 
 from __future__ import annotations
 
@@ -14,7 +15,8 @@ from playback.interfaces import register_interface
 
 @register_interface
 class SpiralInterface:
-    """The paper's interface: the sticks modulate the kept weights, x~ = x* + dx; execute plays y~ = D x~.
+    """The paper's interface: the sticks modulate the kept weights, x~ = x* + dx; execute plays y~ =
+    D x~.
 
     Buttons: ``execute`` runs y~; ``reset`` returns the weights to x*;
     ``next``/``previous`` cycle which kept bases the four axes drive.
@@ -35,7 +37,9 @@ class SpiralInterface:
         self.modulator = WeightModulator(scene.bases, scene.weights, scene.rest, self.mapping)
 
     @classmethod
-    def from_scene(cls, scene: PlaybackScene, *, mapping: Mapping | None = None, **_: object) -> SpiralInterface:
+    def from_scene(
+        cls, scene: PlaybackScene, *, mapping: Mapping | None = None, **_: object
+    ) -> SpiralInterface:
         return cls(scene, mapping)
 
     @classmethod

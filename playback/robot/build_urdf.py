@@ -72,7 +72,9 @@ LINKS = [
             Link(f"{side}Thigh", 0.39, "cylinder", (0.025, 0.09), (0.0, 0.0, -0.05)),
             Link(f"{side}Tibia", 0.30, "cylinder", (0.022, 0.095), (0.0, 0.0, -0.05)),
             Link(f"{side}Ankle", 0.13, "sphere", (0.018,)),
-            Link(f"{side}Foot", 0.16, "box", (0.16, 0.08, 0.02), (0.02, 0.0, -0.035), color="white"),
+            Link(
+                f"{side}Foot", 0.16, "box", (0.16, 0.08, 0.02), (0.02, 0.0, -0.035), color="white"
+            ),
         )
     ],
 ]
@@ -83,18 +85,70 @@ def _arm(side: str) -> list[Joint]:
     roll = (-0.3142, 1.3265) if side == "L" else (-1.3265, 0.3142)
     elbow = (-1.5446, -0.0349) if side == "L" else (0.0349, 1.5446)
     return [
-        Joint(f"{side}ShoulderPitch", "torso", f"{side}Shoulder", (0.0, s * 0.098, 0.10),
-              (0, 1, 0), -2.0857, 2.0857, 8.27, 1.3),
-        Joint(f"{side}ShoulderRoll", f"{side}Shoulder", f"{side}Bicep", (0.0, 0.0, 0.0),
-              (0, 0, 1), *roll, 7.19, 1.3),
-        Joint(f"{side}ElbowYaw", f"{side}Bicep", f"{side}Elbow", (0.105, s * 0.015, 0.0),
-              (1, 0, 0), -2.0857, 2.0857, 8.27, 1.3),
-        Joint(f"{side}ElbowRoll", f"{side}Elbow", f"{side}ForeArm", (0.0, 0.0, 0.0),
-              (0, 0, 1), *elbow, 7.19, 1.3),
-        Joint(f"{side}WristYaw", f"{side}ForeArm", f"{side}Wrist", (0.05595, 0.0, 0.0),
-              (1, 0, 0), -1.8238, 1.8238, 24.6, 0.4),
-        Joint(f"{side}Hand", f"{side}Wrist", f"{side}Finger", (0.06, 0.0, 0.0),
-              (0, 1, 0), 0.0, 1.0, 8.33, 0.3),
+        Joint(
+            f"{side}ShoulderPitch",
+            "torso",
+            f"{side}Shoulder",
+            (0.0, s * 0.098, 0.10),
+            (0, 1, 0),
+            -2.0857,
+            2.0857,
+            8.27,
+            1.3,
+        ),
+        Joint(
+            f"{side}ShoulderRoll",
+            f"{side}Shoulder",
+            f"{side}Bicep",
+            (0.0, 0.0, 0.0),
+            (0, 0, 1),
+            *roll,
+            7.19,
+            1.3,
+        ),
+        Joint(
+            f"{side}ElbowYaw",
+            f"{side}Bicep",
+            f"{side}Elbow",
+            (0.105, s * 0.015, 0.0),
+            (1, 0, 0),
+            -2.0857,
+            2.0857,
+            8.27,
+            1.3,
+        ),
+        Joint(
+            f"{side}ElbowRoll",
+            f"{side}Elbow",
+            f"{side}ForeArm",
+            (0.0, 0.0, 0.0),
+            (0, 0, 1),
+            *elbow,
+            7.19,
+            1.3,
+        ),
+        Joint(
+            f"{side}WristYaw",
+            f"{side}ForeArm",
+            f"{side}Wrist",
+            (0.05595, 0.0, 0.0),
+            (1, 0, 0),
+            -1.8238,
+            1.8238,
+            24.6,
+            0.4,
+        ),
+        Joint(
+            f"{side}Hand",
+            f"{side}Wrist",
+            f"{side}Finger",
+            (0.06, 0.0, 0.0),
+            (0, 1, 0),
+            0.0,
+            1.0,
+            8.33,
+            0.3,
+        ),
     ]
 
 
@@ -104,21 +158,67 @@ def _leg(side: str) -> list[Joint]:
     joints = []
     if side == "L":
         # NAO's two hip yaw-pitch joints are driven by one motor: the model has the left one only.
-        joints.append(Joint("LHipYawPitch", "torso", "LPelvis", (0.0, 0.05, -0.085),
-                            (0, HALF, -HALF), -1.1453, 0.7408, 4.16, 3.3))
+        joints.append(
+            Joint(
+                "LHipYawPitch",
+                "torso",
+                "LPelvis",
+                (0.0, 0.05, -0.085),
+                (0, HALF, -HALF),
+                -1.1453,
+                0.7408,
+                4.16,
+                3.3,
+            )
+        )
         hip_parent, hip_xyz = "LPelvis", (0.0, 0.0, 0.0)
     else:
         hip_parent, hip_xyz = "torso", (0.0, -0.05, -0.085)
     return joints + [
         Joint(f"{side}HipRoll", hip_parent, f"{side}Hip", hip_xyz, (1, 0, 0), *hip_roll, 4.16, 3.3),
-        Joint(f"{side}HipPitch", f"{side}Hip", f"{side}Thigh", (0.0, 0.0, 0.0),
-              (0, 1, 0), -1.5358, 0.4840, 6.40, 3.0),
-        Joint(f"{side}KneePitch", f"{side}Thigh", f"{side}Tibia", (0.0, 0.0, -0.10),
-              (0, 1, 0), -0.0923, 2.1125, 6.40, 3.0),
-        Joint(f"{side}AnklePitch", f"{side}Tibia", f"{side}Ankle", (0.0, 0.0, -0.1029),
-              (0, 1, 0), -1.1895, 0.9227, 6.40, 3.0),
-        Joint(f"{side}AnkleRoll", f"{side}Ankle", f"{side}Foot", (0.0, 0.0, 0.0),
-              (1, 0, 0), *ankle_roll, 4.16, 3.3),
+        Joint(
+            f"{side}HipPitch",
+            f"{side}Hip",
+            f"{side}Thigh",
+            (0.0, 0.0, 0.0),
+            (0, 1, 0),
+            -1.5358,
+            0.4840,
+            6.40,
+            3.0,
+        ),
+        Joint(
+            f"{side}KneePitch",
+            f"{side}Thigh",
+            f"{side}Tibia",
+            (0.0, 0.0, -0.10),
+            (0, 1, 0),
+            -0.0923,
+            2.1125,
+            6.40,
+            3.0,
+        ),
+        Joint(
+            f"{side}AnklePitch",
+            f"{side}Tibia",
+            f"{side}Ankle",
+            (0.0, 0.0, -0.1029),
+            (0, 1, 0),
+            -1.1895,
+            0.9227,
+            6.40,
+            3.0,
+        ),
+        Joint(
+            f"{side}AnkleRoll",
+            f"{side}Ankle",
+            f"{side}Foot",
+            (0.0, 0.0, 0.0),
+            (1, 0, 0),
+            *ankle_roll,
+            4.16,
+            3.3,
+        ),
     ]
 
 
@@ -201,11 +301,13 @@ def _joint_xml(joint: Joint) -> str:
 def render() -> str:
     """The URDF text, deterministic."""
     materials = "\n".join(
-        f'  <material name="{name}"><color rgba="{rgba}"/></material>' for name, rgba in COLORS.items()
+        f'  <material name="{name}"><color rgba="{rgba}"/></material>'
+        for name, rgba in COLORS.items()
     )
     body = "\n".join([_link_xml(link) for link in LINKS] + [_joint_xml(j) for j in JOINTS])
     header = "<!-- Generated by playback/robot/build_urdf.py: edit that file, not this one. -->"
-    return f'<?xml version="1.0"?>\n{header}\n<robot name="humanoid25">\n{materials}\n{body}\n</robot>\n'
+    robot = f'<robot name="humanoid25">\n{materials}\n{body}\n</robot>\n'
+    return f'<?xml version="1.0"?>\n{header}\n{robot}'
 
 
 def main() -> None:
