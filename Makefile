@@ -54,7 +54,7 @@ test-newest: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/ruff format --check pipeline ingest dictionary playback tests benchmarks docs/hooks
+	$(BIN)/ruff format --check pipeline ingest dictionary playback tests benchmarks samples .ci docs/hooks
 	$(BIN)/python -m mypy ingest dictionary playback pipeline
 	PYTHONPATH=.ci $(BIN)/lint-imports
 

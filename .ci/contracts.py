@@ -24,9 +24,18 @@ class NoForeignPrivateImports(Contract):
                 continue
             for imported in sorted(graph.find_modules_directly_imported_by(importer)):
                 parts = imported.split(".")
-                if parts[0] in roots and parts[0] != top and any(p.startswith("_") for p in parts[1:]):
-                    lines = [d["line_number"] for d in graph.get_import_details(importer=importer, imported=imported)]
-                    broken.append(f"{importer} imports {imported} (line {', '.join(map(str, lines))})")
+                if (
+                    parts[0] in roots
+                    and parts[0] != top
+                    and any(p.startswith("_") for p in parts[1:])
+                ):
+                    lines = [
+                        d["line_number"]
+                        for d in graph.get_import_details(importer=importer, imported=imported)
+                    ]
+                    broken.append(
+                        f"{importer} imports {imported} (line {', '.join(map(str, lines))})"
+                    )
         return ContractCheck(kept=not broken, metadata={"broken": broken})
 
     def render_broken_contract(self, check: ContractCheck) -> None:

@@ -21,18 +21,51 @@ RATE_HZ = 99.84
 # robot = AXES @ lab, i.e. --axes=-z,-x,y: robot x = -lab z, robot y = -lab x, robot z = lab y.
 AXES = np.array([[0, 0, -1], [-1, 0, 0], [0, 1, 0]], dtype=float)
 LAB_ORIGIN_MM = np.array([1240.0, 1185.0, 1630.0])  # where the hand starts, in the lab
-LED_OFFSETS_MM = np.array([[0.0, 32.0, 0.0], [26.0, -16.0, 0.0], [-26.0, -16.0, 9.0]])  # on the back of the hand
+LED_OFFSETS_MM = np.array(
+    [[0.0, 32.0, 0.0], [26.0, -16.0, 0.0], [-26.0, -16.0, 9.0]]
+)  # on the back of the hand
 
 SPIRALS = {
     # Each person imitates one stored spiral (three times the robot's size), as in the
     # paper's experiment, with their own tilt, radius wobble and timing.
-    # name: outer radius (m), turns, forward travel (m), axis tilt (deg), tilt azimuth (deg), duration (s)
-    "spiral_a": dict(radius=0.09, turns=2.4, travel=0.06, tilt=23.0, azimuth=4.0, duration=1.8,
-                     delimiter=",", time="time (s)", newline="\n", bom=False),
-    "spiral_b": dict(radius=0.1125, turns=3.0, travel=0.03, tilt=37.0, azimuth=131.0, duration=2.0,
-                     delimiter="\t", time="time (us)", newline="\n", bom=False),
-    "spiral_c": dict(radius=0.0675, turns=1.8, travel=0.09, tilt=44.0, azimuth=228.0, duration=1.6,
-                     delimiter=";", time="time_s", newline="\r\n", bom=True),
+    # name: outer radius (m), turns, forward travel (m), axis tilt (deg), tilt azimuth (deg),
+    # duration (s)
+    "spiral_a": dict(
+        radius=0.09,
+        turns=2.4,
+        travel=0.06,
+        tilt=23.0,
+        azimuth=4.0,
+        duration=1.8,
+        delimiter=",",
+        time="time (s)",
+        newline="\n",
+        bom=False,
+    ),
+    "spiral_b": dict(
+        radius=0.1125,
+        turns=3.0,
+        travel=0.03,
+        tilt=37.0,
+        azimuth=131.0,
+        duration=2.0,
+        delimiter="\t",
+        time="time (us)",
+        newline="\n",
+        bom=False,
+    ),
+    "spiral_c": dict(
+        radius=0.0675,
+        turns=1.8,
+        travel=0.09,
+        tilt=44.0,
+        azimuth=228.0,
+        duration=1.6,
+        delimiter=";",
+        time="time_s",
+        newline="\r\n",
+        bom=True,
+    ),
 }
 
 
@@ -50,11 +83,16 @@ def _axis_frame(tilt_deg: float, azimuth_deg: float) -> np.ndarray:
 
 
 def human_spiral(rng: np.random.Generator, spec: dict, t: np.ndarray) -> np.ndarray:
-    """A hand spiral in the person's frame (x ahead, y left, z up), metres, with human irregularity."""
+    """A hand spiral in the person's frame (x ahead, y left, z up), metres, with human
+    irregularity."""
     # The path: an outward spiral whose radius wobbles a little, as drawn in the air.
     s = np.linspace(0.0, 1.0, 6000)
     angle = 2 * np.pi * spec["turns"] * s
-    radius = spec["radius"] * s**0.95 * (1 + 0.02 * np.sin(3.1 * angle / spec["turns"] + rng.uniform(0, 6)))
+    radius = (
+        spec["radius"]
+        * s**0.95
+        * (1 + 0.02 * np.sin(3.1 * angle / spec["turns"] + rng.uniform(0, 6)))
+    )
     local = np.stack([spec["travel"] * s, radius * np.cos(angle), radius * np.sin(angle)], axis=1)
     # The timing: speed grows with the cube root of the radius (the one-third power law of
     # drawing) under a minimum-jerk envelope, with a slow wobble: people are not metronomes.
@@ -63,7 +101,9 @@ def human_spiral(rng: np.random.Generator, spec: dict, t: np.ndarray) -> np.ndar
     progress = np.concatenate([[0.0], np.cumsum(dt)])
     progress /= progress[-1]
     u = np.clip(t / spec["duration"], 0.0, 1.0)
-    envelope = _min_jerk(u) + 0.006 * np.sin(2 * np.pi * 1.3 * u + rng.uniform(0, 2 * np.pi)) * np.sin(np.pi * u)
+    envelope = _min_jerk(u) + 0.006 * np.sin(
+        2 * np.pi * 1.3 * u + rng.uniform(0, 2 * np.pi)
+    ) * np.sin(np.pi * u)
     at = np.interp(np.clip(envelope, 0.0, 1.0), progress, s)
     hand = np.stack([np.interp(at, s, local[:, k]) for k in range(3)], axis=1)
     return hand @ _axis_frame(spec["tilt"], spec["azimuth"])
@@ -78,7 +118,8 @@ def _rotation(angle: float, axis: int) -> np.ndarray:
 
 
 def leds(rng: np.random.Generator, hand_m: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Three LED positions in the lab frame, mm, shape (n_frames, 3, 3): a rigid hand that turns a little."""
+    """Three LED positions in the lab frame, mm, shape (n_frames, 3, 3): a rigid hand that turns a
+    little."""
     wrist = 0.18 * np.sin(2 * np.pi * 0.4 * t + rng.uniform(0, 6))
     out = np.empty((len(t), 3, 3))
     for f, (p, w) in enumerate(zip(hand_m, wrist, strict=True)):
@@ -115,16 +156,21 @@ def write_csv(path: Path, spec: dict, t: np.ndarray, positions: np.ndarray) -> N
 def write_sticks(path: Path) -> None:
     """A scripted gamepad: 6 s at 50 Hz, two presses of execute."""
     t = np.arange(0.0, 6.0, 0.02)
-    axes = np.stack([
-        0.8 * np.sin(2 * np.pi * 0.25 * t),
-        np.clip(1.5 * (t - 3.0) / 3.0, -1.0, 1.0),
-        -0.6 * np.ones_like(t) * (t > 1.0),
-        0.5 * np.cos(2 * np.pi * 0.5 * t),
-    ], axis=1)
+    axes = np.stack(
+        [
+            0.8 * np.sin(2 * np.pi * 0.25 * t),
+            np.clip(1.5 * (t - 3.0) / 3.0, -1.0, 1.0),
+            -0.6 * np.ones_like(t) * (t > 1.0),
+            0.5 * np.cos(2 * np.pi * 0.5 * t),
+        ],
+        axis=1,
+    )
     execute = ((np.abs(t - 2.0) < 0.05) | (np.abs(t - 5.0) < 0.05)).astype(int)
     rows = ["time_s,axis0,axis1,axis2,axis3,button_execute"]
-    rows += [f"{ti:.2f}," + ",".join(f"{a:.4f}" for a in row) + f",{b}" for ti, row, b in zip(t, axes, execute,
-                                                                                            strict=True)]
+    rows += [
+        f"{ti:.2f}," + ",".join(f"{a:.4f}" for a in row) + f",{b}"
+        for ti, row, b in zip(t, axes, execute, strict=True)
+    ]
     path.write_text("\n".join(rows) + "\n")
 
 
@@ -146,8 +192,12 @@ def write_samples(out: Path = HERE, seed: int = SEED) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=HERE, help="folder to write into (default: samples/)")
-    parser.add_argument("--seed", type=int, default=SEED, help=f"random seed (default {SEED}: the shipped files)")
+    parser.add_argument(
+        "--out", type=Path, default=HERE, help="folder to write into (default: samples/)"
+    )
+    parser.add_argument(
+        "--seed", type=int, default=SEED, help=f"random seed (default {SEED}: the shipped files)"
+    )
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     write_samples(args.out, args.seed)
