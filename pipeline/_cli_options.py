@@ -110,11 +110,8 @@ def lazy_choices(**names: Callable[[], Iterable[str]]) -> type[TyperCommand]:
 
 def _choices_enum(option: Option) -> type[enum.Enum]:
     choices = option.allowed() or ()
-    made: type[enum.Enum] = enum.Enum(
-        option.name.title().replace("_", ""),  # type: ignore[assignment,misc]
-        {c: c for c in choices},
-        type=str,
-    )
+    name = option.name.title().replace("_", "")
+    made: type[enum.Enum] = enum.Enum(name, {c: c for c in choices}, type=str)  # type: ignore[misc]
     return made
 
 
