@@ -58,9 +58,8 @@ STRATEGIES = {  # name -> SparseSelector parameters over the paper's rules (Spar
     "magnitude, warp": {"warp": "dp"},
     "best, warp": {"topk": "best", "warp": "dp"},
 }
-DEFAULTS = (
-    "select's defaults"  # SparseSelector() on the default database: what 'pipeline select' does
-)
+# SparseSelector() on the default database: what 'pipeline select' does
+DEFAULTS = "select's defaults"
 FAMILIES = {"tilt": {}, "phase": {"rotation": "phase"}, "tilt+phase": {"rotation": "tilt+phase"}}
 FAMILY_STRATEGIES = ("magnitude", "best", "best, warp")  # on the other readings
 HELD_OUT_SEED = 200_000  # 100000-100039 were a first held-out set, seen before the last change

@@ -47,20 +47,16 @@ from dictionary._subsets import (
     swap_search,
 )
 
-MAX_PAIRS = (
-    100_000_000  # pairs a search may score before it gives up its certificate (k = 5 of 96: 6e7)
-)
+# pairs a search may score before it gives up its certificate (k = 5 of 96: 6e7)
+MAX_PAIRS = 100_000_000
 MAX_NODES = 2_000_000  # nodes a level may keep (each leaf holds up to C(N, 2) pairs)
 NODE_BATCH = 400_000  # node-basis cells expanded at once (a bound batch of 50 MB at k = 6)
-CHUNK = (
-    1_048_576  # leaf pairs scored per array operation: fewer, larger calls beat cache-sized ones
-)
-PIVOT = (
-    1e-9  # a tail basis this close to the span of the later ones ends the tail bounds (they stay E)
-)
-MARGIN = (
-    1e-9  # a node is cut only when its bound is below the incumbent by this share of the energy
-)
+# leaf pairs scored per array operation: fewer, larger calls beat cache-sized ones
+CHUNK = 1_048_576
+# a tail basis this close to the span of the later ones ends the tail bounds (they stay E)
+PIVOT = 1e-9
+# a node is cut only when its bound is below the incumbent by this share of the energy
+MARGIN = 1e-9
 
 
 def _quadratic(g: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

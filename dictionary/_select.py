@@ -321,9 +321,8 @@ class Selection:
     reconstruction_topk: np.ndarray  # (n_features,) = D[:, selected] weights
     lambda_requested: float | None = None  # the lambda asked for, when --max-bases raised it
     exact: bool | None = None  # topk "best": the support is the proven optimum over all k-subsets
-    target: np.ndarray | None = (
-        None  # the demonstration as coded (warped, with a warp), (n_features,)
-    )
+    # the demonstration as coded (warped, with a warp), (n_features,)
+    target: np.ndarray | None = None
     warp: np.ndarray | None = None  # (n_samples,) demonstration sample for each database sample
 
     @property

@@ -85,9 +85,8 @@ class SpiralFamily:
     duration_s: float = 1.2
     axis: tuple[float, float, float] = (1.0, 0.0, 0.0)  # robot x: straight ahead
     reference: tuple[float, float, float] = (0.0, 0.0, 1.0)  # where a spiral starts to turn: up
-    rotation: str = (
-        "tilt"  # what a rotation angle turns: "tilt" (the axis), "tilt+phase" or "phase"
-    )
+    # what a rotation angle turns: "tilt" (the axis), "tilt+phase" or "phase"
+    rotation: str = "tilt"
 
     def __post_init__(self) -> None:
         if len(self.rotation_azimuths_deg) != len(self.rotation_tilts_deg):

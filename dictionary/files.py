@@ -35,14 +35,12 @@ __all__ = [
 TEXT_LIMIT_BYTES = (
     64 << 20
 )  # a settings file, a URDF, a stick script or a JSON result: far below this
-TOML_DEPTH = (
-    64  # tables nested deeper than any real settings file (Python's parser recurses per level)
-)
+# tables nested deeper than any real settings file (Python's parser recurses per level)
+TOML_DEPTH = 64
 
 NAME_MAX_BYTES = 255  # a file name's limit on every file system users write to
-_TMP_BYTES = (
-    200  # what of the output's own name a temporary name keeps: '.NAME.' + 8 random + '.tmp' fits
-)
+# what of the output's own name a temporary name keeps: '.NAME.' + 8 random + '.tmp' fits
+_TMP_BYTES = 200
 
 
 def _short(name: str, limit: int = _TMP_BYTES) -> str:

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 __all__ = ["TRAJECTORY_TOPIC", "is_ros2_name"]
 
-TRAJECTORY_TOPIC = (
-    "/joint_trajectory_controller/joint_trajectory"  # what ros2_control's JTC listens to
-)
+# what ros2_control's JTC listens to
+TRAJECTORY_TOPIC = "/joint_trajectory_controller/joint_trajectory"
 
 
 def is_ros2_name(name: str) -> bool:

@@ -164,9 +164,8 @@ def _integer(spec: str, form: str) -> int:
     return value
 
 
-MAX_TARGET_S = (
-    120.0  # a drawn movement: a target spanning hours is a unit slip, and would run for hours
-)
+# a drawn movement: a target spanning hours is a unit slip, and would run for hours
+MAX_TARGET_S = 120.0
 
 
 def _target_file(path: Path) -> Target:

@@ -2006,9 +2006,8 @@ def _stopped() -> None:
     os._exit(_interrupted_code())
 
 
-MACHINE_FAULT = (
-    74  # sysexits' EX_IOERR: the machine refused (a full disk, a size limit, a read-only mount)
-)
+# sysexits' EX_IOERR: the machine refused (a full disk, a size limit, a read-only mount)
+MACHINE_FAULT = 74
 _FAULT_HINTS = {
     errno.ENOSPC: "free some space, or write elsewhere",
     errno.EDQUOT: "free some of your quota, or write elsewhere",

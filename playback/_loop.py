@@ -176,16 +176,14 @@ class ControlLoop:
         self._epoch_s = 0.0
         self.planner = Planner(background=False)
         self.motion: StreamedMotion | None = None  # the movement being executed, a tick at a time
-        self._eased: tuple[tuple[bytes, bytes], Ease] | None = (
-            None  # the ease-in ready for the next press
-        )
+        # the ease-in ready for the next press
+        self._eased: tuple[tuple[bytes, bytes], Ease] | None = None
         self._ended: StreamedMotion | None = None  # a movement that ended, its report not yet made
         self._live_q: np.ndarray | None = None  # the posture last sent to the live view
         self._live_weights: np.ndarray | None = None  # the weights of the last preview sent there
         self.log: RerunLog | None = None
-        self.live: FoxgloveLive | Ros2Live | _Views | None = (
-            None  # while the session is served live
-        )
+        # while the session is served live
+        self.live: FoxgloveLive | Ros2Live | _Views | None = None
         self.ros2: Ros2Live | None = None  # while a ROS 2 robot is commanded
 
     def run(self) -> SessionReport:

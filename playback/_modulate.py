@@ -113,9 +113,8 @@ class WeightModulator:
     weights: np.ndarray
     rest: np.ndarray
     mapping: Mapping = field(default_factory=Mapping)
-    offset: int = (
-        0  # which kept bases the four axes drive: offset .. offset + 3 (cycled by the pad)
-    )
+    # which kept bases the four axes drive: offset .. offset + 3 (cycled by the pad)
+    offset: int = 0
 
     def __post_init__(self) -> None:
         self.bases = np.asarray(self.bases, dtype=float)

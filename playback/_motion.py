@@ -28,12 +28,10 @@ from playback._sim import Simulation, physics_targets
 LOOP_HZ = 100.0
 VELOCITY_MARGIN = 0.9  # plan for 90 % of each joint's velocity limit
 MIN_EASE_S = 0.4
-LIMIT_MARGIN_RAD = (
-    0.02  # every command stays this far inside the limits: a joint stopped at speed overshoots
-)
-SOFT_BAND_RAD = (
-    0.1  # an executed path bends smoothly towards a limit's margin over this last stretch
-)
+# every command stays this far inside the limits: a joint stopped at speed overshoots
+LIMIT_MARGIN_RAD = 0.02
+# an executed path bends smoothly towards a limit's margin over this last stretch
+SOFT_BAND_RAD = 0.1
 
 
 def quintic(q0: np.ndarray, q1: np.ndarray, n: int) -> np.ndarray:
@@ -153,9 +151,8 @@ class PlannedMotion:
     velocities: np.ndarray
     info: dict
     weights: np.ndarray | None = None
-    complete: bool = (
-        True  # False: only the ease-in, while the rest is being planned (``plan_ease``)
-    )
+    # False: only the ease-in, while the rest is being planned (``plan_ease``)
+    complete: bool = True
 
 
 def plan_motion(

@@ -32,9 +32,8 @@ from playback._modulate import Mapping
 from playback._robot import Robot
 from playback._scene import PlaybackScene
 
-SPEED_MARGIN = (
-    0.8  # of what the joints allow: the tracking controller needs room to catch up and turn
-)
+# of what the joints allow: the tracking controller needs room to catch up and turn
+SPEED_MARGIN = 0.8
 SPEED_COVERAGE = 0.95  # the speed holds at this share of the workspace's points
 CURSOR_MARGIN = 0.8  # the cursor's fastest axis runs at this fraction of the speed limit at most
 # The window opens with this lead-in, the cursor waiting at the target's start: a simple visual

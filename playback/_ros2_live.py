@@ -78,9 +78,8 @@ class Ros2Link:
     feedback: bool = True  # subscribe to the robot's /joint_states and start from its posture
     deadman: str | None = None  # a button that must be held for the robot to move
     feedback_topic: str = "/joint_states"
-    sim_namespace: str | None = (
-        None  # where the simulated robot's topics go; None: SIM_NAMESPACE with feedback
-    )
+    # where the simulated robot's topics go; None: SIM_NAMESPACE with feedback
+    sim_namespace: str | None = None
 
     @property
     def namespace(self) -> str:
@@ -321,9 +320,8 @@ class Ros2Live:
         self._last_tick = time.perf_counter()
         with self._lock:
             if targets is None or not len(targets):
-                self._moving = self._held = self._told_waiting = (
-                    False  # the last command ran to its end, at rest
-                )
+                # the last command ran to its end, at rest
+                self._moving = self._held = self._told_waiting = False
                 return
             if not self._synced:
                 if not self._told_waiting:  # once a movement, not at every tick

@@ -70,21 +70,18 @@ class SessionReport:
     max_joint_limit_violation_rad: float
     settings: dict = field(default_factory=dict)
     files: dict[str, str | None] = field(default_factory=dict)
-    limit_stops: int = (
-        0  # joint-steps that met a hard stop: the physics would have carried them past a limit
-    )
+    # joint-steps that met a hard stop: the physics would have carried them past a limit
+    limit_stops: int = 0
     limit_stop_depth_rad: float = 0.0  # how far past, at most, before the stop
     # Paced sessions only (None for a script run as fast as it can): the wall-clock gaps between
     # ticks.
     tick_gap_ms_max: float | None = None
     tick_gap_ms_p99: float | None = None
-    stalls: int | None = (
-        None  # ticks more than playback._loop.STALL_PERIODS periods after the one before
-    )
+    # ticks more than playback._loop.STALL_PERIODS periods after the one before
+    stalls: int | None = None
     late_plan_ticks: int = 0  # ticks a live movement held still, waiting for the rest of its plan
-    robot: dict | None = (
-        None  # with --ros2: the real robot's feedback, tracking error, stops (Ros2Live.tracking)
-    )
+    # with --ros2: the real robot's feedback, tracking error, stops (Ros2Live.tracking)
+    robot: dict | None = None
 
     @property
     def n_executions(self) -> int:
@@ -129,7 +126,6 @@ class SessionSinks:
     connect: str | None = None
     csv: str | Path | None = None
     foxglove: int | None = None  # a port: the session live over the Foxglove WebSocket protocol
-    ros2: Ros2Link | None = (
-        None  # a ROS 2 graph over Zenoh: the session's topics, and the robot commanded
-    )
+    # a ROS 2 graph over Zenoh: the session's topics, and the robot commanded
+    ros2: Ros2Link | None = None
     compression: str = "lz4"  # of the session MCAP's chunks: lz4, zstd or none

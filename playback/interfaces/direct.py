@@ -55,9 +55,8 @@ class DirectInterface:
     """
 
     name = "direct"
-    trial_kind = (
-        "track"  # a study's trial is a window in which the hand follows a cursor along the target
-    )
+    # a study's trial is a window in which the hand follows a cursor along the target
+    trial_kind = "track"
     finished = False
     n_weights = 0
 
