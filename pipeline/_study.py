@@ -27,7 +27,7 @@ import logging
 import os
 import shutil
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -218,6 +218,16 @@ class StudySettings:
     ``speed_m_s`` and ``time_scale`` of None are derived (the direct
     interface's speed from the robot's joint velocity limits, the cursor's
     stretch so the speed can follow the target); a number sets them.
+
+    Attributes
+    ----------
+    selection, interface, operator, target, participant : str
+    trials, practice : int
+        Trials in all, and how many of the first are practice (recorded, flagged, counted in no
+        statistic).
+    speed_m_s, time_scale : float or None
+    mapping : dict or None
+        The stick mapping's values (``Mapping.to_dict()``), for the spiral interface.
     """
 
     selection: str
@@ -229,18 +239,62 @@ class StudySettings:
     speed_m_s: float | None = None
     time_scale: float | None = None
     mapping: dict | None = None
-    practice: int = 0  # the first trials, recorded and flagged, counted in no statistic
+    practice: int = 0
 
-    def difference(self, other: dict) -> str | None:
+    @classmethod
+    def from_dict(cls, values: object, path: Path) -> StudySettings:
+        """The settings ``study.json`` stores, every field checked (a file from before ``practice``
+        has none).
+
+        Parameters
+        ----------
+        values : object
+            The file's ``settings``.
+        path : Path
+            The file, for the messages.
+
+        Returns
+        -------
+        StudySettings
+        """
+        if not isinstance(values, dict):
+            raise BatchError("settings must be an object", path=path, field="settings")
+        known = {f.name: f for f in fields(cls)}
+        unknown = sorted(set(values) - set(known))
+        missing = [
+            name for name in ("selection", "interface", "operator", "target") if name not in values
+        ]
+        if unknown or missing:
+            what = f"unknown {', '.join(unknown)}" if unknown else f"no {', '.join(missing)}"
+            raise BatchError(f"settings: {what}", path=path, hint="use a new --out folder")
+        for name, value in values.items():
+            if not _fits(name, value):
+                raise BatchError(f"{value!r} is not a {name}", path=path, field=f"settings.{name}")
+        return cls(**values)
+
+    def to_dict(self) -> dict:
+        """The JSON ``study.json`` stores."""
+        return asdict(self)
+
+    def difference(self, other: StudySettings) -> str | None:
         """The first setting (other than ``trials``, which may grow) that differs from a stored
         study's."""
         for key, value in asdict(self).items():
-            stored = other.get(
-                key, 0 if key == "practice" else "(not stored)"
-            )  # before practice: none
+            stored = getattr(other, key)
             if key != "trials" and stored != value:
                 return f"{key} is {stored!r} there, {value!r} now"
         return None
+
+
+def _fits(name: str, value: object) -> bool:
+    """Whether a stored setting has its field's type (a whole number is a fine float)."""
+    if name in ("trials", "practice"):
+        return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+    if name in ("speed_m_s", "time_scale"):
+        return value is None or (isinstance(value, int | float) and not isinstance(value, bool))
+    if name == "mapping":
+        return value is None or isinstance(value, dict)
+    return isinstance(value, str)
 
 
 @dataclass(frozen=True)
@@ -578,14 +632,12 @@ def _resume(
     if stored.is_file():
         try:
             before = json.loads(stored.read_text(encoding="utf-8"))
-            settings_before, conditions = (
-                before["settings"],
-                StudyConditions(**before["conditions"]),
-            )
+            conditions = StudyConditions(**before["conditions"])
         except (OSError, ValueError, KeyError, TypeError):
             raise BatchError(
                 f"{stored}: not a study file of this version", hint="use a new --out folder"
             ) from None
+        settings_before = StudySettings.from_dict(before.get("settings"), stored)
         changed = settings.difference(settings_before)
         if changed:
             raise BatchError(
@@ -613,7 +665,7 @@ def _resume(
         stored,
         {
             "schema_version": STUDY_SCHEMA,
-            "settings": asdict(settings),
+            "settings": settings.to_dict(),
             "conditions": asdict(conditions),
             "fair": conditions.fair,
             "selection_sha256": selection_sha256,
