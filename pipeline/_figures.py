@@ -26,6 +26,7 @@ import numpy as np
 
 from dictionary import SelectionFile, SparseSelector
 from ingest import IngestOptions, ingest_file
+from pipeline._command_options import FIGURES_OPTIONS
 from pipeline._database import resolve_database
 from pipeline._demo import SAMPLE_OPTIONS, samples_dir
 from pipeline._plots import _axes3d, _save, plt
@@ -486,11 +487,11 @@ def _window(mcap: Path, row: dict) -> np.ndarray:
 def make_figures(
     out: Path,
     *,
-    operators: int = 10,
-    trials: int = 30,
+    operators: int = FIGURES_OPTIONS.default("operators"),
+    trials: int = FIGURES_OPTIONS.default("trials"),
     participants: Sequence[Path] = (),
     database: Path | None = None,
-    workers: int = 2,
+    workers: int = FIGURES_OPTIONS.default("workers"),
     progress=lambda: None,
     paper: bool = False,
     interfaces: Sequence[str] = (),

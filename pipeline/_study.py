@@ -35,6 +35,7 @@ import numpy as np
 
 from dictionary import MovementDatabase, write_atomic
 from dictionary.files import read_text, remove_stale_temporaries
+from pipeline._command_options import STUDY_OPTIONS
 from pipeline._errors import BatchError
 from pipeline._play import open_device, scene_and_database
 from pipeline._select import read_selection, write_json
@@ -234,8 +235,8 @@ class StudySettings:
     interface: str
     operator: str
     target: str
-    trials: int = 30
-    participant: str = "P01"
+    trials: int = STUDY_OPTIONS.default("trials")
+    participant: str = STUDY_OPTIONS.default("participant")
     speed_m_s: float | None = None
     time_scale: float | None = None
     mapping: dict | None = None

@@ -34,6 +34,7 @@ from dictionary.files import check_outputs, file_sha256
 from ingest import INGEST_OPTIONS, IngestError
 from ingest.ros2_names import TRAJECTORY_TOPIC
 from pipeline._cli_options import Group, choice_parser, lazy_choices, option_values, with_options
+from pipeline._command_options import FIGURES_OPTIONS, PLAY_OPTIONS, STUDY_OPTIONS, auto_as_none
 from pipeline._errors import BatchError
 from playback import PlaybackError
 
@@ -218,7 +219,13 @@ def _as_typed(text: str, argv: list[str] | None = None) -> str:
     ``-k``)."""
     argv = sys.argv[1:] if argv is None else argv
     flags = dict(_OTHER_FLAGS)
-    for option in (*INGEST_OPTIONS, *SELECT_OPTIONS):
+    for option in (
+        *INGEST_OPTIONS,
+        *SELECT_OPTIONS,
+        *PLAY_OPTIONS,
+        *STUDY_OPTIONS,
+        *FIGURES_OPTIONS,
+    ):
         typed = option.short if option.short and option.short in argv else option.flag
         flags[option.field] = flags[option.name] = typed
     return as_flags(text, flags)
@@ -906,6 +913,7 @@ def batch_command(
 
 
 @app.command("play", cls=lazy_choices(interface=lambda: _interface_names()))
+@with_options(PLAY_OPTIONS, panel="Playback")
 def play_command(
     selection: Annotated[Path, typer.Argument(help="SELECTION.json from 'pipeline select'.")],
     *,
@@ -928,14 +936,8 @@ def play_command(
     mapping: Annotated[
         Path | None, typer.Option(help="Stick mapping TOML (mode, gain, deadzone, clamp).")
     ] = None,
-    gain: Annotated[
-        float | None, typer.Option(help="Full deflection changes a weight by gain * |weight|.")
-    ] = None,
     record: Annotated[
         Path | None, typer.Option(help="Write what the pad did as a replayable stick CSV.")
-    ] = None,
-    duration: Annotated[
-        float | None, typer.Option(help="Stop a live session after this many seconds.")
     ] = None,
     csv: Annotated[
         Path | None, typer.Option(help="Also write the executed joint trajectories as a CSV.")
@@ -949,9 +951,6 @@ def play_command(
             "sticks move the hand), or one a plugin adds.",
         ),
     ] = "spiral",
-    speed: Annotated[
-        float, typer.Option(help="Direct interface: hand speed at full deflection, m/s.")
-    ] = 0.1,
     foxglove: Annotated[
         int | None,
         typer.Option(
@@ -1027,6 +1026,7 @@ def play_command(
         ),
     ] = False,
     as_json: JsonOption = False,
+    options: dict,
 ) -> None:
     """Drive the kept weights with a gamepad or a script; execute on the simulated humanoid; log it
     all."""
@@ -1038,17 +1038,7 @@ def play_command(
     if dry_run:
         return _dry_run(link, as_json)
 
-    for option, value, low in (
-        ("--speed", speed, 0.0),
-        ("--gain", gain, 0.0),
-        ("--duration", duration, 0.0),
-    ):
-        if (
-            value is not None
-            and not (math.isfinite(value) and value >= low)
-            or (option != "--gain" and value == 0)
-        ):
-            raise PlaybackError(f"must be a finite number above {low:g}, not {value}", field=option)
+    gain, duration, speed = options["gain"], options["duration"], options["speed"]
     chosen = (
         Mapping.from_toml(mapping, gain=gain)
         if mapping
@@ -1315,6 +1305,7 @@ app.add_typer(study_app, name="study")
 
 
 @study_app.command("run", cls=lazy_choices(interface=lambda: _study_interfaces()))
+@with_options(STUDY_OPTIONS, panel="Trials")
 def study_command(
     selection: Annotated[
         Path, typer.Argument(help="The SELECTION.json to study.", metavar="SELECTION.json")
@@ -1347,31 +1338,13 @@ def study_command(
             "or a target JSON."
         ),
     ] = None,
-    trials: Annotated[int, typer.Option(help="Trials per interface.")] = 30,
     out: Annotated[
         Path | None, typer.Option("--out", "-o", help="The study folder (resumed if it exists).")
     ] = None,
-    participant: Annotated[str, typer.Option(help="Participant id, e.g. P03.")] = "P01",
     database: DatabaseOption = None,
     mapping: Annotated[
         Path | None, typer.Option(help="Stick mapping TOML for the spiral interface.")
     ] = None,
-    speed: Annotated[
-        str,
-        typer.Option(
-            help="Direct interface: hand speed per axis at full deflection, m/s; 'auto' derives it "
-            "from the "
-            "robot's joint velocity limits."
-        ),
-    ] = "auto",
-    time_scale: Annotated[
-        str,
-        typer.Option(
-            "--time-scale",
-            help="Direct interface: the cursor takes the target's duration times this; 'auto' "
-            "stretches it just enough for the speed to follow the target.",
-        ),
-    ] = "auto",
     rerun: Annotated[
         str | None, typer.Option(help="'serve': a Rerun server the viewer attaches to, live.")
     ] = None,
@@ -1401,6 +1374,7 @@ def study_command(
         ),
     ] = False,
     as_json: JsonOption = False,
+    options: dict,
 ) -> None:
     """Target-following trials with a person or the model operator (the paper's figures 6 and 7);
     resumable.
@@ -1411,8 +1385,7 @@ def study_command(
     from pipeline._study import StudyIncomplete, StudySettings, counterbalanced, run_study
     from playback import Mapping
 
-    if not trials >= 1:
-        raise BatchError(f"--trials: must be at least 1, not {trials}")
+    trials, participant = options["trials"], options["participant"]
     if paper:
         from pipeline._play import check_paper_selection
         from pipeline._select import read_selection
@@ -1423,10 +1396,7 @@ def study_command(
         blocks, trials, practice = _planned_blocks(plan, participant, target)
     else:
         practice = 0
-    speed_m_s, scale = (
-        _auto_number("--speed", speed, 1e-6),
-        _auto_number("--time-scale", time_scale, 0.1),
-    )
+    speed_m_s, scale = auto_as_none(options["speed"]), auto_as_none(options["time_scale"])
     if operator is None or (target is None and not blocks) or out is None:
         raise BatchError(
             "study needs --operator, --target (or --plan) and --out", hint="see 'pipeline study -h'"
@@ -1480,19 +1450,6 @@ def study_command(
         _questionnaire_after_block(out, participant, name, answers, live)
     payload = reports[0] if len(reports) == 1 else {"studies": reports}
     _emit(as_json, payload, [_study_line(r) for r in reports])
-
-
-def _auto_number(name: str, text: str, low: float) -> float | None:
-    """'auto' (None: derived) or a finite number of at least ``low``."""
-    if text == "auto":
-        return None
-    try:
-        value = float(text)
-    except ValueError:
-        raise BatchError(f"{name}: must be 'auto' or a number, not {text!r}") from None
-    if not (math.isfinite(value) and value >= low):
-        raise BatchError(f"{name}: must be at least {low:g}, not {value}")
-    return value
 
 
 def _percent(value: float | None) -> str:
@@ -1735,21 +1692,17 @@ def _summary_lines(info: dict) -> list[str]:
 
 
 @app.command("figures", cls=lazy_choices(interface=lambda: _interface_names()))
+@with_options(FIGURES_OPTIONS, panel="Model studies")
 def figures_command(
     *,
     out: Annotated[
         Path,
         typer.Option("--out", "-o", help="Folder for fig4.png, fig6.png, fig7.png, figures.json."),
     ],
-    operators: Annotated[
-        int, typer.Option(help="Model operators (seeds 0..N-1) for Fig. 6 and 7.")
-    ] = 10,
-    trials: Annotated[int, typer.Option(help="Trials per study.")] = 30,
     participants: Annotated[
         list[Path] | None,
         typer.Option(help="A real participant's study folder to overlay on Fig. 6 (repeatable)."),
     ] = None,
-    workers: Annotated[int, typer.Option(help="Studies run at once (processes).")] = 2,
     interface: Annotated[
         list[str] | None,
         typer.Option(
@@ -1769,14 +1722,13 @@ def figures_command(
         ),
     ] = False,
     as_json: JsonOption = False,
+    options: dict,
 ) -> None:
     """Regenerate the paper's figures 4, 6 and 7 with the model operator (and real participants, if
     given)."""
     from pipeline._figures import make_figures
 
-    for name, value in (("--operators", operators), ("--trials", trials), ("--workers", workers)):
-        if value < 1:
-            raise BatchError(f"{name}: must be at least 1, not {value}")
+    operators, trials, workers = options["operators"], options["trials"], options["workers"]
     from pipeline._figures import variants
 
     chosen = variants(interface or ())

@@ -53,16 +53,16 @@ def _pairs():
             ("play",),
             {
                 "interface": "interface",
-                "speed": "speed_m_s",
+                "speed_option": "speed_m_s",
                 "compression": "compression",
                 "timing": "timing",
             },
             _signature_defaults(play_selection),
         ),
-        (("play",), {"speed": "speed_m_s"}, _signature_defaults(DirectInterface)),
+        (("play",), {"speed_option": "speed_m_s"}, _signature_defaults(DirectInterface)),
         (
             ("study", "run"),
-            {"trials": "trials", "participant": "participant"},
+            {"trials_option": "trials", "participant_option": "participant"},
             _field_defaults(StudySettings),
         ),
         (("study", "plan"), {"trials": "trials", "practice": "practice", "seed": "seed"}, plan),
@@ -73,7 +73,11 @@ def _pairs():
         ),
         (
             ("figures",),
-            {"operators": "operators", "trials": "trials", "workers": "workers"},
+            {
+                "operators_option": "operators",
+                "trials_option": "trials",
+                "workers_option": "workers",
+            },
             _signature_defaults(make_figures),
         ),
         (("demo",), {"sample": "sample"}, _signature_defaults(run_demo)),

@@ -149,7 +149,7 @@ def test_study_inputs_are_refused_in_one_line(tmp_path, selection):
         (["--target", "nowhere.json"], "no such target file"),
         (["--target", "modulated:x"], "is not of the form modulated:SEED"),
         (["--target", "basis:1", "--operator", "model:abc"], "seed must be a whole number"),
-        (["--target", "basis:1", "--trials", "0"], "--trials: must be at least 1"),
+        (["--target", "basis:1", "--trials", "0"], "--trials: must be >= 1"),
     ):
         done = run("study", selection, "--operator", "model:0", *args, "--out", tmp_path / "x")
         assert (
