@@ -86,6 +86,6 @@ FIGURES_OPTIONS = OptionSchema(
 )
 
 
-def auto_as_none(value: object) -> object:
-    """A table value where the word 'auto' means: derive it (None to the library)."""
-    return None if value == "auto" else value
+def auto_as_none(value: object) -> float | None:
+    """A number from a table option that also takes 'auto' (derive it: None to the library)."""
+    return None if value is None or value == "auto" else float(value)  # type: ignore[arg-type]
