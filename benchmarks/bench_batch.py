@@ -38,6 +38,11 @@ RATE_HZ = 100.0
 SECONDS = 10.0
 
 
+def _rows(report):
+    """A batch report's rows as their JSON, keyed as the tables' columns."""
+    return [r.to_dict() for r in report.rows]
+
+
 def write_dataset(root: Path, n: int, seed: int = 7) -> None:
     rng = np.random.default_rng(seed)
     params = SpiralFamily().params()
@@ -64,7 +69,7 @@ def write_dataset(root: Path, n: int, seed: int = 7) -> None:
 
 def _run(dataset: Path, out: Path, workers: int, paper: bool = True) -> dict:
     report = run_batch(dataset, out, workers=workers, paper=paper)
-    ok = [r for r in report.rows if r["status"] == "ok"]
+    ok = [r for r in _rows(report) if r["status"] == "ok"]
     split = {
         k: float(np.mean([r[k] for r in ok])) for k in ("read_s", "clean_s", "select_s", "write_s")
     }

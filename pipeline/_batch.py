@@ -50,7 +50,7 @@ from ingest import (
     write_demonstration,
 )
 from pipeline._batch_jobs import Job, discover, utf8_name
-from pipeline._batch_tables import write_tables
+from pipeline._batch_tables import BatchRow, write_tables
 from pipeline._database import resolve_database, robot_frame
 from pipeline._errors import BatchError
 from pipeline._select import selection_record, write_json
@@ -150,7 +150,7 @@ def _ok_row(sel, demo, timings: dict, warnings: list[str]) -> dict:
     return row | timings
 
 
-def process(job: Job, database: str, out: str) -> dict:
+def process(job: Job, database: str, out: str) -> BatchRow:
     """Ingest and select one recording; write its artifacts and result. Never raises for bad
     input."""
     start = time.perf_counter()
@@ -235,7 +235,7 @@ def process(job: Job, database: str, out: str) -> dict:
             "key": None,
             "error": f"cannot write {folder / 'result.json'} ({exc.strerror})",
         }
-    return row
+    return BatchRow.from_dict(row)
 
 
 def _play(folder: Path, sticks: str, database: Path, compression: str) -> dict:
@@ -264,7 +264,7 @@ def _outputs(folder: Path) -> dict[str, str]:
     return {name: file_sha256(folder / name) for name in OUTPUTS if (folder / name).is_file()}
 
 
-def _reusable(job: Job, out: Path, database_sha256: str) -> dict | None:
+def _reusable(job: Job, out: Path, database_sha256: str) -> BatchRow | None:
     """A finished result of this very job whose files are the ones it wrote (not, say, an ingest run
     into the folder since); None when it must be done again."""
     folder = out / job.folder
@@ -289,7 +289,7 @@ def _reusable(job: Job, out: Path, database_sha256: str) -> dict | None:
             return None
     except OSError:
         return None
-    return row
+    return BatchRow.from_dict(row)
 
 
 # --- the batch --------------------------------------------------------------------------------
@@ -297,7 +297,7 @@ def _reusable(job: Job, out: Path, database_sha256: str) -> dict | None:
 
 @dataclass
 class BatchReport:
-    rows: list[dict]
+    rows: list[BatchRow]
     reused: int
     wall_s: float
     workers: int
@@ -306,11 +306,9 @@ class BatchReport:
     interrupted: bool = False  # Ctrl-C: the rows are those finished (or reused) by then
 
     def summary(self) -> dict:
-        ok = [r for r in self.rows if r["status"] == "ok"]
+        ok = [r for r in self.rows if r.ok]
         done = len(self.rows) - self.reused
-        slowest = sorted((r for r in self.rows if r.get("total_s")), key=lambda r: -r["total_s"])[
-            :5
-        ]
+        slowest = sorted((r for r in self.rows if r.total_s), key=lambda r: -(r.total_s or 0.0))[:5]
         return {
             "recordings": len(self.rows),
             "ok": len(ok),
@@ -322,14 +320,14 @@ class BatchReport:
             "workers": self.workers,
             "scheduler": self.scheduler,
             "interrupted": self.interrupted,
-            "slowest": [{"path": r["path"], "total_s": r["total_s"]} for r in slowest],
-            "error_messages": [
-                {"path": r["path"], "error": r["error"]} for r in self.rows if r["status"] != "ok"
-            ][:20],
+            "slowest": [{"path": r.path, "total_s": r.total_s} for r in slowest],
+            "error_messages": [{"path": r.path, "error": r.error} for r in self.rows if not r.ok][
+                :20
+            ],
             # selections whose kept bases reconstruct poorly (above 25 %) or worse than no movement
             # (above 100 %)
-            "poor_fits": sum(1 for r in ok if (r.get("relative_error_topk") or 0) > POOR_FIT),
-            "worse_than_empty": sum(1 for r in ok if (r.get("relative_error_topk") or 0) > NO_FIT),
+            "poor_fits": sum(1 for r in ok if (r.relative_error_topk or 0) > POOR_FIT),
+            "worse_than_empty": sum(1 for r in ok if (r.relative_error_topk or 0) > NO_FIT),
         }
 
 
@@ -417,15 +415,18 @@ def _job_row(job: Job) -> dict:
     }
 
 
-def _dead_worker_row(job: Job) -> dict:
+def _dead_worker_row(job: Job) -> BatchRow:
     logger.warning("%s: its worker died twice; marked as an error", job.path)
-    return _job_row(job) | {
-        "status": "error",
-        "key": None,
-        "processed_at": utc_now(),
-        "error": "the worker processing it died twice (killed by the operating system: out of "
-        "memory?)",
-    }
+    return BatchRow.from_dict(
+        _job_row(job)
+        | {
+            "status": "error",
+            "key": None,
+            "processed_at": utc_now(),
+            "error": "the worker processing it died twice (killed by the operating system: out of "
+            "memory?)",
+        }
+    )
 
 
 def _run_dask(jobs: list[Job], database: str, out: str, scheduler: str, on_row) -> Iterable[dict]:
@@ -537,7 +538,7 @@ def _run_locked(
     db_path = db_path.resolve()
     db_sha = file_sha256(db_path)
     start = time.perf_counter()
-    rows: dict[str, dict] = {}
+    rows: dict[str, BatchRow] = {}
     todo = []
     for job in jobs:
         row = _reusable(job, out, db_sha)
@@ -548,8 +549,8 @@ def _run_locked(
             on_row(row)
     reused = len(rows)
 
-    def collect(row: dict) -> dict:
-        rows[row["folder"]] = row
+    def collect(row: BatchRow) -> BatchRow:
+        rows[row.folder] = row
         on_row(row)
         return row
 

@@ -22,6 +22,11 @@ CONFIG = 'axes = "-z,-x,y"\nscale = 0.333\n'
 FAST = CONFIG + 'topk = "magnitude"\nwarp = "none"\n'
 
 
+def _rows(report):
+    """A batch report's rows as their JSON, keyed as the tables' columns."""
+    return [r.to_dict() for r in report.rows]
+
+
 def _dataset(root, copies=1, config=FAST):
     """Two participants with the three samples, and one file that is not a recording."""
     for n in range(copies):
@@ -76,8 +81,8 @@ def test_manifest_columns_override_the_config(tmp_path, database_path):
         "path,participant,trial,lambda\np01/spiral_a_0.csv,alice,1,\np01/spiral_b_0.csv,bob,2,0.05\n"
     )
     report = run_batch(manifest, tmp_path / "out")
-    by_path = {r["path"]: r for r in report.rows}
-    assert [r["participant"] for r in report.rows] == ["alice", "bob"]
+    by_path = {r["path"]: r for r in _rows(report)}
+    assert [r["participant"] for r in _rows(report)] == ["alice", "bob"]
     assert json.loads(by_path["p01/spiral_b_0.csv"]["options"]) == {
         "axes": "-z,-x,y",
         "scale": 0.333,
@@ -92,7 +97,7 @@ def test_manifest_columns_override_the_config(tmp_path, database_path):
         '[[recording]]\npath = "p02/spiral_c_0.csv"\nparticipant = "carol"\nk = 3\nsticks = '
         '"sticks.csv"\n'
     )
-    (row,) = run_batch(toml, tmp_path / "out2").rows
+    (row,) = [r.to_dict() for r in run_batch(toml, tmp_path / "out2").rows]
     assert row["status"] == "ok" and len(row["selected"]) == 3 and row["participant"] == "carol"
     # With a stick script, each selection is also played on the robot, for export.
     assert row["max_joint_limit_violation_rad"] == 0.0 and row["hand_error_p95_m"] < 2e-3
@@ -107,7 +112,7 @@ def test_rerun_skips_what_is_done_and_redoes_what_changed(tmp_path, database_pat
     assert (
         again.reused == 3 and again.summary()["processed"] == 1
     )  # only the bad file is tried again
-    assert [r.get("weights") for r in again.rows] == [r.get("weights") for r in first.rows]
+    assert [r.get("weights") for r in _rows(again)] == [r.get("weights") for r in _rows(first)]
     text = (data / "p01" / "spiral_a_0.csv").read_text()
     (data / "p01" / "spiral_a_0.csv").write_text(text.replace("Trial,", "Trial,edited-", 1))
     assert run_batch(data, tmp_path / "out").reused == 2
@@ -163,7 +168,7 @@ def test_two_workers_and_a_dask_cluster_agree_with_one(tmp_path, database_path):
     ) as cluster:
         dask = run_batch(data, tmp_path / "dask", scheduler=cluster.scheduler_address)
     key = ("path", "status", "nnz", "selected", "weights", "relative_error")
-    rows = [[tuple(r.get(k) for k in key) for r in report.rows] for report in (one, two, dask)]
+    rows = [[tuple(r.get(k) for k in key) for r in _rows(report)] for report in (one, two, dask)]
     assert rows[0] == rows[1] == rows[2]
     assert dask.summary()["ok"] == 3
 
@@ -330,7 +335,7 @@ def test_a_dead_worker_is_retried_once_then_its_recording_marked(
         batch, "process", _process_that_kills_its_worker
     )  # forked workers inherit it
     report = run_batch(data, out, workers=2)
-    rows = {r["path"]: r for r in report.rows}
+    rows = {r["path"]: r for r in _rows(report)}
     assert rows["p01/spiral_a_0.csv"]["status"] == "ok"
     assert rows["p02/spiral_c_0.csv"]["status"] == "ok", rows["p02/spiral_c_0.csv"][
         "error"
@@ -354,7 +359,7 @@ def test_a_damaged_result_is_redone_not_fatal(tmp_path, database_path, damage):
     else:
         result.write_text(damage)
     report = run_batch(data, out)
-    rows = {r["path"]: r for r in report.rows}
+    rows = {r["path"]: r for r in _rows(report)}
     assert (
         report.reused == 2 and len(rows) == 4
     )  # the other two reused; the damaged one processed again
@@ -375,10 +380,10 @@ def test_a_manifest_row_naming_a_missing_file_is_an_input_error_row(tmp_path, da
         f'path,axes,scale\n{SAMPLES / "spiral_a.csv"},"-z,-x,y",0.333\ngone.csv,,\n'
     )
     report = run_batch(tmp_path / "m.csv", tmp_path / "out")
-    rows = {r["path"]: r for r in report.rows}
+    rows = {r["path"]: r for r in _rows(report)}
     assert rows["gone.csv"]["status"] == "error" and "no such file" in rows["gone.csv"]["error"]
     assert "internal error" not in rows["gone.csv"]["error"]
-    assert sum(r["status"] == "ok" for r in report.rows) == 1
+    assert sum(r["status"] == "ok" for r in _rows(report)) == 1
 
 
 def test_batch_paper_takes_the_paper_rules_where_the_config_is_silent(
@@ -395,3 +400,27 @@ def test_batch_paper_takes_the_paper_rules_where_the_config_is_silent(
         3,
     )  # k: the config's
     assert selection["database"] == str(paper_database_path)
+
+
+def test_a_batch_row_has_the_tables_columns_in_their_order():
+    from dataclasses import fields
+
+    from pipeline._batch_tables import BatchRow, results_schema
+
+    names = ["lambda" if f.name == "lambda_" else f.name for f in fields(BatchRow)]
+    assert names == results_schema().names
+    row = BatchRow.from_dict(
+        {
+            "path": "a",
+            "participant": None,
+            "trial": None,
+            "source": "a.csv",
+            "folder": "a",
+            "options": "{}",
+            "lambda": 0.001,
+            "status": "ok",
+            "from_a_newer_version": 1,
+        }
+    )
+    assert row.lambda_ == 0.001 and row.ok and row.to_dict()["lambda"] == 0.001
+    assert BatchRow.from_dict(row.to_dict()) == row
