@@ -133,9 +133,8 @@ def bench(minutes: float, markers: int, keep: Path | None, repeat: int = 3) -> d
             path.parent.mkdir(parents=True, exist_ok=True)
             write_recording(path, minutes, markers)
         bare, runs = [], []
-        for _ in range(
-            repeat
-        ):  # interleaved, each in a fresh process: both pay the same cold start
+        # interleaved, each in a fresh process: both pay the same cold start
+        for _ in range(repeat):
             bare.append(bare_read_s(path))
             runs.append(ingest_in_child(path, Path(scratch) / "demo.mcap"))
         bare_s, warm_s, (ingest_s, rss) = (

@@ -41,9 +41,8 @@ from pathlib import Path
 
 import numpy as np
 
-DEMO = Path(
-    "out/demo-paper"
-)  # the paper's path (make demo-paper), on which the published numbers were measured
+# the paper's path (make demo-paper), on which the published numbers were measured
+DEMO = Path("out/demo-paper")
 PERIOD_S = 0.01
 SESSION = """
 import json, sys
@@ -154,9 +153,8 @@ def _robot_side(port: int, seconds: float) -> dict[str, list[float]]:
             sample.payload.to_bytes(), "trajectory_msgs/msg/JointTrajectory"
         )
         first, last = msg.points[0].positions, msg.points[-1].positions
-        arrivals["commands"].append(
-            (time.time(), bool(np.abs(last - first).max() > 1e-4))
-        )  # still on its way
+        # still on its way
+        arrivals["commands"].append((time.time(), bool(np.abs(last - first).max() > 1e-4)))
 
     with zenoh.open(config) as session:
         session.declare_subscriber(
@@ -206,9 +204,8 @@ def measure(
             }
         report = json.loads(session.communicate(timeout=120)[0])
     states = np.array([a for a, _ in arrivals["/joint_states"]])
-    gaps = np.diff(
-        states[len(states) // 20 :]
-    )  # past the first second: the client is subscribed by then
+    # past the first second: the client is subscribed by then
+    gaps = np.diff(states[len(states) // 20 :])
     previews = np.array([a - s * 1e-9 for a, s in arrivals["/hand/preview"]])
     row = {
         "planning": "worker process" if background else "inside the tick (peer)",

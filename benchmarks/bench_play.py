@@ -38,9 +38,8 @@ from playback import (
     play,
 )
 
-DEMO = Path(
-    "out/demo-paper"
-)  # the paper's path (make demo-paper), on which the published numbers were measured
+# the paper's path (make demo-paper), on which the published numbers were measured
+DEMO = Path("out/demo-paper")
 
 
 def _script(path: Path, seconds: float) -> Path:

@@ -23,9 +23,8 @@ import numpy as np
 from pipeline import play_selection, run_demo
 from pipeline._study import StudySettings, run_study
 
-DEMO = Path(
-    "out/demo-paper"
-)  # the paper's path (make demo-paper), on which the published numbers were measured
+# the paper's path (make demo-paper), on which the published numbers were measured
+DEMO = Path("out/demo-paper")
 
 
 def _script(path: Path, executions: int) -> Path:

@@ -125,9 +125,8 @@ def demonstration(seed: int, style: Style | None = None) -> Recording:
     robot = np.concatenate(
         [np.repeat(moving[:1], before, 0), moving, np.repeat(moving[-1:], after, 0)]
     )
-    lab = (
-        np.stack([-robot[:, 1], robot[:, 2], -robot[:, 0]], axis=1) * 1e3
-    )  # robot x,y,z = lab -z,-x,y
+    # robot x,y,z = lab -z,-x,y
+    lab = np.stack([-robot[:, 1], robot[:, 2], -robot[:, 0]], axis=1) * 1e3
     lab += rng.uniform([800, 1000, 1200], [1200, 1400, 1600]) + rng.normal(0, 0.3, lab.shape)
     t = np.arange(len(lab)) / RATE_HZ
     return Recording(

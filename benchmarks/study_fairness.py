@@ -31,9 +31,8 @@ from pipeline import run_demo
 from pipeline._stats import median_ci
 from pipeline._study import StudySettings, run_study
 
-DEMO = Path(
-    "out/demo-paper"
-)  # the paper's path (make demo-paper), on which the published numbers were measured
+# the paper's path (make demo-paper), on which the published numbers were measured
+DEMO = Path("out/demo-paper")
 SPEEDS = (0.1, 0.3, None)  # None: derived from the robot
 SCALES = (1.0, 2.0, None)  # None: just long enough for the speed
 

@@ -24,9 +24,8 @@ from pipeline import run_demo
 from pipeline._study import StudySettings, run_study
 from playback import OperatorParams
 
-DEMO = Path(
-    "out/demo-paper"
-)  # the paper's path (make demo-paper), on which the published numbers were measured
+# the paper's path (make demo-paper), on which the published numbers were measured
+DEMO = Path("out/demo-paper")
 
 
 def sweep(operators: int, trials: int) -> list[dict]:

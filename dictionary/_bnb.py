@@ -140,12 +140,10 @@ class _Tails:
         for b in range(n - 1, -1, -1):
             self.gram[b], self.corr[b], self.explained[b] = g, c, explained
             pivot = g[b, b]
-            if (
-                pivot <= PIVOT
-            ):  # the tail spans (numerically) the rest: no bound below E from here on,
-                self.gram[:b] = np.eye(
-                    n
-                )  # an identity block and no correlation: the bound is E itself
+            # the tail spans (numerically) the rest: no bound below E from here on,
+            if pivot <= PIVOT:
+                # an identity block and no correlation: the bound is E itself
+                self.gram[:b] = np.eye(n)
                 break
             column = g[:, b] / pivot
             explained += c[b] ** 2 / pivot
@@ -206,9 +204,8 @@ class _Search:
                 children = np.concatenate([nodes[start + rows], cols[:, None]], axis=1)
                 grown.append(children[tails.bound(children) > cut])
             nodes = np.concatenate(grown)
-            if (
-                len(nodes) > MAX_NODES
-            ):  # a tree this wide would not be searched within the budget anyway
+            # a tree this wide would not be searched within the budget anyway
+            if len(nodes) > MAX_NODES:
                 return None
         # The leaves are scored in full: stop before the budget is spent on them.
         return None if _pairs(n, nodes[:, -1]).sum() > self.max_pairs else nodes
@@ -274,9 +271,8 @@ class _Search:
             flat = gains.reshape(len(part), -1)
             at = np.argmax(flat, axis=1)
             value = flat[np.arange(len(part)), at]
-            better = (
-                value > best
-            )  # ties keep the earlier block: the lower row, as the whole table would
+            # ties keep the earlier block: the lower row, as the whole table would
+            better = value > best
             width = cols.stop - cols.start
             best[better] = value[better]
             where[better] = (
@@ -328,9 +324,8 @@ class _Search:
             x *= x
             big_r *= big_r
             big_r *= inv_i[:, :, None]
-            np.subtract(
-                d_j[:, None, :], big_r, out=big_r
-            )  # d_j - R_ij^2 / d_i: what j keeps beside T and i
+            # d_j - R_ij^2 / d_i: what j keeps beside T and i
+            np.subtract(d_j[:, None, :], big_r, out=big_r)
             threshold = (floor / (det_t[:, None] * d_safe[:, rows]))[:, :, None]
             bad = (big_r <= threshold) | dead[:, rows, None] if strict else None
             # Clamped, not masked (a mask costs more than the rest): a pair below the threshold

@@ -129,9 +129,8 @@ class MovementDatabase:
             "joint_names": np.array(self.joint_names, dtype=str),
             "metadata": np.array(json.dumps(self.metadata, sort_keys=True)),
         }
-        buffer = (
-            io.BytesIO()
-        )  # built in memory (a few MB): a full disk then fails in one write, not in the zip
+        # built in memory (a few MB): a full disk then fails in one write, not in the zip
+        buffer = io.BytesIO()
         np.savez(buffer, **arrays)
         write_atomic(path, lambda handle: handle.write(buffer.getbuffer()))
         return path

@@ -174,9 +174,8 @@ class OnlineDictionaryLearning(TransformerMixin, BaseEstimator):
         frozen = np.zeros(d.shape[1], dtype=bool)
         frozen[list(self.frozen)] = True
         selector = SparseSelector.lasso(self.lam)
-        rng = np.random.default_rng(
-            [self._order_seed, self.n_steps_]
-        )  # a fresh order each pass, reproducibly
+        # a fresh order each pass, reproducibly
+        rng = np.random.default_rng([self._order_seed, self.n_steps_])
         for i in rng.permutation(len(ys)):
             x = _code(selector, d, ys[i])
             self.A_ += np.outer(x, x)

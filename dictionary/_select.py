@@ -337,9 +337,8 @@ class Selection:
         error = self.relative_error_topk
         if error <= POOR_FIT:
             return []
-        if (
-            self.topk == "magnitude"
-        ):  # the paper's rule: the defaults are what fits people's spirals better
+        # the paper's rule: the defaults are what fits people's spirals better
+        if self.topk == "magnitude":
             tries = (
                 "the defaults fit people's own spirals better: select without `paper` (`topk` "
                 "best, "
@@ -446,9 +445,8 @@ class SparseSelector(RegressorMixin, BaseEstimator):
 
     def problem_for(self, d: np.ndarray) -> LassoProblem:
         """The compiled problem for D, reused while D is the same array."""
-        p: LassoProblem | None = getattr(
-            self, "_problem", None
-        )  # compiled on first use, not in __init__
+        # compiled on first use, not in __init__
+        p: LassoProblem | None = getattr(self, "_problem", None)
         if (
             p is None
             or p.method != self.method
@@ -465,13 +463,14 @@ class SparseSelector(RegressorMixin, BaseEstimator):
         warm : optional basis indices to start the working set with.
         """
         self._check_params()
+        # plain arrays of the wrong length: say it as the toolkit does
         if (
             isinstance(d, np.ndarray)
             and isinstance(y, np.ndarray)
             and d.ndim == 2
             and y.ndim == 1
             and len(y) != len(d)
-        ):  # plain arrays of the wrong length: say it as the toolkit does
+        ):
             raise DatabaseError(
                 f"demonstration has {len(y)} values, the database {len(d)} per basis"
             )
@@ -484,9 +483,8 @@ class SparseSelector(RegressorMixin, BaseEstimator):
             raise DatabaseError("demonstration is empty: every value is 0")
         problem = self.problem_for(d)
         start = time.perf_counter()
-        self._last_support: (
-            np.ndarray | tuple
-        ) = ()  # carried between a warp's rounds, never between fits
+        # carried between a warp's rounds, never between fits
+        self._last_support: np.ndarray | tuple = ()
         if self.warp == "dp":
             if len(y) % 3:
                 raise DatabaseError(

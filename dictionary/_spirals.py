@@ -147,9 +147,8 @@ class SpiralFamily:
 
     def to_dict(self) -> dict:
         values = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
-        if (
-            values["rotation"] == "tilt"
-        ):  # the default: written as before it had a name, so cache keys stay
+        # the default: written as before it had a name, so cache keys stay
+        if values["rotation"] == "tilt":
             del values["rotation"]
         return {"kind": self.kind, **values}
 

@@ -189,9 +189,8 @@ def exact_best(gram: np.ndarray, c: np.ndarray, energy: float, k: int) -> Subset
         b = int(np.argmax(value))
         if value[b] > best_value:
             best_value, best_support = value[b], [*block[b], *divmod(int(best[b]), n)]
-    if (
-        best_support is None
-    ):  # no admissible pair anywhere (collinear or zero columns): the k most correlated
+    # no admissible pair anywhere (collinear or zero columns): the k most correlated
+    if best_support is None:
         return _fit(gram, c, energy, np.argsort(-np.abs(cn), kind="stable")[:k], False, evaluated)
     return _fit(gram, c, energy, best_support, True, evaluated)
 

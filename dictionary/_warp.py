@@ -91,9 +91,8 @@ def _dp(
     m = candidates.shape[1]
     cost = np.where(np.isclose(candidates[0], 0.0), 0.0, np.inf)
     choice = np.zeros((segments, m), dtype=int)
-    owner = np.minimum(
-        (np.arange(n) / span).astype(int), segments - 1
-    )  # the stretch each sample lies in
+    # the stretch each sample lies in
+    owner = np.minimum((np.arange(n) / span).astype(int), segments - 1)
     for s in range(segments):
         a, b = candidates[s], candidates[s + 1]
         slope = (b[None, :] - a[:, None]) / span

@@ -32,9 +32,8 @@ __all__ = [
     "write_atomic",
 ]
 
-TEXT_LIMIT_BYTES = (
-    64 << 20
-)  # a settings file, a URDF, a stick script or a JSON result: far below this
+# a settings file, a URDF, a stick script or a JSON result: far below this
+TEXT_LIMIT_BYTES = 64 << 20
 # tables nested deeper than any real settings file (Python's parser recurses per level)
 TOML_DEPTH = 64
 
@@ -114,12 +113,10 @@ def write_atomic(path: str | Path, write: Callable[[IO[bytes]], object]) -> Path
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(path.parent, path)  # what a killed earlier write of this file left
-    tmp = temporary_path(
-        path
-    )  # carries this process's id: a later run can tell it was left by a kill
-    fd = os.open(
-        tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666
-    )  # as readable as any other result
+    # carries this process's id: a later run can tell it was left by a kill
+    tmp = temporary_path(path)
+    # as readable as any other result
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
         with os.fdopen(fd, "wb") as handle:
             write(handle)
@@ -164,9 +161,8 @@ def read_text(path: str | Path, what: str, error: type[Exception], encoding: str
     path = check_regular(path, what, error, TEXT_LIMIT_BYTES)
     try:
         with open(path, "rb") as handle:
-            data = handle.read(
-                TEXT_LIMIT_BYTES + 1
-            )  # bounded even if the file grows while it is read
+            # bounded even if the file grows while it is read
+            data = handle.read(TEXT_LIMIT_BYTES + 1)
     except OSError as exc:
         raise error(f"{path}: cannot read the {what} ({exc.strerror or exc})") from None
     if len(data) > TEXT_LIMIT_BYTES:

@@ -89,9 +89,8 @@ class Option:
     def describe(self) -> str:
         """The help text with the unit and range (choices are listed by the CLI itself)."""
         extra = [text for text in (self.unit, self.range_text()) if text]
-        return self.help + (
-            f" ({'; '.join(extra)})" if extra else ""
-        )  # not [...]: rich reads that as markup
+        # not [...]: rich reads that as markup
+        return self.help + (f" ({'; '.join(extra)})" if extra else "")
 
     def check(self, value: object, *, where: str | None = None) -> object:
         """The value converted to the option's type, or InputError naming the option and what is
@@ -122,9 +121,8 @@ class Option:
 
     def _convert(self, value: object, where: str | None) -> object:
         kind = self.kind
-        if hasattr(value, "value") and not isinstance(
-            value, str | int | float
-        ):  # an Enum from the CLI
+        # an Enum from the CLI
+        if hasattr(value, "value") and not isinstance(value, str | int | float):
             value = value.value  # type: ignore[attr-defined]
         if kind is str:
             if not isinstance(value, str):

@@ -123,6 +123,5 @@ class Registry(Generic[T]):
             name: ours.index(self._origin(item)) if self._origin(item) in ours else len(ours)
             for name, item in self._items.items()
         }
-        return {
-            name: self._items[name] for name in sorted(self._items, key=rank.__getitem__)
-        }  # stable
+        # stable
+        return {name: self._items[name] for name in sorted(self._items, key=rank.__getitem__)}

@@ -21,9 +21,8 @@ import numpy as np
 
 PART_BYTES = 64 << 20
 SPAN_BYTES = 64 << 10  # narrow() stops halving at this: the line-by-line reader reads no more
-BLOCK_BYTES = (
-    2 << 20
-)  # pyarrow's unit of parallel parsing: 32 per part; each becomes a chunk to copy
+# pyarrow's unit of parallel parsing: 32 per part; each becomes a chunk to copy
+BLOCK_BYTES = 2 << 20
 NULLS = ["", "nan", "NaN", "NAN", "na", "NA", "n/a", "N/A", "-nan"]
 
 
@@ -89,9 +88,8 @@ def read_numeric(
                 pending = reader.submit(parse, spans[i + 1])
             n, arrays = table.num_rows, [table.column(k) for k in range(table.num_columns)]
             del table  # the arrays alone hold the memory now: each is freed once copied
-            if (
-                rows + n > out.shape[1]
-            ):  # the first part, or later rows shorter than the first part's
+            # the first part, or later rows shorter than the first part's
+            if rows + n > out.shape[1]:
                 out = _grown(
                     out,
                     rows,
@@ -149,9 +147,8 @@ def narrow(
             table = _parse(_Slice(handle, middle - start), n_columns, delimiter, columns)
             if rows is None:
                 start, stop = (start, middle) if table is None else (middle, stop)
-            elif (
-                table is None or rows[0] < table.num_rows <= rows[1]
-            ):  # the rows lie on either side
+            # the rows lie on either side
+            elif table is None or rows[0] < table.num_rows <= rows[1]:
                 break
             elif rows[1] < table.num_rows:
                 stop = middle

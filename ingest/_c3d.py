@@ -57,9 +57,8 @@ def read_c3d(path: str | Path, *, units: str | None = None, one_read: bool = Tru
     import c3d
 
     path = Path(path)
-    read_head(
-        path, 512
-    )  # the same one-line errors as every reader for a missing, empty or folder path
+    # the same one-line errors as every reader for a missing, empty or folder path
+    read_head(path, 512)
     caught: list[str] = []
     with open(path, "rb") as handle, warnings.catch_warnings(record=True) as log:
         warnings.simplefilter("always")
@@ -73,9 +72,8 @@ def read_c3d(path: str | Path, *, units: str | None = None, one_read: bool = Tru
             ) from None
         try:
             read = _all_frames(reader, handle, path) if one_read else None
-        except (
-            Exception
-        ):  # a header too odd to decode at once: the package's own loop reads, or refuses, it
+        # a header too odd to decode at once: the package's own loop reads, or refuses, it
+        except Exception:
             read = None
         positions, valid = read if read is not None else _frame_by_frame(reader, path, caught)
         labels, file_units = _labels(reader, n_points), _units(reader)  # reading these warns too

@@ -48,9 +48,8 @@ def _edge_states(
     use = np.logical_and.accumulate(
         inside & ~missing[index] & (np.abs(dt) <= context_s + 1e-9), axis=1
     )
-    u = np.where(
-        use, dt / max(context_s, 1e-9), 0.0
-    )  # in [-1, 1]: the normal equations stay well conditioned
+    # in [-1, 1]: the normal equations stay well conditioned
+    u = np.where(use, dt / max(context_s, 1e-9), 0.0)
     u2 = u * u  # products, not u ** 3: numpy's general power is ten times slower
     values = np.where(use[..., None], track[index], 0.0)  # (g, w, 3)
     r0, r1, r2 = (
@@ -209,9 +208,8 @@ def hand_point(positions: np.ndarray) -> np.ndarray:
         # Summed stretch by stretch of full frames: no temporary the size of the recording.
         starts = _runs(full).ravel()
         starts = starts[:-1] if starts[-1] == len(full) else starts
-        flat = positions.reshape(
-            len(positions), -1
-        )  # a view for C-ordered and column-major arrays alike
+        # a view for C-ordered and column-major arrays alike
+        flat = positions.reshape(len(positions), -1)
         mean_position = (
             np.add.reduceat(flat, starts, axis=0)[0::2].sum(axis=0).reshape(positions.shape[1:])
             / n_full
@@ -255,9 +253,8 @@ def lowpass(signal: np.ndarray, rate_hz: float, cutoff_hz: float, order: int = 4
     if cutoff_hz <= 0 or cutoff_hz >= rate_hz / 2 or n < 16:
         return signal.copy()
     pad = min(n - 1, int(np.ceil(4 * rate_hz / cutoff_hz)))  # four periods of the cut-off
-    tail = min(
-        n - 1, _fast_length(n + 2 * pad) - n - pad
-    )  # a length the FFT is quick at, where it can be
+    # a length the FFT is quick at, where it can be
+    tail = min(n - 1, _fast_length(n + 2 * pad) - n - pad)
     extended = np.concatenate(
         [2 * signal[0] - signal[pad:0:-1], signal, 2 * signal[-1] - signal[-2 : -tail - 2 : -1]]
     )
@@ -477,9 +474,8 @@ def _fast_steps(
     few steps across a gap are taken one by one.
     """
     squared = np.zeros(len(track) - 1)
-    for k in range(
-        track.shape[1]
-    ):  # a coordinate at a time: temporaries of one column, not of the track
+    # a coordinate at a time: temporaries of one column, not of the track
+    for k in range(track.shape[1]):
         step = np.diff(track[:, k])
         squared += step * step  # NaN beside a missing frame: never fast
     limit = (max_speed * np.diff(time_s)) ** 2

@@ -335,9 +335,8 @@ def _fast_body(
     if values.shape[1] < MIN_FRAMES:
         raise _Recheck()
     time_raw, markers = values[0], values[1:].reshape(n_markers, 3, -1)
-    if (
-        row := _first_bad_time(time_raw)
-    ) is not None:  # the lines of the row before it, and its own
+    # the lines of the row before it, and its own
+    if (row := _first_bad_time(time_raw)) is not None:
         raise _Recheck(_row_span(path, parts, (max(row - 1, 0), row), layout))
     largest = max(map_threads(_unseen_and_largest, markers, threads_for(markers.size)), default=0.0)
     if not largest <= 1e7:  # inf, or a value no lab measures

@@ -192,9 +192,8 @@ def _cleaned_markers(
     everything = (
         indices == list(range(len(recording.labels))) and recording.positions.flags.writeable
     )
-    markers = (
-        recording.positions if everything else recording.positions[:, indices]
-    )  # a subset is a copy
+    # a subset is a copy
+    markers = recording.positions if everything else recording.positions[:, indices]
     saved: list[tuple[int, np.ndarray, np.ndarray]] = []  # (marker, frames, raw rows) to put back
     try:
         yield _clean_in_place(recording, markers, indices, options, saved if everything else None)
@@ -212,9 +211,8 @@ def _clean_in_place(
 ) -> tuple[np.ndarray, dict]:
     unit = UNIT_TO_M[recording.units]
     labels = [recording.labels[i] for i in indices]
-    for k, label in enumerate(
-        labels
-    ):  # before anything changes: a refusal leaves nothing to put back
+    # before anything changes: a refusal leaves nothing to put back
+    for k, label in enumerate(labels):
         if np.isnan(markers[:, k, 0]).all():
             raise IngestError(
                 recording.source,
@@ -232,9 +230,8 @@ def _clean_in_place(
         track[glitch] = np.nan
         return len(glitch), fill_gaps(recording.time_s, track, options.max_gap_s, out=track)[1]
 
-    done = map_threads(
-        clean, range(len(labels)), threads_for(markers.size)
-    )  # markers are independent
+    # markers are independent
+    done = map_threads(clean, range(len(labels)), threads_for(markers.size))
     gaps = {label: gap for label, (_, gap) in zip(labels, done, strict=True)}
     report = {
         label: {
@@ -248,9 +245,8 @@ def _clean_in_place(
     }
     rebuilt = 0
     if options.rigid and any(g.unfilled for g in gaps.values()):
-        rebuilt = rigid_fill(markers, tolerance=0.005 / unit, out=markers)[
-            1
-        ]  # 5 mm: beyond that it is not rigid
+        # 5 mm: beyond that it is not rigid
+        rebuilt = rigid_fill(markers, tolerance=0.005 / unit, out=markers)[1]
     return markers, {"markers": report, "rebuilt_rigid": rebuilt, "gaps": gaps}
 
 

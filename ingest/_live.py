@@ -66,9 +66,8 @@ class _Frames:
             self.foreign.add(kind)
             return
         with self.lock:
-            self.times.append(
-                stamp_s if stamp_s > 0 else time.time()
-            )  # a driver that leaves stamps at 0
+            # a driver that leaves stamps at 0
+            self.times.append(stamp_s if stamp_s > 0 else time.time())
             self.markers.append(xyz)
             self.kinds.add(kind)
 

@@ -198,9 +198,8 @@ def read_long_csv(path: str | Path, *, units: str | None = None) -> Recording:
     except _Recheck as recheck:
         if recheck.span is not None:  # find the bad line there first: a big file is not read twice
             _check_span(path, *recheck.span, delimiter, cols, n_header)
-        rows = _parse_rows(
-            path, header_line, delimiter, cols, n_header
-        )  # exact line of what is wrong
+        # exact line of what is wrong
+        rows = _parse_rows(path, header_line, delimiter, cols, n_header)
         _check(path, rows)
     return _to_recording(path, rows, cols, _preamble(lines[: header_line - 1]), units, delimiter)
 

@@ -84,14 +84,12 @@ def _static_frames(demo: Demonstration, stamp_s: float, robot_frame) -> bytes | 
     """/tf_static: lab -> robot_home (a proper rotation only) and robot_home -> the robot's root."""
     from scipy.spatial.transform import Rotation
 
-    links: list[
-        tuple[str, str, np.ndarray, np.ndarray]
-    ] = []  # parent, child, translation, quaternion
+    # parent, child, translation, quaternion
+    links: list[tuple[str, str, np.ndarray, np.ndarray]] = []
     frame = demo.provenance.get("frame") or {}
     axes = np.array(frame.get("lab_axes", np.zeros((3, 3))), dtype=float)
-    if (
-        np.linalg.det(axes) > 0
-    ):  # a mirror is no rotation; a file from before frames were kept has none
+    # a mirror is no rotation; a file from before frames were kept has none
+    if np.linalg.det(axes) > 0:
         links.append(
             (
                 "lab",
@@ -163,12 +161,10 @@ def _write(handle, demo: Demonstration, compression: str, robot_frame) -> None:
             "labels": json.dumps(labels),
             "quality": json.dumps(demo.quality.to_dict()),
             "provenance": json.dumps(demo.provenance),
-            "grid_duration_s": json.dumps(
-                float(demo.time_s[-1] - demo.time_s[0])
-            ),  # the path's own time grid
-            "start_time_ns": json.dumps(
-                start_ns
-            ),  # 0: stamps count from the recording's first frame
+            # the path's own time grid
+            "grid_duration_s": json.dumps(float(demo.time_s[-1] - demo.time_s[0])),
+            # 0: stamps count from the recording's first frame
+            "start_time_ns": json.dumps(start_ns),
             "start_time_source": json.dumps(demo.provenance.get("start_time_source", "none")),
         },
     )
@@ -229,9 +225,8 @@ def read_demonstration(path: str | Path) -> Demonstration:
             reader = decoding_reader(handle)
             meta = {m.name: m.metadata for m in reader.iter_metadata()}
             messages = [msg for _, _, _, msg in reader.iter_decoded_messages(topics=[HAND_TOPIC])]
-    except (
-        Exception
-    ) as exc:  # mcap, lz4, zstd and the CDR decoder raise unrelated types on a damaged file
+    # mcap, lz4, zstd and the CDR decoder raise unrelated types on a damaged file
+    except Exception as exc:
         raise IngestError(
             path,
             f"not a readable demonstration MCAP ({type(exc).__name__}: {str(exc)[:120]})",
@@ -249,9 +244,8 @@ def read_demonstration(path: str | Path) -> Demonstration:
         _field(path, info, "quality", dict),
         _field(path, info, "provenance", dict),
     )
-    if (
-        "grid_duration_s" in info
-    ):  # stamped at the movement's times; the demonstration's grid is stored
+    # stamped at the movement's times; the demonstration's grid is stored
+    if "grid_duration_s" in info:
         duration = _field(path, info, "grid_duration_s", float)
         if not (np.isfinite(duration) and 0 < duration < 3600):
             raise IngestError(

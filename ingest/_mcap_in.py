@@ -130,9 +130,8 @@ def _choose(path: Path, available: list[dict], topic: str | None) -> list[dict]:
     else:
         chosen = [t for t in available if t["type"] in SUPPORTED]
         if any(t["topic"] == "/mocap/markers" for t in chosen):
-            chosen = [
-                t for t in chosen if t["topic"] == "/mocap/markers"
-            ]  # a demonstration's raw markers
+            # a demonstration's raw markers
+            chosen = [t for t in chosen if t["topic"] == "/mocap/markers"]
         kinds = {t["type"] for t in chosen}
         if len(chosen) > 1 and not kinds <= PER_TOPIC:
             raise IngestError(
@@ -222,9 +221,8 @@ def _samples(path: Path, chosen: list[dict]) -> tuple[dict, dict]:
                 frames[t].update(_points(kind, channel.topic, msg))
     except IngestError:
         raise
-    except (
-        Exception
-    ) as exc:  # mcap, protobuf and the ROS 2 decoder raise unrelated types on a cut file
+    # mcap, protobuf and the ROS 2 decoder raise unrelated types on a cut file
+    except Exception as exc:
         raise _open_error(path, exc) from None
     return frames, meta
 

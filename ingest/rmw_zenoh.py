@@ -96,9 +96,8 @@ class Qos:
         )
 
 
-LATCHED = Qos(
-    durability="transient_local", depth=1
-)  # /tf_static and /robot_description, as ROS 2 latches them
+# /tf_static and /robot_description, as ROS 2 latches them
+LATCHED = Qos(durability="transient_local", depth=1)
 
 
 def mangle(name: str) -> str:
@@ -254,9 +253,8 @@ def session_config(endpoint: str):
         config.insert_json5("listen/endpoints", "[]")
         config.insert_json5("scouting/multicast/enabled", "false")
         config.insert_json5("scouting/gossip/enabled", "false")
-    config.insert_json5(
-        "timestamping/enabled", "true"
-    )  # transient local's cache orders samples by time stamp
+    # transient local's cache orders samples by time stamp
+    config.insert_json5("timestamping/enabled", "true")
     # A router that does not answer is an error now, not a session that silently waits for one.
     config.insert_json5("connect/timeout_ms", str(CONNECT_TIMEOUT_MS))
     config.insert_json5("connect/exit_on_failure", "true")

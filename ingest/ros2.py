@@ -242,9 +242,8 @@ def _path_layout(frame_id: str, n: int) -> tuple[bytes, np.ndarray, np.ndarray]:
     header.uint32(n)
     stamps, lengths, poses = [4], [], []
     at = len(header.buffer)
-    for _ in range(
-        n
-    ):  # integers only: a long executed path is laid out in a fraction of a millisecond
+    # integers only: a long executed path is laid out in a fraction of a millisecond
+    for _ in range(n):
         at += -(at - 4) % 4
         stamps.append(at)
         lengths.append(at + 8)

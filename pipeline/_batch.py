@@ -282,9 +282,8 @@ def _reusable(job: Job, out: Path, database_sha256: str) -> BatchRow | None:
     try:
         if row.get("key") != job_key(job, database_sha256):
             return None
-        if outputs is not None and outputs != _outputs(
-            folder
-        ):  # a result from before outputs were kept: as is
+        # a result from before outputs were kept: as is
+        if outputs is not None and outputs != _outputs(folder):
             logger.warning("%s: its files changed since the batch wrote them; done again", folder)
             return None
     except OSError:

@@ -96,9 +96,8 @@ def _checked(values: dict, where: str, text: str | None = None) -> dict:
 def read_config(path: Path) -> dict:
     """Options from a TOML file whose keys are option names (e.g. axes = "-z,-x,y", lambda =
     0.001)."""
-    values = read_toml(
-        path, "config file", BatchError
-    )  # a regular file it could read: reading it again is safe
+    # a regular file it could read: reading it again is safe
+    values = read_toml(path, "config file", BatchError)
     return _checked(values, str(path), read_text(path, "config file", BatchError))
 
 

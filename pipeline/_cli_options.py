@@ -159,9 +159,8 @@ def with_options(
     table = OptionSchema(tuple(o for schema in schemas for o in schema if o.name not in skip))
 
     def decorate(command: Callable) -> Callable:
-        signature = inspect.signature(
-            command, eval_str=True
-        )  # the command's own annotations, evaluated
+        # the command's own annotations, evaluated
+        signature = inspect.signature(command, eval_str=True)
         own = [p for p in signature.parameters.values() if p.name != "options"]
 
         @functools.wraps(command)

@@ -201,9 +201,8 @@ def resolve_database(
     if cached.exists():
         try:
             return load_database(cached), cached
-        except (
-            DatabaseError
-        ) as exc:  # the cache is the toolkit's own: a damaged copy is built again
+        # the cache is the toolkit's own: a damaged copy is built again
+        except DatabaseError as exc:
             logger.warning(
                 "the cached database %s is damaged (%s); building it again", cached, exc.problem
             )

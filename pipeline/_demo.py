@@ -96,9 +96,8 @@ def run_demo(
         mcap=files["joints.mcap"],
         timing="database" if paper else "auto",
     )
-    if (
-        report.interrupted
-    ):  # Ctrl-C or SIGTERM during the play step: its files are whole, the demo is not
+    # Ctrl-C or SIGTERM during the play step: its files are whole, the demo is not
+    if report.interrupted:
         raise KeyboardInterrupt
     progress(f"played {report.n_executions} movement(s)")
     return {

@@ -57,9 +57,8 @@ def _modulated(selection: SelectionFile, db, extreme: float = 1.0) -> list[np.nd
     """y~ with each stick axis at +-extreme in turn (the paper's Fig. 4 (C), (F), (I))."""
     x = selection.x_star.copy()
     if not selection.keeps_rest:
-        x = np.zeros_like(
-            x
-        )  # a refit rule's interface is its k bases at their refit weights, nothing else
+        # a refit rule's interface is its k bases at their refit weights, nothing else
+        x = np.zeros_like(x)
         x[list(selection.selected)] = selection.weights
     gains = Mapping().gains(len(selection.selected))
     paths = []
@@ -249,12 +248,10 @@ def stop_workers(pool: ProcessPoolExecutor, grace_s: float = STOP_GRACE_S) -> No
     is killed."""
     import time
 
-    processes = list(
-        (getattr(pool, "_processes", None) or {}).values()
-    )  # 3.14 has terminate_workers()
-    pool.shutdown(
-        wait=False, cancel_futures=True
-    )  # (which forgets the processes: they are taken first)
+    # 3.14 has terminate_workers()
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    # (which forgets the processes: they are taken first)
+    pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         process.terminate()
     end = time.monotonic() + grace_s
@@ -397,9 +394,8 @@ def figure6(studies: dict[str, list], participants: list[Path], path: Path) -> d
     ax.set_title(
         "Fig. 6: error over trials, mean per five trials, 95 % CI across operators", fontsize=10
     )
-    ax.legend(
-        fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False
-    )  # beside the data
+    # beside the data
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     _save(fig, path)
     numbers["summary"] = models
     return numbers
@@ -448,9 +444,8 @@ def _executed(folder: Path, row: dict) -> np.ndarray:
         return _window(mcap, row)
     from pipeline._review import hand_paths
 
-    paths = hand_paths(
-        mcap
-    )  # the movement that ended when the trial did (a resumed session starts later)
+    # the movement that ended when the trial did (a resumed session starts later)
+    paths = hand_paths(mcap)
     end = _epoch_s(mcap) + row["end_s"]
     return min(paths, key=lambda p: abs(p[0] - end))[1]
 

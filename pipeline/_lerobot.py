@@ -91,9 +91,8 @@ def read_episode(path: Path) -> Episode:
             }
             for _, channel, message, decoded in reader.iter_decoded_messages(topics=list(topics)):
                 topics[channel.topic].append((message.log_time * 1e-9, decoded))
-    except (
-        Exception
-    ) as exc:  # mcap and its decoders raise unrelated types on a file that is not a session
+    # mcap and its decoders raise unrelated types on a file that is not a session
+    except Exception as exc:
         raise BatchError(f"{path}: not a readable session MCAP ({exc})") from None
     if "settings" not in meta or not topics["/joy"] or not topics["/joint_states"]:
         raise BatchError(

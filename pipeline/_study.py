@@ -503,9 +503,8 @@ def run_study(
     """
     out = Path(out)
     started = time.perf_counter()
-    if (
-        out.is_dir()
-    ):  # what a killed run of this study left half-written, provably its own (a dead pid)
+    # what a killed run of this study left half-written, provably its own (a dead pid)
+    if out.is_dir():
         remove_stale_temporaries(out)
     scene, db = scene_and_database(read_selection(Path(settings.selection)), database)
     robot = Robot.from_database(db)
@@ -556,9 +555,8 @@ def run_study(
         speed_m_s=conditions.speed_m_s,
     )
     state = out / "operator.json"
-    if (
-        state.is_file()
-    ):  # the state this session begins with: a session lost to a kill is redone from it
+    # the state this session begins with: a session lost to a kill is redone from it
+    if state.is_file():
         shutil.copyfile(state, out / f"operator-at-session-{session}.json")
     device = _device(kind, seed, settings, conditions, display, out, session, rows, params)
     sinks = SessionSinks(
@@ -651,9 +649,8 @@ def _resume(
                 hint="restore it, or use a new --out folder",
             )
         for name, sha in inputs.items():
-            stored_sha = (before.get("inputs") or {}).get(
-                name, sha
-            )  # a study from before inputs were stored
+            # a study from before inputs were stored
+            stored_sha = (before.get("inputs") or {}).get(name, sha)
             if stored_sha != sha:
                 raise BatchError(
                     f"{out}: the {name} changed since this study began",
@@ -756,9 +753,8 @@ def selection_fingerprint(path: Path) -> str:
     selection is made)."""
     import hashlib
 
-    record = read_selection(
-        path
-    ).record  # the JSON as written: the hash of a resumed study stays the same
+    # the JSON as written: the hash of a resumed study stays the same
+    record = read_selection(path).record
     kept = {
         key: np.asarray(record[key]).tolist() if key == "x_star" else record.get(key)
         for key in SELECTION_KEYS

@@ -234,15 +234,13 @@ def _as_typed(text: str, argv: list[str] | None = None) -> str:
 @contextmanager
 def _progress(total: int, label: str):
     """A progress bar on stderr when it is a terminal; silent otherwise. Yields step()."""
-    if (
-        not sys.stderr.isatty() or logging.getLogger("pipeline.notes").level >= logging.ERROR
-    ):  # or --quiet
+    # or --quiet
+    if not sys.stderr.isatty() or logging.getLogger("pipeline.notes").level >= logging.ERROR:
         yield lambda n=1: None
         return
     with typer.progressbar(length=total, label=label, file=sys.stderr) as bar:
-        yield lambda n=1: bar.update(
-            n
-        )  # click's update() takes the step count, which callers leave out
+        # click's update() takes the step count, which callers leave out
+        yield lambda n=1: bar.update(n)
 
 
 # --- database ---------------------------------------------------------------------------------
@@ -521,9 +519,8 @@ def ingest_command(
     if live is not None:
         assert ros2 is not None and duration is not None
         recording = _capture(live, ros2, domain, duration)
-    with _progress(
-        3, f"ingesting {printable(str(source))}"
-    ) as step:  # read, clean, write: an hour takes a while
+    # read, clean, write: an hour takes a while
+    with _progress(3, f"ingesting {printable(str(source))}") as step:
         if live is None:
             recording = read_recording(
                 source,
@@ -1039,11 +1036,12 @@ def play_command(
         return _dry_run(link, as_json)
 
     gain, duration, speed = options["gain"], options["duration"], options["speed"]
+    # --gain 0 means 0
     chosen = (
         Mapping.from_toml(mapping, gain=gain)
         if mapping
         else Mapping(**({"gain": gain} if gain is not None else {}))
-    )  # --gain 0 means 0
+    )
     check_outputs(
         {"--mcap": mcap, "--rrd": rrd, "--csv": csv, "--record": record},
         (selection, input if input != "gamepad" else None, database, mapping),
@@ -2019,14 +2017,12 @@ def main() -> None:
             raise
         typer.echo(f"error: {line}", err=True)
         sys.exit(MACHINE_FAULT)
-    except (
-        typer.exceptions.TyperException
-    ) as exc:  # the parser's usage errors (typer vendors click's)
+    # the parser's usage errors (typer vendors click's)
+    except typer.exceptions.TyperException as exc:
         typer.echo(_usage_line(exc), err=True)
         sys.exit(getattr(exc, "exit_code", 2) or 2)
-    if (
-        code == 130
-    ):  # typer returns Ctrl-C, and SIGTERM (raised as KeyboardInterrupt), as 130 without a word
+    # typer returns Ctrl-C, and SIGTERM (raised as KeyboardInterrupt), as 130 without a word
+    if code == 130:
         _stopped()
     sys.exit(code if isinstance(code, int) else 0)
 

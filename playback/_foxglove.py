@@ -109,9 +109,8 @@ class FoxgloveServer:
             for i, (topic, (schema, definition)) in enumerate(channels.items())
         ]
         self.ids: dict[str, int] = {topic: i + 1 for i, topic in enumerate(channels)}
-        self.latched: dict[
-            int, tuple[int, bytes]
-        ] = {}  # channel id -> (time, payload), for late subscribers
+        # channel id -> (time, payload), for late subscribers
+        self.latched: dict[int, tuple[int, bytes]] = {}
         self.clients: list[_Client] = []
         self._loop = asyncio.new_event_loop()
         self._started = threading.Event()

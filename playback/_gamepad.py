@@ -188,9 +188,8 @@ class VirtualGamepad:
         ]
         self._sdl.SDL_JoystickClose.argtypes = [ctypes.c_void_p]
         self._pygame = pygame
-        self.index = self._sdl.SDL_JoystickAttachVirtual(
-            1, 6, 15, 0
-        )  # a game controller: 6 axes, 15 buttons
+        # a game controller: 6 axes, 15 buttons
+        self.index = self._sdl.SDL_JoystickAttachVirtual(1, 6, 15, 0)
         if self.index < 0:
             raise PlaybackError("SDL could not attach a virtual gamepad")
         self._handle = self._sdl.SDL_JoystickOpen(self.index)

@@ -77,9 +77,8 @@ logger = logging.getLogger(__name__)
 
 PREVIEW_EVERY = 10  # ticks between logged previews: 10 Hz is plenty for the viewer
 STALL_PERIODS = 2.0  # a tick later than this many periods after the last one is a stall
-SWITCH_INTERVAL_S = (
-    sys.getswitchinterval()
-)  # the interpreter's own, restored when a live session ends
+# the interpreter's own, restored when a live session ends
+SWITCH_INTERVAL_S = sys.getswitchinterval()
 __all__ = [
     "LOOP_HZ",
     "plan_execution",
@@ -102,9 +101,8 @@ class _Timeline:
         self.weights: list[np.ndarray] = []
         self.latency_s: list[float] = []
         self.trajectories: list[dict] = []  # commanded, per movement: start_s, time_s, positions
-        self.hand_paths: list[
-            tuple[float, np.ndarray, float]
-        ] = []  # measured: end, path from home, step
+        # measured: end, path from home, step
+        self.hand_paths: list[tuple[float, np.ndarray, float]] = []
         self.hand_errors: list[np.ndarray] = []
         self.executions: list[ExecutionReport] = []
         self.track_t: list[float] = []
@@ -124,9 +122,8 @@ class _Timeline:
         self.robot_hand.append(hand)
 
     def button_columns(self) -> dict[str, np.ndarray]:
-        names = dict.fromkeys(
-            name for row in self.buttons for name in row
-        )  # every button, first seen first
+        # every button, first seen first
+        names = dict.fromkeys(name for row in self.buttons for name in row)
         return {
             n: np.array([row.get(n, False) for row in self.buttons], dtype=np.int32) for n in names
         }
@@ -262,9 +259,8 @@ class ControlLoop:
         self.planner = Planner(background, self.robot)  # live: plan in a worker, the ticks go on
         with Simulation(self.robot) as sim:
             timeline.add_robot(0.0, sim.joint_positions(), sim.hand_point())
-            start = (
-                time.perf_counter()
-            )  # the loop's own rate: the simulator's start-up is not a tick
+            # the loop's own rate: the simulator's start-up is not a tick
+            start = time.perf_counter()
             try:
                 self._ticks(sim, timeline, log)
             except KeyboardInterrupt:
@@ -321,9 +317,8 @@ class ControlLoop:
             )
             if not held:
                 command = self.interface.step(tick)
-            elif isinstance(
-                command, Execute
-            ):  # a held pad never executes: keep showing what it would do
+            # a held pad never executes: keep showing what it would do
+            elif isinstance(command, Execute):
                 command = Preview(command.path, command.weights)
             timeline.latency_s.append(time.perf_counter() - started)
             self._record(timeline, log, i, pad, command, held)
@@ -336,9 +331,8 @@ class ControlLoop:
                 self._publish(tick, command, i)
             i += 1
         i = self._complete(sim, timeline, i, wall0)
-        if (
-            not has_execute and timeline.ticks
-        ):  # a script without an execute column runs once, at its end
+        # a script without an execute column runs once, at its end
+        if not has_execute and timeline.ticks:
             self._final_execute(sim, timeline, log, i - 1)
 
     def _complete(self, sim: Simulation, timeline: _Timeline, i: int, wall0: float) -> int:
@@ -527,9 +521,8 @@ class ControlLoop:
         command = self.interface.step(tick)
         if isinstance(command, Execute) and not tick.robot.busy:
             self.planner.close()
-            self.planner = Planner(
-                background=False
-            )  # the session is over: nothing to keep answering
+            # the session is over: nothing to keep answering
+            self.planner = Planner(background=False)
             while True:  # the whole movement, tick after tick
                 self._act(sim, timeline, i, command)
                 if self.motion is None:

@@ -306,9 +306,8 @@ class PursuitOperator(_ModelDevice):
         velocity = (
             self.params.crossover_rad_s * (seen_target - self._delayed_hand(t)) + ahead_velocity
         )
-        sticks = (
-            np.array([-velocity[1], velocity[2], 0.0, velocity[0]]) / self.speed_m_s
-        )  # the direct mapping
+        # the direct mapping
+        sticks = np.array([-velocity[1], velocity[2], 0.0, velocity[0]]) / self.speed_m_s
         return PadState(
             time_s=t,
             axes=_noisy(np.clip(sticks, -1.0, 1.0), self.params, self._rng),

@@ -120,9 +120,8 @@ def direct_speed_limit(
     if len(reached) == 0:
         reached = chain.rest[None]
     _, jac = chain.jacobian(reached)
-    need = np.abs(np.linalg.pinv(jac)).sum(
-        axis=2
-    )  # joint speed per unit of per-axis hand speed, (m, n)
+    # joint speed per unit of per-axis hand speed, (m, n)
+    need = np.abs(np.linalg.pinv(jac)).sum(axis=2)
     limits = robot.velocity_limits[robot.chain_indices]
     allowed = np.min(limits[None, :] / np.maximum(need, 1e-12), axis=1)
     return float(margin * np.quantile(allowed, 1.0 - coverage))

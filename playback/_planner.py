@@ -176,8 +176,7 @@ if __name__ == "__main__":
     # ends
     # when the session closes its input.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    answers = os.fdopen(
-        os.dup(1), "wb"
-    )  # the protocol's own stream; anything printed goes to stderr
+    # the protocol's own stream; anything printed goes to stderr
+    answers = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)
     serve(sys.stdin.buffer, answers)

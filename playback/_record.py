@@ -142,9 +142,8 @@ class RerunLog(PathsForMcap):
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             remove_stale_temporaries(self.path.parent, self.path)  # a killed session's
-            self._tmp = temporary_path(
-                self.path
-            )  # unique: two sessions on one --rrd never share it
+            # unique: two sessions on one --rrd never share it
+            self._tmp = temporary_path(self.path)
             sinks.append(rr.FileSink(str(self._tmp)))
         if serve:
             sinks.append(rr.GrpcServerSink())
@@ -194,9 +193,8 @@ class RerunLog(PathsForMcap):
         times = rr.TimeColumn(TIMELINE, duration=time_s)
         for j, name in enumerate(self.robot.joint_names):
             joint = self._tree.get_joint_by_name(name)
-            if (
-                joint is None
-            ):  # a joint Rerun's URDF tree does not animate (cannot happen for our own URDFs)
+            # a joint Rerun's URDF tree does not animate (cannot happen for our own URDFs)
+            if joint is None:
                 continue
             columns = joint.compute_transform_columns(q[:, j].tolist(), clamp=False)
             self.stream.send_columns(f"robot/joints/{name}", indexes=[times], columns=columns)
@@ -313,9 +311,8 @@ def write_joint_states(
     Path
     """
     path = Path(path)
-    velocity = (
-        np.gradient(q, time_s, axis=0) if len(time_s) > 1 else np.zeros_like(q)
-    )  # before the epoch
+    # before the epoch
+    velocity = np.gradient(q, time_s, axis=0) if len(time_s) > 1 else np.zeros_like(q)
     time_s = np.asarray(time_s, dtype=float) + epoch_s
     trajectories = [run | {"start_s": run["start_s"] + epoch_s} for run in trajectories]
     hand_paths = [(end + epoch_s, points, step) for end, points, step in hand_paths]
@@ -350,9 +347,8 @@ def write_joint_states(
 
     def hands():
         for end, points, step in sorted(hand_paths, key=lambda h: h[0]):
-            stamps = (
-                end - step * np.arange(len(points))[::-1]
-            )  # each pose at the time it was measured
+            # each pose at the time it was measured
+            stamps = end - step * np.arange(len(points))[::-1]
             yield (
                 _ns(end),
                 "/hand/executed",

@@ -315,9 +315,8 @@ def _joint(el: ET.Element, source: str) -> Joint:
     if kind == "revolute" and not lower < upper:
         raise PlaybackError(f"{where}: limit lower ({lower}) must be below upper ({upper})")
     velocity = _limit(limit, "velocity", "inf", where)
-    if (
-        kind in MOVABLE and not velocity > 0
-    ):  # a joint that may not move is not one the toolkit can drive
+    # a joint that may not move is not one the toolkit can drive
+    if kind in MOVABLE and not velocity > 0:
         raise PlaybackError(
             f"{where}: limit velocity must be above 0, got {velocity:g}",
             hint="leave it out for no limit",

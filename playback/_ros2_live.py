@@ -217,9 +217,8 @@ class Ros2Live:
         self._moving = False  # commands sent since the last stop
         self._held = False  # stopped part way through a movement: no more commands until the next
         self._window = (np.zeros((1, len(self.names))), np.zeros((1, len(self.names))), 0.0)
-        self._synced = (
-            not link.feedback
-        )  # the guard starts from the robot's own posture once it is heard
+        # the guard starts from the robot's own posture once it is heard
+        self._synced = not link.feedback
         self._last_tick = time.perf_counter()
         self._closing = threading.Event()
         self._told_deadman = False

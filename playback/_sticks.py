@@ -128,9 +128,8 @@ def read_stick_file(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.nd
         Times (n,) in seconds, axes (n, 4) in [-1, 1] (NaN: no reading), and each button's (n,)
         column.
     """
-    text = read_text(
-        path, "stick file", PlaybackError, encoding="utf-8-sig"
-    )  # not a pipe, not /dev/zero
+    # not a pipe, not /dev/zero
+    text = read_text(path, "stick file", PlaybackError, encoding="utf-8-sig")
     try:
         rows = list(csv.reader(text.splitlines()))
     except csv.Error as exc:  # a cell of 128 kB or more, a NUL byte
@@ -165,9 +164,8 @@ def read_stick_file(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.nd
     data = np.array(values)
     if not np.all(np.isfinite(data[:, 0])) or np.any(np.diff(data[:, 0]) <= 0):
         raise PlaybackError(f"{path}: time_s must increase from row to row")
-    if (
-        data[-1, 0] - data[0, 0] > MAX_SCRIPT_S
-    ):  # the loop would run for days: a unit mistake, not a session
+    # the loop would run for days: a unit mistake, not a session
+    if data[-1, 0] - data[0, 0] > MAX_SCRIPT_S:
         raise PlaybackError(
             f"{path}: time_s spans {data[-1, 0] - data[0, 0]:.3g} s, more than a script's "
             f"{MAX_SCRIPT_S / 3600:.0f} h; time_s is in seconds"

@@ -21,9 +21,8 @@ RATE_HZ = 99.84
 # robot = AXES @ lab, i.e. --axes=-z,-x,y: robot x = -lab z, robot y = -lab x, robot z = lab y.
 AXES = np.array([[0, 0, -1], [-1, 0, 0], [0, 1, 0]], dtype=float)
 LAB_ORIGIN_MM = np.array([1240.0, 1185.0, 1630.0])  # where the hand starts, in the lab
-LED_OFFSETS_MM = np.array(
-    [[0.0, 32.0, 0.0], [26.0, -16.0, 0.0], [-26.0, -16.0, 9.0]]
-)  # on the back of the hand
+# on the back of the hand
+LED_OFFSETS_MM = np.array([[0.0, 32.0, 0.0], [26.0, -16.0, 0.0], [-26.0, -16.0, 9.0]])
 
 SPIRALS = {
     # Each person imitates one stored spiral (three times the robot's size), as in the

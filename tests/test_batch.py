@@ -109,9 +109,8 @@ def test_rerun_skips_what_is_done_and_redoes_what_changed(tmp_path, database_pat
     data = _dataset(tmp_path / "data")
     first = run_batch(data, tmp_path / "out")
     again = run_batch(data, tmp_path / "out")
-    assert (
-        again.reused == 3 and again.summary()["processed"] == 1
-    )  # only the bad file is tried again
+    # only the bad file is tried again
+    assert again.reused == 3 and again.summary()["processed"] == 1
     assert [r.get("weights") for r in _rows(again)] == [r.get("weights") for r in _rows(first)]
     text = (data / "p01" / "spiral_a_0.csv").read_text()
     (data / "p01" / "spiral_a_0.csv").write_text(text.replace("Trial,", "Trial,edited-", 1))
@@ -195,9 +194,8 @@ def test_a_batch_that_cannot_run_exits_2(tmp_path, database_path):
         and "pipeline.toml:2: option 'k' must be a whole number" in result.stderr
     )
     assert len(result.stderr.strip().splitlines()) == 1
-    (data / "pipeline.toml").write_text(
-        'align = "databse"\n'
-    )  # a typo in a choice: refused before any work
+    # a typo in a choice: refused before any work
+    (data / "pipeline.toml").write_text('align = "databse"\n')
     result = run("batch", data, "--out", tmp_path / "out")
     assert (
         result.returncode == 2
@@ -277,9 +275,8 @@ def test_two_batches_read_together_whatever_their_rows(tmp_path, database_path):
 def test_ctrl_c_finishes_the_tables_prints_the_summary_and_exits_130(
     tmp_path, database_path, workers
 ):
-    data = _dataset(
-        tmp_path / "data", copies=10
-    )  # 31 files: enough work that the signal lands mid-batch
+    # 31 files: enough work that the signal lands mid-batch
+    data = _dataset(tmp_path / "data", copies=10)
     out = tmp_path / "out"
     # Ctrl-C as a terminal delivers it: the batch starts with SIGINT at its default, even when this
     # test
@@ -301,9 +298,8 @@ def test_ctrl_c_finishes_the_tables_prints_the_summary_and_exits_130(
     rows = pq.read_table(out / "results.parquet").to_pylist()
     assert 1 <= len(rows) < 31 and all(r["status"] in ("ok", "error") for r in rows)
     assert not [p for p in out.rglob("*.tmp")]
-    again = run(
-        "batch", data, "--out", out, "--json"
-    )  # and a rerun finishes the rest, reusing what was done
+    # and a rerun finishes the rest, reusing what was done
+    again = run("batch", data, "--out", out, "--json")
     assert again.returncode == 0 and json.loads(again.stdout)["reused"] >= len(
         [r for r in rows if r["status"] == "ok"]
     )
@@ -331,15 +327,13 @@ def test_a_dead_worker_is_retried_once_then_its_recording_marked(
 
     data = _dataset(tmp_path / "data")
     out = tmp_path / "out"
-    monkeypatch.setattr(
-        batch, "process", _process_that_kills_its_worker
-    )  # forked workers inherit it
+    # forked workers inherit it
+    monkeypatch.setattr(batch, "process", _process_that_kills_its_worker)
     report = run_batch(data, out, workers=2)
     rows = {r["path"]: r for r in _rows(report)}
     assert rows["p01/spiral_a_0.csv"]["status"] == "ok"
-    assert rows["p02/spiral_c_0.csv"]["status"] == "ok", rows["p02/spiral_c_0.csv"][
-        "error"
-    ]  # died once, then done
+    # died once, then done
+    assert rows["p02/spiral_c_0.csv"]["status"] == "ok", rows["p02/spiral_c_0.csv"]["error"]
     assert (
         rows["p01/spiral_b_0.csv"]["status"] == "error"
         and "died twice" in rows["p01/spiral_b_0.csv"]["error"]
@@ -360,9 +354,8 @@ def test_a_damaged_result_is_redone_not_fatal(tmp_path, database_path, damage):
         result.write_text(damage)
     report = run_batch(data, out)
     rows = {r["path"]: r for r in _rows(report)}
-    assert (
-        report.reused == 2 and len(rows) == 4
-    )  # the other two reused; the damaged one processed again
+    # the other two reused; the damaged one processed again
+    assert report.reused == 2 and len(rows) == 4
     if damage == "folder":  # not ours to delete: the row says why it cannot be written
         assert (
             rows["p01/spiral_a_0.csv"]["status"] == "error"

@@ -159,9 +159,8 @@ def test_quality_report_says_what_cleaning_did():
     )
     q = ingest_recording(noisy, _options(rigid=False)).quality
     assert q["outliers_removed"] == 1 and q["per_marker"]["L0"]["outliers_removed"] == 1
-    assert q["gaps_filled"] == 2 and q["longest_gap_filled_s"] == pytest.approx(
-        0.16
-    )  # the occlusion, the spike
+    # the occlusion, the spike
+    assert q["gaps_filled"] == 2 and q["longest_gap_filled_s"] == pytest.approx(0.16)
     assert 0.05e-3 < q["noise_m"] < 0.5e-3
     for key in ("missing_fraction_per_marker", "segment_s", "scale", "warnings", "units", "kept_s"):
         assert key in q
@@ -190,9 +189,8 @@ def test_cleaning_in_place_gives_the_raw_samples_back():
     demo = ingest_recording(rec, _options(max_gap_s=0.2))
     assert demo.quality["outliers_removed"] == 1 and demo.quality["markers_rebuilt_rigid"] > 0
     assert np.array_equal(rec.positions, raw, equal_nan=True)  # bit for bit, NaN where unseen
-    with pytest.raises(
-        IngestError, match="keep 6 frames"
-    ):  # a refusal after cleaning puts them back too
+    # a refusal after cleaning puts them back too
+    with pytest.raises(IngestError, match="keep 6 frames"):
         ingest_recording(rec, _options(max_gap_s=0.2, start_s=1.0, end_s=1.05))
     assert np.array_equal(rec.positions, raw, equal_nan=True)
 
@@ -210,9 +208,8 @@ def test_threads_clean_as_one_thread_does(monkeypatch):
 
 def test_column_major_recording_cleans_like_a_c_ordered_one():
     rec = _holed_noisy_recording()
-    column_major = (
-        rec.positions.transpose(1, 2, 0).copy().transpose(2, 0, 1)
-    )  # (markers, 3, frames) in memory
+    # (markers, 3, frames) in memory
+    column_major = rec.positions.transpose(1, 2, 0).copy().transpose(2, 0, 1)
     assert column_major.strides[0] == 8
     other = Recording(
         time_s=T,

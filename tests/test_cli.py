@@ -427,9 +427,8 @@ def test_progress_bars_work_on_a_terminal(tmp_path):
 def test_a_bad_option_is_refused_in_one_line_before_any_file_is_read(tmp_path, args, message):
     done = run(*args, cwd=tmp_path)
     assert done.returncode == 2 and message in done.stderr, done.stderr
-    assert (
-        len(done.stderr.strip().splitlines()) == 1 and "no such" not in done.stderr
-    )  # no file was opened
+    # no file was opened
+    assert len(done.stderr.strip().splitlines()) == 1 and "no such" not in done.stderr
     assert not list(tmp_path.iterdir())
 
 
@@ -537,13 +536,11 @@ def test_every_mcap_is_in_log_time_order_with_cdr_channels_only(demo_dir):
         iter(read_ros2_messages(str(out / "demonstration.mcap"), topics=["/demonstration/hand"]))
     )
     stamps = [p.header.stamp.sec + p.header.stamp.nanosec * 1e-9 for p in hand.ros_msg.poses]
-    assert (
-        markers[0] * 1e-9 < stamps[0] < stamps[-1] < markers[-1] * 1e-9
-    )  # one time base: the recording's
+    # one time base: the recording's
+    assert markers[0] * 1e-9 < stamps[0] < stamps[-1] < markers[-1] * 1e-9
     executed = next(iter(read_ros2_messages(str(out / "joints.mcap"), topics=["/hand/executed"])))
-    assert (
-        executed.ros_msg.header.frame_id == "torso"
-    )  # a frame the robot has; absolute positions in it
+    # a frame the robot has; absolute positions in it
+    assert executed.ros_msg.header.frame_id == "torso"
 
 
 def test_gamepad_watch_without_a_pad_is_refused():
@@ -569,9 +566,8 @@ def test_verbose_and_quiet_go_through_logging_and_never_touch_json(tmp_path):
     ]
     plain, loud, quiet = run(*args), run("-v", *args), run("-q", *args)
     for done in (plain, loud, quiet):
-        assert (
-            done.returncode == 0 and json.loads(done.stdout)["frames"] > 400
-        )  # stdout is the JSON alone
+        # stdout is the JSON alone
+        assert done.returncode == 0 and json.loads(done.stdout)["frames"] > 400
     assert "warning: the 0.5 Hz filter" in plain.stderr and "INFO" not in plain.stderr
     assert "INFO ingest._ingest:" in loud.stderr and "435 frames" in loud.stderr
     assert "warning" not in quiet.stderr and "INFO" not in quiet.stderr
@@ -647,9 +643,8 @@ def test_the_session_carries_a_tf_tree_and_the_robot_description(demo_dir):
         return m
 
     pose = np.eye(4)
-    for joint in robot.path_to(
-        robot.end_effector_link
-    ):  # the humanoid has no fixed joints on this path
+    # the humanoid has no fixed joints on this path
+    for joint in robot.path_to(robot.end_effector_link):
         pose = pose @ matrix(frames[joint.child])
         assert frames[joint.child].header.frame_id == joint.parent
     hand = (pose @ np.append(robot.end_effector_offset, 1.0))[:3]

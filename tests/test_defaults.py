@@ -121,8 +121,7 @@ def test_the_cli_and_the_library_default_to_the_same_values(index):
     shown = _cli_defaults(*path)
     for cli_name, library_name in names.items():
         cli, lib = _value(shown[cli_name]), library[library_name]
-        if isinstance(lib, float) and isinstance(
-            cli, str
-        ):  # an option that also takes a word: "1.0"
+        # an option that also takes a word: "1.0"
+        if isinstance(lib, float) and isinstance(cli, str):
             cli = float(cli)
         assert cli == lib, (path, cli_name, cli, lib)

@@ -44,9 +44,8 @@ def test_the_direct_speed_limit_is_what_the_joints_allow(robot, database):
     chain = HandChain(robot)
     q = chain.solve(chain.home() + points).q
     pinv = np.linalg.pinv(chain.jacobian(q)[1])
-    corners = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(
-        3, -1
-    )  # every axis at full deflection
+    # every axis at full deflection
+    corners = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1)
     limits = robot.velocity_limits[robot.chain_indices]
 
     def share_within(s):
@@ -59,9 +58,8 @@ def test_the_direct_speed_limit_is_what_the_joints_allow(robot, database):
     from dataclasses import replace
 
     slower = replace(robot, joints=tuple(replace(j, velocity=j.velocity / 2) for j in robot.joints))
-    assert direct_speed_limit(slower, points) == pytest.approx(
-        speed / 2, rel=1e-9
-    )  # the joints set it
+    # the joints set it
+    assert direct_speed_limit(slower, points) == pytest.approx(speed / 2, rel=1e-9)
 
 
 @pytest.mark.parametrize(
@@ -134,9 +132,8 @@ def test_the_spiral_oracle_is_the_best_four_weights_within_the_sticks(scene, dat
     from playback._oracle import relative_rms
 
     mapping = Mapping()
-    reachable = _target(
-        "modulated:4", scene, database
-    ).path  # made by the sticks: the oracle finds it
+    # made by the sticks: the oracle finds it
+    reachable = _target("modulated:4", scene, database).path
     found = spiral_oracle(scene, mapping, reachable)
     assert found.error_rms_relative < 1e-6 and np.all(np.abs(found.sticks) <= 1.0)
     other = _target("basis:10", scene, database).path
@@ -181,9 +178,8 @@ def _script(path, presses, span, axes=(0.3, -0.2, 0.1, 0.0)):
     lines = ["time_s,axis0,axis1,axis2,axis3,button_execute"]
     for t in np.arange(0.0, span, 0.05):
         pressed = any(0 <= t - p < 0.1 for p in presses)
-        drift = 0.2 * np.sin(
-            t
-        )  # the sticks move, so a replay from the wrong time shows in the weights
+        # the sticks move, so a replay from the wrong time shows in the weights
+        drift = 0.2 * np.sin(t)
         lines.append(f"{t:.2f},{axes[0] + drift:.4f},{axes[1]},{axes[2]},{axes[3]},{int(pressed)}")
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -272,9 +268,8 @@ def test_a_resume_with_other_settings_is_refused_in_one_line(
         and said in refused.stderr
         and len(refused.stderr.strip().splitlines()) == 1
     )
-    assert (
-        json.loads((out / "study.json").read_text())["settings"]["trials"] == 1
-    )  # the stored study unchanged
+    # the stored study unchanged
+    assert json.loads((out / "study.json").read_text())["settings"]["trials"] == 1
 
 
 def test_a_changed_selection_is_refused_on_resume(selection, tmp_path):
@@ -337,9 +332,8 @@ def test_statistics_are_taken_per_person_and_agree_with_scipy():
     rng = np.random.default_rng(3)
     rows, spiral_means, ratios = [], [], []
     for p in range(6):
-        level = 0.05 * (
-            1 + p
-        )  # people differ in level: pooling trials would mix that into the spread
+        # people differ in level: pooling trials would mix that into the spread
+        level = 0.05 * (1 + p)
         spiral = level * np.exp(-np.arange(10) / 5) * rng.uniform(0.9, 1.1, 10)
         direct = 3 * level * rng.uniform(0.9, 1.1, 10) * (1 + 0.3 * p)
         rows += _rows(f"P{p:02d}", "spiral", spiral) + _rows(
@@ -347,9 +341,8 @@ def test_statistics_are_taken_per_person_and_agree_with_scipy():
         )
         spiral_means.append(spiral[:5].mean())
         ratios.append(direct[-5:].mean() / spiral[-5:].mean())
-    rows.append(
-        _rows("P00", "spiral", [9.9])[0] | {"trial": 11, "status": "failed"}
-    )  # counts for nothing
+    # counts for nothing
+    rows.append(_rows("P00", "spiral", [9.9])[0] | {"trial": 11, "status": "failed"})
     info = summarize_rows(rows)
     block = info["interfaces"]["spiral"]["blocks"][0]
     assert block["mean"] == pytest.approx(np.mean(spiral_means)) and block["n"] == 6
@@ -384,9 +377,8 @@ def test_summarize_takes_counterbalanced_folders_once_each(selection, tmp_path):
             participant=participant,
         )
         run_study(settings, tmp_path / participant / interface, rrd=False)
-    info = summarize(
-        [tmp_path / "P01", tmp_path / "P02"]
-    )  # counterbalanced folders: spiral/ and direct/ inside
+    # counterbalanced folders: spiral/ and direct/ inside
+    info = summarize([tmp_path / "P01", tmp_path / "P02"])
     assert (
         info["participants"] == ["P01", "P02"] and info["interfaces"]["spiral"]["participants"] == 2
     )

@@ -21,9 +21,8 @@ def test_families_come_from_the_registry():
         family_from_dict({"kind": "circle"})
     trajectories, time_s = eights.generate(100)
     assert trajectories.shape == (16, 100, 3) and np.allclose(trajectories[:, 0], 0.0)
-    assert np.allclose(
-        trajectories[:, -1], 0.0, atol=1e-12
-    )  # a figure-eight comes back to its start
+    # a figure-eight comes back to its start
+    assert np.allclose(trajectories[:, -1], 0.0, atol=1e-12)
 
 
 def _write_csv(path, t, positions_mm):

@@ -43,9 +43,8 @@ def _brute_force(d: np.ndarray, y: np.ndarray, k: int) -> tuple[set, float]:
 def test_topk_best_matches_brute_force_on_small_databases(seed, k):
     rng = np.random.default_rng(seed)
     d = rng.normal(size=(40, 11))
-    d[:, 3] = d[:, 2] + 1e-3 * rng.normal(
-        size=40
-    )  # two nearly equal bases, as neighbouring spirals are
+    # two nearly equal bases, as neighbouring spirals are
+    d[:, 3] = d[:, 2] + 1e-3 * rng.normal(size=40)
     y = d[:, [1, 5, 7]] @ rng.normal(size=3) + 0.3 * rng.normal(size=40)
     support, error = _brute_force(d, y, k)
     sel = SparseSelector.paper(k=k, topk="best", lam=1e-3).fit(d, y).selection_
@@ -135,9 +134,8 @@ def test_path_keeps_the_first_bases_to_enter(paper_database):
     y = d[:, [10, 40, 70]] @ np.array([1.0, 0.6, 0.3]) + 1e-4 * rng.normal(size=len(d))
     sel = SparseSelector.paper(k=1, topk="path").fit(d, y).selection_
     c = d.T @ y
-    assert sel.selected[0] == int(
-        np.argmax(np.abs(c))
-    )  # at lambda_max the most correlated basis enters first
+    # at lambda_max the most correlated basis enters first
+    assert sel.selected[0] == int(np.argmax(np.abs(c)))
     three = SparseSelector.paper(k=3, topk="path").fit(d, y).selection_
     # The same support as a fine path walked from lambda_max down to its first point with three
     # bases.
@@ -158,9 +156,8 @@ def test_the_warp_recovers_a_known_warp(paper_database):
     basis = database.trajectories[56]
     n = len(basis)
     knots = np.linspace(0, n - 1, 9)
-    true_knots = np.array(
-        [0, 30, 55, 72, 95, 120, 150, 178, n - 1], dtype=float
-    )  # slopes within [1/2, 2]
+    # slopes within [1/2, 2]
+    true_knots = np.array([0, 30, 55, 72, 95, 120, 150, 178, n - 1], dtype=float)
     truth = np.interp(np.arange(n), knots, true_knots)
     # The person was at basis(i) at their own sample truth(i): the demonstration is basis at truth's
     # inverse.
@@ -218,9 +215,8 @@ def test_a_mismatched_demonstration_is_warned_about(tmp_path, database_path):
     assert done.returncode == 0, done.stderr
     payload = json.loads(done.stdout)
     assert payload["relative_error_topk"] > 0.25 and payload["warnings"]
-    assert (
-        "`max_bases` 10" in payload["warnings"][0] and "--max-bases 10" in done.stderr
-    )  # the defaults: what else
+    # the defaults: what else
+    assert "`max_bases` 10" in payload["warnings"][0] and "--max-bases 10" in done.stderr
     assert json.loads((tmp_path / "s.json").read_text())["warnings"] == payload["warnings"]
     paper = run(
         "select",
@@ -232,9 +228,8 @@ def test_a_mismatched_demonstration_is_warned_about(tmp_path, database_path):
         "--json",
         "--paper",
     )
-    assert (
-        "without `paper`" in json.loads(paper.stdout)["warnings"][0]
-    )  # the paper's rule: the defaults
+    # the paper's rule: the defaults
+    assert "without `paper`" in json.loads(paper.stdout)["warnings"][0]
     assert "without --paper (--topk best" in paper.stderr  # the terminal names the flags
     good = run(
         "select",
@@ -328,9 +323,8 @@ def test_select_best_bounded_and_warped_end_to_end_and_playback_timing(tmp_path,
         database_path,
         "--json",
     )
-    assert (
-        json.loads(played.stdout)["settings"]["timing"] == "demonstrated"
-    )  # auto: the selection has a warp
+    # auto: the selection has a warp
+    assert json.loads(played.stdout)["settings"]["timing"] == "demonstrated"
     plain = run(
         "select",
         demo,
@@ -391,9 +385,8 @@ def test_a_refit_interface_is_the_k_bases_alone(database_path, database, tmp_pat
 
 
 def test_family_readings_build_and_the_original_keeps_its_key():
-    assert (
-        "rotation" not in Spirals().to_dict()
-    )  # the default reading: cache keys of existing databases stay
+    # the default reading: cache keys of existing databases stay
+    assert "rotation" not in Spirals().to_dict()
     for rotation in ("phase", "tilt+phase"):
         family = Spirals(rotation=rotation)
         assert Spirals.from_dict(family.to_dict()) == family
@@ -401,9 +394,8 @@ def test_family_readings_build_and_the_original_keeps_its_key():
         assert trajectories.shape == (96, 50, 3) and np.all(trajectories[:, 0] == 0)
     tilt, _ = generate_family(Spirals(), 50)
     both, _ = generate_family(Spirals(rotation="tilt+phase"), 50)
-    assert np.allclose(tilt[0], both[0]) and not np.allclose(
-        tilt[1], both[1]
-    )  # rotation 0 is the same spiral
+    # rotation 0 is the same spiral
+    assert np.allclose(tilt[0], both[0]) and not np.allclose(tilt[1], both[1])
     with pytest.raises(DatabaseError, match="rotation must be one of"):
         Spirals(rotation="spin")
 

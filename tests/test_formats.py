@@ -335,9 +335,8 @@ def _c3d_file(path, *, point_scale, analog, frames=40, cut=0):
 
 @pytest.mark.parametrize("point_scale", [-1.0, 0.1])  # floats, and scaled 16-bit integers
 @pytest.mark.parametrize("analog", [0, 2])
-@pytest.mark.parametrize(
-    "cut", [0, 700]
-)  # whole, and the last frames missing (as in Phoenix's exports)
+# whole, and the last frames missing (as in Phoenix's exports)
+@pytest.mark.parametrize("cut", [0, 700])
 def test_c3d_read_at_once_equals_the_frame_loop(tmp_path, point_scale, analog, cut):
     from ingest._c3d import read_c3d
 

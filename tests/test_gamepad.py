@@ -49,17 +49,15 @@ def test_the_gamepad_reads_sdls_virtual_pad(virtual):
 def test_mappings():
     bases, weights, rest = np.ones((2, 5, 3)), np.array([0.4, -0.2]), np.zeros((5, 3))
     absolute = WeightModulator(bases, weights, rest, Mapping(gain=0.5, deadzone=0.1))
-    assert absolute.weights_for([0.05, -0.05, 0, 0]) == pytest.approx(
-        weights
-    )  # inside the dead zone
+    # inside the dead zone
+    assert absolute.weights_for([0.05, -0.05, 0, 0]) == pytest.approx(weights)
     assert absolute.weights_for([1.0, -1.0, 0, 0]) == pytest.approx([0.6, -0.3])
     rate = WeightModulator(
         bases, weights, rest, Mapping(mode="rate", gain=1.0, deadzone=0.0, clamp=0.5)
     )
     for _ in range(50):
-        x = rate.weights_for(
-            [1.0, 0.0, 0, 0], dt=0.01
-        )  # integrates: +|x*| per second at full deflection
+        # integrates: +|x*| per second at full deflection
+        x = rate.weights_for([1.0, 0.0, 0, 0], dt=0.01)
     assert x == pytest.approx([0.6, -0.2])  # clamped at x* + 0.5 |x*|
     assert rate.weights_for([np.nan, 0, 0, 0], dt=0.01) == pytest.approx(x)  # no reading: hold
     rate.reset()
@@ -121,9 +119,8 @@ def test_a_live_session_on_the_virtual_pad_records_and_replays_exactly(tmp_path,
             break
     assert live.n_executions == 1 and live.interrupted is False and live.ticks == 151, live
     assert live.late_plan_ticks == 0, live.late_plan_ticks
-    assert (
-        live.tick_gap_ms_max is not None and live.stalls is not None
-    )  # a paced session measures its gaps
+    # a paced session measures its gaps
+    assert live.tick_gap_ms_max is not None and live.stalls is not None
     _limits_hold(tmp_path / "live.mcap", robot)
     with ScriptedSticks(tmp_path / "session.csv") as pad:
         replay = play(
@@ -211,14 +208,12 @@ def test_a_pad_that_goes_away_holds_the_robot_still(tmp_path, demo_dir):
         report = play(
             load_robot(), _scene(demo_dir), pad, rrd=tmp_path / "a.rrd", mcap=tmp_path / "a.mcap"
         )
-    assert (
-        report.n_executions == 0 and report.held_ticks == 100
-    )  # execute pressed while away: ignored
+    # execute pressed while away: ignored
+    assert report.n_executions == 0 and report.held_ticks == 100
     joy = [m.ros_msg for m in read_ros2_messages(str(tmp_path / "a.mcap"), topics=["/joy"])]
     assert joy[60].axes == pytest.approx([0.0] * 6)  # away: no reading
-    assert joy[20].axes[:4] == pytest.approx(
-        [-0.5, 0.5, -0.5, 0.5]
-    )  # ROS joy: left and up positive
+    # ROS joy: left and up positive
+    assert joy[20].axes[:4] == pytest.approx([-0.5, 0.5, -0.5, 0.5])
 
 
 def test_ctrl_c_still_closes_every_file(tmp_path, demo_dir):
@@ -270,12 +265,10 @@ def test_the_direct_interface_logs_the_same_signals(tmp_path, demo_dir):
 
     from playback import direct_velocity, play_direct
 
-    assert direct_velocity([0, 0, 0, 1.0], 0.1) == pytest.approx(
-        [0.1, 0, 0]
-    )  # right stick up: forward
-    assert direct_velocity([1.0, 1.0, 0, 0], 0.1) == pytest.approx(
-        [0, -0.1, 0.1]
-    )  # left stick: right and up
+    # right stick up: forward
+    assert direct_velocity([0, 0, 0, 1.0], 0.1) == pytest.approx([0.1, 0, 0])
+    # left stick: right and up
+    assert direct_velocity([1.0, 1.0, 0, 0], 0.1) == pytest.approx([0, -0.1, 0.1])
     rows = ["time_s,axis0,axis1,axis2,axis3"] + [f"{i * 0.01:.2f},0,0.5,0,1" for i in range(150)]
     (tmp_path / "push.csv").write_text("\n".join(rows) + "\n")
     robot = load_robot()
@@ -416,9 +409,8 @@ def test_a_live_session_is_stamped_with_the_wall_clock(tmp_path, virtual, demo_d
     assert before - 1 <= stamps[0] <= time.time() and report.settings["epoch_s"] == pytest.approx(
         stamps[0], abs=1
     )
-    with ScriptedSticks(
-        SAMPLES / "sticks.csv"
-    ) as pad:  # a script starts at 0: its replay writes the same file
+    # a script starts at 0: its replay writes the same file
+    with ScriptedSticks(SAMPLES / "sticks.csv") as pad:
         play(load_robot(), _scene(demo_dir), pad, rrd=None, mcap=tmp_path / "s.mcap")
     first = next(iter(read_ros2_messages(str(tmp_path / "s.mcap"), topics=["/joint_states"])))
     assert first.log_time_ns == 0

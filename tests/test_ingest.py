@@ -209,9 +209,8 @@ def test_a_body_read_in_parts_equals_one_read(tmp_path, monkeypatch):
 
     path, _, _ = _spiral_csv(tmp_path / "parts.csv", zeros_at={(5, 0), (200, 1)})
     whole = read_wide_csv(path)
-    monkeypatch.setattr(
-        arrow, "PART_BYTES", 997
-    )  # dozens of parts, and a capacity that has to grow
+    # dozens of parts, and a capacity that has to grow
+    monkeypatch.setattr(arrow, "PART_BYTES", 997)
     monkeypatch.setattr(arrow, "_capacity", lambda rows, part, body: rows)
     parts = read_wide_csv(path)
     assert parts.positions.shape == whole.positions.shape == (400, 2, 3)

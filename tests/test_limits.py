@@ -116,7 +116,6 @@ def test_the_direct_interface_never_passes_a_limit(
         speed_m_s=speed,
     )
     assert report.max_joint_limit_violation_rad == 0.0
-    assert (
-        report.limit_stop_depth_rad < 0.05
-    )  # the stop catches a few hundredths at most, and says so
+    # the stop catches a few hundredths at most, and says so
+    assert report.limit_stop_depth_rad < 0.05
     _measured_within_limits(mcap, load_robot())

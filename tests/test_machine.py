@@ -81,9 +81,8 @@ def full_disk(tmp_path):
         "a small tmpfs for a full disk",
     )
     stat = os.statvfs(folder)
-    (folder / "filler").write_bytes(
-        b"\0" * max(stat.f_bavail * stat.f_frsize - 8192, 0)
-    )  # 8 kB left
+    # 8 kB left
+    (folder / "filler").write_bytes(b"\0" * max(stat.f_bavail * stat.f_frsize - 8192, 0))
     yield folder
     subprocess.run(["umount", str(folder)], check=False)
 
@@ -366,9 +365,8 @@ def test_a_damaged_cache_is_rebuilt_and_an_unwritable_home_falls_back(tmp_path):
         run("demo", "--out", tmp_path / "d1", env={"SPIRALKIT_CACHE": str(cache)}).returncode == 0
     )
     (stored,) = cache.glob("*.npz")
-    stored.write_bytes(
-        stored.read_bytes()[:1000]
-    )  # cut short, as a full disk or a kill would leave it
+    # cut short, as a full disk or a kill would leave it
+    stored.write_bytes(stored.read_bytes()[:1000])
     done = run("demo", "--out", tmp_path / "d2", env={"SPIRALKIT_CACHE": str(cache)})
     assert (
         done.returncode == 0 and "is damaged" in done.stderr and "building it again" in done.stderr
@@ -419,9 +417,8 @@ def test_sigterm_stops_the_figures_workers_at_once(tmp_path):
             break
         time.sleep(0.05)
     figures.send_signal(signal.SIGTERM)
-    _, stderr = figures.communicate(
-        timeout=60
-    )  # without the stop it runs the whole queue (minutes)
+    # without the stop it runs the whole queue (minutes)
+    _, stderr = figures.communicate(timeout=60)
     assert figures.returncode == 143 and "terminated" in stderr, stderr
     time.sleep(0.5)
     assert _processes_mentioning(str(out)) == []
@@ -675,9 +672,8 @@ def test_a_batch_over_a_file_name_that_is_not_utf8_writes_its_tables(tmp_path):
     data = tmp_path / "data"
     data.mkdir()
     shutil.copy(SAMPLES / "spiral_a.csv", data / "spiral_a.csv")
-    shutil.copy(
-        SAMPLES / "spiral_b.csv", os.fsencode(data) + b"/\xffb.csv"
-    )  # Latin-1 from an old export
+    # Latin-1 from an old export
+    shutil.copy(SAMPLES / "spiral_b.csv", os.fsencode(data) + b"/\xffb.csv")
     (data / "pipeline.toml").write_text('axes = "-z,-x,y"\nscale = 0.333\n')
     done = run("batch", data, "--out", tmp_path / "out", "--json")
     assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr
@@ -834,9 +830,8 @@ def _comparable(path: Path) -> bytes:
             return repr({k: arrays[k].tobytes() for k in sorted(arrays.files)}).encode()
     from mcap.reader import make_reader
 
-    with open(
-        path, "rb"
-    ) as handle:  # the messages; the metadata names the output's own path, which differs
+    # the messages; the metadata names the output's own path, which differs
+    with open(path, "rb") as handle:
         reader = make_reader(handle)
         return repr([(c.topic, m.log_time, m.data) for _, c, m in reader.iter_messages()]).encode()
 
@@ -876,9 +871,8 @@ def test_a_signal_at_any_point_then_a_rerun_gives_the_same_file(demo, tmp_path, 
         again = run(*args)
         assert again.returncode == 0, again.stderr
         assert _comparable(folder / name) == expected, (command, sig, delay)
-        assert not [
-            p for p in folder.iterdir() if p.name.endswith(".tmp")
-        ]  # a kill's leftovers, cleared too
+        # a kill's leftovers, cleared too
+        assert not [p for p in folder.iterdir() if p.name.endswith(".tmp")]
 
 
 @pytest.fixture

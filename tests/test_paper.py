@@ -75,9 +75,8 @@ def test_select_paper_is_the_paper_rules_on_the_paper_database(
     typed = run(
         "select", demo, "--paper", "--topk", "magnitude", "-k", "3", "--out", tmp_path / "k3.json"
     )
-    assert typed.returncode == 0, (
-        typed.stderr
-    )  # agreeing with --paper, or an option it leaves alone: fine
+    # agreeing with --paper, or an option it leaves alone: fine
+    assert typed.returncode == 0, typed.stderr
     default_demo = tmp_path / "d.mcap"
     assert run("ingest", SAMPLES / "spiral_c.csv", "--out", default_demo, *options).returncode == 0
     done = run("select", default_demo, "--out", tmp_path / "default.json", "--json")
@@ -99,9 +98,8 @@ def test_database_build_defaults_paper_and_family_files(tmp_path, database, pape
     assert np.array_equal(built["default"].trajectories, database.trajectories)
     assert np.array_equal(built["paper"].trajectories, paper_database.trajectories)
     assert built["default"].metadata["family"]["rotation"] == "tilt+phase"
-    assert (
-        "rotation" not in built["paper"].metadata["family"]
-    )  # the paper's reading, written as it always was
+    # the paper's reading, written as it always was
+    assert "rotation" not in built["paper"].metadata["family"]
     family = tmp_path / "small.toml"
     family.write_text("[family]\nsizes_m = [0.02, 0.03]\n")
     for extra, rotation in (([], "tilt+phase"), (["--paper"], None)):
@@ -180,9 +178,8 @@ def test_play_timing_auto_follows_the_selection():
     assert resolve_timing(_selection(topk="magnitude"), "auto") == "database"
     assert resolve_timing(warped, "database") == "database"
     check_paper_selection(_selection(topk="magnitude", warp=None), Path("s.json"))
-    check_paper_selection(
-        _selection(), Path("old.json")
-    )  # written before topk was recorded: the paper's rule
+    # written before topk was recorded: the paper's rule
+    check_paper_selection(_selection(), Path("old.json"))
     for selection in (warped, _selection(topk="refit"), _selection(topk="magnitude", **warp)):
         with pytest.raises(PlaybackError, match="not the paper's rules"):
             check_paper_selection(selection, Path("s.json"))

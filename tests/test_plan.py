@@ -25,9 +25,8 @@ def test_the_square_is_balanced_for_position_and_for_what_came_before(n):
         assert sorted(row) == list(range(n))
     for position in range(n):  # each treatment in each position equally often
         assert set(Counter(row[position] for row in rows).values()) == {len(rows) // n}
-    follows = Counter(
-        pair for row in rows for pair in pairwise(row)
-    )  # each ordered pair equally often
+    # each ordered pair equally often
+    follows = Counter(pair for row in rows for pair in pairwise(row))
     assert len(follows) == n * (n - 1) and len(set(follows.values())) == 1
 
 
@@ -159,6 +158,7 @@ def test_the_reports_numbers_are_scipys_on_the_tables(planned_study):
     # no statistic.
     assert all(r["status"] == "ok" or (r["status"] == "failed" and r["reason"]) for r in counted)
     rows = [r for r in counted if r["status"] == "ok"]
+    # three counted trials: the last five are all of them
     last5 = {
         (r["participant"], r["interface"]): np.mean(
             [
@@ -168,7 +168,7 @@ def test_the_reports_numbers_are_scipys_on_the_tables(planned_study):
             ]
         )
         for r in rows
-    }  # three counted trials: the last five are all of them
+    }
     direct = [last5[(p, "direct")] for p in PEOPLE]
     spiral = [last5[(p, "spiral")] for p in PEOPLE]
     comparison = saved["direct_vs_spiral"]

@@ -236,9 +236,8 @@ def test_reading_in_parts_reads_and_refuses_as_one_read_does(
     whole = _outcome(path)
     monkeypatch.setattr(arrow, "PART_BYTES", part)
     monkeypatch.setattr(arrow, "SPAN_BYTES", span)
-    monkeypatch.setattr(
-        arrow, "_capacity", lambda rows, part_bytes, body_bytes: rows
-    )  # and grow, part by part
+    # and grow, part by part
+    monkeypatch.setattr(arrow, "_capacity", lambda rows, part_bytes, body_bytes: rows)
     parts = _outcome(path)
     if isinstance(whole, str):
         assert parts == whole

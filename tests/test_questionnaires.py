@@ -36,9 +36,8 @@ def test_the_scores_are_the_instruments():
     assert sus_score(_answers([3] * 10, [0] * 6)) == 50.0
     assert sus_score(_answers([5, 1] * 5, [0] * 6)) == 100.0
     assert sus_score(_answers([1, 5] * 5, [0] * 6)) == 0.0
-    assert (
-        sus_score(_answers([4, 2, 4, 1, 4, 2, 5, 2, 4, 3], [0] * 6)) == 77.5
-    )  # Brooke's worked form
+    # Brooke's worked form
+    assert sus_score(_answers([4, 2, 4, 1, 4, 2, 5, 2, 4, 3], [0] * 6)) == 77.5
     assert tlx_raw(_answers([3] * 10, [20, 40, 60, 80, 100, 0])) == 50.0
 
 
@@ -174,9 +173,8 @@ def test_a_study_stores_paper_answers_and_the_report_tests_them(tmp_path, databa
     forms = json.loads(done.stdout)["questionnaires"]
     tlx_direct, tlx_spiral = [195 / 6] * 3, [95 / 6] * 3
     assert forms["tlx_raw"]["direct"]["mean"] == pytest.approx(np.mean(tlx_direct))
-    assert (
-        forms["tlx_raw"]["direct_vs_spiral"]["t_test"] is None
-    )  # every participant's difference the same
+    # every participant's difference the same
+    assert forms["tlx_raw"]["direct_vs_spiral"]["t_test"] is None
     sus = {r[1]: r for r in rows if r[0] == "P01"}
     assert forms["sus_score"]["spiral"]["n"] == 3 and sus["direct"][1] == "direct"
     spiral_sus = [
@@ -234,9 +232,8 @@ def test_a_planned_person_on_the_virtual_pad_practises_plays_and_answers(
     )
     master, slave = pty.openpty()
     block = ["50", "20", "35", "30", "40", "15", *["4", "2"] * 5]  # one block's sixteen answers
-    os.write(
-        master, ("\n".join(block + ["105"] + block) + "\n").encode()
-    )  # 105 is off the scale: asked again
+    # 105 is off the scale: asked again
+    os.write(master, ("\n".join(block + ["105"] + block) + "\n").encode())
     with open(slave, encoding="utf-8", closefd=False) as terminal:
         monkeypatch.setattr(sys, "stdin", terminal)
         try:
@@ -257,9 +254,8 @@ def test_a_planned_person_on_the_virtual_pad_practises_plays_and_answers(
     os.close(master)
     os.close(slave)
     assert done.returncode == 0, done.stderr
-    assert done.stderr.index("P02: direct interface") < done.stderr.index(
-        "P02: spiral interface"
-    )  # BA for P02
+    # BA for P02
+    assert done.stderr.index("P02: direct interface") < done.stderr.index("P02: spiral interface")
     assert done.stderr.count("[16/16]") == 2 and "not an answer on this scale" in done.stderr
     for interface in ("direct", "spiral"):
         rows = pq.read_table(tmp_path / "P02" / interface / "trials.parquet").to_pylist()

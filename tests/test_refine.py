@@ -130,9 +130,8 @@ def test_the_learner_passes_scikit_learns_estimator_checks():
         results = check_estimator(OnlineDictionaryLearning(n_passes=1, n_dims=0), on_fail=None)
     failed = [(r["check_name"], str(r["exception"])) for r in results if r["status"] == "failed"]
     assert not failed and len(results) > 40
-    assert all(
-        r["exception"] for r in results if r["status"] == "skipped"
-    )  # each skip gives its reason
+    # each skip gives its reason
+    assert all(r["exception"] for r in results if r["status"] == "skipped")
 
 
 def test_the_learner_clones_and_codes_as_a_scikit_learn_transformer(database):

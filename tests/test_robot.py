@@ -38,9 +38,8 @@ def test_loads_in_pybullet_fixed_and_about_058_m_tall(robot):
             p.stepSimulation(physicsClientId=sim._client)
         after = p.getBasePositionAndOrientation(body, physicsClientId=sim._client)
     assert 0.55 < height < 0.61
-    assert (
-        all(m > 0 for m in masses[1:]) and 3.0 < sum(masses[1:]) < 5.0
-    )  # a fixed base reports mass 0
+    # a fixed base reports mass 0
+    assert all(m > 0 for m in masses[1:]) and 3.0 < sum(masses[1:]) < 5.0
     assert np.allclose(before[0], after[0])  # the torso is fixed
 
 

@@ -88,9 +88,8 @@ def test_the_arm_builds_selects_and_plays_end_to_end(tmp_path):
         report = json.loads(played.stdout)
         assert report["max_joint_limit_violation_rad"] == 0.0 and report["hand_error_p95_m"] < 2e-3
         states = [m.ros_msg for m in read_ros2_messages(str(mcap), topics=["/joint_states"])]
-        assert (
-            list(states[0].name) == robot.joint_names
-        )  # the database's robot played, not the humanoid
+        # the database's robot played, not the humanoid
+        assert list(states[0].name) == robot.joint_names
         q = np.array([s.position for s in states])
         assert np.all(q >= robot.lower - 1e-9) and np.all(q <= robot.upper + 1e-9)
     review = json.loads(run("review", tmp_path / "spiral.mcap", "--json").stdout)

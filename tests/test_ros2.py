@@ -129,9 +129,8 @@ def test_rmw_zenoh_names_and_qos():
         == DDS["trajectory_msgs/msg/JointTrajectory"]
     )
     assert ros_name("sensor_msgs::msg::dds_::JointState_") == "sensor_msgs/msg/JointState"
-    assert (
-        Qos().keyexpr() == "1:2:1,10:,:,:,,"
-    )  # reliable, volatile, keep last 10, infinite deadline/lifespan
+    # reliable, volatile, keep last 10, infinite deadline/lifespan
+    assert Qos().keyexpr() == "1:2:1,10:,:,:,,"
     assert LATCHED.keyexpr() == "1:1:1,1:,:,:,,"  # transient local, depth 1
     assert Qos.parse("::,7:,:,:,,") == Qos(depth=7)  # rmw_zenoh's own shorthand for its defaults
     entity = parse_token(
@@ -157,9 +156,8 @@ def test_an_attachment_is_two_int64_and_a_sixteen_byte_gid():
     token = "@ros2_lv/0/aa/0/1/MP/%/%/n/%t/std_msgs::msg::dds_::String_/RIHS01_x/1:2:1,10:,:,:,,"
     g = gid(token)
     digest = xxhash.xxh3_128(token.encode()).digest()  # canonical: high 64 bits first, big-endian
-    assert (
-        g == digest[8:][::-1] + digest[:8][::-1]
-    )  # rmw_zenoh copies low64 then high64, little-endian
+    # rmw_zenoh copies low64 then high64, little-endian
+    assert g == digest[8:][::-1] + digest[:8][::-1]
     data = attachment(7, 1_700_000_000_123_456_789, g)
     assert (
         len(data) == 33
@@ -303,17 +301,15 @@ def test_a_session_joins_the_graph_as_rmw_zenoh_does_and_commands_the_robot(
             text=True,
         )
         try:
-            deadline = (
-                time.monotonic() + 90
-            )  # the session has ticked (so it published its description)...
+            # the session has ticked (so it published its description)...
+            deadline = time.monotonic() + 90
             while (
                 not any("/spiralkit/joint_states/" in k for k in list(samples))
                 and time.monotonic() < deadline
             ):
                 time.sleep(0.05)
-            time.sleep(
-                0.5
-            )  # ...and then a late subscriber, as rmw_zenoh's, still gets the latched description
+            # ...and then a late subscriber, as rmw_zenoh's, still gets the latched description
+            time.sleep(0.5)
             key = (
                 "0/spiralkit/robot_description/std_msgs::msg::dds_::String_/"
                 + REPORTED["std_msgs/msg/String"]
@@ -324,11 +320,12 @@ def test_a_session_joins_the_graph_as_rmw_zenoh_does_and_commands_the_robot(
                 lambda s: late.append(s.payload.to_bytes()),
                 history=zenoh.ext.HistoryConfig(detect_late_publishers=True, max_samples=1),
             )
+            # as rmw_zenoh's querying subscriber before Zenoh 1.2 asks
             queried = [
                 r.ok.payload.to_bytes()
                 for r in ros.get(f"*/{key}", accept_replies=zenoh.ReplyKeyExpr.ANY)
                 if r.ok is not None
-            ]  # as rmw_zenoh's querying subscriber before Zenoh 1.2 asks
+            ]
             stdout, stderr = play.communicate(timeout=120)
         finally:
             arm.close()
@@ -365,9 +362,8 @@ def test_a_session_joins_the_graph_as_rmw_zenoh_does_and_commands_the_robot(
         f"/MP/%/%/spiralkit/%spiralkit%joint_states/{DDS['sensor_msgs/msg/JointState']}/"
         f"{REPORTED['sensor_msgs/msg/JointState']}/1:2:1,10:,:,:,,"
     )
-    assert publishers["%spiralkit%robot_description"].endswith(
-        "/1:1:1,1:,:,:,,"
-    )  # transient local, depth 1
+    # transient local, depth 1
+    assert publishers["%spiralkit%robot_description"].endswith("/1:1:1,1:,:,:,,")
     assert "%joint_trajectory_controller%joint_trajectory" in publishers
     assert any(t.split("/")[5] == "MS" and t.split("/")[9] == "%joint_states" for t in ours)
 
@@ -407,17 +403,15 @@ def test_a_session_joins_the_graph_as_rmw_zenoh_does_and_commands_the_robot(
         assert np.all(q >= robot.lower) and np.all(q <= robot.upper)
         assert np.all(np.abs(v) <= robot.velocity_limits * (1 + 1e-9))
         assert np.all(np.abs(np.diff(v, axis=0)) <= a_max * 0.01 * (1 + 1e-9))
-        assert (
-            not np.any(v[-1]) and c.header.stamp.sec == 0 and c.header.stamp.nanosec == 0
-        )  # ends at rest, now
+        # ends at rest, now
+        assert not np.any(v[-1]) and c.header.stamp.sec == 0 and c.header.stamp.nanosec == 0
     assert late == [queried[0]] and b"<robot" in late[0]
 
     # the robot's own report is in the session and its tracking is reported
     assert report["robot"]["feedback_samples"] > 50 and report["robot"]["robot_holds"] == 0
     assert report["robot"]["tracking_error_rad_p95"] < 0.05
-    assert (
-        0 < report["robot"]["hand_tracking_error_m_p95"] < 0.01
-    )  # the robot's hand, by its own report
+    # the robot's hand, by its own report
+    assert 0 < report["robot"]["hand_tracking_error_m_p95"] < 0.01
     with open(tmp_path / "s.mcap", "rb") as handle:
         summary = make_reader(handle).get_summary()
     counts = {
@@ -444,23 +438,19 @@ def test_the_watchdog_stops_the_robot_when_ticks_stop(robot):
             time.sleep(0.6)
             assert live.holds == 1
             (_, window), (stop_at, stop) = arm.trajectories[-2:]
-            assert (
-                stop_at - last_tick >= 0.099
-            )  # never before the 100 ms have passed (a busy machine only adds)
+            # never before the 100 ms have passed (a busy machine only adds)
+            assert stop_at - last_tick >= 0.099
             moving = np.array([p.velocities for p in window.points])
-            assert np.abs(moving[0]).max() > 0 and not np.any(
-                moving[-1]
-            )  # every command ends at rest...
-            assert not np.any(
-                stop.points[-1].velocities
-            )  # ...and the stop holds where that one ends
+            # every command ends at rest...
+            assert np.abs(moving[0]).max() > 0 and not np.any(moving[-1])
+            # ...and the stop holds where that one ends
+            assert not np.any(stop.points[-1].velocities)
             np.testing.assert_allclose(
                 stop.points[-1].positions, window.points[-1].positions, atol=1e-12
             )
             before = len(arm.trajectories)
-            live.command(
-                path[31:], allowed=False
-            )  # a pad away: nothing more is sent for this movement
+            # a pad away: nothing more is sent for this movement
+            live.command(path[31:], allowed=False)
             live.command(path[32:], allowed=True)
             time.sleep(0.2)
             assert len(arm.trajectories) == before

@@ -70,9 +70,8 @@ def test_a_date_and_time_preamble_and_a_recording_without_a_clock(tmp_path):
     plain = tmp_path / "plain.csv"
     plain.write_bytes((SAMPLES / "spiral_a.csv").read_bytes())
     assert run("ingest", plain, "--out", tmp_path / "b.mcap", *SAMPLE_ARGS).returncode == 0
-    assert (
-        _summary(tmp_path / "b.mcap").statistics.message_start_time < 60 * 10**9
-    )  # since the first frame
+    # since the first frame
+    assert _summary(tmp_path / "b.mcap").statistics.message_start_time < 60 * 10**9
 
 
 def test_a_converted_mcap_keeps_its_source_clock(tmp_path):
@@ -237,9 +236,8 @@ def test_play_serves_the_session_live_to_foxglove(demo_dir, tmp_path, subprotoco
     q = np.array(state.position)
     assert np.all(q >= robot.lower - 1e-9) and np.all(q <= robot.upper + 1e-9)
     assert decode("/robot_description", received["/robot_description"][0]).data == robot.urdf_text
-    assert (
-        len(received["/robot_description"]) == 1 and len(received.get("/tf_static", [])) <= 1
-    )  # latched: once
+    # latched: once
+    assert len(received["/robot_description"]) == 1 and len(received.get("/tf_static", [])) <= 1
     speeds = np.array([decode("/joint_states", m).velocity for m in received["/joint_states"]])
     assert np.abs(speeds).max() > 0.1  # the joints' real velocities while a movement plays
     executed = decode("/hand/executed", received["/hand/executed"][0])
@@ -458,9 +456,8 @@ def test_joint_transforms_for_one_posture_and_for_many_agree(robot):
         np.testing.assert_allclose(one_q[0], many_q[k], atol=1e-12)
 
 
-ROS2_MSGS = (
-    Path(__file__).parent / "data" / "ros2_msgs"
-)  # ROS 2 Jazzy's own texts; SOURCE.md names them
+# ROS 2 Jazzy's own texts; SOURCE.md names them
+ROS2_MSGS = Path(__file__).parent / "data" / "ros2_msgs"
 
 
 def _stripped(text: str) -> str:
@@ -571,9 +568,8 @@ def test_the_lab_to_robot_home_transform_puts_the_path_on_its_markers(tmp_path, 
     times = np.linspace(start, stop, len(on_lab))
     centroid = np.nanmean(raw.positions, axis=1)
     markers = np.stack([np.interp(times, raw_t, centroid[:, k]) for k in range(3)], axis=1)
-    assert (
-        np.percentile(np.linalg.norm(on_lab - markers, axis=1), 50) < 0.005
-    )  # low-passed, so mm apart
+    # low-passed, so mm apart
+    assert np.percentile(np.linalg.norm(on_lab - markers, axis=1), 50) < 0.005
 
 
 def _decoded(path, topic):

@@ -186,9 +186,8 @@ def test_the_selector_is_a_scikit_learn_estimator(database):
     assert search.best_params_["lam"] in (1e-4, 1e-3, 1e-2)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        results = check_estimator(
-            SparseSelector(warp="none"), on_fail=None
-        )  # a warp needs a trajectory
+        # a warp needs a trajectory
+        results = check_estimator(SparseSelector(warp="none"), on_fail=None)
     failed = [r["check_name"] for r in results if r["status"] == "failed"]
     assert failed == [] and sum(r["status"] == "passed" for r in results) >= 48
 

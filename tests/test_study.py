@@ -77,9 +77,8 @@ def test_a_model_study_is_scored_from_what_the_robot_did(tmp_path, selection, in
         "/tf",
     } <= topics  # the whole scene, as the shipped layout shows it
     target = np.array(json.loads((out / "target.json").read_text())["path"])
-    if (
-        interface == "spiral"
-    ):  # the trials table agrees with the executed hand paths in the session MCAP
+    # the trials table agrees with the executed hand paths in the session MCAP
+    if interface == "spiral":
         paths = hand_paths(out / "session-1.mcap")
         assert len(paths) == 4
         for row, (_, path) in zip(table, paths, strict=True):
@@ -94,9 +93,8 @@ def test_a_model_study_is_scored_from_what_the_robot_did(tmp_path, selection, in
             again = trial_errors(_window(out / f"session-{row['session']}.mcap", row), target)
             assert row["error_rms_m"] == pytest.approx(again["error_rms_m"], rel=0.02)
             run_s = json.loads((out / "study.json").read_text())["conditions"]["cursor_s"]
-            assert row["weights"] is None and row["duration_s"] == pytest.approx(
-                run_s, abs=0.011
-            )  # the run
+            # the run
+            assert row["weights"] is None and row["duration_s"] == pytest.approx(run_s, abs=0.011)
             assert row["oracle_error_rms_relative"] <= 0.05
     csv_rows = (out / "trials.csv").read_text().splitlines()
     assert csv_rows[0].startswith("participant,interface,trial,target") and len(csv_rows) == 5
@@ -126,9 +124,8 @@ def test_an_interrupted_model_study_resumes_where_it_stopped(tmp_path, selection
     from playback import trial_errors
 
     target = np.array(json.loads((tmp_path / "twice" / "target.json").read_text())["path"])
-    for row in twice[
-        2:4
-    ]:  # the last trial of session 1 and the first of session 2, read back from their MCAPs
+    # the last trial of session 1 and the first of session 2, read back from their MCAPs
+    for row in twice[2:4]:
         again = trial_errors(_executed(tmp_path / "twice", row), target)
         assert again["error_rms_m"] == pytest.approx(row["error_rms_m"], rel=1e-9)
     twice_again = run("study", "summarize", tmp_path / "once", tmp_path / "twice", "--json")
@@ -137,9 +134,8 @@ def test_an_interrupted_model_study_resumes_where_it_stopped(tmp_path, selection
         and "participant P01 on the spiral interface" in twice_again.stderr
     )
     summary = json.loads(run("study", "summarize", tmp_path / "once", "--json").stdout)
-    assert (
-        summary["interfaces"]["spiral"]["blocks"][0]["trial_count"] == 5
-    )  # one participant's trials 1-5
+    # one participant's trials 1-5
+    assert summary["interfaces"]["spiral"]["blocks"][0]["trial_count"] == 5
     assert summary["interfaces"]["spiral"]["blocks"][0]["n"] == 1
 
 
@@ -212,9 +208,8 @@ def test_a_person_runs_a_study_on_the_virtual_pad_and_resumes_after_ctrl_c(
     rows = pq.read_table(tmp_path / "trials.parquet").to_pylist()
     assert [r["trial"] for r in rows] == [1, 2, 3, 4] and report.resumed_at == len(first) + 1
     assert {r["session"] for r in rows} == {1, 2} and (tmp_path / "sticks-2.csv").is_file()
-    assert all(
-        r["sticks"][0] == pytest.approx(0.2, abs=1e-3) for r in rows
-    )  # what the pad read at execute
+    # what the pad read at execute
+    assert all(r["sticks"][0] == pytest.approx(0.2, abs=1e-3) for r in rows)
     monkeypatch.undo()  # the replay reads the recorded stick file, as a user would
     replay = run_study(
         StudySettings(

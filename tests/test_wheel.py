@@ -105,6 +105,5 @@ def test_a_wheel_installed_outside_the_repository_runs_the_demo(tmp_path):
         text=True,
         env=env,
     )
-    assert layout.returncode == 0 and "3D!scene" in layout.stdout, (
-        layout.stderr
-    )  # the package data shipped
+    # the package data shipped
+    assert layout.returncode == 0 and "3D!scene" in layout.stdout, layout.stderr
