@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from dictionary import SparseSelector
@@ -30,13 +31,48 @@ def samples_dir() -> Path:
 SAMPLE_OPTIONS = {"axes": "-z,-x,y", "scale": 0.333}
 
 
+@dataclass(frozen=True)
+class DemoResult:
+    """What ``make demo`` did: the rules, the selection, the playback and the files.
+
+    Attributes
+    ----------
+    sample, rules : str
+    nnz : int
+        Non-zero weights of x*.
+    selected : list of int
+    weights : list of float
+    relative_error, relative_error_topk : float
+        Of D x* and of the kept bases alone.
+    hand_error_p95_m : float
+    max_joint_limit_violation_rad : float
+    files : dict of str to str
+        Each output's name and path.
+    """
+
+    sample: str
+    rules: str
+    nnz: int
+    selected: list[int]
+    weights: list[float]
+    relative_error: float
+    relative_error_topk: float
+    hand_error_p95_m: float
+    max_joint_limit_violation_rad: float
+    files: dict[str, str]
+
+    def to_dict(self) -> dict:
+        """The JSON ``pipeline demo --json`` prints."""
+        return asdict(self)
+
+
 def run_demo(
     out: Path,
     *,
     sample: str = "spiral_a",
     progress: Callable[[str], None] = lambda _: None,
     paper: bool = False,
-) -> dict:
+) -> DemoResult:
     """A shipped sample ingested, selected and played: ``make demo``.
 
     Parameters
@@ -53,9 +89,9 @@ def run_demo(
 
     Returns
     -------
-    dict
-        JSON types: the rules used, the selection (nnz, selected, weights, relative errors), the
-        hand error (p95, metres), the largest joint-limit violation (radians) and the files written.
+    DemoResult
+        The rules used, the selection (nnz, selected, weights, relative errors), the hand error
+        (p95, metres), the largest joint-limit violation (radians) and the files written.
     """
     out = Path(out)
     samples = samples_dir()
@@ -100,15 +136,15 @@ def run_demo(
     if report.interrupted:
         raise KeyboardInterrupt
     progress(f"played {report.n_executions} movement(s)")
-    return {
-        "sample": sample,
-        "rules": "the paper's" if paper else "the defaults",
-        "nnz": record["nnz"],
-        "selected": record["selected"],
-        "weights": record["weights"],
-        "relative_error": record["relative_error"],
-        "relative_error_topk": record["relative_error_topk"],
-        "hand_error_p95_m": report.hand_error_p95_m,
-        "max_joint_limit_violation_rad": report.max_joint_limit_violation_rad,
-        "files": {name: str(path) for name, path in files.items()},
-    }
+    return DemoResult(
+        sample=sample,
+        rules="the paper's" if paper else "the defaults",
+        nnz=record["nnz"],
+        selected=record["selected"],
+        weights=record["weights"],
+        relative_error=record["relative_error"],
+        relative_error_topk=record["relative_error_topk"],
+        hand_error_p95_m=report.hand_error_p95_m,
+        max_joint_limit_violation_rad=report.max_joint_limit_violation_rad,
+        files={name: str(path) for name, path in files.items()},
+    )

@@ -1858,16 +1858,16 @@ def demo_command(
     result = run_demo(out, sample=sample, progress=_note, paper=paper)
     _emit(
         as_json,
-        result,
+        result.to_dict(),
         [
-            f"demo: {result['sample']} -> {result['nnz']} bases non-zero, kept "
-            f"{result['selected']}, "
-            f"reconstruction error {result['relative_error_topk']:.1%} with those "
-            f"{len(result['selected'])}"
-            f" ({result['rules']}); hand error p95 "
-            f"{result['hand_error_p95_m'] * 1e3:.2f} mm",
-            *[f"  {name}: {path}" for name, path in result["files"].items()],
-            f"open the recording with: {_rerun_command()} {result['files']['playback.rrd']}",
+            f"demo: {result.sample} -> {result.nnz} bases non-zero, kept "
+            f"{result.selected}, "
+            f"reconstruction error {result.relative_error_topk:.1%} with those "
+            f"{len(result.selected)}"
+            f" ({result.rules}); hand error p95 "
+            f"{result.hand_error_p95_m * 1e3:.2f} mm",
+            *[f"  {name}: {path}" for name, path in result.files.items()],
+            f"open the recording with: {_rerun_command()} {result.files['playback.rrd']}",
         ],
     )
 
