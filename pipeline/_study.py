@@ -61,7 +61,7 @@ from playback import (
     cursor_time_scale,
     direct_speed_limit,
     direct_window,
-    registered_interfaces,
+    interface_class,
     study_interface,
     trial_kind,
 )
@@ -260,8 +260,7 @@ class StudySettings:
         """
         if not isinstance(values, dict):
             raise BatchError("settings must be an object", path=path, field="settings")
-        known = {f.name: f for f in fields(cls)}
-        unknown = sorted(set(values) - set(known))
+        unknown = sorted(set(values) - {f.name for f in fields(cls)})
         missing = [
             name for name in ("selection", "interface", "operator", "target") if name not in values
         ]
@@ -342,10 +341,9 @@ def study_conditions(
         float(target.time_s[-1] - target.time_s[0]), scale, REACTION_ALLOWANCE_S
     )
     problem = OracleProblem(scene, target.path, mapping, speed, cursor_s, 1.0 / LOOP_HZ)
-    known = registered_interfaces()
     oracles = {}
     for name in dict.fromkeys(("spiral", "direct", settings.interface)):  # fairness needs direct's
-        oracle = getattr(known[name], "oracle", None)
+        oracle = getattr(interface_class(name), "oracle", None)
         oracles[name] = None if oracle is None else float(oracle(problem).error_rms_relative)
     return StudyConditions(speed, scale, cursor_s, window_s, oracles)
 

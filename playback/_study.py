@@ -32,7 +32,7 @@ from playback._errors import PlaybackError
 from playback._oracle import REACTION_ALLOWANCE_S, direct_window
 from playback._record import RerunLog
 from playback._scene import PlaybackScene
-from playback.interfaces import make_interface, registered_interfaces
+from playback.interfaces import interface_class, make_interface
 
 HOME_TOLERANCE_M = 0.003  # the direct interface's hand counts as home within this distance
 HOME_TIMEOUT_S = 5.0  # a hand not home this long after a direct trial fails the next trial
@@ -390,12 +390,7 @@ def trial_kind(name: str) -> str:
     -------
     str
     """
-    known = registered_interfaces()
-    if name not in known:
-        raise PlaybackError(
-            f"no interface {name!r}", field="interface", hint=f"choose one of {', '.join(known)}"
-        )
-    kind = getattr(known[name], "trial_kind", "execute")
+    kind = getattr(interface_class(name), "trial_kind", "execute")
     if kind not in TRIAL_KINDS:
         raise PlaybackError(
             f"interface {name!r} has trial_kind {kind!r}",

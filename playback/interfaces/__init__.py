@@ -14,7 +14,13 @@ from __future__ import annotations
 from dictionary.plugins import Registry
 from playback._errors import PlaybackError
 
-__all__ = ["make_interface", "register_interface", "registered_interfaces", "unregister_interface"]
+__all__ = [
+    "interface_class",
+    "make_interface",
+    "register_interface",
+    "registered_interfaces",
+    "unregister_interface",
+]
 
 _REGISTRY: Registry[type] = Registry(
     __name__,
@@ -65,6 +71,27 @@ def __getattr__(name: str):
     raise AttributeError(name)
 
 
+def interface_class(name: str) -> type:
+    """The registered interface class ``name``; PlaybackError naming the registered ones otherwise.
+
+    Parameters
+    ----------
+    name : str
+
+    Returns
+    -------
+    type
+    """
+    known = registered_interfaces()
+    if name not in known:
+        raise PlaybackError(
+            f"no interface {name!r}",
+            field="`interface`",
+            hint=f"choose one of {', '.join(sorted(known))}",
+        )
+    return known[name]
+
+
 def make_interface(name: str, scene, **options):
     """The registered interface ``name`` for a scene; options it does not take are ignored.
 
@@ -79,11 +106,4 @@ def make_interface(name: str, scene, **options):
     -------
     Interface
     """
-    known = registered_interfaces()
-    if name not in known:
-        raise PlaybackError(
-            f"no interface {name!r}",
-            field="`interface`",
-            hint=f"choose one of {', '.join(sorted(known))}",
-        )
-    return known[name].from_scene(scene, **options)  # type: ignore[attr-defined]
+    return interface_class(name).from_scene(scene, **options)  # type: ignore[attr-defined]
