@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dictionary import SelectionFile, SparseSelector
+from dictionary import MovementDatabase, SelectionFile, SparseSelector
 from ingest import IngestOptions, ingest_file
 from pipeline._command_options import FIGURES_OPTIONS
 from pipeline._database import resolve_database
@@ -39,10 +39,11 @@ SAMPLES = ("spiral_a", "spiral_b", "spiral_c")
 STOP_GRACE_S = 1.5  # after Ctrl-C or SIGTERM, how long workers get to stop before they are killed
 
 
-def _selections(out: Path, database: Path, paper: bool = False) -> dict[str, Path]:
-    """Each shipped sample ingested and selected (the paper's three demonstrations), by the defaults
-    or, with ``paper``, by the paper's rules."""
-    db, db_path = resolve_database(database)
+def _selections(
+    out: Path, db: MovementDatabase, db_path: Path, paper: bool = False
+) -> dict[str, Path]:
+    """Each shipped sample ingested and selected (the paper's three demonstrations) on ``db`` (read
+    from ``db_path``), by the defaults or, with ``paper``, by the paper's rules."""
     selector = SparseSelector.paper() if paper else SparseSelector()
     found = {}
     for sample in SAMPLES:
@@ -81,8 +82,7 @@ def _fig4_axes(fig, position, title: str):
     return ax
 
 
-def figure4(selections: dict[str, Path], database: Path | None, path: Path) -> dict:
-    db, _ = resolve_database(database)
+def figure4(selections: dict[str, Path], db: MovementDatabase, path: Path) -> dict:
     fig = plt.figure(figsize=(14, 4.4 * len(selections)))
     numbers = {}
     for row, (sample, path_in) in enumerate(selections.items()):
@@ -156,14 +156,8 @@ VARIANTS = (
     ("direct", "direct", "model"),
 )
 COLORS = {"spiral": "#1f77b4", "spiral-blind": "#17becf", "direct": "#d62728", "target": "#ff7f0e"}
-EXTRA_COLORS = (
-    "#2ca02c",
-    "#9467bd",
-    "#8c564b",
-    "#e377c2",
-    "#7f7f7f",
-    "#bcbd22",
-)  # other interfaces, in turn
+# other interfaces: each picks one by its name (see _color)
+EXTRA_COLORS = ("#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22")
 LABELS = {
     "spiral": "proposed (spiral), watching the preview",
     "spiral-blind": "proposed (spiral), blind (1+1)-ES",
@@ -499,9 +493,11 @@ def make_figures(
     paper's.
     """
     out = Path(out)
-    db_path = database if database is not None else resolve_database(None, paper=paper)[1]
-    selections = _selections(out, db_path, paper)
-    numbers = {"fig4": figure4(selections, db_path, out / "fig4.png")}
+    db, db_path = resolve_database(
+        database, paper=paper
+    )  # read once, for Fig. 4 and its selections
+    selections = _selections(out, db, db_path, paper)
+    numbers = {"fig4": figure4(selections, db, out / "fig4.png")}
     studies = run_operator_studies(
         selections["spiral_a"],
         out / "studies",

@@ -26,10 +26,11 @@ SOLVER_FIELDS = ("solve_ms", "database")  # what differs between two runs of the
 HELD_OUT_SEED = 200_000  # benchmarks/bench_fit.py's held-out spirals
 
 
-def test_paper_selects_the_shipped_samples_as_before(tmp_path, paper_database_path):
+def test_paper_selects_the_shipped_samples_as_before(tmp_path, paper_database, paper_database_path):
     from pipeline._figures import _selections
 
-    for sample, path in _selections(tmp_path, paper_database_path, paper=True).items():
+    selections = _selections(tmp_path, paper_database, paper_database_path, paper=True)
+    for sample, path in selections.items():
         record = json.loads(path.read_text())
         selected, nnz, lasso, topk = PAPER_SELECTIONS[sample]
         assert (record["selected"], record["nnz"], record["topk"]) == (
