@@ -182,6 +182,7 @@ def play_selection(
     compression: str = "lz4",
     timing: str = "auto",
     ros2: Ros2Link | None = None,
+    paper: bool = False,
 ) -> SessionReport:
     """Play a selection with a stick script or a live pad on the simulated robot, and log the
     session.
@@ -220,6 +221,9 @@ def play_selection(
         (the default): demonstrated when the selection holds a warp, else the database's.
     ros2 : Ros2Link, optional
         A ROS 2 graph to join over Zenoh: the session's topics published, the robot commanded.
+    paper : bool
+        Play only a selection the paper's rules made (``check_paper_selection``), refused before
+        anything is written.
 
     Returns
     -------
@@ -227,6 +231,8 @@ def play_selection(
         Ticks, executions, hand error (metres), joint-limit violation (radians), pacing and files.
     """
     chosen = read_selection(selection)
+    if paper:
+        check_paper_selection(chosen, selection)
     timing = resolve_timing(chosen, timing)
     scene, db = scene_and_database(chosen, database, timing)
     robot = Robot.from_database(db)  # the robot the database was built on, never a default

@@ -1027,8 +1027,7 @@ def play_command(
 ) -> None:
     """Drive the kept weights with a gamepad or a script; execute on the simulated humanoid; log it
     all."""
-    from pipeline._play import check_paper_selection, play_selection
-    from pipeline._select import read_selection
+    from pipeline._play import play_selection
     from playback import Mapping
 
     link = _ros2_link(ros2, domain, trajectory_topic, feedback, deadman, dry_run, sim_namespace)
@@ -1053,7 +1052,6 @@ def play_command(
                 field="--timing",
                 hint="drop --timing demonstrated or --paper",
             )
-        check_paper_selection(read_selection(selection), selection)
         timing = Timing.database
     sinks = list(rerun or [])
     serve = "serve" in sinks
@@ -1076,6 +1074,7 @@ def play_command(
         compression=compression.value,
         timing=timing.value,
         ros2=link,
+        paper=paper,
     )
     payload = report.to_dict()
     payload["executions"] = payload.pop("execution_details")
