@@ -201,7 +201,6 @@ def _note(message: str) -> None:
 
 # Options the library names by their Python name (`speed_m_s`) that are not in an option table.
 _OTHER_FLAGS = {
-    "speed_m_s": "--speed",
     "live": "--live",
     "out": "--out",
     "database": "--database",
@@ -1723,11 +1722,9 @@ def figures_command(
 ) -> None:
     """Regenerate the paper's figures 4, 6 and 7 with the model operator (and real participants, if
     given)."""
-    from pipeline._figures import make_figures
+    from pipeline._figures import make_figures, variants
 
     operators, trials, workers = options["operators"], options["trials"], options["workers"]
-    from pipeline._figures import variants
-
     chosen = variants(interface or ())
     with _progress(len(chosen) * operators, "model studies") as step:
         numbers = make_figures(
