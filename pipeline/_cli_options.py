@@ -16,7 +16,7 @@ from collections.abc import Callable, Iterable
 from typing import Annotated, Any
 
 import typer
-from typer.core import TyperCommand, TyperGroup
+from typer.core import TyperGroup
 
 from dictionary import InputError
 from dictionary.options import Option, OptionSchema
@@ -26,8 +26,8 @@ CONTEXT = "_typer_context"
 
 
 def choice_parser(names: Callable[[], Iterable[str]]) -> Callable[[str], str]:
-    """A typer ``parser`` accepting one of ``names()``, read when a value is parsed (not at
-    start-up).
+    """A typer ``parser`` accepting one of ``names()``, read when a value is parsed or the command's
+    help is shown (not at start-up: ``pipeline -h`` loads no registry).
 
     Parameters
     ----------
@@ -45,18 +45,36 @@ def choice_parser(names: Callable[[], Iterable[str]]) -> Callable[[str], str]:
             raise typer.BadParameter(f"{value!r} is not one of {', '.join(map(repr, choices))}.")
         return value
 
+    parse.names = names  # type: ignore[attr-defined]  # for the help's metavar (Group)
     return parse
 
 
 class Group(TyperGroup):
     """The CLI's groups: in every command below, a flag's help shows no ``<bool>`` type (it takes
-    no value), and help text is wrapped to the terminal, not where the source lines break."""
+    no value), a ``choice_parser`` option lists its choices as read when the help is shown, and
+    help text is wrapped to the terminal, not where the source lines break."""
 
     def __init__(self, *args: Any, **kwargs: Any):
         super().__init__(*args, **kwargs)
         for command in [self, *self.commands.values()]:
             command.get_params = _untyped_flags(command.get_params)  # type: ignore[method-assign]
+            command.format_help = _listing_choices(command)  # type: ignore[method-assign]
             command.help = _paragraphs(command.help)
+
+
+def _listing_choices(command: Any) -> Callable:
+    """The command's help, each ``choice_parser`` option's metavar its choices as registered now."""
+    format_help = command.format_help
+
+    def listed(ctx: Any, formatter: Any) -> None:
+        for param in command.params:
+            info = getattr(getattr(param, "type_descriptor", None), "parameter_info", None)
+            names = getattr(getattr(info, "parser", None), "names", None)
+            if names is not None:
+                param.metavar = "[" + "|".join(names()) + "]"
+        format_help(ctx, formatter)
+
+    return listed
 
 
 def _paragraphs(text: str | None) -> str | None:
@@ -78,34 +96,6 @@ def _untyped_flags(get_params: Callable) -> Callable:
         return found
 
     return params
-
-
-def lazy_choices(**names: Callable[[], Iterable[str]]) -> type[TyperCommand]:
-    """A command class whose ``--help`` lists each named option's choices as read then, e.g. a
-    registry's.
-
-    ``pipeline -h`` stays light (no registry is loaded to start), while a
-    command's own ``--help`` lists every name registered, a plugin's included.
-
-    Parameters
-    ----------
-    **names : callable () -> iterable of str
-        Per option (its Python name), where its choices come from.
-
-    Returns
-    -------
-    type
-        A ``TyperCommand`` subclass, for ``@app.command(cls=...)``.
-    """
-
-    class Command(TyperCommand):
-        def format_help(self, ctx, formatter) -> None:
-            for param in self.params:
-                if param.name in names:
-                    param.metavar = "[" + "|".join(names[param.name]()) + "]"
-            super().format_help(ctx, formatter)
-
-    return Command
 
 
 def _choices_enum(option: Option) -> type[enum.Enum]:

@@ -33,7 +33,7 @@ from dictionary import (
 from dictionary.files import check_outputs, file_sha256
 from ingest import INGEST_OPTIONS, IngestError
 from ingest.ros2_names import TRAJECTORY_TOPIC
-from pipeline._cli_options import Group, choice_parser, lazy_choices, option_values, with_options
+from pipeline._cli_options import Group, choice_parser, option_values, with_options
 from pipeline._command_options import FIGURES_OPTIONS, PLAY_OPTIONS, STUDY_OPTIONS, auto_as_none
 from pipeline._errors import BatchError
 from playback import PlaybackError
@@ -908,7 +908,7 @@ def batch_command(
 # --- play -------------------------------------------------------------------------------------
 
 
-@app.command("play", cls=lazy_choices(interface=lambda: _interface_names()))
+@app.command("play")
 @with_options(PLAY_OPTIONS, panel="Playback")
 def play_command(
     selection: Annotated[Path, typer.Argument(help="SELECTION.json from 'pipeline select'.")],
@@ -1300,7 +1300,7 @@ study_app = typer.Typer(
 app.add_typer(study_app, name="study")
 
 
-@study_app.command("run", cls=lazy_choices(interface=lambda: _study_interfaces()))
+@study_app.command("run")
 @with_options(STUDY_OPTIONS, panel="Trials")
 def study_command(
     selection: Annotated[
@@ -1687,7 +1687,7 @@ def _summary_lines(info: dict) -> list[str]:
     return lines
 
 
-@app.command("figures", cls=lazy_choices(interface=lambda: _interface_names()))
+@app.command("figures")
 @with_options(FIGURES_OPTIONS, panel="Model studies")
 def figures_command(
     *,
@@ -1825,7 +1825,7 @@ def _sample_names() -> list[str]:
     return sorted(p.stem for p in samples_dir().glob("spiral_*.csv"))
 
 
-@app.command("demo", cls=lazy_choices(sample=lambda: _sample_names()))
+@app.command("demo")
 def demo_command(
     *,
     out: Annotated[Path, typer.Option("--out", "-o", help="Folder for the outputs.")] = Path(
