@@ -1932,6 +1932,45 @@ def _on_sigterm(signum, frame) -> None:
     raise Terminated()
 
 
+_HELD: list[type[KeyboardInterrupt]] = []  # a stop that landed where it could not be raised
+
+
+def _raise_held(signum, frame) -> None:
+    import signal
+
+    signal.signal(signal.SIGALRM, signal.SIG_DFL)
+    raise _HELD.pop()()
+
+
+def _redeliver(unraisable) -> None:
+    """Stop the command when its signal landed where Python cannot raise (a weakref callback, a
+    ``__del__``, an import lock's cleanup), instead of printing "Exception ignored" and going on.
+
+    The stop is raised again a moment later, from an alarm: raised inside this hook it would be
+    ignored in turn. If the alarm lands in such a place too, this hook sets another."""
+    import atexit
+    import signal
+
+    stop = unraisable.exc_value
+    alarm = signal.getsignal(signal.SIGALRM)
+    if not isinstance(stop, KeyboardInterrupt) or alarm not in (signal.SIG_DFL, _raise_held):
+        sys.__unraisablehook__(unraisable)
+        return
+    _HELD[:] = [type(stop)]
+    signal.signal(signal.SIGALRM, _raise_held)
+    signal.setitimer(signal.ITIMER_REAL, 0.001)
+    # a command that ends first must not then die of the alarm
+    atexit.register(signal.setitimer, signal.ITIMER_REAL, 0)
+
+
+def _install_signal_handlers() -> None:
+    """SIGTERM stops a command as Ctrl-C does (exit 143), wherever in Python it lands."""
+    import signal
+
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    sys.unraisablehook = _redeliver
+
+
 def _interrupted_code() -> int:
     """Exit code of a command stopped part way: 143 after SIGTERM, 130 after Ctrl-C."""
     return 143 if _SIGNALLED else 130
@@ -1987,9 +2026,7 @@ def main() -> None:
     and exit 74, once every temporary file is gone. Anything else is a bug:
     exit 1 with its traceback.
     """
-    import signal
-
-    signal.signal(signal.SIGTERM, _on_sigterm)
+    _install_signal_handlers()
     try:
         code = app(
             args=_optional_values(_global_flags_first(sys.argv[1:])),

@@ -173,6 +173,39 @@ def test_select_and_refine_never_write_over_their_inputs_or_each_other(demo, tmp
     )
 
 
+STOPPED_IN_A_CALLBACK = """
+import os, signal, sys, time, weakref
+from pipeline.cli import Terminated, _install_signal_handlers
+_install_signal_handlers()
+signum = getattr(signal, sys.argv[1])
+class Thing:
+    pass
+thing = Thing()
+ref = weakref.ref(thing, lambda _: os.kill(os.getpid(), signum))
+try:
+    del thing  # the signal lands in the weakref callback, where Python cannot raise
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        pass
+    print("went on")
+except KeyboardInterrupt as stop:
+    print(type(stop).__name__)
+"""
+
+
+@pytest.mark.parametrize(
+    ("sig", "stop"), [("SIGTERM", "Terminated"), ("SIGINT", "KeyboardInterrupt")]
+)
+def test_a_signal_in_a_callback_still_stops_the_command(sig, stop):
+    """A signal landing in a weakref callback or ``__del__`` (an import's lock cleanup, once in a
+    while) is raised again in the command's own code, not printed as ignored."""
+    done = subprocess.run(
+        [sys.executable, "-c", STOPPED_IN_A_CALLBACK, sig], capture_output=True, text=True
+    )
+    assert done.stdout.strip() == stop, done.stderr
+    assert "Exception ignored" not in done.stderr and done.returncode == 0
+
+
 def test_sigterm_ends_a_database_build_with_143(tmp_path):
     build = subprocess.Popen(
         [*PIPELINE, "database", "build", "--out", str(tmp_path / "db.npz"), "--samples", "5000"],
@@ -862,8 +895,7 @@ def test_a_signal_at_any_point_then_a_rerun_gives_the_same_file(demo, tmp_path, 
         process.send_signal(sig)
         _, stderr = process.communicate(timeout=60)
         # 130 or 143 from the toolkit; killed by the signal itself before its handler is in place
-        # (the shell
-        # shows 130 or 143 for that too); or done already
+        # (the shell shows 130 or 143 for that too); or done already
         assert process.returncode in {0, 130 if sig == signal.SIGINT else 143, -sig}, stderr
         assert "Traceback" not in stderr
         if sig != signal.SIGKILL:
