@@ -14,9 +14,9 @@ import json
 import os
 import re
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 __all__ = [
     "UMASK",
@@ -334,15 +334,15 @@ def _check_writable(path: Path, what: str) -> None:
         ) from None
 
 
-def write_json(path: str | Path, record: dict) -> Path:
+def write_json(path: str | Path, record: Mapping[str, Any]) -> Path:
     """A record (a selection, a report) as JSON, atomically; a relative ``database`` is written
     relative to the file's own folder, so a folder moved whole still finds it.
 
     Parameters
     ----------
     path : str or Path
-    record : dict
-        Plain JSON types; NaN and infinity are refused.
+    record : mapping of str
+        Plain JSON types (a dict or a typed record of one); NaN and infinity are refused.
 
     Returns
     -------
@@ -350,8 +350,9 @@ def write_json(path: str | Path, record: dict) -> Path:
     """
     database = record.get("database")
     if isinstance(database, str) and not Path(database).is_absolute() and Path(database).exists():
-        record = record | {
-            "database": os.path.relpath(Path(database).resolve(), Path(path).resolve().parent)
+        record = {
+            **record,
+            "database": os.path.relpath(Path(database).resolve(), Path(path).resolve().parent),
         }
     text = readable_json(record) + "\n"
     write_atomic(Path(path), lambda handle: handle.write(text.encode()))
@@ -362,7 +363,7 @@ def readable_json(value, depth: int = 0) -> str:
     """JSON with a line per key of the first two levels and each value on one line: readable, and
     written by json's C encoder (``indent`` makes json fall back to Python: ten times slower on a
     selection)."""
-    if isinstance(value, dict) and value and depth < 2:
+    if isinstance(value, Mapping) and value and depth < 2:
         pad = " " * (depth + 1)
         items = ",\n".join(
             f"{pad}{json.dumps(str(k))}: {readable_json(v, depth + 1)}" for k, v in value.items()

@@ -28,13 +28,98 @@ import base64
 import html
 import io
 from pathlib import Path
+from typing import NotRequired, TypedDict, final
 
 import numpy as np
 
 from dictionary import write_atomic
 from pipeline._errors import BatchError
 from pipeline._select import write_json
-from pipeline._stats import BLOCK, by_person, mean_ci, median_ci, person_numbers
+from pipeline._stats import (
+    BLOCK,
+    MeanCI,
+    MedianCI,
+    PersonNumbers,
+    by_person,
+    mean_ci,
+    median_ci,
+    person_numbers,
+)
+
+
+class TTest(TypedDict):
+    """A paired t-test with Cohen's d_z."""
+
+    statistic: float
+    p: float
+    df: int
+    cohens_dz: float
+    mean_difference: float
+    method: str
+
+
+class Wilcoxon(TypedDict):
+    """A Wilcoxon signed-rank test with its matched-pairs rank-biserial r."""
+
+    statistic: float
+    p: float
+    rank_biserial_r: float
+    method: str
+
+
+class PairedTests(TypedDict):
+    """Both paired tests of a against b (no Wilcoxon where every difference is zero)."""
+
+    t_test: TTest | None
+    wilcoxon: NotRequired[Wilcoxon]
+
+
+@final
+class PairedQuestionnaire(PairedTests):
+    """Both paired tests of one questionnaire score, over the participants with both."""
+
+    n: int
+
+
+class Paired(PairedTests):
+    """One interface against another on the last five trials, across participants."""
+
+    n: int
+    participants: list[str]
+    measure: str
+    numerator: str
+    denominator: str
+    ratio: MedianCI
+
+
+class Learning(TypedDict):
+    """How one interface's error fell over its trials, across participants."""
+
+    log_error_slope_per_trial: MeanCI
+    last5_over_first5: MedianCI
+
+
+class QuestionnaireStats(TypedDict):
+    """Raw NASA-TLX and SUS per interface (keyed by name), and direct against spiral."""
+
+    n_rows: int
+    method: str
+    tlx_raw: dict[str, MeanCI | PairedQuestionnaire]
+    sus_score: dict[str, MeanCI | PairedQuestionnaire]
+
+
+class ReportStats(TypedDict):
+    """``stats.json`` of a study report."""
+
+    participants: list[str]
+    interfaces: list[str]
+    unit: str
+    practice_trials_excluded: int
+    failed_trials_excluded: int
+    per_participant: dict[str, dict[str, PersonNumbers]]
+    learning: dict[str, Learning]
+    direct_vs_spiral: NotRequired[Paired | None]
+    questionnaires: NotRequired[QuestionnaireStats]
 
 
 def collect_rows(folders: list[Path]) -> list[dict]:
@@ -51,7 +136,7 @@ def collect_rows(folders: list[Path]) -> list[dict]:
     return rows
 
 
-def _paired(people: dict, numerator: str, denominator: str) -> dict | None:
+def _paired(people: dict, numerator: str, denominator: str) -> Paired | None:
     """Paired tests of the last-five means, numerator against denominator, across participants."""
 
     pairs = [
@@ -66,28 +151,28 @@ def _paired(people: dict, numerator: str, denominator: str) -> dict | None:
     if len(pairs) < 2:
         return None
     a, b = np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
-    out: dict = {
+    ratio = median_ci(a / np.maximum(b, 1e-12))
+    ratio["method"] = (
+        "median of per-participant ratios; 95 % percentile bootstrap (scipy.stats.bootstrap, 9999 "
+        "resamples, seed 0)"
+    )
+    return {
         "n": len(pairs),
         "participants": [p[2] for p in pairs],
         "measure": f"mean error of the last {BLOCK} counted trials, per participant",
         "numerator": numerator,
         "denominator": denominator,
+        **_paired_tests(a, b),
+        "ratio": ratio,
     }
-    out |= _paired_tests(a, b)
-    out["ratio"] = median_ci(a / np.maximum(b, 1e-12)) | {
-        "method": "median of per-participant ratios; 95 % percentile bootstrap "
-        "(scipy.stats.bootstrap, 9999 "
-        "resamples, seed 0)"
-    }
-    return out
 
 
-def _paired_tests(a: np.ndarray, b: np.ndarray) -> dict:
+def _paired_tests(a: np.ndarray, b: np.ndarray) -> PairedTests:
     """The Wilcoxon signed-rank test with its rank-biserial r (where any difference is not zero) and
     the paired t-test, of a against b."""
     from scipy import stats
 
-    out: dict = {"t_test": _t_test(a, b)}
+    out: PairedTests = {"t_test": _t_test(a, b)}
     diff = a - b
     if np.any(diff != 0):
         w = stats.wilcoxon(a, b, alternative="two-sided")
@@ -104,7 +189,7 @@ def _paired_tests(a: np.ndarray, b: np.ndarray) -> dict:
     return out
 
 
-def _t_test(a: np.ndarray, b: np.ndarray) -> dict | None:
+def _t_test(a: np.ndarray, b: np.ndarray) -> TTest | None:
     """A paired t-test with Cohen's d_z; None where every difference is the same (no spread to
     test)."""
     from scipy import stats
@@ -125,7 +210,7 @@ def _t_test(a: np.ndarray, b: np.ndarray) -> dict | None:
     }
 
 
-def _learning(trials_by_person: dict[str, list[dict]]) -> dict:
+def _learning(trials_by_person: dict[str, list[dict]]) -> Learning:
     from scipy import stats
 
     slopes, ratios = [], []
@@ -135,46 +220,49 @@ def _learning(trials_by_person: dict[str, list[dict]]) -> dict:
         if len(t) >= 2 and np.all(e > 0) and np.ptp(t) > 0:
             slopes.append(float(stats.linregress(t, np.log(e)).slope))
         ratios.append(person_numbers(trials)["last_over_first"])
-    return {
-        "log_error_slope_per_trial": mean_ci(slopes)
-        | {
-            "method": "per participant, scipy.stats.linregress of log(error) on counted trial "
-            "number; mean "
-            "across participants with a 95 % t interval"
-        },
-        "last5_over_first5": median_ci(ratios)
-        | {"method": "median of per-participant ratios; 95 % percentile bootstrap"},
-    }
+    slope = mean_ci(slopes)
+    slope["method"] = (
+        "per participant, scipy.stats.linregress of log(error) on counted trial number; mean "
+        "across participants with a 95 % t interval"
+    )
+    ratio = median_ci(ratios)
+    ratio["method"] = "median of per-participant ratios; 95 % percentile bootstrap"
+    return {"log_error_slope_per_trial": slope, "last5_over_first5": ratio}
 
 
-def _questionnaire_stats(answers: list[dict]) -> dict:
+def _questionnaire_stats(answers: list[dict]) -> QuestionnaireStats:
     """NASA-TLX (raw) and SUS per interface across participants, and direct against spiral,
     paired."""
-    out: dict = {
+    return {
         "n_rows": len(answers),
-        "method": "raw NASA-TLX: mean of six 0-100 scales (Hart 2006); SUS: "
-        "Brooke 1996; mean across participants with a 95 % t interval; paired tests over "
-        "participants "
-        "with both interfaces (scipy.stats.wilcoxon, scipy.stats.ttest_rel)",
+        "method": "raw NASA-TLX: mean of six 0-100 scales (Hart 2006); SUS: Brooke 1996; mean "
+        "across participants with a 95 % t interval; paired tests over participants with both "
+        "interfaces (scipy.stats.wilcoxon, scipy.stats.ttest_rel)",
+        "tlx_raw": _questionnaire_measure(answers, "tlx_raw"),
+        "sus_score": _questionnaire_measure(answers, "sus_score"),
     }
-    for measure in ("tlx_raw", "sus_score"):
-        by = {(r["participant"], r["interface"]): float(r[measure]) for r in answers}
-        interfaces = sorted({i for _, i in by})
-        entry: dict = {
-            name: mean_ci([v for (_, i), v in by.items() if i == name]) for name in interfaces
-        }
-        both = sorted(p for p, i in by if i == "direct" and (p, "spiral") in by)
-        if len(both) >= 2:
-            a, b = (
-                np.array([by[(p, "direct")] for p in both]),
-                np.array([by[(p, "spiral")] for p in both]),
-            )
-            entry["direct_vs_spiral"] = {"n": len(both)} | _paired_tests(a, b)
-        out[measure] = entry
-    return out
 
 
-def report_stats(rows: list[dict], answers: list[dict] | None = None) -> dict:
+def _questionnaire_measure(
+    answers: list[dict], measure: str
+) -> dict[str, MeanCI | PairedQuestionnaire]:
+    """One questionnaire score per interface (keyed by its name), and ``direct_vs_spiral``."""
+    by = {(r["participant"], r["interface"]): float(r[measure]) for r in answers}
+    interfaces = sorted({i for _, i in by})
+    entry: dict[str, MeanCI | PairedQuestionnaire] = {
+        name: mean_ci([v for (_, i), v in by.items() if i == name]) for name in interfaces
+    }
+    both = sorted(p for p, i in by if i == "direct" and (p, "spiral") in by)
+    if len(both) >= 2:
+        a, b = (
+            np.array([by[(p, "direct")] for p in both]),
+            np.array([by[(p, "spiral")] for p in both]),
+        )
+        entry["direct_vs_spiral"] = {"n": len(both), **_paired_tests(a, b)}
+    return entry
+
+
+def report_stats(rows: list[dict], answers: list[dict] | None = None) -> ReportStats:
     """The report's statistics (see the module), from the trial rows (and questionnaire answers) of
     every participant.
 
@@ -195,7 +283,7 @@ def report_stats(rows: list[dict], answers: list[dict] | None = None) -> dict:
     """
     people = by_person(rows)
     interfaces = sorted({i for ifs in people.values() for i in ifs})
-    out: dict = {
+    out: ReportStats = {
         "participants": sorted(people),
         "interfaces": interfaces,
         "unit": "participant",
@@ -238,10 +326,10 @@ def _figure(people: dict, interfaces: list[str]) -> bytes:
             ]
             if not values:
                 continue
-            stats = mean_ci(values)
+            mean = float(np.mean(values))
             x.append(trial)
-            centre.append(stats["mean"])
-            band = stats["ci95"] or [stats["mean"], stats["mean"]]
+            centre.append(mean)
+            band = mean_ci(values)["ci95"] or [mean, mean]
             low.append(band[0])
             high.append(band[1])
         ax.plot(x, centre, label=f"{name} (n = {len(mine)})")
@@ -257,7 +345,7 @@ def _figure(people: dict, interfaces: list[str]) -> bytes:
     return buffer.getvalue()
 
 
-def _html(stats: dict, figure: bytes) -> str:
+def _html(stats: ReportStats, figure: bytes) -> str:
     def cell(v) -> str:
         return html.escape(f"{v:.4g}" if isinstance(v, float) else str(v))
 
@@ -305,9 +393,12 @@ def _html(stats: dict, figure: bytes) -> str:
             + "".join(
                 f"<li>{cell(label)}, {cell(name)}: {cell(v['mean'])} (95 % CI {cell(v['ci95'])}, n "
                 f"= {v['n']})</li>"
-                for measure, label in (("tlx_raw", "raw NASA-TLX"), ("sus_score", "SUS"))
-                for name, v in forms[measure].items()
-                if name != "direct_vs_spiral"
+                for label, scores in (
+                    ("raw NASA-TLX", forms["tlx_raw"]),
+                    ("SUS", forms["sus_score"]),
+                )
+                for name, v in scores.items()
+                if "mean" in v  # not direct_vs_spiral
             )
             + "</ul>"
         )
@@ -330,7 +421,13 @@ failed trials excluded: {stats["failed_trials_excluded"]}. Every spread is acros
 """
 
 
-def study_report(folders: list[Path], out: Path) -> dict:
+class StudyReport(ReportStats):
+    """What ``study report`` returns: stats.json's record and the files written."""
+
+    files: dict[str, str]
+
+
+def study_report(folders: list[Path], out: Path) -> StudyReport:
     """Write a study's report: tidy tables, stats.json and a self-contained report.html.
 
     Parameters
@@ -342,8 +439,8 @@ def study_report(folders: list[Path], out: Path) -> dict:
 
     Returns
     -------
-    dict
-        What stats.json holds (see ``report_stats``), with the participants.
+    StudyReport
+        What stats.json holds (see ``report_stats``), and the files written.
     """
     from pipeline._questionnaires import read_stored, store
     from pipeline._study import write_trials
@@ -360,4 +457,4 @@ def study_report(folders: list[Path], out: Path) -> dict:
     write_atomic(out / "report.html", lambda handle: handle.write(page.encode()))
     names: tuple[str, ...] = ("trials.parquet", "trials.csv", "stats.json", "report.html")
     names += ("questionnaires.parquet", "questionnaires.csv") if answers else ()
-    return stats | {"files": {name: str(out / name) for name in names}}
+    return {**stats, "files": {name: str(out / name) for name in names}}

@@ -20,11 +20,82 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Callable, Sequence
+from typing import NotRequired, TypedDict, final
 
 import numpy as np
 
 BLOCK = 5
 BOOTSTRAP_RESAMPLES = 9999
+
+
+@final
+class MeanCI(TypedDict):
+    """A mean across people: sd (ddof 1), n and a 95 % t interval (None for one person)."""
+
+    mean: float | None
+    sd: float | None
+    n: int
+    ci95: list[float] | None
+    method: NotRequired[str]
+
+
+class MedianCI(TypedDict):
+    """A median across people, its n, the values and a 95 % percentile bootstrap interval."""
+
+    median: float
+    n: int
+    ci95: list[float] | None
+    values: list[float]
+    method: NotRequired[str]
+
+
+class PersonNumbers(TypedDict):
+    """One person's own numbers on one interface."""
+
+    trials: int
+    first5_mean: float
+    last5_mean: float
+    last_over_first: float
+    best: float
+    oracle_error_rms_relative: float | None
+
+
+class Block(TypedDict):
+    """One block of five trials: the mean across people of their own block means."""
+
+    trials: list[int]  # the block's first and last trial number
+    mean: float
+    sd: float
+    n: int
+    ci95: list[float] | None
+    trial_count: int
+
+
+class InterfaceSummary(TypedDict):
+    """One interface across people (``summary.json``'s ``interfaces`` entries)."""
+
+    participants: int
+    blocks: list[Block]
+    first5_mean: float
+    last5_mean: float
+    first5: MeanCI
+    last5: MeanCI
+    last_over_first: MedianCI
+    oracle_error_rms_relative: MeanCI | None
+    failed_trials: int
+
+
+class StudySummary(TypedDict):
+    """A study's numbers across its people (``summary.json``)."""
+
+    participants: list[str]
+    interfaces: dict[str, InterfaceSummary]
+    per_participant: dict[str, dict[str, PersonNumbers]]
+    method: dict[str, str]
+    direct_over_spiral_last5: NotRequired[float]
+    direct_over_spiral: NotRequired[MedianCI]
+    fair: NotRequired[bool]
+    direct_oracle_worst: NotRequired[float]
 
 
 def scored(rows: Sequence[dict]) -> list[dict]:
@@ -38,7 +109,7 @@ def scored(rows: Sequence[dict]) -> list[dict]:
     ]
 
 
-def mean_ci(values: Sequence[float], level: float = 0.95) -> dict:
+def mean_ci(values: Sequence[float], level: float = 0.95) -> MeanCI:
     """Mean, sd (ddof 1), n and a t interval of the mean across people; no interval for one
     person."""
     from scipy import stats
@@ -46,7 +117,7 @@ def mean_ci(values: Sequence[float], level: float = 0.95) -> dict:
     x = np.asarray(values, dtype=float)
     if not len(x):
         return {"mean": None, "sd": None, "n": 0, "ci95": None}
-    out: dict = {
+    out: MeanCI = {
         "mean": float(x.mean()),
         "sd": float(x.std(ddof=1)) if len(x) > 1 else 0.0,
         "n": len(x),
@@ -55,21 +126,26 @@ def mean_ci(values: Sequence[float], level: float = 0.95) -> dict:
     if len(x) > 1:
         sem = float(stats.sem(x))
         low, high = (
-            stats.t.interval(level, len(x) - 1, loc=out["mean"], scale=sem)
+            stats.t.interval(level, len(x) - 1, loc=x.mean(), scale=sem)
             if sem > 0
-            else (out["mean"], out["mean"])
+            else (x.mean(), x.mean())
         )
         out["ci95"] = [float(low), float(high)]
     return out
 
 
-def median_ci(values: Sequence[float], level: float = 0.95, seed: int = 0) -> dict:
+def median_ci(values: Sequence[float], level: float = 0.95, seed: int = 0) -> MedianCI:
     """Median, n and a percentile bootstrap interval of the median across people (none for one
     person)."""
     from scipy import stats
 
     x = np.asarray(values, dtype=float)
-    out: dict = {"median": float(np.median(x)), "n": len(x), "ci95": None, "values": x.tolist()}
+    out: MedianCI = {
+        "median": float(np.median(x)),
+        "n": len(x),
+        "ci95": None,
+        "values": x.tolist(),
+    }
     if len(x) > 1 and np.ptp(x) > 0:
         result = stats.bootstrap(
             (x,),
@@ -103,7 +179,7 @@ def by_person(rows: Sequence[dict]) -> dict[str, dict[str, list[dict]]]:
     return people
 
 
-def person_numbers(trials: Sequence[dict]) -> dict:
+def person_numbers(trials: Sequence[dict]) -> PersonNumbers:
     """One person's own numbers on one interface: first and last five, their ratio, the oracle."""
     errors = np.array([r["error_rms_relative"] for r in trials])
     oracle = [r.get("oracle_error_rms_relative") for r in trials]
@@ -119,28 +195,25 @@ def person_numbers(trials: Sequence[dict]) -> dict:
     }
 
 
-def blocks(people: dict[str, list[dict]]) -> list[dict]:
+def blocks(people: dict[str, list[dict]]) -> list[Block]:
     """Per block of five trials: each person's own block mean, then their mean, sd and CI across
     people."""
     n = max(r["trial"] for trials in people.values() for r in trials)
-    out = []
+    out: list[Block] = []
     for start in range(1, n + 1, BLOCK):
-        means = [
-            np.mean(
-                [r["error_rms_relative"] for r in trials if start <= r["trial"] < start + BLOCK]
-            )
-            for trials in people.values()
-            if any(start <= r["trial"] < start + BLOCK for r in trials)
+        inside = [
+            [r for r in trials if start <= r["trial"] < start + BLOCK] for trials in people.values()
         ]
+        means = [float(np.mean([r["error_rms_relative"] for r in mine])) for mine in inside if mine]
+        across = mean_ci(means)  # never empty: a block exists because someone had a trial in it
         out.append(
             {
                 "trials": [start, min(start + BLOCK - 1, n)],
-                **mean_ci(means),
-                "trial_count": sum(
-                    start <= r["trial"] < start + BLOCK
-                    for trials in people.values()
-                    for r in trials
-                ),
+                "mean": float(np.mean(means)),
+                "sd": across["sd"] or 0.0,
+                "n": across["n"],
+                "ci95": across["ci95"],
+                "trial_count": sum(map(len, inside)),
             }
         )
     return out
@@ -150,8 +223,8 @@ def paired_ratio(
     people: dict[str, dict[str, list[dict]]],
     numerator: str,
     denominator: str,
-    measure: Callable[[dict], float],
-) -> dict | None:
+    measure: Callable[[PersonNumbers], float],
+) -> MedianCI | None:
     """The median across people of each person's own ratio numerator/denominator, with its bootstrap
     CI."""
     ratios = [
@@ -163,12 +236,12 @@ def paired_ratio(
     return median_ci(ratios) if ratios else None
 
 
-def summarize_rows(rows: Sequence[dict]) -> dict:
+def summarize_rows(rows: Sequence[dict]) -> StudySummary:
     """Every person's trials: per interface the blocks, each person's own numbers, ratios across
     people."""
     people = by_person(rows)
     interfaces = sorted({i for ifs in people.values() for i in ifs})
-    out: dict = {
+    out: StudySummary = {
         "participants": sorted(people),
         "interfaces": {},
         "per_participant": {},
@@ -208,8 +281,7 @@ def summarize_rows(rows: Sequence[dict]) -> dict:
     if ratio is not None:
         out["direct_over_spiral_last5"] = ratio["median"]
         out["direct_over_spiral"] = ratio
-    direct = out["interfaces"].get("direct", {}).get("oracle_error_rms_relative")
-    if direct is not None:
+    if "direct" in out["interfaces"] and out["interfaces"]["direct"]["oracle_error_rms_relative"]:
         from playback import FAIR_ORACLE
 
         worst = max(

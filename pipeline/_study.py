@@ -39,6 +39,7 @@ from pipeline._command_options import STUDY_OPTIONS
 from pipeline._errors import BatchError
 from pipeline._play import open_device, scene_and_database
 from pipeline._select import read_selection, write_json
+from pipeline._stats import StudySummary
 from pipeline._times import as_utc, timestamp_type, utc_now
 from playback import (
     FAIR_ORACLE,
@@ -867,7 +868,7 @@ def study_folders(paths: list[Path]) -> list[Path]:
     return found
 
 
-def summarize(folders: list[Path]) -> dict:
+def summarize(folders: list[Path]) -> StudySummary:
     """Study folders' trials, per interface and per person: see
     ``pipeline._stats.summarize_rows``."""
     from pipeline._stats import summarize_rows

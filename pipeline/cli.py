@@ -39,7 +39,10 @@ from pipeline._errors import BatchError
 from playback import PlaybackError
 
 if TYPE_CHECKING:
+    from collections import abc
+
     from dictionary import Family
+    from pipeline._stats import StudySummary
     from playback import Ros2Link
 
 INPUT_ERRORS = (InputError,)  # every room's input error derives from it
@@ -182,7 +185,7 @@ def setup_logging(verbose: int = 0, quiet: bool = False) -> None:
     notes.setLevel(logging.ERROR if quiet else logging.INFO)
 
 
-def _emit(as_json: bool, payload: dict, lines: list[str]) -> None:
+def _emit(as_json: bool, payload: abc.Mapping[str, object], lines: list[str]) -> None:
     """Print the JSON alone on stdout, or readable lines."""
     if as_json:
         typer.echo(json.dumps(payload, indent=1, allow_nan=False))
@@ -1646,7 +1649,7 @@ def study_report_command(
     from pipeline._report import study_report
 
     stats = study_report(folders, out)
-    comparison = stats.get("direct_vs_spiral") or {}
+    comparison = stats.get("direct_vs_spiral")
     line = f"report: {len(stats['participants'])} participants -> {out / 'report.html'}"
     if comparison:
         line += (
@@ -1657,7 +1660,7 @@ def study_report_command(
     _emit(as_json, stats, [line])
 
 
-def _summary_lines(info: dict) -> list[str]:
+def _summary_lines(info: StudySummary) -> list[str]:
     lines = [
         f"{len(info['participants'])} participant(s); spreads across participants of their own "
         "means"
