@@ -21,6 +21,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
+from typing import Any, TypedDict
 
 import numpy as np
 
@@ -31,7 +32,17 @@ from pipeline._database import resolve_database
 from pipeline._demo import SAMPLE_OPTIONS, samples_dir
 from pipeline._plots import _axes3d, _save, plt
 from pipeline._select import select_demonstration, selection_record, write_json
-from pipeline._stats import BLOCK, by_person, median_ci, paired_ratio, scored, summarize_rows
+from pipeline._stats import (
+    BLOCK,
+    MeanCI,
+    MedianCI,
+    StudySummary,
+    by_person,
+    median_ci,
+    paired_ratio,
+    scored,
+    summarize_rows,
+)
 from pipeline._study import StudySettings, run_study, summarize
 from playback import FAIR_ORACLE, Mapping, trial_kind
 
@@ -82,9 +93,93 @@ def _fig4_axes(fig, position, title: str):
     return ax
 
 
-def figure4(selections: dict[str, Path], db: MovementDatabase, path: Path) -> dict:
+class Fig4Sample(TypedDict):
+    """One sample's row of Fig. 4: its selection and how far its sticks move the spiral."""
+
+    selected: list[int]
+    weights: list[float]
+    nnz: int
+    relative_error: float
+    relative_error_topk: float
+    modulated_extent_m: list[float]
+
+
+class SeedLearning(TypedDict):
+    """One model operator's learning: its last five trials against its first five, trial 1, the
+    oracle."""
+
+    last5_over_first5: float
+    last5_over_trial1: float
+    last5_minus_oracle: float
+    oracle: float
+
+
+class VariantLearning(TypedDict):
+    """One model study's learning across its operators, each ratio a median with its CI."""
+
+    per_seed: list[SeedLearning]
+    last5_over_first5: MedianCI
+    last5_over_trial1: MedianCI
+    last5_minus_oracle: MedianCI
+    seeds_halving: int
+
+
+class Fig6Curve(TypedDict):
+    """One model study's curve in Fig. 6: per block of five, the mean with its CI across
+    operators."""
+
+    trials: list[list[int]]
+    mean: list[float]
+    ci95_low: list[float]
+    ci95_high: list[float]
+    sd: list[float]
+    oracle_error_rms_relative: MeanCI | None
+
+
+class Fig7Trial(TypedDict):
+    """A trial drawn in Fig. 7."""
+
+    error_rms_relative: float
+    error_shape_m: float
+    oracle_error_rms_relative: float | None
+
+
+class FiguresSummary(TypedDict):
+    """The headline numbers of figures.json, across operators of their own means."""
+
+    spiral_first5: float
+    spiral_last5: float
+    spiral_last_over_first: float
+    spiral_blind_first5: float
+    spiral_blind_last5: float
+    direct_first5: float
+    direct_last5: float
+    direct_over_spiral_last5: float
+    direct_over_spiral_last5_ci95: list[float] | None
+    direct_over_spiral_blind_last5: float
+    direct_over_spiral_blind_last5_ci95: list[float] | None
+    spiral_oracle: float | None
+    direct_oracle_worst: float
+    fair: bool
+    method: str
+
+
+class FiguresNumbers(TypedDict):
+    """figures.json: every plotted number. ``fig6`` holds ``operators``, ``method``, a
+    :class:`Fig6Curve` per model study by its name, ``participants`` (when given) and ``summary``
+    (the models' :class:`~pipeline._stats.StudySummary`)."""
+
+    fig4: dict[str, Fig4Sample]
+    fig6: dict[str, Any]  # fixed keys and one curve per study (see above)
+    fig7: dict[str, Fig7Trial]
+    learning: dict[str, VariantLearning]
+    summary: FiguresSummary
+    files: dict[str, str]
+
+
+def figure4(selections: dict[str, Path], db: MovementDatabase, path: Path) -> dict[str, Fig4Sample]:
     fig = plt.figure(figsize=(14, 4.4 * len(selections)))
-    numbers = {}
+    numbers: dict[str, Fig4Sample] = {}
     for row, (sample, path_in) in enumerate(selections.items()):
         selection = SelectionFile.load(path_in)
         record = selection.record
@@ -142,8 +237,8 @@ def _study(args: tuple) -> list[dict]:
 
         if multiprocessing.parent_process() is not None:
             # A worker stopped by SIGTERM (stop_workers) ends here, its study's trials saved and
-            # temporary
-            # files gone: the pool would otherwise swallow the signal and take the next job.
+            # temporary files gone: the pool would otherwise swallow the signal and take the next
+            # job.
             os._exit(143)
         raise
 
@@ -263,12 +358,12 @@ def _as_participants(studies: dict[str, list]) -> list[dict]:
     ]
 
 
-def learning(studies: dict[str, list]) -> dict:
+def learning(studies: dict[str, list]) -> dict[str, VariantLearning]:
     """Per variant and seed: last five over first five, over trial 1, and the excess over the
     oracle; CIs."""
-    out = {}
+    out: dict[str, VariantLearning] = {}
     for name, runs in studies.items():
-        per_seed = []
+        per_seed: list[SeedLearning] = []
         for rows in runs:
             counted = scored(rows)
             errors = np.array([r["error_rms_relative"] for r in counted])
@@ -285,10 +380,9 @@ def learning(studies: dict[str, list]) -> dict:
             )
         out[name] = {
             "per_seed": per_seed,
-            **{
-                key: median_ci([s[key] for s in per_seed])
-                for key in ("last5_over_first5", "last5_over_trial1", "last5_minus_oracle")
-            },
+            "last5_over_first5": median_ci([s["last5_over_first5"] for s in per_seed]),
+            "last5_over_trial1": median_ci([s["last5_over_trial1"] for s in per_seed]),
+            "last5_minus_oracle": median_ci([s["last5_minus_oracle"] for s in per_seed]),
             "seeds_halving": sum(s["last5_over_first5"] <= 0.5 for s in per_seed),
         }
     return out
@@ -305,7 +399,7 @@ def _percent_axis(ax) -> None:
     ax.tick_params(labelsize=9)
 
 
-def _oracles(ax, oracles: dict[str, dict | None]) -> None:
+def _oracles(ax, oracles: dict[str, MeanCI | None]) -> None:
     """Each oracle dashed; one below the data's range sits on the axis' floor, its value written
     beside it."""
     bottom, top = ax.get_ylim()
@@ -313,9 +407,9 @@ def _oracles(ax, oracles: dict[str, dict | None]) -> None:
     floor = bottom * 1.2
     below = 0
     for k, (name, oracle) in enumerate(oracles.items()):
-        if oracle is None or not np.isfinite(oracle["mean"]):  # an interface with no oracle
+        value = oracle["mean"] if oracle is not None else None
+        if value is None or not np.isfinite(value):  # an interface with no oracle
             continue
-        value = oracle["mean"]
         ax.axhline(max(value, floor), color=_color(name), ls="--", lw=1.0, dashes=(4, 2 + 2 * k))
         if value < floor:
             text = f"< {100 * floor:.2g} %" if value < 1e-4 else f"{100 * value:.2g} %"
@@ -333,11 +427,14 @@ def _oracles(ax, oracles: dict[str, dict | None]) -> None:
     ax.set_ylim(bottom, top)
 
 
-def figure6(studies: dict[str, list], participants: list[Path], path: Path) -> dict:
+def figure6(
+    studies: dict[str, list], models: StudySummary, participants: list[Path], path: Path
+) -> dict[str, Any]:
     """Error over trials: each variant's mean across operators with a 95 % CI band, its oracle
-    dashed."""
-    models = summarize_rows(_as_participants(studies))
-    numbers: dict = {"operators": len(studies["spiral"]), "method": models["method"]}
+    dashed. The numbers are figures.json's ``fig6`` (see :class:`FiguresNumbers`); ``models`` is
+    the studies' summary."""
+    numbers: dict[str, Any] = {"operators": len(studies["spiral"]), "method": models["method"]}
+    curves: dict[str, Fig6Curve] = {}
     fig, ax = plt.subplots(figsize=(9, 4.6))
     for name in studies:
         info = models["interfaces"][name]
@@ -354,7 +451,7 @@ def figure6(studies: dict[str, list], participants: list[Path], path: Path) -> d
         )
         ax.fill_between(centres, np.maximum(low, 1e-4), high, color=_color(name), alpha=0.18, lw=0)
         oracle = info["oracle_error_rms_relative"]
-        numbers[name] = {
+        curve: Fig6Curve = {
             "trials": [b["trials"] for b in info["blocks"]],
             "mean": means,
             "ci95_low": low,
@@ -362,6 +459,7 @@ def figure6(studies: dict[str, list], participants: list[Path], path: Path) -> d
             "sd": [b["sd"] for b in info["blocks"]],
             "oracle_error_rms_relative": oracle,
         }
+        curves[name] = numbers[name] = curve
     if participants:
         people = summarize(participants)
         numbers["participants"] = people
@@ -383,7 +481,7 @@ def figure6(studies: dict[str, list], participants: list[Path], path: Path) -> d
     ax.set_xlabel("trial", fontsize=10)
     ax.set_ylabel("error (rms, relative to the target's size)", fontsize=10)
     _percent_axis(ax)
-    _oracles(ax, {name: numbers[name]["oracle_error_rms_relative"] for name in studies})
+    _oracles(ax, {name: curves[name]["oracle_error_rms_relative"] for name in studies})
     ax.plot([], [], color="grey", ls="--", lw=1.0, label="oracle: the best the interface allows")
     ax.set_title(
         "Fig. 6: error over trials, mean per five trials, 95 % CI across operators", fontsize=10
@@ -395,11 +493,11 @@ def figure6(studies: dict[str, list], participants: list[Path], path: Path) -> d
     return numbers
 
 
-def figure7(studies: dict[str, list], out: Path, path: Path) -> dict:
+def figure7(studies: dict[str, list], out: Path, path: Path) -> dict[str, Fig7Trial]:
     import json
 
     fig = plt.figure(figsize=(10, 4.2 * len(studies)))
-    numbers: dict = {}
+    numbers: dict[str, Fig7Trial] = {}
     for row, name in enumerate(studies):
         folder = out / name / "operator-0"
         target = np.asarray(json.loads((folder / "target.json").read_text())["path"])
@@ -484,7 +582,7 @@ def make_figures(
     progress=lambda: None,
     paper: bool = False,
     interfaces: Sequence[str] = (),
-) -> dict:
+) -> FiguresNumbers:
     """Fig. 4, 6 and 7 as PNGs in ``out``, and figures.json with every plotted number.
 
     paper : the paper's rules (its tilt family's database, the four largest |x*|), as the paper drew
@@ -497,7 +595,7 @@ def make_figures(
         database, paper=paper
     )  # read once, for Fig. 4 and its selections
     selections = _selections(out, db, db_path, paper)
-    numbers = {"fig4": figure4(selections, db, out / "fig4.png")}
+    fig4 = figure4(selections, db, out / "fig4.png")
     studies = run_operator_studies(
         selections["spiral_a"],
         out / "studies",
@@ -508,23 +606,39 @@ def make_figures(
         progress,
         interfaces,
     )
-    numbers["fig6"] = figure6(studies, list(participants), out / "fig6.png")
-    numbers["fig7"] = figure7(studies, out / "studies", out / "fig7.png")
-    numbers["learning"] = learning(studies)
-    models = numbers["fig6"]["summary"]
+    models = summarize_rows(_as_participants(studies))
+    fig6 = figure6(studies, models, list(participants), out / "fig6.png")
+    fig7 = figure7(studies, out / "studies", out / "fig7.png")
+    learned = learning(studies)
+    numbers: FiguresNumbers = {
+        "fig4": fig4,
+        "fig6": fig6,
+        "fig7": fig7,
+        "learning": learned,
+        "summary": _summary(studies, models, learned),
+        "files": {name: str(out / f"{name}.png") for name in ("fig4", "fig6", "fig7")},
+    }
+    numbers = _nan_as_null(numbers)  # an interface with no oracle: its oracle numbers are null
+    write_json(out / "figures.json", numbers)
+    return numbers
+
+
+def _summary(
+    studies: dict[str, list], models: StudySummary, learned: dict[str, VariantLearning]
+) -> FiguresSummary:
+    """The headline numbers: the models' first and last five, and direct over spiral per
+    operator."""
     spiral, direct = models["interfaces"]["spiral"], models["interfaces"]["direct"]
-    per_seed = paired_ratio(
-        by_person(_as_participants(studies)), "direct", "spiral", lambda n: n["last5_mean"]
-    )
-    blind = paired_ratio(
-        by_person(_as_participants(studies)), "direct", "spiral-blind", lambda n: n["last5_mean"]
-    )
+    people = by_person(_as_participants(studies))
+    per_seed = paired_ratio(people, "direct", "spiral", lambda n: n["last5_mean"])
+    blind = paired_ratio(people, "direct", "spiral-blind", lambda n: n["last5_mean"])
     assert per_seed is not None and blind is not None
     direct_oracle = max(s[0]["oracle_error_rms_relative"] for s in studies["direct"])
-    numbers["summary"] = {
+    spiral_oracle = spiral["oracle_error_rms_relative"]
+    return {
         "spiral_first5": spiral["first5_mean"],
         "spiral_last5": spiral["last5_mean"],
-        "spiral_last_over_first": numbers["learning"]["spiral"]["last5_over_first5"]["median"],
+        "spiral_last_over_first": learned["spiral"]["last5_over_first5"]["median"],
         "spiral_blind_first5": models["interfaces"]["spiral-blind"]["first5_mean"],
         "spiral_blind_last5": models["interfaces"]["spiral-blind"]["last5_mean"],
         "direct_first5": direct["first5_mean"],
@@ -533,16 +647,12 @@ def make_figures(
         "direct_over_spiral_last5_ci95": per_seed["ci95"],
         "direct_over_spiral_blind_last5": blind["median"],
         "direct_over_spiral_blind_last5_ci95": blind["ci95"],
-        "spiral_oracle": spiral["oracle_error_rms_relative"]["mean"],
+        "spiral_oracle": spiral_oracle["mean"] if spiral_oracle else None,
         "direct_oracle_worst": direct_oracle,
         "fair": direct_oracle <= FAIR_ORACLE,
         "method": "each number across operators of their own means; ratios are medians of "
         "per-operator ratios",
     }
-    numbers["files"] = {name: str(out / f"{name}.png") for name in ("fig4", "fig6", "fig7")}
-    numbers = _nan_as_null(numbers)  # an interface with no oracle: its oracle numbers are null
-    write_json(out / "figures.json", numbers)
-    return numbers
 
 
 def _nan_as_null(value):

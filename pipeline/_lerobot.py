@@ -22,8 +22,10 @@ interface and, for a study, its target.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
 
@@ -168,7 +170,35 @@ def _hand(robot, state: np.ndarray) -> np.ndarray:
     return HandChain(robot).forward(state[:, robot.chain_indices])
 
 
-def export_lerobot(paths: list[Path], out: Path, *, progress=lambda done, total: None) -> dict:
+class Feature(TypedDict):
+    """One column of a LeRobot dataset, as ``info.json`` describes it."""
+
+    dtype: str
+    shape: list[int]
+    names: list[str] | None
+
+
+class LeRobotInfo(TypedDict):
+    """A LeRobot v3.0 dataset's ``meta/info.json``."""
+
+    codebase_version: str
+    robot_type: str
+    total_episodes: int
+    total_frames: int
+    total_tasks: int
+    chunks_size: int
+    data_files_size_in_mb: int
+    video_files_size_in_mb: int
+    fps: int
+    splits: dict[str, str]
+    data_path: str
+    video_path: str | None
+    features: dict[str, Feature]
+
+
+def export_lerobot(
+    paths: list[Path], out: Path, *, progress=lambda done, total: None
+) -> LeRobotInfo:
     """Write the sessions in ``paths`` as a LeRobot v3.0 dataset in ``out``; returns its
     info.json."""
     files = session_files(paths)
@@ -215,27 +245,25 @@ def _frames(episodes: list[Episode], tasks: list[str]) -> dict[str, np.ndarray]:
     }
 
 
-def _features(first: Episode) -> dict:
-    joints = {
+def _features(first: Episode) -> dict[str, Feature]:
+    joints: Feature = {
         "dtype": "float32",
         "shape": [len(first.joint_names)],
         "names": list(first.joint_names),
     }
-    scalar = {"shape": [1], "names": None}
-    return {
+    features: dict[str, Feature] = {
         "observation.state": joints,
-        "action": dict(joints),
-        "observation.sticks": {"dtype": "float32", "shape": [4], "names": STICKS},
+        "action": {**joints},
+        "observation.sticks": {"dtype": "float32", "shape": [4], "names": list(STICKS)},
         "observation.hand": {"dtype": "float32", "shape": [3], "names": ["x", "y", "z"]},
-        "timestamp": {"dtype": "float32", **scalar},
-        **{
-            name: {"dtype": "int64", **scalar}
-            for name in ("frame_index", "episode_index", "index", "task_index")
-        },
+        "timestamp": {"dtype": "float32", "shape": [1], "names": None},
     }
+    for name in ("frame_index", "episode_index", "index", "task_index"):
+        features[name] = {"dtype": "int64", "shape": [1], "names": None}
+    return features
 
 
-def _info(episodes: list[Episode], tasks: list[str], features: dict) -> dict:
+def _info(episodes: list[Episode], tasks: list[str], features: dict[str, Feature]) -> LeRobotInfo:
     return {
         "codebase_version": CODEBASE_VERSION,
         "robot_type": episodes[0].robot,
@@ -264,7 +292,7 @@ def _stats_of(values: np.ndarray) -> dict[str, list]:
     }
 
 
-def _stats(frames: dict[str, np.ndarray]) -> dict:
+def _stats(frames: dict[str, np.ndarray]) -> dict[str, dict[str, list]]:
     return {name: _stats_of(values) for name, values in frames.items()}
 
 
@@ -359,6 +387,6 @@ def _write_parquet(path: Path, columns) -> None:
     write_atomic(path, lambda handle: pq.write_table(table, handle))
 
 
-def _write_json(path: Path, value: dict) -> None:
+def _write_json(path: Path, value: Mapping[str, object]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(path, lambda handle: handle.write((json.dumps(value, indent=2) + "\n").encode()))
