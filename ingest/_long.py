@@ -10,6 +10,7 @@ labelled ``<tcm>:<led>``.
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -37,22 +38,41 @@ UNIT_SUFFIX = re.compile(r"\s*\((mm|cm|m)\)$", re.IGNORECASE)
 HINT = "the long layout needs the columns tcm, led, x, y, z and time; see docs/ingestion.md"
 
 
-def _columns(cells: list[str]) -> dict | None:
-    """name -> column index (and the time scale, units) if the cells form a long-layout header."""
-    found: dict = {"units": set()}
+@dataclass(frozen=True)
+class LongHeader:
+    """A long-layout header: each column's index by name (time, tcm, led, x, y, z, maybe good),
+    the time column's unit in seconds, and the length units the headers name ("mm", ...)."""
+
+    index: dict[str, int]
+    time_scale: float
+    units: frozenset[str]
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.index
+
+    def __getitem__(self, name: str) -> int:
+        return self.index[name]
+
+
+def _columns(cells: list[str]) -> LongHeader | None:
+    """The header, if the cells form a long-layout one."""
+    index: dict[str, int] = {}
+    units: set[str] = set()
+    time_scale = 1.0
     for i, cell in enumerate(cells):
-        name = cell.strip().strip('"').strip()
-        low = name.lower()
+        low = cell.strip().strip('"').strip().lower()
         if low in TIME_SECONDS or low in TIME_MICROSECONDS:
-            found.setdefault("time", i)
-            found.setdefault("time_scale", 1.0 if low in TIME_SECONDS else 1e-6)
+            if "time" not in index:
+                index["time"], time_scale = i, 1.0 if low in TIME_SECONDS else 1e-6
             continue
         if (m := UNIT_SUFFIX.search(low)) is not None:
-            found["units"].add(m[1])
+            units.add(m[1])
             low = low[: m.start()].strip()
         if low in REQUIRED or low in ("good", "status"):
-            found.setdefault("good" if low == "status" else low, i)
-    return found if all(k in found for k in (*REQUIRED, "time")) else None
+            index.setdefault("good" if low == "status" else low, i)
+    if not all(k in index for k in (*REQUIRED, "time")):
+        return None
+    return LongHeader(index, time_scale, frozenset(units))
 
 
 def looks_long(lines: list[str]) -> bool:
@@ -71,7 +91,7 @@ def looks_long(lines: list[str]) -> bool:
     return False
 
 
-def _find_header(path: Path, lines: list[str]) -> tuple[int, str, dict]:
+def _find_header(path: Path, lines: list[str]) -> tuple[int, str, LongHeader]:
     for number, line in enumerate(lines, start=1):
         for delimiter in DELIMITERS:
             if delimiter in line and (found := _columns(line.split(delimiter))) is not None:
@@ -80,7 +100,7 @@ def _find_header(path: Path, lines: list[str]) -> tuple[int, str, dict]:
 
 
 def _parse_rows(
-    path: Path, header_line: int, delimiter: str, cols: dict, n_header: int
+    path: Path, header_line: int, delimiter: str, cols: LongHeader, n_header: int
 ) -> dict[str, np.ndarray]:
     """Every body row's fields, line by line, with the line numbers (IngestError at the first bad
     one)."""
@@ -89,7 +109,7 @@ def _parse_rows(
 
 
 def _parse_lines(
-    path: Path, lines: list[str], first_line: int, delimiter: str, cols: dict, n_header: int
+    path: Path, lines: list[str], first_line: int, delimiter: str, cols: LongHeader, n_header: int
 ) -> dict[str, np.ndarray]:
     names = ["time", "tcm", "led", "x", "y", "z"] + (["good"] if "good" in cols else [])
     out: dict[str, list] = {n: [] for n in (*names, "line")}
@@ -121,7 +141,7 @@ def _parse_lines(
 
 
 def _fast_rows(
-    path: Path, offset: int, delimiter: str, cols: dict, n_header: int
+    path: Path, offset: int, delimiter: str, cols: LongHeader, n_header: int
 ) -> dict[str, np.ndarray]:
     """Every body row's fields by pyarrow; raises _Recheck where pyarrow refuses the body or a
     check fails, with the few KB of lines that hold the first bad one (found by halving)."""
@@ -174,7 +194,7 @@ def _bad_ids(rows: dict[str, np.ndarray]) -> np.ndarray:
 
 
 def _check_span(
-    path: Path, start: int, stop: int, delimiter: str, cols: dict, n_header: int
+    path: Path, start: int, stop: int, delimiter: str, cols: LongHeader, n_header: int
 ) -> None:
     """The line-by-line checks on bytes [start, stop) of the body alone: IngestError at a bad line
     there."""
@@ -205,9 +225,9 @@ def read_long_csv(path: str | Path, *, units: str | None = None) -> Recording:
 
 
 def _to_recording(
-    path: Path, rows: dict, cols: dict, meta: dict, units: str | None, delimiter: str
+    path: Path, rows: dict, cols: LongHeader, meta: dict, units: str | None, delimiter: str
 ) -> Recording:
-    time_raw = rows["time"] * cols["time_scale"]
+    time_raw = rows["time"] * cols.time_scale
     if not len(time_raw):
         raise IngestError(path, "no rows after the header", hint="is this the whole recording?")
     # Rows come in time order (checked): a frame starts where the time steps up. No sorting: an hour
@@ -254,7 +274,7 @@ def _to_recording(
         time_s=frame_times - frame_times[0],
         positions=positions,
         labels=tuple(f"{t}:{led}" for t, led in pairs),
-        units=_units(path, meta, {str(i): u for i, u in enumerate(sorted(cols["units"]))}, units),
+        units=_units(path, meta, {str(i): u for i, u in enumerate(sorted(cols.units))}, units),
         rate_hz=rate,
         source=path,
         metadata={

@@ -127,27 +127,24 @@ QUALITY_COLUMNS = (
 )
 
 
-def _ok_row(sel, demo, timings: dict, warnings: list[str]) -> dict:
+def _fill_ok(row: BatchRow, sel, demo, timings: dict[str, float], warnings: list[str]) -> None:
+    """A recording that went well: its cleaning, its selection and their timings, into its row."""
     q = demo.quality
-    row = {key: q.get(key) for key in QUALITY_COLUMNS}
     alignment = q.get("alignment", {})
-    row |= {
-        "segment_start_s": q["segment_s"][0],
-        "segment_stop_s": q["segment_s"][1],
-        "alignment_shift_start_s": alignment.get("shift_start_s"),
-        "alignment_shift_stop_s": alignment.get("shift_stop_s"),
-        "nnz": sel.nnz,
-        "selected": [int(i) for i in sel.selected],
-        "weights": [float(w) for w in sel.weights],
-        "relative_error": sel.relative_error,
-        "relative_error_topk": sel.relative_error_topk,
-        "objective": sel.objective,
-        "kkt_violation": sel.kkt_violation,
-        "solve_ms": sel.solve_ms,
-        "lambda": sel.lam,
-        "warnings": warnings,
-    }
-    return row | timings
+    for key in QUALITY_COLUMNS:
+        setattr(row, key, q.get(key))
+    row.segment_start_s, row.segment_stop_s = q["segment_s"][0], q["segment_s"][1]
+    row.alignment_shift_start_s = alignment.get("shift_start_s")
+    row.alignment_shift_stop_s = alignment.get("shift_stop_s")
+    row.nnz = sel.nnz
+    row.selected = [int(i) for i in sel.selected]
+    row.weights = [float(w) for w in sel.weights]
+    row.relative_error, row.relative_error_topk = sel.relative_error, sel.relative_error_topk
+    row.objective, row.kkt_violation = sel.objective, sel.kkt_violation
+    row.solve_ms, row.lambda_ = sel.solve_ms, sel.lam
+    row.warnings = warnings
+    for key, seconds in timings.items():
+        setattr(row, key, seconds)
 
 
 def process(job: Job, database: str, out: str) -> BatchRow:
@@ -165,7 +162,6 @@ def process(job: Job, database: str, out: str) -> BatchRow:
                 hint="check the manifest's path",
             )
         key = job_key(job, state["sha"])
-        timings = {}
         t0 = time.perf_counter()
         options = _ingest_options(job.options, state["db"])
         recording = read_recording(
@@ -196,49 +192,44 @@ def process(job: Job, database: str, out: str) -> BatchRow:
         t4 = time.perf_counter()
         timings = {"read_s": t1 - t0, "clean_s": t2 - t1, "select_s": t3 - t2, "write_s": t4 - t3}
         # The table's warnings are selection.json's, the measured alternative rule included.
-        row |= {"status": "ok", "error": None, "key": key} | _ok_row(
-            sel, demo, timings, record["warnings"]
-        )
+        row.status, row.error, row.key = "ok", None, key
+        _fill_ok(row, sel, demo, timings, record["warnings"])
         if job.options.get("sticks"):
-            row |= _play(folder, job.options["sticks"], state["db_path"], compression)
+            _play(row, folder, job.options["sticks"], state["db_path"], compression)
     except INPUT_ERRORS as exc:
-        row |= {"status": "error", "error": str(exc), "key": None}
+        row.status, row.error, row.key = "error", str(exc), None
     except Exception as exc:  # a bug: recorded, and the batch goes on
         last = traceback.extract_tb(exc.__traceback__)[-1]
-        row |= {
-            "status": "error",
-            "key": None,
-            "error": f"internal error {type(exc).__name__}: {exc} "
-            f"({Path(last.filename).name}:{last.lineno})",
-        }
-    row["total_s"] = time.perf_counter() - start
-    row["processed_at"] = utc_now()
+        row.status, row.key = "error", None
+        row.error = (
+            f"internal error {type(exc).__name__}: {exc} ({Path(last.filename).name}:{last.lineno})"
+        )
+    row.total_s = time.perf_counter() - start
+    row.processed_at = utc_now()
     logger.info(
         "%s: %s in %.2f s%s",
         job.path,
-        row["status"],
-        row["total_s"],
-        f" ({row['error']})" if row.get("error") else "",
+        row.status,
+        row.total_s,
+        f" ({row.error})" if row.error else "",
     )
     try:
         write_json(
             folder / "result.json",
             {
                 "schema_version": RESULT_SCHEMA,
-                "row": row,
-                "outputs": _outputs(folder) if row["status"] == "ok" else {},
+                "row": row.to_dict(),
+                "outputs": _outputs(folder) if row.ok else {},
             },
         )
     except OSError as exc:  # e.g. a folder named result.json: the row still reaches the tables
-        row |= {
-            "status": "error",
-            "key": None,
-            "error": f"cannot write {folder / 'result.json'} ({exc.strerror})",
-        }
-    return BatchRow.from_dict(row)
+        row.status, row.key = "error", None
+        row.error = f"cannot write {folder / 'result.json'} ({exc.strerror})"
+    return row
 
 
-def _play(folder: Path, sticks: str, database: Path, compression: str) -> dict:
+def _play(row: BatchRow, folder: Path, sticks: str, database: Path, compression: str) -> None:
+    """Play the selection with the job's stick script; its tracking and limits, into its row."""
     from pipeline._play import play_selection
 
     start = time.perf_counter()
@@ -250,11 +241,9 @@ def _play(folder: Path, sticks: str, database: Path, compression: str) -> dict:
         database=database,
         compression=compression,
     )
-    return {
-        "hand_error_p95_m": report.hand_error_p95_m,
-        "max_joint_limit_violation_rad": report.max_joint_limit_violation_rad,
-        "play_s": time.perf_counter() - start,
-    }
+    row.hand_error_p95_m = report.hand_error_p95_m
+    row.max_joint_limit_violation_rad = report.max_joint_limit_violation_rad
+    row.play_s = time.perf_counter() - start
 
 
 OUTPUTS = ("demonstration.mcap", "selection.json")  # what a result vouches for, by content
@@ -402,30 +391,26 @@ def _pool(jobs: list[Job], database: str, out: str, workers: int, on_row):
     return broken
 
 
-def _job_row(job: Job) -> dict:
-    """The columns every row has, whatever became of the recording."""
-    return {
-        "path": utf8_name(job.path),
-        "participant": job.participant and utf8_name(job.participant),
-        "trial": job.trial and utf8_name(job.trial),
-        "source": utf8_name(job.source),
-        "folder": job.folder,
-        "options": json.dumps(job.options, sort_keys=True),
-    }
+def _job_row(job: Job) -> BatchRow:
+    """The columns every row has, whatever became of the recording (an error until it is done)."""
+    return BatchRow(
+        path=utf8_name(job.path),
+        participant=job.participant and utf8_name(job.participant),
+        trial=job.trial and utf8_name(job.trial),
+        source=utf8_name(job.source),
+        folder=job.folder,
+        options=json.dumps(job.options, sort_keys=True),
+    )
 
 
 def _dead_worker_row(job: Job) -> BatchRow:
     logger.warning("%s: its worker died twice; marked as an error", job.path)
-    return BatchRow.from_dict(
-        _job_row(job)
-        | {
-            "status": "error",
-            "key": None,
-            "processed_at": utc_now(),
-            "error": "the worker processing it died twice (killed by the operating system: out of "
-            "memory?)",
-        }
+    row = _job_row(job)
+    row.processed_at = utc_now()
+    row.error = (
+        "the worker processing it died twice (killed by the operating system: out of memory?)"
     )
+    return row
 
 
 def _run_dask(jobs: list[Job], database: str, out: str, scheduler: str, on_row) -> Iterable[dict]:
