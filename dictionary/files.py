@@ -193,7 +193,7 @@ def _toml_depth(text: str) -> int:
     return deepest
 
 
-def read_toml(path: str | Path, what: str, error: type[Exception]) -> dict:
+def read_toml(path: str | Path, what: str, error: type[Exception]) -> dict[str, Any]:
     """A TOML file's table, or ``error`` with one line naming the file (and line) when it is
     missing, not a regular file, too large, nested deeper than TOML_DEPTH, or not TOML.
 

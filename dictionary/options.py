@@ -10,7 +10,7 @@ value is refused with one line naming the option before any file is read.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -209,7 +209,7 @@ class OptionSchema:
         key = name.strip().replace("-", "_")
         return key if key in self._by_name else None
 
-    def check(self, values: dict, *, where: str | None = None) -> dict:
+    def check(self, values: Mapping[str, object], *, where: str | None = None) -> dict[str, Any]:
         """Every value checked and converted; an unknown key is refused, naming the known ones."""
         out = {}
         for name, value in values.items():
@@ -220,7 +220,9 @@ class OptionSchema:
             out[key] = self[key].check(value, where=where)
         return out
 
-    def fields(self, values: dict, names: Iterable[str] | None = None) -> dict:
+    def fields(
+        self, values: Mapping[str, object], names: Iterable[str] | None = None
+    ) -> dict[str, Any]:
         """Checked values keyed by the attributes they set (``max_gap`` -> ``max_gap_s``)."""
         wanted = set(names) if names is not None else None
         return {

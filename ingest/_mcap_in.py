@@ -307,7 +307,7 @@ def _stored_labels(
 
 def _labels_from_channels(
     path: Path, available: list[dict], labels: list[str], first: np.ndarray
-) -> dict:
+) -> dict[str, str]:
     """Each label channel's point is one pose of the first frame: that pose gets its name. Channels
     that fit no pose, or fit several, name nothing (the poses keep their numbers)."""
     topics = [t["topic"] for t in available if t["topic"].startswith("/mocap/markers/")]
@@ -317,7 +317,7 @@ def _labels_from_channels(
     with open(path, "rb") as handle:
         for _, channel, _, msg in decoding_reader(handle).iter_decoded_messages(topics=topics):
             points.setdefault(channel.topic, np.array([msg.point.x, msg.point.y, msg.point.z]))
-    names = {}
+    names: dict[str, str] = {}
     for topic, point in points.items():
         fits = [i for i in range(len(labels)) if np.array_equal(first[i], point, equal_nan=True)]
         if len(fits) == 1:

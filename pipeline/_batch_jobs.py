@@ -10,6 +10,7 @@ import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from dictionary import PAPER_RULES, SELECT_OPTIONS, InputError, read_toml
 from dictionary.files import read_text
@@ -81,9 +82,9 @@ def _key_line(text: str, key: str) -> int | None:
     return None
 
 
-def _checked(values: dict, where: str, text: str | None = None) -> dict:
+def _checked(values: dict, where: str, text: str | None = None) -> dict[str, Any]:
     """Options checked against the tables; a bad one named with the file, its line and the key."""
-    out: dict = {}
+    out: dict[str, Any] = {}
     for key, value in values.items():
         line = _key_line(text, key) if text is not None else None
         try:
@@ -93,7 +94,7 @@ def _checked(values: dict, where: str, text: str | None = None) -> dict:
     return out
 
 
-def read_config(path: Path) -> dict:
+def read_config(path: Path) -> dict[str, Any]:
     """Options from a TOML file whose keys are option names (e.g. axes = "-z,-x,y", lambda =
     0.001)."""
     # a regular file it could read: reading it again is safe
@@ -173,7 +174,7 @@ def _from_manifest(path: Path, defaults: dict) -> list[Job]:
     return jobs
 
 
-def _resolve_sticks(options: dict, base: Path) -> dict:
+def _resolve_sticks(options: dict[str, Any], base: Path) -> dict[str, Any]:
     """A stick script named relative to the file that names it, checked now rather than per
     recording."""
     if "sticks" in options:

@@ -173,7 +173,9 @@ def with_options(
     return decorate
 
 
-def _paper_values(table: OptionSchema, given: dict, paper: dict, context: typer.Context) -> dict:
+def _paper_values(
+    table: OptionSchema, given: dict[str, Any], paper: dict[str, Any], context: typer.Context
+) -> dict[str, Any]:
     """The paper's values for ``--paper``, refusing an option the user typed that says otherwise."""
     for option in table:
         source = context.get_parameter_source(_name(option))
@@ -190,6 +192,6 @@ def _paper_values(table: OptionSchema, given: dict, paper: dict, context: typer.
     return dict(paper)
 
 
-def option_values(options: dict, schema: OptionSchema) -> dict:
+def option_values(options: dict[str, Any], schema: OptionSchema) -> dict[str, Any]:
     """The values of one table's options, keyed by the attributes they set (for a constructor)."""
     return schema.fields(options, [o.name for o in schema])

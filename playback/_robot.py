@@ -18,6 +18,7 @@ import tomllib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -387,7 +388,7 @@ def read_urdf_joints(path: Path) -> tuple[str, tuple[Joint, ...]]:
     return name, joints
 
 
-def _table(spec: dict, key: str, source: str) -> dict:
+def _table(spec: dict, key: str, source: str) -> dict[str, Any]:
     value = spec.get(key)
     if not isinstance(value, dict):
         raise PlaybackError(
