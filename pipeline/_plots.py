@@ -15,6 +15,7 @@ from dictionary import MovementDatabase, write_atomic  # noqa: E402
 
 if TYPE_CHECKING:
     from pipeline._refine import RefineReport
+    from pipeline._select import SelectionRecord
 
 
 def _save(fig, path: Path) -> Path:
@@ -58,7 +59,7 @@ def plot_database(db: MovementDatabase, path: Path) -> Path:
     return _save(fig, path)
 
 
-def plot_selection(selection: dict, db: MovementDatabase, path: Path) -> Path:
+def plot_selection(selection: SelectionRecord, db: MovementDatabase, path: Path) -> Path:
     """Demonstration and reconstruction; the kept bases at their weights; the weights of x*."""
     demo = np.asarray(selection["demonstration"]) * 100
     recon = np.asarray(selection["reconstruction"]) * 100

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any, NotRequired, TypedDict
 
 import numpy as np
 
@@ -19,9 +20,54 @@ from dictionary.files import readable_json, write_json  # noqa: F401 - re-export
 from ingest import Demonstration
 
 
+class Warp(TypedDict):
+    """A dynamic time warp: where in the demonstration's time each database sample lies."""
+
+    method: str
+    demonstration_time_s: list[float]
+
+
+# SELECTION.json as ``select`` writes it (docs/selection.md says what each key means); the
+# functional form, as "lambda" is a keyword
+SelectionRecord = TypedDict(
+    "SelectionRecord",
+    {
+        "schema_version": int,
+        "database": str,
+        "database_sha256": str,
+        "demonstration_file": str | None,
+        "lambda": float,
+        "k": int,
+        "topk": str,
+        "x_star": list[float],
+        "selected": list[int],
+        "selected_labels": list[str],
+        "weights": list[float],
+        "nnz": int,
+        "objective": float,
+        "relative_error": float,
+        "relative_error_topk": float,
+        "kkt_violation": float,
+        "solve_ms": float,
+        "time_s": list[float],
+        "demonstration": list[list[float]],
+        "reconstruction": list[list[float]],
+        "reconstruction_topk": list[list[float]],
+        "quality": dict[str, Any],
+        "lambda_requested": float | None,
+        "exact": bool | None,
+        "keeps_rest": bool,
+        "warnings": list[str],
+        "warp": Warp | None,
+        "demonstration_warped": NotRequired[list[list[float]]],
+        "lambda_path": NotRequired[list[dict]],  # select --lambda-path: the selection per lambda
+    },
+)
+
+
 def selection_record(
     sel: Selection, demo: Demonstration, db: MovementDatabase, db_path: Path, demo_path: Path | None
-) -> dict:
+) -> SelectionRecord:
     """Everything SELECTION.json holds, in plain JSON types (docs/selection.md lists the keys).
 
     Parameters
@@ -38,12 +84,13 @@ def selection_record(
 
     Returns
     -------
-    dict
-        Paths and hashes, lambda, x* (N), the kept bases, weights and errors, the demonstration and
-        reconstructions (M, 3) in metres, the warp, and warnings with what to try.
+    SelectionRecord
+        Plain JSON types: paths and hashes, lambda, x* (N), the kept bases, weights and errors, the
+        demonstration and reconstructions (M, 3) in metres, the warp, and warnings with what to
+        try.
     """
     labels = db.labels()
-    return {
+    record: SelectionRecord = {
         "schema_version": SELECTION_SCHEMA,
         "database": str(db_path),
         "database_sha256": file_sha256(db_path),
@@ -73,7 +120,14 @@ def selection_record(
         # the sticks modulate the kept bases over the rest of D x* (the paper)
         "keeps_rest": sel.keeps_rest,
         "warnings": sel.warnings + _better_rule(sel, demo, db),
-    } | _warp_fields(sel, db)
+        "warp": None,
+    }
+    if sel.warp is not None:  # where in the demonstration's time each database sample lies
+        assert sel.target is not None
+        dt = float(db.time_s[1] - db.time_s[0]) if len(db.time_s) > 1 else 0.0
+        record["warp"] = {"method": "dp", "demonstration_time_s": (sel.warp * dt).tolist()}
+        record["demonstration_warped"] = sel.target.reshape(-1, 3).tolist()
+    return record
 
 
 def _better_rule(sel: Selection, demo: Demonstration, db: MovementDatabase) -> list[str]:
@@ -90,19 +144,6 @@ def _better_rule(sel: Selection, demo: Demonstration, db: MovementDatabase) -> l
         f"the default rule (--topk best) keeps {len(sel.selected)} bases of this database at error "
         f"{error:.0%} instead of {sel.relative_error_topk:.0%}"
     ]
-
-
-def _warp_fields(sel: Selection, db: MovementDatabase) -> dict:
-    """With a time warp: where in the demonstration's time each database sample lies, and the warped
-    path."""
-    if sel.warp is None:
-        return {"warp": None}
-    dt = float(db.time_s[1] - db.time_s[0]) if len(db.time_s) > 1 else 0.0
-    assert sel.target is not None
-    return {
-        "warp": {"method": "dp", "demonstration_time_s": (sel.warp * dt).tolist()},
-        "demonstration_warped": sel.target.reshape(-1, 3).tolist(),
-    }
 
 
 SUMMARY_KEYS = (
@@ -124,7 +165,8 @@ SUMMARY_KEYS = (
 )
 
 
-def summary(record: dict) -> dict:
+def summary(record: SelectionRecord) -> dict[str, object]:
+    """What ``select`` prints of a selection (``SUMMARY_KEYS``), for ``--json``."""
     return {key: record.get(key) for key in SUMMARY_KEYS}
 
 
