@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from dictionary.lazy import lazy_attributes
 
 # Names are imported on first use: 'pipeline --help' need not load the solver, the
@@ -52,6 +54,43 @@ _WHERE = {
     "POOR_FIT": "dictionary._select",
     "NO_FIT": "dictionary._select",
 }
+
+if TYPE_CHECKING:  # the same names, for type checkers (lazy imports hide them)
+    from dictionary._bnb import best_subset, certified_best
+    from dictionary._database import SCHEMA_VERSION, MovementDatabase, load_database
+    from dictionary._errors import DatabaseError, InputError, as_flags, printable
+    from dictionary._greedy import greedy_residuals
+    from dictionary._refine import OnlineDictionaryLearning, total_objective
+    from dictionary._select import (
+        NO_FIT,
+        POOR_FIT,
+        LassoProblem,
+        Selection,
+        SparseSelector,
+        kkt_violation,
+        lasso_objective,
+    )
+    from dictionary._select_options import PAPER_LAMBDA, PAPER_RULES, SELECT_OPTIONS
+    from dictionary._selection_file import SELECTION_SCHEMA, SelectionFile
+    from dictionary._spirals import (
+        SpiralFamily,
+        default_family,
+        family_conditioning,
+        generate_family,
+        minimum_jerk,
+    )
+    from dictionary._subsets import SubsetFit, exact_best, greedy_support, swap_search
+    from dictionary._warp import dp_warp
+    from dictionary.families import (
+        FAMILIES,
+        Family,
+        family_from_dict,
+        register_family,
+        registered_families,
+    )
+    from dictionary.families.figure_eight import FigureEights
+    from dictionary.families.spiral import Spirals
+    from dictionary.files import file_sha256, read_toml, write_atomic
 
 
 __getattr__, __dir__ = lazy_attributes(globals(), _WHERE)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from dictionary.lazy import lazy_attributes
 
 # Names are imported on first use: reading a CSV need not load scipy's filters, nor the MCAP
@@ -42,6 +44,45 @@ _WHERE = {
     "live_topic": "ingest._live",
     "set_thread_limit": "ingest._threads",
 }
+
+if TYPE_CHECKING:  # the same names, for type checkers (lazy imports hide them)
+    from ingest._clean import (
+        fill_gaps,
+        find_movement,
+        find_movements,
+        hand_point,
+        lowpass,
+        parse_axes,
+        reject_outliers,
+        resample,
+        rigid_fill,
+    )
+    from ingest._csv import read_wide_csv
+    from ingest._errors import IngestError
+    from ingest._ingest import (
+        FORMATS,
+        IngestOptions,
+        describe_recording,
+        ingest_file,
+        ingest_recording,
+        split_recording,
+    )
+    from ingest._live import capture, live_topic
+    from ingest._mcap import read_demonstration, write_demonstration
+    from ingest._mcap_in import list_topics
+    from ingest._options import INGEST_OPTIONS
+    from ingest._quality import QualityReport
+    from ingest._threads import set_thread_limit
+    from ingest._types import Demonstration, Recording
+    from ingest.formats import (
+        Reader,
+        detect_format,
+        format_names,
+        read_recording,
+        readers,
+        recording_suffixes,
+        register_reader,
+    )
 
 
 __getattr__, __dir__ = lazy_attributes(globals(), _WHERE)

@@ -3,6 +3,8 @@ knows all three."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from dictionary.lazy import lazy_attributes
 
 __version__ = "0.1.0"
@@ -36,6 +38,20 @@ _WHERE = {
     "report_stats": "pipeline._report",
     "study_report": "pipeline._report",
 }
+
+if TYPE_CHECKING:  # the same names, for type checkers (lazy imports hide them)
+    from dictionary import SelectionFile
+    from pipeline._batch import run_batch
+    from pipeline._batch_jobs import discover
+    from pipeline._batch_tables import BatchRow
+    from pipeline._database import build_database, default_database_path, resolve_database
+    from pipeline._demo import SAMPLE_OPTIONS, DemoResult, run_demo, samples_dir
+    from pipeline._plan import StudyPlan, make_plan
+    from pipeline._play import play_selection, scene_from_selection
+    from pipeline._refine import RefineReport, RefineSettings, refine_database
+    from pipeline._report import report_stats, study_report
+    from pipeline._review import ReviewSummary, summarise
+    from pipeline._select import read_selection, select_demonstration, selection_record
 
 
 __getattr__, __dir__ = lazy_attributes(globals(), _WHERE)

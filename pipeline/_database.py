@@ -93,13 +93,13 @@ def build_database(
     DatabaseError
         When a movement is out of the robot's reach, naming it.
     """
-    family = family or default_family()
+    chosen: Family = family or default_family()
     robot = robot or load_robot()
-    trajectories, time_s = family.generate(samples)
+    trajectories, time_s = chosen.generate(samples)
     chain = HandChain(robot)
     ik = chain.solve_paths(chain.home() + trajectories)
     worst = ik.error.max(axis=1)
-    params = family.params()
+    params = chosen.params()
     unreachable = np.flatnonzero(worst > MAX_IK_ERROR_M)
     if unreachable.size:
         i = int(unreachable[0])
@@ -112,9 +112,9 @@ def build_database(
     metadata = {
         "schema_version": SCHEMA_VERSION,
         "params": params,
-        "family": family.to_dict(),  # with its kind: what reads the database never assumes spirals
-        "family_kind": family.kind,
-        "labels": family.labels(),
+        "family": chosen.to_dict(),  # with its kind: what reads the database never assumes spirals
+        "family_kind": chosen.kind,
+        "labels": chosen.labels(),
         "robot_file": _relative(robot.urdf_path),
         # over the URDF and the TOML: the cache key and the check before play
         "robot_sha256": robot.sha256(),

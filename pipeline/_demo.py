@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 from dictionary import SparseSelector
 from ingest import IngestError, IngestOptions, ingest_file, write_demonstration
@@ -28,7 +29,7 @@ def samples_dir() -> Path:
 
 
 # The shipped samples were recorded in a lab with +Y up and +Z towards the back (samples/README.md).
-SAMPLE_OPTIONS = {"axes": "-z,-x,y", "scale": 0.333}
+SAMPLE_OPTIONS: dict[str, Any] = {"axes": "-z,-x,y", "scale": 0.333}
 
 
 @dataclass(frozen=True)

@@ -43,7 +43,7 @@ from pipeline._stats import (
     scored,
     summarize_rows,
 )
-from pipeline._study import StudySettings, run_study, summarize
+from pipeline._study import StudySettings, TrialRow, run_study, summarize
 from playback import FAIR_ORACLE, Mapping, trial_kind
 
 SAMPLES = ("spiral_a", "spiral_b", "spiral_c")
@@ -227,7 +227,7 @@ def figure4(selections: dict[str, Path], db: MovementDatabase, path: Path) -> di
     return numbers
 
 
-def _study(args: tuple) -> list[dict]:
+def _study(args: tuple) -> list[TrialRow]:
     settings, folder, database = args
     try:
         return run_study(settings, Path(folder), database=database, rrd=False).trials
@@ -309,7 +309,7 @@ def run_operator_studies(
         for name, interface, kind in chosen
         for seed in range(operators)
     ]
-    results: list[list[dict]] = []
+    results: list[list[TrialRow]] = []
     if workers <= 1:
         for job in jobs:
             results.append(_study(job))
@@ -350,11 +350,11 @@ def stop_workers(pool: ProcessPoolExecutor, grace_s: float = STOP_GRACE_S) -> No
             process.kill()
 
 
-def _as_participants(studies: dict[str, list]) -> list[dict]:
+def _as_participants(studies: dict[str, list[list[TrialRow]]]) -> list[TrialRow]:
     """Every model study's rows, each seed a participant and each variant an interface of its
     own."""
     return [
-        r | {"interface": name} for name, runs in studies.items() for rows in runs for r in rows
+        {**r, "interface": name} for name, runs in studies.items() for rows in runs for r in rows
     ]
 
 
@@ -528,7 +528,7 @@ def figure7(studies: dict[str, list], out: Path, path: Path) -> dict[str, Fig7Tr
     return numbers
 
 
-def _executed(folder: Path, row: dict) -> np.ndarray:
+def _executed(folder: Path, row: TrialRow) -> np.ndarray:
     """A trial's executed hand path, read back from its session MCAP (the measured path of its
     movement)."""
     mcap = folder / f"session-{row['session']}.mcap"
@@ -554,7 +554,7 @@ def _epoch_s(mcap: Path) -> float:
     return float(json.loads(meta.get("settings", {}).get("epoch_s", "0")))
 
 
-def _window(mcap: Path, row: dict) -> np.ndarray:
+def _window(mcap: Path, row: TrialRow) -> np.ndarray:
     """The hand during a direct trial's window, by forward kinematics of the session's joint
     states."""
     from mcap_ros2.reader import read_ros2_messages

@@ -246,9 +246,9 @@ def power_from_model(
     """
     from pipeline._report import _paired
     from pipeline._stats import by_person
-    from pipeline._study import StudySettings, run_study
+    from pipeline._study import StudySettings, TrialRow, run_study
 
-    rows: list[dict] = []
+    rows: list[TrialRow] = []
     for number, person in enumerate(plan.participants[:seeds], start=1):
         for block in person.blocks:
             settings = StudySettings(

@@ -40,7 +40,8 @@ def _axes3d(fig, position, title: str):
 def plot_database(db: MovementDatabase, path: Path) -> Path:
     """One small 3-D panel per group of the family (for spirals, each size and length), members
     overlaid."""
-    params = db.metadata.get("params") if isinstance(db.metadata.get("params"), list) else []
+    stored = db.metadata.get("params")
+    params = stored if isinstance(stored, list) else []
     groups: dict[str, list[int]] = {}
     for i in range(db.n_bases):
         p = params[i] if i < len(params) and isinstance(params[i], dict) else {}

@@ -28,13 +28,16 @@ import base64
 import html
 import io
 from pathlib import Path
-from typing import NotRequired, TypedDict, final
+from typing import TYPE_CHECKING, NotRequired, TypedDict, final
 
 import numpy as np
 
 from dictionary import write_atomic
 from pipeline._errors import BatchError
 from pipeline._select import write_json
+
+if TYPE_CHECKING:
+    from pipeline._study import TrialRow
 from pipeline._stats import (
     BLOCK,
     MeanCI,
@@ -122,7 +125,7 @@ class ReportStats(TypedDict):
     questionnaires: NotRequired[QuestionnaireStats]
 
 
-def collect_rows(folders: list[Path]) -> list[dict]:
+def collect_rows(folders: list[Path]) -> list[TrialRow]:
     """Every trial row under the study folders given (a counterbalanced or planned folder holds one
     per interface); each folder once."""
     from pipeline._study import read_rows, study_folders
@@ -210,7 +213,7 @@ def _t_test(a: np.ndarray, b: np.ndarray) -> TTest | None:
     }
 
 
-def _learning(trials_by_person: dict[str, list[dict]]) -> Learning:
+def _learning(trials_by_person: dict[str, list[TrialRow]]) -> Learning:
     from scipy import stats
 
     slopes, ratios = [], []
@@ -262,7 +265,7 @@ def _questionnaire_measure(
     return entry
 
 
-def report_stats(rows: list[dict], answers: list[dict] | None = None) -> ReportStats:
+def report_stats(rows: list[TrialRow], answers: list[dict] | None = None) -> ReportStats:
     """The report's statistics (see the module), from the trial rows (and questionnaire answers) of
     every participant.
 

@@ -20,9 +20,12 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Callable, Sequence
-from typing import NotRequired, TypedDict, final
+from typing import TYPE_CHECKING, NotRequired, TypedDict, final
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from pipeline._study import TrialRow
 
 BLOCK = 5
 BOOTSTRAP_RESAMPLES = 9999
@@ -98,7 +101,7 @@ class StudySummary(TypedDict):
     direct_oracle_worst: NotRequired[float]
 
 
-def scored(rows: Sequence[dict]) -> list[dict]:
+def scored(rows: Sequence[TrialRow]) -> list[TrialRow]:
     """The rows that count: scored, not failed, not practice."""
     return [
         r
@@ -164,14 +167,14 @@ def median_ci(values: Sequence[float], level: float = 0.95, seed: int = 0) -> Me
     return out
 
 
-def by_person(rows: Sequence[dict]) -> dict[str, dict[str, list[dict]]]:
+def by_person(rows: Sequence[TrialRow]) -> dict[str, dict[str, list[TrialRow]]]:
     """participant -> interface -> that person's counted trials, in trial order, numbered from the
     first counted one (a plan's practice trials come first and shift no block of five)."""
     practice = Counter((r["participant"], r["interface"]) for r in rows if r.get("practice"))
-    people: dict[str, dict[str, list[dict]]] = {}
+    people: dict[str, dict[str, list[TrialRow]]] = {}
     for r in scored(rows):
         shift = practice[(r["participant"], r["interface"])]
-        row = {**r, "trial": r["trial"] - shift} if shift else r
+        row: TrialRow = {**r, "trial": r["trial"] - shift} if shift else r
         people.setdefault(r["participant"], {}).setdefault(r["interface"], []).append(row)
     for interfaces in people.values():
         for trials in interfaces.values():
@@ -179,7 +182,7 @@ def by_person(rows: Sequence[dict]) -> dict[str, dict[str, list[dict]]]:
     return people
 
 
-def person_numbers(trials: Sequence[dict]) -> PersonNumbers:
+def person_numbers(trials: Sequence[TrialRow]) -> PersonNumbers:
     """One person's own numbers on one interface: first and last five, their ratio, the oracle."""
     errors = np.array([r["error_rms_relative"] for r in trials])
     oracle = [r.get("oracle_error_rms_relative") for r in trials]
@@ -195,7 +198,7 @@ def person_numbers(trials: Sequence[dict]) -> PersonNumbers:
     }
 
 
-def blocks(people: dict[str, list[dict]]) -> list[Block]:
+def blocks(people: dict[str, list[TrialRow]]) -> list[Block]:
     """Per block of five trials: each person's own block mean, then their mean, sd and CI across
     people."""
     n = max(r["trial"] for trials in people.values() for r in trials)
@@ -220,7 +223,7 @@ def blocks(people: dict[str, list[dict]]) -> list[Block]:
 
 
 def paired_ratio(
-    people: dict[str, dict[str, list[dict]]],
+    people: dict[str, dict[str, list[TrialRow]]],
     numerator: str,
     denominator: str,
     measure: Callable[[PersonNumbers], float],
@@ -236,7 +239,7 @@ def paired_ratio(
     return median_ci(ratios) if ratios else None
 
 
-def summarize_rows(rows: Sequence[dict]) -> StudySummary:
+def summarize_rows(rows: Sequence[TrialRow]) -> StudySummary:
     """Every person's trials: per interface the blocks, each person's own numbers, ratios across
     people."""
     people = by_person(rows)

@@ -27,9 +27,11 @@ import logging
 import os
 import shutil
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, fields
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any, NotRequired, TypedDict, TypeVar
 
 import numpy as np
 
@@ -58,6 +60,7 @@ from playback import (
     SessionSinks,
     SpiralOperator,
     StudyDisplay,
+    TrialErrors,
     TrialResult,
     cursor_time_scale,
     direct_speed_limit,
@@ -349,24 +352,47 @@ def study_conditions(
     return StudyConditions(speed, scale, cursor_s, window_s, oracles)
 
 
+class StudyRunSummary(TypedDict):
+    """One study run: its trials' errors, and the conditions they were scored under."""
+
+    folder: str
+    trials: int
+    sessions: int
+    resumed_at_trial: int
+    wall_s: float
+    failed_trials: int
+    error_first5_mean: float | None
+    error_last5_mean: float | None
+    error_best: float | None
+    trials_table: str
+    oracle_error_rms_relative: NotRequired[float | None]
+    oracles: NotRequired[dict[str, float | None]]
+    fair: NotRequired[bool]
+    speed_m_s: NotRequired[float]
+    time_scale: NotRequired[float]
+    window_s: NotRequired[float]
+
+
 @dataclass
 class StudyReport:
     folder: str
-    trials: list[dict]
+    trials: list[TrialRow]
     sessions: int
     resumed_at: int
     wall_s: float
     conditions: StudyConditions | None = None
     interface: str = ""
 
-    def summary(self) -> dict:
+    def summary(self) -> StudyRunSummary:
+        """What ``study run`` prints and returns: the trials' first and last five, and the
+        conditions."""
         errors = [
             r["error_rms_relative"]
             for r in self.trials
             if r.get("status", "ok") == "ok" and not r.get("practice")
         ]
         first, last = errors[:5], errors[-5:]
-        out = {
+        out: StudyRunSummary = {
             "folder": self.folder,
             "trials": len(self.trials),
             "sessions": self.sessions,
@@ -380,14 +406,12 @@ class StudyReport:
         }
         if self.conditions is not None:
             c = self.conditions
-            out |= {
-                "oracle_error_rms_relative": c.oracles.get(self.interface),
-                "oracles": c.oracles,
-                "fair": c.fair,
-                "speed_m_s": c.speed_m_s,
-                "time_scale": c.time_scale,
-                "window_s": c.window_s,
-            }
+            out["oracle_error_rms_relative"] = c.oracles.get(self.interface)
+            out["oracles"] = c.oracles
+            out["fair"] = c.fair
+            out["speed_m_s"] = c.speed_m_s
+            out["time_scale"] = c.time_scale
+            out["window_s"] = c.window_s
         return out
 
 
@@ -404,36 +428,54 @@ def operator_kind(operator: str) -> tuple[str, int]:
     return ("gamepad", 0) if operator == "gamepad" else ("script", 0)
 
 
-def read_rows(out: Path) -> list[dict]:
+def read_rows(out: Path) -> list[TrialRow]:
     """A study folder's trials.csv as rows (numbers parsed; a table from before the oracle reads as
     NaN)."""
     path = out / "trials.csv"
     if not path.is_file():
         return []
     try:
-        rows = list(csv.DictReader(io.StringIO(path.read_text(encoding="utf-8"))))
-        for row in rows:
-            row.update(
-                {k: _number(row.get(k)) for k in FLOAT_COLUMNS}
-                | {"trial": int(row["trial"]), "session": int(row["session"])}
-            )
-            row["weights"] = json.loads(row["weights"]) if row["weights"] else None
-            row["sticks"] = json.loads(row["sticks"]) if row["sticks"] else []
-            row["status"], row["reason"] = row.get("status") or "ok", row.get("reason") or ""
-            row["practice"] = row.get("practice") in ("True", "true", "1")
+        return [
+            _parsed(raw) for raw in csv.DictReader(io.StringIO(path.read_text(encoding="utf-8")))
+        ]
     except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError, csv.Error) as exc:
         raise BatchError(
             f"{path}: not a study's trials table ({exc})",
             hint="restore it, or move the folder aside and run the study again",
         ) from None
-    return rows
+
+
+def _parsed(raw: dict[str, str]) -> TrialRow:
+    """One line of trials.csv, its numbers, lists and flags parsed."""
+    number = {k: _number(raw.get(k)) for k in FLOAT_COLUMNS}
+    return {
+        "participant": raw["participant"],
+        "interface": raw["interface"],
+        "trial": int(raw["trial"]),
+        "target": raw.get("target") or "",
+        "operator": raw.get("operator") or "",
+        "session": int(raw["session"]),
+        "error_rms_m": number["error_rms_m"],
+        "error_rms_relative": number["error_rms_relative"],
+        "error_shape_m": number["error_shape_m"],
+        "oracle_error_rms_relative": number["oracle_error_rms_relative"],
+        "duration_s": number["duration_s"],
+        "start_s": number["start_s"],
+        "end_s": number["end_s"],
+        "weights": json.loads(raw["weights"]) if raw["weights"] else None,
+        "sticks": json.loads(raw["sticks"]) if raw["sticks"] else [],
+        "wall_time": raw.get("wall_time") or "",
+        "status": raw.get("status") or "ok",
+        "reason": raw.get("reason") or "",
+        "practice": raw.get("practice") in ("True", "true", "1"),
+    }
 
 
 def _number(text: str | None) -> float:
     return float(text) if text not in (None, "") else float("nan")
 
 
-def write_trials(out: Path, rows: list[dict]) -> None:
+def write_trials(out: Path, rows: Sequence[TrialRow]) -> None:
     """trials.parquet and trials.csv: the same columns, order and types whatever the rows hold."""
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -474,12 +516,11 @@ def write_trials(out: Path, rows: list[dict]) -> None:
     writer = csv.DictWriter(text, fieldnames=TRIAL_COLUMNS, lineterminator="\n")
     writer.writeheader()
     for r in rows:
+        values: dict[str, Any] = {k: r.get(k) for k in TRIAL_COLUMNS}
         writer.writerow(
             {
-                k: json.dumps(r[k])
-                if isinstance(r.get(k), list)
-                else ("" if r.get(k) is None else r[k])
-                for k in TRIAL_COLUMNS
+                k: json.dumps(v) if isinstance(v, list) else ("" if v is None else v)
+                for k, v in values.items()
             }
         )
     write_atomic(out / "trials.csv", lambda handle: handle.write(text.getvalue().encode()))
@@ -591,7 +632,7 @@ def run_study(
 
 
 def _incomplete(
-    settings: StudySettings, out: Path, rows: list[dict], session: int, kind: str, oracle: float
+    settings: StudySettings, out: Path, rows: list[TrialRow], session: int, kind: str, oracle: float
 ) -> None:
     """The session ended short: list the trials not run in the table, then say why."""
     done = len(rows)
@@ -602,7 +643,7 @@ def _incomplete(
         TrialResult.failed(trial, float("nan"), why)
         for trial in range(done + 1, settings.trials + 1)
     ]
-    shown = rows + [_row(settings, r, session, oracle) | {"status": "not_run"} for r in missing]
+    shown = rows + [{**_row(settings, r, session, oracle), "status": "not_run"} for r in missing]
     write_trials(out, shown)
     raise StudyIncomplete(
         f"{out}: {why} after {done} of {settings.trials} trials; the trials not run are marked "
@@ -617,7 +658,7 @@ def _resume(
     target: Target,
     resolve,
     inputs: dict[str, str | None] | None = None,
-) -> tuple[list[dict], StudyConditions]:
+) -> tuple[list[TrialRow], StudyConditions]:
     """The trials already done in ``out`` by the same study (none for a new one), and its
     conditions.
 
@@ -674,7 +715,7 @@ def _resume(
     return [], conditions
 
 
-def _recorded(out: Path, rows: list[dict]) -> list[dict]:
+def _recorded(out: Path, rows: list[TrialRow]) -> list[TrialRow]:
     """The trials whose session recording exists. A session killed outright (SIGKILL, a power cut)
     left its rows in trials.csv but never wrote its MCAP: its trials, and any after, are run again,
     from the operator state that session began with, so no trial's recording is lost."""
@@ -761,14 +802,16 @@ def selection_fingerprint(path: Path) -> str:
     return hashlib.sha256(json.dumps(kept, sort_keys=True, default=str).encode()).hexdigest()
 
 
-def _operator_state(out: Path, kind: str) -> SearchState | PreviewState | None:
+State = TypeVar("State", PreviewState, SearchState)
+
+
+def _operator_state(out: Path, kind: type[State]) -> State | None:
+    """A model operator's saved state (operator.json), to resume from; None if there is none."""
     path = out / "operator.json"
     if not path.is_file():
         return None
     try:
-        return (PreviewState if kind == "model" else SearchState)(
-            **json.loads(path.read_text(encoding="utf-8"))
-        )
+        return kind(**json.loads(path.read_text(encoding="utf-8")))
     except (OSError, ValueError, TypeError):
         return None
 
@@ -781,7 +824,7 @@ def _device(
     display: StudyDisplay,
     out: Path,
     session: int,
-    rows: list[dict],
+    rows: list[TrialRow],
     params: OperatorParams | None,
 ):
     def save(state) -> None:
@@ -790,15 +833,17 @@ def _device(
     if kind in MODEL_OPERATORS and trial_kind(settings.interface) == "track":
         return PursuitOperator(display, conditions.speed_m_s, seed, params)
     if kind == "model":
-        return PreviewOperator(display, seed, params, _operator_state(out, kind), on_state=save)
+        preview = _operator_state(out, PreviewState)
+        return PreviewOperator(display, seed, params, preview, on_state=save)
     if kind == "model-blind":
-        return SpiralOperator(display, seed, params, _operator_state(out, kind), on_state=save)
+        search = _operator_state(out, SearchState)
+        return SpiralOperator(display, seed, params, search, on_state=save)
     if kind == "script":  # a resumed script continues where the scored trials' sticks stopped
         return ScriptedSticks(Path(settings.operator), start_s=script_offset(rows))
     return open_device(settings.operator, out / f"sticks-{session}.csv")
 
 
-def script_offset(rows: list[dict]) -> float:
+def script_offset(rows: Sequence[TrialRow]) -> float:
     """Where in a stick script the next session starts: the end of each earlier session's last
     trial."""
     ends: dict[int, float] = {}
@@ -809,15 +854,38 @@ def script_offset(rows: list[dict]) -> float:
     return float(sum(ends.values()))
 
 
-def _row(settings: StudySettings, result: TrialResult, session: int, oracle: float) -> dict:
-    return {
+class TrialRow(TrialErrors):
+    """One trial as trials.parquet holds it: who, which interface, how far off, when."""
+
+    participant: str
+    interface: str
+    trial: int
+    target: str
+    operator: str
+    session: int
+    oracle_error_rms_relative: float
+    duration_s: float
+    start_s: float
+    end_s: float
+    weights: list[float] | None
+    sticks: list[float]
+    wall_time: str
+    status: str
+    reason: str
+    practice: bool
+
+
+def _row(settings: StudySettings, result: TrialResult, session: int, oracle: float) -> TrialRow:
+    row: TrialRow = {
         "participant": settings.participant,
         "interface": settings.interface,
         "trial": result.trial,
         "target": settings.target,
         "operator": settings.operator,
         "session": session,
-        **result.errors,
+        "error_rms_m": result.errors["error_rms_m"],
+        "error_rms_relative": result.errors["error_rms_relative"],
+        "error_shape_m": result.errors["error_shape_m"],
         "oracle_error_rms_relative": oracle,
         "duration_s": result.end_s - result.start_s,
         "start_s": result.start_s,
@@ -829,6 +897,7 @@ def _row(settings: StudySettings, result: TrialResult, session: int, oracle: flo
         "reason": result.reason,
         "practice": result.trial <= settings.practice,
     }
+    return row
 
 
 def counterbalanced(participant: str) -> tuple[str, str]:
@@ -873,7 +942,7 @@ def summarize(folders: list[Path]) -> StudySummary:
     ``pipeline._stats.summarize_rows``."""
     from pipeline._stats import summarize_rows
 
-    rows: list[dict] = []
+    rows: list[TrialRow] = []
     owner: dict[tuple[str, str], Path] = {}
     for folder in study_folders(folders):
         mine = [r for r in read_rows(folder) if r["status"] != "not_run"]

@@ -3,6 +3,8 @@ logging."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from dictionary.lazy import lazy_attributes
 
 # Names are imported on first use: 'pipeline --help' need not load the solver, the
@@ -53,6 +55,7 @@ _WHERE = {
     "StudyDisplay": "playback._study",
     "TrialResult": "playback._study",
     "trial_errors": "playback._study",
+    "TrialErrors": "playback._study",
     "Movement": "playback._commands",
     "log_reference": "playback._scene",
     "INTERFACES": "playback.interfaces",
@@ -84,6 +87,80 @@ _WHERE = {
     "play": "playback._play",
     "read_stick_file": "playback._sticks",
 }
+
+if TYPE_CHECKING:  # the same names, for type checkers (lazy imports hide them)
+    from ingest.ros2_names import TRAJECTORY_TOPIC
+    from playback._commands import (
+        Command,
+        Execute,
+        InputDevice,
+        Interface,
+        Movement,
+        Preview,
+        RobotState,
+        Tick,
+        Track,
+    )
+    from playback._errors import PlaybackError
+    from playback._foxglove import foxglove_layout
+    from playback._gamepad import (
+        DrivenGamepad,
+        Gamepad,
+        RecordingPad,
+        VirtualGamepad,
+        list_gamepads,
+    )
+    from playback._kinematics import HandChain, IKResult
+    from playback._loop import LOOP_HZ, ControlLoop
+    from playback._modulate import Mapping, WeightModulator
+    from playback._motion import plan_execution
+    from playback._operator import (
+        OPERATOR_SOURCES,
+        OperatorParams,
+        PreviewOperator,
+        PreviewState,
+        PursuitOperator,
+        SearchState,
+        SpiralOperator,
+    )
+    from playback._oracle import (
+        FAIR_ORACLE,
+        REACTION_ALLOWANCE_S,
+        Oracle,
+        OracleProblem,
+        cursor_time_scale,
+        direct_oracle,
+        direct_speed_limit,
+        direct_window,
+        spiral_oracle,
+    )
+    from playback._play import play, play_direct
+    from playback._record import RerunLog, blueprint
+    from playback._robot import Joint, Robot, load_robot
+    from playback._ros2_live import LimitGuard, Ros2Link, Ros2Live
+    from playback._scene import PlaybackScene, log_reference
+    from playback._session import ExecutionReport, SessionReport, SessionSinks
+    from playback._sim import Simulation
+    from playback._sticks import Device, PadState, ScriptedSticks, read_stick_file
+    from playback._study import (
+        ExecuteTrials,
+        StudyDisplay,
+        TrackTrials,
+        TrialErrors,
+        TrialResult,
+        study_interface,
+        trial_errors,
+        trial_kind,
+    )
+    from playback.interfaces import (
+        INTERFACES,
+        interface_class,
+        make_interface,
+        register_interface,
+        registered_interfaces,
+    )
+    from playback.interfaces.direct import DirectInterface, direct_velocity
+    from playback.interfaces.spiral import SpiralInterface
 
 
 __getattr__, __dir__ = lazy_attributes(globals(), _WHERE)
@@ -135,6 +212,7 @@ __all__ = [
     "StudyDisplay",
     "TrialResult",
     "trial_errors",
+    "TrialErrors",
     "Movement",
     "log_reference",
     "INTERFACES",

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TypedDict
 
 import numpy as np
 
@@ -52,7 +53,25 @@ def rms_size(path: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum((path - path.mean(axis=0)) ** 2, axis=1))))
 
 
-def trial_errors(executed: np.ndarray, target: np.ndarray) -> dict[str, float]:
+class TrialErrors(TypedDict):
+    """How far a trial's executed path was from its target (see ``trial_errors``).
+
+    Attributes
+    ----------
+    error_rms_m : float
+        Time-normalised rms distance, metres.
+    error_rms_relative : float
+        That over the target's rms size.
+    error_shape_m : float
+        Shape only: the symmetric mean closest-point distance, metres.
+    """
+
+    error_rms_m: float
+    error_rms_relative: float
+    error_shape_m: float
+
+
+def trial_errors(executed: np.ndarray, target: np.ndarray) -> TrialErrors:
     """How far an executed path is from the target.
 
     * ``error_rms_m``: time-normalised, both paths resampled to the target's
@@ -68,7 +87,8 @@ def trial_errors(executed: np.ndarray, target: np.ndarray) -> dict[str, float]:
 
     Returns
     -------
-    dict of str to float
+    TrialErrors
+        Metres, and the relative error as a fraction.
     """
     target = np.asarray(target, dtype=float)
     executed = resample(executed, len(target))
@@ -137,7 +157,7 @@ class TrialResult:
     ----------
     trial : int
     start_s, end_s : float
-    errors : dict of str to float
+    errors : TrialErrors
     executed : ndarray of shape (n, 3)
     weights : list of float, optional
     sticks : list of float
@@ -148,7 +168,7 @@ class TrialResult:
     trial: int
     start_s: float
     end_s: float
-    errors: dict[str, float]
+    errors: TrialErrors
     executed: np.ndarray
     weights: list[float] | None
     sticks: list[float]
@@ -158,7 +178,7 @@ class TrialResult:
     @classmethod
     def failed(cls, trial: int, time_s: float, reason: str) -> TrialResult:
         nan = float("nan")
-        errors = {"error_rms_m": nan, "error_rms_relative": nan, "error_shape_m": nan}
+        errors: TrialErrors = {"error_rms_m": nan, "error_rms_relative": nan, "error_shape_m": nan}
         return cls(trial, time_s, time_s, errors, np.zeros((0, 3)), None, [], "failed", reason)
 
 

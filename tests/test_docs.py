@@ -46,6 +46,28 @@ def test_every_name_a_package_exports_can_be_imported(package):
     assert broken == []
 
 
+def _type_checking_imports(source: str) -> dict[str, str]:
+    """name -> module of the imports under a package's ``if TYPE_CHECKING:``."""
+    import ast
+
+    found = {}
+    for node in ast.parse(source).body:
+        if isinstance(node, ast.If) and getattr(node.test, "id", None) == "TYPE_CHECKING":
+            for child in node.body:
+                if isinstance(child, ast.ImportFrom):
+                    found |= {alias.name: child.module for alias in child.names}
+    return found
+
+
+@pytest.mark.parametrize("package", ["pipeline", "dictionary", "ingest", "playback"])
+def test_a_type_checker_sees_every_lazily_loaded_name_from_its_module(package):
+    """Names loaded on first use are invisible to mypy (they would all be Any) unless the package
+    also imports them for type checkers; the two lists must be the same."""
+    module = importlib.import_module(package)
+    source = Path(module.__file__).read_text()
+    assert _type_checking_imports(source) == module._WHERE
+
+
 ROOT = Path(__file__).resolve().parent.parent
 BLOCK = re.compile(
     r"(?:<!-- not runnable here: (?P<why>[^>]*?) "

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import fields
-from typing import Protocol, runtime_checkable
+from typing import ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -34,7 +34,7 @@ class Family(Protocol):
         Seconds, rest to rest.
     """
 
-    kind: str
+    kind: ClassVar[str]
 
     @property
     def n_bases(self) -> int: ...
