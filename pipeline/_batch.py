@@ -32,6 +32,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
+from typing import TypedDict
 
 from dictionary import (
     NO_FIT,
@@ -283,6 +284,36 @@ def _reusable(job: Job, out: Path, database_sha256: str) -> BatchRow | None:
 # --- the batch --------------------------------------------------------------------------------
 
 
+class SlowRow(TypedDict):
+    path: str
+    total_s: float | None
+
+
+class ErrorRow(TypedDict):
+    path: str
+    error: str | None
+
+
+class BatchSummary(TypedDict):
+    """What a batch prints (and summary.json holds): counts, throughput, the slowest and the
+    errors."""
+
+    recordings: int
+    ok: int
+    errors: int
+    reused: int
+    processed: int
+    wall_s: float
+    throughput_per_s: float
+    workers: int
+    scheduler: str | None
+    interrupted: bool
+    slowest: list[SlowRow]
+    error_messages: list[ErrorRow]
+    poor_fits: int
+    worse_than_empty: int
+
+
 @dataclass
 class BatchReport:
     rows: list[BatchRow]
@@ -293,8 +324,9 @@ class BatchReport:
     n_bases: int = 0  # the database's, for plots of how often each basis is kept
     interrupted: bool = False  # Ctrl-C: the rows are those finished (or reused) by then
 
-    def summary(self) -> dict:
+    def summary(self) -> BatchSummary:
         ok = [r for r in self.rows if r.ok]
+        failed = [r for r in self.rows if not r.ok]
         done = len(self.rows) - self.reused
         slowest = sorted((r for r in self.rows if r.total_s), key=lambda r: -(r.total_s or 0.0))[:5]
         return {
@@ -309,9 +341,7 @@ class BatchReport:
             "scheduler": self.scheduler,
             "interrupted": self.interrupted,
             "slowest": [{"path": r.path, "total_s": r.total_s} for r in slowest],
-            "error_messages": [{"path": r.path, "error": r.error} for r in self.rows if not r.ok][
-                :20
-            ],
+            "error_messages": [{"path": r.path, "error": r.error} for r in failed[:20]],
             # selections whose kept bases reconstruct poorly (above 25 %) or worse than no movement
             # (above 100 %)
             "poor_fits": sum(1 for r in ok if (r.relative_error_topk or 0) > POOR_FIT),

@@ -24,9 +24,13 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, TypedDict
 
 from pipeline._errors import BatchError
 from playback import registered_interfaces
+
+if TYPE_CHECKING:
+    from pipeline._report import Paired
 
 PLAN_SCHEMA = 1
 INTERFACES = ("spiral", "direct")
@@ -102,7 +106,7 @@ class StudyPlan:
         out = asdict(self)
         return {"schema": PLAN_SCHEMA, **out}
 
-    def save(self, path: Path, power: dict | None = None) -> None:
+    def save(self, path: Path, power: PowerAnalysis | None = None) -> None:
         """The plan file, atomically; with ``power``, the pilot's answer under that key."""
         from pipeline._select import write_json
 
@@ -229,6 +233,20 @@ def participants_for_power(
     return None
 
 
+class PowerAnalysis(TypedDict):
+    """How many participants a plan's direct-against-spiral comparison needs, from a model pilot."""
+
+    pilot_folder: str
+    pilot_seeds: int
+    cohens_dz: float | None
+    alpha: float
+    power: float
+    participants_needed: int | None
+    test: str
+    assumption: str
+    pilot: Paired
+
+
 def power_from_model(
     plan: StudyPlan,
     out: Path,
@@ -236,7 +254,7 @@ def power_from_model(
     seeds: int = 4,
     database: Path | None = None,
     status=lambda line: None,
-) -> dict:
+) -> PowerAnalysis:
     """Run the model operator as a pilot on the plan's first ``seeds`` participants' blocks (seed =
     their number), and say how many participants the direct-against-spiral comparison needs for 80 %
     power.

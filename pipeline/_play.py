@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
 
@@ -257,7 +258,27 @@ def play_selection(
         return ControlLoop(robot, made, pad, sinks, duration_s=duration_s, settings=settings).run()
 
 
-def ros2_graph(link: Ros2Link, wait_s: float = 1.0) -> dict:
+class GraphTopic(TypedDict):
+    """One topic of a ROS 2 graph: its type, and the nodes that publish and subscribe to it."""
+
+    topic: str
+    type: str | None
+    publishers: list[str]
+    subscriptions: list[str]
+
+
+class Ros2Graph(TypedDict):
+    """What ``play --ros2 ... --dry-run`` found on the graph."""
+
+    endpoint: str
+    domain: int
+    nodes: list[str]
+    topics: list[GraphTopic]
+    controller: bool  # something subscribes to the trajectory topic
+    joint_states: bool  # something publishes the feedback topic
+
+
+def ros2_graph(link: Ros2Link, wait_s: float = 1.0) -> Ros2Graph:
     """``play --ros2 ... --dry-run``: join the graph, wait for discovery, and say what is there;
     nothing is published but this node's own liveliness token.
 
@@ -271,7 +292,7 @@ def ros2_graph(link: Ros2Link, wait_s: float = 1.0) -> dict:
     with Ros2Node(link.endpoint, link.domain, name="spiralkit_dry_run") as node:
         time.sleep(wait_s)  # liveliness tokens of the graph arrive as the router forwards them
         entities = [e for e in node.graph() if e.zid != node.zid]
-    topics: dict[str, dict] = {}
+    topics: dict[str, GraphTopic] = {}
     for e in entities:
         if e.kind in (PUBLISHER, SUBSCRIPTION) and e.topic:
             row = topics.setdefault(
@@ -284,6 +305,8 @@ def ros2_graph(link: Ros2Link, wait_s: float = 1.0) -> dict:
         "domain": link.domain,
         "nodes": sorted({e.node_name for e in entities if e.kind == NODE}),
         "topics": [topics[t] for t in sorted(topics)],
-        "controller": bool(topics.get(link.trajectory_topic, {}).get("subscriptions")),
-        "joint_states": bool(topics.get(link.feedback_topic, {}).get("publishers")),
+        "controller": link.trajectory_topic in topics
+        and bool(topics[link.trajectory_topic]["subscriptions"]),
+        "joint_states": link.feedback_topic in topics
+        and bool(topics[link.feedback_topic]["publishers"]),
     }

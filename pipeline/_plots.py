@@ -14,6 +14,9 @@ import numpy as np  # noqa: E402
 from dictionary import MovementDatabase, write_atomic  # noqa: E402
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from pipeline._batch_tables import BatchRow
     from pipeline._refine import RefineReport
     from pipeline._select import SelectionRecord
 
@@ -143,20 +146,20 @@ def plot_refinement(
     return _save(fig, path)
 
 
-def plot_batch(rows: list[dict], n_bases: int, path: Path) -> Path:
+def plot_batch(rows: Sequence[BatchRow], n_bases: int, path: Path) -> Path:
     """A dataset at a glance: reconstruction errors, support sizes, and how often each basis is
     kept."""
-    ok = [r for r in rows if r.get("status") == "ok"]
+    ok = [r for r in rows if r.ok]
     fig, (errors, sizes, bases) = plt.subplots(1, 3, figsize=(13, 3.6))
     errors.hist(
-        [100 * r["relative_error"] for r in ok],
+        [100 * (r.relative_error or 0.0) for r in ok],
         bins=20,
         color="tab:blue",
         alpha=0.8,
         label="all of x*",
     )
     errors.hist(
-        [100 * r["relative_error_topk"] for r in ok],
+        [100 * (r.relative_error_topk or 0.0) for r in ok],
         bins=20,
         color="tab:orange",
         alpha=0.6,
@@ -165,11 +168,11 @@ def plot_batch(rows: list[dict], n_bases: int, path: Path) -> Path:
     errors.set_xlabel("reconstruction error (%)")
     errors.set_ylabel("recordings")
     errors.legend(fontsize=8)
-    nnz = [r["nnz"] for r in ok]
+    nnz = [r.nnz or 0 for r in ok]
     sizes.hist(nnz, bins=np.arange(0, max(nnz, default=1) + 2) - 0.5, color="tab:green")
     sizes.axvline(9.5, color="0.6", ls=":", lw=1)
     sizes.set_xlabel("non-zero weights")
-    counts = np.bincount([i for r in ok for i in r["selected"]], minlength=n_bases)
+    counts = np.bincount([i for r in ok for i in r.selected or []], minlength=n_bases)
     bases.bar(np.arange(n_bases), counts, width=1.0, color="tab:purple")
     bases.set_xlabel("basis")
     bases.set_ylabel("times kept")

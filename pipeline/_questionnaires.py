@@ -21,7 +21,7 @@ from __future__ import annotations
 import csv
 import io
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
 from dictionary import write_atomic
 from pipeline._errors import BatchError
@@ -96,7 +96,8 @@ def _check(column: str, value: str) -> int | None:
     return number if 1 <= number <= 5 else None
 
 
-def scored(row: dict, source: str) -> dict:
+def scored(row: dict[str, Any], source: str) -> dict[str, Any]:
+    """A questionnaire row (keyed by column: tlx_*, sus_*), with its scores, source and time."""
     return row | {
         "tlx_raw": tlx_raw(row),
         "sus_score": sus_score(row),
@@ -105,9 +106,9 @@ def scored(row: dict, source: str) -> dict:
     }
 
 
-def ask(participant: str, interface: str, read: TextIO, write: TextIO) -> dict:
+def ask(participant: str, interface: str, read: TextIO, write: TextIO) -> dict[str, Any]:
     """Ask both instruments on a terminal, one question at a time; a wrong answer is asked again."""
-    row: dict = {"participant": participant, "interface": interface}
+    row: dict[str, Any] = {"participant": participant, "interface": interface}
     write.write(
         f"\n{participant}, the {interface} interface: six questions on workload, then ten on "
         "usability.\n"

@@ -10,6 +10,7 @@ import subprocess
 from collections import defaultdict
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
 
@@ -33,7 +34,7 @@ class ReviewSummary:
         A Rerun recording's joints, stick samples and preview updates.
     topics : dict, optional
         An MCAP's topics: each one's type and message count.
-    limit_margins_rad : dict, optional
+    limit_margins_rad : LimitMargins, optional
         How close the joint states came to a position limit: the smallest margin (radians; negative
         beyond it), its joint, and every joint's.
     settings, report, robot : dict, optional
@@ -49,7 +50,7 @@ class ReviewSummary:
     stick_samples: int | None = None
     preview_updates: int | None = None
     topics: dict[str, dict] | None = None
-    limit_margins_rad: dict | None = None
+    limit_margins_rad: LimitMargins | None = None
     settings: dict | None = None
     report: dict | None = None
     robot: dict | None = None
@@ -146,7 +147,15 @@ def _mcap_summary(path: Path) -> ReviewSummary:
     )
 
 
-def _margins(states, robot: Robot) -> dict:
+class LimitMargins(TypedDict):
+    """How close a recording's joints came to their position limits, radians (negative: beyond)."""
+
+    smallest: float
+    joint: str
+    per_joint: dict[str, float]
+
+
+def _margins(states, robot: Robot) -> LimitMargins:
     """Per joint, how close the recording came to a position limit (negative: beyond it)."""
     names = list(states[0].name)
     columns = [c for c, name in enumerate(names) if name in robot.joint_names]

@@ -874,7 +874,7 @@ def batch_command(
             jobs=jobs,
             paper=paper,
         )
-    plot_batch([r.to_dict() for r in report.rows], report.n_bases, out / "summary.png")
+    plot_batch(report.rows, report.n_bases, out / "summary.png")
     s = report.summary()
     lines = [
         f"{s['recordings']} recordings: {s['ok']} ok, {s['errors']} errors, {s['reused']} reused "
