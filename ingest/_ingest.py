@@ -5,9 +5,9 @@ from __future__ import annotations
 import logging
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 
@@ -362,7 +362,7 @@ def _resampled(t, smooth, start, stop, options: IngestOptions) -> np.ndarray:
     return between(t, smooth, np.array([start]), np.array([stop]), options.n_samples)[0]
 
 
-def _warnings(quality: dict, noise_m: float, options: IngestOptions) -> list[str]:
+def _warnings(quality: QualityReport, noise_m: float, options: IngestOptions) -> list[str]:
     out = []
     if quality["duration_s"] < 0.5:
         out.append(
@@ -433,7 +433,7 @@ def _demonstrations(
         recording.n_frames,
         recording.rate_hz,
         len(indices),
-        100 * common["missing_fraction"],
+        100 * common.missing_fraction,
         len(segments),
     )
     return [
@@ -452,7 +452,7 @@ def _demonstration(
     smooth,
     options: IngestOptions,
     bases,
-    common: dict,
+    common: QualityReport,
     noise_m: float,
     provenance: dict,
     recording: Recording,
@@ -468,29 +468,38 @@ def _demonstration(
         path = path - path.mean(axis=0)
     provenance = provenance | {"frame": _frame(parse_axes(options.axes), origin, scale)}
     inside = slice(segment.start, segment.stop + 1)
-    quality = common | {
-        "movement": n + 1,
-        "duration_s": stop - start,
-        "segment_s": [start, stop],
-        "alignment": alignment,
-        "scale": scale,
-        "peak_speed_m_s": segment.peak_speed * scale,
-        "extent_m": float(np.ptp(path, axis=0).max()),
-        # What the low-pass took out of the movement itself (noise, and signal if the cut-off is too
-        # low).
-        "filtered_out_m": float(np.sqrt(np.mean((robot[inside] - smooth[inside]) ** 2))),
-    }
-    quality["warnings"] = _warnings(quality, noise_m, options) + common["reader_warnings"]
+    quality = replace(
+        common,
+        movement=n + 1,
+        duration_s=stop - start,
+        segment_s=[start, stop],
+        alignment=alignment,
+        scale=scale,
+        peak_speed_m_s=segment.peak_speed * scale,
+        extent_m=float(np.ptp(path, axis=0).max()),
+        # what the low-pass took out of the movement itself (noise, and signal if the cut-off is
+        # too low)
+        filtered_out_m=float(np.sqrt(np.mean((robot[inside] - smooth[inside]) ** 2))),
+    )
+    warnings = _warnings(quality, noise_m, options) + common.reader_warnings
     return Demonstration(
         time_s=np.linspace(0.0, options.duration_s, options.n_samples),
         trajectory=path,
-        quality=QualityReport.from_dict(quality),
+        quality=replace(quality, warnings=warnings),
         provenance=provenance,
         recording=_raw(recording, start, stop, options),
     )
 
 
-def _frame(axes: np.ndarray, origin: np.ndarray, scale: float) -> dict:
+class RobotFrame(TypedDict):
+    """Where a demonstration's robot frame sits in the lab (its provenance's ``frame``)."""
+
+    lab_axes: list[list[float]]
+    origin_lab_m: list[float]
+    scale: float
+
+
+def _frame(axes: np.ndarray, origin: np.ndarray, scale: float) -> RobotFrame:
     """Where robot_home sits in the lab: a robot-frame point h is the lab point axes^T h / scale +
     origin_lab_m.
 
@@ -527,32 +536,33 @@ def _raw(
 
 def _common_quality(
     recording: Recording, indices: list[int], report: dict, noise_m: float, cut: list, t: np.ndarray
-) -> dict:
+) -> QualityReport:
+    """The quality report's recording-wide part, which every movement of the recording shares."""
     missing = recording.missing_fraction()[indices]
     markers = report["markers"]
-    return {
-        "frames": recording.n_frames,
-        "rate_hz": recording.rate_hz,
-        "units": recording.units,
-        "markers": len(indices),
-        "marker_labels": [recording.labels[i] for i in indices],
-        "missing_fraction": float(missing.mean()),
-        "missing_fraction_per_marker": {
+    return QualityReport(
+        frames=recording.n_frames,
+        rate_hz=recording.rate_hz,
+        units=recording.units,
+        markers=len(indices),
+        marker_labels=[recording.labels[i] for i in indices],
+        missing_fraction=float(missing.mean()),
+        missing_fraction_per_marker={
             recording.labels[i]: float(m) for i, m in zip(indices, missing, strict=True)
         },
-        "gaps_filled": int(sum(m["gaps_filled"] for m in markers.values())),
-        "longest_gap_filled_s": float(
+        gaps_filled=int(sum(m["gaps_filled"] for m in markers.values())),
+        longest_gap_filled_s=float(
             max((m["longest_gap_filled_s"] for m in markers.values()), default=0.0)
         ),
-        "outliers_removed": int(sum(m["outliers_removed"] for m in markers.values())),
-        "markers_rebuilt_rigid": report["rebuilt_rigid"],
-        "per_marker": markers,
-        "noise_m": noise_m,
-        "recording_duration_s": float(recording.time_s[-1] - recording.time_s[0]),
-        "cut_s": cut,
-        "kept_s": [float(t[0]), float(t[-1])],
-        "reader_warnings": list(recording.metadata.get("reader_warnings", []))[:5],
-    }
+        outliers_removed=int(sum(m["outliers_removed"] for m in markers.values())),
+        markers_rebuilt_rigid=report["rebuilt_rigid"],
+        per_marker=markers,
+        noise_m=noise_m,
+        recording_duration_s=float(recording.time_s[-1] - recording.time_s[0]),
+        cut_s=cut,
+        kept_s=[float(t[0]), float(t[-1])],
+        reader_warnings=list(recording.metadata.get("reader_warnings", []))[:5],
+    )
 
 
 def ingest_recording(
@@ -622,7 +632,22 @@ def ingest_file(
     )
 
 
-def describe_recording(recording: Recording) -> dict:
+class RecordingDescription(TypedDict):
+    """What ``pipeline ingest --list`` says of a recording."""
+
+    file: str
+    format: str
+    markers: list[str]
+    frames: int
+    rate_hz: float
+    units: str
+    time_span_s: list[float]
+    missing_fraction_per_marker: dict[str, float]
+    marker_topics: list[str] | None
+    reader_warnings: list[str]
+
+
+def describe_recording(recording: Recording) -> RecordingDescription:
     """What a recording holds, for ``pipeline ingest --list``.
 
     Parameters
@@ -631,7 +656,7 @@ def describe_recording(recording: Recording) -> dict:
 
     Returns
     -------
-    dict
+    RecordingDescription
         Frames, rate, time span, units, and each marker with its label and how often it was seen.
     """
     missing = recording.missing_fraction()
