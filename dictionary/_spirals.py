@@ -31,7 +31,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 from itertools import product
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypedDict
 
 import numpy as np
 
@@ -283,7 +283,14 @@ def generate_family(family: SpiralFamily, n_samples: int) -> tuple[np.ndarray, n
     return out, np.linspace(0.0, family.duration_s, n_samples)
 
 
-def family_conditioning(trajectories: np.ndarray) -> dict:
+# How well the columns of D can be told apart (the functional form: its keys hold "-" and ".")
+Conditioning = TypedDict(
+    "Conditioning",
+    {"condition_number": float, "rank_1e-3": int, "rank_1e-6": int, "max_column_cosine": float},
+)
+
+
+def family_conditioning(trajectories: np.ndarray) -> Conditioning:
     """Numerical rank and condition number of D with unit-norm columns.
 
     Parameters
@@ -292,7 +299,7 @@ def family_conditioning(trajectories: np.ndarray) -> dict:
 
     Returns
     -------
-    dict
+    Conditioning
         ``condition_number``, ``rank_1e-3`` and ``rank_1e-6`` (singular values above that fraction
         of the largest), ``max_column_cosine`` (the two closest columns).
     """

@@ -14,6 +14,7 @@ import functools
 import hashlib
 import json
 import re
+from typing import TypedDict
 
 from ingest import ros2
 
@@ -71,7 +72,33 @@ def _split(type_name: str) -> tuple[str, str, str]:
     return parts[0], parts[1], parts[2]
 
 
-def _field_type(spec: str, package: str) -> dict:
+class FieldType(TypedDict):
+    """A field's type as REP 2011 describes it (its key order is the hash's)."""
+
+    type_id: int
+    capacity: int
+    string_capacity: int
+    nested_type_name: str
+
+
+class Field(TypedDict):
+    name: str
+    type: FieldType
+
+
+class IndividualTypeDescription(TypedDict):
+    type_name: str
+    fields: list[Field]
+
+
+class TypeDescription(TypedDict):
+    """REP 2011's TypeDescription: a message's own fields and those of every type it refers to."""
+
+    type_description: IndividualTypeDescription
+    referenced_type_descriptions: list[IndividualTypeDescription]
+
+
+def _field_type(spec: str, package: str) -> FieldType:
     """A .msg field type (``float64[]``, ``string<=8``, ``Point``, ``std_msgs/Header[3]``) as rosidl
     describes it."""
     m = _FIELD.match(spec)
@@ -101,9 +128,9 @@ def _field_type(spec: str, package: str) -> dict:
     }
 
 
-def _fields(text: str, package: str) -> list[dict]:
+def _fields(text: str, package: str) -> list[Field]:
     """A .msg text's fields in order; constants, defaults and comments are not part of the hash."""
-    fields = []
+    fields: list[Field] = []
     for raw in text.splitlines():
         line = raw.split("#", 1)[0].strip()
         if not line:
@@ -136,17 +163,17 @@ def _blocks(type_name: str, definition: str) -> dict[str, str]:
     return texts
 
 
-def type_description(type_name: str, definition: str) -> dict:
+def type_description(type_name: str, definition: str) -> TypeDescription:
     """REP 2011's TypeDescription of a message: its fields and those of every type it refers to."""
     texts = _blocks(type_name, definition)
 
-    def individual(name: str) -> dict:
+    def individual(name: str) -> IndividualTypeDescription:
         if name not in texts:
             raise ValueError(f"{type_name}: its definition does not hold {name}")
         return {"type_name": name, "fields": _fields(texts[name], name.split("/")[0])}
 
     top = individual(type_name)
-    referenced: dict[str, dict] = {}
+    referenced: dict[str, IndividualTypeDescription] = {}
     queue = [f["type"]["nested_type_name"] for f in top["fields"]]
     while queue:
         name = queue.pop()
@@ -160,7 +187,7 @@ def type_description(type_name: str, definition: str) -> dict:
     }
 
 
-def rihs01(description: dict) -> str:
+def rihs01(description: TypeDescription) -> str:
     """``RIHS01_`` and the SHA-256 of a type description, serialised as rosidl does (its key order,
     ``', '`` and ``': '`` separators)."""
     text = json.dumps(description, separators=(", ", ": "))
