@@ -4,7 +4,7 @@ commands that pass between them (``playback.ControlLoop`` runs them)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -184,4 +184,4 @@ class Interface(Protocol):
 
     def step(self, tick: Tick) -> Command: ...
 
-    def settings(self) -> dict: ...
+    def settings(self) -> dict[str, Any]: ...

@@ -36,7 +36,7 @@ import logging
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -127,6 +127,15 @@ class _Timeline:
         return {
             n: np.array([row.get(n, False) for row in self.buttons], dtype=np.int32) for n in names
         }
+
+
+class TickGaps(NamedTuple):
+    """The longest and the 99th-percentile wall-clock gap between ticks, ms, and the stalls (gaps of
+    more than STALL_PERIODS ticks); None for a session that is not paced."""
+
+    max_ms: float | None = None
+    p99_ms: float | None = None
+    stalls: int | None = None
 
 
 class ControlLoop:
@@ -610,6 +619,7 @@ class ControlLoop:
             )
         every = np.concatenate(errors) if errors else np.zeros(1)
         latency = timeline.latency_s
+        gaps = self._gaps(timeline)
         return SessionReport(
             interface=self.interface.name,
             ticks=len(timeline.ticks),
@@ -626,7 +636,9 @@ class ControlLoop:
             settings=settings,
             limit_stops=timeline.stops,
             limit_stop_depth_rad=timeline.stop_depth_rad,
-            **self._gaps(timeline),
+            tick_gap_ms_max=gaps.max_ms,
+            tick_gap_ms_p99=gaps.p99_ms,
+            stalls=gaps.stalls,
             late_plan_ticks=timeline.late_ticks,
             robot=self.ros2.tracking(self._hand_points) if self.ros2 is not None else None,
             files={
@@ -636,17 +648,17 @@ class ControlLoop:
             },
         )
 
-    def _gaps(self, timeline: _Timeline) -> dict:
+    def _gaps(self, timeline: _Timeline) -> TickGaps:
         """Wall-clock gaps between ticks of a paced session (a script run flat out has none to speak
         of)."""
         if not self._paced or len(timeline.wall) < 2:
-            return {}
+            return TickGaps()
         gaps = np.diff(timeline.wall)
-        return {
-            "tick_gap_ms_max": float(gaps.max() * 1e3),
-            "tick_gap_ms_p99": float(np.percentile(gaps, 99) * 1e3),
-            "stalls": int(np.sum(gaps > STALL_PERIODS * self.dt)),
-        }
+        return TickGaps(
+            float(gaps.max() * 1e3),
+            float(np.percentile(gaps, 99) * 1e3),
+            int(np.sum(gaps > STALL_PERIODS * self.dt)),
+        )
 
     def _hand_points(self, q: np.ndarray) -> np.ndarray:
         """The hand point of whole-robot postures (n, n_joints), in the root frame."""

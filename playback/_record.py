@@ -18,7 +18,7 @@ import json
 import os
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 import rerun as rr
@@ -574,7 +574,18 @@ def ros_joy(axes: np.ndarray, buttons: dict[str, np.ndarray]) -> tuple[np.ndarra
     return out, pressed
 
 
-def joy_mapping(buttons) -> dict:
+class JoyMapping(TypedDict):
+    """What a session's /joy arrays mean (its ``joy`` metadata)."""
+
+    convention: str
+    axes: list[str]
+    buttons: list[str]
+    frame_id: str
+    toolkit_buttons: dict[str, str]  # action -> button
+    toolkit_axes: dict[str, str]
+
+
+def joy_mapping(buttons) -> JoyMapping:
     """What the /joy arrays mean, stored with the session (metadata ``joy``)."""
     extra = sorted(n for n in buttons if n not in TOOLKIT_BUTTONS)
     return {

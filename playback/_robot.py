@@ -18,7 +18,7 @@ import tomllib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 
@@ -29,6 +29,18 @@ ROBOT_DIR = Path(__file__).with_name("robot")
 DEFAULT_DESCRIPTION = ROBOT_DIR / "humanoid.toml"
 MOVABLE = ("revolute", "continuous")
 KNOWN_TYPES = (*MOVABLE, "fixed", "prismatic", "floating", "planar")
+
+
+class RobotMetadata(TypedDict):
+    """What a database or a session stores of its robot: both texts, their files and hashes."""
+
+    name: str
+    description: str
+    urdf: str
+    description_file: str | None
+    urdf_file: str
+    urdf_sha256: str
+    sha256: str
 
 
 @dataclass(frozen=True)
@@ -172,7 +184,7 @@ class Robot:
             link = joint.parent
         return path[::-1]
 
-    def to_metadata(self) -> dict:
+    def to_metadata(self) -> RobotMetadata:
         """What a database stores of its robot: both texts and their hashes."""
         return {
             "name": self.name,

@@ -37,6 +37,7 @@ from ingest.rmw_zenoh import LATCHED, Qos, Ros2Node
 from ingest.ros2_names import TRAJECTORY_TOPIC
 from playback._record import joint_transforms, ros_joy, static_transforms
 from playback._robot import Robot
+from playback._session import RobotTracking
 
 logger = logging.getLogger(__name__)
 
@@ -384,7 +385,7 @@ class Ros2Live:
             q = np.array(self.feedback_q).reshape(-1, len(self.names))
         return t, q
 
-    def tracking(self, forward: Callable[[np.ndarray], np.ndarray] | None = None) -> dict:
+    def tracking(self, forward: Callable[[np.ndarray], np.ndarray] | None = None) -> RobotTracking:
         """How far the robot's reported postures were from the commanded ones at the same moments;
         with ``forward`` (postures (n, n_joints) -> hand points (n, 3)), how far its hand was too:
         the measured path is then the robot's own."""
@@ -395,7 +396,7 @@ class Ros2Live:
                 np.array(self.commanded_t),
                 np.array(self.commanded_q),
             )
-        out: dict = {
+        out: RobotTracking = {
             "feedback_samples": len(ft),
             "robot_holds": self.holds,
             "limited_commands": self.guard.limited,
@@ -407,16 +408,12 @@ class Ros2Live:
                     [np.interp(ft[inside], ct, cq[:, j]) for j in range(cq.shape[1])], 1
                 )
                 error = np.abs(fq[inside] - wanted).max(axis=1)
-                out |= {
-                    "tracking_error_rad_p95": float(np.percentile(error, 95)),
-                    "tracking_error_rad_max": float(error.max()),
-                }
+                out["tracking_error_rad_p95"] = float(np.percentile(error, 95))
+                out["tracking_error_rad_max"] = float(error.max())
                 if forward is not None:
                     hand = np.linalg.norm(forward(fq[inside]) - forward(wanted), axis=1)
-                    out |= {
-                        "hand_tracking_error_m_p95": float(np.percentile(hand, 95)),
-                        "hand_tracking_error_m_max": float(hand.max()),
-                    }
+                    out["hand_tracking_error_m_p95"] = float(np.percentile(hand, 95))
+                    out["hand_tracking_error_m_max"] = float(hand.max())
         return out
 
     def close(self) -> None:

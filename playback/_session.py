@@ -4,10 +4,23 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NotRequired, TypedDict
 
 if TYPE_CHECKING:
     from playback._ros2_live import Ros2Link
+
+
+class RobotTracking(TypedDict):
+    """How a real robot (``play --ros2``) followed: its feedback, holds and limited commands, and
+    how far its reported postures, and its hand, were from the commanded ones."""
+
+    feedback_samples: int
+    robot_holds: int
+    limited_commands: int
+    tracking_error_rad_p95: NotRequired[float]
+    tracking_error_rad_max: NotRequired[float]
+    hand_tracking_error_m_p95: NotRequired[float]
+    hand_tracking_error_m_max: NotRequired[float]
 
 
 @dataclass(frozen=True)
@@ -73,15 +86,15 @@ class SessionReport:
     # joint-steps that met a hard stop: the physics would have carried them past a limit
     limit_stops: int = 0
     limit_stop_depth_rad: float = 0.0  # how far past, at most, before the stop
-    # Paced sessions only (None for a script run as fast as it can): the wall-clock gaps between
-    # ticks.
+    # paced sessions only (None for a script run as fast as it can): the wall-clock gaps between
+    # ticks
     tick_gap_ms_max: float | None = None
     tick_gap_ms_p99: float | None = None
     # ticks more than playback._loop.STALL_PERIODS periods after the one before
     stalls: int | None = None
     late_plan_ticks: int = 0  # ticks a live movement held still, waiting for the rest of its plan
     # with --ros2: the real robot's feedback, tracking error, stops (Ros2Live.tracking)
-    robot: dict | None = None
+    robot: RobotTracking | None = None
 
     @property
     def n_executions(self) -> int:

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TypedDict
+from typing import Any, TypedDict
 
 import numpy as np
 
@@ -276,7 +276,7 @@ class ExecuteTrials(_Trials):
             )
         return command
 
-    def settings(self) -> dict:
+    def settings(self) -> dict[str, Any]:
         return {"study": self.inner.name, "trials": self.display.n_trials, **self.inner.settings()}
 
 
@@ -383,7 +383,7 @@ class TrackTrials(_Trials):
         self.inner.target = np.zeros(3)
         return Track(target=np.zeros(3))  # back home, waiting for execute
 
-    def settings(self) -> dict:
+    def settings(self) -> dict[str, Any]:
         return {
             "study": self.inner.name,
             "trials": self.display.n_trials,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from playback._commands import Command, Tick, Track
@@ -92,5 +94,5 @@ class DirectInterface:
         self.target = np.clip(moved, -self.workspace_m, self.workspace_m)
         return Track(target=self.target.copy())
 
-    def settings(self) -> dict:
+    def settings(self) -> dict[str, Any]:
         return {"gain_m_s": self.speed_m_s, "workspace_m": self.workspace_m}

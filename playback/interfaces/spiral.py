@@ -3,6 +3,8 @@ movement."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from playback._commands import Command, Execute, Preview, Tick
@@ -64,5 +66,5 @@ class SpiralInterface:
             return Execute(path=preview, time_s=self.scene.time_s, weights=weights)
         return Preview(path=preview, weights=weights)
 
-    def settings(self) -> dict:
+    def settings(self) -> dict[str, Any]:
         return {"mapping": self.mapping.to_dict()}
