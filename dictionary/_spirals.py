@@ -145,7 +145,7 @@ class SpiralFamily:
             for p in self.params()
         ]
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         values = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
         # the default: written as before it had a name, so cache keys stay
         if values["rotation"] == "tilt":

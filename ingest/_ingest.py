@@ -132,7 +132,7 @@ class IngestOptions:
                 "must come from a database",
             )
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 

@@ -7,6 +7,7 @@ import io
 import json
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
+from typing import Any
 
 from dictionary import write_atomic
 from pipeline._errors import BatchError
@@ -108,7 +109,7 @@ class BatchRow:
         renamed = {("lambda_" if k == "lambda" else k): v for k, v in values.items()}
         return cls(**{k: v for k, v in renamed.items() if k in known})
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """Its JSON, keyed as the tables' columns (``lambda``, not ``lambda_``)."""
         return {("lambda" if k == "lambda_" else k): v for k, v in asdict(self).items()}
 

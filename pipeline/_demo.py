@@ -62,7 +62,7 @@ class DemoResult:
     max_joint_limit_violation_rad: float
     files: dict[str, str]
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """The JSON ``pipeline demo --json`` prints."""
         return asdict(self)
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, TypedDict
+from typing import TYPE_CHECKING, Any, TypedDict
 
 from pipeline._errors import BatchError
 from playback import registered_interfaces
@@ -102,7 +102,7 @@ class StudyPlan:
             f"participant {pid!r} is not in the plan (it holds {known})", field="--participant"
         )
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         out = asdict(self)
         return {"schema": PLAN_SCHEMA, **out}
 

@@ -7,6 +7,7 @@ import copy
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -233,7 +234,7 @@ class RefineReport:
     held_out_error_after: float | None = None
     held_out: tuple[dict, ...] = ()
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """Its JSON: the held-out keys only when there were held-out demonstrations."""
         out = asdict(self)
         if self.held_out_error_before is None:

@@ -10,7 +10,7 @@ import subprocess
 from collections import defaultdict
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import TypedDict
+from typing import Any, TypedDict
 
 import numpy as np
 
@@ -55,7 +55,7 @@ class ReviewSummary:
     report: dict | None = None
     robot: dict | None = None
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """The JSON ``review --json`` prints: the fields this kind of file has."""
         always = ("file", "kind", "time_range_s", "executed_movements")
         return {

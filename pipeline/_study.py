@@ -124,7 +124,7 @@ class Target:
     path: np.ndarray
     time_s: np.ndarray
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {"label": self.label, "path": self.path.tolist(), "time_s": self.time_s.tolist()}
 
 
@@ -276,7 +276,7 @@ class StudySettings:
                 raise BatchError(f"{value!r} is not a {name}", path=path, field=f"settings.{name}")
         return cls(**values)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """The JSON ``study.json`` stores."""
         return asdict(self)
 
@@ -319,7 +319,7 @@ class StudyConditions:
         direct = self.oracles.get("direct")
         return direct is not None and direct <= FAIR_ORACLE
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return asdict(self) | {"fair": self.fair, "fair_oracle": FAIR_ORACLE}
 
 

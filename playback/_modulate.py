@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -55,7 +56,7 @@ class Mapping:
     def gains(self, k: int) -> np.ndarray:
         return np.resize(np.atleast_1d(np.asarray(self.gain, dtype=float)), k)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["gain"] = list(self.gain) if isinstance(self.gain, tuple | list) else self.gain
         return d

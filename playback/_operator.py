@@ -33,6 +33,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -111,7 +112,7 @@ class OperatorParams:
         """The smallest mismatch seen, in the robot's workspace (metres)."""
         return self.view_distance_m * self.acuity_rad / self.screen_per_metre
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return asdict(self) | {"acuity_m": self.acuity_m}
 
 

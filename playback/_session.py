@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, NotRequired, TypedDict
+from typing import TYPE_CHECKING, Any, NotRequired, TypedDict
 
 if TYPE_CHECKING:
     from playback._ros2_live import Ros2Link
@@ -101,14 +101,14 @@ class SessionReport:
         """Executed movements; a tracking session counts as one."""
         return len(self.executions) + (1 if self.tracked_ticks else 0)
 
-    def summary(self) -> dict:
+    def summary(self) -> dict[str, Any]:
         """The figures without per-execution detail (stored as the MCAP's ``report`` metadata)."""
         out = {
             k: v for k, v in asdict(self).items() if k not in ("executions", "settings", "files")
         }
         return out | {"executions": self.n_executions}
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return self.summary() | {
             "execution_details": [asdict(e) for e in self.executions],
             "settings": self.settings,
