@@ -114,7 +114,7 @@ class SpiralFamily:
     def duration(self) -> float:
         return self.duration_s
 
-    def params(self) -> list[dict]:
+    def params(self) -> list[dict[str, Any]]:
         """One entry per basis, in column order; ``group`` names its panel in the database plot."""
         rotations = list(
             enumerate(zip(self.rotation_azimuths_deg, self.rotation_tilts_deg, strict=True))

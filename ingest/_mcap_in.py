@@ -22,6 +22,7 @@ import json
 import struct
 from collections import defaultdict
 from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
 
@@ -58,9 +59,16 @@ def decoding_reader(handle):
     )
 
 
-def list_topics(path: str | Path) -> list[dict]:
-    """Every topic of an MCAP file with its message type and count: ``[{"topic", "type",
-    "messages"}]``.
+class TopicInfo(TypedDict):
+    """One topic of an MCAP file: its name, message type and count."""
+
+    topic: str
+    type: str
+    messages: int
+
+
+def list_topics(path: str | Path) -> list[TopicInfo]:
+    """Every topic of an MCAP file with its message type and count.
 
     Parameters
     ----------
@@ -68,7 +76,8 @@ def list_topics(path: str | Path) -> list[dict]:
 
     Returns
     -------
-    list of dict
+    list of TopicInfo
+        ``topic``, ``type`` and ``messages`` of each.
     """
     path = Path(path)
     try:
@@ -109,7 +118,7 @@ def _count(path: Path) -> dict[int, int]:
         raise _open_error(path, exc) from None
 
 
-def _choose(path: Path, available: list[dict], topic: str | None) -> list[dict]:
+def _choose(path: Path, available: list[TopicInfo], topic: str | None) -> list[TopicInfo]:
     if topic:
         wanted = [t.strip() for t in topic.split(",") if t.strip()]
         chosen = [t for t in available if t["topic"] in wanted]
@@ -206,7 +215,7 @@ def _header_stamp(kind: str, msg):
     return msg.header.stamp
 
 
-def _samples(path: Path, chosen: list[dict]) -> tuple[dict, dict]:
+def _samples(path: Path, chosen: list[TopicInfo]) -> tuple[dict, dict]:
     """time -> label -> xyz, and the demonstration metadata if the file is one."""
     kinds = {t["topic"]: t["type"] for t in chosen}
     frames: dict[float, dict[str, tuple]] = defaultdict(dict)
@@ -280,7 +289,7 @@ def _from_frames(frames: dict) -> tuple[np.ndarray, np.ndarray, list[str]]:
 
 
 def _stored_labels(
-    path: Path, meta: dict, labels: list[str], available: list[dict], first: np.ndarray
+    path: Path, meta: dict, labels: list[str], available: list[TopicInfo], first: np.ndarray
 ) -> dict[str, str]:
     """A demonstration's raw markers are poses in the order of its ``labels`` metadata; where a tool
     dropped the metadata, its channels ``/mocap/markers/<label>`` name them (``first``: the poses of
@@ -306,7 +315,7 @@ def _stored_labels(
 
 
 def _labels_from_channels(
-    path: Path, available: list[dict], labels: list[str], first: np.ndarray
+    path: Path, available: list[TopicInfo], labels: list[str], first: np.ndarray
 ) -> dict[str, str]:
     """Each label channel's point is one pose of the first frame: that pose gets its name. Channels
     that fit no pose, or fit several, name nothing (the poses keep their numbers)."""
@@ -328,7 +337,7 @@ def _labels_from_channels(
 POSE_ARRAY = "geometry_msgs/msg/PoseArray"
 
 
-def _pose_arrays(path: Path, chosen: list[dict]) -> tuple[np.ndarray, np.ndarray, dict] | None:
+def _pose_arrays(path: Path, chosen: list[TopicInfo]) -> tuple[np.ndarray, np.ndarray, dict] | None:
     """One PoseArray topic read straight from its CDR bytes: (times, positions (frames, poses, 3),
     metadata).
 

@@ -202,8 +202,9 @@ def write_tables(out: Path, batch_rows: list[BatchRow]) -> None:
     write_atomic(out / "results.csv", lambda handle: handle.write(text.getvalue().encode()))
 
 
-def read_results(out: Path) -> list[dict]:
-    """The rows of a batch's results.parquet."""
+def read_results(out: Path) -> list[BatchRow]:
+    """The rows of a batch's results.parquet (a table from an older toolkit: its missing columns
+    empty)."""
     import pyarrow.parquet as pq
 
     path = Path(out) / "results.parquet"
@@ -220,4 +221,8 @@ def read_results(out: Path) -> list[dict]:
         raise BatchError(
             f"{path}: not a 'pipeline batch' results table (no column {', '.join(missing)})"
         )
-    return [{k: as_text(v) for k, v in row.items()} for row in table.to_pylist()]
+    older = {"participant": None, "trial": None, "source": "", "options": "{}"}
+    return [
+        BatchRow.from_dict(older | {k: as_text(v) for k, v in row.items()})
+        for row in table.to_pylist()
+    ]

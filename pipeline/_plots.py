@@ -18,7 +18,7 @@ if TYPE_CHECKING:
 
     from pipeline._batch_tables import BatchRow
     from pipeline._refine import RefineReport
-    from pipeline._select import SelectionRecord
+    from pipeline._select import LambdaPathRow, SelectionRecord
 
 
 def _save(fig, path: Path) -> Path:
@@ -97,7 +97,7 @@ def plot_selection(selection: SelectionRecord, db: MovementDatabase, path: Path)
     return _save(fig, path)
 
 
-def plot_lambda_path(path_rows: list[dict], lam: float, path: Path) -> Path:
+def plot_lambda_path(path_rows: list[LambdaPathRow], lam: float, path: Path) -> Path:
     """Support size and reconstruction error against lambda, the chosen lambda marked."""
     lambdas = np.array([r["lambda"] for r in path_rows])
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(6.5, 5.2), sharex=True)

@@ -136,7 +136,7 @@ def ask(participant: str, interface: str, read: TextIO, write: TextIO) -> dict[s
     return scored(row, "terminal")
 
 
-def read_answers(path: Path) -> list[dict]:
+def read_answers(path: Path) -> list[dict[str, Any]]:
     """Answers collected on paper: a CSV with ``QUESTIONNAIRE_COLUMNS``, one row per participant and
     interface; a bad value is one line naming the file, line and column."""
     try:
@@ -173,7 +173,7 @@ def read_answers(path: Path) -> list[dict]:
     return rows
 
 
-def read_stored(folder: Path) -> list[dict]:
+def read_stored(folder: Path) -> list[dict[str, Any]]:
     """A participant folder's questionnaires.csv, if any, as rows."""
     path = folder / "questionnaires.csv"
     if not path.is_file():

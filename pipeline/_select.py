@@ -27,6 +27,18 @@ class Warp(TypedDict):
     demonstration_time_s: list[float]
 
 
+# One lambda of ``select --lambda-path`` (the functional form: "lambda" is a keyword)
+LambdaPathRow = TypedDict(
+    "LambdaPathRow",
+    {
+        "lambda": float,
+        "nnz": int,
+        "relative_error": float,
+        "relative_error_topk": float,
+        "selected": list[int],
+    },
+)
+
 # SELECTION.json as ``select`` writes it (docs/selection.md says what each key means); the
 # functional form, as "lambda" is a keyword
 SelectionRecord = TypedDict(
@@ -60,7 +72,9 @@ SelectionRecord = TypedDict(
         "warnings": list[str],
         "warp": Warp | None,
         "demonstration_warped": NotRequired[list[list[float]]],
-        "lambda_path": NotRequired[list[dict]],  # select --lambda-path: the selection per lambda
+        "lambda_path": NotRequired[
+            list[LambdaPathRow]
+        ],  # select --lambda-path: the selection per lambda
     },
 )
 
@@ -206,7 +220,7 @@ def lambda_grid(db: MovementDatabase, demo: Demonstration, lam: float, n: int = 
 
 def lambda_path_rows(
     selector: SparseSelector, db: MovementDatabase, demo: Demonstration, lambdas: np.ndarray
-) -> list[dict]:
+) -> list[LambdaPathRow]:
     """The selection at each lambda of a grid (largest first, each warm-started from the last), on
     the demonstration's own timing: the grid is made from it, and a warp per lambda would move the
     target."""

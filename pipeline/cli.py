@@ -777,9 +777,7 @@ def refine_command(
         from pipeline._batch_tables import read_results
 
         paths += [
-            from_batch / r["folder"] / "demonstration.mcap"
-            for r in read_results(from_batch)
-            if r["status"] == "ok"
+            from_batch / r.folder / "demonstration.mcap" for r in read_results(from_batch) if r.ok
         ]
     if not paths:
         raise DatabaseError("refine needs demonstrations: name MCAP files or --from-batch DIR")

@@ -16,6 +16,7 @@ import glob
 import io
 import os
 from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
 
@@ -61,12 +62,21 @@ def _buttons(pygame) -> dict[str, int]:
     }
 
 
-def list_gamepads() -> list[dict]:
+class GamepadInfo(TypedDict):
+    """A game controller SDL sees: its index, its name, and whether SDL maps it as a gamepad."""
+
+    index: int
+    name: str
+    game_controller: bool
+
+
+def list_gamepads() -> list[GamepadInfo]:
     """The game controllers SDL sees now.
 
     Returns
     -------
-    list of dict
+    list of GamepadInfo
+        ``index``, ``name`` and ``game_controller`` (mapped by SDL's database) of each.
     """
     pygame, controller = _sdl()
     pygame.event.pump()

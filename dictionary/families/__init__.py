@@ -42,7 +42,7 @@ class Family(Protocol):
     @property
     def duration(self) -> float: ...
 
-    def params(self) -> list[dict]:
+    def params(self) -> list[dict[str, Any]]:
         """One JSON-able entry per basis, in column order; ``group`` names the plot panel it is
         drawn in."""
         ...

@@ -62,7 +62,7 @@ class FigureEights:
     def duration(self) -> float:
         return self.duration_s
 
-    def params(self) -> list[dict]:
+    def params(self) -> list[dict[str, Any]]:
         return [
             {
                 "index": i,
