@@ -52,6 +52,7 @@ from ingest import (
 )
 from pipeline._batch_jobs import Job, discover, utf8_name
 from pipeline._batch_tables import BatchRow, write_tables
+from pipeline._command_options import BATCH_RUN_OPTIONS
 from pipeline._database import resolve_database, robot_frame
 from pipeline._errors import BatchError
 from pipeline._select import selection_record, write_json
@@ -467,7 +468,7 @@ def run_batch(
     out: Path,
     *,
     database: Path | None = None,
-    workers: int = 1,
+    workers: int = BATCH_RUN_OPTIONS.default("workers"),
     scheduler: str | None = None,
     config: Path | None = None,
     on_row: Callable[[dict], None] = lambda row: None,

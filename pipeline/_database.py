@@ -20,12 +20,13 @@ from dictionary import (
     family_conditioning,
     load_database,
 )
+from pipeline._command_options import DATABASE_OPTIONS
 from playback import HandChain, Robot, load_robot
 
 logger = logging.getLogger(__name__)
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_SAMPLES = 200
+DEFAULT_SAMPLES: int = DATABASE_OPTIONS.default("samples")
 MAX_IK_ERROR_M = 5e-4
 
 

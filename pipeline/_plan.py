@@ -26,6 +26,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypedDict
 
+from pipeline._command_options import PLAN_OPTIONS
 from pipeline._errors import BatchError
 from playback import registered_interfaces
 
@@ -33,7 +34,7 @@ if TYPE_CHECKING:
     from pipeline._report import Paired
 
 PLAN_SCHEMA = 1
-INTERFACES = ("spiral", "direct")
+INTERFACES = tuple(PLAN_OPTIONS.default("interfaces").split(","))  # ("spiral", "direct")
 SEED_STRIDE = 1000  # a participant's targets: modulated:(seed + SEED_STRIDE * number + block)
 
 
@@ -152,10 +153,10 @@ def _parse(data: dict) -> StudyPlan:
 def make_plan(
     selection: Path,
     participants: int,
-    trials: int = 30,
-    practice: int = 3,
+    trials: int = PLAN_OPTIONS.default("trials"),
+    practice: int = PLAN_OPTIONS.default("practice"),
     interfaces: tuple[str, ...] = INTERFACES,
-    seed: int = 0,
+    seed: int = PLAN_OPTIONS.default("seed"),
 ) -> StudyPlan:
     """A plan for ``participants`` people: ids P01..., orders from a balanced Latin square, a target
     each block.
@@ -251,7 +252,7 @@ def power_from_model(
     plan: StudyPlan,
     out: Path,
     *,
-    seeds: int = 4,
+    seeds: int = PLAN_OPTIONS.default("pilot_seeds"),
     database: Path | None = None,
     status=lambda line: None,
 ) -> PowerAnalysis:

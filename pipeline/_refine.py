@@ -12,7 +12,6 @@ from typing import Any
 import numpy as np
 
 from dictionary import (
-    PAPER_LAMBDA,
     DatabaseError,
     MovementDatabase,
     OnlineDictionaryLearning,
@@ -20,6 +19,7 @@ from dictionary import (
     file_sha256,
 )
 from ingest import Demonstration
+from pipeline._command_options import REFINE_OPTIONS
 from pipeline._database import MAX_IK_ERROR_M
 from playback import HandChain, Robot
 
@@ -46,11 +46,11 @@ class RefineSettings:
         Orders the passes, reproducibly.
     """
 
-    lam: float = PAPER_LAMBDA
-    passes: int = 10
+    lam: float = REFINE_OPTIONS.default("lambda")
+    passes: int = REFINE_OPTIONS.default("passes")
     frozen: tuple[int, ...] = ()
-    anchor: float = 1.0
-    seed: int = 0
+    anchor: float = REFINE_OPTIONS.default("anchor")
+    seed: int = REFINE_OPTIONS.default("seed")
 
 
 def _check_samples(db: MovementDatabase, demos: Sequence[tuple[Path, Demonstration]]) -> np.ndarray:

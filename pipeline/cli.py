@@ -34,7 +34,18 @@ from dictionary.files import check_outputs, file_sha256
 from ingest import INGEST_OPTIONS, IngestError
 from ingest.ros2_names import TRAJECTORY_TOPIC
 from pipeline._cli_options import Group, choice_parser, option_values, with_options
-from pipeline._command_options import FIGURES_OPTIONS, PLAY_OPTIONS, STUDY_OPTIONS, auto_as_none
+from pipeline._command_options import (
+    BATCH_RUN_OPTIONS,
+    COMMAND_OPTIONS,
+    DATABASE_OPTIONS,
+    FIGURES_OPTIONS,
+    GAMEPAD_OPTIONS,
+    PLAN_OPTIONS,
+    PLAY_OPTIONS,
+    REFINE_OPTIONS,
+    STUDY_OPTIONS,
+    auto_as_none,
+)
 from pipeline._errors import BatchError
 from playback import PlaybackError
 
@@ -221,13 +232,7 @@ def _as_typed(text: str, argv: list[str] | None = None) -> str:
     ``-k``)."""
     argv = sys.argv[1:] if argv is None else argv
     flags = dict(_OTHER_FLAGS)
-    for option in (
-        *INGEST_OPTIONS,
-        *SELECT_OPTIONS,
-        *PLAY_OPTIONS,
-        *STUDY_OPTIONS,
-        *FIGURES_OPTIONS,
-    ):
+    for option in (*INGEST_OPTIONS, *SELECT_OPTIONS, *COMMAND_OPTIONS):
         typed = option.short if option.short and option.short in argv else option.flag
         flags[option.field] = flags[option.name] = typed
     return as_flags(text, flags)
@@ -275,12 +280,11 @@ def _family(path: Path | None, paper: bool = False) -> Family:
 
 
 @database_app.command("build")
+@with_options(DATABASE_OPTIONS, panel="Sampling")
 def database_build(
     *,
     out: Annotated[Path, typer.Option("--out", "-o", help="Where to write the database (.npz).")],
-    samples: Annotated[
-        int, typer.Option("--samples", "-m", help="Samples per spiral.", min=10)
-    ] = 200,
+    options: dict,
     family: Annotated[
         Path | None, typer.Option(help="TOML with the family's values (see docs/database.md).")
     ] = None,
@@ -295,8 +299,7 @@ def database_build(
         typer.Option(
             "--paper",
             help="The paper's family: its 96 spirals with rotation read as the axis tilt (the "
-            "default, "
-            "tilt+phase, also turns each spiral's start; docs/database.md).",
+            "default, tilt+phase, also turns each spiral's start; docs/database.md).",
         ),
     ] = False,
     as_json: JsonOption = False,
@@ -307,7 +310,9 @@ def database_build(
     from playback import load_robot
 
     check_outputs({"--out": out}, (family, robot))  # before the build, which takes minutes
-    db = build_database(_family(family, paper), samples, robot=load_robot(robot) if robot else None)
+    db = build_database(
+        _family(family, paper), options["samples"], robot=load_robot(robot) if robot else None
+    )
     db.save(out)
     worst = max(db.metadata["ik_error_m"])
     _emit(
@@ -321,8 +326,7 @@ def database_build(
         },
         [
             f"wrote {out}: {db.n_bases} {db.metadata['family_kind'].replace('_', '-')} movements x "
-            f"{db.n_samples} "
-            f"samples, largest IK error {worst * 1e6:.1f} um"
+            f"{db.n_samples} samples, largest IK error {worst * 1e6:.1f} um"
         ],
     )
 
@@ -725,6 +729,7 @@ def _parse_indices(text: str | None, n: int) -> tuple[int, ...]:
 
 
 @app.command("refine")
+@with_options(REFINE_OPTIONS, panel="Learning")
 def refine_command(
     demos: Annotated[
         list[Path] | None, typer.Argument(help="Demonstration MCAP(s) to learn from.")
@@ -745,15 +750,8 @@ def refine_command(
             "--held-out", help="Demonstration to evaluate on, not learned from (repeat for more)."
         ),
     ] = None,
-    lam: Annotated[
-        float, typer.Option("--lambda", help="The lasso's lambda (metres).", min=0.0)
-    ] = 0.001,
-    passes: Annotated[int, typer.Option(help="Passes over the demonstrations.", min=1)] = 10,
+    options: dict,
     freeze: Annotated[str | None, typer.Option(help="Bases never changed, e.g. 0,5,17.")] = None,
-    anchor: Annotated[
-        float, typer.Option(help="How strongly atoms stay at their stored values.")
-    ] = 1.0,
-    seed: Annotated[int, typer.Option(help="Order of the demonstrations.", min=0)] = 0,
     plot: Annotated[
         Path | None, typer.Option(help="PNG: learning curve and the atoms that moved most.")
     ] = None,
@@ -765,12 +763,10 @@ def refine_command(
     from pipeline._plots import plot_refinement
     from pipeline._refine import RefineSettings, refine_database
 
-    if not (math.isfinite(lam) and lam >= 0):  # typer's min= lets NaN through in some releases
-        raise DatabaseError(f"must be a finite number >= 0, not {lam}", field="--lambda")
     check_outputs({"--out": out, "--plot": plot}, (database, *(demos or []), *(held_out or [])))
     db, db_path = resolve_database(database)
     settings = RefineSettings(
-        lam=lam, passes=passes, frozen=_parse_indices(freeze, db.n_bases), anchor=anchor, seed=seed
+        **option_values(options, REFINE_OPTIONS), frozen=_parse_indices(freeze, db.n_bases)
     )
     paths = list(demos or [])
     if from_batch is not None:
@@ -793,7 +789,7 @@ def refine_command(
             )
     train = [(p, read_demonstration(p)) for p in paths]
     held = [(p, read_demonstration(p)) for p in held_out or []]
-    with _progress(passes, "refining") as step:
+    with _progress(settings.passes, "refining") as step:
         refined, report = refine_database(
             db, db_path, train, settings, held, progress=lambda done, total: step()
         )
@@ -817,6 +813,7 @@ def refine_command(
 
 
 @app.command("batch")
+@with_options(BATCH_RUN_OPTIONS, panel="Workers")
 def batch_command(
     dataset: Annotated[
         Path, typer.Argument(help="A folder of recordings, or a manifest (.csv or .toml).")
@@ -826,7 +823,7 @@ def batch_command(
         Path, typer.Option("--out", "-o", help="Folder for artifacts and results tables.")
     ],
     database: DatabaseOption = None,
-    workers: Annotated[int, typer.Option(help="Local worker processes.", min=1)] = 1,
+    options: dict,
     scheduler: Annotated[
         str | None, typer.Option(help="Dask scheduler address, e.g. tcp://host:8786.")
     ] = None,
@@ -839,8 +836,7 @@ def batch_command(
         typer.Option(
             "--paper",
             help="The paper's rules (its tilt family's database, the four largest |x*|, no warp) "
-            "where "
-            "the config does not set them.",
+            "where the config does not set them.",
         ),
     ] = False,
     as_json: JsonOption = False,
@@ -865,7 +861,7 @@ def batch_command(
             dataset,
             out,
             database=database,
-            workers=workers,
+            workers=options["workers"],
             scheduler=scheduler,
             config=config,
             on_row=lambda row: step(),
@@ -1175,14 +1171,10 @@ def _dry_run(link: Ros2Link | None, as_json: bool) -> None:
 
 
 @app.command("gamepad")
+@with_options(GAMEPAD_OPTIONS, panel="Watch")
 def gamepad_command(
     *,
-    watch: Annotated[
-        float,
-        typer.Option(
-            help="Show the first pad's axes and buttons live for this many seconds (0: just list)."
-        ),
-    ] = 0.0,
+    options: dict,
     as_json: JsonOption = False,
 ) -> None:
     """List the gamepads SDL sees, and show one's live values: check a pad before an experiment."""
@@ -1191,6 +1183,7 @@ def gamepad_command(
     from playback import Gamepad, list_gamepads
 
     pads = list_gamepads()
+    watch = options["watch"]
     if watch > 0 and not pads:
         raise PlaybackError(
             "no gamepad to watch",
@@ -1528,6 +1521,7 @@ def _planned_blocks(
 
 
 @study_app.command("plan")
+@with_options(PLAN_OPTIONS, panel="Plan")
 def study_plan_command(
     selection: Annotated[
         Path,
@@ -1538,35 +1532,15 @@ def study_plan_command(
     *,
     participants: Annotated[int, typer.Option(help="How many participants (P01, P02, ...).")],
     out: Annotated[Path, typer.Option("--out", "-o", help="The plan file to write (JSON).")],
-    trials: Annotated[int, typer.Option(help="Counted trials per block.")] = 30,
-    practice: Annotated[
-        int,
-        typer.Option(
-            help="Practice trials before each block's counted ones (recorded, flagged, not "
-            "counted)."
-        ),
-    ] = 3,
-    interfaces: Annotated[
-        str,
-        typer.Option(
-            help="The interfaces compared, comma-separated; their order per participant is a "
-            "balanced Latin "
-            "square."
-        ),
-    ] = "spiral,direct",
-    seed: Annotated[int, typer.Option(help="Seeds every block's target.")] = 0,
+    options: dict,
     power: Annotated[
         bool,
         typer.Option(
             "--power",
             help="Run the model operator as a pilot on the plan's targets and store the "
-            "participants "
-            "needed for 80 % power (direct against spiral).",
+            "participants needed for 80 % power (direct against spiral).",
         ),
     ] = False,
-    pilot_seeds: Annotated[
-        int, typer.Option(help="With --power: model operators in the pilot.")
-    ] = 4,
     database: DatabaseOption = None,
     as_json: JsonOption = False,
 ) -> None:
@@ -1574,14 +1548,16 @@ def study_plan_command(
     trials."""
     from pipeline._plan import make_plan, power_from_model
 
+    interfaces = options["interfaces"]
     made = make_plan(
         selection,
         participants,
-        trials,
-        practice,
+        options["trials"],
+        options["practice"],
         tuple(i.strip() for i in interfaces.split(",") if i.strip()),
-        seed,
+        options["seed"],
     )
+    pilot_seeds = options["pilot_seeds"]
     if power and pilot_seeds < 2:
         raise BatchError(
             f"must be at least 2 for a paired comparison, not {pilot_seeds}", field="--pilot-seeds"
@@ -1590,8 +1566,7 @@ def study_plan_command(
     payload = made.to_dict() | {"file": str(out)}
     lines = [
         f"plan: {participants} participants, {len(made.interfaces)} interfaces, {made.practice} "
-        "practice + "
-        f"{made.trials} trials a block -> {out}"
+        f"practice + {made.trials} trials a block -> {out}"
     ]
     if power:
         found = power_from_model(

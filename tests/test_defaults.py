@@ -41,7 +41,8 @@ def _pairs():
     from pipeline import build_database
     from pipeline._demo import run_demo
     from pipeline._figures import make_figures
-    from pipeline._plan import make_plan
+    from pipeline._batch import run_batch
+    from pipeline._plan import make_plan, power_from_model
     from pipeline._play import play_selection
     from pipeline._refine import RefineSettings
     from pipeline._study import StudySettings
@@ -65,12 +66,18 @@ def _pairs():
             {"trials_option": "trials", "participant_option": "participant"},
             _field_defaults(StudySettings),
         ),
-        (("study", "plan"), {"trials": "trials", "practice": "practice", "seed": "seed"}, plan),
         (
             ("study", "plan"),
-            {"interfaces": "interfaces"},
+            {"trials_option": "trials", "practice_option": "practice", "seed_option": "seed"},
+            plan,
+        ),
+        (
+            ("study", "plan"),
+            {"interfaces_option": "interfaces"},
             {"interfaces": ",".join(plan["interfaces"])},
         ),
+        (("study", "plan"), {"pilot_seeds_option": "seeds"}, _signature_defaults(power_from_model)),
+        (("batch",), {"workers_option": "workers"}, _signature_defaults(run_batch)),
         (
             ("figures",),
             {
@@ -81,10 +88,19 @@ def _pairs():
             _signature_defaults(make_figures),
         ),
         (("demo",), {"sample": "sample"}, _signature_defaults(run_demo)),
-        (("database", "build"), {"samples": "samples"}, _signature_defaults(build_database)),
+        (
+            ("database", "build"),
+            {"samples_option": "samples"},
+            _signature_defaults(build_database),
+        ),
         (
             ("refine",),
-            {"lam": "lam", "passes": "passes", "anchor": "anchor"},
+            {
+                "lambda_option": "lam",
+                "passes_option": "passes",
+                "anchor_option": "anchor",
+                "seed_option": "seed",
+            },
             _field_defaults(RefineSettings),
         ),
         (
@@ -115,7 +131,7 @@ def _pairs():
     ]
 
 
-@pytest.mark.parametrize("index", range(11))
+@pytest.mark.parametrize("index", range(13))
 def test_the_cli_and_the_library_default_to_the_same_values(index):
     path, names, library = _pairs()[index]
     shown = _cli_defaults(*path)
