@@ -12,7 +12,9 @@ from __future__ import annotations
 import enum
 import functools
 import inspect
+import typing
 from collections.abc import Callable, Iterable
+from pathlib import PurePath
 from typing import Annotated, Any
 
 import typer
@@ -86,16 +88,27 @@ def _paragraphs(text: str | None) -> str | None:
 
 def _untyped_flags(get_params: Callable) -> Callable:
     """A command's parameters, each flag (``--help``, ``--json``, completion's) shown without a
-    type."""
+    type, and each repeatable one as its item's type (``<path>``, not ``<list[Path]>``): an
+    argument's name already ends in ``...``, and an option is repeated."""
 
     def params(ctx: Any) -> list:
         found = get_params(ctx)
         for param in found:
             if getattr(param, "is_flag", False) and param.metavar is None:
                 param.metavar = ""
+            descriptor = getattr(param, "type_descriptor", None)
+            if getattr(descriptor, "is_list", False) and not getattr(descriptor, "is_choice", True):
+                param.display_type = _item_type(descriptor)
         return found
 
     return params
+
+
+def _item_type(descriptor: Any) -> Callable:
+    """How help shows a repeatable parameter's type: its items'."""
+    (item,) = typing.get_args(descriptor.annotation) or (str,)
+    label = "path" if isinstance(item, type) and issubclass(item, PurePath) else item.__name__
+    return lambda ctx: f"<{label}>"
 
 
 def _choices_enum(option: Option) -> type[enum.Enum]:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+import typer
 from mcap_ros2.reader import read_ros2_messages
 
 from tests.conftest import SAMPLES
@@ -508,6 +509,30 @@ def test_help_on_a_terminal_shows_flags_without_a_type_and_panels_for_users():
     assert "<bool>" not in plain and "option table" not in plain and "Selection" in plain
     code, text = on_a_terminal("-h")
     assert code == 0 and "<bool>" not in re.sub(r"\x1b\[[0-9;]*m", "", text)
+
+
+def _commands(group, path=()):
+    """Every command's path under a click group (``("study", "plan")``, ...)."""
+    for name, command in group.commands.items():
+        if hasattr(command, "commands"):
+            yield from _commands(command, (*path, name))
+        else:
+            yield (*path, name)
+
+
+def test_no_help_shows_a_python_type_for_a_repeatable_or_flag_parameter():
+    """``<path>``, not ``<list[Path]>``; a flag shows no ``<bool>``: every command's help."""
+    from typer.testing import CliRunner
+
+    from pipeline.cli import app
+
+    group = typer.main.get_command(app)
+    paths = list(_commands(group))
+    assert ("study", "plan") in paths and ("refine",) in paths
+    for path in paths:
+        text = CliRunner().invoke(app, [*path, "--help"]).output
+        assert "Usage:" in text, path
+        assert "<list" not in text and "<bool>" not in text and "typing." not in text, path
 
 
 def _log_times_and_encodings(path):

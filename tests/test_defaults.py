@@ -39,9 +39,9 @@ def _pairs():
     from dictionary import SparseSelector
     from ingest import IngestOptions
     from pipeline import build_database
+    from pipeline._batch import run_batch
     from pipeline._demo import run_demo
     from pipeline._figures import make_figures
-    from pipeline._batch import run_batch
     from pipeline._plan import make_plan, power_from_model
     from pipeline._play import play_selection
     from pipeline._refine import RefineSettings
