@@ -123,8 +123,8 @@ def main() -> None:
     split = ", ".join(f"{k} {v:.1f}" for k, v in r["per_recording_ms"].items())
     print(
         f"{r['recordings']} recordings of {SECONDS:.0f} s at {RATE_HZ:.0f} Hz ({r['errors']} "
-        "errors), "
-        f"selected by the {'paper' + chr(39) + 's rules' if r['rules'] == 'paper' else 'defaults'}"
+        "errors), selected by the "
+        f"{'paper' + chr(39) + 's rules' if r['rules'] == 'paper' else 'defaults'}"
     )
     print(f"  1 worker (baseline)  {r['throughput_1']:6.1f} recordings/s")
     print(f"  2 workers            {r['throughput_2']:6.1f} recordings/s   ratio {r['ratio']:.2f}x")

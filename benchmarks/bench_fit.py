@@ -298,9 +298,8 @@ def main() -> None:
     base = summary["table"]["tilt / magnitude"]["topk_error"]["median"]
     print(
         f"{summary['demonstrations']} off-grid spirals, seeds "
-        f"{summary['seeds'][0]}..{summary['seeds'][1]}; "
-        "baseline: the paper's rules (tilt / magnitude: 'select --paper'), median four-basis "
-        f"error {base:.1%}"
+        f"{summary['seeds'][0]}..{summary['seeds'][1]}; baseline: the paper's rules (tilt / "
+        f"magnitude: 'select --paper'), median four-basis error {base:.1%}"
     )
     print(
         f"{'family / strategy':36} {'bases med/p90':>13} {'<10':>5} {'lasso':>7} "
@@ -309,10 +308,10 @@ def main() -> None:
     for name, row in summary["table"].items():
         print(
             f"{name:36} {row['nnz']['median']:6.1f}/{row['nnz']['p90']:<6.1f} "
-            f"{row['under_ten']:5.0%} "
-            f"{row['lasso_error']['median']:7.1%} {row['topk_error']['median']:11.1%} "
-            f"{row['topk_error']['p90']:6.1%} {row['topk_error']['max']:6.1%} "
-            f"{row['topk_error']['median'] / base:7.2f}x {row['ms']['median']:7.1f}"
+            f"{row['under_ten']:5.0%} {row['lasso_error']['median']:7.1%} "
+            f"{row['topk_error']['median']:11.1%} {row['topk_error']['p90']:6.1%} "
+            f"{row['topk_error']['max']:6.1%} {row['topk_error']['median'] / base:7.2f}x "
+            f"{row['ms']['median']:7.1f}"
         )
     print(
         "k sweep (tilt), median error: "
@@ -323,15 +322,14 @@ def main() -> None:
     g = summary["local_vs_exact"]
     print(
         f"local search vs exact best four: same support {g['same_support']:.0%}, gap median "
-        f"{g['gap_median']:.2%} "
-        f"max {g['gap_max']:.2%}; {g['local_ms']:.1f} ms against {g['exact_ms']:.0f} ms"
+        f"{g['gap_median']:.2%} max {g['gap_max']:.2%}; {g['local_ms']:.1f} ms against "
+        f"{g['exact_ms']:.0f} ms"
     )
     for row in summary.get("refinement", []):
         print(
             f"refinement, person {row['person']}: held-out four-basis error magnitude "
             f"{row['magnitude_before']:.1%} -> {row['magnitude_after']:.1%}, best "
-            f"{row['best_before']:.1%} -> "
-            f"{row['best_after']:.1%}"
+            f"{row['best_before']:.1%} -> {row['best_after']:.1%}"
         )
 
 

@@ -108,15 +108,11 @@ def bare_read_s(path: Path) -> tuple[float, float]:
 def ingest_in_child(path: Path, out: Path) -> tuple[float, float]:
     """(seconds, peak RSS in MB) of one 'pipeline ingest' in a fresh process."""
     code = (
-        "import resource, sys, time\n"
-        "from pipeline.cli import main\n"
-        f"sys.argv = ['pipeline', 'ingest', {str(path)!r}, '--out', {str(out)!r}, '--axes=x,z,y', "
-        "'--scale', '0.333']\n"
-        "start = time.perf_counter()\n"
-        "try:\n    main()\nexcept SystemExit as exit:\n    assert not exit.code, exit.code\n"
-        "print(time.perf_counter() - start, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / "
-        "1024.0,"
-        " file=sys.stderr)\n"
+        "import resource, sys, time\nfrom pipeline.cli import main\nsys.argv = ['pipeline', "
+        f"'ingest', {str(path)!r}, '--out', {str(out)!r}, '--axes=x,z,y', '--scale', "
+        "'0.333']\nstart = time.perf_counter()\ntry:\n    main()\nexcept SystemExit as exit:\n    "
+        "assert not exit.code, exit.code\nprint(time.perf_counter() - start, "
+        "resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, file=sys.stderr)\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     if done.returncode:

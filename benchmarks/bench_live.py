@@ -272,15 +272,14 @@ def main() -> None:
         )
         print(
             f"{r['link']:>8} {r['planning']:>26}: {r['executions']} movements; /joint_states gap "
-            "max "
-            f"{r['gap_max_periods']:.2f} periods (p99 {r['gap_p99_periods']:.2f}); {preview}; "
+            f"max {r['gap_max_periods']:.2f} periods (p99 {r['gap_p99_periods']:.2f}); {preview}; "
             f"session report: gap max {r['report_tick_gap_ms_max']:.1f} ms, {r['report_stalls']} "
             "stalls"
         )
     print(
         "targets: gap max <= 2 periods, preview p95 <= 10 ms: "
-        f"{'met' if result['met'] else 'NOT met'}; "
-        f"the peer's largest gap is {result['peer_over_ours_gap_max']:.1f}x ours"
+        f"{'met' if result['met'] else 'NOT met'}; the peer's largest gap is "
+        f"{result['peer_over_ours_gap_max']:.1f}x ours"
     )
 
 

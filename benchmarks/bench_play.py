@@ -115,8 +115,8 @@ def main() -> None:
         f"latency p95 {r['scripted_latency_ms_p95']:.2f} ms"
     )
     print(
-        f"gamepad (SDL virtual pad)   loop {r['loop_hz']:7.1f} Hz against the wall clock, "
-        f"latency p95 {r['latency_ms_p95']:.2f} ms ({r['latency_vs_scripted']:.1f}x the scripted)"
+        f"gamepad (SDL virtual pad)   loop {r['loop_hz']:7.1f} Hz against the wall clock, latency "
+        f"p95 {r['latency_ms_p95']:.2f} ms ({r['latency_vs_scripted']:.1f}x the scripted)"
     )
     print(f"IK {r['ik_ms_per_sample']:.3f} ms per sample")
 

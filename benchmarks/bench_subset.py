@@ -203,30 +203,27 @@ def _print(summary: dict) -> None:
         print(
             f"k = {k}: {s['cases']} cases, certified {s['certified']}; branch and bound median "
             f"{s['bnb_ms_median']:.0f} ms, max {s['bnb_ms_max']:.0f} ms; the swap search alone "
-            "found the "
-            f"optimum {s['swap_found_optimum']} times"
+            f"found the optimum {s['swap_found_optimum']} times"
         )
         if "exhaustive_ms_median" in s:
             print(
                 f"  exhaustive search: median {s['exhaustive_ms_median']:.0f} ms, "
-                f"{s['exhaustive_over_bnb']:.1f}x the tree's time, "
-                f"the same support {s['exhaustive_same']}/{s['cases']}"
+                f"{s['exhaustive_over_bnb']:.1f}x the tree's time, the same support "
+                f"{s['exhaustive_same']}/{s['cases']}"
             )
         if "abess_ms_median" in s:
             print(
                 f"  abess: median {s['abess_ms_median']:.1f} ms ({s['abess_over_bnb']:.2f}x), the "
-                "optimum "
-                f"{s['abess_found_optimum']}/{s['cases']}, admissible "
-                f"{s['abess_admissible']}/{s['cases']}, "
-                f"error {s['abess_error_over_ours_median']:.2f}x ours (median)"
+                f"optimum {s['abess_found_optimum']}/{s['cases']}, admissible "
+                f"{s['abess_admissible']}/{s['cases']}, error "
+                f"{s['abess_error_over_ours_median']:.2f}x ours (median)"
             )
         if "scip_cases" in s:
             print(
                 f"  SCIP MIQP: median {s['scip_ms_median']:.0f} ms ({s['scip_over_bnb']:.0f}x), "
-                "optimal "
-                f"{s['scip_optimal']}/{s['scip_cases']} within the limit, median gap "
-                f"{s['scip_gap_median']:.2g}, "
-                f"the same support {s['scip_found_optimum']}/{s['scip_cases']}"
+                f"optimal {s['scip_optimal']}/{s['scip_cases']} within the limit, median gap "
+                f"{s['scip_gap_median']:.2g}, the same support "
+                f"{s['scip_found_optimum']}/{s['scip_cases']}"
             )
 
 

@@ -107,8 +107,8 @@ def main() -> None:
         f"{result['identical']}"
     )
     print(
-        f"warping per selection: median {result['warp_ms_per_selection_median']:.1f} ms, "
-        f"max {result['warp_ms_per_selection_max']:.1f} ms (target <= 100 ms)"
+        f"warping per selection: median {result['warp_ms_per_selection_median']:.1f} ms, max "
+        f"{result['warp_ms_per_selection_max']:.1f} ms (target <= 100 ms)"
     )
     print(
         f"reference (np.interp on every knot pair): {reference:.1f} ms per selection, "

@@ -331,8 +331,7 @@ def main() -> None:
     for r in results:
         print(
             f"  {r['target']:14} {r['inputs']:7} inputs: {r['read']:6} read, {r['refused']:6} "
-            "refused, "
-            f"{len(r['crashes'])} crash(es)"
+            f"refused, {len(r['crashes'])} crash(es)"
         )
         for key, crash in r["crashes"].items():
             print(f"    {key}: {crash['error']}\n      input: {crash['input'][:120]!r}")

@@ -75,8 +75,8 @@ def main() -> None:
             "aligned to the database" if align == "database" else "speed thresholds only (baseline)"
         )
         print(
-            f"{label:34s} {r['fewer_than_ten']}/{r['demonstrations']} select < 10 bases, "
-            f"median nnz {r['median_nnz']:.0f}, median error {r['median_relative_error']:.1%}"
+            f"{label:34s} {r['fewer_than_ten']}/{r['demonstrations']} select < 10 bases, median "
+            f"nnz {r['median_nnz']:.0f}, median error {r['median_relative_error']:.1%}"
         )
 
 

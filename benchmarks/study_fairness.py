@@ -151,8 +151,7 @@ def main() -> None:
         return
     print(
         "| --speed | --time-scale | direct oracle (worst) | direct, trials 26-30 | spiral, trials "
-        "26-30 | "
-        "direct / spiral (95 % CI) |"
+        "26-30 | direct / spiral (95 % CI) |"
     )
     print("| --- | --- | --- | --- | --- | --- |")
     for r in result["rows"]:
@@ -160,8 +159,8 @@ def main() -> None:
         flag = "" if r["fair"] else " (unfair)"
         print(
             f"| {r['speed']} | {r['time_scale']} | {max(r['direct_oracle']):.1%}{flag} | "
-            f"{r['direct_last5']:.1%} "
-            f"| {r['spiral_last5']:.1%} | {r['direct_over_spiral']:.2f}×{ci} |"
+            f"{r['direct_last5']:.1%} | {r['spiral_last5']:.1%} | "
+            f"{r['direct_over_spiral']:.2f}×{ci} |"
         )
 
 

@@ -76,8 +76,7 @@ def main() -> None:
     for r in rows:
         print(
             f"{r['delay_s']:9.1f}  {r['motor_cv']:8.2f}  {r['spiral_last5']:13.1%}  "
-            f"{r['direct_last5']:13.1%}  "
-            f"{r['direct_over_spiral']:15.1f}"
+            f"{r['direct_last5']:13.1%}  {r['direct_over_spiral']:15.1f}"
         )
 
 

@@ -37,8 +37,8 @@ def _check_array(name: str, value, ndim: int) -> np.ndarray:
         raise DatabaseError(f"{name} holds NaN or infinite values")
     if np.abs(array).max(initial=0.0) > MAX_MAGNITUDE.get(name, np.inf):
         raise DatabaseError(
-            f"{name} holds values up to {np.abs(array).max():.3g}, beyond "
-            f"{MAX_MAGNITUDE[name]:g}: not a database the toolkit wrote"
+            f"{name} holds values up to {np.abs(array).max():.3g}, beyond {MAX_MAGNITUDE[name]:g}: "
+            "not a database the toolkit wrote"
         )
     return array
 

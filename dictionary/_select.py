@@ -341,8 +341,7 @@ class Selection:
         if self.topk == "magnitude":
             tries = (
                 "the defaults fit people's own spirals better: select without `paper` (`topk` "
-                "best, "
-                "`warp` dp, on the tilt+phase database)"
+                "best, `warp` dp, on the tilt+phase database)"
             )
         else:
             tries = (
@@ -353,13 +352,11 @@ class Selection:
         if error > NO_FIT:
             return [
                 f"the {len(self.selected)} kept bases reconstruct the demonstration worse than no "
-                "movement "
-                f"at all (error {error:.0%}); {tries}"
+                f"movement at all (error {error:.0%}); {tries}"
             ]
         return [
             f"the {len(self.selected)} kept bases reconstruct the demonstration poorly (error "
-            f"{error:.0%}, "
-            f"above {POOR_FIT:.0%}); {tries}"
+            f"{error:.0%}, above {POOR_FIT:.0%}); {tries}"
         ]
 
 

@@ -40,9 +40,8 @@ SELECT_OPTIONS = OptionSchema(
             "topk",
             str,
             "best",
-            "'best' keeps the k bases with the least refit error (proven by branch and "
-            "bound); 'magnitude' the k largest |x*| (the paper's rule); 'refit' those, refit by "
-            "least "
+            "'best' keeps the k bases with the least refit error (proven by branch and bound); "
+            "'magnitude' the k largest |x*| (the paper's rule); 'refit' those, refit by least "
             "squares; 'path' the first k bases on the lasso path, refit.",
             choices=TOPK,
         ),
@@ -60,8 +59,8 @@ SELECT_OPTIONS = OptionSchema(
             "warp",
             str,
             "dp",
-            "'dp': estimate a monotone time warp of the demonstration with the code "
-            "(dynamic programming, slopes bounded by --warp-slope); 'none': the demonstration's "
+            "'dp': estimate a monotone time warp of the demonstration with the code (dynamic "
+            "programming, slopes bounded by --warp-slope); 'none': the demonstration's "
             "timing.",
             choices=WARPS,
         ),

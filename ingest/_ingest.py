@@ -382,8 +382,7 @@ def _warnings(quality: QualityReport, noise_m: float, options: IngestOptions) ->
     if options.cutoff_hz > 0 and quality["filtered_out_m"] > max(3 * noise_m, 0.01 * extent):
         out.append(
             f"the {options.cutoff_hz:g} Hz filter takes {quality['filtered_out_m'] * 1e3:.1f} mm "
-            "rms out of the "
-            "movement itself: raise `cutoff_hz`"
+            "rms out of the movement itself: raise `cutoff_hz`"
         )
     if options.cutoff_hz > 0 and options.cutoff_hz >= quality["rate_hz"] / 2:
         out.append(
@@ -391,15 +390,14 @@ def _warnings(quality: QualityReport, noise_m: float, options: IngestOptions) ->
         )
     if quality.get("cut_s"):
         out.append(
-            f"cut at {len(quality['cut_s'])} long gap(s): kept {quality['kept_s'][0]:.2f}-"
-            f"{quality['kept_s'][1]:.2f} s"
+            f"cut at {len(quality['cut_s'])} long gap(s): kept "
+            f"{quality['kept_s'][0]:.2f}-{quality['kept_s'][1]:.2f} s"
         )
     stored, moved = getattr(options, "duration_s", None), quality["duration_s"]
     if stored and moved > 0 and not 0.2 <= stored / moved <= 5.0:
         out.append(
             f"the movement lasts {moved:.2f} s but the database's spirals {stored:g} s: resampled "
-            "onto "
-            f"them it plays {max(stored / moved, moved / stored):.0f}x "
+            f"onto them it plays {max(stored / moved, moved / stored):.0f}x "
             f"{'slower' if stored > moved else 'faster'}; check the database's family"
         )
     return out

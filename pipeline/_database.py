@@ -106,8 +106,7 @@ def build_database(
         i = int(unreachable[0])
         raise DatabaseError(
             f"{unreachable.size} spirals are out of the robot's reach (e.g. basis {i}: "
-            f"{params[i]}, "
-            f"IK error {worst[i] * 1e3:.1f} mm); make the family's movements smaller"
+            f"{params[i]}, IK error {worst[i] * 1e3:.1f} mm); make the family's movements smaller"
         )
     joints = np.stack([robot.full_posture(q) for q in ik.q])
     metadata = {

@@ -57,8 +57,8 @@ def _check_samples(db: MovementDatabase, demos: Sequence[tuple[Path, Demonstrati
     for path, demo in demos:
         if demo.n_samples != db.n_samples:
             raise DatabaseError(
-                f"{path}: {demo.n_samples} samples, the database {db.n_samples}; "
-                "ingest it again with --database pointing at this database"
+                f"{path}: {demo.n_samples} samples, the database {db.n_samples}; ingest it again "
+                "with --database pointing at this database"
             )
     return np.stack([demo.trajectory.ravel() for _, demo in demos])
 

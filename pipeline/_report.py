@@ -367,8 +367,7 @@ def _html(stats: ReportStats, figure: bytes) -> str:
             "participants.</p><ul>"
             + (
                 f"<li>Wilcoxon signed-rank: W = {cell(w['statistic'])}, p = {cell(w['p'])}, "
-                "rank-biserial "
-                f"r = {cell(w['rank_biserial_r'])}</li>"
+                f"rank-biserial r = {cell(w['rank_biserial_r'])}</li>"
                 if w
                 else ""
             )

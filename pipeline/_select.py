@@ -204,8 +204,8 @@ def select_demonstration(
     """
     if demo.n_samples != db.n_samples:
         raise DatabaseError(
-            f"the demonstration has {demo.n_samples} samples, the database {db.n_samples}; "
-            "ingest it again with --database pointing at this database"
+            f"the demonstration has {demo.n_samples} samples, the database {db.n_samples}; ingest "
+            "it again with --database pointing at this database"
         )
     return selector.fit(db.matrix, demo.trajectory.ravel()).selection_
 

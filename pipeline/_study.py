@@ -647,7 +647,7 @@ def _incomplete(
     write_trials(out, shown)
     raise StudyIncomplete(
         f"{out}: {why} after {done} of {settings.trials} trials; the trials not run are marked "
-        f"not_run in trials.csv; run the same command to continue"
+        "not_run in trials.csv; run the same command to continue"
         + (" with a longer script" if kind == "script" else "")
     )
 

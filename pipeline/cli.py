@@ -559,10 +559,9 @@ def ingest_command(
         payloads[0] if not split else {"movements": payloads},
         [
             f"wrote {p['output']}: {p['frames']} frames at {p['rate_hz']:.3f} Hz, {p['markers']} "
-            "markers, "
-            f"{p['missing_fraction']:.1%} missing, {p['gaps_filled']} gaps filled, "
-            f"{p['outliers_removed']} outliers, "
-            f"movement {p['duration_s']:.2f} s at scale {p['scale']:.3g}"
+            f"markers, {p['missing_fraction']:.1%} missing, {p['gaps_filled']} gaps filled, "
+            f"{p['outliers_removed']} outliers, movement {p['duration_s']:.2f} s at scale "
+            f"{p['scale']:.3g}"
             for p in payloads
         ],
     )
@@ -797,8 +796,8 @@ def refine_command(
     if plot is not None:
         plot_refinement(db, refined, report, plot)
     lines = [
-        f"wrote {out}: {report.atoms_moved} of {db.n_bases} atoms moved "
-        f"(most {report.max_atom_moved_rms_m * 1e3:.1f} mm rms), training error "
+        f"wrote {out}: {report.atoms_moved} of {db.n_bases} atoms moved (most "
+        f"{report.max_atom_moved_rms_m * 1e3:.1f} mm rms), training error "
         f"{report.training_error_before:.1%} -> {report.training_error_after:.1%}"
     ]
     if report.held_out_error_before is not None:
@@ -872,17 +871,15 @@ def batch_command(
     s = report.summary()
     lines = [
         f"{s['recordings']} recordings: {s['ok']} ok, {s['errors']} errors, {s['reused']} reused "
-        "from an "
-        f"earlier run; {s['processed']} processed in {s['wall_s']:.1f} s "
+        f"from an earlier run; {s['processed']} processed in {s['wall_s']:.1f} s "
         f"({s['throughput_per_s']:.1f}/s)",
         *[f"  slow: {r['path']} {r['total_s']:.2f} s" for r in s["slowest"][:3]],
         *[f"  error: {r['path']}: {r['error']}" for r in s["error_messages"][:5]],
         *(
             [
                 f"  warning: {s['poor_fits']} selection(s) fit poorly (kept bases' error above 25 "
-                "%), "
-                f"{s['worse_than_empty']} worse than no movement (column 'warnings' says what to "
-                "try)"
+                f"%), {s['worse_than_empty']} worse than no movement (column 'warnings' says what "
+                "to try)"
             ]
             if s["poor_fits"]
             else []
@@ -921,8 +918,7 @@ def play_command(
         list[str] | None,
         typer.Option(
             help="Also stream to Rerun: 'serve' (a gRPC server a viewer attaches to) or a viewer's "
-            "URL to "
-            "connect to, e.g. rerun+http://127.0.0.1:9876/proxy (repeatable)."
+            "URL to connect to, e.g. rerun+http://127.0.0.1:9876/proxy (repeatable)."
         ),
     ] = None,
     database: DatabaseOption = None,
@@ -991,8 +987,8 @@ def play_command(
         str | None,
         typer.Option(
             help="With --ros2: where the simulated robot's /joint_states, /tf, /tf_static and "
-            "/robot_description "
-            "go (default: /spiralkit beside a robot, with --feedback; the root without)."
+            "/robot_description go (default: /spiralkit beside a robot, with --feedback; the root "
+            "without)."
         ),
     ] = None,
     dry_run: Annotated[
@@ -1006,8 +1002,8 @@ def play_command(
         Timing,
         typer.Option(
             help="'database': the stored movements' timing; 'demonstrated': the person's, from the "
-            "selection's "
-            "time warp (select --warp dp); 'auto': demonstrated when the selection holds a warp."
+            "selection's time warp (select --warp dp); 'auto': demonstrated when the selection "
+            "holds a warp."
         ),
     ] = Timing.auto,
     paper: Annotated[
@@ -1101,10 +1097,8 @@ def _play_warnings(report) -> list[str]:
         if e.unreachable_samples > 0.1 * samples:
             out.append(
                 f"movement {n}: {e.unreachable_samples} of {samples} samples were out of the "
-                "robot's reach "
-                f"(IK error up to {e.ik_error_max_m * 1e3:.0f} mm); the weights drive the hand "
-                "beyond it: "
-                "lower --gain, or select again"
+                f"robot's reach (IK error up to {e.ik_error_max_m * 1e3:.0f} mm); the weights "
+                "drive the hand beyond it: lower --gain, or select again"
             )
     return out
 
@@ -1306,9 +1300,8 @@ def study_command(
         typer.Option(
             parser=choice_parser(lambda: _study_interfaces()),
             help="A registered interface: 'spiral' (the paper's), 'direct' (the baseline), one a "
-            "plugin adds; or "
-            "'counterbalanced': spiral and direct, in the order the participant's number gives "
-            "(odd: spiral "
+            "plugin adds; or 'counterbalanced': spiral and direct, in the order the participant's "
+            "number gives (odd: spiral "
             "first), into OUT/spiral and OUT/direct.",
         ),
     ] = "spiral",
@@ -1316,16 +1309,15 @@ def study_command(
         str | None,
         typer.Option(
             help="'gamepad' (a person), a stick script CSV, 'model[:SEED]' (the model operator, "
-            "who watches the "
-            "preview), or 'model-blind[:SEED]' (a model operator judging executed movements only)."
+            "who watches the preview), or 'model-blind[:SEED]' (a model operator judging executed "
+            "movements only)."
         ),
     ] = None,
     target: Annotated[
         str | None,
         typer.Option(
             help="basis:N, modulated:SEED (a reachable modulation of the kept bases), a "
-            "demonstration .mcap, "
-            "or a target JSON."
+            "demonstration .mcap, or a target JSON."
         ),
     ] = None,
     out: Annotated[
@@ -1342,16 +1334,15 @@ def study_command(
         Path | None,
         typer.Option(
             help="A plan from 'study plan': run --participant's blocks, in the plan's order, on "
-            "its targets, "
-            "into OUT/<interface>."
+            "its targets, into OUT/<interface>."
         ),
     ] = None,
     questionnaires: Annotated[
         Path | None,
         typer.Option(
             help="Answers collected on paper (CSV: participant, interface, tlx_*, sus_1..sus_10) "
-            "instead of asking "
-            "the NASA-TLX and SUS on the terminal after each block; a model operator answers none."
+            "instead of asking the NASA-TLX and SUS on the terminal after each block; a model "
+            "operator answers none."
         ),
     ] = None,
     paper: Annotated[
@@ -1416,8 +1407,7 @@ def study_command(
             practising = f"{practice} practice + " if practice else ""
             _note(
                 f"{participant}: {name} interface, {practising}{trials} trials; A executes, Back "
-                "quits "
-                "(resume later)"
+                "quits (resume later)"
             )
         try:
             report = run_study(
@@ -1449,8 +1439,8 @@ def _percent(value: float | None) -> str:
 def _study_line(r: dict) -> str:
     line = (
         f"{r['interface']}: {r['trials']} trials in {r['folder']}; error trials 1-5 "
-        f"{_percent(r['error_first5_mean'])}, last five {_percent(r['error_last5_mean'])}; "
-        f"oracle {_percent(r.get('oracle_error_rms_relative'))}"
+        f"{_percent(r['error_first5_mean'])}, last five {_percent(r['error_last5_mean'])}; oracle "
+        f"{_percent(r.get('oracle_error_rms_relative'))}"
     )
     if r.get("failed_trials"):
         line += f"; {r['failed_trials']} failed"
@@ -1582,8 +1572,7 @@ def study_plan_command(
         lines.append(
             f"power: the model pilot ({found['pilot_seeds']} seeds) gives d_z = {dz:.2f}; "
             f"{found['participants_needed']} participants for 80 % power (a lower bound: the "
-            "model's "
-            f"spread is an assumption)"
+            "model's spread is an assumption)"
         )
     _emit(as_json, payload, lines)
 
@@ -1644,8 +1633,8 @@ def _summary_lines(info: StudySummary) -> list[str]:
         oracle = data["oracle_error_rms_relative"]
         lines.append(
             f"  {name}: trials 1-5 {data['first5_mean']:.1%}, last five "
-            f"{data['last5_mean']:.1%}{interval}"
-            f", oracle {_percent(oracle['mean'] if oracle else None)}"
+            f"{data['last5_mean']:.1%}{interval}, oracle "
+            f"{_percent(oracle['mean'] if oracle else None)}"
         )
     ratio = info.get("direct_over_spiral")
     if ratio:
@@ -1657,8 +1646,7 @@ def _summary_lines(info: StudySummary) -> list[str]:
     if info.get("fair") is False:
         lines.append(
             "  unfair: a perfect direct controller misses by up to "
-            f"{info['direct_oracle_worst']:.1%} "
-            "(over 5 %)"
+            f"{info['direct_oracle_worst']:.1%} (over 5 %)"
         )
     return lines
 
@@ -1720,8 +1708,7 @@ def figures_command(
         f"spiral interface (watching the preview): trials 1-5 {s['spiral_first5']:.1%}, last five "
         f"{s['spiral_last5']:.1%}; blind: last five {s['spiral_blind_last5']:.1%}",
         f"direct: last five {s['direct_last5']:.1%}, median {s['direct_over_spiral_last5']:.1f}x "
-        "the "
-        f"spiral's per operator; oracles: spiral {s['spiral_oracle']:.1%}, direct up to "
+        f"the spiral's per operator; oracles: spiral {s['spiral_oracle']:.1%}, direct up to "
         f"{s['direct_oracle_worst']:.1%}",
     ]
     for name, _, _ in chosen[3:]:
@@ -1788,8 +1775,7 @@ def export_lerobot_command(
         },
         [
             f"wrote {out}: {info['total_episodes']} episodes, {info['total_frames']} frames at "
-            f"{info['fps']} fps, "
-            f"{info['total_tasks']} task(s)"
+            f"{info['fps']} fps, {info['total_tasks']} task(s)"
         ],
     )
 
@@ -1832,11 +1818,9 @@ def demo_command(
         as_json,
         result.to_dict(),
         [
-            f"demo: {result.sample} -> {result.nnz} bases non-zero, kept "
-            f"{result.selected}, "
+            f"demo: {result.sample} -> {result.nnz} bases non-zero, kept {result.selected}, "
             f"reconstruction error {result.relative_error_topk:.1%} with those "
-            f"{len(result.selected)}"
-            f" ({result.rules}); hand error p95 "
+            f"{len(result.selected)} ({result.rules}); hand error p95 "
             f"{result.hand_error_p95_m * 1e3:.2f} mm",
             *[f"  {name}: {path}" for name, path in result.files.items()],
             f"open the recording with: {_rerun_command()} {result.files['playback.rrd']}",

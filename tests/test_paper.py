@@ -148,7 +148,7 @@ def test_a_poor_fit_under_the_paper_rules_names_the_defaults_with_a_measurement(
         SparseSelector(warp="none").fit(paper_database.matrix, demo.trajectory.ravel()).selection_
     )
     assert warnings[1] == (
-        f"the default rule (--topk best) keeps 4 bases of this database at error "
+        "the default rule (--topk best) keeps 4 bases of this database at error "
         f"{best.relative_error_topk:.0%} instead of {sel.relative_error_topk:.0%}"
     )
 

@@ -67,8 +67,8 @@ def test_a_person_answers_on_a_terminal_one_question_at_a_time():
     """Under a pseudo-terminal, as at the lab's laptop: a wrong answer is asked again, then
     accepted."""
     script = (
-        "import json, sys; from pipeline._questionnaires import ask; "
-        "print(json.dumps(ask('P03', 'direct', sys.stdin, sys.stderr)))"
+        "import json, sys; from pipeline._questionnaires import ask; print(json.dumps(ask('P03', "
+        "'direct', sys.stdin, sys.stderr)))"
     )
     answers = [
         "55",

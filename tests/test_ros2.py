@@ -104,10 +104,10 @@ def test_bounded_fixed_and_nested_fields_hash_as_rosbags_computes_them():
     from ingest.ros2_types import rihs01, type_description
 
     text = (
-        "# a comment\nint8 MODE_A=1\nstring<=8 name  # bounded\nfloat64[3] xyz\nint32[<=5] ids\n"
-        "uint8[] data\nbool flag\ngeometry_msgs/Point[] points\nbyte b\n"
-        "================================================================================\n"
-        "MSG: geometry_msgs/Point\nfloat64 x\nfloat64 y\nfloat64 z\n"
+        "# a comment\nint8 MODE_A=1\nstring<=8 name  # bounded\nfloat64[3] xyz\nint32[<=5] "
+        "ids\nuint8[] data\nbool flag\ngeometry_msgs/Point[] points\nbyte "
+        "b\n================================================================================\nMSG: "
+        "geometry_msgs/Point\nfloat64 x\nfloat64 y\nfloat64 z\n"
     )
     store = _store()
     store.register(get_types_from_msg(text.split("=" * 80)[0], "lab_msgs/msg/Probe"))

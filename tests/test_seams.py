@@ -327,9 +327,9 @@ def test_a_registry_lists_its_built_ins_first_however_they_were_imported():
     import sys
 
     code = (
-        "import ingest.formats.vz_wide, playback.interfaces.direct\n"
-        "from ingest.formats import readers\nfrom playback import registered_interfaces\n"
-        "print(list(readers())[:4], list(registered_interfaces())[:2])"
+        "import ingest.formats.vz_wide, playback.interfaces.direct\nfrom ingest.formats import "
+        "readers\nfrom playback import registered_interfaces\nprint(list(readers())[:4], "
+        "list(registered_interfaces())[:2])"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "['mcap', 'c3d', 'vz-long', 'vz-wide'] ['spiral', 'direct']"
