@@ -33,8 +33,8 @@ COMMANDS = {
 
 
 # As a user's installation runs: with its bytecode written (pip compiles a wheel's modules; an
-# editable
-# checkout writes them on first import), even where this shell sets PYTHONDONTWRITEBYTECODE.
+# editable checkout writes them on first import), even where this shell sets
+# PYTHONDONTWRITEBYTECODE.
 ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
 
 

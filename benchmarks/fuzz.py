@@ -302,9 +302,8 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     signal.signal(signal.SIGALRM, _alarm)
-    # An input that makes a reader allocate without bound raises MemoryError here (a crash, with its
-    # input)
-    # instead of bringing in the OOM killer.
+    # An input that makes a reader allocate without bound raises MemoryError here (a crash, with
+    # its input) instead of bringing in the OOM killer.
     resource.setrlimit(resource.RLIMIT_AS, (args.memory_gb << 30, resource.RLIM_INFINITY))
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)

@@ -6,8 +6,8 @@ from typing import TYPE_CHECKING
 
 from dictionary.lazy import lazy_attributes
 
-# Names are imported on first use: 'pipeline --help' need not load the solver, the
-# simulator or the viewer's SDK.
+# Names are imported on first use: 'pipeline --help' need not load the solver, the simulator or the
+# viewer's SDK.
 _WHERE = {
     "DatabaseError": "dictionary._errors",
     "InputError": "dictionary._errors",

@@ -303,8 +303,7 @@ class _Search:
             slice(b + 1 + cols.start, b + 1 + cols.stop),
         )
         # R: the block of the Gram matrix with T's directions projected out, in one batched product
-        # of
-        # (rows, |T|) by (|T|, cols) (no N^3 table of first projections to build for each
+        # of (rows, |T|) by (|T|, cols) (no N^3 table of first projections to build for each
         # selection).
         big_r = np.matmul(
             np.stack([wq[:, at_rows] for wq in w], axis=2),
@@ -329,8 +328,7 @@ class _Search:
             threshold = (floor / (det_t[:, None] * d_safe[:, rows]))[:, :, None]
             bad = (big_r <= threshold) | dead[:, rows, None] if strict else None
             # Clamped, not masked (a mask costs more than the rest): a pair below the threshold
-            # scores
-            # less than it explains, and any winner is checked in full.
+            # scores less than it explains, and any winner is checked in full.
             np.maximum(big_r, threshold, out=big_r)
             x /= big_r
             x += (r_i * r_i * inv_i)[:, :, None]  # what i adds to T (nothing, for a dead row)

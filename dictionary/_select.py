@@ -261,8 +261,8 @@ class LassoProblem:
         """
         g = 2.0 * (self.gram @ x - c)
         scale = max(np.abs(x).max(initial=0.0), 1e-300)
-        # A basis is in the support when its weight is clearly not a solver
-        # residue and its gradient sits on the boundary |g_i| = lam.
+        # A basis is in the support when its weight is clearly not a solver residue and its
+        # gradient sits on the boundary |g_i| = lam.
         support = (np.abs(x) > 1e-7 * scale) & (
             np.abs(np.abs(g) - lam) < 1e-3 * max(lam, 1e-12) + 1e-9
         )
@@ -489,8 +489,8 @@ class SparseSelector(RegressorMixin, BaseEstimator):
                 )
 
             def code(target: np.ndarray):
-                # While warping, "best" is a swap search from the last support (milliseconds); exact
-                # at the end.
+                # While warping, "best" is a swap search from the last support (milliseconds);
+                # exact at the end.
                 sel = self._select(problem, target.ravel(), warm, start, local=True)
                 return sel, sel.reconstruction_topk.reshape(-1, 3), sel.relative_error_topk
 

@@ -11,9 +11,8 @@ TOPK = ("magnitude", "refit", "best", "path")
 WARPS = ("none", "dp")
 
 # The paper's rules, where the defaults differ from them: the four largest |x*| with their lasso
-# weights, on
-# the demonstration's own timing (the paper's lambda and k are the defaults too). `--paper` applies
-# these.
+# weights, on the demonstration's own timing (the paper's lambda and k are the defaults too).
+# `--paper` applies these.
 PAPER_RULES = {"topk": "magnitude", "warp": "none"}
 
 # The select options, declared once (the CLI, batch configs and manifests check against this table).

@@ -38,15 +38,12 @@ import numpy as np
 from dictionary._errors import DatabaseError
 
 # Readings of the paper's "rotation angle": the axis tilted towards an azimuth (the default), the
-# axis
-# tilted and the spiral turned about it by the same angle, or the start phase alone about a
+# axis tilted and the spiral turned about it by the same angle, or the start phase alone about a
 # straight-ahead axis. benchmarks/bench_fit.py measures them on off-grid spirals.
 ROTATIONS = ("tilt", "tilt+phase", "phase")
 # The toolkit's default reading, chosen by measurement on held-out generated spirals
-# (docs/selection.md).
-# A family written without a rotation (a file, a database's metadata) means "tilt", the paper's
-# reading,
-# as it always has.
+# (docs/selection.md). A family written without a rotation (a file, a database's metadata) means
+# "tilt", the paper's reading, as it always has.
 DEFAULT_ROTATION = "tilt+phase"
 
 

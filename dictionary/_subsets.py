@@ -33,10 +33,9 @@ import numpy as np
 
 PAIR_BATCH = 64  # (k-2)-subsets scored at once: 64 N x N arrays
 # A subset is admissible only if each basis keeps this share of its (unit) energy outside the span
-# of the
-# others: sin^2 of its angle to them, here 10 % of the norm (5.7 degrees). Nearly parallel spirals
-# otherwise
-# fit by cancelling each other with weights of +30 and -15, which no one could steer with a stick.
+# of the others: sin^2 of its angle to them, here 10 % of the norm (5.7 degrees). Nearly parallel
+# spirals otherwise fit by cancelling each other with weights of +30 and -15, which no one could
+# steer with a stick.
 DEGENERATE = 0.01
 
 

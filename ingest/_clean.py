@@ -57,8 +57,8 @@ def _edge_states(
         np.einsum("gw,gwk->gk", u, values),
         np.einsum("gw,gwk->gk", u2, values),
     )
-    # The normal matrix [[n00 n01 n02] [n01 n11 n12] [n02 n12 n22]]; where there are too few samples
-    # for a term, its row and column are the identity's and its coefficient is 0.
+    # The normal matrix [[n00 n01 n02] [n01 n11 n12] [n02 n12 n22]]; where there are too few
+    # samples for a term, its row and column are the identity's and its coefficient is 0.
     count = use.sum(axis=1)
     quadratic, linear = count >= 3, count >= 2
     n00, n01, n11 = (

@@ -230,8 +230,8 @@ def _to_recording(
     time_raw = rows["time"] * cols.time_scale
     if not len(time_raw):
         raise IngestError(path, "no rows after the header", hint="is this the whole recording?")
-    # Rows come in time order (checked): a frame starts where the time steps up. No sorting: an hour
-    # of 40 markers is 14 million rows.
+    # Rows come in time order (checked): a frame starts where the time steps up. No sorting: an
+    # hour of 40 markers is 14 million rows.
     starts = np.concatenate([[True], np.diff(time_raw) > 0])
     frame, frame_times = np.cumsum(starts) - 1, time_raw[starts]
     if len(frame_times) < MIN_FRAMES:

@@ -129,8 +129,8 @@ def _write(handle, demo: Demonstration, compression: str, robot_frame) -> None:
     writer = Ros2McapWriter(handle, compression=compression)
     recording = demo.recording
     labels: list[str] = list(recording.labels) if recording is not None else []
-    # One time base for every topic: the recording's own clock where it has one, else time since its
-    # first frame.
+    # One time base for every topic: the recording's own clock where it has one, else time since
+    # its first frame.
     start_ns = int(demo.provenance.get("start_time_ns", 0))
     relative = _movement_times(demo)
     times = relative + start_ns * 1e-9

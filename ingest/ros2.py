@@ -17,8 +17,8 @@ import numpy as np
 
 SEP = "=" * 80
 # Each message's ROS 2 Jazzy .msg text, comments and blank lines stripped (tests/data/ros2_msgs
-# holds the
-# originals, with their sources): what `ros2 interface show` gives, and what ROS 2 tools parse.
+# holds the originals, with their sources): what `ros2 interface show` gives, and what ROS 2 tools
+# parse.
 MSG = {
     "builtin_interfaces/Time": "int32 sec\nuint32 nanosec\n",
     "builtin_interfaces/Duration": "int32 sec\nuint32 nanosec\n",
@@ -111,8 +111,8 @@ ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little-endian
 _FOREVER = "\n    sec: 2147483647\n    nsec: 4294967295"
 LATCHED_TOPICS = ("/tf_static", "/robot_description")
 # The QoS rosbag2 records for a reliable, volatile publisher; the ros2 profile of MCAP asks every
-# channel
-# for its offered_qos_profiles, so that 'ros2 bag play' offers the topics as they were published.
+# channel for its offered_qos_profiles, so that 'ros2 bag play' offers the topics as they were
+# published.
 OFFERED_QOS = (
     f"- history: 3\n  depth: 0\n  reliability: 1\n  durability: 2\n  deadline:{_FOREVER}\n  "
     f"lifespan:{_FOREVER}\n  liveliness: 1\n  liveliness_lease_duration:{_FOREVER}\n  "

@@ -9,8 +9,8 @@ from dictionary.lazy import lazy_attributes
 
 __version__ = "0.1.0"
 
-# Names are imported on first use: 'pipeline --help' need not load the solver, the
-# simulator or the viewer's SDK.
+# Names are imported on first use: 'pipeline --help' need not load the solver, the simulator or the
+# viewer's SDK.
 _WHERE = {
     "RefineSettings": "pipeline._refine",
     "build_database": "pipeline._database",

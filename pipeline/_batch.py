@@ -375,10 +375,8 @@ def _run_local(jobs: list[Job], database: str, out: str, workers: int, on_row) -
             yield on_row(process(job, database, out))
         return
     # A worker the OS kills (the OOM killer, SIGKILL) breaks the whole pool, and every recording in
-    # it
-    # fails, whichever killed it. Each is then run alone in a fresh worker, where a death is its
-    # own: one
-    # that dies alone is retried once more, then marked.
+    # it fails, whichever killed it. Each is then run alone in a fresh worker, where a death is its
+    # own: one that dies alone is retried once more, then marked.
     broken = yield from _pool(jobs, database, out, workers, on_row)
     for job in broken:
         for attempt in range(2):
@@ -408,8 +406,7 @@ def _pool(jobs: list[Job], database: str, out: str, workers: int, on_row):
                 yield on_row(row)
         except KeyboardInterrupt:
             # What has not started will not; what runs finishes its files, and its row is in the
-            # tables too,
-            # so the tables hold every result written on disk.
+            # tables too, so the tables hold every result written on disk.
             running = [f for f in futures if not f.cancel() and f not in told]
             for future in wait(running).done:
                 if future.exception() is None:

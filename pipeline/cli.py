@@ -66,8 +66,7 @@ for the paper's evaluation. Bad input: one line on stderr, exit 2. See docs/inge
 formats.
 """
 # Rich panels on a terminal; plain help for pipes, scripts and the generated reference, where
-# loading rich
-# (about 0.2 s of CPU, more than the rest of 'pipeline -h') buys nothing.
+# loading rich (about 0.2 s of CPU, more than the rest of 'pipeline -h') buys nothing.
 MARKUP: Literal["rich"] | None = (
     "rich" if sys.stdout.isatty() and os.environ.get("TYPER_USE_RICH") != "0" else None
 )

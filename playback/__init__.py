@@ -7,8 +7,8 @@ from typing import TYPE_CHECKING
 
 from dictionary.lazy import lazy_attributes
 
-# Names are imported on first use: 'pipeline --help' need not load the solver, the
-# simulator or the viewer's SDK.
+# Names are imported on first use: 'pipeline --help' need not load the solver, the simulator or the
+# viewer's SDK.
 _WHERE = {
     "DrivenGamepad": "playback._gamepad",
     "FAIR_ORACLE": "playback._oracle",

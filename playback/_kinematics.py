@@ -177,12 +177,12 @@ class HandChain:
             jt = jac.transpose(0, 2, 1)
             pinv = jt @ np.linalg.inv(jac @ jt + damping**2 * eye3)
             step = (pinv @ err[todo, :, None])[..., 0]
-            # The null-space projector comes from the undamped inverse: the
-            # damped one would leak the rest-posture pull into the hand error.
+            # The null-space projector comes from the undamped inverse: the damped one would leak
+            # the rest-posture pull into the hand error.
             null = eyen - jt @ np.linalg.inv(jac @ jt + 1e-12 * eye3) @ jac
             step += (null @ (rest_gain * (self.rest - q[todo]))[..., None])[..., 0]
-            # Far from the target a Newton step can swing the arm through a
-            # singularity; shorter steps keep it on the same branch.
+            # Far from the target a Newton step can swing the arm through a singularity; shorter
+            # steps keep it on the same branch.
             norm = np.linalg.norm(step, axis=1, keepdims=True)
             step *= np.minimum(1.0, max_step / np.maximum(norm, 1e-12))
             wanted = q[todo] + step

@@ -300,9 +300,8 @@ class ControlLoop:
         if paced:  # the wall clock at tick 0: every stamp is when its tick was due
             self._epoch_s = time.time()
             # The live view's server thread waits for the interpreter's lock while a tick steps the
-            # physics;
-            # a 1 ms switch interval (Python's default is 5 ms) lets it send each tick's messages on
-            # time.
+            # physics; a 1 ms switch interval (Python's default is 5 ms) lets it send each tick's
+            # messages on time.
             sys.setswitchinterval(0.001)
         if self.live is not None:
             self.live.start(self._epoch_s)

@@ -37,9 +37,8 @@ SPEED_MARGIN = 0.8
 SPEED_COVERAGE = 0.95  # the speed holds at this share of the workspace's points
 CURSOR_MARGIN = 0.8  # the cursor's fastest axis runs at this fraction of the speed limit at most
 # The window opens with this lead-in, the cursor waiting at the target's start: a simple visual
-# reaction time,
-# about 0.2-0.3 s (Luce 1986, Response Times), so the operator's reaction to the press is not
-# scored.
+# reaction time, about 0.2-0.3 s (Luce 1986, Response Times), so the operator's reaction to the
+# press is not scored.
 REACTION_ALLOWANCE_S = 0.25
 FAIR_ORACLE = 0.05  # an interface whose oracle misses by more than this cannot be compared fairly
 

@@ -173,8 +173,7 @@ if __name__ == "__main__":
     import signal
 
     # Ctrl-C on a terminal reaches the whole process group: the session handles it, and this worker
-    # ends
-    # when the session closes its input.
+    # ends when the session closes its input.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # the protocol's own stream; anything printed goes to stderr
     answers = os.fdopen(os.dup(1), "wb")

@@ -516,9 +516,8 @@ def joint_transforms(
 
 
 # /joy as ROS 2's joy package publishes an SDL game controller (game_controller_node): the six SDL
-# axes
-# in SDL order, each negated so that left and up are positive; the 21 SDL buttons in SDL order;
-# frame "joy".
+# axes in SDL order, each negated so that left and up are positive; the 21 SDL buttons in SDL
+# order; frame "joy".
 JOY_AXES = ("LEFTX", "LEFTY", "RIGHTX", "RIGHTY", "TRIGGERLEFT", "TRIGGERRIGHT")
 JOY_BUTTONS = (
     "A",

@@ -25,8 +25,8 @@ LAB_ORIGIN_MM = np.array([1240.0, 1185.0, 1630.0])  # where the hand starts, in 
 LED_OFFSETS_MM = np.array([[0.0, 32.0, 0.0], [26.0, -16.0, 0.0], [-26.0, -16.0, 9.0]])
 
 SPIRALS = {
-    # Each person imitates one stored spiral (three times the robot's size), as in the
-    # paper's experiment, with their own tilt, radius wobble and timing.
+    # Each person imitates one stored spiral (three times the robot's size), as in the paper's
+    # experiment, with their own tilt, radius wobble and timing.
     # name: outer radius (m), turns, forward travel (m), axis tilt (deg), tilt azimuth (deg),
     # duration (s)
     "spiral_a": dict(
@@ -93,8 +93,8 @@ def human_spiral(rng: np.random.Generator, spec: dict, t: np.ndarray) -> np.ndar
         * (1 + 0.02 * np.sin(3.1 * angle / spec["turns"] + rng.uniform(0, 6)))
     )
     local = np.stack([spec["travel"] * s, radius * np.cos(angle), radius * np.sin(angle)], axis=1)
-    # The timing: speed grows with the cube root of the radius (the one-third power law of
-    # drawing) under a minimum-jerk envelope, with a slow wobble: people are not metronomes.
+    # The timing: speed grows with the cube root of the radius (the one-third power law of drawing)
+    # under a minimum-jerk envelope, with a slow wobble: people are not metronomes.
     r = np.maximum(radius, 0.15 * spec["radius"])
     dt = np.linalg.norm(np.diff(local, axis=0), axis=1) / np.cbrt(0.5 * (r[1:] + r[:-1]))
     progress = np.concatenate([[0.0], np.cumsum(dt)])

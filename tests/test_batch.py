@@ -16,9 +16,8 @@ from tests.test_cli import PIPELINE, run
 
 CONFIG = 'axes = "-z,-x,y"\nscale = 0.333\n'
 # The paper's rules: a selection in milliseconds, for the tests of the batch machinery (the
-# defaults' best
-# four with a warp take a few hundred ms each; test_folder_dataset_gives_a_row_per_recording runs
-# them).
+# defaults' best four with a warp take a few hundred ms each;
+# test_folder_dataset_gives_a_row_per_recording runs them).
 FAST = CONFIG + 'topk = "magnitude"\nwarp = "none"\n'
 
 
@@ -279,8 +278,8 @@ def test_ctrl_c_finishes_the_tables_prints_the_summary_and_exits_130(
     data = _dataset(tmp_path / "data", copies=10)
     out = tmp_path / "out"
     # Ctrl-C as a terminal delivers it: the batch starts with SIGINT at its default, even when this
-    # test
-    # runs under a launcher that ignores it (a background job of a non-interactive shell does).
+    # test runs under a launcher that ignores it (a background job of a non-interactive shell
+    # does).
     batch = subprocess.Popen(
         [*PIPELINE, "batch", str(data), "--out", str(out), "--workers", workers],
         stdout=subprocess.PIPE,

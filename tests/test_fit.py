@@ -159,8 +159,8 @@ def test_the_warp_recovers_a_known_warp(paper_database):
     # slopes within [1/2, 2]
     true_knots = np.array([0, 30, 55, 72, 95, 120, 150, 178, n - 1], dtype=float)
     truth = np.interp(np.arange(n), knots, true_knots)
-    # The person was at basis(i) at their own sample truth(i): the demonstration is basis at truth's
-    # inverse.
+    # The person was at basis(i) at their own sample truth(i): the demonstration is basis at
+    # truth's inverse.
     demo = resample(basis, np.interp(np.arange(n), truth, np.arange(n)))
     estimated = dp_warp(basis, demo)
     assert np.abs(estimated - truth).max() < 2.5

@@ -251,11 +251,9 @@ def _not_a_file(tmp_path: Path, kind: str) -> Path:
 
 NOT_FILE_COMMANDS = ("sticks", "mapping", "family", "robot", "config", "target")
 
-# Every case in one child process (the CLI in process there, as tests.test_cli.run calls it): a FIFO
-# would
-# hang a reader that does not check, and /dev/zero fill its memory, so none runs in the test's own
-# process;
-# one child instead of twelve saves half a minute of interpreter start-ups.
+# Every case in one child process (the CLI in process there, as tests.test_cli.run calls it): a
+# FIFO would hang a reader that does not check, and /dev/zero fill its memory, so none runs in the
+# test's own process; one child instead of twelve saves half a minute of interpreter start-ups.
 _EVERY_CASE = """
 import json, sys
 from tests.test_cli import run

@@ -15,8 +15,8 @@ from tests.conftest import SAMPLE_OPTIONS, SAMPLES
 from tests.test_cli import run
 
 # The shipped samples under the paper's rules on the paper's database, as the toolkit selected them
-# before
-# its defaults changed (selected, nnz, lasso error, four-basis error): --paper must give the same.
+# before its defaults changed (selected, nnz, lasso error, four-basis error): --paper must give the
+# same.
 PAPER_SELECTIONS = {
     "spiral_a": ([56, 48, 65, 71], 7, 0.026433065914239228, 0.04005449664158525),
     "spiral_b": ([75, 74, 73, 89], 9, 0.02685943660922032, 0.04565738067909188),

@@ -25,10 +25,8 @@ from tests.test_cli import PIPELINE, run
 zenoh = pytest.importorskip("zenoh", reason="eclipse-zenoh is a dependency of --ros2")
 
 # RIHS01 hashes as real ROS 2 Jazzy systems report them, from public sources: `ros2 topic info
-# /joint_states
-# --verbose` against a joint_state_broadcaster, rmw_zenoh's own /chatter key example, and the keys
-# of a Jazzy
-# robot's /tf and /joy as captured by rmw_zenoh users.
+# /joint_states --verbose` against a joint_state_broadcaster, rmw_zenoh's own /chatter key example,
+# and the keys of a Jazzy robot's /tf and /joy as captured by rmw_zenoh users.
 REPORTED = {
     "sensor_msgs/msg/JointState": "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e",  # noqa: E501
     "std_msgs/msg/String": "RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18",  # noqa: E501

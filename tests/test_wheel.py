@@ -61,8 +61,7 @@ def test_a_wheel_installed_outside_the_repository_runs_the_demo(tmp_path):
         check=True,
     ).stdout.strip()
     # The dependencies come from the test environment (a path, so its editable install is not
-    # active);
-    # the toolkit itself only from the wheel.
+    # active); the toolkit itself only from the wheel.
     Path(site, "dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     installed = subprocess.run(
         [str(python), "-m", "pip", "install", "--no-deps", "-q", str(wheel)],
