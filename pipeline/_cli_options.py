@@ -154,9 +154,16 @@ def with_options(
 ) -> Callable:
     """Decorate a command that takes ``options: dict``; its table options become CLI options.
 
-    skip : options the command declares itself (or does not take).
-    paper : the values the command's own ``--paper`` flag sets (``dictionary.PAPER_RULES``); an
-    option
+    Parameters
+    ----------
+    *schemas : OptionSchema
+        The tables whose options the command takes.
+    panel : str
+        The help panel they are listed under.
+    skip : tuple of str
+        Options the command declares itself (or does not take).
+    paper : dict, optional
+        The values the command's own ``--paper`` flag sets (``dictionary.PAPER_RULES``); an option
         given on the command line that disagrees with them is refused.
     """
     table = OptionSchema(tuple(o for schema in schemas for o in schema if o.name not in skip))

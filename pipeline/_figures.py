@@ -585,10 +585,28 @@ def make_figures(
 ) -> FiguresNumbers:
     """Fig. 4, 6 and 7 as PNGs in ``out``, and figures.json with every plotted number.
 
-    paper : the paper's rules (its tilt family's database, the four largest |x*|), as the paper drew
-    them.
-    interfaces : other registered interfaces to study with the model operator and draw beside the
-    paper's.
+    Parameters
+    ----------
+    out : Path
+        The folder for the figures, figures.json and the model studies.
+    operators, trials, workers : int
+        Model operators (seeds), trials per study, studies run at once.
+    participants : sequence of Path
+        Real participants' study folders, overlaid on Fig. 6.
+    database : Path, optional
+        Default: the default database (the paper's with ``paper``), built and cached.
+    progress : callable
+        Called once per finished study.
+    paper : bool
+        The paper's rules (its tilt family's database, the four largest |x*|), as the paper drew
+        them.
+    interfaces : sequence of str
+        Other registered interfaces to study with the model operator and draw beside the paper's.
+
+    Returns
+    -------
+    FiguresNumbers
+        What figures.json holds: every plotted number, the headline summary, the files.
     """
     out = Path(out)
     db, db_path = resolve_database(

@@ -281,14 +281,12 @@ def write_joint_states(
       (``feedback``: session times and positions (n, n_joints)), beside the simulated
       ``/joint_states``;
     * ``/demonstration``, ``/reconstruction``, ``/target`` and ``/hand/preview`` nav_msgs/msg/Path
-    in
-      ``frame_id``, what the viewer shows (``paths``: topic, session time or None for the start,
-      points);
+      in ``frame_id``, what the viewer shows (``paths``: topic, session time or None for the
+      start, points);
     * ``/weights`` std_msgs/msg/Float64MultiArray, the interface's weights at every tick
-    (``weights``:
-      times, values (n_times, k)), for a plot beside the sticks;
+      (``weights``: times, values (n_times, k)), for a plot beside the sticks;
     * metadata: one record per entry of ``metadata`` (e.g. ``settings``, ``report``), values as
-    JSON.
+      JSON.
 
     Every stamp and log time is ``epoch_s`` plus the session's time (a live session passes the wall
     clock at its start; a scripted one 0, so a replay writes the same file).
@@ -301,10 +299,11 @@ def write_joint_states(
     time_s : ndarray of shape (n,)
     q : ndarray of shape (n, J)
         Radians.
-    trajectories, joy, hand_paths, metadata, frame_id, home, epoch_s, robot, compression, feedback,
-    paths
+    trajectories, joy, hand_paths, metadata, frame_id, home, epoch_s, robot, compression
         What else the session MCAP holds: commanded trajectories, the pad, hand paths, the robot's
-        description and transforms, the real robot's feedback.
+        description and transforms.
+    feedback, paths
+        The real robot's feedback, and the paths the viewer shows.
 
     Returns
     -------
