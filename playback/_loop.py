@@ -36,7 +36,7 @@ import logging
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -68,6 +68,7 @@ from playback._robot import Robot
 from playback._session import ExecutionReport, SessionReport, SessionSinks
 from playback._sim import Simulation
 from playback._sticks import PadState
+from playback._timeline import TickGaps, Timeline
 
 if TYPE_CHECKING:
     from playback._foxglove import FoxgloveLive
@@ -86,56 +87,6 @@ __all__ = [
 
 
 # --- the loop --------------------------------------------------------------------------------
-
-
-class _Timeline:
-    """The robot sampled at every tick time, and what each tick read and chose."""
-
-    def __init__(self) -> None:
-        self.robot_t: list[float] = []
-        self.robot_q: list[np.ndarray] = []
-        self.robot_hand: list[np.ndarray] = []  # root frame
-        self.ticks: list[float] = []
-        self.axes: list[np.ndarray] = []
-        self.buttons: list[dict[str, bool]] = []
-        self.weights: list[np.ndarray] = []
-        self.latency_s: list[float] = []
-        self.trajectories: list[dict] = []  # commanded, per movement: start_s, time_s, positions
-        # measured: end, path from home, step
-        self.hand_paths: list[tuple[float, np.ndarray, float]] = []
-        self.hand_errors: list[np.ndarray] = []
-        self.executions: list[ExecutionReport] = []
-        self.track_t: list[float] = []
-        self.track_q: list[np.ndarray] = []
-        self.track_targets: list[np.ndarray] = []
-        self.track_hand: list[np.ndarray] = []
-        self.violation = 0.0
-        self.stops, self.stop_depth_rad = 0, 0.0
-        self.held = 0  # ticks the device was away or gave NaN
-        self.samples = 0  # hand-path samples executed
-        self.wall: list[float] = []  # when each tick began, on the wall clock (perf_counter)
-        self.late_ticks = 0  # ticks a movement waited for the rest of its plan
-
-    def add_robot(self, t: float, q: np.ndarray, hand: np.ndarray) -> None:
-        self.robot_t.append(t)
-        self.robot_q.append(q)
-        self.robot_hand.append(hand)
-
-    def button_columns(self) -> dict[str, np.ndarray]:
-        # every button, first seen first
-        names = dict.fromkeys(name for row in self.buttons for name in row)
-        return {
-            n: np.array([row.get(n, False) for row in self.buttons], dtype=np.int32) for n in names
-        }
-
-
-class TickGaps(NamedTuple):
-    """The longest and the 99th-percentile wall-clock gap between ticks, ms, and the stalls (gaps of
-    more than STALL_PERIODS ticks); None for a session that is not paced."""
-
-    max_ms: float | None = None
-    p99_ms: float | None = None
-    stalls: int | None = None
 
 
 class ControlLoop:
@@ -210,7 +161,7 @@ class ControlLoop:
         try:
             self.live = self._open_views()
             self.interface.begin(log, self.home)
-            timeline = _Timeline()
+            timeline = Timeline()
             interrupted, loop_s = self._run_ticks(timeline, log)
             settings = {
                 "interface": self.interface.name,
@@ -259,7 +210,7 @@ class ControlLoop:
 
     # one tick after another
 
-    def _run_ticks(self, timeline: _Timeline, log: RerunLog) -> tuple[bool, float]:
+    def _run_ticks(self, timeline: Timeline, log: RerunLog) -> tuple[bool, float]:
         interrupted = False
         # A live session (a pad, or a script watched live) is stamped by the wall clock; a script
         # alone by 0.
@@ -290,7 +241,7 @@ class ControlLoop:
         """Kept to the wall clock: a live device, or a script watched live."""
         return self.device.live or self.sinks.foxglove is not None or self.sinks.ros2 is not None
 
-    def _ticks(self, sim: Simulation, timeline: _Timeline, log: RerunLog) -> None:
+    def _ticks(self, sim: Simulation, timeline: Timeline, log: RerunLog) -> None:
         before: dict[str, bool] = {}
         command: Command = Preview()
         has_execute = False
@@ -343,7 +294,7 @@ class ControlLoop:
         if not has_execute and timeline.ticks:
             self._final_execute(sim, timeline, log, i - 1)
 
-    def _complete(self, sim: Simulation, timeline: _Timeline, i: int, wall0: float) -> int:
+    def _complete(self, sim: Simulation, timeline: Timeline, i: int, wall0: float) -> int:
         """A movement under way when the session ends (its duration, quit) plays to its end, on
         time; the device is no longer read. (Ctrl-C does not come here: the robot holds where it
         is.)"""
@@ -362,7 +313,7 @@ class ControlLoop:
             i += 1
         return i
 
-    def _commanded(self, timeline: _Timeline, command: Command) -> np.ndarray | None:
+    def _commanded(self, timeline: Timeline, command: Command) -> np.ndarray | None:
         """The postures the robot is to take over the next ticks (n, n_joints), from the one the
         simulated robot was just sent; None when nothing moves."""
         motion = self.motion
@@ -407,7 +358,7 @@ class ControlLoop:
                 (tick.finished.end_s - tick.finished.start_s) / max(len(path) - 1, 1),
             )
 
-    def _finished(self, timeline: _Timeline) -> Movement | None:
+    def _finished(self, timeline: Timeline) -> Movement | None:
         """The latest executed movement, once, on the first tick after it ends."""
         if len(timeline.hand_paths) == self._told:
             return None
@@ -415,7 +366,7 @@ class ControlLoop:
         end, path, _ = timeline.hand_paths[-1]
         return Movement(start_s=timeline.executions[-1].start_s, end_s=end, path=path)
 
-    def _state(self, timeline: _Timeline, t: float) -> RobotState:
+    def _state(self, timeline: Timeline, t: float) -> RobotState:
         """The robot at tick time t: the timeline's sample at t, or the latest before it; busy while
         a movement is being planned or played."""
         busy = self.motion is not None or self.planner.pending
@@ -426,7 +377,7 @@ class ControlLoop:
 
     def _record(
         self,
-        timeline: _Timeline,
+        timeline: Timeline,
         log: RerunLog,
         i: int,
         pad: PadState,
@@ -443,7 +394,7 @@ class ControlLoop:
         if command.path is not None and i % PREVIEW_EVERY == 0:
             log.path_at("preview", t, self.home + command.path, COLORS["preview"])
 
-    def _settle(self, timeline: _Timeline) -> bool:
+    def _settle(self, timeline: Timeline) -> bool:
         """The report of a movement that ended on the last tick (True if there was one to make)."""
         if self._ended is None:
             return False
@@ -452,7 +403,7 @@ class ControlLoop:
         return True
 
     def _act(
-        self, sim: Simulation, timeline: _Timeline, i: int, command: Command, warm: bool = True
+        self, sim: Simulation, timeline: Timeline, i: int, command: Command, warm: bool = True
     ) -> None:
         """Move the robot from tick time t to the next: one tick of a movement, of tracking, or of
         holding.
@@ -504,7 +455,7 @@ class ControlLoop:
             )
         return self._eased[1]
 
-    def _stream(self, sim: Simulation, timeline: _Timeline, t: float) -> None:
+    def _stream(self, sim: Simulation, timeline: Timeline, t: float) -> None:
         """One tick of the movement under way; its last steps, short of a whole tick, run with the
         last tick."""
         motion = self.motion
@@ -522,7 +473,7 @@ class ControlLoop:
                 None,
             )  # its report is made on the next tick, an idle one
 
-    def _final_execute(self, sim: Simulation, timeline: _Timeline, log: RerunLog, i: int) -> None:
+    def _final_execute(self, sim: Simulation, timeline: Timeline, log: RerunLog, i: int) -> None:
         t = i * self.dt
         pad = PadState(time_s=t, axes=timeline.axes[-1], buttons={"execute": True})
         tick = Tick(t, self.dt, pad, {"execute": True}, self._state(timeline, t))
@@ -539,7 +490,7 @@ class ControlLoop:
 
     # moving the robot
 
-    def _finish(self, timeline: _Timeline, motion: StreamedMotion) -> None:
+    def _finish(self, timeline: Timeline, motion: StreamedMotion) -> None:
         """A movement ended (or was stopped part way): its measured path, errors and report."""
         plan, t0 = motion.plan, motion.start_s
         timeline.trajectories.append(
@@ -582,7 +533,7 @@ class ControlLoop:
         )
         timeline.samples += len(plan.path)
 
-    def _track(self, sim: Simulation, timeline: _Timeline, t: float, command: Track) -> None:
+    def _track(self, sim: Simulation, timeline: Timeline, t: float, command: Track) -> None:
         q = timeline.robot_q[-1]
         target = self.home + np.asarray(command.target, dtype=float)
         ik = self.chain.solve(target[None], q0=q[self.robot.chain_indices][None])
@@ -607,18 +558,11 @@ class ControlLoop:
     # the session's report and files
 
     def _report(
-        self, timeline: _Timeline, interrupted: bool, loop_s: float, settings: dict
+        self, timeline: Timeline, interrupted: bool, loop_s: float, settings: dict
     ) -> SessionReport:
-        errors = list(timeline.hand_errors)
-        if timeline.track_t:
-            errors.append(
-                np.linalg.norm(
-                    np.array(timeline.track_hand) - np.array(timeline.track_targets), axis=1
-                )
-            )
-        every = np.concatenate(errors) if errors else np.zeros(1)
+        every = timeline.hand_errors_all()
         latency = timeline.latency_s
-        gaps = self._gaps(timeline)
+        gaps = timeline.gaps(self.dt, STALL_PERIODS) if self._paced else TickGaps()
         return SessionReport(
             interface=self.interface.name,
             ticks=len(timeline.ticks),
@@ -647,23 +591,11 @@ class ControlLoop:
             },
         )
 
-    def _gaps(self, timeline: _Timeline) -> TickGaps:
-        """Wall-clock gaps between ticks of a paced session (a script run flat out has none to speak
-        of)."""
-        if not self._paced or len(timeline.wall) < 2:
-            return TickGaps()
-        gaps = np.diff(timeline.wall)
-        return TickGaps(
-            float(gaps.max() * 1e3),
-            float(np.percentile(gaps, 99) * 1e3),
-            int(np.sum(gaps > STALL_PERIODS * self.dt)),
-        )
-
     def _hand_points(self, q: np.ndarray) -> np.ndarray:
         """The hand point of whole-robot postures (n, n_joints), in the root frame."""
         return self.chain.forward(np.asarray(q)[:, self.robot.chain_indices])
 
-    def _write(self, timeline: _Timeline, log: RerunLog, report: SessionReport) -> None:
+    def _write(self, timeline: Timeline, log: RerunLog, report: SessionReport) -> None:
         t = np.array(timeline.robot_t)
         order = np.argsort(t, kind="stable")
         t, q = t[order], np.array(timeline.robot_q)[order]
@@ -684,21 +616,11 @@ class ControlLoop:
             log.scalars("weights", "w", *weights)
         for end, path, _ in timeline.hand_paths:
             log.path_at("executed", end, self.home + path, COLORS["executed"], 0.002)
-        trajectories = list(timeline.trajectories)
-        hand_paths = list(timeline.hand_paths)
         if timeline.track_t:
             end = timeline.track_t[-1]
             log.path_at("preview", end, np.array(timeline.track_targets), COLORS["preview"])
             log.path_at("executed", end, np.array(timeline.track_hand), COLORS["executed"], 0.002)
-            start = timeline.track_t[0] - self.dt
-            trajectories.append(
-                {
-                    "start_s": start,
-                    "time_s": np.array(timeline.track_t) - start,
-                    "positions": np.array(timeline.track_q),
-                }
-            )
-            hand_paths.append((end, np.array(timeline.track_hand) - self.home, self.dt))
+        trajectories, hand_paths = timeline.movements(self.dt, self.home)
         write_joint_states(
             self.sinks.mcap,
             self.robot.joint_names,
