@@ -289,7 +289,7 @@ def run_operator_studies(
     workers: int = 2,
     progress: Callable[[], None] = lambda: None,
     interfaces: Sequence[str] = (),
-) -> dict[str, list]:
+) -> dict[str, list[list[TrialRow]]]:
     """Per operator seed: a spiral study with the preview operator and with the blind one, a direct
     study, and one on each other interface named (see ``variants``)."""
     chosen = variants(interfaces)
@@ -358,7 +358,7 @@ def _as_participants(studies: dict[str, list[list[TrialRow]]]) -> list[TrialRow]
     ]
 
 
-def learning(studies: dict[str, list]) -> dict[str, VariantLearning]:
+def learning(studies: dict[str, list[list[TrialRow]]]) -> dict[str, VariantLearning]:
     """Per variant and seed: last five over first five, over trial 1, and the excess over the
     oracle; CIs."""
     out: dict[str, VariantLearning] = {}
@@ -428,7 +428,10 @@ def _oracles(ax, oracles: dict[str, MeanCI | None]) -> None:
 
 
 def figure6(
-    studies: dict[str, list], models: StudySummary, participants: list[Path], path: Path
+    studies: dict[str, list[list[TrialRow]]],
+    models: StudySummary,
+    participants: list[Path],
+    path: Path,
 ) -> dict[str, Any]:
     """Error over trials: each variant's mean across operators with a 95 % CI band, its oracle
     dashed. The numbers are figures.json's ``fig6`` (see :class:`FiguresNumbers`); ``models`` is
@@ -493,7 +496,9 @@ def figure6(
     return numbers
 
 
-def figure7(studies: dict[str, list], out: Path, path: Path) -> dict[str, Fig7Trial]:
+def figure7(
+    studies: dict[str, list[list[TrialRow]]], out: Path, path: Path
+) -> dict[str, Fig7Trial]:
     import json
 
     fig = plt.figure(figsize=(10, 4.2 * len(studies)))
@@ -642,7 +647,9 @@ def make_figures(
 
 
 def _summary(
-    studies: dict[str, list], models: StudySummary, learned: dict[str, VariantLearning]
+    studies: dict[str, list[list[TrialRow]]],
+    models: StudySummary,
+    learned: dict[str, VariantLearning],
 ) -> FiguresSummary:
     """The headline numbers: the models' first and last five, and direct over spiral per
     operator."""
