@@ -59,8 +59,7 @@ SELECT_OPTIONS = OptionSchema(
             str,
             "dp",
             "'dp': estimate a monotone time warp of the demonstration with the code (dynamic "
-            "programming, slopes bounded by --warp-slope); 'none': the demonstration's "
-            "timing.",
+            "programming, slopes bounded by --warp-slope); 'none': the demonstration's timing.",
             choices=WARPS,
         ),
         Option(

@@ -167,8 +167,7 @@ def _all_frames(reader, handle, path: Path) -> tuple[np.ndarray, np.ndarray] | N
     elif size - (start + held * frame_bytes) >= 512:
         warnings.warn(
             f"incomplete reading of data blocks. {size - (start + held * frame_bytes)} bytes "
-            "remained "
-            "after all datablocks were read!",
+            "remained after all datablocks were read!",
             stacklevel=2,
         )
     return xyz, (last >= 0) & finite

@@ -305,7 +305,6 @@ def power_from_model(
         "test": "paired t-test, two-sided, on each participant's mean error of the last five "
         "counted trials",
         "assumption": "the model operator's spread between seeds stands in for the spread between "
-        "people; "
-        "people vary more, so treat the number as a lower bound",
+        "people; people vary more, so treat the number as a lower bound",
         "pilot": comparison,
     }

@@ -253,8 +253,7 @@ def summarize_rows(rows: Sequence[TrialRow]) -> StudySummary:
             "blocks": "mean of the participants' own block means; sd across participants (ddof 1); "
             "95 % t interval",
             "ratios": "median of per-participant ratios; 95 % percentile bootstrap "
-            f"({BOOTSTRAP_RESAMPLES} "
-            "resamples, seed 0)",
+            f"({BOOTSTRAP_RESAMPLES} resamples, seed 0)",
         },
     }
     for pid, ifs in people.items():

@@ -935,8 +935,7 @@ def play_command(
         typer.Option(
             parser=choice_parser(lambda: _interface_names()),
             help="A registered interface: 'spiral' (sticks modulate the kept weights), 'direct' "
-            "(the baseline: "
-            "sticks move the hand), or one a plugin adds.",
+            "(the baseline: sticks move the hand), or one a plugin adds.",
         ),
     ] = "spiral",
     foxglove: Annotated[
@@ -1229,8 +1228,7 @@ def review_command(
     if info.kind == "rrd":
         lines += [
             f"  {info.executed_movements} executed movement(s), {info.animated_joints} animated "
-            "joints, "
-            f"{info.stick_samples} stick samples, {info.preview_updates} preview updates",
+            f"joints, {info.stick_samples} stick samples, {info.preview_updates} preview updates",
             *[f"  {entity}: {rows} rows" for entity, rows in (info.entities or {}).items()],
         ]
     else:
@@ -1281,8 +1279,8 @@ study_app = typer.Typer(
     no_args_is_help=True,
     rich_markup_mode=MARKUP,
     help="Target-following trials with people or the model operator (the paper's figures 6 and 7): "
-    "plan a study, "
-    "run a participant, summarize or report. 'pipeline study SELECTION.json ...' is 'study run'.",
+    "plan a study, run a participant, summarize or report. 'pipeline study SELECTION.json ...' is "
+    "'study run'.",
 )
 app.add_typer(study_app, name="study")
 
@@ -1349,8 +1347,7 @@ def study_command(
         typer.Option(
             "--paper",
             help="Study only a selection made by the paper's rules ('select --paper'); trials play "
-            "the "
-            "database's timing either way.",
+            "the database's timing either way.",
         ),
     ] = False,
     as_json: JsonOption = False,
@@ -1667,8 +1664,7 @@ def figures_command(
         typer.Option(
             parser=choice_parser(lambda: _interface_names()),
             help="Also study this registered interface with the model operator and draw it in Fig. "
-            "6 and 7 "
-            "(repeatable).",
+            "6 and 7 (repeatable).",
         ),
     ] = None,
     database: DatabaseOption = None,
@@ -1803,8 +1799,7 @@ def demo_command(
         typer.Option(
             "--paper",
             help="The paper's path: its tilt family's database, the four largest |x*|, the "
-            "database's "
-            "timing.",
+            "database's timing.",
         ),
     ] = False,
     as_json: JsonOption = False,

@@ -45,12 +45,10 @@ OPERATOR_SOURCES = {
     "(Teghtsoonian 1971, Psychol. Rev. 78:71-80)",
     "acuity_rad": "normal visual acuity, one minute of arc (Snellen's 20/20 standard)",
     "view_distance_m, screen_per_metre": "the viewer's scene on a desktop screen: 0.6 m away, the "
-    "robot's "
-    "workspace shown about 2.5 times life size (an assumption of the setup)",
+    "robot's workspace shown about 2.5 times life size (an assumption of the setup)",
     "motor_cv": "signal-dependent motor noise, SD proportional to the command (Harris & Wolpert "
     "1998, Nature 394:780); a coefficient of variation of about 0.05 for isometric thumb and "
-    "finger "
-    "forces (Jones, Hamilton & Wolpert 2002, J. Neurophysiol. 88:1533)",
+    "finger forces (Jones, Hamilton & Wolpert 2002, J. Neurophysiol. 88:1533)",
     "reaction_s": "simple visual reaction time, about 0.2-0.3 s (Luce 1986, Response Times)",
     "sigma0, step_up, step_down": "(1+1)-ES with the 1/5 success rule (Rechenberg 1973; Beyer & "
     "Schwefel 2002, Nat. Comput. 1:3-52): step x exp(1/3) on success, x exp(-1/12) on failure; "
@@ -59,22 +57,18 @@ OPERATOR_SOURCES = {
     "delay_s": "visual-motor effective time delay, about 0.2 s (McRuer & Jex 1967, IEEE Trans. "
     "HFE-8:231-249)",
     "crossover_rad_s": "crossover frequency for a velocity (K/s) controlled element, about 4 "
-    "rad/s; the operator "
-    "acts as a gain omega_c / K (McRuer & Jex 1967)",
+    "rad/s; the operator acts as a gain omega_c / K (McRuer & Jex 1967)",
     "preview": "with the target's path in view the operator anticipates its velocity "
-    "(pursuit/precognitive "
-    "behaviour: Krendel & McRuer 1960, J. Franklin Inst. 269:24-42)",
+    "(pursuit/precognitive behaviour: Krendel & McRuer 1960, J. Franklin Inst. 269:24-42)",
     "fixation_s": "one fixation to compare the preview with the target, about 0.3 s (scene "
-    "perception: "
-    "Rayner 1998, Psychol. Bull. 124:372-422); each adjustment costs a fixation and a reaction",
+    "perception: Rayner 1998, Psychol. Bull. 124:372-422); each adjustment costs a fixation "
+    "and a reaction",
     "looks_per_trial": "adjustments judged before the operator presses execute: 8, about 4.4 s of "
     "setting per trial (an assumption of the set-up: the paper gives no setting time, each "
-    "movement takes "
-    "about a second)",
+    "movement takes about a second)",
     "compass search": "one stick at a time, each way, the step halved once no direction helps "
     "(Hooke & Jeeves 1961, J. ACM 8:212-229; Kolda, Lewis & Torczon 2003, SIAM Rev. 45:385-482); "
-    "the first "
-    "step is sigma0, the last one the motor noise can resolve (motor_cv)",
+    "the first step is sigma0, the last one the motor noise can resolve (motor_cv)",
 }
 
 
