@@ -1902,7 +1902,6 @@ def _redeliver(unraisable) -> None:
 
     The stop is raised again a moment later, from an alarm: raised inside this hook it would be
     ignored in turn. If the alarm lands in such a place too, this hook sets another."""
-    import atexit
     import signal
 
     stop = unraisable.exc_value
@@ -1913,16 +1912,17 @@ def _redeliver(unraisable) -> None:
     _HELD[:] = [type(stop)]
     signal.signal(signal.SIGALRM, _raise_held)
     signal.setitimer(signal.ITIMER_REAL, 0.001)
-    # a command that ends first must not then die of the alarm
-    atexit.register(signal.setitimer, signal.ITIMER_REAL, 0)
 
 
 def _install_signal_handlers() -> None:
     """SIGTERM stops a command as Ctrl-C does (exit 143), wherever in Python it lands."""
+    import atexit
     import signal
 
     signal.signal(signal.SIGTERM, _on_sigterm)
     sys.unraisablehook = _redeliver
+    # a command that ends before a held stop's alarm (see _redeliver) must not then die of it
+    atexit.register(signal.setitimer, signal.ITIMER_REAL, 0)
 
 
 def _interrupted_code() -> int:
