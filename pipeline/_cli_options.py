@@ -59,7 +59,7 @@ class Group(TyperGroup):
     def __init__(self, *args: Any, **kwargs: Any):
         super().__init__(*args, **kwargs)
         for command in [self, *self.commands.values()]:
-            command.get_params = _untyped_flags(command.get_params)  # type: ignore[method-assign]
+            command.get_params = _plain_types(command.get_params)  # type: ignore[method-assign]
             command.format_help = _listing_choices(command)  # type: ignore[method-assign]
             command.help = _paragraphs(command.help)
 
@@ -86,7 +86,7 @@ def _paragraphs(text: str | None) -> str | None:
     return "\n\n".join(" ".join(p.split()) for p in inspect.cleandoc(text).split("\n\n"))
 
 
-def _untyped_flags(get_params: Callable) -> Callable:
+def _plain_types(get_params: Callable) -> Callable:
     """A command's parameters, each flag (``--help``, ``--json``, completion's) shown without a
     type, and each repeatable one as its item's type (``<path>``, not ``<list[Path]>``): an
     argument's name already ends in ``...``, and an option is repeated."""
