@@ -369,7 +369,9 @@ def _one_thread() -> None:
     set_thread_limit(1)
 
 
-def _run_local(jobs: list[Job], database: str, out: str, workers: int, on_row) -> Iterable[dict]:
+def _run_local(
+    jobs: list[Job], database: str, out: str, workers: int, on_row
+) -> Iterable[BatchRow]:
     if workers <= 1:
         for job in jobs:
             yield on_row(process(job, database, out))
@@ -441,7 +443,9 @@ def _dead_worker_row(job: Job) -> BatchRow:
     return row
 
 
-def _run_dask(jobs: list[Job], database: str, out: str, scheduler: str, on_row) -> Iterable[dict]:
+def _run_dask(
+    jobs: list[Job], database: str, out: str, scheduler: str, on_row
+) -> Iterable[BatchRow]:
     try:
         from distributed import Client
         from distributed import as_completed as dask_completed
@@ -468,7 +472,7 @@ def run_batch(
     workers: int = BATCH_RUN_OPTIONS.default("workers"),
     scheduler: str | None = None,
     config: Path | None = None,
-    on_row: Callable[[dict], None] = lambda row: None,
+    on_row: Callable[[BatchRow], None] = lambda row: None,
     jobs: list[Job] | None = None,
     paper: bool = False,
 ) -> BatchReport:
@@ -488,7 +492,7 @@ def run_batch(
         A Dask scheduler address (tcp://host:port) instead of local workers.
     config : Path, optional
         Option defaults (TOML); default: pipeline.toml beside the data.
-    on_row : callable(dict)
+    on_row : callable(BatchRow)
         Called with each row as it is finished or reused.
     jobs : list of Job, optional
         The dataset's jobs, when the caller has discovered them already.

@@ -72,9 +72,8 @@ SelectionRecord = TypedDict(
         "warnings": list[str],
         "warp": Warp | None,
         "demonstration_warped": NotRequired[list[list[float]]],
-        "lambda_path": NotRequired[
-            list[LambdaPathRow]
-        ],  # select --lambda-path: the selection per lambda
+        # select --lambda-path: the selection per lambda
+        "lambda_path": NotRequired[list[LambdaPathRow]],
     },
 )
 
