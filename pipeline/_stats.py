@@ -208,12 +208,14 @@ def blocks(people: dict[str, list[TrialRow]]) -> list[Block]:
             [r for r in trials if start <= r["trial"] < start + BLOCK] for trials in people.values()
         ]
         means = [float(np.mean([r["error_rms_relative"] for r in mine])) for mine in inside if mine]
-        across = mean_ci(means)  # never empty: a block exists because someone had a trial in it
+        across = mean_ci(means)
+        mean, sd = across["mean"], across["sd"]
+        assert mean is not None and sd is not None  # a block exists because someone had a trial
         out.append(
             {
                 "trials": [start, min(start + BLOCK - 1, n)],
-                "mean": float(np.mean(means)),
-                "sd": across["sd"] or 0.0,
+                "mean": mean,
+                "sd": sd,
                 "n": across["n"],
                 "ci95": across["ci95"],
                 "trial_count": sum(map(len, inside)),
