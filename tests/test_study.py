@@ -241,3 +241,12 @@ def test_figures_are_built(tmp_path, database):
     per_seed = numbers["fig6"]["summary"]["direct_over_spiral"]["values"]
     assert numbers["summary"]["direct_over_spiral_last5"] == pytest.approx(np.median(per_seed))
     assert json.loads((tmp_path / "figures.json").read_text())["summary"] == numbers["summary"]
+
+
+def test_a_trial_row_names_exactly_the_trials_table_columns():
+    """TrialRow (what code reads and writes) and TRIAL_COLUMNS (the tables' order) describe one
+    table: a column added to one must be added to the other."""
+    from pipeline._study import TRIAL_COLUMNS, TrialRow
+
+    assert set(TrialRow.__required_keys__) | set(TrialRow.__optional_keys__) == set(TRIAL_COLUMNS)
+    assert len(TRIAL_COLUMNS) == len(set(TRIAL_COLUMNS))
