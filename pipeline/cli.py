@@ -1914,6 +1914,40 @@ def _redeliver(unraisable) -> None:
     signal.setitimer(signal.ITIMER_REAL, 0.001)
 
 
+class _ArrowLeavesSignals:
+    """An import hook: pyarrow, once imported, leaves SIGINT and SIGTERM to Python's handlers.
+
+    pyarrow swaps in its own handlers while it reads a CSV, to cancel the read, and can lose a
+    signal that lands there (18 and 26 both do): a batch then ran to its end after Ctrl-C. Python's
+    own handler raises once the read returns (a part of at most 64 MB). Turned off as pyarrow
+    loads, so that a command that never reads a table does not pay for importing it."""
+
+    def find_spec(self, name, path, target=None):
+        if name != "pyarrow.lib":
+            return None
+        import importlib.util
+
+        sys.meta_path.remove(self)
+        spec = importlib.util.find_spec(name)
+        if spec is not None and spec.loader is not None:
+            spec.loader = _ThenQuiet(spec.loader)
+        return spec
+
+
+class _ThenQuiet:
+    """A loader that runs pyarrow.lib's own, then turns its signal handling off."""
+
+    def __init__(self, loader) -> None:
+        self.loader = loader
+
+    def create_module(self, spec):
+        return self.loader.create_module(spec)
+
+    def exec_module(self, module) -> None:
+        self.loader.exec_module(module)
+        module.enable_signal_handlers(False)
+
+
 def _install_signal_handlers() -> None:
     """SIGTERM stops a command as Ctrl-C does (exit 143), wherever in Python it lands."""
     import atexit
@@ -1921,6 +1955,10 @@ def _install_signal_handlers() -> None:
 
     signal.signal(signal.SIGTERM, _on_sigterm)
     sys.unraisablehook = _redeliver
+    if "pyarrow.lib" in sys.modules:
+        sys.modules["pyarrow.lib"].enable_signal_handlers(False)
+    else:
+        sys.meta_path.insert(0, _ArrowLeavesSignals())
     # a command that ends before a held stop's alarm (see _redeliver) must not then die of it
     atexit.register(signal.setitimer, signal.ITIMER_REAL, 0)
 

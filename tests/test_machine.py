@@ -206,6 +206,45 @@ def test_a_signal_in_a_callback_still_stops_the_command(sig, stop):
     assert "Exception ignored" not in done.stderr and done.returncode == 0
 
 
+STOPPED_IN_AN_ARROW_READ = """
+import os, signal, sys
+from pipeline.cli import _install_signal_handlers
+_install_signal_handlers()
+import pyarrow.lib
+if sys.argv[2] == "pyarrow's":
+    pyarrow.lib.enable_signal_handlers(True)  # what a command turns off as pyarrow loads
+where = "lost"
+try:
+    with pyarrow.lib.SignalStopHandler():  # what pyarrow.csv.read_csv enters while it reads
+        try:
+            os.kill(os.getpid(), getattr(signal, sys.argv[1]))
+            for _ in range(1000):
+                pass
+        except KeyboardInterrupt:
+            where = "raised"
+except KeyboardInterrupt:
+    where = "late"
+print(where)
+"""
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
+def test_a_signal_during_a_pyarrow_read_is_python_s_to_raise(sig):
+    """pyarrow's own handlers, swapped in while it reads a CSV, can lose a signal (a batch then ran
+    to its end after Ctrl-C): a command leaves signals to Python's handlers, which raise at once."""
+
+    def where(mode):
+        done = subprocess.run(
+            [sys.executable, "-c", STOPPED_IN_AN_ARROW_READ, sig, mode],
+            capture_output=True,
+            text=True,
+        )
+        return done.stdout.strip() or done.stderr
+
+    assert where("python's") == "raised"
+    assert where("pyarrow's") in ("late", "lost")
+
+
 def test_sigterm_ends_a_database_build_with_143(tmp_path):
     build = subprocess.Popen(
         [*PIPELINE, "database", "build", "--out", str(tmp_path / "db.npz"), "--samples", "5000"],
