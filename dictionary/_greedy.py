@@ -5,8 +5,11 @@ residual, refit by least squares) is a cheap stand-in for the lasso when the
 question is not "which bases" but "which of these 2 000 candidate segments of
 a recording looks most like a few stored movements". Everything works on the
 Gram matrix, batched over candidates, so no residual of 3 * n_samples values
-is ever formed: with x the least-squares weights on a support S,
-||y - D_S x||^2 = ||y||^2 - c_S^T x, where c = D^T y.
+is ever formed. The refit is Gram-Schmidt's: each chosen basis, made
+orthogonal to those before it, is a row q = u^T D / ||u|| over all bases, and
+it takes (c_j / ||u||)^2 of the energy, with c the residual's correlations.
+No system is solved, so the many candidates cost a few array operations a
+step (where a batched solve of 600 small systems took twice as long).
 """
 
 from __future__ import annotations
@@ -34,20 +37,29 @@ def greedy_residuals(
     """
     gram = d.T @ d if gram is None else gram
     scale = np.sqrt(np.diag(gram))
-    c = ys @ d  # (n_candidates, n_bases)
+    correlation = ys @ d  # the residual's with every basis: (n_candidates, n_bases)
     energy = np.einsum("ij,ij->i", ys, ys)
     rows = np.arange(len(ys))
-    support = np.empty((len(ys), 0), dtype=int)
-    x = np.empty((len(ys), 0))
-    correlation = c
+    explained = np.zeros(len(ys))
+    chosen: list[np.ndarray] = []
+    directions: list[np.ndarray] = []  # each chosen basis, orthogonalised, against every basis
     for _ in range(min(k, d.shape[1])):
         score = np.abs(correlation) / scale
-        score[rows[:, None], support] = -np.inf
-        support = np.concatenate([support, score.argmax(axis=1)[:, None]], axis=1)
-        sub = gram[support[:, :, None], support[:, None, :]]
-        target = np.take_along_axis(c, support, axis=1)
-        x = np.linalg.solve(sub, target[..., None])[..., 0]
-        correlation = c - np.einsum("isj,ij->is", gram[:, support].transpose(1, 0, 2), x)
-    explained = np.einsum("ij,ij->i", np.take_along_axis(c, support, axis=1), x)
+        for j in chosen:  # the residual is orthogonal to them, to rounding: never chosen twice
+            score[rows, j] = -np.inf
+        j = score.argmax(axis=1)
+        direction = gram[j]
+        for q in directions:
+            direction = direction - q[rows, j][:, None] * q
+        norm = np.sqrt(np.maximum(direction[rows, j], 0.0))
+        # a basis in the span of those chosen (the residual is then ~0) explains nothing more
+        spanned = norm <= 1e-12 * scale[j]
+        norm[spanned] = 1.0
+        direction /= norm[:, None]
+        step = np.where(spanned, 0.0, correlation[rows, j] / norm)
+        explained += step * step
+        correlation = correlation - step[:, None] * direction
+        chosen.append(j)
+        directions.append(direction)
     residual = np.maximum(energy - explained, 0.0)
     return np.sqrt(residual / np.maximum(energy, np.finfo(float).tiny))

@@ -39,15 +39,47 @@ class Alignment:
 def between(
     time_s: np.ndarray, path: np.ndarray, starts: np.ndarray, stops: np.ndarray, n_samples: int
 ) -> np.ndarray:
-    """The path resampled evenly between each start and stop, moved to start at the origin.
+    """The path resampled evenly between each start and stop, moved to start at the origin
+    (linear interpolation, held at the ends as np.interp holds).
 
     Returns an ndarray of shape (n_candidates, n_samples, 3).
     """
+    return np.ascontiguousarray(_samples(time_s, path, starts, stops, n_samples).transpose(0, 2, 1))
+
+
+def _samples(
+    time_s: np.ndarray, path: np.ndarray, starts: np.ndarray, stops: np.ndarray, n_samples: int
+) -> np.ndarray:
+    """between()'s samples, a coordinate's side by side: shape (n_candidates, 3, n_samples).
+
+    Where the frames are evenly spaced (a cleaned recording's are), the frame index is arithmetic
+    where np.interp searches for it: for the alignment's 600 candidates a recording, 3x faster and
+    equal to np.interp to rounding."""
     u = np.linspace(0.0, 1.0, n_samples)
-    grid = (starts[:, None] + (stops - starts)[:, None] * u).ravel()
-    out = np.stack([np.interp(grid, time_s, path[:, k]) for k in range(path.shape[1])], axis=1)
-    out = out.reshape(len(starts), n_samples, path.shape[1])
-    return out - out[:, :1]
+    out = np.empty((len(starts), path.shape[1], n_samples))
+    if _even(time_s):
+        step = (time_s[-1] - time_s[0]) / (len(time_s) - 1)
+        at = ((starts - time_s[0]) / step)[:, None] + ((stops - starts) / step)[:, None] * u
+        at = np.clip(at, 0, len(time_s) - 1)
+        frame = np.minimum(at.astype(np.intp), len(time_s) - 2)
+        fraction = at - frame
+        for k, column in enumerate(np.ascontiguousarray(path.T)):
+            low = column[frame]
+            out[:, k] = low + fraction * (column[frame + 1] - low)
+    else:
+        grid = starts[:, None] + (stops - starts)[:, None] * u
+        for k in range(path.shape[1]):
+            out[:, k] = np.interp(grid, time_s, path[:, k])
+    out -= out[:, :, :1]
+    return out
+
+
+def _even(time_s: np.ndarray) -> bool:
+    """Whether the frames are evenly spaced, to rounding."""
+    if len(time_s) < 2:
+        return False
+    step = (time_s[-1] - time_s[0]) / (len(time_s) - 1)
+    return step > 0 and bool(np.abs(np.diff(time_s) - step).max() <= 1e-9 * step)
 
 
 def _candidates(
@@ -86,12 +118,13 @@ def align_to_bases(
     window_s : how far either boundary may move.
     """
     n_bases, n_samples, _ = bases.shape
-    d = bases.reshape(n_bases, -1).T
+    # features a coordinate's samples side by side, as _samples gives the candidates'
+    d = bases.transpose(0, 2, 1).reshape(n_bases, -1).T
     gram = d.T @ d
     limits = (float(time_s[0]), float(time_s[-1]))
 
     def score(starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
-        ys = between(time_s, path, starts, stops, n_samples).reshape(len(starts), -1)
+        ys = _samples(time_s, path, starts, stops, n_samples).reshape(len(starts), -1)
         return greedy_residuals(d, ys, k, gram=gram)
 
     detected = float(score(np.array([start_s]), np.array([stop_s]))[0])

@@ -3,7 +3,7 @@ import pytest
 
 from dictionary import SparseSelector, greedy_residuals
 from ingest import IngestOptions, find_movement, ingest_file
-from ingest._align import align_to_bases
+from ingest._align import align_to_bases, between
 from tests.conftest import SAMPLE_OPTIONS, SAMPLES
 
 
@@ -25,6 +25,31 @@ def test_batched_greedy_fit_matches_a_plain_loop():
     got = greedy_residuals(d, ys, 4)
     assert got == pytest.approx([_naive_omp(d, y, 4) for y in ys], abs=1e-10)
     assert got[0] < 1e-10 and np.all((got >= 0) & (got <= 1))
+
+
+def test_a_basis_repeated_in_the_database_is_fitted_once_without_dividing_by_zero():
+    rng = np.random.default_rng(4)
+    a, b = rng.normal(size=(2, 40))
+    d = np.stack([a, a, b, 0.5 * b], axis=1)  # rank 2: a fit of 3 or 4 bases repeats one
+    ys = np.stack([a + b, a - 3 * b, rng.normal(size=40)])
+    got = greedy_residuals(d, ys, 4)
+    assert np.all(np.isfinite(got)) and got[:2] == pytest.approx([0.0, 0.0], abs=1e-7)
+    assert got[2] == pytest.approx(_naive_omp(d[:, [0, 2]], ys[2], 2), abs=1e-10)
+
+
+def test_unevenly_spaced_frames_are_interpolated_as_np_interp_does():
+    t = np.cumsum(np.random.default_rng(5).uniform(0.005, 0.015, 300))
+    path = np.stack([np.sin(t), np.cos(3 * t), t**2], axis=1)
+    # the second runs past the end
+    starts, stops = np.array([t[3], t[10]]), np.array([t[200], t[-1] + 0.5])
+    even = np.linspace(t[0], t[-1], len(t))  # the same path evenly framed: arithmetic, not search
+    path_even = np.stack([np.interp(even, t, path[:, k]) for k in range(3)], axis=1)
+    for frames, values in ((t, path), (even, path_even)):
+        got = between(frames, values, starts, stops, 50)
+        for c in range(2):
+            grid = np.linspace(starts[c], stops[c], 50)
+            want = np.stack([np.interp(grid, frames, values[:, k]) for k in range(3)], axis=1)
+            assert got[c] == pytest.approx(want - want[0], abs=1e-12)
 
 
 def _recording_of(basis, start_s, duration_s, rate_hz=100.0, noise_m=1e-4, seed=0):
