@@ -12,6 +12,7 @@ from __future__ import annotations
 import functools
 import heapq
 import struct
+from operator import itemgetter
 
 import numpy as np
 
@@ -413,53 +414,48 @@ class Ros2McapWriter:
     use."""
 
     def __init__(self, handle, compression: str = "lz4") -> None:
-        from mcap.writer import CompressionType, Writer
+        from ingest._mcap_writer import McapWriter
 
         if compression not in COMPRESSIONS:
             raise ValueError(
                 f"compression must be one of {', '.join(COMPRESSIONS)}, got {compression!r}"
             )
         # LZ4 by default: an hour of raw markers is hundreds of MB, and zstd takes longer to write.
-        kind = {
-            "lz4": CompressionType.LZ4,
-            "zstd": CompressionType.ZSTD,
-            "none": CompressionType.NONE,
-        }[compression]
-        self._writer = Writer(handle, compression=kind)
+        self._writer = McapWriter(handle, compression="" if compression == "none" else compression)
         self._writer.start(profile="ros2", library="spiralkit")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
 
     def add(self, topic: str, type_name: str, data: bytes, log_time_ns: int) -> None:
+        channel = self._channels.get(topic) or self._channel(topic, type_name)
+        self._writer.add_message(channel, log_time_ns, data, log_time_ns)
+
+    def _channel(self, topic: str, type_name: str) -> int:
         if type_name not in self._schemas:
             self._schemas[type_name] = self._writer.register_schema(
                 name=type_name, encoding="ros2msg", data=DEFINITIONS[type_name].encode()
             )
-        if topic not in self._channels:
-            # /tf_static and /robot_description are latched in ROS: transient local, depth 1.
-            qos = (
-                OFFERED_QOS.replace("durability: 2", "durability: 1").replace(
-                    "depth: 0", "depth: 1"
-                )
-                if topic in LATCHED_TOPICS
-                else OFFERED_QOS
-            )
-            self._channels[topic] = self._writer.register_channel(
-                topic=topic,
-                message_encoding="cdr",
-                schema_id=self._schemas[type_name],
-                metadata={"offered_qos_profiles": qos},
-            )
-        self._writer.add_message(
-            self._channels[topic], log_time=log_time_ns, data=data, publish_time=log_time_ns
+        # /tf_static and /robot_description are latched in ROS: transient local, depth 1.
+        qos = (
+            OFFERED_QOS.replace("durability: 2", "durability: 1").replace("depth: 0", "depth: 1")
+            if topic in LATCHED_TOPICS
+            else OFFERED_QOS
         )
+        self._channels[topic] = self._writer.register_channel(
+            topic=topic,
+            message_encoding="cdr",
+            schema_id=self._schemas[type_name],
+            metadata={"offered_qos_profiles": qos},
+        )
+        return self._channels[topic]
 
     def add_merged(self, *streams) -> None:
         """Messages from several streams, each of (log_time_ns, topic, type_name, data) in time
         order, written in log-time order across them (a k-way merge: nothing is held but one message
         a stream)."""
-        for log_time, topic, type_name, data in heapq.merge(*streams, key=lambda m: m[0]):
-            self.add(topic, type_name, data, log_time)
+        add = self.add
+        for log_time, topic, type_name, data in heapq.merge(*streams, key=itemgetter(0)):
+            add(topic, type_name, data, log_time)
 
     def metadata(self, name: str, values: dict[str, str]) -> None:
         self._writer.add_metadata(name, values)
