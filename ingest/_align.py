@@ -12,7 +12,7 @@ to stop, so the onset and offset are refined against them: every pair of
 boundaries within a window around the detected ones is resampled to the
 database's samples, and the pair that k stored movements explain best wins
 (shift-invariant sparse coding, restricted to start and stop). The search is
-coarse-to-fine and batched: about 10 ms a recording.
+coarse-to-fine and batched: about 7 ms a recording.
 """
 
 from __future__ import annotations

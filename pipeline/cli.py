@@ -1945,6 +1945,7 @@ class _ThenQuiet:
 
     def exec_module(self, module) -> None:
         self.loader.exec_module(module)
+        module.__loader__ = module.__spec__.loader = self.loader  # as if loaded without the hook
         module.enable_signal_handlers(False)
 
 
