@@ -40,16 +40,17 @@ MSG = {
     "transform\n",
     "nav_msgs/Path": "std_msgs/Header header\ngeometry_msgs/PoseStamped[] poses\n",
     "sensor_msgs/JointState": (
-        "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] "
-        "effort\n"
+        "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\n"
+        "float64[] effort\n"
     ),
     "sensor_msgs/Joy": "std_msgs/Header header\nfloat32[] axes\nint32[] buttons\n",
     "tf2_msgs/TFMessage": "geometry_msgs/TransformStamped[] transforms\n",
-    "trajectory_msgs/JointTrajectory": "std_msgs/Header header\nstring[] "
-    "joint_names\nJointTrajectoryPoint[] points\n",
+    "trajectory_msgs/JointTrajectory": (
+        "std_msgs/Header header\nstring[] joint_names\nJointTrajectoryPoint[] points\n"
+    ),
     "trajectory_msgs/JointTrajectoryPoint": (
-        "float64[] positions\nfloat64[] velocities\nfloat64[] accelerations\nfloat64[] "
-        "effort\nbuiltin_interfaces/Duration time_from_start\n"
+        "float64[] positions\nfloat64[] velocities\nfloat64[] accelerations\n"
+        "float64[] effort\nbuiltin_interfaces/Duration time_from_start\n"
     ),
 }
 _BUILTIN = {
@@ -115,9 +116,9 @@ LATCHED_TOPICS = ("/tf_static", "/robot_description")
 # channel for its offered_qos_profiles, so that 'ros2 bag play' offers the topics as they were
 # published.
 OFFERED_QOS = (
-    f"- history: 3\n  depth: 0\n  reliability: 1\n  durability: 2\n  deadline:{_FOREVER}\n  "
-    f"lifespan:{_FOREVER}\n  liveliness: 1\n  liveliness_lease_duration:{_FOREVER}\n  "
-    "avoid_ros_namespace_conventions: false"
+    "- history: 3\n  depth: 0\n  reliability: 1\n  durability: 2\n"
+    f"  deadline:{_FOREVER}\n  lifespan:{_FOREVER}\n  liveliness: 1\n"
+    f"  liveliness_lease_duration:{_FOREVER}\n  avoid_ros_namespace_conventions: false"
 )
 
 

@@ -1298,8 +1298,7 @@ def study_command(
             parser=choice_parser(lambda: _study_interfaces()),
             help="A registered interface: 'spiral' (the paper's), 'direct' (the baseline), one a "
             "plugin adds; or 'counterbalanced': spiral and direct, in the order the participant's "
-            "number gives (odd: spiral "
-            "first), into OUT/spiral and OUT/direct.",
+            "number gives (odd: spiral first), into OUT/spiral and OUT/direct.",
         ),
     ] = "spiral",
     operator: Annotated[
