@@ -653,7 +653,6 @@ def select_command(
     from dictionary import SparseSelector
     from ingest import read_demonstration
     from pipeline._database import resolve_database
-    from pipeline._plots import plot_lambda_path, plot_selection
     from pipeline._select import (
         lambda_grid,
         lambda_path_rows,
@@ -677,6 +676,8 @@ def select_command(
         demo = read_demonstration(demo_path)
         path_rows = None
         if lambda_path is not None and i == 0:
+            from pipeline._plots import plot_lambda_path  # matplotlib: 0.4 s, only for a plot
+
             path_rows = lambda_path_rows(selector, db, demo, lambda_grid(db, demo, lam))
             plot_lambda_path(path_rows, lam, lambda_path)
         sel = select_demonstration(demo, db, selector)
@@ -687,6 +688,8 @@ def select_command(
         write_json(target, record)
         records.append((target, record))
     if plot is not None:
+        from pipeline._plots import plot_selection
+
         plot_selection(records[0][1], db, plot)
     payload = (
         summary(records[0][1]) | {"output": str(records[0][0])}
@@ -758,7 +761,6 @@ def refine_command(
     """Refine the stored movements towards the demonstrations (online dictionary learning)."""
     from ingest import read_demonstration
     from pipeline._database import resolve_database
-    from pipeline._plots import plot_refinement
     from pipeline._refine import RefineSettings, refine_database
 
     check_outputs({"--out": out, "--plot": plot}, (database, *(demos or []), *(held_out or [])))
@@ -793,6 +795,8 @@ def refine_command(
         )
     refined.save(out)
     if plot is not None:
+        from pipeline._plots import plot_refinement
+
         plot_refinement(db, refined, report, plot)
     lines = [
         f"wrote {out}: {report.atoms_moved} of {db.n_bases} atoms moved (most "
