@@ -10,7 +10,9 @@ database readings (tilt and tilt+phase, 96 spirals each). For every k it is
 solved by:
 
 * ``certified_best`` (dictionary._bnb): branch and bound, ``exact`` when the
-  tree is searched to the end;
+  tree is searched to the end, its leaves scored by the compiled scorer (the
+  time reported; loaded before the first case, and its one-off loading
+  measured apart, in a fresh process) and again by numpy's;
 * the exhaustive search it replaces (``exact_best``, k <= 4 only: k = 5 would
   score 6.6e8 pairs);
 * the swap search alone (the tree's first incumbent);
@@ -30,6 +32,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -112,14 +116,42 @@ def _scip(gn: np.ndarray, cn: np.ndarray, k: int, big_m: float, seconds: float):
     return np.flatnonzero(np.abs(values) > 1e-9), model.getStatus(), model.getGap()
 
 
+def _with_scorer(name: str, *args):
+    os.environ["SPIRALKIT_LEAF_SCORER"] = name
+    try:
+        return _timed(certified_best, *args)
+    finally:
+        del os.environ["SPIRALKIT_LEAF_SCORER"]
+
+
+def _cold_start_s() -> float:
+    """What loading the compiled scorer costs a fresh process: import and a first call, less
+    numpy's import."""
+    load = (
+        "import time, numpy as np; t = time.perf_counter(); "
+        "from dictionary._leaf_kernel import best_pairs; "
+        "best_pairs(np.eye(4), np.zeros((1, 1, 4)), np.zeros((1, 4)), np.ones((1, 4)), "
+        "np.ones(1), np.zeros(1, dtype=np.int64), 1e-4); print(time.perf_counter() - t)"
+    )
+    runs = [
+        subprocess.run([sys.executable, "-c", load], capture_output=True, text=True, check=True)
+        for _ in range(3)
+    ]
+    return float(np.median([float(r.stdout) for r in runs]))
+
+
 def _case(d, y, k: int, scip: tuple[bool, float]) -> dict:
     gram, c, energy = d.T @ d, d.T @ y, float(y @ y)
-    tree, tree_ms = _timed(certified_best, gram, c, energy, k)
+    tree, tree_ms = _with_scorer("compiled", gram, c, energy, k)
     ours = set(tree.support.tolist())
+    numpy_tree, numpy_ms = _with_scorer("numpy", gram, c, energy, k)
     row: dict = {
         "k": k,
         "exact": tree.exact,
         "bnb_ms": tree_ms,
+        "numpy_ms": numpy_ms,
+        "numpy_same": set(numpy_tree.support.tolist()) == ours
+        and np.allclose(np.sort(numpy_tree.weights), np.sort(tree.weights), rtol=0, atol=1e-9),
         "error": tree.relative_error,
         "pairs": tree.candidates,
     }
@@ -165,6 +197,9 @@ def _summary(rows: list[dict]) -> dict:
             "bnb_ms_median": float(np.median(bnb)),
             "bnb_ms_max": float(bnb.max()),
             "swap_found_optimum": sum(r["swap_same"] for r in mine if r["exact"]),
+            "numpy_ms_median": float(np.median([r["numpy_ms"] for r in mine])),
+            "numpy_over_bnb": float(np.median([r["numpy_ms"] / r["bnb_ms"] for r in mine])),
+            "numpy_same": sum(r["numpy_same"] for r in mine),
         }
         if "exhaustive_ms" in mine[0]:
             full = np.array([r["exhaustive_ms"] for r in mine])
@@ -205,6 +240,11 @@ def _print(summary: dict) -> None:
             f"{s['bnb_ms_median']:.0f} ms, max {s['bnb_ms_max']:.0f} ms; the swap search alone "
             f"found the optimum {s['swap_found_optimum']} times"
         )
+        print(
+            f"  the same tree scored by numpy: median {s['numpy_ms_median']:.0f} ms "
+            f"({s['numpy_over_bnb']:.1f}x), the same support and weights "
+            f"{s['numpy_same']}/{s['cases']}"
+        )
         if "exhaustive_ms_median" in s:
             print(
                 f"  exhaustive search: median {s['exhaustive_ms_median']:.0f} ms, "
@@ -237,6 +277,12 @@ def main() -> None:
     parser.add_argument("--scip-seconds", type=float, default=30.0)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
+    cold_start = _cold_start_s()
+    rng = np.random.default_rng(0)
+    warm = rng.normal(size=(30, 12))
+    _with_scorer(
+        "compiled", warm.T @ warm, warm.T @ warm[:, 0], float(warm[:, 0] @ warm[:, 0]), 4
+    )  # loaded, not timed
     rows = []
     for reading, db in _databases().items():
         for i, y in enumerate(_demonstrations(db, args.n)):
@@ -250,8 +296,10 @@ def main() -> None:
                 )
     summary = _summary(rows)
     if args.json:
-        print(json.dumps({"summary": summary, "cases": rows}, indent=1, default=str))
+        out = {"summary": summary, "cold_start_s": cold_start, "cases": rows}
+        print(json.dumps(out, indent=1, default=str))
         return
+    print(f"loading the compiled scorer: {cold_start:.2f} s, once a process")
     _print(summary)
 
 

@@ -25,12 +25,20 @@ what came before. The leaf keeps a necessary condition for that (det G_SS >
 DEGENERATE^(k-2)); the winner of each leaf is checked in full, so the
 optimum is the exhaustive search's, support for support.
 
+The leaves are scored by one of two scorers with the same arithmetic: numpy's
+(a dozen passes over each leaf's table, both triangles) or a compiled loop
+(``dictionary._leaf_kernel``, numba; each pair read once), 2.5 times faster at
+k = 4. Loading the compiled one costs a process 0.6 s, so it is loaded only
+once numpy has spent that much (``_leaf_engine``).
+
 The search counts the pairs it scores; past ``max_pairs`` it stops and
 returns the best admissible support found, flagged ``exact=False``.
 """
 
 from __future__ import annotations
 
+import os
+import time
 from itertools import combinations
 from math import comb
 
@@ -51,12 +59,45 @@ from dictionary._subsets import (
 MAX_PAIRS = 100_000_000
 MAX_NODES = 2_000_000  # nodes a level may keep (each leaf holds up to C(N, 2) pairs)
 NODE_BATCH = 400_000  # node-basis cells expanded at once (a bound batch of 50 MB at k = 6)
-# leaf pairs scored per array operation: fewer, larger calls beat cache-sized ones
+# leaf pairs numpy scores per array operation: fewer, larger calls beat cache-sized ones
 CHUNK = 1_048_576
+LEAF_BATCH = 8192  # leaves the compiled scorer takes at once (25 MB of coordinates at k = 5)
 # a tail basis this close to the span of the later ones ends the tail bounds (they stay E)
 PIVOT = 1e-9
 # a node is cut only when its bound is below the incumbent by this share of the energy
 MARGIN = 1e-9
+
+
+# What loading the compiled scorer costs a process (numba's import and the first call of its
+# cached code: 0.6 s here, docs/algorithms.md), against what numpy spends on a pair.
+COLD_START_S = 0.6
+NUMPY_S_PER_PAIR = 14e-9
+# SPIRALKIT_LEAF_SCORER: "auto" (the rule below), "numpy" or "compiled"
+_ENGINE: dict = {"numpy_s": 0.0, "kernel": None, "failed": False}
+
+
+def _leaf_engine(pairs: int):
+    """The compiled leaf scorer, or None for numpy's.
+
+    ``auto`` rents before it buys: numpy scores the leaves until this process has spent (or this
+    search alone would spend) what loading the compiled scorer costs, then the scorer is loaded
+    and kept. One k = 4 selection (50 ms in numpy) never pays the 0.6 s load; a batch or a loop
+    does after a dozen, and k = 5 at once; no process spends more than twice the better choice.
+    """
+    choice = os.environ.get("SPIRALKIT_LEAF_SCORER", "auto")
+    if choice == "numpy" or _ENGINE["failed"]:
+        return None
+    if _ENGINE["kernel"] is None:
+        cost = _ENGINE["numpy_s"] + pairs * NUMPY_S_PER_PAIR
+        if choice != "compiled" and cost < COLD_START_S:
+            return None
+        try:
+            from dictionary._leaf_kernel import best_pairs
+        except ImportError:  # numba missing or broken on this platform: numpy's scorer is exact too
+            _ENGINE["failed"] = True
+            return None
+        _ENGINE["kernel"] = best_pairs
+    return _ENGINE["kernel"]
 
 
 def _quadratic(g: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -203,7 +244,7 @@ class _Search:
                 )
                 children = np.concatenate([nodes[start + rows], cols[:, None]], axis=1)
                 grown.append(children[tails.bound(children) > cut])
-            nodes = np.concatenate(grown)
+            nodes = np.concatenate(grown) if grown else np.zeros((0, m), dtype=int)
             # a tree this wide would not be searched within the budget anyway
             if len(nodes) > MAX_NODES:
                 return None
@@ -216,24 +257,14 @@ class _Search:
         nodes = self.prefixes()
         if nodes is None:
             return False
-        jobs = []
-        for b in np.unique(nodes[:, -1]):
-            length = self.n - b - 1
-            block = nodes[nodes[:, -1] == b]
-            step = max(1, CHUNK // (length * length))
-            jobs += [
-                (block[i : i + step], int(b)) for i in range(0, len(block), step) if length >= 2
-            ]
-        scores = [self._score(*job) for job in jobs]
-        self.pairs += int(sum(len(part) * _pairs(self.n, np.array([b]))[0] for part, b in jobs))
-        values = np.concatenate([v for v, _ in scores]) if scores else np.zeros(0)
-        where = np.concatenate([w for _, w in scores]) if scores else np.zeros(0, int)
-        leaves = [(part[i], b) for part, b in jobs for i in range(len(part))]
+        nodes = nodes[self.n - 1 - nodes[:, -1] >= 2]  # a leaf needs a pair after its last basis
+        self.pairs += int(_pairs(self.n, nodes[:, -1]).sum())
+        values, where = self._score(nodes)
         for row in np.argsort(-values, kind="stable"):
             if not values[row] > self.best_value:
                 break
-            t, b = leaves[row]
-            self._settle(t, b, float(values[row]), int(where[row]))
+            t = nodes[row]
+            self._settle(t, int(t[-1]), float(values[row]), int(where[row]))
         return True
 
     def _settle(self, t: np.ndarray, b: int, value: float, flat: int) -> None:
@@ -256,7 +287,36 @@ class _Search:
         projected = self._projected(t[None], b)
         return (self._gains(projected, t[None], b, strict=True)[0] + projected[0][0]).ravel()
 
-    def _score(self, part: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray]:
+    def _score(self, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per leaf: the best value and its flat (i * L + j) place in the tail's pair table, by the
+        compiled scorer once it pays for its loading (``_leaf_engine``), else numpy."""
+        kernel = _leaf_engine(int(_pairs(self.n, nodes[:, -1]).sum()))
+        if kernel is not None:
+            return self._score_compiled(kernel, nodes)
+        start = time.perf_counter()
+        values, where = np.empty(len(nodes)), np.empty(len(nodes), dtype=np.int64)
+        for b in np.unique(nodes[:, -1]):
+            rows = np.flatnonzero(nodes[:, -1] == b)
+            step = max(1, CHUNK // (self.n - b - 1) ** 2)
+            for at in range(0, len(rows), step):
+                part = rows[at : at + step]
+                values[part], where[part] = self._score_numpy(nodes[part], int(b))
+        _ENGINE["numpy_s"] += time.perf_counter() - start
+        return values, where
+
+    def _score_compiled(self, kernel, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        values = np.empty(len(nodes))
+        where = np.empty(len(nodes), dtype=np.int64)
+        floor = DEGENERATE ** (self.k - 2)
+        for start in range(0, len(nodes), LEAF_BATCH):
+            part = nodes[start : start + LEAF_BATCH]
+            explained, r, d, w, det_t = self._projected(part, -1)
+            best, at = kernel(self.gp, np.stack(w, axis=1), r, d, det_t, part[:, -1], floor)
+            values[start : start + len(part)] = best + explained
+            where[start : start + len(part)] = at
+        return values, where
+
+    def _score_numpy(self, part: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray]:
         """Per leaf: the best value and its flat (i * L + j) place in the tail's pair table.
 
         The table is symmetric in i and j, so not all of it is scored: the top half of the rows

@@ -9,6 +9,15 @@ import pytest
 from dictionary import SparseSelector, best_subset, certified_best, exact_best, swap_search
 from dictionary._bnb import admissible
 
+SCORERS = ["numpy", "compiled"]
+
+
+@pytest.fixture(params=SCORERS)
+def scorer(request, monkeypatch):
+    """Each proof is checked with both leaf scorers: numpy's and the compiled one."""
+    monkeypatch.setenv("SPIRALKIT_LEAF_SCORER", request.param)
+    return request.param
+
 
 def _problem(seed: int, n_rows: int = 60, n_bases: int = 16, twins: int = 3):
     """Random bases with a few near-twins (the database's rotated spirals are alike in the same
@@ -37,7 +46,7 @@ def _brute_force(gram, c, energy, k):
 
 @pytest.mark.parametrize("seed", range(6))
 @pytest.mark.parametrize("k", [3, 4])
-def test_the_same_support_and_weights_as_the_exhaustive_search(seed, k):
+def test_the_same_support_and_weights_as_the_exhaustive_search(seed, k, scorer):
     gram, c, energy = _problem(seed)
     tree, full = certified_best(gram, c, energy, k), exact_best(gram, c, energy, k)
     assert tree.exact
@@ -48,7 +57,7 @@ def test_the_same_support_and_weights_as_the_exhaustive_search(seed, k):
 
 @pytest.mark.parametrize("seed", range(3))
 @pytest.mark.parametrize("k", [5, 6])
-def test_beyond_the_exhaustive_search_it_is_the_optimum_of_every_subset(seed, k):
+def test_beyond_the_exhaustive_search_it_is_the_optimum_of_every_subset(seed, k, scorer):
     gram, c, energy = _problem(seed + 10, n_bases=13)
     tree = certified_best(gram, c, energy, k)
     support, error = _brute_force(gram, c, energy, k)
@@ -67,7 +76,7 @@ def test_a_spent_budget_gives_up_the_certificate_not_the_answer():
     assert admissible(gram / np.outer(scale, scale), bounded.support)
 
 
-def test_the_winner_is_never_a_cancelling_pair():
+def test_the_winner_is_never_a_cancelling_pair(scorer):
     """A support the rule refuses (two columns 0.1 degrees apart) never wins, however much it
     explains."""
     rng = np.random.default_rng(4)
@@ -81,7 +90,7 @@ def test_the_winner_is_never_a_cancelling_pair():
         assert set(fit.support.tolist()) == set(exact_best(gram, c, energy, k).support.tolist())
 
 
-def test_on_the_database_the_tree_proves_what_the_exhaustive_search_finds(database):
+def test_on_the_database_the_tree_proves_what_the_exhaustive_search_finds(database, scorer):
     """A demonstration drawn off the database's grid (another radius law and phase) against 96
     spirals."""
     t = np.linspace(0, 1, database.n_samples)
@@ -134,3 +143,76 @@ def test_the_scored_blocks_hold_every_pair_of_a_tail(length):
         sum((r.stop - r.start) * (c.stop - c.start) for r, c in _blocks(length))
         <= 0.8 * length**2 + 256
     )
+
+
+def _leaves(gram, c, energy, k):
+    from dictionary._bnb import _Search
+
+    search = _Search(gram, c, energy, k, 10**9)
+    nodes = search.prefixes()
+    return search, nodes[search.n - 1 - nodes[:, -1] >= 2]
+
+
+@pytest.mark.parametrize("k", [3, 4, 5])
+def test_both_scorers_give_every_leaf_the_same_best_pair(k, monkeypatch):
+    """The compiled scorer reads each pair once, numpy's scores both triangles; per leaf the value
+    agrees to rounding and the pair is the same, near-twins and degenerate pairs included."""
+    gram, c, energy = _problem(k, n_bases=22, twins=5)
+    search, nodes = _leaves(gram, c, energy, k)
+    scored = {}
+    for name in SCORERS:
+        monkeypatch.setenv("SPIRALKIT_LEAF_SCORER", name)
+        scored[name] = search._score(nodes)
+    (numpy_values, numpy_at), (compiled_values, compiled_at) = scored["numpy"], scored["compiled"]
+    assert len(nodes) >= 20  # k = 3: every single basis but the last two
+    np.testing.assert_allclose(compiled_values, numpy_values, rtol=0, atol=1e-12 * energy)
+    lengths = search.n - 1 - nodes[:, -1]
+    # numpy's winner may be the same pair read the other way round, (j, i)
+    pairs = {
+        name: [
+            frozenset(divmod(int(at), int(length)))
+            for at, length in zip(where, lengths, strict=True)
+        ]
+        for name, where in (("numpy", numpy_at), ("compiled", compiled_at))
+    }
+    assert pairs["numpy"] == pairs["compiled"]
+
+
+def test_the_compiled_scorer_is_loaded_once_numpy_has_spent_its_cost(monkeypatch):
+    from dictionary import _bnb
+
+    monkeypatch.setenv("SPIRALKIT_LEAF_SCORER", "auto")
+    monkeypatch.setattr(_bnb, "_ENGINE", {"numpy_s": 0.0, "kernel": None, "failed": False})
+    one_selection = 3_300_000  # k = 4 of 96: about 50 ms in numpy
+    assert _bnb._leaf_engine(one_selection) is None
+    _bnb._ENGINE["numpy_s"] = _bnb.COLD_START_S
+    assert _bnb._leaf_engine(one_selection) is not None
+    monkeypatch.setattr(_bnb, "_ENGINE", {"numpy_s": 0.0, "kernel": None, "failed": False})
+    assert _bnb._leaf_engine(60_000_000) is not None  # k = 5: worth it at once
+
+
+def test_without_numba_the_tree_scores_in_numpy(monkeypatch):
+    import sys
+
+    from dictionary import _bnb
+
+    monkeypatch.setenv("SPIRALKIT_LEAF_SCORER", "compiled")
+    monkeypatch.setattr(_bnb, "_ENGINE", {"numpy_s": 0.0, "kernel": None, "failed": False})
+    monkeypatch.setitem(sys.modules, "numba", None)
+    monkeypatch.delitem(sys.modules, "dictionary._leaf_kernel", raising=False)
+    assert _bnb._leaf_engine(10**9) is None
+    gram, c, energy = _problem(3)
+    fit = certified_best(gram, c, energy, 4)
+    assert fit.exact
+    assert set(fit.support.tolist()) == set(exact_best(gram, c, energy, 4).support.tolist())
+
+
+def test_a_level_the_incumbent_cuts_whole_ends_the_tree_with_no_leaves():
+    from dictionary._bnb import _Search
+
+    gram, c, energy = _problem(1)
+    search = _Search(gram, c, energy, 5, 10**9)
+    search.best_value = 2 * energy  # nothing can beat it: every node is cut at the first level
+    leaves = search.prefixes()
+    assert leaves is not None and leaves.shape == (0, 3)
+    assert search.run()
