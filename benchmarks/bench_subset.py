@@ -130,8 +130,8 @@ def _cold_start_s() -> float:
     load = (
         "import time, numpy as np; t = time.perf_counter(); "
         "from dictionary._leaf_kernel import best_pairs; "
-        "best_pairs(np.eye(4), np.zeros((1, 1, 4)), np.zeros((1, 4)), np.ones((1, 4)), "
-        "np.ones(1), np.zeros(1, dtype=np.int64), 1e-4); print(time.perf_counter() - t)"
+        "best_pairs(np.eye(4), np.ones(4), np.zeros((1, 1), dtype=np.int64), 1e-4); "
+        "print(time.perf_counter() - t)"
     )
     runs = [
         subprocess.run([sys.executable, "-c", load], capture_output=True, text=True, check=True)

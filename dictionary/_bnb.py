@@ -27,7 +27,7 @@ optimum is the exhaustive search's, support for support.
 
 The leaves are scored by one of two scorers with the same arithmetic: numpy's
 (a dozen passes over each leaf's table, both triangles) or a compiled loop
-(``dictionary._leaf_kernel``, numba; each pair read once), 2.5 times faster at
+(``dictionary._leaf_kernel``, numba; each pair read once), 3 times faster at
 k = 4. Loading the compiled one costs a process 0.6 s, so it is loaded only
 once numpy has spent that much (``_leaf_engine``).
 
@@ -61,7 +61,6 @@ MAX_NODES = 2_000_000  # nodes a level may keep (each leaf holds up to C(N, 2) p
 NODE_BATCH = 400_000  # node-basis cells expanded at once (a bound batch of 50 MB at k = 6)
 # leaf pairs numpy scores per array operation: fewer, larger calls beat cache-sized ones
 CHUNK = 1_048_576
-LEAF_BATCH = 8192  # leaves the compiled scorer takes at once (25 MB of coordinates at k = 5)
 # a tail basis this close to the span of the later ones ends the tail bounds (they stay E)
 PIVOT = 1e-9
 # a node is cut only when its bound is below the incumbent by this share of the energy
@@ -81,7 +80,7 @@ def _leaf_engine(pairs: int):
 
     ``auto`` rents before it buys: numpy scores the leaves until this process has spent (or this
     search alone would spend) what loading the compiled scorer costs, then the scorer is loaded
-    and kept. One k = 4 selection (50 ms in numpy) never pays the 0.6 s load; a batch or a loop
+    and kept. One k = 4 selection (60 ms in numpy) never pays the 0.6 s load; a batch or a loop
     does after a dozen, and k = 5 at once; no process spends more than twice the better choice.
     """
     choice = os.environ.get("SPIRALKIT_LEAF_SCORER", "auto")
@@ -305,16 +304,7 @@ class _Search:
         return values, where
 
     def _score_compiled(self, kernel, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        values = np.empty(len(nodes))
-        where = np.empty(len(nodes), dtype=np.int64)
-        floor = DEGENERATE ** (self.k - 2)
-        for start in range(0, len(nodes), LEAF_BATCH):
-            part = nodes[start : start + LEAF_BATCH]
-            explained, r, d, w, det_t = self._projected(part, -1)
-            best, at = kernel(self.gp, np.stack(w, axis=1), r, d, det_t, part[:, -1], floor)
-            values[start : start + len(part)] = best + explained
-            where[start : start + len(part)] = at
-        return values, where
+        return kernel(self.gp, self.cp, np.ascontiguousarray(nodes), DEGENERATE ** (self.k - 2))
 
     def _score_numpy(self, part: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray]:
         """Per leaf: the best value and its flat (i * L + j) place in the tail's pair table.

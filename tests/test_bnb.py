@@ -183,7 +183,7 @@ def test_the_compiled_scorer_is_loaded_once_numpy_has_spent_its_cost(monkeypatch
 
     monkeypatch.setenv("SPIRALKIT_LEAF_SCORER", "auto")
     monkeypatch.setattr(_bnb, "_ENGINE", {"numpy_s": 0.0, "kernel": None, "failed": False})
-    one_selection = 3_300_000  # k = 4 of 96: about 50 ms in numpy
+    one_selection = 3_300_000  # k = 4 of 96: about 60 ms in numpy
     assert _bnb._leaf_engine(one_selection) is None
     _bnb._ENGINE["numpy_s"] = _bnb.COLD_START_S
     assert _bnb._leaf_engine(one_selection) is not None
