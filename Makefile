@@ -45,12 +45,14 @@ test-lowest: $(STAMP)
 	$(BIN)/uv venv --quiet .venv-lowest --python $(PYTHON)
 	$(BIN)/uv pip install --quiet --python .venv-lowest/bin/python --resolution lowest-direct -e '.[dev]'
 	.venv-lowest/bin/python -m pytest -m "not slow" -q -n 2 --dist loadfile
+	rm -rf .venv-lowest  # rebuilt by every run: not 2 GB left behind
 
 test-newest: $(STAMP)
 	rm -rf .venv-newest
 	$(BIN)/uv venv --quiet .venv-newest --python $(PYTHON)
 	$(BIN)/uv pip install --quiet --python .venv-newest/bin/python --resolution highest --upgrade -e '.[dev]'
 	.venv-newest/bin/python -m pytest -m "not slow" -q -n 2 --dist loadfile
+	rm -rf .venv-newest
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
