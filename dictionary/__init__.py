@@ -24,7 +24,8 @@ _WHERE = {
     "SELECT_OPTIONS": "dictionary._select_options",
     "SCHEMA_VERSION": "dictionary._database",
     "Selection": "dictionary._select",
-    "SparseSelector": "dictionary._select",
+    "Selector": "dictionary._select",
+    "SparseSelector": "dictionary._estimator",
     "SpiralFamily": "dictionary._spirals",
     "FAMILIES": "dictionary.families",
     "Family": "dictionary.families",
@@ -59,6 +60,7 @@ if TYPE_CHECKING:  # the same names, for type checkers (lazy imports hide them)
     from dictionary._bnb import best_subset, certified_best
     from dictionary._database import SCHEMA_VERSION, MovementDatabase, load_database
     from dictionary._errors import DatabaseError, InputError, as_flags, printable
+    from dictionary._estimator import SparseSelector
     from dictionary._greedy import greedy_residuals
     from dictionary._refine import OnlineDictionaryLearning, total_objective
     from dictionary._select import (
@@ -66,7 +68,7 @@ if TYPE_CHECKING:  # the same names, for type checkers (lazy imports hide them)
         POOR_FIT,
         LassoProblem,
         Selection,
-        SparseSelector,
+        Selector,
         kkt_violation,
         lasso_objective,
     )
@@ -111,6 +113,7 @@ __all__ = [
     "MovementDatabase",
     "OnlineDictionaryLearning",
     "Selection",
+    "Selector",
     "SparseSelector",
     "SpiralFamily",
     "FAMILIES",

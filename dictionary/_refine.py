@@ -37,7 +37,7 @@ from sklearn.utils import check_random_state
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from dictionary._errors import DatabaseError
-from dictionary._select import PAPER_LAMBDA, SparseSelector
+from dictionary._select import PAPER_LAMBDA, Selector
 
 
 def _project(atom: np.ndarray, max_norm: float, n_dims: int) -> np.ndarray:
@@ -47,13 +47,13 @@ def _project(atom: np.ndarray, max_norm: float, n_dims: int) -> np.ndarray:
     return atom * (max_norm / norm) if norm > max_norm else atom
 
 
-def _code(selector: SparseSelector, d: np.ndarray, y: np.ndarray) -> np.ndarray:
+def _code(selector: Selector, d: np.ndarray, y: np.ndarray) -> np.ndarray:
     """The lasso's x* for y; 0 for y = 0, which the selection refuses as no movement but a code
     has."""
     return selector.fit(d, y).coef_ if np.any(y) else np.zeros(d.shape[1])
 
 
-def total_objective(d: np.ndarray, ys: np.ndarray, selector: SparseSelector) -> float:
+def total_objective(d: np.ndarray, ys: np.ndarray, selector: Selector) -> float:
     """sum_t min_x ||y_t - D x||^2 + lam ||x||_1 over the demonstrations ys (n, n_features), lam the
     selector's.
 
@@ -61,7 +61,7 @@ def total_objective(d: np.ndarray, ys: np.ndarray, selector: SparseSelector) -> 
     ----------
     d : ndarray of shape (3M, N)
     ys : ndarray of shape (n, 3M)
-    selector : SparseSelector
+    selector : Selector or SparseSelector
 
     Returns
     -------
@@ -173,7 +173,7 @@ class OnlineDictionaryLearning(TransformerMixin, BaseEstimator):
         self._check(d, ys)
         frozen = np.zeros(d.shape[1], dtype=bool)
         frozen[list(self.frozen)] = True
-        selector = SparseSelector.lasso(self.lam)
+        selector = Selector.lasso(self.lam)
         # a fresh order each pass, reproducibly
         rng = np.random.default_rng([self._order_seed, self.n_steps_])
         for i in rng.permutation(len(ys)):
@@ -193,7 +193,7 @@ class OnlineDictionaryLearning(TransformerMixin, BaseEstimator):
         n_bases)."""
         check_is_fitted(self, "dictionary_")
         ys = self._demonstrations(X, first=False)
-        selector = SparseSelector.lasso(self.lam)
+        selector = Selector.lasso(self.lam)
         return np.array([_code(selector, self.dictionary_, y) for y in ys]).reshape(len(ys), -1)
 
     def _demonstrations(self, X, first: bool) -> np.ndarray:
@@ -224,7 +224,7 @@ class OnlineDictionaryLearning(TransformerMixin, BaseEstimator):
         self._max_norm = np.linalg.norm(d, axis=0)
         self.dictionary_ = d
         if not getattr(self, "objective_", None):
-            self.objective_ = [total_objective(d, ys, SparseSelector.lasso(self.lam))]
+            self.objective_ = [total_objective(d, ys, Selector.lasso(self.lam))]
 
     def _seed(self) -> int:
         """The int that orders the passes: ``seed`` or ``random_state`` as given, else one drawn

@@ -37,8 +37,6 @@ from typing import Any
 import clarabel
 import numpy as np
 import scipy.sparse as sparse
-from sklearn.base import BaseEstimator, RegressorMixin
-from sklearn.utils.validation import check_is_fitted, validate_data
 
 from dictionary._bnb import best_subset
 from dictionary._errors import DatabaseError, InputError
@@ -61,6 +59,25 @@ BISECTIONS = 40
 SOLVER_TOL = 1e-10
 WORKING_SET_START = 8
 WORKING_SET_ROUNDS = 8
+_PARAMS = ("lam", "k", "topk", "method", "max_bases", "warp", "warp_slope")  # __init__'s
+
+
+def _plain_arrays(d, y) -> tuple[np.ndarray, np.ndarray]:
+    """D and y as float arrays of matching, finite shapes, else one line (``DatabaseError``)."""
+    d, y = np.asarray(d), np.asarray(y)
+    if d.ndim != 2 or y.ndim != 1:
+        raise DatabaseError(
+            f"the database must be a matrix and the demonstration a vector; got {d.ndim} and "
+            f"{y.ndim} dimensions"
+        )
+    if len(y) != len(d):
+        raise DatabaseError(f"demonstration has {len(y)} values, the database {len(d)} per basis")
+    if not (np.issubdtype(d.dtype, np.number) and np.issubdtype(y.dtype, np.number)):
+        raise DatabaseError("the database and the demonstration must be numbers")
+    d, y = d.astype(float, copy=False), y.astype(float, copy=False)
+    if not (np.isfinite(d).all() and np.isfinite(y).all()):
+        raise DatabaseError("the database or the demonstration holds NaN or infinity")
+    return d, y
 
 
 def lasso_objective(d: np.ndarray, y: np.ndarray, x: np.ndarray, lam: float) -> float:
@@ -360,41 +377,19 @@ class Selection:
         ]
 
 
-class SparseSelector(RegressorMixin, BaseEstimator):
-    """Select a few stored movements for a demonstration, the scikit-learn way.
+class Selector:
+    """The selection rules and their fit, with no scikit-learn in sight: what the command line runs
+    (scikit-learn's import costs a command about a second). ``SparseSelector`` is this and
+    scikit-learn's estimator API (its input checks, ``get_params``, ``clone``, ``predict``,
+    ``score``); the parameters, attributes and results are the same.
 
-    The defaults fit people's own spirals best on held-out generated ones
-    (docs/selection.md); ``SparseSelector.paper()`` applies the paper's rules
-    (``PAPER_RULES``: the four largest |x*| on the demonstration's timing).
+    ``fit`` takes float arrays, D of shape (n_features, n_bases) and y of shape (n_features,), and
+    refuses anything else in one line (``DatabaseError``).
 
     Parameters
     ----------
-    lam : float, default 0.001
-        The paper's lambda, in ``||y - D x||^2 + lam ||x||_1`` with metres.
-    k : int, default 4
-        How many bases to keep (the gamepad's four axes).
-    topk : {"best", "magnitude", "refit", "path"}, default "best"
-        ``best`` keeps the k bases whose refit error is least over all
-        admissible k-subsets (branch and bound, dictionary._bnb);
-        ``magnitude`` keeps the k largest |x*| with their lasso weights, as in
-        the paper; ``refit`` keeps those k bases but refits their weights by
-        least squares; ``path`` keeps the first k bases to enter along the
-        lasso path, refit.
-    method : {"clarabel", "cvxpy"}, default "clarabel"
-        Clarabel's API on a working set of bases (fast), or the Gram form
-        compiled in cvxpy; both reach the same certified optimum.
-    max_bases : int or None, default None
-        Raise lambda (bisection on the path, from ``lam`` to lambda_max) until
-        fewer than ``max_bases`` weights are non-zero; ``selection_.lam`` is
-        the lambda used.
-    warp : {"dp", "none"}, default "dp"
-        ``dp`` alternates the code with a monotone time warp of the
-        demonstration (dictionary._warp), slopes within [1/warp_slope, warp_slope];
-        ``none`` takes the demonstration's timing as it is. A warp needs ``y``
-        to be a trajectory (x, y, z per sample); give ``warp="none"`` for
-        other regression data.
-    warp_slope : float, default 2.0
-        The warp's largest speed-up or slow-down.
+    lam, k, topk, method, max_bases, warp, warp_slope
+        As ``SparseSelector``'s.
 
     Attributes
     ----------
@@ -423,16 +418,21 @@ class SparseSelector(RegressorMixin, BaseEstimator):
         self.warp_slope = warp_slope
 
     @classmethod
-    def paper(cls, **params: Any) -> SparseSelector:
+    def paper(cls, **params: Any) -> Selector:
         """The paper's selector: its lambda and k, the four largest |x*|, the demonstration's
         timing."""
         return cls(**(PAPER_RULES | params))
 
     @classmethod
-    def lasso(cls, lam: float = PAPER_LAMBDA) -> SparseSelector:
+    def lasso(cls, lam: float = PAPER_LAMBDA) -> Selector:
         """The lasso's code alone, on the demonstration's timing, with no subset search: what
         refinement and objectives need (``coef_`` is x*)."""
         return cls(lam=lam, topk="magnitude", warp="none")
+
+    def replaced(self, **changes: Any) -> Selector:
+        """A new selector of the same class with these rules changed (scikit-learn's ``clone`` and
+        ``set_params``, without scikit-learn)."""
+        return type(self)(**({name: getattr(self, name) for name in _PARAMS} | changes))
 
     def _check_params(self) -> None:
         try:
@@ -453,29 +453,18 @@ class SparseSelector(RegressorMixin, BaseEstimator):
             p = self._problem = LassoProblem(d, self.method)
         return p
 
-    def fit(self, d: np.ndarray, y: np.ndarray, warm: np.ndarray | None = None) -> SparseSelector:
+    def fit(self, d: np.ndarray, y: np.ndarray, warm: np.ndarray | None = None) -> Selector:
         """Solve the lasso for target y of shape (n_features,) against D of shape (n_features,
         n_bases).
 
         warm : optional basis indices to start the working set with.
         """
         self._check_params()
-        # plain arrays of the wrong length: say it as the toolkit does
-        if (
-            isinstance(d, np.ndarray)
-            and isinstance(y, np.ndarray)
-            and d.ndim == 2
-            and y.ndim == 1
-            and len(y) != len(d)
-        ):
-            raise DatabaseError(
-                f"demonstration has {len(y)} values, the database {len(d)} per basis"
-            )
-        # scikit-learn's own checks (shapes, NaN, y given, a column y) and n_features_in_:
-        try:
-            d, y = validate_data(self, d, y, y_numeric=True, dtype=float)
-        except ValueError as exc:  # still a ValueError for scikit-learn; one line for the CLI
-            raise DatabaseError(str(exc).splitlines()[0]) from None
+        d, y = _plain_arrays(d, y)
+        return self._fit(d, y, warm)
+
+    def _fit(self, d: np.ndarray, y: np.ndarray, warm: np.ndarray | None) -> Selector:
+        """``fit`` on checked arrays."""
         if not np.any(y):
             raise DatabaseError("demonstration is empty: every value is 0")
         problem = self.problem_for(d)
@@ -675,13 +664,6 @@ class SparseSelector(RegressorMixin, BaseEstimator):
             exact=exact,
             target=y,
         )
-
-    def predict(self, X: np.ndarray) -> np.ndarray:
-        """D x* for the rows of X (shape (n_features, n_bases) -> (n_features,)); no intercept, as
-        in the paper."""
-        check_is_fitted(self, "coef_")
-        X = validate_data(self, X, reset=False, dtype=float)
-        return X @ self.coef_
 
     def lambda_path(self, d: np.ndarray, y: np.ndarray, lambdas: np.ndarray) -> list[Selection]:
         """Fit once per lambda on the same compiled problem; the estimator ends fitted at the last

@@ -39,7 +39,7 @@ from dictionary import (
     POOR_FIT,
     SELECT_OPTIONS,
     DatabaseError,
-    SparseSelector,
+    Selector,
     file_sha256,
 )
 from ingest import (
@@ -107,11 +107,11 @@ def _ingest_options(options: dict, db) -> IngestOptions:
     return IngestOptions(**values, n_samples=db.n_samples, duration_s=db.duration_s)
 
 
-def _selector(state, options: dict) -> SparseSelector:
+def _selector(state, options: dict) -> Selector:
     params = SELECT_OPTIONS.fields(options, SELECT_OPTIONS.names)
     key = tuple(sorted(params.items()))
     if key not in state["selectors"]:
-        state["selectors"][key] = SparseSelector(**params)
+        state["selectors"][key] = Selector(**params)
     return state["selectors"][key]
 
 

@@ -7,7 +7,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from dictionary import SparseSelector
+from dictionary import Selector
 from ingest import IngestError, IngestOptions, ingest_file, write_demonstration
 from pipeline._database import REPO_ROOT, resolve_database, robot_frame
 from pipeline._play import play_selection
@@ -119,7 +119,7 @@ def run_demo(
         f"ingested {recording.name}: {demo.quality['frames']} frames, movement "
         f"{demo.quality['duration_s']:.2f} s"
     )
-    sel = select_demonstration(demo, db, SparseSelector.paper() if paper else SparseSelector())
+    sel = select_demonstration(demo, db, Selector.paper() if paper else Selector())
     record = selection_record(sel, demo, db, db_path, files["demonstration.mcap"])
     write_json(files["selection.json"], record)
     plot_selection(record, db, files["selection.png"])

@@ -25,7 +25,7 @@ from typing import Any, TypedDict
 
 import numpy as np
 
-from dictionary import MovementDatabase, SelectionFile, SparseSelector
+from dictionary import MovementDatabase, SelectionFile, Selector
 from ingest import IngestOptions, ingest_file
 from pipeline._command_options import FIGURES_OPTIONS
 from pipeline._database import resolve_database
@@ -55,7 +55,7 @@ def _selections(
 ) -> dict[str, Path]:
     """Each shipped sample ingested and selected (the paper's three demonstrations) on ``db`` (read
     from ``db_path``), by the defaults or, with ``paper``, by the paper's rules."""
-    selector = SparseSelector.paper() if paper else SparseSelector()
+    selector = Selector.paper() if paper else Selector()
     found = {}
     for sample in SAMPLES:
         options = IngestOptions(**SAMPLE_OPTIONS, n_samples=db.n_samples, duration_s=db.duration_s)

@@ -15,7 +15,7 @@ from dictionary import (
     DatabaseError,
     MovementDatabase,
     OnlineDictionaryLearning,
-    SparseSelector,
+    Selector,
     file_sha256,
 )
 from ingest import Demonstration
@@ -98,7 +98,7 @@ def _reachable(
 
 
 def _errors(d: np.ndarray, ys: np.ndarray, lam: float) -> list[float]:
-    selector = SparseSelector.lasso(lam)
+    selector = Selector.lasso(lam)
     return [float(selector.fit(d, y).selection_.relative_error) for y in ys]
 
 

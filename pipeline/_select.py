@@ -13,7 +13,7 @@ from dictionary import (
     MovementDatabase,
     Selection,
     SelectionFile,
-    SparseSelector,
+    Selector,
     file_sha256,
 )
 from dictionary.files import readable_json, write_json  # noqa: F401 - re-exported
@@ -147,7 +147,7 @@ def _better_rule(sel: Selection, demo: Demonstration, db: MovementDatabase) -> l
     """Under the paper's rule, a poor fit measured against the default rule on the same database."""
     if sel.topk != "magnitude" or not sel.warnings:
         return []
-    best = SparseSelector(lam=sel.lam, k=len(sel.selected), warp="none").fit(
+    best = Selector(lam=sel.lam, k=len(sel.selected), warp="none").fit(
         db.matrix, demo.trajectory.ravel()
     )
     error = best.selection_.relative_error_topk
@@ -184,7 +184,7 @@ def summary(record: SelectionRecord) -> dict[str, object]:
 
 
 def select_demonstration(
-    demo: Demonstration, db: MovementDatabase, selector: SparseSelector
+    demo: Demonstration, db: MovementDatabase, selector: Selector
 ) -> Selection:
     """Select the kept bases of ``db`` for ``demo``.
 
@@ -194,8 +194,8 @@ def select_demonstration(
         M samples (x, y, z in metres, robot frame, from the hand's home), as ``ingest`` writes it.
     db : MovementDatabase
         Of the same M samples.
-    selector : SparseSelector
-        The rules: ``SparseSelector()`` (the defaults) or ``SparseSelector.paper()``.
+    selector : Selector (or SparseSelector)
+        The rules: ``Selector()`` (the defaults) or ``Selector.paper()``.
 
     Returns
     -------
@@ -218,14 +218,12 @@ def lambda_grid(db: MovementDatabase, demo: Demonstration, lam: float, n: int = 
 
 
 def lambda_path_rows(
-    selector: SparseSelector, db: MovementDatabase, demo: Demonstration, lambdas: np.ndarray
+    selector: Selector, db: MovementDatabase, demo: Demonstration, lambdas: np.ndarray
 ) -> list[LambdaPathRow]:
     """The selection at each lambda of a grid (largest first, each warm-started from the last), on
     the demonstration's own timing: the grid is made from it, and a warp per lambda would move the
     target."""
-    from sklearn.base import clone
-
-    plain = clone(selector).set_params(warp="none")
+    plain = selector.replaced(warp="none")
     path = plain.lambda_path(db.matrix, demo.trajectory.ravel(), lambdas)
     return [
         {

@@ -650,7 +650,7 @@ def select_command(
 ) -> None:
     """Solve the paper's lasso for each demonstration and keep k bases: the best k (default) or,
     with --paper, the k largest weights."""
-    from dictionary import SparseSelector
+    from dictionary import Selector  # not SparseSelector: no scikit-learn import (1 s)
     from ingest import read_demonstration
     from pipeline._database import resolve_database
     from pipeline._select import (
@@ -670,7 +670,7 @@ def select_command(
         (*demos, database, *((out,) if several else ())),
     )
     db, db_path = resolve_database(database, paper=paper)
-    selector = SparseSelector(**values)
+    selector = Selector(**values)
     records = []
     for i, demo_path in enumerate(demos):
         demo = read_demonstration(demo_path)

@@ -214,3 +214,62 @@ def test_online_dictionary_learning_streams_and_fit_returns_self(database):
     assert np.allclose(streamed.components_, whole.components_) and streamed.used_[[3, 40]].all()
     again = whole.fit(ys, dict_init=database.matrix)  # a refit starts afresh, with the same result
     assert again.n_steps_ == 4 and np.allclose(again.dictionary_, streamed.dictionary_)
+
+
+@pytest.mark.parametrize("params", [{}, {"topk": "magnitude", "warp": "none"}, {"max_bases": 6}])
+def test_the_plain_selector_selects_as_the_estimator_does(database, params):
+    from dictionary import Selector
+
+    y = _target(database, seed=3)
+    plain = Selector(**params).fit(database.matrix, y).selection_
+    estimator = SparseSelector(**params).fit(database.matrix, y).selection_
+    assert plain.selected.tolist() == estimator.selected.tolist()
+    np.testing.assert_array_equal(plain.weights, estimator.weights)
+    np.testing.assert_array_equal(plain.x_star, estimator.x_star)
+    assert Selector(**params).replaced(warp="none").warp == "none"
+
+
+@pytest.mark.parametrize(
+    ("d", "y", "message"),
+    [
+        (np.ones((30, 4)), np.ones(7), "demonstration has 7 values, the database 30"),
+        (np.ones(30), np.ones(30), "a matrix and the demonstration a vector"),
+        (np.ones((30, 4)), np.full(30, np.nan), "NaN or infinity"),
+        (np.ones((30, 4)), np.array(["a"] * 30), "must be numbers"),
+    ],
+)
+def test_the_plain_selector_refuses_bad_arrays_in_one_line(d, y, message):
+    from dictionary import Selector
+
+    with pytest.raises(DatabaseError, match=message):
+        Selector(warp="none").fit(d, y)
+
+
+def test_a_command_line_selection_does_not_import_scikit_learn(tmp_path):
+    """scikit-learn's import costs a second; 'pipeline select' uses the plain selector."""
+    import subprocess
+    import sys
+
+    demo, out = tmp_path / "demo.mcap", tmp_path / "selection.json"
+    flags = [f"--axes={SAMPLE_OPTIONS['axes']}", f"--scale={SAMPLE_OPTIONS['scale']}"]
+    commands = [
+        ["ingest", str(SAMPLES / "spiral_a.csv"), *flags, "-o", str(demo)],
+        ["select", str(demo), "-o", str(out)],
+    ]
+    script = (
+        "import json, sys\n"
+        "from pipeline.cli import main\n"
+        "for args in json.loads(sys.argv[1]):\n"
+        "    sys.argv = ['pipeline', *args]\n"
+        "    try:\n"
+        "        main()\n"
+        "    except SystemExit as exc:\n"
+        "        assert not exc.code, exc.code\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('sklearn', 'matplotlib')))\n"
+    )
+    run = subprocess.run(
+        [sys.executable, "-c", script, json.dumps(commands)], capture_output=True, text=True
+    )
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip().splitlines()[-1] == "[]"
+    assert len(json.loads(out.read_text())["selected"]) == 4
