@@ -246,6 +246,26 @@ def _grown(out: np.ndarray, rows: int, capacity: int) -> np.ndarray:
     return bigger
 
 
+def float_values(chunk) -> np.ndarray:
+    """A float64 pyarrow Array's values as numpy reads its buffers, NaN where null.
+
+    pyarrow's own ``to_numpy`` imports pandas the first time (0.2 s of an ingest's start-up) where
+    it is installed; the buffers are the same numbers."""
+    end = chunk.offset + len(chunk)
+    validity, data = chunk.buffers()[:2]
+    values = np.frombuffer(data, dtype=np.float64, count=end)[chunk.offset :]
+    if not chunk.null_count:
+        return values
+    valid = np.unpackbits(np.frombuffer(validity, dtype=np.uint8), count=end, bitorder="little")
+    return np.where(valid[chunk.offset :].astype(bool), values, np.nan)
+
+
+def column_values(column) -> np.ndarray:
+    """A float64 pyarrow ChunkedArray as one numpy array (``float_values`` per chunk)."""
+    chunks = [float_values(chunk) for chunk in column.chunks]
+    return np.concatenate(chunks) if chunks else np.zeros(0)
+
+
 def _copy_in(arrays: list, out: np.ndarray, at: int) -> None:
     """Copy each ChunkedArray into its row of ``out`` from column ``at`` on, dropping each once
     copied."""
@@ -253,5 +273,5 @@ def _copy_in(arrays: list, out: np.ndarray, at: int) -> None:
         column, arrays[k] = arrays[k], None
         start = at
         for chunk in column.chunks:  # chunk by chunk: no concatenated copy of the column
-            out[k, start : start + len(chunk)] = chunk.to_numpy(zero_copy_only=False)
+            out[k, start : start + len(chunk)] = float_values(chunk)
             start += len(chunk)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ingest._arrow import NULLS, narrow, read_columns
+from ingest._arrow import NULLS, column_values, narrow, read_columns
 from ingest._csv import (
     DELIMITERS,
     MIN_FRAMES,
@@ -151,7 +151,7 @@ def _fast_rows(
     arrays = read_columns(path, offset, *layout)
     if arrays is None:
         raise _Recheck(narrow(path, offset, size, *layout))
-    rows = {name: column.to_numpy() for name, column in zip(fields, arrays, strict=True)}
+    rows = {name: column_values(column) for name, column in zip(fields, arrays, strict=True)}
     if (row := _first_problem(rows)) is not None:  # the lines of the row before it, and its own
         raise _Recheck(narrow(path, offset, size, *layout, rows=(max(row - 1, 0), row)))
     return rows

@@ -80,10 +80,29 @@ def _topic_names(labels) -> list[str]:
     return names
 
 
+def quaternion(matrix: np.ndarray) -> np.ndarray:
+    """(x, y, z, w) of a rotation matrix: Shepperd's choice of the largest diagonal term, the
+    arithmetic scipy's ``Rotation.from_matrix(m).as_quat()`` does (equal to the bit, tested), so an
+    ingest need not import scipy.spatial (0.25 s)."""
+    m = np.asarray(matrix, dtype=float)
+    decision = np.array([m[0, 0], m[1, 1], m[2, 2], m[0, 0] + m[1, 1] + m[2, 2]])
+    choice = int(np.argmax(decision))
+    q = np.empty(4)
+    if choice != 3:
+        i = choice
+        j, k = (i + 1) % 3, (i + 2) % 3
+        q[i] = 1 - decision[3] + 2 * m[i, i]
+        q[j] = m[j, i] + m[i, j]
+        q[k] = m[k, i] + m[i, k]
+        q[3] = m[k, j] - m[j, k]
+    else:
+        q[:3] = m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]
+        q[3] = 1 + decision[3]
+    return q / np.linalg.norm(q)
+
+
 def _static_frames(demo: Demonstration, stamp_s: float, robot_frame) -> bytes | None:
     """/tf_static: lab -> robot_home (a proper rotation only) and robot_home -> the robot's root."""
-    from scipy.spatial.transform import Rotation
-
     # parent, child, translation, quaternion
     links: list[tuple[str, str, np.ndarray, np.ndarray]] = []
     frame = demo.provenance.get("frame") or {}
@@ -95,7 +114,7 @@ def _static_frames(demo: Demonstration, stamp_s: float, robot_frame) -> bytes | 
                 "lab",
                 "robot_home",
                 np.array(frame["origin_lab_m"]),
-                Rotation.from_matrix(axes.T).as_quat(),
+                quaternion(axes.T),
             )
         )
     if robot_frame is not None:

@@ -495,3 +495,19 @@ def test_pose_arrays_read_in_place_equal_the_general_decoder(tmp_path, monkeypat
         120.0, rel=1e-4
     )
     assert fast.metadata["time_offset_s"] == pytest.approx(1.7e9)
+
+
+@pytest.mark.parametrize("offset", [0, 1, 7, 9])
+def test_pyarrow_columns_read_from_their_buffers_equal_pyarrow_s_own_conversion(offset):
+    """ingest reads pyarrow's float columns through their buffers (to_numpy imports pandas)."""
+    import pyarrow as pa
+
+    from ingest._arrow import column_values, float_values
+
+    values = [None if i % 3 == 1 else i * 0.25 - 2 for i in range(20)]
+    for array in (pa.array(values, pa.float64()), pa.array([v or 0.5 for v in values])):
+        part = array.slice(offset)
+        np.testing.assert_array_equal(float_values(part), part.to_numpy(zero_copy_only=False))
+    chunked = pa.chunked_array([pa.array(values[:5]), pa.array(values[5:]).slice(offset)])
+    np.testing.assert_array_equal(column_values(chunked), chunked.to_numpy())
+    assert column_values(pa.chunked_array([], pa.float64())).shape == (0,)

@@ -739,3 +739,22 @@ def test_a_robot_with_other_joints_is_never_commanded_and_says_why(robot, caplog
     assert arm.trajectories == [] and live.feedback_q == []
     warnings = [r.getMessage() for r in caplog.records if "not commanded" in r.getMessage()]
     assert len(warnings) == 1 and f"lacks {robot.joint_names[0]}" in warnings[0]
+
+
+def test_the_lab_frame_s_quaternion_is_scipy_s_to_the_bit():
+    """/tf_static's rotation is computed without scipy.spatial, by the same arithmetic."""
+    import itertools
+
+    from scipy.spatial.transform import Rotation
+
+    from ingest._mcap import quaternion
+
+    matrices = [Rotation.random(random_state=seed).as_matrix() for seed in range(200)]
+    for order in itertools.permutations(range(3)):
+        for signs in itertools.product([1.0, -1.0], repeat=3):
+            m = np.zeros((3, 3))
+            m[range(3), order] = signs
+            if np.linalg.det(m) > 0:  # the 24 axis maps --axes can give
+                matrices.append(m)
+    for m in matrices:
+        np.testing.assert_array_equal(quaternion(m), Rotation.from_matrix(m).as_quat())
