@@ -2,6 +2,10 @@
 
     python benchmarks/bench_startup.py [--repeats 10] [--json]
 
+Also a whole first command a user runs on a shipped sample, where start-up is most of the time:
+``pipeline ingest samples/spiral_a.csv`` and ``pipeline select`` of its demonstration (the
+default database cached, as after the first run).
+
 Each command runs ``--repeats`` times as a child process; its user + system CPU
 comes from ``getrusage(RUSAGE_CHILDREN)``, so other load on the machine adds
 little. The floor, ``python -c pass``, is measured in the same run and every
@@ -21,15 +25,24 @@ import resource
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 PIPELINE = shutil.which("pipeline", path=str(Path(sys.executable).parent)) or "pipeline"
+SAMPLE = Path(__file__).resolve().parent.parent / "samples" / "spiral_a.csv"
 COMMANDS = {
     "python -c pass": ([sys.executable, "-c", "pass"], False),
     "pipeline --version": ([PIPELINE, "--version"], False),
     "pipeline -h": ([PIPELINE, "-h"], False),
     "pipeline -h (terminal)": ([PIPELINE, "-h"], True),
 }
+
+
+def _first_commands(folder: Path) -> dict[str, tuple[list[str], bool]]:
+    demo = str(folder / "demo.mcap")
+    ingest = [PIPELINE, "ingest", str(SAMPLE), "--axes=-z,-x,y", "--scale=0.333", "-o", demo]
+    select = [PIPELINE, "select", demo, "-o", str(folder / "SELECTION.json")]
+    return {"pipeline ingest (a sample)": (ingest, False), "pipeline select (it)": (select, False)}
 
 
 # As a user's installation runs: with its bytecode written (pip compiles a wheel's modules; an
@@ -69,18 +82,20 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     results = {}
-    for argv, terminal in COMMANDS.values():  # once first, so the bytecode is there
-        _cpu_s(argv, terminal)
-    for name, (argv, terminal) in COMMANDS.items():
-        times = sorted(_cpu_s(argv, terminal) for _ in range(args.repeats))
-        results[name] = times[len(times) // 2]
+    with tempfile.TemporaryDirectory() as folder:
+        commands = COMMANDS | _first_commands(Path(folder))
+        for argv, terminal in commands.values():  # once first: bytecode, the database's cache
+            _cpu_s(argv, terminal)
+        for name, (argv, terminal) in commands.items():
+            times = sorted(_cpu_s(argv, terminal) for _ in range(args.repeats))
+            results[name] = times[len(times) // 2]
     floor = results["python -c pass"]
     if args.json:
         print(json.dumps({"median_cpu_s": results, "floor_s": floor}, indent=1))
         return
-    print(f"{'command':26} {'CPU s':>7} {'above python':>13}")
+    print(f"{'command':28} {'CPU s':>7} {'above python':>13}")
     for name, cpu in results.items():
-        print(f"{name:26} {cpu:7.3f} {cpu - floor:13.3f}")
+        print(f"{name:28} {cpu:7.3f} {cpu - floor:13.3f}")
 
 
 if __name__ == "__main__":
