@@ -393,10 +393,8 @@ class Selector:
 
     Attributes
     ----------
-    coef_ : ndarray of shape (n_bases,)
-    selected_ : ndarray of shape (k,)
-    weights_ : ndarray of shape (k,)
-    selection_ : Selection
+    coef_, selected_, weights_, selection_
+        As ``SparseSelector``'s.
     """
 
     def __init__(
