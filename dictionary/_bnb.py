@@ -68,7 +68,7 @@ MARGIN = 1e-9
 
 
 # What loading the compiled scorer costs a process (numba's import and the first call of its
-# cached code: 0.6 s here, docs/algorithms.md), against what numpy spends on a pair.
+# cached code: 0.6 s here, docs/selection.md), against what numpy spends on a pair.
 COLD_START_S = 0.6
 NUMPY_S_PER_PAIR = 14e-9
 # SPIRALKIT_LEAF_SCORER: "auto" (the rule below), "numpy" or "compiled"
@@ -92,7 +92,7 @@ def _leaf_engine(pairs: int):
             return None
         try:
             from dictionary._leaf_kernel import best_pairs
-        except ImportError:  # numba missing or broken on this platform: numpy's scorer is exact too
+        except (ImportError, OSError):  # numba missing or broken here: numpy is exact too
             _ENGINE["failed"] = True
             return None
         _ENGINE["kernel"] = best_pairs

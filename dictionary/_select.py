@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, Self
 
 import clarabel
 import numpy as np
@@ -378,7 +378,7 @@ class Selection:
 
 
 class Selector:
-    """The selection rules and their fit, with no scikit-learn in sight: what the command line runs
+    """The selection rules and their fit, without importing scikit-learn: what the command line runs
     (scikit-learn's import costs a command about a second). ``SparseSelector`` is this and
     scikit-learn's estimator API (its input checks, ``get_params``, ``clone``, ``predict``,
     ``score``); the parameters, attributes and results are the same.
@@ -416,18 +416,18 @@ class Selector:
         self.warp_slope = warp_slope
 
     @classmethod
-    def paper(cls, **params: Any) -> Selector:
+    def paper(cls, **params: Any) -> Self:
         """The paper's selector: its lambda and k, the four largest |x*|, the demonstration's
         timing."""
         return cls(**(PAPER_RULES | params))
 
     @classmethod
-    def lasso(cls, lam: float = PAPER_LAMBDA) -> Selector:
+    def lasso(cls, lam: float = PAPER_LAMBDA) -> Self:
         """The lasso's code alone, on the demonstration's timing, with no subset search: what
         refinement and objectives need (``coef_`` is x*)."""
         return cls(lam=lam, topk="magnitude", warp="none")
 
-    def replaced(self, **changes: Any) -> Selector:
+    def replaced(self, **changes: Any) -> Self:
         """A new selector of the same class with these rules changed (scikit-learn's ``clone`` and
         ``set_params``, without scikit-learn)."""
         return type(self)(**({name: getattr(self, name) for name in _PARAMS} | changes))
@@ -451,7 +451,7 @@ class Selector:
             p = self._problem = LassoProblem(d, self.method)
         return p
 
-    def fit(self, d: np.ndarray, y: np.ndarray, warm: np.ndarray | None = None) -> Selector:
+    def fit(self, d: np.ndarray, y: np.ndarray, warm: np.ndarray | None = None) -> Self:
         """Solve the lasso for target y of shape (n_features,) against D of shape (n_features,
         n_bases).
 
@@ -461,7 +461,7 @@ class Selector:
         d, y = _plain_arrays(d, y)
         return self._fit(d, y, warm)
 
-    def _fit(self, d: np.ndarray, y: np.ndarray, warm: np.ndarray | None) -> Selector:
+    def _fit(self, d: np.ndarray, y: np.ndarray, warm: np.ndarray | None) -> Self:
         """``fit`` on checked arrays."""
         if not np.any(y):
             raise DatabaseError("demonstration is empty: every value is 0")
