@@ -257,8 +257,9 @@ class _Search:
         if nodes is None:
             return False
         nodes = nodes[self.n - 1 - nodes[:, -1] >= 2]  # a leaf needs a pair after its last basis
-        self.pairs += int(_pairs(self.n, nodes[:, -1]).sum())
-        values, where = self._score(nodes)
+        pairs = int(_pairs(self.n, nodes[:, -1]).sum())
+        self.pairs += pairs
+        values, where = self._score(nodes, pairs)
         for row in np.argsort(-values, kind="stable"):
             if not values[row] > self.best_value:
                 break
@@ -286,10 +287,10 @@ class _Search:
         projected = self._projected(t[None], b)
         return (self._gains(projected, t[None], b, strict=True)[0] + projected[0][0]).ravel()
 
-    def _score(self, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _score(self, nodes: np.ndarray, pairs: int) -> tuple[np.ndarray, np.ndarray]:
         """Per leaf: the best value and its flat (i * L + j) place in the tail's pair table, by the
         compiled scorer once it pays for its loading (``_leaf_engine``), else numpy."""
-        kernel = _leaf_engine(int(_pairs(self.n, nodes[:, -1]).sum()))
+        kernel = _leaf_engine(pairs)
         if kernel is not None:
             return self._score_compiled(kernel, nodes)
         start = time.perf_counter()

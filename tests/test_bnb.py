@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from dictionary import SparseSelector, best_subset, certified_best, exact_best, swap_search
-from dictionary._bnb import admissible
+from dictionary._bnb import _pairs, admissible
 
 SCORERS = ["numpy", "compiled"]
 
@@ -162,7 +162,7 @@ def test_both_scorers_give_every_leaf_the_same_best_pair(k, monkeypatch):
     scored = {}
     for name in SCORERS:
         monkeypatch.setenv("SPIRALKIT_LEAF_SCORER", name)
-        scored[name] = search._score(nodes)
+        scored[name] = search._score(nodes, int(_pairs(search.n, nodes[:, -1]).sum()))
     (numpy_values, numpy_at), (compiled_values, compiled_at) = scored["numpy"], scored["compiled"]
     assert len(nodes) >= 20  # k = 3: every single basis but the last two
     np.testing.assert_allclose(compiled_values, numpy_values, rtol=0, atol=1e-12 * energy)
