@@ -11,7 +11,7 @@ from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from dictionary._errors import DatabaseError
-from dictionary._select import Selector
+from dictionary._select import Selector, check_lengths
 
 
 class SparseSelector(RegressorMixin, BaseEstimator, Selector):
@@ -65,17 +65,8 @@ class SparseSelector(RegressorMixin, BaseEstimator, Selector):
         warm : optional basis indices to start the working set with.
         """
         self._check_params()
-        # plain arrays of the wrong length: say it as the toolkit does
-        if (
-            isinstance(d, np.ndarray)
-            and isinstance(y, np.ndarray)
-            and d.ndim == 2
-            and y.ndim == 1
-            and len(y) != len(d)
-        ):
-            raise DatabaseError(
-                f"demonstration has {len(y)} values, the database {len(d)} per basis"
-            )
+        if isinstance(d, np.ndarray) and isinstance(y, np.ndarray):  # before scikit-learn's words
+            check_lengths(d, y)
         # scikit-learn's own checks (shapes, NaN, y given, a column y) and n_features_in_:
         try:
             d, y = validate_data(self, d, y, y_numeric=True, dtype=float)

@@ -30,6 +30,7 @@ is a linear system), so bases outside the support are exactly zero.
 
 from __future__ import annotations
 
+import inspect
 import time
 from dataclasses import dataclass, replace
 from typing import Any, Self
@@ -59,7 +60,12 @@ BISECTIONS = 40
 SOLVER_TOL = 1e-10
 WORKING_SET_START = 8
 WORKING_SET_ROUNDS = 8
-_PARAMS = ("lam", "k", "topk", "method", "max_bases", "warp", "warp_slope")  # __init__'s
+
+
+def check_lengths(d: np.ndarray, y: np.ndarray) -> None:
+    """A matrix D and a vector y of different lengths, said as the toolkit says it."""
+    if d.ndim == 2 and y.ndim == 1 and len(y) != len(d):
+        raise DatabaseError(f"demonstration has {len(y)} values, the database {len(d)} per basis")
 
 
 def _plain_arrays(d, y) -> tuple[np.ndarray, np.ndarray]:
@@ -70,8 +76,7 @@ def _plain_arrays(d, y) -> tuple[np.ndarray, np.ndarray]:
             f"the database must be a matrix and the demonstration a vector; got {d.ndim} and "
             f"{y.ndim} dimensions"
         )
-    if len(y) != len(d):
-        raise DatabaseError(f"demonstration has {len(y)} values, the database {len(d)} per basis")
+    check_lengths(d, y)
     if not (np.issubdtype(d.dtype, np.number) and np.issubdtype(y.dtype, np.number)):
         raise DatabaseError("the database and the demonstration must be numbers")
     d, y = d.astype(float, copy=False), y.astype(float, copy=False)
@@ -430,7 +435,8 @@ class Selector:
     def replaced(self, **changes: Any) -> Self:
         """A new selector of the same class with these rules changed (scikit-learn's ``clone`` and
         ``set_params``, without scikit-learn)."""
-        return type(self)(**({name: getattr(self, name) for name in _PARAMS} | changes))
+        names = list(inspect.signature(type(self).__init__).parameters)[1:]  # after self
+        return type(self)(**({name: getattr(self, name) for name in names} | changes))
 
     def _check_params(self) -> None:
         try:
