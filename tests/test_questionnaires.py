@@ -66,9 +66,11 @@ def test_paper_answers_are_read_and_a_bad_one_is_one_line(tmp_path):
 def test_a_person_answers_on_a_terminal_one_question_at_a_time():
     """Under a pseudo-terminal, as at the lab's laptop: a wrong answer is asked again, then
     accepted."""
+    # The child waits, once it has printed the row, until the row is read: output still in the
+    # terminal when the child exits can be lost, under load, before the reader sees it.
     script = (
         "import json, sys; from pipeline._questionnaires import ask; print(json.dumps(ask('P03', "
-        "'direct', sys.stdin, sys.stderr)))"
+        "'direct', sys.stdin, sys.stderr)), flush=True); sys.stdin.readline()"
     )
     answers = [
         "55",
@@ -100,6 +102,11 @@ def test_a_person_answers_on_a_terminal_one_question_at_a_time():
             out += os.read(fd, 4096)
         os.write(fd, answer.encode() + b"\n")
         out += os.read(fd, 4096)
+    while not any(
+        line.startswith(b"{") and line.endswith(b"\n") for line in out.splitlines(keepends=True)
+    ):
+        out += os.read(fd, 4096)  # until the row's line is whole
+    os.write(fd, b"\n")  # read: the child may go
     while True:
         try:
             chunk = os.read(fd, 4096)
