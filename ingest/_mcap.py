@@ -42,17 +42,18 @@ HAND_TOPIC = "/demonstration/hand"
 CHUNK_FRAMES = 10_000
 
 
-def _markers(recording, start_ns: int) -> Iterator[tuple[int, str, str, bytes]]:
+def _markers(recording, start_ns: int) -> Iterator[tuple]:
+    """/mocap/markers, a block of frames at a time (memory stays bounded), for ``add_blocks``."""
     ns = start_ns + np.round(recording.time_s * 1e9).astype(np.int64)
-    for a in range(0, recording.n_frames, CHUNK_FRAMES):  # in blocks: memory stays bounded
+    for a in range(0, recording.n_frames, CHUNK_FRAMES):
         b = min(a + CHUNK_FRAMES, recording.n_frames)
         metres = recording.positions[a:b] * UNIT_TO_M[recording.units]
         stamps = ns[a:b] * 1e-9
-        for t, data in zip(ns[a:b], ros2.pose_arrays(stamps, metres, "lab"), strict=True):
-            yield int(t), MARKERS_TOPIC, "geometry_msgs/msg/PoseArray", data
+        rows = ros2.pose_array_rows(stamps, metres, "lab")
+        yield ns[a:b], MARKERS_TOPIC, "geometry_msgs/msg/PoseArray", rows
 
 
-def _marker_channels(recording, start_ns: int) -> Iterator[tuple[int, str, str, bytes]]:
+def _marker_channels(recording, start_ns: int) -> Iterator[tuple]:
     """A channel per marker, named by its label (made a valid ROS name), in pose order, with one
     message: where the marker is in the first frame (NaN if unseen), stamped as that frame.
 
@@ -64,7 +65,7 @@ def _marker_channels(recording, start_ns: int) -> Iterator[tuple[int, str, str, 
     ns = start_ns + int(round(float(recording.time_s[0]) * 1e9))
     points = ros2.points_stamped(np.full(len(metres), ns * 1e-9), metres, "lab")
     for name, message in zip(_topic_names(recording.labels), points, strict=True):
-        yield ns, f"{MARKERS_TOPIC}/{name}", "geometry_msgs/msg/PointStamped", message
+        yield ros2.block(ns, f"{MARKERS_TOPIC}/{name}", "geometry_msgs/msg/PointStamped", message)
 
 
 def _topic_names(labels) -> list[str]:
@@ -166,13 +167,15 @@ def _write(handle, demo: Demonstration, compression: str, robot_frame) -> None:
     )
     static_ns = min(first_ns, hand[0])  # the file's first instant: the frames hold from there
     static = _static_frames(demo, static_ns * 1e-9, robot_frame)
-    frames = [(static_ns, "/tf_static", "tf2_msgs/msg/TFMessage", static)] if static else []
+    frames = (
+        [ros2.block(static_ns, "/tf_static", "tf2_msgs/msg/TFMessage", static)] if static else []
+    )
     raw = (
         (_markers(recording, start_ns), _marker_channels(recording, start_ns))
         if recording is not None
         else ()
     )
-    writer.add_merged(iter(frames), *raw, iter([hand]))
+    writer.add_blocks(iter(frames), *raw, iter([ros2.block(*hand)]))
     writer.metadata(
         "demonstration",
         {

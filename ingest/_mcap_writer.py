@@ -1,4 +1,5 @@
-"""An MCAP writer for many small messages: the records packed with struct, a few µs a message.
+"""An MCAP writer for many small messages: the records packed with struct, a few µs a message, or
+a block of messages of one size laid out by numpy at once.
 
 It writes what mcap's own ``mcap.writer.Writer`` writes with its defaults
 (the format at https://mcap.dev/spec): chunks of about 1 MiB, compressed
@@ -13,9 +14,12 @@ fraction of it. The files are read back by mcap's reader in the tests.
 
 from __future__ import annotations
 
+import functools
 import struct
 import zlib
 from collections import defaultdict
+
+import numpy as np
 
 MAGIC = b"\x89MCAP0\r\n"
 CHUNK_BYTES = 1024 * 1024  # as mcap's writer: a chunk is closed once it passes this
@@ -35,6 +39,22 @@ def _string(text: str) -> bytes:
 def _string_map(values: dict[str, str]) -> bytes:
     body = b"".join(_string(k) + _string(v) for k, v in values.items())
     return struct.pack("<I", len(body)) + body
+
+
+@functools.lru_cache(maxsize=16)
+def _run_dtype(size: int) -> np.dtype:
+    """A message record of ``size`` data bytes, packed as _MESSAGE lays out its header."""
+    return np.dtype(
+        [
+            ("opcode", "u1"),
+            ("length", "<u8"),
+            ("channel", "<u2"),
+            ("sequence", "<u4"),
+            ("log_time", "<u8"),
+            ("publish_time", "<u8"),
+            ("data", "u1", (size,)),
+        ]
+    )
 
 
 def _record(opcode: int, content: bytes) -> bytes:
@@ -124,6 +144,40 @@ class McapWriter:
             self._chunk_last = log_time
         if len(chunk) > self._chunk_bytes:
             self._finish_chunk()
+
+    def add_messages(self, channel_id: int, log_times: np.ndarray, data: np.ndarray) -> None:
+        """Messages of one channel and one size at once, as ``add_message`` would write them one by
+        one (publish time = log time, sequence 0): data (n, size) bytes, log_times (n,) ns.
+
+        The records are laid out by numpy, a chunk's worth at a time: a recording's thousand
+        marker frames in a fraction of a millisecond instead of several."""
+        n, size = data.shape
+        record = np.zeros(n, dtype=_run_dtype(size))
+        record["opcode"], record["length"], record["channel"] = MESSAGE, 22 + size, channel_id
+        record["log_time"] = record["publish_time"] = log_times
+        record["data"] = data
+        width, at = record.dtype.itemsize, 0
+        while at < n:
+            # add_message closes a chunk after the first message that takes it past chunk_bytes (a
+            # chunk's schemas and channels may have done so already)
+            room = max(self._chunk_bytes - len(self._chunk), -1)
+            take = min(n - at, room // width + 1 if room >= 0 else 1)
+            part = record[at : at + take]
+            times = part["log_time"]
+            offsets = len(self._chunk) + width * np.arange(take, dtype=np.uint64)
+            self._index[channel_id] += np.column_stack([times, offsets]).ravel().tolist()
+            self._chunk += part.tobytes()
+            low, high = int(times.min()), int(times.max())
+            if not self._in_chunk:
+                self._chunk_first, self._chunk_last = low, high
+            else:
+                self._chunk_first = min(self._chunk_first, low)
+                self._chunk_last = max(self._chunk_last, high)
+            self._counts[channel_id] += take
+            self._in_chunk += take
+            at += take
+            if len(self._chunk) > self._chunk_bytes:
+                self._finish_chunk()
 
     def add_metadata(self, name: str, values: dict[str, str]) -> None:
         """Written at once, ahead of the chunk being filled (as mcap's writer does)."""

@@ -12,7 +12,9 @@ from __future__ import annotations
 import functools
 import heapq
 import struct
+from dataclasses import dataclass
 from operator import itemgetter
+from typing import Literal
 
 import numpy as np
 
@@ -178,10 +180,10 @@ def _poses(positions: np.ndarray) -> np.ndarray:
 
 def _filled(
     template: CdrWriter, doubles: np.ndarray, times_s: np.ndarray | None = None
-) -> list[bytes]:
-    """Messages of one layout, encoded at once: ``template`` (the fields before the doubles,
-    8-aligned), then each row of ``doubles`` (n, m); with ``times_s``, each header's stamp (bytes
-    4-12) set to its time."""
+) -> np.ndarray:
+    """Messages of one layout, encoded at once, a row of bytes each (n, size): ``template`` (the
+    fields before the doubles, 8-aligned), then each row of ``doubles`` (n, m); with ``times_s``,
+    each header's stamp (bytes 4-12) set to its time."""
     prefix = len(template.buffer)
     values = np.ascontiguousarray(doubles, dtype="<f8").reshape(len(doubles), -1)
     data = np.zeros((len(values), prefix + 8 * values.shape[1]), dtype=np.uint8)
@@ -191,11 +193,16 @@ def _filled(
         data[:, 4:8] = (ns // 1_000_000_000).astype("<i4")[:, None].view(np.uint8)
         data[:, 8:12] = (ns % 1_000_000_000).astype("<u4")[:, None].view(np.uint8)
     data[:, prefix:] = values.view(np.uint8)
+    return data
+
+
+def _rows(data: np.ndarray) -> list[bytes]:
     return [row.tobytes() for row in data]
 
 
-def pose_arrays(times_s: np.ndarray, positions: np.ndarray, frame_id: str) -> list[bytes]:
-    """One PoseArray per frame, positions (n_frames, n_poses, 3), encoded at once.
+def pose_array_rows(times_s: np.ndarray, positions: np.ndarray, frame_id: str) -> np.ndarray:
+    """One PoseArray per frame, positions (n_frames, n_poses, 3), encoded at once: a row of bytes
+    each, (n_frames, size).
 
     Every message has the same layout; only the stamp and the doubles change,
     so one template is filled by numpy.
@@ -211,6 +218,11 @@ def pose_arrays(times_s: np.ndarray, positions: np.ndarray, frame_id: str) -> li
     return _filled(template, poses, times_s)
 
 
+def pose_arrays(times_s: np.ndarray, positions: np.ndarray, frame_id: str) -> list[bytes]:
+    """One PoseArray per frame, positions (n_frames, n_poses, 3), encoded at once."""
+    return _rows(pose_array_rows(times_s, positions, frame_id))
+
+
 def float64_arrays(values: np.ndarray) -> list[bytes]:
     """One std_msgs/Float64MultiArray per row of values (n, m): no layout dimensions, the row as
     data."""
@@ -219,7 +231,7 @@ def float64_arrays(values: np.ndarray) -> list[bytes]:
     template.uint32(0)  # layout.data_offset
     template.uint32(values.shape[1])
     template.align(8)
-    return _filled(template, values)
+    return _rows(_filled(template, values))
 
 
 def points_stamped(times_s: np.ndarray, positions: np.ndarray, frame_id: str) -> list[bytes]:
@@ -228,7 +240,7 @@ def points_stamped(times_s: np.ndarray, positions: np.ndarray, frame_id: str) ->
     template = CdrWriter()
     template.header(0.0, frame_id)
     template.align(8)
-    return _filled(template, positions, times_s)
+    return _rows(_filled(template, positions, times_s))
 
 
 @functools.lru_cache(maxsize=32)
@@ -410,6 +422,35 @@ def joint_state(
 COMPRESSIONS = ("lz4", "zstd", "none")
 
 
+@dataclass
+class _Block:
+    """A block of one stream being written: its messages from ``at`` on are still to come."""
+
+    times: np.ndarray
+    topic: str
+    type_name: str
+    data: np.ndarray
+    at: int = 0
+
+    @property
+    def next_time(self) -> int:
+        return int(self.times[self.at])
+
+
+def _next_block(stream) -> _Block | None:
+    """A stream's next block that holds a message; None once it has none."""
+    for times, topic, type_name, data in stream:
+        if len(times):
+            return _Block(np.asarray(times, dtype=np.uint64), topic, type_name, data)
+    return None
+
+
+def block(log_time_ns: int, topic: str, type_name: str, data: bytes) -> tuple:
+    """One message as a block of one, for ``Ros2McapWriter.add_blocks``."""
+    row = np.frombuffer(data, dtype=np.uint8)[None]
+    return np.array([log_time_ns], dtype=np.uint64), topic, type_name, row
+
+
 class Ros2McapWriter:
     """An MCAP writer for ROS 2 messages already encoded as CDR: schemas and channels on first
     use."""
@@ -457,6 +498,34 @@ class Ros2McapWriter:
         add = self.add
         for log_time, topic, type_name, data in heapq.merge(*streams, key=itemgetter(0)):
             add(topic, type_name, data, log_time)
+
+    def add_blocks(self, *streams) -> None:
+        """Blocks from several streams, each of (log_times_ns (n,), topic, type_name, data (n, size)
+        uint8), the times in order within a stream: the same file ``add_merged`` writes from their
+        messages one by one (ties to the earlier stream), with each run between two other
+        streams' messages written at once."""
+        heads = {i: head for i, stream in enumerate(streams) if (head := _next_block(stream))}
+        while heads:
+            # the stream whose next message comes first, and the first message of any other
+            nexts = sorted((head.next_time, i) for i, head in heads.items())
+            i = nexts[0][1]
+            head = heads[i]
+            stop = len(head.times)
+            if len(nexts) > 1:
+                time, j = nexts[1]
+                # a tie goes to the earlier stream
+                side: Literal["left", "right"] = "right" if i < j else "left"
+                stop = head.at + max(1, int(np.searchsorted(head.times[head.at :], time, side)))
+            channel = self._channels.get(head.topic) or self._channel(head.topic, head.type_name)
+            self._writer.add_messages(
+                channel, head.times[head.at : stop], head.data[head.at : stop]
+            )
+            head.at = stop
+            if head.at == len(head.times):
+                if (after := _next_block(streams[i])) is None:
+                    del heads[i]
+                else:
+                    heads[i] = after
 
     def metadata(self, name: str, values: dict[str, str]) -> None:
         self._writer.add_metadata(name, values)

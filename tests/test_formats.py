@@ -481,7 +481,7 @@ def test_pose_arrays_read_in_place_equal_the_general_decoder(tmp_path, monkeypat
     path = tmp_path / "poses.mcap"
     with open(path, "wb") as handle:
         writer = ros2.Ros2McapWriter(handle)
-        writer.add_merged(_markers(recording, 1_700_000_000 * 10**9))
+        writer.add_blocks(_markers(recording, 1_700_000_000 * 10**9))
         writer.finish()
     fast = read_recording(path)
     monkeypatch.setattr(mcap_in, "_pose_arrays", lambda *args: None)
