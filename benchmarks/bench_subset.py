@@ -117,11 +117,11 @@ def _scip(gn: np.ndarray, cn: np.ndarray, k: int, big_m: float, seconds: float):
 
 
 def _with_scorer(name: str, *args):
-    os.environ["SPIRALKIT_LEAF_SCORER"] = name
+    os.environ["SPIRALKIT_KERNELS"] = name
     try:
         return _timed(certified_best, *args)
     finally:
-        del os.environ["SPIRALKIT_LEAF_SCORER"]
+        del os.environ["SPIRALKIT_KERNELS"]
 
 
 def _cold_start_s() -> float:

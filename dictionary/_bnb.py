@@ -29,7 +29,7 @@ The leaves are scored by one of two scorers with the same arithmetic: numpy's
 (a dozen passes over each leaf's table, both triangles) or a compiled loop
 (``dictionary._leaf_kernel``, numba; each pair read once), 3 times faster at
 k = 4. Loading the compiled one costs a process 0.6 s, so it is loaded only
-once numpy has spent that much (``_leaf_engine``).
+once numpy has spent that much (``dictionary.compiled``).
 
 The search counts the pairs it scores; past ``max_pairs`` it stops and
 returns the best admissible support found, flagged ``exact=False``.
@@ -37,13 +37,12 @@ returns the best admissible support found, flagged ``exact=False``.
 
 from __future__ import annotations
 
-import os
-import time
 from itertools import combinations
 from math import comb
 
 import numpy as np
 
+from dictionary import compiled
 from dictionary._subsets import (
     DEGENERATE,
     SubsetFit,
@@ -67,36 +66,21 @@ PIVOT = 1e-9
 MARGIN = 1e-9
 
 
-# What loading the compiled scorer costs a process (numba's import and the first call of its
-# cached code: 0.6 s here, docs/selection.md), against what numpy spends on a pair.
-COLD_START_S = 0.6
+# What numpy spends on a leaf pair, against the compiled scorer's loading (dictionary.compiled).
 NUMPY_S_PER_PAIR = 14e-9
-# SPIRALKIT_LEAF_SCORER: "auto" (the rule below), "numpy" or "compiled"
-_ENGINE: dict = {"numpy_s": 0.0, "kernel": None, "failed": False}
+
+
+def _load_leaf_kernel():
+    from dictionary._leaf_kernel import best_pairs
+
+    return best_pairs
 
 
 def _leaf_engine(pairs: int):
-    """The compiled leaf scorer, or None for numpy's.
-
-    ``auto`` rents before it buys: numpy scores the leaves until this process has spent (or this
-    search alone would spend) what loading the compiled scorer costs, then the scorer is loaded
-    and kept. One k = 4 selection (60 ms in numpy) never pays the 0.6 s load; a batch or a loop
-    does after a dozen, and k = 5 at once; no process spends more than twice the better choice.
-    """
-    choice = os.environ.get("SPIRALKIT_LEAF_SCORER", "auto")
-    if choice == "numpy" or _ENGINE["failed"]:
-        return None
-    if _ENGINE["kernel"] is None:
-        cost = _ENGINE["numpy_s"] + pairs * NUMPY_S_PER_PAIR
-        if choice != "compiled" and cost < COLD_START_S:
-            return None
-        try:
-            from dictionary._leaf_kernel import best_pairs
-        except (ImportError, OSError):  # numba missing or broken here: numpy is exact too
-            _ENGINE["failed"] = True
-            return None
-        _ENGINE["kernel"] = best_pairs
-    return _ENGINE["kernel"]
+    """The compiled leaf scorer, or None for numpy's (``dictionary.compiled``'s rule: one k = 4
+    selection, 60 ms in numpy, never pays the 0.6 s load; a batch or a loop does after a dozen, and
+    k = 5 at once)."""
+    return compiled.kernel(_load_leaf_kernel, pairs * NUMPY_S_PER_PAIR)
 
 
 def _quadratic(g: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -293,15 +277,14 @@ class _Search:
         kernel = _leaf_engine(pairs)
         if kernel is not None:
             return self._score_compiled(kernel, nodes)
-        start = time.perf_counter()
         values, where = np.empty(len(nodes)), np.empty(len(nodes), dtype=np.int64)
-        for b in np.unique(nodes[:, -1]):
-            rows = np.flatnonzero(nodes[:, -1] == b)
-            step = max(1, CHUNK // (self.n - b - 1) ** 2)
-            for at in range(0, len(rows), step):
-                part = rows[at : at + step]
-                values[part], where[part] = self._score_numpy(nodes[part], int(b))
-        _ENGINE["numpy_s"] += time.perf_counter() - start
+        with compiled.numpy_time():
+            for b in np.unique(nodes[:, -1]):
+                rows = np.flatnonzero(nodes[:, -1] == b)
+                step = max(1, CHUNK // (self.n - b - 1) ** 2)
+                for at in range(0, len(rows), step):
+                    part = rows[at : at + step]
+                    values[part], where[part] = self._score_numpy(nodes[part], int(b))
         return values, where
 
     def _score_compiled(self, kernel, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

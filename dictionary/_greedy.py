@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from dictionary import compiled
+
 
 def greedy_residuals(
     d: np.ndarray, ys: np.ndarray, k: int, gram: np.ndarray | None = None
@@ -39,11 +41,31 @@ def greedy_residuals(
     scale = np.sqrt(np.diag(gram))
     correlation = ys @ d  # the residual's with every basis: (n_candidates, n_bases)
     energy = np.einsum("ij,ij->i", ys, ys)
-    rows = np.arange(len(ys))
-    explained = np.zeros(len(ys))
+    rows_kernel = compiled.kernel(_load_kernel)
+    if rows_kernel is not None:  # the same arithmetic, compiled (dictionary._greedy_kernel)
+        out = np.empty(len(ys))
+        plain = [np.ascontiguousarray(a, dtype=float) for a in (correlation, gram, scale, energy)]
+        rows_kernel(*plain, min(k, gram.shape[0]), out)
+        return out
+    with compiled.numpy_time():
+        return _steps(correlation, gram, scale, energy, k)
+
+
+def _load_kernel():
+    from dictionary._greedy_kernel import greedy_rows
+
+    return greedy_rows
+
+
+def _steps(
+    correlation: np.ndarray, gram: np.ndarray, scale: np.ndarray, energy: np.ndarray, k: int
+) -> np.ndarray:
+    """greedy_residuals' steps in numpy, batched over candidates."""
+    rows = np.arange(len(correlation))
+    explained = np.zeros(len(correlation))
     chosen: list[np.ndarray] = []
     directions: list[np.ndarray] = []  # each chosen basis, orthogonalised, against every basis
-    for _ in range(min(k, d.shape[1])):
+    for _ in range(min(k, gram.shape[0])):
         score = np.abs(correlation) / scale
         for j in chosen:  # the residual is orthogonal to them, to rounding: never chosen twice
             score[rows, j] = -np.inf

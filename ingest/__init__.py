@@ -43,9 +43,11 @@ _WHERE = {
     "capture": "ingest._live",
     "live_topic": "ingest._live",
     "set_thread_limit": "ingest._threads",
+    "plan_kernels": "ingest._align",
 }
 
 if TYPE_CHECKING:  # the same names, for type checkers (lazy imports hide them)
+    from ingest._align import plan_kernels
     from ingest._clean import (
         fill_gaps,
         find_movement,
@@ -122,4 +124,5 @@ __all__ = [
     "recording_suffixes",
     "register_reader",
     "set_thread_limit",
+    "plan_kernels",
 ]

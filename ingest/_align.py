@@ -21,11 +21,38 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dictionary import greedy_residuals
+from dictionary import compiled, greedy_residuals
 
 # Coarse to fine: (half-width of the search around the best so far, step), seconds; the first
 # half-width is the window itself. 21 x 21 + 11 x 11 + 5 x 5 candidates instead of 41 x 41.
 STAGES = ((None, 0.02), (0.02, 0.004), (0.004, 0.002))
+
+
+# What the alignment's loops spend in numpy a recording (their compiled twins, a fraction of it).
+NUMPY_S_PER_RECORDING = 0.008
+
+
+def plan_kernels(recordings: int) -> bool:
+    """Load the compiled kernels now when ``recordings`` to align make them pay
+    (``dictionary.compiled``): a batch does before it starts its workers, which then inherit them.
+
+    Parameters
+    ----------
+    recordings : int
+        How many recordings this process (or the workers it forks) will ingest.
+
+    Returns
+    -------
+    bool
+        Whether the compiled kernels are loaded and used.
+    """
+    if not compiled.plan(recordings * NUMPY_S_PER_RECORDING):
+        return False
+    t = np.arange(0.0, 2.0, 0.01)
+    path = np.stack([np.sin(t), np.cos(t), t], axis=1)
+    bases = np.stack([path[::20][:8] * (i + 1) for i in range(4)])
+    align_to_bases(t, path, 0.5, 1.5, bases, window_s=0.02, k=2)  # each kernel's first call
+    return compiled.kernel(_load_kernel) is not None
 
 
 @dataclass(frozen=True)
@@ -57,7 +84,26 @@ def _samples(
     equal to np.interp to rounding."""
     u = np.linspace(0.0, 1.0, n_samples)
     out = np.empty((len(starts), path.shape[1], n_samples))
-    if _even(time_s):
+    even = _even(time_s)
+    if even and len(time_s) > 1 and (resample := compiled.kernel(_load_kernel)) is not None:
+        step = (time_s[-1] - time_s[0]) / (len(time_s) - 1)
+        columns = np.ascontiguousarray(path.T, dtype=float)
+        plain = [np.ascontiguousarray(a, dtype=float) for a in (starts, stops)]
+        resample(columns, float(time_s[0]), step, *plain, u, out)  # ingest._align_kernel
+        return out
+    with compiled.numpy_time():
+        _samples_numpy(time_s, path, starts, stops, u, even, out)
+    return out
+
+
+def _load_kernel():
+    from ingest._align_kernel import resample
+
+    return resample
+
+
+def _samples_numpy(time_s, path, starts, stops, u, even: bool, out: np.ndarray) -> None:
+    if even:
         step = (time_s[-1] - time_s[0]) / (len(time_s) - 1)
         at = ((starts - time_s[0]) / step)[:, None] + ((stops - starts) / step)[:, None] * u
         at = np.clip(at, 0, len(time_s) - 1)
@@ -71,7 +117,6 @@ def _samples(
         for k in range(path.shape[1]):
             out[:, k] = np.interp(grid, time_s, path[:, k])
     out -= out[:, :, :1]
-    return out
 
 
 def _even(time_s: np.ndarray) -> bool:

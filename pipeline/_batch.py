@@ -47,6 +47,7 @@ from ingest import (
     IngestError,
     IngestOptions,
     ingest_recording,
+    plan_kernels,
     read_recording,
     write_demonstration,
 )
@@ -570,6 +571,8 @@ def _run_locked(
         on_row(row)
         return row
 
+    if not scheduler:  # loaded once here, inherited by the forked workers
+        plan_kernels(len(todo))
     runner = (
         _run_dask(todo, str(db_path), str(out), scheduler, collect)
         if scheduler

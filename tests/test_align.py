@@ -18,7 +18,40 @@ def _naive_omp(d, y, k):
     return np.linalg.norm(r) / np.linalg.norm(y)
 
 
-def test_batched_greedy_fit_matches_a_plain_loop():
+@pytest.fixture(params=["numpy", "compiled"])
+def kernels(request, monkeypatch):
+    """The alignment's loops run in numpy and in their compiled twins."""
+    monkeypatch.setenv("SPIRALKIT_KERNELS", request.param)
+    return request.param
+
+
+def test_the_compiled_greedy_fit_and_resampling_are_numpy_s_to_the_bit(monkeypatch, database):
+    """The same arithmetic in the same order: equal residuals and samples, not merely close, on the
+    database's bases and on candidates that degenerate (repeated bases, a zero candidate)."""
+    rng = np.random.default_rng(8)
+    bases = database.trajectories
+    d = bases.transpose(0, 2, 1).reshape(len(bases), -1).T
+    ys = np.concatenate(
+        [rng.normal(size=(40, d.shape[0])), d[:, [3, 3, 7]].T, np.zeros((1, d.shape[0]))]
+    )
+    twins = np.concatenate([d, d[:, :5]], axis=1)  # bases in the span of those chosen
+    t = np.arange(0.0, 6.0, 0.01)
+    path = np.stack([np.sin(t), np.cos(3 * t), t**2], axis=1)
+    starts = rng.uniform(-0.5, 3.0, 300)
+    stops = starts + rng.uniform(0.0, 4.0, 300)  # some run past either end
+    got = {}
+    for name in ("numpy", "compiled"):
+        monkeypatch.setenv("SPIRALKIT_KERNELS", name)
+        got[name] = (
+            [greedy_residuals(m, ys, k) for m in (d, twins) for k in (1, 4, 7)],
+            between(t, path, starts, stops, 100),
+        )
+    for numpy_value, compiled_value in zip(got["numpy"][0], got["compiled"][0], strict=True):
+        np.testing.assert_array_equal(compiled_value, numpy_value)
+    np.testing.assert_array_equal(got["compiled"][1], got["numpy"][1])
+
+
+def test_batched_greedy_fit_matches_a_plain_loop(kernels):
     rng = np.random.default_rng(3)
     d, ys = rng.normal(size=(90, 25)), rng.normal(size=(6, 90))
     ys[0] = d[:, 4] * 2.0 - d[:, 9]  # exactly two bases
@@ -27,7 +60,7 @@ def test_batched_greedy_fit_matches_a_plain_loop():
     assert got[0] < 1e-10 and np.all((got >= 0) & (got <= 1))
 
 
-def test_a_basis_repeated_in_the_database_is_fitted_once_without_dividing_by_zero():
+def test_a_basis_repeated_in_the_database_is_fitted_once_without_dividing_by_zero(kernels):
     rng = np.random.default_rng(4)
     a, b = rng.normal(size=(2, 40))
     d = np.stack([a, a, b, 0.5 * b], axis=1)  # rank 2: a fit of 3 or 4 bases repeats one
@@ -37,7 +70,7 @@ def test_a_basis_repeated_in_the_database_is_fitted_once_without_dividing_by_zer
     assert got[2] == pytest.approx(_naive_omp(d[:, [0, 2]], ys[2], 2), abs=1e-10)
 
 
-def test_unevenly_spaced_frames_are_interpolated_as_np_interp_does():
+def test_unevenly_spaced_frames_are_interpolated_as_np_interp_does(kernels):
     t = np.cumsum(np.random.default_rng(5).uniform(0.005, 0.015, 300))
     path = np.stack([np.sin(t), np.cos(3 * t), t**2], axis=1)
     # the second runs past the end
@@ -61,7 +94,7 @@ def _recording_of(basis, start_s, duration_s, rate_hz=100.0, noise_m=1e-4, seed=
     return t, path + np.random.default_rng(seed).normal(0.0, noise_m, path.shape) * 0.05
 
 
-def test_alignment_recovers_where_a_stored_movement_starts_and_stops(database):
+def test_alignment_recovers_where_a_stored_movement_starts_and_stops(database, kernels):
     t, path = _recording_of(database.trajectories[50], start_s=1.0, duration_s=1.5)
     found = align_to_bases(t, path, 1.09, 2.44, database.trajectories)
     assert found.start_s == pytest.approx(1.0, abs=0.011)

@@ -15,7 +15,7 @@ SCORERS = ["numpy", "compiled"]
 @pytest.fixture(params=SCORERS)
 def scorer(request, monkeypatch):
     """Each proof is checked with both leaf scorers: numpy's and the compiled one."""
-    monkeypatch.setenv("SPIRALKIT_LEAF_SCORER", request.param)
+    monkeypatch.setenv("SPIRALKIT_KERNELS", request.param)
     return request.param
 
 
@@ -161,7 +161,7 @@ def test_both_scorers_give_every_leaf_the_same_best_pair(k, monkeypatch):
     search, nodes = _leaves(gram, c, energy, k)
     scored = {}
     for name in SCORERS:
-        monkeypatch.setenv("SPIRALKIT_LEAF_SCORER", name)
+        monkeypatch.setenv("SPIRALKIT_KERNELS", name)
         scored[name] = search._score(nodes, int(_pairs(search.n, nodes[:, -1]).sum()))
     (numpy_values, numpy_at), (compiled_values, compiled_at) = scored["numpy"], scored["compiled"]
     assert len(nodes) >= 20  # k = 3: every single basis but the last two
@@ -178,17 +178,36 @@ def test_both_scorers_give_every_leaf_the_same_best_pair(k, monkeypatch):
     assert pairs["numpy"] == pairs["compiled"]
 
 
+def _fresh_ledger(monkeypatch):
+    from dictionary import compiled
+
+    monkeypatch.setattr(compiled, "_LEDGER", compiled._Ledger())
+    return compiled
+
+
 def test_the_compiled_scorer_is_loaded_once_numpy_has_spent_its_cost(monkeypatch):
     from dictionary import _bnb
 
-    monkeypatch.setenv("SPIRALKIT_LEAF_SCORER", "auto")
-    monkeypatch.setattr(_bnb, "_ENGINE", {"numpy_s": 0.0, "kernel": None, "failed": False})
+    monkeypatch.setenv("SPIRALKIT_KERNELS", "auto")
+    compiled = _fresh_ledger(monkeypatch)
     one_selection = 3_300_000  # k = 4 of 96: about 60 ms in numpy
     assert _bnb._leaf_engine(one_selection) is None
-    _bnb._ENGINE["numpy_s"] = _bnb.COLD_START_S
+    compiled._LEDGER.numpy_s = compiled.COLD_START_S
     assert _bnb._leaf_engine(one_selection) is not None
-    monkeypatch.setattr(_bnb, "_ENGINE", {"numpy_s": 0.0, "kernel": None, "failed": False})
+    compiled = _fresh_ledger(monkeypatch)
     assert _bnb._leaf_engine(60_000_000) is not None  # k = 5: worth it at once
+    assert _bnb._leaf_engine(1) is not None  # and kept
+
+
+def test_a_plan_of_long_work_commits_to_compiled_code_at_once(monkeypatch):
+    from dictionary import _bnb
+
+    monkeypatch.setenv("SPIRALKIT_KERNELS", "auto")
+    compiled = _fresh_ledger(monkeypatch)
+    assert not compiled.plan(0.1) and _bnb._leaf_engine(1) is None
+    assert compiled.plan(compiled.COLD_START_S) and _bnb._leaf_engine(1) is not None
+    monkeypatch.setenv("SPIRALKIT_KERNELS", "numpy")
+    assert not compiled.plan(100.0) and _bnb._leaf_engine(10**9) is None
 
 
 def test_without_numba_the_tree_scores_in_numpy(monkeypatch):
@@ -196,8 +215,8 @@ def test_without_numba_the_tree_scores_in_numpy(monkeypatch):
 
     from dictionary import _bnb
 
-    monkeypatch.setenv("SPIRALKIT_LEAF_SCORER", "compiled")
-    monkeypatch.setattr(_bnb, "_ENGINE", {"numpy_s": 0.0, "kernel": None, "failed": False})
+    monkeypatch.setenv("SPIRALKIT_KERNELS", "compiled")
+    _fresh_ledger(monkeypatch)
     monkeypatch.setitem(sys.modules, "numba", None)
     monkeypatch.delitem(sys.modules, "dictionary._leaf_kernel", raising=False)
     assert _bnb._leaf_engine(10**9) is None
