@@ -18,6 +18,8 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import IO, Any
 
+import orjson
+
 __all__ = [
     "UMASK",
     "TEXT_LIMIT_BYTES",
@@ -361,12 +363,29 @@ def write_json(path: str | Path, record: Mapping[str, Any]) -> Path:
 
 def readable_json(value, depth: int = 0) -> str:
     """JSON with a line per key of the first two levels and each value on one line: readable, and
-    written by json's C encoder (``indent`` makes json fall back to Python: ten times slower on a
-    selection)."""
+    each value written in one call of a compiled encoder (``indent`` makes json fall back to
+    Python: ten times slower on a selection)."""
     if isinstance(value, Mapping) and value and depth < 2:
         pad = " " * (depth + 1)
         items = ",\n".join(
             f"{pad}{json.dumps(str(k))}: {readable_json(v, depth + 1)}" for k, v in value.items()
         )
         return "{\n" + items + "\n" + " " * depth + "}"
-    return json.dumps(value, allow_nan=False)
+    return _one_line(value)
+
+
+def _one_line(value) -> str:
+    """``json.dumps(value, allow_nan=False)``'s value, by orjson where it gives the same: 25 times
+    faster on a selection's arrays (it formats floats in compiled code; numbers below 1e-4 come out
+    as 1.5e-7 where json writes 1.5e-07, the same double).
+
+    orjson writes NaN and infinity as null, UTF-8 where json escapes to ASCII, and refuses what
+    json takes (integers past 64 bits, keys that are not strings, numpy scalars): any of those,
+    and json writes the value itself, refusals included."""
+    try:
+        text = orjson.dumps(value).decode()
+    except (TypeError, orjson.JSONEncodeError):
+        return json.dumps(value, allow_nan=False)
+    if "null" in text or not text.isascii():
+        return json.dumps(value, allow_nan=False)
+    return text

@@ -102,3 +102,27 @@ def test_files_written_atomically_are_as_readable_as_any_other(tmp_path):
     assert path.read_bytes() == b"{}" and list(path.parent.iterdir()) == [path]  # no temporary left
     if hasattr(os, "fchmod"):
         assert path.stat().st_mode & 0o777 == 0o666 & ~UMASK
+
+
+def test_result_json_holds_json_s_values_to_the_bit_and_refuses_what_json_refuses():
+    """readable_json formats values with orjson where it can: every double parses back to itself,
+    and NaN, infinity, non-ASCII text and huge integers get json's own handling."""
+    from dictionary.files import readable_json
+
+    rng = np.random.default_rng(2)
+    floats = np.concatenate(
+        [rng.normal(size=2000) * 10.0 ** rng.integers(-320, 300, 2000), [0.0, -0.0, 5e-324, 1e16]]
+    )
+    record = {
+        "x": floats.tolist(),
+        "nested": {"a": [[1.5e-7, -2.0], [3, None]], "label": "é°", "big": 2**70},
+        "flags": [True, False],
+    }
+    text = readable_json(record)
+    back = json.loads(text)
+    assert np.array_equal(np.array(back["x"]), floats) and back["nested"] == record["nested"]
+    assert text.isascii() and "\\u00e9" in text  # escaped as json escapes it
+    assert text.splitlines()[1].startswith(' "x": [')  # a line a key, each value on one line
+    for bad in (float("nan"), float("inf")):
+        with pytest.raises(ValueError):
+            readable_json({"x": [1.0, bad]})
