@@ -237,13 +237,15 @@ def read_head(path: Path, size: int = HEAD_BYTES) -> bytes:
     return head
 
 
-def _head_lines(path: Path, head: bytes) -> list[bytes]:
-    """The head's lines as bytes (a final partial line dropped when the file goes on)."""
+def _head_lines(path: Path, head: bytes) -> tuple[list[bytes], list[str]]:
+    """The head's lines as bytes and as text without their '\\r' (a final partial line dropped
+    when the file goes on); decoded in one call, not a line at a time."""
     lines = head.split(b"\n")
     if len(head) == HEAD_BYTES and len(lines) > 1:
         lines = lines[:-1]
-    _decode(path, b"\n".join(lines))  # binary junk and bad encodings fail here, with a line
-    return lines
+    # binary junk and bad encodings fail here, with a line
+    text = _decode(path, b"\n".join(lines))
+    return lines, [line.rstrip("\r") for line in text.split("\n")]
 
 
 def read_wide_csv(path: str | Path, *, units: str | None = None) -> Recording:
@@ -264,11 +266,7 @@ def read_wide_csv(path: str | Path, *, units: str | None = None) -> Recording:
     """
     path = Path(path)
     head = read_head(path)
-    raw_lines = _head_lines(path, head)
-    lines = [
-        line.decode("utf-8-sig" if i == 0 else "utf-8").rstrip("\r")
-        for i, line in enumerate(raw_lines)
-    ]
+    raw_lines, lines = _head_lines(path, head)
     header_line, delimiter, (time_col, time_scale, triples, column_units) = _find_header(
         path, lines
     )

@@ -206,10 +206,7 @@ def _check_span(
 def read_long_csv(path: str | Path, *, units: str | None = None) -> Recording:
     """Read a long-layout Visualeyez-style CSV into a Recording."""
     path = Path(path)
-    raw = _head_lines(path, read_head(path))
-    lines = [
-        line.decode("utf-8-sig" if i == 0 else "utf-8").rstrip("\r") for i, line in enumerate(raw)
-    ]
+    raw, lines = _head_lines(path, read_head(path))
     header_line, delimiter, cols = _find_header(path, lines)
     n_header = len(lines[header_line - 1].split(delimiter))
     offset = sum(len(line) + 1 for line in raw[:header_line])

@@ -4,11 +4,15 @@ from pathlib import Path
 
 from ingest.formats import Reader, register_reader
 
+SNIFF_LINES = 200  # a header lies within a file's first 200 lines, or it is not sniffed
+
 
 def _text_lines(head: bytes) -> list[str] | None:
+    """The head's first complete lines, at most SNIFF_LINES (a final partial line dropped)."""
     if b"\x00" in head:
         return None
-    text = head.decode("utf-8-sig", errors="replace").split("\n")  # sniffing only: never raises
+    # sniffing only: never raises
+    text = head.decode("utf-8-sig", errors="replace").split("\n", SNIFF_LINES)
     return [line.rstrip("\r") for line in text[:-1] or text]
 
 
