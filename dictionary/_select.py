@@ -30,6 +30,7 @@ is a linear system), so bases outside the support are exactly zero.
 
 from __future__ import annotations
 
+import functools
 import inspect
 import time
 from dataclasses import dataclass, replace
@@ -135,13 +136,24 @@ def _upper_hessian(gram: np.ndarray) -> sparse.csc_matrix:
     """The upper triangle of blkdiag(2 G, 0) in CSC, built directly (scipy's block helpers cost more
     than the solve)."""
     n = len(gram)
+    rows, cols, indptr = _upper_layout(n)
+    return sparse.csc_matrix((2.0 * gram[rows, cols], rows, indptr), shape=(2 * n, 2 * n))
+
+
+@functools.lru_cache(maxsize=128)
+def _upper_layout(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where an n x n upper triangle's entries go in CSC (rows, their columns, column starts): the
+    same for every working set of n bases, so laid out once."""
     rows, cols = np.triu_indices(n)
     order = np.lexsort((rows, cols))  # column-major, as CSC stores it
     rows, cols = rows[order], cols[order]
     indptr = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=n)), np.full(n, len(rows))])
-    return sparse.csc_matrix((2.0 * gram[rows, cols], rows, indptr), shape=(2 * n, 2 * n))
+    for array in (rows, cols, indptr):
+        array.flags.writeable = False  # shared by every call
+    return rows, cols, indptr
 
 
+@functools.lru_cache(maxsize=128)
 def _bounds(n: int) -> sparse.csc_matrix:
     """A in A [x; t] + s = 0, s >= 0: the rows x - t <= 0 and -x - t <= 0."""
     j = np.arange(n)
