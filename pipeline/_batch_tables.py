@@ -5,7 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import json
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -110,12 +110,24 @@ class BatchRow:
         return cls(**{k: v for k, v in renamed.items() if k in known})
 
     def to_dict(self) -> dict[str, Any]:
-        """Its JSON, keyed as the tables' columns (``lambda``, not ``lambda_``)."""
-        return {("lambda" if k == "lambda_" else k): v for k, v in asdict(self).items()}
+        """Its JSON, keyed as the tables' columns (``lambda``, not ``lambda_``).
+
+        Its values are numbers, text and lists of them: copied a level deep, as ``asdict`` would
+        copy them, without its recursion (a row is turned to JSON three times a recording)."""
+        out = {}
+        for name in _NAMES:
+            value = getattr(self, name)
+            out["lambda" if name == "lambda_" else name] = (
+                list(value) if isinstance(value, list) else value
+            )
+        return out
 
     @property
     def ok(self) -> bool:
         return self.status == "ok"
+
+
+_NAMES = tuple(f.name for f in fields(BatchRow))
 
 
 def results_schema():

@@ -416,3 +416,8 @@ def test_a_batch_row_has_the_tables_columns_in_their_order():
     )
     assert row.lambda_ == 0.001 and row.ok and row.to_dict()["lambda"] == 0.001
     assert BatchRow.from_dict(row.to_dict()) == row
+    row.selected, row.warnings = [3, 1], ["poor fit"]
+    as_json = row.to_dict()
+    assert list(as_json) == names and as_json["selected"] == [3, 1]
+    as_json["selected"].append(9)  # a copy, as asdict gives
+    assert row.selected == [3, 1]
