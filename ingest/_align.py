@@ -28,11 +28,12 @@ from dictionary import compiled, greedy_residuals
 STAGES = ((None, 0.02), (0.02, 0.004), (0.004, 0.002))
 
 
-# What the alignment's loops spend in numpy a recording (their compiled twins, a fraction of it).
-NUMPY_S_PER_RECORDING = 0.008
+# What the compiled twins of the alignment's loops save a recording, against COLD_START_S in
+# dictionary.compiled (measured together: docs/batch.md).
+SAVED_S_PER_RECORDING = 0.0025
 
 
-def plan_kernels(recordings: int) -> bool:
+def plan_kernels(recordings: int, numpy_s: float = 0.0) -> bool:
     """Load the compiled kernels now when ``recordings`` to align make them pay
     (``dictionary.compiled``): a batch does before it starts its workers, which then inherit them.
 
@@ -40,13 +41,15 @@ def plan_kernels(recordings: int) -> bool:
     ----------
     recordings : int
         How many recordings this process (or the workers it forks) will ingest.
+    numpy_s : float
+        What else the kernels would save ahead, seconds (the best-subset searches of a batch).
 
     Returns
     -------
     bool
         Whether the compiled kernels are loaded and used.
     """
-    if not compiled.plan(recordings * NUMPY_S_PER_RECORDING):
+    if not compiled.plan(recordings * SAVED_S_PER_RECORDING + numpy_s):
         return False
     t = np.arange(0.0, 2.0, 0.01)
     path = np.stack([np.sin(t), np.cos(t), t], axis=1)

@@ -116,6 +116,10 @@ def _selector(state, options: dict) -> Selector:
     return state["selectors"][key]
 
 
+# What the compiled leaf scorer saves one k = 4 best-subset search (61 against 21 ms,
+# docs/selection.md): with --topk best, every recording runs one.
+SEARCH_SAVED_S = 0.04
+
 QUALITY_COLUMNS = (
     "frames",
     "rate_hz",
@@ -572,7 +576,8 @@ def _run_locked(
         return row
 
     if not scheduler:  # loaded once here, inherited by the forked workers
-        plan_kernels(len(todo))
+        searches = sum(job.options.get("topk", "best") == "best" for job in todo)
+        plan_kernels(len(todo), searches * SEARCH_SAVED_S)
     runner = (
         _run_dask(todo, str(db_path), str(out), scheduler, collect)
         if scheduler

@@ -140,3 +140,19 @@ def test_shipped_samples_select_fewer_than_ten_bases(paper_database):
         )
         assert 4 <= sel.nnz < 10, name
         assert sel.relative_error < 0.05, name
+
+
+def test_a_batch_loads_the_kernels_only_when_its_recordings_pay_for_them(monkeypatch):
+    from dictionary import compiled
+    from ingest import plan_kernels
+
+    monkeypatch.setenv("SPIRALKIT_KERNELS", "auto")
+    monkeypatch.setattr(compiled, "_LEDGER", compiled._Ledger())
+    assert not plan_kernels(10)  # a few recordings: numpy, no load
+    assert not plan_kernels(10, numpy_s=0.1)
+    assert plan_kernels(10, numpy_s=compiled.COLD_START_S)  # ten best-subset searches ahead
+    monkeypatch.setattr(compiled, "_LEDGER", compiled._Ledger())
+    assert plan_kernels(1000)
+    monkeypatch.setenv("SPIRALKIT_KERNELS", "numpy")
+    monkeypatch.setattr(compiled, "_LEDGER", compiled._Ledger())
+    assert not plan_kernels(10**6)
