@@ -479,14 +479,37 @@ class Selector:
         d, y = _plain_arrays(d, y)
         return self._fit(d, y, warm)
 
+    def keep(self, d: np.ndarray, y: np.ndarray, x_star: np.ndarray, lam: float) -> Selection:
+        """The bases this selector's rule keeps of a lasso solution already found, without solving
+        again: ``fit``'s selection when ``x_star`` is the lasso's answer for y at ``lam`` (as
+        another selector's ``selection_.x_star`` is, at the same lambda). The time warp is not
+        applied.
+
+        Parameters
+        ----------
+        d : ndarray of shape (n_features, n_bases)
+        y : ndarray of shape (n_features,)
+        x_star : ndarray of shape (n_bases,)
+        lam : float
+
+        Returns
+        -------
+        Selection
+        """
+        self._check_params()
+        d, y = _plain_arrays(d, y)
+        problem = self.problem_for(d)
+        self._last_support: np.ndarray | tuple = ()
+        x = np.asarray(x_star, dtype=float)
+        return self._summarise(problem, y, problem.d.T @ y, x, float(lam), 0.0)
+
     def _fit(self, d: np.ndarray, y: np.ndarray, warm: np.ndarray | None) -> Self:
         """``fit`` on checked arrays."""
         if not np.any(y):
             raise DatabaseError("demonstration is empty: every value is 0")
         problem = self.problem_for(d)
         start = time.perf_counter()
-        # carried between a warp's rounds, never between fits
-        self._last_support: np.ndarray | tuple = ()
+        self._last_support = ()  # carried between a warp's rounds, never between fits
         if self.warp == "dp":
             if len(y) % 3:
                 raise DatabaseError(

@@ -147,10 +147,16 @@ def _better_rule(sel: Selection, demo: Demonstration, db: MovementDatabase) -> l
     """Under the paper's rule, a poor fit measured against the default rule on the same database."""
     if sel.topk != "magnitude" or not sel.warnings:
         return []
-    best = Selector(lam=sel.lam, k=len(sel.selected), warp="none").fit(
-        db.matrix, demo.trajectory.ravel()
+    rule = Selector(lam=sel.lam, k=len(sel.selected), warp="none")
+    y = demo.trajectory.ravel()
+    # the same lambda, so the same x*: only the rule changes (a raised lambda is solved again, as
+    # the paper's search reached it from another start)
+    best = (
+        rule.keep(db.matrix, y, sel.x_star, sel.lam)
+        if sel.lambda_requested is None
+        else rule.fit(db.matrix, y).selection_
     )
-    error = best.selection_.relative_error_topk
+    error = best.relative_error_topk
     if error >= 0.9 * sel.relative_error_topk:  # no better by a margin a person would notice
         return []
     return [

@@ -229,6 +229,23 @@ def test_the_plain_selector_selects_as_the_estimator_does(database, params):
     assert Selector(**params).replaced(warp="none").warp == "none"
 
 
+@pytest.mark.parametrize("topk", ["best", "refit", "path", "magnitude"])
+def test_keeping_another_rule_s_lasso_solution_is_fitting_without_the_solve(database, topk):
+    """Selector.keep on the paper's x* gives what fit gives under another rule at the same lambda:
+    the lasso's answer does not depend on the rule."""
+    from dictionary import Selector
+
+    for seed in (4, 5):
+        y = database.matrix @ np.random.default_rng(seed).normal(0, 0.3, database.n_bases)
+        paper = Selector.paper().fit(database.matrix, y).selection_
+        rule = Selector(topk=topk, warp="none")
+        fitted = rule.fit(database.matrix, y).selection_
+        kept = rule.keep(database.matrix, y, paper.x_star, paper.lam)
+        assert kept.selected.tolist() == fitted.selected.tolist() and kept.exact == fitted.exact
+        np.testing.assert_array_equal(kept.weights, fitted.weights)
+        assert kept.relative_error_topk == fitted.relative_error_topk
+
+
 @pytest.mark.parametrize(
     ("d", "y", "message"),
     [
