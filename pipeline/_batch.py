@@ -378,8 +378,12 @@ def _run_local(
     jobs: list[Job], database: str, out: str, workers: int, on_row
 ) -> Iterable[BatchRow]:
     if workers <= 1:
-        for job in jobs:
-            yield on_row(process(job, database, out))
+        from threadpoolctl import threadpool_limits
+
+        # one worker is one core, as each of N is: a BLAS pool of its own would spin on the others
+        with threadpool_limits(1):
+            for job in jobs:
+                yield on_row(process(job, database, out))
         return
     # A worker the OS kills (the OOM killer, SIGKILL) breaks the whole pool, and every recording in
     # it fails, whichever killed it. Each is then run alone in a fresh worker, where a death is its
