@@ -73,9 +73,10 @@ def kernel(load: Callable[[], T], numpy_s: float = 0.0) -> T | None:
 def plan(numpy_s: float) -> bool:
     """Commit to the compiled kernels now when the work ahead would spend ``numpy_s`` seconds in
     numpy, at least their loading cost; returns whether compiled code will be used."""
-    if choice() == "auto" and numpy_s >= COLD_START_S:
+    how = choice()
+    if how == "auto" and numpy_s >= COLD_START_S:
         _LEDGER.committed = True
-    return choice() != "numpy" and (_LEDGER.committed or choice() == "compiled")
+    return how != "numpy" and (_LEDGER.committed or how == "compiled")
 
 
 @contextmanager

@@ -87,15 +87,15 @@ def _samples(
     equal to np.interp to rounding."""
     u = np.linspace(0.0, 1.0, n_samples)
     out = np.empty((len(starts), path.shape[1], n_samples))
-    even = _even(time_s)
-    if even and len(time_s) > 1 and (resample := compiled.kernel(_load_kernel)) is not None:
-        step = (time_s[-1] - time_s[0]) / (len(time_s) - 1)
+    # the frame step where the frames are evenly spaced (np.interp's search otherwise)
+    step = (time_s[-1] - time_s[0]) / (len(time_s) - 1) if _even(time_s) else None
+    if step is not None and (resample := compiled.kernel(_load_kernel)) is not None:
         columns = np.ascontiguousarray(path.T, dtype=float)
         plain = [np.ascontiguousarray(a, dtype=float) for a in (starts, stops)]
         resample(columns, float(time_s[0]), step, *plain, u, out)  # ingest._align_kernel
         return out
     with compiled.numpy_time():
-        _samples_numpy(time_s, path, starts, stops, u, even, out)
+        _samples_numpy(time_s, path, starts, stops, u, step, out)
     return out
 
 
@@ -105,9 +105,8 @@ def _load_kernel():
     return resample
 
 
-def _samples_numpy(time_s, path, starts, stops, u, even: bool, out: np.ndarray) -> None:
-    if even:
-        step = (time_s[-1] - time_s[0]) / (len(time_s) - 1)
+def _samples_numpy(time_s, path, starts, stops, u, step: float | None, out: np.ndarray) -> None:
+    if step is not None:
         at = ((starts - time_s[0]) / step)[:, None] + ((stops - starts) / step)[:, None] * u
         at = np.clip(at, 0, len(time_s) - 1)
         frame = np.minimum(at.astype(np.intp), len(time_s) - 2)

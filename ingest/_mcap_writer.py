@@ -159,9 +159,9 @@ class McapWriter:
         width, at = record.dtype.itemsize, 0
         while at < n:
             # add_message closes a chunk after the first message that takes it past chunk_bytes (a
-            # chunk's schemas and channels may have done so already)
-            room = max(self._chunk_bytes - len(self._chunk), -1)
-            take = min(n - at, room // width + 1 if room >= 0 else 1)
+            # chunk's schemas and channels may have done so already: then after one)
+            room = self._chunk_bytes - len(self._chunk)
+            take = min(n - at, max(room // width + 1, 1))
             part = record[at : at + take]
             times = part["log_time"]
             offsets = len(self._chunk) + width * np.arange(take, dtype=np.uint64)
