@@ -27,16 +27,21 @@ optimum is the exhaustive search's, support for support.
 
 The leaves are scored by one of two scorers with the same arithmetic: numpy's
 (a dozen passes over each leaf's table, both triangles) or a compiled loop
-(``dictionary._leaf_kernel``, numba; each pair read once), 3 times faster at
-k = 4. Loading the compiled one costs a process 0.6 s, so it is loaded only
-once numpy has spent that much (``dictionary.compiled``).
+(``dictionary._leaf_kernel``, numba), which walks the leaves below each
+(k-3)-prefix itself, tests each pair once against the incumbent without a
+division, and returns only the leaves that may beat it: 4 times numpy's speed
+at k = 4, where it reaches k = 6 of 96 (9e8 pairs, about a second on two
+threads). Loading it costs a process 0.6 s, so it is loaded only once numpy
+has spent that much (``dictionary.compiled``).
 
-The search counts the pairs it scores; past ``max_pairs`` it stops and
-returns the best admissible support found, flagged ``exact=False``.
+The search counts the pairs it scores; past ``max_pairs`` (by default the
+scorer's own budget) it stops and returns the best admissible support found,
+flagged ``exact=False``.
 """
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from itertools import combinations
 from math import comb
 
@@ -54,8 +59,10 @@ from dictionary._subsets import (
     swap_search,
 )
 
-# pairs a search may score before it gives up its certificate (k = 5 of 96: 6e7)
+# pairs a search may score before it gives up its certificate: numpy's (k = 5 of 96: 6e7) and the
+# compiled scorer's, which tests most pairs without a division (k = 6 of 96: 9.3e8)
 MAX_PAIRS = 100_000_000
+MAX_PAIRS_COMPILED = 2_000_000_000
 MAX_NODES = 2_000_000  # nodes a level may keep (each leaf holds up to C(N, 2) pairs)
 NODE_BATCH = 400_000  # node-basis cells expanded at once (a bound batch of 50 MB at k = 6)
 # leaf pairs numpy scores per array operation: fewer, larger calls beat cache-sized ones
@@ -64,6 +71,8 @@ CHUNK = 1_048_576
 PIVOT = 1e-9
 # a node is cut only when its bound is below the incumbent by this share of the energy
 MARGIN = 1e-9
+LEAF_ROOM = 4096  # leaves the compiled scorer returns at first (those that may beat the incumbent)
+PAIRS_A_THREAD = 20_000_000  # a thread more for each (about 20 ms of the compiled scorer's work)
 
 
 # What numpy spends on a leaf pair, against the compiled scorer's loading (dictionary.compiled).
@@ -71,9 +80,9 @@ NUMPY_S_PER_PAIR = 14e-9
 
 
 def _load_leaf_kernel():
-    from dictionary._leaf_kernel import best_pairs
+    from dictionary._leaf_kernel import leaves_above
 
-    return best_pairs
+    return leaves_above
 
 
 def _leaf_engine(pairs: int):
@@ -104,9 +113,14 @@ def _quadratic(g: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.einsum("bm,bm->b", z, z), ok
 
 
-def _pairs(n: int, last: np.ndarray) -> np.ndarray:
+def _pairs(n: int, last: np.ndarray, more: int = 2) -> np.ndarray:
+    """Subsets below each node whose last index is ``last``: C(N - 1 - last, more), the bases it
+    still adds (2 below a leaf, each subset one pair of its table)."""
     length = np.maximum(n - 1 - np.asarray(last, dtype=np.int64), 0)
-    return length * (length - 1) // 2
+    count = np.ones_like(length)
+    for step in range(more):
+        count = count * np.maximum(length - step, 0) // (step + 1)
+    return count
 
 
 def _blocks(length: int, smallest: int = 16) -> list[tuple[slice, slice]]:
@@ -187,9 +201,12 @@ class _Tails:
 
 
 class _Search:
-    def __init__(self, gram: np.ndarray, c: np.ndarray, energy: float, k: int, max_pairs: int):
+    def __init__(
+        self, gram: np.ndarray, c: np.ndarray, energy: float, k: int, max_pairs: int, kernel=None
+    ):
         self.gn, self.cn, _ = _normalised(gram, c)
         self.n, self.k, self.max_pairs = len(c), k, max_pairs
+        self.kernel = kernel  # the compiled leaf scorer, or None for numpy's
         self.order = np.argsort(-(self.cn**2), kind="stable")
         self.gp = self.gn[np.ix_(self.order, self.order)]
         self.cp = self.cn[self.order]
@@ -209,15 +226,16 @@ class _Search:
             self.best_value, self.best_support = value, sorted(int(i) for i in support)
         return True
 
-    def prefixes(self) -> np.ndarray | None:
-        """The (k-2)-prefixes whose bounds survive; None when their leaves would exceed the
-        budget."""
+    def prefixes(self, depth: int | None = None) -> np.ndarray | None:
+        """The prefixes of ``depth`` bases (default k - 2, the leaves) whose bounds survive; None
+        when the subsets below them would exceed the budget."""
         n, k = self.n, self.k
+        depth = k - 2 if depth is None else depth
         tails = _Tails(self.gp, self.cp, self.energy)
         cut = self.best_value - MARGIN * self.energy
         nodes = np.zeros((1, 0), dtype=int)
         j = np.arange(n)
-        for m in range(1, k - 1):
+        for m in range(1, depth + 1):
             last = nodes[:, -1] if m > 1 else np.full(1, -1)
             grown = []
             for start in range(0, len(nodes), NODE_BATCH // n):
@@ -232,18 +250,29 @@ class _Search:
             if len(nodes) > MAX_NODES:
                 return None
         # The leaves are scored in full: stop before the budget is spent on them.
-        return None if _pairs(n, nodes[:, -1]).sum() > self.max_pairs else nodes
+        return None if self._below(nodes).sum() > self.max_pairs else nodes
+
+    def _below(self, nodes: np.ndarray) -> np.ndarray:
+        """The k-subsets below each node (each is one pair of one leaf's table)."""
+        last = nodes[:, -1] if nodes.shape[1] else np.full(len(nodes), -1)
+        return _pairs(self.n, last, self.k - nodes.shape[1])
 
     def run(self) -> bool:
         """Score every surviving leaf, then settle their winners best first; True when the search
         finished within the budget."""
-        nodes = self.prefixes()
-        if nodes is None:
-            return False
-        nodes = nodes[self.n - 1 - nodes[:, -1] >= 2]  # a leaf needs a pair after its last basis
-        pairs = int(_pairs(self.n, nodes[:, -1]).sum())
-        self.pairs += pairs
-        values, where = self._score(nodes, pairs)
+        if self.kernel is not None:  # it walks the leaves below each parent itself
+            nodes = self.prefixes(self.k - 3)
+            if nodes is None:
+                return False
+            self.pairs += int(self._below(nodes).sum())
+            nodes, values, where = self._score_compiled(nodes)
+        else:
+            nodes = self.prefixes()
+            if nodes is None:
+                return False
+            nodes = nodes[self.n - 1 - nodes[:, -1] >= 2]  # a leaf needs a pair after its last
+            self.pairs += int(self._below(nodes).sum())
+            values, where = self._score_numpy_leaves(nodes)
         for row in np.argsort(-values, kind="stable"):
             if not values[row] > self.best_value:
                 break
@@ -271,12 +300,8 @@ class _Search:
         projected = self._projected(t[None], b)
         return (self._gains(projected, t[None], b, strict=True)[0] + projected[0][0]).ravel()
 
-    def _score(self, nodes: np.ndarray, pairs: int) -> tuple[np.ndarray, np.ndarray]:
-        """Per leaf: the best value and its flat (i * L + j) place in the tail's pair table, by the
-        compiled scorer once it pays for its loading (``_leaf_engine``), else numpy."""
-        kernel = _leaf_engine(pairs)
-        if kernel is not None:
-            return self._score_compiled(kernel, nodes)
+    def _score_numpy_leaves(self, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per leaf: the best value and its flat (i * L + j) place in the tail's pair table."""
         values, where = np.empty(len(nodes)), np.empty(len(nodes), dtype=np.int64)
         with compiled.numpy_time():
             for b in np.unique(nodes[:, -1]):
@@ -287,8 +312,33 @@ class _Search:
                     values[part], where[part] = self._score_numpy(nodes[part], int(b))
         return values, where
 
-    def _score_compiled(self, kernel, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return kernel(self.gp, self.cp, np.ascontiguousarray(nodes), DEGENERATE ** (self.k - 2))
+    def _score_compiled(self, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The leaves below ``parents`` that may beat the incumbent: (leaves, values, where), in the
+        tree's order. Long work is split over threads (the kernel releases the GIL), each taking
+        every T-th parent: the first parents hold the longest tails."""
+        parents = np.ascontiguousarray(parents, dtype=np.int64)
+        parts = min(compiled.threads(), max(1, int(self._below(parents).sum() // PAIRS_A_THREAD)))
+        if parts == 1:
+            return self._walk(parents)
+        with ThreadPoolExecutor(parts) as pool:
+            # contiguous: a strided view is another type to numba, compiled anew
+            shares = [np.ascontiguousarray(parents[p::parts]) for p in range(parts)]
+            found = list(pool.map(self._walk, shares))
+        leaves, values, where = (np.concatenate(column) for column in zip(*found, strict=True))
+        order = np.lexsort(leaves.T[::-1])  # the order one thread would have found them in
+        return leaves[order], values[order], where[order]
+
+    def _walk(self, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        cut = self.best_value - MARGIN * self.energy
+        floor = DEGENERATE ** (self.k - 2)
+        capacity = LEAF_ROOM
+        while True:
+            leaves, values, where, count = self.kernel(
+                self.gp, self.cp, parents, cut, floor, capacity
+            )
+            if count <= capacity:
+                return leaves[:count], values[:count], where[:count]
+            capacity = count  # rare (a poor incumbent): once more, with room for all
 
     def _score_numpy(self, part: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray]:
         """Per leaf: the best value and its flat (i * L + j) place in the tail's pair table.
@@ -398,6 +448,20 @@ class _Search:
         return sum(zq**2 for zq in z), r, d, w, det_t
 
 
+def _budget(subsets: int, max_pairs: int | None):
+    """(the compiled leaf scorer or None, the pairs the tree may score), or (None, None) when the
+    tree would not finish within them: each subset is one pair of one leaf, and the cuts rarely
+    halve them. Without ``max_pairs`` the budget is the scorer's (MAX_PAIRS or
+    MAX_PAIRS_COMPILED); numba is not loaded for a tree past either."""
+    limit = MAX_PAIRS_COMPILED if max_pairs is None else max_pairs
+    if subsets > 2 * limit:
+        return None, None
+    kernel = _leaf_engine(subsets)
+    if kernel is None and max_pairs is None:
+        limit = MAX_PAIRS
+    return (kernel, limit) if subsets <= 2 * limit else (None, None)
+
+
 def certified_best(
     gram: np.ndarray,
     c: np.ndarray,
@@ -405,7 +469,7 @@ def certified_best(
     k: int,
     *,
     starts: list | None = None,
-    max_pairs: int = MAX_PAIRS,
+    max_pairs: int | None = None,
 ) -> SubsetFit:
     """The admissible k-subset with the least refit error, by branch and bound.
 
@@ -421,9 +485,10 @@ def certified_best(
         Bases to keep.
     starts : list of k-subsets, optional
         Supports to start the local search from (e.g. the lasso's top k); OMP's is always added.
-    max_pairs : int
+    max_pairs : int, optional
         Pairs the tree may score before it stops; the result is then the best found,
-        ``exact=False``.
+        ``exact=False``. Default: MAX_PAIRS_COMPILED with the compiled leaf scorer (k = 6 of 96
+        fits), MAX_PAIRS with numpy's.
 
     Returns
     -------
@@ -437,9 +502,10 @@ def certified_best(
         return exact_best(gram, c, energy, k)
     seeds = [greedy_support(gram, c, k)] + [list(s)[:k] for s in (starts or []) if len(s) >= k]
     local = swap_search(gram, c, energy, seeds)
-    if comb(n, k) > 2 * max_pairs:  # each subset is one pair of one leaf; cuts rarely halve them
+    kernel, budget = _budget(comb(n, k), max_pairs)
+    if budget is None:
         return local
-    search = _Search(gram, c, energy, k, max_pairs)
+    search = _Search(gram, c, energy, k, budget, kernel)
     for support in (local.support, *seeds):
         search.offer(support)
     finished = search.run()
@@ -455,7 +521,7 @@ def best_subset(
     k: int,
     *,
     starts: list | None = None,
-    exact_limit: int = MAX_PAIRS,
+    exact_limit: int | None = None,
 ) -> SubsetFit:
     """The best k bases: proven by branch and bound within ``exact_limit`` pairs, else a swap search
     (``exact=False``). See ``certified_best``.
@@ -464,8 +530,8 @@ def best_subset(
     ----------
     gram, c, energy, k, starts
         As ``certified_best``.
-    exact_limit : int
-        Pairs the tree may score.
+    exact_limit : int, optional
+        Pairs the tree may score (default: the leaf scorer's budget, as ``certified_best``).
 
     Returns
     -------

@@ -1,5 +1,5 @@
-"""The tree's leaves scored in compiled code: every leaf's best pair in one pass over each unordered
-pair of its tail.
+"""The tree's leaves scored in compiled code: every leaf that can beat the incumbent, with its best
+pair, in one pass over each unordered pair of its tail.
 
 A leaf T (k-2 bases in the tree's order, the last one b) adds a pair {i, j}
 from the bases after b. With T projected out (residual Gram R, correlations
@@ -7,12 +7,15 @@ r, norms d), the pair explains
 
     r_i^2 / d_i + (r_j - R_ij r_i / d_i)^2 / (d_j - R_ij^2 / d_i)
 
-more than T. In numpy this takes a dozen passes over a table per leaf; here
-one loop reads each pair once, on the upper triangle only, so the table is
-never stored, and T is projected out (Gram-Schmidt) leaf by leaf in the same
-pass, so no leaf's coordinates are stored either. The arithmetic is the
-numpy code's, the clamps too (a pair below the admissible floor scores less
-than it explains; the caller checks every winner in full).
+more than T. The kernel walks the leaves by parent P (T without b): P's
+directions are projected out once, and T adds one direction u (from b).
+Each pair is first tested against what the leaf needs to beat the
+incumbent, without a division (x^2 > need * kept): a test LLVM vectorises
+and nearly every pair fails. Only a row with a pair that passes is scored in
+full, with the numpy code's arithmetic, operation for operation, and the
+same clamps (a pair below the admissible floor scores less than it
+explains; the caller checks every winner in full). A leaf that cannot beat
+the incumbent is not returned.
 
 numba compiles it on first use and caches the machine code beside this file
 (or in numba's user cache when that is read-only), so only the first run on a
@@ -24,44 +27,43 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-# Each loop over a row is its own small function of one-dimensional arrays, a form LLVM vectorises
-# (written in one body over the leaf's two-dimensional views, it stayed scalar).
-# error_model="numpy": a division by zero gives inf, as in numpy, with no check in the loop
+# The loops LLVM vectorises run over one-dimensional rows (over a two-dimensional view they stayed
+# scalar) and unsigned indices, range(U(start), U(stop)): numba checks a signed index for
+# wraparound, which turns a vector loop's loads into scalar ones (3 to 4 times slower here).
+# error_model="numpy": a division by zero gives inf, as in numpy, with no check in the loop.
 _compiled = njit(cache=True, nogil=True, error_model="numpy")
+U = np.uint64
+
+TINY = 2.2250738585072014e-308  # the smallest normal double: a pivot is never below it
+WIDTH = 8  # the pair test's vector loop takes 8 columns a turn (two AVX registers)
+
+
+@_compiled
+def _aligned(j):  # pragma: no cover - compiled
+    """j rounded down to a multiple of WIDTH."""
+    return j // WIDTH * WIDTH
 
 
 @_compiled
 def _shared(row, w_q, w_qi, start, n, first):  # pragma: no cover - compiled
-    """row[j] (+)= w_qi w_q[j]: T's part of the Gram entries (i, j)."""
+    """row[j] (+)= w_qi w_q[j]: P's part of the Gram entries (i, j)."""
     if first:
-        for j in range(start, n):
+        for j in range(U(start), U(n)):
             row[j] = w_qi * w_q[j]
     else:
-        for j in range(start, n):
+        for j in range(U(start), U(n)):
             row[j] += w_qi * w_q[j]
 
 
 @_compiled
-def _values(row, g_i, r, d, start, n, a_i, inv, threshold, single):  # pragma: no cover - compiled
-    """row[j] becomes what T, i and j explain beyond T (row held T's part of G_ij)."""
-    for j in range(start, n):
-        big_r = g_i[j] - row[j]
-        x = r[j] - big_r * a_i
-        kept = d[j] - big_r * big_r * inv
-        kept = kept if kept > threshold else threshold
-        row[j] = x * x / kept + single
-
-
-@_compiled
-def _project(gp, cp, leaf, w, r, d):  # pragma: no cover - compiled
-    """Gram-Schmidt over the leaf's bases (as ``_Search._projected``, one leaf): w[q] is every
-    basis's coordinate on T's q-th orthonormal direction; r and d are what is left of each basis's
-    correlation and squared norm. Returns (what T explains, det G_TT)."""
+def _project(gp, cp, bases, w, z, r, d):  # pragma: no cover - compiled
+    """Gram-Schmidt over ``bases`` (as ``_Search._projected``): w[q] is every basis's coordinate on
+    the q-th orthonormal direction, z[q] the demonstration's; r and d are what is left of each
+    basis's correlation and squared norm. Returns (what the bases explain, their det G)."""
     n = len(cp)
     explained, det = 0.0, 1.0
-    z = np.empty(len(leaf))
-    for q in range(len(leaf)):
-        basis = leaf[q]
+    for q in range(len(bases)):
+        basis = bases[q]
         for j in range(n):
             w[q, j] = gp[basis, j]
         z_q = cp[basis]
@@ -70,7 +72,7 @@ def _project(gp, cp, leaf, w, r, d):  # pragma: no cover - compiled
             for j in range(n):
                 w[q, j] -= at * w[p, j]
             z_q -= at * z[p]
-        pivot = max(w[q, basis], 2.2250738585072014e-308)  # the smallest normal double
+        pivot = max(w[q, basis], TINY)
         det *= pivot
         root = np.sqrt(pivot)
         for j in range(n):
@@ -80,7 +82,7 @@ def _project(gp, cp, leaf, w, r, d):  # pragma: no cover - compiled
     for j in range(n):
         r[j] = cp[j]
         d[j] = 1.0
-    for q in range(len(leaf)):
+    for q in range(len(bases)):
         for j in range(n):
             r[j] -= z[q] * w[q, j]
             d[j] -= w[q, j] * w[q, j]
@@ -88,11 +90,93 @@ def _project(gp, cp, leaf, w, r, d):  # pragma: no cover - compiled
 
 
 @_compiled
-def best_pairs(
-    gp: np.ndarray, cp: np.ndarray, leaves: np.ndarray, floor: float
-) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - compiled; tests call it through the tree
-    """Per leaf: what it and the best pair of its tail explain, and where that pair is
-    (i * L + j in the tail's table).
+def _direction(gp, w, n_dirs, b, start, n, u):  # pragma: no cover - compiled
+    """u[j] = b's Gram row with P's directions taken out, as Gram-Schmidt takes them (in turn);
+    returns the pivot, u[b]."""
+    g_b = gp[b]
+    for j in range(U(start), U(n)):
+        u[j] = g_b[j]
+    for p in range(n_dirs):
+        at, w_p = w[p, b], w[p]
+        for j in range(U(start), U(n)):
+            u[j] -= at * w_p[j]
+    return max(u[b], TINY)
+
+
+@_compiled
+def _extend(u, root, z_b, r_p, d_p, start, n, r, d):  # pragma: no cover - compiled
+    """T's direction u made unit, and r, d with it taken out (Gram-Schmidt's last step)."""
+    for j in range(U(start), U(n)):
+        u[j] /= root
+        r[j] = r_p[j] - z_b * u[j]
+        d[j] = d_p[j] - u[j] * u[j]
+
+
+@_compiled
+def _row_best(s_i, g_i, u, r, d, start, n, u_i, a_i, inv, threshold, single, top, at, base):
+    """(top, at) after row i's pairs are scored in full (the first best in row order)."""
+    for j in range(start, n):  # rare: a row with a pair that passed the test
+        big_r = g_i[j] - (s_i[j] + u_i * u[j])
+        x = r[j] - big_r * a_i
+        kept = d[j] - big_r * big_r * inv
+        kept = kept if kept > threshold else threshold
+        value = x * x / kept + single
+        if value > top:
+            top, at = value, base + j
+    return top, at
+
+
+@_compiled
+def _rows(r, d, start, n, det, floor, inv, a, single, threshold):  # pragma: no cover - compiled
+    """Each row i's own terms, in one vector loop: 1 / d_i (0 for a basis (nearly) inside T's
+    span: its row scores as if it were absent), r_i / d_i, what i adds to T, and the clamp."""
+    for i in range(U(start), U(n)):
+        d_i = d[i]
+        d_safe = max(d_i, floor)
+        inv[i] = 0.0 if d_i * det <= floor else 1.0 / d_safe
+        a[i] = r[i] * inv[i]
+        single[i] = r[i] * a[i]
+        threshold[i] = floor / (det * d_safe)
+
+
+@_compiled
+def _leaf(gp, shared, u, r, d, b, n, det, floor, need, rows):  # pragma: no cover - compiled
+    """Leaf T = P + {b}: its best pair among those that can explain more than ``need`` beyond T
+    (top, flat place), or (-inf, -1) when none can. ``rows`` is scratch, (4, N)."""
+    inv, a, single, threshold = rows[0], rows[1], rows[2], rows[3]
+    _rows(r, d, b + 1, n, det, floor, inv, a, single, threshold)
+    length = n - b - 1
+    top, at = -np.inf, -1
+    for i in range(b + 1, n - 1):
+        s_i, g_i = shared[i], gp[i]  # P's part of the Gram entries (zero when P is empty)
+        u_i, a_i, inv_i, threshold_i = u[i], a[i], inv[i], threshold[i]
+        need_i = need - single[i]
+        # The division-free test of the row's pairs, written here, not called: most rows are
+        # short, and a call per row cost as much as its pairs. The loop runs from a multiple of
+        # WIDTH over the padded columns (NaN: they never pass), so it has no scalar tail; the few
+        # columns j <= i it also reads can only call the exact scan, which skips them.
+        hits = 0
+        for j in range(U(_aligned(i + 1)), U(len(r))):
+            big_r = g_i[j] - (s_i[j] + u_i * u[j])
+            x = r[j] - big_r * a_i
+            kept = d[j] - big_r * big_r * inv_i
+            kept = kept if kept > threshold_i else threshold_i
+            if x * x > need_i * kept:
+                hits += 1
+        if hits:
+            base = (i - b - 1) * length - (b + 1)
+            top, at = _row_best(
+                s_i, g_i, u, r, d, i + 1, n, u_i, a_i, inv_i, threshold_i, single[i], top, at, base
+            )
+    return top, at
+
+
+@_compiled
+def leaves_above(
+    gp: np.ndarray, cp: np.ndarray, parents: np.ndarray, cut: float, floor: float, capacity: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:  # pragma: no cover - compiled
+    """The leaves below ``parents`` whose best pair can explain more than ``cut``, each with what it
+    and its best pair explain and where that pair is (i * L + j in the tail's table).
 
     Parameters
     ----------
@@ -100,38 +184,54 @@ def best_pairs(
         The normalised Gram matrix, in the tree's order.
     cp : ndarray of shape (N,)
         The normalised correlations with the demonstration, in the same order.
-    leaves : ndarray of shape (B, k - 2)
-        Ascending indices; the tail of a leaf is the bases after its last one, of length L.
+    parents : ndarray of shape (P, k - 3)
+        Ascending indices; a parent's leaves add one basis b after its last, with two after b.
+    cut : float
+        A leaf whose best pair explains no more is left out (the incumbent, less a margin).
     floor : float
         DEGENERATE^(k-2): det G_SS of an admissible support is above it.
+    capacity : int
+        Rows of the returned arrays.
 
     Returns
     -------
-    best, where : ndarray of shape (B,)
+    leaves : ndarray of shape (capacity, k - 2)
+    values, where : ndarray of shape (capacity,)
         Ties keep the first pair in row order, as numpy's argmax over the table would.
+    count : int
+        Leaves found; only the first ``capacity`` are returned (call again with more room).
     """
-    n_leaves, n_dirs = leaves.shape
+    n_parents, n_dirs = parents.shape
     n = len(cp)
-    best = np.full(n_leaves, -np.inf)
-    where = np.zeros(n_leaves, dtype=np.int64)
-    w, r, d, row = np.empty((n_dirs, n)), np.empty(n), np.empty(n), np.empty(n)
-    for leaf in range(n_leaves):
-        explained, det = _project(gp, cp, leaves[leaf], w, r, d)
-        start = leaves[leaf, n_dirs - 1] + 1
-        length = n - start
-        top, at = -np.inf, 0
+    # Columns padded to a multiple of WIDTH: zero Gram entries, NaN correlations (never passing)
+    n_pad = _aligned(n + WIDTH - 1)
+    gp_pad, cp_pad = np.zeros((n_pad, n_pad)), np.full(n_pad, np.nan)
+    gp_pad[:n, :n], cp_pad[:n] = gp, cp
+    leaves = np.zeros((capacity, n_dirs + 1), dtype=np.int64)
+    values, where = np.empty(capacity), np.zeros(capacity, dtype=np.int64)
+    w, z = np.empty((n_dirs + 1, n_pad)), np.empty(n_dirs + 1)
+    r_p, d_p, r, d = np.empty(n_pad), np.empty(n_pad), np.empty(n_pad), np.empty(n_pad)
+    u, rows = np.zeros(n_pad), np.empty((4, n_pad))
+    shared = np.zeros((n_pad, n_pad))  # shared[i, j]: P's part of the Gram entry (i, j), i < j
+    count = 0
+    for parent in range(n_parents):
+        bases = parents[parent]
+        start = bases[n_dirs - 1] + 1 if n_dirs else 0
+        explained_p, det_p = _project(gp_pad, cp_pad, bases, w, z, r_p, d_p)
         for i in range(start, n):
-            d_i = d[i]
-            d_safe = max(d_i, floor)
-            # a basis (nearly) inside T's span: its row scores as if it were absent
-            inv = 0.0 if d_i * det <= floor else 1.0 / d_safe
-            a_i = r[i] * inv
             for q in range(n_dirs):
-                _shared(row, w[q], w[q, i], i + 1, n, q == 0)
-            threshold = floor / (det * d_safe)
-            _values(row, gp[i], r, d, i + 1, n, a_i, inv, threshold, r[i] * a_i)
-            for j in range(i + 1, n):
-                if row[j] > top:
-                    top, at = row[j], (i - start) * length + (j - start)
-        best[leaf], where[leaf] = top + explained, at
-    return best, where
+                _shared(shared[i], w[q], w[q, i], _aligned(i + 1), n_pad, q == 0)
+        for b in range(start, n - 2):
+            pivot = _direction(gp_pad, w, n_dirs, b, _aligned(b), n_pad, u)
+            root = np.sqrt(pivot)
+            z_b = r_p[b] / root
+            _extend(u, root, z_b, r_p, d_p, _aligned(b), n_pad, r, d)
+            explained, det = explained_p + z_b * z_b, det_p * pivot
+            top, at = _leaf(gp_pad, shared, u, r, d, b, n, det, floor, cut - explained, rows)
+            if at >= 0 and top + explained > cut:
+                if count < capacity:
+                    leaves[count, :n_dirs] = bases
+                    leaves[count, n_dirs] = b
+                    values[count], where[count] = top + explained, at
+                count += 1
+    return leaves, values, where, count

@@ -13,6 +13,11 @@ ahead (a batch of many recordings) commits at once with ``plan``.
 ``SPIRALKIT_KERNELS`` (or the older ``SPIRALKIT_LEAF_SCORER``) overrides the
 rule: ``auto``, ``numpy`` or ``compiled``. Without numba, or where its
 library cannot load, numpy is used: it is exact too.
+
+A kernel that releases the GIL may be run on several threads at once for
+long work (the leaf scorer on a k = 5 or 6 search): a core each, or
+``set_thread_limit``'s cap (batch workers set 1: the workers are the
+parallelism).
 """
 
 from __future__ import annotations
@@ -38,6 +43,39 @@ class _Ledger:
 
 
 _LEDGER = _Ledger()
+_THREAD_LIMIT: int | None = None
+
+
+def set_thread_limit(n: int | None) -> None:
+    """Cap the threads a kernel's long work may use (None: a core each). Batch workers set 1.
+
+    Parameters
+    ----------
+    n : int or None
+    """
+    global _THREAD_LIMIT
+    if n is not None and n < 1:
+        raise ValueError(f"the thread limit must be at least 1, got {n}")
+    _THREAD_LIMIT = n
+
+
+@contextmanager
+def limited_threads(n: int | None) -> Iterator[None]:
+    """``set_thread_limit(n)`` inside, the previous cap after."""
+    before = _THREAD_LIMIT
+    set_thread_limit(n)
+    try:
+        yield
+    finally:
+        set_thread_limit(before)
+
+
+def threads() -> int:
+    """Threads long kernel work may use here: the cap, else the cores this process may run on."""
+    if _THREAD_LIMIT is not None:
+        return _THREAD_LIMIT
+    cores = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+    return max(1, len(cores) if cores else os.cpu_count() or 1)
 
 
 def choice() -> str:

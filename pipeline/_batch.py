@@ -368,10 +368,12 @@ def _one_thread() -> None:
     cores."""
     from threadpoolctl import threadpool_limits
 
+    from dictionary import compiled
     from ingest import set_thread_limit
 
     threadpool_limits(1)
     set_thread_limit(1)
+    compiled.set_thread_limit(1)
 
 
 def _run_local(
@@ -380,8 +382,10 @@ def _run_local(
     if workers <= 1:
         from threadpoolctl import threadpool_limits
 
+        from dictionary import compiled
+
         # one worker is one core, as each of N is: a BLAS pool of its own would spin on the others
-        with threadpool_limits(1):
+        with threadpool_limits(1), compiled.limited_threads(1):
             for job in jobs:
                 yield on_row(process(job, database, out))
         return

@@ -1,13 +1,14 @@
 """Branch and bound over supports: the exhaustive search's optimum, proven, on problems it did not
 shape."""
 
+from functools import lru_cache
 from itertools import combinations
 
 import numpy as np
 import pytest
 
 from dictionary import SparseSelector, best_subset, certified_best, exact_best, swap_search
-from dictionary._bnb import _pairs, admissible
+from dictionary._bnb import admissible
 
 SCORERS = ["numpy", "compiled"]
 
@@ -145,37 +146,117 @@ def test_the_scored_blocks_hold_every_pair_of_a_tail(length):
     )
 
 
-def _leaves(gram, c, energy, k):
-    from dictionary._bnb import _Search
-
-    search = _Search(gram, c, energy, k, 10**9)
-    nodes = search.prefixes()
-    return search, nodes[search.n - 1 - nodes[:, -1] >= 2]
+def _every_prefix(n: int, depth: int, room: int) -> np.ndarray:
+    """Every ascending run of ``depth`` indices with ``room`` bases after its last."""
+    runs = [s for s in combinations(range(n), depth) if not s or s[-1] <= n - 1 - room]
+    return np.array(runs, dtype=np.int64).reshape(len(runs), depth)
 
 
 @pytest.mark.parametrize("k", [3, 4, 5])
-def test_both_scorers_give_every_leaf_the_same_best_pair(k, monkeypatch):
-    """The compiled scorer reads each pair once, numpy's scores both triangles; per leaf the value
-    agrees to rounding and the pair is the same, near-twins and degenerate pairs included."""
+def test_the_compiled_scorer_returns_the_leaves_above_the_cut_with_numpys_best_pair(k):
+    """The compiled scorer walks each parent's leaves and tests pairs without a division; per leaf
+    that can beat the cut the value agrees with numpy's to rounding and the pair is the same,
+    near-twins and degenerate pairs included, and no other leaf comes back."""
+    from dictionary._bnb import DEGENERATE, _load_leaf_kernel, _Search
+
     gram, c, energy = _problem(k, n_bases=22, twins=5)
-    search, nodes = _leaves(gram, c, energy, k)
-    scored = {}
-    for name in SCORERS:
-        monkeypatch.setenv("SPIRALKIT_KERNELS", name)
-        scored[name] = search._score(nodes, int(_pairs(search.n, nodes[:, -1]).sum()))
-    (numpy_values, numpy_at), (compiled_values, compiled_at) = scored["numpy"], scored["compiled"]
-    assert len(nodes) >= 20  # k = 3: every single basis but the last two
-    np.testing.assert_allclose(compiled_values, numpy_values, rtol=0, atol=1e-12 * energy)
-    lengths = search.n - 1 - nodes[:, -1]
+    search = _Search(gram, c, energy, k, 10**9)
+    leaves = _every_prefix(search.n, k - 2, 2)
+    numpy_values, numpy_at = search._score_numpy_leaves(leaves)
+    cut = float(np.quantile(numpy_values, 0.6))
+    found, values, at, count = _load_leaf_kernel()(
+        search.gp, search.cp, _every_prefix(search.n, k - 3, 3), cut, DEGENERATE ** (k - 2), 4096
+    )
+    found, values, at = found[:count], values[:count], at[:count]
+    assert len(leaves) >= 20 and 0 < count < len(leaves)
+    expected = {tuple(t): row for row, t in enumerate(leaves.tolist()) if numpy_values[row] > cut}
+    assert {tuple(t) for t in found.tolist()} == set(expected)
+    rows = [expected[tuple(t)] for t in found.tolist()]
+    np.testing.assert_allclose(values, numpy_values[rows], rtol=0, atol=1e-12 * energy)
+    lengths = search.n - 1 - found[:, -1]
     # numpy's winner may be the same pair read the other way round, (j, i)
-    pairs = {
-        name: [
-            frozenset(divmod(int(at), int(length)))
-            for at, length in zip(where, lengths, strict=True)
-        ]
-        for name, where in (("numpy", numpy_at), ("compiled", compiled_at))
-    }
-    assert pairs["numpy"] == pairs["compiled"]
+    assert [frozenset(divmod(int(a), int(n))) for a, n in zip(at, lengths, strict=True)] == [
+        frozenset(divmod(int(numpy_at[row]), int(n))) for row, n in zip(rows, lengths, strict=True)
+    ]
+
+
+def test_a_full_leaf_list_is_asked_for_again_with_room_for_all(monkeypatch):
+    """With no incumbent every leaf comes back: more than the first call has room for."""
+    from dictionary import _bnb
+
+    gram, c, energy = _problem(7, n_bases=18)
+    search = _bnb._Search(gram, c, energy, 4, 10**9, _bnb._load_leaf_kernel())
+    monkeypatch.setattr(_bnb, "LEAF_ROOM", 5)
+    leaves, values, where = search._score_compiled(search.prefixes(1))
+    assert len(leaves) == len(_every_prefix(search.n, 2, 2)) > 5
+    assert len(values) == len(where) == len(leaves) and np.isfinite(values).all()
+
+
+def test_split_over_threads_the_leaves_are_those_of_one_thread(monkeypatch):
+    """Each thread takes every T-th parent; merged, the leaves come back in the tree's order, the
+    values and places the same to the bit."""
+    from dictionary import _bnb, compiled
+
+    gram, c, energy = _problem(8, n_bases=26, twins=6)
+    search = _bnb._Search(gram, c, energy, 5, 10**9, _bnb._load_leaf_kernel())
+    parents = search.prefixes(2)  # no incumbent: every leaf comes back
+    monkeypatch.setattr(_bnb, "PAIRS_A_THREAD", 1)
+    with compiled.limited_threads(1):
+        one = search._score_compiled(parents)
+    with compiled.limited_threads(3):
+        three = search._score_compiled(parents)
+    assert len(one[0]) == len(_every_prefix(search.n, 3, 2))
+    for a, b in zip(one, three, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_the_thread_limit_is_checked_and_restored():
+    from dictionary import compiled
+
+    with pytest.raises(ValueError, match="at least 1"):
+        compiled.set_thread_limit(0)
+    with compiled.limited_threads(1):
+        assert compiled.threads() == 1
+        with compiled.limited_threads(2):
+            assert compiled.threads() == 2
+        assert compiled.threads() == 1
+    assert compiled.threads() >= 1
+
+
+@lru_cache
+def _exhaustive_six(seed: int):
+    return exact_best(*_problem(seed + 20, n_bases=32, twins=8), 6)
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_six_of_thirty_two_is_the_exhaustive_searchs_optimum(seed, scorer):
+    """k = 6, where the compiled scorer's budget lets the tree finish on the database too: the
+    exhaustive search's support among near-twins."""
+    gram, c, energy = _problem(seed + 20, n_bases=32, twins=8)
+    tree, full = certified_best(gram, c, energy, 6), _exhaustive_six(seed)
+    assert tree.exact
+    assert set(tree.support.tolist()) == set(full.support.tolist())
+    np.testing.assert_allclose(np.sort(tree.weights), np.sort(full.weights), atol=1e-9, rtol=0)
+
+
+def test_six_of_the_databases_ninety_six_are_certified_with_the_compiled_scorer(
+    database, monkeypatch
+):
+    """The paper's database, an off-grid demonstration: k = 6 is proven (9e8 pairs), and explains
+    at least what the swap search's local optimum does."""
+    monkeypatch.setenv("SPIRALKIT_KERNELS", "compiled")
+    t = np.linspace(0, 1, database.n_samples)
+    turns = 2.3 * np.pi * 2 * t
+    radius = 0.035 * (1 - 0.5 * t) ** 1.2
+    y = np.stack([radius * np.sin(turns + 1.1), 0.01 * t, radius * np.cos(turns + 1.1)], 1)
+    y = (y + database.matrix[:, 3].reshape(-1, 3).mean(0)).ravel()
+    d = database.matrix
+    gram, c, energy = d.T @ d, d.T @ y, float(y @ y)
+    tree = certified_best(gram, c, energy, 6)
+    local = swap_search(gram, c, energy, [list(range(6))])
+    assert tree.exact and len(set(tree.support.tolist())) == 6
+    assert tree.relative_error <= local.relative_error + 1e-12
+    assert tree.candidates > 5e8
 
 
 def _fresh_ledger(monkeypatch):
