@@ -14,6 +14,8 @@ Reported per family reading and strategy: bases selected at lambda = 0.001
 (median, 90th percentile, share under ten), the lasso's error, the k-basis
 interface's error (median, 90th percentile, worst) and the time per
 selection; the k = 2..6 sweep; the local search's gap to the exact best four;
+whether the branch and bound keeps the exhaustive search's best four on every
+case (with each leaf scorer);
 and refinement: each person's held-out spirals before and after learning
 from ten others of theirs (``refine_database``, with IK, as 'pipeline
 refine' runs it). Every strategy row is the named rule over the paper's
@@ -27,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import time
@@ -42,6 +45,7 @@ from offgrid import AXES, SCALE, demonstration, people  # noqa: E402
 from dictionary import (  # noqa: E402
     SparseSelector,
     Spirals,
+    certified_best,
     exact_best,
     greedy_support,
     swap_search,
@@ -106,6 +110,7 @@ def _one(job: tuple[int, str, tuple[str, ...]]) -> dict:
             "ms": (time.perf_counter() - start) * 1e3,
             "lambda": s.lam,
         }
+    out["tree_vs_exhaustive"] = _agreement(db.matrix, y)
     if reading == "tilt":
 
         def error(k: int, rule: str) -> float:
@@ -119,6 +124,26 @@ def _one(job: tuple[int, str, tuple[str, ...]]) -> dict:
             k: {rule: error(k, rule) for rule in ("magnitude", "best")} for k in range(2, 7)
         }
         out["local_vs_exact"] = _gap(db.matrix, y)
+    return out
+
+
+def _agreement(d: np.ndarray, y: np.ndarray, k: int = 4) -> dict:
+    """Whether the branch and bound (with each leaf scorer) keeps the exhaustive search's support,
+    weights within 1e-9."""
+    gram, c, energy = d.T @ d, d.T @ y, float(y @ y)
+    full = exact_best(gram, c, energy, k)
+    out = {}
+    for scorer in ("compiled", "numpy"):
+        os.environ["SPIRALKIT_KERNELS"] = scorer
+        try:
+            tree = certified_best(gram, c, energy, k)
+        finally:
+            del os.environ["SPIRALKIT_KERNELS"]
+        out[scorer] = bool(
+            tree.exact
+            and set(tree.support.tolist()) == set(full.support.tolist())
+            and np.allclose(np.sort(tree.weights), np.sort(full.weights), rtol=0, atol=1e-9)
+        )
     return out
 
 
@@ -203,6 +228,13 @@ def summarise(results: list[dict]) -> dict:
     gaps = [r["local_vs_exact"] for r in tilt]
     return {
         "demonstrations": len(tilt),
+        "tree_vs_exhaustive": {
+            "cases": len(results),
+            **{
+                scorer: sum(r["tree_vs_exhaustive"][scorer] for r in results)
+                for scorer in ("compiled", "numpy")
+            },
+        },
         "table": table,
         "k_sweep": sweep,
         "local_vs_exact": {
@@ -318,6 +350,12 @@ def main() -> None:
         + ", ".join(
             f"k={k}: {v['magnitude']:.1%} -> {v['best']:.1%}" for k, v in summary["k_sweep"].items()
         )
+    )
+    t = summary["tree_vs_exhaustive"]
+    print(
+        f"branch and bound against the exhaustive search (best four, every reading): the same "
+        f"support and weights {t['compiled']}/{t['cases']} (compiled leaf scorer), "
+        f"{t['numpy']}/{t['cases']} (numpy's)"
     )
     g = summary["local_vs_exact"]
     print(

@@ -129,8 +129,8 @@ def _cold_start_s() -> float:
     numpy's import."""
     load = (
         "import time, numpy as np; t = time.perf_counter(); "
-        "from dictionary._leaf_kernel import best_pairs; "
-        "best_pairs(np.eye(4), np.ones(4), np.zeros((1, 1), dtype=np.int64), 1e-4); "
+        "from dictionary._leaf_kernel import leaves_above; "
+        "leaves_above(np.eye(5), np.ones(5), np.zeros((1, 0), dtype=np.int64), 0.0, 1e-4, 4); "
         "print(time.perf_counter() - t)"
     )
     runs = [
@@ -150,6 +150,7 @@ def _case(d, y, k: int, scip: tuple[bool, float]) -> dict:
         "exact": tree.exact,
         "bnb_ms": tree_ms,
         "numpy_ms": numpy_ms,
+        "numpy_exact": numpy_tree.exact,
         "numpy_same": set(numpy_tree.support.tolist()) == ours
         and np.allclose(np.sort(numpy_tree.weights), np.sort(tree.weights), rtol=0, atol=1e-9),
         "error": tree.relative_error,
@@ -200,6 +201,7 @@ def _summary(rows: list[dict]) -> dict:
             "numpy_ms_median": float(np.median([r["numpy_ms"] for r in mine])),
             "numpy_over_bnb": float(np.median([r["numpy_ms"] / r["bnb_ms"] for r in mine])),
             "numpy_same": sum(r["numpy_same"] for r in mine),
+            "numpy_certified": sum(r["numpy_exact"] for r in mine),
         }
         if "exhaustive_ms" in mine[0]:
             full = np.array([r["exhaustive_ms"] for r in mine])
@@ -240,11 +242,17 @@ def _print(summary: dict) -> None:
             f"{s['bnb_ms_median']:.0f} ms, max {s['bnb_ms_max']:.0f} ms; the swap search alone "
             f"found the optimum {s['swap_found_optimum']} times"
         )
-        print(
-            f"  the same tree scored by numpy: median {s['numpy_ms_median']:.0f} ms "
-            f"({s['numpy_over_bnb']:.1f}x), the same support and weights "
-            f"{s['numpy_same']}/{s['cases']}"
-        )
+        if s["numpy_certified"]:
+            print(
+                f"  the same tree scored by numpy: median {s['numpy_ms_median']:.0f} ms "
+                f"({s['numpy_over_bnb']:.1f}x), the same support and weights "
+                f"{s['numpy_same']}/{s['cases']}"
+            )
+        else:
+            print(
+                "  scored by numpy, beyond its budget: the swap search, unproven, the optimum "
+                f"{s['numpy_same']}/{s['cases']}"
+            )
         if "exhaustive_ms_median" in s:
             print(
                 f"  exhaustive search: median {s['exhaustive_ms_median']:.0f} ms, "

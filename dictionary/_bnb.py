@@ -71,7 +71,9 @@ CHUNK = 1_048_576
 PIVOT = 1e-9
 # a node is cut only when its bound is below the incumbent by this share of the energy
 MARGIN = 1e-9
-LEAF_ROOM = 4096  # leaves the compiled scorer returns at first (those that may beat the incumbent)
+# the share of the pairs scored first, below the first parents (the most correlated bases): their
+# leaves, settled, raise the incumbent the rest are tested against when the swap search's was poor
+FIRST_SHARE = 0.05
 PAIRS_A_THREAD = 20_000_000  # a thread more for each (about 20 ms of the compiled scorer's work)
 
 
@@ -138,25 +140,28 @@ def _blocks(length: int, smallest: int = 16) -> list[tuple[slice, slice]]:
 
 def admissible(gn: np.ndarray, support) -> bool:
     """True if some split of ``support`` into a (k-2)-subset (ascending) and a pair keeps every step
-    above DEGENERATE: the exhaustive search's rule, on the normalised Gram matrix ``gn``."""
+    above DEGENERATE: the exhaustive search's rule, on the normalised Gram matrix ``gn``. Every
+    split is checked at once (a settle offers many supports the rule refuses)."""
     s = sorted(int(v) for v in support)
     if len(s) < 2:
         return True
-    for i, j in combinations(s, 2):
-        t = np.array([v for v in s if v not in (i, j)], dtype=int)
-        if not _admissible(gn, t[None])[0]:
-            continue
-        pair = np.array([i, j])
-        r = gn[np.ix_(pair, pair)]
-        if len(t):
-            r = r - gn[np.ix_(pair, t)] @ np.linalg.solve(gn[np.ix_(t, t)], gn[np.ix_(t, pair)])
-        if (
-            r[0, 0] > DEGENERATE
-            and r[1, 1] > DEGENERATE
-            and r[0, 0] * r[1, 1] - r[0, 1] ** 2 > DEGENERATE
-        ):
-            return True
-    return False
+    splits = list(combinations(s, 2))
+    pairs = np.array(splits)
+    rest = np.array([[v for v in s if v not in pair] for pair in splits]).reshape(len(splits), -1)
+    ok = _admissible(gn, rest)
+    pairs, rest = pairs[ok], rest[ok]
+    r = gn[pairs[:, :, None], pairs[:, None, :]]
+    if rest.shape[1]:
+        inside = np.linalg.solve(
+            gn[rest[:, :, None], rest[:, None, :]], gn[rest[:, :, None], pairs[:, None, :]]
+        )
+        r = r - gn[pairs[:, :, None], rest[:, None, :]] @ inside
+    keeps = (
+        (r[:, 0, 0] > DEGENERATE)
+        & (r[:, 1, 1] > DEGENERATE)
+        & (r[:, 0, 0] * r[:, 1, 1] - r[:, 0, 1] ** 2 > DEGENERATE)
+    )
+    return bool(keeps.any())
 
 
 def _explained(gn: np.ndarray, cn: np.ndarray, support) -> float:
@@ -261,24 +266,32 @@ class _Search:
         """Score every surviving leaf, then settle their winners best first; True when the search
         finished within the budget."""
         if self.kernel is not None:  # it walks the leaves below each parent itself
-            nodes = self.prefixes(self.k - 3)
-            if nodes is None:
+            parents = self.prefixes(self.k - 3)
+            if parents is None:
                 return False
-            self.pairs += int(self._below(nodes).sum())
-            nodes, values, where = self._score_compiled(nodes)
-        else:
-            nodes = self.prefixes()
-            if nodes is None:
-                return False
-            nodes = nodes[self.n - 1 - nodes[:, -1] >= 2]  # a leaf needs a pair after its last
-            self.pairs += int(self._below(nodes).sum())
-            values, where = self._score_numpy_leaves(nodes)
+            below = self._below(parents)
+            self.pairs += int(below.sum())
+            first = int(np.searchsorted(np.cumsum(below), FIRST_SHARE * below.sum())) + 1
+            for part in (parents[:first], parents[first:]):
+                if len(part):
+                    self._settle_all(*self._score_compiled(part))
+            return True
+        nodes = self.prefixes()
+        if nodes is None:
+            return False
+        nodes = nodes[self.n - 1 - nodes[:, -1] >= 2]  # a leaf needs a pair after its last basis
+        self.pairs += int(self._below(nodes).sum())
+        self._settle_all(nodes, *self._score_numpy_leaves(nodes))
+        return True
+
+    def _settle_all(self, nodes: np.ndarray, values: np.ndarray, where: np.ndarray) -> None:
+        """Settle the leaves that beat the incumbent, best first (ties: the first in the tree's
+        order, as one pass over every leaf would)."""
         for row in np.argsort(-values, kind="stable"):
             if not values[row] > self.best_value:
                 break
             t = nodes[row]
             self._settle(t, int(t[-1]), float(values[row]), int(where[row]))
-        return True
 
     def _settle(self, t: np.ndarray, b: int, value: float, flat: int) -> None:
         """A leaf's winner beats the incumbent: take it if admissible, else the leaf's next best."""
@@ -329,16 +342,9 @@ class _Search:
         return leaves[order], values[order], where[order]
 
     def _walk(self, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        cut = self.best_value - MARGIN * self.energy
+        slack = MARGIN * self.energy
         floor = DEGENERATE ** (self.k - 2)
-        capacity = LEAF_ROOM
-        while True:
-            leaves, values, where, count = self.kernel(
-                self.gp, self.cp, parents, cut, floor, capacity
-            )
-            if count <= capacity:
-                return leaves[:count], values[:count], where[:count]
-            capacity = count  # rare (a poor incumbent): once more, with room for all
+        return self.kernel(self.gp, self.cp, parents, self.best_value - slack, slack, floor)
 
     def _score_numpy(self, part: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray]:
         """Per leaf: the best value and its flat (i * L + j) place in the tail's pair table.

@@ -27,9 +27,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-# The loops LLVM vectorises run over one-dimensional rows (over a two-dimensional view they stayed
-# scalar) and unsigned indices, range(U(start), U(stop)): numba checks a signed index for
-# wraparound, which turns a vector loop's loads into scalar ones (3 to 4 times slower here).
+# The loops LLVM vectorises run over unsigned indices, range(U(start), U(stop)): numba checks a
+# signed index for wraparound, which turns a vector loop's loads into scalar ones (3 to 4 times
+# slower here). The hot paths take no views (gp[i] is a new array and two atomic reference counts
+# in numba: a quarter of the time, once per row).
 # error_model="numpy": a division by zero gives inf, as in numpy, with no check in the loop.
 _compiled = njit(cache=True, nogil=True, error_model="numpy")
 U = np.uint64
@@ -45,14 +46,15 @@ def _aligned(j):  # pragma: no cover - compiled
 
 
 @_compiled
-def _shared(row, w_q, w_qi, start, n, first):  # pragma: no cover - compiled
-    """row[j] (+)= w_qi w_q[j]: P's part of the Gram entries (i, j)."""
-    if first:
+def _shared(shared, w, q, i, start, n):  # pragma: no cover - compiled
+    """shared[i, j] (+)= w[q, i] w[q, j]: P's part of the Gram entries (i, j)."""
+    row, at, q = U(i), w[q, i], U(q)
+    if q == 0:
         for j in range(U(start), U(n)):
-            row[j] = w_qi * w_q[j]
+            shared[row, j] = at * w[q, j]
     else:
         for j in range(U(start), U(n)):
-            row[j] += w_qi * w_q[j]
+            shared[row, j] += at * w[q, j]
 
 
 @_compiled
@@ -93,13 +95,13 @@ def _project(gp, cp, bases, w, z, r, d):  # pragma: no cover - compiled
 def _direction(gp, w, n_dirs, b, start, n, u):  # pragma: no cover - compiled
     """u[j] = b's Gram row with P's directions taken out, as Gram-Schmidt takes them (in turn);
     returns the pivot, u[b]."""
-    g_b = gp[b]
+    row = U(b)
     for j in range(U(start), U(n)):
-        u[j] = g_b[j]
+        u[j] = gp[row, j]
     for p in range(n_dirs):
-        at, w_p = w[p, b], w[p]
+        at, q = w[p, b], U(p)
         for j in range(U(start), U(n)):
-            u[j] -= at * w_p[j]
+            u[j] -= at * w[q, j]
     return max(u[b], TINY)
 
 
@@ -113,7 +115,9 @@ def _extend(u, root, z_b, r_p, d_p, start, n, r, d):  # pragma: no cover - compi
 
 
 @_compiled
-def _row_best(s_i, g_i, u, r, d, start, n, u_i, a_i, inv, threshold, single, top, at, base):
+def _row_best(
+    s_i, g_i, u, r, d, start, n, u_i, a_i, inv, threshold, single, top, at, base
+):  # pragma: no cover - compiled
     """(top, at) after row i's pairs are scored in full (the first best in row order)."""
     for j in range(start, n):  # rare: a row with a pair that passed the test
         big_r = g_i[j] - (s_i[j] + u_i * u[j])
@@ -140,15 +144,17 @@ def _rows(r, d, start, n, det, floor, inv, a, single, threshold):  # pragma: no 
 
 
 @_compiled
-def _leaf(gp, shared, u, r, d, b, n, det, floor, need, rows):  # pragma: no cover - compiled
+def _leaf(
+    gp, shared, u, r, d, b, n, det, floor, need, slack, inv, a, single, threshold
+):  # pragma: no cover - compiled
     """Leaf T = P + {b}: its best pair among those that can explain more than ``need`` beyond T
-    (top, flat place), or (-inf, -1) when none can. ``rows`` is scratch, (4, N)."""
-    inv, a, single, threshold = rows[0], rows[1], rows[2], rows[3]
+    (top, flat place), or (-inf, -1) when none can. Once a pair is found, the rows after it need
+    only beat that pair (less ``slack``: the test's rounding is not the full score's). The last
+    four are scratch rows."""
     _rows(r, d, b + 1, n, det, floor, inv, a, single, threshold)
     length = n - b - 1
     top, at = -np.inf, -1
     for i in range(b + 1, n - 1):
-        s_i, g_i = shared[i], gp[i]  # P's part of the Gram entries (zero when P is empty)
         u_i, a_i, inv_i, threshold_i = u[i], a[i], inv[i], threshold[i]
         need_i = need - single[i]
         # The division-free test of the row's pairs, written here, not called: most rows are
@@ -156,25 +162,34 @@ def _leaf(gp, shared, u, r, d, b, n, det, floor, need, rows):  # pragma: no cove
         # WIDTH over the padded columns (NaN: they never pass), so it has no scalar tail; the few
         # columns j <= i it also reads can only call the exact scan, which skips them.
         hits = 0
+        row = U(i)
         for j in range(U(_aligned(i + 1)), U(len(r))):
-            big_r = g_i[j] - (s_i[j] + u_i * u[j])
+            big_r = gp[row, j] - (shared[row, j] + u_i * u[j])
             x = r[j] - big_r * a_i
             kept = d[j] - big_r * big_r * inv_i
             kept = kept if kept > threshold_i else threshold_i
             if x * x > need_i * kept:
                 hits += 1
         if hits:
+            s_i, g_i = shared[i], gp[i]  # P's part of the Gram entries (zero when P is empty)
             base = (i - b - 1) * length - (b + 1)
             top, at = _row_best(
                 s_i, g_i, u, r, d, i + 1, n, u_i, a_i, inv_i, threshold_i, single[i], top, at, base
             )
+            need = max(need, top - slack)
     return top, at
 
 
 @_compiled
 def leaves_above(
-    gp: np.ndarray, cp: np.ndarray, parents: np.ndarray, cut: float, floor: float, capacity: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:  # pragma: no cover - compiled
+    gp: np.ndarray,
+    cp: np.ndarray,
+    parents: np.ndarray,
+    cut: float,
+    slack: float,
+    floor: float,
+    capacity: int = 4096,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - compiled
     """The leaves below ``parents`` whose best pair can explain more than ``cut``, each with what it
     and its best pair explain and where that pair is (i * L + j in the tail's table).
 
@@ -187,19 +202,19 @@ def leaves_above(
     parents : ndarray of shape (P, k - 3)
         Ascending indices; a parent's leaves add one basis b after its last, with two after b.
     cut : float
-        A leaf whose best pair explains no more is left out (the incumbent, less a margin).
+        A leaf whose best pair explains no more is left out (the incumbent, less ``slack``).
+    slack : float
+        Far more than the rounding between the division-free test and the full score.
     floor : float
         DEGENERATE^(k-2): det G_SS of an admissible support is above it.
     capacity : int
-        Rows of the returned arrays.
+        Room for leaves at first; it doubles as they come.
 
     Returns
     -------
-    leaves : ndarray of shape (capacity, k - 2)
-    values, where : ndarray of shape (capacity,)
+    leaves : ndarray of shape (M, k - 2)
+    values, where : ndarray of shape (M,)
         Ties keep the first pair in row order, as numpy's argmax over the table would.
-    count : int
-        Leaves found; only the first ``capacity`` are returned (call again with more room).
     """
     n_parents, n_dirs = parents.shape
     n = len(cp)
@@ -207,11 +222,12 @@ def leaves_above(
     n_pad = _aligned(n + WIDTH - 1)
     gp_pad, cp_pad = np.zeros((n_pad, n_pad)), np.full(n_pad, np.nan)
     gp_pad[:n, :n], cp_pad[:n] = gp, cp
-    leaves = np.zeros((capacity, n_dirs + 1), dtype=np.int64)
-    values, where = np.empty(capacity), np.zeros(capacity, dtype=np.int64)
+    leaves = np.zeros((max(capacity, 1), n_dirs + 1), dtype=np.int64)
+    values, where = np.empty(max(capacity, 1)), np.zeros(max(capacity, 1), dtype=np.int64)
     w, z = np.empty((n_dirs + 1, n_pad)), np.empty(n_dirs + 1)
     r_p, d_p, r, d = np.empty(n_pad), np.empty(n_pad), np.empty(n_pad), np.empty(n_pad)
-    u, rows = np.zeros(n_pad), np.empty((4, n_pad))
+    u, inv, a = np.zeros(n_pad), np.zeros(n_pad), np.zeros(n_pad)
+    single, threshold = np.zeros(n_pad), np.zeros(n_pad)
     shared = np.zeros((n_pad, n_pad))  # shared[i, j]: P's part of the Gram entry (i, j), i < j
     count = 0
     for parent in range(n_parents):
@@ -220,18 +236,24 @@ def leaves_above(
         explained_p, det_p = _project(gp_pad, cp_pad, bases, w, z, r_p, d_p)
         for i in range(start, n):
             for q in range(n_dirs):
-                _shared(shared[i], w[q], w[q, i], _aligned(i + 1), n_pad, q == 0)
+                _shared(shared, w, q, i, _aligned(i + 1), n_pad)
         for b in range(start, n - 2):
             pivot = _direction(gp_pad, w, n_dirs, b, _aligned(b), n_pad, u)
             root = np.sqrt(pivot)
             z_b = r_p[b] / root
             _extend(u, root, z_b, r_p, d_p, _aligned(b), n_pad, r, d)
             explained, det = explained_p + z_b * z_b, det_p * pivot
-            top, at = _leaf(gp_pad, shared, u, r, d, b, n, det, floor, cut - explained, rows)
+            need = cut - explained
+            top, at = _leaf(
+                gp_pad, shared, u, r, d, b, n, det, floor, need, slack, inv, a, single, threshold
+            )
             if at >= 0 and top + explained > cut:
-                if count < capacity:
-                    leaves[count, :n_dirs] = bases
-                    leaves[count, n_dirs] = b
-                    values[count], where[count] = top + explained, at
+                if count == len(values):
+                    leaves = np.concatenate((leaves, np.zeros_like(leaves)))
+                    values = np.concatenate((values, np.empty_like(values)))
+                    where = np.concatenate((where, np.zeros_like(where)))
+                leaves[count, :n_dirs] = bases
+                leaves[count, n_dirs] = b
+                values[count], where[count] = top + explained, at
                 count += 1
-    return leaves, values, where, count
+    return leaves[:count], values[:count], where[:count]

@@ -107,6 +107,12 @@ def _extend(gn: np.ndarray, cn: np.ndarray, bases: np.ndarray) -> tuple[np.ndarr
 
 
 def _cholesky_each(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each matrix's Cholesky factor (LAPACK's, matrix by matrix, in one call), and whether it is
+    positive definite (a failed one gets the identity)."""
+    try:
+        return np.linalg.cholesky(g), np.ones(len(g), dtype=bool)
+    except np.linalg.LinAlgError:  # one or more fail: find which, one at a time
+        pass
     out = np.zeros_like(g)
     ok = np.ones(len(g), dtype=bool)
     for i, block in enumerate(g):

@@ -163,12 +163,18 @@ def test_the_compiled_scorer_returns_the_leaves_above_the_cut_with_numpys_best_p
     search = _Search(gram, c, energy, k, 10**9)
     leaves = _every_prefix(search.n, k - 2, 2)
     numpy_values, numpy_at = search._score_numpy_leaves(leaves)
-    cut = float(np.quantile(numpy_values, 0.6))
-    found, values, at, count = _load_leaf_kernel()(
-        search.gp, search.cp, _every_prefix(search.n, k - 3, 3), cut, DEGENERATE ** (k - 2), 4096
+    ordered = np.sort(numpy_values)
+    at_cut = int(0.6 * len(ordered))
+    cut = float(ordered[at_cut - 1] + ordered[at_cut]) / 2  # between two leaves
+    found, values, at = _load_leaf_kernel()(
+        search.gp,
+        search.cp,
+        _every_prefix(search.n, k - 3, 3),
+        cut,
+        1e-9 * energy,
+        DEGENERATE ** (k - 2),
     )
-    found, values, at = found[:count], values[:count], at[:count]
-    assert len(leaves) >= 20 and 0 < count < len(leaves)
+    assert len(leaves) >= 20 and 0 < len(found) < len(leaves)
     expected = {tuple(t): row for row, t in enumerate(leaves.tolist()) if numpy_values[row] > cut}
     assert {tuple(t) for t in found.tolist()} == set(expected)
     rows = [expected[tuple(t)] for t in found.tolist()]
@@ -180,16 +186,19 @@ def test_the_compiled_scorer_returns_the_leaves_above_the_cut_with_numpys_best_p
     ]
 
 
-def test_a_full_leaf_list_is_asked_for_again_with_room_for_all(monkeypatch):
-    """With no incumbent every leaf comes back: more than the first call has room for."""
+def test_the_leaf_list_grows_past_its_first_room():
+    """With no incumbent every leaf comes back: more than the room the kernel starts with."""
     from dictionary import _bnb
 
     gram, c, energy = _problem(7, n_bases=18)
     search = _bnb._Search(gram, c, energy, 4, 10**9, _bnb._load_leaf_kernel())
-    monkeypatch.setattr(_bnb, "LEAF_ROOM", 5)
-    leaves, values, where = search._score_compiled(search.prefixes(1))
-    assert len(leaves) == len(_every_prefix(search.n, 2, 2)) > 5
-    assert len(values) == len(where) == len(leaves) and np.isfinite(values).all()
+    parents = search.prefixes(1)
+    args = (search.gp, search.cp, parents, -np.inf, 1e-9 * energy, _bnb.DEGENERATE**2)
+    small, roomy = search.kernel(*args, 2), search.kernel(*args, 4096)
+    assert len(small[0]) == len(_every_prefix(search.n, 2, 2)) > 2
+    for a, b in zip(small, roomy, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert np.isfinite(small[1]).all()
 
 
 def test_split_over_threads_the_leaves_are_those_of_one_thread(monkeypatch):
