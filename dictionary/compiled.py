@@ -47,7 +47,8 @@ _THREAD_LIMIT: int | None = None
 
 
 def set_thread_limit(n: int | None) -> None:
-    """Cap the threads a kernel's long work may use (None: a core each). Batch workers set 1.
+    """Cap the threads a kernel's long work, or a pass over a recording's markers, may use (None: a
+    core each). Batch workers set 1.
 
     Parameters
     ----------
@@ -57,6 +58,11 @@ def set_thread_limit(n: int | None) -> None:
     if n is not None and n < 1:
         raise ValueError(f"the thread limit must be at least 1, got {n}")
     _THREAD_LIMIT = n
+
+
+def thread_limit() -> int | None:
+    """The cap ``set_thread_limit`` set, or None."""
+    return _THREAD_LIMIT
 
 
 @contextmanager

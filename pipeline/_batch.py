@@ -368,12 +368,10 @@ def _one_thread() -> None:
     cores."""
     from threadpoolctl import threadpool_limits
 
-    from dictionary import compiled
     from ingest import set_thread_limit
 
     threadpool_limits(1)
-    set_thread_limit(1)
-    compiled.set_thread_limit(1)
+    set_thread_limit(1)  # the cleaning passes' and the compiled kernels' (one cap)
 
 
 def _run_local(
