@@ -29,9 +29,9 @@ The leaves are scored by one of two scorers with the same arithmetic: numpy's
 (a dozen passes over each leaf's table, both triangles) or a compiled loop
 (``dictionary._leaf_kernel``, numba), which walks the leaves below each
 (k-3)-prefix itself, tests each pair once against the incumbent without a
-division, and returns only the leaves that may beat it: 4 times numpy's speed
-at k = 4, where it reaches k = 6 of 96 (9e8 pairs, about a second on two
-threads). Loading it costs a process 0.6 s, so it is loaded only once numpy
+division, and returns only the leaves that may beat it: 8 times numpy's speed
+at k = 4, 13 times at k = 5, and it reaches k = 6 of 96 (9e8 pairs, under a
+second on two threads). Loading it costs a process 0.6 s, so it is loaded only once numpy
 has spent that much (``dictionary.compiled``).
 
 The search counts the pairs it scores; past ``max_pairs`` (by default the
