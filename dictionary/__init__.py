@@ -48,6 +48,7 @@ _WHERE = {
     "SubsetFit": "dictionary._subsets",
     "best_subset": "dictionary._bnb",
     "certified_best": "dictionary._bnb",
+    "search_numpy_s": "dictionary._bnb",
     "exact_best": "dictionary._subsets",
     "greedy_support": "dictionary._subsets",
     "swap_search": "dictionary._subsets",
@@ -57,7 +58,7 @@ _WHERE = {
 }
 
 if TYPE_CHECKING:  # the same names, for type checkers (lazy imports hide them)
-    from dictionary._bnb import best_subset, certified_best
+    from dictionary._bnb import best_subset, certified_best, search_numpy_s
     from dictionary._database import SCHEMA_VERSION, MovementDatabase, load_database
     from dictionary._errors import DatabaseError, InputError, as_flags, printable
     from dictionary._estimator import SparseSelector
@@ -137,6 +138,7 @@ __all__ = [
     "SubsetFit",
     "best_subset",
     "certified_best",
+    "search_numpy_s",
     "exact_best",
     "greedy_support",
     "swap_search",

@@ -87,6 +87,26 @@ def _load_leaf_kernel():
     return leaves_above
 
 
+def search_numpy_s(n_bases: int, k: int) -> float:
+    """What one certified best-k search of ``n_bases`` would spend scoring its leaves in numpy (each
+    k-subset is one leaf pair), the estimate ``dictionary.compiled`` weighs against loading the
+    compiled scorer.
+
+    Parameters
+    ----------
+    n_bases : int
+        Bases in the database.
+    k : int
+        Bases to keep.
+
+    Returns
+    -------
+    float
+        Seconds.
+    """
+    return comb(n_bases, min(k, n_bases)) * NUMPY_S_PER_PAIR
+
+
 def _leaf_engine(pairs: int):
     """The compiled leaf scorer, or None for numpy's (``dictionary.compiled``'s rule: one k = 4
     selection, 60 ms in numpy, never pays the 0.6 s load; a batch or a loop does after a dozen, and
@@ -272,9 +292,9 @@ class _Search:
             below = self._below(parents)
             self.pairs += int(below.sum())
             first = int(np.searchsorted(np.cumsum(below), FIRST_SHARE * below.sum())) + 1
-            for part in (parents[:first], parents[first:]):
+            for part, pairs in ((parents[:first], below[:first]), (parents[first:], below[first:])):
                 if len(part):
-                    self._settle_all(*self._score_compiled(part))
+                    self._settle_all(*self._score_compiled(part, int(pairs.sum())))
             return True
         nodes = self.prefixes()
         if nodes is None:
@@ -325,12 +345,14 @@ class _Search:
                     values[part], where[part] = self._score_numpy(nodes[part], int(b))
         return values, where
 
-    def _score_compiled(self, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The leaves below ``parents`` that may beat the incumbent: (leaves, values, where), in the
-        tree's order. Long work is split over threads (the kernel releases the GIL), each taking
-        every T-th parent: the first parents hold the longest tails."""
+    def _score_compiled(
+        self, parents: np.ndarray, pairs: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The leaves below ``parents`` (``pairs`` subsets) that may beat the incumbent: (leaves,
+        values, where), in the tree's order. Long work is split over threads (the kernel releases
+        the GIL), each taking every T-th parent: the first parents hold the longest tails."""
         parents = np.ascontiguousarray(parents, dtype=np.int64)
-        parts = min(compiled.threads(), max(1, int(self._below(parents).sum() // PAIRS_A_THREAD)))
+        parts = min(compiled.threads(), max(1, pairs // PAIRS_A_THREAD))
         if parts == 1:
             return self._walk(parents)
         with ThreadPoolExecutor(parts) as pool:

@@ -41,6 +41,7 @@ from dictionary import (
     DatabaseError,
     Selector,
     file_sha256,
+    search_numpy_s,
 )
 from ingest import (
     INGEST_OPTIONS,
@@ -115,10 +116,6 @@ def _selector(state, options: dict) -> Selector:
         state["selectors"][key] = Selector(**params)
     return state["selectors"][key]
 
-
-# What the compiled leaf scorer saves one k = 4 best-subset search (61 against 21 ms,
-# docs/selection.md): with --topk best, every recording runs one.
-SEARCH_SAVED_S = 0.04
 
 QUALITY_COLUMNS = (
     "frames",
@@ -582,8 +579,13 @@ def _run_locked(
         return row
 
     if not scheduler:  # loaded once here, inherited by the forked workers
-        searches = sum(job.options.get("topk", "best") == "best" for job in todo)
-        plan_kernels(len(todo), searches * SEARCH_SAVED_S)
+        # with --topk best, every recording runs a certified search: what numpy would spend on it
+        searches_s = sum(
+            search_numpy_s(db.n_bases, int(job.options.get("k", SELECT_OPTIONS.default("k"))))
+            for job in todo
+            if job.options.get("topk", "best") == "best"
+        )
+        plan_kernels(len(todo), searches_s)
     runner = (
         _run_dask(todo, str(db_path), str(out), scheduler, collect)
         if scheduler

@@ -209,11 +209,12 @@ def test_split_over_threads_the_leaves_are_those_of_one_thread(monkeypatch):
     gram, c, energy = _problem(8, n_bases=26, twins=6)
     search = _bnb._Search(gram, c, energy, 5, 10**9, _bnb._load_leaf_kernel())
     parents = search.prefixes(2)  # no incumbent: every leaf comes back
+    pairs = int(search._below(parents).sum())
     monkeypatch.setattr(_bnb, "PAIRS_A_THREAD", 1)
     with compiled.limited_threads(1):
-        one = search._score_compiled(parents)
+        one = search._score_compiled(parents, pairs)
     with compiled.limited_threads(3):
-        three = search._score_compiled(parents)
+        three = search._score_compiled(parents, pairs)
     assert len(one[0]) == len(_every_prefix(search.n, 3, 2))
     for a, b in zip(one, three, strict=True):
         np.testing.assert_array_equal(a, b)
