@@ -115,15 +115,22 @@ def _extend(u, root, z_b, r_p, d_p, start, n, r, d):  # pragma: no cover - compi
 
 
 @_compiled
+def _pair(g_ij, s_ij, u_i, u_j, r_j, d_j, a_i, inv, threshold):  # pragma: no cover - compiled
+    """Pair (i, j) of leaf T: x = r_j - R_ij r_i / d_i and what j keeps beside T and i, clamped (the
+    numpy code's arithmetic, shared by the test and the full score)."""
+    big_r = g_ij - (s_ij + u_i * u_j)
+    kept = d_j - big_r * big_r * inv
+    return r_j - big_r * a_i, kept if kept > threshold else threshold
+
+
+@_compiled
 def _row_best(
-    s_i, g_i, u, r, d, start, n, u_i, a_i, inv, threshold, single, top, at, base
+    gp, shared, u, r, d, i, n, a_i, inv, threshold, single, top, at, base
 ):  # pragma: no cover - compiled
     """(top, at) after row i's pairs are scored in full (the first best in row order)."""
-    for j in range(start, n):  # rare: a row with a pair that passed the test
-        big_r = g_i[j] - (s_i[j] + u_i * u[j])
-        x = r[j] - big_r * a_i
-        kept = d[j] - big_r * big_r * inv
-        kept = kept if kept > threshold else threshold
+    u_i = u[i]
+    for j in range(i + 1, n):  # rare: a row with a pair that passed the test
+        x, kept = _pair(gp[i, j], shared[i, j], u_i, u[j], r[j], d[j], a_i, inv, threshold)
         value = x * x / kept + single
         if value > top:
             top, at = value, base + j
@@ -164,17 +171,15 @@ def _leaf(
         hits = 0
         row = U(i)
         for j in range(U(_aligned(i + 1)), U(len(r))):
-            big_r = gp[row, j] - (shared[row, j] + u_i * u[j])
-            x = r[j] - big_r * a_i
-            kept = d[j] - big_r * big_r * inv_i
-            kept = kept if kept > threshold_i else threshold_i
+            x, kept = _pair(
+                gp[row, j], shared[row, j], u_i, u[j], r[j], d[j], a_i, inv_i, threshold_i
+            )
             if x * x > need_i * kept:
                 hits += 1
         if hits:
-            s_i, g_i = shared[i], gp[i]  # P's part of the Gram entries (zero when P is empty)
             base = (i - b - 1) * length - (b + 1)
             top, at = _row_best(
-                s_i, g_i, u, r, d, i + 1, n, u_i, a_i, inv_i, threshold_i, single[i], top, at, base
+                gp, shared, u, r, d, i, n, a_i, inv_i, threshold_i, single[i], top, at, base
             )
             need = max(need, top - slack)
     return top, at
