@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import tempfile
 import time
@@ -46,6 +45,7 @@ from dictionary import (  # noqa: E402
     SparseSelector,
     Spirals,
     certified_best,
+    compiled,
     exact_best,
     greedy_support,
     swap_search,
@@ -134,11 +134,8 @@ def _agreement(d: np.ndarray, y: np.ndarray, k: int = 4) -> dict:
     full = exact_best(gram, c, energy, k)
     out = {}
     for scorer in ("compiled", "numpy"):
-        os.environ["SPIRALKIT_KERNELS"] = scorer
-        try:
+        with compiled.using(scorer):
             tree = certified_best(gram, c, energy, k)
-        finally:
-            del os.environ["SPIRALKIT_KERNELS"]
         out[scorer] = bool(
             tree.exact
             and set(tree.support.tolist()) == set(full.support.tolist())

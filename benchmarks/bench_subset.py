@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import subprocess
 import sys
 import time
@@ -44,7 +43,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from offgrid import AXES, SCALE, demonstration  # noqa: E402
 
-from dictionary import certified_best, exact_best, greedy_support, swap_search  # noqa: E402
+from dictionary import (  # noqa: E402
+    certified_best,
+    compiled,
+    exact_best,
+    greedy_support,
+    swap_search,
+)
 from dictionary._bnb import admissible  # noqa: E402
 from ingest import IngestOptions, ingest_recording  # noqa: E402
 from pipeline import resolve_database  # noqa: E402
@@ -117,11 +122,8 @@ def _scip(gn: np.ndarray, cn: np.ndarray, k: int, big_m: float, seconds: float):
 
 
 def _with_scorer(name: str, *args):
-    os.environ["SPIRALKIT_KERNELS"] = name
-    try:
+    with compiled.using(name):
         return _timed(certified_best, *args)
-    finally:
-        del os.environ["SPIRALKIT_KERNELS"]
 
 
 def _cold_start_s() -> float:

@@ -44,6 +44,8 @@ class _Ledger:
 
 _LEDGER = _Ledger()
 _THREAD_LIMIT: int | None = None
+_CHOICE: str | None = None  # ``using``'s choice, over the environment's
+CHOICES = ("auto", "numpy", "compiled")
 
 
 def set_thread_limit(n: int | None) -> None:
@@ -85,8 +87,29 @@ def threads() -> int:
 
 
 def choice() -> str:
-    """The override in the environment: "auto" (the rule), "numpy" or "compiled"."""
+    """The override: ``using``'s, else the environment's: "auto" (the rule), "numpy" or
+    "compiled"."""
+    if _CHOICE is not None:
+        return _CHOICE
     return os.environ.get("SPIRALKIT_KERNELS", os.environ.get("SPIRALKIT_LEAF_SCORER", "auto"))
+
+
+@contextmanager
+def using(how: str) -> Iterator[None]:
+    """The kernels fixed to ``how`` inside, whatever ``SPIRALKIT_KERNELS`` says (to compare them).
+
+    Parameters
+    ----------
+    how : {"auto", "numpy", "compiled"}
+    """
+    global _CHOICE
+    if how not in CHOICES:
+        raise ValueError(f"kernels must be one of {', '.join(CHOICES)}, got {how!r}")
+    before, _CHOICE = _CHOICE, how
+    try:
+        yield
+    finally:
+        _CHOICE = before
 
 
 def kernel(load: Callable[[], T], numpy_s: float = 0.0) -> T | None:
