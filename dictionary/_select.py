@@ -10,14 +10,15 @@ are never formed. Two formulations, the same conic program:
 
 * ``method="clarabel"`` (default): Clarabel's own API on a working set.
   The lasso is a quadratic program with bounds -t <= x <= t, which
-  Clarabel solves directly. Only a working set W of bases enters it: the
-  ones most correlated with the demonstration (and, on a lambda path, the
-  last support). After each solve the optimality conditions are checked on
-  every basis; those that violate them join W and the program is solved
-  again. The answer is the lasso's on all N bases, certified by the full
-  KKT check, but Clarabel factors a system of a few dozen variables
-  instead of a few hundred: about 3 ms, on par with scikit-learn's
-  coordinate descent (benchmarks/bench_select.py).
+  Clarabel solves directly. Only a working set W of bases enters it. After
+  each solve the optimality conditions are checked on every basis; those
+  that violate them join W and the program is solved again. The answer is
+  the lasso's on all N bases, certified by the full KKT check, but Clarabel
+  factors a system of a few dozen variables instead of a few hundred.
+  W is the bases most correlated with the demonstration (and, on a lambda
+  path, the last support). Where Clarabel's residue blurs the support so
+  that the polished point fails the conditions, and the lasso has one
+  answer, the homotopy path's is taken (``dictionary._path``).
 * ``method="cvxpy"``: the same Gram form compiled once per database in cvxpy
   (DPP, with c and lam as parameters) and re-solved by Clarabel: about 50 ms.
   Kept as an independent route to the same optimum.
@@ -42,6 +43,7 @@ import scipy.sparse as sparse
 
 from dictionary._bnb import best_subset
 from dictionary._errors import DatabaseError, InputError
+from dictionary._path import weights_at
 from dictionary._select_options import (  # noqa: F401 - re-exported
     METHODS,
     PAPER_LAMBDA,
@@ -61,6 +63,11 @@ BISECTIONS = 40
 SOLVER_TOL = 1e-10
 WORKING_SET_START = 8
 WORKING_SET_ROUNDS = 8
+SHARP = 1e-9  # a polished answer is certified when no condition is off by more, times lambda
+# Uniqueness: the bases within BOUNDARY lam of |g_i| = lam may hold weight; their Gram matrix's
+# smallest eigenvalue over its largest must be at least INDEPENDENT.
+BOUNDARY = 1e-6
+INDEPENDENT = 1e-8
 
 
 def check_lengths(d: np.ndarray, y: np.ndarray) -> None:
@@ -283,6 +290,29 @@ class LassoProblem:
                 violators[:] = True  # last round: all bases, so the answer is the full lasso's
             members |= violators
         return x
+
+    def walk(self, c: np.ndarray, lam: float) -> np.ndarray | None:
+        """The lasso's answer by its homotopy path (``dictionary._path``), polished, or None."""
+        if lam >= 2.0 * np.abs(c).max():
+            return np.zeros_like(c)
+        x = weights_at(self.gram, c, lam)
+        return None if x is None else self.polish(x, c, lam)
+
+    def unique(self, x: np.ndarray, c: np.ndarray, lam: float) -> bool:
+        """Whether x is certified (KKT within SHARP lam) and the lasso's only answer.
+
+        Every answer is zero off the bases at the boundary |g_i| = lam; where those are linearly
+        independent the answer is unique (Tibshirani 2013, lemma 2). Then every exact method finds
+        this x, whatever its path.
+        """
+        if kkt_violation(self.gram, c, x, lam) > SHARP * lam:
+            return False
+        g = 2.0 * (self.gram @ x - c)
+        boundary = np.flatnonzero(np.abs(g) >= lam * (1.0 - BOUNDARY))
+        if len(boundary) == 0:
+            return True
+        eig = np.linalg.eigvalsh(self.gram[np.ix_(boundary, boundary)])
+        return bool(eig[0] > INDEPENDENT * eig[-1])
 
     def polish(self, x: np.ndarray, c: np.ndarray, lam: float) -> np.ndarray:
         """Exact zeros off the support and the exact optimum on it, where the conditions confirm it.
@@ -557,7 +587,14 @@ class Selector:
         warm: np.ndarray | None,
     ) -> np.ndarray:
         raw, _ = problem.solve(y, lam, warm)
-        return problem.polish(raw, c, lam)
+        x = problem.polish(raw, c, lam)
+        if problem.method == "clarabel" and kkt_violation(problem.gram, c, x, lam) > SHARP * lam:
+            # Clarabel's residue kept a basis of weight 1e-7 or hid one, so the polished point
+            # fails the conditions. Where the lasso has one answer, the path's is it.
+            walked = problem.walk(c, lam)
+            if walked is not None and problem.unique(walked, c, lam):
+                return walked
+        return x
 
     def _lasso(
         self, problem: LassoProblem, y: np.ndarray, c: np.ndarray, warm: np.ndarray | None

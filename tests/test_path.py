@@ -1,0 +1,118 @@
+"""The lasso by its homotopy path: exact where it holds, and the sharper answer where Clarabel's
+residue blurs the support."""
+
+import numpy as np
+import pytest
+
+from dictionary import LassoProblem, SparseSelector, kkt_violation
+from dictionary._path import STEPS_PER_BASIS, _walk, weights_at
+from dictionary._select import SHARP
+from ingest import IngestOptions, ingest_file
+from pipeline import SAMPLE_OPTIONS, samples_dir
+
+
+def _problem(seed: int, rows: int = 80, bases: int = 30):
+    """Bases with near-twins, as the database's rotated spirals are."""
+    rng = np.random.default_rng(seed)
+    d = rng.normal(size=(rows, bases))
+    d[:, -4:] = d[:, :4] + 0.1 * rng.normal(size=(rows, 4))
+    y = d[:, 3:9] @ rng.uniform(0.5, 2.0, size=6) + 0.2 * rng.normal(size=rows)
+    return d, y
+
+
+@pytest.mark.parametrize("seed", range(8))
+@pytest.mark.parametrize("fraction", [0.2, 0.05, 0.005])
+def test_the_walk_ends_on_clarabel_s_certified_answer(seed, fraction):
+    d, y = _problem(seed)
+    problem = LassoProblem(d)
+    c = d.T @ y
+    lam = fraction * 2 * np.abs(c).max()
+    clarabel = problem.polish(problem.solve(y, lam)[0], c, lam)
+    walked = problem.walk(c, lam)
+    assert kkt_violation(problem.gram, c, walked, lam) < SHARP * lam
+    assert np.flatnonzero(walked).tolist() == np.flatnonzero(clarabel).tolist()
+    np.testing.assert_allclose(walked, clarabel, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_both_twins_walk_the_same_path(seed, monkeypatch):
+    d, y = _problem(seed + 10, bases=40)
+    gram, c = d.T @ d, d.T @ y
+    for fraction in (0.5, 0.1, 0.01, 0.001):
+        lam = fraction * 2 * np.abs(c).max()
+        monkeypatch.setenv("SPIRALKIT_KERNELS", "numpy")
+        walked = weights_at(gram, c, lam)
+        monkeypatch.setenv("SPIRALKIT_KERNELS", "compiled")
+        compiled = weights_at(gram, c, lam)
+        assert np.flatnonzero(compiled).tolist() == np.flatnonzero(walked).tolist()
+        np.testing.assert_allclose(compiled, walked, rtol=0, atol=1e-9)
+
+
+def test_the_walk_stops_at_lambda_max_and_gives_up_on_singular_or_endless_paths(monkeypatch):
+    gram, c = np.eye(3), np.array([1.0, -0.5, 0.2])
+    x, reached = _walk(gram, c, 2.5, 10)
+    assert reached and not x.any()
+    x, reached = _walk(gram, c, 1.5, 10)
+    assert reached and x.tolist() == pytest.approx([0.25, 0.0, 0.0])
+    x, reached = _walk(gram, c, 0.2, 10)
+    assert reached and x.tolist() == pytest.approx([0.9, -0.4, 0.1])
+    assert not _walk(gram, c, 0.2, 1)[1]  # three bases join: one step is not enough
+    # Exact twins: one carries the weight, the other never joins (a lasso answer, not the only one).
+    x, reached = _walk(np.ones((2, 2)), np.array([1.0, 1.0]), 0.1, 10)
+    assert reached and x.tolist() == [0.95, 0.0]
+
+    def singular(*args):
+        raise np.linalg.LinAlgError("Singular matrix")
+
+    from dictionary import _path
+
+    monkeypatch.setenv("SPIRALKIT_KERNELS", "numpy")
+    monkeypatch.setattr(_path, "_walk", singular)
+    assert weights_at(gram, c, 0.2) is None
+    assert STEPS_PER_BASIS >= 2
+
+
+def test_every_sample_s_answer_is_certified(database):
+    """Where Clarabel's residue keeps a basis of weight 1e-7 or hides one, the polished point
+    fails the conditions; the path's answer replaces it."""
+    options = IngestOptions(
+        **SAMPLE_OPTIONS, n_samples=database.n_samples, duration_s=database.duration_s
+    )
+    for path in sorted(samples_dir().glob("spiral_*.csv")):
+        y = ingest_file(path, options, bases=database.trajectories).trajectory.ravel()
+        for lam in (0.01, 0.001):
+            sel = SparseSelector.lasso(lam).fit(database.matrix, y).selection_
+            assert sel.kkt_violation <= SHARP * lam, (path.name, lam)
+
+
+def test_a_unique_answer_starts_clarabel_from_the_path_and_changes_no_bit(database):
+    """Clarabel confirms the path's support in one round; the answer is the one the working set
+    grown from the most correlated bases polishes to, to the bit."""
+    d = database.matrix
+    problem = LassoProblem(d)
+    rng = np.random.default_rng(3)
+    rounds = []
+    for column in rng.choice(database.n_bases, size=6, replace=False):
+        y = d[:, column] * 0.8 + d[:, (column + 9) % database.n_bases] * 0.3
+        c = d.T @ y
+        walked = problem.walk(c, 0.001)
+        assert problem.unique(walked, c, 0.001)
+        grown = problem.polish(problem.solve(y, 0.001)[0], c, 0.001)
+        started = problem.polish(problem.solve(y, 0.001, np.flatnonzero(walked))[0], c, 0.001)
+        rounds.append(problem.rounds)
+        np.testing.assert_array_equal(started, grown)
+        np.testing.assert_array_equal(SparseSelector.lasso().fit(d, y).coef_, grown)
+    assert max(rounds) == 1
+
+
+def test_twin_bases_make_the_answer_not_unique_and_the_grown_working_set_decides():
+    d, y = _problem(5)
+    d = np.column_stack([d, d[:, 4]])  # basis 30 is basis 4 again
+    problem = LassoProblem(d)
+    c = d.T @ y
+    lam = 0.05 * 2 * np.abs(c).max()
+    walked = problem.walk(c, lam)
+    assert walked[4] != 0 and kkt_violation(problem.gram, c, walked, lam) < SHARP * lam
+    assert not problem.unique(walked, c, lam)
+    grown = problem.polish(problem.solve(y, lam)[0], c, lam)
+    np.testing.assert_array_equal(SparseSelector.lasso(lam).fit(d, y).coef_, grown)
