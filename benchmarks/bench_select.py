@@ -8,7 +8,10 @@ lambda = 0.001, for each shipped sample and for off-grid spirals of
 benchmarks/offgrid.py (held-out seeds), in the same run (the machine is
 shared and noisy, so only ratios travel):
 
-* project: ``SparseSelector.lasso().fit`` (Clarabel on a working set, polish, KKT);
+* project: ``SparseSelector.lasso().fit`` (Clarabel on a working set started from the lasso's
+  homotopy path, polish, KKT) with its compiled kernels loaded, as celer and skglm are (a
+  session's, a loop's or a batch's selections); project-numpy: the same with the path walked by
+  numpy, as in a process's first selections (one ``pipeline select``);
 * scikit-learn: ``Lasso`` coordinate descent with the Gram matrix
   precomputed, alpha = lambda / (2 * rows), tol 1e-8;
 * celer and skglm (working-set coordinate descent, compiled with numba;
@@ -38,7 +41,7 @@ from sklearn.linear_model import Lasso
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import offgrid  # noqa: E402
 
-from dictionary import SparseSelector, lasso_objective  # noqa: E402
+from dictionary import SparseSelector, compiled, lasso_objective  # noqa: E402
 from ingest import IngestOptions, ingest_file, ingest_recording  # noqa: E402
 from pipeline import SAMPLE_OPTIONS, resolve_database, samples_dir  # noqa: E402
 
@@ -74,6 +77,11 @@ def _targets(db, offgrid_n: int) -> list[tuple[str, np.ndarray]]:
     ]
 
 
+def _fitted(kernels: str, selector: SparseSelector, d: np.ndarray, y: np.ndarray) -> np.ndarray:
+    with compiled.using(kernels):
+        return selector.fit(d, y).coef_
+
+
 def _peers(d: np.ndarray) -> dict:
     """The compiled coordinate-descent solvers that install here, warmed up (numba compiles on first
     use)."""
@@ -97,7 +105,8 @@ def bench(repeats: int, offgrid_n: int) -> dict:
     d = db.matrix
     targets = _targets(db, offgrid_n)
     selector = SparseSelector.lasso(LAMBDA)
-    selector.fit(d, targets[0][1])  # set-up once per database, as in a session
+    with compiled.using("compiled"):
+        selector.fit(d, targets[0][1])  # set-up once per database and numba loaded, untimed
     gram = d.T @ d
     sklearn = Lasso(
         alpha=LAMBDA / (2 * d.shape[0]),
@@ -118,7 +127,8 @@ def bench(repeats: int, offgrid_n: int) -> dict:
             return x.value
 
         runs = {
-            "project": lambda y=y: selector.fit(d, y).coef_,
+            "project": lambda y=y: _fitted("compiled", selector, d, y),
+            "project-numpy": lambda y=y: _fitted("numpy", selector, d, y),
             "sklearn": lambda y=y: sklearn.fit(d, y).coef_.copy(),
             **{
                 peer: (lambda y=y, m=model: m.fit(d, y).coef_.copy())
@@ -143,9 +153,19 @@ def bench(repeats: int, offgrid_n: int) -> dict:
         )
     solvers = list(rows[0]["ms"])
     median = {s: float(np.median([r["ms"][s] for r in rows])) for s in solvers}
+    groups = {
+        "samples": [r for r in rows if not r["target"].startswith("offgrid-")],
+        "off-grid": [r for r in rows if r["target"].startswith("offgrid-")],
+    }
+    by_group = {
+        name: {s: float(np.median([r["ms"][s] for r in group])) for s in solvers}
+        for name, group in groups.items()
+        if group
+    }
     return {
         "demonstrations": len(rows),
         "median_ms": median,
+        "median_ms_by_group": by_group,
         "ratio_to_project": {s: median[s] / median["project"] for s in solvers},
         "max_objective_gap": {
             s: max(r["objective_gap"][s] for r in rows) for s in solvers if s != "floor"
@@ -171,9 +191,19 @@ def main() -> None:
         gap = r["max_objective_gap"].get(solver)
         gap_text = f"   objective gap {gap:.1e}" if gap is not None else "   (one Gram solve)"
         print(
-            f"  {solver:8s} {ms:8.2f} ms   {r['ratio_to_project'][solver]:6.2f}x the "
+            f"  {solver:13s} {ms:8.2f} ms   {r['ratio_to_project'][solver]:6.2f}x the "
             f"project{gap_text}"
         )
+
+    for group, medians in r["median_ms_by_group"].items():
+        ratios = ", ".join(
+            f"{solver} {ms / medians['project']:.2f}x"
+            for solver, ms in medians.items()
+            if solver not in ("project", "naive", "floor")
+        )
+        print(f"{group}: project {medians['project']:.2f} ms; {ratios} its time")
+    floor = r["median_ms"]["floor"]
+    print(f"the project takes {r['median_ms']['project'] / floor:.0f}x the floor, one Gram solve")
 
 
 if __name__ == "__main__":

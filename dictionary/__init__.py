@@ -49,6 +49,7 @@ _WHERE = {
     "best_subset": "dictionary._bnb",
     "certified_best": "dictionary._bnb",
     "search_numpy_s": "dictionary._bnb",
+    "walk_numpy_s": "dictionary._path",
     "exact_best": "dictionary._subsets",
     "greedy_support": "dictionary._subsets",
     "swap_search": "dictionary._subsets",
@@ -63,6 +64,7 @@ if TYPE_CHECKING:  # the same names, for type checkers (lazy imports hide them)
     from dictionary._errors import DatabaseError, InputError, as_flags, printable
     from dictionary._estimator import SparseSelector
     from dictionary._greedy import greedy_residuals
+    from dictionary._path import walk_numpy_s
     from dictionary._refine import OnlineDictionaryLearning, total_objective
     from dictionary._select import (
         NO_FIT,
@@ -139,6 +141,7 @@ __all__ = [
     "best_subset",
     "certified_best",
     "search_numpy_s",
+    "walk_numpy_s",
     "exact_best",
     "greedy_support",
     "swap_search",

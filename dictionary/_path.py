@@ -22,12 +22,14 @@ step; the two may round differently.
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg.lapack import dgesv  # numpy's solve, without its 5 us of wrapping a step
 
 from dictionary import compiled
 
 STEPS_PER_BASIS = 4  # joins and leaves followed, per basis, before the walk gives up
-# What numpy spends on one walk, against the compiled twin's loading (dictionary.compiled).
-NUMPY_S = 1e-3
+# What numpy spends on a walk, per basis, against the compiled twin's loading
+# (dictionary.compiled): 1.7 ms over the 96 bases (benchmarks/bench_select.py).
+NUMPY_S_PER_BASIS = 1.8e-5
 TINY_STEP = 1e-15  # a step this short is the event just taken, met again by rounding
 
 
@@ -37,10 +39,27 @@ def _load_kernel():
     return path_weights
 
 
+def walk_numpy_s(n_bases: int) -> float:
+    """What one lasso selection over ``n_bases`` spends walking its path in numpy, the estimate
+    ``dictionary.compiled`` weighs against loading the compiled walk.
+
+    Parameters
+    ----------
+    n_bases : int
+        Bases in the database.
+
+    Returns
+    -------
+    float
+        Seconds.
+    """
+    return n_bases * NUMPY_S_PER_BASIS
+
+
 def weights_at(gram: np.ndarray, c: np.ndarray, lam: float) -> np.ndarray | None:
     """The weights at ``lam`` on the path of min x^T G x - 2 c^T x + lam ||x||_1, or None where
     the walk cannot follow it (a singular step, or more than STEPS_PER_BASIS events a basis)."""
-    kernel = compiled.kernel(_load_kernel, NUMPY_S)
+    kernel = compiled.kernel(_load_kernel, walk_numpy_s(len(c)))
     try:
         if kernel is not None:
             x, reached = kernel(gram, c, lam, STEPS_PER_BASIS * len(c))
@@ -68,7 +87,8 @@ def _walk(gram: np.ndarray, c: np.ndarray, lam: float, max_steps: int) -> tuple[
     free = np.ones(n, dtype=bool)
     free[j] = False
     left = -1  # the basis that just left: at the boundary, but moving inwards
-    down, up = np.empty(n), np.empty(n)
+    # When each basis would meet the boundary from below and from above: gaps over rates.
+    gaps, rates, times = np.empty((2, n)), np.empty((2, n)), np.empty((2, n))
     for _ in range(max_steps):
         cols = gram[:, active]
         # Exact on the active set at mu, no drift from summed steps: G_AA x_A = c_A - mu s, and
@@ -76,16 +96,21 @@ def _walk(gram: np.ndarray, c: np.ndarray, lam: float, max_steps: int) -> tuple[
         # mu v instead cancels digits where bases are nearly dependent.)
         rhs = sides[active]
         rhs[:, 0] -= mu * rhs[:, 1]
-        both = np.linalg.solve(cols[active], rhs)
+        _, _, both, singular = dgesv(cols[active], rhs)
+        if singular:
+            raise np.linalg.LinAlgError("the active bases' Gram matrix is singular")
         s, x_active, v = rhs[:, 1], both[:, 0], both[:, 1]
         moved = cols @ both
         r, a = c - moved[:, 0], moved[:, 1]
         # A free basis joins where its correlation r - t a meets the boundary +-(mu - t).
-        down.fill(np.inf)
-        up.fill(np.inf)
-        np.divide(np.maximum(mu - r, 0.0), 1.0 - a, out=down, where=(a < 1.0) & free)
-        np.divide(np.maximum(mu + r, 0.0), 1.0 + a, out=up, where=(a > -1.0) & free)
-        join = np.minimum(down, up)
+        np.subtract(mu, r, out=gaps[0])
+        np.add(mu, r, out=gaps[1])
+        np.maximum(gaps, 0.0, out=gaps)
+        np.subtract(1.0, a, out=rates[0])
+        np.add(1.0, a, out=rates[1])
+        times.fill(np.inf)
+        np.divide(gaps, rates, out=times, where=(rates > 0.0) & free)
+        join = times.min(axis=0)
         if left >= 0:
             join[left] = np.inf
         # An active weight leaves where it reaches zero, moving against its sign.

@@ -15,10 +15,16 @@ are never formed. Two formulations, the same conic program:
   that violate them join W and the program is solved again. The answer is
   the lasso's on all N bases, certified by the full KKT check, but Clarabel
   factors a system of a few dozen variables instead of a few hundred.
-  W is the bases most correlated with the demonstration (and, on a lambda
-  path, the last support). Where Clarabel's residue blurs the support so
-  that the polished point fails the conditions, and the lasso has one
-  answer, the homotopy path's is taken (``dictionary._path``).
+  W starts from the lasso's homotopy path (``dictionary._path``), which
+  holds the support, where the path's answer is certified and the lasso's
+  only one: then one round confirms it and any W would have ended at the
+  same point. Elsewhere (bases that are dependent at the boundary, as the
+  default database's can be) W is the bases most correlated with the
+  demonstration and, on a lambda path, the last support; it grows over two
+  or three rounds, and which of the equally good answers Clarabel reaches
+  depends on it, so it is kept as it was. About 1.2 ms with the compiled
+  walk, 3 ms with numpy's: ahead of scikit-learn's coordinate descent
+  (benchmarks/bench_select.py).
 * ``method="cvxpy"``: the same Gram form compiled once per database in cvxpy
   (DPP, with c and lam as parameters) and re-solved by Clarabel: about 50 ms.
   Kept as an independent route to the same optimum.
@@ -586,15 +592,17 @@ class Selector:
         lam: float,
         warm: np.ndarray | None,
     ) -> np.ndarray:
-        raw, _ = problem.solve(y, lam, warm)
+        walked = problem.walk(c, lam) if problem.method == "clarabel" else None
+        if walked is None or not problem.unique(walked, c, lam):
+            raw, _ = problem.solve(y, lam, warm)
+            return problem.polish(raw, c, lam)
+        # The lasso has one answer here, so any working set ends at it: Clarabel's starts from the
+        # path's support and confirms it in one round instead of growing over three. Where its
+        # residue still blurs the support (the polished point fails the conditions), the path's
+        # polished answer is the sharper: the same bits as Clarabel's on the right support.
+        raw, _ = problem.solve(y, lam, np.flatnonzero(walked))
         x = problem.polish(raw, c, lam)
-        if problem.method == "clarabel" and kkt_violation(problem.gram, c, x, lam) > SHARP * lam:
-            # Clarabel's residue kept a basis of weight 1e-7 or hid one, so the polished point
-            # fails the conditions. Where the lasso has one answer, the path's is it.
-            walked = problem.walk(c, lam)
-            if walked is not None and problem.unique(walked, c, lam):
-                return walked
-        return x
+        return x if kkt_violation(problem.gram, c, x, lam) <= SHARP * lam else walked
 
     def _lasso(
         self, problem: LassoProblem, y: np.ndarray, c: np.ndarray, warm: np.ndarray | None

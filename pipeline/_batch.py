@@ -42,6 +42,7 @@ from dictionary import (
     Selector,
     file_sha256,
     search_numpy_s,
+    walk_numpy_s,
 )
 from ingest import (
     INGEST_OPTIONS,
@@ -579,8 +580,9 @@ def _run_locked(
         return row
 
     if not scheduler:  # loaded once here, inherited by the forked workers
-        # with --topk best, every recording runs a certified search: what numpy would spend on it
-        searches_s = sum(
+        # Every recording walks the lasso's path at least once; with --topk best it also runs a
+        # certified search: what numpy would spend on them.
+        searches_s = len(todo) * walk_numpy_s(db.n_bases) + sum(
             search_numpy_s(db.n_bases, int(job.options.get("k", SELECT_OPTIONS.default("k"))))
             for job in todo
             if job.options.get("topk", "best") == "best"

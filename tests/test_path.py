@@ -116,3 +116,21 @@ def test_twin_bases_make_the_answer_not_unique_and_the_grown_working_set_decides
     assert not problem.unique(walked, c, lam)
     grown = problem.polish(problem.solve(y, lam)[0], c, lam)
     np.testing.assert_array_equal(SparseSelector.lasso(lam).fit(d, y).coef_, grown)
+
+
+def test_a_selection_is_the_same_whichever_twin_walked(database):
+    """The default database's dependent bases make the two walks round apart; the answers agree
+    (the same support, weights to rounding)."""
+    from dictionary import compiled
+
+    d = database.matrix
+    rng = np.random.default_rng(11)
+    for _ in range(12):
+        y = d[:, rng.choice(database.n_bases, size=3, replace=False)] @ rng.uniform(-1, 1, 3)
+        y = y + 0.02 * np.abs(y).max() * rng.normal(size=len(y))
+        answers = []
+        for how in ("numpy", "compiled"):
+            with compiled.using(how):
+                answers.append(SparseSelector.lasso(1e-4).fit(d, y).coef_)
+        assert np.flatnonzero(answers[0]).tolist() == np.flatnonzero(answers[1]).tolist()
+        np.testing.assert_allclose(answers[0], answers[1], rtol=0, atol=1e-12)
