@@ -30,7 +30,6 @@ STEPS_PER_BASIS = 4  # joins and leaves followed, per basis, before the walk giv
 # What numpy spends on a walk, per basis, against the compiled twin's loading
 # (dictionary.compiled): 1.7 ms over the 96 bases (benchmarks/bench_select.py).
 NUMPY_S_PER_BASIS = 1.8e-5
-TINY_STEP = 1e-15  # a step this short is the event just taken, met again by rounding
 
 
 def _load_kernel():
@@ -87,36 +86,16 @@ def _walk(gram: np.ndarray, c: np.ndarray, lam: float, max_steps: int) -> tuple[
     free = np.ones(n, dtype=bool)
     free[j] = False
     left = -1  # the basis that just left: at the boundary, but moving inwards
-    # When each basis would meet the boundary from below and from above: gaps over rates.
-    gaps, rates, times = np.empty((2, n)), np.empty((2, n)), np.empty((2, n))
+    buffers = np.empty((3, 2, n))
     for _ in range(max_steps):
-        cols = gram[:, active]
-        # Exact on the active set at mu, no drift from summed steps: G_AA x_A = c_A - mu s, and
-        # x_A moves along v = G_AA^-1 s as mu falls. (Solving for G_AA^-1 c_A and subtracting
-        # mu v instead cancels digits where bases are nearly dependent.)
-        rhs = sides[active]
-        rhs[:, 0] -= mu * rhs[:, 1]
-        _, _, both, singular = dgesv(cols[active], rhs)
-        if singular:
-            raise np.linalg.LinAlgError("the active bases' Gram matrix is singular")
-        s, x_active, v = rhs[:, 1], both[:, 0], both[:, 1]
+        cols, s, both = _on_active(gram, active, sides, mu)
+        x_active, v = both[:, 0], both[:, 1]
         moved = cols @ both
         r, a = c - moved[:, 0], moved[:, 1]
-        # A free basis joins where its correlation r - t a meets the boundary +-(mu - t).
-        np.subtract(mu, r, out=gaps[0])
-        np.add(mu, r, out=gaps[1])
-        np.maximum(gaps, 0.0, out=gaps)
-        np.subtract(1.0, a, out=rates[0])
-        np.add(1.0, a, out=rates[1])
-        times.fill(np.inf)
-        np.divide(gaps, rates, out=times, where=(rates > 0.0) & free)
-        join = times.min(axis=0)
+        join = _join_times(mu, r, a, free, buffers)
         if left >= 0:
             join[left] = np.inf
-        # An active weight leaves where it reaches zero, moving against its sign.
-        leave = np.full(len(active), np.inf)
-        np.divide(-x_active, v, out=leave, where=v * s < 0.0)
-        np.maximum(leave, 0.0, out=leave)
+        leave = _leave_times(x_active, v, s)
         joins, leaves = int(np.argmin(join)), int(np.argmin(leave))
         step = min(float(join[joins]), float(leave[leaves]), mu - target)
         mu -= step
@@ -131,3 +110,42 @@ def _walk(gram: np.ndarray, c: np.ndarray, lam: float, max_steps: int) -> tuple[
         else:
             return x, True
     return x, False
+
+
+def _on_active(gram: np.ndarray, active: list[int], sides: np.ndarray, mu: float) -> tuple:
+    """The active columns of G, the signs s and [x_A v] at mu: G_AA x_A = c_A - mu s, and x_A
+    moves along v = G_AA^-1 s as mu falls.
+
+    Solved afresh at each event, so no error builds up over the steps (and not as G_AA^-1 c_A less
+    mu v, which cancels digits where bases are nearly dependent).
+    """
+    cols = gram[:, active]
+    rhs = sides[active]
+    rhs[:, 0] -= mu * rhs[:, 1]
+    _, _, both, singular = dgesv(cols[active], rhs)
+    if singular:
+        raise np.linalg.LinAlgError("the active bases' Gram matrix is singular")
+    return cols, rhs[:, 1], both
+
+
+def _join_times(
+    mu: float, r: np.ndarray, a: np.ndarray, free: np.ndarray, buffers: np.ndarray
+) -> np.ndarray:
+    """How far mu falls before each free basis's correlation r - t a meets the boundary +-(mu - t),
+    from below and from above (inf for the active ones)."""
+    gaps, rates, times = buffers
+    np.subtract(mu, r, out=gaps[0])
+    np.add(mu, r, out=gaps[1])
+    np.maximum(gaps, 0.0, out=gaps)
+    np.subtract(1.0, a, out=rates[0])
+    np.add(1.0, a, out=rates[1])
+    times.fill(np.inf)
+    np.divide(gaps, rates, out=times, where=(rates > 0.0) & free)
+    return times.min(axis=0)
+
+
+def _leave_times(x_active: np.ndarray, v: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """How far mu falls before each active weight, moving against its sign, reaches zero."""
+    leave = np.full(len(x_active), np.inf)
+    np.divide(-x_active, v, out=leave, where=v * s < 0.0)
+    return np.maximum(leave, 0.0, out=leave)
