@@ -157,7 +157,9 @@ class RerunLog(PathsForMcap):
         self.stream.set_sinks(*sinks, default_blueprint=blueprint(k))
         self.robot = robot
         self._tree = rr.urdf.UrdfTree.from_file_path(robot.urdf_path, entity_path_prefix="robot")
-        self._tree.log_urdf_to_recording(self.stream)
+        # rerun-sdk 0.46 renamed log_urdf_to_recording (deprecated there) to log_to_recording.
+        log = getattr(self._tree, "log_to_recording", None) or self._tree.log_urdf_to_recording
+        log(self.stream)
 
     def static_path(self, entity: str, points: np.ndarray, color, radius: float = 0.0015) -> None:
         self.keep(entity, None, points)
