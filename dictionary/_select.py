@@ -22,8 +22,10 @@ are never formed. Two formulations, the same conic program:
   default database's can be) W is the bases most correlated with the
   demonstration and, on a lambda path, the last support; it grows over two
   or three rounds, and which of the equally good answers Clarabel reaches
-  depends on it, so it is kept as it was. About 1.2 ms with the compiled
-  walk, 3 ms with numpy's: ahead of scikit-learn's coordinate descent
+  depends on it, so it is kept as it was (where the polished point fails
+  the conditions there, ``LassoProblem.vertex`` moves Clarabel's point to
+  an answer on independent bases). About 1.4 ms with the compiled walk,
+  3 ms with numpy's: ahead of scikit-learn's coordinate descent
   (benchmarks/bench_select.py).
 * ``method="cvxpy"``: the same Gram form compiled once per database in cvxpy
   (DPP, with c and lam as parameters) and re-solved by Clarabel: about 50 ms.
@@ -74,6 +76,7 @@ SHARP = 1e-9  # a polished answer is certified when no condition is off by more,
 # smallest eigenvalue over its largest must be at least INDEPENDENT.
 BOUNDARY = 1e-6
 INDEPENDENT = 1e-8
+NULL = 1e-10  # a singular value of G_SS this small, relative to its largest, is a null direction
 
 
 def check_lengths(d: np.ndarray, y: np.ndarray) -> None:
@@ -320,6 +323,49 @@ class LassoProblem:
         eig = np.linalg.eigvalsh(self.gram[np.ix_(boundary, boundary)])
         return bool(eig[0] > INDEPENDENT * eig[-1])
 
+    def vertex(self, x: np.ndarray, c: np.ndarray, lam: float) -> np.ndarray | None:
+        """An answer on independent bases, from a point near the lasso's optimal face (Clarabel's
+        raw x), polished; None where none is found.
+
+        Where the support's bases are dependent, the answers form a face: x_S + t d is as good for
+        every null direction d of G_SS, while no weight changes sign. Moving along one to the
+        nearest zero drops a basis and loses nothing; repeated until the rest are independent,
+        it ends on a vertex, where the polished system has one solution. The steps depend on x
+        alone, so the same x always gives the same vertex.
+        """
+        index = np.flatnonzero(self._support(x, c, lam))
+        signs, w = np.sign(x[index]), x[index]
+        while len(index):
+            g_ss = self.gram[np.ix_(index, index)]
+            rhs = c[index] - lam * signs / 2.0
+            _, sv, vt = np.linalg.svd(g_ss)
+            rank = int(np.sum(sv > sv[0] * NULL))
+            # The point of the face's plane G_SS w = rhs nearest w.
+            w = w + np.linalg.pinv(g_ss, rcond=NULL, hermitian=True) @ (rhs - g_ss @ w)
+            if rank == len(index):
+                break
+            d = vt[rank]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = np.where(np.abs(d) > NULL, -w / d, np.inf)
+            drop = int(np.argmin(np.abs(t)))
+            keep = np.arange(len(index)) != drop
+            index, signs, w = index[keep], signs[keep], (w + t[drop] * d)[keep]
+        out = np.zeros_like(x)
+        if len(index):
+            out[index] = np.linalg.solve(
+                self.gram[np.ix_(index, index)], c[index] - lam * signs / 2
+            )
+        return out if np.array_equal(np.sign(out[index]), signs) else None
+
+    def _support(self, x: np.ndarray, c: np.ndarray, lam: float) -> np.ndarray:
+        """The bases whose weight is clearly not a solver residue and whose gradient sits on the
+        boundary |g_i| = lam."""
+        g = 2.0 * (self.gram @ x - c)
+        scale = max(np.abs(x).max(initial=0.0), 1e-300)
+        return (np.abs(x) > 1e-7 * scale) & (
+            np.abs(np.abs(g) - lam) < 1e-3 * max(lam, 1e-12) + 1e-9
+        )
+
     def polish(self, x: np.ndarray, c: np.ndarray, lam: float) -> np.ndarray:
         """Exact zeros off the support and the exact optimum on it, where the conditions confirm it.
 
@@ -329,13 +375,7 @@ class LassoProblem:
         weight then comes out with the wrong sign, so it is dropped and the
         system solved again.
         """
-        g = 2.0 * (self.gram @ x - c)
-        scale = max(np.abs(x).max(initial=0.0), 1e-300)
-        # A basis is in the support when its weight is clearly not a solver residue and its
-        # gradient sits on the boundary |g_i| = lam.
-        support = (np.abs(x) > 1e-7 * scale) & (
-            np.abs(np.abs(g) - lam) < 1e-3 * max(lam, 1e-12) + 1e-9
-        )
+        support = self._support(x, c, lam)
         truncated = np.where(support, x, 0.0)
         signs = np.sign(x)
         for _ in range(8):
@@ -595,7 +635,15 @@ class Selector:
         walked = problem.walk(c, lam) if problem.method == "clarabel" else None
         if walked is None or not problem.unique(walked, c, lam):
             raw, _ = problem.solve(y, lam, warm)
-            return problem.polish(raw, c, lam)
+            x = problem.polish(raw, c, lam)
+            if (off := kkt_violation(problem.gram, c, x, lam)) <= SHARP * lam:
+                return x
+            # Dependent bases in the support (many answers, equally good): the vertex of the face
+            # that Clarabel's point leads to, where it is the sharper.
+            vertex = problem.vertex(raw, c, lam)
+            if vertex is not None and kkt_violation(problem.gram, c, vertex, lam) < off:
+                return vertex
+            return x
         # The lasso has one answer here, so any working set ends at it: Clarabel's starts from the
         # path's support and confirms it in one round instead of growing over three. Where its
         # residue still blurs the support (the polished point fails the conditions), the path's

@@ -134,3 +134,33 @@ def test_a_selection_is_the_same_whichever_twin_walked(database):
                 answers.append(SparseSelector.lasso(1e-4).fit(d, y).coef_)
         assert np.flatnonzero(answers[0]).tolist() == np.flatnonzero(answers[1]).tolist()
         np.testing.assert_allclose(answers[0], answers[1], rtol=0, atol=1e-12)
+
+
+def test_a_point_on_a_face_of_answers_is_moved_to_a_vertex_on_independent_bases():
+    """Twin bases make every split of their weight an answer; the vertex keeps one of them, with
+    the same objective, certified."""
+    from dictionary import lasso_objective
+
+    d, y = _problem(7)
+    problem = LassoProblem(d)
+    c = d.T @ y
+    lam = 0.05 * 2 * np.abs(c).max()
+    single = problem.walk(c, lam)
+    assert problem.unique(single, c, lam)
+    held = int(np.argmax(np.abs(single)))
+    twins = LassoProblem(np.column_stack([d, d[:, held]]))
+    c2 = np.append(c, c[held])
+    split = np.append(single, 0.0)
+    split[held] *= 0.4
+    split[-1] = single[held] * 0.6
+    rng = np.random.default_rng(0)
+    near = split + 1e-11 * rng.normal(size=len(split)) * (split != 0)  # an interior point's residue
+    vertex = twins.vertex(near, c2, lam)
+    assert np.count_nonzero(vertex) == np.count_nonzero(single)
+    assert (vertex[held] == 0) != (vertex[-1] == 0)
+    assert kkt_violation(twins.gram, c2, vertex, lam) < SHARP * lam
+    d2 = np.column_stack([d, d[:, held]])
+    assert lasso_objective(d2, y, vertex, lam) == pytest.approx(
+        lasso_objective(d, y, single, lam), rel=1e-12
+    )
+    assert twins.vertex(near, c2, lam).tolist() == vertex.tolist()  # the same point, the same vertex
