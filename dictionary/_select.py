@@ -330,11 +330,32 @@ class LassoProblem:
         Where the support's bases are dependent, the answers form a face: x_S + t d is as good for
         every null direction d of G_SS, while no weight changes sign. Moving along one to the
         nearest zero drops a basis and loses nothing; repeated until the rest are independent,
-        it ends on a vertex, where the polished system has one solution. The steps depend on x
-        alone, so the same x always gives the same vertex.
+        it ends on a vertex, where the polished system has one solution. A basis whose weight
+        then comes out with the wrong sign was residue, as in ``polish``: it is dropped and the
+        walk along the face begins again. The steps depend on x alone, so the same x always
+        gives the same vertex.
         """
         index = np.flatnonzero(self._support(x, c, lam))
         signs, w = np.sign(x[index]), x[index]
+        for _ in range(8):
+            index, signs, w = self._to_vertex(index, signs, w, c, lam)
+            out = np.zeros_like(x)
+            if not len(index):
+                return out
+            out[index] = np.linalg.solve(
+                self.gram[np.ix_(index, index)], c[index] - lam * signs / 2
+            )
+            right = np.sign(out[index]) == signs
+            if right.all():
+                return out
+            index, signs, w = index[right], signs[right], w[right]
+        return None
+
+    def _to_vertex(
+        self, index: np.ndarray, signs: np.ndarray, w: np.ndarray, c: np.ndarray, lam: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Along the null directions of G_SS, each to the nearest zero weight, until the bases
+        left are independent: (index, signs, w) there."""
         while len(index):
             g_ss = self.gram[np.ix_(index, index)]
             rhs = c[index] - lam * signs / 2.0
@@ -350,12 +371,7 @@ class LassoProblem:
             drop = int(np.argmin(np.abs(t)))
             keep = np.arange(len(index)) != drop
             index, signs, w = index[keep], signs[keep], (w + t[drop] * d)[keep]
-        out = np.zeros_like(x)
-        if len(index):
-            out[index] = np.linalg.solve(
-                self.gram[np.ix_(index, index)], c[index] - lam * signs / 2
-            )
-        return out if np.array_equal(np.sign(out[index]), signs) else None
+        return index, signs, w
 
     def _support(self, x: np.ndarray, c: np.ndarray, lam: float) -> np.ndarray:
         """The bases whose weight is clearly not a solver residue and whose gradient sits on the

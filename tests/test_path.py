@@ -163,4 +163,31 @@ def test_a_point_on_a_face_of_answers_is_moved_to_a_vertex_on_independent_bases(
     assert lasso_objective(d2, y, vertex, lam) == pytest.approx(
         lasso_objective(d, y, single, lam), rel=1e-12
     )
-    assert twins.vertex(near, c2, lam).tolist() == vertex.tolist()  # the same point, the same vertex
+    assert twins.vertex(near, c2, lam).tolist() == vertex.tolist()  # the same point, the same one
+
+
+def test_a_residue_basis_with_the_wrong_sign_is_dropped_on_the_way_to_the_vertex():
+    """Just above the lambda where basis j joins, j sits at the boundary with no weight; a residue
+    of the wrong sign there comes out of the support's system wrong again, and is dropped."""
+    d, y = _problem(3)
+    problem = LassoProblem(d)
+    c = d.T @ y
+    top = 2 * np.abs(c).max()
+    lams = np.geomspace(top * 0.5, top * 0.01, 60)
+    sizes = [np.count_nonzero(problem.walk(c, lam)) for lam in lams]
+    i = next(k for k in range(len(lams) - 1) if sizes[k + 1] == sizes[k] + 1)
+    high, low = lams[i], lams[i + 1]
+    for _ in range(12):  # to the join, within about 1e-5 of lambda
+        mid = np.sqrt(high * low)
+        before_join = np.count_nonzero(problem.walk(c, mid)) == sizes[i]
+        high, low = (mid, low) if before_join else (high, mid)
+    x = problem.walk(c, high)
+    assert problem.unique(x, c, high)
+    (j,) = np.setdiff1d(np.flatnonzero(problem.walk(c, low)), np.flatnonzero(x))
+    g = 2 * (problem.gram @ x - c)
+    assert 1 - 1e-3 < abs(g[j]) / high < 1
+    raw = x.copy()
+    raw[j] = np.sign(g[j]) * 1e-4 * np.abs(x).max()  # the sign it would not take on joining
+    vertex = problem.vertex(raw, c, high)
+    np.testing.assert_allclose(vertex, x, rtol=0, atol=1e-12)
+    assert kkt_violation(problem.gram, c, vertex, high) < SHARP * high
