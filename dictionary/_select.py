@@ -302,8 +302,6 @@ class LassoProblem:
 
     def walk(self, c: np.ndarray, lam: float) -> np.ndarray | None:
         """The lasso's answer by its homotopy path (``dictionary._path``), polished, or None."""
-        if lam >= 2.0 * np.abs(c).max():
-            return np.zeros_like(c)
         x = weights_at(self.gram, c, lam)
         return None if x is None else self.polish(x, c, lam)
 
@@ -649,24 +647,25 @@ class Selector:
         warm: np.ndarray | None,
     ) -> np.ndarray:
         walked = problem.walk(c, lam) if problem.method == "clarabel" else None
-        if walked is None or not problem.unique(walked, c, lam):
-            raw, _ = problem.solve(y, lam, warm)
-            x = problem.polish(raw, c, lam)
-            if (off := kkt_violation(problem.gram, c, x, lam)) <= SHARP * lam:
-                return x
-            # Dependent bases in the support (many answers, equally good): the vertex of the face
-            # that Clarabel's point leads to, where it is the sharper.
-            vertex = problem.vertex(raw, c, lam)
-            if vertex is not None and kkt_violation(problem.gram, c, vertex, lam) < off:
-                return vertex
-            return x
-        # The lasso has one answer here, so any working set ends at it: Clarabel's starts from the
-        # path's support and confirms it in one round instead of growing over three. Where its
-        # residue still blurs the support (the polished point fails the conditions), the path's
-        # polished answer is the sharper: the same bits as Clarabel's on the right support.
-        raw, _ = problem.solve(y, lam, np.flatnonzero(walked))
+        if walked is not None and problem.unique(walked, c, lam):
+            # The lasso has one answer here, so any working set ends at it: Clarabel's starts from
+            # the path's support and confirms it in one round instead of growing over three.
+            warm = np.flatnonzero(walked)
+        else:
+            # Which of the equally good answers Clarabel reaches depends on the set: grown as
+            # before, and the path's answer is not used.
+            walked = None
+        raw, _ = problem.solve(y, lam, warm)
         x = problem.polish(raw, c, lam)
-        return x if kkt_violation(problem.gram, c, x, lam) <= SHARP * lam else walked
+        if (off := kkt_violation(problem.gram, c, x, lam)) <= SHARP * lam:
+            return x
+        # Clarabel's residue blurred the support (the polished point fails the conditions): the
+        # path's answer where it is the only one (the same bits as Clarabel's on the right
+        # support), else the vertex of the face of answers that Clarabel's point leads to.
+        sharper = walked if walked is not None else problem.vertex(raw, c, lam)
+        if sharper is not None and kkt_violation(problem.gram, c, sharper, lam) < off:
+            return sharper
+        return x
 
     def _lasso(
         self, problem: LassoProblem, y: np.ndarray, c: np.ndarray, warm: np.ndarray | None
